@@ -1,0 +1,26 @@
+"""SwarmCB environments: UAV-swarm collaborative beamforming against a mobile eavesdropper.
+
+``parallel_env`` / ``env`` (PettingZoo, one agent per UAV), ``SharedRewardWrapper``
+(the paper's team reward), ``FlatSwarmEnv`` (the paper's single agent, also
+registered as ``SwarmCB-Flat-v0``), and the pure physics in ``swarm_env.physics``.
+"""
+
+import gymnasium
+
+from swarm_env.config import SwarmConfig
+from swarm_env.flat import FlatSwarmEnv
+from swarm_env.parallel_env import UavSwarmParallelEnv, env, parallel_env, raw_env
+from swarm_env.wrappers import SharedRewardWrapper
+
+if "SwarmCB-Flat-v0" not in gymnasium.registry:
+    gymnasium.register(id="SwarmCB-Flat-v0", entry_point="swarm_env.flat:FlatSwarmEnv")
+
+__all__ = [
+    "FlatSwarmEnv",
+    "SharedRewardWrapper",
+    "SwarmConfig",
+    "UavSwarmParallelEnv",
+    "env",
+    "parallel_env",
+    "raw_env",
+]

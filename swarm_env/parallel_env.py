@@ -1,0 +1,206 @@
+"""PettingZoo parallel env: each UAV is an agent owning its position and excitation weight.
+
+Rewards here are each UAV's own terms (its normalised flight energy and its
+penalties); wrap with :class:`swarm_env.wrappers.SharedRewardWrapper` for the
+paper's team reward with the collective secrecy rate.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from swarm_env.config import SwarmConfig
+from swarm_env.eavesdropper import eve_position_3d
+from swarm_env.simulator import ACTION_DIM, SwarmSimulator, obs_dim, state_dim
+
+
+class UavSwarmParallelEnv(ParallelEnv):
+    """K UAVs ``uav_0 .. uav_{K-1}`` forming a virtual antenna array.
+
+    Action per agent ``Box(-1, 1, (4,), float32)``:
+    - ``action_mode="velocity"`` (default): ``(v_x, v_y, v_z)`` scaled by
+      (V_h, V_h, V_v) with the horizontal norm clipped to V_h, then the weight
+      ``I = (a_3 + 1) / 2``.  Moves that leave the area are clipped to it and penalised.
+    - ``action_mode="position"``: the paper's literal action, a target position
+      within the area bounds (affine map of [-1, 1]) and the weight; a move faster
+      than the speed limit is flown but penalised (r_P).
+    Finite actions outside [-1, 1] are clipped to the Box; a wrong shape, NaN or
+    inf, or an agent that is not alive raises ``ValueError``.
+
+    Observation per agent: ``Box(-1, 1, (4K + 6,), float32)``, layout in
+    :meth:`SwarmSimulator.observations`.  ``state()``: ``Box(-1, 1, (3K + 2,))``,
+    the paper's s = (q, q_E^xy) normalised.  Episodes truncate after
+    ``config.episode_length`` slots and never terminate early.
+    """
+
+    metadata = {
+        "render_modes": ["human", "rgb_array"],
+        "name": "swarmcb_v0",
+        "is_parallelizable": True,
+        "render_fps": 5,
+    }
+
+    def __init__(self, config: SwarmConfig | None = None, render_mode: str | None = None) -> None:
+        if config is None:
+            config = SwarmConfig()
+        if not isinstance(config, SwarmConfig):
+            raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.config = config
+        self.render_mode = render_mode
+        self.possible_agents = [f"uav_{i}" for i in range(config.num_uavs)]
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self._sim = SwarmSimulator(config, num_envs=1)
+        self._obs_space = spaces.Box(-1.0, 1.0, (obs_dim(config.num_uavs),), np.float32)
+        self._act_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+        self.state_space = spaces.Box(-1.0, 1.0, (state_dim(config.num_uavs),), np.float32)
+        self._eve_trail: list[np.ndarray] = []
+        self._renderer = None
+
+    # ------------------------------------------------------------------ spaces
+    @functools.lru_cache(maxsize=None)
+    def observation_space(self, agent: str) -> spaces.Box:
+        self._check_known(agent)
+        return self._obs_space
+
+    @functools.lru_cache(maxsize=None)
+    def action_space(self, agent: str) -> spaces.Box:
+        self._check_known(agent)
+        return self._act_space
+
+    def _check_known(self, agent: str) -> None:
+        if agent not in self._index:
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+
+    # -------------------------------------------------------------------- API
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        self._sim.reset(0, seed)
+        self.agents = list(self.possible_agents)
+        self._eve_trail = [self._sim.eve.position_xy[0].copy()]
+        obs = self._observations()
+        infos = dict(zip(self.agents, self._sim.infos(0, None)))
+        if self.render_mode == "human":
+            self.render()
+        return obs, infos
+
+    def step(self, actions: dict[str, Any]):
+        joint = self._validate_actions(actions)
+        outcome = self._sim.step(joint[None])
+        self._eve_trail.append(self._sim.eve.position_xy[0].copy())
+        truncated = bool(self._sim.slot[0] >= self.config.episode_length)
+        agents = self.agents
+        obs = self._observations()
+        rewards = {a: float(outcome.rewards[0, self._index[a]]) for a in agents}
+        terminations = {a: False for a in agents}
+        truncations = {a: truncated for a in agents}
+        infos = dict(zip(agents, self._sim.infos(0, outcome)))
+        if truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def _validate_actions(self, actions: dict[str, Any]) -> np.ndarray:
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict agent -> array, got {type(actions).__name__}")
+        if not self.agents:
+            raise ValueError("no agent is alive: the episode is over (or reset() was not called); call reset()")
+        for agent in actions:
+            if agent not in self.agents:
+                raise ValueError(f"action given for agent {agent!r}, which is not alive; alive agents: {self.agents}")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"missing actions for alive agents {missing}")
+        joint = np.empty((self.config.num_uavs, ACTION_DIM))
+        for agent in self.agents:
+            try:
+                arr = np.asarray(actions[agent], dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"action for agent {agent!r} is not numeric: {actions[agent]!r}") from exc
+            if arr.shape != (ACTION_DIM,):
+                raise ValueError(f"action for agent {agent!r} must have shape ({ACTION_DIM},), got {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"action for agent {agent!r} contains NaN or inf: {arr.tolist()}")
+            joint[self._index[agent]] = np.clip(arr, -1.0, 1.0)
+        return joint
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        obs = self._sim.observations()[0]
+        return {a: obs[i] for i, a in enumerate(self.possible_agents)}
+
+    def state(self) -> np.ndarray:
+        """Global state ``(3K + 2,)`` float32 in [-1, 1] for centralised critics."""
+        return self._sim.states()[0]
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Physical joint state ``(positions (K, 3) m, weights (K,), eve_position (3,) m)``.
+
+        Copies, for wrappers that evaluate the physics on the whole array.
+        """
+        return (
+            self._sim.positions[0].copy(),
+            self._sim.weights[0].copy(),
+            eve_position_3d(self._sim.eve.position_xy[0]),
+        )
+
+    @property
+    def slot(self) -> int:
+        """Slots elapsed in the current episode."""
+        return int(self._sim.slot[0])
+
+    # ----------------------------------------------------------------- render
+    def render(self):
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            from swarm_env.render import SwarmRenderer
+
+            self._renderer = SwarmRenderer(self.config, human=self.render_mode == "human")
+        positions, weights, eve = self.joint_state()
+        frame = self._renderer.draw(positions, weights, eve, np.asarray(self._eve_trail), self.slot)
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict:
+        # The matplotlib figure is not picklable and is rebuilt on demand.
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
+
+def parallel_env(
+    config: SwarmConfig | None = None,
+    render_mode: str | None = None,
+    max_cycles: int | None = None,
+    **overrides: Any,
+) -> UavSwarmParallelEnv:
+    """Make the parallel env.  ``max_cycles`` sets ``episode_length``; other keyword
+    arguments override :class:`SwarmConfig` fields (unknown ones raise ``ValueError``)."""
+    config = config if config is not None else SwarmConfig()
+    if max_cycles is not None:
+        overrides["episode_length"] = max_cycles
+    if overrides:
+        config = SwarmConfig.from_dict({**config.to_dict(), **overrides})
+    return UavSwarmParallelEnv(config=config, render_mode=render_mode)
+
+
+def env(**kwargs: Any):
+    """The AEC version (``parallel_to_aec``) of :func:`parallel_env`."""
+    return parallel_to_aec(parallel_env(**kwargs))
+
+
+raw_env = UavSwarmParallelEnv
+
+__all__ = ["UavSwarmParallelEnv", "parallel_env", "env", "raw_env"]

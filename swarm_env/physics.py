@@ -1,0 +1,323 @@
+"""Pure, batched physics of the UAV virtual antenna array (paper Section III).
+
+Every function takes arrays and a :class:`SwarmConfig` and returns arrays; it
+holds no state and draws no random numbers.  Leading batch dimensions
+broadcast, so one call can evaluate many swarms: ``positions (..., K, 3)``,
+``weights (..., K)``, points ``(..., 3)``.  Computation is float64 because the
+array phases are sensitive at the centimetre scale (lambda = 12.5 cm at 2.4 GHz).
+
+Conventions: ``theta`` is the polar angle from +z, ``phi`` the azimuth from +x,
+so the unit direction is ``(sin t cos p, sin t sin p, cos t)`` as in eq. (1).
+Directions are handled as unit vectors, which avoids the singularities of the
+angles (an eavesdropper exactly below the array centre is just ``(0, 0, -1)``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarm_env.config import SwarmConfig
+
+_TINY = 1e-12
+
+
+# ----------------------------------------------------------------------------- inputs
+def _as_points(name: str, value: np.ndarray, last: int = 3) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim < 1 or arr.shape[-1] != last:
+        raise ValueError(f"{name} must have shape (..., {last}), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return arr
+
+
+def _as_swarm(positions: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    pos = _as_points("positions", positions)
+    if pos.ndim < 2:
+        raise ValueError(f"positions must have shape (..., K, 3), got {pos.shape}")
+    w = np.asarray(weights, dtype=np.float64)
+    if w.ndim < 1 or w.shape[-1] != pos.shape[-2]:
+        raise ValueError(
+            f"weights must have shape (..., K) with K={pos.shape[-2]} matching positions, got {w.shape}"
+        )
+    if not np.all(np.isfinite(w)):
+        raise ValueError("weights contain NaN or inf")
+    if np.any(w < 0.0) or np.any(w > 1.0):
+        raise ValueError(f"weights must lie in [0, 1], got min {w.min()} max {w.max()}")
+    return pos, w
+
+
+def unit_vector(v: np.ndarray) -> np.ndarray:
+    """``v / ||v||`` over the last axis; a zero vector stays zero (no NaN)."""
+    v = np.asarray(v, dtype=np.float64)
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.maximum(norm, _TINY)
+
+
+def spherical_direction(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """Unit vector ``(..., 3)`` for polar angle ``theta`` and azimuth ``phi`` (rad)."""
+    theta, phi = np.broadcast_arrays(np.asarray(theta, float), np.asarray(phi, float))
+    st = np.sin(theta)
+    return np.stack([st * np.cos(phi), st * np.sin(phi), np.cos(theta)], axis=-1)
+
+
+def array_centre(positions: np.ndarray) -> np.ndarray:
+    """q_c ``(..., 3)`` m: geometric centre of the UAV virtual antenna array."""
+    return np.mean(np.asarray(positions, dtype=np.float64), axis=-2)
+
+
+def pairwise_distances(positions: np.ndarray) -> np.ndarray:
+    """d_kl ``(..., K, K)`` m between every pair of UAVs."""
+    pos = np.asarray(positions, dtype=np.float64)
+    diff = pos[..., :, None, :] - pos[..., None, :, :]
+    return np.sqrt(np.sum(diff * diff, axis=-1))
+
+
+# ----------------------------------------------------------------- array factor, gain
+def steering_phases(positions: np.ndarray, steer_direction: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """Psi_k ``(..., K)`` rad, eq. (2): open-loop phase sync towards ``steer_direction``.
+
+    The offset of each UAV from the array centre is compensated so that all
+    contributions add in phase in the steering direction.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    offsets = pos - array_centre(pos)[..., None, :]
+    steer = unit_vector(steer_direction)
+    return -config.phase_constant * np.einsum("...kd,...d->...k", offsets, steer)
+
+
+def array_factor(
+    positions: np.ndarray,
+    weights: np.ndarray,
+    steer_direction: np.ndarray,
+    direction: np.ndarray,
+    config: SwarmConfig,
+) -> np.ndarray:
+    """AF ``(...)`` complex, eq. (1): field of the array towards unit ``direction``.
+
+    ``AF(u) = sum_k I_k exp(j (Psi_k + c_p d_k . u))`` with ``d_k`` the offset
+    of UAV k from the centre and Psi_k the steering phase towards ``steer_direction``.
+    """
+    pos, w = _as_swarm(positions, weights)
+    offsets = pos - array_centre(pos)[..., None, :]
+    delta = unit_vector(direction) - unit_vector(steer_direction)
+    phase = config.phase_constant * np.einsum("...kd,...d->...k", offsets, delta)
+    return np.sum(w * np.exp(1j * phase), axis=-1)
+
+
+def radiation_integral(
+    positions: np.ndarray, weights: np.ndarray, steer_direction: np.ndarray, config: SwarmConfig
+) -> np.ndarray:
+    """``(...)``: the closed form of int_0^2pi int_0^pi |AF|^2 sin(theta) dtheta dphi.
+
+    For isotropic elements the integral of ``exp(j c_p (d_k - d_l) . u)`` over
+    the sphere is ``4 pi sin(c_p d_kl) / (c_p d_kl)``, so the normaliser of
+    eqs. (10)-(11) is ``4 pi sum_kl a_k conj(a_l) sinc(c_p d_kl)`` with
+    ``a_k = I_k exp(j Psi_k)``: exact and O(K^2), unlike a grid.
+    """
+    pos, w = _as_swarm(positions, weights)
+    psi = steering_phases(pos, steer_direction, config)
+    kernel = np.sinc(config.phase_constant * pairwise_distances(pos) / np.pi)  # sin(x)/x
+    # Re(a^H S a) with S real symmetric splits into the cos and sin parts of a.
+    a_cos, a_sin = w * np.cos(psi), w * np.sin(psi)
+    quad = np.einsum("...k,...kl,...l->...", a_cos, kernel, a_cos) + np.einsum(
+        "...k,...kl,...l->...", a_sin, kernel, a_sin
+    )
+    return 4.0 * np.pi * np.maximum(quad, 0.0)
+
+
+def radiation_integral_quadrature(
+    positions: np.ndarray,
+    weights: np.ndarray,
+    steer_direction: np.ndarray,
+    config: SwarmConfig,
+    n_theta: int = 180,
+    n_phi: int = 360,
+) -> np.ndarray:
+    """Reference quadrature of the same integral on an ``n_theta x n_phi`` grid.
+
+    Gauss-Legendre nodes in cos(theta) (which absorbs the sin(theta) Jacobian)
+    and a uniform periodic grid in phi.  Only for checking
+    :func:`radiation_integral`; it costs O(K n_theta n_phi).
+    """
+    pos, w = _as_swarm(positions, weights)
+    mu, mu_w = np.polynomial.legendre.leggauss(n_theta)
+    phi = (np.arange(n_phi) + 0.5) * (2.0 * np.pi / n_phi)
+    theta = np.arccos(mu)
+    dirs = spherical_direction(theta[:, None], phi[None, :]).reshape(-1, 3)  # (M, 3)
+    offsets = pos - array_centre(pos)[..., None, :]
+    psi = steering_phases(pos, steer_direction, config)
+    phase = config.phase_constant * np.einsum("...kd,md->...mk", offsets, dirs) + psi[..., None, :]
+    af = np.sum(w[..., None, :] * np.exp(1j * phase), axis=-1)  # (..., M)
+    power = (np.abs(af) ** 2).reshape(af.shape[:-1] + (n_theta, n_phi))
+    return np.einsum("...tp,t->...", power, mu_w) * (2.0 * np.pi / n_phi)
+
+
+def antenna_gain(
+    positions: np.ndarray,
+    weights: np.ndarray,
+    steer_direction: np.ndarray,
+    direction: np.ndarray,
+    config: SwarmConfig,
+) -> np.ndarray:
+    """G ``(...)`` linear, eqs. (10)-(11): directivity towards ``direction``.
+
+    ``G = 4 pi |AF(direction)|^2 / int |AF|^2 dOmega``.  With all weights zero
+    the array does not radiate and the gain is 0 (not 0/0).
+    """
+    af = array_factor(positions, weights, steer_direction, direction, config)
+    integral = radiation_integral(positions, weights, steer_direction, config)
+    power = np.abs(af) ** 2
+    radiates = integral > _TINY * np.maximum(power, 1.0)
+    return np.where(radiates, 4.0 * np.pi * power / np.where(radiates, integral, 1.0), 0.0)
+
+
+# ------------------------------------------------------------------------- channel
+def los_probability(transmitter: np.ndarray, receiver: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """P^LoS ``(...)``, eq. (3): Al-Hourani model with the elevation xi in degrees."""
+    tx, rx = np.asarray(transmitter, float), np.asarray(receiver, float)
+    dist = np.maximum(np.linalg.norm(tx - rx, axis=-1), _TINY)
+    sin_elev = np.clip((tx[..., 2] - rx[..., 2]) / dist, -1.0, 1.0)
+    elevation_deg = np.degrees(np.arcsin(sin_elev))
+    return 1.0 / (1.0 + config.los_c0 * np.exp(-config.los_c1 * (elevation_deg - config.los_c0)))
+
+
+def channel_gain(transmitter: np.ndarray, receiver: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """g ``(...)`` linear, eqs. (4)-(6): inverse of the LoS/NLoS-averaged path loss.
+
+    ``1 / ([P_LoS mu_1 + (1 - P_LoS) mu_2] (K_o d)^alpha)`` with mu in linear units.
+    """
+    tx, rx = np.asarray(transmitter, float), np.asarray(receiver, float)
+    dist = np.maximum(np.linalg.norm(tx - rx, axis=-1), _TINY)
+    p_los = los_probability(tx, rx, config)
+    excess = p_los * config.excess_loss_los + (1.0 - p_los) * config.excess_loss_nlos
+    return 1.0 / (excess * (config.free_space_factor * dist) ** config.path_loss_exponent)
+
+
+def transmission_rate(
+    transmit_power: np.ndarray, channel: np.ndarray, gain: np.ndarray, config: SwarmConfig
+) -> np.ndarray:
+    """R ``(...)`` bps/Hz, eqs. (7)/(13): ``log2(1 + P_U g G / sigma^2)``."""
+    return np.log2(1.0 + np.asarray(transmit_power) * channel * gain / config.noise_power)
+
+
+@dataclass(frozen=True)
+class SecrecyMetrics:
+    """Per-slot link figures, each an array shaped like the batch ``(...)``.
+
+    gain_bs, gain_eve: antenna gain G (linear) towards the BS / eavesdropper.
+    channel_bs, channel_eve: channel gain g (linear).
+    rate_bs, rate_eve: R bps/Hz.  secrecy_rate: R_SE = max(R_bs - R_eve, 0) bps/Hz.
+    transmit_power: P_U W.
+    """
+
+    gain_bs: np.ndarray
+    gain_eve: np.ndarray
+    channel_bs: np.ndarray
+    channel_eve: np.ndarray
+    rate_bs: np.ndarray
+    rate_eve: np.ndarray
+    secrecy_rate: np.ndarray
+    transmit_power: np.ndarray
+
+
+def secrecy_metrics(
+    positions: np.ndarray, weights: np.ndarray, eve_position: np.ndarray, config: SwarmConfig
+) -> SecrecyMetrics:
+    """Gains, rates and secrecy rate of the array for one slot (eqs. (1)-(13)).
+
+    positions ``(..., K, 3)`` m, weights ``(..., K)`` in [0, 1] (the excitation
+    current weights I_k), eve_position ``(..., 3)`` m.  The beam is steered at
+    the base station from the array centre; the eavesdropper sees the same
+    beam from its own direction.
+    """
+    pos, w = _as_swarm(positions, weights)
+    eve = _as_points("eve_position", eve_position)
+    bs = np.asarray(config.bs_position, dtype=np.float64)
+    centre = array_centre(pos)
+    to_bs = unit_vector(bs - centre)
+    to_eve = unit_vector(eve - centre)
+    integral = radiation_integral(pos, w, to_bs, config)
+    radiates = integral > _TINY
+    safe_integral = np.where(radiates, integral, 1.0)
+
+    def gain(direction: np.ndarray) -> np.ndarray:
+        power = np.abs(array_factor(pos, w, to_bs, direction, config)) ** 2
+        return np.where(radiates, 4.0 * np.pi * power / safe_integral, 0.0)
+
+    gain_bs, gain_eve = gain(to_bs), gain(to_eve)
+    channel_bs = channel_gain(centre, bs, config)
+    channel_eve = channel_gain(centre, eve, config)
+    power = config.max_transmit_power * np.sum(w, axis=-1)
+    rate_bs = transmission_rate(power, channel_bs, gain_bs, config)
+    rate_eve = transmission_rate(power, channel_eve, gain_eve, config)
+    shape = np.broadcast_shapes(pos.shape[:-2], w.shape[:-1], eve.shape[:-1])
+    fields = dict(
+        gain_bs=gain_bs,
+        gain_eve=gain_eve,
+        channel_bs=channel_bs,
+        channel_eve=channel_eve,
+        rate_bs=rate_bs,
+        rate_eve=rate_eve,
+        secrecy_rate=np.maximum(rate_bs - rate_eve, 0.0),
+        transmit_power=power,
+    )
+    return SecrecyMetrics(**{k: np.broadcast_to(v, shape) for k, v in fields.items()})
+
+
+def secrecy_rate_upper_bound(positions: np.ndarray, weights: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """``(...)`` bps/Hz: log2(1 + P_U g_bs K / sigma^2), a perfect null at the
+    eavesdropper and full directivity K at the BS (a ceiling, not achievable in general)."""
+    pos, w = _as_swarm(positions, weights)
+    bs = np.asarray(config.bs_position, dtype=np.float64)
+    power = config.max_transmit_power * np.sum(w, axis=-1)
+    g = channel_gain(array_centre(pos), bs, config)
+    return transmission_rate(power, g, float(pos.shape[-2]), config)
+
+
+# -------------------------------------------------------------------------- energy
+def flight_power(velocities: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """P ``(..., K)`` W, eqs. (14)-(16): level-flight plus climb power per UAV.
+
+    velocities ``(..., K, 3)`` m/s.  Descent is unpowered (eq. (16)).
+    """
+    vel = _as_points("velocities", velocities)
+    v2 = np.sum(vel[..., :2] ** 2, axis=-1)
+    x = v2 / (2.0 * config.rotor_induced_velocity**2)
+    # sqrt(1 + x^2) - x written as 1 / (sqrt(1 + x^2) + x): no cancellation at high speed.
+    induced = config.induced_power * np.sqrt(1.0 / (np.sqrt(1.0 + x * x) + x))
+    profile = config.profile_power * (1.0 + 3.0 * v2 / config.tip_speed**2)
+    parasite = (
+        0.5 * config.fuselage_drag_ratio * config.air_density * config.rotor_solidity
+        * config.rotor_disc_area * v2 ** 1.5
+    )
+    climb = config.uav_weight * np.maximum(vel[..., 2], 0.0)
+    return induced + profile + parasite + climb
+
+
+def flight_energy(velocities: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """E ``(...)`` J for one slot, eq. (17): sum over UAVs of delta_t * power."""
+    return config.slot_duration * np.sum(flight_power(velocities, config), axis=-1)
+
+
+__all__ = [
+    "SecrecyMetrics",
+    "antenna_gain",
+    "array_centre",
+    "array_factor",
+    "channel_gain",
+    "flight_energy",
+    "flight_power",
+    "los_probability",
+    "pairwise_distances",
+    "radiation_integral",
+    "radiation_integral_quadrature",
+    "secrecy_metrics",
+    "secrecy_rate_upper_bound",
+    "spherical_direction",
+    "steering_phases",
+    "transmission_rate",
+    "unit_vector",
+]

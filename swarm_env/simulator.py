@@ -1,0 +1,250 @@
+"""Batch-first simulator of B independent swarm episodes.
+
+It owns the state (UAV positions and excitation weights, the eavesdropper's
+Gauss-Markov state, the slot counter) and the per-env random generators; the
+figures of each slot come from :mod:`swarm_env.physics`.  The PettingZoo env
+is a thin layer over one of these with ``B = 1``.
+
+Shapes: ``B`` envs, ``K`` UAVs.  Positions ``(B, K, 3)`` m, weights ``(B, K)``,
+actions ``(B, K, 4)`` in [-1, 1].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarm_env import physics
+from swarm_env.config import SwarmConfig
+from swarm_env.eavesdropper import EveState, eve_position_3d, gauss_markov_step
+
+ACTION_DIM = 4  # (v_x or x, v_y or y, v_z or z, weight), each in [-1, 1]
+
+# Keys of ``infos[agent]``, fixed and in this order (plain floats).
+SWARM_INFO_KEYS = (
+    "secrecy_rate", "rate_bs", "rate_eve", "gain_bs", "gain_eve",
+    "energy_j", "collisions", "out_of_area",
+)
+UAV_INFO_KEYS = ("uav_energy_j", "uav_collisions", "uav_out_of_area", "uav_speed_excess", "uav_penalty")
+INFO_KEYS = SWARM_INFO_KEYS + UAV_INFO_KEYS
+
+
+def obs_dim(num_uavs: int) -> int:
+    """Length of one UAV's observation, see :meth:`SwarmSimulator.observations`."""
+    return 4 * num_uavs + 6
+
+
+def state_dim(num_uavs: int) -> int:
+    """Length of the global state s = (q, q_E^xy)."""
+    return 3 * num_uavs + 2
+
+
+@dataclass
+class StepOutcome:
+    """What one slot produced, batch-first.
+
+    rewards (B, K): each UAV's own reward terms (-w2 E_k / E_scale - r_P,k).
+    metrics: physics.SecrecyMetrics with fields shaped (B,).
+    uav_energy (B, K) J; collisions (B, K) neighbours closer than D_min;
+    out_of_area (B, K) 0/1; speed_excess (B, K) relative excess speed;
+    penalty (B, K) r_P per UAV.
+    """
+
+    rewards: np.ndarray
+    metrics: physics.SecrecyMetrics
+    uav_energy: np.ndarray
+    collisions: np.ndarray
+    out_of_area: np.ndarray
+    speed_excess: np.ndarray
+    penalty: np.ndarray
+
+
+class SwarmSimulator:
+    """State and transition of ``num_envs`` swarm episodes."""
+
+    def __init__(self, config: SwarmConfig, num_envs: int = 1) -> None:
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.config = config
+        self.num_envs = num_envs
+        k = config.num_uavs
+        low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
+        self.low, self.high = low, high
+        self.span = high - low
+        self.eve_low = np.array([config.eve_area_x[0], config.eve_area_y[0]])
+        self.eve_high = np.array([config.eve_area_x[1], config.eve_area_y[1]])
+        # Largest |eve - uav| per axis, so the relative eavesdropper feature is in [-1, 1].
+        self.eve_rel_scale = np.maximum(self.eve_high - low[:2], high[:2] - self.eve_low)
+        self.bs = np.asarray(config.bs_position, dtype=np.float64)
+        self.velocity_scale = np.array(
+            [config.max_speed_horizontal, config.max_speed_horizontal, config.max_speed_vertical]
+        )
+        self.positions = np.zeros((num_envs, k, 3))
+        self.weights = np.zeros((num_envs, k))
+        zeros = np.zeros(num_envs)
+        self.eve = EveState(np.zeros((num_envs, 2)), zeros.copy(), zeros.copy(), zeros.copy())
+        self.slot = np.zeros(num_envs, dtype=np.int64)
+        self.rngs = [np.random.default_rng() for _ in range(num_envs)]
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, env_index: int, seed: int | None) -> None:
+        """Start a new episode in env ``env_index``; ``seed`` fixes the whole episode."""
+        if seed is not None:
+            self.rngs[env_index] = np.random.default_rng(seed)
+        rng = self.rngs[env_index]
+        cfg = self.config
+        self.positions[env_index] = self._sample_positions(rng)
+        self.weights[env_index] = rng.uniform(0.0, 1.0, cfg.num_uavs)
+        xy = rng.uniform(self.eve_low, self.eve_high)
+        heading = rng.uniform(-np.pi, np.pi)
+        eve = self.eve
+        eve.position_xy[env_index] = xy
+        eve.speed[env_index] = cfg.eve_mean_speed
+        eve.heading[env_index] = heading
+        eve.mean_heading[env_index] = heading
+        self.slot[env_index] = 0
+
+    def _sample_positions(self, rng: np.random.Generator) -> np.ndarray:
+        """K positions uniform in the area, pairwise at least D_min apart (rejection)."""
+        cfg = self.config
+        placed: list[np.ndarray] = []
+        for _ in range(cfg.num_uavs):
+            for _attempt in range(10_000):
+                candidate = rng.uniform(self.low, self.high)
+                if all(np.linalg.norm(candidate - p) >= cfg.min_separation for p in placed):
+                    placed.append(candidate)
+                    break
+            else:
+                raise ValueError(
+                    f"could not place {cfg.num_uavs} UAVs min_separation={cfg.min_separation} m "
+                    "apart by rejection sampling; enlarge the area or lower num_uavs"
+                )
+        return np.stack(placed)
+
+    # ------------------------------------------------------------------- step
+    def step(self, actions: np.ndarray) -> StepOutcome:
+        """Apply ``actions (B, K, 4)`` (already validated and clipped to [-1, 1]).
+
+        Moves the UAVs (clipped to the area), moves the eavesdropper, then
+        computes the link figures, the energy from the velocities actually flown,
+        and the penalties.  Advances the slot counter.
+        """
+        cfg = self.config
+        actions = np.asarray(actions, dtype=np.float64)
+        old = self.positions
+        if cfg.action_mode == "velocity":
+            velocity = actions[..., :3] * self.velocity_scale
+            horizontal = np.linalg.norm(velocity[..., :2], axis=-1, keepdims=True)
+            # Per-axis scaling admits sqrt(2) V_max on a diagonal: clip the horizontal norm.
+            velocity[..., :2] *= np.minimum(1.0, cfg.max_speed_horizontal / np.maximum(horizontal, 1e-12))
+            desired = old + velocity * cfg.slot_duration
+            new = np.clip(desired, self.low, self.high)
+            out_of_area = np.any(np.abs(desired - new) > 1e-9, axis=-1).astype(np.float64)
+        else:
+            new = self.low + (actions[..., :3] + 1.0) * 0.5 * self.span
+            out_of_area = np.zeros(old.shape[:-1])
+        flown = (new - old) / cfg.slot_duration
+        speed_excess = (
+            np.maximum(np.linalg.norm(flown[..., :2], axis=-1) / cfg.max_speed_horizontal - 1.0, 0.0)
+            + np.maximum(np.abs(flown[..., 2]) / cfg.max_speed_vertical - 1.0, 0.0)
+        )
+        if cfg.action_mode == "velocity":
+            speed_excess = np.zeros_like(speed_excess)  # enforced by construction
+        self.positions = new
+        self.weights = (actions[..., 3] + 1.0) * 0.5
+
+        noise = np.stack([rng.standard_normal(2) for rng in self.rngs])
+        self.eve = gauss_markov_step(self.eve, noise, cfg)
+        self.slot = self.slot + 1
+
+        metrics = physics.secrecy_metrics(new, self.weights, eve_position_3d(self.eve.position_xy), cfg)
+        uav_energy = cfg.slot_duration * physics.flight_power(flown, cfg)
+        dist = physics.pairwise_distances(new)
+        close = (dist < cfg.min_separation) & ~np.eye(cfg.num_uavs, dtype=bool)
+        collisions = close.sum(axis=-1).astype(np.float64)
+        penalty = (
+            cfg.collision_penalty * collisions
+            + cfg.out_of_area_penalty * out_of_area
+            + cfg.speed_penalty * speed_excess
+        )
+        rewards = -cfg.energy_weight * uav_energy / cfg.energy_scale - penalty
+        return StepOutcome(rewards, metrics, uav_energy, collisions, out_of_area, speed_excess, penalty)
+
+    def initial_metrics(self) -> physics.SecrecyMetrics:
+        """Link figures of the current configuration (used for the reset infos)."""
+        return physics.secrecy_metrics(
+            self.positions, self.weights, eve_position_3d(self.eve.position_xy), self.config
+        )
+
+    # ------------------------------------------------------------ observations
+    def observations(self) -> np.ndarray:
+        """``(B, K, 4K + 6)`` float32, every entry in [-1, 1].
+
+        Layout for UAV k: own position scaled to [-1, 1] within the area (3),
+        own weight I_k in [0, 1] (1), the other UAVs' offsets ``(q_j - q_k) / span``
+        in agent order (3 (K-1)), their weights (K-1), the eavesdropper's x-y
+        offset scaled by its largest possible value (2), the unit direction to
+        the base station (3), and the elapsed fraction of the episode n/N (1).
+        """
+        k = self.config.num_uavs
+        pos, w = self.positions, self.weights
+        own = 2.0 * (pos - self.low) / self.span - 1.0
+        rel = (pos[:, None, :, :] - pos[:, :, None, :]) / self.span  # [b, k, j] = q_j - q_k
+        others = ~np.eye(k, dtype=bool)
+        rel_others = rel[:, others].reshape(self.num_envs, k, 3 * (k - 1))
+        w_others = np.broadcast_to(w[:, None, :], (self.num_envs, k, k))[:, others].reshape(
+            self.num_envs, k, k - 1
+        )
+        eve_rel = (self.eve.position_xy[:, None, :] - pos[..., :2]) / self.eve_rel_scale
+        to_bs = physics.unit_vector(self.bs - pos)
+        time = np.broadcast_to((self.slot / self.config.episode_length)[:, None, None], (self.num_envs, k, 1))
+        obs = np.concatenate([own, w[..., None], rel_others, w_others, eve_rel, to_bs, time], axis=-1)
+        return np.clip(obs, -1.0, 1.0).astype(np.float32)
+
+    def states(self) -> np.ndarray:
+        """``(B, 3K + 2)`` float32: the paper's s = (q, q_E^xy), each scaled to [-1, 1]."""
+        q = 2.0 * (self.positions - self.low) / self.span - 1.0
+        eve = 2.0 * (self.eve.position_xy - self.eve_low) / (self.eve_high - self.eve_low) - 1.0
+        s = np.concatenate([q.reshape(self.num_envs, -1), eve], axis=-1)
+        return np.clip(s, -1.0, 1.0).astype(np.float32)
+
+    def infos(self, env_index: int, outcome: StepOutcome | None) -> list[dict[str, float]]:
+        """One info dict per UAV (keys :data:`INFO_KEYS`, plain floats)."""
+        k = self.config.num_uavs
+        b = env_index
+        if outcome is None:
+            m = self.initial_metrics()
+            zeros = np.zeros((self.num_envs, k))
+            energy = excess = coll = oob = pen = zeros
+        else:
+            m = outcome.metrics
+            energy, coll, oob = outcome.uav_energy, outcome.collisions, outcome.out_of_area
+            excess, pen = outcome.speed_excess, outcome.penalty
+        swarm = {
+            "secrecy_rate": float(m.secrecy_rate[b]),
+            "rate_bs": float(m.rate_bs[b]),
+            "rate_eve": float(m.rate_eve[b]),
+            "gain_bs": float(m.gain_bs[b]),
+            "gain_eve": float(m.gain_eve[b]),
+            "energy_j": float(energy[b].sum()),
+            "collisions": float(coll[b].sum() / 2.0),  # pairs, each seen by both UAVs
+            "out_of_area": float(oob[b].sum()),
+        }
+        return [
+            {
+                **swarm,
+                "uav_energy_j": float(energy[b, i]),
+                "uav_collisions": float(coll[b, i]),
+                "uav_out_of_area": float(oob[b, i]),
+                "uav_speed_excess": float(excess[b, i]),
+                "uav_penalty": float(pen[b, i]),
+            }
+            for i in range(k)
+        ]
+
+
+__all__ = [
+    "ACTION_DIM", "INFO_KEYS", "SWARM_INFO_KEYS", "UAV_INFO_KEYS",
+    "StepOutcome", "SwarmSimulator", "obs_dim", "state_dim",
+]

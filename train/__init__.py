@@ -1,0 +1,1 @@
+"""Orchestration: configs, training loops, evaluation, sweeps and plots."""
