@@ -52,7 +52,7 @@ def _as_swarm(positions: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, n
 def unit_vector(v: np.ndarray) -> np.ndarray:
     """``v / ||v||`` over the last axis; a zero vector stays zero (no NaN)."""
     v = np.asarray(v, dtype=np.float64)
-    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    norm = np.sqrt(np.sum(v * v, axis=-1, keepdims=True))
     return v / np.maximum(norm, _TINY)
 
 
@@ -82,10 +82,8 @@ def steering_phases(positions: np.ndarray, steer_direction: np.ndarray, config: 
     The offset of each UAV from the array centre is compensated so that all
     contributions add in phase in the steering direction.
     """
-    pos = np.asarray(positions, dtype=np.float64)
-    offsets = pos - array_centre(pos)[..., None, :]
-    steer = unit_vector(steer_direction)
-    return -config.phase_constant * np.einsum("...kd,...d->...k", offsets, steer)
+    offsets = _offsets(np.asarray(positions, dtype=np.float64))
+    return -config.phase_constant * np.einsum("...kd,...d->...k", offsets, unit_vector(steer_direction))
 
 
 def array_factor(
@@ -101,10 +99,27 @@ def array_factor(
     of UAV k from the centre and Psi_k the steering phase towards ``steer_direction``.
     """
     pos, w = _as_swarm(positions, weights)
-    offsets = pos - array_centre(pos)[..., None, :]
-    delta = unit_vector(direction) - unit_vector(steer_direction)
-    phase = config.phase_constant * np.einsum("...kd,...d->...k", offsets, delta)
+    return _array_factor(_offsets(pos), w, unit_vector(steer_direction), unit_vector(direction), config)
+
+
+def _offsets(pos: np.ndarray) -> np.ndarray:
+    return pos - np.mean(pos, axis=-2, keepdims=True)
+
+
+def _array_factor(offsets, w, steer, direction, config: SwarmConfig) -> np.ndarray:
+    phase = config.phase_constant * np.einsum("...kd,...d->...k", offsets, direction - steer)
     return np.sum(w * np.exp(1j * phase), axis=-1)
+
+
+def _radiation_integral(pos, offsets, w, steer, config: SwarmConfig) -> np.ndarray:
+    psi = -config.phase_constant * np.einsum("...kd,...d->...k", offsets, steer)
+    kernel = np.sinc(config.phase_constant * pairwise_distances(pos) / np.pi)  # sin(x)/x
+    # Re(a^H S a) with S real symmetric splits into the cos and sin parts of a.
+    a_cos, a_sin = w * np.cos(psi), w * np.sin(psi)
+    quad = np.einsum("...k,...kl,...l->...", a_cos, kernel, a_cos) + np.einsum(
+        "...k,...kl,...l->...", a_sin, kernel, a_sin
+    )
+    return 4.0 * np.pi * np.maximum(quad, 0.0)
 
 
 def radiation_integral(
@@ -118,14 +133,7 @@ def radiation_integral(
     ``a_k = I_k exp(j Psi_k)``: exact and O(K^2), unlike a grid.
     """
     pos, w = _as_swarm(positions, weights)
-    psi = steering_phases(pos, steer_direction, config)
-    kernel = np.sinc(config.phase_constant * pairwise_distances(pos) / np.pi)  # sin(x)/x
-    # Re(a^H S a) with S real symmetric splits into the cos and sin parts of a.
-    a_cos, a_sin = w * np.cos(psi), w * np.sin(psi)
-    quad = np.einsum("...k,...kl,...l->...", a_cos, kernel, a_cos) + np.einsum(
-        "...k,...kl,...l->...", a_sin, kernel, a_sin
-    )
-    return 4.0 * np.pi * np.maximum(quad, 0.0)
+    return _radiation_integral(pos, _offsets(pos), w, unit_vector(steer_direction), config)
 
 
 def radiation_integral_quadrature(
@@ -236,18 +244,16 @@ def secrecy_metrics(
     pos, w = _as_swarm(positions, weights)
     eve = _as_points("eve_position", eve_position)
     bs = np.asarray(config.bs_position, dtype=np.float64)
-    centre = array_centre(pos)
+    centre = np.mean(pos, axis=-2)
+    offsets = pos - centre[..., None, :]
     to_bs = unit_vector(bs - centre)
     to_eve = unit_vector(eve - centre)
-    integral = radiation_integral(pos, w, to_bs, config)
+    integral = _radiation_integral(pos, offsets, w, to_bs, config)
     radiates = integral > _TINY
-    safe_integral = np.where(radiates, integral, 1.0)
-
-    def gain(direction: np.ndarray) -> np.ndarray:
-        power = np.abs(array_factor(pos, w, to_bs, direction, config)) ** 2
-        return np.where(radiates, 4.0 * np.pi * power / safe_integral, 0.0)
-
-    gain_bs, gain_eve = gain(to_bs), gain(to_eve)
+    scale = np.where(radiates, 4.0 * np.pi / np.where(radiates, integral, 1.0), 0.0)
+    # Towards the steering direction every phase cancels: AF = sum_k I_k exactly.
+    gain_bs = scale * np.sum(w, axis=-1) ** 2
+    gain_eve = scale * np.abs(_array_factor(offsets, w, to_bs, to_eve, config)) ** 2
     channel_bs = channel_gain(centre, bs, config)
     channel_eve = channel_gain(centre, eve, config)
     power = config.max_transmit_power * np.sum(w, axis=-1)
@@ -264,7 +270,9 @@ def secrecy_metrics(
         secrecy_rate=np.maximum(rate_bs - rate_eve, 0.0),
         transmit_power=power,
     )
-    return SecrecyMetrics(**{k: np.broadcast_to(v, shape) for k, v in fields.items()})
+    return SecrecyMetrics(
+        **{k: v if np.shape(v) == shape else np.broadcast_to(v, shape) for k, v in fields.items()}
+    )
 
 
 def secrecy_rate_upper_bound(positions: np.ndarray, weights: np.ndarray, config: SwarmConfig) -> np.ndarray:
