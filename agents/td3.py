@@ -1,0 +1,268 @@
+"""TD3 with a pluggable actor (Fujimoto et al., 2018; paper Section V-B).
+
+``TD3(obs_dim, act_dim, actor, config)`` is the only learner: GDMTD3, TD3,
+DDPG and the transformer variant differ solely in the ``actor`` module passed
+in (and, for DDPG, three config flags). Actors map ``(B, obs_dim)`` float32
+observations to ``(B, act_dim)`` actions in ``[-1, 1]``; an actor whose
+``forward`` takes a ``generator`` keyword (the diffusion actor) draws its
+noise from the learner's seeded generator, so runs are reproducible.
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import inspect
+import os
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from agents.diffusion import DiffusionActor
+from agents.networks import MLPActor, TransformerActor, TwinCritic
+
+__all__ = ["TD3Config", "TD3", "make_gdmtd3", "make_td3", "make_ddpg", "make_transformer_td3"]
+
+
+@dataclass(frozen=True)
+class TD3Config:
+    """Hyper-parameters; defaults follow the paper (Table III, Section VI-A).
+
+    Noise scales are in normalised action units (actions live in [-1, 1]).
+    """
+
+    gamma: float = 0.90
+    tau: float = 0.005
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    batch_size: int = 128
+    policy_delay: int = 2
+    policy_noise: float = 0.2
+    noise_clip: float = 0.5
+    exploration_noise: float = 0.1
+    buffer_capacity: int = 2_000_000
+    learning_starts: int = 10_000  # env steps of random actions before updates (training loop's job)
+    actor_hidden: tuple[int, ...] = (256, 256)
+    critic_hidden: tuple[int, ...] = (256, 256)
+    twin: bool = True
+    target_smoothing: bool = True
+
+    def __post_init__(self) -> None:
+        def bad(name: str, why: str) -> ValueError:
+            return ValueError(f"TD3Config.{name}={getattr(self, name)!r}: {why}")
+
+        if not 0.0 <= self.gamma <= 1.0:
+            raise bad("gamma", "must be in [0, 1]")
+        if not 0.0 < self.tau <= 1.0:
+            raise bad("tau", "must be in (0, 1]")
+        for name in ("actor_lr", "critic_lr"):
+            if not getattr(self, name) > 0.0:
+                raise bad(name, "must be > 0")
+        for name in ("batch_size", "policy_delay", "buffer_capacity"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise bad(name, "must be an integer >= 1")
+        if not isinstance(self.learning_starts, int) or self.learning_starts < 0:
+            raise bad("learning_starts", "must be an integer >= 0")
+        for name in ("policy_noise", "noise_clip", "exploration_noise"):
+            if not getattr(self, name) >= 0.0:
+                raise bad(name, "must be >= 0")
+        for name in ("actor_hidden", "critic_hidden"):
+            v = getattr(self, name)
+            if len(v) == 0 or any(not isinstance(h, int) or h < 1 for h in v):
+                raise bad(name, "must be a non-empty tuple of positive ints")
+            object.__setattr__(self, name, tuple(v))  # lists from YAML/JSON become tuples
+
+
+def _adam(params: Any, lr: float) -> torch.optim.Adam:
+    """Fused Adam where available (same update rule, one kernel per step:
+    ~10-15% faster TD3/GDMTD3 updates on CPU); plain Adam on older torch
+    (< 2.4 has no CPU fused kernel) or unsupported devices."""
+    params = list(params)
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError, ValueError):
+        return torch.optim.Adam(params, lr=lr)
+
+
+def _takes_generator(module: nn.Module) -> bool:
+    return "generator" in inspect.signature(module.forward).parameters
+
+
+class TD3:
+    """Twin-critic, delayed, target-smoothed actor-critic learner.
+
+    ``update`` expects a batch dict as produced by
+    :meth:`agents.buffer.ReplayBuffer.sample`: ``obs``/``next_obs``
+    ``(B, obs_dim)``, ``action`` ``(B, act_dim)``, ``reward``/``done`` ``(B,)``,
+    with ``done`` = terminated (truncation must bootstrap).
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, actor: nn.Module, config: TD3Config | None = None,
+                 seed: int = 0, device: str | torch.device = "cpu") -> None:
+        self.cfg = config if config is not None else TD3Config()
+        self.obs_dim, self.act_dim = obs_dim, act_dim
+        self.device = torch.device(device)
+        self.actor = actor.to(self.device)
+        with torch.random.fork_rng(devices=[]):  # seeded init without touching global RNG
+            torch.manual_seed(seed)
+            self.critic = TwinCritic(obs_dim, act_dim, self.cfg.critic_hidden, twin=self.cfg.twin).to(self.device)
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor_opt = _adam(self.actor.parameters(), self.cfg.actor_lr)
+        self.critic_opt = _adam(self.critic.parameters(), self.cfg.critic_lr)
+        self._actor_params = list(self.actor.parameters())
+        self._online_params = self._actor_params + list(self.critic.parameters())
+        self._target_params = list(self.actor_target.parameters()) + list(self.critic_target.parameters())
+        self._actor_gen_kw = _takes_generator(self.actor)
+        self.generator = torch.Generator(device=self.device).manual_seed(seed)
+        self.num_updates = 0
+
+    # ------------------------------------------------------------------ acting
+    def _pi(self, module: nn.Module, obs: torch.Tensor) -> torch.Tensor:
+        return module(obs, generator=self.generator) if self._actor_gen_kw else module(obs)
+
+    def act(self, obs: np.ndarray, explore: bool) -> np.ndarray:
+        """Action(s) in [-1, 1] for ``obs`` of shape ``(obs_dim,)`` or ``(N, obs_dim)``.
+
+        ``explore=True`` adds ``N(0, exploration_noise^2)`` per dimension and
+        re-clips. A diffusion actor samples its chain in both modes.
+        """
+        single = np.ndim(obs) == 1
+        with torch.inference_mode():
+            o = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(-1, self.obs_dim)
+            a = self._pi(self.actor, o)
+            if explore and self.cfg.exploration_noise > 0:
+                a = a + self.cfg.exploration_noise * torch.randn(
+                    a.shape, generator=self.generator, device=self.device)
+            a = a.clamp(-1.0, 1.0).cpu().numpy()
+        return a[0] if single else a
+
+    # ---------------------------------------------------------------- learning
+    def update(self, batch: Mapping[str, torch.Tensor]) -> dict[str, float]:
+        """One critic step, plus an actor step and soft target update every
+        ``policy_delay`` calls. Returns ``critic_loss``, ``q_mean`` (online Q1
+        on the batch) and, when the actor was updated, ``actor_loss``."""
+        cfg = self.cfg
+        obs, act, rew, next_obs, done = (batch[k].to(self.device) for k in
+                                         ("obs", "action", "reward", "next_obs", "done"))
+        with torch.no_grad():
+            next_act = self._pi(self.actor_target, next_obs)
+            if cfg.target_smoothing and cfg.policy_noise > 0:
+                noise = torch.randn(next_act.shape, generator=self.generator, device=self.device)
+                noise = (noise * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
+                next_act = (next_act + noise).clamp(-1.0, 1.0)
+            tq1, tq2 = self.critic_target(next_obs, next_act)
+            target_q = torch.minimum(tq1, tq2) if tq2 is not None else tq1
+            y = rew + cfg.gamma * (1.0 - done) * target_q
+
+        q1, q2 = self.critic(obs, act)
+        critic_loss = F.mse_loss(q1, y) + (F.mse_loss(q2, y) if q2 is not None else 0.0)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        self.num_updates += 1
+        info = {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item()}
+
+        if self.num_updates % cfg.policy_delay == 0:
+            actor_loss = -self.critic.q1(obs, self._pi(self.actor, obs)).mean()
+            # autograd.grad (not backward) so no critic weight gradients are computed or left behind.
+            grads = torch.autograd.grad(actor_loss, self._actor_params)
+            for p, g in zip(self._actor_params, grads):
+                p.grad = g
+            self.actor_opt.step()
+            with torch.no_grad():  # theta' <- tau theta + (1 - tau) theta', eqs. (31)-(32)
+                torch._foreach_lerp_(self._target_params, self._online_params, cfg.tau)
+            info["actor_loss"] = actor_loss.item()
+        return info
+
+    # ------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(), "critic_target": self.critic_target.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+            "num_updates": self.num_updates, "generator": self.generator.get_state(),
+            "config": dataclasses.asdict(self.cfg),
+        }
+
+    def load_state_dict(self, sd: Mapping[str, Any]) -> None:
+        for k in ("actor", "critic", "actor_target", "critic_target"):
+            getattr(self, k).load_state_dict(sd[k])
+        self.actor_opt.load_state_dict(sd["actor_opt"])
+        self.critic_opt.load_state_dict(sd["critic_opt"])
+        self.num_updates = int(sd["num_updates"])
+        self.generator.set_state(sd["generator"].cpu() if isinstance(sd["generator"], torch.Tensor) else sd["generator"])
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Atomically write :meth:`state_dict`: temp file in the same directory,
+        fsync, then ``os.replace`` so a crash never leaves a torn checkpoint."""
+        path = os.fspath(path)
+        d = os.path.dirname(os.path.abspath(path))
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-" + os.path.basename(path) + "-", dir=d)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                torch.save(self.state_dict(), f)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        try:  # persist the rename itself; not supported on every platform/filesystem
+            dfd = os.open(d, os.O_RDONLY)
+            try:
+                os.fsync(dfd)
+            finally:
+                os.close(dfd)
+        except OSError:
+            pass
+
+    def load(self, path: str | os.PathLike[str]) -> None:
+        self.load_state_dict(torch.load(path, map_location=self.device, weights_only=True))
+
+
+# ------------------------------------------------------------------ factories
+def _build(factory, seed: int) -> nn.Module:  # type: ignore[no-untyped-def]
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed + 1)  # actor init stream distinct from the critic's
+        return factory()
+
+
+def make_td3(obs_dim: int, act_dim: int, config: TD3Config | None = None, seed: int = 0,
+             device: str | torch.device = "cpu") -> TD3:
+    """TD3 with an MLP actor (hidden sizes ``config.actor_hidden``)."""
+    cfg = config or TD3Config()
+    actor = _build(lambda: MLPActor(obs_dim, act_dim, cfg.actor_hidden), seed)
+    return TD3(obs_dim, act_dim, actor, cfg, seed, device)
+
+
+def make_gdmtd3(obs_dim: int, act_dim: int, config: TD3Config | None = None, seed: int = 0,
+                device: str | torch.device = "cpu", denoising_steps: int = 4, schedule: str = "vp",
+                beta_min: float = 0.1, beta_max: float = 10.0) -> TD3:
+    """GDMTD3: TD3 whose actor is a :class:`DiffusionActor` (paper Section V)."""
+    actor = _build(lambda: DiffusionActor(obs_dim, act_dim, denoising_steps, schedule, beta_min, beta_max), seed)
+    return TD3(obs_dim, act_dim, actor, config, seed, device)
+
+
+def make_ddpg(obs_dim: int, act_dim: int, config: TD3Config | None = None, seed: int = 0,
+              device: str | torch.device = "cpu") -> TD3:
+    """DDPG: MLP actor, single critic, actor updated every step, no target smoothing."""
+    cfg = dataclasses.replace(config or TD3Config(), twin=False, policy_delay=1, target_smoothing=False)
+    actor = _build(lambda: MLPActor(obs_dim, act_dim, cfg.actor_hidden), seed)
+    return TD3(obs_dim, act_dim, actor, cfg, seed, device)
+
+
+def make_transformer_td3(obs_dim: int, act_dim: int, num_tokens: int, token_dim: int, global_dim: int,
+                         config: TD3Config | None = None, seed: int = 0, device: str | torch.device = "cpu",
+                         **transformer_kwargs: Any) -> TD3:
+    """TD3 with a :class:`TransformerActor` (one token per UAV)."""
+    actor = _build(lambda: TransformerActor(obs_dim, act_dim, num_tokens, token_dim, global_dim,
+                                            **transformer_kwargs), seed)
+    return TD3(obs_dim, act_dim, actor, config, seed, device)

@@ -1,0 +1,128 @@
+"""Diffusion actor: schedules vs. the paper's closed forms, sampler bounds,
+gradient flow, reproducibility, and the fast Mish."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from agents import DiffusionActor, diffusion_coefficients, make_beta_schedule, mish
+
+torch.set_num_threads(2)
+
+
+def test_vp_schedule_matches_eq32_by_hand() -> None:
+    T, bmin, bmax = 4, 0.1, 10.0
+    expected = [1.0 - math.exp(-bmin / T - (2 * t - 1) / (2 * T * T) * (bmax - bmin)) for t in range(1, T + 1)]
+    np.testing.assert_allclose(make_beta_schedule("vp", T, bmin, bmax), expected, rtol=1e-12)
+    # Spot value worked out on paper: t=1 exponent = -0.025 - 1/32*9.9 = -0.334375.
+    assert make_beta_schedule("vp", T, bmin, bmax)[0] == pytest.approx(1 - math.exp(-0.334375), rel=1e-12)
+
+
+def test_posterior_variance_formula_and_first_step_zero() -> None:
+    for name in ("vp", "linear", "cosine"):
+        betas = make_beta_schedule(name, 4)
+        c = diffusion_coefficients(betas)
+        abar, prod = [], 1.0
+        for b in betas:
+            prod *= 1.0 - b
+            abar.append(prod)
+        abar_prev = [1.0] + abar[:-1]
+        expected = [(1 - abar_prev[i]) / (1 - abar[i]) * betas[i] for i in range(4)]
+        np.testing.assert_allclose(c["alpha_bars"], abar, rtol=1e-12)
+        np.testing.assert_allclose(c["posterior_variances"], expected, rtol=1e-12)
+        assert c["posterior_variances"][0] == 0.0
+
+
+def test_schedules_are_valid_variances() -> None:
+    for name in ("vp", "linear", "cosine"):
+        for T in (1, 2, 4, 10, 100, 1000):
+            b = make_beta_schedule(name, T)
+            assert b.shape == (T,) and np.all(b > 0) and np.all(b <= 0.999 + 1e-12), (name, T)
+    # For T=1000 "linear" is DDPM's schedule, unscaled.
+    np.testing.assert_allclose(make_beta_schedule("linear", 1000)[[0, -1]], [1e-4, 2e-2])
+
+
+def test_invalid_arguments_name_the_field() -> None:
+    with pytest.raises(ValueError, match="schedule.*'sigmoid'"):
+        DiffusionActor(3, 2, schedule="sigmoid")
+    with pytest.raises(ValueError, match="denoising_steps.*0"):
+        DiffusionActor(3, 2, denoising_steps=0)
+    with pytest.raises(ValueError, match="schedule"):
+        make_beta_schedule("nope", 4)
+
+
+@pytest.mark.parametrize("schedule", ["vp", "linear", "cosine"])
+@pytest.mark.parametrize("T", [1, 2, 4, 10])
+def test_sampler_output_within_bounds(schedule: str, T: int) -> None:
+    torch.manual_seed(0)
+    actor = DiffusionActor(6, 3, denoising_steps=T, schedule=schedule, action_low=-0.5, action_high=2.0)
+    obs = torch.randn(512, 6) * 100.0  # large states push eps far from N(0, 1)
+    with torch.no_grad():
+        a = actor(obs)
+    assert a.shape == (512, 3) and torch.isfinite(a).all()
+    assert a.min() >= -0.5 and a.max() <= 2.0
+
+
+@pytest.mark.parametrize("T", [1, 4])
+def test_gradients_reach_every_parameter(T: int) -> None:
+    torch.manual_seed(0)
+    actor = DiffusionActor(5, 3, denoising_steps=T)
+    # Small-ish inputs so the clamps stay inactive and every path carries gradient.
+    actor(torch.randn(64, 5) * 0.1).sum().backward()
+    for name, p in actor.named_parameters():
+        assert p.grad is not None, name
+        assert p.grad.abs().sum() > 0, name
+
+
+def test_chain_matches_manual_reference() -> None:
+    """Independent re-implementation of Algorithm 1 with the concatenating
+    reference network and the textbook eq. (39) formulas."""
+    torch.manual_seed(0)
+    T, B = 3, 7
+    actor = DiffusionActor(4, 2, denoising_steps=T, schedule="vp")
+    obs = torch.randn(B, 4)
+    betas = make_beta_schedule("vp", T)
+    g = torch.Generator().manual_seed(5)
+    x = torch.randn(B, 2, generator=g)
+    abar = np.cumprod(1 - betas)
+    for t in range(T, 0, -1):
+        eps = actor.eps_net(x, torch.full((B,), t), obs)
+        ab, ab_prev, beta = abar[t - 1], (abar[t - 2] if t > 1 else 1.0), betas[t - 1]
+        x0 = ((x - math.sqrt(1 - ab) * eps) / math.sqrt(ab)).clamp(-1, 1)
+        mu = math.sqrt(ab_prev) * beta / (1 - ab) * x0 + math.sqrt(1 - beta) * (1 - ab_prev) / (1 - ab) * x
+        var = (1 - ab_prev) / (1 - ab) * beta
+        x = mu + math.sqrt(var) * torch.randn(B, 2, generator=g) if t > 1 else mu
+    expected = x.clamp(-1, 1)
+    got = actor(obs, generator=torch.Generator().manual_seed(5))
+    torch.testing.assert_close(got, expected, atol=1e-5, rtol=1e-5)
+
+
+def test_seeded_reproducibility() -> None:
+    torch.manual_seed(0)
+    actor = DiffusionActor(5, 3, denoising_steps=4)
+    obs = torch.randn(32, 5)
+    a1 = actor(obs, generator=torch.Generator().manual_seed(123))
+    a2 = actor(obs, generator=torch.Generator().manual_seed(123))
+    a3 = actor(obs, generator=torch.Generator().manual_seed(124))
+    assert torch.equal(a1, a2)
+    assert not torch.equal(a1, a3)  # the chain really is stochastic
+
+
+def test_fast_mish_matches_builtin_forward_and_backward() -> None:
+    x = torch.cat([torch.linspace(-50, 50, 20001), torch.tensor([-1e4, -100.0, 100.0, 1e4, 0.0])])
+    x1 = x.clone().requires_grad_()
+    x2 = x.clone().requires_grad_()
+    y1, y2 = mish(x1), F.mish(x2)
+    y1.sum().backward()
+    y2.sum().backward()
+    assert torch.isfinite(y1).all() and torch.isfinite(x1.grad).all()
+    torch.testing.assert_close(y1, y2, atol=1e-6, rtol=1e-6)
+    torch.testing.assert_close(x1.grad, x2.grad, atol=1e-6, rtol=1e-6)
+    # Against float64 ground truth as well, not just the builtin.
+    xd = x.double()
+    torch.testing.assert_close(y1.double(), xd * torch.tanh(torch.log1p(torch.exp(-xd.abs())) + xd.clamp(min=0)),
+                               atol=1e-6, rtol=1e-6)
