@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	MPLBACKEND=Agg $(PY) -m train.demo --out results/demo
+	MPLBACKEND=Agg $(VENV)/bin/swarmcb run --out results/main
 
 test: $(STAMP)
 	MPLBACKEND=Agg $(PY) -m pytest -q

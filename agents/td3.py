@@ -13,7 +13,6 @@ import copy
 import dataclasses
 import inspect
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -23,6 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from agents.checkpoint import atomic_save, load_checkpoint
 from agents.diffusion import DiffusionActor
 from agents.networks import MLPActor, TransformerActor, TwinCritic
 
@@ -200,32 +200,12 @@ class TD3:
         self.generator.set_state(sd["generator"].cpu() if isinstance(sd["generator"], torch.Tensor) else sd["generator"])
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Atomically write :meth:`state_dict`: temp file in the same directory,
-        fsync, then ``os.replace`` so a crash never leaves a torn checkpoint."""
-        path = os.fspath(path)
-        d = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-" + os.path.basename(path) + "-", dir=d)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                torch.save(self.state_dict(), f)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        try:  # persist the rename itself; not supported on every platform/filesystem
-            dfd = os.open(d, os.O_RDONLY)
-            try:
-                os.fsync(dfd)
-            finally:
-                os.close(dfd)
-        except OSError:
-            pass
+        """Atomically write :meth:`state_dict` (see :func:`agents.checkpoint.atomic_save`)."""
+        atomic_save(self.state_dict(), path)
 
     def load(self, path: str | os.PathLike[str]) -> None:
-        self.load_state_dict(torch.load(path, map_location=self.device, weights_only=True))
+        """Restore from :meth:`save`'s file; ``ValueError`` naming the path if unusable."""
+        self.load_state_dict(load_checkpoint(path, map_location=self.device))
 
 
 # ------------------------------------------------------------------ factories

@@ -66,6 +66,10 @@ class FlatSwarmEnv(gymnasium.Env):
         info["penalty"] = float(sum(i["uav_penalty"] for i in infos.values()))
         return info
 
+    def joint_state(self):
+        """``(positions (K, 3) m, weights (K,), eve_position (3,) m)`` of the current slot."""
+        return self._env.unwrapped.joint_state()
+
     def render(self):
         return self._env.render()
 

@@ -19,6 +19,7 @@ from swarm_env import physics
 from swarm_env.config import SwarmConfig
 from swarm_env.eavesdropper import EveState, eve_position_3d, gauss_markov_step
 
+COLLISION_SLACK_M = 1e-4
 ACTION_DIM = 4  # (v_x or x, v_y or y, v_z or z, weight), each in [-1, 1]
 
 # Keys of ``infos[agent]``, fixed and in this order (plain floats).
@@ -161,7 +162,8 @@ class SwarmSimulator:
         metrics = physics.secrecy_metrics(new, self.weights, eve_position_3d(self.eve.position_xy), cfg)
         uav_energy = cfg.slot_duration * physics.flight_power(flown, cfg)
         dist = physics.pairwise_distances(new)
-        close = (dist < cfg.min_separation) & ~np.eye(cfg.num_uavs, dtype=bool)
+        # 0.1 mm slack: float32 actions put a formation at exactly D_min a few um short of it.
+        close = (dist < cfg.min_separation - COLLISION_SLACK_M) & ~np.eye(cfg.num_uavs, dtype=bool)
         collisions = close.sum(axis=-1).astype(np.float64)
         penalty = (
             cfg.collision_penalty * collisions

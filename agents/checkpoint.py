@@ -1,0 +1,85 @@
+"""Crash-safe checkpoint files.
+
+``atomic_save`` never leaves a torn file at ``path``: it writes a temp file in
+the same directory (so ``os.replace`` is an atomic rename on one filesystem),
+fsyncs it, renames it over ``path`` and fsyncs the directory so the rename
+itself survives a power cut.
+
+``load_checkpoint`` uses ``torch.load(weights_only=True)``, i.e. no arbitrary
+code execution from a checkpoint, with a small allowlist so that the numpy
+arrays / scalars our state dicts hold (replay buffer contents, PPO
+normalisers) load too. Numpy ``Generator`` states are plain dicts of ints and
+need no allowlisting.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from typing import Any
+
+import numpy as np
+import torch
+
+__all__ = ["atomic_save", "load_checkpoint", "SAFE_NUMPY_GLOBALS"]
+
+
+def _numpy_globals() -> list[Any]:
+    # Taken from __reduce__ rather than imported by name: the module moved
+    # from numpy.core to numpy._core in numpy 2.
+    reconstruct = np.zeros(1).__reduce__()[0]
+    scalar = np.float64(1.0).__reduce__()[0]
+    dtypes = (np.bool_, np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint16, np.uint32, np.uint64,
+              np.float16, np.float32, np.float64)
+    return [reconstruct, scalar, np.ndarray, np.dtype] + [type(np.dtype(t)) for t in dtypes]
+
+
+SAFE_NUMPY_GLOBALS: list[Any] = _numpy_globals()
+
+
+def _fsync_dir(d: str) -> None:
+    try:  # not supported on every platform / filesystem (e.g. Windows): best effort
+        fd = os.open(d, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError:
+        pass
+
+
+def atomic_save(obj: Any, path: str | os.PathLike[str]) -> None:
+    """``torch.save(obj)`` to ``path`` atomically (all or nothing).
+
+    On any failure (including KeyboardInterrupt, or ``obj`` failing to
+    pickle) the temp file is removed and an existing ``path`` is untouched.
+    """
+    path = os.fspath(path)
+    d = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-" + os.path.basename(path) + "-", dir=d)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    _fsync_dir(d)
+
+
+def load_checkpoint(path: str | os.PathLike[str], map_location: str | torch.device = "cpu") -> Any:
+    """Load a file written by :func:`atomic_save` (or ``torch.save``).
+
+    Raises ``ValueError`` naming ``path`` if it is missing, truncated/corrupt,
+    or holds types outside the weights-only allowlist.
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise ValueError(f"checkpoint {path!r} does not exist or is not a file")
+    try:
+        with torch.serialization.safe_globals(SAFE_NUMPY_GLOBALS):
+            return torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as e:  # zipfile / pickle / EOF / allowlist errors all mean "unusable file"
+        raise ValueError(f"checkpoint {path!r} could not be loaded ({type(e).__name__}: {e})") from e

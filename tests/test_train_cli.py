@@ -1,0 +1,106 @@
+"""The swarmcb CLI end to end on tiny configs, including resume and the error cases."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from train.cli import main
+
+TINY = [
+    "--uavs", "2", "--set", "env.episode_length=10", "--set", "agent.learning_starts=20",
+    "--set", "agent.batch_size=16", "--eval-every", "2", "--eval-episodes", "1",
+    "--checkpoint-every", "1", "--no-progress",
+]
+
+
+def rows(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_train_eval_plot_baselines_in_a_subprocess(tmp_path):
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "train.cli"]
+    out = subprocess.run(cmd + ["train", "--algo", "td3", "--episodes", "3", "--out", str(run)] + TINY,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert {"config.json", "progress.csv", "eval.csv", "checkpoint.pt"} <= {p.name for p in run.iterdir()}
+    progress = rows(run / "progress.csv")
+    assert [int(r["episode"]) for r in progress] == [1, 2, 3]
+    assert int(progress[-1]["env_steps"]) == 30 and int(progress[-1]["updates"]) == 30 - 20 + 1
+    config = json.loads((run / "config.json").read_text())
+    assert config["env"]["num_uavs"] == 2 and config["agent"]["batch_size"] == 16
+    assert config["agent"]["gamma"] == 0.9  # resolved: every hyper-parameter, not just the overrides
+
+    out = subprocess.run(cmd + ["eval", str(run), "--episodes", "2"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    ev = json.loads((run / "eval.json").read_text())
+    assert ev["eval_episodes"] == 2 and set(ev["metrics"]) >= {"secrecy_rate", "energy_j", "reward", "collisions"}
+    assert "secrecy rate" in out.stdout
+
+    assert main(["plot", str(run), "--metric", "energy_j", "--out", str(tmp_path / "e.png")]) == 0
+    assert (tmp_path / "e.png").stat().st_size > 1000
+    assert main(["baselines", "--uavs", "2", "--set", "env.episode_length=5", "--episodes", "2",
+                 "--out", str(tmp_path / "base")]) == 0
+    base = json.loads((tmp_path / "base" / "baselines.json").read_text())
+    assert set(base["metrics"]) == {"random", "laa", "paa", "caa"}
+
+
+def test_resume_continues_counters_and_appends_to_the_log(tmp_path):
+    run = tmp_path / "run"
+    assert main(["train", "--algo", "td3", "--episodes", "2", "--save-buffer", "--out", str(run)] + TINY) == 0
+    updates_before = int(rows(run / "progress.csv")[-1]["updates"])
+    # A crash after the checkpoint: an extra finished row and a torn line that the checkpoint does not cover.
+    with open(run / "progress.csv", "a") as fh:
+        fh.write("3,30,11,1.0,0.5,1000,0,0,0,9.9,10\n4,40,2")
+    assert main(["train", "--resume", str(run), "--episodes", "4", "--no-progress"]) == 0
+    progress = rows(run / "progress.csv")
+    assert [int(r["episode"]) for r in progress] == [1, 2, 3, 4]
+    assert int(progress[2]["updates"]) == updates_before + 10  # one update per new transition
+    assert float(progress[2]["wall_time_s"]) != 9.9  # the stale row was replaced
+
+
+def test_toml_config_and_set_overrides(tmp_path):
+    toml = tmp_path / "my.toml"
+    toml.write_text('algo = "ddpg"\nepisodes = 1\n[env]\nnum_uavs = 3\nepisode_length = 5\n'
+                    '[agent]\nlearning_starts = 5\nbatch_size = 8\n')
+    run = tmp_path / "run"
+    assert main(["train", "--config", str(toml), "--set", "env.num_uavs=2", "--out", str(run), "--no-progress"]) == 0
+    config = json.loads((run / "config.json").read_text())
+    assert config["algo"] == "ddpg" and config["env"]["num_uavs"] == 2 and config["env"]["episode_length"] == 5
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["train", "--algo", "alphazero", "--out", "{tmp}/a"], "alphazero"),
+        (["train", "--set", "env.num_drones=3", "--out", "{tmp}/b"], "num_drones"),
+        (["train", "--set", "agent.learning_rate=3", "--out", "{tmp}/c"], "learning_rate"),
+        (["train", "--set", "env.max_transmit_power=-1", "--out", "{tmp}/d"], "max_transmit_power"),
+        (["train", "--episodes", "-5", "--out", "{tmp}/e"], "episodes"),
+        (["train", "--config", "{tmp}/missing.toml", "--out", "{tmp}/f"], "missing.toml"),
+        (["eval", "{tmp}/nowhere"], "nowhere"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_no_traceback(tmp_path, argv, message):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    out = subprocess.run([sys.executable, "-m", "train.cli"] + argv, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    assert message in out.stderr and "Traceback" not in out.stderr
+    assert len([ln for ln in out.stderr.splitlines() if "error" in ln]) == 1
+
+
+def test_checkpoint_from_another_swarm_size_and_existing_run_are_rejected(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["train", "--algo", "td3", "--episodes", "1", "--out", str(run)] + TINY) == 0
+    capsys.readouterr()
+    assert main(["eval", str(run), "--uavs", "3"]) == 2
+    assert "num_uavs" in capsys.readouterr().err
+    assert main(["train", "--algo", "td3", "--episodes", "1", "--out", str(run)] + TINY) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main(["train", "--resume", str(run), "--set", "env.num_uavs=3", "--no-progress"]) == 2
+    assert "env" in capsys.readouterr().err

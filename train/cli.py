@@ -1,0 +1,222 @@
+"""``swarmcb``: train, evaluate, run baselines, plot, and the main job.
+
+    swarmcb train --algo gdmtd3 --uavs 8 --episodes 8000 --seed 0 --out runs/gdm8
+    swarmcb train --config my.toml --resume runs/gdm8
+    swarmcb eval runs/gdm8 --episodes 50
+    swarmcb baselines --uavs 8 --episodes 50 --out runs/base
+    swarmcb plot runs/gdm8 runs/td3_8 --metric secrecy_rate
+    swarmcb run                                   # the main job (make run)
+
+Bad input (an unknown algorithm or config key, a negative count, a checkpoint
+from another swarm size) prints one line naming the problem and exits 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+from train.config import TRAIN_FIELDS, ConfigError, TrainConfig, apply_overrides, from_mapping, load_toml
+from train.logs import write_json
+
+_FLAG_FIELDS = [name for name in TRAIN_FIELDS if name not in ("env", "agent")]
+
+
+def _count(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        return value
+    return parse
+
+
+def _add_config_flags(p: argparse.ArgumentParser, names: Sequence[str] = tuple(_FLAG_FIELDS)) -> None:
+    p.add_argument("--config", help="TOML file with TrainConfig fields and [env] / [agent] tables")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override any field: episodes=100, env.num_uavs=4, agent.batch_size=64 (repeatable)")
+    p.add_argument("--uavs", type=_count(1), help="shorthand for --set env.num_uavs=N")
+    for name in names:
+        default = TRAIN_FIELDS[name].default
+        flag = "--" + name.replace("_", "-")
+        if isinstance(default, bool):
+            p.add_argument(flag, dest=name, action="store_const", const="true", default=None,
+                           help=f"TrainConfig.{name} (default {default})")
+        elif isinstance(default, int):
+            minimum = 1 if name in ("episodes", "torch_threads", "checkpoint_every") else 0
+            p.add_argument(flag, dest=name, type=_count(minimum), default=None,
+                           help=f"TrainConfig.{name} (default {default})")
+        else:
+            p.add_argument(flag, dest=name, default=None, help=f"TrainConfig.{name} (default {default})")
+
+
+def _assignments(args: argparse.Namespace) -> list[str]:
+    out = []
+    for name in _FLAG_FIELDS:
+        if args.command == "baselines" and name == "episodes":
+            continue  # there --episodes counts evaluation episodes
+        value = getattr(args, name, None)
+        if value is not None:
+            out.append(f"{name}={value}")
+    if args.uavs is not None:
+        out.append(f"env.num_uavs={args.uavs}")
+    return out + list(args.overrides)
+
+
+def config_from_args(args: argparse.Namespace, base: dict[str, Any] | None = None) -> TrainConfig:
+    """Defaults (or ``base``) <- TOML file <- flags <- ``--set``, validated."""
+    values: dict[str, Any] = dict(base or {})
+    if args.config:
+        toml = load_toml(args.config)
+        for table in ("env", "agent"):
+            if table in toml and isinstance(toml[table], dict):
+                toml[table] = {**values.get(table, {}), **toml[table]}
+        values.update(toml)
+    flags = _assignments(args)
+    # The algorithm decides which agent keys exist, so apply it before the agent.* overrides.
+    algo = [a for a in flags if a.startswith("algo=")]
+    values = apply_overrides(values, algo)
+    values = apply_overrides(values, [a for a in flags if not a.startswith("algo=")])
+    return from_mapping(values)
+
+
+# --------------------------------------------------------------------------- commands
+def cmd_train(args: argparse.Namespace) -> int:
+    from train.loop import load_run_config, train
+
+    if args.resume:
+        saved = load_run_config(args.resume).to_dict()
+        cfg = config_from_args(args, base=saved)
+        out = Path(args.resume)
+        if args.out and Path(args.out) != out:
+            raise ConfigError("--out and --resume name different folders; --resume continues in place")
+    else:
+        if not args.out:
+            raise ConfigError("train needs --out RUN_DIR (or --resume RUN_DIR)")
+        cfg = config_from_args(args)
+        out = Path(args.out)
+    train(cfg, out, resume=bool(args.resume), progress=not args.no_progress)
+    print(f"run folder: {out}")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    import torch
+
+    from swarm_env import FlatSwarmEnv
+    from train.evaluate import evaluate, format_table, summarise
+    from train.loop import CHECKPOINT, build_agent, load_agent_checkpoint, load_run_config
+
+    run = Path(args.run)
+    cfg = load_run_config(run)
+    if args.uavs is not None:
+        cfg = from_mapping({**cfg.to_dict(), "env": {**cfg.env, "num_uavs": args.uavs}})
+    torch.set_num_threads(cfg.torch_threads)
+    env = FlatSwarmEnv(cfg.swarm_config())
+    agent = build_agent(cfg, env)
+    if not (run / CHECKPOINT).exists():
+        raise ConfigError(f"{run} has no {CHECKPOINT} yet")
+    ck = load_agent_checkpoint(agent, run / CHECKPOINT, cfg.swarm_config().num_uavs)
+    summary = summarise(evaluate(env, lambda o: agent.act(o, explore=False), args.episodes))
+    name = f"{cfg.algo} (episode {ck['episode']})"
+    print(format_table({name: summary}))
+    write_json(run / "eval.json", {"algo": cfg.algo, "trained_episodes": ck["episode"],
+                                   "eval_episodes": args.episodes, "metrics": summary})
+    print(f"wrote {run / 'eval.json'}")
+    return 0
+
+
+def cmd_baselines(args: argparse.Namespace) -> int:
+    from train.evaluate import evaluate_baselines, format_table
+
+    cfg = config_from_args(args)
+    out = Path(args.out)
+    results = evaluate_baselines(cfg.swarm_config(), args.episodes, seed=cfg.seed)
+    print(format_table(results))
+    write_json(out / "baselines.json", {"eval_episodes": args.episodes, "env": cfg.swarm_config().to_dict(),
+                                        "metrics": results})
+    print(f"wrote {out / 'baselines.json'}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from train.plots import plot_curves
+
+    out = Path(args.out) if args.out else Path(args.runs[0]) / f"curve_{args.metric}.png"
+    try:
+        path = plot_curves(args.runs, args.metric, out, window=args.window)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from train.main_job import run_main_job
+
+    run_main_job(Path(args.out), episodes=args.episodes, seed=args.seed, eval_episodes=args.eval_episodes,
+                 progress=not args.no_progress)
+    return 0
+
+
+# ------------------------------------------------------------------------------ parser
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="swarmcb", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("train", help="train an agent into a run folder")
+    _add_config_flags(p)
+    p.add_argument("--out", help="run folder to create")
+    p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("eval", help="evaluate a trained run; writes eval.json into it")
+    p.add_argument("run", help="run folder")
+    p.add_argument("--episodes", type=_count(1), default=50)
+    p.add_argument("--uavs", type=_count(1), help="evaluate on another swarm size (must match the checkpoint)")
+    p.set_defaults(func=cmd_eval)
+
+    p = sub.add_parser("baselines", help="evaluate random, LAA, PAA and CAA deployments")
+    _add_config_flags(p, names=("seed",))
+    p.add_argument("--episodes", type=_count(1), default=50, help="evaluation episodes per strategy")
+    p.add_argument("--out", required=True, help="folder for baselines.json")
+    p.set_defaults(func=cmd_baselines)
+
+    p = sub.add_parser("plot", help="learning curves of one or more runs as PNG")
+    p.add_argument("runs", nargs="+", help="run folders")
+    p.add_argument("--metric", default="secrecy_rate", help="reward, secrecy_rate, energy_j or penalty")
+    p.add_argument("--window", type=_count(1), default=20, help="moving-average window (episodes)")
+    p.add_argument("--out", help="PNG path (default: RUN/curve_METRIC.png of the first run)")
+    p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("run", help="the main job: train GDMTD3 on the default config, compare with deployments")
+    p.add_argument("--out", default="results/main")
+    p.add_argument("--episodes", type=_count(1), default=None, help="training episodes (default: the main-job budget)")
+    p.add_argument("--seed", type=_count(0), default=0)
+    p.add_argument("--eval-episodes", type=_count(1), default=20)
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as exc:
+        print(f"swarmcb: error: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:  # validation errors from SwarmConfig, spaces, checkpoints
+        print(f"swarmcb: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,194 @@
+"""Typed training configuration: defaults here, TOML files and the command line override them.
+
+A run is described by one :class:`TrainConfig`.  Its ``env`` table overrides
+:class:`swarm_env.SwarmConfig` fields and its ``agent`` table overrides the
+algorithm's hyper-parameters (see :func:`agents.registry.algorithm_defaults`).
+Every field can be set from TOML or with ``--set section.field=value``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+from swarm_env import SwarmConfig
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on 3.10 only
+    import tomli as tomllib
+
+SETTINGS = ("flat",)
+
+
+class ConfigError(ValueError):
+    """A user-facing configuration problem (the CLI prints it on one line, exit 2)."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run.
+
+    algo: one of :data:`agents.registry.ALGORITHMS`.
+    setting: how the swarm is cast as agents; ``flat`` is the paper's single agent.
+    episodes: training episodes (each ``env.episode_length`` slots).
+    seed: seeds the networks, the exploration and every training episode.
+    eval_every: evaluate every this many episodes (0: only at the end).
+    eval_episodes: episodes per evaluation, deterministic (lowest-noise) policy.
+    checkpoint_every: write the checkpoint every this many episodes (and at the end).
+    save_buffer: include the replay buffer in checkpoints (large; exact resume).
+    torch_threads: intra-op threads for torch (the CI machine has 2 cores).
+    env: overrides of SwarmConfig fields.  agent: overrides of hyper-parameters.
+    """
+
+    algo: str = "gdmtd3"
+    setting: str = "flat"
+    episodes: int = 8000
+    seed: int = 0
+    eval_every: int = 50
+    eval_episodes: int = 5
+    checkpoint_every: int = 25
+    save_buffer: bool = False
+    torch_threads: int = 2
+    env: dict[str, Any] = field(default_factory=dict)
+    agent: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        from agents.registry import ALGORITHMS
+
+        if self.algo not in ALGORITHMS:
+            raise ConfigError(f"unknown algorithm {self.algo!r}; choose from {', '.join(ALGORITHMS)}")
+        if self.setting not in SETTINGS:
+            raise ConfigError(f"unknown setting {self.setting!r}; choose from {', '.join(SETTINGS)}")
+        for name in ("episodes", "eval_every", "eval_episodes", "checkpoint_every", "torch_threads", "seed"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ConfigError(f"{name} must be an integer, got {value!r}")
+            minimum = 1 if name in ("episodes", "torch_threads", "checkpoint_every") else 0
+            if value < minimum:
+                raise ConfigError(f"{name} must be >= {minimum}, got {value}")
+        if not isinstance(self.save_buffer, bool):
+            raise ConfigError(f"save_buffer must be true or false, got {self.save_buffer!r}")
+        self.swarm_config()  # validates the env table now, not mid-run
+
+    def swarm_config(self) -> SwarmConfig:
+        """The resolved :class:`SwarmConfig`."""
+        try:
+            return SwarmConfig.from_dict({**SwarmConfig().to_dict(), **self.env})
+        except ValueError as exc:
+            raise ConfigError(f"env: {exc}") from exc
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+TRAIN_FIELDS = {f.name: f for f in fields(TrainConfig)}
+
+
+def _coerce(name: str, raw: str, current: Any) -> Any:
+    """Parse a command-line value for a field whose current value is ``current``."""
+    if isinstance(current, bool):
+        low = raw.lower()
+        if low in ("1", "true", "yes", "on"):
+            return True
+        if low in ("0", "false", "no", "off"):
+            return False
+        raise ConfigError(f"{name} must be true or false, got {raw!r}")
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw  # a bare string such as gdmtd3
+    if isinstance(current, float) and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if isinstance(current, tuple) and isinstance(value, list):
+        value = tuple(value)
+    if current is not None and not isinstance(current, (dict,)) and type(value) is not type(current):
+        if not (isinstance(current, float) and isinstance(value, float)):
+            raise ConfigError(f"{name} expects a {type(current).__name__}, got {raw!r}")
+    return value
+
+
+def apply_overrides(base: Mapping[str, Any], assignments: list[str]) -> dict[str, Any]:
+    """Apply ``section.field=value`` / ``field=value`` strings to a config mapping."""
+    from agents.registry import algorithm_defaults
+
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+    for item in assignments:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r} must look like key=value or section.key=value")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        if key.startswith("env."):
+            name = key[4:]
+            defaults = SwarmConfig().to_dict()
+            if name not in defaults:
+                raise ConfigError(f"unknown env field {name!r}; see SwarmConfig for the fields")
+            current = out.get("env", {}).get(name, defaults[name])
+            out.setdefault("env", {})[name] = _coerce(key, raw, current)
+        elif key.startswith("agent."):
+            name = key[6:]
+            defaults = algorithm_defaults(out.get("algo", TrainConfig.algo))
+            if name not in defaults:
+                raise ConfigError(
+                    f"unknown agent field {name!r} for {out.get('algo', TrainConfig.algo)}; "
+                    f"fields: {', '.join(sorted(defaults))}"
+                )
+            current = out.get("agent", {}).get(name, defaults[name])
+            out.setdefault("agent", {})[name] = _coerce(key, raw, current)
+        elif key in TRAIN_FIELDS and key not in ("env", "agent"):
+            current = out.get(key, TRAIN_FIELDS[key].default)
+            out[key] = _coerce(key, raw, current)
+        else:
+            raise ConfigError(f"unknown config key {key!r}; top-level keys: "
+                              f"{', '.join(k for k in TRAIN_FIELDS if k not in ('env', 'agent'))}, env.*, agent.*")
+    return out
+
+
+def from_mapping(values: Mapping[str, Any]) -> TrainConfig:
+    """Build and validate a :class:`TrainConfig` (unknown keys raise :class:`ConfigError`)."""
+    from agents.registry import algorithm_defaults
+
+    unknown = sorted(set(values) - set(TRAIN_FIELDS))
+    if unknown:
+        raise ConfigError(f"unknown config key(s) {unknown}; known: {sorted(TRAIN_FIELDS)}")
+    for table in ("env", "agent"):
+        if table in values and not isinstance(values[table], Mapping):
+            raise ConfigError(f"{table} must be a table of overrides, got {values[table]!r}")
+    cfg = TrainConfig(**{k: (dict(v) if isinstance(v, Mapping) else v) for k, v in values.items()})
+    defaults = algorithm_defaults(cfg.algo)
+    bad = sorted(set(cfg.agent) - set(defaults))
+    if bad:
+        raise ConfigError(f"unknown agent field(s) {bad} for {cfg.algo}; fields: {', '.join(sorted(defaults))}")
+    return cfg
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML config file into a mapping (errors name the file)."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
+
+
+def resolved(cfg: TrainConfig) -> dict[str, Any]:
+    """Everything a run used: its fields, the full SwarmConfig and every hyper-parameter."""
+    from agents.registry import algorithm_defaults
+
+    return {
+        **{k: v for k, v in cfg.to_dict().items() if k not in ("env", "agent")},
+        "env": cfg.swarm_config().to_dict(),
+        "agent": {**algorithm_defaults(cfg.algo), **cfg.agent},
+    }
+
+
+__all__ = [
+    "ConfigError", "SETTINGS", "TrainConfig", "apply_overrides", "from_mapping", "load_toml", "resolved",
+]

@@ -1,0 +1,80 @@
+"""Evaluation episodes: the same seeded episodes for every policy, and their summary."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from agents.deployments import DEPLOYMENTS, DeploymentPolicy
+from swarm_env import FlatSwarmEnv, SwarmConfig
+
+# Evaluation episodes use their own seeds, disjoint from any training episode's
+# (see train.loop.episode_seed), and the same ones for every policy compared.
+EVAL_SEED_BASE = 3_000_000_000
+
+METRICS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area", "penalty")
+
+
+def run_episode(env: FlatSwarmEnv, policy: Callable[[np.ndarray], np.ndarray], seed: int) -> dict[str, float]:
+    """One episode; returns per-step means of secrecy rate (bps/Hz) and energy (J),
+    and per-episode sums of reward, collisions, out-of-area events and penalty."""
+    obs, _ = env.reset(seed=seed)
+    secrecy, energy, reward, collisions, out_of_area, penalty, steps = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0
+    done = False
+    while not done:
+        obs, r, terminated, truncated, info = env.step(policy(obs))
+        done = terminated or truncated
+        secrecy += info["secrecy_rate"]
+        energy += info["energy_j"]
+        reward += r
+        collisions += info["collisions"]
+        out_of_area += info["out_of_area"]
+        penalty += info["penalty"]
+        steps += 1
+    return {
+        "secrecy_rate": secrecy / steps,
+        "energy_j": energy / steps,
+        "reward": reward,
+        "collisions": collisions,
+        "out_of_area": out_of_area,
+        "penalty": penalty,
+    }
+
+
+def evaluate(env: FlatSwarmEnv, policy: Callable[[np.ndarray], np.ndarray], episodes: int,
+             seed_base: int = EVAL_SEED_BASE) -> list[dict[str, float]]:
+    """``episodes`` evaluation episodes with seeds ``seed_base + i``."""
+    return [run_episode(env, policy, seed_base + i) for i in range(episodes)]
+
+
+def summarise(results: list[dict[str, float]]) -> dict[str, dict[str, float]]:
+    """Mean and std over episodes of every metric."""
+    return {
+        m: {"mean": float(np.mean([r[m] for r in results])), "std": float(np.std([r[m] for r in results]))}
+        for m in METRICS
+    }
+
+
+def evaluate_baselines(swarm: SwarmConfig, episodes: int, seed: int = 0) -> dict[str, dict]:
+    """Every deployment strategy on the same evaluation episodes, in position mode."""
+    swarm = swarm.replace(action_mode="position")
+    low, high = swarm.uav_bounds
+    out = {}
+    for name in DEPLOYMENTS:
+        policy = DeploymentPolicy(name, swarm.num_uavs, low, high, spacing=0.5, seed=seed)
+        out[name] = summarise(evaluate(FlatSwarmEnv(swarm), policy.act, episodes))
+    return out
+
+
+def format_table(summaries: dict[str, dict[str, dict[str, float]]]) -> str:
+    """Markdown table: one row per policy, mean +- std of each metric."""
+    header = "| policy | secrecy rate (bps/Hz/step) | energy (J/step) | reward (per episode) | collisions (per episode) |"
+    lines = [header, "|---|---|---|---|---|"]
+    for name, s in summaries.items():
+        cells = [f"{s[m]['mean']:.3f} ± {s[m]['std']:.3f}" for m in ("secrecy_rate", "energy_j", "reward", "collisions")]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+__all__ = ["EVAL_SEED_BASE", "METRICS", "evaluate", "evaluate_baselines", "format_table", "run_episode", "summarise"]

@@ -1,0 +1,115 @@
+"""Crash-safe run files: atomic JSON, an append-only CSV log, optional TensorBoard."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temp file and ``os.replace``: never a torn file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".tmp-{path.name}-", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path: str | Path, data: Any) -> None:
+    atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
+
+
+def read_json(path: str | Path) -> Any:
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"{path} does not exist") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path} is not valid JSON: {exc}") from None
+
+
+class CsvLog:
+    """One row per line, flushed and fsynced as written, so a crash loses at most
+    the row being written; :meth:`truncate` cuts it back to a checkpoint's rows."""
+
+    def __init__(self, path: str | Path, columns: Iterable[str]) -> None:
+        self.path = Path(path)
+        self.columns = list(columns)
+        if not self.path.exists() or self.path.stat().st_size == 0:
+            atomic_write_text(self.path, ",".join(self.columns) + "\n")
+        else:
+            with self.path.open(newline="", encoding="utf-8") as fh:
+                header = next(csv.reader(fh), [])
+            if header != self.columns:
+                raise ValueError(f"{self.path} has columns {header}, expected {self.columns}")
+
+    def rows(self) -> list[dict[str, str]]:
+        """Complete rows (a torn last line from a crash is dropped)."""
+        with self.path.open(newline="", encoding="utf-8") as fh:
+            lines = fh.read().split("\n")
+        body = [ln for ln in lines[1:-1] if ln]  # the text after the last newline may be torn
+        return [dict(zip(self.columns, r)) for r in csv.reader(body) if len(r) == len(self.columns)]
+
+    def truncate(self, keep: int) -> None:
+        """Keep the first ``keep`` rows (rewritten atomically)."""
+        rows = self.rows()[:keep]
+        lines = [",".join(self.columns)] + [",".join(r[c] for c in self.columns) for r in rows]
+        atomic_write_text(self.path, "\n".join(lines) + "\n")
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        missing = [c for c in self.columns if c not in row]
+        if missing:
+            raise ValueError(f"log row lacks columns {missing}")
+        text = ",".join(_fmt(row[c]) for c in self.columns) + "\n"
+        with self.path.open("a", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+class Scalars:
+    """TensorBoard scalars when tensorboard is installed; otherwise a no-op."""
+
+    def __init__(self, log_dir: str | Path) -> None:
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+        except Exception:  # tensorboard is an optional extra
+            self._writer = None
+        else:
+            self._writer = SummaryWriter(log_dir=str(log_dir))
+
+    @property
+    def enabled(self) -> bool:
+        return self._writer is not None
+
+    def log(self, values: Mapping[str, float], step: int, prefix: str = "") -> None:
+        if self._writer is None:
+            return
+        for key, value in values.items():
+            self._writer.add_scalar(f"{prefix}{key}", value, step)
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+
+
+__all__ = ["CsvLog", "Scalars", "atomic_write_text", "read_json", "write_json"]

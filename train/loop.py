@@ -1,0 +1,193 @@
+"""The training loop: config -> env -> agent -> episodes -> logs, evaluations, checkpoints.
+
+A run folder holds ``config.json`` (the resolved config), ``progress.csv`` (one
+row per training episode), ``eval.csv`` (one row per periodic evaluation),
+``checkpoint.pt`` and, when tensorboard is installed, ``tensorboard/``.
+Resuming restores the agent, its counters and RNG states from the checkpoint
+and cuts the logs back to the checkpoint's episode, so a killed run loses at
+most the episodes since its last checkpoint and never a log row before it.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from tqdm import tqdm
+
+from agents.checkpoint import atomic_save, load_checkpoint
+from agents.registry import make_agent
+from swarm_env import FlatSwarmEnv
+from train.config import ConfigError, TrainConfig, from_mapping, resolved
+from train.evaluate import evaluate, summarise
+from train.logs import CsvLog, Scalars, read_json, write_json
+
+PROGRESS_COLUMNS = (
+    "episode", "env_steps", "updates", "reward", "secrecy_rate", "energy_j",
+    "penalty", "collisions", "out_of_area", "wall_time_s", "updates_per_s",
+)
+EVAL_COLUMNS = ("episode", "secrecy_rate", "secrecy_rate_std", "energy_j", "energy_j_std", "reward", "reward_std")
+CHECKPOINT = "checkpoint.pt"
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """Seed of training episode ``episode`` of a run seeded ``seed`` (below EVAL_SEED_BASE)."""
+    return seed * 1_000_003 + episode
+
+
+def token_layout(num_uavs: int) -> tuple[int, int, int]:
+    """Flat state = K UAV positions (3 each) then the eavesdropper's x-y (2)."""
+    return (num_uavs, 3, 2)
+
+
+def build_agent(cfg: TrainConfig, env: FlatSwarmEnv):
+    """The agent for ``cfg`` on ``env``'s spaces (errors are ConfigErrors)."""
+    try:
+        return make_agent(
+            cfg.algo, env.observation_space.shape[0], env.action_space.shape[0], seed=cfg.seed,
+            overrides=cfg.agent, token_layout=token_layout(env.config.num_uavs),
+        )
+    except ValueError as exc:
+        raise ConfigError(f"agent: {exc}") from exc
+
+
+def load_run_config(run_dir: str | Path) -> TrainConfig:
+    """The :class:`TrainConfig` saved in a run folder."""
+    path = Path(run_dir) / "config.json"
+    if not path.exists():
+        raise ConfigError(f"{run_dir} is not a run folder (no config.json)")
+    try:
+        return from_mapping(read_json(path))
+    except ValueError as exc:
+        raise ConfigError(f"{path}: {exc}") from exc
+
+
+def load_agent_checkpoint(agent, path: str | Path, num_uavs: int) -> dict[str, Any]:
+    """Load a checkpoint into ``agent`` after checking it was trained on ``num_uavs`` UAVs."""
+    try:
+        ck = load_checkpoint(path)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
+    trained = ck.get("num_uavs")
+    if trained != num_uavs:
+        raise ConfigError(f"checkpoint {path} was trained with num_uavs={trained}, this config has num_uavs={num_uavs}")
+    agent.load_state_dict(ck["agent"])
+    return ck
+
+
+def prepare_run(cfg: TrainConfig, run_dir: str | Path, resume: bool) -> TrainConfig:
+    """Check the run folder and return the config to train with.
+
+    A new run refuses a folder that already holds one; a resumed run takes the
+    saved config, and only ``episodes`` may differ (to extend the run).
+    """
+    run_dir = Path(run_dir)
+    if resume:
+        saved = load_run_config(run_dir)
+        if cfg is not None:
+            mine, theirs = resolved(cfg), resolved(saved)
+            diff = sorted(k for k in mine if k != "episodes" and mine[k] != theirs[k])
+            if diff:
+                raise ConfigError(f"--resume {run_dir}: the given config differs from the run's in {diff}")
+            saved = from_mapping({**saved.to_dict(), "episodes": cfg.episodes})
+        return saved
+    if (run_dir / "config.json").exists():
+        raise ConfigError(f"{run_dir} already holds a run; pass --resume {run_dir} or choose another --out")
+    return cfg
+
+
+def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress: bool = True) -> Path:
+    """Train ``cfg`` into ``run_dir`` (see the module docstring); returns the folder."""
+    run_dir = Path(run_dir)
+    cfg = prepare_run(cfg, run_dir, resume)
+    torch.set_num_threads(cfg.torch_threads)
+    swarm = cfg.swarm_config()
+    env = FlatSwarmEnv(swarm)
+    eval_env = FlatSwarmEnv(swarm)
+    agent = build_agent(cfg, env)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_json(run_dir / "config.json", resolved(cfg))
+    log = CsvLog(run_dir / "progress.csv", PROGRESS_COLUMNS)
+    eval_log = CsvLog(run_dir / "eval.csv", EVAL_COLUMNS)
+    start, wall_offset = 0, 0.0
+    if resume and (run_dir / CHECKPOINT).exists():
+        ck = load_agent_checkpoint(agent, run_dir / CHECKPOINT, swarm.num_uavs)
+        start, wall_offset = int(ck["episode"]), float(ck["wall_time_s"])
+        log.truncate(start)
+        eval_log.truncate(int(ck["eval_rows"]))
+    elif resume:
+        log.truncate(0)
+        eval_log.truncate(0)
+    scalars = Scalars(run_dir / "tensorboard")
+    policy = lambda obs: agent.act(obs, explore=False)  # noqa: E731 - evaluation policy
+
+    t0 = time.perf_counter() - wall_offset
+    bar = tqdm(total=cfg.episodes, initial=start, desc=f"{cfg.algo}", unit="ep", disable=not progress,
+               dynamic_ncols=True)
+    for episode in range(start, cfg.episodes):
+        obs, _ = env.reset(seed=episode_seed(cfg.seed, episode))
+        totals = dict.fromkeys(("reward", "secrecy_rate", "energy_j", "penalty", "collisions", "out_of_area"), 0.0)
+        steps, updates_before, ep_start = 0, agent.num_updates, time.perf_counter()
+        done = False
+        while not done:
+            action = agent.act(obs, explore=True)
+            next_obs, reward, terminated, truncated, info = env.step(action)
+            agent.observe(obs, action, reward, next_obs, terminated, truncated)
+            obs, done = next_obs, terminated or truncated
+            totals["reward"] += reward
+            for key in ("secrecy_rate", "energy_j", "penalty", "collisions", "out_of_area"):
+                totals[key] += info[key]
+            steps += 1
+        ep_time = time.perf_counter() - ep_start
+        row = {
+            "episode": episode + 1,
+            "env_steps": getattr(agent, "env_steps", (episode + 1) * steps),
+            "updates": agent.num_updates,
+            "reward": totals["reward"],
+            "secrecy_rate": totals["secrecy_rate"] / steps,
+            "energy_j": totals["energy_j"] / steps,
+            "penalty": totals["penalty"],
+            "collisions": totals["collisions"],
+            "out_of_area": totals["out_of_area"],
+            "wall_time_s": time.perf_counter() - t0,
+            "updates_per_s": (agent.num_updates - updates_before) / max(ep_time, 1e-9),
+        }
+        log.append(row)
+        scalars.log({k: float(row[k]) for k in ("reward", "secrecy_rate", "energy_j", "penalty")}, episode + 1, "train/")
+        bar.update(1)
+        bar.set_postfix(reward=f"{row['reward']:.1f}", R_SE=f"{row['secrecy_rate']:.2f}",
+                        E=f"{row['energy_j']:.0f}", upd_s=f"{row['updates_per_s']:.0f}")
+
+        last = episode + 1 == cfg.episodes
+        if (cfg.eval_every and (episode + 1) % cfg.eval_every == 0) or last:
+            s = summarise(evaluate(eval_env, policy, cfg.eval_episodes))
+            eval_log.append({
+                "episode": episode + 1,
+                "secrecy_rate": s["secrecy_rate"]["mean"], "secrecy_rate_std": s["secrecy_rate"]["std"],
+                "energy_j": s["energy_j"]["mean"], "energy_j_std": s["energy_j"]["std"],
+                "reward": s["reward"]["mean"], "reward_std": s["reward"]["std"],
+            })
+            scalars.log({k: s[k]["mean"] for k in ("reward", "secrecy_rate", "energy_j")}, episode + 1, "eval/")
+        if (episode + 1) % cfg.checkpoint_every == 0 or last:
+            atomic_save(
+                {
+                    "agent": agent.state_dict(include_buffer=cfg.save_buffer),
+                    "episode": episode + 1,
+                    "eval_rows": len(eval_log.rows()),
+                    "wall_time_s": time.perf_counter() - t0,
+                    "num_uavs": swarm.num_uavs,
+                    "algo": cfg.algo,
+                },
+                run_dir / CHECKPOINT,
+            )
+    bar.close()
+    scalars.close()
+    env.close()
+    eval_env.close()
+    return run_dir
+
+
+__all__ = ["CHECKPOINT", "EVAL_COLUMNS", "PROGRESS_COLUMNS", "episode_seed", "load_agent_checkpoint",
+           "load_run_config", "prepare_run", "token_layout", "train", "build_agent"]

@@ -1,0 +1,94 @@
+"""Learning curves and comparison charts (matplotlib, Agg), written as PNG."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+CURVE_METRICS = {
+    "reward": "reward per episode",
+    "secrecy_rate": "secrecy rate per step (bps/Hz)",
+    "energy_j": "energy per step (J)",
+    "penalty": "penalty per episode",
+}
+
+
+def figure(width: float = 6.0, height: float = 4.0):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=100)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def read_progress(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """Columns of a run's progress.csv as float arrays."""
+    path = Path(run_dir) / "progress.csv"
+    if not path.exists():
+        raise ValueError(f"{run_dir} has no progress.csv (is it a training run folder?)")
+    with path.open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise ValueError(f"{path} has no rows yet")
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+def smooth(values: np.ndarray, window: int) -> np.ndarray:
+    """Trailing moving average over ``window`` episodes (shorter at the start)."""
+    if window <= 1:
+        return values
+    cumsum = np.cumsum(np.insert(values, 0, 0.0))
+    idx = np.arange(1, len(values) + 1)
+    lo = np.maximum(idx - window, 0)
+    return (cumsum[idx] - cumsum[lo]) / (idx - lo)
+
+
+def plot_curves(run_dirs: Sequence[str | Path], metric: str, out_png: str | Path,
+                labels: Sequence[str] | None = None, window: int = 20) -> Path:
+    """One line per run of ``metric`` against the episode, smoothed over ``window``."""
+    if metric not in CURVE_METRICS:
+        raise ValueError(f"unknown metric {metric!r}; choose from {', '.join(CURVE_METRICS)}")
+    fig = figure()
+    ax = fig.add_subplot(1, 1, 1)
+    for i, run in enumerate(run_dirs):
+        data = read_progress(run)
+        label = labels[i] if labels else Path(run).name
+        ax.plot(data["episode"], smooth(data[metric], window), label=label, lw=1.5)
+    ax.set_xlabel("episode")
+    ax.set_ylabel(CURVE_METRICS[metric])
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png)
+    return out_png
+
+
+def plot_comparison(summaries: Mapping[str, Mapping[str, Mapping[str, float]]], out_png: str | Path) -> Path:
+    """Bars of secrecy rate and energy per step (mean +- std) for each policy."""
+    fig = figure(9.0, 3.8)
+    names = list(summaries)
+    x = np.arange(len(names))
+    for j, (metric, label) in enumerate([("secrecy_rate", "secrecy rate per step (bps/Hz)"),
+                                         ("energy_j", "energy per step (J)")]):
+        ax = fig.add_subplot(1, 2, j + 1)
+        means = [summaries[n][metric]["mean"] for n in names]
+        stds = [summaries[n][metric]["std"] for n in names]
+        ax.bar(x, means, yerr=stds, color=["tab:blue"] + ["tab:gray"] * (len(names) - 1), capsize=3)
+        ax.set_xticks(x)
+        ax.set_xticklabels(names, rotation=20, fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png)
+    return out_png
+
+
+__all__ = ["CURVE_METRICS", "figure", "plot_comparison", "plot_curves", "read_progress", "smooth"]
