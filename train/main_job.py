@@ -25,7 +25,7 @@ from train.logs import atomic_write_text, write_json
 from train.loop import CHECKPOINT, build_agent, load_agent_checkpoint, train
 from train.plots import figure, plot_comparison, read_progress, smooth
 
-MAIN_JOB_EPISODES = 300
+MAIN_JOB_EPISODES = 400
 """Training episodes of the main job: chosen so that the whole job stays under
 10 minutes on the 2-core CI machine (see the README for the measured time)."""
 
