@@ -25,16 +25,21 @@ class ReplayBuffer:
     _FIELDS = ("obs", "action", "reward", "next_obs", "done")
 
     def __init__(self, obs_dim: int, act_dim: int, capacity: int, seed: int = 0,
-                 device: str | torch.device = "cpu") -> None:
+                 device: str | torch.device = "cpu", reward_dim: int = 1) -> None:
         if obs_dim <= 0 or act_dim <= 0 or capacity <= 0:
             raise ValueError(f"ReplayBuffer: obs_dim, act_dim, capacity must be > 0, got "
                              f"{obs_dim}, {act_dim}, {capacity}")
+        if reward_dim < 1:
+            raise ValueError(f"ReplayBuffer: reward_dim must be >= 1, got {reward_dim}")
         self.obs_dim, self.act_dim, self.capacity = obs_dim, act_dim, capacity
+        # reward_dim > 1 stores one reward per agent (e.g. difference rewards): (capacity, reward_dim).
+        self.reward_dim = reward_dim
+        self._reward_shape: tuple[int, ...] = () if reward_dim == 1 else (reward_dim,)
         self.device = torch.device(device)
         # np.zeros maps pages lazily, so a 2e6 capacity costs RAM only as it fills.
         self.obs = np.zeros((capacity, obs_dim), dtype=np.float32)
         self.action = np.zeros((capacity, act_dim), dtype=np.float32)
-        self.reward = np.zeros((capacity,), dtype=np.float32)
+        self.reward = np.zeros((capacity, *self._reward_shape), dtype=np.float32)
         self.next_obs = np.zeros((capacity, obs_dim), dtype=np.float32)
         self.done = np.zeros((capacity,), dtype=np.float32)
         self.ptr = 0  # next write position
@@ -50,7 +55,7 @@ class ReplayBuffer:
         n = obs.shape[0]
         action = np.asarray(action, dtype=np.float32).reshape(n, self.act_dim)
         next_obs = np.asarray(next_obs, dtype=np.float32).reshape(n, self.obs_dim)
-        reward = np.asarray(reward, dtype=np.float32).reshape(n)
+        reward = np.asarray(reward, dtype=np.float32).reshape(n, *self._reward_shape)
         done = np.asarray(done, dtype=np.float32).reshape(n)
         if n > self.capacity:  # only the newest `capacity` rows would survive anyway
             obs, action, reward, next_obs, done = (x[-self.capacity:] for x in (obs, action, reward, next_obs, done))

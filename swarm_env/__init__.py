@@ -7,6 +7,7 @@ registered as ``SwarmCB-Flat-v0``), and the pure physics in ``swarm_env.physics`
 
 import gymnasium
 
+from swarm_env.array_env import MultiAgentObs, SwarmArrayEnv
 from swarm_env.config import SwarmConfig
 from swarm_env.flat import FlatSwarmEnv
 from swarm_env.parallel_env import UavSwarmParallelEnv, env, parallel_env, raw_env
@@ -17,6 +18,8 @@ if "SwarmCB-Flat-v0" not in gymnasium.registry:
 
 __all__ = [
     "FlatSwarmEnv",
+    "MultiAgentObs",
+    "SwarmArrayEnv",
     "SharedRewardWrapper",
     "SwarmConfig",
     "UavSwarmParallelEnv",

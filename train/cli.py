@@ -5,6 +5,7 @@
     swarmcb eval runs/gdm8 --episodes 50
     swarmcb baselines --uavs 8 --episodes 50 --out runs/base
     swarmcb plot runs/gdm8 runs/td3_8 --metric secrecy_rate
+    swarmcb compare --settings flat,ctde,independent --algos gdmtd3,td3 --uavs 8 --seeds 0,1 --out runs/cmp
     swarmcb run                                   # the main job (make run)
 
 Bad input (an unknown algorithm or config key, a negative count, a checkpoint
@@ -18,6 +19,7 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
+from train.compare import add_compare_parser
 from train.config import TRAIN_FIELDS, ConfigError, TrainConfig, apply_overrides, from_mapping, load_toml
 from train.logs import write_json
 
@@ -44,7 +46,10 @@ def _add_config_flags(p: argparse.ArgumentParser, names: Sequence[str] = tuple(_
     for name in names:
         default = TRAIN_FIELDS[name].default
         flag = "--" + name.replace("_", "-")
-        if isinstance(default, bool):
+        if isinstance(default, bool) and default:
+            p.add_argument("--no-" + name.replace("_", "-"), dest=name, action="store_const", const="false",
+                           default=None, help=f"set TrainConfig.{name} to false (default {default})")
+        elif isinstance(default, bool):
             p.add_argument(flag, dest=name, action="store_const", const="true", default=None,
                            help=f"TrainConfig.{name} (default {default})")
         elif isinstance(default, int):
@@ -108,24 +113,23 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     import torch
 
-    from swarm_env import FlatSwarmEnv
     from train.evaluate import evaluate, format_table, summarise
-    from train.loop import CHECKPOINT, build_agent, load_agent_checkpoint, load_run_config
+    from train.loop import CHECKPOINT, build_agent, load_agent_checkpoint, load_run_config, make_env
 
     run = Path(args.run)
     cfg = load_run_config(run)
     if args.uavs is not None:
         cfg = from_mapping({**cfg.to_dict(), "env": {**cfg.env, "num_uavs": args.uavs}})
     torch.set_num_threads(cfg.torch_threads)
-    env = FlatSwarmEnv(cfg.swarm_config())
+    env = make_env(cfg, evaluation=True)
     agent = build_agent(cfg, env)
     if not (run / CHECKPOINT).exists():
         raise ConfigError(f"{run} has no {CHECKPOINT} yet")
     ck = load_agent_checkpoint(agent, run / CHECKPOINT, cfg.swarm_config().num_uavs)
     summary = summarise(evaluate(env, lambda o: agent.act(o, explore=False), args.episodes))
-    name = f"{cfg.algo} (episode {ck['episode']})"
+    name = f"{cfg.setting}/{cfg.algo} (episode {ck['episode']})"
     print(format_table({name: summary}))
-    write_json(run / "eval.json", {"algo": cfg.algo, "trained_episodes": ck["episode"],
+    write_json(run / "eval.json", {"algo": cfg.algo, "setting": cfg.setting, "trained_episodes": ck["episode"],
                                    "eval_episodes": args.episodes, "metrics": summary})
     print(f"wrote {run / 'eval.json'}")
     return 0
@@ -194,6 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--window", type=_count(1), default=20, help="moving-average window (episodes)")
     p.add_argument("--out", help="PNG path (default: RUN/curve_METRIC.png of the first run)")
     p.set_defaults(func=cmd_plot)
+
+    add_compare_parser(sub)
 
     p = sub.add_parser("run", help="the main job: train GDMTD3 on the default config, compare with deployments")
     p.add_argument("--out", default="results/main")

@@ -22,7 +22,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on 3.10 only
     import tomli as tomllib
 
-SETTINGS = ("flat",)
+SETTINGS = ("flat", "ctde", "independent")
+REWARD_MODES = ("shared", "difference")
 
 
 class ConfigError(ValueError):
@@ -34,7 +35,10 @@ class TrainConfig:
     """One training run.
 
     algo: one of :data:`agents.registry.ALGORITHMS`.
-    setting: how the swarm is cast as agents; ``flat`` is the paper's single agent.
+    setting: how the swarm is cast as agents: ``flat`` (the paper's single agent),
+        ``ctde`` (per-UAV actors, centralised critics) or ``independent`` (each UAV learns alone).
+    share: multi-agent settings share one actor network across UAVs (one-hot id appended).
+    reward: ``shared`` (the team reward) or ``difference`` (difference rewards), multi-agent only.
     episodes: training episodes (each ``env.episode_length`` slots).
     seed: seeds the networks, the exploration and every training episode.
     eval_every: evaluate every this many episodes (0: only at the end).
@@ -47,6 +51,8 @@ class TrainConfig:
 
     algo: str = "gdmtd3"
     setting: str = "flat"
+    share: bool = True
+    reward: str = "shared"
     episodes: int = 8000
     seed: int = 0
     eval_every: int = 50
@@ -71,6 +77,19 @@ class TrainConfig:
             minimum = 1 if name in ("episodes", "torch_threads", "checkpoint_every") else 0
             if value < minimum:
                 raise ConfigError(f"{name} must be >= {minimum}, got {value}")
+        if self.reward not in REWARD_MODES:
+            raise ConfigError(f"unknown reward {self.reward!r}; choose from {', '.join(REWARD_MODES)}")
+        if self.setting == "flat" and self.reward != "shared":
+            raise ConfigError("reward='difference' needs a multi-agent setting (ctde or independent)")
+        if self.setting != "flat":
+            from agents.multi_agent import MULTI_AGENT_ALGORITHMS
+
+            if self.algo not in MULTI_AGENT_ALGORITHMS:
+                raise ConfigError(f"setting {self.setting} supports --algo {', '.join(MULTI_AGENT_ALGORITHMS)}, "
+                                  f"not {self.algo!r}")
+        for name in ("save_buffer", "share"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if not isinstance(self.save_buffer, bool):
             raise ConfigError(f"save_buffer must be true or false, got {self.save_buffer!r}")
         self.swarm_config()  # validates the env table now, not mid-run
@@ -190,5 +209,5 @@ def resolved(cfg: TrainConfig) -> dict[str, Any]:
 
 
 __all__ = [
-    "ConfigError", "SETTINGS", "TrainConfig", "apply_overrides", "from_mapping", "load_toml", "resolved",
+    "ConfigError", "REWARD_MODES", "SETTINGS", "TrainConfig", "apply_overrides", "from_mapping", "load_toml", "resolved",
 ]

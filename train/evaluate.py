@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -16,9 +16,10 @@ EVAL_SEED_BASE = 3_000_000_000
 METRICS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area", "penalty")
 
 
-def run_episode(env: FlatSwarmEnv, policy: Callable[[np.ndarray], np.ndarray], seed: int) -> dict[str, float]:
-    """One episode; returns per-step means of secrecy rate (bps/Hz) and energy (J),
-    and per-episode sums of reward, collisions, out-of-area events and penalty."""
+def run_episode(env, policy: Callable[[Any], np.ndarray], seed: int) -> dict[str, float]:
+    """One episode on a :class:`FlatSwarmEnv` or a :class:`SwarmArrayEnv` (its team reward);
+    returns per-step means of secrecy rate (bps/Hz) and energy (J), and per-episode
+    sums of reward, collisions, out-of-area events and penalty."""
     obs, _ = env.reset(seed=seed)
     secrecy, energy, reward, collisions, out_of_area, penalty, steps = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0
     done = False
@@ -27,7 +28,7 @@ def run_episode(env: FlatSwarmEnv, policy: Callable[[np.ndarray], np.ndarray], s
         done = terminated or truncated
         secrecy += info["secrecy_rate"]
         energy += info["energy_j"]
-        reward += r
+        reward += info.get("team_reward", r)
         collisions += info["collisions"]
         out_of_area += info["out_of_area"]
         penalty += info["penalty"]
@@ -42,7 +43,7 @@ def run_episode(env: FlatSwarmEnv, policy: Callable[[np.ndarray], np.ndarray], s
     }
 
 
-def evaluate(env: FlatSwarmEnv, policy: Callable[[np.ndarray], np.ndarray], episodes: int,
+def evaluate(env, policy: Callable[[Any], np.ndarray], episodes: int,
              seed_base: int = EVAL_SEED_BASE) -> list[dict[str, float]]:
     """``episodes`` evaluation episodes with seeds ``seed_base + i``."""
     return [run_episode(env, policy, seed_base + i) for i in range(episodes)]

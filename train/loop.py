@@ -18,8 +18,10 @@ import torch
 from tqdm import tqdm
 
 from agents.checkpoint import atomic_save, load_checkpoint
+from agents.multi_agent import make_multi_agent
 from agents.registry import make_agent
 from swarm_env import FlatSwarmEnv
+from swarm_env.array_env import SwarmArrayEnv
 from train.config import ConfigError, TrainConfig, from_mapping, resolved
 from train.evaluate import evaluate, summarise
 from train.logs import CsvLog, Scalars, read_json, write_json
@@ -42,9 +44,25 @@ def token_layout(num_uavs: int) -> tuple[int, int, int]:
     return (num_uavs, 3, 2)
 
 
-def build_agent(cfg: TrainConfig, env: FlatSwarmEnv):
+def make_env(cfg: TrainConfig, evaluation: bool = False):
+    """The env of ``cfg.setting``: :class:`FlatSwarmEnv` or the per-UAV :class:`SwarmArrayEnv`.
+
+    Evaluation envs always pay the team reward, so every setting reports the same figure.
+    """
+    swarm = cfg.swarm_config()
+    if cfg.setting == "flat":
+        return FlatSwarmEnv(swarm)
+    return SwarmArrayEnv(swarm, reward_mode="shared" if evaluation else cfg.reward)
+
+
+def build_agent(cfg: TrainConfig, env):
     """The agent for ``cfg`` on ``env``'s spaces (errors are ConfigErrors)."""
     try:
+        if cfg.setting != "flat":
+            return make_multi_agent(
+                cfg.setting, cfg.algo, env.num_agents, env.obs_dim, env.state_dim, env.act_dim, seed=cfg.seed,
+                overrides=cfg.agent, share=cfg.share, per_agent_reward=cfg.reward == "difference",
+            )
         return make_agent(
             cfg.algo, env.observation_space.shape[0], env.action_space.shape[0], seed=cfg.seed,
             overrides=cfg.agent, token_layout=token_layout(env.config.num_uavs),
@@ -88,10 +106,12 @@ def prepare_run(cfg: TrainConfig, run_dir: str | Path, resume: bool) -> TrainCon
         saved = load_run_config(run_dir)
         if cfg is not None:
             mine, theirs = resolved(cfg), resolved(saved)
-            diff = sorted(k for k in mine if k != "episodes" and mine[k] != theirs[k])
+            # episodes may grow (extend a run); torch_threads is a property of the machine, not the run.
+            free = ("episodes", "torch_threads")
+            diff = sorted(k for k in mine if k not in free and mine[k] != theirs[k])
             if diff:
                 raise ConfigError(f"--resume {run_dir}: the given config differs from the run's in {diff}")
-            saved = from_mapping({**saved.to_dict(), "episodes": cfg.episodes})
+            saved = from_mapping({**saved.to_dict(), "episodes": cfg.episodes, "torch_threads": cfg.torch_threads})
         return saved
     if (run_dir / "config.json").exists():
         raise ConfigError(f"{run_dir} already holds a run; pass --resume {run_dir} or choose another --out")
@@ -104,8 +124,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     cfg = prepare_run(cfg, run_dir, resume)
     torch.set_num_threads(cfg.torch_threads)
     swarm = cfg.swarm_config()
-    env = FlatSwarmEnv(swarm)
-    eval_env = FlatSwarmEnv(swarm)
+    env = make_env(cfg)
+    eval_env = make_env(cfg, evaluation=True)
     agent = build_agent(cfg, env)
     run_dir.mkdir(parents=True, exist_ok=True)
     write_json(run_dir / "config.json", resolved(cfg))
@@ -136,7 +156,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
             next_obs, reward, terminated, truncated, info = env.step(action)
             agent.observe(obs, action, reward, next_obs, terminated, truncated)
             obs, done = next_obs, terminated or truncated
-            totals["reward"] += reward
+            totals["reward"] += info.get("team_reward", reward)
             for key in ("secrecy_rate", "energy_j", "penalty", "collisions", "out_of_area"):
                 totals[key] += info[key]
             steps += 1
@@ -190,4 +210,4 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
 
 
 __all__ = ["CHECKPOINT", "EVAL_COLUMNS", "PROGRESS_COLUMNS", "episode_seed", "load_agent_checkpoint",
-           "load_run_config", "prepare_run", "token_layout", "train", "build_agent"]
+           "load_run_config", "make_env", "prepare_run", "token_layout", "train", "build_agent"]

@@ -1,0 +1,391 @@
+"""Multi-agent TD3-family learners: one actor per UAV, centralised or independent critics.
+
+Both learners take observations as a pair ``(state (S,), obs (K, D))``: the
+global state for centralised critics and each UAV's own observation for its
+actor.  Acting only ever reads ``obs``: execution is decentralised, UAV k's
+action depends on row k alone.
+
+- :class:`CTDETD3` (``setting="ctde"``): K actors (one shared network with a
+  one-hot agent id appended, or K networks) and twin critics on the global
+  state and the joint action.  Each agent's actor loss is MADDPG's:
+  ``-Q1(s, a_1, .., pi_k(o_k), .., a_K)`` with the other agents' actions taken
+  from the batch.  We chose that over replacing every action by the current
+  policies at once (``-Q1(s, pi(o))``) because each agent's gradient then
+  measures its own contribution against what its teammates actually did,
+  which is the credit-assignment question the comparison asks.
+- :class:`IndependentTD3` (``setting="independent"``): each UAV is its own
+  TD3 learner whose critics see only its observation and action; with sharing,
+  one learner (one-hot id appended) learns from every UAV's transitions.
+
+TD3 mechanics are the single-agent learner's: target smoothing on every
+agent's target action, delayed actor updates, soft target updates, the same
+:class:`TwinCritic`, :class:`ReplayBuffer` and Adam set-up.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from agents.buffer import ReplayBuffer
+from agents.networks import TwinCritic
+from agents.td3 import TD3, TD3Config, _adam, _takes_generator
+
+ActorFactory = Callable[[int, int], nn.Module]  # (in_dim, act_dim) -> actor module
+
+
+class SwarmActors(nn.Module):
+    """K per-agent actors: ``forward(obs (B, K, D)) -> actions (B, K, A)``.
+
+    ``share=True``: one network for all agents, whose input is the agent's
+    observation with its one-hot id appended (``D + K``); ``share=False``: K
+    independent networks on ``D`` inputs.
+    """
+
+    def __init__(self, make_actor: ActorFactory, num_agents: int, obs_dim: int, act_dim: int, share: bool) -> None:
+        super().__init__()
+        self.num_agents, self.obs_dim, self.act_dim, self.share = num_agents, obs_dim, act_dim, share
+        if share:
+            self.nets = nn.ModuleList([make_actor(obs_dim + num_agents, act_dim)])
+        else:
+            self.nets = nn.ModuleList([make_actor(obs_dim, act_dim) for _ in range(num_agents)])
+        self.register_buffer("agent_ids", torch.eye(num_agents))
+        self._gen_kw = _takes_generator(self.nets[0])
+
+    def _run(self, net: nn.Module, x: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
+        return net(x, generator=generator) if self._gen_kw else net(x)
+
+    def forward(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+        b, k, d = obs.shape
+        if self.share:
+            x = torch.cat([obs, self.agent_ids.expand(b, k, k)], dim=-1).reshape(b * k, d + k)
+            return self._run(self.nets[0], x, generator).reshape(b, k, self.act_dim)
+        return torch.stack([self._run(self.nets[i], obs[:, i], generator) for i in range(k)], dim=1)
+
+    def agent_parameters(self, agent: int) -> list[nn.Parameter]:
+        """The parameters that produce ``agent``'s action."""
+        return list(self.nets[0 if self.share else agent].parameters())
+
+
+class _MultiAgentBase:
+    """Warm-up, replay and counters shared by both multi-agent learners."""
+
+    def __init__(self, num_agents: int, obs_dim: int, state_dim: int, act_dim: int, cfg: TD3Config,
+                 updates_per_step: int, seed: int) -> None:
+        if updates_per_step < 1:
+            raise ValueError(f"updates_per_step must be >= 1, got {updates_per_step}")
+        self.num_agents, self.obs_dim, self.state_dim, self.act_dim = num_agents, obs_dim, state_dim, act_dim
+        self.cfg = cfg
+        self.updates_per_step = updates_per_step
+        self.rng = np.random.default_rng(seed + 1)
+        self.env_steps = 0
+
+    def _split(self, observation: Any) -> tuple[np.ndarray, np.ndarray]:
+        state, obs = observation
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.shape != (self.num_agents, self.obs_dim):
+            raise ValueError(f"obs must have shape ({self.num_agents}, {self.obs_dim}), got {obs.shape}")
+        return np.asarray(state, dtype=np.float32).reshape(self.state_dim), obs
+
+    def _warming_up(self) -> bool:
+        return self.env_steps < self.cfg.learning_starts
+
+    def _random_actions(self) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, (self.num_agents, self.act_dim)).astype(np.float32)
+
+
+class CTDETD3(_MultiAgentBase):
+    """Centralised twin critics ``Q(s, a_1..a_K)``, decentralised actors ``pi_k(o_k)``.
+
+    With ``per_agent_reward`` (difference rewards) the critics also take the
+    agent's one-hot id and learn each agent's own return ``Q_k``; otherwise
+    one team Q.  Replay stores ``(s, o_1..o_K)`` as one row.
+    """
+
+    def __init__(self, num_agents: int, obs_dim: int, state_dim: int, act_dim: int, make_actor: ActorFactory,
+                 cfg: TD3Config | None = None, share: bool = True, per_agent_reward: bool = False,
+                 updates_per_step: int = 1, seed: int = 0, device: str | torch.device = "cpu") -> None:
+        cfg = cfg or TD3Config()
+        super().__init__(num_agents, obs_dim, state_dim, act_dim, cfg, updates_per_step, seed)
+        self.device = torch.device(device)
+        self.per_agent_reward = per_agent_reward
+        k = num_agents
+        with torch.random.fork_rng(devices=[]):  # seeded init without touching the global RNG
+            torch.manual_seed(seed + 1)
+            self.actors = SwarmActors(make_actor, k, obs_dim, act_dim, share).to(self.device)
+            torch.manual_seed(seed)
+            critic_in = state_dim + (k if per_agent_reward else 0)
+            self.critic = TwinCritic(critic_in, k * act_dim, cfg.critic_hidden, twin=cfg.twin).to(self.device)
+        self.actors_target = copy.deepcopy(self.actors).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        groups = [self.actors.agent_parameters(0)] if share else [self.actors.agent_parameters(i) for i in range(k)]
+        self.actor_opts = [_adam(g, cfg.actor_lr) for g in groups]
+        self.critic_opt = _adam(self.critic.parameters(), cfg.critic_lr)
+        self._online = list(self.actors.parameters()) + list(self.critic.parameters())
+        self._target = list(self.actors_target.parameters()) + list(self.critic_target.parameters())
+        self.generator = torch.Generator(device=self.device).manual_seed(seed)
+        self.buffer = ReplayBuffer(state_dim + k * obs_dim, k * act_dim, cfg.buffer_capacity, seed=seed,
+                                   device=self.device, reward_dim=k if per_agent_reward else 1)
+        self.num_updates = 0
+
+    # ----------------------------------------------------------------- acting
+    def act(self, observation: Any, explore: bool) -> np.ndarray:
+        """``(K, A)`` actions in [-1, 1]; each row from that UAV's own observation."""
+        _, obs = self._split(observation)
+        if explore and self._warming_up():
+            return self._random_actions()
+        with torch.inference_mode():
+            a = self.actors(torch.as_tensor(obs, device=self.device)[None], generator=self.generator)[0]
+            if explore and self.cfg.exploration_noise > 0:
+                a = a + self.cfg.exploration_noise * torch.randn(a.shape, generator=self.generator, device=self.device)
+            return a.clamp(-1.0, 1.0).cpu().numpy()
+
+    def observe(self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: bool,
+                truncated: bool) -> dict[str, float]:
+        """Store one env step; run ``updates_per_step`` updates once warm.
+        ``reward``: the team reward (scalar or (K,) of equal values) or per-agent (K,)."""
+        state, obs = self._split(observation)
+        next_state, next_obs = self._split(next_observation)
+        reward = np.asarray(reward, dtype=np.float32).reshape(-1)
+        stored = reward if self.per_agent_reward else reward.mean()
+        self.buffer.add(np.concatenate([state, obs.reshape(-1)]), np.asarray(action).reshape(-1), stored,
+                        np.concatenate([next_state, next_obs.reshape(-1)]), float(terminated))
+        self.env_steps += 1
+        if len(self.buffer) < max(self.cfg.learning_starts, self.cfg.batch_size):
+            return {}
+        infos = [self.update(self.buffer.sample(self.cfg.batch_size)) for _ in range(self.updates_per_step)]
+        return {k: float(np.mean([i[k] for i in infos if k in i])) for k in infos[-1]}
+
+    # --------------------------------------------------------------- learning
+    def _unpack(self, flat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        b = flat.shape[0]
+        return flat[:, : self.state_dim], flat[:, self.state_dim:].reshape(b, self.num_agents, self.obs_dim)
+
+    def _critic_input(self, state: torch.Tensor) -> torch.Tensor:
+        """``(B, S)`` -> ``(B, S)`` (team Q) or ``(B * K, S + K)`` (per-agent Q, agent-major)."""
+        if not self.per_agent_reward:
+            return state
+        b, k = state.shape[0], self.num_agents
+        ids = self.actors.agent_ids
+        return torch.cat([state.unsqueeze(0).expand(k, b, -1), ids[:, None, :].expand(k, b, k)], -1).reshape(k * b, -1)
+
+    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        cfg, k = self.cfg, self.num_agents
+        state, obs = self._unpack(batch["obs"])
+        next_state, next_obs = self._unpack(batch["next_obs"])
+        action, reward, done = batch["action"], batch["reward"], batch["done"]
+        b = state.shape[0]
+        reps = k if self.per_agent_reward else 1
+        with torch.no_grad():
+            next_act = self.actors_target(next_obs, generator=self.generator)
+            if cfg.target_smoothing and cfg.policy_noise > 0:  # on every agent's target action
+                noise = torch.randn(next_act.shape, generator=self.generator, device=self.device)
+                next_act = (next_act + (noise * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)).clamp(-1, 1)
+            next_joint = next_act.reshape(b, k * self.act_dim).repeat(reps, 1)
+            tq1, tq2 = self.critic_target(self._critic_input(next_state), next_joint)
+            target_q = torch.minimum(tq1, tq2) if tq2 is not None else tq1
+            r = reward.T.reshape(-1) if self.per_agent_reward else reward
+            y = r + cfg.gamma * (1.0 - done.repeat(reps)) * target_q
+        q1, q2 = self.critic(self._critic_input(state), action.repeat(reps, 1))
+        critic_loss = F.mse_loss(q1, y) + (F.mse_loss(q2, y) if q2 is not None else 0.0)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        self.num_updates += 1
+        info = {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item()}
+        if self.num_updates % cfg.policy_delay == 0:
+            info["actor_loss"] = self.actor_step(state, obs, action, range(k))
+            with torch.no_grad():
+                torch._foreach_lerp_(self._target, self._online, cfg.tau)
+        return info
+
+    def actor_step(self, state: torch.Tensor, obs: torch.Tensor, action: torch.Tensor,
+                   agents: Sequence[int]) -> float:
+        """One actor step for ``agents``: agent i ascends ``Q1(s, a_-i from the batch, pi_i(o_i))``.
+
+        Returns the mean actor loss.  Without sharing, only the listed agents'
+        networks receive gradients and optimiser steps.
+        """
+        k, b, a_dim = self.num_agents, state.shape[0], self.act_dim
+        agents = list(agents)
+        pi = self.actors(obs, generator=self.generator)  # (B, K, A)
+        batch_joint = action.reshape(b, k, a_dim)
+        losses = []
+        for i in agents:
+            joint = torch.cat([batch_joint[:, :i], pi[:, i:i + 1], batch_joint[:, i + 1:]], dim=1)
+            if self.per_agent_reward:
+                ids = self.actors.agent_ids[i].expand(b, k)
+                q = self.critic.q1(torch.cat([state, ids], -1), joint.reshape(b, k * a_dim))
+            else:
+                q = self.critic.q1(state, joint.reshape(b, k * a_dim))
+            losses.append(-q.mean())
+        loss = torch.stack(losses).mean()
+        params = [p for g in ([0] if self.actors.share else agents) for p in self.actors.agent_parameters(g)]
+        grads = torch.autograd.grad(loss, params)  # no critic gradients are computed or left behind
+        for p, g in zip(params, grads):
+            p.grad = g
+        for g in ([0] if self.actors.share else agents):
+            self.actor_opts[g].step()
+            self.actor_opts[g].zero_grad(set_to_none=True)
+        return loss.item()
+
+    # ------------------------------------------------------------ checkpoints
+    def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
+        sd = {
+            "actors": self.actors.state_dict(), "actors_target": self.actors_target.state_dict(),
+            "critic": self.critic.state_dict(), "critic_target": self.critic_target.state_dict(),
+            "actor_opts": [o.state_dict() for o in self.actor_opts], "critic_opt": self.critic_opt.state_dict(),
+            "generator": self.generator.get_state(), "rng": self.rng.bit_generator.state,
+            "num_updates": self.num_updates, "env_steps": self.env_steps,
+        }
+        if include_buffer:
+            sd["buffer"] = self.buffer.state_dict()
+        return sd
+
+    def load_state_dict(self, sd: dict[str, Any]) -> None:
+        for name in ("actors", "actors_target", "critic", "critic_target"):
+            getattr(self, name).load_state_dict(sd[name])
+        for opt, osd in zip(self.actor_opts, sd["actor_opts"]):
+            opt.load_state_dict(osd)
+        self.critic_opt.load_state_dict(sd["critic_opt"])
+        self.generator.set_state(sd["generator"])
+        self.rng.bit_generator.state = sd["rng"]
+        self.num_updates, self.env_steps = int(sd["num_updates"]), int(sd["env_steps"])
+        if "buffer" in sd:
+            self.buffer.load_state_dict(sd["buffer"])
+
+
+class IndependentTD3(_MultiAgentBase):
+    """Each UAV learns alone: TD3 critics on its own ``(o_k, a_k)`` and reward ``r_k``.
+
+    ``share=True``: one :class:`TD3` learner (one-hot id appended to the
+    observation) and one replay buffer fed with every UAV's transitions;
+    ``share=False``: K learners and K buffers.  Each learner makes
+    ``updates_per_step`` updates per env step.
+    """
+
+    def __init__(self, num_agents: int, obs_dim: int, state_dim: int, act_dim: int,
+                 make_learner: Callable[[int, int, int], TD3], cfg: TD3Config | None = None, share: bool = True,
+                 updates_per_step: int = 1, seed: int = 0) -> None:
+        cfg = cfg or TD3Config()
+        super().__init__(num_agents, obs_dim, state_dim, act_dim, cfg, updates_per_step, seed)
+        self.share = share
+        in_dim = obs_dim + num_agents if share else obs_dim
+        n = 1 if share else num_agents
+        # Distinct seeds per learner, or K unshared UAVs would start as identical clones.
+        self.learners = [make_learner(in_dim, act_dim, seed + 7919 * i) for i in range(n)]
+        self.buffers = [ReplayBuffer(in_dim, act_dim, cfg.buffer_capacity, seed=seed + 7919 * i) for i in range(n)]
+        self._ids = np.eye(num_agents, dtype=np.float32)
+
+    @property
+    def num_updates(self) -> int:
+        return sum(learner.num_updates for learner in self.learners)
+
+    def _inputs(self, obs: np.ndarray) -> np.ndarray:
+        return np.concatenate([obs, self._ids], axis=1) if self.share else obs
+
+    def act(self, observation: Any, explore: bool) -> np.ndarray:
+        _, obs = self._split(observation)
+        if explore and self._warming_up():
+            return self._random_actions()
+        x = self._inputs(obs)
+        if self.share:
+            return self.learners[0].act(x, explore)
+        return np.stack([self.learners[i].act(x[i], explore) for i in range(self.num_agents)])
+
+    def observe(self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: bool,
+                truncated: bool) -> dict[str, float]:
+        _, obs = self._split(observation)
+        _, next_obs = self._split(next_observation)
+        k = self.num_agents
+        rewards = np.broadcast_to(np.asarray(reward, dtype=np.float32).reshape(-1), (k,))
+        x, nx, action = self._inputs(obs), self._inputs(next_obs), np.asarray(action).reshape(k, self.act_dim)
+        done = np.full(k, float(terminated))
+        if self.share:
+            self.buffers[0].add(x, action, rewards, nx, done)
+        else:
+            for i in range(k):
+                self.buffers[i].add(x[i], action[i], rewards[i], nx[i], done[i])
+        self.env_steps += 1
+        infos = []
+        for learner, buffer in zip(self.learners, self.buffers):
+            if len(buffer) >= max(self.cfg.batch_size, self.cfg.learning_starts * (k if self.share else 1)):
+                infos += [learner.update(buffer.sample(self.cfg.batch_size)) for _ in range(self.updates_per_step)]
+        if not infos:
+            return {}
+        return {key: float(np.mean([i[key] for i in infos if key in i])) for key in infos[-1]}
+
+    def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
+        sd: dict[str, Any] = {"learners": [learner.state_dict() for learner in self.learners],
+                              "rng": self.rng.bit_generator.state, "env_steps": self.env_steps}
+        if include_buffer:
+            sd["buffers"] = [b.state_dict() for b in self.buffers]
+        return sd
+
+    def load_state_dict(self, sd: dict[str, Any]) -> None:
+        for learner, lsd in zip(self.learners, sd["learners"]):
+            learner.load_state_dict(lsd)
+        self.rng.bit_generator.state = sd["rng"]
+        self.env_steps = int(sd["env_steps"])
+        for buffer, bsd in zip(self.buffers, sd.get("buffers", [])):
+            buffer.load_state_dict(bsd)
+
+
+MULTI_AGENT_ALGORITHMS = ("gdmtd3", "td3")
+MULTI_AGENT_SETTINGS = ("ctde", "independent")
+
+
+def make_multi_agent(setting: str, algo: str, num_agents: int, obs_dim: int, state_dim: int, act_dim: int,
+                     seed: int = 0, overrides: dict[str, Any] | None = None, share: bool = True,
+                     per_agent_reward: bool = False) -> CTDETD3 | IndependentTD3:
+    """Build the ``setting`` learner with diffusion (``gdmtd3``) or MLP (``td3``) actors.
+
+    ``overrides`` take the same keys as :func:`agents.registry.make_agent` for ``algo``.
+    """
+    from agents.diffusion import DiffusionActor
+    from agents.networks import MLPActor
+    from agents.registry import _coerce, _specs
+
+    if setting not in MULTI_AGENT_SETTINGS:
+        raise ValueError(f"unknown multi-agent setting {setting!r}; valid: {', '.join(MULTI_AGENT_SETTINGS)}")
+    if algo not in MULTI_AGENT_ALGORITHMS:
+        raise ValueError(f"{setting} supports the algorithms {', '.join(MULTI_AGENT_ALGORITHMS)}, not {algo!r}")
+    specs = _specs(algo)
+    overrides = dict(overrides or {})
+    unknown = sorted(set(overrides) - set(specs))
+    if unknown:
+        raise ValueError(f"unknown {algo} override key(s) {unknown}; valid: {', '.join(sorted(specs))}")
+    values = {key: _coerce(algo, key, v, specs[key][0]) for key, v in overrides.items()}
+    cfg_fields = {f for f in TD3Config.__dataclass_fields__}
+    cfg = TD3Config(**{key: v for key, v in values.items() if key in cfg_fields})
+    updates_per_step = values.get("updates_per_step", 1)
+    if algo == "gdmtd3":
+        diffusion = {key: values[key] for key in ("denoising_steps", "schedule", "beta_min", "beta_max") if key in values}
+
+        def make_actor(in_dim: int, out_dim: int) -> nn.Module:
+            return DiffusionActor(in_dim, out_dim, **diffusion)
+    else:
+        def make_actor(in_dim: int, out_dim: int) -> nn.Module:
+            return MLPActor(in_dim, out_dim, cfg.actor_hidden)
+
+    if setting == "ctde":
+        return CTDETD3(num_agents, obs_dim, state_dim, act_dim, make_actor, cfg, share=share,
+                       per_agent_reward=per_agent_reward, updates_per_step=updates_per_step, seed=seed)
+
+    def make_learner(in_dim: int, out_dim: int, learner_seed: int) -> TD3:
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(learner_seed + 1)
+            actor = make_actor(in_dim, out_dim)
+        return TD3(in_dim, out_dim, actor, cfg, seed=learner_seed)
+
+    return IndependentTD3(num_agents, obs_dim, state_dim, act_dim, make_learner, cfg, share=share,
+                          updates_per_step=updates_per_step, seed=seed)
+
+
+__all__ = ["CTDETD3", "IndependentTD3", "MULTI_AGENT_ALGORITHMS", "MULTI_AGENT_SETTINGS", "SwarmActors",
+           "make_multi_agent"]
