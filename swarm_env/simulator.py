@@ -17,6 +17,7 @@ import numpy as np
 
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
+from swarm_env.counter_rng import counter_normal, episode_key, next_key
 from swarm_env.eavesdropper import EveState, eve_position_3d, gauss_markov_step
 
 COLLISION_SLACK_M = 1e-4
@@ -86,14 +87,23 @@ class SwarmSimulator:
         zeros = np.zeros(num_envs)
         self.eve = EveState(np.zeros((num_envs, 2)), zeros.copy(), zeros.copy(), zeros.copy())
         self.slot = np.zeros(num_envs, dtype=np.int64)
-        self.rngs = [np.random.default_rng() for _ in range(num_envs)]
+        # Episode keys of the counter-based noise (see swarm_env.counter_rng); unseeded envs draw
+        # fresh entropy at their first reset.
+        self.keys = np.zeros(num_envs, dtype=np.uint64)
+        self._seeded = np.zeros(num_envs, dtype=bool)
 
     # ------------------------------------------------------------------ reset
     def reset(self, env_index: int, seed: int | None) -> None:
         """Start a new episode in env ``env_index``; ``seed`` fixes the whole episode."""
         if seed is not None:
-            self.rngs[env_index] = np.random.default_rng(seed)
-        rng = self.rngs[env_index]
+            self.keys[env_index] = episode_key(seed)
+        elif not self._seeded[env_index]:
+            self.keys[env_index] = episode_key(int(np.random.SeedSequence().entropy % 2**63))
+        else:
+            self.keys[env_index] = next_key(self.keys[env_index])
+        self._seeded[env_index] = True
+        # The episode's initial state from its key; the per-slot noise is counter_normal(key, slot).
+        rng = np.random.default_rng(int(self.keys[env_index]))
         cfg = self.config
         self.positions[env_index] = self._sample_positions(rng)
         self.weights[env_index] = rng.uniform(0.0, 1.0, cfg.num_uavs)
@@ -155,7 +165,7 @@ class SwarmSimulator:
         self.positions = new
         self.weights = (actions[..., 3] + 1.0) * 0.5
 
-        noise = np.stack([rng.standard_normal(2) for rng in self.rngs])
+        noise = counter_normal(self.keys, self.slot, 2)
         self.eve = gauss_markov_step(self.eve, noise, cfg)
         self.slot = self.slot + 1
 

@@ -104,3 +104,29 @@ def test_checkpoint_from_another_swarm_size_and_existing_run_are_rejected(tmp_pa
     assert "--resume" in capsys.readouterr().err
     assert main(["train", "--resume", str(run), "--set", "env.num_uavs=3", "--no-progress"]) == 2
     assert "env" in capsys.readouterr().err
+
+
+def test_num_envs_collects_batches_with_one_update_per_transition(tmp_path):
+    run = tmp_path / "vec"
+    assert main(["train", "--algo", "td3", "--episodes", "5", "--num-envs", "2", "--out", str(run)] + TINY) == 0
+    progress = rows(run / "progress.csv")
+    assert [int(r["episode"]) for r in progress] == [1, 2, 3, 4, 5]  # the last batch of 2 logs only episode 5
+    # 3 batches x 2 envs x 10 slots = 60 transitions; updates from the 20th on: 60 - 20 + 2 (the crossing batch)
+    assert int(progress[-1]["updates"]) == 42
+    run2 = tmp_path / "ups"
+    assert main(["train", "--algo", "td3", "--episodes", "3", "--updates-per-step", "2", "--out", str(run2)]
+                + TINY) == 0
+    assert int(rows(run2 / "progress.csv")[-1]["updates"]) == 2 * (30 - 20 + 1)
+    assert main(["train", "--setting", "ctde", "--algo", "td3", "--num-envs", "2", "--out",
+                 str(tmp_path / "bad")] + TINY) == 2
+
+
+def test_benchmarks_quick_writes_valid_json(tmp_path):
+    out = tmp_path / "bench.json"
+    res = subprocess.run([sys.executable, "-m", "benchmarks", "--quick", "--out", str(out)],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    data = json.loads(out.read_text())
+    assert {"gain", "env", "vec", "scale", "update", "memory"} <= set(data)
+    assert data["vec"]["B=1024_env_steps_per_s"] > 0 and data["update"]["gdmtd3_updates_per_s"] > 0
+    assert "| benchmark | measured | target |" in res.stdout

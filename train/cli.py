@@ -43,6 +43,8 @@ def _add_config_flags(p: argparse.ArgumentParser, names: Sequence[str] = tuple(_
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override any field: episodes=100, env.num_uavs=4, agent.batch_size=64 (repeatable)")
     p.add_argument("--uavs", type=_count(1), help="shorthand for --set env.num_uavs=N")
+    if "episodes" in names:
+        p.add_argument("--updates-per-step", type=_count(1), help="shorthand for --set agent.updates_per_step=N")
     for name in names:
         default = TRAIN_FIELDS[name].default
         flag = "--" + name.replace("_", "-")
@@ -53,7 +55,7 @@ def _add_config_flags(p: argparse.ArgumentParser, names: Sequence[str] = tuple(_
             p.add_argument(flag, dest=name, action="store_const", const="true", default=None,
                            help=f"TrainConfig.{name} (default {default})")
         elif isinstance(default, int):
-            minimum = 1 if name in ("episodes", "torch_threads", "checkpoint_every") else 0
+            minimum = 1 if name in ("episodes", "torch_threads", "checkpoint_every", "num_envs") else 0
             p.add_argument(flag, dest=name, type=_count(minimum), default=None,
                            help=f"TrainConfig.{name} (default {default})")
         else:
@@ -70,6 +72,8 @@ def _assignments(args: argparse.Namespace) -> list[str]:
             out.append(f"{name}={value}")
     if args.uavs is not None:
         out.append(f"env.num_uavs={args.uavs}")
+    if getattr(args, "updates_per_step", None) is not None:
+        out.append(f"agent.updates_per_step={args.updates_per_step}")
     return out + list(args.overrides)
 
 

@@ -46,6 +46,9 @@ class TrainConfig:
     checkpoint_every: write the checkpoint every this many episodes (and at the end).
     save_buffer: include the replay buffer in checkpoints (large; exact resume).
     torch_threads: intra-op threads for torch (the CI machine has 2 cores).
+    num_envs: flat setting: collect from this many envs at once (one batched
+        :class:`SwarmVectorEnv`); one update per collected transition unless
+        ``agent.updates_per_step`` says otherwise.
     env: overrides of SwarmConfig fields.  agent: overrides of hyper-parameters.
     """
 
@@ -60,6 +63,7 @@ class TrainConfig:
     checkpoint_every: int = 25
     save_buffer: bool = False
     torch_threads: int = 2
+    num_envs: int = 1
     env: dict[str, Any] = field(default_factory=dict)
     agent: dict[str, Any] = field(default_factory=dict)
 
@@ -70,11 +74,12 @@ class TrainConfig:
             raise ConfigError(f"unknown algorithm {self.algo!r}; choose from {', '.join(ALGORITHMS)}")
         if self.setting not in SETTINGS:
             raise ConfigError(f"unknown setting {self.setting!r}; choose from {', '.join(SETTINGS)}")
-        for name in ("episodes", "eval_every", "eval_episodes", "checkpoint_every", "torch_threads", "seed"):
+        for name in ("episodes", "eval_every", "eval_episodes", "checkpoint_every", "torch_threads", "seed",
+                     "num_envs"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ConfigError(f"{name} must be an integer, got {value!r}")
-            minimum = 1 if name in ("episodes", "torch_threads", "checkpoint_every") else 0
+            minimum = 1 if name in ("episodes", "torch_threads", "checkpoint_every", "num_envs") else 0
             if value < minimum:
                 raise ConfigError(f"{name} must be >= {minimum}, got {value}")
         if self.reward not in REWARD_MODES:
@@ -87,6 +92,8 @@ class TrainConfig:
             if self.algo not in MULTI_AGENT_ALGORITHMS:
                 raise ConfigError(f"setting {self.setting} supports --algo {', '.join(MULTI_AGENT_ALGORITHMS)}, "
                                   f"not {self.algo!r}")
+        if self.setting != "flat" and self.num_envs != 1:
+            raise ConfigError("num_envs > 1 is supported by the flat setting only (multi-agent learners step one env)")
         for name in ("save_buffer", "share"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from tqdm import tqdm
 
@@ -22,6 +23,7 @@ from agents.multi_agent import make_multi_agent
 from agents.registry import make_agent
 from swarm_env import FlatSwarmEnv
 from swarm_env.array_env import SwarmArrayEnv
+from swarm_env.vector import SwarmVectorEnv
 from train.config import ConfigError, TrainConfig, from_mapping, resolved
 from train.evaluate import evaluate, summarise
 from train.logs import CsvLog, Scalars, read_json, write_json
@@ -45,14 +47,42 @@ def token_layout(num_uavs: int) -> tuple[int, int, int]:
 
 
 def make_env(cfg: TrainConfig, evaluation: bool = False):
-    """The env of ``cfg.setting``: :class:`FlatSwarmEnv` or the per-UAV :class:`SwarmArrayEnv`.
+    """The env of ``cfg.setting``.
 
-    Evaluation envs always pay the team reward, so every setting reports the same figure.
+    flat: training collects from :class:`SwarmVectorEnv` with ``cfg.num_envs``
+    envs (equal, step for step, to that many :class:`FlatSwarmEnv` s), evaluation
+    uses one :class:`FlatSwarmEnv`.  Multi-agent settings: the per-UAV
+    :class:`SwarmArrayEnv`.  Evaluation envs always pay the team reward, so every
+    setting reports the same figure.
     """
     swarm = cfg.swarm_config()
     if cfg.setting == "flat":
-        return FlatSwarmEnv(swarm)
+        return FlatSwarmEnv(swarm) if evaluation else SwarmVectorEnv(swarm, num_envs=cfg.num_envs)
     return SwarmArrayEnv(swarm, reward_mode="shared" if evaluation else cfg.reward)
+
+
+_TOTALS = ("reward", "secrecy_rate", "energy_j", "penalty", "collisions", "out_of_area")
+
+
+def collect_episodes(env, agent, seeds: list[int]) -> tuple[dict[str, np.ndarray], int]:
+    """Run one episode in every env of ``env`` (a vector env with ``len(seeds)`` envs, or a
+    single multi-agent env and one seed), exploring and feeding the agent.
+
+    Returns per-env sums ``(B,)`` of the team reward and the info figures, and the slot count.
+    """
+    obs, _ = env.reset(seed=seeds if isinstance(env, SwarmVectorEnv) else seeds[0])
+    totals = {k: np.zeros(len(seeds)) for k in _TOTALS}
+    steps, done = 0, False
+    while not done:
+        action = agent.act(obs, explore=True)
+        next_obs, reward, terminated, truncated, info = env.step(action)
+        agent.observe(obs, action, reward, next_obs, terminated, truncated)
+        obs, done = next_obs, bool(np.all(np.logical_or(terminated, truncated)))
+        totals["reward"] += info["team_reward"]
+        for key in _TOTALS[1:]:
+            totals[key] += info[key]
+        steps += 1
+    return totals, steps
 
 
 def build_agent(cfg: TrainConfig, env):
@@ -63,8 +93,10 @@ def build_agent(cfg: TrainConfig, env):
                 cfg.setting, cfg.algo, env.num_agents, env.obs_dim, env.state_dim, env.act_dim, seed=cfg.seed,
                 overrides=cfg.agent, share=cfg.share, per_agent_reward=cfg.reward == "difference",
             )
+        obs_space = getattr(env, "single_observation_space", env.observation_space)
+        act_space = getattr(env, "single_action_space", env.action_space)
         return make_agent(
-            cfg.algo, env.observation_space.shape[0], env.action_space.shape[0], seed=cfg.seed,
+            cfg.algo, obs_space.shape[0], act_space.shape[0], seed=cfg.seed,
             overrides=cfg.agent, token_layout=token_layout(env.config.num_uavs),
         )
     except ValueError as exc:
@@ -144,57 +176,53 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     policy = lambda obs: agent.act(obs, explore=False)  # noqa: E731 - evaluation policy
 
     t0 = time.perf_counter() - wall_offset
-    bar = tqdm(total=cfg.episodes, initial=start, desc=f"{cfg.algo}", unit="ep", disable=not progress,
-               dynamic_ncols=True)
-    for episode in range(start, cfg.episodes):
-        obs, _ = env.reset(seed=episode_seed(cfg.seed, episode))
-        totals = dict.fromkeys(("reward", "secrecy_rate", "energy_j", "penalty", "collisions", "out_of_area"), 0.0)
-        steps, updates_before, ep_start = 0, agent.num_updates, time.perf_counter()
-        done = False
-        while not done:
-            action = agent.act(obs, explore=True)
-            next_obs, reward, terminated, truncated, info = env.step(action)
-            agent.observe(obs, action, reward, next_obs, terminated, truncated)
-            obs, done = next_obs, terminated or truncated
-            totals["reward"] += info.get("team_reward", reward)
-            for key in ("secrecy_rate", "energy_j", "penalty", "collisions", "out_of_area"):
-                totals[key] += info[key]
-            steps += 1
-        ep_time = time.perf_counter() - ep_start
-        row = {
-            "episode": episode + 1,
-            "env_steps": getattr(agent, "env_steps", (episode + 1) * steps),
-            "updates": agent.num_updates,
-            "reward": totals["reward"],
-            "secrecy_rate": totals["secrecy_rate"] / steps,
-            "energy_j": totals["energy_j"] / steps,
-            "penalty": totals["penalty"],
-            "collisions": totals["collisions"],
-            "out_of_area": totals["out_of_area"],
-            "wall_time_s": time.perf_counter() - t0,
-            "updates_per_s": (agent.num_updates - updates_before) / max(ep_time, 1e-9),
-        }
-        log.append(row)
-        scalars.log({k: float(row[k]) for k in ("reward", "secrecy_rate", "energy_j", "penalty")}, episode + 1, "train/")
-        bar.update(1)
+    bar = tqdm(total=cfg.episodes, initial=start, desc=f"{cfg.setting}/{cfg.algo}", unit="ep",
+               disable=not progress, dynamic_ncols=True)
+    episode = start
+    while episode < cfg.episodes:
+        batch = min(cfg.num_envs, cfg.episodes - episode)  # a short last batch still uses B envs, logs `batch`
+        seeds = [episode_seed(cfg.seed, episode + i) for i in range(cfg.num_envs)]
+        updates_before, batch_start = agent.num_updates, time.perf_counter()
+        totals, steps = collect_episodes(env, agent, seeds)
+        batch_time = time.perf_counter() - batch_start
+        for i in range(batch):
+            episode += 1
+            row = {
+                "episode": episode,
+                "env_steps": episode * steps,
+                "updates": agent.num_updates,
+                "reward": float(totals["reward"][i]),
+                "secrecy_rate": float(totals["secrecy_rate"][i]) / steps,
+                "energy_j": float(totals["energy_j"][i]) / steps,
+                "penalty": float(totals["penalty"][i]),
+                "collisions": float(totals["collisions"][i]),
+                "out_of_area": float(totals["out_of_area"][i]),
+                "wall_time_s": time.perf_counter() - t0,
+                "updates_per_s": (agent.num_updates - updates_before) / max(batch_time, 1e-9),
+            }
+            log.append(row)
+            scalars.log({k: float(row[k]) for k in ("reward", "secrecy_rate", "energy_j", "penalty")}, episode,
+                        "train/")
+        bar.update(batch)
         bar.set_postfix(reward=f"{row['reward']:.1f}", R_SE=f"{row['secrecy_rate']:.2f}",
                         E=f"{row['energy_j']:.0f}", upd_s=f"{row['updates_per_s']:.0f}")
 
-        last = episode + 1 == cfg.episodes
-        if (cfg.eval_every and (episode + 1) % cfg.eval_every == 0) or last:
+        last = episode == cfg.episodes
+        crossed = lambda period: period and (episode // period) > ((episode - batch) // period)  # noqa: E731
+        if crossed(cfg.eval_every) or last:
             s = summarise(evaluate(eval_env, policy, cfg.eval_episodes))
             eval_log.append({
-                "episode": episode + 1,
+                "episode": episode,
                 "secrecy_rate": s["secrecy_rate"]["mean"], "secrecy_rate_std": s["secrecy_rate"]["std"],
                 "energy_j": s["energy_j"]["mean"], "energy_j_std": s["energy_j"]["std"],
                 "reward": s["reward"]["mean"], "reward_std": s["reward"]["std"],
             })
-            scalars.log({k: s[k]["mean"] for k in ("reward", "secrecy_rate", "energy_j")}, episode + 1, "eval/")
-        if (episode + 1) % cfg.checkpoint_every == 0 or last:
+            scalars.log({k: s[k]["mean"] for k in ("reward", "secrecy_rate", "energy_j")}, episode, "eval/")
+        if crossed(cfg.checkpoint_every) or last:
             atomic_save(
                 {
                     "agent": agent.state_dict(include_buffer=cfg.save_buffer),
-                    "episode": episode + 1,
+                    "episode": episode,
                     "eval_rows": len(eval_log.rows()),
                     "wall_time_s": time.perf_counter() - t0,
                     "num_uavs": swarm.num_uavs,
@@ -210,4 +238,4 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
 
 
 __all__ = ["CHECKPOINT", "EVAL_COLUMNS", "PROGRESS_COLUMNS", "episode_seed", "load_agent_checkpoint",
-           "load_run_config", "make_env", "prepare_run", "token_layout", "train", "build_agent"]
+           "load_run_config", "make_env", "prepare_run", "token_layout", "train", "build_agent", "collect_episodes"]

@@ -1,0 +1,172 @@
+"""Natively vectorised envs: B episodes stepped as one batch through the batched physics.
+
+- :class:`SwarmVectorEnv`, a ``gymnasium.vector.VectorEnv`` of B :class:`FlatSwarmEnv` s.
+- :class:`SwarmArrayVectorEnv`, B :class:`SwarmArrayEnv` s (per-UAV observations
+  ``(B, K, 4K + 6)``, actions ``(B, K, 4)``, team rewards ``(B,)``, state ``(B, 3K + 2)``).
+
+Both give exactly the observations, rewards and infos of B separate envs reset
+with seeds ``seed + i`` (the noise is counter-based, see
+:mod:`swarm_env.counter_rng`).  Autoreset follows Gymnasium's default
+``NEXT_STEP`` mode: the step after an episode ends resets that env, ignores its
+action and returns its first observation with reward 0.  Stepping has no Python
+loop over envs; resets loop over the envs being reset (once per episode).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+from swarm_env.array_env import MultiAgentObs
+from swarm_env.config import SwarmConfig
+from swarm_env.simulator import ACTION_DIM, SWARM_INFO_KEYS, StepOutcome, SwarmSimulator, obs_dim, state_dim
+
+INFO_KEYS = SWARM_INFO_KEYS + ("penalty", "team_reward")
+
+
+class _BatchedSwarm:
+    """Shared core: validation, team reward, infos and autoreset over a :class:`SwarmSimulator`."""
+
+    def __init__(self, config: SwarmConfig, num_envs: int) -> None:
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        self.config = config
+        self.num_envs = num_envs
+        self.sim = SwarmSimulator(config, num_envs)
+        self._needs_reset = np.ones(num_envs, dtype=bool)
+
+    def _seeds(self, seed: int | Sequence[int] | None) -> list[int | None]:
+        if seed is None:
+            return [None] * self.num_envs
+        if isinstance(seed, (int, np.integer)):
+            return [int(seed) + i for i in range(self.num_envs)]
+        seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"need {self.num_envs} seeds, got {len(seeds)}")
+        return seeds
+
+    def _reset_envs(self, indices: np.ndarray, seeds: Sequence[int | None]) -> None:
+        for i, s in zip(indices, seeds):
+            self.sim.reset(int(i), s)
+        self._needs_reset[indices] = False
+
+    def _validated(self, joint: np.ndarray) -> np.ndarray:
+        k = self.config.num_uavs
+        if joint.shape != (self.num_envs, k, ACTION_DIM):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {k * ACTION_DIM}) or "
+                             f"({self.num_envs}, {k}, {ACTION_DIM}), got {joint.shape}")
+        bad = ~np.all(np.isfinite(joint), axis=(1, 2))
+        if np.any(bad):
+            raise ValueError(f"actions of envs {np.flatnonzero(bad).tolist()} contain NaN or inf")
+        return np.clip(joint, -1.0, 1.0)
+
+    def _infos(self, outcome: StepOutcome | None) -> dict[str, np.ndarray]:
+        cfg = self.config
+        if outcome is None:
+            m = self.sim.initial_metrics()
+            zeros = np.zeros(self.num_envs)
+            energy = coll = oob = penalty = team = zeros
+        else:
+            m = outcome.metrics
+            energy = outcome.uav_energy.sum(axis=1)
+            coll = outcome.collisions.sum(axis=1) / 2.0
+            oob = outcome.out_of_area.sum(axis=1)
+            penalty = outcome.penalty.sum(axis=1)
+            team = cfg.secrecy_weight * m.secrecy_rate + outcome.rewards.sum(axis=1)
+        return {
+            "secrecy_rate": np.array(m.secrecy_rate, dtype=np.float64),
+            "rate_bs": np.array(m.rate_bs, dtype=np.float64),
+            "rate_eve": np.array(m.rate_eve, dtype=np.float64),
+            "gain_bs": np.array(m.gain_bs, dtype=np.float64),
+            "gain_eve": np.array(m.gain_eve, dtype=np.float64),
+            "energy_j": energy, "collisions": coll, "out_of_area": oob, "penalty": penalty,
+            "team_reward": np.asarray(team, dtype=np.float64),
+        }
+
+    def _reset(self, seed) -> dict[str, np.ndarray]:
+        self._reset_envs(np.arange(self.num_envs), self._seeds(seed))
+        return self._infos(None)
+
+    def _step(self, joint: np.ndarray):
+        joint = self._validated(np.asarray(joint, dtype=np.float64))
+        resetting = self._needs_reset.copy()
+        outcome = self.sim.step(joint)
+        infos = self._infos(outcome)
+        rewards = infos["team_reward"].copy()
+        truncated = self.sim.slot >= self.config.episode_length
+        if np.any(resetting):
+            idx = np.flatnonzero(resetting)
+            self._reset_envs(idx, [None] * len(idx))
+            fresh = self._infos(None)
+            for key in infos:
+                infos[key][idx] = fresh[key][idx]
+            rewards[idx] = 0.0
+            truncated[idx] = False
+        self._needs_reset = truncated.copy()
+        return rewards, np.zeros(self.num_envs, dtype=bool), truncated, infos
+
+
+class SwarmVectorEnv(_BatchedSwarm, VectorEnv):
+    """``gymnasium.vector.VectorEnv`` of B flat envs (:class:`FlatSwarmEnv`), batched.
+
+    observations ``(B, 3K + 2)``, actions ``(B, 4K)``, rewards ``(B,)`` (the team
+    reward), infos: a dict of ``(B,)`` arrays with Gymnasium's ``_key`` masks.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, config: SwarmConfig | None = None, num_envs: int = 1, **overrides: Any) -> None:
+        config = config if config is not None else SwarmConfig()
+        if overrides:
+            config = SwarmConfig.from_dict({**config.to_dict(), **overrides})
+        _BatchedSwarm.__init__(self, config, num_envs)
+        k = config.num_uavs
+        self.single_observation_space = spaces.Box(-1.0, 1.0, (state_dim(k),), np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM * k,), np.float32)
+        self.observation_space = spaces.Box(-1.0, 1.0, (num_envs, state_dim(k)), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (num_envs, ACTION_DIM * k), np.float32)
+
+    def _masked(self, infos: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        mask = np.ones(self.num_envs, dtype=bool)
+        return {**infos, **{f"_{key}": mask for key in infos}}
+
+    def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):
+        infos = self._reset(seed)
+        return self.sim.states(), self._masked(infos)
+
+    def step(self, actions):
+        arr = np.asarray(actions, dtype=np.float64)
+        if arr.ndim == 2 and arr.shape[1] == ACTION_DIM * self.config.num_uavs:
+            arr = arr.reshape(self.num_envs, self.config.num_uavs, ACTION_DIM)
+        rewards, terms, truncs, infos = self._step(arr)
+        return self.sim.states(), rewards, terms, truncs, self._masked(infos)
+
+
+class SwarmArrayVectorEnv(_BatchedSwarm):
+    """B per-UAV envs (:class:`SwarmArrayEnv`, shared reward), batched, for multi-agent trainers.
+
+    ``reset(seed)`` -> ``(MultiAgentObs(state (B, S), obs (B, K, D)), infos)``;
+    ``step(actions (B, K, 4))`` -> ``(MultiAgentObs, team rewards (B,), terminated (B,), truncated (B,), infos)``.
+    """
+
+    def __init__(self, config: SwarmConfig | None = None, num_envs: int = 1) -> None:
+        super().__init__(config if config is not None else SwarmConfig(), num_envs)
+        k = self.config.num_uavs
+        self.num_agents, self.obs_dim, self.state_dim, self.act_dim = k, obs_dim(k), state_dim(k), ACTION_DIM
+
+    def _observe(self) -> MultiAgentObs:
+        return MultiAgentObs(self.sim.states(), self.sim.observations())
+
+    def reset(self, seed: int | Sequence[int] | None = None):
+        infos = self._reset(seed)
+        return self._observe(), infos
+
+    def step(self, actions):
+        rewards, terms, truncs, infos = self._step(np.asarray(actions, dtype=np.float64))
+        return self._observe(), rewards, terms, truncs, infos
+
+
+__all__ = ["INFO_KEYS", "SwarmArrayVectorEnv", "SwarmVectorEnv"]
