@@ -71,8 +71,13 @@ def array_centre(positions: np.ndarray) -> np.ndarray:
 def pairwise_distances(positions: np.ndarray) -> np.ndarray:
     """d_kl ``(..., K, K)`` m between every pair of UAVs."""
     pos = np.asarray(positions, dtype=np.float64)
-    diff = pos[..., :, None, :] - pos[..., None, :, :]
-    return np.sqrt(np.sum(diff * diff, axis=-1))
+    # Per axis on (..., K, K) planes: the same sums as over a (..., K, K, 3) difference, 5x faster.
+    squared = 0.0
+    for axis in range(pos.shape[-1]):
+        c = pos[..., axis]
+        diff = c[..., :, None] - c[..., None, :]
+        squared = squared + diff * diff
+    return np.sqrt(squared)
 
 
 # ----------------------------------------------------------------- array factor, gain
@@ -111,9 +116,16 @@ def _array_factor(offsets, w, steer, direction, config: SwarmConfig) -> np.ndarr
     return np.sum(w * np.exp(1j * phase), axis=-1)
 
 
-def _radiation_integral(pos, offsets, w, steer, config: SwarmConfig) -> np.ndarray:
+def _sin_over_x(x: np.ndarray) -> np.ndarray:
+    """sin(x)/x with the limit 1 at 0 (np.sinc's pi scaling and checks cost twice as much)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(x == 0.0, 1.0, np.sin(x) / x)
+
+
+def _radiation_integral(pos, offsets, w, steer, config: SwarmConfig, distances=None) -> np.ndarray:
     psi = -config.phase_constant * np.einsum("...kd,...d->...k", offsets, steer)
-    kernel = np.sinc(config.phase_constant * pairwise_distances(pos) / np.pi)  # sin(x)/x
+    distances = pairwise_distances(pos) if distances is None else distances
+    kernel = _sin_over_x(config.phase_constant * distances)
     # Re(a^H S a) with S real symmetric splits into the cos and sin parts of a.
     a_cos, a_sin = w * np.cos(psi), w * np.sin(psi)
     quad = np.einsum("...k,...kl,...l->...", a_cos, kernel, a_cos) + np.einsum(
@@ -232,14 +244,16 @@ class SecrecyMetrics:
 
 
 def secrecy_metrics(
-    positions: np.ndarray, weights: np.ndarray, eve_position: np.ndarray, config: SwarmConfig
+    positions: np.ndarray, weights: np.ndarray, eve_position: np.ndarray, config: SwarmConfig,
+    distances: np.ndarray | None = None,
 ) -> SecrecyMetrics:
     """Gains, rates and secrecy rate of the array for one slot (eqs. (1)-(13)).
 
     positions ``(..., K, 3)`` m, weights ``(..., K)`` in [0, 1] (the excitation
     current weights I_k), eve_position ``(..., 3)`` m.  The beam is steered at
     the base station from the array centre; the eavesdropper sees the same
-    beam from its own direction.
+    beam from its own direction.  ``distances`` optionally passes
+    :func:`pairwise_distances` of ``positions`` when the caller has them already.
     """
     pos, w = _as_swarm(positions, weights)
     eve = _as_points("eve_position", eve_position)
@@ -248,7 +262,7 @@ def secrecy_metrics(
     offsets = pos - centre[..., None, :]
     to_bs = unit_vector(bs - centre)
     to_eve = unit_vector(eve - centre)
-    integral = _radiation_integral(pos, offsets, w, to_bs, config)
+    integral = _radiation_integral(pos, offsets, w, to_bs, config, distances)
     radiates = integral > _TINY
     scale = np.where(radiates, 4.0 * np.pi / np.where(radiates, integral, 1.0), 0.0)
     # Towards the steering direction every phase cancels: AF = sum_k I_k exactly.

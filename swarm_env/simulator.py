@@ -169,9 +169,9 @@ class SwarmSimulator:
         self.eve = gauss_markov_step(self.eve, noise, cfg)
         self.slot = self.slot + 1
 
-        metrics = physics.secrecy_metrics(new, self.weights, eve_position_3d(self.eve.position_xy), cfg)
-        uav_energy = cfg.slot_duration * physics.flight_power(flown, cfg)
         dist = physics.pairwise_distances(new)
+        metrics = physics.secrecy_metrics(new, self.weights, eve_position_3d(self.eve.position_xy), cfg, dist)
+        uav_energy = cfg.slot_duration * physics.flight_power(flown, cfg)
         # 0.1 mm slack: float32 actions put a formation at exactly D_min a few um short of it.
         close = (dist < cfg.min_separation - COLLISION_SLACK_M) & ~np.eye(cfg.num_uavs, dtype=bool)
         collisions = close.sum(axis=-1).astype(np.float64)
