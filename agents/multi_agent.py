@@ -85,18 +85,21 @@ class _MultiAgentBase:
         self.rng = np.random.default_rng(seed + 1)
         self.env_steps = 0
 
-    def _split(self, observation: Any) -> tuple[np.ndarray, np.ndarray]:
+    def _split(self, observation: Any) -> tuple[np.ndarray, np.ndarray, bool]:
+        """``(state (B, S), obs (B, K, D), batched)`` from one env's or B envs' observation."""
         state, obs = observation
         obs = np.asarray(obs, dtype=np.float32)
-        if obs.shape != (self.num_agents, self.obs_dim):
-            raise ValueError(f"obs must have shape ({self.num_agents}, {self.obs_dim}), got {obs.shape}")
-        return np.asarray(state, dtype=np.float32).reshape(self.state_dim), obs
+        batched = obs.ndim == 3
+        obs = obs.reshape(-1, *obs.shape[-2:])
+        if obs.shape[1:] != (self.num_agents, self.obs_dim):
+            raise ValueError(f"obs must have shape ([B,] {self.num_agents}, {self.obs_dim}), got {np.shape(observation[1])}")
+        return np.asarray(state, dtype=np.float32).reshape(obs.shape[0], self.state_dim), obs, batched
 
     def _warming_up(self) -> bool:
         return self.env_steps < self.cfg.learning_starts
 
-    def _random_actions(self) -> np.ndarray:
-        return self.rng.uniform(-1.0, 1.0, (self.num_agents, self.act_dim)).astype(np.float32)
+    def _random_actions(self, n: int) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, (n, self.num_agents, self.act_dim)).astype(np.float32)
 
 
 class CTDETD3(_MultiAgentBase):
@@ -135,30 +138,35 @@ class CTDETD3(_MultiAgentBase):
 
     # ----------------------------------------------------------------- acting
     def act(self, observation: Any, explore: bool) -> np.ndarray:
-        """``(K, A)`` actions in [-1, 1]; each row from that UAV's own observation."""
-        _, obs = self._split(observation)
+        """``(K, A)`` actions in [-1, 1] (``(B, K, A)`` for B envs); row k from UAV k's own observation."""
+        _, obs, batched = self._split(observation)
         if explore and self._warming_up():
-            return self._random_actions()
-        with torch.inference_mode():
-            a = self.actors(torch.as_tensor(obs, device=self.device)[None], generator=self.generator)[0]
-            if explore and self.cfg.exploration_noise > 0:
-                a = a + self.cfg.exploration_noise * torch.randn(a.shape, generator=self.generator, device=self.device)
-            return a.clamp(-1.0, 1.0).cpu().numpy()
+            a = self._random_actions(obs.shape[0])
+        else:
+            with torch.inference_mode():
+                t = self.actors(torch.as_tensor(obs, device=self.device), generator=self.generator)
+                if explore and self.cfg.exploration_noise > 0:
+                    t = t + self.cfg.exploration_noise * torch.randn(t.shape, generator=self.generator,
+                                                                     device=self.device)
+                a = t.clamp(-1.0, 1.0).cpu().numpy()
+        return a if batched else a[0]
 
-    def observe(self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: bool,
-                truncated: bool) -> dict[str, float]:
-        """Store one env step; run ``updates_per_step`` updates once warm.
-        ``reward``: the team reward (scalar or (K,) of equal values) or per-agent (K,)."""
-        state, obs = self._split(observation)
-        next_state, next_obs = self._split(next_observation)
-        reward = np.asarray(reward, dtype=np.float32).reshape(-1)
-        stored = reward if self.per_agent_reward else reward.mean()
-        self.buffer.add(np.concatenate([state, obs.reshape(-1)]), np.asarray(action).reshape(-1), stored,
-                        np.concatenate([next_state, next_obs.reshape(-1)]), float(terminated))
-        self.env_steps += 1
+    def observe(self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: Any,
+                truncated: Any) -> dict[str, float]:
+        """Store one env step (or B); run ``updates_per_step`` updates per env step once warm.
+        ``reward``: the team reward (scalar, or (K,) of equal values) or per-agent (K,); (B,) / (B, K) for B envs."""
+        state, obs, batched = self._split(observation)
+        next_state, next_obs, _ = self._split(next_observation)
+        n = obs.shape[0]
+        reward = np.asarray(reward, dtype=np.float32).reshape(n, -1)
+        stored = reward if self.per_agent_reward else reward.mean(axis=1)
+        self.buffer.add(np.concatenate([state, obs.reshape(n, -1)], axis=1), np.asarray(action).reshape(n, -1),
+                        stored, np.concatenate([next_state, next_obs.reshape(n, -1)], axis=1),
+                        np.asarray(terminated, dtype=np.float32).reshape(n))
+        self.env_steps += n
         if len(self.buffer) < max(self.cfg.learning_starts, self.cfg.batch_size):
             return {}
-        infos = [self.update(self.buffer.sample(self.cfg.batch_size)) for _ in range(self.updates_per_step)]
+        infos = [self.update(self.buffer.sample(self.cfg.batch_size)) for _ in range(n * self.updates_per_step)]
         return {k: float(np.mean([i[k] for i in infos if k in i])) for k in infos[-1]}
 
     # --------------------------------------------------------------- learning
@@ -287,35 +295,43 @@ class IndependentTD3(_MultiAgentBase):
         return sum(learner.num_updates for learner in self.learners)
 
     def _inputs(self, obs: np.ndarray) -> np.ndarray:
-        return np.concatenate([obs, self._ids], axis=1) if self.share else obs
+        """``(B, K, D)`` -> ``(B, K, D + K)`` with the one-hot ids when shared."""
+        if not self.share:
+            return obs
+        return np.concatenate([obs, np.broadcast_to(self._ids, (obs.shape[0],) + self._ids.shape)], axis=2)
 
     def act(self, observation: Any, explore: bool) -> np.ndarray:
-        _, obs = self._split(observation)
+        """``(K, A)`` actions (``(B, K, A)`` for B envs), each UAV from its own observation."""
+        _, obs, batched = self._split(observation)
+        n, k = obs.shape[0], self.num_agents
         if explore and self._warming_up():
-            return self._random_actions()
-        x = self._inputs(obs)
-        if self.share:
-            return self.learners[0].act(x, explore)
-        return np.stack([self.learners[i].act(x[i], explore) for i in range(self.num_agents)])
+            a = self._random_actions(n)
+        elif self.share:
+            a = self.learners[0].act(self._inputs(obs).reshape(n * k, -1), explore).reshape(n, k, self.act_dim)
+        else:
+            a = np.stack([self.learners[i].act(obs[:, i], explore) for i in range(k)], axis=1)
+        return a if batched else a[0]
 
-    def observe(self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: bool,
-                truncated: bool) -> dict[str, float]:
-        _, obs = self._split(observation)
-        _, next_obs = self._split(next_observation)
-        k = self.num_agents
-        rewards = np.broadcast_to(np.asarray(reward, dtype=np.float32).reshape(-1), (k,))
-        x, nx, action = self._inputs(obs), self._inputs(next_obs), np.asarray(action).reshape(k, self.act_dim)
-        done = np.full(k, float(terminated))
+    def observe(self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: Any,
+                truncated: Any) -> dict[str, float]:
+        _, obs, _ = self._split(observation)
+        _, next_obs, _ = self._split(next_observation)
+        n, k = obs.shape[0], self.num_agents
+        rewards = np.broadcast_to(np.asarray(reward, dtype=np.float32).reshape(n, -1), (n, k))
+        x, nx = self._inputs(obs), self._inputs(next_obs)
+        action = np.asarray(action).reshape(n, k, self.act_dim)
+        done = np.broadcast_to(np.asarray(terminated, dtype=np.float32).reshape(n, 1), (n, k))
         if self.share:
-            self.buffers[0].add(x, action, rewards, nx, done)
+            self.buffers[0].add(x.reshape(n * k, -1), action.reshape(n * k, -1), rewards.reshape(-1),
+                                nx.reshape(n * k, -1), done.reshape(-1))
         else:
             for i in range(k):
-                self.buffers[i].add(x[i], action[i], rewards[i], nx[i], done[i])
-        self.env_steps += 1
+                self.buffers[i].add(x[:, i], action[:, i], rewards[:, i], nx[:, i], done[:, i])
+        self.env_steps += n
         infos = []
         for learner, buffer in zip(self.learners, self.buffers):
             if len(buffer) >= max(self.cfg.batch_size, self.cfg.learning_starts * (k if self.share else 1)):
-                infos += [learner.update(buffer.sample(self.cfg.batch_size)) for _ in range(self.updates_per_step)]
+                infos += [learner.update(buffer.sample(self.cfg.batch_size)) for _ in range(n * self.updates_per_step)]
         if not infos:
             return {}
         return {key: float(np.mean([i[key] for i in infos if key in i])) for key in infos[-1]}

@@ -86,6 +86,9 @@ class _BatchedSwarm:
             "team_reward": np.asarray(team, dtype=np.float64),
         }
 
+    def close(self, **kwargs: Any) -> None:
+        """Nothing to release (no renderer, no subprocess)."""
+
     def _reset(self, seed) -> dict[str, np.ndarray]:
         self._reset_envs(np.arange(self.num_envs), self._seeds(seed))
         return self._infos(None)

@@ -117,8 +117,14 @@ def test_num_envs_collects_batches_with_one_update_per_transition(tmp_path):
     assert main(["train", "--algo", "td3", "--episodes", "3", "--updates-per-step", "2", "--out", str(run2)]
                 + TINY) == 0
     assert int(rows(run2 / "progress.csv")[-1]["updates"]) == 2 * (30 - 20 + 1)
-    assert main(["train", "--setting", "ctde", "--algo", "td3", "--num-envs", "2", "--out",
-                 str(tmp_path / "bad")] + TINY) == 2
+    assert main(["train", "--setting", "ctde", "--algo", "td3", "--num-envs", "2", "--reward", "difference",
+                 "--out", str(tmp_path / "bad")] + TINY) == 2
+    for setting in ("ctde", "independent"):
+        run3 = tmp_path / setting
+        assert main(["train", "--setting", setting, "--algo", "td3", "--episodes", "4", "--num-envs", "2",
+                     "--out", str(run3)] + TINY) == 0
+        progress = rows(run3 / "progress.csv")
+        assert len(progress) == 4 and int(progress[-1]["updates"]) > 0
 
 
 def test_benchmarks_quick_writes_valid_json(tmp_path):

@@ -46,9 +46,8 @@ class TrainConfig:
     checkpoint_every: write the checkpoint every this many episodes (and at the end).
     save_buffer: include the replay buffer in checkpoints (large; exact resume).
     torch_threads: intra-op threads for torch (the CI machine has 2 cores).
-    num_envs: flat setting: collect from this many envs at once (one batched
-        :class:`SwarmVectorEnv`); one update per collected transition unless
-        ``agent.updates_per_step`` says otherwise.
+    num_envs: collect from this many envs at once (one batched vector env); one
+        update per collected transition (env step) unless ``agent.updates_per_step`` says otherwise.
     env: overrides of SwarmConfig fields.  agent: overrides of hyper-parameters.
     """
 
@@ -92,8 +91,9 @@ class TrainConfig:
             if self.algo not in MULTI_AGENT_ALGORITHMS:
                 raise ConfigError(f"setting {self.setting} supports --algo {', '.join(MULTI_AGENT_ALGORITHMS)}, "
                                   f"not {self.algo!r}")
-        if self.setting != "flat" and self.num_envs != 1:
-            raise ConfigError("num_envs > 1 is supported by the flat setting only (multi-agent learners step one env)")
+        if self.setting != "flat" and self.num_envs > 1 and self.reward != "shared":
+            raise ConfigError("num_envs > 1 with reward='difference' is not supported: the batched "
+                              "multi-agent env pays the shared team reward")
         for name in ("save_buffer", "share"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")

@@ -23,7 +23,7 @@ from agents.multi_agent import make_multi_agent
 from agents.registry import make_agent
 from swarm_env import FlatSwarmEnv
 from swarm_env.array_env import SwarmArrayEnv
-from swarm_env.vector import SwarmVectorEnv
+from swarm_env.vector import SwarmArrayVectorEnv, SwarmVectorEnv
 from train.config import ConfigError, TrainConfig, from_mapping, resolved
 from train.evaluate import evaluate, summarise
 from train.logs import CsvLog, Scalars, read_json, write_json
@@ -52,12 +52,14 @@ def make_env(cfg: TrainConfig, evaluation: bool = False):
     flat: training collects from :class:`SwarmVectorEnv` with ``cfg.num_envs``
     envs (equal, step for step, to that many :class:`FlatSwarmEnv` s), evaluation
     uses one :class:`FlatSwarmEnv`.  Multi-agent settings: the per-UAV
-    :class:`SwarmArrayEnv`.  Evaluation envs always pay the team reward, so every
+    :class:`SwarmArrayEnv`, or :class:`SwarmArrayVectorEnv` for ``num_envs > 1``.  Evaluation envs always pay the team reward, so every
     setting reports the same figure.
     """
     swarm = cfg.swarm_config()
     if cfg.setting == "flat":
         return FlatSwarmEnv(swarm) if evaluation else SwarmVectorEnv(swarm, num_envs=cfg.num_envs)
+    if not evaluation and cfg.num_envs > 1:
+        return SwarmArrayVectorEnv(swarm, num_envs=cfg.num_envs)
     return SwarmArrayEnv(swarm, reward_mode="shared" if evaluation else cfg.reward)
 
 
@@ -70,7 +72,7 @@ def collect_episodes(env, agent, seeds: list[int]) -> tuple[dict[str, np.ndarray
 
     Returns per-env sums ``(B,)`` of the team reward and the info figures, and the slot count.
     """
-    obs, _ = env.reset(seed=seeds if isinstance(env, SwarmVectorEnv) else seeds[0])
+    obs, _ = env.reset(seed=seeds if hasattr(env, "num_envs") else seeds[0])  # vector envs take B seeds
     totals = {k: np.zeros(len(seeds)) for k in _TOTALS}
     steps, done = 0, False
     while not done:
