@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import os
 import tempfile
-from typing import Any
+from typing import IO, Any, Callable
 
 import numpy as np
 import torch
 
-__all__ = ["atomic_save", "load_checkpoint", "SAFE_NUMPY_GLOBALS"]
+__all__ = ["atomic_save", "atomic_write", "load_checkpoint", "SAFE_NUMPY_GLOBALS"]
 
 
 def _numpy_globals() -> list[Any]:
@@ -47,21 +47,23 @@ def _fsync_dir(d: str) -> None:
         pass
 
 
-def atomic_save(obj: Any, path: str | os.PathLike[str]) -> None:
-    """``torch.save(obj)`` to ``path`` atomically (all or nothing).
+def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], None]) -> None:
+    """Write ``path`` all or nothing: ``write(f)`` fills a temp file in the same
+    folder, which is fsynced and renamed over ``path``.
 
-    On any failure (including KeyboardInterrupt, or ``obj`` failing to
-    pickle) the temp file is removed and an existing ``path`` is untouched.
+    On any failure (including KeyboardInterrupt) the temp file is removed and
+    an existing ``path`` is untouched.  The file gets the usual umask mode.
     """
     path = os.fspath(path)
     d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".tmp-" + os.path.basename(path) + "-", dir=d)
     try:
         umask = os.umask(0)
         os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a checkpoint gets the usual mode
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600
         with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
+            write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -70,6 +72,11 @@ def atomic_save(obj: Any, path: str | os.PathLike[str]) -> None:
             os.unlink(tmp)
         raise
     _fsync_dir(d)
+
+
+def atomic_save(obj: Any, path: str | os.PathLike[str]) -> None:
+    """``torch.save(obj)`` to ``path`` atomically (see :func:`atomic_write`)."""
+    atomic_write(path, lambda f: torch.save(obj, f))
 
 
 def load_checkpoint(path: str | os.PathLike[str], map_location: str | torch.device = "cpu") -> Any:

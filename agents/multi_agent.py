@@ -29,12 +29,11 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from agents.buffer import ReplayBuffer
 from agents.networks import TwinCritic
-from agents.td3 import TD3, TD3Config, _adam, _takes_generator
+from agents.td3 import TD3, TD3Config, _adam, _takes_generator, critic_step, smoothed_target_action, td_target
 
 ActorFactory = Callable[[int, int], nn.Module]  # (in_dim, act_dim) -> actor module
 
@@ -190,22 +189,15 @@ class CTDETD3(_MultiAgentBase):
         b = state.shape[0]
         reps = k if self.per_agent_reward else 1
         with torch.no_grad():
-            next_act = self.actors_target(next_obs, generator=self.generator)
-            if cfg.target_smoothing and cfg.policy_noise > 0:  # on every agent's target action
-                noise = torch.randn(next_act.shape, generator=self.generator, device=self.device)
-                next_act = (next_act + (noise * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)).clamp(-1, 1)
+            # Smoothing noise on every agent's target action.
+            next_act = smoothed_target_action(self.actors_target(next_obs, generator=self.generator), cfg,
+                                              self.generator)
             next_joint = next_act.reshape(b, k * self.act_dim).repeat(reps, 1)
-            tq1, tq2 = self.critic_target(self._critic_input(next_state), next_joint)
-            target_q = torch.minimum(tq1, tq2) if tq2 is not None else tq1
             r = reward.T.reshape(-1) if self.per_agent_reward else reward
-            y = r + cfg.gamma * (1.0 - done.repeat(reps)) * target_q
-        q1, q2 = self.critic(self._critic_input(state), action.repeat(reps, 1))
-        critic_loss = F.mse_loss(q1, y) + (F.mse_loss(q2, y) if q2 is not None else 0.0)
-        self.critic_opt.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        self.critic_opt.step()
+            y = td_target(self.critic_target, self._critic_input(next_state), next_joint, r, done.repeat(reps),
+                          cfg.gamma)
+        info = critic_step(self.critic, self.critic_opt, self._critic_input(state), action.repeat(reps, 1), y)
         self.num_updates += 1
-        info = {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item()}
         if self.num_updates % cfg.policy_delay == 0:
             info["actor_loss"] = self.actor_step(state, obs, action, range(k))
             with torch.no_grad():
@@ -365,20 +357,13 @@ def make_multi_agent(setting: str, algo: str, num_agents: int, obs_dim: int, sta
     """
     from agents.diffusion import DiffusionActor
     from agents.networks import MLPActor
-    from agents.registry import _coerce, _specs
+    from agents.registry import parse_overrides
 
     if setting not in MULTI_AGENT_SETTINGS:
         raise ValueError(f"unknown multi-agent setting {setting!r}; valid: {', '.join(MULTI_AGENT_SETTINGS)}")
     if algo not in MULTI_AGENT_ALGORITHMS:
         raise ValueError(f"{setting} supports the algorithms {', '.join(MULTI_AGENT_ALGORITHMS)}, not {algo!r}")
-    specs = _specs(algo)
-    overrides = dict(overrides or {})
-    unknown = sorted(set(overrides) - set(specs))
-    if unknown:
-        raise ValueError(f"unknown {algo} override key(s) {unknown}; valid: {', '.join(sorted(specs))}")
-    values = {key: _coerce(algo, key, v, specs[key][0]) for key, v in overrides.items()}
-    cfg_fields = {f for f in TD3Config.__dataclass_fields__}
-    cfg = TD3Config(**{key: v for key, v in values.items() if key in cfg_fields})
+    cfg, values = parse_overrides(algo, overrides)
     updates_per_step = values.get("updates_per_step", 1)
     if algo == "gdmtd3":
         diffusion = {key: values[key] for key in ("denoising_steps", "schedule", "beta_min", "beta_max") if key in values}

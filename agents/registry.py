@@ -28,7 +28,7 @@ from agents.ppo import PPO, PPOConfig
 from agents.sac import SAC, SACConfig
 from agents.td3 import TD3Config, make_ddpg, make_gdmtd3, make_td3, make_transformer_td3
 
-__all__ = ["ALGORITHMS", "make_agent", "algorithm_defaults"]
+__all__ = ["ALGORITHMS", "make_agent", "algorithm_defaults", "parse_overrides"]
 
 ALGORITHMS = ("gdmtd3", "td3", "ddpg", "transformer_td3", "sac", "ppo")
 
@@ -110,6 +110,22 @@ def algorithm_defaults(algo: str) -> dict[str, Any]:
     return {k: list(d) if isinstance(d, tuple) else d for k, (_, d) in _specs(algo).items()}
 
 
+def parse_overrides(algo: str, overrides: Mapping[str, Any] | None) -> tuple[Any, dict[str, Any]]:
+    """Validate ``overrides`` for ``algo``: its config dataclass and the extra construction
+    arguments (``updates_per_step``, diffusion or transformer sizes).  ValueError names a bad key."""
+    _check_algo(algo)
+    specs = _specs(algo)
+    overrides = dict(overrides or {})
+    unknown = sorted(set(overrides) - set(specs))
+    if unknown:
+        raise ValueError(f"unknown {algo} override key(s) {unknown}; valid: {', '.join(sorted(specs))}")
+    values = {k: _coerce(algo, k, v, specs[k][0]) for k, v in overrides.items()}
+    cfg_cls = _CONFIG_CLS[algo]
+    cfg_fields = {f.name for f in dataclasses.fields(cfg_cls)}
+    cfg = cfg_cls(**{k: v for k, v in values.items() if k in cfg_fields})
+    return cfg, {k: v for k, v in values.items() if k not in cfg_fields}
+
+
 def make_agent(algo: str, obs_dim: int, act_dim: int, seed: int = 0,
                overrides: Mapping[str, Any] | None = None,
                token_layout: tuple[int, int, int] | None = None) -> Agent:
@@ -122,17 +138,7 @@ def make_agent(algo: str, obs_dim: int, act_dim: int, seed: int = 0,
     (listing the valid ones), a value of the wrong type (naming the key) or
     an invalid value (the config's own validation).
     """
-    _check_algo(algo)
-    specs = _specs(algo)
-    overrides = dict(overrides or {})
-    unknown = sorted(set(overrides) - set(specs))
-    if unknown:
-        raise ValueError(f"unknown {algo} override key(s) {unknown}; valid: {', '.join(sorted(specs))}")
-    values = {k: _coerce(algo, k, v, specs[k][0]) for k, v in overrides.items()}
-    cfg_cls = _CONFIG_CLS[algo]
-    cfg_fields = {f.name for f in dataclasses.fields(cfg_cls)}
-    cfg = cfg_cls(**{k: v for k, v in values.items() if k in cfg_fields})
-    extras = {k: v for k, v in values.items() if k not in cfg_fields}
+    cfg, extras = parse_overrides(algo, overrides)
 
     if algo == "ppo":
         return PPO(obs_dim, act_dim, cfg, seed=seed)

@@ -90,6 +90,33 @@ def _adam(params: Any, lr: float) -> torch.optim.Adam:
         return torch.optim.Adam(params, lr=lr)
 
 
+def smoothed_target_action(next_act: torch.Tensor, cfg: TD3Config, generator: torch.Generator) -> torch.Tensor:
+    """Target policy smoothing (eq. 25): clipped Gaussian noise per action dimension."""
+    if not (cfg.target_smoothing and cfg.policy_noise > 0):
+        return next_act
+    noise = torch.randn(next_act.shape, generator=generator, device=next_act.device)
+    return (next_act + (noise * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)).clamp(-1.0, 1.0)
+
+
+def td_target(critic_target: TwinCritic, next_obs: torch.Tensor, next_act: torch.Tensor, reward: torch.Tensor,
+              done: torch.Tensor, gamma: float) -> torch.Tensor:
+    """y = r + gamma (1 - done) min_i Q'_i(s', a') (eq. 24; one critic for DDPG)."""
+    tq1, tq2 = critic_target(next_obs, next_act)
+    target_q = torch.minimum(tq1, tq2) if tq2 is not None else tq1
+    return reward + gamma * (1.0 - done) * target_q
+
+
+def critic_step(critic: TwinCritic, opt: torch.optim.Optimizer, obs: torch.Tensor, act: torch.Tensor,
+                y: torch.Tensor) -> dict[str, float]:
+    """One Adam step on the critics' TD loss (eq. 27); returns critic_loss and q_mean."""
+    q1, q2 = critic(obs, act)
+    critic_loss = F.mse_loss(q1, y) + (F.mse_loss(q2, y) if q2 is not None else 0.0)
+    opt.zero_grad(set_to_none=True)
+    critic_loss.backward()
+    opt.step()
+    return {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item()}
+
+
 def _takes_generator(module: nn.Module) -> bool:
     return "generator" in inspect.signature(module.forward).parameters
 
@@ -152,22 +179,10 @@ class TD3:
         obs, act, rew, next_obs, done = (batch[k].to(self.device) for k in
                                          ("obs", "action", "reward", "next_obs", "done"))
         with torch.no_grad():
-            next_act = self._pi(self.actor_target, next_obs)
-            if cfg.target_smoothing and cfg.policy_noise > 0:
-                noise = torch.randn(next_act.shape, generator=self.generator, device=self.device)
-                noise = (noise * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
-                next_act = (next_act + noise).clamp(-1.0, 1.0)
-            tq1, tq2 = self.critic_target(next_obs, next_act)
-            target_q = torch.minimum(tq1, tq2) if tq2 is not None else tq1
-            y = rew + cfg.gamma * (1.0 - done) * target_q
-
-        q1, q2 = self.critic(obs, act)
-        critic_loss = F.mse_loss(q1, y) + (F.mse_loss(q2, y) if q2 is not None else 0.0)
-        self.critic_opt.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        self.critic_opt.step()
+            next_act = smoothed_target_action(self._pi(self.actor_target, next_obs), cfg, self.generator)
+            y = td_target(self.critic_target, next_obs, next_act, rew, done, cfg.gamma)
+        info = critic_step(self.critic, self.critic_opt, obs, act, y)
         self.num_updates += 1
-        info = {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item()}
 
         if self.num_updates % cfg.policy_delay == 0:
             actor_loss = -self.critic.q1(obs, self._pi(self.actor, obs)).mean()
