@@ -1,0 +1,74 @@
+"""A differentiable torch twin of :mod:`swarm_env.physics` (secrecy rate and flight power).
+
+Same equations, batched over leading dimensions, float64 by default, real
+arithmetic (cos / sin instead of complex exponentials) so autograd is plain.
+It is checked against the numpy physics (tests/test_optimizer.py), not the
+other way round, and exists for the per-step optimiser: gradient ascent needs
+d(secrecy rate)/d(positions, weights).
+"""
+
+from __future__ import annotations
+
+import torch
+
+_TINY = 1e-12
+
+
+def _unit(v: torch.Tensor) -> torch.Tensor:
+    return v / torch.clamp(torch.linalg.vector_norm(v, dim=-1, keepdim=True), min=_TINY)
+
+
+def _channel_gain(tx: torch.Tensor, rx: torch.Tensor, cfg) -> torch.Tensor:
+    dist = torch.clamp(torch.linalg.vector_norm(tx - rx, dim=-1), min=_TINY)
+    sin_elev = torch.clamp((tx[..., 2] - rx[..., 2]) / dist, -1.0, 1.0)
+    elevation_deg = torch.rad2deg(torch.asin(sin_elev))
+    p_los = 1.0 / (1.0 + cfg.los_c0 * torch.exp(-cfg.los_c1 * (elevation_deg - cfg.los_c0)))
+    excess = p_los * cfg.excess_loss_los + (1.0 - p_los) * cfg.excess_loss_nlos
+    return 1.0 / (excess * (cfg.free_space_factor * dist) ** cfg.path_loss_exponent)
+
+
+def rates(positions: torch.Tensor, weights: torch.Tensor, eve: torch.Tensor, cfg) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(R_bs, R_eve)`` bps/Hz, each ``(...)``; positions ``(..., K, 3)`` m, weights ``(..., K)``, eve ``(..., 3)`` m.
+
+    Differentiable twin of ``swarm_env.physics.secrecy_metrics`` (rate_bs, rate_eve).
+    """
+    bs = torch.as_tensor(cfg.bs_position, dtype=positions.dtype, device=positions.device)
+    centre = positions.mean(dim=-2)
+    offsets = positions - centre.unsqueeze(-2)
+    to_bs, to_eve = _unit(bs - centre), _unit(eve - centre)
+    cp = cfg.phase_constant
+    psi = -cp * torch.einsum("...kd,...d->...k", offsets, to_bs)
+    diff = positions.unsqueeze(-2) - positions.unsqueeze(-3)
+    # sqrt has an infinite derivative at 0 (k = l); the diagonal is exactly 1 anyway.
+    d2 = (diff * diff).sum(-1)
+    eye = torch.eye(positions.shape[-2], dtype=torch.bool, device=positions.device)
+    x = cp * torch.sqrt(torch.where(eye, torch.ones_like(d2), d2))
+    kernel = torch.where(eye, torch.ones_like(x), torch.sin(x) / x)
+    a_cos, a_sin = weights * torch.cos(psi), weights * torch.sin(psi)
+    integral = torch.einsum("...k,...kl,...l->...", a_cos, kernel, a_cos) + torch.einsum(
+        "...k,...kl,...l->...", a_sin, kernel, a_sin)
+    integral = torch.clamp(integral, min=_TINY)
+    phase = cp * torch.einsum("...kd,...d->...k", offsets, to_eve - to_bs)
+    af_eve2 = (weights * torch.cos(phase)).sum(-1) ** 2 + (weights * torch.sin(phase)).sum(-1) ** 2
+    gain_bs = weights.sum(-1) ** 2 / integral  # 4 pi |AF|^2 / (4 pi * integral / 4 pi)
+    gain_eve = af_eve2 / integral
+    power = cfg.max_transmit_power * weights.sum(-1)
+    snr = power / cfg.noise_power
+    r_bs = torch.log2(1.0 + snr * _channel_gain(centre, bs, cfg) * gain_bs)
+    r_eve = torch.log2(1.0 + snr * _channel_gain(centre, eve, cfg) * gain_eve)
+    return r_bs, r_eve
+
+
+def flight_power(velocities: torch.Tensor, cfg) -> torch.Tensor:
+    """``(..., K)`` W, eqs. (14)-(16); twin of ``swarm_env.physics.flight_power``."""
+    v2 = (velocities[..., :2] ** 2).sum(-1)
+    x = v2 / (2.0 * cfg.rotor_induced_velocity**2)
+    induced = cfg.induced_power * torch.sqrt(1.0 / (torch.sqrt(1.0 + x * x) + x))
+    profile = cfg.profile_power * (1.0 + 3.0 * v2 / cfg.tip_speed**2)
+    parasite = (0.5 * cfg.fuselage_drag_ratio * cfg.air_density * cfg.rotor_solidity * cfg.rotor_disc_area
+                * torch.clamp(v2, min=_TINY) ** 1.5)
+    climb = cfg.uav_weight * torch.clamp(velocities[..., 2], min=0.0)
+    return induced + profile + parasite + climb
+
+
+__all__ = ["flight_power", "rates"]
