@@ -6,6 +6,7 @@
     swarmcb baselines --uavs 8 --episodes 50 --out runs/base
     swarmcb plot runs/gdm8 runs/td3_8 --metric secrecy_rate
     swarmcb compare --settings flat,ctde,independent --algos gdmtd3,td3 --uavs 8 --seeds 0,1 --out runs/cmp
+    swarmcb experiment deployments --preset quick # one of the paper's experiments
     swarmcb run                                   # the main job (make run)
 
 Bad input (an unknown algorithm or config key, a negative count, a checkpoint
@@ -20,6 +21,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from train.compare import add_compare_parser
+from train.experiments import add_experiment_parser
 from train.config import TRAIN_FIELDS, ConfigError, TrainConfig, apply_overrides, from_mapping, load_toml
 from train.logs import write_json
 
@@ -204,6 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_plot)
 
     add_compare_parser(sub)
+    add_experiment_parser(sub)
 
     p = sub.add_parser("run", help="the main job: train GDMTD3 on the default config, compare with deployments")
     p.add_argument("--out", default="results/main")
