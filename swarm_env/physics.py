@@ -118,19 +118,16 @@ def _array_factor(offsets, w, steer, direction, config: SwarmConfig) -> np.ndarr
 
 def _sin_over_x(x: np.ndarray) -> np.ndarray:
     """sin(x)/x with the limit 1 at 0 (np.sinc's pi scaling and checks cost twice as much)."""
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(x == 0.0, 1.0, np.sin(x) / x)
+    return np.divide(np.sin(x), x, out=np.ones_like(x), where=x != 0.0)
 
 
 def _radiation_integral(pos, offsets, w, steer, config: SwarmConfig, distances=None) -> np.ndarray:
     psi = -config.phase_constant * np.einsum("...kd,...d->...k", offsets, steer)
     distances = pairwise_distances(pos) if distances is None else distances
     kernel = _sin_over_x(config.phase_constant * distances)
-    # Re(a^H S a) with S real symmetric splits into the cos and sin parts of a.
-    a_cos, a_sin = w * np.cos(psi), w * np.sin(psi)
-    quad = np.einsum("...k,...kl,...l->...", a_cos, kernel, a_cos) + np.einsum(
-        "...k,...kl,...l->...", a_sin, kernel, a_sin
-    )
+    # Re(a^H S a) with S real symmetric splits into the cos and sin parts of a: one (K, 2) matmul.
+    parts = np.stack([w * np.cos(psi), w * np.sin(psi)], axis=-1)
+    quad = np.sum(parts * np.matmul(kernel, parts), axis=(-1, -2))
     return 4.0 * np.pi * np.maximum(quad, 0.0)
 
 
