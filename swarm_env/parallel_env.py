@@ -7,7 +7,6 @@ paper's team reward with the collective secrecy rate.
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import numpy as np
@@ -66,12 +65,12 @@ class UavSwarmParallelEnv(ParallelEnv):
         self._renderer = None
 
     # ------------------------------------------------------------------ spaces
-    @functools.lru_cache(maxsize=None)
+    # The same space object for every call (PettingZoo requires it), without an lru_cache
+    # that would keep every env instance alive.
     def observation_space(self, agent: str) -> spaces.Box:
         self._check_known(agent)
         return self._obs_space
 
-    @functools.lru_cache(maxsize=None)
     def action_space(self, agent: str) -> spaces.Box:
         self._check_known(agent)
         return self._act_space
