@@ -119,7 +119,7 @@ def compare(settings: list[str], algos: list[str], seeds: list[int], uavs: int, 
     results = run_all(specs, backend=backend, jobs=jobs, ray_address=ray_address, progress=progress)
     elapsed = time.perf_counter() - start
 
-    runs = [_run_summary(spec, result) for spec, result in zip(specs, results)]
+    runs = [run_summary(spec, result) for spec, result in zip(specs, results)]
     groups = _group_summaries(runs, settings, algos)
     window = window or max(1, min(50, episodes // 20))
     out.mkdir(parents=True, exist_ok=True)
@@ -136,13 +136,13 @@ def compare(settings: list[str], algos: list[str], seeds: list[int], uavs: int, 
     }
     atomic_write_text(out / "results.md", results_markdown(report))
     atomic_write_text(out / "results.csv", _groups_csv(groups))
-    atomic_write_text(out / "runs.csv", _runs_csv(runs))
+    atomic_write_text(out / "runs.csv", runs_csv(runs))
     write_json(out / "compare.json", report)
     return report
 
 
 # ---------------------------------------------------------------------------- summaries
-def _run_summary(spec: RunSpec, result: RunResult) -> dict[str, Any]:
+def run_summary(spec: RunSpec, result: RunResult) -> dict[str, Any]:
     """A run's figures from its folder: the final evaluation and its training wall time."""
     cfg = spec.config
     run: dict[str, Any] = {
@@ -181,7 +181,7 @@ def _group_summaries(runs: list[dict[str, Any]], settings: Sequence[str], algos:
     return groups
 
 
-def _cell(stat: Mapping[str, float] | None) -> str:
+def cell(stat: Mapping[str, float] | None) -> str:
     return "n/a" if stat is None else f"{stat['mean']:.3f} ± {stat['std']:.3f}"
 
 
@@ -197,8 +197,8 @@ def results_markdown(report: Mapping[str, Any]) -> str:
     ]
     for g in report["groups"]:
         seeds = f"{g['finished']}/{g['seeds']}"
-        lines.append(f"| {g['setting']}/{g['algo']} | {seeds} | {_cell(g['secrecy_rate'])} | "
-                     f"{_cell(g['energy_j'])} | {_cell(g['reward'])} | {g['wall_time_s']:.1f} |")
+        lines.append(f"| {g['setting']}/{g['algo']} | {seeds} | {cell(g['secrecy_rate'])} | "
+                     f"{cell(g['energy_j'])} | {cell(g['reward'])} | {g['wall_time_s']:.1f} |")
     lines += ["", "| run | status | secrecy rate | energy (J) | reward | wall time (s) |", "|---|---|---|---|---|---|"]
     for r in report["runs"]:
         f = r["final"]
@@ -226,7 +226,8 @@ def _groups_csv(groups: Sequence[Mapping[str, Any]]) -> str:
     return buf.getvalue()
 
 
-def _runs_csv(runs: Sequence[Mapping[str, Any]]) -> str:
+def runs_csv(runs: Sequence[Mapping[str, Any]]) -> str:
+    """``runs.csv``: one row per run (status, final evaluation, wall time, folder)."""
     buf = io.StringIO()
     writer = csv.writer(buf)
     writer.writerow(["name", "setting", "algo", "seed", "status", *METRICS, "wall_time_s", "run_dir"])

@@ -57,7 +57,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from train.compare import METRICS, _cell, _run_summary
+from train.compare import METRICS, cell, run_summary, runs_csv
 from train.config import ConfigError, apply_overrides, from_mapping
 from train.logs import atomic_write_text, write_json
 from train.plots import CURVE_METRICS, figure, plot_comparison, read_progress, smooth
@@ -368,7 +368,7 @@ def run_experiment(name: str, preset: str = "quick", out: str | Path | None = No
     start = time.perf_counter()
     results = {r.name: r for r in run_all(specs, backend=backend, jobs=jobs, ray_address=ray_address,
                                           progress=progress)}
-    runs = {s.name: _run_summary(s, results[s.name]) for s in specs}
+    runs = {s.name: run_summary(s, results[s.name]) for s in specs}
     summaries = [_group_summary(g, runs) for g in groups]
     out.mkdir(parents=True, exist_ok=True)
     report: dict[str, Any] = {
@@ -389,7 +389,7 @@ def run_experiment(name: str, preset: str = "quick", out: str | Path | None = No
             report["figures"].append(str(plot_comparison(finals, out / "final.png")))
         atomic_write_text(out / "results.csv", _groups_csv(summaries))
     report["this_call_wall_time_s"] = time.perf_counter() - start
-    atomic_write_text(out / "runs.csv", _runs_csv(report["runs"]))
+    atomic_write_text(out / "runs.csv", runs_csv(report["runs"]))
     atomic_write_text(out / "summary.md", summary_markdown(report))
     write_json(out / "experiment.json", report)
     return report
@@ -569,15 +569,15 @@ def summary_markdown(report: Mapping[str, Any]) -> str:
                   "| policy | secrecy rate | energy (J) | reward | secrecy / optimiser |", "|---|---|---|---|---|"]
         for pname, s in report["policies"].items():
             frac = "n/a" if s["fraction_of_optimizer"] is None else f"{s['fraction_of_optimizer']:.1%}"
-            lines.append(f"| {pname} | {_cell(s['secrecy_rate'])} | {_cell(s['energy_j'])} | "
-                         f"{_cell(s['reward'])} | {frac} |")
+            lines.append(f"| {pname} | {cell(s['secrecy_rate'])} | {cell(s['energy_j'])} | "
+                         f"{cell(s['reward'])} | {frac} |")
     else:
         lines += ["Final evaluation (last row of each run's eval.csv), mean ± std over seeds.", "",
                   "| group | seeds | secrecy rate | energy (J) | reward | wall time (s) |",
                   "|---|---|---|---|---|---|"]
         for g in report["groups"]:
-            lines.append(f"| {g['label']} | {g['finished']}/{g['seeds']} | {_cell(g['secrecy_rate'])} | "
-                         f"{_cell(g['energy_j'])} | {_cell(g['reward'])} | {g['wall_time_s']:.1f} |")
+            lines.append(f"| {g['label']} | {g['finished']}/{g['seeds']} | {cell(g['secrecy_rate'])} | "
+                         f"{cell(g['energy_j'])} | {cell(g['reward'])} | {g['wall_time_s']:.1f} |")
     lines += ["", "| run | status | secrecy rate | energy (J) | reward | wall time (s) |", "|---|---|---|---|---|---|"]
     for r in report["runs"]:
         f = r["final"]
@@ -600,17 +600,6 @@ def _groups_csv(groups: Sequence[Mapping[str, Any]]) -> str:
     for g in groups:
         stats = [("" if g[m] is None else f"{g[m][s]:.6g}") for m in METRICS for s in ("mean", "std")]
         writer.writerow([g["label"], g["value"], g["seeds"], g["finished"], *stats, f"{g['wall_time_s']:.3f}"])
-    return buf.getvalue()
-
-
-def _runs_csv(runs: Sequence[Mapping[str, Any]]) -> str:
-    buf = io.StringIO()
-    writer = csv.writer(buf)
-    writer.writerow(["name", "setting", "algo", "seed", "status", *METRICS, "wall_time_s", "run_dir"])
-    for r in runs:
-        finals = [("" if r["final"] is None else f"{r['final'][m]:.6g}") for m in METRICS]
-        wall = "" if r["wall_time_s"] is None else f"{r['wall_time_s']:.3f}"
-        writer.writerow([r["name"], r["setting"], r["algo"], r["seed"], r["status"], *finals, wall, r["run_dir"]])
     return buf.getvalue()
 
 
