@@ -7,7 +7,11 @@ within one slot and the excitation weights) to maximise the slot's team reward
 the physics (:mod:`agents.torch_physics`), from several random restarts in one
 batch.  Candidates are ranked by the exact numpy reward.  It is not a policy a
 UAV could run (it needs the eavesdropper's position and ~0.1 s of compute per
-slot) but the yardstick for "how close is learning to the achievable".
+slot) but meant as the yardstick for "how close is learning to the achievable".
+Caveat, measured: it plans against the eavesdropper's *current* position while the
+reward is computed after the eavesdropper moves, and narrow nulls do not survive
+that move; in one quick `deployments` run (K = 8) it scored 0.81 bps/Hz, below the
+learned policies (1.09).  Planning against the predicted next position is open work.
 """
 
 from __future__ import annotations
