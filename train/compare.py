@@ -199,20 +199,31 @@ def results_markdown(report: Mapping[str, Any]) -> str:
         seeds = f"{g['finished']}/{g['seeds']}"
         lines.append(f"| {g['setting']}/{g['algo']} | {seeds} | {cell(g['secrecy_rate'])} | "
                      f"{cell(g['energy_j'])} | {cell(g['reward'])} | {g['wall_time_s']:.1f} |")
-    lines += ["", "| run | status | secrecy rate | energy (J) | reward | wall time (s) |", "|---|---|---|---|---|---|"]
-    for r in report["runs"]:
+    lines += ["", *runs_markdown(report["runs"])]
+    lines += ["", f"Total training wall time {report['total_train_wall_time_s']:.1f} s over {len(report['runs'])} "
+              f"runs; this call took {report['this_call_wall_time_s']:.1f} s ({report['backend']} backend, "
+              f"{report['jobs']} jobs)."]
+    lines += failed_markdown(report["runs"])
+    return "\n".join(lines) + "\n"
+
+
+def runs_markdown(runs: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Markdown table lines, one row per run: status, final evaluation, wall time."""
+    lines = ["| run | status | secrecy rate | energy (J) | reward | wall time (s) |", "|---|---|---|---|---|---|"]
+    for r in runs:
         f = r["final"]
         vals = [f"{f[m]:.3f}" for m in ("secrecy_rate", "energy_j", "reward")] if f else ["n/a"] * 3
         wall = f"{r['wall_time_s']:.1f}" if r["wall_time_s"] is not None else "n/a"
         lines.append(f"| {r['name']} | {r['status']} | {' | '.join(vals)} | {wall} |")
-    lines += ["", f"Total training wall time {report['total_train_wall_time_s']:.1f} s over {len(report['runs'])} "
-              f"runs; this call took {report['this_call_wall_time_s']:.1f} s ({report['backend']} backend, "
-              f"{report['jobs']} jobs)."]
-    failed = [r for r in report["runs"] if r["status"] == "failed"]
-    if failed:
-        lines += ["", "Failed runs (run the command again to retry them):", ""]
-        lines += [f"- {r['name']}: {r['error']}" for r in failed]
-    return "\n".join(lines) + "\n"
+    return lines
+
+
+def failed_markdown(runs: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Lines naming each failed run and its error (none when every run finished)."""
+    failed = [r for r in runs if r["status"] == "failed"]
+    if not failed:
+        return []
+    return ["", "Failed runs (run the command again to retry them):", "", *[f"- {r['name']}: {r['error']}" for r in failed]]
 
 
 def _groups_csv(groups: Sequence[Mapping[str, Any]]) -> str:

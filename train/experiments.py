@@ -57,7 +57,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from train.compare import METRICS, cell, run_summary, runs_csv
+from train.compare import METRICS, cell, failed_markdown, run_summary, runs_csv, runs_markdown
 from train.config import ConfigError, apply_overrides, from_mapping
 from train.logs import atomic_write_text, write_json
 from train.plots import CURVE_METRICS, figure, plot_comparison, read_progress, smooth
@@ -578,17 +578,9 @@ def summary_markdown(report: Mapping[str, Any]) -> str:
         for g in report["groups"]:
             lines.append(f"| {g['label']} | {g['finished']}/{g['seeds']} | {cell(g['secrecy_rate'])} | "
                          f"{cell(g['energy_j'])} | {cell(g['reward'])} | {g['wall_time_s']:.1f} |")
-    lines += ["", "| run | status | secrecy rate | energy (J) | reward | wall time (s) |", "|---|---|---|---|---|---|"]
-    for r in report["runs"]:
-        f = r["final"]
-        vals = [f"{f[m]:.3f}" for m in ("secrecy_rate", "energy_j", "reward")] if f else ["n/a"] * 3
-        wall = f"{r['wall_time_s']:.1f}" if r["wall_time_s"] is not None else "n/a"
-        lines.append(f"| {r['name']} | {r['status']} | {' | '.join(vals)} | {wall} |")
+    lines += ["", *runs_markdown(report["runs"])]
     lines += ["", "Figures: " + ", ".join(Path(p).name for p in report["figures"]) + "."]
-    failed = [r for r in report["runs"] if r["status"] == "failed"]
-    if failed:
-        lines += ["", "Failed runs (run the command again to retry them):", ""]
-        lines += [f"- {r['name']}: {r['error']}" for r in failed]
+    lines += failed_markdown(report["runs"])
     return "\n".join(lines) + "\n"
 
 
