@@ -14,8 +14,7 @@ import numpy as np
 
 from swarm_env.config import SwarmConfig
 from swarm_env.parallel_env import parallel_env
-from swarm_env.simulator import SWARM_INFO_KEYS
-from swarm_env.wrappers import SharedRewardWrapper
+from swarm_env.wrappers import SharedRewardWrapper, swarm_info
 
 
 class MultiAgentObs(NamedTuple):
@@ -47,22 +46,16 @@ class SwarmArrayEnv:
     def _observe(self, obs: dict[str, np.ndarray]) -> MultiAgentObs:
         return MultiAgentObs(self._env.state(), np.stack([obs[a] for a in self.agents]))
 
-    def _swarm_info(self, infos: dict[str, dict[str, float]]) -> dict[str, float]:
-        first = infos[self.agents[0]]
-        info = {key: first[key] for key in SWARM_INFO_KEYS}
-        info["penalty"] = float(sum(i["uav_penalty"] for i in infos.values()))
-        return info
-
     def reset(self, seed: int | None = None) -> tuple[MultiAgentObs, dict[str, float]]:
         obs, infos = self._env.reset(seed=seed)
-        return self._observe(obs), self._swarm_info(infos)
+        return self._observe(obs), swarm_info(infos)
 
     def step(self, actions: np.ndarray):
         actions = np.asarray(actions)
         if actions.shape != (self.num_agents, self.act_dim):
             raise ValueError(f"actions must have shape ({self.num_agents}, {self.act_dim}), got {actions.shape}")
         obs, rewards, terms, truncs, infos = self._env.step(dict(zip(self.agents, actions)))
-        info = self._swarm_info(infos)
+        info = swarm_info(infos)
         cfg = self.config
         info["team_reward"] = (
             cfg.secrecy_weight * info["secrecy_rate"]

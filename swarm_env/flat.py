@@ -10,8 +10,8 @@ from gymnasium import spaces
 
 from swarm_env.config import SwarmConfig
 from swarm_env.parallel_env import parallel_env
-from swarm_env.simulator import ACTION_DIM, SWARM_INFO_KEYS
-from swarm_env.wrappers import SharedRewardWrapper
+from swarm_env.simulator import ACTION_DIM
+from swarm_env.wrappers import SharedRewardWrapper, swarm_info
 
 
 class FlatSwarmEnv(gymnasium.Env):
@@ -43,7 +43,7 @@ class FlatSwarmEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         _, infos = self._env.reset(seed=seed, options=options)
-        return self._env.state(), self._swarm_info(infos)
+        return self._env.state(), swarm_info(infos)
 
     def step(self, action):
         arr = np.asarray(action, dtype=np.float64)
@@ -57,14 +57,8 @@ class FlatSwarmEnv(gymnasium.Env):
             reward,
             any(terms.values()),
             any(truncs.values()),
-            self._swarm_info(infos),
+            swarm_info(infos),
         )
-
-    def _swarm_info(self, infos: dict[str, dict[str, float]]) -> dict[str, float]:
-        first = infos[self._agents[0]]
-        info = {key: first[key] for key in SWARM_INFO_KEYS}
-        info["penalty"] = float(sum(i["uav_penalty"] for i in infos.values()))
-        return info
 
     def joint_state(self):
         """``(positions (K, 3) m, weights (K,), eve_position (3,) m)`` of the current slot."""

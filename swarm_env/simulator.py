@@ -221,28 +221,39 @@ class SwarmSimulator:
         s = np.concatenate([q.reshape(self.num_envs, -1), eve], axis=-1)
         return np.clip(s, -1.0, 1.0).astype(np.float32)
 
+    def swarm_figures(self, outcome: StepOutcome | None) -> dict[str, np.ndarray]:
+        """The swarm-level figures of every env, ``(B,)`` float64 each: :data:`SWARM_INFO_KEYS`
+        and ``penalty`` (the swarm's r_P).  ``outcome=None``: the reset slot (nothing flown yet)."""
+        if outcome is None:
+            m, zeros = self.initial_metrics(), np.zeros(self.num_envs)
+            energy = collisions = out_of_area = penalty = zeros
+        else:
+            m = outcome.metrics
+            energy = outcome.uav_energy.sum(axis=1)
+            collisions = outcome.collisions.sum(axis=1) / 2.0  # pairs, each seen by both UAVs
+            out_of_area = outcome.out_of_area.sum(axis=1)
+            penalty = outcome.penalty.sum(axis=1)
+        return {
+            "secrecy_rate": np.array(m.secrecy_rate, dtype=np.float64),
+            "rate_bs": np.array(m.rate_bs, dtype=np.float64),
+            "rate_eve": np.array(m.rate_eve, dtype=np.float64),
+            "gain_bs": np.array(m.gain_bs, dtype=np.float64),
+            "gain_eve": np.array(m.gain_eve, dtype=np.float64),
+            "energy_j": energy, "collisions": collisions, "out_of_area": out_of_area, "penalty": penalty,
+        }
+
     def infos(self, env_index: int, outcome: StepOutcome | None) -> list[dict[str, float]]:
         """One info dict per UAV (keys :data:`INFO_KEYS`, plain floats)."""
         k = self.config.num_uavs
         b = env_index
+        figures = self.swarm_figures(outcome)
+        swarm = {key: float(figures[key][b]) for key in SWARM_INFO_KEYS}
         if outcome is None:
-            m = self.initial_metrics()
             zeros = np.zeros((self.num_envs, k))
             energy = excess = coll = oob = pen = zeros
         else:
-            m = outcome.metrics
             energy, coll, oob = outcome.uav_energy, outcome.collisions, outcome.out_of_area
             excess, pen = outcome.speed_excess, outcome.penalty
-        swarm = {
-            "secrecy_rate": float(m.secrecy_rate[b]),
-            "rate_bs": float(m.rate_bs[b]),
-            "rate_eve": float(m.rate_eve[b]),
-            "gain_bs": float(m.gain_bs[b]),
-            "gain_eve": float(m.gain_eve[b]),
-            "energy_j": float(energy[b].sum()),
-            "collisions": float(coll[b].sum() / 2.0),  # pairs, each seen by both UAVs
-            "out_of_area": float(oob[b].sum()),
-        }
         return [
             {
                 **swarm,
@@ -254,7 +265,6 @@ class SwarmSimulator:
             }
             for i in range(k)
         ]
-
 
 __all__ = [
     "ACTION_DIM", "INFO_KEYS", "SWARM_INFO_KEYS", "UAV_INFO_KEYS",

@@ -64,27 +64,12 @@ class _BatchedSwarm:
         return np.clip(joint, -1.0, 1.0)
 
     def _infos(self, outcome: StepOutcome | None) -> dict[str, np.ndarray]:
-        cfg = self.config
+        infos = self.sim.swarm_figures(outcome)
         if outcome is None:
-            m = self.sim.initial_metrics()
-            zeros = np.zeros(self.num_envs)
-            energy = coll = oob = penalty = team = zeros
+            infos["team_reward"] = np.zeros(self.num_envs)
         else:
-            m = outcome.metrics
-            energy = outcome.uav_energy.sum(axis=1)
-            coll = outcome.collisions.sum(axis=1) / 2.0
-            oob = outcome.out_of_area.sum(axis=1)
-            penalty = outcome.penalty.sum(axis=1)
-            team = cfg.secrecy_weight * m.secrecy_rate + outcome.rewards.sum(axis=1)
-        return {
-            "secrecy_rate": np.array(m.secrecy_rate, dtype=np.float64),
-            "rate_bs": np.array(m.rate_bs, dtype=np.float64),
-            "rate_eve": np.array(m.rate_eve, dtype=np.float64),
-            "gain_bs": np.array(m.gain_bs, dtype=np.float64),
-            "gain_eve": np.array(m.gain_eve, dtype=np.float64),
-            "energy_j": energy, "collisions": coll, "out_of_area": oob, "penalty": penalty,
-            "team_reward": np.asarray(team, dtype=np.float64),
-        }
+            infos["team_reward"] = self.config.secrecy_weight * infos["secrecy_rate"] + outcome.rewards.sum(axis=1)
+        return infos
 
     def close(self, **kwargs: Any) -> None:
         """Nothing to release (no renderer, no subprocess)."""

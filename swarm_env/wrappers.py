@@ -8,8 +8,18 @@ import numpy as np
 from pettingzoo.utils import BaseParallelWrapper
 
 from swarm_env import physics
+from swarm_env.simulator import SWARM_INFO_KEYS
 
 REWARD_MODES = ("shared", "difference")
+
+
+def swarm_info(infos: dict[str, dict[str, float]]) -> dict[str, float]:
+    """The swarm-level figures of one slot from the per-agent infos: the swarm keys
+    (equal in every agent's info) and ``penalty``, the sum of the UAVs' r_P."""
+    first = next(iter(infos.values()))
+    info = {key: first[key] for key in SWARM_INFO_KEYS}
+    info["penalty"] = float(sum(i["uav_penalty"] for i in infos.values()))
+    return info
 
 
 class SharedRewardWrapper(BaseParallelWrapper):
@@ -83,4 +93,4 @@ class SharedRewardWrapper(BaseParallelWrapper):
         return obs, rewards, terms, truncs, infos
 
 
-__all__ = ["SharedRewardWrapper", "REWARD_MODES"]
+__all__ = ["SharedRewardWrapper", "REWARD_MODES", "swarm_info"]
