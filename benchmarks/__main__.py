@@ -8,7 +8,6 @@ in this run, next to its comparison; timings are the best of a few repeats
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import resource

@@ -20,8 +20,6 @@ class SwarmRenderer:
     """Owns one figure; ``draw`` returns an ``(H, W, 3)`` uint8 frame."""
 
     def __init__(self, config: SwarmConfig, human: bool = False) -> None:
-        import matplotlib
-
         from matplotlib.figure import Figure
 
         self.config = config

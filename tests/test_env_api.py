@@ -5,7 +5,6 @@ import warnings
 
 import gymnasium
 import numpy as np
-import pytest
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import (
     api_test,

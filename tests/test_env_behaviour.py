@@ -99,7 +99,6 @@ def test_team_reward_is_eq_20_for_every_agent():
     env = SharedRewardWrapper(parallel_env(num_uavs=4))
     env.reset(seed=4)
     rng = np.random.default_rng(0)
-    cfg = env.unwrapped.config
     for _ in range(10):
         _, rewards, _, _, infos = env.step({a: rng.uniform(-1, 1, 4) for a in env.agents})
         i = infos["uav_0"]

@@ -120,18 +120,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
     import torch
 
     from train.evaluate import evaluate, format_table, summarise
-    from train.loop import CHECKPOINT, build_agent, load_agent_checkpoint, load_run_config, make_env
+    from train.loop import load_run_config, load_trained
 
     run = Path(args.run)
     cfg = load_run_config(run)
     if args.uavs is not None:
         cfg = from_mapping({**cfg.to_dict(), "env": {**cfg.env, "num_uavs": args.uavs}})
     torch.set_num_threads(cfg.torch_threads)
-    env = make_env(cfg, evaluation=True)
-    agent = build_agent(cfg, env)
-    if not (run / CHECKPOINT).exists():
-        raise ConfigError(f"{run} has no {CHECKPOINT} yet")
-    ck = load_agent_checkpoint(agent, run / CHECKPOINT, cfg.swarm_config().num_uavs)
+    env, agent, ck = load_trained(run, cfg)
     summary = summarise(evaluate(env, lambda o: agent.act(o, explore=False), args.episodes))
     name = f"{cfg.setting}/{cfg.algo} (episode {ck['episode']})"
     print(format_table({name: summary}))

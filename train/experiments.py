@@ -540,15 +540,12 @@ def _trained_secrecy(run_dir: str, episodes: int) -> float:
     import torch
 
     from train.evaluate import evaluate, summarise
-    from train.loop import CHECKPOINT, build_agent, load_agent_checkpoint, load_run_config, make_env
+    from train.loop import load_trained
 
-    cfg = load_run_config(run_dir)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # small networks: one thread is fastest, and the caller's setting is restored
     try:
-        env = make_env(cfg, evaluation=True)
-        agent = build_agent(cfg, env)
-        load_agent_checkpoint(agent, Path(run_dir) / CHECKPOINT, cfg.swarm_config().num_uavs)
+        env, agent, _ = load_trained(run_dir)
         results = evaluate(env, lambda obs: agent.act(obs, explore=False), episodes)
     finally:
         torch.set_num_threads(threads)

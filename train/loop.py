@@ -129,6 +129,19 @@ def load_agent_checkpoint(agent, path: str | Path, num_uavs: int) -> dict[str, A
     return ck
 
 
+def load_trained(run_dir: str | Path, cfg: TrainConfig | None = None):
+    """``(evaluation env, agent, checkpoint)`` of a run folder, the agent restored from its
+    checkpoint; ``cfg`` defaults to the run's saved config."""
+    run_dir = Path(run_dir)
+    cfg = cfg if cfg is not None else load_run_config(run_dir)
+    if not (run_dir / CHECKPOINT).exists():
+        raise ConfigError(f"{run_dir} has no {CHECKPOINT} yet")
+    env = make_env(cfg, evaluation=True)
+    agent = build_agent(cfg, env)
+    ck = load_agent_checkpoint(agent, run_dir / CHECKPOINT, cfg.swarm_config().num_uavs)
+    return env, agent, ck
+
+
 def prepare_run(cfg: TrainConfig, run_dir: str | Path, resume: bool) -> TrainConfig:
     """Check the run folder and return the config to train with.
 
@@ -240,4 +253,4 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
 
 
 __all__ = ["CHECKPOINT", "EVAL_COLUMNS", "PROGRESS_COLUMNS", "episode_seed", "load_agent_checkpoint",
-           "load_run_config", "make_env", "prepare_run", "token_layout", "train", "build_agent", "collect_episodes"]
+           "load_run_config", "load_trained", "make_env", "prepare_run", "token_layout", "train", "build_agent", "collect_episodes"]

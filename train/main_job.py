@@ -18,11 +18,10 @@ from pathlib import Path
 
 import torch
 
-from swarm_env import FlatSwarmEnv
 from train.config import TrainConfig
 from train.evaluate import evaluate, evaluate_baselines, format_table, summarise
 from train.logs import atomic_write_text, write_json
-from train.loop import CHECKPOINT, build_agent, load_agent_checkpoint, train
+from train.loop import load_trained, train
 from train.plots import figure, plot_comparison, read_progress, smooth
 
 MAIN_JOB_EPISODES = 400
@@ -48,9 +47,7 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
     train_time = time.perf_counter() - start
 
     torch.set_num_threads(cfg.torch_threads)
-    env = FlatSwarmEnv(cfg.swarm_config())
-    agent = build_agent(cfg, env)
-    load_agent_checkpoint(agent, run_dir / CHECKPOINT, env.config.num_uavs)
+    env, agent, _ = load_trained(run_dir)
     summaries = {"GDMTD3": summarise(evaluate(env, lambda o: agent.act(o, explore=False), eval_episodes))}
     baselines = evaluate_baselines(cfg.swarm_config(), eval_episodes, seed=seed)
     summaries.update({name.upper() if name != "random" else "random": s for name, s in baselines.items()})
@@ -59,7 +56,7 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
     total_time = time.perf_counter() - start
     md = (
         f"# Main job: GDMTD3 vs deployment strategies\n\n"
-        f"Default scenario (K = {env.config.num_uavs}, N = {env.config.episode_length} slots), GDMTD3 trained "
+        f"Default scenario (K = {cfg.swarm_config().num_uavs}, N = {env.config.episode_length} slots), GDMTD3 trained "
         f"for {cfg.episodes} episodes (seed {seed}); every policy evaluated on the same {eval_episodes} "
         f"seeded episodes. Mean ± std over episodes.\n\n{table}\n\n"
         f"Training took {train_time:.0f} s, the whole job {total_time:.0f} s.\n"
