@@ -64,6 +64,11 @@ class FlatSwarmEnv(gymnasium.Env):
         """``(positions (K, 3) m, weights (K,), eve_position (3,) m)`` of the current slot."""
         return self._env.unwrapped.joint_state()
 
+    def next_eve_position(self):
+        """``(3,)`` m: the eavesdropper's position in the slot the next ``step`` rewards (an oracle
+        for the reference optimiser only)."""
+        return self._env.unwrapped.next_eve_position()
+
     def render(self):
         return self._env.render()
 

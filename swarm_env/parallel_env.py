@@ -150,6 +150,13 @@ class UavSwarmParallelEnv(ParallelEnv):
             eve_position_3d(self._sim.eve.position_xy[0]),
         )
 
+    def next_eve_position(self) -> np.ndarray:
+        """``(3,)`` m: the eavesdropper's position in the slot the next ``step`` rewards.
+
+        An oracle for the reference optimiser only; no agent observes it.
+        """
+        return self._sim.next_eve_positions()[0]
+
     @property
     def slot(self) -> int:
         """Slots elapsed in the current episode."""

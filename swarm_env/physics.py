@@ -288,7 +288,10 @@ def secrecy_metrics(
 
 def secrecy_rate_upper_bound(positions: np.ndarray, weights: np.ndarray, config: SwarmConfig) -> np.ndarray:
     """``(...)`` bps/Hz: log2(1 + P_U g_bs K / sigma^2), a perfect null at the
-    eavesdropper and full directivity K at the BS (a ceiling, not achievable in general)."""
+    eavesdropper and full directivity K at the BS.  Directivity K is the maximum for spacings
+    >> lambda; at D_min = 4 lambda the sinc couplings of the radiation integral can lift the BS
+    gain a little above K (the per-step optimiser measured up to 0.1 % above this bound), and
+    by at most a factor 1 / (1 - (K - 1) / (c_p D_min)) (Gershgorin, |sin x / x| <= 1 / x)."""
     pos, w = _as_swarm(positions, weights)
     bs = np.asarray(config.bs_position, dtype=np.float64)
     power = config.max_transmit_power * np.sum(w, axis=-1)

@@ -183,6 +183,16 @@ class SwarmSimulator:
         rewards = -cfg.energy_weight * uav_energy / cfg.energy_scale - penalty
         return StepOutcome(rewards, metrics, uav_energy, collisions, out_of_area, speed_excess, penalty)
 
+    def next_eve_positions(self) -> np.ndarray:
+        """``(B, 3)`` m: where the eavesdropper will be when the next slot's reward is computed.
+
+        An oracle for the reference optimiser (:mod:`agents.optimizer`), not an
+        observation: the per-slot noise is counter-based, so this peeks at the next
+        Gauss-Markov step without drawing anything or changing the state.
+        """
+        noise = counter_normal(self.keys, self.slot, 2)
+        return eve_position_3d(gauss_markov_step(self.eve, noise, self.config).position_xy)
+
     def initial_metrics(self) -> physics.SecrecyMetrics:
         """Link figures of the current configuration (used for the reset infos)."""
         return physics.secrecy_metrics(

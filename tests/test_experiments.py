@@ -11,11 +11,11 @@ from train.experiments import EXPERIMENTS, PAPER, QUICK, add_experiment_parser, 
 
 # Shrinks every run: 3 episodes of 5 slots, updates after 5 transitions, one seed.
 TINY = ["episodes=3", "env.episode_length=5", "eval_every=1", "eval_episodes=2", "checkpoint_every=1",
-        "agent.learning_starts=5", "agent.batch_size=8", "experiment.seeds=[0]"]
+        "agent.learning_starts=5", "agent.batch_size=8", "experiment.seeds=[0]",
+        "experiment.optimizer_episodes=1", "optimizer.candidates=8", "optimizer.restarts=2", "optimizer.iterations=3"]
 # Per experiment: K=2 unless it sets K itself, and short lists of the compared values.
 EXTRA = {
-    "deployments": ["env.num_uavs=2", "experiment.optimizer_episodes=1", "optimizer.candidates=8",
-                    "optimizer.restarts=2", "optimizer.iterations=3"],
+    "deployments": ["env.num_uavs=2"],
     "drl": ["env.num_uavs=2"],
     "seeds": ["env.num_uavs=2", "experiment.values=[0,1]"],
     "schedules": ["env.num_uavs=2", "experiment.values=vp,cosine"],
@@ -80,6 +80,13 @@ def test_experiment_end_to_end_on_a_tiny_budget(name, tmp_path, capsys):
         assert "secrecy / optimiser" in md
     else:
         assert len(rows) == len(RUNS[name]) and all(r["finished"] == "1" for r in rows)
+        # Every learned group against the optimiser of its own scenario (uavs: one per K).
+        for r in rows:
+            assert float(r["optimizer_secrecy"]) > 0
+            ratio = float(r["secrecy_on_optimizer_episodes"]) / float(r["optimizer_secrecy"])
+            assert float(r["fraction_of_optimizer"]) == pytest.approx(ratio, rel=1e-4)  # 6 digits in the CSV
+        assert len(list(out.glob("optimizer-*.json"))) == (2 if name == "uavs" else 1)
+        assert "secrecy / optimiser" in md
     for run in report["runs"]:
         saved = json.loads((out / "runs" / run["name"] / "config.json").read_text())
         assert saved["episodes"] == 3 and saved["env"]["episode_length"] == 5
@@ -97,9 +104,12 @@ def test_second_call_skips_the_finished_runs(tmp_path, capsys):
     out = tmp_path / "schedules"
     run_cli("schedules", out, capsys)
     before = file_mtimes(out / "runs")
+    optimizer_mtime = next(out.glob("optimizer-*.json")).stat().st_mtime_ns
     report, _ = run_cli("schedules", out, capsys)
     assert [r["status"] for r in report["runs"]] == ["skipped", "skipped"]
     assert file_mtimes(out / "runs") == before  # the finished run folders are untouched
+    cached = list(out.glob("optimizer-*.json"))
+    assert len(cached) == 1 and cached[0].stat().st_mtime_ns == optimizer_mtime  # not measured again
     assert (out / "curves_reward.png").exists() and "| vp | 1/1 |" in (out / "summary.md").read_text()
 
 
@@ -117,7 +127,8 @@ def test_unknown_name_is_a_config_error(tmp_path):
     ("uavs", "quick", ["env.num_uavs=2"], "would make every group"),
     ("drl", "quick", ["experiment.values=[td3,nope]"], "unknown algorithm"),
     ("drl", "quick", ["agent.nonsense=1"], "unknown agent field"),
-    ("drl", "quick", ["optimizer.iterations=5"], "deployments experiment only"),
+    ("drl", "quick", ["optimizer.steps=5"], "optimizer.candidates"),
+    ("drl", "quick", ["experiment.optimizer_episodes=-1"], "integer >= 0"),
     ("deployments", "quick", ["experiment.values=[1]"], "compares no values"),
     ("steps", "quick", ["experiment.wat=1"], "unknown key"),
     ("steps", "quick", ["experiment.values=[1,1]"], "no repeats"),

@@ -54,22 +54,63 @@ def test_gradient_matches_finite_differences_of_the_numpy_physics():
         assert wt.grad[k].item() == pytest.approx((diff(pos, up) - diff(pos, down)) / (2 * h), rel=1e-4, abs=1e-6)
 
 
-def test_optimizer_beats_random_actions_every_step_and_stays_under_the_bound():
-    torch.set_num_threads(1)
+def _optimizer_episode(opt, seed=3):
+    """Per slot: (reward planned, reward the env paid, mean exact reward of 64 random actions,
+    secrecy rate, analytic bound) of one seeded episode flown by ``opt``."""
     env = SharedRewardWrapper(parallel_env(config=CFG))
-    env.reset(seed=3)
-    opt = PerStepOptimizer(CFG, candidates=256, iterations=40, seed=0)
+    env.reset(seed=seed)
     rng = np.random.default_rng(0)
+    rows = []
     while env.agents:
-        pos, _, eve = env.unwrapped.joint_state()
+        pos, _, _ = env.unwrapped.joint_state()
+        eve = env.unwrapped.next_eve_position()
         action = opt.act(pos, eve)
         planned = opt.exact_rewards(pos, eve, action[None])[0]
-        random_actions = rng.uniform(-1, 1, (64, 4, 4))
-        assert planned > opt.exact_rewards(pos, eve, random_actions).mean()
-        env.step(dict(zip(env.possible_agents, action)))
-        new, weights, _ = env.unwrapped.joint_state()
-        secrecy = P.secrecy_metrics(new, weights, eve, CFG).secrecy_rate
-        assert secrecy <= P.secrecy_rate_upper_bound(new, weights, CFG) + 1e-9
+        random_mean = opt.exact_rewards(pos, eve, rng.uniform(-1, 1, (64, 4, 4))).mean()
+        _, rewards, *_ = env.step(dict(zip(env.possible_agents, action)))
+        new, weights, eve_now = env.unwrapped.joint_state()
+        np.testing.assert_allclose(eve_now, eve)  # the oracle saw the slot's eavesdropper
+        secrecy = float(P.secrecy_metrics(new, weights, eve_now, CFG).secrecy_rate)
+        rows.append((planned, rewards[env.possible_agents[0]], random_mean, secrecy,
+                     float(P.secrecy_rate_upper_bound(new, weights, CFG))))
+    return np.array(rows)
+
+
+def test_optimizer_beats_random_actions_every_step_and_stays_under_the_bound():
+    torch.set_num_threads(1)
+    rows = _optimizer_episode(PerStepOptimizer(CFG, candidates=128, iterations=10, seed=0))
+    planned, paid, random_mean, secrecy, bound = rows.T
+    np.testing.assert_allclose(paid, planned, rtol=1e-6, atol=1e-6)  # it plans with the exact reward
+    assert np.all(paid > random_mean)
+    # The bound takes directivity K at the BS, exact for spacings >> lambda.  At D_min = 4 lambda the
+    # sinc couplings of the radiation integral can lift it slightly (measured: by <= 0.1 %); Gershgorin
+    # caps the lift at 1 / (1 - (K - 1) / (c_p D_min)), since |sin x / x| <= 1 / x.
+    assert np.all(secrecy <= bound + 0.01)
+    lift = 1.0 / (1.0 - (CFG.num_uavs - 1) / (CFG.phase_constant * CFG.min_separation))
+    assert np.all(secrecy <= np.log2(1.0 + (2.0 ** bound - 1.0) * lift))
+    # Null steering: equal weights with evenly spread phases cancel at the eavesdropper, so the
+    # secrecy rate reaches the bound (measured: >= 99.9 % of it on every slot).
+    assert np.all(secrecy >= 0.98 * bound)
+
+
+def test_gradient_ascent_alone_reaches_close_to_the_bound():
+    """Without the closed-form null steering the Adam stage must find the null itself
+    (measured on this episode: >= 99 % of the bound on every slot; coarse moves alone: 12 %)."""
+    torch.set_num_threads(1)
+    rows = _optimizer_episode(PerStepOptimizer(CFG, candidates=128, iterations=40, sweeps=0, seed=0))
+    secrecy, bound = rows[:, 3], rows[:, 4]
+    assert np.all(secrecy >= 0.9 * bound)
+    coarse_only = _optimizer_episode(PerStepOptimizer(CFG, candidates=128, iterations=0, sweeps=0, seed=0))
+    assert np.mean(secrecy) > np.mean(coarse_only[:, 3]) + 1.0  # the gradient stage does the work
+
+
+def test_optimizer_rejects_bad_arguments():
+    with pytest.raises(ValueError, match="restarts"):
+        PerStepOptimizer(CFG, restarts=0)
+    with pytest.raises(ValueError, match="lr"):
+        PerStepOptimizer(CFG, lr=float("nan"))
+    with pytest.raises(ValueError, match="eve_position"):
+        PerStepOptimizer(CFG).act(np.zeros((4, 3)), np.zeros(2))
 
 
 def test_optimizer_rejects_position_mode():

@@ -68,6 +68,24 @@ def evaluate_baselines(swarm: SwarmConfig, episodes: int, seed: int = 0) -> dict
     return out
 
 
+def evaluate_optimizer(swarm: SwarmConfig, episodes: int, seed_base: int = EVAL_SEED_BASE,
+                       **optimizer_args: Any) -> list[dict[str, float]]:
+    """The per-step optimiser (:class:`agents.optimizer.PerStepOptimizer`, velocity mode) on the
+    evaluation episodes.  It reads the env's joint state and the oracle ``next_eve_position()``:
+    a reference ceiling, not a policy a UAV could run.  ``optimizer_args`` go to the optimiser."""
+    from agents.optimizer import PerStepOptimizer
+
+    swarm = swarm.replace(action_mode="velocity")
+    env = FlatSwarmEnv(swarm)
+    optimizer = PerStepOptimizer(swarm, **optimizer_args)
+
+    def policy(_obs: np.ndarray) -> np.ndarray:
+        positions, _weights, _eve = env.joint_state()
+        return optimizer.act(positions, env.next_eve_position()).reshape(-1)
+
+    return evaluate(env, policy, episodes, seed_base)
+
+
 def format_table(summaries: dict[str, dict[str, dict[str, float]]]) -> str:
     """Markdown table: one row per policy, mean +- std of each metric."""
     header = "| policy | secrecy rate (bps/Hz/step) | energy (J/step) | reward (per episode) | collisions (per episode) |"
@@ -78,4 +96,4 @@ def format_table(summaries: dict[str, dict[str, dict[str, float]]]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["EVAL_SEED_BASE", "METRICS", "evaluate", "evaluate_baselines", "format_table", "run_episode", "summarise"]
+__all__ = ["EVAL_SEED_BASE", "METRICS", "evaluate", "evaluate_baselines", "evaluate_optimizer", "format_table", "run_episode", "summarise"]

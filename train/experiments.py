@@ -25,8 +25,10 @@ experiment started again skips its finished runs and resumes the others.  ``OUT`
 holds ``summary.md``, ``results.csv`` (per group: final evaluation, mean ± std over
 seeds), ``runs.csv`` (per run), ``curves_{reward,secrecy_rate,energy_j}.png`` (mean over
 seeds of the smoothed training curves) and ``final.png`` (bars of the final evaluation);
-``deployments`` writes ``deployments.png`` and ``results.csv`` per policy instead, with
-each policy's secrecy rate as a fraction of the optimiser's.
+``deployments`` writes ``deployments.png`` and ``results.csv`` per policy instead.  Every
+learned group's (and policy's) secrecy rate is also reported as a fraction of the per-step
+optimiser's on the same first ``experiment.optimizer_episodes`` evaluation episodes
+(:mod:`train.experiment_report`).
 
 ``--set`` applies to every run, after the preset, so ``--set episodes=3`` wins over it.
 Besides TrainConfig keys (``episodes``, ``env.*``, ``agent.*``; an ``agent.*`` key is
@@ -35,9 +37,9 @@ applied only to the algorithms that have it, e.g. not ``learning_starts`` to ppo
 * ``experiment.seeds=[0,1]``: the seeds of every group;
 * ``experiment.values=[2,3]``: the values compared (right-hand column above), e.g. a
   shorter K list for ``uavs``;
-* ``experiment.optimizer_episodes=N``: evaluation episodes of the (slow) optimiser;
-* ``optimizer.candidates|restarts|iterations|lr=...``: :class:`agents.optimizer.PerStepOptimizer`
-  arguments (``deployments`` only; small values make it cheap in tests).
+* ``experiment.optimizer_episodes=N``: evaluation episodes of the (slow) optimiser (0: none);
+* ``optimizer.candidates|restarts|iterations|lr|sweeps=...``: :class:`agents.optimizer.PerStepOptimizer`
+  arguments (small values make it cheap in tests).
 
 The keys the experiment varies itself (``algo``, ``setting``, ``seed`` and the experiment's
 own axis, e.g. ``agent.schedule`` for ``schedules``) are refused: they would make every
@@ -57,10 +59,12 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from train.compare import METRICS, cell, failed_markdown, run_summary, runs_csv, runs_markdown
+from train.compare import METRICS, run_summary, runs_csv
 from train.config import ConfigError, apply_overrides, from_mapping
+from train.experiment_report import (add_optimizer_fractions, deployments_report, group_summary, groups_csv,
+                                     plot_curves, summary_markdown)
 from train.logs import atomic_write_text, write_json
-from train.plots import CURVE_METRICS, figure, plot_comparison, read_progress, smooth
+from train.plots import plot_comparison
 from train.runner import BACKENDS, RunSpec, run_all
 
 PRESETS = ("quick", "paper")
@@ -74,7 +78,7 @@ class Plan:
 
     values: what the experiment compares (its axis); seeds: per group.
     learning_starts: ``agent.learning_starts`` for the algorithms that have it (None: their default).
-    optimizer_episodes / optimizer: the per-step optimiser's episodes and arguments (deployments).
+    optimizer_episodes / optimizer: the per-step optimiser's reference episodes and arguments.
     """
 
     episodes: int
@@ -130,26 +134,27 @@ _PAPER_VALUES: dict[str, tuple[Any, ...]] = {
 # Table III: M = 8000 episodes, K = 8, B = 128, gamma = 0.9, T = 4 (the algorithm defaults).
 PAPER: dict[str, Plan] = {
     name: Plan(episodes=8000, seeds=(0, 1, 2), values=values, eval_every=50, eval_episodes=50 if
-               name == "deployments" else 5, optimizer_episodes=10 if name == "deployments" else 0)
+               name == "deployments" else 5, optimizer_episodes=10)
     for name, values in _PAPER_VALUES.items()
 }
 PAPER["seeds"] = replace(PAPER["seeds"], seeds=(0,))  # the seeds are the values; each group is one seed
 
 # Quick budgets, sized with the measured cost of a 100-slot K=8 episode on one thread
 # (flat gdmtd3 1.1 s, td3 0.4 s, ctde gdmtd3 3.3 s, independent 0.9 s; see _episode_cost)
-# to finish within ~25 minutes with 2 jobs; :func:`estimate_wall_time` prints the estimate.
-_Q = dict(learning_starts=1000, eval_episodes=5)
+# so that the seven experiments run back to back in about 90 minutes with 2 jobs (each
+# well under 30); :func:`estimate_wall_time` prints the estimate.
+_Q = dict(learning_starts=1000, eval_episodes=5, optimizer_episodes=2)
 QUICK: dict[str, Plan] = {
-    # 2 x 1000 gdmtd3 episodes in parallel (~19 min) + optimiser 3 x 100 slots (~1 min).
-    "deployments": Plan(1000, (0, 1), ("gdmtd3",), 100, 10, 1000, optimizer_episodes=3),
-    # 6 algorithms x 2 seeds x 300 episodes: ~4.1 s per episode of all six, on 2 cores.
-    "drl": Plan(300, (0, 1), _ALGOS, 30, **_Q),
-    # 4 seeds x 600 episodes: 2 rounds of 2 parallel runs.
-    "seeds": Plan(600, (0,), (0, 1, 2, 3), 60, **_Q),
-    "schedules": Plan(450, (0, 1), ("vp", "linear", "cosine"), 45, **_Q),
-    "steps": Plan(400, (0,), (1, 2, 4, 6, 10), 40, **_Q),
-    "uavs": Plan(400, (0,), (4, 8, 12, 16), 40, **_Q),
-    "settings": Plan(250, (0, 1), ("flat", "ctde", "independent"), 25, **_Q),
+    # 2 x 500 gdmtd3 episodes in parallel, then the deployments and the optimiser.
+    "deployments": Plan(500, (0, 1), ("gdmtd3",), 50, 10, 1000, optimizer_episodes=3),
+    # 6 algorithms x 1 seed x 300 episodes: ~4.1 s per episode of all six, on 2 cores.
+    "drl": Plan(300, (0,), _ALGOS, 30, **_Q),
+    # 4 seeds x 300 episodes: 2 rounds of 2 parallel runs.
+    "seeds": Plan(300, (0,), (0, 1, 2, 3), 30, **_Q),
+    "schedules": Plan(200, (0, 1), ("vp", "linear", "cosine"), 20, **_Q),
+    "steps": Plan(200, (0,), (1, 2, 4, 6, 10), 20, **_Q),
+    "uavs": Plan(250, (0,), (4, 8, 12, 16), 25, **_Q),
+    "settings": Plan(150, (0, 1), ("flat", "ctde", "independent"), 15, **_Q),
 }
 
 
@@ -157,7 +162,7 @@ QUICK: dict[str, Plan] = {
 # Seconds per 100-slot K=8 episode on one thread (measured; sac/ppo/ddpg/transformer estimated).
 _FLAT_COST = {"gdmtd3": 1.1, "td3": 0.4, "ddpg": 0.4, "sac": 0.7, "ppo": 0.5, "transformer_td3": 1.0}
 _SETTING_FACTOR = {"flat": 1.0, "ctde": 3.3 / 1.1, "independent": 0.9 / 1.1}
-_OPTIMIZER_SLOT_S = 0.2  # per slot at K=8 with the default 1024 candidates x 8 restarts x 100 iterations
+_OPTIMIZER_SLOT_S = 0.25  # per slot at K=4..16 with the defaults (measured: 0.23-0.28 s)
 
 
 def _episode_cost(config: Mapping[str, Any]) -> float:
@@ -223,14 +228,13 @@ def split_overrides(exp: Experiment, plan: Plan, overrides: Sequence[str]) -> tu
                 raise ConfigError(f"experiment {exp.name} compares no values; experiment.values does not apply")
             plan = replace(plan, values=_parse_list(key, raw))
         elif key == "experiment.optimizer_episodes":
-            if exp.name != "deployments" or not raw.isdigit():
-                raise ConfigError(f"--set {item}: an integer >= 0, for the deployments experiment only")
+            if not raw.isdigit():
+                raise ConfigError(f"--set {item}: an integer >= 0")
             plan = replace(plan, optimizer_episodes=int(raw))
         elif key.startswith("optimizer."):
             name = key.split(".", 1)[1]
-            if exp.name != "deployments" or name not in ("candidates", "restarts", "iterations", "lr"):
-                raise ConfigError(f"--set {key}: optimizer.candidates|restarts|iterations|lr, "
-                                  "for the deployments experiment only")
+            if name not in ("candidates", "restarts", "iterations", "lr", "sweeps"):
+                raise ConfigError(f"--set {key}: optimizer.candidates|restarts|iterations|lr|sweeps")
             try:
                 optimizer[name] = float(raw) if name == "lr" else int(raw)
             except ValueError:
@@ -344,8 +348,9 @@ def prepare_experiment(name: str, preset: str = "quick", out: str | Path | None 
     costs = {s.name: _episode_cost(s.config) * s.config["episodes"] for s in (s for g in groups for s in g.specs)}
     specs = sorted((s for g in groups for s in g.specs), key=lambda s: -costs[s.name])
     estimate = estimate_wall_time([costs[s.name] for s in specs], jobs)
-    if name == "deployments":
-        estimate += _optimizer_cost(specs[0].config, plan)
+    # The optimiser's reference runs once per distinct scenario (K) after the training.
+    estimate += sum(_optimizer_cost(k, s.config, plan) for k, s in
+                    {s.config.get("env", {}).get("num_uavs", 8): s for s in specs}.items())
     return Prepared(exp, preset, plan, groups, specs, estimate)
 
 
@@ -369,7 +374,7 @@ def run_experiment(name: str, preset: str = "quick", out: str | Path | None = No
     results = {r.name: r for r in run_all(specs, backend=backend, jobs=jobs, ray_address=ray_address,
                                           progress=progress)}
     runs = {s.name: run_summary(s, results[s.name]) for s in specs}
-    summaries = [_group_summary(g, runs) for g in groups]
+    summaries = [group_summary(g, runs) for g in groups]
     out.mkdir(parents=True, exist_ok=True)
     report: dict[str, Any] = {
         "experiment": name, "title": exp.title, "preset": preset,
@@ -379,15 +384,18 @@ def run_experiment(name: str, preset: str = "quick", out: str | Path | None = No
         "estimated_wall_time_s": estimate, "figures": [],
     }
     if name == "deployments":
-        report["policies"] = _deployments(groups[0], runs, plan, out, report)
+        report["policies"] = deployments_report(groups[0], runs, plan.optimizer_episodes, plan.optimizer, out,
+                                                report)
     else:
         window = max(1, min(50, plan.episodes // 20))
         report["smoothing_window"] = window
-        report["figures"] = [str(_plot_curves(groups, runs, m, window, out)) for m in METRICS]
+        report["figures"] = [str(plot_curves(groups, runs, m, window, out)) for m in METRICS]
+        add_optimizer_fractions(groups, summaries, runs, plan.optimizer_episodes, plan.optimizer, out)
+        report["optimizer_episodes"] = plan.optimizer_episodes
         finals = {g["label"]: g for g in summaries if g["secrecy_rate"] is not None}
         if finals:
             report["figures"].append(str(plot_comparison(finals, out / "final.png")))
-        atomic_write_text(out / "results.csv", _groups_csv(summaries))
+        atomic_write_text(out / "results.csv", groups_csv(summaries))
     report["this_call_wall_time_s"] = time.perf_counter() - start
     atomic_write_text(out / "runs.csv", runs_csv(report["runs"]))
     atomic_write_text(out / "summary.md", summary_markdown(report))
@@ -395,11 +403,10 @@ def run_experiment(name: str, preset: str = "quick", out: str | Path | None = No
     return report
 
 
-def _optimizer_cost(config: Mapping[str, Any], plan: Plan) -> float:
-    env = config.get("env", {})
-    iterations = plan.optimizer.get("iterations", 100)
-    return (_OPTIMIZER_SLOT_S * iterations / 100 * env.get("num_uavs", 8) / 8 * env.get("episode_length", 100)
-            * plan.optimizer_episodes)
+def _optimizer_cost(num_uavs: int, config: Mapping[str, Any], plan: Plan) -> float:
+    iterations = plan.optimizer.get("iterations", 40)
+    slots = config.get("env", {}).get("episode_length", 100) * plan.optimizer_episodes
+    return slots * (_OPTIMIZER_SLOT_S * iterations / 40 * max(1.0, num_uavs / 8) ** 0.5)
 
 
 def _preset_notice(exp: Experiment, preset: str, plan: Plan, specs: Sequence[RunSpec], jobs: int,
@@ -418,178 +425,10 @@ def _preset_notice(exp: Experiment, preset: str, plan: Plan, specs: Sequence[Run
                   f"eval every {plan.eval_every} episodes"]
         if exp.axis not in (None, "seed") and tuple(plan.values) != paper.values:
             scaled.append(f"values {list(plan.values)} (paper {list(paper.values)})")
-        if exp.name == "deployments":
-            scaled.append(f"optimiser episodes {plan.optimizer_episodes} (paper {paper.optimizer_episodes})")
+        scaled.append(f"optimiser episodes {plan.optimizer_episodes} (paper {paper.optimizer_episodes})")
         lines.append("quick preset, scaled down from the paper's Table III: " + "; ".join(scaled)
                      + " (--set overrides apply on top)")
     return "\n".join(lines)
-
-
-# ------------------------------------------------------------------------- summaries
-def _group_summary(group: Group, runs: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
-    """Final evaluation (last eval.csv row) mean and population std over the group's seeds."""
-    mine = [runs[s.name] for s in group.specs]
-    ok = [r for r in mine if r["final"] is not None]
-    summary: dict[str, Any] = {"label": group.label, "value": group.value, "seeds": len(mine),
-                               "finished": len(ok), "wall_time_s": sum(r["wall_time_s"] or 0.0 for r in mine)}
-    for m in METRICS:
-        vals = [r["final"][m] for r in ok]
-        summary[m] = {"mean": float(np.mean(vals)), "std": float(np.std(vals))} if vals else None
-    return summary
-
-
-def _plot_curves(groups: Sequence[Group], runs: Mapping[str, dict[str, Any]], metric: str, window: int,
-                 out: Path) -> Path:
-    """``curves_{metric}.png``: per group the mean over seeds of the smoothed progress.csv
-    curve, with a min..max band over the seeds (as ``swarmcb compare``)."""
-    fig = figure(7.0, 4.2)
-    ax = fig.add_subplot(1, 1, 1)
-    for group in groups:
-        curves = []
-        for spec in group.specs:
-            if runs[spec.name]["status"] == "failed":
-                continue
-            try:
-                data = read_progress(spec.run_dir)
-            except ValueError:  # no rows yet
-                continue
-            curves.append((data["episode"], smooth(data[metric], window)))
-        if not curves:
-            continue
-        n = min(len(c[1]) for c in curves)
-        stack = np.stack([c[1][:n] for c in curves])
-        x = curves[0][0][:n]
-        line, = ax.plot(x, stack.mean(axis=0), lw=1.5, label=group.label)
-        if len(curves) > 1:
-            ax.fill_between(x, stack.min(axis=0), stack.max(axis=0), color=line.get_color(), alpha=0.2, lw=0)
-    ax.set_xlabel("episode")
-    ax.set_ylabel(CURVE_METRICS[metric])
-    ax.set_title(f"mean over seeds (band: min..max), smoothed over {window} episodes", fontsize=9)
-    ax.grid(alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out / f"curves_{metric}.png"
-    fig.savefig(path)
-    return path
-
-
-def _deployments(group: Group, runs: Mapping[str, dict[str, Any]], plan: Plan, out: Path,
-                 report: dict[str, Any]) -> dict[str, Any]:
-    """GDMTD3's final evaluation, the four deployments and the optimiser on the same seeded
-    evaluation episodes; the fractions of the optimiser's secrecy rate use only the
-    (fewer) episodes the optimiser ran, for every policy."""
-    from train.evaluate import evaluate, evaluate_baselines, summarise
-    from train.loop import load_run_config
-
-    trained = [s for s in group.specs if runs[s.name]["final"] is not None]
-    if not trained:
-        raise ConfigError("deployments: no GDMTD3 run finished; run the experiment again to retry")
-    cfg = load_run_config(trained[0].run_dir)
-    swarm, episodes = cfg.swarm_config(), cfg.eval_episodes
-    n_opt = min(plan.optimizer_episodes, episodes)
-
-    gdm = _group_summary(group, runs)
-    policies: dict[str, dict[str, Any]] = {"gdmtd3": {m: gdm[m] for m in METRICS}}
-    policies.update(evaluate_baselines(swarm, episodes))
-    on_subset: dict[str, float] = {}
-    if n_opt:
-        policies["optimizer"] = summarise(evaluate(*_optimizer_policy(swarm, plan), n_opt))
-        on_subset["optimizer"] = policies["optimizer"]["secrecy_rate"]["mean"]
-        # The same first n_opt episodes for the others (DeploymentPolicy's random stream restarts too).
-        for pname, s in evaluate_baselines(swarm, n_opt).items():
-            on_subset[pname] = s["secrecy_rate"]["mean"]
-        on_subset["gdmtd3"] = float(np.mean([_trained_secrecy(s.run_dir, n_opt) for s in trained]))
-    for pname, s in policies.items():
-        ref = on_subset.get("optimizer")
-        s["fraction_of_optimizer"] = (on_subset[pname] / ref) if ref and pname in on_subset else None
-
-    report["eval_episodes"], report["optimizer_episodes"] = episodes, n_opt
-    report["figures"] = [str(plot_comparison(policies, out / "deployments.png"))]
-    buf = io.StringIO()
-    writer = csv.writer(buf)
-    writer.writerow(["policy", *[f"{m}_{s}" for m in METRICS for s in ("mean", "std")], "fraction_of_optimizer"])
-    for pname, s in policies.items():
-        stats = [f"{s[m][k]:.6g}" for m in METRICS for k in ("mean", "std")]
-        frac = s["fraction_of_optimizer"]
-        writer.writerow([pname, *stats, "" if frac is None else f"{frac:.6g}"])
-    atomic_write_text(out / "results.csv", buf.getvalue())
-    return policies
-
-
-def _optimizer_policy(swarm, plan: Plan):
-    """``(env, policy)`` for :func:`train.evaluate.evaluate`: the optimiser reads the env's
-    exact joint state (it is a ceiling, not a policy a UAV could run)."""
-    from agents.optimizer import PerStepOptimizer
-    from swarm_env import FlatSwarmEnv
-
-    swarm = swarm.replace(action_mode="velocity")  # the optimiser plans velocity-mode actions
-    env = FlatSwarmEnv(swarm)
-    optimizer = PerStepOptimizer(swarm, **plan.optimizer)
-
-    def policy(_obs: np.ndarray) -> np.ndarray:
-        positions, _weights, eve = env.joint_state()
-        return optimizer.act(positions, eve).reshape(-1)
-
-    return env, policy
-
-
-def _trained_secrecy(run_dir: str, episodes: int) -> float:
-    """Mean secrecy rate of a finished run's final checkpoint on the first ``episodes``
-    evaluation episodes (deterministic policy, as in its eval.csv)."""
-    import torch
-
-    from train.evaluate import evaluate, summarise
-    from train.loop import load_trained
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # small networks: one thread is fastest, and the caller's setting is restored
-    try:
-        env, agent, _ = load_trained(run_dir)
-        results = evaluate(env, lambda obs: agent.act(obs, explore=False), episodes)
-    finally:
-        torch.set_num_threads(threads)
-    return summarise(results)["secrecy_rate"]["mean"]
-
-
-def summary_markdown(report: Mapping[str, Any]) -> str:
-    """``summary.md``: what ran, the per-group (or per-policy) table and the per-run table."""
-    lines = [f"# {report['title']}", "",
-             f"Experiment `{report['experiment']}`, preset `{report['preset']}`: {report['episodes']} training "
-             f"episodes per run, seeds {', '.join(map(str, report['seeds']))}"
-             + (f", overrides `{' '.join(report['overrides'])}`" if report["overrides"] else "") + ".", ""]
-    if "policies" in report:
-        lines += [f"Final evaluation on the same {report['eval_episodes']} seeded episodes (GDMTD3: mean ± std "
-                  "over seeds of each run's last eval.csv row; deployments: over episodes); the optimiser ran "
-                  f"the first {report['optimizer_episodes']} of them, and every fraction of its secrecy rate is "
-                  "taken on those episodes.", "",
-                  "| policy | secrecy rate | energy (J) | reward | secrecy / optimiser |", "|---|---|---|---|---|"]
-        for pname, s in report["policies"].items():
-            frac = "n/a" if s["fraction_of_optimizer"] is None else f"{s['fraction_of_optimizer']:.1%}"
-            lines.append(f"| {pname} | {cell(s['secrecy_rate'])} | {cell(s['energy_j'])} | "
-                         f"{cell(s['reward'])} | {frac} |")
-    else:
-        lines += ["Final evaluation (last row of each run's eval.csv), mean ± std over seeds.", "",
-                  "| group | seeds | secrecy rate | energy (J) | reward | wall time (s) |",
-                  "|---|---|---|---|---|---|"]
-        for g in report["groups"]:
-            lines.append(f"| {g['label']} | {g['finished']}/{g['seeds']} | {cell(g['secrecy_rate'])} | "
-                         f"{cell(g['energy_j'])} | {cell(g['reward'])} | {g['wall_time_s']:.1f} |")
-    lines += ["", *runs_markdown(report["runs"])]
-    lines += ["", "Figures: " + ", ".join(Path(p).name for p in report["figures"]) + "."]
-    lines += failed_markdown(report["runs"])
-    return "\n".join(lines) + "\n"
-
-
-def _groups_csv(groups: Sequence[Mapping[str, Any]]) -> str:
-    buf = io.StringIO()
-    writer = csv.writer(buf)
-    writer.writerow(["group", "value", "seeds", "finished", *[f"{m}_{s}" for m in METRICS for s in ("mean", "std")],
-                     "wall_time_s"])
-    for g in groups:
-        stats = [("" if g[m] is None else f"{g[m][s]:.6g}") for m in METRICS for s in ("mean", "std")]
-        writer.writerow([g["label"], g["value"], g["seeds"], g["finished"], *stats, f"{g['wall_time_s']:.3f}"])
-    return buf.getvalue()
 
 
 # ---------------------------------------------------------------------------------- CLI

@@ -1,0 +1,250 @@
+"""What ``swarmcb experiment`` reports once its runs are trained.
+
+Group summaries (final evaluation, mean ± std over seeds), the training-curve figures,
+the deployments table, ``results.csv`` and ``summary.md``.  Every learned group's
+secrecy rate is also given as a fraction of the per-step optimiser's
+(:mod:`agents.optimizer`), both measured on the same first ``optimizer_episodes``
+seeded evaluation episodes of the group's scenario.  The optimiser's evaluation is
+cached in ``OUT/optimizer-<key>.json`` (keyed by the scenario, the episodes and the
+optimiser's arguments), so an experiment started again does not pay for it twice.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import io
+import json
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, Iterator, Mapping, Sequence
+
+import numpy as np
+
+from train.compare import METRICS, cell, failed_markdown, runs_markdown
+from train.config import ConfigError
+from train.logs import atomic_write_text, read_json, write_json
+from train.plots import CURVE_METRICS, figure, plot_comparison, read_progress, smooth
+
+
+@contextlib.contextmanager
+def _one_torch_thread() -> Iterator[None]:
+    """Small networks and one-swarm batches: one thread is fastest; the caller's setting is restored."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+# ---------------------------------------------------------------------- group summaries
+def group_summary(group, runs: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
+    """Final evaluation (last eval.csv row) mean and population std over the group's seeds."""
+    mine = [runs[s.name] for s in group.specs]
+    ok = [r for r in mine if r["final"] is not None]
+    summary: dict[str, Any] = {"label": group.label, "value": group.value, "seeds": len(mine),
+                               "finished": len(ok), "wall_time_s": sum(r["wall_time_s"] or 0.0 for r in mine)}
+    for m in METRICS:
+        vals = [r["final"][m] for r in ok]
+        summary[m] = {"mean": float(np.mean(vals)), "std": float(np.std(vals))} if vals else None
+    return summary
+
+
+def plot_curves(groups: Sequence, runs: Mapping[str, dict[str, Any]], metric: str, window: int,
+                out: Path) -> Path:
+    """``curves_{metric}.png``: per group the mean over seeds of the smoothed progress.csv
+    curve, with a min..max band over the seeds (as ``swarmcb compare``)."""
+    fig = figure(7.0, 4.2)
+    ax = fig.add_subplot(1, 1, 1)
+    for group in groups:
+        curves = []
+        for spec in group.specs:
+            if runs[spec.name]["status"] == "failed":
+                continue
+            try:
+                data = read_progress(spec.run_dir)
+            except ValueError:  # no rows yet
+                continue
+            curves.append((data["episode"], smooth(data[metric], window)))
+        if not curves:
+            continue
+        n = min(len(c[1]) for c in curves)
+        stack = np.stack([c[1][:n] for c in curves])
+        x = curves[0][0][:n]
+        line, = ax.plot(x, stack.mean(axis=0), lw=1.5, label=group.label)
+        if len(curves) > 1:
+            ax.fill_between(x, stack.min(axis=0), stack.max(axis=0), color=line.get_color(), alpha=0.2, lw=0)
+    ax.set_xlabel("episode")
+    ax.set_ylabel(CURVE_METRICS[metric])
+    ax.set_title(f"mean over seeds (band: min..max), smoothed over {window} episodes", fontsize=9)
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out / f"curves_{metric}.png"
+    fig.savefig(path)
+    return path
+
+
+# ------------------------------------------------------------------ optimiser reference
+def optimizer_reference(swarm, episodes: int, optimizer_args: Mapping[str, Any], out: Path) -> dict[str, Any]:
+    """The optimiser's summary (:func:`train.evaluate.summarise`) on the first ``episodes``
+    evaluation episodes of ``swarm``, plus ``wall_time_s``; cached in ``out``."""
+    from train.evaluate import evaluate_optimizer, summarise
+
+    key = json.loads(json.dumps({"swarm": asdict(swarm.replace(action_mode="velocity")), "episodes": episodes,
+                                 "optimizer": dict(optimizer_args)}, sort_keys=True))
+    digest = hashlib.sha1(json.dumps(key, sort_keys=True).encode()).hexdigest()[:12]
+    path = out / f"optimizer-{digest}.json"
+    if path.exists():
+        try:
+            cached = read_json(path)
+            if cached.get("key") == key:
+                return cached["summary"]
+        except ValueError:
+            pass  # unreadable: measure again and replace it
+    start = time.perf_counter()
+    with _one_torch_thread():
+        summary = summarise(evaluate_optimizer(swarm, episodes, **optimizer_args))
+    summary["wall_time_s"] = time.perf_counter() - start
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(path, {"key": key, "summary": summary})
+    return summary
+
+
+def trained_secrecy(run_dir: str, episodes: int) -> float:
+    """Mean secrecy rate of a finished run's final checkpoint on the first ``episodes``
+    evaluation episodes (deterministic policy, as in its eval.csv)."""
+    from train.evaluate import evaluate, summarise
+    from train.loop import load_trained
+
+    with _one_torch_thread():
+        env, agent, _ = load_trained(run_dir)
+        results = evaluate(env, lambda obs: agent.act(obs, explore=False), episodes)
+    return summarise(results)["secrecy_rate"]["mean"]
+
+
+def add_optimizer_fractions(groups: Sequence, summaries: Sequence[dict[str, Any]],
+                            runs: Mapping[str, dict[str, Any]], episodes: int,
+                            optimizer_args: Mapping[str, Any], out: Path) -> None:
+    """Set ``optimizer_secrecy``, ``secrecy_on_optimizer_episodes`` and ``fraction_of_optimizer``
+    in each group summary (None where no run finished or ``episodes`` is 0)."""
+    from train.loop import load_run_config
+
+    for group, summary in zip(groups, summaries):
+        finished = [s for s in group.specs if runs[s.name]["final"] is not None]
+        summary.update(optimizer_secrecy=None, secrecy_on_optimizer_episodes=None, fraction_of_optimizer=None)
+        if not finished or episodes < 1:
+            continue
+        swarm = load_run_config(finished[0].run_dir).swarm_config()
+        reference = optimizer_reference(swarm, episodes, optimizer_args, out)["secrecy_rate"]["mean"]
+        learned = float(np.mean([trained_secrecy(s.run_dir, episodes) for s in finished]))
+        summary.update(optimizer_secrecy=reference, secrecy_on_optimizer_episodes=learned,
+                       fraction_of_optimizer=learned / reference if reference > 0 else None)
+
+
+def deployments_report(group, runs: Mapping[str, dict[str, Any]], optimizer_episodes: int,
+                       optimizer_args: Mapping[str, Any], out: Path, report: dict[str, Any]) -> dict[str, Any]:
+    """GDMTD3's final evaluation, the four deployments and the optimiser on the same seeded
+    evaluation episodes; the fractions of the optimiser's secrecy rate use only the
+    (fewer) episodes the optimiser ran, for every policy."""
+    from train.evaluate import evaluate_baselines
+    from train.loop import load_run_config
+
+    trained = [s for s in group.specs if runs[s.name]["final"] is not None]
+    if not trained:
+        raise ConfigError("deployments: no GDMTD3 run finished; run the experiment again to retry")
+    cfg = load_run_config(trained[0].run_dir)
+    swarm, episodes = cfg.swarm_config(), cfg.eval_episodes
+    n_opt = min(optimizer_episodes, episodes)
+
+    gdm = group_summary(group, runs)
+    policies: dict[str, dict[str, Any]] = {"gdmtd3": {m: gdm[m] for m in METRICS}}
+    policies.update(evaluate_baselines(swarm, episodes))
+    on_subset: dict[str, float] = {}
+    if n_opt:
+        reference = optimizer_reference(swarm, n_opt, optimizer_args, out)
+        policies["optimizer"] = {m: reference[m] for m in METRICS}
+        report["optimizer_wall_time_s"] = reference["wall_time_s"]
+        on_subset["optimizer"] = reference["secrecy_rate"]["mean"]
+        # The same first n_opt episodes for the others (DeploymentPolicy's random stream restarts too).
+        for pname, s in evaluate_baselines(swarm, n_opt).items():
+            on_subset[pname] = s["secrecy_rate"]["mean"]
+        on_subset["gdmtd3"] = float(np.mean([trained_secrecy(s.run_dir, n_opt) for s in trained]))
+    for pname, s in policies.items():
+        ref = on_subset.get("optimizer")
+        s["fraction_of_optimizer"] = (on_subset[pname] / ref) if ref and pname in on_subset else None
+
+    report["eval_episodes"], report["optimizer_episodes"] = episodes, n_opt
+    report["figures"] = [str(plot_comparison(policies, out / "deployments.png"))]
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    writer.writerow(["policy", *[f"{m}_{s}" for m in METRICS for s in ("mean", "std")], "fraction_of_optimizer"])
+    for pname, s in policies.items():
+        stats = [f"{s[m][k]:.6g}" for m in METRICS for k in ("mean", "std")]
+        frac = s["fraction_of_optimizer"]
+        writer.writerow([pname, *stats, "" if frac is None else f"{frac:.6g}"])
+    atomic_write_text(out / "results.csv", buf.getvalue())
+    return policies
+
+
+# --------------------------------------------------------------------------- files
+def _fraction(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.1%}"
+
+
+def summary_markdown(report: Mapping[str, Any]) -> str:
+    """``summary.md``: what ran, the per-group (or per-policy) table and the per-run table."""
+    lines = [f"# {report['title']}", "",
+             f"Experiment `{report['experiment']}`, preset `{report['preset']}`: {report['episodes']} training "
+             f"episodes per run, seeds {', '.join(map(str, report['seeds']))}"
+             + (f", overrides `{' '.join(report['overrides'])}`" if report["overrides"] else "") + ".", ""]
+    if "policies" in report:
+        lines += [f"Final evaluation on the same {report['eval_episodes']} seeded episodes (GDMTD3: mean ± std "
+                  "over seeds of each run's last eval.csv row; deployments: over episodes); the optimiser ran "
+                  f"the first {report['optimizer_episodes']} of them, and every fraction of its secrecy rate is "
+                  "taken on those episodes.", "",
+                  "| policy | secrecy rate | energy (J) | reward | secrecy / optimiser |", "|---|---|---|---|---|"]
+        for pname, s in report["policies"].items():
+            lines.append(f"| {pname} | {cell(s['secrecy_rate'])} | {cell(s['energy_j'])} | "
+                         f"{cell(s['reward'])} | {_fraction(s['fraction_of_optimizer'])} |")
+    else:
+        lines += ["Final evaluation (last row of each run's eval.csv), mean ± std over seeds.  The last two "
+                  f"columns are measured on the first {report.get('optimizer_episodes', 0)} evaluation "
+                  "episodes: the per-step optimiser's secrecy rate there, and the group's (mean over seeds) "
+                  "as a fraction of it.", "",
+                  "| group | seeds | secrecy rate | energy (J) | reward | wall time (s) | optimiser secrecy | "
+                  "secrecy / optimiser |", "|---|---|---|---|---|---|---|---|"]
+        for g in report["groups"]:
+            ref = g.get("optimizer_secrecy")
+            lines.append(f"| {g['label']} | {g['finished']}/{g['seeds']} | {cell(g['secrecy_rate'])} | "
+                         f"{cell(g['energy_j'])} | {cell(g['reward'])} | {g['wall_time_s']:.1f} | "
+                         f"{'n/a' if ref is None else f'{ref:.3f}'} | {_fraction(g.get('fraction_of_optimizer'))} |")
+    lines += ["", *runs_markdown(report["runs"])]
+    lines += ["", "Figures: " + ", ".join(Path(p).name for p in report["figures"]) + "."]
+    lines += failed_markdown(report["runs"])
+    return "\n".join(lines) + "\n"
+
+
+def groups_csv(groups: Sequence[Mapping[str, Any]]) -> str:
+    """``results.csv`` of a non-deployments experiment: one row per group."""
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    writer.writerow(["group", "value", "seeds", "finished", *[f"{m}_{s}" for m in METRICS for s in ("mean", "std")],
+                     "wall_time_s", "optimizer_secrecy", "secrecy_on_optimizer_episodes", "fraction_of_optimizer"])
+    for g in groups:
+        stats = [("" if g[m] is None else f"{g[m][s]:.6g}") for m in METRICS for s in ("mean", "std")]
+        extra = [("" if g.get(k) is None else f"{g[k]:.6g}")
+                 for k in ("optimizer_secrecy", "secrecy_on_optimizer_episodes", "fraction_of_optimizer")]
+        writer.writerow([g["label"], g["value"], g["seeds"], g["finished"], *stats, f"{g['wall_time_s']:.3f}",
+                         *extra])
+    return buf.getvalue()
+
+
+__all__ = ["add_optimizer_fractions", "deployments_report", "group_summary", "groups_csv", "optimizer_reference",
+           "plot_curves", "summary_markdown", "trained_secrecy"]
