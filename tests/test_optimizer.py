@@ -116,3 +116,15 @@ def test_optimizer_rejects_bad_arguments():
 def test_optimizer_rejects_position_mode():
     with pytest.raises(ValueError, match="velocity"):
         PerStepOptimizer(CFG.replace(action_mode="position"))
+
+
+def test_the_oracle_is_what_makes_the_null():
+    """Planned against where the eavesdropper is at decision time (what a policy observes), the
+    null has moved off it by the time the reward is computed: measured 0.42 vs 6.65 bps/Hz here."""
+    from train.evaluate import evaluate_optimizer, summarise
+
+    torch.set_num_threads(1)
+    kwargs = dict(candidates=128, iterations=10)
+    oracle = summarise(evaluate_optimizer(CFG, 2, **kwargs))["secrecy_rate"]["mean"]
+    observed = summarise(evaluate_optimizer(CFG, 2, oracle=False, **kwargs))["secrecy_rate"]["mean"]
+    assert observed < oracle / 4

@@ -68,11 +68,13 @@ def evaluate_baselines(swarm: SwarmConfig, episodes: int, seed: int = 0) -> dict
     return out
 
 
-def evaluate_optimizer(swarm: SwarmConfig, episodes: int, seed_base: int = EVAL_SEED_BASE,
+def evaluate_optimizer(swarm: SwarmConfig, episodes: int, seed_base: int = EVAL_SEED_BASE, oracle: bool = True,
                        **optimizer_args: Any) -> list[dict[str, float]]:
     """The per-step optimiser (:class:`agents.optimizer.PerStepOptimizer`, velocity mode) on the
     evaluation episodes.  It reads the env's joint state and the oracle ``next_eve_position()``:
-    a reference ceiling, not a policy a UAV could run.  ``optimizer_args`` go to the optimiser."""
+    a reference ceiling, not a policy a UAV could run.  ``oracle=False`` plans against the
+    eavesdropper's position at decision time instead (what a policy observes), to measure what
+    the oracle is worth.  ``optimizer_args`` go to the optimiser."""
     from agents.optimizer import PerStepOptimizer
 
     swarm = swarm.replace(action_mode="velocity")
@@ -80,8 +82,8 @@ def evaluate_optimizer(swarm: SwarmConfig, episodes: int, seed_base: int = EVAL_
     optimizer = PerStepOptimizer(swarm, **optimizer_args)
 
     def policy(_obs: np.ndarray) -> np.ndarray:
-        positions, _weights, _eve = env.joint_state()
-        return optimizer.act(positions, env.next_eve_position()).reshape(-1)
+        positions, _weights, eve_now = env.joint_state()
+        return optimizer.act(positions, env.next_eve_position() if oracle else eve_now).reshape(-1)
 
     return evaluate(env, policy, episodes, seed_base)
 
