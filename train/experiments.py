@@ -139,15 +139,14 @@ PAPER: dict[str, Plan] = {
 }
 PAPER["seeds"] = replace(PAPER["seeds"], seeds=(0,))  # the seeds are the values; each group is one seed
 
-# Quick budgets, sized with the measured cost of a 100-slot K=8 episode on one thread
-# (flat gdmtd3 1.1 s, td3 0.4 s, ctde gdmtd3 3.3 s, independent 0.9 s; see _episode_cost)
-# so that the seven experiments run back to back in about 90 minutes with 2 jobs (each
-# well under 30); :func:`estimate_wall_time` prints the estimate.
+# Quick budgets, sized with the cost model below so that the seven experiments run back to
+# back in about 100 minutes with 2 jobs on this 2-core machine (each well under 30);
+# :func:`estimate_wall_time` prints the estimate.
 _Q = dict(learning_starts=1000, eval_episodes=5, optimizer_episodes=2)
 QUICK: dict[str, Plan] = {
     # 2 x 500 gdmtd3 episodes in parallel, then the deployments and the optimiser.
     "deployments": Plan(500, (0, 1), ("gdmtd3",), 50, 10, 1000, optimizer_episodes=3),
-    # 6 algorithms x 1 seed x 300 episodes: ~4.1 s per episode of all six, on 2 cores.
+    # 6 algorithms x 1 seed x 300 episodes.
     "drl": Plan(300, (0,), _ALGOS, 30, **_Q),
     # 4 seeds x 300 episodes: 2 rounds of 2 parallel runs.
     "seeds": Plan(300, (0,), (0, 1, 2, 3), 30, **_Q),
@@ -159,10 +158,13 @@ QUICK: dict[str, Plan] = {
 
 
 # ------------------------------------------------------------------------- cost model
-# Seconds per 100-slot K=8 episode on one thread (measured; sac/ppo/ddpg/transformer estimated).
-_FLAT_COST = {"gdmtd3": 1.1, "td3": 0.4, "ddpg": 0.4, "sac": 0.7, "ppo": 0.5, "transformer_td3": 1.0}
-_SETTING_FACTOR = {"flat": 1.0, "ctde": 3.3 / 1.1, "independent": 0.9 / 1.1}
-_OPTIMIZER_SLOT_S = 0.25  # per slot at K=4..16 with the defaults (measured: 0.23-0.28 s)
+# Seconds per 100-slot K=8 training episode with 2 runs sharing the 2 cores, measured in the
+# quick-preset runs (runs.csv wall time / episodes): flat gdmtd3 1.46 (deployments), ctde
+# gdmtd3 5.5 and independent 1.5 (settings); the others from the drl runs, which shared the cores with a test run
+# (scaled by 0.67).  K barely matters: 250 episodes took 348 s at K=4 and 375 s at K=16.
+_FLAT_COST = {"gdmtd3": 1.45, "td3": 0.9, "ddpg": 0.6, "sac": 1.35, "ppo": 0.4, "transformer_td3": 1.55}
+_SETTING_FACTOR = {"flat": 1.0, "ctde": 5.5 / 1.45, "independent": 1.5 / 1.45}
+_OPTIMIZER_SLOT_S = 0.11  # per slot at K=4..16 with the defaults (measured: 0.10-0.12 s, uavs)
 
 
 def _episode_cost(config: Mapping[str, Any]) -> float:
@@ -175,7 +177,7 @@ def _episode_cost(config: Mapping[str, Any]) -> float:
         steps = agent.get("denoising_steps", algorithm_defaults("gdmtd3")["denoising_steps"])
         cost = _FLAT_COST["td3"] + (cost - _FLAT_COST["td3"]) * steps / 4
     k = env.get("num_uavs", 8)
-    return cost * _SETTING_FACTOR[config["setting"]] * max(0.5, (k / 8) ** 1.25) * env.get("episode_length", 100) / 100
+    return cost * _SETTING_FACTOR[config["setting"]] * (k / 8) ** 0.05 * env.get("episode_length", 100) / 100
 
 
 def estimate_wall_time(costs: Sequence[float], jobs: int) -> float:
