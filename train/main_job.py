@@ -3,7 +3,8 @@
 Trains GDMTD3 on the default :class:`SwarmConfig` (K = 8, the paper's
 networks and hyper-parameters) for a budget that fits in 10 minutes on two CPU
 cores, evaluates it and the four deployment strategies on the same seeded
-episodes, and writes into ``out``: ``results.md`` and ``results.csv`` (the
+episodes, with the per-step optimiser (the oracle ceiling, :mod:`agents.optimizer`)
+on the first ``optimizer_episodes`` of them, and writes into ``out``: ``results.md`` and ``results.csv`` (the
 table), ``results.json``, ``curves.png`` (training curves) and
 ``comparison.png`` (secrecy rate and energy per step).  A second call resumes
 the finished run instead of training again.
@@ -19,7 +20,7 @@ from pathlib import Path
 import torch
 
 from train.config import TrainConfig
-from train.evaluate import evaluate, evaluate_baselines, format_table, summarise
+from train.evaluate import evaluate, evaluate_baselines, evaluate_optimizer, format_table, summarise
 from train.logs import atomic_write_text, write_json
 from train.loop import load_trained, train
 from train.plots import figure, plot_comparison, read_progress, smooth
@@ -37,7 +38,14 @@ def main_job_config(episodes: int = MAIN_JOB_EPISODES, seed: int = 0) -> TrainCo
 
 
 def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_episodes: int = 20,
-                 progress: bool = True) -> Path:
+                 progress: bool = True, optimizer_episodes: int = 2, optimizer_args: dict | None = None) -> Path:
+    """Train (or resume), evaluate, write the files listed in the module docstring; returns ``out``.
+
+    optimizer_episodes: evaluation episodes of the per-step optimiser (about 10 s each at K = 8);
+    every policy's secrecy rate is also given as a fraction of the optimiser's on those episodes.
+    """
+    if not 0 <= optimizer_episodes <= eval_episodes:
+        raise ValueError(f"optimizer_episodes must be in [0, eval_episodes={eval_episodes}], got {optimizer_episodes}")
     start = time.perf_counter()
     cfg = main_job_config(episodes or MAIN_JOB_EPISODES, seed)
     run_dir = out / "gdmtd3"
@@ -51,6 +59,19 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
     summaries = {"GDMTD3": summarise(evaluate(env, lambda o: agent.act(o, explore=False), eval_episodes))}
     baselines = evaluate_baselines(cfg.swarm_config(), eval_episodes, seed=seed)
     summaries.update({name.upper() if name != "random" else "random": s for name, s in baselines.items()})
+    fractions = ""
+    if optimizer_episodes:
+        swarm = cfg.swarm_config()
+        on_subset = {"GDMTD3": summarise(evaluate(env, lambda o: agent.act(o, explore=False), optimizer_episodes))}
+        on_subset.update({name.upper() if name != "random" else "random": s for name, s in
+                          evaluate_baselines(swarm, optimizer_episodes, seed=seed).items()})
+        torch.set_num_threads(1)  # one swarm per call: one thread is fastest
+        summaries["optimiser (oracle)"] = on_subset["optimiser (oracle)"] = summarise(
+            evaluate_optimizer(swarm, optimizer_episodes, **(optimizer_args or {})))
+        ceiling = on_subset["optimiser (oracle)"]["secrecy_rate"]["mean"]
+        fractions = (f"Secrecy rate as a fraction of the per-step optimiser's (the oracle ceiling), on the first "
+                     f"{optimizer_episodes} of those episodes: " + ", ".join(
+                         f"{name} {s['secrecy_rate']['mean'] / ceiling:.1%}" for name, s in on_subset.items()) + ".\n\n")
 
     table = format_table(summaries)
     total_time = time.perf_counter() - start
@@ -58,7 +79,8 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
         f"# Main job: GDMTD3 vs deployment strategies\n\n"
         f"Default scenario (K = {cfg.swarm_config().num_uavs}, N = {env.config.episode_length} slots), GDMTD3 trained "
         f"for {cfg.episodes} episodes (seed {seed}); every policy evaluated on the same {eval_episodes} "
-        f"seeded episodes. Mean ± std over episodes.\n\n{table}\n\n"
+        f"seeded episodes (the optimiser on the first {optimizer_episodes}). Mean ± std over episodes.\n\n"
+        f"{table}\n\n{fractions}"
         f"Training took {train_time:.0f} s, the whole job {total_time:.0f} s.\n"
     )
     atomic_write_text(out / "results.md", md)
@@ -74,6 +96,8 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
     _plot_training(run_dir, out / "curves.png")
     plot_comparison(summaries, out / "comparison.png")
     print(table)
+    if fractions:
+        print("\n" + fractions.strip())
     print(f"\nresults in {out}/: results.md, results.csv, results.json, curves.png, comparison.png "
           f"(run folder {run_dir}); total {total_time:.0f} s")
     return out
