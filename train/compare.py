@@ -25,7 +25,7 @@ import numpy as np
 
 from train.config import ConfigError, apply_overrides, from_mapping
 from train.logs import atomic_write_text, write_json
-from train.plots import CURVE_METRICS, figure, read_progress, smooth
+from train.plots import plot_seed_bands
 from train.runner import BACKENDS, RunResult, RunSpec, complete_rows, run_all
 
 METRICS = ("reward", "secrecy_rate", "energy_j")
@@ -254,36 +254,10 @@ def _plot_metric(runs: list[dict[str, Any]], settings: Sequence[str], algos: Seq
                  window: int, out: Path) -> Path:
     """``curves_{metric}.png``: per (setting, algo) the mean over seeds of the smoothed
     training curve, with a min..max band over the seeds."""
-    fig = figure(7.0, 4.2)
-    ax = fig.add_subplot(1, 1, 1)
-    for setting in settings:
-        for algo in algos:
-            curves = []
-            for r in runs:
-                if r["setting"] == setting and r["algo"] == algo and r["status"] != "failed":
-                    try:
-                        data = read_progress(r["run_dir"])
-                    except ValueError:  # no rows yet
-                        continue
-                    curves.append((data["episode"], smooth(data[metric], window)))
-            if not curves:
-                continue
-            n = min(len(c[1]) for c in curves)  # seeds of equal length unless one was cut short
-            stack = np.stack([c[1][:n] for c in curves])
-            x = curves[0][0][:n]
-            line, = ax.plot(x, stack.mean(axis=0), lw=1.5, label=f"{setting}/{algo}")
-            ax.fill_between(x, stack.min(axis=0), stack.max(axis=0), color=line.get_color(), alpha=0.2, lw=0)
-    ax.set_xlabel("episode")
-    ax.set_ylabel(CURVE_METRICS[metric])
-    smoothing = f"smoothed over {window} episodes" if window > 1 else "not smoothed"
-    ax.set_title(f"mean over seeds (band: min..max), {smoothing}", fontsize=9)
-    ax.grid(alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out / f"curves_{metric}.png"
-    fig.savefig(path)
-    return path
+    groups = [(f"{setting}/{algo}", [r["run_dir"] for r in runs
+                                      if r["setting"] == setting and r["algo"] == algo and r["status"] != "failed"])
+              for setting in settings for algo in algos]
+    return plot_seed_bands(groups, metric, window, out / f"curves_{metric}.png")
 
 
 # ---------------------------------------------------------------------------------- CLI

@@ -26,7 +26,7 @@ import numpy as np
 from train.compare import METRICS, cell, failed_markdown, runs_markdown
 from train.config import ConfigError
 from train.logs import atomic_write_text, read_json, write_json
-from train.plots import CURVE_METRICS, figure, plot_comparison, read_progress, smooth
+from train.plots import plot_comparison, plot_seed_bands
 
 
 @contextlib.contextmanager
@@ -59,36 +59,8 @@ def plot_curves(groups: Sequence, runs: Mapping[str, dict[str, Any]], metric: st
                 out: Path) -> Path:
     """``curves_{metric}.png``: per group the mean over seeds of the smoothed progress.csv
     curve, with a min..max band over the seeds (as ``swarmcb compare``)."""
-    fig = figure(7.0, 4.2)
-    ax = fig.add_subplot(1, 1, 1)
-    for group in groups:
-        curves = []
-        for spec in group.specs:
-            if runs[spec.name]["status"] == "failed":
-                continue
-            try:
-                data = read_progress(spec.run_dir)
-            except ValueError:  # no rows yet
-                continue
-            curves.append((data["episode"], smooth(data[metric], window)))
-        if not curves:
-            continue
-        n = min(len(c[1]) for c in curves)
-        stack = np.stack([c[1][:n] for c in curves])
-        x = curves[0][0][:n]
-        line, = ax.plot(x, stack.mean(axis=0), lw=1.5, label=group.label)
-        if len(curves) > 1:
-            ax.fill_between(x, stack.min(axis=0), stack.max(axis=0), color=line.get_color(), alpha=0.2, lw=0)
-    ax.set_xlabel("episode")
-    ax.set_ylabel(CURVE_METRICS[metric])
-    ax.set_title(f"mean over seeds (band: min..max), smoothed over {window} episodes", fontsize=9)
-    ax.grid(alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out / f"curves_{metric}.png"
-    fig.savefig(path)
-    return path
+    bands = [(g.label, [s.run_dir for s in g.specs if runs[s.name]["status"] != "failed"]) for g in groups]
+    return plot_seed_bands(bands, metric, window, out / f"curves_{metric}.png")
 
 
 # ------------------------------------------------------------------ optimiser reference

@@ -49,15 +49,11 @@ group identical.  Use ``experiment.values`` / ``experiment.seeds`` for those.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
-
-import numpy as np
 
 from train.compare import METRICS, run_summary, runs_csv
 from train.config import ConfigError, apply_overrides, from_mapping

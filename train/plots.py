@@ -69,6 +69,42 @@ def plot_curves(run_dirs: Sequence[str | Path], metric: str, out_png: str | Path
     return out_png
 
 
+def plot_seed_bands(groups: Sequence[tuple[str, Sequence[str | Path]]], metric: str, window: int,
+                    out_png: str | Path) -> Path:
+    """Per ``(label, run_dirs)`` group the mean over its runs (seeds) of the smoothed ``metric``
+    curve, with a min..max band where there are several; runs with no progress rows yet are
+    skipped, and curves are cut to the shortest run of their group."""
+    fig = figure(7.0, 4.2)
+    ax = fig.add_subplot(1, 1, 1)
+    for label, run_dirs in groups:
+        curves = []
+        for run_dir in run_dirs:
+            try:
+                data = read_progress(run_dir)
+            except ValueError:  # no rows yet
+                continue
+            curves.append((data["episode"], smooth(data[metric], window)))
+        if not curves:
+            continue
+        n = min(len(c[1]) for c in curves)
+        stack = np.stack([c[1][:n] for c in curves])
+        x = curves[0][0][:n]
+        line, = ax.plot(x, stack.mean(axis=0), lw=1.5, label=label)
+        if len(curves) > 1:
+            ax.fill_between(x, stack.min(axis=0), stack.max(axis=0), color=line.get_color(), alpha=0.2, lw=0)
+    ax.set_xlabel("episode")
+    ax.set_ylabel(CURVE_METRICS[metric])
+    smoothing = f"smoothed over {window} episodes" if window > 1 else "not smoothed"
+    ax.set_title(f"mean over seeds (band: min..max), {smoothing}", fontsize=9)
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    out_png = Path(out_png)
+    fig.savefig(out_png)
+    return out_png
+
+
 def plot_comparison(summaries: Mapping[str, Mapping[str, Mapping[str, float]]], out_png: str | Path) -> Path:
     """Bars of secrecy rate and energy per step (mean +- std) for each policy."""
     fig = figure(9.0, 3.8)
@@ -91,4 +127,4 @@ def plot_comparison(summaries: Mapping[str, Mapping[str, Mapping[str, float]]], 
     return out_png
 
 
-__all__ = ["CURVE_METRICS", "figure", "plot_comparison", "plot_curves", "read_progress", "smooth"]
+__all__ = ["CURVE_METRICS", "figure", "plot_comparison", "plot_curves", "plot_seed_bands", "read_progress", "smooth"]
