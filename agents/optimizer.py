@@ -34,6 +34,7 @@ import torch
 
 from agents.torch_physics import flight_power, rates
 from swarm_env import physics  # the physics API: the exact reward ranks the candidates
+from swarm_env.simulator import COLLISION_SLACK_M, velocity_move
 
 _MAX_NULL_SHIFT_M = 2.0  # larger corrections (eavesdropper almost behind the BS) are left to the gradient
 
@@ -73,14 +74,8 @@ class PerStepOptimizer:
     # ------------------------------------------------------------------ transition
     def _apply_numpy(self, actions: np.ndarray, positions: np.ndarray):
         """The env's velocity-mode transition: (new positions, weights, flown velocities, UAVs clipped)."""
-        cfg = self.cfg
-        velocity = actions[..., :3] * self.scale
-        horizontal = np.linalg.norm(velocity[..., :2], axis=-1, keepdims=True)
-        velocity[..., :2] *= np.minimum(1.0, cfg.max_speed_horizontal / np.maximum(horizontal, 1e-12))
-        desired = positions + velocity * cfg.slot_duration
-        new = np.clip(desired, self.low, self.high)
-        clipped = np.any(np.abs(desired - new) > 1e-9, axis=-1)
-        return new, (actions[..., 3] + 1.0) * 0.5, (new - positions) / cfg.slot_duration, clipped
+        new, clipped = velocity_move(positions, actions, self.cfg)
+        return new, (actions[..., 3] + 1.0) * 0.5, (new - positions) / self.cfg.slot_duration, clipped
 
     def _to_actions(self, positions: np.ndarray, targets: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """Velocity-mode actions that fly from ``positions`` to ``targets (N, K, 3)`` in one slot."""
@@ -100,7 +95,7 @@ class PerStepOptimizer:
         energy = physics.flight_energy(flown, cfg) / cfg.energy_scale
         k = new.shape[-2]
         # The env's test, slack included, so the ranking sees exactly the env's penalties.
-        close = (physics.pairwise_distances(new) < cfg.min_separation - 1e-4) & ~np.eye(k, dtype=bool)
+        close = (physics.pairwise_distances(new) < cfg.min_separation - COLLISION_SLACK_M) & ~np.eye(k, dtype=bool)
         return (cfg.secrecy_weight * secrecy - cfg.energy_weight * energy
                 - cfg.collision_penalty * close.sum((-1, -2)) - cfg.out_of_area_penalty * clipped.sum(-1))
 

@@ -42,6 +42,21 @@ def state_dim(num_uavs: int) -> int:
     return 3 * num_uavs + 2
 
 
+def velocity_move(positions: np.ndarray, actions: np.ndarray, config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The velocity-mode move of one slot, pure and batched: ``positions (..., K, 3)`` m and
+    ``actions (..., K, 4)`` in [-1, 1] -> (new positions clipped to the area ``(..., K, 3)`` m,
+    ``(..., K)`` bool: the unclipped move would have left the area)."""
+    scale = np.array([config.max_speed_horizontal, config.max_speed_horizontal, config.max_speed_vertical])
+    velocity = np.asarray(actions, dtype=np.float64)[..., :3] * scale
+    horizontal = np.linalg.norm(velocity[..., :2], axis=-1, keepdims=True)
+    # Per-axis scaling admits sqrt(2) V_max on a diagonal: clip the horizontal norm.
+    velocity[..., :2] *= np.minimum(1.0, config.max_speed_horizontal / np.maximum(horizontal, 1e-12))
+    desired = positions + velocity * config.slot_duration
+    low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
+    new = np.clip(desired, low, high)
+    return new, np.any(np.abs(desired - new) > 1e-9, axis=-1)
+
+
 @dataclass
 class StepOutcome:
     """What one slot produced, batch-first.
@@ -79,9 +94,6 @@ class SwarmSimulator:
         # Largest |eve - uav| per axis, so the relative eavesdropper feature is in [-1, 1].
         self.eve_rel_scale = np.maximum(self.eve_high - low[:2], high[:2] - self.eve_low)
         self.bs = np.asarray(config.bs_position, dtype=np.float64)
-        self.velocity_scale = np.array(
-            [config.max_speed_horizontal, config.max_speed_horizontal, config.max_speed_vertical]
-        )
         self.positions = np.zeros((num_envs, k, 3))
         self.weights = np.zeros((num_envs, k))
         zeros = np.zeros(num_envs)
@@ -145,13 +157,8 @@ class SwarmSimulator:
         actions = np.asarray(actions, dtype=np.float64)
         old = self.positions
         if cfg.action_mode == "velocity":
-            velocity = actions[..., :3] * self.velocity_scale
-            horizontal = np.linalg.norm(velocity[..., :2], axis=-1, keepdims=True)
-            # Per-axis scaling admits sqrt(2) V_max on a diagonal: clip the horizontal norm.
-            velocity[..., :2] *= np.minimum(1.0, cfg.max_speed_horizontal / np.maximum(horizontal, 1e-12))
-            desired = old + velocity * cfg.slot_duration
-            new = np.clip(desired, self.low, self.high)
-            out_of_area = np.any(np.abs(desired - new) > 1e-9, axis=-1).astype(np.float64)
+            new, clipped = velocity_move(old, actions, cfg)
+            out_of_area = clipped.astype(np.float64)
         else:
             new = self.low + (actions[..., :3] + 1.0) * 0.5 * self.span
             out_of_area = np.zeros(old.shape[:-1])
@@ -278,5 +285,5 @@ class SwarmSimulator:
 
 __all__ = [
     "ACTION_DIM", "INFO_KEYS", "SWARM_INFO_KEYS", "UAV_INFO_KEYS",
-    "StepOutcome", "SwarmSimulator", "obs_dim", "state_dim",
+    "StepOutcome", "SwarmSimulator", "obs_dim", "state_dim", "velocity_move",
 ]
