@@ -56,13 +56,16 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
 
     torch.set_num_threads(cfg.torch_threads)
     env, agent, _ = load_trained(run_dir)
-    summaries = {"GDMTD3": summarise(evaluate(env, lambda o: agent.act(o, explore=False), eval_episodes))}
+    gdmtd3_episodes = evaluate(env, lambda o: agent.act(o, explore=False), eval_episodes)
+    summaries = {"GDMTD3": summarise(gdmtd3_episodes)}
     baselines = evaluate_baselines(cfg.swarm_config(), eval_episodes, seed=seed)
     summaries.update({name.upper() if name != "random" else "random": s for name, s in baselines.items()})
     fractions = ""
     if optimizer_episodes:
         swarm = cfg.swarm_config()
-        on_subset = {"GDMTD3": summarise(evaluate(env, lambda o: agent.act(o, explore=False), optimizer_episodes))}
+        # Evaluation episode i has seed EVAL_SEED_BASE + i for every policy, so the first episodes
+        # of the full evaluation are the optimiser's episodes.
+        on_subset = {"GDMTD3": summarise(gdmtd3_episodes[:optimizer_episodes])}
         on_subset.update({name.upper() if name != "random" else "random": s for name, s in
                           evaluate_baselines(swarm, optimizer_episodes, seed=seed).items()})
         torch.set_num_threads(1)  # one swarm per call: one thread is fastest
