@@ -55,11 +55,10 @@ class PerStepOptimizer:
                  sweeps: int = 4, seed: int = 0) -> None:
         if config.action_mode != "velocity":
             raise ValueError("PerStepOptimizer plans velocity-mode actions; use action_mode='velocity'")
-        for name, value in (("candidates", candidates), ("restarts", restarts), ("iterations", iterations),
-                            ("sweeps", sweeps)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < (0 if name in ("iterations", "sweeps") else 1):
-                raise ValueError(f"PerStepOptimizer.{name} must be an integer >= "
-                                 f"{0 if name in ('iterations', 'sweeps') else 1}, got {value!r}")
+        for name, value, minimum in (("candidates", candidates, 1), ("restarts", restarts, 1),
+                                     ("iterations", iterations, 0), ("sweeps", sweeps, 0)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+                raise ValueError(f"PerStepOptimizer.{name} must be an integer >= {minimum}, got {value!r}")
         if not np.isfinite(lr) or lr <= 0:
             raise ValueError(f"PerStepOptimizer.lr must be a finite number > 0, got {lr!r}")
         self.cfg = config
@@ -88,7 +87,7 @@ class PerStepOptimizer:
         """``(N,)`` team rewards of ``actions (N, K, 4)`` with the numpy physics, the eavesdropper at
         ``eve_position``.  ``assume_null``: score ``R_bs`` in place of the secrecy rate (the coarse stage)."""
         cfg = self.cfg
-        new, weights, flown, clipped = self._apply_numpy(np.array(actions, dtype=np.float64),
+        new, weights, flown, clipped = self._apply_numpy(np.asarray(actions, dtype=np.float64),
                                                          np.asarray(positions, dtype=np.float64))
         metrics = physics.secrecy_metrics(new, weights, eve_position, cfg)
         secrecy = metrics.rate_bs if assume_null else metrics.secrecy_rate
@@ -116,7 +115,7 @@ class PerStepOptimizer:
         if k < 2 or self.sweeps == 0:
             return actions.copy()
         cp = self.cfg.phase_constant
-        new, _, _, _ = self._apply_numpy(actions.copy(), positions)
+        new, _, _, _ = self._apply_numpy(actions, positions)
         moved = new.copy()
         targets = None
         for _ in range(self.sweeps):
