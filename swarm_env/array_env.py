@@ -1,9 +1,9 @@
-"""The per-UAV parallel env seen as arrays, for multi-agent trainers.
+"""The swarm seen as stacked per-UAV arrays, for multi-agent trainers.
 
-``SwarmArrayEnv`` groups the agents of :class:`SharedRewardWrapper` into
-stacked arrays: observations ``(K, 4K + 6)``, actions ``(K, 4)``, rewards
-``(K,)``, plus the global state ``(3K + 2,)``.  It changes neither the physics
-nor the rewards; it only changes how the agents are grouped.
+``SwarmArrayEnv`` is one episode of the batched core (B = 1) with the agents of
+the parallel env stacked into arrays: observations ``(K, 4K + 6)``, actions
+``(K, 4)``, rewards ``(K,)``, plus the global state ``(3K + 2,)``.  It pays
+what :class:`SharedRewardWrapper` pays, without the per-agent dicts.
 """
 
 from __future__ import annotations
@@ -13,8 +13,9 @@ from typing import NamedTuple
 import numpy as np
 
 from swarm_env.config import SwarmConfig
-from swarm_env.parallel_env import parallel_env
-from swarm_env.wrappers import SharedRewardWrapper, swarm_info
+from swarm_env.episode import SingleEpisode, check_uav_actions
+from swarm_env.simulator import ACTION_DIM, obs_dim, state_dim
+from swarm_env.wrappers import REWARD_MODES
 
 
 class MultiAgentObs(NamedTuple):
@@ -35,38 +36,39 @@ class SwarmArrayEnv:
     """
 
     def __init__(self, config: SwarmConfig, reward_mode: str = "shared") -> None:
-        self._env = SharedRewardWrapper(parallel_env(config=config), mode=reward_mode)
+        if reward_mode not in REWARD_MODES:
+            raise ValueError(f"SwarmArrayEnv reward_mode must be one of {REWARD_MODES}, got {reward_mode!r}")
         self.config = config
-        self.agents = list(self._env.possible_agents)
-        self.num_agents = len(self.agents)
-        self.obs_dim = self._env.observation_space(self.agents[0]).shape[0]
-        self.act_dim = self._env.action_space(self.agents[0]).shape[0]
-        self.state_dim = self._env.state_space.shape[0]
+        self.reward_mode = reward_mode
+        self._episode = SingleEpisode(config, difference_rewards=reward_mode == "difference")
+        k = config.num_uavs
+        self.agents = [f"uav_{i}" for i in range(k)]
+        self.num_agents, self.obs_dim, self.state_dim, self.act_dim = k, obs_dim(k), state_dim(k), ACTION_DIM
 
-    def _observe(self, obs: dict[str, np.ndarray]) -> MultiAgentObs:
-        return MultiAgentObs(self._env.state(), np.stack([obs[a] for a in self.agents]))
+    def _observe(self) -> MultiAgentObs:
+        sim = self._episode.sim
+        return MultiAgentObs(sim.states()[0], sim.observations()[0])
 
     def reset(self, seed: int | None = None) -> tuple[MultiAgentObs, dict[str, float]]:
-        obs, infos = self._env.reset(seed=seed)
-        return self._observe(obs), swarm_info(infos)
+        self._episode.reset(seed)
+        return self._observe(), self._episode.swarm_info(None)
 
     def step(self, actions: np.ndarray):
-        actions = np.asarray(actions)
+        actions = np.asarray(actions, dtype=np.float64)
         if actions.shape != (self.num_agents, self.act_dim):
             raise ValueError(f"actions must have shape ({self.num_agents}, {self.act_dim}), got {actions.shape}")
-        obs, rewards, terms, truncs, infos = self._env.step(dict(zip(self.agents, actions)))
-        info = swarm_info(infos)
-        cfg = self.config
-        info["team_reward"] = (
-            cfg.secrecy_weight * info["secrecy_rate"]
-            - cfg.energy_weight * info["energy_j"] / cfg.energy_scale
-            - info["penalty"]
-        )
-        reward_vec = np.array([rewards[a] for a in self.agents], dtype=np.float64)
-        return (self._observe(obs), reward_vec, any(terms.values()), any(truncs.values()), info)
+        outcome = self._episode.step(check_uav_actions(actions, self.agents))
+        info = self._episode.swarm_info(outcome)
+        team = float(outcome.team_reward[0])
+        info["team_reward"] = team
+        if self.reward_mode == "shared":
+            rewards = np.full(self.num_agents, team)
+        else:
+            rewards = outcome.difference_rewards[0].copy()
+        return self._observe(), rewards, False, self._episode.truncated, info
 
     def close(self) -> None:
-        self._env.close()
+        self._episode.close()
 
 
 __all__ = ["MultiAgentObs", "SwarmArrayEnv"]

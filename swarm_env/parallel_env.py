@@ -15,8 +15,8 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from swarm_env.config import SwarmConfig
-from swarm_env.eavesdropper import eve_position_3d
-from swarm_env.simulator import ACTION_DIM, SwarmSimulator, obs_dim, state_dim
+from swarm_env.episode import RENDER_MODES, SingleEpisode, check_uav_actions
+from swarm_env.simulator import ACTION_DIM, StepOutcome, obs_dim, state_dim
 
 
 class UavSwarmParallelEnv(ParallelEnv):
@@ -39,7 +39,7 @@ class UavSwarmParallelEnv(ParallelEnv):
     """
 
     metadata = {
-        "render_modes": ["human", "rgb_array"],
+        "render_modes": list(RENDER_MODES),
         "name": "swarmcb_v0",
         "is_parallelizable": True,
         "render_fps": 5,
@@ -50,19 +50,25 @@ class UavSwarmParallelEnv(ParallelEnv):
             config = SwarmConfig()
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self._episode = SingleEpisode(config, render_mode)
         self.config = config
         self.render_mode = render_mode
         self.possible_agents = [f"uav_{i}" for i in range(config.num_uavs)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        self._sim = SwarmSimulator(config, num_envs=1)
         self._obs_space = spaces.Box(-1.0, 1.0, (obs_dim(config.num_uavs),), np.float32)
         self._act_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         self.state_space = spaces.Box(-1.0, 1.0, (state_dim(config.num_uavs),), np.float32)
-        self._eve_trail: list[np.ndarray] = []
-        self._renderer = None
+
+    @property
+    def last_outcome(self) -> StepOutcome | None:
+        """Everything the last ``step`` produced (team reward, difference rewards, figures), batch
+        of one; ``None`` after ``reset``.  Wrappers read the team reward here instead of recomputing it."""
+        return self._episode.last_outcome
+
+    def enable_difference_rewards(self) -> None:
+        """Make ``step`` also compute the difference rewards (``last_outcome.difference_rewards``)."""
+        self._episode.sim.difference_rewards = True
 
     # ------------------------------------------------------------------ spaces
     # The same space object for every call (PettingZoo requires it), without an lru_cache
@@ -81,26 +87,25 @@ class UavSwarmParallelEnv(ParallelEnv):
 
     # -------------------------------------------------------------------- API
     def reset(self, seed: int | None = None, options: dict | None = None):
-        self._sim.reset(0, seed)
+        self._episode.reset(seed)
         self.agents = list(self.possible_agents)
-        self._eve_trail = [self._sim.eve.position_xy[0].copy()]
         obs = self._observations()
-        infos = dict(zip(self.agents, self._sim.infos(0, None)))
+        infos = dict(zip(self.agents, self._episode.sim.infos(0, None)))
         if self.render_mode == "human":
             self.render()
         return obs, infos
 
     def step(self, actions: dict[str, Any]):
         joint = self._validate_actions(actions)
-        outcome = self._sim.step(joint[None])
-        self._eve_trail.append(self._sim.eve.position_xy[0].copy())
-        truncated = bool(self._sim.slot[0] >= self.config.episode_length)
+        outcome = self._episode.step(joint)
+        truncated = self._episode.truncated
         agents = self.agents
         obs = self._observations()
-        rewards = {a: float(outcome.rewards[0, self._index[a]]) for a in agents}
+        own = outcome.rewards[0].tolist()
+        rewards = {a: own[self._index[a]] for a in agents}
         terminations = {a: False for a in agents}
         truncations = {a: truncated for a in agents}
-        infos = dict(zip(agents, self._sim.infos(0, outcome)))
+        infos = dict(zip(agents, self._episode.sim.infos(0, outcome)))
         if truncated:
             self.agents = []
         if self.render_mode == "human":
@@ -112,12 +117,14 @@ class UavSwarmParallelEnv(ParallelEnv):
             raise ValueError(f"actions must be a dict agent -> array, got {type(actions).__name__}")
         if not self.agents:
             raise ValueError("no agent is alive: the episode is over (or reset() was not called); call reset()")
-        for agent in actions:
-            if agent not in self.agents:
-                raise ValueError(f"action given for agent {agent!r}, which is not alive; alive agents: {self.agents}")
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise ValueError(f"missing actions for alive agents {missing}")
+        if len(actions) != len(self.agents) or any(agent not in self._index for agent in actions):
+            for agent in actions:
+                if agent not in self.agents:
+                    raise ValueError(
+                        f"action given for agent {agent!r}, which is not alive; alive agents: {self.agents}")
+            missing = [a for a in self.agents if a not in actions]
+            if missing:
+                raise ValueError(f"missing actions for alive agents {missing}")
         joint = np.empty((self.config.num_uavs, ACTION_DIM))
         for agent in self.agents:
             try:
@@ -126,64 +133,39 @@ class UavSwarmParallelEnv(ParallelEnv):
                 raise ValueError(f"action for agent {agent!r} is not numeric: {actions[agent]!r}") from exc
             if arr.shape != (ACTION_DIM,):
                 raise ValueError(f"action for agent {agent!r} must have shape ({ACTION_DIM},), got {arr.shape}")
-            if not np.all(np.isfinite(arr)):
-                raise ValueError(f"action for agent {agent!r} contains NaN or inf: {arr.tolist()}")
-            joint[self._index[agent]] = np.clip(arr, -1.0, 1.0)
-        return joint
+            joint[self._index[agent]] = arr
+        return check_uav_actions(joint, self.possible_agents)
 
     def _observations(self) -> dict[str, np.ndarray]:
-        obs = self._sim.observations()[0]
-        return {a: obs[i] for i, a in enumerate(self.possible_agents)}
+        obs = self._episode.sim.observations()[0]
+        return dict(zip(self.possible_agents, obs))
 
     def state(self) -> np.ndarray:
         """Global state ``(3K + 2,)`` float32 in [-1, 1] for centralised critics."""
-        return self._sim.states()[0]
+        return self._episode.sim.states()[0]
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Physical joint state ``(positions (K, 3) m, weights (K,), eve_position (3,) m)``.
-
-        Copies, for wrappers that evaluate the physics on the whole array.
-        """
-        return (
-            self._sim.positions[0].copy(),
-            self._sim.weights[0].copy(),
-            eve_position_3d(self._sim.eve.position_xy[0]),
-        )
+        """Physical joint state ``(positions (K, 3) m, weights (K,), eve_position (3,) m)`` (copies)."""
+        return self._episode.joint_state()
 
     def next_eve_position(self) -> np.ndarray:
         """``(3,)`` m: the eavesdropper's position in the slot the next ``step`` rewards.
 
         An oracle for the reference optimiser only; no agent observes it.
         """
-        return self._sim.next_eve_positions()[0]
+        return self._episode.next_eve_position()
 
     @property
     def slot(self) -> int:
         """Slots elapsed in the current episode."""
-        return int(self._sim.slot[0])
+        return self._episode.slot
 
     # ----------------------------------------------------------------- render
     def render(self):
-        if self.render_mode is None:
-            return None
-        if self._renderer is None:
-            from swarm_env.render import SwarmRenderer
-
-            self._renderer = SwarmRenderer(self.config, human=self.render_mode == "human")
-        positions, weights, eve = self.joint_state()
-        frame = self._renderer.draw(positions, weights, eve, np.asarray(self._eve_trail), self.slot)
-        return frame if self.render_mode == "rgb_array" else None
+        return self._episode.render()
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
-    def __getstate__(self) -> dict:
-        # The matplotlib figure is not picklable and is rebuilt on demand.
-        state = self.__dict__.copy()
-        state["_renderer"] = None
-        return state
+        self._episode.close()
 
 
 def parallel_env(

@@ -57,11 +57,35 @@ def velocity_move(positions: np.ndarray, actions: np.ndarray, config: SwarmConfi
     return new, np.any(np.abs(desired - new) > 1e-9, axis=-1)
 
 
+def team_reward(secrecy_rate, uav_rewards, config: SwarmConfig):
+    """The paper's team reward, eq. (20): ``r = w1 R_SE + sum_k r_k`` with each UAV's own
+    terms ``r_k = -w2 E_k / E_scale - r_P,k`` (:meth:`SwarmSimulator.step`).
+
+    secrecy_rate ``(...)`` bps/Hz, uav_rewards ``(..., K)`` -> ``(...)``.  The only place
+    eq. (20) is written; numpy arrays or torch tensors.  The UAV terms are added one
+    after another (not pairwise) so the figure does not depend on how a batch is laid out.
+    """
+    return config.secrecy_weight * secrecy_rate + sum_over_uavs(uav_rewards)
+
+
+def sum_over_uavs(values):
+    """``(..., K) -> (...)``, the UAVs added one after another (not numpy's pairwise order), so
+    a swarm total is the same number whatever the batch layout; numpy or torch."""
+    total = values[..., 0]
+    for k in range(1, values.shape[-1]):
+        total = total + values[..., k]
+    return total
+
+
 @dataclass
 class StepOutcome:
-    """What one slot produced, batch-first.
+    """Everything one slot produced, batch-first, computed once by :meth:`SwarmSimulator.step`.
 
-    rewards (B, K): each UAV's own reward terms (-w2 E_k / E_scale - r_P,k).
+    rewards (B, K): each UAV's own reward terms ``-w2 E_k / E_scale - r_P,k``.
+    team_reward (B,): eq. (20) (:func:`team_reward`).
+    difference_rewards (B, K) or None: team reward minus the team reward of the swarm
+        without UAV k (see :class:`swarm_env.wrappers.SharedRewardWrapper`); only
+        computed when the simulator was built with ``difference_rewards=True``.
     metrics: physics.SecrecyMetrics with fields shaped (B,).
     uav_energy (B, K) J; collisions (B, K) neighbours closer than D_min;
     out_of_area (B, K) 0/1; speed_excess (B, K) relative excess speed;
@@ -69,6 +93,8 @@ class StepOutcome:
     """
 
     rewards: np.ndarray
+    team_reward: np.ndarray
+    difference_rewards: np.ndarray | None
     metrics: physics.SecrecyMetrics
     uav_energy: np.ndarray
     collisions: np.ndarray
@@ -80,10 +106,13 @@ class StepOutcome:
 class SwarmSimulator:
     """State and transition of ``num_envs`` swarm episodes."""
 
-    def __init__(self, config: SwarmConfig, num_envs: int = 1) -> None:
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    def __init__(self, config: SwarmConfig, num_envs: int = 1, difference_rewards: bool = False) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        num_envs = int(num_envs)
         self.config = config
+        # Whether step() also computes the counterfactual difference rewards (K extra physics rows).
+        self.difference_rewards = bool(difference_rewards)
         self.num_envs = num_envs
         k = config.num_uavs
         low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
@@ -188,7 +217,23 @@ class SwarmSimulator:
             + cfg.speed_penalty * speed_excess
         )
         rewards = -cfg.energy_weight * uav_energy / cfg.energy_scale - penalty
-        return StepOutcome(rewards, metrics, uav_energy, collisions, out_of_area, speed_excess, penalty)
+        team = team_reward(metrics.secrecy_rate, rewards, cfg)
+        difference = self._difference_rewards(new, metrics.secrecy_rate, rewards) if self.difference_rewards else None
+        return StepOutcome(rewards, team, difference, metrics, uav_energy, collisions, out_of_area, speed_excess,
+                           penalty)
+
+    def _difference_rewards(self, positions: np.ndarray, secrecy: np.ndarray, rewards: np.ndarray) -> np.ndarray:
+        """``(B, K)``: ``w1 (R_SE - R_SE^{-k}) + r_k``, R_SE^{-k} the secrecy rate with UAV k silenced
+        (weight 0), all B K counterfactual arrays in one physics call."""
+        cfg = self.config
+        k = cfg.num_uavs
+        silenced = np.repeat(self.weights[:, None, :], k, axis=1)  # (B, K removed, K)
+        silenced[:, np.arange(k), np.arange(k)] = 0.0
+        eve = eve_position_3d(self.eve.position_xy)
+        without = physics.secrecy_metrics(
+            np.broadcast_to(positions[:, None], (self.num_envs, k, k, 3)), silenced, eve[:, None, :], cfg
+        ).secrecy_rate
+        return cfg.secrecy_weight * (secrecy[:, None] - without) + rewards
 
     def next_eve_positions(self) -> np.ndarray:
         """``(B, 3)`` m: where the eavesdropper will be when the next slot's reward is computed.
@@ -249,7 +294,7 @@ class SwarmSimulator:
             energy = outcome.uav_energy.sum(axis=1)
             collisions = outcome.collisions.sum(axis=1) / 2.0  # pairs, each seen by both UAVs
             out_of_area = outcome.out_of_area.sum(axis=1)
-            penalty = outcome.penalty.sum(axis=1)
+            penalty = sum_over_uavs(outcome.penalty)
         return {
             "secrecy_rate": np.array(m.secrecy_rate, dtype=np.float64),
             "rate_bs": np.array(m.rate_bs, dtype=np.float64),
@@ -285,5 +330,5 @@ class SwarmSimulator:
 
 __all__ = [
     "ACTION_DIM", "INFO_KEYS", "SWARM_INFO_KEYS", "UAV_INFO_KEYS",
-    "StepOutcome", "SwarmSimulator", "obs_dim", "state_dim", "velocity_move",
+    "StepOutcome", "SwarmSimulator", "obs_dim", "state_dim", "sum_over_uavs", "team_reward", "velocity_move",
 ]

@@ -28,7 +28,8 @@ INFO_KEYS = SWARM_INFO_KEYS + ("penalty", "team_reward")
 
 
 class _BatchedSwarm:
-    """Shared core: validation, team reward, infos and autoreset over a :class:`SwarmSimulator`."""
+    """Shared core: validation, infos and autoreset over a :class:`SwarmSimulator` (which computes
+    the team reward)."""
 
     def __init__(self, config: SwarmConfig, num_envs: int) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
@@ -65,10 +66,7 @@ class _BatchedSwarm:
 
     def _infos(self, outcome: StepOutcome | None) -> dict[str, np.ndarray]:
         infos = self.sim.swarm_figures(outcome)
-        if outcome is None:
-            infos["team_reward"] = np.zeros(self.num_envs)
-        else:
-            infos["team_reward"] = self.config.secrecy_weight * infos["secrecy_rate"] + outcome.rewards.sum(axis=1)
+        infos["team_reward"] = np.zeros(self.num_envs) if outcome is None else outcome.team_reward.copy()
         return infos
 
     def close(self, **kwargs: Any) -> None:

@@ -4,31 +4,18 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 from pettingzoo.utils import BaseParallelWrapper
 
-from swarm_env import physics
-from swarm_env.simulator import SWARM_INFO_KEYS
-
 REWARD_MODES = ("shared", "difference")
-
-
-def swarm_info(infos: dict[str, dict[str, float]]) -> dict[str, float]:
-    """The swarm-level figures of one slot from the per-agent infos: the swarm keys
-    (equal in every agent's info) and ``penalty``, the sum of the UAVs' r_P."""
-    first = next(iter(infos.values()))
-    info = {key: first[key] for key in SWARM_INFO_KEYS}
-    info["penalty"] = float(sum(i["uav_penalty"] for i in infos.values()))
-    return info
 
 
 class SharedRewardWrapper(BaseParallelWrapper):
     """The paper's team reward, eq. (20), for every agent.
 
-    ``r = w1 R_SE - w2 E / (K P_hover delta_t) - r_P``, where the collective
-    secrecy rate R_SE is computed here from the joint state through
-    :func:`swarm_env.physics.secrecy_metrics`, and the energy and penalty terms
-    are the sum of the base env's per-UAV rewards.  The energy unit is "the
+    ``r = w1 R_SE - w2 E / (K P_hover delta_t) - r_P``, with the collective
+    secrecy rate R_SE of the joint array and the energy and penalty terms the
+    sum of the base env's per-UAV rewards.  The base env's step computes it
+    (:func:`swarm_env.simulator.team_reward`); this wrapper only hands it out.  The energy unit is "the
     whole swarm hovering for one slot", so with w1 = w2 = 1 one bps/Hz of
     secrecy weighs as much as one swarm-hover slot of energy.
 
@@ -43,15 +30,18 @@ class SharedRewardWrapper(BaseParallelWrapper):
         if mode not in REWARD_MODES:
             raise ValueError(f"SharedRewardWrapper mode must be one of {REWARD_MODES}, got {mode!r}")
         base = env.unwrapped
-        if not hasattr(base, "joint_state") or not hasattr(base, "config"):
+        if not hasattr(base, "last_outcome") or not hasattr(base, "config"):
             raise ValueError(
-                f"SharedRewardWrapper needs a swarm env exposing joint_state() and config, got {type(base).__name__}"
+                f"SharedRewardWrapper needs a swarm env exposing last_outcome and config, got {type(base).__name__}"
             )
         super().__init__(env)
         self.mode = mode
+        if mode == "difference":
+            base.enable_difference_rewards()
         self.metadata = env.metadata
         self.possible_agents = env.possible_agents
         self.render_mode = getattr(env, "render_mode", None)
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
 
     def __getattr__(self, name: str):
         # During unpickling ``env`` is not yet set; forwarding would recurse.
@@ -69,28 +59,15 @@ class SharedRewardWrapper(BaseParallelWrapper):
 
     def step(self, actions: dict[str, Any]):
         obs, own, terms, truncs, infos = self.env.step(actions)
-        config = self.env.unwrapped.config
-        positions, weights, eve = self.env.unwrapped.joint_state()
-        agents = list(own)
-        own_total = float(sum(own.values()))
+        # The base env's step computed the team reward (and the difference rewards) already.
+        outcome = self.env.unwrapped.last_outcome
         if self.mode == "shared":
-            secrecy = float(physics.secrecy_metrics(positions, weights, eve, config).secrecy_rate)
-            team = config.secrecy_weight * secrecy + own_total
-            rewards = {a: team for a in agents}
+            team = float(outcome.team_reward[0])
+            rewards = {a: team for a in own}
         else:
-            k = config.num_uavs
-            # Row 0: the actual array; row i + 1: UAV i silenced.  One batched physics call.
-            batch_w = np.repeat(weights[None], k + 1, axis=0)
-            batch_w[np.arange(1, k + 1), np.arange(k)] = 0.0
-            secrecy = physics.secrecy_metrics(
-                np.broadcast_to(positions, (k + 1, k, 3)), batch_w, eve, config
-            ).secrecy_rate
-            index = {a: i for i, a in enumerate(self.possible_agents)}
-            rewards = {
-                a: float(config.secrecy_weight * (secrecy[0] - secrecy[index[a] + 1]) + own[a])
-                for a in agents
-            }
+            difference = outcome.difference_rewards[0].tolist()
+            rewards = {a: difference[self._index[a]] for a in own}
         return obs, rewards, terms, truncs, infos
 
 
-__all__ = ["SharedRewardWrapper", "REWARD_MODES", "swarm_info"]
+__all__ = ["SharedRewardWrapper", "REWARD_MODES"]
