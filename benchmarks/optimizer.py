@@ -16,7 +16,7 @@ import time
 import numpy as np
 import torch
 
-from agents.optimizer import PerStepOptimizer
+from swarm_env.controllers.optimizer import PerStepOptimizer
 from swarm_env import FlatSwarmEnv, SwarmConfig
 from swarm_env import physics as P
 from train.evaluate import EVAL_SEED_BASE

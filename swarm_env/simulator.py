@@ -103,6 +103,68 @@ class StepOutcome:
     penalty: np.ndarray
 
 
+def slot_outcome(positions: np.ndarray, actions: np.ndarray, eve_position: np.ndarray, config: SwarmConfig,
+                 difference_rewards: bool = False) -> tuple[np.ndarray, np.ndarray, StepOutcome]:
+    """One slot, pure and batched: the move, the link figures, energy, penalties and rewards.
+
+    positions ``(..., K, 3)`` m before the slot, actions ``(..., K, 4)`` in [-1, 1] (validated),
+    eve_position ``(..., 3)`` m where the slot's reward sees the eavesdropper.  Returns
+    ``(new positions (..., K, 3) m, weights (..., K), StepOutcome)``.  The env's step and the
+    reference controllers' candidate scoring both call this, so they pay the same reward.
+    """
+    cfg = config
+    actions = np.asarray(actions, dtype=np.float64)
+    old = np.asarray(positions, dtype=np.float64)
+    if cfg.action_mode == "velocity":
+        new, clipped = velocity_move(old, actions, cfg)
+        out_of_area = clipped.astype(np.float64)
+        speed_excess = np.zeros(new.shape[:-1])  # enforced by construction
+    else:
+        low, high = (np.asarray(b, dtype=np.float64) for b in cfg.uav_bounds)
+        new = low + (actions[..., :3] + 1.0) * 0.5 * (high - low)
+        out_of_area = np.zeros(old.shape[:-1])
+        flown_xy_z = (new - old) / cfg.slot_duration
+        speed_excess = (
+            np.maximum(np.linalg.norm(flown_xy_z[..., :2], axis=-1) / cfg.max_speed_horizontal - 1.0, 0.0)
+            + np.maximum(np.abs(flown_xy_z[..., 2]) / cfg.max_speed_vertical - 1.0, 0.0)
+        )
+    flown = (new - old) / cfg.slot_duration
+    weights = (actions[..., 3] + 1.0) * 0.5
+
+    dist = physics.pairwise_distances(new)
+    metrics = physics.secrecy_metrics(new, weights, eve_position, cfg, dist)
+    uav_energy = cfg.slot_duration * physics.flight_power(flown, cfg)
+    # 0.1 mm slack: float32 actions put a formation at exactly D_min a few um short of it.
+    close = (dist < cfg.min_separation - COLLISION_SLACK_M) & ~np.eye(cfg.num_uavs, dtype=bool)
+    collisions = close.sum(axis=-1).astype(np.float64)
+    penalty = (
+        cfg.collision_penalty * collisions
+        + cfg.out_of_area_penalty * out_of_area
+        + cfg.speed_penalty * speed_excess
+    )
+    rewards = -cfg.energy_weight * uav_energy / cfg.energy_scale - penalty
+    team = team_reward(metrics.secrecy_rate, rewards, cfg)
+    difference = (_difference_rewards(new, weights, eve_position, metrics.secrecy_rate, rewards, cfg)
+                  if difference_rewards else None)
+    outcome = StepOutcome(rewards, team, difference, metrics, uav_energy, collisions, out_of_area, speed_excess,
+                          penalty)
+    return new, weights, outcome
+
+
+def _difference_rewards(positions, weights, eve_position, secrecy, rewards, cfg: SwarmConfig) -> np.ndarray:
+    """``(..., K)``: ``w1 (R_SE - R_SE^{-k}) + r_k``, R_SE^{-k} the secrecy rate with UAV k silenced
+    (weight 0), all K counterfactual arrays of every batch entry in one physics call."""
+    k = positions.shape[-2]
+    silenced = np.repeat(weights[..., None, :], k, axis=-2)  # (..., K removed, K)
+    silenced[..., np.arange(k), np.arange(k)] = 0.0
+    batch = positions.shape[:-2]
+    without = physics.secrecy_metrics(
+        np.broadcast_to(positions[..., None, :, :], batch + (k, k, 3)), silenced,
+        np.asarray(eve_position, dtype=np.float64)[..., None, :], cfg,
+    ).secrecy_rate
+    return cfg.secrecy_weight * (secrecy[..., None] - without) + rewards
+
+
 class SwarmSimulator:
     """State and transition of ``num_envs`` swarm episodes."""
 
@@ -178,67 +240,21 @@ class SwarmSimulator:
     def step(self, actions: np.ndarray) -> StepOutcome:
         """Apply ``actions (B, K, 4)`` (already validated and clipped to [-1, 1]).
 
-        Moves the UAVs (clipped to the area), moves the eavesdropper, then
-        computes the link figures, the energy from the velocities actually flown,
-        and the penalties.  Advances the slot counter.
+        Moves the eavesdropper one Gauss-Markov step, then :func:`slot_outcome` moves the
+        UAVs and computes everything the slot produces.  Advances the slot counter.
         """
-        cfg = self.config
-        actions = np.asarray(actions, dtype=np.float64)
-        old = self.positions
-        if cfg.action_mode == "velocity":
-            new, clipped = velocity_move(old, actions, cfg)
-            out_of_area = clipped.astype(np.float64)
-        else:
-            new = self.low + (actions[..., :3] + 1.0) * 0.5 * self.span
-            out_of_area = np.zeros(old.shape[:-1])
-        flown = (new - old) / cfg.slot_duration
-        speed_excess = (
-            np.maximum(np.linalg.norm(flown[..., :2], axis=-1) / cfg.max_speed_horizontal - 1.0, 0.0)
-            + np.maximum(np.abs(flown[..., 2]) / cfg.max_speed_vertical - 1.0, 0.0)
-        )
-        if cfg.action_mode == "velocity":
-            speed_excess = np.zeros_like(speed_excess)  # enforced by construction
-        self.positions = new
-        self.weights = (actions[..., 3] + 1.0) * 0.5
-
         noise = counter_normal(self.keys, self.slot, 2)
-        self.eve = gauss_markov_step(self.eve, noise, cfg)
+        self.eve = gauss_markov_step(self.eve, noise, self.config)
         self.slot = self.slot + 1
-
-        dist = physics.pairwise_distances(new)
-        metrics = physics.secrecy_metrics(new, self.weights, eve_position_3d(self.eve.position_xy), cfg, dist)
-        uav_energy = cfg.slot_duration * physics.flight_power(flown, cfg)
-        # 0.1 mm slack: float32 actions put a formation at exactly D_min a few um short of it.
-        close = (dist < cfg.min_separation - COLLISION_SLACK_M) & ~np.eye(cfg.num_uavs, dtype=bool)
-        collisions = close.sum(axis=-1).astype(np.float64)
-        penalty = (
-            cfg.collision_penalty * collisions
-            + cfg.out_of_area_penalty * out_of_area
-            + cfg.speed_penalty * speed_excess
+        self.positions, self.weights, outcome = slot_outcome(
+            self.positions, actions, eve_position_3d(self.eve.position_xy), self.config, self.difference_rewards
         )
-        rewards = -cfg.energy_weight * uav_energy / cfg.energy_scale - penalty
-        team = team_reward(metrics.secrecy_rate, rewards, cfg)
-        difference = self._difference_rewards(new, metrics.secrecy_rate, rewards) if self.difference_rewards else None
-        return StepOutcome(rewards, team, difference, metrics, uav_energy, collisions, out_of_area, speed_excess,
-                           penalty)
-
-    def _difference_rewards(self, positions: np.ndarray, secrecy: np.ndarray, rewards: np.ndarray) -> np.ndarray:
-        """``(B, K)``: ``w1 (R_SE - R_SE^{-k}) + r_k``, R_SE^{-k} the secrecy rate with UAV k silenced
-        (weight 0), all B K counterfactual arrays in one physics call."""
-        cfg = self.config
-        k = cfg.num_uavs
-        silenced = np.repeat(self.weights[:, None, :], k, axis=1)  # (B, K removed, K)
-        silenced[:, np.arange(k), np.arange(k)] = 0.0
-        eve = eve_position_3d(self.eve.position_xy)
-        without = physics.secrecy_metrics(
-            np.broadcast_to(positions[:, None], (self.num_envs, k, k, 3)), silenced, eve[:, None, :], cfg
-        ).secrecy_rate
-        return cfg.secrecy_weight * (secrecy[:, None] - without) + rewards
+        return outcome
 
     def next_eve_positions(self) -> np.ndarray:
         """``(B, 3)`` m: where the eavesdropper will be when the next slot's reward is computed.
 
-        An oracle for the reference optimiser (:mod:`agents.optimizer`), not an
+        An oracle for the reference optimiser (:mod:`swarm_env.controllers.optimizer`), not an
         observation: the per-slot noise is counter-based, so this peeks at the next
         Gauss-Markov step without drawing anything or changing the state.
         """
@@ -330,5 +346,5 @@ class SwarmSimulator:
 
 __all__ = [
     "ACTION_DIM", "INFO_KEYS", "SWARM_INFO_KEYS", "UAV_INFO_KEYS",
-    "StepOutcome", "SwarmSimulator", "obs_dim", "state_dim", "sum_over_uavs", "team_reward", "velocity_move",
+    "StepOutcome", "SwarmSimulator", "obs_dim", "state_dim", "slot_outcome", "sum_over_uavs", "team_reward", "velocity_move",
 ]

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from agents.deployments import DeploymentPolicy, formation_offsets
+from swarm_env.controllers.deployments import DeploymentPolicy, formation_offsets
 from swarm_env import FlatSwarmEnv, SwarmConfig
 from swarm_env import physics as P
 

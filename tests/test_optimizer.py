@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from agents.optimizer import PerStepOptimizer
-from agents.torch_physics import flight_power, rates
+from swarm_env.controllers.optimizer import PerStepOptimizer
+from swarm_env.torch_physics import flight_power, rates
 from swarm_env import SharedRewardWrapper, SwarmConfig, parallel_env
 from swarm_env import physics as P
 

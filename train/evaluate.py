@@ -6,7 +6,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from agents.deployments import DEPLOYMENTS, DeploymentPolicy
+from swarm_env.controllers.deployments import DEPLOYMENTS, DeploymentPolicy
 from swarm_env import FlatSwarmEnv, SwarmConfig
 
 # Evaluation episodes use their own seeds, disjoint from any training episode's
@@ -70,12 +70,12 @@ def evaluate_baselines(swarm: SwarmConfig, episodes: int, seed: int = 0) -> dict
 
 def evaluate_optimizer(swarm: SwarmConfig, episodes: int, seed_base: int = EVAL_SEED_BASE, oracle: bool = True,
                        **optimizer_args: Any) -> list[dict[str, float]]:
-    """The per-step optimiser (:class:`agents.optimizer.PerStepOptimizer`, velocity mode) on the
+    """The per-step optimiser (:class:`swarm_env.controllers.optimizer.PerStepOptimizer`, velocity mode) on the
     evaluation episodes.  It reads the env's joint state and the oracle ``next_eve_position()``:
     a reference ceiling, not a policy a UAV could run.  ``oracle=False`` plans against the
     eavesdropper's position at decision time instead (what a policy observes), to measure what
     the oracle is worth.  ``optimizer_args`` go to the optimiser."""
-    from agents.optimizer import PerStepOptimizer
+    from swarm_env.controllers.optimizer import PerStepOptimizer
 
     swarm = swarm.replace(action_mode="velocity")
     env = FlatSwarmEnv(swarm)

@@ -3,7 +3,7 @@
 Group summaries (final evaluation, mean ± std over seeds), the training-curve figures,
 the deployments table, ``results.csv`` and ``summary.md``.  Every learned group's
 secrecy rate is also given as a fraction of the per-step optimiser's
-(:mod:`agents.optimizer`), both measured on the same first ``optimizer_episodes``
+(:mod:`swarm_env.controllers.optimizer`), both measured on the same first ``optimizer_episodes``
 seeded evaluation episodes of the group's scenario.  The optimiser's evaluation is
 cached in ``OUT/optimizer-<key>.json`` (keyed by the scenario, the episodes and the
 optimiser's arguments), so an experiment started again does not pay for it twice.

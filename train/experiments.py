@@ -38,7 +38,7 @@ applied only to the algorithms that have it, e.g. not ``learning_starts`` to ppo
 * ``experiment.values=[2,3]``: the values compared (right-hand column above), e.g. a
   shorter K list for ``uavs``;
 * ``experiment.optimizer_episodes=N``: evaluation episodes of the (slow) optimiser (0: none);
-* ``optimizer.candidates|restarts|iterations|lr|sweeps=...``: :class:`agents.optimizer.PerStepOptimizer`
+* ``optimizer.candidates|restarts|iterations|lr|sweeps=...``: :class:`swarm_env.controllers.optimizer.PerStepOptimizer`
   arguments (small values make it cheap in tests).
 
 The keys the experiment varies itself (``algo``, ``setting``, ``seed`` and the experiment's

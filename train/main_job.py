@@ -3,7 +3,7 @@
 Trains GDMTD3 on the default :class:`SwarmConfig` (K = 8, the paper's
 networks and hyper-parameters) for a budget that fits in 10 minutes on two CPU
 cores, evaluates it and the four deployment strategies on the same seeded
-episodes, with the per-step optimiser (the oracle ceiling, :mod:`agents.optimizer`)
+episodes, with the per-step optimiser (the oracle ceiling, :mod:`swarm_env.controllers.optimizer`)
 on the first ``optimizer_episodes`` of them, and writes into ``out``: ``results.md`` and ``results.csv`` (the
 table), ``results.json``, ``curves.png`` (training curves) and
 ``comparison.png`` (secrecy rate and energy per step).  A second call resumes

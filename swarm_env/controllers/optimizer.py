@@ -16,7 +16,7 @@ excitation weight) to maximise that slot's team reward
    gain.  Equal weights with phases spread evenly over the circle give AF = 0;
    a few fixed-point sweeps absorb the centre's shift.
 3. **Gradient ascent** (Adam, small steps) on the torch twin of the physics
-   (:mod:`agents.torch_physics`) from each steered candidate, for the cases the
+   (:mod:`swarm_env.torch_physics`) from each steered candidate, for the cases the
    closed-form steering cannot reach (eavesdropper near the BS direction,
    clipped moves).
 
@@ -32,9 +32,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from agents.torch_physics import flight_power, rates
+from swarm_env.torch_physics import flight_power, rates
 from swarm_env import physics  # the physics API: the exact reward ranks the candidates
-from swarm_env.simulator import COLLISION_SLACK_M, velocity_move
+from swarm_env.simulator import slot_outcome, team_reward, velocity_move
 
 _MAX_NULL_SHIFT_M = 2.0  # larger corrections (eavesdropper almost behind the BS) are left to the gradient
 
@@ -84,19 +84,15 @@ class PerStepOptimizer:
     # ---------------------------------------------------------------------- scores
     def exact_rewards(self, positions: np.ndarray, eve_position: np.ndarray, actions: np.ndarray,
                       assume_null: bool = False) -> np.ndarray:
-        """``(N,)`` team rewards of ``actions (N, K, 4)`` with the numpy physics, the eavesdropper at
-        ``eve_position``.  ``assume_null``: score ``R_bs`` in place of the secrecy rate (the coarse stage)."""
-        cfg = self.cfg
-        new, weights, flown, clipped = self._apply_numpy(np.asarray(actions, dtype=np.float64),
-                                                         np.asarray(positions, dtype=np.float64))
-        metrics = physics.secrecy_metrics(new, weights, eve_position, cfg)
-        secrecy = metrics.rate_bs if assume_null else metrics.secrecy_rate
-        energy = physics.flight_energy(flown, cfg) / cfg.energy_scale
-        k = new.shape[-2]
-        # The env's test, slack included, so the ranking sees exactly the env's penalties.
-        close = (physics.pairwise_distances(new) < cfg.min_separation - COLLISION_SLACK_M) & ~np.eye(k, dtype=bool)
-        return (cfg.secrecy_weight * secrecy - cfg.energy_weight * energy
-                - cfg.collision_penalty * close.sum((-1, -2)) - cfg.out_of_area_penalty * clipped.sum(-1))
+        """``(N,)`` team rewards of ``actions (N, K, 4)``: the env's own slot
+        (:func:`swarm_env.simulator.slot_outcome`) with the eavesdropper at ``eve_position``.
+        ``assume_null``: score ``R_bs`` in place of the secrecy rate (the coarse stage)."""
+        actions = np.asarray(actions, dtype=np.float64)
+        positions = np.broadcast_to(np.asarray(positions, dtype=np.float64), actions.shape[:-1] + (3,))
+        _, _, outcome = slot_outcome(positions, actions, eve_position, self.cfg)
+        if assume_null:
+            return team_reward(outcome.metrics.rate_bs, outcome.rewards, self.cfg)
+        return outcome.team_reward
 
     # ---------------------------------------------------------------------- stages
     def _coarse(self, k: int) -> np.ndarray:
@@ -152,13 +148,14 @@ class PerStepOptimizer:
         weights = (actions[..., 3] + 1.0) * 0.5
         r_bs, r_eve = rates(new, weights, eve.expand(new.shape[:-2] + (3,)), cfg)
         secrecy = torch.nn.functional.softplus(r_bs - r_eve, beta=8.0)
-        energy = cfg.slot_duration * flight_power((new - positions) / cfg.slot_duration, cfg).sum(-1) / cfg.energy_scale
+        energy = cfg.slot_duration * flight_power((new - positions) / cfg.slot_duration, cfg) / cfg.energy_scale
         diff = new.unsqueeze(-2) - new.unsqueeze(-3)
         dist = torch.sqrt((diff * diff).sum(-1) + 1e-12)
         off = ~torch.eye(new.shape[-2], dtype=torch.bool)
-        too_close = torch.relu(cfg.min_separation - dist)[..., off].sum(-1) / max(cfg.min_separation, 1e-9)
-        return (cfg.secrecy_weight * secrecy - cfg.energy_weight * energy
-                - 10.0 * cfg.collision_penalty * too_close - cfg.out_of_area_penalty * outside.sum(-1))
+        too_close = (torch.relu(cfg.min_separation - dist) * off).sum(-1) / max(cfg.min_separation, 1e-9)
+        uav_terms = (-cfg.energy_weight * energy - 10.0 * cfg.collision_penalty * too_close
+                     - cfg.out_of_area_penalty * outside)
+        return team_reward(secrecy, uav_terms, cfg)
 
     def _refine(self, positions: np.ndarray, eve: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """Adam ascent on the surrogate from each of ``actions (N, K, 4)``, kept inside [-1, 1]."""

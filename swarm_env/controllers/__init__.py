@@ -1,0 +1,10 @@
+"""Controllers that know the physics: reference policies, not learners.
+
+- :mod:`swarm_env.controllers.deployments`: the paper's fixed formations (random, LAA, PAA, CAA).
+- :mod:`swarm_env.controllers.optimizer`: :class:`PerStepOptimizer`, the per-slot oracle ceiling
+  (it reads the eavesdropper's next position), planning on the torch twin
+  :mod:`swarm_env.torch_physics`.
+
+They read the env's physical state (``joint_state()``), which no learner observes.
+Import the submodules directly; this package does not import torch.
+"""
