@@ -45,24 +45,28 @@ def gauss_markov_step(state: EveState, noise: np.ndarray, config: SwarmConfig) -
         0.0,
     )
     heading = a * state.heading + (1.0 - a) * state.mean_heading + scale * config.eve_heading_std * noise[..., 1]
-    step = config.slot_duration * speed[..., None] * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
-    xy = np.asarray(state.position_xy, dtype=np.float64) + step
+    travel = config.slot_duration * speed
+    xy = np.asarray(state.position_xy, dtype=np.float64)
+    x = xy[..., 0] + travel * np.cos(heading)
+    y = xy[..., 1] + travel * np.sin(heading)
     mean_heading = np.asarray(state.mean_heading, dtype=np.float64)
 
-    for axis, (lo, hi) in enumerate((config.eve_area_x, config.eve_area_y)):
-        coord = xy[..., axis]
-        hit = (coord < lo) | (coord > hi)
-        reflected = np.where(coord < lo, 2.0 * lo - coord, np.where(coord > hi, 2.0 * hi - coord, coord))
-        xy = xy.copy()
-        xy[..., axis] = np.clip(reflected, lo, hi)
-        # Mirror across the wall's normal: x-walls map h -> pi - h, y-walls h -> -h.
-        mirror = (lambda h: np.pi - h) if axis == 0 else (lambda h: -h)
-        heading = np.where(hit, mirror(heading), heading)
-        mean_heading = np.where(hit, mirror(mean_heading), mean_heading)
+    # Mirror across the wall's normal: x-walls map h -> pi - h, y-walls h -> -h.
+    (x_lo, x_hi), (y_lo, y_hi) = config.eve_area_x, config.eve_area_y
+    hit_x = (x < x_lo) | (x > x_hi)
+    if hit_x.any():  # a slot with no wall hit leaves every figure as it is
+        x = np.clip(np.where(x < x_lo, 2.0 * x_lo - x, np.where(x > x_hi, 2.0 * x_hi - x, x)), x_lo, x_hi)
+        heading = np.where(hit_x, np.pi - heading, heading)
+        mean_heading = np.where(hit_x, np.pi - mean_heading, mean_heading)
+    hit_y = (y < y_lo) | (y > y_hi)
+    if hit_y.any():
+        y = np.clip(np.where(y < y_lo, 2.0 * y_lo - y, np.where(y > y_hi, 2.0 * y_hi - y, y)), y_lo, y_hi)
+        heading = np.where(hit_y, -heading, heading)
+        mean_heading = np.where(hit_y, -mean_heading, mean_heading)
 
     # Headings are left unwrapped: wrapping one of heading / mean_heading but not
     # the other would break the convex combination above.
-    return EveState(xy, speed, heading, mean_heading)
+    return EveState(np.stack([x, y], axis=-1), speed, heading, mean_heading)
 
 
 def eve_position_3d(position_xy: np.ndarray) -> np.ndarray:

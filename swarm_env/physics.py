@@ -49,10 +49,24 @@ def _as_swarm(positions: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, n
     return pos, w
 
 
+def _squared_norm(v: np.ndarray) -> np.ndarray:
+    """``sum_i v_i^2`` over a short last axis (2 or 3), added in order: the same numbers as
+    ``np.add.reduce``, which is five times slower along so short an axis for a large batch."""
+    total = v[..., 0] * v[..., 0]
+    for i in range(1, v.shape[-1]):
+        total = total + v[..., i] * v[..., i]
+    return total
+
+
+def _norm(v: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last axis: ``np.linalg.norm(v, axis=-1)``'s arithmetic without its overhead."""
+    return np.sqrt(_squared_norm(v))
+
+
 def unit_vector(v: np.ndarray) -> np.ndarray:
     """``v / ||v||`` over the last axis; a zero vector stays zero (no NaN)."""
     v = np.asarray(v, dtype=np.float64)
-    norm = np.sqrt(np.sum(v * v, axis=-1, keepdims=True))
+    norm = np.sqrt(_squared_norm(v))[..., None]
     return v / np.maximum(norm, _TINY)
 
 
@@ -121,10 +135,24 @@ def _sin_over_x(x: np.ndarray) -> np.ndarray:
     return np.divide(np.sin(x), x, out=np.ones_like(x), where=x != 0.0)
 
 
+def _sinc_kernel(x: np.ndarray) -> np.ndarray:
+    """:func:`_sin_over_x` of a symmetric ``(..., K, K)`` matrix with a zero diagonal: for a large
+    batch only the upper triangle is evaluated (sin dominates the step) and mirrored; same numbers."""
+    k = x.shape[-1]
+    if x.size < 4096 or k < 2:
+        return _sin_over_x(x)
+    upper, lower = np.triu_indices(k, 1)
+    values = _sin_over_x(x[..., upper, lower])
+    out = np.ones_like(x)
+    out[..., upper, lower] = values
+    out[..., lower, upper] = values
+    return out
+
+
 def _radiation_integral(pos, offsets, w, steer, config: SwarmConfig, distances=None) -> np.ndarray:
     psi = -config.phase_constant * np.einsum("...kd,...d->...k", offsets, steer)
     distances = pairwise_distances(pos) if distances is None else distances
-    kernel = _sin_over_x(config.phase_constant * distances)
+    kernel = _sinc_kernel(config.phase_constant * distances)
     # Re(a^H S a) with S real symmetric splits into the cos and sin parts of a: one (K, 2) matmul.
     parts = np.stack([w * np.cos(psi), w * np.sin(psi)], axis=-1)
     quad = np.sum(parts * np.matmul(kernel, parts), axis=(-1, -2))
@@ -195,8 +223,8 @@ def antenna_gain(
 def los_probability(transmitter: np.ndarray, receiver: np.ndarray, config: SwarmConfig) -> np.ndarray:
     """P^LoS ``(...)``, eq. (3): Al-Hourani model with the elevation xi in degrees."""
     tx, rx = np.asarray(transmitter, float), np.asarray(receiver, float)
-    dist = np.maximum(np.linalg.norm(tx - rx, axis=-1), _TINY)
-    sin_elev = np.clip((tx[..., 2] - rx[..., 2]) / dist, -1.0, 1.0)
+    dist = np.maximum(_norm(tx - rx), _TINY)
+    sin_elev = np.minimum(np.maximum((tx[..., 2] - rx[..., 2]) / dist, -1.0), 1.0)
     elevation_deg = np.degrees(np.arcsin(sin_elev))
     return 1.0 / (1.0 + config.los_c0 * np.exp(-config.los_c1 * (elevation_deg - config.los_c0)))
 
@@ -207,7 +235,7 @@ def channel_gain(transmitter: np.ndarray, receiver: np.ndarray, config: SwarmCon
     ``1 / ([P_LoS mu_1 + (1 - P_LoS) mu_2] (K_o d)^alpha)`` with mu in linear units.
     """
     tx, rx = np.asarray(transmitter, float), np.asarray(receiver, float)
-    dist = np.maximum(np.linalg.norm(tx - rx, axis=-1), _TINY)
+    dist = np.maximum(_norm(tx - rx), _TINY)
     p_los = los_probability(tx, rx, config)
     excess = p_los * config.excess_loss_los + (1.0 - p_los) * config.excess_loss_nlos
     return 1.0 / (excess * (config.free_space_factor * dist) ** config.path_loss_exponent)
@@ -254,6 +282,13 @@ def secrecy_metrics(
     """
     pos, w = _as_swarm(positions, weights)
     eve = _as_points("eve_position", eve_position)
+    return _secrecy_metrics(pos, w, eve, config, distances)
+
+
+def _secrecy_metrics(pos: np.ndarray, w: np.ndarray, eve: np.ndarray, config: SwarmConfig,
+                     distances: np.ndarray | None = None) -> SecrecyMetrics:
+    """:func:`secrecy_metrics` on float64 inputs already checked (the env's step validates its
+    actions once; checking every slot's own state again costs a third of a small step)."""
     bs = np.asarray(config.bs_position, dtype=np.float64)
     centre = np.mean(pos, axis=-2)
     offsets = pos - centre[..., None, :]
@@ -263,11 +298,12 @@ def secrecy_metrics(
     radiates = integral > _TINY
     scale = np.where(radiates, 4.0 * np.pi / np.where(radiates, integral, 1.0), 0.0)
     # Towards the steering direction every phase cancels: AF = sum_k I_k exactly.
-    gain_bs = scale * np.sum(w, axis=-1) ** 2
+    total_weight = np.add.reduce(w, axis=-1)
+    gain_bs = scale * total_weight ** 2
     gain_eve = scale * np.abs(_array_factor(offsets, w, to_bs, to_eve, config)) ** 2
-    channel_bs = channel_gain(centre, bs, config)
-    channel_eve = channel_gain(centre, eve, config)
-    power = config.max_transmit_power * np.sum(w, axis=-1)
+    # Both links in one call: the receivers stacked on a new leading axis.
+    channel_bs, channel_eve = channel_gain(centre, np.stack(np.broadcast_arrays(bs, eve)), config)
+    power = config.max_transmit_power * total_weight
     rate_bs = transmission_rate(power, channel_bs, gain_bs, config)
     rate_eve = transmission_rate(power, channel_eve, gain_eve, config)
     shape = np.broadcast_shapes(pos.shape[:-2], w.shape[:-1], eve.shape[:-1])
@@ -305,8 +341,12 @@ def flight_power(velocities: np.ndarray, config: SwarmConfig) -> np.ndarray:
 
     velocities ``(..., K, 3)`` m/s.  Descent is unpowered (eq. (16)).
     """
-    vel = _as_points("velocities", velocities)
-    v2 = np.sum(vel[..., :2] ** 2, axis=-1)
+    return _flight_power(_as_points("velocities", velocities), config)
+
+
+def _flight_power(vel: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """:func:`flight_power` of float64 velocities already checked."""
+    v2 = _squared_norm(vel[..., :2])
     x = v2 / (2.0 * config.rotor_induced_velocity**2)
     # sqrt(1 + x^2) - x written as 1 / (sqrt(1 + x^2) + x): no cancellation at high speed.
     induced = config.induced_power * np.sqrt(1.0 / (np.sqrt(1.0 + x * x) + x))

@@ -48,13 +48,14 @@ def velocity_move(positions: np.ndarray, actions: np.ndarray, config: SwarmConfi
     ``(..., K)`` bool: the unclipped move would have left the area)."""
     scale = np.array([config.max_speed_horizontal, config.max_speed_horizontal, config.max_speed_vertical])
     velocity = np.asarray(actions, dtype=np.float64)[..., :3] * scale
-    horizontal = np.linalg.norm(velocity[..., :2], axis=-1, keepdims=True)
+    horizontal = np.sqrt(physics._squared_norm(velocity[..., :2]))[..., None]
     # Per-axis scaling admits sqrt(2) V_max on a diagonal: clip the horizontal norm.
     velocity[..., :2] *= np.minimum(1.0, config.max_speed_horizontal / np.maximum(horizontal, 1e-12))
     desired = positions + velocity * config.slot_duration
-    low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
-    new = np.clip(desired, low, high)
-    return new, np.any(np.abs(desired - new) > 1e-9, axis=-1)
+    low, high = config.uav_bounds
+    new = np.minimum(np.maximum(desired, low), high)
+    moved_off = np.abs(desired - new) > 1e-9
+    return new, moved_off[..., 0] | moved_off[..., 1] | moved_off[..., 2]
 
 
 def team_reward(secrecy_rate, uav_rewards, config: SwarmConfig):
@@ -132,8 +133,9 @@ def slot_outcome(positions: np.ndarray, actions: np.ndarray, eve_position: np.nd
     weights = (actions[..., 3] + 1.0) * 0.5
 
     dist = physics.pairwise_distances(new)
-    metrics = physics.secrecy_metrics(new, weights, eve_position, cfg, dist)
-    uav_energy = cfg.slot_duration * physics.flight_power(flown, cfg)
+    # The actions were validated by the env; its state needs no second check.
+    metrics = physics._secrecy_metrics(new, weights, np.asarray(eve_position, dtype=np.float64), cfg, dist)
+    uav_energy = cfg.slot_duration * physics._flight_power(flown, cfg)
     # 0.1 mm slack: float32 actions put a formation at exactly D_min a few um short of it.
     close = (dist < cfg.min_separation - COLLISION_SLACK_M) & ~np.eye(cfg.num_uavs, dtype=bool)
     collisions = close.sum(axis=-1).astype(np.float64)
@@ -185,6 +187,7 @@ class SwarmSimulator:
         # Largest |eve - uav| per axis, so the relative eavesdropper feature is in [-1, 1].
         self.eve_rel_scale = np.maximum(self.eve_high - low[:2], high[:2] - self.eve_low)
         self.bs = np.asarray(config.bs_position, dtype=np.float64)
+        self._others = np.array([[j for j in range(k) if j != i] for i in range(k)], dtype=np.intp).reshape(k, k - 1)
         self.positions = np.zeros((num_envs, k, 3))
         self.weights = np.zeros((num_envs, k))
         zeros = np.zeros(num_envs)
@@ -220,20 +223,27 @@ class SwarmSimulator:
         self.slot[env_index] = 0
 
     def _sample_positions(self, rng: np.random.Generator) -> np.ndarray:
-        """K positions uniform in the area, pairwise at least D_min apart (rejection)."""
+        """K positions uniform in the area, pairwise at least D_min apart (rejection: each candidate
+        is drawn in turn and kept if it is D_min from every kept one)."""
         cfg = self.config
+        k = cfg.num_uavs
+        # The first K candidates are always drawn; drawing them as one block consumes the stream
+        # exactly as K single draws do, and a rare rejection draws the rest one at a time.
+        candidates = list(rng.uniform(self.low, self.high, (k, 3)))
         placed: list[np.ndarray] = []
-        for _ in range(cfg.num_uavs):
-            for _attempt in range(10_000):
-                candidate = rng.uniform(self.low, self.high)
-                if all(np.linalg.norm(candidate - p) >= cfg.min_separation for p in placed):
-                    placed.append(candidate)
-                    break
-            else:
-                raise ValueError(
-                    f"could not place {cfg.num_uavs} UAVs min_separation={cfg.min_separation} m "
-                    "apart by rejection sampling; enlarge the area or lower num_uavs"
-                )
+        attempts = 0
+        while len(placed) < k:
+            if not candidates:
+                if attempts >= 10_000 * k:
+                    raise ValueError(
+                        f"could not place {k} UAVs min_separation={cfg.min_separation} m "
+                        "apart by rejection sampling; enlarge the area or lower num_uavs"
+                    )
+                candidates.append(rng.uniform(self.low, self.high))
+            candidate = candidates.pop(0)
+            attempts += 1
+            if not placed or np.sqrt(((np.asarray(placed) - candidate) ** 2).sum(-1)).min() >= cfg.min_separation:
+                placed.append(candidate)
         return np.stack(placed)
 
     # ------------------------------------------------------------------- step
@@ -280,12 +290,10 @@ class SwarmSimulator:
         k = self.config.num_uavs
         pos, w = self.positions, self.weights
         own = 2.0 * (pos - self.low) / self.span - 1.0
-        rel = (pos[:, None, :, :] - pos[:, :, None, :]) / self.span  # [b, k, j] = q_j - q_k
-        others = ~np.eye(k, dtype=bool)
-        rel_others = rel[:, others].reshape(self.num_envs, k, 3 * (k - 1))
-        w_others = np.broadcast_to(w[:, None, :], (self.num_envs, k, k))[:, others].reshape(
-            self.num_envs, k, k - 1
-        )
+        # Row k of `others` lists the other UAVs in agent order: [b, k, i] = q_{others[k, i]} - q_k.
+        others = self._others
+        rel_others = ((pos[:, others, :] - pos[:, :, None, :]) / self.span).reshape(self.num_envs, k, 3 * (k - 1))
+        w_others = w[:, others]
         eve_rel = (self.eve.position_xy[:, None, :] - pos[..., :2]) / self.eve_rel_scale
         to_bs = physics.unit_vector(self.bs - pos)
         time = np.broadcast_to((self.slot / self.config.episode_length)[:, None, None], (self.num_envs, k, 1))
