@@ -14,21 +14,11 @@ import resource
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-
-def best_time(fn: Callable[[], Any], number: int, repeats: int = 3) -> float:
-    """Seconds per call, best of ``repeats`` blocks of ``number`` calls."""
-    fn()
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / number)
-    return best
+from benchmarks.timing import best_time
 
 
 def random_swarms(rng, n: int, k: int, span: float = 40.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -61,33 +51,48 @@ def bench_gain(quick: bool) -> dict:
 
 
 def bench_env(quick: bool) -> dict:
-    from swarm_env import SharedRewardWrapper, SwarmConfig, parallel_env
+    """Single envs, K = 8, random actions drawn beforehand: the parallel env with the team reward,
+    and the flat env; resets inside the timed loop (every 100 slots)."""
+    from swarm_env import FlatSwarmEnv, SharedRewardWrapper, SwarmConfig, parallel_env
 
-    env = SharedRewardWrapper(parallel_env(config=SwarmConfig(num_uavs=8)))
-    rng = np.random.default_rng(0)
+    cfg = SwarmConfig(num_uavs=8)
     n = 500 if quick else 5000
-    actions = rng.uniform(-1, 1, (n, 8, 4)).astype(np.float32)
+    actions = np.random.default_rng(0).uniform(-1, 1, (n, 8, 4)).astype(np.float32)
+    env = SharedRewardWrapper(parallel_env(config=cfg))
+    names = env.possible_agents
     env.reset(seed=0)
     t0 = time.perf_counter()
     for a in actions:
-        env.step(dict(zip(env.possible_agents, a)))
+        env.step(dict(zip(names, a)))
         if not env.agents:
             env.reset()
-    return {"steps_per_s": n / (time.perf_counter() - t0)}
+    parallel = n / (time.perf_counter() - t0)
+    flat = FlatSwarmEnv(cfg)
+    flat.reset(seed=0)
+    t0 = time.perf_counter()
+    for a in actions.reshape(n, 32):
+        if flat.step(a)[3]:
+            flat.reset()
+    return {"steps_per_s": parallel, "flat_steps_per_s": n / (time.perf_counter() - t0)}
 
 
 def bench_vec(quick: bool) -> dict:
+    """SwarmVectorEnv env-steps/s at B = 1, 64, 1024 (steady stepping, one batched reset per
+    100 slots excluded), and the optional peers VMAS simple_spread and MPE2 simple_spread (N = 8)."""
+    from benchmarks.peers import bench_mpe2, bench_vmas
     from swarm_env import SwarmConfig
     from swarm_env.vector import SwarmVectorEnv
 
-    out = {}
+    out: dict[str, Any] = {}
     for b in (1, 64, 1024):
         venv = SwarmVectorEnv(SwarmConfig(num_uavs=8), num_envs=b)
         venv.reset(seed=0)
         actions = np.random.default_rng(0).uniform(-1, 1, (b, 32))
-        steps = max(3, (200 if quick else 2000) // b)
-        per = best_time(lambda: venv.step(actions), steps, 2)
+        steps = max(5, (200 if quick else 2000) // b)
+        per = best_time(lambda: venv.step(actions), steps, 3)
         out[f"B={b}_env_steps_per_s"] = b / per
+    out["vmas"] = bench_vmas(quick)
+    out["mpe2"] = bench_mpe2(quick)
     return out
 
 
@@ -151,24 +156,52 @@ def bench_memory(quick: bool) -> dict:
     return {"capacity": capacity, "raw_float32_bytes": raw, "resident_bytes": resident, "ratio": resident / raw}
 
 
+def bench_loop_speed(quick: bool) -> dict:
+    from benchmarks.loop import bench_collection, bench_loop
+
+    return {**bench_loop(quick), **bench_collection(quick)}
+
+
 BENCHES = [("gain", bench_gain), ("env", bench_env), ("vec", bench_vec), ("scale", bench_scale),
-           ("update", bench_update), ("memory", bench_memory)]
+           ("update", bench_update), ("loop", bench_loop_speed), ("memory", bench_memory)]
+
+
+def _peer(result: dict, key: str) -> str:
+    return "skipped (no `bench` extra)" if "skipped" in result else f"{result[key]:,.0f}"
 
 
 def table(results: dict) -> str:
-    g, e, v, s, u, m = (results[k] for k in ("gain", "env", "vec", "scale", "update", "memory"))
+    g, e, v, s, u, lp, m = (results[k] for k in ("gain", "env", "vec", "scale", "update", "loop", "memory"))
+    vmas = v["vmas"]
+    vmas_1024 = None if "skipped" in vmas else vmas["B=1024_env_steps_per_s"]
+    ours_1024 = v["B=1024_env_steps_per_s"]
+    collection = "; ".join(
+        f"B={n}: {lp[f'num_envs={n}_utd=1_env_steps_per_s']:,.0f} env-steps/s & "
+        f"{lp[f'num_envs={n}_utd=1_updates_per_s']:,.0f} upd/s (UTD 1), "
+        f"{lp[f'num_envs={n}_utd=0.125_env_steps_per_s']:,.0f} & {lp[f'num_envs={n}_utd=0.125_updates_per_s']:,.0f} (UTD 1/8)"
+        for n in (1, 8, 32))
     rows = [
         ("gain", f"closed form {g['closed_form_single_us']:.1f} us single, {g['closed_form_batched_us_per_swarm']:.2f} "
                  f"us/swarm batched (1024); 180x360 grid {g['grid_180x360_us'] / 1e3:.1f} ms ({g['speedup_single']:.0f}x); "
                  f"grid error {g['grid_rel_error_40m_swarm']:.1e} (40 m swarm), {g['grid_rel_error_2m_swarm']:.0e} (2 m)",
          ">= 1000x faster than the grid; batched <= 10 us/swarm"),
-        ("env", f"{e['steps_per_s']:.0f} steps/s", ">= 5,000 steps/s"),
-        ("vec", ", ".join(f"{key.split('_')[0]}: {val:,.0f}" for key, val in v.items()) + " env-steps/s",
-         ">= 200,000 env-steps/s at B = 1024"),
+        ("env: parallel + SharedRewardWrapper, K = 8", f"{e['steps_per_s']:,.0f} steps/s", ">= 5,000 steps/s"),
+        ("env: FlatSwarmEnv, K = 8", f"{e['flat_steps_per_s']:,.0f} steps/s", ">= 8,000 steps/s"),
+        ("vec: SwarmVectorEnv, K = 8", ", ".join(f"{key.split('_')[0]}: {val:,.0f}" for key, val in v.items()
+                                                if key.startswith("B=")) + " env-steps/s",
+         ">= VMAS simple_spread at B = 1024"),
+        ("peer: VMAS simple_spread, N = 8", f"B=1024: {_peer(vmas, 'B=1024_env_steps_per_s')} env-steps/s"
+         + ("" if vmas_1024 is None else f" (ours / VMAS = {ours_1024 / vmas_1024:.2f})"), "reference"),
+        ("peer: MPE2 simple_spread, N = 8 (parallel env)", f"{_peer(v['mpe2'], 'steps_per_s')} steps/s", "reference"),
         ("scale", ", ".join(f"{key.split('_')[0]}: {val:.0f} us" for key, val in s.items() if key.startswith("K="))
          + f"; cost ~ K^{s['fitted_exponent']:.2f}", "reported"),
-        ("update", f"GDMTD3 {u['gdmtd3_updates_per_s']:.0f}/s, TD3 {u['td3_updates_per_s']:.0f}/s",
-         "GDMTD3 >= 150 updates/s"),
+        ("update (isolated, 2 threads)", f"GDMTD3 {u['gdmtd3_updates_per_s']:.0f}/s, TD3 {u['td3_updates_per_s']:.0f}/s",
+         "GDMTD3 >= 150/s, TD3 >= 350/s"),
+        (f"loop: swarmcb train flat K = 8 ({lp['torch_threads']} threads)",
+         f"GDMTD3 {lp['gdmtd3_loop_updates_per_s']:.0f}/s = {lp['gdmtd3_loop_fraction']:.0%} of isolated "
+         f"{lp['gdmtd3_isolated_updates_per_s']:.0f}/s; TD3 {lp['td3_loop_updates_per_s']:.0f}/s = "
+         f"{lp['td3_loop_fraction']:.0%} of {lp['td3_isolated_updates_per_s']:.0f}/s", ">= 90 % of isolated"),
+        ("loop: num_envs (TD3, flat)", collection, "reported"),
         ("act", f"GDMTD3 {u['gdmtd3_act_one_ms']:.2f} ms (1 state), {u['gdmtd3_act_batch64_ms']:.2f} ms (64); "
                 f"TD3 {u['td3_act_one_ms']:.3f} ms", "<= 0.5 ms for one state"),
         ("memory", f"{m['resident_bytes'] / 1e6:.0f} MB resident for {m['capacity']:,} transitions "
