@@ -301,8 +301,8 @@ def _secrecy_metrics(pos: np.ndarray, w: np.ndarray, eve: np.ndarray, config: Sw
     total_weight = np.add.reduce(w, axis=-1)
     gain_bs = scale * total_weight ** 2
     gain_eve = scale * np.abs(_array_factor(offsets, w, to_bs, to_eve, config)) ** 2
-    # Both links in one call: the receivers stacked on a new leading axis.
-    channel_bs, channel_eve = channel_gain(centre, np.stack(np.broadcast_arrays(bs, eve, centre)[:2]), config)
+    channel_bs = channel_gain(centre, bs, config)
+    channel_eve = channel_gain(centre, eve, config)
     power = config.max_transmit_power * total_weight
     rate_bs = transmission_rate(power, channel_bs, gain_bs, config)
     rate_eve = transmission_rate(power, channel_eve, gain_eve, config)
