@@ -19,7 +19,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from agents.networks import Mish
+from agents.networks import Mish, mish
 
 __all__ = ["SCHEDULES", "make_beta_schedule", "diffusion_coefficients",
            "SinusoidalTimeEmbedding", "NoisePredictor", "DiffusionActor"]
@@ -117,37 +117,53 @@ class NoisePredictor(nn.Module):
                                        nn.Linear(hidden, hidden), Mish())
         self.mid_in = nn.Linear(act_dim + time_dim + hidden, hidden)
         self.mid = nn.Sequential(Mish(), nn.Linear(hidden, hidden), Mish(), nn.Linear(hidden, act_dim))
+        self._step_embedding: dict[tuple[int, torch.device], torch.Tensor] = {}
 
     def condition(self, obs: torch.Tensor, T: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Step-independent parts of ``mid_in``'s pre-activation.
 
         Returns ``(state_part (B, hidden), time_part (T, hidden), w_x (hidden, act_dim))``
         where ``time_part[t-1]`` is the contribution of step t and ``w_x`` the
-        x_t block of ``mid_in.weight`` (sliced once: every slice costs a
-        full-size zero-fill in backward). The state and time
+        x_t block of ``mid_in.weight``. The state and time
         branches do not depend on x_t, so computing them once per chain (not
         once per step) and splitting ``mid_in``'s weight column-wise gives the
         same function as concatenating the inputs, with ~T-fold less work.
+        The weight is cut by one ``split`` rather than three slices: each slice's
+        backward zero-fills a full (hidden, act_dim + time_dim + hidden) gradient and
+        the three are then summed, where split's backward is one concatenation of
+        the same values (bit-identical gradients, fewer backward ops).
         """
         a, td = self.act_dim, self.time_dim
-        w = self.mid_in.weight
-        t = torch.arange(1, T + 1, device=obs.device)
-        time_feat = self.time_mlp(self.time_emb(t))
+        w_x, w_t, w_s = torch.split(self.mid_in.weight, (a, td, self.mid_in.in_features - a - td), dim=1)
+        key = (T, obs.device)
+        if key not in self._step_embedding:  # sinusoids of the fixed steps 1..T: parameter-free, computed once
+            # Made outside inference mode (the first call may be act()'s): a later update saves it for backward.
+            with torch.inference_mode(False), torch.no_grad():
+                self._step_embedding[key] = self.time_emb(torch.arange(1, T + 1, device=obs.device))
+        time_feat = self.time_mlp(self._step_embedding[key])
         state_feat = self.state_mlp(obs)
-        time_part = F.linear(time_feat, w[:, a:a + td])
-        state_part = F.linear(state_feat, w[:, a + td:], self.mid_in.bias)
-        return state_part, time_part, w[:, :a]
+        time_part = F.linear(time_feat, w_t)
+        state_part = F.linear(state_feat, w_s, self.mid_in.bias)
+        return state_part, time_part, w_x
 
-    def step(self, x_t: torch.Tensor, state_part: torch.Tensor, time_part_t: torch.Tensor,
-             w_x: torch.Tensor) -> torch.Tensor:
-        """Predicted noise (B, act_dim) for one step, given :meth:`condition`'s outputs."""
-        h = F.linear(x_t, w_x) + state_part + time_part_t
-        return self.mid(h)
+    def step(self, x_t: torch.Tensor, cond_t: torch.Tensor, w_x: torch.Tensor) -> torch.Tensor:
+        """Predicted noise (B, act_dim) for one step, given ``cond_t = state_part + time_part[t-1]``
+        (:meth:`condition`'s outputs): ``mid(x_t w_x^T + cond_t)``, the add fused into the matmul.
+        ``mid`` (Mish, Linear, Mish, Linear) is applied op by op, the same ops without four
+        module calls per step: acting on one state is dispatch-bound. (So hooks on ``mid``'s
+        layers do not see the sampler's calls.)"""
+        lin1, lin2 = self.mid[1], self.mid[3]
+        h = mish(torch.addmm(cond_t, x_t, w_x.t()))
+        return F.linear(mish(F.linear(h, lin1.weight, lin1.bias)), lin2.weight, lin2.bias)
 
     def forward(self, x_t: torch.Tensor, t: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
         """Reference composition: ``x_t (B, act_dim)``, ``t (B,)`` ints in 1..T, ``obs (B, obs_dim)``."""
         feats = torch.cat((x_t, self.time_mlp(self.time_emb(t)), self.state_mlp(obs)), dim=-1)
         return self.mid(self.mid_in(feats))
+
+
+def _refresh_bounds_after_load(module: "DiffusionActor", _incompatible_keys: object) -> None:
+    module._refresh_bounds()
 
 
 class DiffusionActor(nn.Module):
@@ -200,20 +216,39 @@ class DiffusionActor(nn.Module):
         self._post_std = np.sqrt(c["posterior_variances"]).tolist()
 
         self.eps_net = NoisePredictor(obs_dim, act_dim, hidden=hidden)
+        self._refresh_bounds()
+        # Bounds are buffers, so a loaded state dict may replace them: re-derive the scalar form
+        # (a module-level hook, not a lambda, so the actor still pickles).
+        self.register_load_state_dict_post_hook(_refresh_bounds_after_load)
+
+    def _refresh_bounds(self) -> None:
+        """``(low, high)`` as Python floats when every dimension shares them (the usual [-1, 1]),
+        else the buffers. A scalar clamp is the same function, cheaper forward and backward
+        (no broadcast tensor compare), and the sampler clamps 2 T times per chain."""
+        low, high = self.action_low, self.action_high
+        uniform = bool(torch.all(low == low[0])) and bool(torch.all(high == high[0]))
+        self._clamp_bounds = (float(low[0]), float(high[0])) if uniform else (low, high)
 
     def forward(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
         b = obs.shape[0]
+        lo, hi = self._clamp_bounds
         state_part, time_part, w_x = self.eps_net.condition(obs, self.T)
+        # Every step's condition in one broadcast add; unbind gives one backward node for all T.
+        conds = (state_part.unsqueeze(0) + time_part.unsqueeze(1)).unbind(0)
         x = torch.randn(b, self.act_dim, generator=generator, device=obs.device, dtype=obs.dtype)
+        # The chain's scalar affine updates as a * u + c * v in one op (torch.add's alpha) rather
+        # than two multiplies and an add: the sampler is dispatch-bound on small tensors (one state
+        # when acting), so fewer ops is faster forward and backward; the values are the same up to
+        # rounding.
         for i in reversed(range(self.T)):  # i = t - 1
-            eps = self.eps_net.step(x, state_part, time_part[i], w_x)
-            x0_hat = torch.clamp(self._sqrt_recip_abar[i] * x - self._sqrt_recipm1_abar[i] * eps,
-                                 self.action_low, self.action_high)
-            mean = self._coef_x0[i] * x0_hat + self._coef_xt[i] * x
+            eps = self.eps_net.step(x, conds[i], w_x)
+            x0_hat = torch.clamp(torch.add(x * self._sqrt_recip_abar[i], eps, alpha=-self._sqrt_recipm1_abar[i]),
+                                 lo, hi)
+            mean = torch.add(x * self._coef_xt[i], x0_hat, alpha=self._coef_x0[i])  # eq. (39)
             if i > 0:
                 # DDPM posterior std sqrt(beta_tilde_t); eq. (41)'s (beta_tilde/2)^2 is a misprint.
                 z = torch.randn(b, self.act_dim, generator=generator, device=obs.device, dtype=obs.dtype)
-                x = mean + self._post_std[i] * z
+                x = torch.add(mean, z, alpha=self._post_std[i])
             else:
                 x = mean  # t = 1: beta_tilde_1 = 0, and mean == x0_hat exactly.
-        return torch.clamp(x, self.action_low, self.action_high)
+        return torch.clamp(x, lo, hi)

@@ -19,7 +19,10 @@ action depends on row k alone.
 
 TD3 mechanics are the single-agent learner's: target smoothing on every
 agent's target action, delayed actor updates, soft target updates, the same
-:class:`TwinCritic`, :class:`ReplayBuffer` and Adam set-up.
+:class:`TwinCritic`, :class:`ReplayBuffer` and Adam set-up, the same
+update-to-data schedule (:class:`agents.base.UpdateSchedule`: ``updates_per_step``
+may be a fraction) and the same split of noise streams (evaluation's diffusion
+chains draw from an evaluation generator, never from the training one).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from agents.base import UpdateSchedule, evaluation_seed, mean_metrics
 from agents.buffer import ReplayBuffer
 from agents.networks import TwinCritic
 from agents.td3 import TD3, TD3Config, _adam, _takes_generator, critic_step, smoothed_target_action, td_target
@@ -75,9 +79,8 @@ class _MultiAgentBase:
     """Warm-up, replay and counters shared by both multi-agent learners."""
 
     def __init__(self, num_agents: int, obs_dim: int, state_dim: int, act_dim: int, cfg: TD3Config,
-                 updates_per_step: int, seed: int) -> None:
-        if updates_per_step < 1:
-            raise ValueError(f"updates_per_step must be >= 1, got {updates_per_step}")
+                 updates_per_step: float, seed: int) -> None:
+        UpdateSchedule(updates_per_step, type(self).__name__)  # validate before building any network
         self.num_agents, self.obs_dim, self.state_dim, self.act_dim = num_agents, obs_dim, state_dim, act_dim
         self.cfg = cfg
         self.updates_per_step = updates_per_step
@@ -111,7 +114,7 @@ class CTDETD3(_MultiAgentBase):
 
     def __init__(self, num_agents: int, obs_dim: int, state_dim: int, act_dim: int, make_actor: ActorFactory,
                  cfg: TD3Config | None = None, share: bool = True, per_agent_reward: bool = False,
-                 updates_per_step: int = 1, seed: int = 0, device: str | torch.device = "cpu") -> None:
+                 updates_per_step: float = 1, seed: int = 0, device: str | torch.device = "cpu") -> None:
         cfg = cfg or TD3Config()
         super().__init__(num_agents, obs_dim, state_dim, act_dim, cfg, updates_per_step, seed)
         self.device = torch.device(device)
@@ -131,6 +134,9 @@ class CTDETD3(_MultiAgentBase):
         self._online = list(self.actors.parameters()) + list(self.critic.parameters())
         self._target = list(self.actors_target.parameters()) + list(self.critic_target.parameters())
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
+        self._eval_seed = evaluation_seed(seed)
+        self.eval_generator = torch.Generator(device=self.device).manual_seed(self._eval_seed)
+        self.schedule = UpdateSchedule(updates_per_step, "CTDETD3")
         self.buffer = ReplayBuffer(state_dim + k * obs_dim, k * act_dim, cfg.buffer_capacity, seed=seed,
                                    device=self.device, reward_dim=k if per_agent_reward else 1)
         self.num_updates = 0
@@ -143,16 +149,21 @@ class CTDETD3(_MultiAgentBase):
             a = self._random_actions(obs.shape[0])
         else:
             with torch.inference_mode():
-                t = self.actors(torch.as_tensor(obs, device=self.device), generator=self.generator)
+                t = self.actors(torch.as_tensor(obs, device=self.device),
+                                generator=self.generator if explore else self.eval_generator)
                 if explore and self.cfg.exploration_noise > 0:
                     t = t + self.cfg.exploration_noise * torch.randn(t.shape, generator=self.generator,
                                                                      device=self.device)
                 a = t.clamp(-1.0, 1.0).cpu().numpy()
         return a if batched else a[0]
 
+    def seed_evaluation(self) -> None:
+        """Restart the evaluation noise stream (see :meth:`agents.td3.TD3.seed_evaluation`)."""
+        self.eval_generator.manual_seed(self._eval_seed)
+
     def observe(self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: Any,
                 truncated: Any) -> dict[str, float]:
-        """Store one env step (or B); run ``updates_per_step`` updates per env step once warm.
+        """Store one env step (or B); once warm, ``floor(M * updates_per_step)`` updates after M env steps.
         ``reward``: the team reward (scalar, or (K,) of equal values) or per-agent (K,); (B,) / (B, K) for B envs."""
         state, obs, batched = self._split(observation)
         next_state, next_obs, _ = self._split(next_observation)
@@ -165,8 +176,8 @@ class CTDETD3(_MultiAgentBase):
         self.env_steps += n
         if len(self.buffer) < max(self.cfg.learning_starts, self.cfg.batch_size):
             return {}
-        infos = [self.update(self.buffer.sample(self.cfg.batch_size)) for _ in range(n * self.updates_per_step)]
-        return {k: float(np.mean([i[k] for i in infos if k in i])) for k in infos[-1]}
+        return mean_metrics([self.update(self.buffer.sample(self.cfg.batch_size))
+                             for _ in range(self.schedule.due(n))])
 
     # --------------------------------------------------------------- learning
     def _unpack(self, flat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -242,6 +253,7 @@ class CTDETD3(_MultiAgentBase):
             "actor_opts": [o.state_dict() for o in self.actor_opts], "critic_opt": self.critic_opt.state_dict(),
             "generator": self.generator.get_state(), "rng": self.rng.bit_generator.state,
             "num_updates": self.num_updates, "env_steps": self.env_steps,
+            "eval_seed": self._eval_seed, "update_schedule": self.schedule.state_dict(),
         }
         if include_buffer:
             sd["buffer"] = self.buffer.state_dict()
@@ -256,6 +268,9 @@ class CTDETD3(_MultiAgentBase):
         self.generator.set_state(sd["generator"])
         self.rng.bit_generator.state = sd["rng"]
         self.num_updates, self.env_steps = int(sd["num_updates"]), int(sd["env_steps"])
+        self._eval_seed = int(sd.get("eval_seed", self._eval_seed))  # older checkpoints: keep this learner's
+        self.seed_evaluation()
+        self.schedule.load_state_dict(sd.get("update_schedule"))
         if "buffer" in sd:
             self.buffer.load_state_dict(sd["buffer"])
 
@@ -266,12 +281,12 @@ class IndependentTD3(_MultiAgentBase):
     ``share=True``: one :class:`TD3` learner (one-hot id appended to the
     observation) and one replay buffer fed with every UAV's transitions;
     ``share=False``: K learners and K buffers.  Each learner makes
-    ``updates_per_step`` updates per env step.
+    ``updates_per_step`` updates per env step (a fraction: one per ``1 / updates_per_step`` steps).
     """
 
     def __init__(self, num_agents: int, obs_dim: int, state_dim: int, act_dim: int,
                  make_learner: Callable[[int, int, int], TD3], cfg: TD3Config | None = None, share: bool = True,
-                 updates_per_step: int = 1, seed: int = 0) -> None:
+                 updates_per_step: float = 1, seed: int = 0) -> None:
         cfg = cfg or TD3Config()
         super().__init__(num_agents, obs_dim, state_dim, act_dim, cfg, updates_per_step, seed)
         self.share = share
@@ -280,6 +295,7 @@ class IndependentTD3(_MultiAgentBase):
         # Distinct seeds per learner, or K unshared UAVs would start as identical clones.
         self.learners = [make_learner(in_dim, act_dim, seed + 7919 * i) for i in range(n)]
         self.buffers = [ReplayBuffer(in_dim, act_dim, cfg.buffer_capacity, seed=seed + 7919 * i) for i in range(n)]
+        self.schedules = [UpdateSchedule(updates_per_step, "IndependentTD3") for _ in range(n)]
         self._ids = np.eye(num_agents, dtype=np.float32)
 
     @property
@@ -304,6 +320,11 @@ class IndependentTD3(_MultiAgentBase):
             a = np.stack([self.learners[i].act(obs[:, i], explore) for i in range(k)], axis=1)
         return a if batched else a[0]
 
+    def seed_evaluation(self) -> None:
+        """Restart every learner's evaluation noise stream."""
+        for learner in self.learners:
+            learner.seed_evaluation()
+
     def observe(self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: Any,
                 truncated: Any) -> dict[str, float]:
         _, obs, _ = self._split(observation)
@@ -321,16 +342,15 @@ class IndependentTD3(_MultiAgentBase):
                 self.buffers[i].add(x[:, i], action[:, i], rewards[:, i], nx[:, i], done[:, i])
         self.env_steps += n
         infos = []
-        for learner, buffer in zip(self.learners, self.buffers):
+        for learner, buffer, schedule in zip(self.learners, self.buffers, self.schedules):
             if len(buffer) >= max(self.cfg.batch_size, self.cfg.learning_starts * (k if self.share else 1)):
-                infos += [learner.update(buffer.sample(self.cfg.batch_size)) for _ in range(n * self.updates_per_step)]
-        if not infos:
-            return {}
-        return {key: float(np.mean([i[key] for i in infos if key in i])) for key in infos[-1]}
+                infos += [learner.update(buffer.sample(self.cfg.batch_size)) for _ in range(schedule.due(n))]
+        return mean_metrics(infos) if infos else {}
 
     def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
         sd: dict[str, Any] = {"learners": [learner.state_dict() for learner in self.learners],
-                              "rng": self.rng.bit_generator.state, "env_steps": self.env_steps}
+                              "rng": self.rng.bit_generator.state, "env_steps": self.env_steps,
+                              "update_schedules": [s.state_dict() for s in self.schedules]}
         if include_buffer:
             sd["buffers"] = [b.state_dict() for b in self.buffers]
         return sd
@@ -340,6 +360,8 @@ class IndependentTD3(_MultiAgentBase):
             learner.load_state_dict(lsd)
         self.rng.bit_generator.state = sd["rng"]
         self.env_steps = int(sd["env_steps"])
+        for schedule, ssd in zip(self.schedules, sd.get("update_schedules", [None] * len(self.schedules))):
+            schedule.load_state_dict(ssd)
         for buffer, bsd in zip(self.buffers, sd.get("buffers", [])):
             buffer.load_state_dict(bsd)
 

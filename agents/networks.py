@@ -16,16 +16,39 @@ from torch import nn
 __all__ = ["mish", "Mish", "mlp", "MLPActor", "TwinCritic", "TransformerActor"]
 
 
+# Below this many elements the three-op form wins: per-op dispatch, not arithmetic, is the cost.
+_RATIONAL_MISH_MIN_NUMEL = 4096
+_EXP_CLAMP = 20.0  # tanh(softplus(x)) is 1.0f from x ~ 9 on; clamping e^x here keeps n finite
+
+
+def _mish_rational(x: torch.Tensor) -> torch.Tensor:
+    """``x * tanh(softplus(x))`` as ``x * n / (n + 2)`` with ``n = e^x (e^x + 2)``: since
+    ``tanh(log(1 + u)) = ((1 + u)^2 - 1) / ((1 + u)^2 + 1)``, the same function with no
+    log1p, which is what makes softplus slow on CPU (~45 of its ~50 us at 128x256, one
+    thread: ATen's log1p is not vectorised). No cancellation anywhere (n ~ 2 e^x for very
+    negative x), relative error ~2.5e-7 against float64 (the composed form: ~1.8e-7)."""
+    u = torch.exp(torch.clamp(x, max=_EXP_CLAMP))
+    n = (u + 2.0).mul_(u)
+    return n.div_(n + 2.0).mul_(x)
+
+
 def mish(x: torch.Tensor) -> torch.Tensor:
     """Mish activation ``x * tanh(softplus(x))`` (Misra, 2020), elementwise.
 
-    Exact (matches ``F.mish`` to ~1 ulp, no overflow: softplus is linear
+    Matches ``F.mish`` to ~1e-7 relative, no overflow (softplus is linear
     above its threshold and tanh saturates). Composed from primitives because
     the fused ``F.mish`` kernel on the CPU builds we profiled (torch 2.13,
     2 threads, 128x256, forward+backward) took ~630 us vs ~200 us for this
-    form; an exp-based rational form and a custom autograd.Function were both
-    slower (~470 us / ~340 us). See benchmarks/profile_update.py.
+    form; the rational form under autograd and a custom autograd.Function were
+    both slower with gradients (~470 us / ~340 us; a Function with the
+    derivative saved in forward still lost once inside the actor's graph).
+    Without gradients (target actor, acting) and on large inputs, the rational
+    form (:func:`_mish_rational`) is faster, 48 vs 76 us at 128x256; there the
+    two agree to ~2.5e-7 relative, so the no-grad path takes it. See
+    benchmarks/profile_update.py.
     """
+    if x.numel() >= _RATIONAL_MISH_MIN_NUMEL and not (x.requires_grad and torch.is_grad_enabled()):
+        return _mish_rational(x)
     return x * torch.tanh(F.softplus(x))
 
 

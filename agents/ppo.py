@@ -27,6 +27,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from agents.base import MeanMetrics
 from agents.checkpoint import atomic_save, load_checkpoint
 from agents.networks import mlp
 
@@ -320,15 +321,16 @@ class PPO:
                 self.opt.step()
                 self.num_updates += 1
                 steps += 1
-                with torch.no_grad():  # diagnostics, as in CleanRL
+                with torch.no_grad():  # diagnostics, as in CleanRL (names shared with the other learners)
                     m = {"policy_loss": pg_loss.item(), "value_loss": v_loss.item(), "entropy": entropy.item(),
-                         "approx_kl": ((ratio - 1.0) - log_ratio).mean().item(),
-                         "clip_frac": ((ratio - 1.0).abs() > cfg.clip_coef).float().mean().item()}
+                         "kl": ((ratio - 1.0) - log_ratio).mean().item(),
+                         "clip_fraction": ((ratio - 1.0).abs() > cfg.clip_coef).float().mean().item()}
                 for k, val in m.items():
                     sums[k] = sums.get(k, 0.0) + val
         self.num_iterations += 1
-        info = {k: v / steps for k, v in sums.items()}
+        info = MeanMetrics({k: v / steps for k, v in sums.items()}, {k: steps for k in sums})
         info["std_mean"] = self.actor_logstd.detach().exp().mean().item()
+        info.counts["std_mean"] = steps  # one value per rollout, weighted like the rollout's other means
         return info
 
     # ------------------------------------------------------------ checkpoints

@@ -6,7 +6,8 @@ algorithm's config dataclass plus a few construction arguments:
 
 * TD3 family (``gdmtd3``, ``td3``, ``ddpg``, ``transformer_td3``):
   :class:`TD3Config` fields (``ddpg`` minus ``twin``/``policy_delay``/
-  ``target_smoothing``, which define it), plus ``updates_per_step``;
+  ``target_smoothing``, which define it), plus ``updates_per_step`` (the
+  update-to-data ratio, a number > 0: 2 = two updates per env transition, 0.25 = one per four);
   ``gdmtd3`` adds ``denoising_steps``, ``schedule``, ``beta_min``,
   ``beta_max``; ``transformer_td3`` adds ``d_model``, ``nhead``,
   ``num_layers``, ``dim_feedforward``.
@@ -37,7 +38,9 @@ _CONFIG_CLS: dict[str, type] = {"gdmtd3": TD3Config, "td3": TD3Config, "ddpg": T
 _DDPG_FIXED = ("twin", "policy_delay", "target_smoothing")  # make_ddpg sets these; overriding would be ignored
 
 # Non-config keys: name -> (type, default). Defaults mirror the factory signatures.
-_OFF_POLICY_EXTRAS: dict[str, tuple[type, Any]] = {"updates_per_step": (int, 1)}
+# updates_per_step is a float: fractional update-to-data ratios (0.25: one update per
+# 4 env transitions) are allowed; integers are coerced to it (see agents.base.UpdateSchedule).
+_OFF_POLICY_EXTRAS: dict[str, tuple[type, Any]] = {"updates_per_step": (float, 1.0)}
 _EXTRAS: dict[str, dict[str, tuple[type, Any]]] = {
     "gdmtd3": {"denoising_steps": (int, 4), "schedule": (str, "vp"), "beta_min": (float, 0.1),
                "beta_max": (float, 10.0)},

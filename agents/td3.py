@@ -5,7 +5,10 @@ DDPG and the transformer variant differ solely in the ``actor`` module passed
 in (and, for DDPG, three config flags). Actors map ``(B, obs_dim)`` float32
 observations to ``(B, act_dim)`` actions in ``[-1, 1]``; an actor whose
 ``forward`` takes a ``generator`` keyword (the diffusion actor) draws its
-noise from the learner's seeded generator, so runs are reproducible.
+noise from the learner's seeded generators, so runs are reproducible: the
+training generator for updates and exploring actions, a separate evaluation
+generator for ``act(explore=False)``, so evaluating never shifts the training
+noise (how often a run evaluates does not change what it learns).
 """
 from __future__ import annotations
 
@@ -22,6 +25,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from agents.base import evaluation_seed
 from agents.checkpoint import atomic_save, load_checkpoint
 from agents.diffusion import DiffusionActor
 from agents.networks import MLPActor, TransformerActor, TwinCritic
@@ -79,13 +83,72 @@ class TD3Config:
             object.__setattr__(self, name, tuple(v))  # lists from YAML/JSON become tuples
 
 
+class _FusedAdam(torch.optim.Adam):
+    """``torch.optim.Adam(fused=True)`` whose steady-state ``step`` calls the fused kernel
+    directly: the same kernel on the same tensors in the same order, so bit-identical
+    results, without ``Adam.step``'s per-step regrouping and checks (~50 us a step on
+    CPU, against ~90 us for the kernel itself on a 256x256 critic: TD3 runs 1.5 steps
+    per update). The first step, a step with a missing gradient, a closure or any
+    option the short path does not implement go through ``Adam.step``, as does
+    everything once the kernel's signature is not the one expected (other torch versions).
+    """
+
+    def __init__(self, params: Any, lr: float) -> None:
+        super().__init__(params, lr=lr, fused=True)
+        self._lean: tuple[list[torch.Tensor], ...] | None = None
+        self._lean_broken = False
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        super().load_state_dict(state_dict)
+        self._lean = None  # the state tensors were replaced: gather them again
+
+    def _gather_lean(self) -> None:
+        g = self.param_groups[0] if len(self.param_groups) == 1 else None
+        if g is None or g["amsgrad"] or g["maximize"] or g["capturable"] or g["differentiable"] \
+                or g["decoupled_weight_decay"] or isinstance(g["lr"], torch.Tensor) or self._lean_broken:
+            return
+        params = list(g["params"])
+        states = [self.state.get(p, {}) for p in params]
+        if any("step" not in st for st in states) or any(p.device.type != "cpu" or p.dtype != torch.float32
+                                                          or p.is_sparse for p in params):
+            return
+        self._lean = (params, [st["exp_avg"] for st in states], [st["exp_avg_sq"] for st in states],
+                      [st["step"] for st in states])
+
+    def step(self, closure: Any = None) -> Any:
+        # (Optimizer wraps this method as it does Adam.step: step hooks still run around it.)
+        unscaled = getattr(self, "grad_scale", None) is None and getattr(self, "found_inf", None) is None
+        if closure is None and self._lean is not None and unscaled:
+            params, exp_avgs, exp_avg_sqs, steps = self._lean
+            grads = [p.grad for p in params]
+            if all(gr is not None for gr in grads):
+                g = self.param_groups[0]
+                beta1, beta2 = g["betas"]
+                try:
+                    with torch.no_grad():
+                        torch._foreach_add_(steps, 1)  # as torch's _fused_adam, before the kernel
+                        torch._fused_adam_(params, grads, exp_avgs, exp_avg_sqs, [], steps, amsgrad=False,
+                                           lr=g["lr"], beta1=beta1, beta2=beta2, weight_decay=g["weight_decay"],
+                                           eps=g["eps"], maximize=False, grad_scale=None, found_inf=None)
+                    return None
+                except (TypeError, RuntimeError, AttributeError):  # another kernel signature: stay on Adam.step
+                    with torch.no_grad():
+                        torch._foreach_sub_(steps, 1)
+                    self._lean, self._lean_broken = None, True
+        loss = super().step(closure)
+        if self._lean is None:
+            self._gather_lean()
+        return loss
+
+
 def _adam(params: Any, lr: float) -> torch.optim.Adam:
     """Fused Adam where available (same update rule, one kernel per step:
-    ~10-15% faster TD3/GDMTD3 updates on CPU); plain Adam on older torch
-    (< 2.4 has no CPU fused kernel) or unsupported devices."""
+    ~10-15% faster TD3/GDMTD3 updates on CPU; :class:`_FusedAdam` trims the
+    per-step Python around it); plain Adam on older torch (< 2.4 has no CPU
+    fused kernel) or unsupported devices."""
     params = list(params)
     try:
-        return torch.optim.Adam(params, lr=lr, fused=True)
+        return _FusedAdam(params, lr=lr)
     except (RuntimeError, TypeError, ValueError):
         return torch.optim.Adam(params, lr=lr)
 
@@ -148,22 +211,32 @@ class TD3:
         self._target_params = list(self.actor_target.parameters()) + list(self.critic_target.parameters())
         self._actor_gen_kw = _takes_generator(self.actor)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
+        self._eval_seed = evaluation_seed(seed)
+        self.eval_generator = torch.Generator(device=self.device).manual_seed(self._eval_seed)
         self.num_updates = 0
 
     # ------------------------------------------------------------------ acting
-    def _pi(self, module: nn.Module, obs: torch.Tensor) -> torch.Tensor:
-        return module(obs, generator=self.generator) if self._actor_gen_kw else module(obs)
+    def _pi(self, module: nn.Module, obs: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+        if not self._actor_gen_kw:
+            return module(obs)
+        return module(obs, generator=self.generator if generator is None else generator)
+
+    def seed_evaluation(self) -> None:
+        """Restart the evaluation noise stream at its seed, so an evaluation's actions
+        depend only on the parameters, not on how many evaluations came before."""
+        self.eval_generator.manual_seed(self._eval_seed)
 
     def act(self, obs: np.ndarray, explore: bool) -> np.ndarray:
         """Action(s) in [-1, 1] for ``obs`` of shape ``(obs_dim,)`` or ``(N, obs_dim)``.
 
         ``explore=True`` adds ``N(0, exploration_noise^2)`` per dimension and
-        re-clips. A diffusion actor samples its chain in both modes.
+        re-clips. A diffusion actor samples its chain in both modes: from the
+        training generator when exploring, from the evaluation generator otherwise.
         """
         single = np.ndim(obs) == 1
         with torch.inference_mode():
             o = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(-1, self.obs_dim)
-            a = self._pi(self.actor, o)
+            a = self._pi(self.actor, o, self.generator if explore else self.eval_generator)
             if explore and self.cfg.exploration_noise > 0:
                 a = a + self.cfg.exploration_noise * torch.randn(
                     a.shape, generator=self.generator, device=self.device)
@@ -203,16 +276,20 @@ class TD3:
             "actor_target": self.actor_target.state_dict(), "critic_target": self.critic_target.state_dict(),
             "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
             "num_updates": self.num_updates, "generator": self.generator.get_state(),
-            "config": dataclasses.asdict(self.cfg),
+            "eval_seed": self._eval_seed, "config": dataclasses.asdict(self.cfg),
         }
 
     def load_state_dict(self, sd: Mapping[str, Any]) -> None:
+        """Restore; the evaluation stream restarts at the saved learner's evaluation seed
+        (its position is not saved: evaluations start it afresh anyway)."""
         for k in ("actor", "critic", "actor_target", "critic_target"):
             getattr(self, k).load_state_dict(sd[k])
         self.actor_opt.load_state_dict(sd["actor_opt"])
         self.critic_opt.load_state_dict(sd["critic_opt"])
         self.num_updates = int(sd["num_updates"])
         self.generator.set_state(sd["generator"].cpu() if isinstance(sd["generator"], torch.Tensor) else sd["generator"])
+        self._eval_seed = int(sd.get("eval_seed", self._eval_seed))  # older checkpoints: keep this learner's
+        self.seed_evaluation()
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Atomically write :meth:`state_dict` (see :func:`agents.checkpoint.atomic_save`)."""

@@ -126,3 +126,45 @@ def test_fast_mish_matches_builtin_forward_and_backward() -> None:
     xd = x.double()
     torch.testing.assert_close(y1.double(), xd * torch.tanh(torch.log1p(torch.exp(-xd.abs())) + xd.clamp(min=0)),
                                atol=1e-6, rtol=1e-6)
+
+
+def test_mish_without_gradients_takes_the_rational_form_and_matches_float64() -> None:
+    # Large enough for the no-grad rational path; the extremes check the e^x clamp and both tails.
+    x = torch.cat([torch.linspace(-50, 50, 20001),
+                   torch.tensor([-1e4, -100.0, -87.0, -20.0, 0.0, 9.0, 19.99, 20.0, 20.01, 88.0, 100.0, 1e4])])
+    xd = x.double()
+    truth = xd * torch.tanh(torch.log1p(torch.exp(-xd.abs())) + xd.clamp(min=0))
+    with torch.no_grad():
+        fast = mish(x)
+    assert torch.isfinite(fast).all()
+    torch.testing.assert_close(fast.double(), truth, atol=1e-6, rtol=1e-6)
+    with_grad = mish(x.clone().requires_grad_())  # the composed form, as autograd needs it
+    torch.testing.assert_close(fast, with_grad.detach(), atol=1e-6, rtol=1e-6)
+    with torch.inference_mode():  # acting: the same values as under no_grad
+        assert torch.equal(mish(x), fast)
+    assert torch.isnan(mish(torch.full((5000,), float("nan")))).all()
+
+
+def test_first_call_in_inference_mode_does_not_break_later_gradients() -> None:
+    """The sampler caches the step embedding; made under act()'s inference mode it must still be
+    usable (saved for backward) by a later update."""
+    torch.manual_seed(0)
+    actor = DiffusionActor(5, 3, denoising_steps=3)
+    obs = torch.randn(8, 5)
+    with torch.inference_mode():
+        actor(obs, generator=torch.Generator().manual_seed(0))
+    actor(obs, generator=torch.Generator().manual_seed(0)).sum().backward()
+    assert all(p.grad is not None for p in actor.eps_net.time_mlp.parameters())
+
+
+def test_per_dimension_bounds_and_bounds_from_a_loaded_state_dict() -> None:
+    torch.manual_seed(0)
+    obs = torch.randn(256, 4) * 100.0  # pushes samples to the bounds
+    actor = DiffusionActor(4, 3, action_low=[-0.5, -1.0, 0.0], action_high=[0.5, 2.0, 0.1])
+    with torch.no_grad():
+        a = actor(obs, generator=torch.Generator().manual_seed(0))
+    assert torch.all(a >= torch.tensor([-0.5, -1.0, 0.0])) and torch.all(a <= torch.tensor([0.5, 2.0, 0.1]))
+    uniform = DiffusionActor(4, 3)  # [-1, 1]: clamps with scalars
+    uniform.load_state_dict(actor.state_dict())  # ... until a state dict brings per-dimension bounds
+    with torch.no_grad():
+        assert torch.equal(uniform(obs, generator=torch.Generator().manual_seed(0)), a)

@@ -58,7 +58,7 @@ def test_ppo_learns_one_step_bandit_vectorised() -> None:
         s = rng.uniform(-1, 1, (4, 3)).astype(np.float32)
     assert len(infos) == 20 and agent.num_iterations == 20
     assert agent.num_updates == 20 * cfg.update_epochs * (64 * 4 // 64)
-    assert set(infos[-1]) == {"policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac", "std_mean"}
+    assert set(infos[-1]) == {"policy_loss", "value_loss", "entropy", "kl", "clip_fraction", "std_mean"}
     learned, zero, rand = _bandit_scores(lambda x: agent.act(x, explore=False), rng)
     assert learned > -0.05, (learned, zero, rand)
 

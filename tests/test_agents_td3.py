@@ -1,6 +1,7 @@
 """TD3 learner, factories, replay buffer and network shapes."""
 from __future__ import annotations
 
+import copy
 import os
 
 import numpy as np
@@ -223,3 +224,32 @@ def test_swapping_actor_is_one_argument() -> None:
     for actor in (MLPActor(OBS, ACT), TransformerActor(OBS, ACT, 8, 3, 2)):
         agent = TD3(OBS, ACT, actor, cfg, seed=0)
         assert agent.act(np.zeros(OBS, np.float32), explore=False).shape == (ACT,)
+
+
+def test_lean_fused_adam_steps_exactly_like_torch_adam() -> None:
+    """agents.td3's optimiser short-cuts Adam.step; torch's fused Adam is the reference, bit for bit,
+    through a state-dict reload and a step where one parameter has no gradient."""
+    from agents.td3 import _adam
+
+    torch.manual_seed(0)
+    ref_net, net = TwinCritic(6, 2, (16,)), TwinCritic(6, 2, (16,))
+    net.load_state_dict(ref_net.state_dict())
+    ref, opt = torch.optim.Adam(ref_net.parameters(), lr=1e-2, fused=True), _adam(net.parameters(), 1e-2)
+    rng = torch.Generator().manual_seed(1)
+    for step in range(6):
+        for p, q in zip(ref_net.parameters(), net.parameters()):
+            g = torch.randn(p.shape, generator=rng)
+            p.grad, q.grad = g.clone(), g.clone()
+        if step == 4:  # a parameter without a gradient is skipped by Adam
+            next(ref_net.parameters()).grad = next(net.parameters()).grad = None
+        ref.step()
+        opt.step()
+        if step == 2:
+            # Fresh state tensors (as from a checkpoint file; a live state dict would share ref's):
+            # the cached lists must follow.
+            opt.load_state_dict(copy.deepcopy(ref.state_dict()))
+        for p, q in zip(ref_net.parameters(), net.parameters()):
+            assert torch.equal(p, q), step
+    assert opt._lean is not None  # the short path was the one taken
+    for a, b in zip(ref.state_dict()["state"].values(), opt.state_dict()["state"].values()):
+        assert all(torch.equal(a[k], b[k]) for k in a)

@@ -16,6 +16,7 @@ from another swarm size) prints one line naming the problem and exits 2.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -40,13 +41,26 @@ def _count(minimum: int):
     return parse
 
 
+def _ratio(text: str) -> float:
+    """A finite number > 0 (an update-to-data ratio such as 2 or 0.25)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
 def _add_config_flags(p: argparse.ArgumentParser, names: Sequence[str] = tuple(_FLAG_FIELDS)) -> None:
     p.add_argument("--config", help="TOML file with TrainConfig fields and [env] / [agent] tables")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override any field: episodes=100, env.num_uavs=4, agent.batch_size=64 (repeatable)")
     p.add_argument("--uavs", type=_count(1), help="shorthand for --set env.num_uavs=N")
     if "episodes" in names:
-        p.add_argument("--updates-per-step", type=_count(1), help="shorthand for --set agent.updates_per_step=N")
+        p.add_argument("--updates-per-step", type=_ratio, metavar="RATIO",
+                       help="updates per env transition, e.g. 2 or 0.25 (one update per 4 transitions); "
+                            "shorthand for --set agent.updates_per_step=RATIO")
     for name in names:
         default = TRAIN_FIELDS[name].default
         flag = "--" + name.replace("_", "-")
@@ -196,7 +210,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plot", help="learning curves of one or more runs as PNG")
     p.add_argument("runs", nargs="+", help="run folders")
-    p.add_argument("--metric", default="secrecy_rate", help="reward, secrecy_rate, energy_j or penalty")
+    p.add_argument("--metric", default="secrecy_rate",
+                   help="any progress.csv column: reward, secrecy_rate, energy_j, penalty, ... or an update "
+                        "metric such as critic_loss, q_mean, actor_loss, alpha, entropy, kl, clip_fraction")
     p.add_argument("--window", type=_count(1), default=20, help="moving-average window (episodes)")
     p.add_argument("--out", help="PNG path (default: RUN/curve_METRIC.png of the first run)")
     p.set_defaults(func=cmd_plot)

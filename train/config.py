@@ -47,7 +47,8 @@ class TrainConfig:
     save_buffer: include the replay buffer in checkpoints (large; exact resume).
     torch_threads: intra-op threads for torch (the CI machine has 2 cores).
     num_envs: collect from this many envs at once (one batched vector env); one
-        update per collected transition (env step) unless ``agent.updates_per_step`` says otherwise.
+        update per collected transition (env step) unless ``agent.updates_per_step`` says
+        otherwise (a fraction such as 0.25 trades updates for env steps: one update per 4).
     env: overrides of SwarmConfig fields.  agent: overrides of hyper-parameters.
     """
 

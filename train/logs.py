@@ -32,7 +32,13 @@ def read_json(path: str | Path) -> Any:
 
 class CsvLog:
     """One row per line, flushed and fsynced as written, so a crash loses at most
-    the row being written; :meth:`truncate` cuts it back to a checkpoint's rows."""
+    the row being written; :meth:`truncate` cuts it back to a checkpoint's rows.
+
+    A value of ``None`` is written as an empty cell (a figure that does not exist
+    for that row, e.g. a loss before the first update). A file whose header is a
+    leading part of ``columns`` (a log written before columns were added) gains
+    the new columns, empty in its old rows, so such a run can still be resumed.
+    """
 
     def __init__(self, path: str | Path, columns: Iterable[str]) -> None:
         self.path = Path(path)
@@ -42,8 +48,18 @@ class CsvLog:
         else:
             with self.path.open(newline="", encoding="utf-8") as fh:
                 header = next(csv.reader(fh), [])
-            if header != self.columns:
+            if header != self.columns and header and header == self.columns[:len(header)]:
+                self._add_columns(header)
+            elif header != self.columns:
                 raise ValueError(f"{self.path} has columns {header}, expected {self.columns}")
+
+    def _add_columns(self, header: list[str]) -> None:
+        """Rewrite (atomically) a log with the older, shorter ``header`` under the full column set."""
+        old, self.columns = self.columns, header
+        rows = self.rows()  # complete rows under the old header (a torn last line is dropped)
+        self.columns = old
+        lines = [",".join(self.columns)] + [",".join(r.get(c, "") for c in self.columns) for r in rows]
+        atomic_write_text(self.path, "\n".join(lines) + "\n")
 
     def rows(self) -> list[dict[str, str]]:
         """Complete rows (a torn last line from a crash is dropped)."""
@@ -70,6 +86,8 @@ class CsvLog:
 
 
 def _fmt(value: Any) -> str:
+    if value is None:
+        return ""
     if isinstance(value, float):
         return f"{value:.6g}"
     return str(value)

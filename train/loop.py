@@ -1,7 +1,9 @@
 """The training loop: config -> env -> agent -> episodes -> logs, evaluations, checkpoints.
 
 A run folder holds ``config.json`` (the resolved config), ``progress.csv`` (one
-row per training episode), ``eval.csv`` (one row per periodic evaluation),
+row per training episode: the episode's figures, then the learner's update
+metrics averaged over the updates run during the episode, empty where the
+algorithm has no such metric or no update ran), ``eval.csv`` (one row per periodic evaluation),
 ``checkpoint.pt`` and, when tensorboard is installed, ``tensorboard/``.
 Resuming restores the agent, its counters and RNG states from the checkpoint
 and cuts the logs back to the checkpoint's episode, so a killed run loses at
@@ -11,6 +13,7 @@ most the episodes since its last checkpoint and never a log row before it.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +21,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from agents.base import UPDATE_METRICS
 from agents.checkpoint import atomic_save, load_checkpoint
 from agents.multi_agent import make_multi_agent
 from agents.registry import make_agent
@@ -28,10 +32,13 @@ from train.config import ConfigError, TrainConfig, from_mapping, resolved
 from train.evaluate import evaluate, summarise
 from train.logs import CsvLog, Scalars, read_json, write_json
 
-PROGRESS_COLUMNS = (
+EPISODE_COLUMNS = (
     "episode", "env_steps", "updates", "reward", "secrecy_rate", "energy_j",
     "penalty", "collisions", "out_of_area", "wall_time_s", "updates_per_s",
 )
+# A fixed superset of every learner's update metrics, after the episode figures:
+# one schema for every algorithm, so runs compare and resume alike.
+PROGRESS_COLUMNS = EPISODE_COLUMNS + UPDATE_METRICS
 EVAL_COLUMNS = ("episode", "secrecy_rate", "secrecy_rate_std", "energy_j", "energy_j_std", "reward", "reward_std")
 CHECKPOINT = "checkpoint.pt"
 
@@ -66,25 +73,54 @@ def make_env(cfg: TrainConfig, evaluation: bool = False):
 _TOTALS = ("reward", "secrecy_rate", "energy_j", "penalty", "collisions", "out_of_area")
 
 
-def collect_episodes(env, agent, seeds: list[int]) -> tuple[dict[str, np.ndarray], int]:
+class UpdateMetrics:
+    """Pools the mean metrics that ``agent.observe`` returns into the mean over all the updates.
+
+    Each call's means are weighted by the number of updates behind each of them:
+    ``info.counts`` where the agent gives it (:class:`agents.base.MeanMetrics`: TD3's
+    delayed ``actor_loss`` is over fewer updates than ``critic_loss``), otherwise the
+    number of updates the call ran.
+    """
+
+    def __init__(self) -> None:
+        self.sums: dict[str, float] = {}
+        self.counts: dict[str, int] = {}
+
+    def add(self, info: Mapping[str, float], updates: int) -> None:
+        counts = getattr(info, "counts", {})
+        for key, value in info.items():
+            n = counts.get(key, max(updates, 1))
+            self.sums[key] = self.sums.get(key, 0.0) + float(value) * n
+            self.counts[key] = self.counts.get(key, 0) + n
+
+    def means(self) -> dict[str, float]:
+        return {k: self.sums[k] / self.counts[k] for k in self.sums if self.counts[k] > 0}
+
+
+def collect_episodes(env, agent, seeds: list[int]) -> tuple[dict[str, np.ndarray], int, dict[str, float]]:
     """Run one episode in every env of ``env`` (a vector env with ``len(seeds)`` envs, or a
     single multi-agent env and one seed), exploring and feeding the agent.
 
-    Returns per-env sums ``(B,)`` of the team reward and the info figures, and the slot count.
+    Returns per-env sums ``(B,)`` of the team reward and the info figures, the slot count,
+    and the mean of each update metric over the updates run meanwhile (``{}`` if none ran).
     """
     obs, _ = env.reset(seed=seeds if hasattr(env, "num_envs") else seeds[0])  # vector envs take B seeds
     totals = {k: np.zeros(len(seeds)) for k in _TOTALS}
+    metrics = UpdateMetrics()
     steps, done = 0, False
     while not done:
         action = agent.act(obs, explore=True)
         next_obs, reward, terminated, truncated, info = env.step(action)
-        agent.observe(obs, action, reward, next_obs, terminated, truncated)
+        updates_before = agent.num_updates
+        update_info = agent.observe(obs, action, reward, next_obs, terminated, truncated)
+        if update_info:
+            metrics.add(update_info, agent.num_updates - updates_before)
         obs, done = next_obs, bool(np.all(np.logical_or(terminated, truncated)))
         totals["reward"] += info["team_reward"]
         for key in _TOTALS[1:]:
             totals[key] += info[key]
         steps += 1
-    return totals, steps
+    return totals, steps, metrics.means()
 
 
 def build_agent(cfg: TrainConfig, env):
@@ -189,6 +225,9 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
         eval_log.truncate(0)
     scalars = Scalars(run_dir / "tensorboard")
     policy = lambda obs: agent.act(obs, explore=False)  # noqa: E731 - evaluation policy
+    # Every evaluation restarts the evaluation noise (diffusion chains) at its seed: its figures
+    # then depend only on the parameters, and the training streams are never touched.
+    seed_evaluation = getattr(agent, "seed_evaluation", lambda: None)
 
     t0 = time.perf_counter() - wall_offset
     bar = tqdm(total=cfg.episodes, initial=start, desc=f"{cfg.setting}/{cfg.algo}", unit="ep",
@@ -198,7 +237,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
         batch = min(cfg.num_envs, cfg.episodes - episode)  # a short last batch still uses B envs, logs `batch`
         seeds = [episode_seed(cfg.seed, episode + i) for i in range(cfg.num_envs)]
         updates_before, batch_start = agent.num_updates, time.perf_counter()
-        totals, steps = collect_episodes(env, agent, seeds)
+        totals, steps, metrics = collect_episodes(env, agent, seeds)
         batch_time = time.perf_counter() - batch_start
         for i in range(batch):
             episode += 1
@@ -214,10 +253,13 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
                 "out_of_area": float(totals["out_of_area"][i]),
                 "wall_time_s": time.perf_counter() - t0,
                 "updates_per_s": (agent.num_updates - updates_before) / max(batch_time, 1e-9),
+                # The batch's episodes ran together, so each row gets the batch's update means.
+                **{k: metrics.get(k) for k in UPDATE_METRICS},
             }
             log.append(row)
             scalars.log({k: float(row[k]) for k in ("reward", "secrecy_rate", "energy_j", "penalty")}, episode,
                         "train/")
+            scalars.log(metrics, episode, "train/")
         bar.update(batch)
         bar.set_postfix(reward=f"{row['reward']:.1f}", R_SE=f"{row['secrecy_rate']:.2f}",
                         E=f"{row['energy_j']:.0f}", upd_s=f"{row['updates_per_s']:.0f}")
@@ -225,6 +267,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
         last = episode == cfg.episodes
         crossed = lambda period: period and (episode // period) > ((episode - batch) // period)  # noqa: E731
         if crossed(cfg.eval_every) or last:
+            seed_evaluation()
             s = summarise(evaluate(eval_env, policy, cfg.eval_episodes))
             eval_log.append({
                 "episode": episode,
@@ -252,5 +295,5 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     return run_dir
 
 
-__all__ = ["CHECKPOINT", "EVAL_COLUMNS", "PROGRESS_COLUMNS", "episode_seed", "load_agent_checkpoint",
+__all__ = ["CHECKPOINT", "EPISODE_COLUMNS", "EVAL_COLUMNS", "PROGRESS_COLUMNS", "UpdateMetrics", "episode_seed", "load_agent_checkpoint",
            "load_run_config", "load_trained", "make_env", "prepare_run", "token_layout", "train", "build_agent", "collect_episodes"]

@@ -14,6 +14,12 @@ CURVE_METRICS = {
     "energy_j": "energy per step (J)",
     "penalty": "penalty per episode",
 }
+"""Axis labels of the usual curves; any other progress.csv column plots under its own name."""
+
+
+def metric_label(metric: str) -> str:
+    """Y-axis label: the description of a usual curve, else the column's name."""
+    return CURVE_METRICS.get(metric, metric.replace("_", " "))
 
 
 def figure(width: float = 6.0, height: float = 4.0):
@@ -26,7 +32,8 @@ def figure(width: float = 6.0, height: float = 4.0):
 
 
 def read_progress(run_dir: str | Path) -> dict[str, np.ndarray]:
-    """Columns of a run's progress.csv as float arrays."""
+    """Columns of a run's progress.csv as float arrays; an empty cell (a metric the
+    algorithm lacks, or an episode without updates) is NaN."""
     path = Path(run_dir) / "progress.csv"
     if not path.exists():
         raise ValueError(f"{run_dir} has no progress.csv (is it a training run folder?)")
@@ -34,32 +41,46 @@ def read_progress(run_dir: str | Path) -> dict[str, np.ndarray]:
         rows = list(csv.DictReader(fh))
     if not rows:
         raise ValueError(f"{path} has no rows yet")
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    return {k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows]) for k in rows[0]}
 
 
 def smooth(values: np.ndarray, window: int) -> np.ndarray:
-    """Trailing moving average over ``window`` episodes (shorter at the start)."""
+    """Trailing moving average over ``window`` episodes (shorter at the start).
+
+    NaN entries (episodes without the figure) are left out of the averages, so a
+    curve is not blanked from its first gap on; a window of only NaNs stays NaN."""
     if window <= 1:
         return values
-    cumsum = np.cumsum(np.insert(values, 0, 0.0))
+    present = ~np.isnan(values)
+    cumsum = np.cumsum(np.insert(np.where(present, values, 0.0), 0, 0.0))
+    counts = np.cumsum(np.insert(present, 0, False))
     idx = np.arange(1, len(values) + 1)
     lo = np.maximum(idx - window, 0)
-    return (cumsum[idx] - cumsum[lo]) / (idx - lo)
+    n = counts[idx] - counts[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, (cumsum[idx] - cumsum[lo]) / n, np.nan)
 
 
 def plot_curves(run_dirs: Sequence[str | Path], metric: str, out_png: str | Path,
                 labels: Sequence[str] | None = None, window: int = 20) -> Path:
-    """One line per run of ``metric`` against the episode, smoothed over ``window``."""
-    if metric not in CURVE_METRICS:
-        raise ValueError(f"unknown metric {metric!r}; choose from {', '.join(CURVE_METRICS)}")
+    """One line per run of ``metric`` (any progress.csv column) against the episode, smoothed
+    over ``window``. ValueError (one line) for a metric a run does not log, naming the ones it
+    does, or one that has no value at all in a run (e.g. ``alpha`` of a TD3 run)."""
+    runs = [(run, read_progress(run)) for run in run_dirs]  # read all first: fail before drawing
+    for run, data in runs:
+        available = [k for k in data if k != "episode"]
+        if metric not in available:
+            raise ValueError(f"unknown metric {metric!r} for {run}; available: {', '.join(available)}")
+        if np.all(np.isnan(data[metric])):
+            raise ValueError(f"metric {metric!r} has no values in {run} (its algorithm does not report it, "
+                             f"or no update ran yet)")
     fig = figure()
     ax = fig.add_subplot(1, 1, 1)
-    for i, run in enumerate(run_dirs):
-        data = read_progress(run)
+    for i, (run, data) in enumerate(runs):
         label = labels[i] if labels else Path(run).name
         ax.plot(data["episode"], smooth(data[metric], window), label=label, lw=1.5)
     ax.set_xlabel("episode")
-    ax.set_ylabel(CURVE_METRICS[metric])
+    ax.set_ylabel(metric_label(metric))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -93,7 +114,7 @@ def plot_seed_bands(groups: Sequence[tuple[str, Sequence[str | Path]]], metric: 
         if len(curves) > 1:
             ax.fill_between(x, stack.min(axis=0), stack.max(axis=0), color=line.get_color(), alpha=0.2, lw=0)
     ax.set_xlabel("episode")
-    ax.set_ylabel(CURVE_METRICS[metric])
+    ax.set_ylabel(metric_label(metric))
     smoothing = f"smoothed over {window} episodes" if window > 1 else "not smoothed"
     ax.set_title(f"mean over seeds (band: min..max), {smoothing}", fontsize=9)
     ax.grid(alpha=0.3)
@@ -127,4 +148,4 @@ def plot_comparison(summaries: Mapping[str, Mapping[str, Mapping[str, float]]], 
     return out_png
 
 
-__all__ = ["CURVE_METRICS", "figure", "plot_comparison", "plot_curves", "plot_seed_bands", "read_progress", "smooth"]
+__all__ = ["CURVE_METRICS", "figure", "metric_label", "plot_comparison", "plot_curves", "plot_seed_bands", "read_progress", "smooth"]
