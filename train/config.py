@@ -45,7 +45,9 @@ class TrainConfig:
     eval_episodes: episodes per evaluation, deterministic (lowest-noise) policy.
     checkpoint_every: write the checkpoint every this many episodes (and at the end).
     save_buffer: include the replay buffer in checkpoints (large; exact resume).
-    torch_threads: intra-op threads for torch (the CI machine has 2 cores).
+    torch_threads: intra-op threads for torch.  1 by default: on a 2-core machine with anything
+        else running, 2 threads collapse GDMTD3 from ~115 to 1-30 updates/s (thread contention), while
+        idle they are only ~13 % faster; results are bit-identical at any thread count.
     num_envs: collect from this many envs at once (one batched vector env); one
         update per collected transition (env step) unless ``agent.updates_per_step`` says
         otherwise (a fraction such as 0.25 trades updates for env steps: one update per 4).
@@ -62,7 +64,7 @@ class TrainConfig:
     eval_episodes: int = 5
     checkpoint_every: int = 25
     save_buffer: bool = False
-    torch_threads: int = 2
+    torch_threads: int = 1
     num_envs: int = 1
     env: dict[str, Any] = field(default_factory=dict)
     agent: dict[str, Any] = field(default_factory=dict)

@@ -295,5 +295,6 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     return run_dir
 
 
-__all__ = ["CHECKPOINT", "EPISODE_COLUMNS", "EVAL_COLUMNS", "PROGRESS_COLUMNS", "UpdateMetrics", "episode_seed", "load_agent_checkpoint",
-           "load_run_config", "load_trained", "make_env", "prepare_run", "token_layout", "train", "build_agent", "collect_episodes"]
+__all__ = ["CHECKPOINT", "EPISODE_COLUMNS", "EVAL_COLUMNS", "PROGRESS_COLUMNS", "UpdateMetrics", "build_agent",
+           "collect_episodes", "episode_seed", "load_agent_checkpoint", "load_run_config", "load_trained", "make_env",
+           "prepare_run", "token_layout", "train"]

@@ -148,4 +148,5 @@ def plot_comparison(summaries: Mapping[str, Mapping[str, Mapping[str, float]]], 
     return out_png
 
 
-__all__ = ["CURVE_METRICS", "figure", "metric_label", "plot_comparison", "plot_curves", "plot_seed_bands", "read_progress", "smooth"]
+__all__ = ["CURVE_METRICS", "figure", "metric_label", "plot_comparison", "plot_curves", "plot_seed_bands",
+           "read_progress", "smooth"]
