@@ -197,7 +197,7 @@ def table(results: dict) -> str:
          + f"; cost ~ K^{s['fitted_exponent']:.2f}", "reported"),
         ("update (isolated, 2 threads)", f"GDMTD3 {u['gdmtd3_updates_per_s']:.0f}/s, TD3 {u['td3_updates_per_s']:.0f}/s",
          "GDMTD3 >= 150/s, TD3 >= 350/s"),
-        (f"loop: swarmcb train flat K = 8 ({lp['torch_threads']} threads)",
+        (f"loop: swarmcb train flat K = 8 (torch_threads = {lp['torch_threads']})",
          f"GDMTD3 {lp['gdmtd3_loop_updates_per_s']:.0f}/s = {lp['gdmtd3_loop_fraction']:.0%} of isolated "
          f"{lp['gdmtd3_isolated_updates_per_s']:.0f}/s; TD3 {lp['td3_loop_updates_per_s']:.0f}/s = "
          f"{lp['td3_loop_fraction']:.0%} of {lp['td3_isolated_updates_per_s']:.0f}/s", ">= 90 % of isolated"),
