@@ -14,6 +14,24 @@ import torch
 _TINY = 1e-12
 
 
+def velocity_move(positions: torch.Tensor, actions: torch.Tensor, cfg) -> tuple[torch.Tensor, torch.Tensor]:
+    """The velocity-mode move of :func:`swarm_env.simulator.velocity_move`, differentiable:
+    ``positions (..., K, 3)`` m, ``actions (..., K, 4)`` -> (new positions clipped to the area,
+    ``(..., K)`` m by which the unclipped move left the area, the hinge the surrogates penalise)."""
+    scale = torch.tensor([cfg.max_speed_horizontal, cfg.max_speed_horizontal, cfg.max_speed_vertical],
+                         dtype=actions.dtype)
+    velocity = actions[..., :3] * scale
+    # sqrt(. + tiny): the norm's gradient is undefined at exactly zero velocity.
+    horizontal = torch.sqrt((velocity[..., :2] ** 2).sum(-1, keepdim=True) + 1e-12)
+    shrink = torch.clamp(cfg.max_speed_horizontal / horizontal, max=1.0)
+    velocity = torch.cat([velocity[..., :2] * shrink, velocity[..., 2:]], dim=-1)
+    desired = positions + velocity * cfg.slot_duration
+    low, high = (torch.tensor(b, dtype=actions.dtype) for b in cfg.uav_bounds)
+    new = torch.maximum(torch.minimum(desired, high), low)
+    outside = (torch.relu(desired - high) + torch.relu(low - desired)).sum(-1)
+    return new, outside
+
+
 def _unit(v: torch.Tensor) -> torch.Tensor:
     return v / torch.clamp(torch.linalg.vector_norm(v, dim=-1, keepdim=True), min=_TINY)
 

@@ -52,6 +52,7 @@ from swarm_env.eavesdropper import EveState, eve_position_3d, gauss_markov_step
 from swarm_env.simulator import COLLISION_SLACK_M, slot_outcome, team_reward, velocity_move
 from swarm_env.torch_physics import flight_power as torch_flight_power
 from swarm_env.torch_physics import rates as torch_rates
+from swarm_env.torch_physics import velocity_move as torch_velocity_move
 
 
 def min_power_speed(config: SwarmConfig) -> float:
@@ -447,15 +448,7 @@ class CausalController:
         """``(N,)``: the smooth team reward of ``actions (N, K, 4)`` averaged over the eavesdropper
         draws ``eve (M, 3)``: softplus for max(., 0), hinges for D_min and the area."""
         cfg = self.cfg
-        scale = torch.as_tensor(self.scale)
-        velocity = actions[..., :3] * scale
-        horizontal = torch.sqrt((velocity[..., :2] ** 2).sum(-1, keepdim=True) + 1e-12)
-        shrink = torch.clamp(cfg.max_speed_horizontal / horizontal, max=1.0)
-        velocity = torch.cat([velocity[..., :2] * shrink, velocity[..., 2:]], dim=-1)
-        desired = positions + velocity * cfg.slot_duration
-        low, high = torch.as_tensor(self.low), torch.as_tensor(self.high)
-        new = torch.maximum(torch.minimum(desired, high), low)
-        outside = (torch.relu(desired - high) + torch.relu(low - desired)).sum(-1)
+        new, outside = torch_velocity_move(positions, actions, cfg)
         weights = (actions[..., 3] + 1.0) * 0.5
         r_bs, r_eve = torch_rates(new.unsqueeze(1), weights.unsqueeze(1), eve.unsqueeze(0), cfg)  # (N, M)
         secrecy = torch.nn.functional.softplus(r_bs - r_eve, beta=8.0).mean(-1)

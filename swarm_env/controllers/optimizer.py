@@ -33,6 +33,7 @@ import numpy as np
 import torch
 
 from swarm_env.torch_physics import flight_power, rates
+from swarm_env.torch_physics import velocity_move as torch_velocity_move
 from swarm_env import physics  # the physics API: the exact reward ranks the candidates
 from swarm_env.simulator import slot_outcome, team_reward, velocity_move
 
@@ -135,16 +136,7 @@ class PerStepOptimizer:
     def _surrogate(self, actions: torch.Tensor, positions: torch.Tensor, eve: torch.Tensor) -> torch.Tensor:
         """Smooth team reward per candidate: softplus for max(., 0), hinges for D_min and the area."""
         cfg = self.cfg
-        scale = torch.as_tensor(self.scale)
-        velocity = actions[..., :3] * scale
-        # sqrt(. + tiny): the norm's gradient is undefined at exactly zero velocity.
-        horizontal = torch.sqrt((velocity[..., :2] ** 2).sum(-1, keepdim=True) + 1e-12)
-        shrink = torch.clamp(cfg.max_speed_horizontal / horizontal, max=1.0)
-        velocity = torch.cat([velocity[..., :2] * shrink, velocity[..., 2:]], dim=-1)
-        desired = positions + velocity * cfg.slot_duration
-        low, high = torch.as_tensor(self.low), torch.as_tensor(self.high)
-        new = torch.maximum(torch.minimum(desired, high), low)
-        outside = (torch.relu(desired - high) + torch.relu(low - desired)).sum(-1)
+        new, outside = torch_velocity_move(positions, actions, cfg)
         weights = (actions[..., 3] + 1.0) * 0.5
         r_bs, r_eve = rates(new, weights, eve.expand(new.shape[:-2] + (3,)), cfg)
         secrecy = torch.nn.functional.softplus(r_bs - r_eve, beta=8.0)
