@@ -28,3 +28,19 @@ def test_main_job_rejects_more_optimiser_episodes_than_evaluation_episodes(tmp_p
     with pytest.raises(ValueError, match="optimizer_episodes"):
         run_main_job(tmp_path, episodes=1, eval_episodes=1, optimizer_episodes=2, progress=False)
     assert not any(tmp_path.iterdir())  # nothing was trained
+
+
+def test_run_takes_torch_threads_and_passes_them_to_the_training_config(monkeypatch, tmp_path):
+    import train.main_job as main_job
+    from train.cli import main
+    from train.config import TrainConfig
+
+    seen = {}
+    monkeypatch.setattr(main_job, "run_main_job", lambda out, **kwargs: seen.update(kwargs))
+    assert main(["run", "--out", str(tmp_path), "--torch-threads", "2"]) == 0
+    assert seen["torch_threads"] == 2
+    assert main_job.main_job_config(torch_threads=2).torch_threads == 2
+    assert main_job.main_job_config().torch_threads == TrainConfig().torch_threads
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--out", str(tmp_path), "--torch-threads", "0"])
+    assert exc.value.code == 2

@@ -180,7 +180,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from train.main_job import run_main_job
 
     run_main_job(Path(args.out), episodes=args.episodes, seed=args.seed, eval_episodes=args.eval_episodes,
-                 progress=not args.no_progress)
+                 progress=not args.no_progress, torch_threads=args.torch_threads)
     return 0
 
 
@@ -225,6 +225,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=_count(1), default=None, help="training episodes (default: the main-job budget)")
     p.add_argument("--seed", type=_count(0), default=0)
     p.add_argument("--eval-episodes", type=_count(1), default=20)
+    p.add_argument("--torch-threads", type=_count(1), default=None,
+                   help="intra-op torch threads for training (default: the training config's, 1)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_run)
     return parser

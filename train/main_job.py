@@ -30,15 +30,18 @@ MAIN_JOB_EPISODES = 400
 10 minutes on the 2-core CI machine (see the README for the measured time)."""
 
 
-def main_job_config(episodes: int = MAIN_JOB_EPISODES, seed: int = 0) -> TrainConfig:
+def main_job_config(episodes: int = MAIN_JOB_EPISODES, seed: int = 0, torch_threads: int | None = None) -> TrainConfig:
+    """``torch_threads``: None keeps :class:`TrainConfig`'s default (a machine setting, not part of the run)."""
+    threads = {} if torch_threads is None else {"torch_threads": torch_threads}
     return TrainConfig(
         algo="gdmtd3", episodes=episodes, seed=seed, eval_every=50, eval_episodes=5, checkpoint_every=25,
-        agent={"learning_starts": 1000},
+        agent={"learning_starts": 1000}, **threads,
     )
 
 
 def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_episodes: int = 20,
-                 progress: bool = True, optimizer_episodes: int = 2, optimizer_args: dict | None = None) -> Path:
+                 progress: bool = True, optimizer_episodes: int = 2, optimizer_args: dict | None = None,
+                 torch_threads: int | None = None) -> Path:
     """Train (or resume), evaluate, write the files listed in the module docstring; returns ``out``.
 
     optimizer_episodes: evaluation episodes of the per-step optimiser (about 10 s each at K = 8);
@@ -47,7 +50,7 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
     if not 0 <= optimizer_episodes <= eval_episodes:
         raise ValueError(f"optimizer_episodes must be in [0, eval_episodes={eval_episodes}], got {optimizer_episodes}")
     start = time.perf_counter()
-    cfg = main_job_config(episodes or MAIN_JOB_EPISODES, seed)
+    cfg = main_job_config(episodes or MAIN_JOB_EPISODES, seed, torch_threads)
     run_dir = out / "gdmtd3"
     resume = (run_dir / "config.json").exists()
     print(f"training GDMTD3 for {cfg.episodes} episodes into {run_dir}" + (" (resuming)" if resume else ""))
