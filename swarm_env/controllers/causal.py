@@ -48,6 +48,7 @@ import torch
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
 from swarm_env.controllers.formations import LineDesign, best_line, endfire_offsets, fits, line_design, line_factors
+from swarm_env.controllers.optimizer import adam_ascent
 from swarm_env.eavesdropper import EveState, eve_position_3d, gauss_markov_step
 from swarm_env.simulator import COLLISION_SLACK_M, slot_outcome, team_reward, velocity_move
 from swarm_env.torch_physics import flight_power as torch_flight_power
@@ -495,17 +496,9 @@ class CausalController:
         draws = self.eve_draws(eve[:2], self.draws)
         pool = [start]
         if self.iterations > 0:
-            x0 = torch.as_tensor(start, dtype=torch.float64)
-            step = torch.zeros_like(x0, requires_grad=True)
-            opt = torch.optim.Adam([step], lr=self.lr)
             pos_t = torch.as_tensor(positions, dtype=torch.float64)
             eve_t = torch.as_tensor(draws, dtype=torch.float64)
-            for _ in range(self.iterations):
-                loss = -self._surrogate(torch.clamp(x0 + step, -1.0, 1.0), pos_t, eve_t).sum()
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-            pool.append(torch.clamp(x0 + step.detach(), -1.0, 1.0).numpy())
+            pool.append(adam_ascent(lambda a: self._surrogate(a, pos_t, eve_t), start, self.iterations, self.lr))
         pool = np.concatenate(pool)
         # Hard constraints the smooth surrogate only leans on: inside the area (less half the margin),
         # and every pair D_min apart (the unrefined lines always are).

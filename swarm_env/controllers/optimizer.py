@@ -40,6 +40,20 @@ from swarm_env.simulator import slot_outcome, team_reward, velocity_move
 _MAX_NULL_SHIFT_M = 2.0  # larger corrections (eavesdropper almost behind the BS) are left to the gradient
 
 
+def adam_ascent(objective, actions: np.ndarray, iterations: int, lr: float) -> np.ndarray:
+    """Adam ascent of ``objective(actions (N, K, 4) tensor) -> (N,)`` from ``actions``, each
+    candidate independently (the sum's gradient), kept inside [-1, 1]; float64 throughout."""
+    start = torch.as_tensor(actions, dtype=torch.float64)
+    step = torch.zeros_like(start, requires_grad=True)
+    opt = torch.optim.Adam([step], lr=lr)
+    for _ in range(iterations):
+        loss = -objective(torch.clamp(start + step, -1.0, 1.0)).sum()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    return torch.clamp(start + step.detach(), -1.0, 1.0).numpy()
+
+
 class PerStepOptimizer:
     """``act(positions (K, 3) m, eve_position (3,) m) -> action (K, 4)`` in [-1, 1] (velocity mode).
 
@@ -153,17 +167,9 @@ class PerStepOptimizer:
         """Adam ascent on the surrogate from each of ``actions (N, K, 4)``, kept inside [-1, 1]."""
         if self.iterations == 0:
             return actions.copy()
-        start = torch.as_tensor(actions, dtype=torch.float64)
-        step = torch.zeros_like(start, requires_grad=True)
-        opt = torch.optim.Adam([step], lr=self.lr)
-        pos = torch.as_tensor(positions, dtype=torch.float64).expand(start.shape[:-1] + (3,))
+        pos = torch.as_tensor(positions, dtype=torch.float64).expand(actions.shape[:-1] + (3,))
         eve_t = torch.as_tensor(eve, dtype=torch.float64)
-        for _ in range(self.iterations):
-            loss = -self._surrogate(torch.clamp(start + step, -1.0, 1.0), pos, eve_t).sum()
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-        return torch.clamp(start + step.detach(), -1.0, 1.0).numpy()
+        return adam_ascent(lambda a: self._surrogate(a, pos, eve_t), actions, self.iterations, self.lr)
 
     # ------------------------------------------------------------------------- act
     def act(self, positions: np.ndarray, eve_position: np.ndarray) -> np.ndarray:
@@ -185,4 +191,4 @@ class PerStepOptimizer:
         return pool[best].astype(np.float32)
 
 
-__all__ = ["PerStepOptimizer"]
+__all__ = ["PerStepOptimizer", "adam_ascent"]
