@@ -37,6 +37,7 @@ UPDATE_METRICS = (
     "policy_loss",    # PPO clipped surrogate loss
     "value_loss",     # PPO value loss
     "std_mean",       # PPO policy std, mean over action dimensions
+    "bc_loss",        # TD3 family with demonstrations: mean squared error of pi(s_d) to the demonstrated a_d
 )
 
 
@@ -185,6 +186,8 @@ class OffPolicyAgent:
         self.batch_size = int(learner.cfg.batch_size)
         self.rng = np.random.default_rng(seed)
         self.env_steps = 0
+        self.demos: ReplayBuffer | None = None
+        self._demo_seed = seed
 
     @property
     def num_updates(self) -> int:
@@ -208,6 +211,31 @@ class OffPolicyAgent:
         if reseed is not None:
             reseed()
 
+    @property
+    def has_demonstrations(self) -> bool:
+        return self.demos is not None and len(self.demos) > 0
+
+    def add_demonstrations(self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any) -> None:
+        """Store demonstrated transitions ``(N, ...)`` (DDPGfD: in the replay buffer, so the critics learn
+        from them; and in a buffer of their own, which a learner with a behaviour-cloning term,
+        ``TD3Config.bc_weight > 0``, samples every update).  They are not the agent's env steps: the
+        random warm-up still counts only ``observe``'s rows."""
+        obs = np.asarray(obs, dtype=np.float32).reshape(-1, self.buffer.obs_dim)
+        n = obs.shape[0]
+        if n == 0:
+            raise ValueError("OffPolicyAgent.add_demonstrations: no transitions given")
+        self.buffer.add(obs, action, reward, next_obs, terminated)
+        if self.demos is None:
+            self.demos = ReplayBuffer(self.buffer.obs_dim, self.buffer.act_dim, n, seed=self._demo_seed + 7919,
+                                      device=self.buffer.device, reward_dim=self.buffer.reward_dim)
+        self.demos.add(obs, action, reward, next_obs, terminated)
+
+    def _update(self) -> dict[str, float]:
+        batch = self.buffer.sample(self.batch_size)
+        if self.demos is not None and getattr(self.learner.cfg, "bc_weight", 0.0) > 0:
+            return self.learner.update(batch, demo=self.demos.sample(self.batch_size))
+        return self.learner.update(batch)
+
     def observe(self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any,
                 truncated: Any) -> dict[str, float]:
         n = np.asarray(obs).reshape(-1, self.buffer.obs_dim).shape[0]
@@ -216,8 +244,7 @@ class OffPolicyAgent:
         self.env_steps += n
         if len(self.buffer) < max(self.learning_starts, self.batch_size):
             return {}
-        return mean_metrics([self.learner.update(self.buffer.sample(self.batch_size))
-                             for _ in range(self.schedule.due(n))])
+        return mean_metrics([self._update() for _ in range(self.schedule.due(n))])
 
     def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
         """Learner state, counters and RNG state; the replay buffer (large) only if asked."""
@@ -226,6 +253,8 @@ class OffPolicyAgent:
                               "update_schedule": self.schedule.state_dict()}
         if include_buffer:
             sd["buffer"] = self.buffer.state_dict()
+        if self.demos is not None:  # small (a few episodes), and what the BC term samples: always kept
+            sd["demos"] = self.demos.state_dict()
         return sd
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
@@ -237,6 +266,12 @@ class OffPolicyAgent:
         self.schedule.load_state_dict(sd.get("update_schedule"))
         if "buffer" in sd:
             self.buffer.load_state_dict(sd["buffer"])
+        if "demos" in sd:
+            demos = sd["demos"]
+            self.demos = ReplayBuffer(self.buffer.obs_dim, self.buffer.act_dim, int(demos["capacity"]),
+                                      seed=self._demo_seed + 7919, device=self.buffer.device,
+                                      reward_dim=self.buffer.reward_dim)
+            self.demos.load_state_dict(demos)
 
     def save(self, path: str | os.PathLike[str], include_buffer: bool = False) -> None:
         atomic_save(self.state_dict(include_buffer), path)

@@ -55,6 +55,11 @@ class TD3Config:
     critic_hidden: tuple[int, ...] = (256, 256)
     twin: bool = True
     target_smoothing: bool = True
+    bc_weight: float = 0.0
+    """Behaviour cloning from demonstrations (TD3+BC, Fujimoto & Gu 2021; for the diffusion actor the
+    Diffusion-QL idea of Wang et al. 2023 with the sampled action's squared error as the BC term): with
+    demonstrations the actor minimises ``-Q / mean|Q| + bc_weight * mean (pi(s_d) - a_d)^2`` on a batch
+    ``(s_d, a_d)`` of them; 0 (default) is plain TD3, ``-Q``."""
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> ValueError:
@@ -73,7 +78,7 @@ class TD3Config:
                 raise bad(name, "must be an integer >= 1")
         if not isinstance(self.learning_starts, int) or self.learning_starts < 0:
             raise bad("learning_starts", "must be an integer >= 0")
-        for name in ("policy_noise", "noise_clip", "exploration_noise"):
+        for name in ("policy_noise", "noise_clip", "exploration_noise", "bc_weight"):
             if not getattr(self, name) >= 0.0:
                 raise bad(name, "must be >= 0")
         for name in ("actor_hidden", "critic_hidden"):
@@ -244,10 +249,13 @@ class TD3:
         return a[0] if single else a
 
     # ---------------------------------------------------------------- learning
-    def update(self, batch: Mapping[str, torch.Tensor]) -> dict[str, float]:
+    def update(self, batch: Mapping[str, torch.Tensor],
+               demo: Mapping[str, torch.Tensor] | None = None) -> dict[str, float]:
         """One critic step, plus an actor step and soft target update every
         ``policy_delay`` calls. Returns ``critic_loss``, ``q_mean`` (online Q1
-        on the batch) and, when the actor was updated, ``actor_loss``."""
+        on the batch) and, when the actor was updated, ``actor_loss`` (and ``bc_loss``
+        when ``demo``, a batch of demonstrations ``obs (B, obs_dim)``, ``action (B, act_dim)``,
+        is given and ``bc_weight > 0``)."""
         cfg = self.cfg
         obs, act, rew, next_obs, done = (batch[k].to(self.device) for k in
                                          ("obs", "action", "reward", "next_obs", "done"))
@@ -258,7 +266,15 @@ class TD3:
         self.num_updates += 1
 
         if self.num_updates % cfg.policy_delay == 0:
-            actor_loss = -self.critic.q1(obs, self._pi(self.actor, obs)).mean()
+            q = self.critic.q1(obs, self._pi(self.actor, obs))
+            if demo is not None and cfg.bc_weight > 0:
+                d_obs, d_act = demo["obs"].to(self.device), demo["action"].to(self.device)
+                bc_loss = F.mse_loss(self._pi(self.actor, d_obs), d_act)
+                # Q over its mean magnitude (TD3+BC), so bc_weight does not depend on the reward scale.
+                actor_loss = -q.mean() / q.abs().mean().detach().clamp(min=1e-6) + cfg.bc_weight * bc_loss
+                info["bc_loss"] = bc_loss.item()
+            else:
+                actor_loss = -q.mean()
             # autograd.grad (not backward) so no critic weight gradients are computed or left behind.
             grads = torch.autograd.grad(actor_loss, self._actor_params)
             for p, g in zip(self._actor_params, grads):

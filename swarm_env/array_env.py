@@ -43,7 +43,9 @@ class SwarmArrayEnv:
         self._episode = SingleEpisode(config, difference_rewards=reward_mode == "difference")
         k = config.num_uavs
         self.agents = [f"uav_{i}" for i in range(k)]
-        self.num_agents, self.obs_dim, self.state_dim, self.act_dim = k, obs_dim(k), state_dim(k), ACTION_DIM
+        observation = self.config.observation
+        self.num_agents, self.obs_dim, self.state_dim, self.act_dim = (
+            k, obs_dim(k, observation), state_dim(k, observation), ACTION_DIM)
 
     def _observe(self) -> MultiAgentObs:
         sim = self._episode.sim

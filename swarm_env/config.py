@@ -16,6 +16,7 @@ from typing import Any, Mapping
 Bounds = tuple[float, float]
 
 ACTION_MODES = ("velocity", "position")
+OBSERVATIONS = ("paper", "phase")
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,11 @@ class SwarmConfig:
     action_mode: str = "velocity"
     """'velocity' (actions are velocities, default) or 'position' (the paper's
     literal action: target positions, speed limit enforced by the penalty r_P)."""
+    observation: str = "paper"
+    """'paper' (the paper's state s = (q, q_E^xy), default) or 'phase': the same plus what makes the
+    array's phase structure visible (per UAV the cos and sin of its phase at the eavesdropper relative to
+    the BS-steered beam, the normalised array factor there, the eavesdropper's last displacement); see
+    :meth:`swarm_env.simulator.SwarmSimulator.states`."""
 
     # --- radio and channel ------------------------------------------------------
     carrier_frequency: float = 2.4e9
@@ -243,6 +249,8 @@ def _validate(cfg: SwarmConfig) -> None:
         )
     if cfg.action_mode not in ACTION_MODES:
         raise ValueError(f"SwarmConfig.action_mode must be one of {ACTION_MODES}, got {cfg.action_mode!r}")
+    if cfg.observation not in OBSERVATIONS:
+        raise ValueError(f"SwarmConfig.observation must be one of {OBSERVATIONS}, got {cfg.observation!r}")
     for name in _POSITIVE:
         if _finite_number(name, getattr(cfg, name)) <= 0.0:
             raise ValueError(f"SwarmConfig.{name} must be > 0, got {getattr(cfg, name)!r}")
@@ -281,4 +289,4 @@ def config_field_names() -> list[str]:
     return [f.name for f in fields(SwarmConfig)]
 
 
-__all__ = ["SwarmConfig", "ACTION_MODES", "config_field_names"]
+__all__ = ["SwarmConfig", "ACTION_MODES", "OBSERVATIONS", "config_field_names"]

@@ -32,14 +32,14 @@ UAV_INFO_KEYS = ("uav_energy_j", "uav_collisions", "uav_out_of_area", "uav_speed
 INFO_KEYS = SWARM_INFO_KEYS + UAV_INFO_KEYS
 
 
-def obs_dim(num_uavs: int) -> int:
+def obs_dim(num_uavs: int, observation: str = "paper") -> int:
     """Length of one UAV's observation, see :meth:`SwarmSimulator.observations`."""
-    return 4 * num_uavs + 6
+    return 4 * num_uavs + 6 + (6 if observation == "phase" else 0)
 
 
-def state_dim(num_uavs: int) -> int:
-    """Length of the global state s = (q, q_E^xy)."""
-    return 3 * num_uavs + 2
+def state_dim(num_uavs: int, observation: str = "paper") -> int:
+    """Length of the global state s = (q, q_E^xy) (``observation='phase'``: plus 2K + 4 phase features)."""
+    return 3 * num_uavs + 2 + (2 * num_uavs + 4 if observation == "phase" else 0)
 
 
 def velocity_move(positions: np.ndarray, actions: np.ndarray, config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -192,6 +192,7 @@ class SwarmSimulator:
         self.weights = np.zeros((num_envs, k))
         zeros = np.zeros(num_envs)
         self.eve = EveState(np.zeros((num_envs, 2)), zeros.copy(), zeros.copy(), zeros.copy())
+        self.prev_eve_xy = np.zeros((num_envs, 2))  # where she was a slot ago (her last displacement is observable)
         self.slot = np.zeros(num_envs, dtype=np.int64)
         # Episode keys of the counter-based noise (see swarm_env.counter_rng); unseeded envs draw
         # fresh entropy at their first reset.
@@ -220,6 +221,7 @@ class SwarmSimulator:
         eve.speed[env_index] = cfg.eve_mean_speed
         eve.heading[env_index] = heading
         eve.mean_heading[env_index] = heading
+        self.prev_eve_xy[env_index] = xy
         self.slot[env_index] = 0
 
     def _sample_positions(self, rng: np.random.Generator) -> np.ndarray:
@@ -254,6 +256,7 @@ class SwarmSimulator:
         UAVs and computes everything the slot produces.  Advances the slot counter.
         """
         noise = counter_normal(self.keys, self.slot, 2)
+        self.prev_eve_xy = self.eve.position_xy
         self.eve = gauss_markov_step(self.eve, noise, self.config)
         self.slot = self.slot + 1
         self.positions, self.weights, outcome = slot_outcome(
@@ -285,7 +288,9 @@ class SwarmSimulator:
         own weight I_k in [0, 1] (1), the other UAVs' offsets ``(q_j - q_k) / span``
         in agent order (3 (K-1)), their weights (K-1), the eavesdropper's x-y
         offset scaled by its largest possible value (2), the unit direction to
-        the base station (3), and the elapsed fraction of the episode n/N (1).
+        the base station (3), and the elapsed fraction of the episode n/N (1); with
+        ``observation='phase'`` then its own ``cos psi_k, sin psi_k`` (2), the array factor at the
+        eavesdropper (2) and her last step (2) (:meth:`phase_features`), ``4K + 12`` in all.
         """
         k = self.config.num_uavs
         pos, w = self.positions, self.weights
@@ -297,15 +302,44 @@ class SwarmSimulator:
         eve_rel = (self.eve.position_xy[:, None, :] - pos[..., :2]) / self.eve_rel_scale
         to_bs = physics.unit_vector(self.bs - pos)
         time = np.broadcast_to((self.slot / self.config.episode_length)[:, None, None], (self.num_envs, k, 1))
-        obs = np.concatenate([own, w[..., None], rel_others, w_others, eve_rel, to_bs, time], axis=-1)
-        return np.clip(obs, -1.0, 1.0).astype(np.float32)
+        parts = [own, w[..., None], rel_others, w_others, eve_rel, to_bs, time]
+        if self.config.observation == "phase":
+            cos_psi, sin_psi, af, step = self.phase_features()
+            shared = np.broadcast_to(np.concatenate([af, step], axis=-1)[:, None, :], (self.num_envs, k, 4))
+            parts += [cos_psi[..., None], sin_psi[..., None], shared]
+        return np.clip(np.concatenate(parts, axis=-1), -1.0, 1.0).astype(np.float32)
+
+    def phase_features(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What ``observation='phase'`` adds, from the current slot: ``cos psi_k, sin psi_k (B, K)`` with
+        ``psi_k = c_p d_k . (u_E - u_B)`` rad (UAV k's phase at the eavesdropper relative to the BS-steered
+        beam, ``d_k`` its offset from the array centre, the unit directions from the centre: the terms of
+        :func:`swarm_env.physics.array_factor`), the array factor there over ``sum_k I_k`` as
+        ``(Re, Im) (B, 2)`` (``|.| = 0``: a null on her, 1: the full beam), and her last displacement
+        ``(B, 2)`` m over the largest Gauss-Markov step ``(eve_mean_speed + 3 eve_speed_std) delta_t``."""
+        cfg = self.config
+        pos, w = self.positions, self.weights
+        centre = pos.mean(axis=-2)
+        eve = eve_position_3d(self.eve.position_xy)
+        direction = physics.unit_vector(eve - centre) - physics.unit_vector(self.bs - centre)
+        psi = cfg.phase_constant * np.einsum("bkd,bd->bk", pos - centre[:, None, :], direction)
+        cos_psi, sin_psi = np.cos(psi), np.sin(psi)
+        total = np.maximum(w.sum(axis=-1, keepdims=True), 1e-12)
+        af = np.stack([(w * cos_psi).sum(-1), (w * sin_psi).sum(-1)], axis=-1) / total
+        largest = (cfg.eve_mean_speed + 3.0 * cfg.eve_speed_std) * cfg.slot_duration
+        step = (self.eve.position_xy - self.prev_eve_xy) / largest
+        return cos_psi, sin_psi, af, step
 
     def states(self) -> np.ndarray:
-        """``(B, 3K + 2)`` float32: the paper's s = (q, q_E^xy), each scaled to [-1, 1]."""
+        """``(B, 3K + 2)`` float32: the paper's s = (q, q_E^xy), each scaled to [-1, 1]; with
+        ``observation='phase'`` then ``cos psi (K), sin psi (K), AF_E (2), her last step (2)``
+        (:meth:`phase_features`), ``(B, 5K + 6)``."""
         q = 2.0 * (self.positions - self.low) / self.span - 1.0
         eve = 2.0 * (self.eve.position_xy - self.eve_low) / (self.eve_high - self.eve_low) - 1.0
-        s = np.concatenate([q.reshape(self.num_envs, -1), eve], axis=-1)
-        return np.clip(s, -1.0, 1.0).astype(np.float32)
+        parts = [q.reshape(self.num_envs, -1), eve]
+        if self.config.observation == "phase":
+            cos_psi, sin_psi, af, step = self.phase_features()
+            parts += [cos_psi, sin_psi, af, step]
+        return np.clip(np.concatenate(parts, axis=-1), -1.0, 1.0).astype(np.float32)
 
     def swarm_figures(self, outcome: StepOutcome | None) -> dict[str, np.ndarray]:
         """The swarm-level figures of every env, ``(B,)`` float64 each: :data:`SWARM_INFO_KEYS`

@@ -110,9 +110,9 @@ class SwarmVectorEnv(_BatchedSwarm, VectorEnv):
             config = SwarmConfig.from_dict({**config.to_dict(), **overrides})
         _BatchedSwarm.__init__(self, config, num_envs)
         k = config.num_uavs
-        self.single_observation_space = spaces.Box(-1.0, 1.0, (state_dim(k),), np.float32)
+        self.single_observation_space = spaces.Box(-1.0, 1.0, (state_dim(k, self.config.observation),), np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM * k,), np.float32)
-        self.observation_space = spaces.Box(-1.0, 1.0, (num_envs, state_dim(k)), np.float32)
+        self.observation_space = spaces.Box(-1.0, 1.0, (num_envs, state_dim(k, self.config.observation)), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (num_envs, ACTION_DIM * k), np.float32)
 
     def _masked(self, infos: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -141,7 +141,9 @@ class SwarmArrayVectorEnv(_BatchedSwarm):
     def __init__(self, config: SwarmConfig | None = None, num_envs: int = 1) -> None:
         super().__init__(config if config is not None else SwarmConfig(), num_envs)
         k = self.config.num_uavs
-        self.num_agents, self.obs_dim, self.state_dim, self.act_dim = k, obs_dim(k), state_dim(k), ACTION_DIM
+        observation = self.config.observation
+        self.num_agents, self.obs_dim, self.state_dim, self.act_dim = (
+            k, obs_dim(k, observation), state_dim(k, observation), ACTION_DIM)
 
     def _observe(self) -> MultiAgentObs:
         return MultiAgentObs(self.sim.states(), self.sim.observations())

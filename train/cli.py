@@ -152,12 +152,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_baselines(args: argparse.Namespace) -> int:
-    from train.evaluate import evaluate_baselines, format_table
+    from swarm_env.controllers.causal import evaluate_causal
+    from train.evaluate import POLICY_LABELS, evaluate_baselines, format_table, summarise
 
     cfg = config_from_args(args)
     out = Path(args.out)
     results = evaluate_baselines(cfg.swarm_config(), args.episodes, seed=cfg.seed)
-    print(format_table(results))
+    results["causal"] = summarise(evaluate_causal(cfg.swarm_config(), args.episodes))
+    labels = {**POLICY_LABELS, "causal": "causal controller (ceiling)"}
+    print(format_table({labels[k]: v for k, v in results.items()}, ceiling=results["causal"]["secrecy_rate"]["mean"]))
     write_json(out / "baselines.json", {"eval_episodes": args.episodes, "env": cfg.swarm_config().to_dict(),
                                         "metrics": results})
     print(f"wrote {out / 'baselines.json'}")
@@ -202,7 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--uavs", type=_count(1), help="evaluate on another swarm size (must match the checkpoint)")
     p.set_defaults(func=cmd_eval)
 
-    p = sub.add_parser("baselines", help="evaluate random, LAA, PAA and CAA deployments")
+    p = sub.add_parser("baselines", help="evaluate the deployments (random, LAA, PAA, CAA and the null-steering ones) and the causal controller")
     _add_config_flags(p, names=("seed",))
     p.add_argument("--episodes", type=_count(1), default=50, help="evaluation episodes per strategy")
     p.add_argument("--out", required=True, help="folder for baselines.json")

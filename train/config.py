@@ -51,6 +51,10 @@ class TrainConfig:
     num_envs: collect from this many envs at once (one batched vector env); one
         update per collected transition (env step) unless ``agent.updates_per_step`` says
         otherwise (a fraction such as 0.25 trades updates for env steps: one update per 4).
+    demonstrations: episodes of the causal reference controller
+        (:class:`swarm_env.controllers.causal.CausalController`) given to the agent before training, on
+        seeds of their own (:func:`train.demonstrations.demonstration_seed`): DDPGfD-style in the replay buffer,
+        and what ``agent.bc_weight > 0`` clones (flat setting, velocity mode, off-policy algorithms).
     env: overrides of SwarmConfig fields.  agent: overrides of hyper-parameters.
     """
 
@@ -66,6 +70,7 @@ class TrainConfig:
     save_buffer: bool = False
     torch_threads: int = 1
     num_envs: int = 1
+    demonstrations: int = 0
     env: dict[str, Any] = field(default_factory=dict)
     agent: dict[str, Any] = field(default_factory=dict)
 
@@ -77,7 +82,7 @@ class TrainConfig:
         if self.setting not in SETTINGS:
             raise ConfigError(f"unknown setting {self.setting!r}; choose from {', '.join(SETTINGS)}")
         for name in ("episodes", "eval_every", "eval_episodes", "checkpoint_every", "torch_threads", "seed",
-                     "num_envs"):
+                     "num_envs", "demonstrations"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ConfigError(f"{name} must be an integer, got {value!r}")
@@ -102,7 +107,15 @@ class TrainConfig:
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if not isinstance(self.save_buffer, bool):
             raise ConfigError(f"save_buffer must be true or false, got {self.save_buffer!r}")
-        self.swarm_config()  # validates the env table now, not mid-run
+        swarm = self.swarm_config()  # validates the env table now, not mid-run
+        if self.demonstrations:
+            if self.setting != "flat":
+                raise ConfigError(f"demonstrations={self.demonstrations} needs setting='flat', got {self.setting!r}")
+            if swarm.action_mode != "velocity":
+                raise ConfigError(f"demonstrations={self.demonstrations} needs env.action_mode='velocity' (the causal "
+                                  f"controller's), got {swarm.action_mode!r}")
+            if self.algo == "ppo":
+                raise ConfigError("demonstrations need an off-policy algorithm (a replay buffer), not 'ppo'")
 
     def swarm_config(self) -> SwarmConfig:
         """The resolved :class:`SwarmConfig`."""

@@ -57,14 +57,54 @@ def summarise(results: list[dict[str, float]]) -> dict[str, dict[str, float]]:
     }
 
 
-def evaluate_baselines(swarm: SwarmConfig, episodes: int, seed: int = 0) -> dict[str, dict]:
-    """Every deployment strategy on the same evaluation episodes, in position mode."""
-    swarm = swarm.replace(action_mode="position")
-    low, high = swarm.uav_bounds
+POLICY_LABELS = {
+    "random": "random", "laa": "LAA", "paa": "PAA", "caa": "CAA",
+    "endfire_binomial": "end-fire binomial line", "line_opt": "line + optimal weights",
+    "grid_opt": "grid + optimal weights", "cube_opt": "cube + optimal weights",
+}
+"""Table names of the deployments: the paper's four, then :data:`swarm_env.controllers.strong.STRONG_DEPLOYMENTS`."""
+
+
+def evaluate_controller(swarm: SwarmConfig, controller: Any, episodes: int,
+                        seed_base: int = EVAL_SEED_BASE) -> list[dict[str, float]]:
+    """A controller ``act(positions (K, 3), eve_position (3,)) -> (K, 4)`` with ``reset()`` (velocity mode)
+    on the evaluation episodes; it reads the env's joint state (the UAV positions and the eavesdropper's
+    current position, what a policy observes), never ``next_eve_position()``."""
+    env = FlatSwarmEnv(swarm.replace(action_mode="velocity"))
+
+    def policy(_obs: np.ndarray) -> np.ndarray:
+        positions, _weights, eve_now = env.joint_state()
+        return controller.act(positions, eve_now).reshape(-1)
+
+    results = []
+    for i in range(episodes):
+        controller.reset()
+        results.append(run_episode(env, policy, seed_base + i))
+    return results
+
+
+def evaluate_baselines(swarm: SwarmConfig, episodes: int, seed: int = 0, strong: bool = True,
+                       weight_iterations: int = 200) -> dict[str, dict]:
+    """Every deployment on the same evaluation episodes: the paper's four (:data:`DEPLOYMENTS`, position
+    mode) and, with ``strong``, the null-steering ones of :mod:`swarm_env.controllers.strong` (velocity
+    mode; ``weight_iterations`` Adam steps per slot for the per-slot optimal weights).  Keys as in
+    :data:`POLICY_LABELS`."""
+    paper = swarm.replace(action_mode="position")
+    low, high = paper.uav_bounds
     out = {}
     for name in DEPLOYMENTS:
-        policy = DeploymentPolicy(name, swarm.num_uavs, low, high, spacing=0.5, seed=seed)
-        out[name] = summarise(evaluate(FlatSwarmEnv(swarm), policy.act, episodes))
+        policy = DeploymentPolicy(name, paper.num_uavs, low, high, spacing=0.5, seed=seed)
+        out[name] = summarise(evaluate(FlatSwarmEnv(paper), policy.act, episodes))
+    if strong:
+        from swarm_env.controllers.strong import STRONG_DEPLOYMENTS, StrongDeployment
+
+        velocity = swarm.replace(action_mode="velocity")
+        for name in STRONG_DEPLOYMENTS:
+            try:
+                controller = StrongDeployment(name, velocity, iterations=weight_iterations)
+            except ValueError:  # a formation that does not fit this area is left out
+                continue
+            out[name] = summarise(evaluate_controller(velocity, controller, episodes))
     return out
 
 
@@ -88,14 +128,22 @@ def evaluate_optimizer(swarm: SwarmConfig, episodes: int, seed_base: int = EVAL_
     return evaluate(env, policy, episodes, seed_base)
 
 
-def format_table(summaries: dict[str, dict[str, dict[str, float]]]) -> str:
-    """Markdown table: one row per policy, mean +- std of each metric."""
+def format_table(summaries: dict[str, dict[str, dict[str, float]]], ceiling: float | None = None) -> str:
+    """Markdown table: one row per policy, mean +- std of each metric; with ``ceiling`` (bps/Hz, the
+    causal controller's mean secrecy rate on the same episodes) a column of each policy's mean secrecy
+    rate as a fraction of it."""
     header = "| policy | secrecy rate (bps/Hz/step) | energy (J/step) | reward (per episode) | collisions (per episode) |"
-    lines = [header, "|---|---|---|---|---|"]
+    rule = "|---|---|---|---|---|"
+    if ceiling is not None:
+        header, rule = header + " of causal ceiling |", rule + "---|"
+    lines = [header, rule]
     for name, s in summaries.items():
         cells = [f"{s[m]['mean']:.3f} ± {s[m]['std']:.3f}" for m in ("secrecy_rate", "energy_j", "reward", "collisions")]
+        if ceiling is not None:
+            cells.append(f"{s['secrecy_rate']['mean'] / ceiling:.1%}" if ceiling > 0 else "n/a")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-__all__ = ["EVAL_SEED_BASE", "METRICS", "evaluate", "evaluate_baselines", "evaluate_optimizer", "format_table", "run_episode", "summarise"]
+__all__ = ["EVAL_SEED_BASE", "METRICS", "POLICY_LABELS", "evaluate", "evaluate_baselines", "evaluate_controller",
+           "evaluate_optimizer", "format_table", "run_episode", "summarise"]

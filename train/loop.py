@@ -223,6 +223,12 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     elif resume:
         log.truncate(0)
         eval_log.truncate(0)
+    if cfg.demonstrations and not agent.has_demonstrations:
+        from train.demonstrations import causal_demonstrations
+
+        demos = causal_demonstrations(swarm, cfg.demonstrations, seed=cfg.seed)
+        agent.add_demonstrations(demos["obs"], demos["action"], demos["reward"], demos["next_obs"],
+                                 demos["terminated"])
     scalars = Scalars(run_dir / "tensorboard")
     policy = lambda obs: agent.act(obs, explore=False)  # noqa: E731 - evaluation policy
     # Every evaluation restarts the evaluation noise (diffusion chains) at its seed: its figures
