@@ -5,23 +5,34 @@ import re
 
 import pytest
 
-from train.main_job import run_main_job
+from train.main_job import CAUSAL, ORACLE, PAPER, RECIPE, run_main_job
 
 
-def test_main_job_writes_its_files_and_the_ceiling_tops_every_policy(tmp_path):
-    out = run_main_job(tmp_path, episodes=2, eval_episodes=2, progress=False, optimizer_episodes=1,
-                       optimizer_args=dict(candidates=16, restarts=2, iterations=2))
+def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
+    kwargs = dict(episodes=2, recipe_episodes=2, demonstrations=1, eval_episodes=2, progress=False,
+                  optimizer_episodes=1, optimizer_args=dict(candidates=16, restarts=2, iterations=2),
+                  weight_iterations=5)
+    out = run_main_job(tmp_path, **kwargs)
     for name in ("results.md", "results.csv", "results.json", "curves.png", "comparison.png"):
         assert (out / name).stat().st_size > 0, name
     with open(out / "results.csv", newline="") as fh:
-        secrecy = {r["policy"]: float(r["mean"]) for r in csv.DictReader(fh) if r["metric"] == "secrecy_rate"}
-    assert set(secrecy) == {"GDMTD3", "random", "LAA", "PAA", "CAA", "optimiser (oracle)"}
-    assert secrecy["optimiser (oracle)"] > max(v for k, v in secrecy.items() if k != "optimiser (oracle)")
+        rows = list(csv.DictReader(fh))
+    secrecy = {r["policy"]: float(r["mean"]) for r in rows if r["metric"] == "secrecy_rate"}
+    fraction = {r["policy"]: float(r["mean"]) for r in rows if r["metric"] == "fraction_of_causal"}
+    assert set(secrecy) == {PAPER, RECIPE, "random", "LAA", "PAA", "CAA", "end-fire binomial line",
+                            "line + optimal weights", "grid + optimal weights", "cube + optimal weights", CAUSAL,
+                            ORACLE}
+    # The causal controller tops everything but the oracle (measured: 8.8 bps/Hz vs at most ~7 for the rest).
+    assert fraction[CAUSAL] == 1.0
+    assert all(v < 1.0 for k, v in fraction.items() if k not in (CAUSAL, ORACLE))
     md = (out / "results.md").read_text()
-    listed = md.split("on the first 1 of those episodes: ")[1].split(".\n")[0]
-    fractions = {k.strip(): v for k, v in re.findall(r"([\w ()]+?) (\d+\.\d)%", listed)}
-    assert float(fractions["optimiser (oracle)"]) == 100.0
-    assert all(float(v) < 100.0 for k, v in fractions.items() if k != "optimiser (oracle)")
+    listed = md.split("as a fraction of the per-step optimiser's: ")[1].split(".\n")[0]
+    assert f"{PAPER} " in listed and f"{CAUSAL} " in listed
+    assert "LAA's" in md
+    # A second call finds both runs finished and reports their own training time, not the call's.
+    trained = re.findall(r"Training took (\d+) s", md)
+    md2 = (run_main_job(tmp_path, **kwargs) / "results.md").read_text()
+    assert re.findall(r"Training took (\d+) s", md2) == trained
 
 
 def test_main_job_rejects_more_optimiser_episodes_than_evaluation_episodes(tmp_path):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Callable
 
 import numpy as np
@@ -128,10 +129,11 @@ def evaluate_optimizer(swarm: SwarmConfig, episodes: int, seed_base: int = EVAL_
     return evaluate(env, policy, episodes, seed_base)
 
 
-def format_table(summaries: dict[str, dict[str, dict[str, float]]], ceiling: float | None = None) -> str:
+def format_table(summaries: dict[str, dict[str, dict[str, float]]],
+                 ceiling: float | Mapping[str, float] | None = None) -> str:
     """Markdown table: one row per policy, mean +- std of each metric; with ``ceiling`` (bps/Hz, the
-    causal controller's mean secrecy rate on the same episodes) a column of each policy's mean secrecy
-    rate as a fraction of it."""
+    causal controller's mean secrecy rate on the same episodes, or one per policy name) a column of each
+    policy's mean secrecy rate as a fraction of it."""
     header = "| policy | secrecy rate (bps/Hz/step) | energy (J/step) | reward (per episode) | collisions (per episode) |"
     rule = "|---|---|---|---|---|"
     if ceiling is not None:
@@ -140,7 +142,8 @@ def format_table(summaries: dict[str, dict[str, dict[str, float]]], ceiling: flo
     for name, s in summaries.items():
         cells = [f"{s[m]['mean']:.3f} ± {s[m]['std']:.3f}" for m in ("secrecy_rate", "energy_j", "reward", "collisions")]
         if ceiling is not None:
-            cells.append(f"{s['secrecy_rate']['mean'] / ceiling:.1%}" if ceiling > 0 else "n/a")
+            ref = ceiling.get(name) if isinstance(ceiling, Mapping) else ceiling
+            cells.append(f"{s['secrecy_rate']['mean'] / ref:.1%}" if ref else "n/a")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -4,7 +4,9 @@ Group summaries (final evaluation, mean ± std over seeds), the training-curve f
 the deployments table, ``results.csv`` and ``summary.md``.  Every learned group's
 secrecy rate is also given as a fraction of the per-step optimiser's
 (:mod:`swarm_env.controllers.optimizer`), both measured on the same first ``optimizer_episodes``
-seeded evaluation episodes of the group's scenario.  The optimiser's evaluation is
+seeded evaluation episodes of the group's scenario, and as a fraction of the causal controller's
+(:mod:`swarm_env.controllers.causal`, the ceiling without an oracle) on the group's own evaluation
+episodes.  The optimiser's (and the causal controller's) evaluation is
 cached in ``OUT/optimizer-<key>.json`` (keyed by the scenario, the episodes and the
 optimiser's arguments), so an experiment started again does not pay for it twice.
 """
@@ -89,6 +91,48 @@ def optimizer_reference(swarm, episodes: int, optimizer_args: Mapping[str, Any],
     return summary
 
 
+def causal_reference(swarm, episodes: int, out: Path) -> dict[str, Any]:
+    """The causal controller's summary (:func:`swarm_env.controllers.causal.evaluate_causal`) on the first
+    ``episodes`` evaluation episodes of ``swarm``: the ceiling a policy that observes no more than the env
+    shows could reach; cached in ``out`` like the optimiser's."""
+    from swarm_env.controllers.causal import evaluate_causal
+    from train.evaluate import summarise
+
+    key = json.loads(json.dumps({"swarm": asdict(swarm.replace(action_mode="velocity")), "episodes": episodes,
+                                 "reference": "causal"}, sort_keys=True))
+    digest = hashlib.sha1(json.dumps(key, sort_keys=True).encode()).hexdigest()[:12]
+    path = out / f"causal-{digest}.json"
+    if path.exists():
+        try:
+            cached = read_json(path)
+            if cached.get("key") == key:
+                return cached["summary"]
+        except ValueError:
+            pass
+    with _one_torch_thread():
+        summary = summarise(evaluate_causal(swarm, episodes))
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(path, {"key": key, "summary": summary})
+    return summary
+
+
+def add_causal_fractions(groups: Sequence, summaries: Sequence[dict[str, Any]],
+                         runs: Mapping[str, dict[str, Any]], out: Path) -> None:
+    """Set ``causal_secrecy`` (the causal controller on the group's evaluation episodes) and
+    ``fraction_of_causal`` (the group's final secrecy rate over it) in each group summary."""
+    from train.loop import load_run_config
+
+    for group, summary in zip(groups, summaries):
+        finished = [s for s in group.specs if runs[s.name]["final"] is not None]
+        summary.update(causal_secrecy=None, fraction_of_causal=None)
+        if not finished or summary["secrecy_rate"] is None:
+            continue
+        cfg = load_run_config(finished[0].run_dir)
+        ceiling = causal_reference(cfg.swarm_config(), cfg.eval_episodes, out)["secrecy_rate"]["mean"]
+        summary.update(causal_secrecy=ceiling,
+                       fraction_of_causal=summary["secrecy_rate"]["mean"] / ceiling if ceiling > 0 else None)
+
+
 def trained_secrecy(run_dir: str, episodes: int) -> float:
     """Mean secrecy rate of a finished run's final checkpoint on the first ``episodes``
     evaluation episodes (deterministic policy, as in its eval.csv)."""
@@ -138,6 +182,10 @@ def deployments_report(group, runs: Mapping[str, dict[str, Any]], optimizer_epis
     gdm = group_summary(group, runs)
     policies: dict[str, dict[str, Any]] = {"gdmtd3": {m: gdm[m] for m in METRICS}}
     policies.update(evaluate_baselines(swarm, episodes))
+    policies["causal"] = causal_reference(swarm, episodes, out)
+    ceiling = policies["causal"]["secrecy_rate"]["mean"]
+    for s in policies.values():
+        s["fraction_of_causal"] = s["secrecy_rate"]["mean"] / ceiling if ceiling > 0 else None
     on_subset: dict[str, float] = {}
     if n_opt:
         reference = optimizer_reference(swarm, n_opt, optimizer_args, out)
@@ -147,20 +195,23 @@ def deployments_report(group, runs: Mapping[str, dict[str, Any]], optimizer_epis
         # The same first n_opt episodes for the others (DeploymentPolicy's random stream restarts too).
         for pname, s in evaluate_baselines(swarm, n_opt).items():
             on_subset[pname] = s["secrecy_rate"]["mean"]
+        on_subset["causal"] = causal_reference(swarm, n_opt, out)["secrecy_rate"]["mean"]
         on_subset["gdmtd3"] = float(np.mean([trained_secrecy(s.run_dir, n_opt) for s in trained]))
     for pname, s in policies.items():
         ref = on_subset.get("optimizer")
         s["fraction_of_optimizer"] = (on_subset[pname] / ref) if ref and pname in on_subset else None
+        s.setdefault("fraction_of_causal", None)
 
     report["eval_episodes"], report["optimizer_episodes"] = episodes, n_opt
     report["figures"] = [str(plot_comparison(policies, out / "deployments.png"))]
     buf = io.StringIO()
     writer = csv.writer(buf)
-    writer.writerow(["policy", *[f"{m}_{s}" for m in METRICS for s in ("mean", "std")], "fraction_of_optimizer"])
+    writer.writerow(["policy", *[f"{m}_{s}" for m in METRICS for s in ("mean", "std")], "fraction_of_causal",
+                     "fraction_of_optimizer"])
     for pname, s in policies.items():
         stats = [f"{s[m][k]:.6g}" for m in METRICS for k in ("mean", "std")]
-        frac = s["fraction_of_optimizer"]
-        writer.writerow([pname, *stats, "" if frac is None else f"{frac:.6g}"])
+        fracs = [s["fraction_of_causal"], s["fraction_of_optimizer"]]
+        writer.writerow([pname, *stats, *("" if f is None else f"{f:.6g}" for f in fracs)])
     atomic_write_text(out / "results.csv", buf.getvalue())
     return policies
 
@@ -180,22 +231,26 @@ def summary_markdown(report: Mapping[str, Any]) -> str:
         lines += [f"Final evaluation on the same {report['eval_episodes']} seeded episodes (GDMTD3: mean ± std "
                   "over seeds of each run's last eval.csv row; deployments: over episodes); the optimiser ran "
                   f"the first {report['optimizer_episodes']} of them, and every fraction of its secrecy rate is "
-                  "taken on those episodes.", "",
-                  "| policy | secrecy rate | energy (J) | reward | secrecy / optimiser |", "|---|---|---|---|---|"]
+                  "taken on those episodes; the causal controller (the ceiling without an oracle) ran all of them.", "",
+                  "| policy | secrecy rate | energy (J) | reward | secrecy / causal ceiling | secrecy / optimiser |",
+                  "|---|---|---|---|---|---|"]
         for pname, s in report["policies"].items():
             lines.append(f"| {pname} | {cell(s['secrecy_rate'])} | {cell(s['energy_j'])} | "
-                         f"{cell(s['reward'])} | {_fraction(s['fraction_of_optimizer'])} |")
+                         f"{cell(s['reward'])} | {_fraction(s.get('fraction_of_causal'))} | "
+                         f"{_fraction(s['fraction_of_optimizer'])} |")
     else:
         lines += ["Final evaluation (last row of each run's eval.csv), mean ± std over seeds.  The last two "
                   f"columns are measured on the first {report.get('optimizer_episodes', 0)} evaluation "
                   "episodes: the per-step optimiser's secrecy rate there, and the group's (mean over seeds) "
-                  "as a fraction of it.", "",
-                  "| group | seeds | secrecy rate | energy (J) | reward | wall time (s) | optimiser secrecy | "
-                  "secrecy / optimiser |", "|---|---|---|---|---|---|---|---|"]
+                  "as a fraction of it.  The causal columns: the causal controller (the ceiling without an "
+                  "oracle) on the group's own evaluation episodes, and the group's secrecy rate as a fraction of it.", "",
+                  "| group | seeds | secrecy rate | energy (J) | reward | wall time (s) | causal ceiling | "
+                  "secrecy / causal | optimiser secrecy | secrecy / optimiser |", "|---|---|---|---|---|---|---|---|---|---|"]
         for g in report["groups"]:
-            ref = g.get("optimizer_secrecy")
+            ref, causal = g.get("optimizer_secrecy"), g.get("causal_secrecy")
             lines.append(f"| {g['label']} | {g['finished']}/{g['seeds']} | {cell(g['secrecy_rate'])} | "
                          f"{cell(g['energy_j'])} | {cell(g['reward'])} | {g['wall_time_s']:.1f} | "
+                         f"{'n/a' if causal is None else f'{causal:.3f}'} | {_fraction(g.get('fraction_of_causal'))} | "
                          f"{'n/a' if ref is None else f'{ref:.3f}'} | {_fraction(g.get('fraction_of_optimizer'))} |")
     lines += ["", *runs_markdown(report["runs"])]
     lines += ["", "Figures: " + ", ".join(Path(p).name for p in report["figures"]) + "."]
@@ -208,15 +263,17 @@ def groups_csv(groups: Sequence[Mapping[str, Any]]) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf)
     writer.writerow(["group", "value", "seeds", "finished", *[f"{m}_{s}" for m in METRICS for s in ("mean", "std")],
-                     "wall_time_s", "optimizer_secrecy", "secrecy_on_optimizer_episodes", "fraction_of_optimizer"])
+                     "wall_time_s", "causal_secrecy", "fraction_of_causal", "optimizer_secrecy",
+                     "secrecy_on_optimizer_episodes", "fraction_of_optimizer"])
     for g in groups:
         stats = [("" if g[m] is None else f"{g[m][s]:.6g}") for m in METRICS for s in ("mean", "std")]
         extra = [("" if g.get(k) is None else f"{g[k]:.6g}")
-                 for k in ("optimizer_secrecy", "secrecy_on_optimizer_episodes", "fraction_of_optimizer")]
+                 for k in ("causal_secrecy", "fraction_of_causal", "optimizer_secrecy", "secrecy_on_optimizer_episodes",
+                           "fraction_of_optimizer")]
         writer.writerow([g["label"], g["value"], g["seeds"], g["finished"], *stats, f"{g['wall_time_s']:.3f}",
                          *extra])
     return buf.getvalue()
 
 
-__all__ = ["add_optimizer_fractions", "deployments_report", "group_summary", "groups_csv", "optimizer_reference",
+__all__ = ["add_causal_fractions", "add_optimizer_fractions", "causal_reference", "deployments_report", "group_summary", "groups_csv", "optimizer_reference",
            "plot_curves", "summary_markdown", "trained_secrecy"]

@@ -57,8 +57,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 from train.compare import METRICS, run_summary, runs_csv
 from train.config import ConfigError, apply_overrides, from_mapping
-from train.experiment_report import (add_optimizer_fractions, deployments_report, group_summary, groups_csv,
-                                     plot_curves, summary_markdown)
+from train.experiment_report import (add_causal_fractions, add_optimizer_fractions, deployments_report,
+                                     group_summary, groups_csv, plot_curves, summary_markdown)
 from train.logs import atomic_write_text, write_json
 from train.plots import plot_comparison
 from train.runner import BACKENDS, RunSpec, run_all
@@ -389,6 +389,7 @@ def run_experiment(name: str, preset: str = "quick", out: str | Path | None = No
         report["smoothing_window"] = window
         report["figures"] = [str(plot_curves(groups, runs, m, window, out)) for m in METRICS]
         add_optimizer_fractions(groups, summaries, runs, plan.optimizer_episodes, plan.optimizer, out)
+        add_causal_fractions(groups, summaries, runs, out)
         report["optimizer_episodes"] = plan.optimizer_episodes
         finals = {g["label"]: g for g in summaries if g["secrecy_rate"] is not None}
         if finals:

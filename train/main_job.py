@@ -1,13 +1,18 @@
-"""The main job (``make run`` / ``swarmcb run``): GDMTD3 on the default scenario vs the deployments.
+"""The main job (``make run`` / ``swarmcb run``): learners against the deployments and the ceilings.
 
-Trains GDMTD3 on the default :class:`SwarmConfig` (K = 8, the paper's
-networks and hyper-parameters) for a budget that fits in 10 minutes on two CPU
-cores, evaluates it and the four deployment strategies on the same seeded
-episodes, with the per-step optimiser (the oracle ceiling, :mod:`swarm_env.controllers.optimizer`)
-on the first ``optimizer_episodes`` of them, and writes into ``out``: ``results.md`` and ``results.csv`` (the
-table), ``results.json``, ``curves.png`` (training curves) and
-``comparison.png`` (secrecy rate and energy per step).  A second call resumes
-the finished run instead of training again.
+Trains, on the default :class:`SwarmConfig` (K = 8):
+
+- **GDMTD3 (paper)**: the paper's networks, hyper-parameters, state and actions (:func:`main_job_config`);
+- **the recipe** (:func:`recipe_config`): the project's best-measured way to train on the same scenario
+  (see the README's Results: GDMTD3 with the phase-structure observation, demonstrations of the causal
+  controller in the replay buffer and a behaviour-cloning term);
+
+then evaluates on the same seeded episodes both learned policies, every deployment (the paper's random,
+LAA, PAA, CAA and the null-steering ones of :mod:`swarm_env.controllers.strong`), the causal controller
+(:mod:`swarm_env.controllers.causal`: the ceiling without an oracle, every row's "of causal ceiling") and,
+on the first ``optimizer_episodes`` of them, the per-step optimiser (the oracle ceiling).  Writes into
+``out``: ``results.md`` and ``results.csv`` (the table), ``results.json``, ``curves.png`` (training curves)
+and ``comparison.png``.  A second call resumes the finished runs instead of training again.
 """
 
 from __future__ import annotations
@@ -17,21 +22,28 @@ import io
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
+from swarm_env.controllers.causal import evaluate_causal
 from train.config import TrainConfig
-from train.evaluate import evaluate, evaluate_baselines, evaluate_optimizer, format_table, summarise
+from train.evaluate import (POLICY_LABELS, evaluate, evaluate_baselines, evaluate_optimizer, format_table,
+                            summarise)
 from train.logs import atomic_write_text, write_json
 from train.loop import load_trained, train
 from train.plots import figure, plot_comparison, read_progress, smooth
 
 MAIN_JOB_EPISODES = 400
-"""Training episodes of the main job: chosen so that the whole job stays under
-10 minutes on the 2-core CI machine (see the README for the measured time)."""
+"""Training episodes of the paper's GDMTD3 in the main job (about 7 minutes on the 2-core machine)."""
+RECIPE_EPISODES = 300
+"""Training episodes of the recipe in the main job (it also collects 100 demonstration episodes first)."""
+PAPER, RECIPE = "GDMTD3 (paper)", "GDMTD3 + phase obs + demos + BC"
+CAUSAL, ORACLE = "causal controller (ceiling)", "optimiser (oracle)"
 
 
 def main_job_config(episodes: int = MAIN_JOB_EPISODES, seed: int = 0, torch_threads: int | None = None) -> TrainConfig:
-    """``torch_threads``: None keeps :class:`TrainConfig`'s default (a machine setting, not part of the run)."""
+    """The paper's GDMTD3.  ``torch_threads``: None keeps :class:`TrainConfig`'s default (a machine
+    setting, not part of the run)."""
     threads = {} if torch_threads is None else {"torch_threads": torch_threads}
     return TrainConfig(
         algo="gdmtd3", episodes=episodes, seed=seed, eval_every=50, eval_episodes=5, checkpoint_every=25,
@@ -39,55 +51,93 @@ def main_job_config(episodes: int = MAIN_JOB_EPISODES, seed: int = 0, torch_thre
     )
 
 
+def recipe_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads: int | None = None,
+                  demonstrations: int = 100) -> TrainConfig:
+    """The recipe: GDMTD3 on the phase-structure observation, ``demonstrations`` episodes of the causal
+    controller in the replay buffer and behaviour cloning on them (``bc_weight`` 0.4, TD3+BC's alpha = 2.5)."""
+    threads = {} if torch_threads is None else {"torch_threads": torch_threads}
+    return TrainConfig(
+        algo="gdmtd3", episodes=episodes, seed=seed, eval_every=50, eval_episodes=5, checkpoint_every=25,
+        demonstrations=demonstrations, env={"observation": "phase"}, agent={"learning_starts": 1000, "bc_weight": 0.4},
+        **threads,
+    )
+
+
+def _train_time(run_dir: Path) -> float:
+    """s: the run's own training wall time (its last progress row), right on a resumed or finished run too."""
+    return float(read_progress(run_dir)["wall_time_s"][-1])
+
+
 def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_episodes: int = 20,
                  progress: bool = True, optimizer_episodes: int = 2, optimizer_args: dict | None = None,
-                 torch_threads: int | None = None) -> Path:
-    """Train (or resume), evaluate, write the files listed in the module docstring; returns ``out``.
+                 torch_threads: int | None = None, recipe_episodes: int | None = None,
+                 weight_iterations: int = 200, demonstrations: int = 100) -> Path:
+    """Train (or resume) both learners, evaluate, write the files listed in the module docstring; returns ``out``.
 
-    optimizer_episodes: evaluation episodes of the per-step optimiser (about 10 s each at K = 8);
-    every policy's secrecy rate is also given as a fraction of the optimiser's on those episodes.
+    episodes / recipe_episodes: training episodes of the paper's GDMTD3 / the recipe (defaults
+    :data:`MAIN_JOB_EPISODES`, :data:`RECIPE_EPISODES`).  optimizer_episodes: evaluation episodes of the
+    per-step optimiser (about 10 s each at K = 8).  weight_iterations: the strong deployments' per-slot
+    weight optimisation steps.  demonstrations: the recipe's demonstration episodes.
     """
     if not 0 <= optimizer_episodes <= eval_episodes:
         raise ValueError(f"optimizer_episodes must be in [0, eval_episodes={eval_episodes}], got {optimizer_episodes}")
     start = time.perf_counter()
-    cfg = main_job_config(episodes or MAIN_JOB_EPISODES, seed, torch_threads)
-    run_dir = out / "gdmtd3"
-    resume = (run_dir / "config.json").exists()
-    print(f"training GDMTD3 for {cfg.episodes} episodes into {run_dir}" + (" (resuming)" if resume else ""))
-    train(cfg, run_dir, resume=resume, progress=progress)
-    train_time = time.perf_counter() - start
+    runs = {PAPER: (main_job_config(episodes or MAIN_JOB_EPISODES, seed, torch_threads), out / "gdmtd3"),
+            RECIPE: (recipe_config(recipe_episodes or RECIPE_EPISODES, seed, torch_threads, demonstrations),
+                     out / "recipe")}
+    for name, (cfg, run_dir) in runs.items():
+        resume = (run_dir / "config.json").exists()
+        print(f"training {name} for {cfg.episodes} episodes into {run_dir}" + (" (resuming)" if resume else ""))
+        train(cfg, run_dir, resume=resume, progress=progress)
+    train_times = {name: _train_time(run_dir) for name, (_, run_dir) in runs.items()}
 
-    torch.set_num_threads(cfg.torch_threads)
-    env, agent, _ = load_trained(run_dir)
-    gdmtd3_episodes = evaluate(env, lambda o: agent.act(o, explore=False), eval_episodes)
-    summaries = {"GDMTD3": summarise(gdmtd3_episodes)}
-    baselines = evaluate_baselines(cfg.swarm_config(), eval_episodes, seed=seed)
-    summaries.update({name.upper() if name != "random" else "random": s for name, s in baselines.items()})
+    swarm = runs[PAPER][0].swarm_config()
+    summaries: dict[str, dict] = {}
+    per_episode: dict[str, list[dict]] = {}
+    for name, (cfg, run_dir) in runs.items():
+        torch.set_num_threads(cfg.torch_threads)
+        env, agent, _ = load_trained(run_dir)
+        agent.seed_evaluation()
+        per_episode[name] = evaluate(env, lambda o: agent.act(o, explore=False), eval_episodes)
+        summaries[name] = summarise(per_episode[name])
+    torch.set_num_threads(1)  # one swarm per call: one thread is fastest
+    baselines = evaluate_baselines(swarm, eval_episodes, seed=seed, weight_iterations=weight_iterations)
+    summaries.update({POLICY_LABELS[name]: s for name, s in baselines.items()})
+    causal = evaluate_causal(swarm, eval_episodes)
+    summaries[CAUSAL] = summarise(causal)
+    ceiling = summaries[CAUSAL]["secrecy_rate"]["mean"]
+    ceilings = {name: ceiling for name in summaries}
     fractions = ""
     if optimizer_episodes:
-        swarm = cfg.swarm_config()
-        # Evaluation episode i has seed EVAL_SEED_BASE + i for every policy, so the first episodes
-        # of the full evaluation are the optimiser's episodes.
-        on_subset = {"GDMTD3": summarise(gdmtd3_episodes[:optimizer_episodes])}
-        on_subset.update({name.upper() if name != "random" else "random": s for name, s in
-                          evaluate_baselines(swarm, optimizer_episodes, seed=seed).items()})
-        torch.set_num_threads(1)  # one swarm per call: one thread is fastest
-        summaries["optimiser (oracle)"] = on_subset["optimiser (oracle)"] = summarise(
-            evaluate_optimizer(swarm, optimizer_episodes, **(optimizer_args or {})))
-        ceiling = on_subset["optimiser (oracle)"]["secrecy_rate"]["mean"]
-        fractions = (f"Secrecy rate as a fraction of the per-step optimiser's (the oracle ceiling), on the first "
-                     f"{optimizer_episodes} of those episodes: " + ", ".join(
-                         f"{name} {s['secrecy_rate']['mean'] / ceiling:.1%}" for name, s in on_subset.items()) + ".\n\n")
+        # Evaluation episode i has seed EVAL_SEED_BASE + i for every policy, so the optimiser's episodes are
+        # the first ones of everybody's evaluation.
+        summaries[ORACLE] = summarise(evaluate_optimizer(swarm, optimizer_episodes, **(optimizer_args or {})))
+        ceilings[ORACLE] = summarise(causal[:optimizer_episodes])["secrecy_rate"]["mean"]
+        oracle = summaries[ORACLE]["secrecy_rate"]["mean"]
+        subset = {name: summarise(rows[:optimizer_episodes])["secrecy_rate"]["mean"] for name, rows in per_episode.items()}
+        subset[CAUSAL] = ceilings[ORACLE]
+        fractions = (f"On the first {optimizer_episodes} episodes (the oracle's) the secrecy rate as a fraction of the "
+                     f"per-step optimiser's: " + ", ".join(f"{name} {v / oracle:.1%}" for name, v in subset.items())
+                     + ".\n\n")
 
-    table = format_table(summaries)
+    laa = summaries["LAA"]
+    goals = "".join(
+        f"- {name}: secrecy {summaries[name]['secrecy_rate']['mean'] / laa['secrecy_rate']['mean']:.2f}x LAA's, energy "
+        f"{summaries[name]['energy_j']['mean']:.0f} J against LAA's {laa['energy_j']['mean']:.0f} J, "
+        f"{summaries[name]['collisions']['mean']:.2f} collisions per episode (LAA {laa['collisions']['mean']:.2f}).\n"
+        for name in runs)
+    table = format_table(summaries, ceiling=ceilings)
     total_time = time.perf_counter() - start
     md = (
-        f"# Main job: GDMTD3 vs deployment strategies\n\n"
-        f"Default scenario (K = {cfg.swarm_config().num_uavs}, N = {env.config.episode_length} slots), GDMTD3 trained "
-        f"for {cfg.episodes} episodes (seed {seed}); every policy evaluated on the same {eval_episodes} "
-        f"seeded episodes (the optimiser on the first {optimizer_episodes}). Mean ± std over episodes.\n\n"
-        f"{table}\n\n{fractions}"
-        f"Training took {train_time:.0f} s, the whole job {total_time:.0f} s.\n"
+        f"# Main job: learned swarms against the deployments and the ceilings\n\n"
+        f"Default scenario (K = {swarm.num_uavs}, N = {swarm.episode_length} slots). {PAPER} trained for "
+        f"{runs[PAPER][0].episodes} episodes, {RECIPE} for {runs[RECIPE][0].episodes} (seed {seed}); every policy "
+        f"evaluated on the same {eval_episodes} seeded episodes (the oracle on the first {optimizer_episodes}). "
+        f"Mean ± std over episodes; \"of causal ceiling\" is the mean secrecy rate over the causal controller's on "
+        f"the same episodes.\n\n{table}\n\n{fractions}"
+        f"Goals of the project (K = 8, deterministic policies):\n{goals}\n"
+        f"Training took {train_times[PAPER]:.0f} s ({PAPER}) and {train_times[RECIPE]:.0f} s ({RECIPE}); "
+        f"this call took {total_time:.0f} s.\n"
     )
     atomic_write_text(out / "results.md", md)
     buf = io.StringIO()
@@ -96,33 +146,39 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
     for name, s in summaries.items():
         for metric, v in s.items():
             writer.writerow([name, metric, f"{v['mean']:.6g}", f"{v['std']:.6g}"])
+        writer.writerow([name, "fraction_of_causal", f"{s['secrecy_rate']['mean'] / ceilings[name]:.6g}", ""])
     atomic_write_text(out / "results.csv", buf.getvalue())
-    write_json(out / "results.json", {"config": cfg.to_dict(), "eval_episodes": eval_episodes,
-                                      "train_time_s": train_time, "metrics": summaries})
-    _plot_training(run_dir, out / "curves.png")
+    write_json(out / "results.json", {"configs": {name: cfg.to_dict() for name, (cfg, _) in runs.items()},
+                                      "eval_episodes": eval_episodes, "optimizer_episodes": optimizer_episodes,
+                                      "train_time_s": train_times, "call_time_s": total_time,
+                                      "causal_ceiling": ceiling, "metrics": summaries})
+    _plot_training({name: run_dir for name, (_, run_dir) in runs.items()}, out / "curves.png")
     plot_comparison(summaries, out / "comparison.png")
     print(table)
     if fractions:
         print("\n" + fractions.strip())
-    print(f"\nresults in {out}/: results.md, results.csv, results.json, curves.png, comparison.png "
-          f"(run folder {run_dir}); total {total_time:.0f} s")
+    print("\n" + goals.strip())
+    print(f"\nresults in {out}/: results.md, results.csv, results.json, curves.png, comparison.png; "
+          f"this call {total_time:.0f} s")
     return out
 
 
-def _plot_training(run_dir: Path, out_png: Path) -> None:
-    data = read_progress(run_dir)
+def _plot_training(run_dirs: dict[str, Path], out_png: Path) -> None:
     fig = figure(11.0, 3.4)
-    for i, (key, label) in enumerate([("reward", "reward per episode"),
-                                      ("secrecy_rate", "secrecy rate per step (bps/Hz)"),
-                                      ("energy_j", "energy per step (J)")]):
-        ax = fig.add_subplot(1, 3, i + 1)
-        ax.plot(data["episode"], data[key], color="tab:blue", alpha=0.25, lw=0.8)
-        ax.plot(data["episode"], smooth(data[key], 20), color="tab:blue", lw=1.5)
-        ax.set_xlabel("episode")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
+    axes = [fig.add_subplot(1, 3, i + 1) for i in range(3)]
+    for (name, run_dir), color in zip(run_dirs.items(), ("tab:blue", "tab:orange")):
+        data = read_progress(run_dir)
+        for ax, (key, label) in zip(axes, [("reward", "reward per episode"),
+                                           ("secrecy_rate", "secrecy rate per step (bps/Hz)"),
+                                           ("energy_j", "energy per step (J)")]):
+            ax.plot(data["episode"], data[key], color=color, alpha=0.2, lw=0.8)
+            ax.plot(data["episode"], smooth(data[key], 20), color=color, lw=1.5, label=name)
+            ax.set_xlabel("episode")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out_png)
 
 
-__all__ = ["MAIN_JOB_EPISODES", "main_job_config", "run_main_job"]
+__all__ = ["MAIN_JOB_EPISODES", "RECIPE_EPISODES", "main_job_config", "recipe_config", "run_main_job"]
