@@ -74,10 +74,14 @@ def test_experiment_end_to_end_on_a_tiny_budget(name, tmp_path, capsys):
         rows = list(csv.DictReader(fh))
     md = (out / "summary.md").read_text()
     if name == "deployments":
-        assert [r["policy"] for r in rows] == ["gdmtd3", "random", "laa", "paa", "caa", "optimizer"]
+        assert [r["policy"] for r in rows] == ["gdmtd3", "random", "laa", "paa", "caa", "endfire_binomial",
+                                               "line_opt", "grid_opt", "cube_opt", "causal", "optimizer"]
         assert float(rows[-1]["fraction_of_optimizer"]) == pytest.approx(1.0)
         assert all(r["fraction_of_optimizer"] != "" for r in rows)
-        assert "secrecy / optimiser" in md
+        causal = {r["policy"]: float(r["fraction_of_causal"]) for r in rows}
+        assert causal["causal"] == pytest.approx(1.0)
+        assert "secrecy / optimiser" in md and "secrecy / causal ceiling" in md
+        assert len(list(out.glob("causal-*.json"))) == 2  # all evaluation episodes, and the optimiser's subset
     else:
         assert len(rows) == len(RUNS[name]) and all(r["finished"] == "1" for r in rows)
         # Every learned group against the optimiser of its own scenario (uavs: one per K).
@@ -86,7 +90,10 @@ def test_experiment_end_to_end_on_a_tiny_budget(name, tmp_path, capsys):
             ratio = float(r["secrecy_on_optimizer_episodes"]) / float(r["optimizer_secrecy"])
             assert float(r["fraction_of_optimizer"]) == pytest.approx(ratio, rel=1e-4)  # 6 digits in the CSV
         assert len(list(out.glob("optimizer-*.json"))) == (2 if name == "uavs" else 1)
-        assert "secrecy / optimiser" in md
+        assert "secrecy / optimiser" in md and "secrecy / causal" in md
+        for r in rows:  # the causal ceiling of the group's own scenario and evaluation episodes
+            assert float(r["fraction_of_causal"]) == pytest.approx(
+                float(r["secrecy_rate_mean"]) / float(r["causal_secrecy"]), rel=1e-4)
     for run in report["runs"]:
         saved = json.loads((out / "runs" / run["name"] / "config.json").read_text())
         assert saved["episodes"] == 3 and saved["env"]["episode_length"] == 5

@@ -46,7 +46,8 @@ def test_train_eval_plot_baselines_in_a_subprocess(tmp_path):
     assert main(["baselines", "--uavs", "2", "--set", "env.episode_length=5", "--episodes", "2",
                  "--out", str(tmp_path / "base")]) == 0
     base = json.loads((tmp_path / "base" / "baselines.json").read_text())
-    assert set(base["metrics"]) == {"random", "laa", "paa", "caa"}
+    assert set(base["metrics"]) == {"random", "laa", "paa", "caa", "endfire_binomial", "line_opt", "grid_opt",
+                                    "cube_opt", "causal"}
 
 
 def test_resume_continues_counters_and_appends_to_the_log(tmp_path):

@@ -121,6 +121,7 @@ def compare(settings: list[str], algos: list[str], seeds: list[int], uavs: int, 
 
     runs = [run_summary(spec, result) for spec, result in zip(specs, results)]
     groups = _group_summaries(runs, settings, algos)
+    _add_causal_ceiling(groups, runs, out)
     window = window or max(1, min(50, episodes // 20))
     out.mkdir(parents=True, exist_ok=True)
     pngs = [str(_plot_metric(runs, settings, algos, metric, window, out)) for metric in METRICS]
@@ -181,6 +182,23 @@ def _group_summaries(runs: list[dict[str, Any]], settings: Sequence[str], algos:
     return groups
 
 
+def _add_causal_ceiling(groups: list[dict[str, Any]], runs: list[dict[str, Any]], out: Path) -> None:
+    """Per group: ``causal_secrecy``, the causal controller on the runs' evaluation episodes (the ceiling
+    without an oracle, cached in ``out``), and ``fraction_of_causal``, the group's secrecy rate over it."""
+    from train.experiment_report import causal_reference
+    from train.loop import load_run_config
+
+    for g in groups:
+        g["causal_secrecy"] = g["fraction_of_causal"] = None
+        done = [r for r in runs if r["setting"] == g["setting"] and r["algo"] == g["algo"] and r["final"] is not None]
+        if not done:
+            continue
+        cfg = load_run_config(done[0]["run_dir"])
+        ceiling = causal_reference(cfg.swarm_config(), cfg.eval_episodes, out)["secrecy_rate"]["mean"]
+        g["causal_secrecy"] = ceiling
+        g["fraction_of_causal"] = g["secrecy_rate"]["mean"] / ceiling if ceiling > 0 else None
+
+
 def cell(stat: Mapping[str, float] | None) -> str:
     return "n/a" if stat is None else f"{stat['mean']:.3f} ± {stat['std']:.3f}"
 
@@ -191,14 +209,17 @@ def results_markdown(report: Mapping[str, Any]) -> str:
         "# Comparison of settings and algorithms", "",
         f"K = {report['uavs']} UAVs, {report['episodes']} training episodes per run, seeds "
         f"{', '.join(map(str, report['seeds']))}. Final evaluation (last row of each run's eval.csv), "
-        "mean ± std over seeds; wall time is the sum of the runs' training times.", "",
-        "| setting/algo | seeds | secrecy rate | energy (J) | reward | wall time (s) |",
-        "|---|---|---|---|---|---|",
+        "mean ± std over seeds; wall time is the sum of the runs' training times; \"of causal ceiling\" is "
+        "the secrecy rate over the causal controller's on the same evaluation episodes.", "",
+        "| setting/algo | seeds | secrecy rate | energy (J) | reward | wall time (s) | of causal ceiling |",
+        "|---|---|---|---|---|---|---|",
     ]
     for g in report["groups"]:
         seeds = f"{g['finished']}/{g['seeds']}"
+        frac = g.get("fraction_of_causal")
         lines.append(f"| {g['setting']}/{g['algo']} | {seeds} | {cell(g['secrecy_rate'])} | "
-                     f"{cell(g['energy_j'])} | {cell(g['reward'])} | {g['wall_time_s']:.1f} |")
+                     f"{cell(g['energy_j'])} | {cell(g['reward'])} | {g['wall_time_s']:.1f} | "
+                     f"{'n/a' if frac is None else f'{frac:.1%}'} |")
     lines += ["", *runs_markdown(report["runs"])]
     lines += ["", f"Total training wall time {report['total_train_wall_time_s']:.1f} s over {len(report['runs'])} "
               f"runs; this call took {report['this_call_wall_time_s']:.1f} s ({report['backend']} backend, "
@@ -230,10 +251,13 @@ def _groups_csv(groups: Sequence[Mapping[str, Any]]) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf)
     writer.writerow(["setting", "algo", "seeds", "finished"]
-                    + [f"{m}_{s}" for m in METRICS for s in ("mean", "std")] + ["wall_time_s"])
+                    + [f"{m}_{s}" for m in METRICS for s in ("mean", "std")]
+                    + ["wall_time_s", "causal_secrecy", "fraction_of_causal"])
     for g in groups:
         stats = [("" if g[m] is None else f"{g[m][s]:.6g}") for m in METRICS for s in ("mean", "std")]
-        writer.writerow([g["setting"], g["algo"], g["seeds"], g["finished"], *stats, f"{g['wall_time_s']:.3f}"])
+        causal = [("" if g.get(k) is None else f"{g[k]:.6g}") for k in ("causal_secrecy", "fraction_of_causal")]
+        writer.writerow([g["setting"], g["algo"], g["seeds"], g["finished"], *stats, f"{g['wall_time_s']:.3f}",
+                         *causal])
     return buf.getvalue()
 
 

@@ -200,7 +200,8 @@ def deployments_report(group, runs: Mapping[str, dict[str, Any]], optimizer_epis
     for pname, s in policies.items():
         ref = on_subset.get("optimizer")
         s["fraction_of_optimizer"] = (on_subset[pname] / ref) if ref and pname in on_subset else None
-        s.setdefault("fraction_of_causal", None)
+    if n_opt:  # the optimiser ran only the first n_opt episodes: its causal fraction is taken there
+        policies["optimizer"]["fraction_of_causal"] = on_subset["optimizer"] / on_subset["causal"]
 
     report["eval_episodes"], report["optimizer_episodes"] = episodes, n_opt
     report["figures"] = [str(plot_comparison(policies, out / "deployments.png"))]
