@@ -100,6 +100,24 @@ class _MultiAgentBase:
     def _warming_up(self) -> bool:
         return self.env_steps < self.cfg.learning_starts
 
+    @property
+    def has_demonstrations(self) -> bool:
+        return bool(getattr(self, "_demos", None))
+
+    def _bc(self) -> bool:
+        return self.cfg.bc_weight > 0 and self.has_demonstrations
+
+    def _demo_rows(self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: Any):
+        """Demonstrated transitions as ``(state, obs, action (N, K, A), reward (N,), next_state, next_obs, done (N,))``."""
+        state, obs, _ = self._split(observation)
+        next_state, next_obs, _ = self._split(next_observation)
+        n = obs.shape[0]
+        if n == 0:
+            raise ValueError(f"{type(self).__name__}.add_demonstrations: no transitions given")
+        reward = np.asarray(reward, dtype=np.float32).reshape(n, -1).mean(axis=1)
+        return (state, obs, np.asarray(action, dtype=np.float32).reshape(n, self.num_agents, self.act_dim), reward,
+                next_state, next_obs, np.asarray(terminated, dtype=np.float32).reshape(n))
+
     def _random_actions(self, n: int) -> np.ndarray:
         return self.rng.uniform(-1.0, 1.0, (n, self.num_agents, self.act_dim)).astype(np.float32)
 
@@ -139,6 +157,8 @@ class CTDETD3(_MultiAgentBase):
         self.schedule = UpdateSchedule(updates_per_step, "CTDETD3")
         self.buffer = ReplayBuffer(state_dim + k * obs_dim, k * act_dim, cfg.buffer_capacity, seed=seed,
                                    device=self.device, reward_dim=k if per_agent_reward else 1)
+        self._demos: ReplayBuffer | None = None
+        self._seed = seed
         self.num_updates = 0
 
     # ----------------------------------------------------------------- acting
@@ -176,8 +196,27 @@ class CTDETD3(_MultiAgentBase):
         self.env_steps += n
         if len(self.buffer) < max(self.cfg.learning_starts, self.cfg.batch_size):
             return {}
-        return mean_metrics([self.update(self.buffer.sample(self.cfg.batch_size))
+        bs = self.cfg.batch_size
+        return mean_metrics([self.update(self.buffer.sample(bs), self._demos.sample(bs) if self._bc() else None)
                              for _ in range(self.schedule.due(n))])
+
+    def add_demonstrations(self, observation: Any, action: Any, reward: Any, next_observation: Any,
+                           terminated: Any) -> None:
+        """Store demonstrated transitions (``observation = (state (N, S), obs (N, K, D))``, the team reward):
+        in the replay buffer (DDPGfD) and in a buffer of their own that the behaviour-cloning term
+        (``bc_weight > 0``) samples; not counted as env steps.  Team-reward critics only."""
+        if self.per_agent_reward:
+            raise ValueError("CTDETD3.add_demonstrations: demonstrations carry the team reward, not difference rewards")
+        state, obs, action, reward, next_state, next_obs, done = self._demo_rows(
+            observation, action, reward, next_observation, terminated)
+        n = obs.shape[0]
+        rows = (np.concatenate([state, obs.reshape(n, -1)], 1), action.reshape(n, -1), reward,
+                np.concatenate([next_state, next_obs.reshape(n, -1)], 1), done)
+        self.buffer.add(*rows)
+        if self._demos is None:
+            self._demos = ReplayBuffer(self.buffer.obs_dim, self.buffer.act_dim, n, seed=self._seed + 7919,
+                                       device=self.device)
+        self._demos.add(*rows)
 
     # --------------------------------------------------------------- learning
     def _unpack(self, flat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -192,7 +231,9 @@ class CTDETD3(_MultiAgentBase):
         ids = self.actors.agent_ids
         return torch.cat([state.unsqueeze(0).expand(k, b, -1), ids[:, None, :].expand(k, b, k)], -1).reshape(k * b, -1)
 
-    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+    def update(self, batch: dict[str, torch.Tensor], demo: dict[str, torch.Tensor] | None = None) -> dict[str, float]:
+        """One critic step; every ``policy_delay`` calls an actor step (with the behaviour-cloning term on
+        ``demo``, a batch of demonstrated rows, when ``bc_weight > 0``) and the soft target update."""
         cfg, k = self.cfg, self.num_agents
         state, obs = self._unpack(batch["obs"])
         next_state, next_obs = self._unpack(batch["next_obs"])
@@ -210,14 +251,17 @@ class CTDETD3(_MultiAgentBase):
         info = critic_step(self.critic, self.critic_opt, self._critic_input(state), action.repeat(reps, 1), y)
         self.num_updates += 1
         if self.num_updates % cfg.policy_delay == 0:
-            info["actor_loss"] = self.actor_step(state, obs, action, range(k))
+            info["actor_loss"] = self.actor_step(state, obs, action, range(k), demo=demo, info=info)
             with torch.no_grad():
                 torch._foreach_lerp_(self._target, self._online, cfg.tau)
         return info
 
     def actor_step(self, state: torch.Tensor, obs: torch.Tensor, action: torch.Tensor,
-                   agents: Sequence[int]) -> float:
-        """One actor step for ``agents``: agent i ascends ``Q1(s, a_-i from the batch, pi_i(o_i))``.
+                   agents: Sequence[int], demo: dict[str, torch.Tensor] | None = None,
+                   info: dict[str, float] | None = None) -> float:
+        """One actor step for ``agents``: agent i ascends ``Q1(s, a_-i from the batch, pi_i(o_i))``
+        (with ``demo`` and ``bc_weight > 0``: ``-Q / mean|Q| + bc_weight * mean (pi(o_d) - a_d)^2``, as
+        :class:`agents.td3.TD3`; ``bc_loss`` goes into ``info``).
 
         Returns the mean actor loss.  Without sharing, only the listed agents'
         networks receive gradients and optimiser steps.
@@ -234,8 +278,17 @@ class CTDETD3(_MultiAgentBase):
                 q = self.critic.q1(torch.cat([state, ids], -1), joint.reshape(b, k * a_dim))
             else:
                 q = self.critic.q1(state, joint.reshape(b, k * a_dim))
-            losses.append(-q.mean())
+            use_bc = demo is not None and self.cfg.bc_weight > 0
+            losses.append(-q.mean() / q.abs().mean().detach().clamp(min=1e-6) if use_bc else -q.mean())
         loss = torch.stack(losses).mean()
+        if demo is not None and self.cfg.bc_weight > 0:
+            _, d_obs = self._unpack(demo["obs"].to(self.device))
+            d_act = demo["action"].to(self.device).reshape(-1, k, a_dim)
+            pi_d = self.actors(d_obs, generator=self.generator)
+            bc = ((pi_d[:, agents] - d_act[:, agents]) ** 2).mean()
+            loss = loss + self.cfg.bc_weight * bc
+            if info is not None:
+                info["bc_loss"] = bc.item()
         params = [p for g in ([0] if self.actors.share else agents) for p in self.actors.agent_parameters(g)]
         grads = torch.autograd.grad(loss, params)  # no critic gradients are computed or left behind
         for p, g in zip(params, grads):
@@ -257,6 +310,8 @@ class CTDETD3(_MultiAgentBase):
         }
         if include_buffer:
             sd["buffer"] = self.buffer.state_dict()
+        if self._demos is not None:
+            sd["demos"] = self._demos.state_dict()
         return sd
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
@@ -273,6 +328,10 @@ class CTDETD3(_MultiAgentBase):
         self.schedule.load_state_dict(sd.get("update_schedule"))
         if "buffer" in sd:
             self.buffer.load_state_dict(sd["buffer"])
+        if "demos" in sd:
+            self._demos = ReplayBuffer(self.buffer.obs_dim, self.buffer.act_dim, int(sd["demos"]["capacity"]),
+                                       seed=self._seed + 7919, device=self.device)
+            self._demos.load_state_dict(sd["demos"])
 
 
 class IndependentTD3(_MultiAgentBase):
@@ -297,6 +356,29 @@ class IndependentTD3(_MultiAgentBase):
         self.buffers = [ReplayBuffer(in_dim, act_dim, cfg.buffer_capacity, seed=seed + 7919 * i) for i in range(n)]
         self.schedules = [UpdateSchedule(updates_per_step, "IndependentTD3") for _ in range(n)]
         self._ids = np.eye(num_agents, dtype=np.float32)
+        self._demos: list[ReplayBuffer] | None = None
+        self._seed = seed
+
+    def add_demonstrations(self, observation: Any, action: Any, reward: Any, next_observation: Any,
+                           terminated: Any) -> None:
+        """Store demonstrated transitions (``observation = (state (N, S), obs (N, K, D))``, the team reward)
+        as every UAV's own rows: in its learner's replay buffer and in a demonstration buffer that the
+        behaviour-cloning term (``bc_weight > 0``) samples; not counted as env steps."""
+        _, obs, action, reward, _, next_obs, done = self._demo_rows(observation, action, reward, next_observation,
+                                                                      terminated)
+        n, k = obs.shape[0], self.num_agents
+        x, nx = self._inputs(obs), self._inputs(next_obs)
+        if self.share:
+            per_learner = [(x.reshape(n * k, -1), action.reshape(n * k, -1), np.repeat(reward, k),
+                            nx.reshape(n * k, -1), np.repeat(done, k))]
+        else:
+            per_learner = [(x[:, i], action[:, i], reward, nx[:, i], done) for i in range(k)]
+        if self._demos is None:
+            self._demos = [ReplayBuffer(b.obs_dim, b.act_dim, len(rows[0]), seed=self._seed + 7919 * i + 1)
+                           for i, (b, rows) in enumerate(zip(self.buffers, per_learner))]
+        for buffer, demos, rows in zip(self.buffers, self._demos, per_learner):
+            buffer.add(*rows)
+            demos.add(*rows)
 
     @property
     def num_updates(self) -> int:
@@ -342,9 +424,12 @@ class IndependentTD3(_MultiAgentBase):
                 self.buffers[i].add(x[:, i], action[:, i], rewards[:, i], nx[:, i], done[:, i])
         self.env_steps += n
         infos = []
-        for learner, buffer, schedule in zip(self.learners, self.buffers, self.schedules):
-            if len(buffer) >= max(self.cfg.batch_size, self.cfg.learning_starts * (k if self.share else 1)):
-                infos += [learner.update(buffer.sample(self.cfg.batch_size)) for _ in range(schedule.due(n))]
+        bs = self.cfg.batch_size
+        demos = self._demos if self._bc() else [None] * len(self.learners)
+        for learner, buffer, schedule, demo in zip(self.learners, self.buffers, self.schedules, demos):
+            if len(buffer) >= max(bs, self.cfg.learning_starts * (k if self.share else 1)):
+                infos += [learner.update(buffer.sample(bs), demo.sample(bs) if demo is not None else None)
+                          for _ in range(schedule.due(n))]
         return mean_metrics(infos) if infos else {}
 
     def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
@@ -353,6 +438,8 @@ class IndependentTD3(_MultiAgentBase):
                               "update_schedules": [s.state_dict() for s in self.schedules]}
         if include_buffer:
             sd["buffers"] = [b.state_dict() for b in self.buffers]
+        if self._demos is not None:
+            sd["demos"] = [d.state_dict() for d in self._demos]
         return sd
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
@@ -364,6 +451,11 @@ class IndependentTD3(_MultiAgentBase):
             schedule.load_state_dict(ssd)
         for buffer, bsd in zip(self.buffers, sd.get("buffers", [])):
             buffer.load_state_dict(bsd)
+        if "demos" in sd:
+            self._demos = [ReplayBuffer(b.obs_dim, b.act_dim, int(dsd["capacity"]), seed=self._seed + 7919 * i + 1)
+                           for i, (b, dsd) in enumerate(zip(self.buffers, sd["demos"]))]
+            for demos, dsd in zip(self._demos, sd["demos"]):
+                demos.load_state_dict(dsd)
 
 
 MULTI_AGENT_ALGORITHMS = ("gdmtd3", "td3")

@@ -69,6 +69,11 @@ class SwarmArrayEnv:
             rewards = outcome.difference_rewards[0].copy()
         return self._observe(), rewards, False, self._episode.truncated, info
 
+    def joint_state(self):
+        """``(positions (K, 3) m, weights (K,), eve_position (3,) m)`` of the current slot (for reference
+        controllers; no agent observes it)."""
+        return self._episode.joint_state()
+
     def close(self) -> None:
         self._episode.close()
 

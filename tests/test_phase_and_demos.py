@@ -143,8 +143,35 @@ def test_train_with_demonstrations_and_resume_does_not_add_them_twice(tmp_path):
     assert len(agent.demos) == 5
 
 
+@pytest.mark.parametrize("setting", ["ctde", "independent"])
+@pytest.mark.parametrize("share", [True, False])
+def test_multi_agent_learners_take_demonstrations_and_clone_them(setting, share, tmp_path):
+    cfg = SwarmConfig(num_uavs=2, episode_length=8)
+    demos = causal_demonstrations(cfg, 2, seed=0, setting=setting)
+    state, agent_obs = demos["obs"]
+    assert state.shape == (16, state_dim(2)) and agent_obs.shape == (16, 2, obs_dim(2))
+    assert demos["action"].shape == (16, 2, 4)
+    from agents.multi_agent import make_multi_agent
+    agent = make_multi_agent(setting, "td3", 2, obs_dim(2), state_dim(2), 4, seed=0, share=share,
+                             overrides={"learning_starts": 0, "batch_size": 16, "bc_weight": 20.0})
+    agent.add_demonstrations(demos["obs"], demos["action"], demos["reward"], demos["next_obs"], demos["terminated"])
+    assert agent.has_demonstrations and agent.env_steps == 0
+    losses = []
+    for t in range(300):
+        i = t % 16
+        info = agent.observe((state[i], agent_obs[i]), demos["action"][i], demos["reward"][i],
+                             (demos["next_obs"][0][i], demos["next_obs"][1][i]), False, False)
+        if "bc_loss" in info:
+            losses.append(info["bc_loss"])
+    assert losses and losses[-1] < 0.5 * losses[0]
+    clone = make_multi_agent(setting, "td3", 2, obs_dim(2), state_dim(2), 4, seed=0, share=share,
+                             overrides={"learning_starts": 0, "batch_size": 16, "bc_weight": 20.0})
+    clone.load_state_dict(agent.state_dict())
+    assert clone.has_demonstrations
+
+
 @pytest.mark.parametrize("changes, message", [
-    ({"setting": "ctde", "algo": "td3"}, "needs setting='flat'"),
+    ({"setting": "ctde", "algo": "td3", "reward": "difference"}, "reward='shared'"),
     ({"env": {"action_mode": "position"}}, "action_mode='velocity'"),
     ({"algo": "ppo"}, "off-policy"),
     ({"demonstrations": -1}, "demonstrations must be >= 0"),

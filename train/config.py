@@ -54,7 +54,8 @@ class TrainConfig:
     demonstrations: episodes of the causal reference controller
         (:class:`swarm_env.controllers.causal.CausalController`) given to the agent before training, on
         seeds of their own (:func:`train.demonstrations.demonstration_seed`): DDPGfD-style in the replay buffer,
-        and what ``agent.bc_weight > 0`` clones (flat setting, velocity mode, off-policy algorithms).
+        and what ``agent.bc_weight > 0`` clones (any setting with the shared reward, velocity mode,
+        off-policy algorithms).
     env: overrides of SwarmConfig fields.  agent: overrides of hyper-parameters.
     """
 
@@ -109,8 +110,9 @@ class TrainConfig:
             raise ConfigError(f"save_buffer must be true or false, got {self.save_buffer!r}")
         swarm = self.swarm_config()  # validates the env table now, not mid-run
         if self.demonstrations:
-            if self.setting != "flat":
-                raise ConfigError(f"demonstrations={self.demonstrations} needs setting='flat', got {self.setting!r}")
+            if self.reward != "shared":
+                raise ConfigError(f"demonstrations={self.demonstrations} carry the team reward: they need "
+                                  f"reward='shared', got {self.reward!r}")
             if swarm.action_mode != "velocity":
                 raise ConfigError(f"demonstrations={self.demonstrations} needs env.action_mode='velocity' (the causal "
                                   f"controller's), got {swarm.action_mode!r}")

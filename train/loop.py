@@ -226,7 +226,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     if cfg.demonstrations and not agent.has_demonstrations:
         from train.demonstrations import causal_demonstrations
 
-        demos = causal_demonstrations(swarm, cfg.demonstrations, seed=cfg.seed)
+        demos = causal_demonstrations(swarm, cfg.demonstrations, seed=cfg.seed, setting=cfg.setting)
         agent.add_demonstrations(demos["obs"], demos["action"], demos["reward"], demos["next_obs"],
                                  demos["terminated"])
     scalars = Scalars(run_dir / "tensorboard")
