@@ -42,7 +42,7 @@ def main() -> None:
     xt, yt = torch.as_tensor(test["obs"]), torch.as_tensor(test["action"])
     actor = MLPActor(x.shape[1], y.shape[1], (args.hidden, args.hidden))
     opt = torch.optim.Adam(actor.parameters(), lr=1e-3)
-    scale = np.tile([cfg.max_speed_horizontal] * 2 + [cfg.max_speed_vertical], cfg.num_uavs) * cfg.slot_duration
+    scale = np.tile([cfg.max_speed_horizontal] * 2 + [cfg.max_speed_vertical, 0.0], cfg.num_uavs) * cfg.slot_duration
     steady = np.tile(np.arange(cfg.episode_length) >= 3, args.test_episodes)
     print(f"demonstrations: {len(x)} training rows, {len(xt)} held-out rows ({time.perf_counter() - t0:.0f} s)")
     print("| steps | train MSE | held-out RMS move error, m (x, y, z) | held-out RMS, m |\n|---|---|---|---|")
