@@ -215,6 +215,16 @@ class SwarmConfig:
         """Plain-python mapping of every field."""
         return dataclasses.asdict(self)
 
+    def with_overrides(self, overrides: Mapping[str, Any], owner: str) -> "SwarmConfig":
+        """A copy with the keyword arguments ``overrides`` of ``owner`` (e.g. ``"FlatSwarmEnv.__init__"``)
+        applied: an unknown name raises ``TypeError`` in Python's own wording (what callers such as
+        TorchRL's ``GymEnv`` expect of a constructor), a bad value ``ValueError``."""
+        known = {f.name for f in fields(self)}
+        for name in overrides:
+            if name not in known:
+                raise TypeError(f"{owner}() got an unexpected keyword argument {name!r}")
+        return self.from_dict({**self.to_dict(), **overrides}) if overrides else self
+
 
 _POSITIVE = (
     "slot_duration", "max_speed_horizontal", "max_speed_vertical", "carrier_frequency",

@@ -25,7 +25,8 @@ class FlatSwarmEnv(gymnasium.Env):
     ``gain_bs``, ``gain_eve``, ``energy_j``, ``collisions``, ``out_of_area``)
     and ``penalty`` (the swarm's r_P), plain floats.
     Keyword arguments other than ``config`` and ``render_mode`` override
-    :class:`SwarmConfig` fields, so ``gymnasium.make("SwarmCB-Flat-v0", num_uavs=4)`` works.
+    :class:`SwarmConfig` fields, so ``gymnasium.make("SwarmCB-Flat-v0", num_uavs=4)`` works; an unknown
+    name raises ``TypeError`` (``got an unexpected keyword argument``), a bad value ``ValueError``.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 5}
@@ -33,8 +34,7 @@ class FlatSwarmEnv(gymnasium.Env):
     def __init__(self, config: SwarmConfig | None = None, render_mode: str | None = None, **overrides: Any):
         super().__init__()
         config = config if config is not None else SwarmConfig()
-        if overrides:
-            config = SwarmConfig.from_dict({**config.to_dict(), **overrides})
+        config = config.with_overrides(overrides, "FlatSwarmEnv.__init__")
         self._episode = SingleEpisode(config, render_mode)
         self.config: SwarmConfig = config
         self.render_mode = render_mode

@@ -38,6 +38,7 @@ class _BatchedSwarm:
         self.num_envs = num_envs
         self.sim = SwarmSimulator(config, num_envs)
         self._needs_reset = np.ones(num_envs, dtype=bool)
+        self.closed = False
 
     def _seeds(self, seed: int | Sequence[int] | None) -> list[int | None]:
         if seed is None:
@@ -70,7 +71,8 @@ class _BatchedSwarm:
         return infos
 
     def close(self, **kwargs: Any) -> None:
-        """Nothing to release (no renderer, no subprocess)."""
+        """Nothing to release (no renderer, no subprocess); ``closed`` becomes True, as gymnasium's vector envs'."""
+        self.closed = True
 
     def _reset(self, seed) -> dict[str, np.ndarray]:
         self._reset_envs(np.arange(self.num_envs), self._seeds(seed))
@@ -106,8 +108,7 @@ class SwarmVectorEnv(_BatchedSwarm, VectorEnv):
 
     def __init__(self, config: SwarmConfig | None = None, num_envs: int = 1, **overrides: Any) -> None:
         config = config if config is not None else SwarmConfig()
-        if overrides:
-            config = SwarmConfig.from_dict({**config.to_dict(), **overrides})
+        config = config.with_overrides(overrides, "SwarmVectorEnv.__init__")
         _BatchedSwarm.__init__(self, config, num_envs)
         k = config.num_uavs
         self.single_observation_space = spaces.Box(-1.0, 1.0, (state_dim(k, self.config.observation),), np.float32)

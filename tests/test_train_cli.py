@@ -136,3 +136,44 @@ def test_benchmarks_quick_writes_valid_json(tmp_path):
     assert {"gain", "env", "vec", "scale", "update", "memory"} <= set(data)
     assert data["vec"]["B=1024_env_steps_per_s"] > 0 and data["update"]["gdmtd3_updates_per_s"] > 0
     assert "| benchmark | measured | target |" in res.stdout
+
+
+def test_new_user_errors_are_one_line_and_name_what_differs(tmp_path, capsys):
+    import gymnasium
+
+    import swarm_env  # noqa: F401 - registers SwarmCB-Flat-v0
+    from swarm_env import FlatSwarmEnv
+    from swarm_env.vector import SwarmVectorEnv
+
+    # Unknown constructor keywords are TypeErrors in Python's wording (TorchRL's GymEnv relies on it).
+    with pytest.raises(TypeError, match="unexpected keyword argument 'frameskip'"):
+        FlatSwarmEnv(frameskip=4)
+    with pytest.raises(TypeError, match="unexpected keyword argument 'frameskip'"):
+        SwarmVectorEnv(num_envs=2, frameskip=4)
+    with pytest.raises(ValueError, match="num_uavs"):
+        FlatSwarmEnv(num_uavs=0)
+    vec = gymnasium.make_vec("SwarmCB-Flat-v0", num_envs=3, num_uavs=2)
+    assert isinstance(vec, SwarmVectorEnv) and not vec.closed
+    vec.close()
+    assert vec.closed
+    # Resuming with another swarm names the field and both values.
+    run = tmp_path / "run"
+    assert main(["train", "--algo", "td3", "--episodes", "1", "--out", str(run)] + TINY) == 0
+    capsys.readouterr()
+    assert main(["train", "--uavs", "3", "--resume", str(run), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "env.num_uavs: 3 given, 2 in the run" in err and len(err.strip().splitlines()) == 1
+    # A budget that ends before learning starts says so.
+    assert main(["train", "--algo", "td3", "--episodes", "1", "--uavs", "2", "--set", "env.episode_length=5",
+                 "--no-progress", "--out", str(tmp_path / "short")]) == 0
+    assert "will never update its networks" in capsys.readouterr().out
+
+
+def test_ctrl_c_prints_one_line_saying_how_to_resume(monkeypatch, tmp_path, capsys):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("train.loop.train", interrupted)
+    code = main(["train", "--algo", "td3", "--episodes", "1", "--out", str(tmp_path / "r")] + TINY)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 130 and len(err) == 1 and "--resume" in err[0] and str(tmp_path / "r") in err[0]

@@ -240,6 +240,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
+    except KeyboardInterrupt:
+        out = getattr(args, "resume", None) or getattr(args, "out", None)
+        how = f"; continue with --resume {out}" if out and args.command in ("train", "run") else ""
+        if args.command == "run" and out:
+            how = f"; run the same command again to resume {out}"
+        print(f"swarmcb: interrupted{how} (the last checkpoint is kept)", file=sys.stderr)
+        return 130
     except ConfigError as exc:
         print(f"swarmcb: error: {exc}", file=sys.stderr)
         return 2

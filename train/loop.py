@@ -178,6 +178,14 @@ def load_trained(run_dir: str | Path, cfg: TrainConfig | None = None):
     return env, agent, ck
 
 
+def _differences(key: str, given: Any, saved: Any) -> list[str]:
+    """``["env.num_uavs: 8 given, 4 in the run"]``: every leaf where two resolved configs differ."""
+    if isinstance(given, Mapping) and isinstance(saved, Mapping):
+        return [d for k in sorted(set(given) | set(saved))
+                for d in _differences(f"{key}.{k}", given.get(k, "(unset)"), saved.get(k, "(unset)"))]
+    return [] if given == saved else [f"{key}: {given!r} given, {saved!r} in the run"]
+
+
 def prepare_run(cfg: TrainConfig, run_dir: str | Path, resume: bool) -> TrainConfig:
     """Check the run folder and return the config to train with.
 
@@ -191,9 +199,9 @@ def prepare_run(cfg: TrainConfig, run_dir: str | Path, resume: bool) -> TrainCon
             mine, theirs = resolved(cfg), resolved(saved)
             # episodes may grow (extend a run); torch_threads is a property of the machine, not the run.
             free = ("episodes", "torch_threads")
-            diff = sorted(k for k in mine if k not in free and mine[k] != theirs[k])
+            diff = [change for k in sorted(mine) if k not in free for change in _differences(k, mine[k], theirs[k])]
             if diff:
-                raise ConfigError(f"--resume {run_dir}: the given config differs from the run's in {diff}")
+                raise ConfigError(f"--resume {run_dir}: the given config differs from the run's: " + "; ".join(diff))
             saved = from_mapping({**saved.to_dict(), "episodes": cfg.episodes, "torch_threads": cfg.torch_threads})
         return saved
     if (run_dir / "config.json").exists():
@@ -229,6 +237,13 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
         demos = causal_demonstrations(swarm, cfg.demonstrations, seed=cfg.seed, setting=cfg.setting)
         agent.add_demonstrations(demos["obs"], demos["action"], demos["reward"], demos["next_obs"],
                                  demos["terminated"])
+    # Off-policy learners update once their buffer (demonstrations included) holds learning_starts rows.
+    starts = getattr(agent, "learning_starts", getattr(getattr(agent, "cfg", None), "learning_starts", None))
+    rows = (cfg.episodes + cfg.demonstrations) * swarm.episode_length
+    if starts is not None and rows < starts:
+        print(f"warning: {cfg.episodes} episodes are {cfg.episodes * swarm.episode_length} env steps, fewer than "
+              f"learning_starts={starts}: this run will never update its networks (lower agent.learning_starts "
+              f"or train more episodes)")
     scalars = Scalars(run_dir / "tensorboard")
     policy = lambda obs: agent.act(obs, explore=False)  # noqa: E731 - evaluation policy
     # Every evaluation restarts the evaluation noise (diffusion chains) at its seed: its figures

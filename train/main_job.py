@@ -12,7 +12,9 @@ LAA, PAA, CAA and the null-steering ones of :mod:`swarm_env.controllers.strong`)
 (:mod:`swarm_env.controllers.causal`: the ceiling without an oracle, every row's "of causal ceiling") and,
 on the first ``optimizer_episodes`` of them, the per-step optimiser (the oracle ceiling).  Writes into
 ``out``: ``results.md`` and ``results.csv`` (the table), ``results.json``, ``curves.png`` (training curves)
-and ``comparison.png``.  A second call resumes the finished runs instead of training again.
+and ``comparison.png``.  A second call resumes the finished runs instead of training again; both runs keep
+their replay buffer in the checkpoint (40,000 transitions, a few MB), so an interrupted job resumed
+gives the numbers of an uninterrupted one.
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ def main_job_config(episodes: int = MAIN_JOB_EPISODES, seed: int = 0, torch_thre
     threads = {} if torch_threads is None else {"torch_threads": torch_threads}
     return TrainConfig(
         algo="gdmtd3", episodes=episodes, seed=seed, eval_every=50, eval_episodes=5, checkpoint_every=25,
-        agent={"learning_starts": 1000}, **threads,
+        save_buffer=True, agent={"learning_starts": 1000}, **threads,
     )
 
 
@@ -58,7 +60,7 @@ def recipe_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads:
     threads = {} if torch_threads is None else {"torch_threads": torch_threads}
     return TrainConfig(
         algo="gdmtd3", episodes=episodes, seed=seed, eval_every=50, eval_episodes=5, checkpoint_every=25,
-        demonstrations=demonstrations, env={"observation": "phase"}, agent={"learning_starts": 1000, "bc_weight": 0.4},
+        save_buffer=True, demonstrations=demonstrations, env={"observation": "phase"}, agent={"learning_starts": 1000, "bc_weight": 0.4},
         **threads,
     )
 
