@@ -163,6 +163,12 @@ def test_new_user_errors_are_one_line_and_name_what_differs(tmp_path, capsys):
     assert main(["train", "--uavs", "3", "--resume", str(run), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "env.num_uavs: 3 given, 2 in the run" in err and len(err.strip().splitlines()) == 1
+    # Bad flag values: one line, exit 2 (argparse would print its whole usage block).
+    for argv in (["train", "--episodes", "-5", "--out", str(tmp_path / "x")], ["train", "--uavs", "0"]):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        err = capsys.readouterr().err.strip().splitlines()
+        assert exc.value.code == 2 and len(err) == 1 and "must be >= 1" in err[0]
     # A budget that ends before learning starts says so.
     assert main(["train", "--algo", "td3", "--episodes", "1", "--uavs", "2", "--set", "env.episode_length=5",
                  "--no-progress", "--out", str(tmp_path / "short")]) == 0

@@ -188,9 +188,17 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------ parser
+class _OneLineErrors(argparse.ArgumentParser):
+    """argparse whose usage errors are one line (``swarmcb train: error: ...``, exit 2), like every other
+    error of the CLI; ``--help`` still prints the full usage."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="swarmcb", description=__doc__.split("\n\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _OneLineErrors(prog="swarmcb", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineErrors)
 
     p = sub.add_parser("train", help="train an agent into a run folder")
     _add_config_flags(p)
