@@ -61,7 +61,7 @@ class SwarmArrayEnv:
             raise ValueError(f"actions must have shape ({self.num_agents}, {self.act_dim}), got {actions.shape}")
         outcome = self._episode.step(check_uav_actions(actions, self.agents))
         info = self._episode.swarm_info(outcome)
-        team = float(outcome.team_reward[0])
+        team = np.float64(outcome.team_reward[0])
         info["team_reward"] = team
         if self.reward_mode == "shared":
             rewards = np.full(self.num_agents, team)

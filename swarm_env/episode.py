@@ -69,10 +69,10 @@ class SingleEpisode:
         return int(self.sim.slot[0])
 
     def swarm_info(self, outcome: StepOutcome | None) -> dict[str, float]:
-        """The swarm figures of the slot (:data:`SWARM_INFO_KEYS` and ``penalty``), plain floats;
+        """The swarm figures of the slot (:data:`SWARM_INFO_KEYS` and ``penalty``), numpy float64 scalars;
         ``outcome=None``: the reset slot."""
         figures = self.sim.swarm_figures(outcome)
-        return {key: float(figures[key][0]) for key in SWARM_INFO_KEYS + ("penalty",)}
+        return {key: np.float64(figures[key][0]) for key in SWARM_INFO_KEYS + ("penalty",)}
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Copies of ``(positions (K, 3) m, weights (K,), eve_position (3,) m)``."""

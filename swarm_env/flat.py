@@ -23,7 +23,7 @@ class FlatSwarmEnv(gymnasium.Env):
     pays every agent of the parallel env.
     Info: the swarm-level figures (``secrecy_rate``, ``rate_bs``, ``rate_eve``,
     ``gain_bs``, ``gain_eve``, ``energy_j``, ``collisions``, ``out_of_area``)
-    and ``penalty`` (the swarm's r_P), plain floats.
+    and ``penalty`` (the swarm's r_P), numpy float64 scalars.
     Keyword arguments other than ``config`` and ``render_mode`` override
     :class:`SwarmConfig` fields, so ``gymnasium.make("SwarmCB-Flat-v0", num_uavs=4)`` works; an unknown
     name raises ``TypeError`` (``got an unexpected keyword argument``), a bad value ``ValueError``.

@@ -23,7 +23,8 @@ from swarm_env.eavesdropper import EveState, eve_position_3d, gauss_markov_step
 COLLISION_SLACK_M = 1e-4
 ACTION_DIM = 4  # (v_x or x, v_y or y, v_z or z, weight), each in [-1, 1]
 
-# Keys of ``infos[agent]``, fixed and in this order (plain floats).
+# Keys of ``infos[agent]``, fixed and in this order; every value a numpy float64 scalar (a float subclass:
+# JSON and plain arithmetic take it, and readers that ask for ``.dtype``, such as TorchRL's, find one).
 SWARM_INFO_KEYS = (
     "secrecy_rate", "rate_bs", "rate_eve", "gain_bs", "gain_eve",
     "energy_j", "collisions", "out_of_area",
@@ -363,11 +364,11 @@ class SwarmSimulator:
         }
 
     def infos(self, env_index: int, outcome: StepOutcome | None) -> list[dict[str, float]]:
-        """One info dict per UAV (keys :data:`INFO_KEYS`, plain floats)."""
+        """One info dict per UAV (keys :data:`INFO_KEYS`, numpy float64 scalars)."""
         k = self.config.num_uavs
         b = env_index
         figures = self.swarm_figures(outcome)
-        swarm = {key: float(figures[key][b]) for key in SWARM_INFO_KEYS}
+        swarm = {key: np.float64(figures[key][b]) for key in SWARM_INFO_KEYS}
         if outcome is None:
             zeros = np.zeros((self.num_envs, k))
             energy = excess = coll = oob = pen = zeros
@@ -377,11 +378,11 @@ class SwarmSimulator:
         return [
             {
                 **swarm,
-                "uav_energy_j": float(energy[b, i]),
-                "uav_collisions": float(coll[b, i]),
-                "uav_out_of_area": float(oob[b, i]),
-                "uav_speed_excess": float(excess[b, i]),
-                "uav_penalty": float(pen[b, i]),
+                "uav_energy_j": np.float64(energy[b, i]),
+                "uav_collisions": np.float64(coll[b, i]),
+                "uav_out_of_area": np.float64(oob[b, i]),
+                "uav_speed_excess": np.float64(excess[b, i]),
+                "uav_penalty": np.float64(pen[b, i]),
             }
             for i in range(k)
         ]

@@ -130,10 +130,10 @@ def test_infos_have_fixed_keys_of_plain_floats():
     env = parallel_env(num_uavs=3)
     _, infos = env.reset(seed=0)
     for info in infos.values():
-        assert tuple(info) == INFO_KEYS and all(type(v) is float for v in info.values())
+        assert tuple(info) == INFO_KEYS and all(type(v) is np.float64 for v in info.values())
     _, _, _, _, infos = env.step(actions_for(env, [0.1, 0.2, 0.3, 0.4]))
     for info in infos.values():
-        assert tuple(info) == INFO_KEYS and all(type(v) is float for v in info.values())
+        assert tuple(info) == INFO_KEYS and all(type(v) is np.float64 for v in info.values())
 
 
 def test_truncates_after_episode_length_and_never_terminates():
