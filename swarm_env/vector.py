@@ -8,8 +8,12 @@ Both give exactly the observations, rewards and infos of B separate envs reset
 with seeds ``seed + i`` (the noise is counter-based, see
 :mod:`swarm_env.counter_rng`).  Autoreset follows Gymnasium's default
 ``NEXT_STEP`` mode: the step after an episode ends resets that env, ignores its
-action and returns its first observation with reward 0.  Stepping has no Python
-loop over envs; resets loop over the envs being reset (once per episode).
+action and returns its first observation with reward 0.  :class:`SwarmVectorEnv` also takes
+``autoreset_mode=SAME_STEP`` (an ending env is reset in the same step; its last observation and
+infos go to ``infos["final_obs"]`` and ``infos["final_info"]``) and ``DISABLED`` (the caller
+resets ended envs with ``reset(options={"reset_mask": mask})``), as Gymnasium 1.x's vector envs
+define them.  Stepping has no Python loop over envs; resets loop over the envs being reset
+(once per episode).
 """
 
 from __future__ import annotations
@@ -74,8 +78,10 @@ class _BatchedSwarm:
         """Nothing to release (no renderer, no subprocess); ``closed`` becomes True, as gymnasium's vector envs'."""
         self.closed = True
 
-    def _reset(self, seed) -> dict[str, np.ndarray]:
-        self._reset_envs(np.arange(self.num_envs), self._seeds(seed))
+    def _reset(self, seed, mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        seeds = self._seeds(seed)
+        idx = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        self._reset_envs(idx, [seeds[i] for i in idx])
         return self._infos(None)
 
     def _step(self, joint: np.ndarray):
@@ -106,9 +112,16 @@ class SwarmVectorEnv(_BatchedSwarm, VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, config: SwarmConfig | None = None, num_envs: int = 1, **overrides: Any) -> None:
+    def __init__(self, config: SwarmConfig | None = None, num_envs: int = 1,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **overrides: Any) -> None:
         config = config if config is not None else SwarmConfig()
         config = config.with_overrides(overrides, "SwarmVectorEnv.__init__")
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"SwarmVectorEnv: autoreset_mode must be one of "
+                             f"{[m.value for m in AutoresetMode]}, got {autoreset_mode!r}") from None
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
         _BatchedSwarm.__init__(self, config, num_envs)
         k = config.num_uavs
         self.single_observation_space = spaces.Box(-1.0, 1.0, (state_dim(k, self.config.observation),), np.float32)
@@ -121,15 +134,60 @@ class SwarmVectorEnv(_BatchedSwarm, VectorEnv):
         return {**infos, **{f"_{key}": mask for key in infos}}
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):
-        infos = self._reset(seed)
-        return self.sim.states(), self._masked(infos)
+        """Reset every env, or with ``options={"reset_mask": mask}`` (a ``(B,)`` bool array with a True) only
+        the masked ones (their seeds from ``seed`` as usual; the others keep their state and get no infos)."""
+        mask = None
+        if options is not None and "reset_mask" in options:
+            mask = options["reset_mask"]
+            if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != (self.num_envs,):
+                raise ValueError(f"options['reset_mask'] must be a numpy bool array of shape ({self.num_envs},), "
+                                 f"got {mask!r}")
+            if not mask.any():
+                raise ValueError(f"options['reset_mask'] must hold at least one True, got {mask!r}")
+        infos = self._reset(seed, mask)
+        masked = self._masked(infos)
+        if mask is not None:
+            masked.update({f"_{key}": mask.copy() for key in infos})
+        return self.sim.states(), masked
 
     def step(self, actions):
         arr = np.asarray(actions, dtype=np.float64)
         if arr.ndim == 2 and arr.shape[1] == ACTION_DIM * self.config.num_uavs:
             arr = arr.reshape(self.num_envs, self.config.num_uavs, ACTION_DIM)
-        rewards, terms, truncs, infos = self._step(arr)
-        return self.sim.states(), rewards, terms, truncs, self._masked(infos)
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            rewards, terms, truncs, infos = self._step(arr)
+            return self.sim.states(), rewards, terms, truncs, self._masked(infos)
+        if self.autoreset_mode == AutoresetMode.DISABLED and np.any(self._needs_reset):
+            ended = np.flatnonzero(self._needs_reset).tolist()
+            raise ValueError(f"SwarmVectorEnv (autoreset_mode=DISABLED): envs {ended} have ended; reset them with "
+                             f"reset(options={{'reset_mask': mask}}) before stepping")
+        joint = self._validated(arr)
+        outcome = self.sim.step(joint)
+        infos = self._infos(outcome)
+        rewards = infos["team_reward"].copy()
+        truncated = self.sim.slot >= self.config.episode_length
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        if self.autoreset_mode == AutoresetMode.DISABLED:
+            self._needs_reset = truncated.copy()
+            return self.sim.states(), rewards, terminated, truncated, self._masked(infos)
+        # SAME_STEP: the ended envs' last observation and infos go to final_obs / final_info, then they reset.
+        masked = self._masked(infos)
+        if np.any(truncated):
+            idx = np.flatnonzero(truncated)
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            states = self.sim.states()
+            for i in idx:
+                final_obs[i] = states[i]
+            masked["final_obs"], masked["_final_obs"] = final_obs, truncated.copy()
+            masked["final_info"] = {**{k: v.copy() for k, v in infos.items()},
+                                    **{f"_{k}": truncated.copy() for k in infos}}
+            masked["_final_info"] = truncated.copy()
+            self._reset_envs(idx, [None] * len(idx))
+            fresh = self._infos(None)
+            for key in infos:
+                masked[key] = masked[key].copy()
+                masked[key][idx] = fresh[key][idx]
+        return self.sim.states(), rewards, terminated, truncated, masked
 
 
 class SwarmArrayVectorEnv(_BatchedSwarm):
