@@ -18,7 +18,6 @@ import tempfile
 from typing import IO, Any, Callable
 
 import numpy as np
-import torch
 
 __all__ = ["atomic_save", "atomic_write", "load_checkpoint", "SAFE_NUMPY_GLOBALS"]
 
@@ -76,15 +75,19 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], None
 
 def atomic_save(obj: Any, path: str | os.PathLike[str]) -> None:
     """``torch.save(obj)`` to ``path`` atomically (see :func:`atomic_write`)."""
+    import torch  # here, not at the top: atomic_write alone (the CLI's logs) needs no torch
+
     atomic_write(path, lambda f: torch.save(obj, f))
 
 
-def load_checkpoint(path: str | os.PathLike[str], map_location: str | torch.device = "cpu") -> Any:
+def load_checkpoint(path: str | os.PathLike[str], map_location: Any = "cpu") -> Any:
     """Load a file written by :func:`atomic_save` (or ``torch.save``).
 
     Raises ``ValueError`` naming ``path`` if it is missing, truncated/corrupt,
     or holds types outside the weights-only allowlist.
     """
+    import torch
+
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise ValueError(f"checkpoint {path!r} does not exist or is not a file")

@@ -183,3 +183,10 @@ def test_ctrl_c_prints_one_line_saying_how_to_resume(monkeypatch, tmp_path, caps
     code = main(["train", "--algo", "td3", "--episodes", "1", "--out", str(tmp_path / "r")] + TINY)
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 130 and len(err) == 1 and "--resume" in err[0] and str(tmp_path / "r") in err[0]
+
+
+def test_help_does_not_import_torch():
+    # `swarmcb --help` must be fast: the CLI module and its parser never import torch.
+    code = "import sys, train.cli; train.cli.build_parser().format_help(); print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
