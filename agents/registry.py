@@ -31,7 +31,7 @@ from agents.td3 import TD3Config, make_ddpg, make_gdmtd3, make_td3, make_transfo
 
 __all__ = ["ALGORITHMS", "make_agent", "algorithm_defaults", "parse_overrides"]
 
-ALGORITHMS = ("gdmtd3", "td3", "ddpg", "transformer_td3", "sac", "ppo")
+from agents.algorithms import ALGORITHMS  # noqa: E402 - the one list, torch-free
 
 _CONFIG_CLS: dict[str, type] = {"gdmtd3": TD3Config, "td3": TD3Config, "ddpg": TD3Config,
                                 "transformer_td3": TD3Config, "sac": SACConfig, "ppo": PPOConfig}

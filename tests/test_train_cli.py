@@ -169,10 +169,21 @@ def test_new_user_errors_are_one_line_and_name_what_differs(tmp_path, capsys):
             main(argv)
         err = capsys.readouterr().err.strip().splitlines()
         assert exc.value.code == 2 and len(err) == 1 and "must be >= 1" in err[0]
+    # --help lists the choices; type errors speak English.
+    text = build_parser_help()
+    assert "one of gdmtd3, td3, ddpg, transformer_td3, sac, ppo" in text and "one of flat, ctde, independent" in text
+    assert main(["train", "--set", "episodes=abc", "--out", str(tmp_path / "y")]) == 2
+    assert "episodes expects an integer, got 'abc'" in capsys.readouterr().err
     # A budget that ends before learning starts says so.
     assert main(["train", "--algo", "td3", "--episodes", "1", "--uavs", "2", "--set", "env.episode_length=5",
                  "--no-progress", "--out", str(tmp_path / "short")]) == 0
     assert "will never update its networks" in capsys.readouterr().out
+
+
+def build_parser_help() -> str:
+    from train.cli import build_parser
+
+    return " ".join(build_parser()._subparsers._group_actions[0].choices["train"].format_help().split())
 
 
 def test_ctrl_c_prints_one_line_saying_how_to_resume(monkeypatch, tmp_path, capsys):

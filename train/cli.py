@@ -23,7 +23,9 @@ from typing import Any, Sequence
 
 from train.compare import add_compare_parser
 from train.experiments import add_experiment_parser
-from train.config import TRAIN_FIELDS, ConfigError, TrainConfig, apply_overrides, from_mapping, load_toml
+from agents.algorithms import ALGORITHMS
+from train.config import (REWARD_MODES, SETTINGS, TRAIN_FIELDS, ConfigError, TrainConfig, apply_overrides,
+                          from_mapping, load_toml)
 from train.logs import write_json
 
 _FLAG_FIELDS = [name for name in TRAIN_FIELDS if name not in ("env", "agent")]
@@ -75,7 +77,10 @@ def _add_config_flags(p: argparse.ArgumentParser, names: Sequence[str] = tuple(_
             p.add_argument(flag, dest=name, type=_count(minimum), default=None,
                            help=f"TrainConfig.{name} (default {default})")
         else:
-            p.add_argument(flag, dest=name, default=None, help=f"TrainConfig.{name} (default {default})")
+            choices = _CHOICES.get(name)
+            listed = f": one of {', '.join(choices)}" if choices else ""
+            p.add_argument(flag, dest=name, default=None, metavar=name.upper(),
+                           help=f"TrainConfig.{name}{listed} (default {default})")
 
 
 def _assignments(args: argparse.Namespace) -> list[str]:
@@ -196,6 +201,9 @@ class _OneLineErrors(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+_CHOICES = {"algo": ALGORITHMS, "setting": SETTINGS, "reward": REWARD_MODES}
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _OneLineErrors(prog="swarmcb", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineErrors)
@@ -209,7 +217,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("eval", help="evaluate a trained run; writes eval.json into it")
     p.add_argument("run", help="run folder")
-    p.add_argument("--episodes", type=_count(1), default=50)
+    p.add_argument("--episodes", type=_count(1), default=50, help="seeded evaluation episodes (default 50)")
     p.add_argument("--uavs", type=_count(1), help="evaluate on another swarm size (must match the checkpoint)")
     p.set_defaults(func=cmd_eval)
 
@@ -231,14 +239,17 @@ def build_parser() -> argparse.ArgumentParser:
     add_compare_parser(sub)
     add_experiment_parser(sub)
 
-    p = sub.add_parser("run", help="the main job: train GDMTD3 on the default config, compare with deployments")
-    p.add_argument("--out", default="results/main")
-    p.add_argument("--episodes", type=_count(1), default=None, help="training episodes (default: the main-job budget)")
-    p.add_argument("--seed", type=_count(0), default=0)
-    p.add_argument("--eval-episodes", type=_count(1), default=20)
+    p = sub.add_parser("run", help="the main job: the paper's GDMTD3 and the recipe against every deployment, "
+                                   "the causal ceiling and the oracle")
+    p.add_argument("--out", default="results/main", help="folder for the runs and results (default results/main)")
+    p.add_argument("--episodes", type=_count(1), default=None,
+                   help="training episodes of the paper's GDMTD3 (default: the main-job budget, 400)")
+    p.add_argument("--seed", type=_count(0), default=0, help="training seed of both runs (default 0)")
+    p.add_argument("--eval-episodes", type=_count(1), default=20,
+                   help="seeded evaluation episodes of every policy (default 20)")
     p.add_argument("--torch-threads", type=_count(1), default=None,
                    help="intra-op torch threads for training (default: the training config's, 1)")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_run)
     return parser
 

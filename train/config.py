@@ -152,7 +152,9 @@ def _coerce(name: str, raw: str, current: Any) -> Any:
         value = tuple(value)
     if current is not None and not isinstance(current, (dict,)) and type(value) is not type(current):
         if not (isinstance(current, float) and isinstance(value, float)):
-            raise ConfigError(f"{name} expects a {type(current).__name__}, got {raw!r}")
+            kind = {bool: "true or false", int: "an integer", float: "a number", str: "a string",
+                    tuple: "a list"}.get(type(current), type(current).__name__)
+            raise ConfigError(f"{name} expects {kind}, got {raw!r}")
     return value
 
 
