@@ -4,7 +4,7 @@ Trains, on the default :class:`SwarmConfig` (K = 8):
 
 - **GDMTD3 (paper)**: the paper's networks, hyper-parameters, state and actions (:func:`main_job_config`);
 - **the recipe** (:func:`recipe_config`): the project's best-measured way to train on the same scenario
-  (see the README's Results: GDMTD3 with the phase-structure observation, demonstrations of the causal
+  (see the README's Results: TD3 with the phase-structure observation, demonstrations of the causal
   controller in the replay buffer and a behaviour-cloning term);
 
 then evaluates on the same seeded episodes both learned policies, every deployment (the paper's random,
@@ -38,8 +38,8 @@ from train.plots import figure, plot_comparison, read_progress, smooth
 MAIN_JOB_EPISODES = 400
 """Training episodes of the paper's GDMTD3 in the main job (about 7 minutes on the 2-core machine)."""
 RECIPE_EPISODES = 300
-"""Training episodes of the recipe in the main job (it also collects 100 demonstration episodes first)."""
-PAPER, RECIPE = "GDMTD3 (paper)", "GDMTD3 + phase obs + demos + BC"
+"""Training episodes of the recipe in the main job (it first collects 100 demonstration episodes, ~3 min)."""
+PAPER, RECIPE = "GDMTD3 (paper)", "TD3 + phase obs + demos + BC"
 CAUSAL, ORACLE = "causal controller (ceiling)", "optimiser (oracle)"
 
 
@@ -55,11 +55,13 @@ def main_job_config(episodes: int = MAIN_JOB_EPISODES, seed: int = 0, torch_thre
 
 def recipe_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads: int | None = None,
                   demonstrations: int = 100) -> TrainConfig:
-    """The recipe: GDMTD3 on the phase-structure observation, ``demonstrations`` episodes of the causal
-    controller in the replay buffer and behaviour cloning on them (``bc_weight`` 0.4, TD3+BC's alpha = 2.5)."""
+    """The recipe, the best arm of ``benchmarks/ablation.py`` on its validation episodes (by a margin within
+    the noise: see the README): TD3 on the phase-structure observation, ``demonstrations`` episodes of the
+    causal controller in the replay buffer and behaviour cloning on them (``bc_weight`` 0.4, TD3+BC's
+    alpha = 2.5)."""
     threads = {} if torch_threads is None else {"torch_threads": torch_threads}
     return TrainConfig(
-        algo="gdmtd3", episodes=episodes, seed=seed, eval_every=50, eval_episodes=5, checkpoint_every=25,
+        algo="td3", episodes=episodes, seed=seed, eval_every=50, eval_episodes=5, checkpoint_every=25,
         save_buffer=True, demonstrations=demonstrations, env={"observation": "phase"}, agent={"learning_starts": 1000, "bc_weight": 0.4},
         **threads,
     )
