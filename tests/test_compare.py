@@ -51,6 +51,12 @@ def test_compare_two_settings_then_skip_the_finished_runs(tmp_path, capsys):
     assert float(rows[0]["secrecy_rate_std"]) == 0.0  # one seed
     md = (out / "results.md").read_text()
     assert "| flat/td3 | 1/1 |" in md and "Total training wall time" in md
+    # The causal ceiling of the runs' own scenario and evaluation episodes, once (cached) for both groups.
+    for r in rows:
+        assert float(r["causal_secrecy"]) > 0
+        assert float(r["fraction_of_causal"]) == pytest.approx(
+            float(r["secrecy_rate_mean"]) / float(r["causal_secrecy"]), rel=1e-4)
+    assert len(list(out.glob("causal-*.json"))) == 1 and "of causal ceiling" in md
 
     before = file_mtimes(out / "runs")
     args = parser().parse_args(argv)
