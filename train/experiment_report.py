@@ -66,15 +66,12 @@ def plot_curves(groups: Sequence, runs: Mapping[str, dict[str, Any]], metric: st
 
 
 # ------------------------------------------------------------------ optimiser reference
-def optimizer_reference(swarm, episodes: int, optimizer_args: Mapping[str, Any], out: Path) -> dict[str, Any]:
-    """The optimiser's summary (:func:`train.evaluate.summarise`) on the first ``episodes``
-    evaluation episodes of ``swarm``, plus ``wall_time_s``; cached in ``out``."""
-    from train.evaluate import evaluate_optimizer, summarise
-
-    key = json.loads(json.dumps({"swarm": asdict(swarm.replace(action_mode="velocity")), "episodes": episodes,
-                                 "optimizer": dict(optimizer_args)}, sort_keys=True))
+def _cached_summary(kind: str, key: Mapping[str, Any], out: Path, measure) -> dict[str, Any]:
+    """``measure()``'s summary, cached in ``out/{kind}-<digest of key>.json`` (an unreadable or stale
+    file is measured again and replaced), so an experiment started again does not pay for it twice."""
+    key = json.loads(json.dumps(key, sort_keys=True))
     digest = hashlib.sha1(json.dumps(key, sort_keys=True).encode()).hexdigest()[:12]
-    path = out / f"optimizer-{digest}.json"
+    path = out / f"{kind}-{digest}.json"
     if path.exists():
         try:
             cached = read_json(path)
@@ -82,13 +79,27 @@ def optimizer_reference(swarm, episodes: int, optimizer_args: Mapping[str, Any],
                 return cached["summary"]
         except ValueError:
             pass  # unreadable: measure again and replace it
-    start = time.perf_counter()
     with _one_torch_thread():
-        summary = summarise(evaluate_optimizer(swarm, episodes, **optimizer_args))
-    summary["wall_time_s"] = time.perf_counter() - start
+        summary = measure()
     out.mkdir(parents=True, exist_ok=True)
     write_json(path, {"key": key, "summary": summary})
     return summary
+
+
+def optimizer_reference(swarm, episodes: int, optimizer_args: Mapping[str, Any], out: Path) -> dict[str, Any]:
+    """The optimiser's summary (:func:`train.evaluate.summarise`) on the first ``episodes``
+    evaluation episodes of ``swarm``, plus ``wall_time_s``; cached in ``out``."""
+    from train.evaluate import evaluate_optimizer, summarise
+
+    def measure() -> dict[str, Any]:
+        start = time.perf_counter()
+        summary = summarise(evaluate_optimizer(swarm, episodes, **optimizer_args))
+        summary["wall_time_s"] = time.perf_counter() - start
+        return summary
+
+    key = {"swarm": asdict(swarm.replace(action_mode="velocity")), "episodes": episodes,
+           "optimizer": dict(optimizer_args)}
+    return _cached_summary("optimizer", key, out, measure)
 
 
 def causal_reference(swarm, episodes: int, out: Path) -> dict[str, Any]:
@@ -98,22 +109,8 @@ def causal_reference(swarm, episodes: int, out: Path) -> dict[str, Any]:
     from swarm_env.controllers.causal import evaluate_causal
     from train.evaluate import summarise
 
-    key = json.loads(json.dumps({"swarm": asdict(swarm.replace(action_mode="velocity")), "episodes": episodes,
-                                 "reference": "causal"}, sort_keys=True))
-    digest = hashlib.sha1(json.dumps(key, sort_keys=True).encode()).hexdigest()[:12]
-    path = out / f"causal-{digest}.json"
-    if path.exists():
-        try:
-            cached = read_json(path)
-            if cached.get("key") == key:
-                return cached["summary"]
-        except ValueError:
-            pass
-    with _one_torch_thread():
-        summary = summarise(evaluate_causal(swarm, episodes))
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(path, {"key": key, "summary": summary})
-    return summary
+    key = {"swarm": asdict(swarm.replace(action_mode="velocity")), "episodes": episodes, "reference": "causal"}
+    return _cached_summary("causal", key, out, lambda: summarise(evaluate_causal(swarm, episodes)))
 
 
 def add_causal_fractions(groups: Sequence, summaries: Sequence[dict[str, Any]],
