@@ -272,6 +272,8 @@ class OffPolicyAgent:
                                       seed=self._demo_seed + 7919, device=self.buffer.device,
                                       reward_dim=self.buffer.reward_dim)
             self.demos.load_state_dict(demos)
+            if "buffer" not in sd:  # the replay buffer restarts empty: it starts with the demonstrations again
+                self.buffer.add(*(getattr(self.demos, k)[: len(self.demos)] for k in ReplayBuffer._FIELDS))
 
     def save(self, path: str | os.PathLike[str], include_buffer: bool = False) -> None:
         atomic_save(self.state_dict(include_buffer), path)

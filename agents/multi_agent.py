@@ -332,6 +332,8 @@ class CTDETD3(_MultiAgentBase):
             self._demos = ReplayBuffer(self.buffer.obs_dim, self.buffer.act_dim, int(sd["demos"]["capacity"]),
                                        seed=self._seed + 7919, device=self.device)
             self._demos.load_state_dict(sd["demos"])
+            if "buffer" not in sd:  # the replay buffer restarts empty: it starts with the demonstrations again
+                self.buffer.add(*(getattr(self._demos, k)[: len(self._demos)] for k in ReplayBuffer._FIELDS))
 
 
 class IndependentTD3(_MultiAgentBase):
@@ -456,6 +458,9 @@ class IndependentTD3(_MultiAgentBase):
                            for i, (b, dsd) in enumerate(zip(self.buffers, sd["demos"]))]
             for demos, dsd in zip(self._demos, sd["demos"]):
                 demos.load_state_dict(dsd)
+            if not sd.get("buffers"):  # the replay buffers restart empty: they start with the demonstrations again
+                for buffer, demos in zip(self.buffers, self._demos):
+                    buffer.add(*(getattr(demos, k)[: len(demos)] for k in ReplayBuffer._FIELDS))
 
 
 MULTI_AGENT_ALGORITHMS = ("gdmtd3", "td3")

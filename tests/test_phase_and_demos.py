@@ -127,6 +127,12 @@ def test_agent_keeps_demonstrations_apart_from_its_env_steps_and_in_checkpoints(
     clone = make_agent("td3", 6, 2, seed=0, overrides={"learning_starts": 5, "bc_weight": 1.0, "batch_size": 4})
     clone.load_state_dict(agent.state_dict())
     np.testing.assert_array_equal(clone.demos.action[:10], agent.demos.action[:10])
+    # Without the saved replay buffer, the resumed one starts with the demonstrations again.
+    assert len(clone.buffer) == 10
+    np.testing.assert_array_equal(clone.buffer.action[:10], agent.demos.action[:10])
+    full = make_agent("td3", 6, 2, seed=0, overrides={"learning_starts": 5, "bc_weight": 1.0, "batch_size": 4})
+    full.load_state_dict(agent.state_dict(include_buffer=True))
+    assert len(full.buffer) == 11  # the saved buffer as it was: 10 demonstrations and one own row
     with pytest.raises(ValueError, match="no transitions"):
         agent.add_demonstrations(np.zeros((0, 6)), np.zeros((0, 2)), np.zeros(0), np.zeros((0, 6)), np.zeros(0))
 
@@ -168,6 +174,8 @@ def test_multi_agent_learners_take_demonstrations_and_clone_them(setting, share,
                              overrides={"learning_starts": 0, "batch_size": 16, "bc_weight": 20.0})
     clone.load_state_dict(agent.state_dict())
     assert clone.has_demonstrations
+    buffers = clone.buffers if setting == "independent" else [clone.buffer]
+    assert all(len(b) > 0 for b in buffers)  # the resumed replay buffers start with the demonstrations
 
 
 @pytest.mark.parametrize("changes, message", [
