@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
 from swarm_env.controllers.deployments import formation_offsets
@@ -51,9 +52,8 @@ def cube_offsets(num_uavs: int, spacing: float) -> np.ndarray:
 
 
 def endfire_spacing(alpha: float, floor: float, longest: float) -> tuple[float, bool]:
-    """``(spacing m, whether it zeros)``: the smallest odd multiple of ``pi / alpha`` that is ``>= floor``,
-    or ``min(floor... longest)`` fallbacks: if that multiple exceeds ``longest`` the longest admissible
-    spacing ``max(floor, longest)`` with no zero."""
+    """``(spacing m, whether it zeros)``: the smallest odd multiple of ``pi / alpha`` (alpha rad/m) that is
+    ``>= floor`` m; if that exceeds ``longest`` m (the line would not fit), ``max(floor, longest)`` and no zero."""
     unit = math.pi / max(alpha, 1e-12)
     m = max(1, math.ceil(floor / unit - 1e-12))
     if m % 2 == 0:
