@@ -41,6 +41,7 @@ EPISODE_COLUMNS = (
 PROGRESS_COLUMNS = EPISODE_COLUMNS + UPDATE_METRICS
 EVAL_COLUMNS = ("episode", "secrecy_rate", "secrecy_rate_std", "energy_j", "energy_j_std", "reward", "reward_std")
 CHECKPOINT = "checkpoint.pt"
+WARM_UP_BAR = "{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}, warm-up: no estimate yet{postfix}]"
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -237,13 +238,17 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
         demos = causal_demonstrations(swarm, cfg.demonstrations, seed=cfg.seed, setting=cfg.setting)
         agent.add_demonstrations(demos["obs"], demos["action"], demos["reward"], demos["next_obs"],
                                  demos["terminated"])
-    # Off-policy learners update once their buffer (demonstrations included) holds learning_starts rows.
-    starts = getattr(agent, "learning_starts", getattr(getattr(agent, "cfg", None), "learning_starts", None))
+    # Off-policy learners update once their buffer (demonstrations included) holds
+    # max(learning_starts, batch_size) rows.
+    agent_cfg = getattr(agent, "cfg", getattr(getattr(agent, "learner", None), "cfg", None))
+    starts = getattr(agent, "learning_starts", getattr(agent_cfg, "learning_starts", None))
     rows = (cfg.episodes + cfg.demonstrations) * swarm.episode_length
-    if starts is not None and rows < starts:
-        print(f"warning: {cfg.episodes} episodes are {cfg.episodes * swarm.episode_length} env steps, fewer than "
-              f"learning_starts={starts}: this run will never update its networks (lower agent.learning_starts "
-              f"or train more episodes)")
+    needed = None if starts is None else max(starts, getattr(agent_cfg, "batch_size", 0))
+    if needed is not None and rows < needed:
+        print(f"warning: {cfg.episodes} episodes are {cfg.episodes * swarm.episode_length} env steps, fewer than the "
+              f"{needed} that updates wait for (learning_starts={starts}, batch_size="
+              f"{getattr(agent_cfg, 'batch_size', '?')}): this run will never update its networks (lower "
+              f"agent.learning_starts or train more episodes)")
     scalars = Scalars(run_dir / "tensorboard")
     policy = lambda obs: agent.act(obs, explore=False)  # noqa: E731 - evaluation policy
     # Every evaluation restarts the evaluation noise (diffusion chains) at its seed: its figures
@@ -251,8 +256,11 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     seed_evaluation = getattr(agent, "seed_evaluation", lambda: None)
 
     t0 = time.perf_counter() - wall_offset
+    # Warm-up episodes (random actions, no updates) run many times faster than learning ones, so an
+    # estimate of the time left made from them is far too short: the bar shows none until updates start.
+    warming_up = agent.num_updates == 0
     bar = tqdm(total=cfg.episodes, initial=start, desc=f"{cfg.setting}/{cfg.algo}", unit="ep",
-               disable=not progress, dynamic_ncols=True)
+               disable=not progress, dynamic_ncols=True, bar_format=WARM_UP_BAR if warming_up else None)
     episode = start
     while episode < cfg.episodes:
         batch = min(cfg.num_envs, cfg.episodes - episode)  # a short last batch still uses B envs, logs `batch`
@@ -281,6 +289,12 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
             scalars.log({k: float(row[k]) for k in ("reward", "secrecy_rate", "energy_j", "penalty")}, episode,
                         "train/")
             scalars.log(metrics, episode, "train/")
+        if warming_up and agent.num_updates:
+            warming_up = False
+            if progress:
+                bar.bar_format = None
+                bar.reset(total=cfg.episodes)  # the rate (and so the estimate) from learning episodes only
+                bar.update(episode - batch)
         bar.update(batch)
         bar.set_postfix(reward=f"{row['reward']:.1f}", R_SE=f"{row['secrecy_rate']:.2f}",
                         E=f"{row['energy_j']:.0f}", upd_s=f"{row['updates_per_s']:.0f}")
