@@ -201,3 +201,14 @@ def test_help_does_not_import_torch():
     code = "import sys, train.cli; train.cli.build_parser().format_help(); print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_progress_bar_gives_no_estimate_until_learning_starts(tmp_path, capsys):
+    argv = ["train", "--algo", "td3", "--episodes", "5", "--uavs", "2", "--set", "env.episode_length=20",
+            "--set", "agent.learning_starts=40", "--set", "agent.batch_size=16", "--out", str(tmp_path / "r")]
+    assert main(argv) == 0
+    frames = capsys.readouterr().err.replace("\r", "\n").splitlines()
+    warm = [f for f in frames if "warm-up: no estimate yet" in f]
+    learning = [f for f in frames if "/5 [" in f and "warm-up" not in f]
+    assert warm and learning  # episodes 1-2 random (40 steps), then updates and an estimate
+    assert all("upd_s=0" in f or "%" in f for f in warm) and "<" in learning[-1]
