@@ -24,7 +24,6 @@ import io
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from swarm_env.controllers.causal import evaluate_causal
