@@ -1,0 +1,42 @@
+"""Stable-Baselines3 on the multi-agent env through swarm_env.sb3: the real client, seeded runs repeat."""
+
+import numpy as np
+import pytest
+import torch
+
+from swarm_env import SwarmConfig
+from swarm_env.simulator import obs_dim
+
+sb3 = pytest.importorskip("stable_baselines3")
+from swarm_env.sb3 import sb3_vec_env  # noqa: E402
+
+CFG = SwarmConfig(num_uavs=2, episode_length=10)
+
+
+def trained_parameters(seed: int) -> torch.Tensor:
+    model = sb3.PPO("MlpPolicy", sb3_vec_env(CFG, num_vec_envs=2), n_steps=16, batch_size=32, n_epochs=2,
+                    seed=seed, verbose=0, device="cpu")
+    model.learn(96)
+    return torch.cat([p.detach().flatten() for p in model.policy.parameters()])
+
+
+def test_seeded_ppo_repeats_exactly_and_another_seed_differs():
+    first, again, other = trained_parameters(0), trained_parameters(0), trained_parameters(1)
+    assert torch.equal(first, again)
+    assert not torch.equal(first, other)
+
+
+def test_every_uav_is_a_slot_and_the_seed_reaches_the_envs():
+    env = sb3_vec_env(CFG, num_vec_envs=3)
+    assert env.num_envs == 3 * 2 and env.observation_space.shape == (obs_dim(2),)
+    env.seed(7)
+    first = env.reset()
+    env.seed(7)
+    np.testing.assert_array_equal(env.reset(), first)
+    env.seed(8)
+    assert not np.array_equal(env.reset(), first)
+    obs, rewards, dones, infos = env.step(np.zeros((6, 4), dtype=np.float32))
+    assert rewards.shape == (6,) and np.all(rewards[:2] == rewards[0])  # both UAVs of copy 0: the team reward
+    assert "secrecy_rate" in infos[0]
+    with pytest.raises(ValueError, match="num_vec_envs"):
+        sb3_vec_env(CFG, num_vec_envs=0)
