@@ -40,3 +40,18 @@ def test_every_uav_is_a_slot_and_the_seed_reaches_the_envs():
     assert "secrecy_rate" in infos[0]
     with pytest.raises(ValueError, match="num_vec_envs"):
         sb3_vec_env(CFG, num_vec_envs=0)
+
+
+def test_sb3_on_the_flat_env_passes_its_checker_and_repeats():
+    import gymnasium
+    from stable_baselines3.common.env_checker import check_env
+
+    check_env(gymnasium.make("SwarmCB-Flat-v0", num_uavs=2, episode_length=10).unwrapped)
+
+    def run(seed):
+        model = sb3.PPO("MlpPolicy", gymnasium.make("SwarmCB-Flat-v0", num_uavs=2, episode_length=10), n_steps=32,
+                        batch_size=32, n_epochs=2, seed=seed, verbose=0, device="cpu")
+        model.learn(64)
+        return torch.cat([p.detach().flatten() for p in model.policy.parameters()])
+
+    assert torch.equal(run(3), run(3))
