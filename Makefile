@@ -5,6 +5,13 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
+# The core (env, vector, client) tests also run against gymnasium 1.2.2, the version RLlib pins,
+# in a second venv: the project supports gymnasium 1.2.2 and 1.4.
+VENV_GYM122 := .venv-gym122
+STAMP_GYM122 := $(VENV_GYM122)/.installed
+CORE_TESTS := tests/test_env_api.py tests/test_env_behaviour.py tests/test_vector.py tests/test_autoreset_modes.py \
+	tests/test_core_views.py tests/test_torchrl.py tests/test_sb3.py tests/test_config.py
+
 .PHONY: run test clean
 
 $(STAMP): pyproject.toml
@@ -14,11 +21,19 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev,ray]'
 	touch $(STAMP)
 
+$(STAMP_GYM122): pyproject.toml
+	$(PYTHON) -m venv $(VENV_GYM122)
+	$(VENV_GYM122)/bin/python -m pip install --quiet --upgrade pip
+	$(VENV_GYM122)/bin/python -m pip install --quiet torch==2.13.0
+	$(VENV_GYM122)/bin/python -m pip install --quiet -e '.[dev]' 'gymnasium==1.2.2'
+	touch $(STAMP_GYM122)
+
 run: $(STAMP)
 	MPLBACKEND=Agg $(VENV)/bin/swarmcb run --out results/main
 
-test: $(STAMP)
+test: $(STAMP) $(STAMP_GYM122)
 	MPLBACKEND=Agg $(PY) -m pytest -q
+	MPLBACKEND=Agg $(VENV_GYM122)/bin/python -m pytest -q -p no:cacheprovider $(CORE_TESTS)
 
 clean:
-	rm -rf $(VENV) results .pytest_cache .hypothesis
+	rm -rf $(VENV) $(VENV_GYM122) results .pytest_cache .hypothesis
