@@ -267,13 +267,9 @@ class OffPolicyAgent:
         if "buffer" in sd:
             self.buffer.load_state_dict(sd["buffer"])
         if "demos" in sd:
-            demos = sd["demos"]
-            self.demos = ReplayBuffer(self.buffer.obs_dim, self.buffer.act_dim, int(demos["capacity"]),
-                                      seed=self._demo_seed + 7919, device=self.buffer.device,
-                                      reward_dim=self.buffer.reward_dim)
-            self.demos.load_state_dict(demos)
+            self.demos = ReplayBuffer.from_state_dict(sd["demos"], self.buffer.device, self.buffer.reward_dim)
             if "buffer" not in sd:  # the replay buffer restarts empty: it starts with the demonstrations again
-                self.buffer.add(*(getattr(self.demos, k)[: len(self.demos)] for k in ReplayBuffer._FIELDS))
+                self.buffer.add(*self.demos.rows())
 
     def save(self, path: str | os.PathLike[str], include_buffer: bool = False) -> None:
         atomic_save(self.state_dict(include_buffer), path)

@@ -74,12 +74,24 @@ class ReplayBuffer:
         idx = self.rng.integers(0, self.size, size=batch_size)
         return {k: torch.from_numpy(getattr(self, k)[idx]).to(self.device) for k in self._FIELDS}
 
+    def rows(self) -> tuple[np.ndarray, ...]:
+        """The filled rows ``(obs, action, reward, next_obs, done)``, in storage order, as ``add`` takes them."""
+        return tuple(getattr(self, k)[: self.size] for k in self._FIELDS)
+
     def state_dict(self) -> dict[str, Any]:
         """Filled rows, write pointer, size and RNG state (numpy arrays / plain types)."""
         sd: dict[str, Any] = {k: getattr(self, k)[: self.size].copy() for k in self._FIELDS}
         sd.update(obs_dim=self.obs_dim, act_dim=self.act_dim, capacity=self.capacity,
                   ptr=self.ptr, size=self.size, rng_state=self.rng.bit_generator.state)
         return sd
+
+    @classmethod
+    def from_state_dict(cls, sd: dict[str, Any], device: str | torch.device = "cpu",
+                        reward_dim: int = 1) -> "ReplayBuffer":
+        """A buffer of ``sd``'s dimensions and capacity holding its rows and RNG state (:meth:`state_dict`)."""
+        buffer = cls(int(sd["obs_dim"]), int(sd["act_dim"]), int(sd["capacity"]), device=device, reward_dim=reward_dim)
+        buffer.load_state_dict(sd)
+        return buffer
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
         for k in ("obs_dim", "act_dim", "capacity"):

@@ -37,7 +37,8 @@ from torch import nn
 from agents.base import UpdateSchedule, evaluation_seed, mean_metrics
 from agents.buffer import ReplayBuffer
 from agents.networks import TwinCritic
-from agents.td3 import TD3, TD3Config, _adam, _takes_generator, critic_step, smoothed_target_action, td_target
+from agents.td3 import (TD3, TD3Config, _adam, _takes_generator, critic_step, normalised_q_loss, smoothed_target_action,
+                        td_target)
 
 ActorFactory = Callable[[int, int], nn.Module]  # (in_dim, act_dim) -> actor module
 
@@ -279,7 +280,7 @@ class CTDETD3(_MultiAgentBase):
             else:
                 q = self.critic.q1(state, joint.reshape(b, k * a_dim))
             use_bc = demo is not None and self.cfg.bc_weight > 0
-            losses.append(-q.mean() / q.abs().mean().detach().clamp(min=1e-6) if use_bc else -q.mean())
+            losses.append(normalised_q_loss(q) if use_bc else -q.mean())
         loss = torch.stack(losses).mean()
         if demo is not None and self.cfg.bc_weight > 0:
             _, d_obs = self._unpack(demo["obs"].to(self.device))
@@ -329,11 +330,9 @@ class CTDETD3(_MultiAgentBase):
         if "buffer" in sd:
             self.buffer.load_state_dict(sd["buffer"])
         if "demos" in sd:
-            self._demos = ReplayBuffer(self.buffer.obs_dim, self.buffer.act_dim, int(sd["demos"]["capacity"]),
-                                       seed=self._seed + 7919, device=self.device)
-            self._demos.load_state_dict(sd["demos"])
+            self._demos = ReplayBuffer.from_state_dict(sd["demos"], self.device)
             if "buffer" not in sd:  # the replay buffer restarts empty: it starts with the demonstrations again
-                self.buffer.add(*(getattr(self._demos, k)[: len(self._demos)] for k in ReplayBuffer._FIELDS))
+                self.buffer.add(*self._demos.rows())
 
 
 class IndependentTD3(_MultiAgentBase):
@@ -454,13 +453,10 @@ class IndependentTD3(_MultiAgentBase):
         for buffer, bsd in zip(self.buffers, sd.get("buffers", [])):
             buffer.load_state_dict(bsd)
         if "demos" in sd:
-            self._demos = [ReplayBuffer(b.obs_dim, b.act_dim, int(dsd["capacity"]), seed=self._seed + 7919 * i + 1)
-                           for i, (b, dsd) in enumerate(zip(self.buffers, sd["demos"]))]
-            for demos, dsd in zip(self._demos, sd["demos"]):
-                demos.load_state_dict(dsd)
+            self._demos = [ReplayBuffer.from_state_dict(dsd) for dsd in sd["demos"]]
             if not sd.get("buffers"):  # the replay buffers restart empty: they start with the demonstrations again
                 for buffer, demos in zip(self.buffers, self._demos):
-                    buffer.add(*(getattr(demos, k)[: len(demos)] for k in ReplayBuffer._FIELDS))
+                    buffer.add(*demos.rows())
 
 
 MULTI_AGENT_ALGORITHMS = ("gdmtd3", "td3")

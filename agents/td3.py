@@ -185,6 +185,12 @@ def critic_step(critic: TwinCritic, opt: torch.optim.Optimizer, obs: torch.Tenso
     return {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item()}
 
 
+def normalised_q_loss(q: torch.Tensor) -> torch.Tensor:
+    """TD3+BC's Q term ``-mean Q / mean|Q|`` (the scale detached), so a behaviour-cloning weight does not
+    depend on the reward's scale."""
+    return -q.mean() / q.abs().mean().detach().clamp(min=1e-6)
+
+
 def _takes_generator(module: nn.Module) -> bool:
     return "generator" in inspect.signature(module.forward).parameters
 
@@ -270,8 +276,7 @@ class TD3:
             if demo is not None and cfg.bc_weight > 0:
                 d_obs, d_act = demo["obs"].to(self.device), demo["action"].to(self.device)
                 bc_loss = F.mse_loss(self._pi(self.actor, d_obs), d_act)
-                # Q over its mean magnitude (TD3+BC), so bc_weight does not depend on the reward scale.
-                actor_loss = -q.mean() / q.abs().mean().detach().clamp(min=1e-6) + cfg.bc_weight * bc_loss
+                actor_loss = normalised_q_loss(q) + cfg.bc_weight * bc_loss
                 info["bc_loss"] = bc_loss.item()
             else:
                 actor_loss = -q.mean()
