@@ -33,6 +33,7 @@ import numpy as np
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
 from swarm_env.controllers.deployments import formation_offsets
+from swarm_env.controllers.formations import fits
 
 STRONG_DEPLOYMENTS = ("endfire_binomial", "line_opt", "grid_opt", "cube_opt")
 
@@ -101,7 +102,7 @@ class StrongDeployment:
         else:
             shape = {"line_opt": "laa", "grid_opt": "paa"}.get(name)
             self._fixed = formation_offsets(shape, k, self.spacing) if shape else cube_offsets(k, self.spacing)
-            if not self._fits(self._fixed):
+            if not fits(self._fixed, self.low, self.high, self.margin):
                 raise ValueError(f"the {name} formation of {k} UAVs does not fit in the area")
             self._weights = np.ones(k)
         self.reset()
@@ -109,10 +110,6 @@ class StrongDeployment:
     def reset(self, seed: int | None = None) -> None:
         """Forget the episode's counters (the formations keep no other memory)."""
         self.stats = {"slots": 0, "no_null": 0}
-
-    def _fits(self, offsets: np.ndarray) -> bool:
-        extent = offsets.max(axis=0) - offsets.min(axis=0)
-        return bool(np.all(extent <= self.high - self.low - 2.0 * self.margin))
 
     def _anchor(self, offsets: np.ndarray) -> np.ndarray:
         """The centre nearest the corner (x_max, y_max, z_max) that keeps every UAV inside the area."""
