@@ -17,6 +17,8 @@ Bounds = tuple[float, float]
 
 ACTION_MODES = ("velocity", "position")
 OBSERVATIONS = ("paper", "phase")
+PROPAGATIONS = ("far_field", "spherical")
+EAVESDROPPER_COMBININGS = ("strongest", "colluding")
 
 
 @dataclass(frozen=True)
@@ -75,6 +77,15 @@ class SwarmConfig:
     """P_max W per UAV; the array transmits P_U = P_max * sum_k I_k."""
     bs_position: tuple[float, float, float] = (250.0, 250.0, 10.0)
     """w_B = (x_S, y_S, H_S) m, remote base station."""
+    propagation: str = "far_field"
+    """'far_field' (the paper's array factor, eq. (1), default) or 'spherical': every UAV's open-loop sync
+    compensates its own exact path length to the BS and each receiver sums every UAV's contribution with
+    its exact distance, phase and amplitude (:mod:`swarm_env.propagation`)."""
+    position_error_std_m: float = 0.0
+    """m, std of a per-slot, per-axis Gaussian error between where a UAV believes it is (observations,
+    energy, penalties, its sync phase) and where it radiates from (GPS/RTK and hover jitter). 0: exact."""
+    phase_error_std_rad: float = 0.0
+    """rad, std of a per-slot, per-UAV Gaussian error on the synchronisation phase. 0: perfect sync."""
 
     # --- eavesdropper (Gauss-Markov mobility, VI-A) -------------------------------
     eve_area_x: Bounds = (-200.0, 240.0)
@@ -89,6 +100,11 @@ class SwarmConfig:
     """m/s, std of the speed's random component (variance 1.0)."""
     eve_heading_std: float = 1.0
     """rad, std of the heading's random component (variance 1.0)."""
+    num_eavesdroppers: int = 1
+    """E, ground eavesdroppers, each on its own Gauss-Markov path (the paper: 1)."""
+    eavesdropper_combining: str = "strongest"
+    """How E > 1 eavesdroppers leak: 'strongest' (each decodes alone, R_eve = max_e R_e, default) or
+    'colluding' (they combine their signals, maximal-ratio: R_eve = log2(1 + sum_e SNR_e))."""
 
     # --- rotary-wing energy model (eqs. 14-17, Table II) -------------------------
     uav_weight: float = 19.6
@@ -235,7 +251,8 @@ _POSITIVE = (
 )
 _NON_NEGATIVE = (
     "min_separation", "eve_speed_std", "eve_heading_std", "fuselage_drag_ratio",
-    "induced_power_correction", "profile_drag_coefficient", "secrecy_weight",
+    "induced_power_correction", "profile_drag_coefficient", "secrecy_weight", "position_error_std_m",
+    "phase_error_std_rad",
     "energy_weight", "collision_penalty", "out_of_area_penalty", "speed_penalty",
 )
 _BOUNDS = ("area_x", "area_y", "altitude", "eve_area_x", "eve_area_y")
@@ -259,6 +276,14 @@ def _validate(cfg: SwarmConfig) -> None:
         )
     if cfg.action_mode not in ACTION_MODES:
         raise ValueError(f"SwarmConfig.action_mode must be one of {ACTION_MODES}, got {cfg.action_mode!r}")
+    if cfg.propagation not in PROPAGATIONS:
+        raise ValueError(f"SwarmConfig.propagation must be one of {PROPAGATIONS}, got {cfg.propagation!r}")
+    if cfg.eavesdropper_combining not in EAVESDROPPER_COMBININGS:
+        raise ValueError(f"SwarmConfig.eavesdropper_combining must be one of {EAVESDROPPER_COMBININGS}, "
+                         f"got {cfg.eavesdropper_combining!r}")
+    if (isinstance(cfg.num_eavesdroppers, bool) or not isinstance(cfg.num_eavesdroppers, int)
+            or cfg.num_eavesdroppers < 1):
+        raise ValueError(f"SwarmConfig.num_eavesdroppers must be an integer >= 1, got {cfg.num_eavesdroppers!r}")
     if cfg.observation not in OBSERVATIONS:
         raise ValueError(f"SwarmConfig.observation must be one of {OBSERVATIONS}, got {cfg.observation!r}")
     for name in _POSITIVE:
@@ -299,4 +324,5 @@ def config_field_names() -> list[str]:
     return [f.name for f in fields(SwarmConfig)]
 
 
-__all__ = ["SwarmConfig", "ACTION_MODES", "OBSERVATIONS", "config_field_names"]
+__all__ = ["SwarmConfig", "ACTION_MODES", "EAVESDROPPER_COMBININGS", "OBSERVATIONS", "PROPAGATIONS",
+           "config_field_names"]

@@ -37,9 +37,13 @@ def next_key(key: np.uint64) -> np.uint64:
     return splitmix64(np.uint64(key) ^ np.uint64(0x5851F42D4C957F2D))[()]
 
 
-def counter_normal(keys: np.ndarray, counters: np.ndarray, n: int) -> np.ndarray:
-    """``(B, n)`` standard normals for envs with ``keys (B,)`` at ``counters (B,)``."""
+def counter_normal(keys: np.ndarray, counters: np.ndarray, n: int, stream: int = 0) -> np.ndarray:
+    """``(B, n)`` standard normals for envs with ``keys (B,)`` at ``counters (B,)``.  ``stream > 0`` gives
+    independent numbers from the same keys (the imperfections' noise), stream 0 the eavesdroppers'."""
     keys = np.asarray(keys, dtype=np.uint64)[:, None]
+    if stream:
+        with np.errstate(over="ignore"):
+            keys = splitmix64(keys ^ (np.uint64(stream) * np.uint64(0xA0761D6478BD642F)))
     counters = np.asarray(counters, dtype=np.uint64)[:, None]
     pairs = (n + 1) // 2
     idx = np.arange(2 * pairs, dtype=np.uint64)[None, :]

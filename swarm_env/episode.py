@@ -13,8 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from swarm_env.config import SwarmConfig
-from swarm_env.eavesdropper import eve_position_3d
-from swarm_env.simulator import SWARM_INFO_KEYS, StepOutcome, SwarmSimulator
+from swarm_env.simulator import StepOutcome, SwarmSimulator, swarm_info_keys
 
 RENDER_MODES = ("human", "rgb_array")
 
@@ -48,7 +47,7 @@ class SingleEpisode:
         self.sim.reset(0, seed)
         self.running = True
         self.last_outcome = None
-        self._eve_trail = [self.sim.eve.position_xy[0].copy()]
+        self._eve_trail = [self.sim.eve.position_xy[0].copy()]  # (E, 2) per slot
 
     def step(self, joint: np.ndarray) -> StepOutcome:
         if not self.running:
@@ -69,18 +68,17 @@ class SingleEpisode:
         return int(self.sim.slot[0])
 
     def swarm_info(self, outcome: StepOutcome | None) -> dict[str, float]:
-        """The swarm figures of the slot (:data:`SWARM_INFO_KEYS` and ``penalty``), numpy float64 scalars;
+        """The swarm figures of the slot (:func:`swarm_info_keys` and ``penalty``), numpy float64 scalars;
         ``outcome=None``: the reset slot."""
         figures = self.sim.swarm_figures(outcome)
-        return {key: np.float64(figures[key][0]) for key in SWARM_INFO_KEYS + ("penalty",)}
+        return {key: np.float64(figures[key][0]) for key in swarm_info_keys(self.config) + ("penalty",)}
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Copies of ``(positions (K, 3) m, weights (K,), eve_position (3,) m)``."""
-        return (self.sim.positions[0].copy(), self.sim.weights[0].copy(),
-                eve_position_3d(self.sim.eve.position_xy[0]))
+        """Copies of ``(positions (K, 3) m, weights (K,), eve_position (3,) m)`` (``(E, 3)`` with E > 1)."""
+        return self.sim.positions[0].copy(), self.sim.weights[0].copy(), self.sim.eve_positions()[0].copy()
 
     def next_eve_position(self) -> np.ndarray:
-        """``(3,)`` m: the eavesdropper's position in the slot the next ``step`` rewards (an oracle
+        """``(3,)`` m (``(E, 3)``): the eavesdropper's position in the slot the next ``step`` rewards (an oracle
         for the reference optimiser only; no agent observes it)."""
         return self.sim.next_eve_positions()[0]
 

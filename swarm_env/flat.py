@@ -40,7 +40,7 @@ class FlatSwarmEnv(gymnasium.Env):
         self.render_mode = render_mode
         self._agents = [f"uav_{i}" for i in range(config.num_uavs)]
         k = config.num_uavs
-        self.observation_space = spaces.Box(-1.0, 1.0, (state_dim(k, config.observation),), np.float32)
+        self.observation_space = spaces.Box(-1.0, 1.0, (state_dim(k, config.observation, config.num_eavesdroppers),), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM * k,), np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

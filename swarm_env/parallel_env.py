@@ -56,9 +56,9 @@ class UavSwarmParallelEnv(ParallelEnv):
         self.possible_agents = [f"uav_{i}" for i in range(config.num_uavs)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        self._obs_space = spaces.Box(-1.0, 1.0, (obs_dim(config.num_uavs, config.observation),), np.float32)
+        self._obs_space = spaces.Box(-1.0, 1.0, (obs_dim(config.num_uavs, config.observation, config.num_eavesdroppers),), np.float32)
         self._act_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
-        self.state_space = spaces.Box(-1.0, 1.0, (state_dim(config.num_uavs, config.observation),), np.float32)
+        self.state_space = spaces.Box(-1.0, 1.0, (state_dim(config.num_uavs, config.observation, config.num_eavesdroppers),), np.float32)
 
     @property
     def last_outcome(self) -> StepOutcome | None:

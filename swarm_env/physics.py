@@ -152,6 +152,13 @@ def _sinc_kernel(x: np.ndarray) -> np.ndarray:
 def _radiation_integral(pos, offsets, w, steer, config: SwarmConfig, distances=None) -> np.ndarray:
     psi = -config.phase_constant * np.einsum("...kd,...d->...k", offsets, steer)
     distances = pairwise_distances(pos) if distances is None else distances
+    return _radiation_integral_of_phases(psi, w, distances, config)
+
+
+def _radiation_integral_of_phases(psi, w, distances, config: SwarmConfig) -> np.ndarray:
+    """``4 pi Re(a^H S a)``, ``a_k = I_k exp(j psi_k)`` with any sync phases ``psi (..., K)`` rad and
+    ``S_kl = sinc(c_p d_kl)`` from the radiating positions' distances ``(..., K, K)`` m: the total power
+    point sources radiate, exact at any distance (not a far-field quantity)."""
     kernel = _sinc_kernel(config.phase_constant * distances)
     # Re(a^H S a) with S real symmetric splits into the cos and sin parts of a: one (K, 2) matmul.
     parts = np.stack([w * np.cos(psi), w * np.sin(psi)], axis=-1)
@@ -256,6 +263,9 @@ class SecrecyMetrics:
     channel_bs, channel_eve: channel gain g (linear).
     rate_bs, rate_eve: R bps/Hz.  secrecy_rate: R_SE = max(R_bs - R_eve, 0) bps/Hz.
     transmit_power: P_U W.
+    With E > 1 eavesdroppers (:func:`eavesdroppers_metrics`) rate_eve is the combined leak, gain_eve and
+    channel_eve those of the eavesdropper that hears most; rate_eve_each / gain_eve_each ``(..., E)`` are
+    each eavesdropper's own figures (``(..., 1)`` for one).
     """
 
     gain_bs: np.ndarray
@@ -266,11 +276,21 @@ class SecrecyMetrics:
     rate_eve: np.ndarray
     secrecy_rate: np.ndarray
     transmit_power: np.ndarray
+    rate_eve_each: np.ndarray | None = None
+    gain_eve_each: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        # One eavesdropper: her own figures are the figures, with the axis E of length 1.
+        if self.rate_eve_each is None:
+            object.__setattr__(self, "rate_eve_each", np.asarray(self.rate_eve)[..., None])
+        if self.gain_eve_each is None:
+            object.__setattr__(self, "gain_eve_each", np.asarray(self.gain_eve)[..., None])
 
 
 def secrecy_metrics(
     positions: np.ndarray, weights: np.ndarray, eve_position: np.ndarray, config: SwarmConfig,
-    distances: np.ndarray | None = None,
+    distances: np.ndarray | None = None, position_error: np.ndarray | None = None,
+    phase_error: np.ndarray | None = None,
 ) -> SecrecyMetrics:
     """Gains, rates and secrecy rate of the array for one slot (eqs. (1)-(13)).
 
@@ -279,16 +299,33 @@ def secrecy_metrics(
     the base station from the array centre; the eavesdropper sees the same
     beam from its own direction.  ``distances`` optionally passes
     :func:`pairwise_distances` of ``positions`` when the caller has them already.
+    ``config.propagation = 'spherical'`` uses exact path lengths (:mod:`swarm_env.propagation`);
+    ``position_error (..., K, 3)`` m moves where each UAV radiates from (its sync still uses
+    ``positions``), ``phase_error (..., K)`` rad is added to each UAV's sync phase.
     """
     pos, w = _as_swarm(positions, weights)
     eve = _as_points("eve_position", eve_position)
-    return _secrecy_metrics(pos, w, eve, config, distances)
+    if position_error is not None:
+        position_error = _as_points("position_error", position_error)
+    if phase_error is not None:
+        phase_error = np.asarray(phase_error, dtype=np.float64)
+        if not np.all(np.isfinite(phase_error)):
+            raise ValueError("phase_error contains NaN or inf")
+    if position_error is None and phase_error is None:  # keeps the far-field path's own argument order
+        return _secrecy_metrics(pos, w, eve, config, distances)
+    return _secrecy_metrics(pos, w, eve, config, None, position_error, phase_error)
 
 
 def _secrecy_metrics(pos: np.ndarray, w: np.ndarray, eve: np.ndarray, config: SwarmConfig,
-                     distances: np.ndarray | None = None) -> SecrecyMetrics:
+                     distances: np.ndarray | None = None, position_error: np.ndarray | None = None,
+                     phase_error: np.ndarray | None = None) -> SecrecyMetrics:
     """:func:`secrecy_metrics` on float64 inputs already checked (the env's step validates its
-    actions once; checking every slot's own state again costs a third of a small step)."""
+    actions once; checking every slot's own state again costs a third of a small step).  Spherical
+    propagation or a position / phase error goes to :func:`swarm_env.propagation.link_metrics`."""
+    if config.propagation != "far_field" or position_error is not None or phase_error is not None:
+        from swarm_env.propagation import link_metrics
+
+        return link_metrics(pos, w, eve, config, position_error, phase_error)
     bs = np.asarray(config.bs_position, dtype=np.float64)
     centre = np.mean(pos, axis=-2)
     offsets = pos - centre[..., None, :]
@@ -319,6 +356,34 @@ def _secrecy_metrics(pos: np.ndarray, w: np.ndarray, eve: np.ndarray, config: Sw
     )
     return SecrecyMetrics(
         **{k: v if np.shape(v) == shape else np.broadcast_to(v, shape) for k, v in fields.items()}
+    )
+
+
+def eavesdroppers_metrics(pos: np.ndarray, w: np.ndarray, eves: np.ndarray, config: SwarmConfig,
+                          position_error: np.ndarray | None = None,
+                          phase_error: np.ndarray | None = None) -> SecrecyMetrics:
+    """The slot's figures against E eavesdroppers at ``eves (..., E, 3)`` m (checked float64 inputs; the
+    swarm ``pos (..., K, 3)``, ``w (..., K)``).  ``config.eavesdropper_combining``: 'strongest' (each
+    decodes alone; the secrecy rate is against the best of them, ``R_SE = [R_bs - max_e R_e]^+``, which
+    equals ``min_e`` of the single-eavesdropper secrecy rates) or 'colluding' (they add their SNRs, as
+    maximal-ratio combining of their signals would: ``R_eve = log2(1 + sum_e (2^{R_e} - 1))``)."""
+    errors = {}
+    if position_error is not None:
+        errors["position_error"] = position_error[..., None, :, :]
+    if phase_error is not None:
+        errors["phase_error"] = phase_error[..., None, :]
+    each = _secrecy_metrics(pos[..., None, :, :], w[..., None, :], eves, config, None, **errors)
+    if config.eavesdropper_combining == "colluding":
+        rate_eve = np.log2(1.0 + np.sum(np.exp2(each.rate_eve) - 1.0, axis=-1))
+    else:
+        rate_eve = np.max(each.rate_eve, axis=-1)
+    loudest = np.argmax(each.rate_eve, axis=-1)[..., None]
+    rate_bs = each.rate_bs[..., 0]
+    return SecrecyMetrics(
+        gain_bs=each.gain_bs[..., 0], gain_eve=np.take_along_axis(each.gain_eve, loudest, -1)[..., 0],
+        channel_bs=each.channel_bs[..., 0], channel_eve=np.take_along_axis(each.channel_eve, loudest, -1)[..., 0],
+        rate_bs=rate_bs, rate_eve=rate_eve, secrecy_rate=np.maximum(rate_bs - rate_eve, 0.0),
+        transmit_power=each.transmit_power[..., 0], rate_eve_each=each.rate_eve, gain_eve_each=each.gain_eve,
     )
 
 
@@ -370,6 +435,7 @@ __all__ = [
     "array_centre",
     "array_factor",
     "channel_gain",
+    "eavesdroppers_metrics",
     "flight_energy",
     "flight_power",
     "los_probability",

@@ -39,18 +39,25 @@ class SwarmRenderer:
 
     def draw(self, positions: np.ndarray, weights: np.ndarray, eve: np.ndarray,
              eve_trail: np.ndarray, slot: int) -> np.ndarray:
-        """Render the slot; positions (K, 3) m, weights (K,), eve (3,) m, trail (n, 2) m."""
+        """Render the slot; positions (K, 3) m, weights (K,), eve (3,) m (``(E, 3)`` for E > 1), trail
+        (n, E, 2) m."""
+        from swarm_env.simulator import slot_metrics
+
         cfg = self.config
         bs = np.asarray(cfg.bs_position, dtype=np.float64)
         centre = physics.array_centre(positions)
         to_bs = physics.unit_vector(bs - centre)
-        metrics = physics.secrecy_metrics(positions, weights, eve, cfg)
+        eves = np.asarray(eve, dtype=np.float64).reshape(-1, 3)
+        trail = np.asarray(eve_trail, dtype=np.float64).reshape(len(eve_trail), -1, 2)
+        metrics = slot_metrics(np.asarray(positions, dtype=np.float64), np.asarray(weights, dtype=np.float64),
+                               np.asarray(eve, dtype=np.float64), cfg)
 
         ax = self.ax_top
         ax.clear()
         ax.add_patch(_rectangle(cfg.area_x, cfg.area_y, color="tab:blue", alpha=0.1))
-        ax.plot(eve_trail[:, 0], eve_trail[:, 1], "-", color="tab:red", alpha=0.5, lw=1)
-        ax.plot(eve[0], eve[1], "x", color="tab:red", ms=9, mew=2, label="eavesdropper")
+        for e in range(eves.shape[0]):
+            ax.plot(trail[:, e, 0], trail[:, e, 1], "-", color="tab:red", alpha=0.5, lw=1)
+        ax.plot(eves[:, 0], eves[:, 1], "x", color="tab:red", ms=9, mew=2, label="eavesdropper")
         ax.scatter(positions[:, 0], positions[:, 1], s=10 + 40 * weights, c="tab:blue", label="UAVs")
         ax.annotate("", xy=bs[:2], xytext=centre[:2], arrowprops=dict(arrowstyle="->", color="tab:green"))
         ax.plot(bs[0], bs[1], "^", color="tab:green", ms=9, label="base station")
@@ -78,9 +85,9 @@ class SwarmRenderer:
         axb = self.ax_beam
         axb.clear()
         axb.plot(_AZIMUTHS, np.maximum(gain_db, -30.0), color="tab:blue", lw=1)
-        to_eve = eve - centre
         axb.axvline(np.arctan2(to_bs[1], to_bs[0]), color="tab:green", lw=1)
-        axb.axvline(np.arctan2(to_eve[1], to_eve[0]), color="tab:red", lw=1, ls="--")
+        for to_eve in eves - centre:
+            axb.axvline(np.arctan2(to_eve[1], to_eve[0]), color="tab:red", lw=1, ls="--")
         axb.set_ylim(-30.0, max(10.0 * np.log10(max(cfg.num_uavs, 1)) + 3.0, 3.0))
         axb.set_title("gain (dBi) over azimuth at the BS elevation", fontsize=9)
 

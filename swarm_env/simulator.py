@@ -33,14 +33,42 @@ UAV_INFO_KEYS = ("uav_energy_j", "uav_collisions", "uav_out_of_area", "uav_speed
 INFO_KEYS = SWARM_INFO_KEYS + UAV_INFO_KEYS
 
 
-def obs_dim(num_uavs: int, observation: str = "paper") -> int:
+def obs_dim(num_uavs: int, observation: str = "paper", num_eavesdroppers: int = 1) -> int:
     """Length of one UAV's observation, see :meth:`SwarmSimulator.observations`."""
-    return 4 * num_uavs + 6 + (6 if observation == "phase" else 0)
+    e = num_eavesdroppers
+    return 4 * num_uavs + 4 + 2 * e + (6 * e if observation == "phase" else 0)
 
 
-def state_dim(num_uavs: int, observation: str = "paper") -> int:
-    """Length of the global state s = (q, q_E^xy) (``observation='phase'``: plus 2K + 4 phase features)."""
-    return 3 * num_uavs + 2 + (2 * num_uavs + 4 if observation == "phase" else 0)
+def swarm_info_keys(config: SwarmConfig) -> tuple[str, ...]:
+    """The swarm-level info keys of ``config``: :data:`SWARM_INFO_KEYS`, then with E > 1 eavesdroppers
+    ``rate_eve_0 .. rate_eve_{E-1}`` and ``gain_eve_0 ..`` (each one's own figures; ``rate_eve`` and
+    ``gain_eve`` are then the combined leak and the loudest eavesdropper's gain)."""
+    e = config.num_eavesdroppers
+    if e == 1:
+        return SWARM_INFO_KEYS
+    return SWARM_INFO_KEYS + tuple(f"rate_eve_{i}" for i in range(e)) + tuple(f"gain_eve_{i}" for i in range(e))
+
+
+def info_keys(config: SwarmConfig) -> tuple[str, ...]:
+    """Keys of every ``infos[agent]`` of ``config``, in order (:data:`INFO_KEYS` for one eavesdropper)."""
+    return swarm_info_keys(config) + UAV_INFO_KEYS
+
+
+def state_dim(num_uavs: int, observation: str = "paper", num_eavesdroppers: int = 1) -> int:
+    """Length of the global state s = (q, q_E^xy) (``observation='phase'``: plus 2K + 4 phase features),
+    the eavesdropper's part once per eavesdropper."""
+    e = num_eavesdroppers
+    return 3 * num_uavs + 2 * e + ((2 * num_uavs + 4) * e if observation == "phase" else 0)
+
+
+def slot_metrics(positions: np.ndarray, weights: np.ndarray, eve_position: np.ndarray, config: SwarmConfig,
+                 distances: np.ndarray | None = None, position_error: np.ndarray | None = None,
+                 phase_error: np.ndarray | None = None) -> physics.SecrecyMetrics:
+    """The slot's link figures (checked float64 inputs): ``eve_position (..., 3)`` m for one eavesdropper,
+    ``(..., E, 3)`` with ``config.num_eavesdroppers = E > 1`` (:func:`swarm_env.physics.eavesdroppers_metrics`)."""
+    if config.num_eavesdroppers > 1:
+        return physics.eavesdroppers_metrics(positions, weights, eve_position, config, position_error, phase_error)
+    return physics._secrecy_metrics(positions, weights, eve_position, config, distances, position_error, phase_error)
 
 
 def velocity_move(positions: np.ndarray, actions: np.ndarray, config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -106,11 +134,14 @@ class StepOutcome:
 
 
 def slot_outcome(positions: np.ndarray, actions: np.ndarray, eve_position: np.ndarray, config: SwarmConfig,
-                 difference_rewards: bool = False) -> tuple[np.ndarray, np.ndarray, StepOutcome]:
+                 difference_rewards: bool = False, position_error: np.ndarray | None = None,
+                 phase_error: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, StepOutcome]:
     """One slot, pure and batched: the move, the link figures, energy, penalties and rewards.
 
     positions ``(..., K, 3)`` m before the slot, actions ``(..., K, 4)`` in [-1, 1] (validated),
-    eve_position ``(..., 3)`` m where the slot's reward sees the eavesdropper.  Returns
+    eve_position ``(..., 3)`` m where the slot's reward sees the eavesdropper (``(..., E, 3)`` with E > 1
+    eavesdroppers), ``position_error (..., K, 3)`` m / ``phase_error (..., K)`` rad the slot's
+    imperfections (:func:`swarm_env.physics.secrecy_metrics`; None: none).  Returns
     ``(new positions (..., K, 3) m, weights (..., K), StepOutcome)``.  The env's step and the
     reference controllers' candidate scoring both call this, so they pay the same reward.
     """
@@ -135,7 +166,8 @@ def slot_outcome(positions: np.ndarray, actions: np.ndarray, eve_position: np.nd
 
     dist = physics.pairwise_distances(new)
     # The actions were validated by the env; its state needs no second check.
-    metrics = physics._secrecy_metrics(new, weights, np.asarray(eve_position, dtype=np.float64), cfg, dist)
+    eve_position = np.asarray(eve_position, dtype=np.float64)
+    metrics = slot_metrics(new, weights, eve_position, cfg, dist, position_error, phase_error)
     uav_energy = cfg.slot_duration * physics._flight_power(flown, cfg)
     # 0.1 mm slack: float32 actions put a formation at exactly D_min a few um short of it.
     close = (dist < cfg.min_separation - COLLISION_SLACK_M) & ~np.eye(cfg.num_uavs, dtype=bool)
@@ -147,24 +179,28 @@ def slot_outcome(positions: np.ndarray, actions: np.ndarray, eve_position: np.nd
     )
     rewards = -cfg.energy_weight * uav_energy / cfg.energy_scale - penalty
     team = team_reward(metrics.secrecy_rate, rewards, cfg)
-    difference = (_difference_rewards(new, weights, eve_position, metrics.secrecy_rate, rewards, cfg)
+    difference = (_difference_rewards(new, weights, eve_position, metrics.secrecy_rate, rewards, cfg,
+                                      position_error, phase_error)
                   if difference_rewards else None)
     outcome = StepOutcome(rewards, team, difference, metrics, uav_energy, collisions, out_of_area, speed_excess,
                           penalty)
     return new, weights, outcome
 
 
-def _difference_rewards(positions, weights, eve_position, secrecy, rewards, cfg: SwarmConfig) -> np.ndarray:
+def _difference_rewards(positions, weights, eve_position, secrecy, rewards, cfg: SwarmConfig,
+                        position_error=None, phase_error=None) -> np.ndarray:
     """``(..., K)``: ``w1 (R_SE - R_SE^{-k}) + r_k``, R_SE^{-k} the secrecy rate with UAV k silenced
     (weight 0), all K counterfactual arrays of every batch entry in one physics call."""
     k = positions.shape[-2]
     silenced = np.repeat(weights[..., None, :], k, axis=-2)  # (..., K removed, K)
     silenced[..., np.arange(k), np.arange(k)] = 0.0
     batch = positions.shape[:-2]
-    without = physics.secrecy_metrics(
-        np.broadcast_to(positions[..., None, :, :], batch + (k, k, 3)), silenced,
-        np.asarray(eve_position, dtype=np.float64)[..., None, :], cfg,
-    ).secrecy_rate
+    eve = np.asarray(eve_position, dtype=np.float64)
+    eve = eve[..., None, :, :] if cfg.num_eavesdroppers > 1 else eve[..., None, :]
+    position_error = None if position_error is None else position_error[..., None, :, :]
+    phase_error = None if phase_error is None else phase_error[..., None, :]
+    without = slot_metrics(np.broadcast_to(positions[..., None, :, :], batch + (k, k, 3)), silenced, eve, cfg,
+                           None, position_error, phase_error).secrecy_rate
     return cfg.secrecy_weight * (secrecy[..., None] - without) + rewards
 
 
@@ -191,9 +227,11 @@ class SwarmSimulator:
         self._others = np.array([[j for j in range(k) if j != i] for i in range(k)], dtype=np.intp).reshape(k, k - 1)
         self.positions = np.zeros((num_envs, k, 3))
         self.weights = np.zeros((num_envs, k))
-        zeros = np.zeros(num_envs)
-        self.eve = EveState(np.zeros((num_envs, 2)), zeros.copy(), zeros.copy(), zeros.copy())
-        self.prev_eve_xy = np.zeros((num_envs, 2))  # where she was a slot ago (her last displacement is observable)
+        e = config.num_eavesdroppers
+        zeros = np.zeros((num_envs, e))
+        # Every eavesdropper figure carries an axis E (1 for the paper's single eavesdropper).
+        self.eve = EveState(np.zeros((num_envs, e, 2)), zeros.copy(), zeros.copy(), zeros.copy())
+        self.prev_eve_xy = np.zeros((num_envs, e, 2))  # a slot ago (her last displacement is observable)
         self.slot = np.zeros(num_envs, dtype=np.int64)
         # Episode keys of the counter-based noise (see swarm_env.counter_rng); unseeded envs draw
         # fresh entropy at their first reset.
@@ -215,8 +253,11 @@ class SwarmSimulator:
         cfg = self.config
         self.positions[env_index] = self._sample_positions(rng)
         self.weights[env_index] = rng.uniform(0.0, 1.0, cfg.num_uavs)
-        xy = rng.uniform(self.eve_low, self.eve_high)
-        heading = rng.uniform(-np.pi, np.pi)
+        # The first eavesdropper's draws come first, so E = 1 is the paper's episode draw for draw.
+        xy, heading = [rng.uniform(self.eve_low, self.eve_high)], [rng.uniform(-np.pi, np.pi)]
+        for _ in range(1, cfg.num_eavesdroppers):
+            xy.append(rng.uniform(self.eve_low, self.eve_high))
+            heading.append(rng.uniform(-np.pi, np.pi))
         eve = self.eve
         eve.position_xy[env_index] = xy
         eve.speed[env_index] = cfg.eve_mean_speed
@@ -256,42 +297,64 @@ class SwarmSimulator:
         Moves the eavesdropper one Gauss-Markov step, then :func:`slot_outcome` moves the
         UAVs and computes everything the slot produces.  Advances the slot counter.
         """
-        noise = counter_normal(self.keys, self.slot, 2)
+        cfg = self.config
+        noise = counter_normal(self.keys, self.slot, 2 * cfg.num_eavesdroppers).reshape(self.num_envs, -1, 2)
+        position_error, phase_error = self.imperfections()
         self.prev_eve_xy = self.eve.position_xy
-        self.eve = gauss_markov_step(self.eve, noise, self.config)
+        self.eve = gauss_markov_step(self.eve, noise, cfg)
         self.slot = self.slot + 1
         self.positions, self.weights, outcome = slot_outcome(
-            self.positions, actions, eve_position_3d(self.eve.position_xy), self.config, self.difference_rewards
+            self.positions, actions, self.eve_positions(), cfg, self.difference_rewards, position_error, phase_error
         )
         return outcome
 
+    def imperfections(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """This slot's ``(position error (B, K, 3) m, phase error (B, K) rad)`` from the counter-based noise
+        (streams of their own, so the eavesdropper's path is the same with or without them); None where
+        the config's std is 0."""
+        cfg, k = self.config, self.config.num_uavs
+        position_error = phase_error = None
+        if cfg.position_error_std_m > 0.0:
+            position_error = cfg.position_error_std_m * counter_normal(self.keys, self.slot, 3 * k, stream=1).reshape(
+                self.num_envs, k, 3)
+        if cfg.phase_error_std_rad > 0.0:
+            phase_error = cfg.phase_error_std_rad * counter_normal(self.keys, self.slot, k, stream=2)
+        return position_error, phase_error
+
+    def eve_positions(self) -> np.ndarray:
+        """The eavesdroppers' positions as the physics takes them: ``(B, 3)`` m for one, ``(B, E, 3)`` for E > 1."""
+        xyz = eve_position_3d(self.eve.position_xy)
+        return xyz[:, 0] if self.config.num_eavesdroppers == 1 else xyz
+
     def next_eve_positions(self) -> np.ndarray:
-        """``(B, 3)`` m: where the eavesdropper will be when the next slot's reward is computed.
+        """``(B, 3)`` m (``(B, E, 3)`` with E > 1): where the eavesdropper will be when the next slot's
+        reward is computed.
 
         An oracle for the reference optimiser (:mod:`swarm_env.controllers.optimizer`), not an
         observation: the per-slot noise is counter-based, so this peeks at the next
         Gauss-Markov step without drawing anything or changing the state.
         """
-        noise = counter_normal(self.keys, self.slot, 2)
-        return eve_position_3d(gauss_markov_step(self.eve, noise, self.config).position_xy)
+        cfg = self.config
+        noise = counter_normal(self.keys, self.slot, 2 * cfg.num_eavesdroppers).reshape(self.num_envs, -1, 2)
+        xyz = eve_position_3d(gauss_markov_step(self.eve, noise, cfg).position_xy)
+        return xyz[:, 0] if cfg.num_eavesdroppers == 1 else xyz
 
     def initial_metrics(self) -> physics.SecrecyMetrics:
         """Link figures of the current configuration (used for the reset infos)."""
-        return physics.secrecy_metrics(
-            self.positions, self.weights, eve_position_3d(self.eve.position_xy), self.config
-        )
+        return slot_metrics(self.positions, self.weights, self.eve_positions(), self.config)
 
     # ------------------------------------------------------------ observations
     def observations(self) -> np.ndarray:
-        """``(B, K, 4K + 6)`` float32, every entry in [-1, 1].
+        """``(B, K, 4K + 6)`` float32 (:func:`obs_dim`), every entry in [-1, 1].
 
         Layout for UAV k: own position scaled to [-1, 1] within the area (3),
         own weight I_k in [0, 1] (1), the other UAVs' offsets ``(q_j - q_k) / span``
         in agent order (3 (K-1)), their weights (K-1), the eavesdropper's x-y
-        offset scaled by its largest possible value (2), the unit direction to
+        offset scaled by its largest possible value (2; with E eavesdroppers one pair each), the unit direction to
         the base station (3), and the elapsed fraction of the episode n/N (1); with
         ``observation='phase'`` then its own ``cos psi_k, sin psi_k`` (2), the array factor at the
-        eavesdropper (2) and her last step (2) (:meth:`phase_features`), ``4K + 12`` in all.
+        eavesdropper (2) and her last step (2) (:meth:`phase_features`), ``4K + 12`` in all (with E
+        eavesdroppers the cos/sin pair for each, then each one's array factor and step: ``4K + 4 + 8E``).
         """
         k = self.config.num_uavs
         pos, w = self.positions, self.weights
@@ -300,30 +363,35 @@ class SwarmSimulator:
         others = self._others
         rel_others = ((pos[:, others, :] - pos[:, :, None, :]) / self.span).reshape(self.num_envs, k, 3 * (k - 1))
         w_others = w[:, others]
-        eve_rel = (self.eve.position_xy[:, None, :] - pos[..., :2]) / self.eve_rel_scale
+        e = self.config.num_eavesdroppers
+        eve_rel = ((self.eve.position_xy[:, None, :, :] - pos[:, :, None, :2]) / self.eve_rel_scale).reshape(
+            self.num_envs, k, 2 * e)
         to_bs = physics.unit_vector(self.bs - pos)
         time = np.broadcast_to((self.slot / self.config.episode_length)[:, None, None], (self.num_envs, k, 1))
         parts = [own, w[..., None], rel_others, w_others, eve_rel, to_bs, time]
         if self.config.observation == "phase":
             cos_psi, sin_psi, af, step = self.phase_features()
-            shared = np.broadcast_to(np.concatenate([af, step], axis=-1)[:, None, :], (self.num_envs, k, 4))
-            parts += [cos_psi[..., None], sin_psi[..., None], shared]
+            own_phase = np.stack([cos_psi, sin_psi], axis=-1).transpose(0, 2, 1, 3).reshape(self.num_envs, k, 2 * e)
+            shared = np.concatenate([af, step], axis=-1).reshape(self.num_envs, 1, 4 * e)
+            parts += [own_phase, np.broadcast_to(shared, (self.num_envs, k, 4 * e))]
         return np.clip(np.concatenate(parts, axis=-1), -1.0, 1.0).astype(np.float32)
 
     def phase_features(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """What ``observation='phase'`` adds, from the current slot: ``cos psi_k, sin psi_k (B, K)`` with
+        """What ``observation='phase'`` adds, from the current slot, one row per eavesdropper:
+        ``cos psi_k, sin psi_k (B, E, K)`` with
         ``psi_k = c_p d_k . (u_E - u_B)`` rad (UAV k's phase at the eavesdropper relative to the BS-steered
         beam, ``d_k`` its offset from the array centre, the unit directions from the centre: the terms of
         :func:`swarm_env.physics.array_factor`), the array factor there over ``sum_k I_k`` as
-        ``(Re, Im) (B, 2)`` (``|.| = 0``: a null on her, 1: the full beam), and her last displacement
-        ``(B, 2)`` m over the largest Gauss-Markov step ``(eve_mean_speed + 3 eve_speed_std) delta_t``."""
+        ``(Re, Im) (B, E, 2)`` (``|.| = 0``: a null on her, 1: the full beam), and her last displacement
+        ``(B, E, 2)`` m over the largest Gauss-Markov step ``(eve_mean_speed + 3 eve_speed_std) delta_t``."""
         cfg = self.config
         pos, w = self.positions, self.weights
         centre = pos.mean(axis=-2)
         eve = eve_position_3d(self.eve.position_xy)
-        direction = physics.unit_vector(eve - centre) - physics.unit_vector(self.bs - centre)
-        psi = cfg.phase_constant * np.einsum("bkd,bd->bk", pos - centre[:, None, :], direction)
+        direction = physics.unit_vector(eve - centre[:, None, :]) - physics.unit_vector(self.bs - centre)[:, None, :]
+        psi = cfg.phase_constant * np.einsum("bkd,bed->bek", pos - centre[:, None, :], direction)
         cos_psi, sin_psi = np.cos(psi), np.sin(psi)
+        w = w[:, None, :]
         total = np.maximum(w.sum(axis=-1, keepdims=True), 1e-12)
         af = np.stack([(w * cos_psi).sum(-1), (w * sin_psi).sum(-1)], axis=-1) / total
         largest = (cfg.eve_mean_speed + 3.0 * cfg.eve_speed_std) * cfg.slot_duration
@@ -333,17 +401,18 @@ class SwarmSimulator:
     def states(self) -> np.ndarray:
         """``(B, 3K + 2)`` float32: the paper's s = (q, q_E^xy), each scaled to [-1, 1]; with
         ``observation='phase'`` then ``cos psi (K), sin psi (K), AF_E (2), her last step (2)``
-        (:meth:`phase_features`), ``(B, 5K + 6)``."""
+        (:meth:`phase_features`), ``(B, 5K + 6)``; with E eavesdroppers each one's part in turn
+        (:func:`state_dim`)."""
         q = 2.0 * (self.positions - self.low) / self.span - 1.0
         eve = 2.0 * (self.eve.position_xy - self.eve_low) / (self.eve_high - self.eve_low) - 1.0
-        parts = [q.reshape(self.num_envs, -1), eve]
+        parts = [q.reshape(self.num_envs, -1), eve.reshape(self.num_envs, -1)]
         if self.config.observation == "phase":
             cos_psi, sin_psi, af, step = self.phase_features()
-            parts += [cos_psi, sin_psi, af, step]
+            parts += [np.concatenate([cos_psi, sin_psi, af, step], axis=-1).reshape(self.num_envs, -1)]
         return np.clip(np.concatenate(parts, axis=-1), -1.0, 1.0).astype(np.float32)
 
     def swarm_figures(self, outcome: StepOutcome | None) -> dict[str, np.ndarray]:
-        """The swarm-level figures of every env, ``(B,)`` float64 each: :data:`SWARM_INFO_KEYS`
+        """The swarm-level figures of every env, ``(B,)`` float64 each: :func:`swarm_info_keys`
         and ``penalty`` (the swarm's r_P).  ``outcome=None``: the reset slot (nothing flown yet)."""
         if outcome is None:
             m, zeros = self.initial_metrics(), np.zeros(self.num_envs)
@@ -361,14 +430,25 @@ class SwarmSimulator:
             "gain_bs": np.array(m.gain_bs, dtype=np.float64),
             "gain_eve": np.array(m.gain_eve, dtype=np.float64),
             "energy_j": energy, "collisions": collisions, "out_of_area": out_of_area, "penalty": penalty,
+            **self._each_eavesdropper(m),
         }
 
+    def _each_eavesdropper(self, m: physics.SecrecyMetrics) -> dict[str, np.ndarray]:
+        """``rate_eve_e``, ``gain_eve_e`` ``(B,)`` for every eavesdropper when there are E > 1."""
+        if self.config.num_eavesdroppers == 1:
+            return {}
+        out = {}
+        for name, values in (("rate_eve", m.rate_eve_each), ("gain_eve", m.gain_eve_each)):
+            for e in range(self.config.num_eavesdroppers):
+                out[f"{name}_{e}"] = np.array(values[..., e], dtype=np.float64)
+        return out
+
     def infos(self, env_index: int, outcome: StepOutcome | None) -> list[dict[str, float]]:
-        """One info dict per UAV (keys :data:`INFO_KEYS`, numpy float64 scalars)."""
+        """One info dict per UAV (keys :func:`info_keys`, numpy float64 scalars)."""
         k = self.config.num_uavs
         b = env_index
         figures = self.swarm_figures(outcome)
-        swarm = {key: np.float64(figures[key][b]) for key in SWARM_INFO_KEYS}
+        swarm = {key: np.float64(figures[key][b]) for key in swarm_info_keys(self.config)}
         if outcome is None:
             zeros = np.zeros((self.num_envs, k))
             energy = excess = coll = oob = pen = zeros
@@ -389,5 +469,6 @@ class SwarmSimulator:
 
 __all__ = [
     "ACTION_DIM", "INFO_KEYS", "SWARM_INFO_KEYS", "UAV_INFO_KEYS",
-    "StepOutcome", "SwarmSimulator", "obs_dim", "state_dim", "slot_outcome", "sum_over_uavs", "team_reward", "velocity_move",
+    "StepOutcome", "SwarmSimulator", "info_keys", "obs_dim", "state_dim", "slot_metrics", "slot_outcome",
+    "swarm_info_keys", "sum_over_uavs", "team_reward", "velocity_move",
 ]

@@ -29,6 +29,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.simulator import ACTION_DIM, SWARM_INFO_KEYS, StepOutcome, SwarmSimulator, obs_dim, state_dim
 
 INFO_KEYS = SWARM_INFO_KEYS + ("penalty", "team_reward")
+"""The infos' keys for one eavesdropper; with E > 1 also ``rate_eve_e`` / ``gain_eve_e`` (:func:`swarm_env.simulator.swarm_info_keys`)."""
 
 
 class _BatchedSwarm:
@@ -124,9 +125,9 @@ class SwarmVectorEnv(_BatchedSwarm, VectorEnv):
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
         _BatchedSwarm.__init__(self, config, num_envs)
         k = config.num_uavs
-        self.single_observation_space = spaces.Box(-1.0, 1.0, (state_dim(k, self.config.observation),), np.float32)
+        self.single_observation_space = spaces.Box(-1.0, 1.0, (state_dim(k, self.config.observation, self.config.num_eavesdroppers),), np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM * k,), np.float32)
-        self.observation_space = spaces.Box(-1.0, 1.0, (num_envs, state_dim(k, self.config.observation)), np.float32)
+        self.observation_space = spaces.Box(-1.0, 1.0, (num_envs, state_dim(k, self.config.observation, self.config.num_eavesdroppers)), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (num_envs, ACTION_DIM * k), np.float32)
 
     def _masked(self, infos: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -202,7 +203,7 @@ class SwarmArrayVectorEnv(_BatchedSwarm):
         k = self.config.num_uavs
         observation = self.config.observation
         self.num_agents, self.obs_dim, self.state_dim, self.act_dim = (
-            k, obs_dim(k, observation), state_dim(k, observation), ACTION_DIM)
+            k, obs_dim(k, observation, config.num_eavesdroppers), state_dim(k, observation, config.num_eavesdroppers), ACTION_DIM)
 
     def _observe(self) -> MultiAgentObs:
         return MultiAgentObs(self.sim.states(), self.sim.observations())

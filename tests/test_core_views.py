@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from swarm_env import FlatSwarmEnv, SharedRewardWrapper, SwarmArrayEnv, SwarmConfig, parallel_env, physics
-from swarm_env.eavesdropper import eve_position_3d
 from swarm_env.simulator import SWARM_INFO_KEYS, SwarmSimulator, slot_outcome, team_reward
 from swarm_env.vector import SwarmArrayVectorEnv, SwarmVectorEnv
 
@@ -93,7 +92,7 @@ def test_difference_rewards_equal_silencing_each_uav_in_turn():
     for i in range(3):
         sim.reset(i, 10 + i)
     outcome = sim.step(_actions(3, seed=4).astype(np.float64).clip(-1, 1))
-    eve = eve_position_3d(sim.eve.position_xy)
+    eve = sim.eve_positions()
     for b in range(3):
         for k in range(CFG.num_uavs):
             w = sim.weights[b].copy()

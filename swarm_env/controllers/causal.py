@@ -49,6 +49,7 @@ from swarm_env import physics
 from swarm_env.config import SwarmConfig
 from swarm_env.controllers.formations import LineDesign, best_line, endfire_offsets, fits, line_design, line_factors
 from swarm_env.controllers.optimizer import adam_ascent
+from swarm_env.controllers.targeting import planning_config, target_eavesdropper
 from swarm_env.eavesdropper import EveState, eve_position_3d, gauss_markov_step
 from swarm_env.simulator import COLLISION_SLACK_M, slot_outcome, team_reward, velocity_move
 from swarm_env.torch_physics import flight_power as torch_flight_power
@@ -162,7 +163,7 @@ class CausalController:
         for name, value, minimum in (("choices", choices, 1), ("draws", draws, 1), ("iterations", iterations, 0)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
                 raise ValueError(f"CausalController.{name} must be an integer >= {minimum}, got {value!r}")
-        self.cfg = config
+        self.cfg = planning_config(config)
         lam = config.wavelength
         spacing = max(config.min_separation + 0.005, lam / 2.0) if spacing is None else spacing
         for name, value in (("spacing", spacing), ("max_length", max_length), ("lr", lr)):
@@ -521,10 +522,11 @@ class CausalController:
     # ------------------------------------------------------------------------- act
     def act(self, positions: np.ndarray, eve_position: np.ndarray) -> np.ndarray:
         """The slot's velocity-mode action ``(K, 4)`` float32 (weights a_3 = +1 unless the fallback
-        lowers one), from the UAV positions ``(K, 3)`` m and the eavesdropper's current position ``(3,)`` m."""
+        lowers one), from the UAV positions ``(K, 3)`` m and the eavesdropper's current position ``(3,)`` m
+        (``(E, 3)``: it nulls :func:`~swarm_env.controllers.targeting.target_eavesdropper`)."""
         k = self.cfg.num_uavs
         positions = np.asarray(positions, dtype=np.float64)
-        eve = np.asarray(eve_position, dtype=np.float64)
+        eve = target_eavesdropper(positions, eve_position, self.cfg)
         if positions.shape != (k, 3):
             raise ValueError(f"CausalController.act: positions must have shape ({k}, 3), got {positions.shape}")
         if eve.shape != (3,):

@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from swarm_env.controllers.targeting import planning_config, target_eavesdropper
 from swarm_env.torch_physics import flight_power, rates
 from swarm_env.torch_physics import velocity_move as torch_velocity_move
 from swarm_env import physics  # the physics API: the exact reward ranks the candidates
@@ -76,7 +77,7 @@ class PerStepOptimizer:
                 raise ValueError(f"PerStepOptimizer.{name} must be an integer >= {minimum}, got {value!r}")
         if not np.isfinite(lr) or lr <= 0:
             raise ValueError(f"PerStepOptimizer.lr must be a finite number > 0, got {lr!r}")
-        self.cfg = config
+        self.cfg = planning_config(config)
         self.candidates, self.restarts, self.iterations, self.lr, self.sweeps = (
             candidates, min(restarts, candidates + 1), iterations, lr, sweeps)
         self.rng = np.random.default_rng(seed)
@@ -173,9 +174,10 @@ class PerStepOptimizer:
 
     # ------------------------------------------------------------------------- act
     def act(self, positions: np.ndarray, eve_position: np.ndarray) -> np.ndarray:
-        """Best action found for the slot whose reward sees the eavesdropper at ``eve_position``."""
+        """Best action found for the slot whose reward sees the eavesdropper at ``eve_position`` (``(E, 3)``:
+        it plans against :func:`~swarm_env.controllers.targeting.target_eavesdropper`)."""
         positions = np.asarray(positions, dtype=np.float64)
-        eve = np.asarray(eve_position, dtype=np.float64)
+        eve = target_eavesdropper(positions, eve_position, self.cfg)
         if positions.ndim != 2 or positions.shape[1] != 3 or eve.shape != (3,):
             raise ValueError(f"PerStepOptimizer.act needs positions (K, 3) and eve_position (3,), got "
                              f"{positions.shape} and {eve.shape}")

@@ -34,6 +34,7 @@ from swarm_env import physics
 from swarm_env.config import SwarmConfig
 from swarm_env.controllers.deployments import formation_offsets
 from swarm_env.controllers.formations import fits
+from swarm_env.controllers.targeting import planning_config, target_eavesdropper
 
 STRONG_DEPLOYMENTS = ("endfire_binomial", "line_opt", "grid_opt", "cube_opt")
 
@@ -88,7 +89,7 @@ class StrongDeployment:
                              f"got {spacing!r}")
         if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0:
             raise ValueError(f"StrongDeployment.iterations must be an integer >= 0, got {iterations!r}")
-        self.name, self.cfg = name, config
+        self.name, self.cfg = name, planning_config(config)
         self.robust_radius = float(robust_radius)
         self.spacing, self.margin, self.iterations, self.lr = float(spacing), float(margin), iterations, float(lr)
         low, high = config.uav_bounds
@@ -203,10 +204,11 @@ class StrongDeployment:
 
     def act(self, positions: np.ndarray, eve_position: np.ndarray) -> np.ndarray:
         """The slot's velocity-mode action ``(K, 4)`` float32 from the UAV positions ``(K, 3)`` m and the
-        eavesdropper's current position ``(3,)`` m."""
+        eavesdropper's current position ``(3,)`` m (``(E, 3)``: it nulls
+        :func:`~swarm_env.controllers.targeting.target_eavesdropper`)."""
         k = self.cfg.num_uavs
         positions = np.asarray(positions, dtype=np.float64)
-        eve = np.asarray(eve_position, dtype=np.float64)
+        eve = target_eavesdropper(positions, eve_position, self.cfg)
         if positions.shape != (k, 3) or not np.all(np.isfinite(positions)):
             raise ValueError(f"StrongDeployment.act: positions must be finite with shape ({k}, 3), got {positions!r}")
         if eve.shape != (3,) or not np.all(np.isfinite(eve)):

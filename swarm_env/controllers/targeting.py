@@ -1,0 +1,32 @@
+"""What a single-target controller plans with when the env is richer than the paper's model.
+
+The reference controllers null one eavesdropper and know the propagation model, but they cannot know a
+slot's position or phase errors (drawn after they act).  With E > 1 eavesdroppers they aim the null at the
+one whose channel from the array centre is strongest (the nearest, up to LoS): the others leak through
+the sidelobes, which is what the robustness experiment measures.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from swarm_env import physics
+from swarm_env.config import SwarmConfig
+
+
+def planning_config(config: SwarmConfig) -> SwarmConfig:
+    """``config`` with one eavesdropper and no imperfections: the model a controller scores its plans in."""
+    return config.replace(num_eavesdroppers=1, position_error_std_m=0.0, phase_error_std_rad=0.0)
+
+
+def target_eavesdropper(positions: np.ndarray, eve_positions: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """``(3,)`` m: ``eve_positions`` itself when it is one point ``(3,)``; of ``(E, 3)``, the eavesdropper with
+    the largest channel gain from the centre of ``positions (K, 3)`` m."""
+    eves = np.asarray(eve_positions, dtype=np.float64)
+    if eves.ndim == 1:
+        return eves
+    centre = np.broadcast_to(np.mean(np.asarray(positions, dtype=np.float64), axis=0), eves.shape)
+    return eves[int(np.argmax(physics.channel_gain(centre, eves, config)))]
+
+
+__all__ = ["planning_config", "target_eavesdropper"]
