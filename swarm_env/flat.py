@@ -9,8 +9,9 @@ import numpy as np
 from gymnasium import spaces
 
 from swarm_env.config import SwarmConfig
+from swarm_env.eavesdropper import EveState
 from swarm_env.episode import RENDER_MODES, SingleEpisode, check_uav_actions
-from swarm_env.simulator import ACTION_DIM, state_dim
+from swarm_env.simulator import ACTION_DIM, SwarmSimulator, state_dim
 
 
 class FlatSwarmEnv(gymnasium.Env):
@@ -76,3 +77,28 @@ class FlatSwarmEnv(gymnasium.Env):
 
     def close(self) -> None:
         self._episode.close()
+
+
+class TargetEavesdropperView(gymnasium.ObservationWrapper):
+    """A :class:`FlatSwarmEnv` with E > 1 eavesdroppers observed as the one-eavesdropper env it extends: the
+    state of the same swarm with only the eavesdropper whose channel is strongest
+    (:func:`swarm_env.controllers.targeting.target_index`; her last step included in the phase observation).
+    Rewards and infos stay those of all E eavesdroppers.  For running a policy trained with one
+    eavesdropper against several (the robustness experiment); with E = 1 it changes nothing."""
+
+    def __init__(self, env: FlatSwarmEnv) -> None:
+        super().__init__(env)
+        cfg = env.unwrapped.config
+        self._single = SwarmSimulator(cfg.replace(num_eavesdroppers=1), 1)
+        k = cfg.num_uavs
+        self.observation_space = spaces.Box(-1.0, 1.0, (state_dim(k, cfg.observation),), np.float32)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        from swarm_env.controllers.targeting import target_index
+
+        sim, view = self.env.unwrapped._episode.sim, self._single
+        e = target_index(sim.positions[0], sim.eve_positions()[0].reshape(-1, 3), view.config)
+        view.positions, view.weights, view.slot = sim.positions, sim.weights, sim.slot
+        view.eve = EveState(*(np.asarray(f)[:, e:e + 1] for f in sim.eve))
+        view.prev_eve_xy = sim.prev_eve_xy[:, e:e + 1]
+        return view.states()[0]

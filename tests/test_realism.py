@@ -203,3 +203,26 @@ def test_bad_options_are_refused_by_name():
         SwarmConfig(phase_error_std_rad=float("nan"))
     with pytest.raises(ValueError, match="eavesdropper_combining"):
         SwarmConfig(eavesdropper_combining="sum")
+
+
+def test_target_view_is_the_one_eavesdropper_state_of_the_strongest():
+    from swarm_env.flat import TargetEavesdropperView
+
+    cfg = CFG.replace(num_eavesdroppers=3, observation="phase")
+    env = TargetEavesdropperView(FlatSwarmEnv(cfg))
+    obs, _ = env.reset(seed=3)
+    sim = env.unwrapped._episode.sim
+    obs, *_ = env.step(env.action_space.sample())
+    eves = sim.eve_positions()[0]
+    centre = sim.positions[0].mean(0)
+    e = int(np.argmax(physics.channel_gain(np.broadcast_to(centre, eves.shape), eves, cfg)))
+    # The same state built from scratch: a one-eavesdropper simulator holding that eavesdropper.
+    single = SwarmSimulator(cfg.replace(num_eavesdroppers=1))
+    single.positions, single.weights, single.slot = sim.positions.copy(), sim.weights.copy(), sim.slot.copy()
+    single.eve = type(sim.eve)(*(f[:, e:e + 1].copy() for f in sim.eve))
+    single.prev_eve_xy = sim.prev_eve_xy[:, e:e + 1].copy()
+    assert obs.shape == env.observation_space.shape == (state_dim(4, "phase"),)
+    assert np.array_equal(obs, single.states()[0])
+    one = TargetEavesdropperView(FlatSwarmEnv(cfg.replace(num_eavesdroppers=1)))
+    plain = FlatSwarmEnv(cfg.replace(num_eavesdroppers=1))
+    assert np.array_equal(one.reset(seed=4)[0], plain.reset(seed=4)[0])

@@ -14,6 +14,11 @@ schedules      GDMTD3 with agent.schedule vp / linear / cosine             sched
 steps          GDMTD3 with agent.denoising_steps T                         T values
 uavs           GDMTD3 at K = 4, 8, 12, 16                                  K values
 settings       GDMTD3 flat vs ctde vs independent                          settings
+pareto         secrecy against energy per slot over the energy weight      (:mod:`train.sweeps`)
+               (and the causal controller's cruise speed): the front and
+               its hypervolume
+robustness     LAA, end-fire line, causal controller, the recipe under     (:mod:`train.sweeps`)
+               position / phase errors, spherical propagation, E > 1
 =============  ==========================================================  =======================
 
 Presets: ``paper`` is Table III as it stands (8000 episodes, K = 8, 3 seeds, 5 for
@@ -432,7 +437,22 @@ def _preset_notice(exp: Experiment, preset: str, plan: Plan, specs: Sequence[Run
 
 # ---------------------------------------------------------------------------------- CLI
 def cmd_experiment(args: argparse.Namespace) -> int:
-    """Run :func:`run_experiment` from parsed arguments; exit status 1 when a run failed."""
+    """Run :func:`run_experiment` (or, for ``pareto`` / ``robustness``, :func:`train.sweeps.run_sweep`)
+    from parsed arguments; exit status 1 when a run failed."""
+    from train.sweeps import SWEEPS, run_sweep, sweep_markdown
+
+    if args.name in SWEEPS:
+        if args.preset not in PRESETS:
+            raise ConfigError(f"unknown preset {args.preset!r}; choose from {', '.join(PRESETS)}")
+        if args.backend != "local":
+            raise ConfigError(f"experiment {args.name} runs on the local backend only")
+        out = Path(args.out) if args.out else DEFAULT_OUT / args.name
+        report = run_sweep(args.name, args.preset, out, jobs=args.jobs, progress=not args.no_progress,
+                           overrides=args.overrides)
+        print(sweep_markdown(report))
+        print(f"results in {out}/: summary.md, results.csv, experiment.json, {Path(report['figure']).name}; "
+              f"trained runs in {out / 'runs'}/")
+        return 0
     if args.ray_address is not None and args.backend != "ray":
         raise ConfigError("--ray-address needs --backend ray")
     report = run_experiment(args.name, preset=args.preset, out=args.out, jobs=args.jobs, backend=args.backend,
@@ -451,7 +471,7 @@ def add_experiment_parser(subparsers: argparse._SubParsersAction) -> argparse.Ar
     """
     p = subparsers.add_parser("experiment", help="reproduce one of the paper's figures (Section VI)",
                               description=__doc__.split("\n\n")[0])
-    p.add_argument("name", metavar="NAME", help=", ".join(EXPERIMENTS))
+    p.add_argument("name", metavar="NAME", help=", ".join((*EXPERIMENTS, "pareto", "robustness")))
     p.add_argument("--preset", default="quick", help="quick (scaled to ~30 min on 2 cores, default) or paper")
     p.add_argument("--out", default=None, help=f"output folder (default {DEFAULT_OUT}/NAME)")
     p.add_argument("--jobs", type=int, default=2, help="runs at a time (local backend / local Ray)")

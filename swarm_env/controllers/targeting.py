@@ -19,14 +19,19 @@ def planning_config(config: SwarmConfig) -> SwarmConfig:
     return config.replace(num_eavesdroppers=1, position_error_std_m=0.0, phase_error_std_rad=0.0)
 
 
-def target_eavesdropper(positions: np.ndarray, eve_positions: np.ndarray, config: SwarmConfig) -> np.ndarray:
-    """``(3,)`` m: ``eve_positions`` itself when it is one point ``(3,)``; of ``(E, 3)``, the eavesdropper with
-    the largest channel gain from the centre of ``positions (K, 3)`` m."""
+def target_index(positions: np.ndarray, eve_positions: np.ndarray, config: SwarmConfig) -> int:
+    """Of ``eve_positions (E, 3)`` m, the index of the eavesdropper with the largest channel gain from the
+    centre of ``positions (K, 3)`` m."""
     eves = np.asarray(eve_positions, dtype=np.float64)
-    if eves.ndim == 1:
-        return eves
     centre = np.broadcast_to(np.mean(np.asarray(positions, dtype=np.float64), axis=0), eves.shape)
-    return eves[int(np.argmax(physics.channel_gain(centre, eves, config)))]
+    return int(np.argmax(physics.channel_gain(centre, eves, config)))
 
 
-__all__ = ["planning_config", "target_eavesdropper"]
+def target_eavesdropper(positions: np.ndarray, eve_positions: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """``(3,)`` m: ``eve_positions`` itself when it is one point ``(3,)``; of ``(E, 3)``, the one
+    :func:`target_index` picks."""
+    eves = np.asarray(eve_positions, dtype=np.float64)
+    return eves if eves.ndim == 1 else eves[target_index(positions, eves, config)]
+
+
+__all__ = ["planning_config", "target_eavesdropper", "target_index"]

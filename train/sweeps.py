@@ -1,0 +1,360 @@
+"""``swarmcb experiment pareto`` and ``swarmcb experiment robustness``: sweeps beyond the paper's one setting.
+
+    swarmcb experiment pareto --preset quick [--out runs/experiments/pareto] [--jobs 2]
+    swarmcb experiment robustness --preset quick [--out runs/experiments/robustness] [--jobs 2]
+
+**pareto** - the paper's problem is multi-objective, solved at one weighting.  This sweeps the energy
+weight omega_2 of eq. (20) (and the causal reference controller's cruise speed) and plots the secrecy
+rate against the energy per slot for the causal controller, the deployments (the paper's LAA / PAA / CAA
+and the strong ones of :mod:`swarm_env.controllers.strong`; their actions do not depend on omega_2, so
+they are evaluated once) and the learned policy (the main job's recipe, trained once per omega_2).  It
+reports the non-dominated front and the hypervolume it dominates (:func:`hypervolume`) against the
+stated reference point (:data:`REFERENCE_ENERGY_FACTOR` x the hovering swarm's energy per slot, 0 bps/Hz).
+
+**robustness** - secrecy rate against the position error (``SwarmConfig.position_error_std_m``), the
+phase-synchronisation error (``phase_error_std_rad``), the propagation model and the number of
+eavesdroppers, for LAA, the end-fire binomial line, the causal controller and the learned policy (the
+recipe, trained once in the paper's model and run unchanged in every condition: it never sees the
+imperfections; with E > 1 it observes the eavesdropper with the strongest channel,
+:class:`swarm_env.flat.TargetEavesdropperView`, and the controllers null her).
+
+Both evaluate on the project's evaluation episodes (:data:`train.evaluate.EVAL_SEED_BASE` + i) and write
+``OUT/results.csv``, ``OUT/summary.md``, ``OUT/experiment.json`` and a figure; the learned policies train
+into ``OUT/runs/`` through :func:`train.runner.run_all`, so a second call reuses them.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+
+from swarm_env import FlatSwarmEnv, SwarmConfig
+from train.config import ConfigError
+from train.evaluate import POLICY_LABELS, evaluate, evaluate_controller, summarise
+from train.logs import atomic_write_text, write_json
+from train.runner import RunSpec, run_all
+
+SWEEPS = ("pareto", "robustness")
+REFERENCE_ENERGY_FACTOR = 1.5
+"""The hypervolume's reference point: this many times the hovering swarm's energy per slot, 0 bps/Hz."""
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """The budget of a sweep: evaluation episodes per point, the learned policy's training episodes and
+    demonstration episodes, and the swept values (m for position errors, degrees for phase errors)."""
+
+    eval_episodes: int
+    train_episodes: int
+    demonstrations: int
+    energy_weights: tuple[float, ...] = ()
+    cruise_speeds: tuple[float | None, ...] = ()
+    position_errors_m: tuple[float, ...] = ()
+    phase_errors_deg: tuple[float, ...] = ()
+    eavesdroppers: tuple[int, ...] = ()
+
+
+QUICK_SWEEPS = {
+    "pareto": SweepPlan(5, 200, 50, energy_weights=(0.25, 1.0, 4.0), cruise_speeds=(4.0, None, 16.0)),
+    "robustness": SweepPlan(5, 300, 100, position_errors_m=(0.0, 0.002, 0.005, 0.01, 0.02, 0.05),
+                            phase_errors_deg=(5.0, 10.0, 20.0, 30.0), eavesdroppers=(2, 3)),
+}
+"""Sized to run in well under 30 minutes each on the 2-core machine (measured: see the README)."""
+PAPER_SWEEPS = {
+    "pareto": SweepPlan(20, 1500, 100, energy_weights=(0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0),
+                        cruise_speeds=(2.0, 4.0, 8.0, None, 14.0, 18.0)),
+    "robustness": SweepPlan(20, 1500, 100, position_errors_m=(0.0, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05),
+                            phase_errors_deg=(2.0, 5.0, 10.0, 20.0, 30.0), eavesdroppers=(2, 3)),
+}
+
+
+# ------------------------------------------------------------------------------ the front
+def pareto_front(points: Sequence[tuple[float, float]]) -> list[tuple[float, float]]:
+    """The non-dominated ``(energy J, secrecy bps/Hz)`` points (less energy and more secrecy are better),
+    sorted by energy."""
+    front: list[tuple[float, float]] = []
+    for energy, secrecy in sorted(points, key=lambda p: (p[0], -p[1])):
+        if not front or secrecy > front[-1][1]:
+            front.append((energy, secrecy))
+    return front
+
+
+def hypervolume(points: Sequence[tuple[float, float]], reference: tuple[float, float]) -> float:
+    """(J x bps/Hz): the area of the objective plane that ``points`` dominate and that dominates
+    ``reference = (energy, secrecy)``, i.e. the union of the rectangles ``[e, e_ref] x [s_ref, s]``."""
+    e_ref, s_ref = reference
+    area, below = 0.0, s_ref
+    for energy, secrecy in pareto_front([p for p in points if p[0] < e_ref and p[1] > s_ref]):
+        area += (e_ref - energy) * (secrecy - below)
+        below = secrecy
+    return area
+
+
+# --------------------------------------------------------------------------- the policies
+def _learned_spec(name: str, plan: SweepPlan, env: dict[str, Any], out: Path) -> RunSpec:
+    from train.main_job import recipe_config
+
+    cfg = recipe_config(plan.train_episodes, demonstrations=plan.demonstrations)
+    cfg = replace(cfg, env={**cfg.env, **env}, eval_every=max(1, plan.train_episodes // 4))
+    return RunSpec(name, cfg.to_dict(), str(out / "runs" / name))
+
+
+def _train(specs: Sequence[RunSpec], jobs: int, progress: bool) -> None:
+    failed = [r for r in run_all(specs, jobs=jobs, progress=progress) if r.status == "failed"]
+    if failed:
+        raise RuntimeError(f"training {failed[0].name} failed: {failed[0].error}")
+
+
+def _evaluate_learned(run_dir: str, changes: dict[str, Any], episodes: int) -> dict:
+    """The trained run's deterministic policy in its own scenario with the SwarmConfig ``changes``; trained
+    in the one-eavesdropper model, with E > 1 it sees the strongest eavesdropper."""
+    import torch
+
+    from swarm_env.flat import TargetEavesdropperView
+    from train.loop import load_trained
+
+    torch.set_num_threads(1)
+    from train.loop import load_run_config
+
+    _, agent, _ = load_trained(run_dir)
+    agent.seed_evaluation()
+    env = TargetEavesdropperView(FlatSwarmEnv(load_run_config(Path(run_dir)).swarm_config().replace(**changes)))
+    return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes))
+
+
+def _evaluate_fixed(name: str, swarm: SwarmConfig, episodes: int) -> dict:
+    """A deployment of :data:`train.evaluate.POLICY_LABELS` on ``swarm``'s evaluation episodes."""
+    from swarm_env.controllers.deployments import DEPLOYMENTS, DeploymentPolicy
+    from swarm_env.controllers.strong import StrongDeployment
+
+    if name in DEPLOYMENTS:
+        paper = swarm.replace(action_mode="position")
+        low, high = paper.uav_bounds
+        policy = DeploymentPolicy(name, paper.num_uavs, low, high, spacing=0.5, seed=0)
+        return summarise(evaluate(FlatSwarmEnv(paper), policy.act, episodes))
+    velocity = swarm.replace(action_mode="velocity")
+    return summarise(evaluate_controller(velocity, StrongDeployment(name, velocity), episodes))
+
+
+def _evaluate_causal(swarm: SwarmConfig, episodes: int, **controller_args: Any) -> dict:
+    from swarm_env.controllers.causal import evaluate_causal
+
+    return summarise(evaluate_causal(swarm, episodes, **controller_args))
+
+
+def _mean(summary: dict, metric: str) -> float:
+    return summary[metric]["mean"]
+
+
+# --------------------------------------------------------------------------------- pareto
+def run_pareto(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Callable[[str], None]) -> dict:
+    swarm = SwarmConfig()
+    specs = [_learned_spec(f"recipe_w{w:g}", plan, {"energy_weight": w}, out) for w in plan.energy_weights]
+    echo(f"pareto: training the recipe at energy weights {list(plan.energy_weights)} ({plan.train_episodes} "
+         f"episodes each), then evaluating {plan.eval_episodes} episodes per point")
+    _train(specs, jobs, progress)
+    from swarm_env.controllers.causal import min_power_speed
+
+    rows = []
+    for w, spec in zip(plan.energy_weights, specs):
+        rows.append(dict(family="learned (recipe)", policy=f"recipe, w2 = {w:g}", energy_weight=w, cruise_speed=None,
+                         **_figures(_evaluate_learned(spec.run_dir, {}, plan.eval_episodes))))
+    for w in plan.energy_weights:
+        for speed in plan.cruise_speeds:
+            shown = min_power_speed(swarm) if speed is None else speed
+            summary = _evaluate_causal(swarm.replace(energy_weight=w), plan.eval_episodes, cruise_speed=speed)
+            rows.append(dict(family="causal controller", policy=f"causal, w2 = {w:g}, {shown:.1f} m/s",
+                             energy_weight=w, cruise_speed=shown, **_figures(summary)))
+    for name in ("laa", "paa", "caa", "endfire_binomial", "line_opt", "cube_opt"):
+        rows.append(dict(family="deployments", policy=POLICY_LABELS[name], energy_weight=None, cruise_speed=None,
+                         **_figures(_evaluate_fixed(name, swarm, plan.eval_episodes))))
+    reference = (REFERENCE_ENERGY_FACTOR * swarm.energy_scale, 0.0)
+    points = {family: [(r["energy_j"], r["secrecy_rate"]) for r in rows if r["family"] == family]
+              for family in dict.fromkeys(r["family"] for r in rows)}
+    volumes = {family: hypervolume(p, reference) for family, p in points.items()}
+    volumes["all"] = hypervolume([p for ps in points.values() for p in ps], reference)
+    front = pareto_front([(r["energy_j"], r["secrecy_rate"]) for r in rows])
+    for r in rows:
+        r["on_front"] = (r["energy_j"], r["secrecy_rate"]) in front
+    figure = _plot_pareto(rows, front, out / "pareto.png")
+    lines = [f"Pareto front over {plan.eval_episodes} evaluation episodes per point (K = {swarm.num_uavs}); "
+             f"hypervolume against the reference point ({reference[0]:.0f} J/slot, 0 bps/Hz) = "
+             f"{REFERENCE_ENERGY_FACTOR} x the hovering swarm's energy per slot:", ""]
+    lines += [f"- {family}: {v:.1f} J·bps/Hz" for family, v in volumes.items()]
+    return dict(rows=rows, hypervolume=volumes, reference_point=list(reference), front=front, figure=str(figure),
+                text="\n".join(lines))
+
+
+def _figures(summary: dict) -> dict[str, float]:
+    return dict(secrecy_rate=_mean(summary, "secrecy_rate"), secrecy_std=summary["secrecy_rate"]["std"],
+                energy_j=_mean(summary, "energy_j"), collisions=_mean(summary, "collisions"))
+
+
+def _plot_pareto(rows: list[dict], front: list[tuple[float, float]], path: Path) -> Path:
+    from train.plots import figure
+
+    fig = figure(7, 4.5)
+    ax = fig.add_subplot()
+    markers = {"causal controller": "o", "deployments": "s", "learned (recipe)": "^"}
+    for family, marker in markers.items():
+        mine = [r for r in rows if r["family"] == family]
+        ax.scatter([r["energy_j"] for r in mine], [r["secrecy_rate"] for r in mine], marker=marker, label=family)
+    ax.plot(*zip(*front), "k--", lw=1, label="non-dominated front")
+    for r in rows:
+        if r["family"] == "deployments":
+            ax.annotate(r["policy"], (r["energy_j"], r["secrecy_rate"]), fontsize=6, xytext=(3, 3),
+                        textcoords="offset points")
+    ax.set_xlabel("energy per slot (J)")
+    ax.set_ylabel("secrecy rate (bps/Hz per slot)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    return path
+
+
+# ------------------------------------------------------------------------------ robustness
+ROBUSTNESS_POLICIES = ("laa", "endfire_binomial", "causal", "learned")
+
+
+def robustness_conditions(plan: SweepPlan) -> list[tuple[str, str, dict[str, Any]]]:
+    """``(axis, value label, SwarmConfig changes)`` of every condition, the ideal one first."""
+    conditions = [("ideal", "paper model", {})]
+    conditions += [("position error", f"{1000 * s:g} mm", {"position_error_std_m": s})
+                   for s in plan.position_errors_m if s > 0]
+    conditions += [("phase error", f"{d:g} deg", {"phase_error_std_rad": math.radians(d)})
+                   for d in plan.phase_errors_deg if d > 0]
+    conditions.append(("propagation", "spherical", {"propagation": "spherical"}))
+    conditions += [("eavesdroppers", f"E = {e}", {"num_eavesdroppers": e}) for e in plan.eavesdroppers if e > 1]
+    return conditions
+
+
+def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Callable[[str], None]) -> dict:
+    swarm = SwarmConfig()
+    spec = _learned_spec("recipe", plan, {}, out)
+    echo(f"robustness: training the recipe ({plan.train_episodes} episodes), then {len(robustness_conditions(plan))} "
+         f"conditions x {len(ROBUSTNESS_POLICIES)} policies x {plan.eval_episodes} episodes")
+    _train([spec], jobs, progress)
+    rows = []
+    for axis, label, changes in robustness_conditions(plan):
+        cfg = swarm.replace(**changes)
+        for policy in ROBUSTNESS_POLICIES:
+            if policy == "causal":
+                summary = _evaluate_causal(cfg, plan.eval_episodes)
+            elif policy == "learned":
+                summary = _evaluate_learned(spec.run_dir, changes, plan.eval_episodes)
+            else:
+                summary = _evaluate_fixed(policy, cfg, plan.eval_episodes)
+            rows.append(dict(axis=axis, condition=label, policy=_ROBUST_LABELS[policy], **_figures(summary)))
+    ideal = {r["policy"]: r["secrecy_rate"] for r in rows if r["axis"] == "ideal"}
+    for r in rows:
+        r["of_ideal"] = r["secrecy_rate"] / ideal[r["policy"]] if ideal[r["policy"]] > 0 else float("nan")
+    figure = _plot_robustness(rows, out / "robustness.png")
+    return dict(rows=rows, figure=str(figure), text=f"secrecy rate over {plan.eval_episodes} evaluation episodes per "
+                f"cell (K = {swarm.num_uavs}); 'of ideal' is each policy's fraction of its own paper-model figure")
+
+
+_ROBUST_LABELS = {"laa": "LAA", "endfire_binomial": "end-fire binomial line", "causal": "causal controller",
+                  "learned": "learned (recipe)"}
+
+
+def _plot_robustness(rows: list[dict], path: Path) -> Path:
+    from train.plots import figure
+
+    axes_order = ["position error", "phase error", "propagation", "eavesdroppers"]
+    fig = figure(12, 3.4)
+    axes = fig.subplots(1, 4)
+    for ax, axis in zip(axes, axes_order):
+        for policy in _ROBUST_LABELS.values():
+            mine = [r for r in rows if r["policy"] == policy and r["axis"] in ("ideal", axis)]
+            ax.plot([r["condition"] for r in mine], [r["secrecy_rate"] for r in mine], "o-", label=policy, ms=3)
+        ax.set_title(axis, fontsize=9)
+        ax.tick_params(axis="x", labelsize=6, rotation=30)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("secrecy rate (bps/Hz per slot)")
+    axes[0].legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    return path
+
+
+# ---------------------------------------------------------------------------------- entry
+def run_sweep(name: str, preset: str, out: Path, jobs: int = 2, progress: bool = False,
+              overrides: Sequence[str] = (), echo: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run the sweep ``name`` (:data:`SWEEPS`) with ``preset``; writes ``OUT/results.csv``, ``summary.md``,
+    ``experiment.json`` and the figure; returns the report."""
+    if name not in SWEEPS:
+        raise ConfigError(f"unknown sweep {name!r}; choose from {', '.join(SWEEPS)}")
+    plan = (QUICK_SWEEPS if preset == "quick" else PAPER_SWEEPS)[name]
+    plan = _apply(plan, overrides)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    report = (run_pareto if name == "pareto" else run_robustness)(plan, out, jobs, progress, echo)
+    report.update(experiment=name, preset=preset, plan=vars(plan), overrides=list(overrides),
+                  this_call_wall_time_s=time.perf_counter() - start, figures=[report["figure"]])
+    atomic_write_text(out / "results.csv", _csv(report["rows"]))
+    atomic_write_text(out / "summary.md", sweep_markdown(report))
+    write_json(out / "experiment.json", report)
+    return report
+
+
+def _apply(plan: SweepPlan, overrides: Sequence[str]) -> SweepPlan:
+    """``--set experiment.KEY=VALUE`` for the plan's fields (``eval_episodes=2``, ``energy_weights=[1,4]``)."""
+    import json
+
+    changes: dict[str, Any] = {}
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        field = key.removeprefix("experiment.")
+        if not sep or field not in vars(plan):
+            raise ConfigError(f"{item!r}: this sweep takes experiment.KEY=VALUE with KEY one of {sorted(vars(plan))}")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            raise ConfigError(f"{item!r}: the value must be JSON (a number or a list such as [1, 4])") from None
+        current = getattr(plan, field)
+        if isinstance(current, tuple):
+            if not isinstance(value, list):
+                raise ConfigError(f"{item!r}: experiment.{field} takes a list, got {raw}")
+            value = tuple(value)
+        elif isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ConfigError(f"{item!r}: experiment.{field} takes an integer >= 1, got {raw}")
+        changes[field] = value
+    return replace(plan, **changes)
+
+
+def _csv(rows: list[dict]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def sweep_markdown(report: dict) -> str:
+    """The sweep's table as markdown (the summary.md body)."""
+    rows = report["rows"]
+    lines = [f"# {report['experiment']} ({report['preset']} preset)", "", report["text"], ""]
+    if report["experiment"] == "pareto":
+        lines += ["| family | policy | energy (J/slot) | secrecy rate (bps/Hz) | on the front |", "|---|---|---|---|---|"]
+        lines += [f"| {r['family']} | {r['policy']} | {r['energy_j']:.1f} | {r['secrecy_rate']:.3f} ± "
+                  f"{r['secrecy_std']:.3f} | {'yes' if r['on_front'] else ''} |" for r in rows]
+    else:
+        policies = list(dict.fromkeys(r["policy"] for r in rows))
+        lines += ["| condition | " + " | ".join(policies) + " |", "|---|" + "---|" * len(policies)]
+        for condition in dict.fromkeys(r["condition"] for r in rows):
+            cells = {r["policy"]: r for r in rows if r["condition"] == condition}
+            lines.append(f"| {condition} | " + " | ".join(
+                f"{cells[p]['secrecy_rate']:.3f} ({100 * cells[p]['of_ideal']:.0f} %)" for p in policies) + " |")
+    lines += ["", f"This call took {report['this_call_wall_time_s']:.0f} s."]
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["PAPER_SWEEPS", "QUICK_SWEEPS", "REFERENCE_ENERGY_FACTOR", "SWEEPS", "SweepPlan", "hypervolume",
+           "pareto_front", "robustness_conditions", "run_sweep", "sweep_markdown"]
