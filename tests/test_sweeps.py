@@ -1,0 +1,69 @@
+"""The pareto and robustness sweeps: the front and its hypervolume against brute force, and both sweeps
+end to end on tiny budgets (files, finite figures, the expected loss under a 5 cm position error)."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from train.config import ConfigError
+from train.sweeps import QUICK_SWEEPS, hypervolume, pareto_front, run_sweep
+
+
+def test_pareto_front_keeps_exactly_the_non_dominated_points():
+    points = [(1000.0, 5.0), (1100.0, 4.0), (1200.0, 8.0), (900.0, 2.0), (1200.0, 7.0), (1300.0, 8.0)]
+    assert pareto_front(points) == [(900.0, 2.0), (1000.0, 5.0), (1200.0, 8.0)]
+
+
+def test_hypervolume_equals_the_dominated_area_counted_on_a_grid():
+    rng = np.random.default_rng(0)
+    points = [(float(e), float(s)) for e, s in zip(rng.uniform(0.0, 10.0, 12), rng.uniform(0.0, 5.0, 12))]
+    reference = (9.0, 0.5)
+    e, s = np.meshgrid(np.linspace(0, 10, 1001)[:-1] + 0.005, np.linspace(0, 5, 1001)[:-1] + 0.0025)
+    dominated = np.zeros_like(e, dtype=bool)
+    for pe, ps in points:
+        dominated |= (e >= pe) & (s <= ps)
+    dominated &= (e <= reference[0]) & (s >= reference[1])
+    area = dominated.sum() * 0.01 * 0.005
+    assert hypervolume(points, reference) == pytest.approx(area, rel=0.01)
+    assert hypervolume([(2.0, 3.0)], (5.0, 1.0)) == pytest.approx(6.0)  # one rectangle
+    assert hypervolume([(6.0, 3.0)], (5.0, 1.0)) == 0.0  # beyond the reference point
+
+
+TINY = ["experiment.eval_episodes=1", "experiment.train_episodes=2", "experiment.demonstrations=1"]
+
+
+def test_robustness_sweep_end_to_end(tmp_path):
+    report = run_sweep("robustness", "quick", tmp_path, jobs=1, echo=lambda _: None, overrides=TINY + [
+        "experiment.position_errors_m=[0.05]", "experiment.phase_errors_deg=[]", "experiment.eavesdroppers=[3]"])
+    rows = list(csv.DictReader((tmp_path / "results.csv").open()))
+    assert {r["condition"] for r in rows} == {"paper model", "50 mm", "spherical", "E = 3"}
+    assert {r["policy"] for r in rows} == {"LAA", "end-fire binomial line", "causal controller", "learned (recipe)"}
+    assert all(np.isfinite(float(r["secrecy_rate"])) for r in rows)
+    causal = {r["condition"]: float(r["secrecy_rate"]) for r in rows if r["policy"] == "causal controller"}
+    # A 5 cm error is 0.4 lambda: the null at the eavesdropper and the BS coherence are gone.
+    assert causal["50 mm"] < 0.5 * causal["paper model"]
+    assert (tmp_path / "robustness.png").stat().st_size > 0
+    assert json.loads((tmp_path / "experiment.json").read_text())["experiment"] == "robustness"
+    assert "| condition |" in (tmp_path / "summary.md").read_text() and report["rows"]
+
+
+def test_pareto_sweep_end_to_end(tmp_path):
+    run_sweep("pareto", "quick", tmp_path, jobs=1, echo=lambda _: None,
+              overrides=TINY + ["experiment.energy_weights=[1]", "experiment.cruise_speeds=[null, 16]"])
+    report = json.loads((tmp_path / "experiment.json").read_text())
+    families = {r["family"] for r in report["rows"]}
+    assert families == {"learned (recipe)", "causal controller", "deployments"}
+    on_front = [(r["energy_j"], r["secrecy_rate"]) for r in report["rows"] if r["on_front"]]
+    assert sorted(on_front) == sorted(tuple(p) for p in report["front"])
+    assert report["hypervolume"]["all"] >= max(v for k, v in report["hypervolume"].items() if k != "all")
+    assert (tmp_path / "pareto.png").stat().st_size > 0
+
+
+def test_sweep_overrides_are_checked_by_name():
+    with pytest.raises(ConfigError, match="experiment.eval_episodes takes an integer"):
+        run_sweep("pareto", "quick", __import__("pathlib").Path("/nonexistent"), overrides=["experiment.eval_episodes=0"])
+    with pytest.raises(ConfigError, match="KEY one of"):
+        run_sweep("robustness", "quick", __import__("pathlib").Path("/nonexistent"), overrides=["experiment.nope=1"])
+    assert QUICK_SWEEPS["robustness"].position_errors_m[-1] == 0.05
