@@ -96,6 +96,26 @@ def bench_vec(quick: bool) -> dict:
     return out
 
 
+def bench_models(quick: bool) -> dict:
+    """SwarmVectorEnv (K = 8) step cost of the model options against the paper's far-field model, all in
+    one run: spherical propagation, position + phase errors, E = 3 eavesdroppers (B = 1 and 1024)."""
+    from swarm_env import SwarmConfig
+    from swarm_env.vector import SwarmVectorEnv
+
+    models = {"far_field": {}, "spherical": {"propagation": "spherical"},
+              "errors": {"position_error_std_m": 0.01, "phase_error_std_rad": 0.1},
+              "E=3": {"num_eavesdroppers": 3}}
+    out: dict[str, Any] = {}
+    for b in (1, 1024):
+        actions = np.random.default_rng(0).uniform(-1, 1, (b, 32))
+        for name, changes in models.items():
+            venv = SwarmVectorEnv(SwarmConfig(num_uavs=8, **changes), num_envs=b)
+            venv.reset(seed=0)
+            out[f"B={b}_{name}_us_per_env_step"] = best_time(
+                lambda: venv.step(actions), max(5, (200 if quick else 2000) // b), 3) / b * 1e6
+    return out
+
+
 def bench_scale(quick: bool) -> dict:
     from swarm_env import SharedRewardWrapper, SwarmConfig, parallel_env
 
@@ -162,7 +182,8 @@ def bench_loop_speed(quick: bool) -> dict:
     return {**bench_loop(quick), **bench_collection(quick)}
 
 
-BENCHES = [("gain", bench_gain), ("env", bench_env), ("vec", bench_vec), ("scale", bench_scale),
+BENCHES = [("gain", bench_gain), ("env", bench_env), ("vec", bench_vec), ("models", bench_models),
+           ("scale", bench_scale),
            ("update", bench_update), ("loop", bench_loop_speed), ("memory", bench_memory)]
 
 
@@ -193,6 +214,11 @@ def table(results: dict) -> str:
         ("peer: VMAS simple_spread, N = 8", f"B=1024: {_peer(vmas, 'B=1024_env_steps_per_s')} env-steps/s"
          + ("" if vmas_1024 is None else f" (ours / VMAS = {ours_1024 / vmas_1024:.2f})"), "reference"),
         ("peer: MPE2 simple_spread, N = 8 (parallel env)", f"{_peer(v['mpe2'], 'steps_per_s')} steps/s", "reference"),
+        ("models: SwarmVectorEnv step, K = 8", "; ".join(
+            f"B={b}: " + ", ".join(f"{name} {results['models'][f'B={b}_{name}_us_per_env_step']:.1f} us "
+                                   f"({results['models'][f'B={b}_{name}_us_per_env_step'] / results['models'][f'B={b}_far_field_us_per_env_step']:.2f}x)"
+                                   for name in ("far_field", "spherical", "errors", "E=3"))
+            for b in (1, 1024)), "reported (per env-step; x: against far field, same run)"),
         ("scale", ", ".join(f"{key.split('_')[0]}: {val:.0f} us" for key, val in s.items() if key.startswith("K="))
          + f"; cost ~ K^{s['fitted_exponent']:.2f}", "reported"),
         ("update (isolated, 2 threads)", f"GDMTD3 {u['gdmtd3_updates_per_s']:.0f}/s, TD3 {u['td3_updates_per_s']:.0f}/s",
