@@ -55,3 +55,17 @@ def test_sb3_on_the_flat_env_passes_its_checker_and_repeats():
         return torch.cat([p.detach().flatten() for p in model.policy.parameters()])
 
     assert torch.equal(run(3), run(3))
+
+
+def test_episode_ends_are_time_limits_and_the_agent_index_is_appended():
+    env = sb3_vec_env(CFG, num_vec_envs=2, agent_index=True)
+    assert env.observation_space.shape == (obs_dim(2) + 2,)
+    env.seed(3)
+    obs = env.reset()
+    np.testing.assert_array_equal(obs[:, -2:], np.eye(2, dtype=np.float32)[[0, 1, 0, 1]])
+    for slot in range(CFG.episode_length):
+        obs, _, dones, infos = env.step(np.zeros((4, 4), dtype=np.float32))
+        assert dones.all() == (slot == CFG.episode_length - 1)
+    assert all(info["TimeLimit.truncated"] for info in infos)
+    assert all(info["terminal_observation"].shape == (obs_dim(2) + 2,) for info in infos)
+    np.testing.assert_array_equal(obs[:, -2:], np.eye(2, dtype=np.float32)[[0, 1, 0, 1]])

@@ -1,0 +1,45 @@
+"""The client examples in examples/ run end to end on a tiny budget and print their one-line result."""
+
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+RESULT = re.compile(r"^evaluated secrecy rate: (-?\d+\.\d{3}) bps/Hz per slot over (\d+) episodes \(seeds .+\)$")
+
+
+def run_example(script: str, *argv: str) -> float:
+    out = subprocess.run([sys.executable, str(EXAMPLES / script), *argv, "--seed", "1", "--eval-episodes", "1"],
+                         capture_output=True, text=True, timeout=180, cwd=EXAMPLES.parent)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
+    last = out.stdout.strip().splitlines()[-1]
+    match = RESULT.match(last)
+    assert match, f"last line {last!r} is not the result line"
+    assert match.group(2) == "1"
+    rate = float(match.group(1))
+    assert math.isfinite(rate) and rate >= 0.0  # a secrecy rate is never negative
+    return rate
+
+
+def test_torchrl_mappo():
+    pytest.importorskip("torchrl")
+    run_example("torchrl_mappo.py", "--total-frames", "400", "--frames-per-batch", "200", "--minibatch-size", "100",
+                "--epochs", "1")
+
+
+def test_sb3_ppo_flat():
+    pytest.importorskip("stable_baselines3")
+    run_example("sb3_ppo_flat.py", "--total-steps", "200", "--n-steps", "200")
+
+
+def test_sb3_ppo_multiagent():
+    pytest.importorskip("stable_baselines3")
+    run_example("sb3_ppo_multiagent.py", "--total-steps", "400", "--n-steps", "50")
+
+
+def test_cleanrl_td3_vector():
+    run_example("cleanrl_td3_vector.py", "--total-steps", "400", "--learning-starts", "200", "--batch-size", "32")
