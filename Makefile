@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 VENV_GYM122 := .venv-gym122
 STAMP_GYM122 := $(VENV_GYM122)/.installed
 CORE_TESTS := tests/test_env_api.py tests/test_env_behaviour.py tests/test_vector.py tests/test_autoreset_modes.py \
-	tests/test_core_views.py tests/test_torchrl.py tests/test_sb3.py tests/test_config.py
+	tests/test_core_views.py tests/test_torchrl.py tests/test_sb3.py tests/test_config.py tests/test_realism.py
 
 .PHONY: run test clean
 
