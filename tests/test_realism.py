@@ -125,11 +125,23 @@ def _episode(cfg, seed, steps=6):
 
 
 def test_zero_error_stds_and_one_eavesdropper_are_the_paper_model_bit_for_bit():
+    """With the options at their defaults the env reports exactly the far-field eqs. (1)-(13) of the state it
+    holds (the public physics call on its positions, weights and eavesdropper), with the paper's spaces and keys."""
+    from swarm_env.simulator import INFO_KEYS
+
     explicit = CFG.replace(propagation="far_field", position_error_std_m=0.0, phase_error_std_rad=0.0,
                            num_eavesdroppers=1)
     assert _episode(explicit, 5) == _episode(CFG, 5)
-    sim = SwarmSimulator(explicit)
-    assert sim.imperfections() == (None, None)
+    assert SwarmSimulator(explicit).imperfections() == (None, None)
+    env = FlatSwarmEnv(explicit)
+    env.reset(seed=11)
+    for a in np.random.default_rng(11).uniform(-1, 1, (5,) + env.action_space.shape):
+        info = env.step(a)[4]
+        positions, weights, eve = env.joint_state()
+        paper = physics.secrecy_metrics(positions, weights, eve, SwarmConfig(num_uavs=4))
+        assert info["secrecy_rate"] == paper.secrecy_rate and info["gain_eve"] == paper.gain_eve
+    assert env.observation_space.shape == (3 * 4 + 2,) and eve.shape == (3,)
+    assert info_keys(explicit) == INFO_KEYS and obs_dim(4) == 4 * 4 + 6
 
 
 def test_imperfect_env_is_seeded_and_batched_envs_equal_separate_envs():
