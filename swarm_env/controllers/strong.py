@@ -183,13 +183,14 @@ class StrongDeployment:
 
         return objective
 
-    def _optimal_weights(self, targets: np.ndarray, eve: np.ndarray) -> np.ndarray:
+    def _optimal_weights(self, targets: np.ndarray, eves: np.ndarray) -> np.ndarray:
         """``(K,)`` in [0, 1]: Adam ascent (projected on the box), from all weights 1, of the mean of
-        ``R_bs - R_eve`` at ``targets`` over the eavesdropper at ``eve`` and on a ring of ``robust_radius`` m
-        around it (where she may be when the slot is paid: the null must be wider than a point)."""
+        ``R_bs - R_eve`` at ``targets`` over every eavesdropper at ``eves (E, 3)`` m and on a ring of
+        ``robust_radius`` m around each (where she may be when the slot is paid: the null must be wider than
+        a point; with E > 1 the K - 1 degrees of freedom of the weights are spread over E nulls)."""
         ring = np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False)
-        points = np.concatenate([eve[None], eve + self.robust_radius * np.stack(
-            [np.cos(ring), np.sin(ring), np.zeros_like(ring)], axis=-1)])
+        circle = self.robust_radius * np.stack([np.cos(ring), np.sin(ring), np.zeros_like(ring)], axis=-1)
+        points = np.concatenate([np.concatenate([eve[None], eve + circle]) for eve in np.reshape(eves, (-1, 3))])
         objective = self.weight_objective(targets, points)
         w = np.ones(self.cfg.num_uavs)
         first, second = np.zeros_like(w), np.zeros_like(w)
@@ -204,11 +205,15 @@ class StrongDeployment:
 
     def act(self, positions: np.ndarray, eve_position: np.ndarray) -> np.ndarray:
         """The slot's velocity-mode action ``(K, 4)`` float32 from the UAV positions ``(K, 3)`` m and the
-        eavesdropper's current position ``(3,)`` m (``(E, 3)``: it nulls
-        :func:`~swarm_env.controllers.targeting.target_eavesdropper`)."""
+        eavesdropper's current position ``(3,)`` m (``(E, 3)``: the end-fire line points at
+        :func:`~swarm_env.controllers.targeting.target_eavesdropper`, the compact formations' weights null
+        all of them)."""
         k = self.cfg.num_uavs
         positions = np.asarray(positions, dtype=np.float64)
-        eve = target_eavesdropper(positions, eve_position, self.cfg)
+        everyone = np.asarray(eve_position, dtype=np.float64)
+        if not np.all(np.isfinite(everyone)):
+            raise ValueError(f"StrongDeployment.act: eve_position must be finite, got {everyone!r}")
+        eve = target_eavesdropper(positions, everyone, self.cfg)
         if positions.shape != (k, 3) or not np.all(np.isfinite(positions)):
             raise ValueError(f"StrongDeployment.act: positions must be finite with shape ({k}, 3), got {positions!r}")
         if eve.shape != (3,) or not np.all(np.isfinite(eve)):
@@ -222,7 +227,7 @@ class StrongDeployment:
         offsets, weights = self._assign(positions, offsets, self._weights)
         targets = self._anchor(offsets) + offsets
         if self._fixed is not None and self.iterations:
-            weights = self._optimal_weights(targets, eve)
+            weights = self._optimal_weights(targets, everyone)
         velocity = (targets - positions) / self.cfg.slot_duration
         action = np.concatenate([np.clip(velocity / self.scale, -1.0, 1.0), 2.0 * weights[:, None] - 1.0], axis=-1)
         return action.astype(np.float32)

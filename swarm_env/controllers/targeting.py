@@ -1,9 +1,11 @@
 """What a single-target controller plans with when the env is richer than the paper's model.
 
-The reference controllers null one eavesdropper and know the propagation model, but they cannot know a
-slot's position or phase errors (drawn after they act).  With E > 1 eavesdroppers they aim the null at the
-one whose channel from the array centre is strongest (the nearest, up to LoS): the others leak through
-the sidelobes, which is what the robustness experiment measures.
+The reference controllers know the propagation model, but they cannot know a slot's position or phase
+errors (drawn after they act).  With E > 1 eavesdroppers the causal controller, the oracle optimiser and
+the end-fire line aim their null at the one whose channel from the array centre is strongest (the
+nearest, up to LoS), so the others leak through the sidelobes (what the robustness experiment measures);
+the compact formations' per-slot weights (:class:`~swarm_env.controllers.strong.StrongDeployment`) are
+optimised against all of them.
 """
 
 from __future__ import annotations
