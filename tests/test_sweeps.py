@@ -39,7 +39,8 @@ def test_robustness_sweep_end_to_end(tmp_path):
         "experiment.position_errors_m=[0.05]", "experiment.phase_errors_deg=[]", "experiment.eavesdroppers=[3]"])
     rows = list(csv.DictReader((tmp_path / "results.csv").open()))
     assert {r["condition"] for r in rows} == {"paper model", "50 mm", "spherical", "E = 3"}
-    assert {r["policy"] for r in rows} == {"LAA", "end-fire binomial line", "causal controller", "learned (recipe)"}
+    assert {r["policy"] for r in rows} == {"LAA", "end-fire binomial line", "causal controller", "learned (recipe)",
+                                           "line + optimal weights (nulls every eavesdropper)"}
     assert all(np.isfinite(float(r["secrecy_rate"])) for r in rows)
     causal = {r["condition"]: float(r["secrecy_rate"]) for r in rows if r["policy"] == "causal controller"}
     # A 5 cm error is 0.4 lambda: the null at the eavesdropper and the BS coherence are gone.

@@ -13,10 +13,11 @@ stated reference point (:data:`REFERENCE_ENERGY_FACTOR` x the hovering swarm's e
 
 **robustness** - secrecy rate against the position error (``SwarmConfig.position_error_std_m``), the
 phase-synchronisation error (``phase_error_std_rad``), the propagation model and the number of
-eavesdroppers, for LAA, the end-fire binomial line, the causal controller and the learned policy (the
+eavesdroppers, for LAA, the end-fire binomial line, the line with per-slot optimal weights (the one policy
+here whose weights null every eavesdropper), the causal controller and the learned policy (the
 recipe, trained once in the paper's model and run unchanged in every condition: it never sees the
 imperfections; with E > 1 it observes the eavesdropper with the strongest channel,
-:class:`swarm_env.flat.TargetEavesdropperView`, and the controllers null her).
+:class:`swarm_env.flat.TargetEavesdropperView`, and the other controllers null her).
 
 Both evaluate on the project's evaluation episodes (:data:`train.evaluate.EVAL_SEED_BASE` + i) and write
 ``OUT/results.csv``, ``OUT/summary.md``, ``OUT/experiment.json`` and a figure; the learned policies train
@@ -220,7 +221,7 @@ def _plot_pareto(rows: list[dict], front: list[tuple[float, float]], path: Path)
 
 
 # ------------------------------------------------------------------------------ robustness
-ROBUSTNESS_POLICIES = ("laa", "endfire_binomial", "causal", "learned")
+ROBUSTNESS_POLICIES = ("laa", "endfire_binomial", "line_opt", "causal", "learned")
 
 
 def robustness_conditions(plan: SweepPlan) -> list[tuple[str, str, dict[str, Any]]]:
@@ -260,7 +261,8 @@ def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: 
                 f"cell (K = {swarm.num_uavs}); 'of ideal' is each policy's fraction of its own paper-model figure")
 
 
-_ROBUST_LABELS = {"laa": "LAA", "endfire_binomial": "end-fire binomial line", "causal": "causal controller",
+_ROBUST_LABELS = {"laa": "LAA", "endfire_binomial": "end-fire binomial line",
+                  "line_opt": "line + optimal weights (nulls every eavesdropper)", "causal": "causal controller",
                   "learned": "learned (recipe)"}
 
 
