@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from swarm_env.config import SwarmConfig
-from swarm_env.simulator import StepOutcome, SwarmSimulator, swarm_info_keys
+from swarm_env.simulator import SwarmSimulator, swarm_info_keys
+from swarm_env.slot import StepOutcome
 
 RENDER_MODES = ("human", "rgb_array")
 

@@ -16,7 +16,8 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from swarm_env.config import SwarmConfig
 from swarm_env.episode import RENDER_MODES, SingleEpisode, check_uav_actions
-from swarm_env.simulator import ACTION_DIM, StepOutcome, obs_dim, state_dim
+from swarm_env.simulator import ACTION_DIM, obs_dim, state_dim
+from swarm_env.slot import StepOutcome
 
 
 class UavSwarmParallelEnv(ParallelEnv):

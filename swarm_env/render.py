@@ -41,7 +41,7 @@ class SwarmRenderer:
              eve_trail: np.ndarray, slot: int) -> np.ndarray:
         """Render the slot; positions (K, 3) m, weights (K,), eve (3,) m (``(E, 3)`` for E > 1), trail
         (n, E, 2) m."""
-        from swarm_env.simulator import slot_metrics
+        from swarm_env.slot import slot_metrics
 
         cfg = self.config
         bs = np.asarray(cfg.bs_position, dtype=np.float64)

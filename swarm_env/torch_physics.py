@@ -15,7 +15,7 @@ _TINY = 1e-12
 
 
 def velocity_move(positions: torch.Tensor, actions: torch.Tensor, cfg) -> tuple[torch.Tensor, torch.Tensor]:
-    """The velocity-mode move of :func:`swarm_env.simulator.velocity_move`, differentiable:
+    """The velocity-mode move of :func:`swarm_env.slot.velocity_move`, differentiable:
     ``positions (..., K, 3)`` m, ``actions (..., K, 4)`` -> (new positions clipped to the area,
     ``(..., K)`` m by which the unclipped move left the area, the hinge the surrogates penalise)."""
     scale = torch.tensor([cfg.max_speed_horizontal, cfg.max_speed_horizontal, cfg.max_speed_vertical],

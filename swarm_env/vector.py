@@ -26,7 +26,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from swarm_env.array_env import MultiAgentObs
 from swarm_env.config import SwarmConfig
-from swarm_env.simulator import ACTION_DIM, SWARM_INFO_KEYS, StepOutcome, SwarmSimulator, obs_dim, state_dim
+from swarm_env.simulator import ACTION_DIM, SWARM_INFO_KEYS, SwarmSimulator, obs_dim, state_dim
+from swarm_env.slot import StepOutcome
 
 INFO_KEYS = SWARM_INFO_KEYS + ("penalty", "team_reward")
 """The infos' keys for one eavesdropper; with E > 1 also ``rate_eve_e`` / ``gain_eve_e`` (:func:`swarm_env.simulator.swarm_info_keys`)."""

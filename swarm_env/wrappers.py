@@ -15,7 +15,7 @@ class SharedRewardWrapper(BaseParallelWrapper):
     ``r = w1 R_SE - w2 E / (K P_hover delta_t) - r_P``, with the collective
     secrecy rate R_SE of the joint array and the energy and penalty terms the
     sum of the base env's per-UAV rewards.  The base env's step computes it
-    (:func:`swarm_env.simulator.team_reward`); this wrapper only hands it out.  The energy unit is "the
+    (:func:`swarm_env.slot.team_reward`); this wrapper only hands it out.  The energy unit is "the
     whole swarm hovering for one slot", so with w1 = w2 = 1 one bps/Hz of
     secrecy weighs as much as one swarm-hover slot of energy.
 

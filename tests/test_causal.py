@@ -12,7 +12,8 @@ from swarm_env import physics as P
 from swarm_env.controllers.causal import CausalController, evaluate_causal, min_power_speed, path_min_distances
 from swarm_env.controllers.formations import (
     endfire_offsets, line_array_factor, line_design, line_factors, symmetric_factor)
-from swarm_env.simulator import SwarmSimulator, velocity_move
+from swarm_env.simulator import SwarmSimulator
+from swarm_env.slot import velocity_move
 from train.evaluate import EVAL_SEED_BASE
 
 CFG8 = SwarmConfig(num_uavs=8)

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from swarm_env import FlatSwarmEnv, SharedRewardWrapper, SwarmArrayEnv, SwarmConfig, parallel_env, physics
-from swarm_env.simulator import SWARM_INFO_KEYS, SwarmSimulator, slot_outcome, team_reward
+from swarm_env.simulator import SWARM_INFO_KEYS, SwarmSimulator
+from swarm_env.slot import slot_outcome, team_reward
 from swarm_env.vector import SwarmArrayVectorEnv, SwarmVectorEnv
 
 CFG = SwarmConfig(num_uavs=8, episode_length=12)

@@ -11,7 +11,7 @@ from swarm_env import FlatSwarmEnv, SwarmConfig
 from swarm_env import physics as P
 from swarm_env.controllers.strong import (
     STRONG_DEPLOYMENTS, StrongDeployment, binomial_weights, cube_offsets, endfire_spacing)
-from swarm_env.simulator import velocity_move
+from swarm_env.slot import velocity_move
 from swarm_env.torch_physics import rates as torch_rates
 from train.evaluate import EVAL_SEED_BASE, evaluate_baselines, evaluate_controller, summarise
 

@@ -31,7 +31,7 @@ knows the physics and the Gauss-Markov model.  Three parts:
    Adam on the torch twin (:mod:`swarm_env.torch_physics`) maximises the mean smooth team reward
    over the draws, from the partial line, the lines with every number of zeroing factors (longer,
    further from the corner) and full lines tilted from end-fire towards ``u_E - u_B``; the exact
-   mean reward (:func:`swarm_env.simulator.slot_outcome`) over fresh draws, less the climb back from
+   mean reward (:func:`swarm_env.slot.slot_outcome`) over fresh draws, less the climb back from
    any descent, picks the action.
 
 It never reads the env's noise or ``next_eve_position()``.  Everything is seeded (``seed``).
@@ -51,7 +51,7 @@ from swarm_env.controllers.formations import LineDesign, best_line, endfire_offs
 from swarm_env.controllers.optimizer import adam_ascent
 from swarm_env.controllers.targeting import planning_config, target_eavesdropper
 from swarm_env.eavesdropper import EveState, eve_position_3d, gauss_markov_step
-from swarm_env.simulator import COLLISION_SLACK_M, slot_outcome, team_reward, velocity_move
+from swarm_env.slot import COLLISION_SLACK_M, slot_outcome, team_reward, velocity_move
 from swarm_env.torch_physics import flight_power as torch_flight_power
 from swarm_env.torch_physics import rates as torch_rates
 from swarm_env.torch_physics import velocity_move as torch_velocity_move
@@ -465,7 +465,7 @@ class CausalController:
 
     def mean_rewards(self, positions: np.ndarray, actions: np.ndarray, eve_draws: np.ndarray) -> np.ndarray:
         """``(N,)``: the exact team reward of ``actions (N, K, 4)`` averaged over ``eve_draws (M, 3)``
-        (:func:`swarm_env.simulator.slot_outcome`, the env's own slot)."""
+        (:func:`swarm_env.slot.slot_outcome`, the env's own slot)."""
         n, m, k = actions.shape[0], eve_draws.shape[0], positions.shape[0]
         pos = np.broadcast_to(positions, (n, m, k, 3))
         act = np.broadcast_to(actions[:, None], (n, m, k, 4))

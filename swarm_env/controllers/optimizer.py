@@ -36,7 +36,7 @@ from swarm_env.controllers.targeting import planning_config, target_eavesdropper
 from swarm_env.torch_physics import flight_power, rates
 from swarm_env.torch_physics import velocity_move as torch_velocity_move
 from swarm_env import physics  # the physics API: the exact reward ranks the candidates
-from swarm_env.simulator import slot_outcome, team_reward, velocity_move
+from swarm_env.slot import slot_outcome, team_reward, velocity_move
 
 _MAX_NULL_SHIFT_M = 2.0  # larger corrections (eavesdropper almost behind the BS) are left to the gradient
 
@@ -101,7 +101,7 @@ class PerStepOptimizer:
     def exact_rewards(self, positions: np.ndarray, eve_position: np.ndarray, actions: np.ndarray,
                       assume_null: bool = False) -> np.ndarray:
         """``(N,)`` team rewards of ``actions (N, K, 4)``: the env's own slot
-        (:func:`swarm_env.simulator.slot_outcome`) with the eavesdropper at ``eve_position``.
+        (:func:`swarm_env.slot.slot_outcome`) with the eavesdropper at ``eve_position``.
         ``assume_null``: score ``R_bs`` in place of the secrecy rate (the coarse stage)."""
         actions = np.asarray(actions, dtype=np.float64)
         positions = np.broadcast_to(np.asarray(positions, dtype=np.float64), actions.shape[:-1] + (3,))
