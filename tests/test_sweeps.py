@@ -38,7 +38,9 @@ def test_robustness_sweep_end_to_end(tmp_path):
     report = run_sweep("robustness", "quick", tmp_path, jobs=1, echo=lambda _: None, overrides=TINY + [
         "experiment.position_errors_m=[0.05]", "experiment.phase_errors_deg=[]", "experiment.eavesdroppers=[3]"])
     rows = list(csv.DictReader((tmp_path / "results.csv").open()))
-    assert {r["condition"] for r in rows} == {"paper model", "50 mm", "spherical", "E = 3"}
+    assert {r["condition"] for r in rows} == {"paper model", "50 mm", "spherical", "E = 3", "E = 3 colluding"}
+    rate = {(r["condition"], r["policy"]): float(r["secrecy_rate"]) for r in rows}
+    assert all(rate[("E = 3 colluding", p)] <= rate[("E = 3", p)] + 1e-12 for p in {p for _, p in rate})
     assert {r["policy"] for r in rows} == {"LAA", "end-fire binomial line", "causal controller", "learned (recipe)",
                                            "line + optimal weights (nulls every eavesdropper)"}
     assert all(np.isfinite(float(r["secrecy_rate"])) for r in rows)

@@ -233,6 +233,10 @@ def robustness_conditions(plan: SweepPlan) -> list[tuple[str, str, dict[str, Any
                    for d in plan.phase_errors_deg if d > 0]
     conditions.append(("propagation", "spherical", {"propagation": "spherical"}))
     conditions += [("eavesdroppers", f"E = {e}", {"num_eavesdroppers": e}) for e in plan.eavesdroppers if e > 1]
+    if any(e > 1 for e in plan.eavesdroppers):  # the largest E again, the eavesdroppers combining their signals
+        e = max(plan.eavesdroppers)
+        conditions.append(("eavesdroppers", f"E = {e} colluding",
+                           {"num_eavesdroppers": e, "eavesdropper_combining": "colluding"}))
     return conditions
 
 
