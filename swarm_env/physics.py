@@ -338,12 +338,22 @@ def _secrecy_metrics(pos: np.ndarray, w: np.ndarray, eve: np.ndarray, config: Sw
     total_weight = np.add.reduce(w, axis=-1)
     gain_bs = scale * total_weight ** 2
     gain_eve = scale * np.abs(_array_factor(offsets, w, to_bs, to_eve, config)) ** 2
+    return link_figures(gain_bs, gain_eve, centre, eve, total_weight, config,
+                        np.broadcast_shapes(pos.shape[:-2], w.shape[:-1], eve.shape[:-1]))
+
+
+def link_figures(gain_bs: np.ndarray, gain_eve: np.ndarray, centre: np.ndarray, eve: np.ndarray,
+                 total_weight: np.ndarray, config: SwarmConfig, shape: tuple[int, ...]) -> SecrecyMetrics:
+    """The slot's :class:`SecrecyMetrics` from the antenna gains towards the BS and the eavesdropper, the
+    array centre ``(..., 3)`` m (the channels are the centre's, eqs. (3)-(6)), the eavesdropper ``(..., 3)`` m
+    and ``sum_k I_k`` (the transmit power P_U = P_max sum_k I_k): eqs. (7), (13) and R_SE, every field
+    broadcast to ``shape``."""
+    bs = np.asarray(config.bs_position, dtype=np.float64)
     channel_bs = channel_gain(centre, bs, config)
     channel_eve = channel_gain(centre, eve, config)
     power = config.max_transmit_power * total_weight
     rate_bs = transmission_rate(power, channel_bs, gain_bs, config)
     rate_eve = transmission_rate(power, channel_eve, gain_eve, config)
-    shape = np.broadcast_shapes(pos.shape[:-2], w.shape[:-1], eve.shape[:-1])
     fields = dict(
         gain_bs=gain_bs,
         gain_eve=gain_eve,
@@ -438,6 +448,7 @@ __all__ = [
     "eavesdroppers_metrics",
     "flight_energy",
     "flight_power",
+    "link_figures",
     "los_probability",
     "pairwise_distances",
     "radiation_integral",

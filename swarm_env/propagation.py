@@ -34,9 +34,8 @@ from swarm_env.physics import (
     SecrecyMetrics,
     _norm,
     _radiation_integral_of_phases,
-    channel_gain,
+    link_figures,
     pairwise_distances,
-    transmission_rate,
     unit_vector,
 )
 
@@ -96,17 +95,8 @@ def link_metrics(positions: np.ndarray, weights: np.ndarray, eve_position: np.nd
     scale = np.where(radiates, 4.0 * np.pi / np.where(radiates, integral, 1.0), 0.0)
     gain_bs = scale * np.abs(received_field(nominal, radiating, w, psi, bs, config)) ** 2
     gain_eve = scale * np.abs(received_field(nominal, radiating, w, psi, eve, config)) ** 2
-    centre = nominal.mean(axis=-2)
-    channel_bs = channel_gain(centre, bs, config)
-    channel_eve = channel_gain(centre, eve, config)
-    power = config.max_transmit_power * np.sum(w, axis=-1)
-    rate_bs = transmission_rate(power, channel_bs, gain_bs, config)
-    rate_eve = transmission_rate(power, channel_eve, gain_eve, config)
-    shape = np.broadcast_shapes(nominal.shape[:-2], w.shape[:-1], eve.shape[:-1])
-    fields = dict(gain_bs=gain_bs, gain_eve=gain_eve, channel_bs=channel_bs, channel_eve=channel_eve,
-                  rate_bs=rate_bs, rate_eve=rate_eve, secrecy_rate=np.maximum(rate_bs - rate_eve, 0.0),
-                  transmit_power=power)
-    return SecrecyMetrics(**{k: np.broadcast_to(v, shape) for k, v in fields.items()})
+    return link_figures(gain_bs, gain_eve, nominal.mean(axis=-2), eve, np.sum(w, axis=-1), config,
+                        np.broadcast_shapes(nominal.shape[:-2], w.shape[:-1], eve.shape[:-1]))
 
 
 __all__ = ["fraunhofer_distance", "link_metrics", "received_field", "sync_phases"]

@@ -84,28 +84,38 @@ def evaluate_controller(swarm: SwarmConfig, controller: Any, episodes: int,
     return results
 
 
+def evaluate_deployment(name: str, swarm: SwarmConfig, episodes: int, seed: int = 0,
+                        weight_iterations: int = 200) -> dict[str, dict]:
+    """The summary of one deployment of :data:`POLICY_LABELS` on ``swarm``'s evaluation episodes: the paper's
+    four (:data:`DEPLOYMENTS`) in position mode, the null-steering ones of :mod:`swarm_env.controllers.strong`
+    in velocity mode (``weight_iterations`` Adam steps per slot for the per-slot optimal weights; a formation
+    that does not fit the area raises ``ValueError``)."""
+    if name in DEPLOYMENTS:
+        paper = swarm.replace(action_mode="position")
+        low, high = paper.uav_bounds
+        policy = DeploymentPolicy(name, paper.num_uavs, low, high, spacing=0.5, seed=seed)
+        return summarise(evaluate(FlatSwarmEnv(paper), policy.act, episodes))
+    from swarm_env.controllers.strong import StrongDeployment
+
+    velocity = swarm.replace(action_mode="velocity")
+    controller = StrongDeployment(name, velocity, iterations=weight_iterations)
+    return summarise(evaluate_controller(velocity, controller, episodes))
+
+
 def evaluate_baselines(swarm: SwarmConfig, episodes: int, seed: int = 0, strong: bool = True,
                        weight_iterations: int = 200) -> dict[str, dict]:
-    """Every deployment on the same evaluation episodes: the paper's four (:data:`DEPLOYMENTS`, position
-    mode) and, with ``strong``, the null-steering ones of :mod:`swarm_env.controllers.strong` (velocity
-    mode; ``weight_iterations`` Adam steps per slot for the per-slot optimal weights).  Keys as in
-    :data:`POLICY_LABELS`."""
-    paper = swarm.replace(action_mode="position")
-    low, high = paper.uav_bounds
-    out = {}
-    for name in DEPLOYMENTS:
-        policy = DeploymentPolicy(name, paper.num_uavs, low, high, spacing=0.5, seed=seed)
-        out[name] = summarise(evaluate(FlatSwarmEnv(paper), policy.act, episodes))
-    if strong:
-        from swarm_env.controllers.strong import STRONG_DEPLOYMENTS, StrongDeployment
+    """Every deployment on the same evaluation episodes (:func:`evaluate_deployment`): the paper's four
+    and, with ``strong``, the null-steering ones; a formation that does not fit the area is left out.
+    Keys as in :data:`POLICY_LABELS`."""
+    from swarm_env.controllers.strong import STRONG_DEPLOYMENTS, StrongDeployment
 
-        velocity = swarm.replace(action_mode="velocity")
-        for name in STRONG_DEPLOYMENTS:
-            try:
-                controller = StrongDeployment(name, velocity, iterations=weight_iterations)
-            except ValueError:  # a formation that does not fit this area is left out
-                continue
-            out[name] = summarise(evaluate_controller(velocity, controller, episodes))
+    out = {name: evaluate_deployment(name, swarm, episodes, seed) for name in DEPLOYMENTS}
+    for name in STRONG_DEPLOYMENTS if strong else ():
+        try:
+            StrongDeployment(name, swarm.replace(action_mode="velocity"))
+        except ValueError:  # a formation that does not fit this area is left out
+            continue
+        out[name] = evaluate_deployment(name, swarm, episodes, seed, weight_iterations)
     return out
 
 

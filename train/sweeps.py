@@ -37,7 +37,7 @@ from typing import Any, Callable, Sequence
 
 from swarm_env import FlatSwarmEnv, SwarmConfig
 from train.config import ConfigError
-from train.evaluate import POLICY_LABELS, evaluate, evaluate_controller, summarise
+from train.evaluate import POLICY_LABELS, evaluate, evaluate_deployment, summarise
 from train.logs import atomic_write_text, write_json
 from train.runner import RunSpec, run_all
 
@@ -129,20 +129,6 @@ def _evaluate_learned(run_dir: str, changes: dict[str, Any], episodes: int) -> d
     return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes))
 
 
-def _evaluate_fixed(name: str, swarm: SwarmConfig, episodes: int) -> dict:
-    """A deployment of :data:`train.evaluate.POLICY_LABELS` on ``swarm``'s evaluation episodes."""
-    from swarm_env.controllers.deployments import DEPLOYMENTS, DeploymentPolicy
-    from swarm_env.controllers.strong import StrongDeployment
-
-    if name in DEPLOYMENTS:
-        paper = swarm.replace(action_mode="position")
-        low, high = paper.uav_bounds
-        policy = DeploymentPolicy(name, paper.num_uavs, low, high, spacing=0.5, seed=0)
-        return summarise(evaluate(FlatSwarmEnv(paper), policy.act, episodes))
-    velocity = swarm.replace(action_mode="velocity")
-    return summarise(evaluate_controller(velocity, StrongDeployment(name, velocity), episodes))
-
-
 def _evaluate_causal(swarm: SwarmConfig, episodes: int, **controller_args: Any) -> dict:
     from swarm_env.controllers.causal import evaluate_causal
 
@@ -174,7 +160,7 @@ def run_pareto(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Call
                              energy_weight=w, cruise_speed=shown, **_figures(summary)))
     for name in ("laa", "paa", "caa", "endfire_binomial", "line_opt", "cube_opt"):
         rows.append(dict(family="deployments", policy=POLICY_LABELS[name], energy_weight=None, cruise_speed=None,
-                         **_figures(_evaluate_fixed(name, swarm, plan.eval_episodes))))
+                         **_figures(evaluate_deployment(name, swarm, plan.eval_episodes))))
     reference = (REFERENCE_ENERGY_FACTOR * swarm.energy_scale, 0.0)
     points = {family: [(r["energy_j"], r["secrecy_rate"]) for r in rows if r["family"] == family]
               for family in dict.fromkeys(r["family"] for r in rows)}
@@ -255,7 +241,7 @@ def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: 
             elif policy == "learned":
                 summary = _evaluate_learned(spec.run_dir, changes, plan.eval_episodes)
             else:
-                summary = _evaluate_fixed(policy, cfg, plan.eval_episodes)
+                summary = evaluate_deployment(policy, cfg, plan.eval_episodes)
             rows.append(dict(axis=axis, condition=label, policy=_ROBUST_LABELS[policy], **_figures(summary)))
     ideal = {r["policy"]: r["secrecy_rate"] for r in rows if r["axis"] == "ideal"}
     for r in rows:
