@@ -238,3 +238,12 @@ def test_target_view_is_the_one_eavesdropper_state_of_the_strongest():
     one = TargetEavesdropperView(FlatSwarmEnv(cfg.replace(num_eavesdroppers=1)))
     plain = FlatSwarmEnv(cfg.replace(num_eavesdroppers=1))
     assert np.array_equal(one.reset(seed=4)[0], plain.reset(seed=4)[0])
+
+
+def test_render_draws_every_eavesdropper():
+    env = FlatSwarmEnv(CFG.replace(num_eavesdroppers=3), render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    env.close()
