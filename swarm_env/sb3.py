@@ -24,12 +24,14 @@ def sb3_vec_env(config: SwarmConfig | None = None, num_vec_envs: int = 1, reward
     ``SharedRewardWrapper(parallel_env(config), mode=reward_mode)``, each UAV a slot (observation ``(4K + 6,)``,
     action ``(4,)``, its agent's reward).  Seed it the SB3 way: ``PPO(..., env, seed=s)`` or ``env.seed(s)``
     before ``reset()``, or ``reset(seed=s)``.  The episode end (the only one: the env truncates at
-    ``episode_length`` and never terminates) is marked ``TimeLimit.truncated``, so SB3 bootstraps there.
+    ``episode_length`` and never terminates) is marked ``TimeLimit.truncated``, so SB3 bootstraps there,
+    and its infos are that last slot's (reset infos are left empty, as SB3 ignores them).
     ``agent_index=True`` appends each slot's one-hot UAV index (slot i is UAV ``i % K``), ``(5K + 6,)``:
     the observation carries no identity, and a shared deterministic policy without it flies every UAV to
     the same spot (measured: about 0.1 bps/Hz against 1.1 with it, ``examples/sb3_ppo_multiagent.py``)."""
     import supersuit as ss
     from gymnasium import spaces
+    from pettingzoo.utils import BaseParallelWrapper
     from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
 
     from swarm_env.parallel_env import parallel_env
@@ -75,8 +77,16 @@ def sb3_vec_env(config: SwarmConfig | None = None, num_vec_envs: int = 1, reward
                                                                        self._index[i]])
             return self._with_index(observations), rewards, dones, infos
 
+    class LastStepInfos(BaseParallelWrapper):
+        """Reset infos as empty dicts: SuperSuit's vector env merges the next episode's reset infos over the
+        done step's infos, which would hand SB3 the reset slot's figures (``energy_j`` 0) for the last slot."""
+
+        def reset(self, seed: int | None = None, options: dict | None = None):
+            observations, infos = self.env.reset(seed=seed, options=options)
+            return observations, {agent: {} for agent in infos}
+
     config = config if config is not None else SwarmConfig()
-    env = SharedRewardWrapper(parallel_env(config), mode=reward_mode)
+    env = LastStepInfos(SharedRewardWrapper(parallel_env(config), mode=reward_mode))
     vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), num_vec_envs, num_cpus=0,
                                 base_class="gymnasium")
     return SeededSB3VecEnv(vec, config.num_uavs)

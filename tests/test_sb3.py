@@ -69,3 +69,20 @@ def test_episode_ends_are_time_limits_and_the_agent_index_is_appended():
     assert all(info["TimeLimit.truncated"] for info in infos)
     assert all(info["terminal_observation"].shape == (obs_dim(2) + 2,) for info in infos)
     np.testing.assert_array_equal(obs[:, -2:], np.eye(2, dtype=np.float32)[[0, 1, 0, 1]])
+
+
+def test_the_done_step_reports_the_last_slot_not_the_next_reset():
+    """SB3's infos on the done step are the last slot's figures, equal to the parallel env's own."""
+    from swarm_env import SharedRewardWrapper, parallel_env
+
+    env = sb3_vec_env(CFG, num_vec_envs=1)
+    env.seed(5)
+    env.reset()
+    reference = SharedRewardWrapper(parallel_env(CFG))
+    reference.reset(seed=5)
+    for slot in range(CFG.episode_length):
+        _, _, dones, infos = env.step(np.zeros((2, 4), dtype=np.float32))
+        _, _, _, _, expected = reference.step({a: np.zeros(4, dtype=np.float32) for a in reference.agents})
+    assert dones.all() and infos[0]["energy_j"] > 0
+    assert infos[0]["secrecy_rate"] == expected["uav_0"]["secrecy_rate"]
+    assert infos[1]["uav_energy_j"] == expected["uav_1"]["uav_energy_j"]
