@@ -311,9 +311,7 @@ def secrecy_metrics(
         phase_error = np.asarray(phase_error, dtype=np.float64)
         if not np.all(np.isfinite(phase_error)):
             raise ValueError("phase_error contains NaN or inf")
-    if position_error is None and phase_error is None:  # keeps the far-field path's own argument order
-        return _secrecy_metrics(pos, w, eve, config, distances)
-    return _secrecy_metrics(pos, w, eve, config, None, position_error, phase_error)
+    return _secrecy_metrics(pos, w, eve, config, distances, position_error, phase_error)
 
 
 def _secrecy_metrics(pos: np.ndarray, w: np.ndarray, eve: np.ndarray, config: SwarmConfig,
@@ -332,22 +330,24 @@ def _secrecy_metrics(pos: np.ndarray, w: np.ndarray, eve: np.ndarray, config: Sw
     to_bs = unit_vector(bs - centre)
     to_eve = unit_vector(eve - centre)
     integral = _radiation_integral(pos, offsets, w, to_bs, config, distances)
-    radiates = integral > _TINY
-    scale = np.where(radiates, 4.0 * np.pi / np.where(radiates, integral, 1.0), 0.0)
     # Towards the steering direction every phase cancels: AF = sum_k I_k exactly.
     total_weight = np.add.reduce(w, axis=-1)
-    gain_bs = scale * total_weight ** 2
-    gain_eve = scale * np.abs(_array_factor(offsets, w, to_bs, to_eve, config)) ** 2
-    return link_figures(gain_bs, gain_eve, centre, eve, total_weight, config,
-                        np.broadcast_shapes(pos.shape[:-2], w.shape[:-1], eve.shape[:-1]))
+    return link_figures(total_weight ** 2, np.abs(_array_factor(offsets, w, to_bs, to_eve, config)) ** 2, integral,
+                        centre, eve, total_weight, config, np.broadcast_shapes(pos.shape[:-2], w.shape[:-1], eve.shape[:-1]))
 
 
-def link_figures(gain_bs: np.ndarray, gain_eve: np.ndarray, centre: np.ndarray, eve: np.ndarray,
-                 total_weight: np.ndarray, config: SwarmConfig, shape: tuple[int, ...]) -> SecrecyMetrics:
-    """The slot's :class:`SecrecyMetrics` from the antenna gains towards the BS and the eavesdropper, the
-    array centre ``(..., 3)`` m (the channels are the centre's, eqs. (3)-(6)), the eavesdropper ``(..., 3)`` m
-    and ``sum_k I_k`` (the transmit power P_U = P_max sum_k I_k): eqs. (7), (13) and R_SE, every field
+def link_figures(power_bs: np.ndarray, power_eve: np.ndarray, integral: np.ndarray, centre: np.ndarray,
+                 eve: np.ndarray, total_weight: np.ndarray, config: SwarmConfig,
+                 shape: tuple[int, ...]) -> SecrecyMetrics:
+    """The slot's :class:`SecrecyMetrics` from the array's ``|F|^2`` at the BS and at the eavesdropper and the
+    radiation integral (the gains ``G = 4 pi |F|^2 / integral``, eqs. (10)-(11); 0 when nothing radiates),
+    the array centre ``(..., 3)`` m (the channels are the centre's, eqs. (3)-(6)), the eavesdropper ``(..., 3)``
+    m and ``sum_k I_k`` (the transmit power P_U = P_max sum_k I_k): eqs. (7), (13) and R_SE, every field
     broadcast to ``shape``."""
+    radiates = integral > _TINY
+    scale = np.where(radiates, 4.0 * np.pi / np.where(radiates, integral, 1.0), 0.0)
+    gain_bs = scale * power_bs
+    gain_eve = scale * power_eve
     bs = np.asarray(config.bs_position, dtype=np.float64)
     channel_bs = channel_gain(centre, bs, config)
     channel_eve = channel_gain(centre, eve, config)

@@ -36,6 +36,7 @@ from swarm_env.physics import (
     _radiation_integral_of_phases,
     link_figures,
     pairwise_distances,
+    steering_phases,
     unit_vector,
 )
 
@@ -56,16 +57,16 @@ def sync_phases(positions: np.ndarray, config: SwarmConfig, phase_error: np.ndar
     if config.propagation == "spherical":
         psi = config.phase_constant * (_norm(pos - bs) - _norm(centre - bs)[..., None])
     else:
-        to_bs = unit_vector(bs - centre)
-        psi = -config.phase_constant * np.einsum("...kd,...d->...k", pos - centre[..., None, :], to_bs)
+        psi = steering_phases(pos, bs - centre, config)
     return psi if phase_error is None else psi + phase_error
 
 
-def received_field(nominal: np.ndarray, radiating: np.ndarray, weights: np.ndarray, psi: np.ndarray,
+def received_field(centre: np.ndarray, radiating: np.ndarray, weights: np.ndarray, psi: np.ndarray,
                    receiver: np.ndarray, config: SwarmConfig) -> np.ndarray:
     """F(x) ``(...)`` complex: the array's field at ``receiver (..., 3)`` m (see the module docstring), UAVs
-    radiating from ``radiating (..., K, 3)`` m with sync phases ``psi (..., K)``; ``nominal`` gives the centre."""
-    centre = np.asarray(nominal, dtype=np.float64).mean(axis=-2)
+    radiating from ``radiating (..., K, 3)`` m with sync phases ``psi (..., K)``; ``centre (..., 3)`` m is the
+    nominal array centre (the phase and distance reference)."""
+    centre = np.asarray(centre, dtype=np.float64)
     rx = np.asarray(receiver, dtype=np.float64)
     if config.propagation == "spherical":
         d_centre = _norm(centre - rx)[..., None]
@@ -89,13 +90,12 @@ def link_metrics(positions: np.ndarray, weights: np.ndarray, eve_position: np.nd
     radiating = nominal if position_error is None else nominal + position_error
     bs = np.asarray(config.bs_position, dtype=np.float64)
     eve = np.asarray(eve_position, dtype=np.float64)
+    centre = nominal.mean(axis=-2)
     psi = sync_phases(nominal, config, phase_error)
     integral = _radiation_integral_of_phases(psi, w, pairwise_distances(radiating), config)
-    radiates = integral > 1e-12
-    scale = np.where(radiates, 4.0 * np.pi / np.where(radiates, integral, 1.0), 0.0)
-    gain_bs = scale * np.abs(received_field(nominal, radiating, w, psi, bs, config)) ** 2
-    gain_eve = scale * np.abs(received_field(nominal, radiating, w, psi, eve, config)) ** 2
-    return link_figures(gain_bs, gain_eve, nominal.mean(axis=-2), eve, np.sum(w, axis=-1), config,
+    power_bs = np.abs(received_field(centre, radiating, w, psi, bs, config)) ** 2
+    power_eve = np.abs(received_field(centre, radiating, w, psi, eve, config)) ** 2
+    return link_figures(power_bs, power_eve, integral, centre, eve, np.sum(w, axis=-1), config,
                         np.broadcast_shapes(nominal.shape[:-2], w.shape[:-1], eve.shape[:-1]))
 
 

@@ -153,10 +153,9 @@ class SwarmSimulator:
         UAVs and computes everything the slot produces.  Advances the slot counter.
         """
         cfg = self.config
-        noise = counter_normal(self.keys, self.slot, 2 * cfg.num_eavesdroppers).reshape(self.num_envs, -1, 2)
         position_error, phase_error = self.imperfections()
         self.prev_eve_xy = self.eve.position_xy
-        self.eve = gauss_markov_step(self.eve, noise, cfg)
+        self.eve = gauss_markov_step(self.eve, self._eve_noise(), cfg)
         self.slot = self.slot + 1
         self.positions, self.weights, outcome = slot_outcome(
             self.positions, actions, self.eve_positions(), cfg, self.difference_rewards, position_error, phase_error
@@ -176,9 +175,14 @@ class SwarmSimulator:
             phase_error = cfg.phase_error_std_rad * counter_normal(self.keys, self.slot, k, stream=2)
         return position_error, phase_error
 
-    def eve_positions(self) -> np.ndarray:
-        """The eavesdroppers' positions as the physics takes them: ``(B, 3)`` m for one, ``(B, E, 3)`` for E > 1."""
-        xyz = eve_position_3d(self.eve.position_xy)
+    def _eve_noise(self) -> np.ndarray:
+        """``(B, E, 2)``: the Gauss-Markov noise of the current slot (counter-based: drawing it changes nothing)."""
+        return counter_normal(self.keys, self.slot, 2 * self.config.num_eavesdroppers).reshape(self.num_envs, -1, 2)
+
+    def eve_positions(self, eve: EveState | None = None) -> np.ndarray:
+        """The eavesdroppers' positions (of ``eve``, default the current state) as the physics takes them:
+        ``(B, 3)`` m for one, ``(B, E, 3)`` for E > 1."""
+        xyz = eve_position_3d((self.eve if eve is None else eve).position_xy)
         return xyz[:, 0] if self.config.num_eavesdroppers == 1 else xyz
 
     def next_eve_positions(self) -> np.ndarray:
@@ -189,10 +193,7 @@ class SwarmSimulator:
         observation: the per-slot noise is counter-based, so this peeks at the next
         Gauss-Markov step without drawing anything or changing the state.
         """
-        cfg = self.config
-        noise = counter_normal(self.keys, self.slot, 2 * cfg.num_eavesdroppers).reshape(self.num_envs, -1, 2)
-        xyz = eve_position_3d(gauss_markov_step(self.eve, noise, cfg).position_xy)
-        return xyz[:, 0] if cfg.num_eavesdroppers == 1 else xyz
+        return self.eve_positions(gauss_markov_step(self.eve, self._eve_noise(), self.config))
 
     def initial_metrics(self) -> physics.SecrecyMetrics:
         """Link figures of the current configuration (used for the reset infos)."""

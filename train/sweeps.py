@@ -118,14 +118,13 @@ def _evaluate_learned(run_dir: str, changes: dict[str, Any], episodes: int) -> d
     import torch
 
     from swarm_env.flat import TargetEavesdropperView
-    from train.loop import load_trained
+    from train.loop import load_run_config, load_trained
 
     torch.set_num_threads(1)
-    from train.loop import load_run_config
-
-    _, agent, _ = load_trained(run_dir)
+    cfg = load_run_config(run_dir)
+    _, agent, _ = load_trained(run_dir, cfg)
     agent.seed_evaluation()
-    env = TargetEavesdropperView(FlatSwarmEnv(load_run_config(Path(run_dir)).swarm_config().replace(**changes)))
+    env = TargetEavesdropperView(FlatSwarmEnv(cfg.swarm_config().replace(**changes)))
     return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes))
 
 
