@@ -14,7 +14,7 @@ import numpy as np
 
 from swarm_env.config import SwarmConfig
 from swarm_env.episode import SingleEpisode, check_uav_actions
-from swarm_env.simulator import ACTION_DIM, obs_dim, state_dim
+from swarm_env.simulator import action_dim, obs_dim, state_dim
 from swarm_env.wrappers import REWARD_MODES
 
 
@@ -45,7 +45,7 @@ class SwarmArrayEnv:
         self.agents = [f"uav_{i}" for i in range(k)]
         observation = self.config.observation
         self.num_agents, self.obs_dim, self.state_dim, self.act_dim = (
-            k, obs_dim(k, observation, config.num_eavesdroppers), state_dim(k, observation, config.num_eavesdroppers), ACTION_DIM)
+            k, obs_dim(k, observation, config.num_eavesdroppers), state_dim(k, observation, config.num_eavesdroppers), action_dim(config))
 
     def _observe(self) -> MultiAgentObs:
         sim = self._episode.sim

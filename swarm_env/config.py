@@ -15,7 +15,7 @@ from typing import Any, Mapping
 
 Bounds = tuple[float, float]
 
-ACTION_MODES = ("velocity", "position")
+ACTION_MODES = ("velocity", "position", "formation")
 OBSERVATIONS = ("paper", "phase")
 PROPAGATIONS = ("far_field", "spherical")
 EAVESDROPPER_COMBININGS = ("strongest", "colluding")
@@ -48,8 +48,11 @@ class SwarmConfig:
     episode_length: int = 100
     """N, number of time slots per episode (our choice)."""
     action_mode: str = "velocity"
-    """'velocity' (actions are velocities, default) or 'position' (the paper's
-    literal action: target positions, speed limit enforced by the penalty r_P)."""
+    """'velocity' (actions are velocities, default), 'position' (the paper's
+    literal action: target positions, speed limit enforced by the penalty r_P) or 'formation' (8 channels
+    per UAV: a vote for the rigid swarm translation, its offset in the formation, its phase at the
+    eavesdropper and its weight, an action a network can place to a millimetre:
+    :func:`swarm_env.slot.formation_targets`)."""
     observation: str = "paper"
     """'paper' (the paper's state s = (q, q_E^xy), default) or 'phase': the same plus what makes the
     array's phase structure visible (per UAV the cos and sin of its phase at the eavesdropper relative to

@@ -11,7 +11,7 @@ from gymnasium import spaces
 from swarm_env.config import SwarmConfig
 from swarm_env.eavesdropper import EveState
 from swarm_env.episode import RENDER_MODES, SingleEpisode, check_uav_actions
-from swarm_env.simulator import ACTION_DIM, SwarmSimulator, state_dim
+from swarm_env.simulator import action_dim, SwarmSimulator, state_dim
 
 
 class FlatSwarmEnv(gymnasium.Env):
@@ -42,7 +42,7 @@ class FlatSwarmEnv(gymnasium.Env):
         self._agents = [f"uav_{i}" for i in range(config.num_uavs)]
         k = config.num_uavs
         self.observation_space = spaces.Box(-1.0, 1.0, (state_dim(k, config.observation, config.num_eavesdroppers),), np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM * k,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (action_dim(config) * k,), np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -53,7 +53,7 @@ class FlatSwarmEnv(gymnasium.Env):
         arr = np.asarray(action, dtype=np.float64)
         if arr.shape != self.action_space.shape:
             raise ValueError(f"FlatSwarmEnv action must have shape {self.action_space.shape}, got {arr.shape}")
-        joint = check_uav_actions(arr.reshape(self.config.num_uavs, ACTION_DIM), self._agents)
+        joint = check_uav_actions(arr.reshape(self.config.num_uavs, action_dim(self.config)), self._agents)
         outcome = self._episode.step(joint)
         return (
             self._episode.sim.states()[0],

@@ -16,7 +16,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from swarm_env.config import SwarmConfig
 from swarm_env.episode import RENDER_MODES, SingleEpisode, check_uav_actions
-from swarm_env.simulator import ACTION_DIM, obs_dim, state_dim
+from swarm_env.simulator import action_dim, obs_dim, state_dim
 from swarm_env.slot import StepOutcome
 
 
@@ -58,7 +58,7 @@ class UavSwarmParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._obs_space = spaces.Box(-1.0, 1.0, (obs_dim(config.num_uavs, config.observation, config.num_eavesdroppers),), np.float32)
-        self._act_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+        self._act_space = spaces.Box(-1.0, 1.0, (action_dim(config),), np.float32)
         self.state_space = spaces.Box(-1.0, 1.0, (state_dim(config.num_uavs, config.observation, config.num_eavesdroppers),), np.float32)
 
     @property
@@ -126,14 +126,15 @@ class UavSwarmParallelEnv(ParallelEnv):
             missing = [a for a in self.agents if a not in actions]
             if missing:
                 raise ValueError(f"missing actions for alive agents {missing}")
-        joint = np.empty((self.config.num_uavs, ACTION_DIM))
+        dim = action_dim(self.config)
+        joint = np.empty((self.config.num_uavs, dim))
         for agent in self.agents:
             try:
                 arr = np.asarray(actions[agent], dtype=np.float64)
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"action for agent {agent!r} is not numeric: {actions[agent]!r}") from exc
-            if arr.shape != (ACTION_DIM,):
-                raise ValueError(f"action for agent {agent!r} must have shape ({ACTION_DIM},), got {arr.shape}")
+            if arr.shape != (dim,):
+                raise ValueError(f"action for agent {agent!r} must have shape ({dim},), got {arr.shape}")
             joint[self._index[agent]] = arr
         return check_uav_actions(joint, self.possible_agents)
 

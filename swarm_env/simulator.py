@@ -6,7 +6,7 @@ figures of each slot come from :func:`swarm_env.slot.slot_outcome` (pure: :mod:`
 is a thin layer over one of these with ``B = 1``.
 
 Shapes: ``B`` envs, ``K`` UAVs.  Positions ``(B, K, 3)`` m, weights ``(B, K)``,
-actions ``(B, K, 4)`` in [-1, 1].
+actions ``(B, K, A)`` in [-1, 1], ``A = action_dim(config)``.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from swarm_env import physics
 from swarm_env.config import SwarmConfig
 from swarm_env.counter_rng import counter_normal, episode_key, next_key
 from swarm_env.eavesdropper import EveState, eve_position_3d, gauss_markov_step
-from swarm_env.slot import StepOutcome, slot_metrics, slot_outcome, sum_over_uavs
+from swarm_env.slot import StepOutcome, action_dim, slot_metrics, slot_outcome, sum_over_uavs
 
-ACTION_DIM = 4  # (v_x or x, v_y or y, v_z or z, weight), each in [-1, 1]
+ACTION_DIM = 4  # the paper's modes: (v_x or x, v_y or y, v_z or z, weight); the formation mode: action_dim(config)
 
 # Keys of ``infos[agent]``, fixed and in this order; every value a numpy float64 scalar (a float subclass:
 # JSON and plain arithmetic take it, and readers that ask for ``.dtype``, such as TorchRL's, find one).
@@ -147,19 +147,20 @@ class SwarmSimulator:
 
     # ------------------------------------------------------------------- step
     def step(self, actions: np.ndarray) -> StepOutcome:
-        """Apply ``actions (B, K, 4)`` (already validated and clipped to [-1, 1]).
+        """Apply ``actions (B, K, A)`` (already validated and clipped to [-1, 1]).
 
         Moves the eavesdropper one Gauss-Markov step, then :func:`slot_outcome` moves the
         UAVs and computes everything the slot produces.  Advances the slot counter.
         """
         cfg = self.config
         position_error, phase_error = self.imperfections()
+        observed = self.eve_positions()  # where the policy saw her: the formation mode's phase reference
         self.prev_eve_xy = self.eve.position_xy
         self.eve = gauss_markov_step(self.eve, self._eve_noise(), cfg)
         self.slot = self.slot + 1
         self.positions, self.weights, outcome = slot_outcome(
-            self.positions, actions, self.eve_positions(), cfg, self.difference_rewards, position_error, phase_error
-        )
+            self.positions, actions, self.eve_positions(), cfg, self.difference_rewards, position_error, phase_error,
+            observed)
         return outcome
 
     def imperfections(self) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -324,6 +325,6 @@ class SwarmSimulator:
         ]
 
 __all__ = [
-    "ACTION_DIM", "INFO_KEYS", "SWARM_INFO_KEYS", "UAV_INFO_KEYS",
+    "ACTION_DIM", "INFO_KEYS", "action_dim", "SWARM_INFO_KEYS", "UAV_INFO_KEYS",
     "SwarmSimulator", "info_keys", "obs_dim", "state_dim", "swarm_info_keys",
 ]

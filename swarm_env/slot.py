@@ -3,8 +3,9 @@
 :func:`slot_outcome` is the transition every env (through :class:`swarm_env.simulator.SwarmSimulator`)
 and every reference controller's candidate scoring uses, so they pay the same reward; it holds no state
 and draws no noise (the caller passes the eavesdroppers' positions and the slot's imperfections).
-Shapes: leading batch dimensions ``(...)``, K UAVs: positions ``(..., K, 3)`` m, actions ``(..., K, 4)``
-in [-1, 1].
+Shapes: leading batch dimensions ``(...)``, K UAVs: positions ``(..., K, 3)`` m, actions ``(..., K, A)``
+in [-1, 1] with ``A = action_dim(config)`` (4 in the paper's velocity and position modes, 8 in the formation
+mode).  Each action mode is decoded here and only here (mirrored by :mod:`swarm_env.torch_physics`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,140 @@ from swarm_env import physics
 from swarm_env.config import SwarmConfig
 
 COLLISION_SLACK_M = 1e-4
+FORMATION_ACTION_DIM = 11  # swarm translation (3), coarse offset (3), fine offset (3), phase at the eavesdropper, weight
+# m: the fine offset channel's half-range, and the coarse channel's snap window per axis (a coarse offset within
+# it of the UAV's current offset keeps the current one exactly, so the coarse channel's noise never moves a
+# formation that holds; the fine channel then corrects it by at most this much per slot, to ~1 mm at 0.1 % of its range).
+FINE_OFFSET_M = 0.5
+# |u_E - u_B| below this (the eavesdropper within ~3 degrees of the BS direction) caps the phase channel's
+# along-gradient displacement at pi / (c_p * 0.05) = 1.25 m: no null is worth flying further for there.
+MIN_PHASE_GRADIENT = 0.05
+
+
+def action_dim(config: SwarmConfig) -> int:
+    """Length of one UAV's action in ``config.action_mode``: 4 (velocity, position) or
+    :data:`FORMATION_ACTION_DIM` (formation)."""
+    return FORMATION_ACTION_DIM if config.action_mode == "formation" else 4
+
+
+def offset_range(config: SwarmConfig) -> np.ndarray:
+    """``(3,)`` m: the formation mode's offset channel scale, the area's span per axis (an offset from the
+    swarm's centre never exceeds it)."""
+    low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
+    return high - low
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    """Angles to [-pi, pi)."""
+    return (angle + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def phase_gradient(centre: np.ndarray, eve_position: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """``g = u_E - u_B (..., 3)``: the unit direction from ``centre (..., 3)`` m to the eavesdropper minus the
+    one to the BS; a UAV's phase at the eavesdropper relative to the BS-steered beam is ``c_p d . g`` rad,
+    ``d`` its offset from the centre (the terms of :func:`swarm_env.physics.array_factor`)."""
+    bs = np.asarray(config.bs_position, dtype=np.float64)
+    return physics.unit_vector(eve_position - centre) - physics.unit_vector(bs - centre)
+
+
+def limit_speed(old: np.ndarray, target: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """``(..., K, 3)`` m: ``target`` moved back towards ``old`` until each UAV's move of one slot keeps the
+    horizontal speed within V_max and the vertical within its bound (the box is convex: inside stays inside)."""
+    move = target - old
+    reach = config.max_speed_horizontal * config.slot_duration
+    horizontal = np.sqrt(physics._squared_norm(move[..., :2]))[..., None]
+    move[..., :2] *= np.minimum(1.0, reach / np.maximum(horizontal, 1e-12))
+    vertical = config.max_speed_vertical * config.slot_duration
+    move[..., 2] = np.clip(move[..., 2], -vertical, vertical)
+    return old + move
+
+
+def formation_targets(positions: np.ndarray, actions: np.ndarray, observed_eve: np.ndarray,
+                      config: SwarmConfig) -> np.ndarray:
+    """The formation mode's commanded positions ``(..., K, 3)`` m, before the area and the speed limits.
+
+    ``positions (..., K, 3)`` m now, ``actions (..., K, 11)`` in [-1, 1], ``observed_eve (..., 3)`` m the
+    eavesdropper where the policy saw her (the start of the slot).  Per UAV k the channels are
+
+    - ``a[0:3]``: its vote for the swarm's velocity; the swarm's centre moves by the mean of the K votes
+      times ``(V_max, V_max, V_z) * delta_t`` (horizontal norm clipped to V_max).  The mean makes the
+      translation one rigid move of the whole array, equally every agent's in the multi-agent views;
+    - ``a[3:6]``: its coarse offset from the centre, times the area's span (:func:`offset_range`); on each axis
+      where it lies within :data:`FINE_OFFSET_M` of the UAV's current offset it snaps to the current one;
+    - ``a[6:9]``: its fine offset, times :data:`FINE_OFFSET_M`, added (the correction of a formation that holds:
+      zero keeps it);  the K offsets are then re-centred (their mean subtracted), so the centre does not creep;
+    - ``a[9]``: its phase at the eavesdropper, ``pi a[9]`` rad relative to the others (a common phase is free):
+      the UAV is then moved along ``g = u_E - u_B`` (:func:`phase_gradient`) by the least distance that gives
+      it that phase, ``wrap(phi_k - psi_k - theta) / (c_p |g|)``, ``psi_k = c_p d_k . g`` its phase at its
+      offset and ``theta`` the circular mean of ``phi - psi`` (then the mean shift is removed).  One turn is
+      ``lambda / |g|``, 6-12 cm, so the null is set to a fraction of a millimetre;
+    - ``a[10]``: its excitation weight (handled by :func:`slot_outcome`).
+    """
+    cfg = config
+    a = np.asarray(actions, dtype=np.float64)
+    old = np.asarray(positions, dtype=np.float64)
+    scale = np.array([cfg.max_speed_horizontal, cfg.max_speed_horizontal, cfg.max_speed_vertical])
+    velocity = a[..., :3].mean(axis=-2) * scale
+    horizontal = np.sqrt(physics._squared_norm(velocity[..., :2]))[..., None]
+    velocity[..., :2] *= np.minimum(1.0, cfg.max_speed_horizontal / np.maximum(horizontal, 1e-12))
+    now = old.mean(axis=-2)
+    centre = now + velocity * cfg.slot_duration
+    current = old - now[..., None, :]
+    coarse = a[..., 3:6] * offset_range(cfg)
+    coarse = np.where(np.abs(coarse - current) < FINE_OFFSET_M, current, coarse)
+    offsets = coarse + a[..., 6:9] * FINE_OFFSET_M
+    offsets = offsets - offsets.mean(axis=-2, keepdims=True)
+    g = phase_gradient(centre, np.asarray(observed_eve, dtype=np.float64), cfg)
+    g_norm = np.sqrt(physics._squared_norm(g))
+    cp = cfg.phase_constant
+    psi = cp * np.einsum("...kd,...d->...k", offsets, g)
+    error = np.pi * a[..., 9] - psi
+    theta = np.arctan2(np.sin(error).sum(-1), np.cos(error).sum(-1))[..., None]
+    shift = _wrap(error - theta) / (cp * np.maximum(g_norm, MIN_PHASE_GRADIENT)[..., None])
+    shift = shift - shift.mean(axis=-1, keepdims=True)
+    g_unit = g / np.maximum(g_norm, 1e-12)[..., None]
+    return centre[..., None, :] + offsets + shift[..., None] * g_unit[..., None, :]
+
+
+def formation_move(positions: np.ndarray, actions: np.ndarray, observed_eve: np.ndarray,
+                   config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The formation mode's move of one slot, pure and batched: (new positions ``(..., K, 3)`` m, ``(..., K)``
+    bool: the UAV's commanded position lay outside the area).
+
+    The commanded formation (:func:`formation_targets`) is shifted back inside the area as a whole (rigid:
+    the edge never bends it; only a formation wider than the area on some axis is clipped there), then each
+    UAV's move is limited to the speed bounds (:func:`limit_speed`)."""
+    target = formation_targets(positions, actions, observed_eve, config)
+    low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
+    lo, hi = target.min(axis=-2, keepdims=True), target.max(axis=-2, keepdims=True)
+    shifted = target + np.maximum(low - lo, 0.0) + np.minimum(high - hi, 0.0)
+    inside = np.minimum(np.maximum(shifted, low), high)
+    outside = ((target < low - 1e-9) | (target > high + 1e-9)).any(axis=-1)
+    return limit_speed(np.asarray(positions, dtype=np.float64), inside, config), outside
+
+
+def formation_actions(positions: np.ndarray, new_positions: np.ndarray, weights: np.ndarray,
+                      observed_eve: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """``(..., K, 11)``: the formation-mode action that flies ``positions`` to ``new_positions (..., K, 3)`` m
+    (both inside the area, the move within the speed bounds) with ``weights (..., K)`` in [0, 1]; the exact
+    inverse of :func:`formation_move` up to float64 rounding.  It expresses any controller's move in this
+    mode: on each axis a change of offset within :data:`FINE_OFFSET_M` goes to the fine channel (the coarse
+    one repeats the target and snaps), a larger one to the coarse channel."""
+    cfg = config
+    old = np.asarray(positions, dtype=np.float64)
+    new = np.asarray(new_positions, dtype=np.float64)
+    scale = np.array([cfg.max_speed_horizontal, cfg.max_speed_horizontal, cfg.max_speed_vertical])
+    centre = new.mean(axis=-2)
+    translation = (centre - old.mean(axis=-2)) / cfg.slot_duration / scale
+    offsets = new - centre[..., None, :]
+    change = offsets - (old - old.mean(axis=-2)[..., None, :])
+    small = np.abs(change) < 0.999 * FINE_OFFSET_M  # a hair inside the window: float rounding never un-snaps it
+    fine = np.where(small, change, 0.0) / FINE_OFFSET_M
+    g = phase_gradient(centre, np.asarray(observed_eve, dtype=np.float64), cfg)
+    psi = cfg.phase_constant * np.einsum("...kd,...d->...k", offsets, g)
+    weights = np.broadcast_to(np.asarray(weights, dtype=np.float64), old.shape[:-1])
+    return np.concatenate([np.broadcast_to(translation[..., None, :], old.shape), offsets / offset_range(cfg), fine,
+                           (_wrap(psi) / np.pi)[..., None], (2.0 * weights - 1.0)[..., None]], axis=-1)
 
 
 def slot_metrics(positions: np.ndarray, weights: np.ndarray, eve_position: np.ndarray, config: SwarmConfig,
@@ -93,13 +228,16 @@ class StepOutcome:
 
 def slot_outcome(positions: np.ndarray, actions: np.ndarray, eve_position: np.ndarray, config: SwarmConfig,
                  difference_rewards: bool = False, position_error: np.ndarray | None = None,
-                 phase_error: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, StepOutcome]:
+                 phase_error: np.ndarray | None = None,
+                 observed_eve: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, StepOutcome]:
     """One slot, pure and batched: the move, the link figures, energy, penalties and rewards.
 
-    positions ``(..., K, 3)`` m before the slot, actions ``(..., K, 4)`` in [-1, 1] (validated),
-    eve_position ``(..., 3)`` m where the slot's reward sees the eavesdropper (``(..., E, 3)`` with E > 1
-    eavesdroppers), ``position_error (..., K, 3)`` m / ``phase_error (..., K)`` rad the slot's
-    imperfections (:func:`swarm_env.physics.secrecy_metrics`; None: none).  Returns
+    positions ``(..., K, 3)`` m before the slot, actions ``(..., K, A)`` in [-1, 1] (validated,
+    ``A = action_dim(config)``), eve_position ``(..., 3)`` m where the slot's reward sees the eavesdropper
+    (``(..., E, 3)`` with E > 1 eavesdroppers), ``position_error (..., K, 3)`` m / ``phase_error (..., K)`` rad
+    the slot's imperfections (:func:`swarm_env.physics.secrecy_metrics`; None: none).  ``observed_eve
+    (..., 3)`` m (``(..., E, 3)``): where the policy saw the eavesdropper(s) at the start of the slot, which the
+    formation mode's phase channel refers to (the first eavesdropper's); required in that mode only.  Returns
     ``(new positions (..., K, 3) m, weights (..., K), StepOutcome)``.  The env's step and the
     reference controllers' candidate scoring both call this, so they pay the same reward.
     """
@@ -109,6 +247,14 @@ def slot_outcome(positions: np.ndarray, actions: np.ndarray, eve_position: np.nd
     if cfg.action_mode == "velocity":
         new, clipped = velocity_move(old, actions, cfg)
         out_of_area = clipped.astype(np.float64)
+        speed_excess = np.zeros(new.shape[:-1])  # enforced by construction
+    elif cfg.action_mode == "formation":
+        if observed_eve is None:
+            raise ValueError("slot_outcome: action_mode='formation' needs observed_eve (where the policy saw her)")
+        seen = np.asarray(observed_eve, dtype=np.float64)
+        seen = seen[..., 0, :] if cfg.num_eavesdroppers > 1 else seen
+        new, outside = formation_move(old, actions, seen, cfg)
+        out_of_area = outside.astype(np.float64)
         speed_excess = np.zeros(new.shape[:-1])  # enforced by construction
     else:
         low, high = (np.asarray(b, dtype=np.float64) for b in cfg.uav_bounds)
@@ -120,7 +266,7 @@ def slot_outcome(positions: np.ndarray, actions: np.ndarray, eve_position: np.nd
             + np.maximum(np.abs(flown_xy_z[..., 2]) / cfg.max_speed_vertical - 1.0, 0.0)
         )
     flown = (new - old) / cfg.slot_duration
-    weights = (actions[..., 3] + 1.0) * 0.5
+    weights = (actions[..., -1] + 1.0) * 0.5
 
     dist = physics.pairwise_distances(new)
     # The actions were validated by the env; its state needs no second check.
@@ -162,5 +308,6 @@ def _difference_rewards(positions, weights, eve_position, secrecy, rewards, cfg:
     return cfg.secrecy_weight * (secrecy[..., None] - without) + rewards
 
 
-__all__ = ["COLLISION_SLACK_M", "StepOutcome", "slot_metrics", "slot_outcome", "sum_over_uavs", "team_reward",
-           "velocity_move"]
+__all__ = ["COLLISION_SLACK_M", "FINE_OFFSET_M", "FORMATION_ACTION_DIM", "MIN_PHASE_GRADIENT", "StepOutcome", "action_dim",
+           "formation_actions", "formation_move", "formation_targets", "limit_speed", "offset_range",
+           "phase_gradient", "slot_metrics", "slot_outcome", "sum_over_uavs", "team_reward", "velocity_move"]

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import torch
 
+from swarm_env.slot import FINE_OFFSET_M, MIN_PHASE_GRADIENT
+
 _TINY = 1e-12
 
 
@@ -30,6 +32,50 @@ def velocity_move(positions: torch.Tensor, actions: torch.Tensor, cfg) -> tuple[
     new = torch.maximum(torch.minimum(desired, high), low)
     outside = (torch.relu(desired - high) + torch.relu(low - desired)).sum(-1)
     return new, outside
+
+
+def formation_move(positions: torch.Tensor, actions: torch.Tensor, observed_eve: torch.Tensor, cfg) -> torch.Tensor:
+    """The formation-mode move of :func:`swarm_env.slot.formation_move`, differentiable (the coarse snap is a
+    switch, not a gradient path): ``positions (..., K, 3)``
+    m, ``actions (..., K, 11)``, ``observed_eve (..., 3)`` m -> new positions ``(..., K, 3)`` m (the rigid shift
+    back inside the area and the speed limits as in numpy; a formation wider than the area is clipped).
+    Away from the phase wrap (``|phi - psi - theta| < pi``) and the limits it is smooth in every channel."""
+    dt = actions.dtype
+    scale = torch.tensor([cfg.max_speed_horizontal, cfg.max_speed_horizontal, cfg.max_speed_vertical], dtype=dt)
+    velocity = actions[..., :3].mean(dim=-2) * scale
+    horizontal = torch.sqrt((velocity[..., :2] ** 2).sum(-1, keepdim=True) + 1e-12)
+    velocity = torch.cat([velocity[..., :2] * torch.clamp(cfg.max_speed_horizontal / horizontal, max=1.0),
+                          velocity[..., 2:]], dim=-1)
+    now = positions.mean(dim=-2)
+    centre = now + velocity * cfg.slot_duration
+    low, high = (torch.tensor(b, dtype=dt) for b in cfg.uav_bounds)
+    current = positions - now.unsqueeze(-2)
+    coarse = actions[..., 3:6] * (high - low)
+    coarse = torch.where(torch.abs(coarse - current) < FINE_OFFSET_M, current, coarse)
+    offsets = coarse + actions[..., 6:9] * FINE_OFFSET_M
+    offsets = offsets - offsets.mean(dim=-2, keepdim=True)
+    bs = torch.tensor(cfg.bs_position, dtype=dt)
+    g = _unit(observed_eve - centre) - _unit(bs - centre)
+    g_norm = torch.sqrt((g * g).sum(-1) + 1e-24)
+    cp = cfg.phase_constant
+    psi = cp * torch.einsum("...kd,...d->...k", offsets, g)
+    error = torch.pi * actions[..., 9] - psi
+    theta = torch.atan2(torch.sin(error).sum(-1), torch.cos(error).sum(-1)).unsqueeze(-1)
+    wrapped = torch.remainder(error - theta + torch.pi, 2.0 * torch.pi) - torch.pi
+    shift = wrapped / (cp * torch.clamp(g_norm, min=MIN_PHASE_GRADIENT).unsqueeze(-1))
+    shift = shift - shift.mean(dim=-1, keepdim=True)
+    g_unit = g / torch.clamp(g_norm, min=1e-12).unsqueeze(-1)
+    target = centre.unsqueeze(-2) + offsets + shift.unsqueeze(-1) * g_unit.unsqueeze(-2)
+    lo, hi = target.amin(dim=-2, keepdim=True), target.amax(dim=-2, keepdim=True)
+    target = target + torch.relu(low - lo) - torch.relu(hi - high)
+    target = torch.maximum(torch.minimum(target, high), low)
+    move = target - positions
+    reach = cfg.max_speed_horizontal * cfg.slot_duration
+    norm = torch.sqrt((move[..., :2] ** 2).sum(-1, keepdim=True) + 1e-24)
+    vertical = cfg.max_speed_vertical * cfg.slot_duration
+    move = torch.cat([move[..., :2] * torch.clamp(reach / norm, max=1.0),
+                      torch.clamp(move[..., 2:], -vertical, vertical)], dim=-1)
+    return positions + move
 
 
 def _unit(v: torch.Tensor) -> torch.Tensor:
@@ -89,4 +135,4 @@ def flight_power(velocities: torch.Tensor, cfg) -> torch.Tensor:
     return induced + profile + parasite + climb
 
 
-__all__ = ["flight_power", "rates"]
+__all__ = ["flight_power", "formation_move", "rates", "velocity_move"]

@@ -26,7 +26,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from swarm_env.array_env import MultiAgentObs
 from swarm_env.config import SwarmConfig
-from swarm_env.simulator import ACTION_DIM, SWARM_INFO_KEYS, SwarmSimulator, obs_dim, state_dim
+from swarm_env.simulator import action_dim, SWARM_INFO_KEYS, SwarmSimulator, obs_dim, state_dim
 from swarm_env.slot import StepOutcome
 
 INFO_KEYS = SWARM_INFO_KEYS + ("penalty", "team_reward")
@@ -63,9 +63,10 @@ class _BatchedSwarm:
 
     def _validated(self, joint: np.ndarray) -> np.ndarray:
         k = self.config.num_uavs
-        if joint.shape != (self.num_envs, k, ACTION_DIM):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {k * ACTION_DIM}) or "
-                             f"({self.num_envs}, {k}, {ACTION_DIM}), got {joint.shape}")
+        a = action_dim(self.config)
+        if joint.shape != (self.num_envs, k, a):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {k * a}) or "
+                             f"({self.num_envs}, {k}, {a}), got {joint.shape}")
         bad = ~np.all(np.isfinite(joint), axis=(1, 2))
         if np.any(bad):
             raise ValueError(f"actions of envs {np.flatnonzero(bad).tolist()} contain NaN or inf")
@@ -127,9 +128,9 @@ class SwarmVectorEnv(_BatchedSwarm, VectorEnv):
         _BatchedSwarm.__init__(self, config, num_envs)
         k = config.num_uavs
         self.single_observation_space = spaces.Box(-1.0, 1.0, (state_dim(k, self.config.observation, self.config.num_eavesdroppers),), np.float32)
-        self.single_action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM * k,), np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (action_dim(config) * k,), np.float32)
         self.observation_space = spaces.Box(-1.0, 1.0, (num_envs, state_dim(k, self.config.observation, self.config.num_eavesdroppers)), np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, (num_envs, ACTION_DIM * k), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (num_envs, action_dim(config) * k), np.float32)
 
     def _masked(self, infos: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         mask = np.ones(self.num_envs, dtype=bool)
@@ -154,8 +155,9 @@ class SwarmVectorEnv(_BatchedSwarm, VectorEnv):
 
     def step(self, actions):
         arr = np.asarray(actions, dtype=np.float64)
-        if arr.ndim == 2 and arr.shape[1] == ACTION_DIM * self.config.num_uavs:
-            arr = arr.reshape(self.num_envs, self.config.num_uavs, ACTION_DIM)
+        a = action_dim(self.config)
+        if arr.ndim == 2 and arr.shape[1] == a * self.config.num_uavs:
+            arr = arr.reshape(self.num_envs, self.config.num_uavs, a)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             rewards, terms, truncs, infos = self._step(arr)
             return self.sim.states(), rewards, terms, truncs, self._masked(infos)
@@ -204,7 +206,7 @@ class SwarmArrayVectorEnv(_BatchedSwarm):
         k = self.config.num_uavs
         observation = self.config.observation
         self.num_agents, self.obs_dim, self.state_dim, self.act_dim = (
-            k, obs_dim(k, observation, config.num_eavesdroppers), state_dim(k, observation, config.num_eavesdroppers), ACTION_DIM)
+            k, obs_dim(k, observation, config.num_eavesdroppers), state_dim(k, observation, config.num_eavesdroppers), action_dim(config))
 
     def _observe(self) -> MultiAgentObs:
         return MultiAgentObs(self.sim.states(), self.sim.observations())

@@ -11,18 +11,18 @@ from swarm_env.vector import SwarmArrayVectorEnv, SwarmVectorEnv
 CFG = SwarmConfig(num_uavs=8, episode_length=12)
 
 
-def _actions(n, k=8, seed=0):
-    return np.random.default_rng(seed).uniform(-1.1, 1.1, (n, k, 4)).astype(np.float32)
+def _actions(n, k=8, seed=0, dim=4):
+    return np.random.default_rng(seed).uniform(-1.1, 1.1, (n, k, dim)).astype(np.float32)
 
 
-@pytest.mark.parametrize("mode", ["velocity", "position"])
+@pytest.mark.parametrize("mode", ["velocity", "position", "formation"])
 def test_flat_env_is_the_vector_core_with_one_env(mode):
     cfg = CFG.replace(action_mode=mode)
     flat, vec = FlatSwarmEnv(cfg), SwarmVectorEnv(cfg, num_envs=1)
     s, info = flat.reset(seed=4)
     vs, vinfo = vec.reset(seed=4)
     np.testing.assert_array_equal(s, vs[0])
-    for a in _actions(cfg.episode_length):
+    for a in _actions(cfg.episode_length, dim=flat.action_space.shape[0] // cfg.num_uavs):
         s, r, term, trunc, info = flat.step(a.reshape(-1))
         vs, vr, vterm, vtrunc, vinfo = vec.step(a.reshape(1, -1))
         np.testing.assert_array_equal(s, vs[0])
