@@ -13,6 +13,7 @@ algorithm's config dataclass plus a few construction arguments:
   ``num_layers``, ``dim_feedforward``.
 * ``sac``: :class:`SACConfig` fields plus ``updates_per_step``.
 * ``ppo``: :class:`PPOConfig` fields.
+* ``dagger``: :class:`agents.dagger.DAggerConfig` fields; needs ``expert``, a callable observations -> actions.
 
 :func:`algorithm_defaults` lists exactly these keys with their defaults.
 """
@@ -25,6 +26,7 @@ from typing import Any
 
 from agents.base import Agent, OffPolicyAgent
 from agents.buffer import ReplayBuffer
+from agents.dagger import DAgger, DAggerConfig
 from agents.ppo import PPO, PPOConfig
 from agents.sac import SAC, SACConfig
 from agents.td3 import TD3Config, make_ddpg, make_gdmtd3, make_td3, make_transformer_td3
@@ -34,7 +36,8 @@ __all__ = ["ALGORITHMS", "make_agent", "algorithm_defaults", "parse_overrides"]
 from agents.algorithms import ALGORITHMS  # noqa: E402 - the one list, torch-free
 
 _CONFIG_CLS: dict[str, type] = {"gdmtd3": TD3Config, "td3": TD3Config, "ddpg": TD3Config,
-                                "transformer_td3": TD3Config, "sac": SACConfig, "ppo": PPOConfig}
+                                "transformer_td3": TD3Config, "sac": SACConfig, "ppo": PPOConfig,
+                                "dagger": DAggerConfig}
 _DDPG_FIXED = ("twin", "policy_delay", "target_smoothing")  # make_ddpg sets these; overriding would be ignored
 
 # Non-config keys: name -> (type, default). Defaults mirror the factory signatures.
@@ -62,7 +65,7 @@ def _specs(algo: str) -> dict[str, tuple[Any, Any]]:
     if algo == "ddpg":
         for k in _DDPG_FIXED:
             del specs[k]
-    if algo != "ppo":
+    if algo not in ("ppo", "dagger"):
         specs.update(_OFF_POLICY_EXTRAS)
     specs.update(_EXTRAS.get(algo, {}))
     return specs
@@ -131,7 +134,7 @@ def parse_overrides(algo: str, overrides: Mapping[str, Any] | None) -> tuple[Any
 
 def make_agent(algo: str, obs_dim: int, act_dim: int, seed: int = 0,
                overrides: Mapping[str, Any] | None = None,
-               token_layout: tuple[int, int, int] | None = None) -> Agent:
+               token_layout: tuple[int, int, int] | None = None, expert: Any = None) -> Agent:
     """Construct ``algo`` as an :class:`Agent` for flat ``(obs_dim,)`` observations
     and ``(act_dim,)`` actions in [-1, 1].
 
@@ -143,6 +146,10 @@ def make_agent(algo: str, obs_dim: int, act_dim: int, seed: int = 0,
     """
     cfg, extras = parse_overrides(algo, overrides)
 
+    if algo == "dagger":
+        if expert is None:
+            raise ValueError("dagger needs expert=, a callable observations -> the expert's actions")
+        return DAgger(obs_dim, act_dim, expert, cfg, seed=seed)
     if algo == "ppo":
         return PPO(obs_dim, act_dim, cfg, seed=seed)
     if algo == "transformer_td3" and token_layout is None:

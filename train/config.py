@@ -98,7 +98,7 @@ class TrainConfig:
         if self.setting != "flat":
             from agents.multi_agent import MULTI_AGENT_ALGORITHMS
 
-            if self.algo not in MULTI_AGENT_ALGORITHMS:
+            if self.algo not in MULTI_AGENT_ALGORITHMS + ("dagger",):
                 raise ConfigError(f"setting {self.setting} supports --algo {', '.join(MULTI_AGENT_ALGORITHMS)}, "
                                   f"not {self.algo!r}")
         if self.setting != "flat" and self.num_envs > 1 and self.reward != "shared":
@@ -110,6 +110,9 @@ class TrainConfig:
         if not isinstance(self.save_buffer, bool):
             raise ConfigError(f"save_buffer must be true or false, got {self.save_buffer!r}")
         swarm = self.swarm_config()  # validates the env table now, not mid-run
+        if self.algo == "dagger" and swarm.action_mode != "formation":
+            raise ConfigError(f"--algo dagger imitates the end-fire demonstrator, whose actions are the formation "
+                              f"mode's: set env.action_mode='formation' (got {swarm.action_mode!r})")
         if self.demonstrations:
             if self.reward != "shared":
                 raise ConfigError(f"demonstrations={self.demonstrations} carry the team reward: they need "

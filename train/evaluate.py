@@ -67,11 +67,11 @@ POLICY_LABELS = {
 
 
 def evaluate_controller(swarm: SwarmConfig, controller: Any, episodes: int,
-                        seed_base: int = EVAL_SEED_BASE) -> list[dict[str, float]]:
-    """A controller ``act(positions (K, 3), eve_position (3,)) -> (K, 4)`` with ``reset()`` (velocity mode)
-    on the evaluation episodes; it reads the env's joint state (the UAV positions and the eavesdropper's
-    current position, what a policy observes), never ``next_eve_position()``."""
-    env = FlatSwarmEnv(swarm.replace(action_mode="velocity"))
+                        seed_base: int = EVAL_SEED_BASE, action_mode: str = "velocity") -> list[dict[str, float]]:
+    """A controller ``act(positions (K, 3), eve_position (3,)) -> (K, A)`` with ``reset()`` (its actions in
+    ``action_mode``) on the evaluation episodes; it reads the env's joint state (the UAV positions and the
+    eavesdropper's current position, what a policy observes), never ``next_eve_position()``."""
+    env = FlatSwarmEnv(swarm.replace(action_mode=action_mode))
 
     def policy(_obs: np.ndarray) -> np.ndarray:
         positions, _weights, eve_now = env.joint_state()

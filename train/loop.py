@@ -127,6 +127,8 @@ def collect_episodes(env, agent, seeds: list[int]) -> tuple[dict[str, np.ndarray
 def build_agent(cfg: TrainConfig, env):
     """The agent for ``cfg`` on ``env``'s spaces (errors are ConfigErrors)."""
     try:
+        if cfg.algo == "dagger":
+            return _dagger(cfg, env)
         if cfg.setting != "flat":
             return make_multi_agent(
                 cfg.setting, cfg.algo, env.num_agents, env.obs_dim, env.state_dim, env.act_dim, seed=cfg.seed,
@@ -140,6 +142,24 @@ def build_agent(cfg: TrainConfig, env):
         )
     except ValueError as exc:
         raise ConfigError(f"agent: {exc}") from exc
+
+
+def _dagger(cfg: TrainConfig, env):
+    """DAgger on the end-fire demonstrator (:class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`),
+    labelled from the flat state or, in the multi-agent settings, from each UAV's own observation; with no
+    critic, ``ctde`` and ``independent`` are the same learner (shared or separate networks)."""
+    from agents.dagger import DAgger
+    from agents.registry import parse_overrides
+    from swarm_env.controllers.demonstrator import EndfireDemonstrator
+
+    agent_cfg, _ = parse_overrides("dagger", cfg.agent)
+    demonstrator = EndfireDemonstrator(cfg.swarm_config())
+    if cfg.setting == "flat":
+        obs_space = getattr(env, "single_observation_space", env.observation_space)
+        act_space = getattr(env, "single_action_space", env.action_space)
+        return DAgger(obs_space.shape[0], act_space.shape[0], demonstrator.act_on_states, agent_cfg, seed=cfg.seed)
+    return DAgger(env.obs_dim, env.act_dim, demonstrator.act_on_observations, agent_cfg, seed=cfg.seed,
+                  num_agents=env.num_agents, share=cfg.share)
 
 
 def load_run_config(run_dir: str | Path) -> TrainConfig:

@@ -1,0 +1,240 @@
+"""DAgger: a policy network trained to imitate an expert on the states its own rollouts visit.
+
+Ross, Gordon and Bagnell (2011).  Every transition the loop feeds is stored with the expert's action for
+its observation (the expert is a function of the observation alone, given at construction, so a label exists
+for any state the learner reaches: the states of behaviour cloning's covariate shift are exactly the ones it
+aggregates).  Episode ``i`` of training is flown by the expert with probability ``beta_i = beta_decay ** i``
+(``beta_0 = 1``: the first episode is pure demonstration), otherwise by the network (plus per-channel
+exploration noise, when set).  Between rollouts the network regresses the aggregated labels: mean squared
+error in standardised label units (each channel's label divided by its spread over the first episode's labels),
+so a channel whose labels span 5 cm (a formation offset in an area of 40 m) is fitted as tightly, relative to
+its spread, as one that spans the whole range.
+
+Flat: ``act(obs (N, obs_dim) | (obs_dim,))``.  Multi-agent (``num_agents=K``): observations are
+:class:`~swarm_env.array_env.MultiAgentObs` (the UAVs' own ``obs (K, obs_dim)`` or ``(B, K, obs_dim)``); one
+network shared by every UAV takes its own observation with a one-hot agent id appended (or, with
+``share=False``, one network per UAV) and outputs its own action: no UAV reads another's observation.
+
+The agents see arrays only: the expert is a callable ``observations -> actions`` that ``train`` builds (for
+SwarmCB :class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`'s ``act_on_states`` /
+``act_on_observations``); it is never called by ``act(explore=False)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from agents.base import mean_metrics
+
+__all__ = ["DAgger", "DAggerConfig"]
+
+
+@dataclass
+class DAggerConfig:
+    """Hyper-parameters of :class:`DAgger`.
+
+    hidden: units of the policy MLP's hidden layers (SiLU).  lr: Adam step size.  batch_size: rows per update.
+    updates_per_step: gradient updates per stored transition row-batch (the loop's step), a number > 0.
+    beta_decay: the expert flies training episode i with probability ``beta_decay ** i``.
+    exploration_noise: std of the Gaussian noise added to every channel of the network's action when it flies
+    a training episode (0: none); capacity: the most (observation, label) rows kept (oldest dropped).
+    """
+
+    hidden: tuple[int, ...] = (512, 512, 512)
+    lr: float = 1e-3
+    lr_final: float = 1e-4
+    batch_size: int = 512
+    updates_per_step: float = 1.0
+    beta_decay: float = 0.5
+    exploration_noise: float = 0.0
+    capacity: int = 400_000
+    lr_decay_updates: int = 20_000
+
+    def __post_init__(self) -> None:
+        if not self.hidden or any(h < 1 for h in self.hidden):
+            raise ValueError(f"DAggerConfig.hidden must be positive layer sizes, got {self.hidden!r}")
+        for name in ("lr", "lr_final", "updates_per_step"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"DAggerConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        if not 0.0 <= self.beta_decay <= 1.0:
+            raise ValueError(f"DAggerConfig.beta_decay must lie in [0, 1], got {self.beta_decay!r}")
+        if self.exploration_noise < 0:
+            raise ValueError(f"DAggerConfig.exploration_noise must be >= 0, got {self.exploration_noise!r}")
+        for name in ("batch_size", "capacity", "lr_decay_updates"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"DAggerConfig.{name} must be >= 1, got {getattr(self, name)!r}")
+
+
+def _mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for h in hidden:
+        layers += [nn.Linear(in_dim, h), nn.SiLU()]
+        in_dim = h
+    layers.append(nn.Linear(in_dim, out_dim))
+    return nn.Sequential(*layers)
+
+
+class DAgger:
+    """DAgger with an MLP policy (module docstring); the :class:`agents.base.Agent` interface."""
+
+    def __init__(self, obs_dim: int, act_dim: int, expert: Callable[[np.ndarray], np.ndarray],
+                 cfg: DAggerConfig | None = None, seed: int = 0, num_agents: int | None = None,
+                 share: bool = True) -> None:
+        if not callable(expert):
+            raise ValueError(f"DAgger needs an expert callable observations -> actions, got {expert!r}")
+        self.cfg = cfg = cfg or DAggerConfig()
+        self.obs_dim, self.act_dim, self.expert = obs_dim, act_dim, expert
+        self.num_agents, self.share = num_agents, share
+        torch.manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
+        in_dim = obs_dim + (num_agents if (num_agents and share) else 0)
+        count = num_agents if (num_agents and not share) else 1
+        self.nets = nn.ModuleList([_mlp(in_dim, act_dim, cfg.hidden) for _ in range(count)])
+        self.optimiser = torch.optim.Adam(self.nets.parameters(), lr=cfg.lr)
+        self.in_dim = in_dim
+        # Standardisation of inputs and labels, fixed from the first episode's rows.
+        self.obs_mean = self.obs_std = self.label_mean = self.label_std = None
+        self.data_obs = np.zeros((cfg.capacity, count, in_dim), dtype=np.float32)
+        self.data_label = np.zeros((cfg.capacity, count, act_dim), dtype=np.float32)
+        self.size = self.pointer = 0
+        self.num_updates = 0
+        self.episodes = 0
+        self._update_credit = 0.0
+        self.expert_flies = True  # episode 0
+
+    # --------------------------------------------------------------------- inputs
+    def _rows(self, observation: Any) -> tuple[np.ndarray, tuple[int, ...]]:
+        """``(rows (N, count, in_dim), leading shape of the action)`` from an observation."""
+        if self.num_agents is None:
+            obs = np.asarray(observation, dtype=np.float32)
+            lead = obs.shape[:-1]
+            return obs.reshape(-1, 1, self.obs_dim), lead
+        obs = np.asarray(observation.obs, dtype=np.float32)
+        lead = obs.shape[:-1]  # (K,) or (B, K)
+        obs = obs.reshape(-1, self.num_agents, self.obs_dim)
+        if self.share:
+            ids = np.broadcast_to(np.eye(self.num_agents, dtype=np.float32), obs.shape[:1] + (self.num_agents,) * 2)
+            return np.concatenate([obs, ids], axis=-1).reshape(-1, 1, self.in_dim), lead
+        return obs, lead
+
+    def _labels(self, observation: Any) -> np.ndarray:
+        """The expert's actions as rows ``(N, count, act_dim)``."""
+        if self.num_agents is None:
+            obs = np.asarray(observation, dtype=np.float32).reshape(-1, self.obs_dim)
+            return np.asarray(self.expert(obs), dtype=np.float32).reshape(-1, 1, self.act_dim)
+        obs = np.asarray(observation.obs, dtype=np.float32).reshape(-1, self.num_agents, self.obs_dim)
+        labels = np.asarray(self.expert(obs), dtype=np.float32)
+        return labels.reshape(-1, 1, self.act_dim) if self.share else labels
+
+    def _forward(self, rows: torch.Tensor) -> torch.Tensor:
+        """Standardised rows ``(N, count, in_dim)`` -> standardised outputs ``(N, count, act_dim)``."""
+        if len(self.nets) == 1:
+            return self.nets[0](rows)
+        return torch.stack([net(rows[:, i]) for i, net in enumerate(self.nets)], dim=1)
+
+    # ------------------------------------------------------------------------ act
+    def act(self, observation: Any, explore: bool) -> np.ndarray:
+        """Actions in [-1, 1] shaped like the observation's leading dimensions (module docstring)."""
+        rows, lead = self._rows(observation)
+        if explore and self.expert_flies:
+            actions = self._labels(observation)
+        else:
+            actions = self.policy(rows)
+            if explore and self.cfg.exploration_noise > 0:
+                actions = actions + self.rng.normal(0.0, self.cfg.exploration_noise, actions.shape)
+        return np.clip(actions, -1.0, 1.0).astype(np.float32).reshape(lead + (self.act_dim,))
+
+    def policy(self, rows: np.ndarray) -> np.ndarray:
+        """The network's actions ``(N, count, act_dim)`` for rows ``(N, count, in_dim)`` (no noise)."""
+        if self.obs_mean is None:
+            return np.zeros(rows.shape[:2] + (self.act_dim,), dtype=np.float32)
+        with torch.no_grad():
+            x = torch.as_tensor((rows - self.obs_mean) / self.obs_std)
+            y = self._forward(x).numpy() * self.label_std + self.label_mean
+        return y
+
+    # -------------------------------------------------------------------- observe
+    def observe(self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any,
+                truncated: Any) -> dict[str, float]:
+        """Store ``obs`` with the expert's label; at the end of an episode pick who flies the next one;
+        run the updates due.  Returns the mean ``bc_loss`` of the updates run (``{}`` if none)."""
+        rows, _ = self._rows(obs)
+        labels = self._labels(obs)
+        idx = (self.pointer + np.arange(len(rows))) % self.cfg.capacity  # a ring: the oldest rows go first
+        self.data_obs[idx], self.data_label[idx] = rows, labels
+        self.pointer = int((self.pointer + len(rows)) % self.cfg.capacity)
+        self.size = min(self.size + len(rows), self.cfg.capacity)
+        if bool(np.all(np.logical_or(terminated, truncated))):
+            self.episodes += 1
+            self.expert_flies = bool(self.rng.random() < self.cfg.beta_decay ** self.episodes)
+            if self.obs_mean is None:
+                self._fix_standardisation()
+        if self.obs_mean is None:
+            return {}
+        self._update_credit += self.cfg.updates_per_step
+        losses = []
+        while self._update_credit >= 1.0:
+            self._update_credit -= 1.0
+            losses.append({"bc_loss": self.update()})
+        return mean_metrics(losses) if losses else {}
+
+    def _fix_standardisation(self) -> None:
+        obs = self.data_obs[:self.size].reshape(-1, self.in_dim)
+        labels = self.data_label[:self.size].reshape(-1, self.act_dim)
+        self.obs_mean, self.obs_std = obs.mean(axis=0), np.maximum(obs.std(axis=0), 1e-3)
+        self.label_mean, self.label_std = labels.mean(axis=0), np.maximum(labels.std(axis=0), 1e-2)
+
+    def update(self) -> float:
+        """One Adam step of the standardised squared error on a random batch of the aggregated rows."""
+        cfg = self.cfg
+        frac = min(self.num_updates / cfg.lr_decay_updates, 1.0)
+        for group in self.optimiser.param_groups:  # geometric decay lr -> lr_final: fine last digits
+            group["lr"] = cfg.lr * (cfg.lr_final / cfg.lr) ** frac
+        idx = self.rng.integers(0, self.size, min(cfg.batch_size, self.size))
+        x = torch.as_tensor((self.data_obs[idx] - self.obs_mean) / self.obs_std)
+        y = torch.as_tensor((self.data_label[idx] - self.label_mean) / self.label_std)
+        loss = ((self._forward(x) - y) ** 2).mean()
+        self.optimiser.zero_grad()
+        loss.backward()
+        self.optimiser.step()
+        self.num_updates += 1
+        return float(loss.detach())
+
+    # --------------------------------------------------------------- checkpoints
+    def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
+        """Networks, optimiser, standardisation, counters and RNG states; the aggregated rows with
+        ``include_buffer`` (DAgger's data set is its memory: without it a resumed run re-aggregates)."""
+        sd: dict[str, Any] = {
+            "nets": self.nets.state_dict(), "optimiser": self.optimiser.state_dict(),
+            "standardisation": [self.obs_mean, self.obs_std, self.label_mean, self.label_std],
+            "num_updates": self.num_updates, "episodes": self.episodes, "expert_flies": self.expert_flies,
+            "update_credit": self._update_credit, "rng": self.rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+        }
+        if include_buffer:
+            sd["data"] = (self.data_obs[:self.size], self.data_label[:self.size], self.pointer)
+        return sd
+
+    def load_state_dict(self, sd: dict[str, Any]) -> None:
+        self.nets.load_state_dict(sd["nets"])
+        self.optimiser.load_state_dict(sd["optimiser"])
+        self.obs_mean, self.obs_std, self.label_mean, self.label_std = sd["standardisation"]
+        self.num_updates, self.episodes = int(sd["num_updates"]), int(sd["episodes"])
+        self.expert_flies, self._update_credit = bool(sd["expert_flies"]), float(sd["update_credit"])
+        self.rng.bit_generator.state = sd["rng"]
+        torch.set_rng_state(sd["torch_rng"])
+        if "data" in sd:
+            obs, labels, pointer = sd["data"]
+            self.size, self.pointer = len(obs), int(pointer)
+            self.data_obs[:self.size], self.data_label[:self.size] = obs, labels
+
+    @property
+    def has_demonstrations(self) -> bool:
+        return False
+

@@ -1,0 +1,155 @@
+"""A demonstrator built to be learned: the end-fire binomial line in the formation action mode.
+
+:class:`EndfireDemonstrator` is the end-fire line of :class:`swarm_env.controllers.strong.StrongDeployment`
+(``endfire_binomial``: K UAVs on a line pointed at the eavesdropper, binomial weights, a (K-1)-fold zero at
+her) re-derived so that its action is a smooth function of what a policy observes, for imitation learners:
+
+- no memory: the action depends only on the UAV positions and the eavesdropper's current position, both in
+  the flat state and in every UAV's own observation (:func:`positions_from_state`,
+  :func:`positions_from_observations`), so a label can be recomputed for any state a learner visits (DAgger);
+- a fixed UAV-to-slot order (UAV k always takes place k of the line) and, by default, a constant spacing
+  (``spacing="constant"``): the line turns continuously with her direction.  The zero comes from the
+  formation mode's phase channel, the same for every slot: neighbours ``pi`` apart at her observed
+  position (:func:`swarm_env.slot.formation_targets` moves each UAV along ``u_E - u_B`` by under one turn).
+  ``spacing="endfire"`` takes the strong deployment's odd multiple of ``pi / (c_p (1 - cos gamma))`` instead
+  (the exact end-fire line: piecewise constant, it jumps where the multiple changes);
+- the line hovers at the anchor nearest the corner ``(x_max, y_max, z_max)`` (the best BS channel) that keeps
+  ``margin`` m from the area's faces, so a learner's centimetre of translation error never meets a wall.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from swarm_env import physics
+from swarm_env.config import SwarmConfig
+from swarm_env.controllers.strong import binomial_weights, endfire_spacing
+from swarm_env.controllers.targeting import planning_config, target_eavesdropper
+from swarm_env.eavesdropper import eve_position_3d
+from swarm_env.slot import FINE_OFFSET_M, offset_range
+
+SPACINGS = ("constant", "endfire")
+
+
+class EndfireDemonstrator:
+    """``act(positions (K, 3) m, eve_position (3,) m) -> (K, 11)`` formation-mode action, memoryless.
+
+    config: the scenario (any action mode; the action is the formation mode's).  spacing: 'constant'
+    (``D_min + spacing_margin`` between neighbours) or 'endfire' (module docstring).  margin: m kept from the
+    area's faces.
+    """
+
+    def __init__(self, config: SwarmConfig, spacing: str = "constant", margin: float = 0.5,
+                 spacing_margin: float = 0.5) -> None:
+        if not isinstance(config, SwarmConfig):
+            raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
+        if spacing not in SPACINGS:
+            raise ValueError(f"EndfireDemonstrator.spacing must be one of {SPACINGS}, got {spacing!r}")
+        for name, value in (("margin", margin), ("spacing_margin", spacing_margin)):
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ValueError(f"EndfireDemonstrator.{name} must be a finite number >= 0, got {value!r}")
+        self.cfg = planning_config(config)
+        self.spacing_rule, self.margin = spacing, float(margin)
+        self.spacing = config.min_separation + float(spacing_margin)
+        low, high = config.uav_bounds
+        self.low, self.high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
+        self.bs = np.asarray(config.bs_position, dtype=np.float64)
+        k = config.num_uavs
+        self.slots = np.arange(k) - (k - 1) / 2.0
+        self.weights = binomial_weights(k)
+        # Neighbours pi apart, the pattern centred on the middle of the line (labels +-pi/2 for even K).
+        self.phases = np.angle(np.exp(1j * np.pi * self.slots)) / np.pi
+        self.scale = np.array([config.max_speed_horizontal] * 2 + [config.max_speed_vertical])
+
+    def reset(self, seed: int | None = None) -> None:
+        """Nothing to forget (memoryless); kept for the controllers' common interface."""
+
+    def formation(self, eve: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(centre (3,) m, offsets (K, 3) m)``: the line for the eavesdropper at ``eve (3,)`` m."""
+        k = self.cfg.num_uavs
+        centre = np.clip(self.high, self.low + self.margin, self.high - self.margin)
+        offsets = np.zeros((k, 3))
+        for _ in range(4):  # the direction depends on the centre, the centre on the line's extent
+            e = physics.unit_vector(eve - centre)
+            spacing = self.spacing
+            if self.spacing_rule == "endfire":
+                cos_gamma = float(np.dot(e, physics.unit_vector(self.bs - centre)))
+                extent = np.abs(e) * (k - 1)
+                room = np.min(np.where(extent > 1e-12, (self.high - self.low - 2 * self.margin)
+                                       / np.maximum(extent, 1e-12), np.inf))
+                spacing, _ = endfire_spacing(self.cfg.phase_constant * (1.0 - cos_gamma), self.spacing, float(room))
+            offsets = self.slots[:, None] * spacing * e[None, :]
+            centre = np.clip(self.high, self.low + self.margin - offsets.min(axis=0),
+                             self.high - self.margin - offsets.max(axis=0))
+        return centre, offsets
+
+    def act(self, positions: np.ndarray, eve_position: np.ndarray) -> np.ndarray:
+        """The slot's formation-mode action ``(K, 11)`` float32 from the UAV positions ``(K, 3)`` m and the
+        eavesdropper's current position ``(3,)`` m (``(E, 3)``: the strongest one)."""
+        k = self.cfg.num_uavs
+        positions = np.asarray(positions, dtype=np.float64)
+        if positions.shape != (k, 3) or not np.all(np.isfinite(positions)):
+            raise ValueError(f"EndfireDemonstrator.act: positions must be finite with shape ({k}, 3), got {positions!r}")
+        eve = target_eavesdropper(positions, np.asarray(eve_position, dtype=np.float64), self.cfg)
+        if eve.shape != (3,) or not np.all(np.isfinite(eve)):
+            raise ValueError(f"EndfireDemonstrator.act: eve_position must be finite with shape (3,), got {eve!r}")
+        centre, offsets = self.formation(eve)
+        now = positions.mean(axis=0)
+        translation = np.clip((centre - now) / self.cfg.slot_duration / self.scale, -1.0, 1.0)
+        change = offsets - (positions - now)
+        fine = np.where(np.abs(change) < 0.999 * FINE_OFFSET_M, change, 0.0) / FINE_OFFSET_M
+        action = np.concatenate([np.broadcast_to(translation, (k, 3)), offsets / offset_range(self.cfg), fine,
+                                 self.phases[:, None], 2.0 * self.weights[:, None] - 1.0], axis=-1)
+        return action.astype(np.float32)
+
+    def act_on_states(self, states: np.ndarray) -> np.ndarray:
+        """``(N, 11K)``: the action for each flat state ``(N, S)`` (:meth:`SwarmSimulator.states`)."""
+        positions, eves = positions_from_state(states, self.cfg)
+        return np.stack([self.act(p, e).reshape(-1) for p, e in zip(positions, eves)])
+
+    def act_on_observations(self, observations: np.ndarray) -> np.ndarray:
+        """``(N, K, 11)``: every UAV's action from the UAVs' own observations ``(N, K, obs_dim)``
+        (UAV k's row decoded from its own observation alone)."""
+        obs = np.asarray(observations)
+        out = np.empty(obs.shape[:2] + (11,), dtype=np.float32)
+        for n in range(obs.shape[0]):
+            for k in range(obs.shape[1]):
+                positions, eve = positions_from_observation(obs[n, k], k, self.cfg)
+                out[n, k] = self.act(positions, eve)[k]
+        return out
+
+
+def positions_from_state(states: np.ndarray, config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``(positions (N, K, 3) m, eavesdropper (N, 3) m)`` from flat states ``(N, S)`` (their first ``3K + 2``
+    entries: the paper's state, scaled to [-1, 1]; the first eavesdropper)."""
+    s = np.atleast_2d(np.asarray(states, dtype=np.float64))
+    k = config.num_uavs
+    low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
+    positions = low + (s[:, :3 * k].reshape(-1, k, 3) + 1.0) * 0.5 * (high - low)
+    eve_low = np.array([config.eve_area_x[0], config.eve_area_y[0]])
+    eve_high = np.array([config.eve_area_x[1], config.eve_area_y[1]])
+    eve_xy = eve_low + (s[:, 3 * k:3 * k + 2] + 1.0) * 0.5 * (eve_high - eve_low)
+    return positions, eve_position_3d(eve_xy)
+
+
+def positions_from_observation(observation: np.ndarray, agent: int, config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``(positions (K, 3) m, eavesdropper (3,) m)`` from UAV ``agent``'s own observation (its position, the
+    others' offsets, the first eavesdropper's x-y offset: :meth:`SwarmSimulator.observations`)."""
+    o = np.asarray(observation, dtype=np.float64)
+    k = config.num_uavs
+    low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
+    span = high - low
+    own = low + (o[:3] + 1.0) * 0.5 * span
+    others = own + o[4:4 + 3 * (k - 1)].reshape(k - 1, 3) * span
+    positions = np.insert(others, agent, own, axis=0)
+    eve_low = np.array([config.eve_area_x[0], config.eve_area_y[0]])
+    eve_high = np.array([config.eve_area_x[1], config.eve_area_y[1]])
+    rel_scale = np.maximum(eve_high - low[:2], high[:2] - eve_low)
+    start = 4 + 3 * (k - 1) + (k - 1)
+    eve_xy = own[:2] + o[start:start + 2] * rel_scale
+    return positions, eve_position_3d(eve_xy)
+
+
+__all__ = ["EndfireDemonstrator", "SPACINGS", "positions_from_observation", "positions_from_state"]

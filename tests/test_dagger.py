@@ -1,0 +1,107 @@
+"""The end-fire demonstrator (memoryless, observable, a null at the eavesdropper) and the DAgger learner."""
+
+import numpy as np
+import pytest
+
+from agents.dagger import DAgger, DAggerConfig
+from agents.registry import make_agent
+from swarm_env import FlatSwarmEnv, SwarmArrayEnv, SwarmConfig, physics
+from swarm_env.controllers.demonstrator import EndfireDemonstrator, positions_from_state
+from swarm_env.controllers.strong import binomial_weights
+from swarm_env.slot import formation_move
+from train.config import ConfigError, TrainConfig
+from train.evaluate import evaluate, evaluate_controller, summarise
+
+CFG = SwarmConfig(num_uavs=8, action_mode="formation", observation="phase", episode_length=30)
+SEEDS = 7_300  # test episodes, far from the evaluation seeds
+
+
+def test_demonstrator_labels_are_a_function_of_each_observation():
+    """The flat state and each UAV's own observation give the demonstrator's action for the env's true
+    positions (float32 observations: to a few micrometres)."""
+    demo = EndfireDemonstrator(CFG)
+    flat, arr = FlatSwarmEnv(CFG), SwarmArrayEnv(CFG)
+    state, _ = flat.reset(seed=SEEDS)
+    obs, _ = arr.reset(seed=SEEDS)
+    positions, _, eve = flat.joint_state()
+    truth = demo.act(positions, eve)
+    np.testing.assert_allclose(demo.act_on_states(state[None])[0], truth.reshape(-1), atol=2e-4)
+    np.testing.assert_allclose(demo.act_on_observations(obs.obs[None])[0], truth, atol=2e-4)
+    decoded, _ = positions_from_state(state[None], CFG)
+    assert np.abs(decoded[0] - positions).max() < 1e-4
+
+
+def test_demonstrator_holds_a_binomial_line_with_a_null_at_the_observed_eavesdropper():
+    demo = EndfireDemonstrator(CFG)
+    env = FlatSwarmEnv(CFG)
+    env.reset(seed=SEEDS + 1)
+    for _ in range(6):  # fly there (at most 20 m/s)
+        positions, _, eve = env.joint_state()
+        env.step(demo.act(positions, eve).reshape(-1))
+    positions, weights, eve = env.joint_state()
+    np.testing.assert_allclose(weights, binomial_weights(8), atol=1e-6)
+    held, _ = formation_move(positions, demo.act(positions, eve), eve, CFG)
+    assert np.abs(held - positions).max() < 0.2  # the formation holds (it only turns with her: cm per slot)
+    gain = physics.secrecy_metrics(held, weights, eve, CFG)
+    assert gain.gain_eve < 1e-6 * gain.gain_bs  # a deep null at where she was seen
+
+
+def test_demonstrator_beats_the_paper_deployments_on_the_same_episodes():
+    demo = summarise(evaluate_controller(CFG, EndfireDemonstrator(CFG), 3, SEEDS, "formation"))
+    from train.evaluate import evaluate_deployment
+
+    laa = evaluate_deployment("laa", CFG.replace(action_mode="position"), 3)
+    assert demo["secrecy_rate"]["mean"] > 1.5 * laa["secrecy_rate"]["mean"]
+
+
+def test_dagger_aggregates_expert_labels_and_learns_to_imitate():
+    """A few DAgger episodes on a short K = 4 scenario: the network's action approaches the expert's on
+    held-out states, and flying it keeps most of the expert's secrecy."""
+    cfg = CFG.replace(num_uavs=4, episode_length=25)
+    demo = EndfireDemonstrator(cfg)
+    env = FlatSwarmEnv(cfg)
+    agent = DAgger(env.observation_space.shape[0], env.action_space.shape[0], demo.act_on_states,
+                   DAggerConfig(hidden=(128, 128), batch_size=128, updates_per_step=8, lr_decay_updates=2000), seed=0)
+    before = None
+    for episode in range(12):
+        obs, _ = env.reset(seed=SEEDS + 10 + episode)
+        done = False
+        while not done:
+            action = agent.act(obs, explore=True)
+            nxt, r, term, trunc, _ = env.step(action)
+            agent.observe(obs, action, r, nxt, term, trunc)
+            obs, done = nxt, term or trunc
+        if episode == 1:
+            before = agent.num_updates
+    assert agent.num_updates > before > 0 and agent.size == 12 * 25
+    policy = lambda o: agent.act(o, explore=False)  # noqa: E731
+    learned = summarise(evaluate(env, policy, 2, seed_base=SEEDS + 100))["secrecy_rate"]["mean"]
+    expert = summarise(evaluate_controller(cfg, demo, 2, SEEDS + 100, "formation"))["secrecy_rate"]["mean"]
+    assert learned > 0.5 * expert
+
+
+def test_dagger_checkpoint_round_trip_and_config_errors():
+    cfg = CFG.replace(num_uavs=3)
+    demo = EndfireDemonstrator(cfg)
+    env = SwarmArrayEnv(cfg)
+    agent = make_agent("dagger", env.obs_dim, env.act_dim, seed=1, overrides={"hidden": [32]}, expert=lambda o: o)
+    assert isinstance(agent, DAgger)
+    multi = DAgger(env.obs_dim, env.act_dim, demo.act_on_observations, DAggerConfig(hidden=(32,), batch_size=8),
+                   seed=2, num_agents=3)
+    obs, _ = env.reset(seed=SEEDS)
+    for _ in range(cfg.episode_length):
+        action = multi.act(obs, explore=True)
+        nxt, r, term, trunc, _ = env.step(action)
+        multi.observe(obs, action, r, nxt, term, trunc)
+        obs = nxt
+    clone = DAgger(env.obs_dim, env.act_dim, demo.act_on_observations, DAggerConfig(hidden=(32,), batch_size=8),
+                   seed=3, num_agents=3)
+    clone.load_state_dict(multi.state_dict(include_buffer=True))
+    np.testing.assert_array_equal(clone.act(obs, explore=False), multi.act(obs, explore=False))
+    assert clone.size == multi.size
+    with pytest.raises(ValueError, match="expert"):
+        make_agent("dagger", 4, 4)
+    with pytest.raises(ValueError, match="beta_decay"):
+        DAggerConfig(beta_decay=1.5)
+    with pytest.raises(ConfigError, match="formation"):
+        TrainConfig(algo="dagger", episodes=1)
