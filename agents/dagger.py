@@ -138,6 +138,9 @@ class DAgger:
             return self.nets[0](rows)
         return torch.stack([net(rows[:, i]) for i, net in enumerate(self.nets)], dim=1)
 
+    def seed_evaluation(self) -> None:
+        """The deterministic policy draws no noise: nothing to restart (the Agent protocol's optional hook)."""
+
     # ------------------------------------------------------------------------ act
     def act(self, observation: Any, explore: bool) -> np.ndarray:
         """Actions in [-1, 1] shaped like the observation's leading dimensions (module docstring)."""

@@ -9,7 +9,7 @@ from train.main_job import CAUSAL, ORACLE, PAPER, RECIPE, run_main_job
 
 
 def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
-    kwargs = dict(episodes=2, recipe_episodes=2, demonstrations=1, eval_episodes=2, progress=False,
+    kwargs = dict(episodes=2, recipe_episodes=2, eval_episodes=2, progress=False,
                   optimizer_episodes=1, optimizer_args=dict(candidates=16, restarts=2, iterations=2),
                   weight_iterations=5)
     out = run_main_job(tmp_path, **kwargs)
@@ -61,7 +61,7 @@ def test_an_interrupted_main_job_resumed_gives_the_uninterrupted_numbers(tmp_pat
     # Both runs keep their replay buffers (and the recipe its demonstrations) in the checkpoint, so a job
     # stopped after 11 training episodes (learning starts after 10) and run again to 13 equals one that
     # trained 13 at once.
-    kwargs = dict(demonstrations=1, eval_episodes=1, progress=False, optimizer_episodes=0, weight_iterations=2)
+    kwargs = dict(eval_episodes=1, progress=False, optimizer_episodes=0, weight_iterations=2)
     run_main_job(tmp_path / "resumed", episodes=11, recipe_episodes=11, **kwargs)
     resumed = run_main_job(tmp_path / "resumed", episodes=13, recipe_episodes=13, **kwargs)
     straight = run_main_job(tmp_path / "straight", episodes=13, recipe_episodes=13, **kwargs)

@@ -4,8 +4,9 @@ Trains, on the default :class:`SwarmConfig` (K = 8):
 
 - **GDMTD3 (paper)**: the paper's networks, hyper-parameters, state and actions (:func:`main_job_config`);
 - **the recipe** (:func:`recipe_config`): the project's best-measured way to train on the same scenario
-  (see the README's Results: TD3 with the phase-structure observation, demonstrations of the causal
-  controller in the replay buffer and a behaviour-cloning term);
+  (see the README's Results): DAgger on the end-fire demonstrator
+  (:class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`) in the formation action mode, with the
+  phase-structure observation;
 
 then evaluates on the same seeded episodes both learned policies, every deployment (the paper's random,
 LAA, PAA, CAA and the null-steering ones of :mod:`swarm_env.controllers.strong`), the causal controller
@@ -36,9 +37,9 @@ from train.plots import figure, plot_comparison, read_progress, smooth
 
 MAIN_JOB_EPISODES = 400
 """Training episodes of the paper's GDMTD3 in the main job (about 7 minutes on the 2-core machine)."""
-RECIPE_EPISODES = 300
-"""Training episodes of the recipe in the main job (it first collects 100 demonstration episodes, ~3 min)."""
-PAPER, RECIPE = "GDMTD3 (paper)", "TD3 + phase obs + demos + BC"
+RECIPE_EPISODES = 200
+"""Training episodes of the recipe in the main job (100 updates each, ~3 min)."""
+PAPER, RECIPE = "GDMTD3 (paper)", "DAgger, formation mode"
 CAUSAL, ORACLE = "causal controller (ceiling)", "optimiser (oracle)"
 
 
@@ -52,17 +53,16 @@ def main_job_config(episodes: int = MAIN_JOB_EPISODES, seed: int = 0, torch_thre
     )
 
 
-def recipe_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads: int | None = None,
-                  demonstrations: int = 100) -> TrainConfig:
-    """The recipe, the best arm of ``benchmarks/ablation.py`` on its validation episodes (by a margin within
-    the noise: see the README): TD3 on the phase-structure observation, ``demonstrations`` episodes of the
-    causal controller in the replay buffer and behaviour cloning on them (``bc_weight`` 0.4, TD3+BC's
-    alpha = 2.5)."""
+def recipe_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads: int | None = None) -> TrainConfig:
+    """The recipe: DAgger (:class:`agents.dagger.DAgger`, a 3 x 256 MLP, one update of 256 rows per env step)
+    imitating the end-fire demonstrator in the formation action mode on the phase-structure observation;
+    the demonstrator flies episode i with probability 0.5^i."""
     threads = {} if torch_threads is None else {"torch_threads": torch_threads}
     return TrainConfig(
-        algo="td3", episodes=episodes, seed=seed, eval_every=50, eval_episodes=5, checkpoint_every=25,
-        save_buffer=True, demonstrations=demonstrations, env={"observation": "phase"}, agent={"learning_starts": 1000, "bc_weight": 0.4},
-        **threads,
+        algo="dagger", episodes=episodes, seed=seed, eval_every=50, eval_episodes=5, checkpoint_every=25,
+        save_buffer=True, env={"observation": "phase", "action_mode": "formation"},
+        agent={"hidden": [256, 256, 256], "batch_size": 256, "updates_per_step": 1.0,
+               "lr_decay_updates": 100 * RECIPE_EPISODES}, **threads,
     )
 
 
@@ -74,19 +74,19 @@ def _train_time(run_dir: Path) -> float:
 def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_episodes: int = 20,
                  progress: bool = True, optimizer_episodes: int = 2, optimizer_args: dict | None = None,
                  torch_threads: int | None = None, recipe_episodes: int | None = None,
-                 weight_iterations: int = 200, demonstrations: int = 100) -> Path:
+                 weight_iterations: int = 200) -> Path:
     """Train (or resume) both learners, evaluate, write the files listed in the module docstring; returns ``out``.
 
     episodes / recipe_episodes: training episodes of the paper's GDMTD3 / the recipe (defaults
     :data:`MAIN_JOB_EPISODES`, :data:`RECIPE_EPISODES`).  optimizer_episodes: evaluation episodes of the
     per-step optimiser (about 10 s each at K = 8).  weight_iterations: the strong deployments' per-slot
-    weight optimisation steps.  demonstrations: the recipe's demonstration episodes.
+    weight optimisation steps.
     """
     if not 0 <= optimizer_episodes <= eval_episodes:
         raise ValueError(f"optimizer_episodes must be in [0, eval_episodes={eval_episodes}], got {optimizer_episodes}")
     start = time.perf_counter()
     runs = {PAPER: (main_job_config(episodes or MAIN_JOB_EPISODES, seed, torch_threads), out / "gdmtd3"),
-            RECIPE: (recipe_config(recipe_episodes or RECIPE_EPISODES, seed, torch_threads, demonstrations),
+            RECIPE: (recipe_config(recipe_episodes or RECIPE_EPISODES, seed, torch_threads),
                      out / "recipe")}
     for name, (cfg, run_dir) in runs.items():
         resume = (run_dir / "config.json").exists()

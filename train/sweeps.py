@@ -101,7 +101,7 @@ def hypervolume(points: Sequence[tuple[float, float]], reference: tuple[float, f
 def _learned_spec(name: str, plan: SweepPlan, env: dict[str, Any], out: Path) -> RunSpec:
     from train.main_job import recipe_config
 
-    cfg = recipe_config(plan.train_episodes, demonstrations=plan.demonstrations)
+    cfg = recipe_config(plan.train_episodes)  # the DAgger recipe needs no prior demonstrations
     cfg = replace(cfg, env={**cfg.env, **env}, eval_every=max(1, plan.train_episodes // 4))
     return RunSpec(name, cfg.to_dict(), str(out / "runs" / name))
 
