@@ -44,6 +44,11 @@ class DAggerConfig:
     beta_decay: the expert flies training episode i with probability ``beta_decay ** i``.
     exploration_noise: std of the Gaussian noise added to every channel of the network's action when it flies
     a training episode (0: none); capacity: the most (observation, label) rows kept (oldest dropped).
+    lr_final, lr_decay_updates: the step size decays geometrically to ``lr_final`` over that many updates.
+    model_weight: > 0 adds the analytic policy gradient through a differentiable reward model (flat only):
+    the loss becomes ``MSE - model_weight * mean model(obs, pi(obs))`` on ``model_batch`` of the rows, the
+    imitation term keeping the policy where the model's gradient is informative (BC-regularised, as
+    Diffusion-QL regularises its Q loss).
     """
 
     hidden: tuple[int, ...] = (512, 512, 512)
@@ -55,6 +60,8 @@ class DAggerConfig:
     exploration_noise: float = 0.0
     capacity: int = 400_000
     lr_decay_updates: int = 20_000
+    model_weight: float = 0.0
+    model_batch: int = 64
 
     def __post_init__(self) -> None:
         if not self.hidden or any(h < 1 for h in self.hidden):
@@ -66,7 +73,9 @@ class DAggerConfig:
             raise ValueError(f"DAggerConfig.beta_decay must lie in [0, 1], got {self.beta_decay!r}")
         if self.exploration_noise < 0:
             raise ValueError(f"DAggerConfig.exploration_noise must be >= 0, got {self.exploration_noise!r}")
-        for name in ("batch_size", "capacity", "lr_decay_updates"):
+        if self.model_weight < 0:
+            raise ValueError(f"DAggerConfig.model_weight must be >= 0, got {self.model_weight!r}")
+        for name in ("batch_size", "capacity", "lr_decay_updates", "model_batch"):
             if getattr(self, name) < 1:
                 raise ValueError(f"DAggerConfig.{name} must be >= 1, got {getattr(self, name)!r}")
 
@@ -85,10 +94,14 @@ class DAgger:
 
     def __init__(self, obs_dim: int, act_dim: int, expert: Callable[[np.ndarray], np.ndarray],
                  cfg: DAggerConfig | None = None, seed: int = 0, num_agents: int | None = None,
-                 share: bool = True) -> None:
+                 share: bool = True, model: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None) -> None:
         if not callable(expert):
             raise ValueError(f"DAgger needs an expert callable observations -> actions, got {expert!r}")
         self.cfg = cfg = cfg or DAggerConfig()
+        if cfg.model_weight > 0 and (model is None or num_agents is not None):
+            raise ValueError("DAgger: model_weight > 0 needs model=, a differentiable reward model of the flat "
+                             "observation and action (the flat setting)")
+        self.model = model
         self.obs_dim, self.act_dim, self.expert = obs_dim, act_dim, expert
         self.num_agents, self.share = num_agents, share
         torch.manual_seed(seed)
@@ -104,6 +117,7 @@ class DAgger:
         self.data_label = np.zeros((cfg.capacity, count, act_dim), dtype=np.float32)
         self.size = self.pointer = 0
         self.num_updates = 0
+        self.last_model_reward: float | None = None
         self.episodes = 0
         self._update_credit = 0.0
         self.expert_flies = True  # episode 0
@@ -185,6 +199,8 @@ class DAgger:
         while self._update_credit >= 1.0:
             self._update_credit -= 1.0
             losses.append({"bc_loss": self.update()})
+            if self.last_model_reward is not None:
+                losses[-1]["q_mean"] = self.last_model_reward  # the model's expected team reward of pi
         return mean_metrics(losses) if losses else {}
 
     def _fix_standardisation(self) -> None:
@@ -203,10 +219,18 @@ class DAgger:
         x = torch.as_tensor((self.data_obs[idx] - self.obs_mean) / self.obs_std)
         y = torch.as_tensor((self.data_label[idx] - self.label_mean) / self.label_std)
         loss = ((self._forward(x) - y) ** 2).mean()
+        model_reward = None
+        if cfg.model_weight > 0:
+            rows = x[:cfg.model_batch]
+            actions = self._forward(rows) * torch.as_tensor(self.label_std) + torch.as_tensor(self.label_mean)
+            obs = rows * torch.as_tensor(self.obs_std) + torch.as_tensor(self.obs_mean)
+            model_reward = self.model(obs.reshape(len(rows), -1), torch.clamp(actions, -1.0, 1.0).reshape(len(rows), -1)).mean()
+            loss = loss - cfg.model_weight * model_reward.to(loss.dtype)
         self.optimiser.zero_grad()
         loss.backward()
         self.optimiser.step()
         self.num_updates += 1
+        self.last_model_reward = None if model_reward is None else float(model_reward.detach())
         return float(loss.detach())
 
     # --------------------------------------------------------------- checkpoints

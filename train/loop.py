@@ -157,7 +157,13 @@ def _dagger(cfg: TrainConfig, env):
     if cfg.setting == "flat":
         obs_space = getattr(env, "single_observation_space", env.observation_space)
         act_space = getattr(env, "single_action_space", env.action_space)
-        return DAgger(obs_space.shape[0], act_space.shape[0], demonstrator.act_on_states, agent_cfg, seed=cfg.seed)
+        model = None
+        if agent_cfg.model_weight > 0:
+            from swarm_env.reward_model import FormationRewardModel
+
+            model = FormationRewardModel(cfg.swarm_config(), seed=cfg.seed)
+        return DAgger(obs_space.shape[0], act_space.shape[0], demonstrator.act_on_states, agent_cfg, seed=cfg.seed,
+                      model=model)
     return DAgger(env.obs_dim, env.act_dim, demonstrator.act_on_observations, agent_cfg, seed=cfg.seed,
                   num_agents=env.num_agents, share=cfg.share)
 
