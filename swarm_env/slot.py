@@ -78,8 +78,10 @@ def formation_targets(positions: np.ndarray, actions: np.ndarray, observed_eve: 
       translation one rigid move of the whole array, equally every agent's in the multi-agent views;
     - ``a[3:6]``: its coarse offset from the centre, times the area's span (:func:`offset_range`); on each axis
       where it lies within :data:`FINE_OFFSET_M` of the UAV's current offset it snaps to the current one;
-    - ``a[6:9]``: its fine offset, times :data:`FINE_OFFSET_M`, added (the correction of a formation that holds:
-      zero keeps it);  the K offsets are then re-centred (their mean subtracted), so the centre does not creep;
+    - ``a[6:9]``: on each snapped axis, its fine correction of the current offset, times :data:`FINE_OFFSET_M`
+      (zero holds the formation; ignored on an axis where the coarse offset did not snap, so the position is
+      continuous where the snap switches: the correction saturates at the window's edge);  the K offsets are
+      then re-centred (their mean subtracted), so the centre does not creep;
     - ``a[9]``: its phase at the eavesdropper, ``pi a[9]`` rad relative to the others (a common phase is free):
       the UAV is then moved along ``g = u_E - u_B`` (:func:`phase_gradient`) by the least distance that gives
       it that phase, ``wrap(phi_k - psi_k - theta) / (c_p |g|)``, ``psi_k = c_p d_k . g`` its phase at its
@@ -98,8 +100,7 @@ def formation_targets(positions: np.ndarray, actions: np.ndarray, observed_eve: 
     centre = now + velocity * cfg.slot_duration
     current = old - now[..., None, :]
     coarse = a[..., 3:6] * offset_range(cfg)
-    coarse = np.where(np.abs(coarse - current) < FINE_OFFSET_M, current, coarse)
-    offsets = coarse + a[..., 6:9] * FINE_OFFSET_M
+    offsets = np.where(np.abs(coarse - current) < FINE_OFFSET_M, current + a[..., 6:9] * FINE_OFFSET_M, coarse)
     offsets = offsets - offsets.mean(axis=-2, keepdims=True)
     g = phase_gradient(centre, np.asarray(observed_eve, dtype=np.float64), cfg)
     g_norm = np.sqrt(physics._squared_norm(g))
@@ -130,13 +131,20 @@ def formation_move(positions: np.ndarray, actions: np.ndarray, observed_eve: np.
     return limit_speed(np.asarray(positions, dtype=np.float64), inside, config), outside
 
 
+def fine_offsets(target: np.ndarray, current: np.ndarray) -> np.ndarray:
+    """``(..., K, 3)`` in [-1, 1]: the fine channel that moves offsets ``current`` to ``target`` (m, from the
+    centre) where the coarse channel snaps: the change over :data:`FINE_OFFSET_M`, saturated, and a hair inside
+    the window so float rounding never un-snaps it (a continuous label for imitation learners)."""
+    return np.clip((target - current) / FINE_OFFSET_M, -0.999, 0.999)
+
+
 def formation_actions(positions: np.ndarray, new_positions: np.ndarray, weights: np.ndarray,
                       observed_eve: np.ndarray, config: SwarmConfig) -> np.ndarray:
     """``(..., K, 11)``: the formation-mode action that flies ``positions`` to ``new_positions (..., K, 3)`` m
     (both inside the area, the move within the speed bounds) with ``weights (..., K)`` in [0, 1]; the exact
     inverse of :func:`formation_move` up to float64 rounding.  It expresses any controller's move in this
-    mode: on each axis a change of offset within :data:`FINE_OFFSET_M` goes to the fine channel (the coarse
-    one repeats the target and snaps), a larger one to the coarse channel."""
+    mode: the coarse channel carries the target offset (on each axis within :data:`FINE_OFFSET_M` of the current
+    offset it snaps) and the fine channel the change, saturated (:func:`fine_offsets`)."""
     cfg = config
     old = np.asarray(positions, dtype=np.float64)
     new = np.asarray(new_positions, dtype=np.float64)
@@ -144,9 +152,7 @@ def formation_actions(positions: np.ndarray, new_positions: np.ndarray, weights:
     centre = new.mean(axis=-2)
     translation = (centre - old.mean(axis=-2)) / cfg.slot_duration / scale
     offsets = new - centre[..., None, :]
-    change = offsets - (old - old.mean(axis=-2)[..., None, :])
-    small = np.abs(change) < 0.999 * FINE_OFFSET_M  # a hair inside the window: float rounding never un-snaps it
-    fine = np.where(small, change, 0.0) / FINE_OFFSET_M
+    fine = fine_offsets(offsets, old - old.mean(axis=-2)[..., None, :])
     g = phase_gradient(centre, np.asarray(observed_eve, dtype=np.float64), cfg)
     psi = cfg.phase_constant * np.einsum("...kd,...d->...k", offsets, g)
     weights = np.broadcast_to(np.asarray(weights, dtype=np.float64), old.shape[:-1])
@@ -309,5 +315,5 @@ def _difference_rewards(positions, weights, eve_position, secrecy, rewards, cfg:
 
 
 __all__ = ["COLLISION_SLACK_M", "FINE_OFFSET_M", "FORMATION_ACTION_DIM", "MIN_PHASE_GRADIENT", "StepOutcome", "action_dim",
-           "formation_actions", "formation_move", "formation_targets", "limit_speed", "offset_range",
+           "fine_offsets", "formation_actions", "formation_move", "formation_targets", "limit_speed", "offset_range",
            "phase_gradient", "slot_metrics", "slot_outcome", "sum_over_uavs", "team_reward", "velocity_move"]

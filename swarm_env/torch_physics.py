@@ -51,8 +51,8 @@ def formation_move(positions: torch.Tensor, actions: torch.Tensor, observed_eve:
     low, high = (torch.tensor(b, dtype=dt) for b in cfg.uav_bounds)
     current = positions - now.unsqueeze(-2)
     coarse = actions[..., 3:6] * (high - low)
-    coarse = torch.where(torch.abs(coarse - current) < FINE_OFFSET_M, current, coarse)
-    offsets = coarse + actions[..., 6:9] * FINE_OFFSET_M
+    offsets = torch.where(torch.abs(coarse - current) < FINE_OFFSET_M, current + actions[..., 6:9] * FINE_OFFSET_M,
+                          coarse)
     offsets = offsets - offsets.mean(dim=-2, keepdim=True)
     bs = torch.tensor(cfg.bs_position, dtype=dt)
     g = _unit(observed_eve - centre) - _unit(bs - centre)

@@ -13,8 +13,11 @@ her) re-derived so that its action is a smooth function of what a policy observe
   position (:func:`swarm_env.slot.formation_targets` moves each UAV along ``u_E - u_B`` by under one turn).
   ``spacing="endfire"`` takes the strong deployment's odd multiple of ``pi / (c_p (1 - cos gamma))`` instead
   (the exact end-fire line: piecewise constant, it jumps where the multiple changes);
-- the line hovers at the anchor nearest the corner ``(x_max, y_max, z_max)`` (the best BS channel) that keeps
-  ``margin`` m from the area's faces, so a learner's centimetre of translation error never meets a wall.
+- the line hovers at the anchor nearest the corner ``(x_max, y_max)`` (the best BS channel) that keeps
+  ``margin`` m from the area's faces, so a learner's centimetre of translation error never meets a wall; with
+  ``altitude="hold"`` (default) at the swarm's current altitude (climbing costs ``W v_z``, 19.6 W per m/s:
+  on 10 validation episodes at K = 8 holding gave 6.48 bps/Hz at 1330 J per slot, the ceiling
+  ``altitude="ceiling"`` 6.58 at 1340 J against LAA's 1329 J).
 """
 
 from __future__ import annotations
@@ -28,9 +31,10 @@ from swarm_env.config import SwarmConfig
 from swarm_env.controllers.strong import binomial_weights, endfire_spacing
 from swarm_env.controllers.targeting import planning_config, target_eavesdropper
 from swarm_env.eavesdropper import eve_position_3d
-from swarm_env.slot import FINE_OFFSET_M, offset_range
+from swarm_env.slot import fine_offsets, offset_range
 
 SPACINGS = ("constant", "endfire")
+ALTITUDES = ("hold", "ceiling")
 
 
 class EndfireDemonstrator:
@@ -38,15 +42,18 @@ class EndfireDemonstrator:
 
     config: the scenario (any action mode; the action is the formation mode's).  spacing: 'constant'
     (``D_min + spacing_margin`` between neighbours) or 'endfire' (module docstring).  margin: m kept from the
-    area's faces.
+    area's faces.  altitude: 'hold' (the swarm's current altitude) or 'ceiling' (``z_max``).
     """
 
-    def __init__(self, config: SwarmConfig, spacing: str = "constant", margin: float = 0.5,
-                 spacing_margin: float = 0.5) -> None:
+    def __init__(self, config: SwarmConfig, spacing: str = "constant", margin: float = 1.0,
+                 spacing_margin: float = 0.5, altitude: str = "hold") -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
         if spacing not in SPACINGS:
             raise ValueError(f"EndfireDemonstrator.spacing must be one of {SPACINGS}, got {spacing!r}")
+        if altitude not in ALTITUDES:
+            raise ValueError(f"EndfireDemonstrator.altitude must be one of {ALTITUDES}, got {altitude!r}")
+        self.altitude = altitude
         for name, value in (("margin", margin), ("spacing_margin", spacing_margin)):
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ValueError(f"EndfireDemonstrator.{name} must be a finite number >= 0, got {value!r}")
@@ -66,10 +73,12 @@ class EndfireDemonstrator:
     def reset(self, seed: int | None = None) -> None:
         """Nothing to forget (memoryless); kept for the controllers' common interface."""
 
-    def formation(self, eve: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(centre (3,) m, offsets (K, 3) m)``: the line for the eavesdropper at ``eve (3,)`` m."""
+    def formation(self, eve: np.ndarray, altitude: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(centre (3,) m, offsets (K, 3) m)``: the line for the eavesdropper at ``eve (3,)`` m, its centre at
+        ``altitude`` m (None: as high as it fits), always ``margin`` m inside the area."""
         k = self.cfg.num_uavs
-        centre = np.clip(self.high, self.low + self.margin, self.high - self.margin)
+        anchor = self.high.copy() if altitude is None else np.array([self.high[0], self.high[1], altitude])
+        centre = np.clip(anchor, self.low + self.margin, self.high - self.margin)
         offsets = np.zeros((k, 3))
         for _ in range(4):  # the direction depends on the centre, the centre on the line's extent
             e = physics.unit_vector(eve - centre)
@@ -81,7 +90,7 @@ class EndfireDemonstrator:
                                        / np.maximum(extent, 1e-12), np.inf))
                 spacing, _ = endfire_spacing(self.cfg.phase_constant * (1.0 - cos_gamma), self.spacing, float(room))
             offsets = self.slots[:, None] * spacing * e[None, :]
-            centre = np.clip(self.high, self.low + self.margin - offsets.min(axis=0),
+            centre = np.clip(anchor, self.low + self.margin - offsets.min(axis=0),
                              self.high - self.margin - offsets.max(axis=0))
         return centre, offsets
 
@@ -95,11 +104,10 @@ class EndfireDemonstrator:
         eve = target_eavesdropper(positions, np.asarray(eve_position, dtype=np.float64), self.cfg)
         if eve.shape != (3,) or not np.all(np.isfinite(eve)):
             raise ValueError(f"EndfireDemonstrator.act: eve_position must be finite with shape (3,), got {eve!r}")
-        centre, offsets = self.formation(eve)
         now = positions.mean(axis=0)
+        centre, offsets = self.formation(eve, float(now[2]) if self.altitude == "hold" else None)
         translation = np.clip((centre - now) / self.cfg.slot_duration / self.scale, -1.0, 1.0)
-        change = offsets - (positions - now)
-        fine = np.where(np.abs(change) < 0.999 * FINE_OFFSET_M, change, 0.0) / FINE_OFFSET_M
+        fine = fine_offsets(offsets, positions - now)
         action = np.concatenate([np.broadcast_to(translation, (k, 3)), offsets / offset_range(self.cfg), fine,
                                  self.phases[:, None], 2.0 * self.weights[:, None] - 1.0], axis=-1)
         return action.astype(np.float32)
@@ -152,4 +160,4 @@ def positions_from_observation(observation: np.ndarray, agent: int, config: Swar
     return positions, eve_position_3d(eve_xy)
 
 
-__all__ = ["EndfireDemonstrator", "SPACINGS", "positions_from_observation", "positions_from_state"]
+__all__ = ["ALTITUDES", "EndfireDemonstrator", "SPACINGS", "positions_from_observation", "positions_from_state"]
