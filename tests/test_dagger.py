@@ -31,19 +31,42 @@ def test_demonstrator_labels_are_a_function_of_each_observation():
     assert np.abs(decoded[0] - positions).max() < 1e-4
 
 
-def test_demonstrator_holds_a_binomial_line_with_a_null_at_the_observed_eavesdropper():
-    demo = EndfireDemonstrator(CFG)
+@pytest.mark.parametrize("pattern", ["binomial", "thue_morse"])
+def test_demonstrator_holds_a_line_with_a_null_at_the_observed_eavesdropper(pattern):
+    demo = EndfireDemonstrator(CFG, pattern=pattern)
     env = FlatSwarmEnv(CFG)
     env.reset(seed=SEEDS + 1)
     for _ in range(6):  # fly there (at most 20 m/s)
         positions, _, eve = env.joint_state()
         env.step(demo.act(positions, eve).reshape(-1))
     positions, weights, eve = env.joint_state()
-    np.testing.assert_allclose(weights, binomial_weights(8), atol=1e-6)
+    expected = binomial_weights(8) if pattern == "binomial" else np.ones(8)
+    np.testing.assert_allclose(weights, expected, atol=1e-6)
     held, _ = formation_move(positions, demo.act(positions, eve), eve, CFG)
     assert np.abs(held - positions).max() < 0.2  # the formation holds (it only turns with her: cm per slot)
     gain = physics.secrecy_metrics(held, weights, eve, CFG)
     assert gain.gain_eve < 1e-6 * gain.gain_bs  # a deep null at where she was seen
+    # and a robust one: her largest Gauss-Markov step (8 m) in any direction keeps it 40 dB below the beam
+    ring = np.stack([np.cos(np.linspace(0, 2 * np.pi, 16)), np.sin(np.linspace(0, 2 * np.pi, 16)), np.zeros(16)], -1)
+    moved = physics.secrecy_metrics(np.broadcast_to(held, (16, 8, 3)), np.broadcast_to(weights, (16, 8)),
+                                    eve + 8.0 * ring, CFG)
+    assert np.all(moved.gain_eve < 1e-4 * moved.gain_bs)
+
+
+def test_thue_morse_pattern_is_the_product_of_two_element_arrays():
+    """Equal weights and phases pi * popcount(k) on a uniform line: the array factor at a progressive phase
+    theta is prod_i (1 - e^{j 2^i theta}) (a log2(K)-fold zero at theta = 0), times a phase."""
+    demo = EndfireDemonstrator(CFG, pattern="thue_morse")
+    k = np.arange(8)
+    phases = np.pi * demo.phases - np.pi * demo.phases[0]
+    for theta in (0.0, 0.01, 0.3, 2.0):
+        af = np.sum(np.exp(1j * (phases + theta * k)))
+        product = np.prod([1 - np.exp(1j * (2 ** i) * theta) for i in range(3)])
+        assert abs(abs(af) - abs(product)) < 1e-9
+    assert abs(np.sum(np.exp(1j * (phases + 0.01 * k)))) < 1e-5  # third order: ~0.01^3
+    with pytest.raises(ValueError, match="power of 2"):
+        EndfireDemonstrator(CFG.replace(num_uavs=6), pattern="thue_morse")
+    assert EndfireDemonstrator(CFG.replace(num_uavs=6)).pattern == "binomial"
 
 
 def test_demonstrator_beats_the_paper_deployments_on_the_same_episodes():

@@ -1,9 +1,15 @@
-"""A demonstrator built to be learned: the end-fire binomial line in the formation action mode.
+"""A demonstrator built to be learned: an end-fire line in the formation action mode.
 
 :class:`EndfireDemonstrator` is the end-fire line of :class:`swarm_env.controllers.strong.StrongDeployment`
 (``endfire_binomial``: K UAVs on a line pointed at the eavesdropper, binomial weights, a (K-1)-fold zero at
 her) re-derived so that its action is a smooth function of what a policy observes, for imitation learners:
 
+- two patterns along the line: binomial weights (neighbours pi apart, the (K-1)-fold zero of the strong
+  deployment) or, for K a power of 2, the Thue-Morse pattern: equal weights and UAV k's phase
+  ``pi popcount(k)``, so the array factor factorises as ``prod_i (1 - e^{j 2^i theta})`` (the pattern
+  multiplication of log2(K) two-element arrays): a log2(K)-fold zero at her, with the full power and
+  directivity the binomial weights give up (at K = 8 they radiate 3.7 of the 8 UAVs' power).  On 10
+  validation episodes at K = 8 (seeds 2_500_000_000 + i): Thue-Morse 8.572 bps/Hz, binomial 6.484, LAA 2.908;
 - no memory: the action depends only on the UAV positions and the eavesdropper's current position, both in
   the flat state and in every UAV's own observation (:func:`positions_from_state`,
   :func:`positions_from_observations`), so a label can be recomputed for any state a learner visits (DAgger);
@@ -34,6 +40,7 @@ from swarm_env.eavesdropper import eve_position_3d
 from swarm_env.slot import fine_offsets, offset_range
 
 SPACINGS = ("constant", "endfire")
+PATTERNS = ("binomial", "thue_morse")
 ALTITUDES = ("hold", "ceiling")
 
 
@@ -42,11 +49,13 @@ class EndfireDemonstrator:
 
     config: the scenario (any action mode; the action is the formation mode's).  spacing: 'constant'
     (``D_min + spacing_margin`` between neighbours) or 'endfire' (module docstring).  margin: m kept from the
-    area's faces.  altitude: 'hold' (the swarm's current altitude) or 'ceiling' (``z_max``).
+    area's faces.  altitude: 'hold' (the swarm's current altitude) or 'ceiling' (``z_max``).  pattern: the
+    weights and phases along the line, 'binomial' (a (K-1)-fold zero) or 'thue_morse' (K a power of 2: equal
+    weights, phases ``pi popcount(k)``, a log2(K)-fold zero); None: 'thue_morse' where K allows it.
     """
 
     def __init__(self, config: SwarmConfig, spacing: str = "constant", margin: float = 1.0,
-                 spacing_margin: float = 0.5, altitude: str = "hold") -> None:
+                 spacing_margin: float = 1.0, altitude: str = "hold", pattern: str | None = None) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
         if spacing not in SPACINGS:
@@ -54,6 +63,13 @@ class EndfireDemonstrator:
         if altitude not in ALTITUDES:
             raise ValueError(f"EndfireDemonstrator.altitude must be one of {ALTITUDES}, got {altitude!r}")
         self.altitude = altitude
+        if pattern is None:  # the stronger pattern where it exists
+            pattern = "binomial" if config.num_uavs & (config.num_uavs - 1) else "thue_morse"
+        if pattern not in PATTERNS:
+            raise ValueError(f"EndfireDemonstrator.pattern must be one of {PATTERNS}, got {pattern!r}")
+        if pattern == "thue_morse" and config.num_uavs & (config.num_uavs - 1):
+            raise ValueError(f"EndfireDemonstrator: pattern='thue_morse' needs K a power of 2, got {config.num_uavs}")
+        self.pattern = pattern
         for name, value in (("margin", margin), ("spacing_margin", spacing_margin)):
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ValueError(f"EndfireDemonstrator.{name} must be a finite number >= 0, got {value!r}")
@@ -65,9 +81,17 @@ class EndfireDemonstrator:
         self.bs = np.asarray(config.bs_position, dtype=np.float64)
         k = config.num_uavs
         self.slots = np.arange(k) - (k - 1) / 2.0
-        self.weights = binomial_weights(k)
-        # Neighbours pi apart, the pattern centred on the middle of the line (labels +-pi/2 for even K).
-        self.phases = np.angle(np.exp(1j * np.pi * self.slots)) / np.pi
+        if pattern == "binomial":
+            self.weights = binomial_weights(k)
+            # Neighbours pi apart, the pattern centred on the middle of the line (labels +-pi/2 for even K).
+            self.phases = np.angle(np.exp(1j * np.pi * self.slots)) / np.pi
+        else:
+            # Equal weights, UAV k's phase pi * popcount(k): the array factor is prod_i (1 - e^{j 2^i theta}), a
+            # log2(K)-fold zero with every UAV at full power (binomial weights radiate sum C(K-1, k) / max = 3.7
+            # of 8 at K = 8, and a lower directivity).
+            self.weights = np.ones(k)
+            parity = np.array([bin(i).count("1") % 2 for i in range(k)], dtype=np.float64)
+            self.phases = np.where(parity > 0, -0.5, 0.5)
         self.scale = np.array([config.max_speed_horizontal] * 2 + [config.max_speed_vertical])
 
     def reset(self, seed: int | None = None) -> None:
@@ -106,6 +130,9 @@ class EndfireDemonstrator:
             raise ValueError(f"EndfireDemonstrator.act: eve_position must be finite with shape (3,), got {eve!r}")
         now = positions.mean(axis=0)
         centre, offsets = self.formation(eve, float(now[2]) if self.altitude == "hold" else None)
+        if self.altitude == "hold":  # lower the line until no UAV climbs to its place (descending is free)
+            floor = self.low[2] + self.margin - offsets[:, 2].min()
+            centre[2] = max(min(centre[2], float(np.min(positions[:, 2] - offsets[:, 2]))), floor)
         translation = np.clip((centre - now) / self.cfg.slot_duration / self.scale, -1.0, 1.0)
         fine = fine_offsets(offsets, positions - now)
         action = np.concatenate([np.broadcast_to(translation, (k, 3)), offsets / offset_range(self.cfg), fine,
@@ -160,4 +187,4 @@ def positions_from_observation(observation: np.ndarray, agent: int, config: Swar
     return positions, eve_position_3d(eve_xy)
 
 
-__all__ = ["ALTITUDES", "EndfireDemonstrator", "SPACINGS", "positions_from_observation", "positions_from_state"]
+__all__ = ["ALTITUDES", "EndfireDemonstrator", "PATTERNS", "SPACINGS", "positions_from_observation", "positions_from_state"]
