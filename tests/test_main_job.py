@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from train.main_job import CAUSAL, ORACLE, PAPER, RECIPE, run_main_job
+from train.main_job import CAUSAL, DEMONSTRATOR, ORACLE, PAPER, RECIPE, run_main_job
 
 
 def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
@@ -21,7 +21,7 @@ def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
     fraction = {r["policy"]: float(r["mean"]) for r in rows if r["metric"] == "fraction_of_causal"}
     assert set(secrecy) == {PAPER, RECIPE, "random", "LAA", "PAA", "CAA", "end-fire binomial line",
                             "line + optimal weights", "grid + optimal weights", "cube + optimal weights", CAUSAL,
-                            ORACLE}
+                            ORACLE, DEMONSTRATOR.format(pattern="thue-morse")}
     # The causal controller tops everything but the oracle (measured: 8.8 bps/Hz vs at most ~7 for the rest).
     assert fraction[CAUSAL] == 1.0
     assert all(v < 1.0 for k, v in fraction.items() if k not in (CAUSAL, ORACLE))

@@ -9,7 +9,8 @@ Trains, on the default :class:`SwarmConfig` (K = 8):
   phase-structure observation;
 
 then evaluates on the same seeded episodes both learned policies, every deployment (the paper's random,
-LAA, PAA, CAA and the null-steering ones of :mod:`swarm_env.controllers.strong`), the causal controller
+LAA, PAA, CAA, the null-steering ones of :mod:`swarm_env.controllers.strong` and the recipe's
+demonstrator), the causal controller
 (:mod:`swarm_env.controllers.causal`: the ceiling without an oracle, every row's "of causal ceiling") and,
 on the first ``optimizer_episodes`` of them, the per-step optimiser (the oracle ceiling).  Writes into
 ``out``: ``results.md`` and ``results.csv`` (the table), ``results.json``, ``curves.png`` (training curves)
@@ -28,9 +29,10 @@ from pathlib import Path
 import torch
 
 from swarm_env.controllers.causal import evaluate_causal
+from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from train.config import TrainConfig
-from train.evaluate import (POLICY_LABELS, evaluate, evaluate_baselines, evaluate_optimizer, format_table,
-                            summarise)
+from train.evaluate import (POLICY_LABELS, evaluate, evaluate_baselines, evaluate_controller, evaluate_optimizer,
+                            format_table, summarise)
 from train.logs import atomic_write_text, write_json
 from train.loop import load_trained, train
 from train.plots import figure, plot_comparison, read_progress, smooth
@@ -41,6 +43,7 @@ RECIPE_EPISODES = 200
 """Training episodes of the recipe in the main job (100 updates each, ~3 min)."""
 PAPER, RECIPE = "GDMTD3 (paper)", "DAgger, formation mode"
 CAUSAL, ORACLE = "causal controller (ceiling)", "optimiser (oracle)"
+DEMONSTRATOR = "end-fire {pattern} line (the recipe's demonstrator)"
 
 
 def main_job_config(episodes: int = MAIN_JOB_EPISODES, seed: int = 0, torch_threads: int | None = None) -> TrainConfig:
@@ -106,6 +109,9 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
     torch.set_num_threads(1)  # one swarm per call: one thread is fastest
     baselines = evaluate_baselines(swarm, eval_episodes, seed=seed, weight_iterations=weight_iterations)
     summaries.update({POLICY_LABELS[name]: s for name, s in baselines.items()})
+    demonstrator = EndfireDemonstrator(swarm)
+    summaries[DEMONSTRATOR.format(pattern=demonstrator.pattern.replace("_", "-"))] = summarise(
+        evaluate_controller(swarm, demonstrator, eval_episodes, action_mode="formation"))
     causal = evaluate_causal(swarm, eval_episodes)
     summaries[CAUSAL] = summarise(causal)
     ceiling = summaries[CAUSAL]["secrecy_rate"]["mean"]
@@ -184,4 +190,4 @@ def _plot_training(run_dirs: dict[str, Path], out_png: Path) -> None:
     fig.savefig(out_png)
 
 
-__all__ = ["MAIN_JOB_EPISODES", "RECIPE_EPISODES", "main_job_config", "recipe_config", "run_main_job"]
+__all__ = ["DEMONSTRATOR", "MAIN_JOB_EPISODES", "RECIPE_EPISODES", "main_job_config", "recipe_config", "run_main_job"]
