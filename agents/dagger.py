@@ -42,8 +42,8 @@ class DAggerConfig:
     hidden: units of the policy MLP's hidden layers (SiLU).  lr: Adam step size.  batch_size: rows per update.
     updates_per_step: gradient updates per stored transition row-batch (the loop's step), a number > 0.
     beta_decay: the expert flies training episode i with probability ``beta_decay ** i``.
-    exploration_noise: std of the Gaussian noise added to every channel of the network's action when it flies
-    a training episode (0: none); capacity: the most (observation, label) rows kept (oldest dropped).
+    exploration_noise: std of the Gaussian noise added to each channel of the network's action when it flies
+    a training episode, in units of that channel's label spread (0: none); capacity: the most (observation, label) rows kept (oldest dropped).
     lr_final, lr_decay_updates: the step size decays geometrically to ``lr_final`` over that many updates.
     model_weight: > 0 adds the analytic policy gradient through a differentiable reward model (flat only):
     the loss becomes ``MSE - model_weight * mean model(obs, pi(obs))`` on ``model_batch`` of the rows, the
@@ -163,8 +163,10 @@ class DAgger:
             actions = self._labels(observation)
         else:
             actions = self.policy(rows)
-            if explore and self.cfg.exploration_noise > 0:
-                actions = actions + self.rng.normal(0.0, self.cfg.exploration_noise, actions.shape)
+            if explore and self.cfg.exploration_noise > 0 and self.label_std is not None:
+                # per channel, in units of each channel's label spread: 0.1 moves a formation offset by
+                # millimetres and the swarm translation by metres, each by a tenth of what it varies by
+                actions = actions + self.rng.normal(0.0, self.cfg.exploration_noise, actions.shape) * self.label_std
         return np.clip(actions, -1.0, 1.0).astype(np.float32).reshape(lead + (self.act_dim,))
 
     def policy(self, rows: np.ndarray) -> np.ndarray:

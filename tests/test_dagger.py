@@ -128,3 +128,12 @@ def test_dagger_checkpoint_round_trip_and_config_errors():
         DAggerConfig(beta_decay=1.5)
     with pytest.raises(ConfigError, match="formation"):
         TrainConfig(algo="dagger", episodes=1)
+    formation = {"action_mode": "formation"}
+    assert TrainConfig(algo="dagger", env=formation, demonstrator={"pattern": "binomial"}).make_demonstrator().pattern \
+        == "binomial"
+    with pytest.raises(ConfigError, match="pattern"):
+        TrainConfig(algo="dagger", env=formation, demonstrator={"pattern": "ring"})
+    with pytest.raises(ConfigError, match="foo"):
+        TrainConfig(algo="dagger", env=formation, demonstrator={"foo": 1})
+    with pytest.raises(ConfigError, match="dagger"):
+        TrainConfig(algo="td3", demonstrator={"pattern": "binomial"})

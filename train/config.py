@@ -58,6 +58,8 @@ class TrainConfig:
         and what ``agent.bc_weight > 0`` clones (any setting with the shared reward, velocity mode,
         off-policy algorithms).
     env: overrides of SwarmConfig fields.  agent: overrides of hyper-parameters.
+    demonstrator: keyword arguments of :class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`, what
+        ``--algo dagger`` imitates (``pattern``, ``spacing``, ``spacing_margin``, ``margin``, ``altitude``).
     """
 
     algo: str = "gdmtd3"
@@ -75,6 +77,7 @@ class TrainConfig:
     demonstrations: int = 0
     env: dict[str, Any] = field(default_factory=dict)
     agent: dict[str, Any] = field(default_factory=dict)
+    demonstrator: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         from agents.registry import ALGORITHMS
@@ -113,6 +116,11 @@ class TrainConfig:
         if self.algo == "dagger" and swarm.action_mode != "formation":
             raise ConfigError(f"--algo dagger imitates the end-fire demonstrator, whose actions are the formation "
                               f"mode's: set env.action_mode='formation' (got {swarm.action_mode!r})")
+        if self.demonstrator:
+            if self.algo != "dagger":
+                raise ConfigError(f"demonstrator options {sorted(self.demonstrator)} are for --algo dagger, "
+                                  f"not {self.algo!r}")
+            self.make_demonstrator()
         if self.demonstrations:
             if self.reward != "shared":
                 raise ConfigError(f"demonstrations={self.demonstrations} carry the team reward: they need "
@@ -122,6 +130,18 @@ class TrainConfig:
                                   f"controller's), got {swarm.action_mode!r}")
             if self.algo == "ppo":
                 raise ConfigError("demonstrations need an off-policy algorithm (a replay buffer), not 'ppo'")
+
+    def make_demonstrator(self):
+        """The :class:`~swarm_env.controllers.demonstrator.EndfireDemonstrator` of ``demonstrator`` (errors are
+        ConfigErrors naming the option)."""
+        from swarm_env.controllers.demonstrator import EndfireDemonstrator
+
+        try:
+            return EndfireDemonstrator(self.swarm_config(), **self.demonstrator)
+        except TypeError as exc:
+            raise ConfigError(f"demonstrator: {exc}") from None
+        except ValueError as exc:
+            raise ConfigError(f"demonstrator: {exc}") from exc
 
     def swarm_config(self) -> SwarmConfig:
         """The resolved :class:`SwarmConfig`."""
@@ -189,7 +209,9 @@ def apply_overrides(base: Mapping[str, Any], assignments: list[str]) -> dict[str
                 )
             current = out.get("agent", {}).get(name, defaults[name])
             out.setdefault("agent", {})[name] = _coerce(key, raw, current)
-        elif key in TRAIN_FIELDS and key not in ("env", "agent"):
+        elif key.startswith("demonstrator."):
+            out.setdefault("demonstrator", {})[key[len("demonstrator."):]] = _coerce(key, raw, None)
+        elif key in TRAIN_FIELDS and key not in ("env", "agent", "demonstrator"):
             current = out.get(key, TRAIN_FIELDS[key].default)
             out[key] = _coerce(key, raw, current)
         else:
@@ -205,7 +227,7 @@ def from_mapping(values: Mapping[str, Any]) -> TrainConfig:
     unknown = sorted(set(values) - set(TRAIN_FIELDS))
     if unknown:
         raise ConfigError(f"unknown config key(s) {unknown}; known: {sorted(TRAIN_FIELDS)}")
-    for table in ("env", "agent"):
+    for table in ("env", "agent", "demonstrator"):
         if table in values and not isinstance(values[table], Mapping):
             raise ConfigError(f"{table} must be a table of overrides, got {values[table]!r}")
     cfg = TrainConfig(**{k: (dict(v) if isinstance(v, Mapping) else v) for k, v in values.items()})

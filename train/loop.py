@@ -150,10 +150,9 @@ def _dagger(cfg: TrainConfig, env):
     critic, ``ctde`` and ``independent`` are the same learner (shared or separate networks)."""
     from agents.dagger import DAgger
     from agents.registry import parse_overrides
-    from swarm_env.controllers.demonstrator import EndfireDemonstrator
 
     agent_cfg, _ = parse_overrides("dagger", cfg.agent)
-    demonstrator = EndfireDemonstrator(cfg.swarm_config())
+    demonstrator = cfg.make_demonstrator()
     if cfg.setting == "flat":
         obs_space = getattr(env, "single_observation_space", env.observation_space)
         act_space = getattr(env, "single_action_space", env.action_space)
