@@ -40,7 +40,8 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     base = recipe_config(args.episodes)
-    laa = evaluate_deployment("laa", base.swarm_config(), args.eval_episodes)["secrecy_rate"]["mean"]
+    laa = evaluate_deployment("laa", base.swarm_config(), args.eval_episodes,
+                              seed_base=VALIDATION_SEED_BASE)["secrecy_rate"]["mean"]
     print(f"LAA on these episodes: {laa:.3f}\n| lever | secrecy | of its demonstrator | x LAA | energy (J) | "
           f"collisions / ep | out of area / ep | training (s) |\n|---|---|---|---|---|---|---|---|")
     for index, (name, (demo, agent)) in enumerate(LEVERS.items()):

@@ -23,6 +23,12 @@ def _off_policy(learning_starts: int = 10, updates_per_step: int = 1, seed: int 
                           learning_starts, updates_per_step, seed=seed)
 
 
+def _expert(obs: np.ndarray) -> np.ndarray:
+    """A stand-in expert for DAgger (a fixed function of the observation)."""
+    obs = np.asarray(obs)
+    return np.tanh(obs.mean(axis=-1, keepdims=True) + np.linspace(-1.0, 1.0, ACT))
+
+
 def _step(agent: Agent, rng: np.random.Generator, n: int | None = None,
           terminated=None, truncated=None):  # type: ignore[no-untyped-def]
     shape = (OBS,) if n is None else (n, OBS)
@@ -149,8 +155,8 @@ def test_load_checkpoint_errors_name_the_path(tmp_path) -> None:  # type: ignore
 # ------------------------------------------------------------------ registry
 @pytest.mark.parametrize("algo", ALGORITHMS)
 def test_every_algorithm_constructs_and_acts(algo: str) -> None:
-    overrides = {"buffer_capacity": 64} if algo != "ppo" else {"rollout_steps": 4}
-    agent = make_agent(algo, OBS, ACT, seed=0, overrides=overrides, token_layout=(K, 3, 2))
+    overrides = {"ppo": {"rollout_steps": 4}, "dagger": {"capacity": 64}}.get(algo, {"buffer_capacity": 64})
+    agent = make_agent(algo, OBS, ACT, seed=0, overrides=overrides, token_layout=(K, 3, 2), expert=_expert)
     assert isinstance(agent, Agent)
     rng = np.random.default_rng(0)
     for explore in (True, False):
@@ -219,10 +225,10 @@ def test_registry_errors_name_the_problem() -> None:
 def test_algorithm_defaults_keys_equal_accepted_overrides(algo: str) -> None:
     defaults = algorithm_defaults(algo)
     for key in defaults:  # every listed key is accepted on its own ...
-        make_agent(algo, OBS, ACT, overrides={key: defaults[key]}, token_layout=(K, 3, 2))
+        make_agent(algo, OBS, ACT, overrides={key: defaults[key]}, token_layout=(K, 3, 2), expert=_expert)
     with pytest.raises(ValueError, match="unknown"):  # ... and nothing else is
-        make_agent(algo, OBS, ACT, overrides={"not_a_key": 1}, token_layout=(K, 3, 2))
+        make_agent(algo, OBS, ACT, overrides={"not_a_key": 1}, token_layout=(K, 3, 2), expert=_expert)
     # The whole dict round-trips (the training CLI saves it as the resolved config).
-    agent = make_agent(algo, OBS, ACT, overrides=defaults, token_layout=(K, 3, 2))
+    agent = make_agent(algo, OBS, ACT, overrides=defaults, token_layout=(K, 3, 2), expert=_expert)
     assert isinstance(agent, Agent)
-    assert defaults["gamma"] == 0.90
+    assert defaults.get("gamma", 0.90) == 0.90  # DAgger has no discount

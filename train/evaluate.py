@@ -85,21 +85,21 @@ def evaluate_controller(swarm: SwarmConfig, controller: Any, episodes: int,
 
 
 def evaluate_deployment(name: str, swarm: SwarmConfig, episodes: int, seed: int = 0,
-                        weight_iterations: int = 200) -> dict[str, dict]:
+                        weight_iterations: int = 200, seed_base: int = EVAL_SEED_BASE) -> dict[str, dict]:
     """The summary of one deployment of :data:`POLICY_LABELS` on ``swarm``'s evaluation episodes: the paper's
     four (:data:`DEPLOYMENTS`) in position mode, the null-steering ones of :mod:`swarm_env.controllers.strong`
     in velocity mode (``weight_iterations`` Adam steps per slot for the per-slot optimal weights; a formation
-    that does not fit the area raises ``ValueError``)."""
+    that does not fit the area raises ``ValueError``); episodes seeded ``seed_base + i``."""
     if name in DEPLOYMENTS:
         paper = swarm.replace(action_mode="position")
         low, high = paper.uav_bounds
         policy = DeploymentPolicy(name, paper.num_uavs, low, high, spacing=0.5, seed=seed)
-        return summarise(evaluate(FlatSwarmEnv(paper), policy.act, episodes))
+        return summarise(evaluate(FlatSwarmEnv(paper), policy.act, episodes, seed_base))
     from swarm_env.controllers.strong import StrongDeployment
 
     velocity = swarm.replace(action_mode="velocity")
     controller = StrongDeployment(name, velocity, iterations=weight_iterations)
-    return summarise(evaluate_controller(velocity, controller, episodes))
+    return summarise(evaluate_controller(velocity, controller, episodes, seed_base))
 
 
 def evaluate_baselines(swarm: SwarmConfig, episodes: int, seed: int = 0, strong: bool = True,

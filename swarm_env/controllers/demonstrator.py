@@ -9,7 +9,7 @@ her) re-derived so that its action is a smooth function of what a policy observe
   ``pi popcount(k)``, so the array factor factorises as ``prod_i (1 - e^{j 2^i theta})`` (the pattern
   multiplication of log2(K) two-element arrays): a log2(K)-fold zero at her, with the full power and
   directivity the binomial weights give up (at K = 8 they radiate 3.7 of the 8 UAVs' power).  On 10
-  validation episodes at K = 8 (seeds 2_500_000_000 + i): Thue-Morse 8.572 bps/Hz, binomial 6.484, LAA 2.908;
+  validation episodes at K = 8 (seeds 2_500_000_000 + i): Thue-Morse 8.572 bps/Hz, binomial 6.484, LAA 2.631;
 - no memory: the action depends only on the UAV positions and the eavesdropper's current position, both in
   the flat state and in every UAV's own observation (:func:`positions_from_state`,
   :func:`positions_from_observations`), so a label can be recomputed for any state a learner visits (DAgger);
@@ -23,7 +23,7 @@ her) re-derived so that its action is a smooth function of what a policy observe
   ``margin`` m from the area's faces, so a learner's centimetre of translation error never meets a wall; with
   ``altitude="hold"`` (default) at the swarm's current altitude (climbing costs ``W v_z``, 19.6 W per m/s:
   on 10 validation episodes at K = 8 holding gave 6.48 bps/Hz at 1330 J per slot, the ceiling
-  ``altitude="ceiling"`` 6.58 at 1340 J against LAA's 1329 J).
+  ``altitude="ceiling"`` 6.58 at 1340 J against LAA's 1331 J).
 """
 
 from __future__ import annotations

@@ -1,0 +1,51 @@
+"""The main job's trained policies and LAA on episodes the project never evaluates on (seeds 4_000_000_000 + i).
+
+Run after ``make run``: ``python benchmarks/unseen_seeds.py [--run results/main] [--episodes 20]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import torch
+
+from swarm_env import FlatSwarmEnv
+from swarm_env.controllers.demonstrator import EndfireDemonstrator
+from swarm_env.controllers.deployments import DeploymentPolicy
+from train.evaluate import evaluate, evaluate_controller, summarise
+from train.loop import load_run_config, load_trained
+
+UNSEEN_SEED_BASE = 4_000_000_000
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--run", default="results/main")
+    p.add_argument("--episodes", type=int, default=20)
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    rows = {}
+    for name in ("gdmtd3", "recipe"):
+        cfg = load_run_config(Path(args.run) / name)
+        env, agent, _ = load_trained(Path(args.run) / name, cfg)
+        if hasattr(agent, "seed_evaluation"):
+            agent.seed_evaluation()
+        rows[name] = summarise(evaluate(env, lambda o: agent.act(o, explore=False), args.episodes, UNSEEN_SEED_BASE))
+    swarm = cfg.swarm_config()
+    paper = swarm.replace(action_mode="position")
+    low, high = paper.uav_bounds
+    laa = DeploymentPolicy("laa", paper.num_uavs, low, high, spacing=0.5, seed=0)
+    rows["LAA"] = summarise(evaluate(FlatSwarmEnv(paper), laa.act, args.episodes, UNSEEN_SEED_BASE))
+    rows["demonstrator"] = summarise(evaluate_controller(swarm, EndfireDemonstrator(swarm), args.episodes,
+                                                         UNSEEN_SEED_BASE, "formation"))
+    laa = rows["LAA"]["secrecy_rate"]["mean"]
+    print(f"| policy ({args.episodes} episodes, seeds {UNSEEN_SEED_BASE}+) | secrecy | x LAA | energy (J) | "
+          f"collisions / ep |\n|---|---|---|---|---|")
+    for name, s in rows.items():
+        print(f"| {name} | {s['secrecy_rate']['mean']:.3f} ± {s['secrecy_rate']['std']:.3f} | "
+              f"{s['secrecy_rate']['mean'] / laa:.2f} | {s['energy_j']['mean']:.1f} | {s['collisions']['mean']:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
