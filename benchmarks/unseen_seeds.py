@@ -10,10 +10,8 @@ from pathlib import Path
 
 import torch
 
-from swarm_env import FlatSwarmEnv
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
-from swarm_env.controllers.deployments import DeploymentPolicy
-from train.evaluate import evaluate, evaluate_controller, summarise
+from train.evaluate import evaluate, evaluate_controller, evaluate_deployment, summarise
 from train.loop import load_run_config, load_trained
 
 UNSEEN_SEED_BASE = 4_000_000_000
@@ -33,10 +31,7 @@ def main() -> None:
             agent.seed_evaluation()
         rows[name] = summarise(evaluate(env, lambda o: agent.act(o, explore=False), args.episodes, UNSEEN_SEED_BASE))
     swarm = cfg.swarm_config()
-    paper = swarm.replace(action_mode="position")
-    low, high = paper.uav_bounds
-    laa = DeploymentPolicy("laa", paper.num_uavs, low, high, spacing=0.5, seed=0)
-    rows["LAA"] = summarise(evaluate(FlatSwarmEnv(paper), laa.act, args.episodes, UNSEEN_SEED_BASE))
+    rows["LAA"] = evaluate_deployment("laa", swarm, args.episodes, seed_base=UNSEEN_SEED_BASE)
     rows["demonstrator"] = summarise(evaluate_controller(swarm, EndfireDemonstrator(swarm), args.episodes,
                                                          UNSEEN_SEED_BASE, "formation"))
     laa = rows["LAA"]["secrecy_rate"]["mean"]

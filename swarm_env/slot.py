@@ -4,7 +4,7 @@
 and every reference controller's candidate scoring uses, so they pay the same reward; it holds no state
 and draws no noise (the caller passes the eavesdroppers' positions and the slot's imperfections).
 Shapes: leading batch dimensions ``(...)``, K UAVs: positions ``(..., K, 3)`` m, actions ``(..., K, A)``
-in [-1, 1] with ``A = action_dim(config)`` (4 in the paper's velocity and position modes, 8 in the formation
+in [-1, 1] with ``A = action_dim(config)`` (4 in the paper's velocity and position modes, 11 in the formation
 mode).  Each action mode is decoded here and only here (mirrored by :mod:`swarm_env.torch_physics`).
 """
 
@@ -54,6 +54,16 @@ def phase_gradient(centre: np.ndarray, eve_position: np.ndarray, config: SwarmCo
     return physics.unit_vector(eve_position - centre) - physics.unit_vector(bs - centre)
 
 
+def commanded_velocity(channels: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """``(..., 3)`` m/s from velocity channels ``(..., 3)`` in [-1, 1]: scaled by ``(V_max, V_max, V_z)``, the
+    horizontal norm clipped to V_max (per-axis scaling admits sqrt(2) V_max on a diagonal)."""
+    scale = np.array([config.max_speed_horizontal, config.max_speed_horizontal, config.max_speed_vertical])
+    velocity = channels * scale
+    horizontal = np.sqrt(physics._squared_norm(velocity[..., :2]))[..., None]
+    velocity[..., :2] *= np.minimum(1.0, config.max_speed_horizontal / np.maximum(horizontal, 1e-12))
+    return velocity
+
+
 def limit_speed(old: np.ndarray, target: np.ndarray, config: SwarmConfig) -> np.ndarray:
     """``(..., K, 3)`` m: ``target`` moved back towards ``old`` until each UAV's move of one slot keeps the
     horizontal speed within V_max and the vertical within its bound (the box is convex: inside stays inside)."""
@@ -92,10 +102,7 @@ def formation_targets(positions: np.ndarray, actions: np.ndarray, observed_eve: 
     cfg = config
     a = np.asarray(actions, dtype=np.float64)
     old = np.asarray(positions, dtype=np.float64)
-    scale = np.array([cfg.max_speed_horizontal, cfg.max_speed_horizontal, cfg.max_speed_vertical])
-    velocity = a[..., :3].mean(axis=-2) * scale
-    horizontal = np.sqrt(physics._squared_norm(velocity[..., :2]))[..., None]
-    velocity[..., :2] *= np.minimum(1.0, cfg.max_speed_horizontal / np.maximum(horizontal, 1e-12))
+    velocity = commanded_velocity(a[..., :3].mean(axis=-2), cfg)
     now = old.mean(axis=-2)
     centre = now + velocity * cfg.slot_duration
     current = old - now[..., None, :]
@@ -174,11 +181,7 @@ def velocity_move(positions: np.ndarray, actions: np.ndarray, config: SwarmConfi
     """The velocity-mode move of one slot, pure and batched: ``positions (..., K, 3)`` m and
     ``actions (..., K, 4)`` in [-1, 1] -> (new positions clipped to the area ``(..., K, 3)`` m,
     ``(..., K)`` bool: the unclipped move would have left the area)."""
-    scale = np.array([config.max_speed_horizontal, config.max_speed_horizontal, config.max_speed_vertical])
-    velocity = np.asarray(actions, dtype=np.float64)[..., :3] * scale
-    horizontal = np.sqrt(physics._squared_norm(velocity[..., :2]))[..., None]
-    # Per-axis scaling admits sqrt(2) V_max on a diagonal: clip the horizontal norm.
-    velocity[..., :2] *= np.minimum(1.0, config.max_speed_horizontal / np.maximum(horizontal, 1e-12))
+    velocity = commanded_velocity(np.asarray(actions, dtype=np.float64)[..., :3], config)
     desired = positions + velocity * config.slot_duration
     low, high = config.uav_bounds
     new = np.minimum(np.maximum(desired, low), high)
@@ -315,5 +318,5 @@ def _difference_rewards(positions, weights, eve_position, secrecy, rewards, cfg:
 
 
 __all__ = ["COLLISION_SLACK_M", "FINE_OFFSET_M", "FORMATION_ACTION_DIM", "MIN_PHASE_GRADIENT", "StepOutcome", "action_dim",
-           "fine_offsets", "formation_actions", "formation_move", "formation_targets", "limit_speed", "offset_range",
+           "commanded_velocity", "fine_offsets", "formation_actions", "formation_move", "formation_targets", "limit_speed", "offset_range",
            "phase_gradient", "slot_metrics", "slot_outcome", "sum_over_uavs", "team_reward", "velocity_move"]
