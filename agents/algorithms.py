@@ -1,5 +1,5 @@
 """The algorithm names, torch-free (the CLI lists them in ``--help`` without importing torch)."""
 
-ALGORITHMS = ("gdmtd3", "td3", "ddpg", "transformer_td3", "sac", "ppo", "dagger")
+ALGORITHMS = ("gdmtd3", "td3", "ddpg", "transformer_td3", "sac", "ppo", "dagger", "apg")
 
 __all__ = ["ALGORITHMS"]

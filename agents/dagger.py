@@ -196,7 +196,7 @@ class DAgger:
                 self._fix_standardisation()
         if self.obs_mean is None:
             return {}
-        self._update_credit += self.cfg.updates_per_step
+        self._update_credit += self._updates_per_step()
         losses = []
         while self._update_credit >= 1.0:
             self._update_credit -= 1.0
@@ -204,6 +204,9 @@ class DAgger:
             if self.last_model_reward is not None:
                 losses[-1]["q_mean"] = self.last_model_reward  # the model's expected team reward of pi
         return mean_metrics(losses) if losses else {}
+
+    def _updates_per_step(self) -> float:
+        return self.cfg.updates_per_step
 
     def _fix_standardisation(self) -> None:
         obs = self.data_obs[:self.size].reshape(-1, self.in_dim)

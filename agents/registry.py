@@ -14,6 +14,7 @@ algorithm's config dataclass plus a few construction arguments:
 * ``sac``: :class:`SACConfig` fields plus ``updates_per_step``.
 * ``ppo``: :class:`PPOConfig` fields.
 * ``dagger``: :class:`agents.dagger.DAggerConfig` fields; needs ``expert``, a callable observations -> actions.
+* ``apg``: :class:`agents.apg.APGConfig` fields; needs ``expert`` and ``model`` (a world model with ``rollout``).
 
 :func:`algorithm_defaults` lists exactly these keys with their defaults.
 """
@@ -25,6 +26,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from agents.base import Agent, OffPolicyAgent
+from agents.apg import APG, APGConfig
 from agents.buffer import ReplayBuffer
 from agents.dagger import DAgger, DAggerConfig
 from agents.ppo import PPO, PPOConfig
@@ -37,7 +39,7 @@ from agents.algorithms import ALGORITHMS  # noqa: E402 - the one list, torch-fre
 
 _CONFIG_CLS: dict[str, type] = {"gdmtd3": TD3Config, "td3": TD3Config, "ddpg": TD3Config,
                                 "transformer_td3": TD3Config, "sac": SACConfig, "ppo": PPOConfig,
-                                "dagger": DAggerConfig}
+                                "dagger": DAggerConfig, "apg": APGConfig}
 _DDPG_FIXED = ("twin", "policy_delay", "target_smoothing")  # make_ddpg sets these; overriding would be ignored
 
 # Non-config keys: name -> (type, default). Defaults mirror the factory signatures.
@@ -65,7 +67,7 @@ def _specs(algo: str) -> dict[str, tuple[Any, Any]]:
     if algo == "ddpg":
         for k in _DDPG_FIXED:
             del specs[k]
-    if algo not in ("ppo", "dagger"):
+    if algo not in ("ppo", "dagger", "apg"):
         specs.update(_OFF_POLICY_EXTRAS)
     specs.update(_EXTRAS.get(algo, {}))
     return specs
@@ -134,7 +136,7 @@ def parse_overrides(algo: str, overrides: Mapping[str, Any] | None) -> tuple[Any
 
 def make_agent(algo: str, obs_dim: int, act_dim: int, seed: int = 0,
                overrides: Mapping[str, Any] | None = None,
-               token_layout: tuple[int, int, int] | None = None, expert: Any = None) -> Agent:
+               token_layout: tuple[int, int, int] | None = None, expert: Any = None, model: Any = None) -> Agent:
     """Construct ``algo`` as an :class:`Agent` for flat ``(obs_dim,)`` observations
     and ``(act_dim,)`` actions in [-1, 1].
 
@@ -150,6 +152,11 @@ def make_agent(algo: str, obs_dim: int, act_dim: int, seed: int = 0,
         if expert is None:
             raise ValueError("dagger needs expert=, a callable observations -> the expert's actions")
         return DAgger(obs_dim, act_dim, expert, cfg, seed=seed)
+    if algo == "apg":
+        if expert is None or model is None:
+            raise ValueError("apg needs expert= (observations -> the expert's actions) and model= (a world model "
+                             "with rollout(policy, states, horizon, discount))")
+        return APG(obs_dim, act_dim, expert, model, cfg, seed=seed)
     if algo == "ppo":
         return PPO(obs_dim, act_dim, cfg, seed=seed)
     if algo == "transformer_td3" and token_layout is None:

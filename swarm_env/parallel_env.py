@@ -23,7 +23,8 @@ from swarm_env.slot import StepOutcome
 class UavSwarmParallelEnv(ParallelEnv):
     """K UAVs ``uav_0 .. uav_{K-1}`` forming a virtual antenna array.
 
-    Action per agent ``Box(-1, 1, (4,), float32)``:
+    Action per agent ``Box(-1, 1, (A,), float32)``, ``A = 4`` in the paper's modes (11 in
+    ``action_mode="formation"``, :func:`swarm_env.slot.formation_targets`):
     - ``action_mode="velocity"`` (default): ``(v_x, v_y, v_z)`` scaled by
       (V_h, V_h, V_v) with the horizontal norm clipped to V_h, then the weight
       ``I = (a_3 + 1) / 2``.  Moves that leave the area are clipped to it and penalised.
@@ -60,6 +61,10 @@ class UavSwarmParallelEnv(ParallelEnv):
         self._obs_space = spaces.Box(-1.0, 1.0, (obs_dim(config.num_uavs, config.observation, config.num_eavesdroppers),), np.float32)
         self._act_space = spaces.Box(-1.0, 1.0, (action_dim(config),), np.float32)
         self.state_space = spaces.Box(-1.0, 1.0, (state_dim(config.num_uavs, config.observation, config.num_eavesdroppers),), np.float32)
+        # The dicts ParallelEnv declares (libraries such as RLlib's PettingZoo wrappers read them from
+        # env.unwrapped): the same objects the methods return.
+        self.observation_spaces = {a: self._obs_space for a in self.possible_agents}
+        self.action_spaces = {a: self._act_space for a in self.possible_agents}
 
     @property
     def last_outcome(self) -> StepOutcome | None:

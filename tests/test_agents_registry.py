@@ -29,6 +29,15 @@ def _expert(obs: np.ndarray) -> np.ndarray:
     return np.tanh(obs.mean(axis=-1, keepdims=True) + np.linspace(-1.0, 1.0, ACT))
 
 
+class _WindowModel:
+    """A stand-in world model for APG's interface (the real one: tests/test_apg.py)."""
+
+    generator = torch.Generator().manual_seed(0)
+
+    def rollout(self, policy, states, horizon, discount=1.0):
+        return -(policy(states) ** 2).mean(-1), None
+
+
 def _step(agent: Agent, rng: np.random.Generator, n: int | None = None,
           terminated=None, truncated=None):  # type: ignore[no-untyped-def]
     shape = (OBS,) if n is None else (n, OBS)
@@ -155,8 +164,10 @@ def test_load_checkpoint_errors_name_the_path(tmp_path) -> None:  # type: ignore
 # ------------------------------------------------------------------ registry
 @pytest.mark.parametrize("algo", ALGORITHMS)
 def test_every_algorithm_constructs_and_acts(algo: str) -> None:
-    overrides = {"ppo": {"rollout_steps": 4}, "dagger": {"capacity": 64}}.get(algo, {"buffer_capacity": 64})
-    agent = make_agent(algo, OBS, ACT, seed=0, overrides=overrides, token_layout=(K, 3, 2), expert=_expert)
+    overrides = {"ppo": {"rollout_steps": 4}, "dagger": {"capacity": 64},
+                 "apg": {"capacity": 64}}.get(algo, {"buffer_capacity": 64})
+    agent = make_agent(algo, OBS, ACT, seed=0, overrides=overrides, token_layout=(K, 3, 2), expert=_expert,
+                       model=_WindowModel() if algo == "apg" else None)
     assert isinstance(agent, Agent)
     rng = np.random.default_rng(0)
     for explore in (True, False):
@@ -224,11 +235,12 @@ def test_registry_errors_name_the_problem() -> None:
 @pytest.mark.parametrize("algo", ALGORITHMS)
 def test_algorithm_defaults_keys_equal_accepted_overrides(algo: str) -> None:
     defaults = algorithm_defaults(algo)
+    extra = {"token_layout": (K, 3, 2), "expert": _expert, "model": _WindowModel() if algo == "apg" else None}
     for key in defaults:  # every listed key is accepted on its own ...
-        make_agent(algo, OBS, ACT, overrides={key: defaults[key]}, token_layout=(K, 3, 2), expert=_expert)
+        make_agent(algo, OBS, ACT, overrides={key: defaults[key]}, **extra)
     with pytest.raises(ValueError, match="unknown"):  # ... and nothing else is
-        make_agent(algo, OBS, ACT, overrides={"not_a_key": 1}, token_layout=(K, 3, 2), expert=_expert)
+        make_agent(algo, OBS, ACT, overrides={"not_a_key": 1}, **extra)
     # The whole dict round-trips (the training CLI saves it as the resolved config).
-    agent = make_agent(algo, OBS, ACT, overrides=defaults, token_layout=(K, 3, 2), expert=_expert)
+    agent = make_agent(algo, OBS, ACT, overrides=defaults, **extra)
     assert isinstance(agent, Agent)
-    assert defaults.get("gamma", 0.90) == 0.90  # DAgger has no discount
+    assert defaults.get("gamma", 0.90) == 0.90  # DAgger has no discount (APG's window discount is its own)

@@ -34,6 +34,20 @@ def test_parallel_seed():
     parallel_seed_test(lambda: parallel_env(**SMALL), num_cycles=60)
 
 
+def test_space_dicts_are_the_space_methods_objects():
+    """ParallelEnv declares observation_spaces / action_spaces; wrappers that read them must get the very
+    objects observation_space(agent) / action_space(agent) return, in every action mode."""
+    for mode in ("velocity", "formation"):
+        env = parallel_env(action_mode=mode, **SMALL)
+        assert set(env.observation_spaces) == set(env.action_spaces) == set(env.possible_agents)
+        for agent in env.possible_agents:
+            assert env.observation_spaces[agent] is env.observation_space(agent)
+            assert env.action_spaces[agent] is env.action_space(agent)
+        assert env.action_space("uav_0").shape == ((11,) if mode == "formation" else (4,))
+        obs, _ = env.reset(seed=3)
+        assert all(env.observation_spaces[a].contains(o) for a, o in obs.items())
+
+
 def test_max_cycles():
     max_cycles_test(swarmcb_v0)
 

@@ -63,3 +63,68 @@ def test_gradient_matches_finite_differences():
 def test_model_needs_the_formation_mode():
     with pytest.raises(ValueError, match="formation"):
         FormationRewardModel(SwarmConfig())
+
+
+def _flown(horizon=6, seed=7_600):
+    """The env flown by the demonstrator: (states (horizon + 1, S), eavesdropper positions (horizon, 3) m at
+    each slot's pay time, positions after each slot (horizon, K, 3) m, team rewards (horizon,))."""
+    env, demo = FlatSwarmEnv(CFG), EndfireDemonstrator(CFG)
+    s, _ = env.reset(seed=seed)
+    states, eves, trail, rewards = [s], [], [], []
+    for _ in range(horizon):
+        s, r, *_ = env.step(demo.act_on_states(s[None])[0])
+        positions, _, eve = env.joint_state()
+        states.append(s), eves.append(eve), trail.append(positions), rewards.append(r)
+    return np.array(states), np.array(eves), np.array(trail), np.array(rewards)
+
+
+def test_encode_is_the_simulators_phase_state():
+    model = FormationRewardModel(CFG)
+    env = FlatSwarmEnv(CFG)
+    s, _ = env.reset(seed=7_700)
+    s, *_ = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    previous = env.joint_state()[2]
+    s, *_ = env.step(EndfireDemonstrator(CFG).act_on_states(s[None])[0])
+    positions, weights, eve = env.joint_state()
+    t = lambda x: torch.tensor(np.asarray(x, dtype=np.float64))[None]  # noqa: E731
+    np.testing.assert_allclose(model.encode(t(positions), t(weights), t(eve), t(previous))[0].numpy(), s, atol=1e-6)
+
+
+def test_rollout_flies_the_env_slots():
+    """Fed the env's own eavesdropper path, the window is the env's episode: the same positions (to the
+    float32 state's micrometres) and the same team rewards (softplus at beta 200, no collisions here)."""
+    horizon = 6
+    states, eves, trail, rewards = _flown(horizon)
+    demo = EndfireDemonstrator(CFG)
+    policy = lambda s: torch.as_tensor(demo.act_on_states(s.detach().numpy()))  # noqa: E731
+    model = FormationRewardModel(CFG, beta=200.0)
+    value, positions = model.rollout(policy, torch.tensor(states[:1]), horizon, eve_path=torch.tensor(eves[None]))
+    np.testing.assert_allclose(positions[0].numpy(), trail, atol=2e-4)
+    assert float(value) == pytest.approx(rewards.mean(), abs=0.02)
+
+
+def test_rollout_gradient_is_the_total_derivative_through_the_states():
+    """A policy with linear feedback on the state: the window's autograd gradient matches finite differences,
+    so the gradient flows through each next state the twin encodes, not only each slot's own action."""
+    states, *_ = _flown(1)
+    model = FormationRewardModel(CFG)
+    s0 = torch.tensor(states[:1])
+    a0 = torch.as_tensor(EndfireDemonstrator(CFG).act_on_states(states[:1]), dtype=torch.float64)
+    path = model.eve_paths(s0, 3)
+    value = lambda w: model.rollout(lambda s: a0 + s.to(torch.float64) @ w, s0, 3, eve_path=path)[0].sum()  # noqa: E731
+    w = torch.zeros(states.shape[1], a0.shape[1], dtype=torch.float64, requires_grad=True)
+    grad = torch.autograd.grad(value(w), w)[0]
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        i, j = int(rng.integers(w.shape[0])), int(rng.integers(w.shape[1]))
+        h = torch.zeros_like(w)
+        h[i, j] = 1e-5
+        fd = (float(value(h)) - float(value(-h))) / 2e-5
+        assert float(grad[i, j]) == pytest.approx(fd, rel=2e-3, abs=2e-3)
+
+
+def test_rollout_rejects_a_bad_horizon_and_the_paper_observation():
+    with pytest.raises(ValueError, match="horizon"):
+        FormationRewardModel(CFG).rollout(lambda s: s, torch.zeros(1, 36), 0)
+    with pytest.raises(ValueError, match="observation"):
+        FormationRewardModel(SwarmConfig(action_mode="formation")).rollout(lambda s: s, torch.zeros(1, 26), 2)

@@ -60,6 +60,9 @@ class TrainConfig:
     env: overrides of SwarmConfig fields.  agent: overrides of hyper-parameters.
     demonstrator: keyword arguments of :class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`, what
         ``--algo dagger`` imitates (``pattern``, ``spacing``, ``spacing_margin``, ``margin``, ``altitude``).
+    init_from: a run folder whose agent checkpoint initialises this run's agent before its first episode
+        (networks, optimiser, counters and, where saved, the stored data): fine-tuning, for example
+        ``--algo apg`` from a ``--algo dagger`` run.  The two agents must have the same state layout.
     """
 
     algo: str = "gdmtd3"
@@ -78,6 +81,7 @@ class TrainConfig:
     env: dict[str, Any] = field(default_factory=dict)
     agent: dict[str, Any] = field(default_factory=dict)
     demonstrator: dict[str, Any] = field(default_factory=dict)
+    init_from: str | None = None
 
     def __post_init__(self) -> None:
         from agents.registry import ALGORITHMS
@@ -113,11 +117,17 @@ class TrainConfig:
         if not isinstance(self.save_buffer, bool):
             raise ConfigError(f"save_buffer must be true or false, got {self.save_buffer!r}")
         swarm = self.swarm_config()  # validates the env table now, not mid-run
-        if self.algo == "dagger" and swarm.action_mode != "formation":
-            raise ConfigError(f"--algo dagger imitates the end-fire demonstrator, whose actions are the formation "
+        if self.algo == "apg" and (self.setting != "flat" or swarm.observation != "phase"):
+            raise ConfigError(f"--algo apg flies its windows from the flat phase state: it needs --setting flat and "
+                              f"env.observation='phase' (got {self.setting!r}, {swarm.observation!r})")
+        if self.algo in ("dagger", "apg") and swarm.action_mode != "formation":
+            raise ConfigError(f"--algo {self.algo} imitates the end-fire demonstrator, whose actions are the formation "
                               f"mode's: set env.action_mode='formation' (got {swarm.action_mode!r})")
+        if self.init_from is not None:
+            if not isinstance(self.init_from, str) or not (Path(self.init_from) / "checkpoint.pt").exists():
+                raise ConfigError(f"init_from must be a run folder holding checkpoint.pt, got {self.init_from!r}")
         if self.demonstrator:
-            if self.algo != "dagger":
+            if self.algo not in ("dagger", "apg"):
                 raise ConfigError(f"demonstrator options {sorted(self.demonstrator)} are for --algo dagger, "
                                   f"not {self.algo!r}")
             self.make_demonstrator()

@@ -127,7 +127,7 @@ def collect_episodes(env, agent, seeds: list[int]) -> tuple[dict[str, np.ndarray
 def build_agent(cfg: TrainConfig, env):
     """The agent for ``cfg`` on ``env``'s spaces (errors are ConfigErrors)."""
     try:
-        if cfg.algo == "dagger":
+        if cfg.algo in ("dagger", "apg"):
             return _dagger(cfg, env)
         if cfg.setting != "flat":
             return make_multi_agent(
@@ -151,8 +151,16 @@ def _dagger(cfg: TrainConfig, env):
     from agents.dagger import DAgger
     from agents.registry import parse_overrides
 
-    agent_cfg, _ = parse_overrides("dagger", cfg.agent)
+    agent_cfg, _ = parse_overrides(cfg.algo, cfg.agent)
     demonstrator = cfg.make_demonstrator()
+    if cfg.algo == "apg":
+        from agents.apg import APG
+        from swarm_env.reward_model import FormationRewardModel
+
+        obs_space = getattr(env, "single_observation_space", env.observation_space)
+        act_space = getattr(env, "single_action_space", env.action_space)
+        return APG(obs_space.shape[0], act_space.shape[0], demonstrator.act_on_states,
+                   FormationRewardModel(cfg.swarm_config(), seed=cfg.seed), agent_cfg, seed=cfg.seed)
     if cfg.setting == "flat":
         obs_space = getattr(env, "single_observation_space", env.observation_space)
         act_space = getattr(env, "single_action_space", env.action_space)
@@ -249,6 +257,12 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     log = CsvLog(run_dir / "progress.csv", PROGRESS_COLUMNS)
     eval_log = CsvLog(run_dir / "eval.csv", EVAL_COLUMNS)
     start, wall_offset = 0, 0.0
+    if cfg.init_from is not None and not (resume and (run_dir / CHECKPOINT).exists()):
+        try:
+            load_agent_checkpoint(agent, Path(cfg.init_from) / CHECKPOINT, swarm.num_uavs)
+        except (KeyError, RuntimeError) as exc:
+            raise ConfigError(f"init_from {cfg.init_from}: its agent state does not fit --algo {cfg.algo} "
+                              f"({type(exc).__name__}: {exc})") from exc
     if resume and (run_dir / CHECKPOINT).exists():
         ck = load_agent_checkpoint(agent, run_dir / CHECKPOINT, swarm.num_uavs)
         start, wall_offset = int(ck["episode"]), float(ck["wall_time_s"])
