@@ -200,7 +200,7 @@ def table(results: dict) -> str:
         f"B={n}: {lp[f'num_envs={n}_utd=1_env_steps_per_s']:,.0f} env-steps/s & "
         f"{lp[f'num_envs={n}_utd=1_updates_per_s']:,.0f} upd/s (UTD 1), "
         f"{lp[f'num_envs={n}_utd=0.125_env_steps_per_s']:,.0f} & {lp[f'num_envs={n}_utd=0.125_updates_per_s']:,.0f} (UTD 1/8)"
-        for n in (1, 8, 32))
+        for n in (1, 8, 32) if f"num_envs={n}_utd=1_env_steps_per_s" in lp)
     rows = [
         ("gain", f"closed form {g['closed_form_single_us']:.1f} us single, {g['closed_form_batched_us_per_swarm']:.2f} "
                  f"us/swarm batched (1024); 180x360 grid {g['grid_180x360_us'] / 1e3:.1f} ms ({g['speedup_single']:.0f}x); "

@@ -77,7 +77,7 @@ def bench_loop(quick: bool) -> dict:
 
 def bench_collection(quick: bool) -> dict:
     out = {}
-    for num_envs in (1, 8, 32):
+    for num_envs in ((1, 8) if quick else (1, 8, 32)):  # B = 32 at UTD 1 is 6,400 updates: not a smoke run
         for ratio in (1.0, 0.125):
             episodes = num_envs * (2 if num_envs == 1 or quick else 1) + num_envs
             with tempfile.TemporaryDirectory() as tmp:

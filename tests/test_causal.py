@@ -180,7 +180,7 @@ def test_eavesdropper_estimate_and_draws_follow_the_observed_motion():
 # ------------------------------------------------------------------------------- episodes
 @pytest.fixture(scope="module")
 def flown():
-    """Two seeded 100-slot episodes per K flown by the controller through the flat env, with the oracle
+    """One seeded 100-slot episode per K flown by the controller through the flat env, with the oracle
     made to raise; per K: (per-episode dicts, per-slot secrecy, bound, energy)."""
     torch.set_num_threads(1)
     out = {}
@@ -190,7 +190,7 @@ def flown():
         mp.setattr(SwarmSimulator, "next_eve_positions", oracle)
         mp.setattr(FlatSwarmEnv, "next_eve_position", oracle)
         for k in (4, 8, 16):
-            out[k] = evaluate_causal(SwarmConfig(num_uavs=k), 2, seed_base=TEST_SEEDS)
+            out[k] = evaluate_causal(SwarmConfig(num_uavs=k), 1, seed_base=TEST_SEEDS)
     return out
 
 

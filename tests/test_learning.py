@@ -11,7 +11,7 @@ import pytest
 
 from swarm_env import FlatSwarmEnv
 from train.config import TrainConfig
-from train.evaluate import evaluate, evaluate_baselines, summarise
+from train.evaluate import evaluate, evaluate_deployment, summarise
 from train.loop import build_agent, load_agent_checkpoint, train
 
 ENV = {"num_uavs": 2, "episode_length": 25}
@@ -19,7 +19,7 @@ ENV = {"num_uavs": 2, "episode_length": 25}
 
 @pytest.fixture(scope="module")
 def random_strategy():
-    return evaluate_baselines(TrainConfig(env=ENV).swarm_config(), 20)["random"]
+    return evaluate_deployment("random", TrainConfig(env=ENV).swarm_config(), 20)  # only the row compared
 
 
 @pytest.mark.parametrize("algo", ["td3", "gdmtd3"])

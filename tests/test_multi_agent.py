@@ -7,7 +7,7 @@ import torch
 from agents.multi_agent import CTDETD3, IndependentTD3, make_multi_agent
 from swarm_env import SwarmArrayEnv, SwarmConfig
 from train.config import TrainConfig
-from train.evaluate import evaluate, evaluate_baselines, summarise
+from train.evaluate import evaluate, evaluate_deployment, summarise
 from train.loop import build_agent, load_agent_checkpoint, make_env, train
 
 SMALL = {"learning_starts": 8, "batch_size": 8}
@@ -115,7 +115,7 @@ ENV = {"num_uavs": 2, "episode_length": 25}
 
 @pytest.fixture(scope="module")
 def random_strategy():
-    return evaluate_baselines(TrainConfig(env=ENV).swarm_config(), 20)["random"]
+    return evaluate_deployment("random", TrainConfig(env=ENV).swarm_config(), 20)  # only the row compared
 
 
 @pytest.mark.parametrize("setting, algo", [("ctde", "gdmtd3"), ("independent", "td3")])

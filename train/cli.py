@@ -188,7 +188,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from train.main_job import run_main_job
 
     run_main_job(Path(args.out), episodes=args.episodes, seed=args.seed, eval_episodes=args.eval_episodes,
-                 progress=not args.no_progress, torch_threads=args.torch_threads)
+                 progress=not args.no_progress, torch_threads=args.torch_threads, jobs=args.jobs)
     return 0
 
 
@@ -243,12 +243,14 @@ def build_parser() -> argparse.ArgumentParser:
                                    "the causal ceiling and the oracle")
     p.add_argument("--out", default="results/main", help="folder for the runs and results (default results/main)")
     p.add_argument("--episodes", type=_count(1), default=None,
-                   help="training episodes of the paper's GDMTD3 (default: the main-job budget, 400)")
+                   help="training episodes of the paper's GDMTD3 (default: the main-job budget, 100)")
     p.add_argument("--seed", type=_count(0), default=0, help="training seed of both runs (default 0)")
     p.add_argument("--eval-episodes", type=_count(1), default=20,
                    help="seeded evaluation episodes of every policy (default 20)")
     p.add_argument("--torch-threads", type=_count(1), default=None,
                    help="intra-op torch threads for training (default: the training config's, 1)")
+    p.add_argument("--jobs", type=_count(1), default=2,
+                   help="train the two learners at once in this many processes (default 2; 1: one after the other)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_run)
     return parser

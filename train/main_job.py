@@ -35,10 +35,13 @@ from train.evaluate import (POLICY_LABELS, evaluate, evaluate_baselines, evaluat
                             format_table, summarise)
 from train.logs import atomic_write_text, write_json
 from train.loop import load_trained, train
+from train.runner import RunSpec, run_all
 from train.plots import figure, plot_comparison, read_progress, smooth
 
-MAIN_JOB_EPISODES = 400
-"""Training episodes of the paper's GDMTD3 in the main job (about 7 minutes on the 2-core machine)."""
+MAIN_JOB_EPISODES = 100
+"""Training episodes of the paper's GDMTD3 in the main job (90 of them learning, after 1,000 warm-up steps): what
+fits ``make run``'s 20 minutes on the 2-core machine beside the recipe; its secrecy rate does not move with
+more (400 episodes: 0.921 bps/Hz; 1500: within the episode noise, README "Results")."""
 RECIPE_EPISODES = 200
 """Training episodes of the recipe in the main job (100 updates each, ~3 min)."""
 PAPER, RECIPE = "GDMTD3 (paper)", "DAgger, formation mode"
@@ -77,13 +80,14 @@ def _train_time(run_dir: Path) -> float:
 def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_episodes: int = 20,
                  progress: bool = True, optimizer_episodes: int = 2, optimizer_args: dict | None = None,
                  torch_threads: int | None = None, recipe_episodes: int | None = None,
-                 weight_iterations: int = 200) -> Path:
+                 weight_iterations: int = 200, jobs: int = 2) -> Path:
     """Train (or resume) both learners, evaluate, write the files listed in the module docstring; returns ``out``.
 
     episodes / recipe_episodes: training episodes of the paper's GDMTD3 / the recipe (defaults
     :data:`MAIN_JOB_EPISODES`, :data:`RECIPE_EPISODES`).  optimizer_episodes: evaluation episodes of the
     per-step optimiser (about 10 s each at K = 8).  weight_iterations: the strong deployments' per-slot
-    weight optimisation steps.
+    weight optimisation steps.  jobs: with 2 (the default) the two learners train at once, one process and one
+    torch thread each (the numbers of a run do not depend on it); 1 trains them one after the other here.
     """
     if not 0 <= optimizer_episodes <= eval_episodes:
         raise ValueError(f"optimizer_episodes must be in [0, eval_episodes={eval_episodes}], got {optimizer_episodes}")
@@ -91,10 +95,20 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
     runs = {PAPER: (main_job_config(episodes or MAIN_JOB_EPISODES, seed, torch_threads), out / "gdmtd3"),
             RECIPE: (recipe_config(recipe_episodes or RECIPE_EPISODES, seed, torch_threads),
                      out / "recipe")}
-    for name, (cfg, run_dir) in runs.items():
-        resume = (run_dir / "config.json").exists()
-        print(f"training {name} for {cfg.episodes} episodes into {run_dir}" + (" (resuming)" if resume else ""))
-        train(cfg, run_dir, resume=resume, progress=progress)
+    if jobs > 1:
+        # One process per learner, one torch thread each: the two runs share nothing but the cores, and each
+        # gives the numbers it gives alone (seeded; tests/test_main_job.py checks resume against straight).
+        print("training " + " and ".join(f"{name} for {cfg.episodes} episodes into {run_dir}"
+                                         for name, (cfg, run_dir) in runs.items()) + f", {jobs} processes")
+        specs = [RunSpec(name, cfg.to_dict(), str(run_dir)) for name, (cfg, run_dir) in runs.items()]
+        for result in run_all(specs, jobs=jobs, progress=progress):
+            if result.status == "failed":
+                raise RuntimeError(f"training {result.name} into {result.run_dir} failed: {result.error}")
+    else:
+        for name, (cfg, run_dir) in runs.items():
+            resume = (run_dir / "config.json").exists()
+            print(f"training {name} for {cfg.episodes} episodes into {run_dir}" + (" (resuming)" if resume else ""))
+            train(cfg, run_dir, resume=resume, progress=progress)
     train_times = {name: _train_time(run_dir) for name, (_, run_dir) in runs.items()}
 
     swarm = runs[PAPER][0].swarm_config()
