@@ -10,7 +10,9 @@ at the Gauss-Markov mean speed, so the gradient favours nulls that survive any s
 
 The model is the env's slot up to three smooth stand-ins: ``R_SE = [R_bs - R_eve]^+`` is a softplus
 (sharpness ``beta``), the collision count a hinge ``10 r_P (D_min + 1 cm - d)^+ / D_min`` per pair, and the
-out-of-area flag is left out (the formation mode's rigid shift keeps the UAVs inside).
+out-of-area flag (a commanded position outside the area, which the rigid shift then moves back) a ramp to the
+full penalty over :data:`OUT_OF_AREA_RAMP_M` of excursion.  (Without that term the first APG runs learned to
+command formations past the edge: 7-8 out-of-area events per episode against the clone's 1.4.)
 """
 
 from __future__ import annotations
@@ -23,6 +25,11 @@ import torch
 from swarm_env import torch_physics
 from swarm_env.config import SwarmConfig
 from swarm_env.slot import FORMATION_ACTION_DIM, team_reward
+
+
+# m: the out-of-area stand-in ramps from 0 to the env's full penalty over this much excursion of a commanded
+# position (the env's flag is a step at 0; a ramp gives the gradient that pulls the formation back inside).
+OUT_OF_AREA_RAMP_M = 0.05
 
 
 class FormationRewardModel:
@@ -73,13 +80,14 @@ class FormationRewardModel:
         """``(N,)``: the smooth team reward of ``actions (N, 11K)`` from ``positions (N, K, 3)`` m with the
         eavesdropper seen at ``eve (N, 3)`` m, averaged over her positions ``eves (N, M, 3)`` m at pay time."""
         a = actions.to(torch.float64).reshape(-1, self.cfg.num_uavs, FORMATION_ACTION_DIM)
-        new = torch_physics.formation_move(positions, a, eve, self.cfg)
-        return self.slot_reward(positions, new, (a[..., -1] + 1.0) * 0.5, eves)
+        new, outside = torch_physics.formation_move(positions, a, eve, self.cfg, excursion=True)
+        return self.slot_reward(positions, new, (a[..., -1] + 1.0) * 0.5, eves, outside)
 
     def slot_reward(self, positions: torch.Tensor, new: torch.Tensor, weights: torch.Tensor,
-                    eves: torch.Tensor) -> torch.Tensor:
+                    eves: torch.Tensor, outside: torch.Tensor | None = None) -> torch.Tensor:
         """``(N,)``: the smooth team reward of the move ``positions -> new (N, K, 3)`` m with excitation
-        ``weights (N, K)``, averaged over the eavesdropper's positions ``eves (N, M, 3)`` m at pay time."""
+        ``weights (N, K)``, averaged over the eavesdropper's positions ``eves (N, M, 3)`` m at pay time;
+        ``outside (N, K)`` m: how far each commanded position lay outside the area (None: nowhere)."""
         cfg, k = self.cfg, self.cfg.num_uavs
         r_bs, r_eve = torch_physics.rates(new.unsqueeze(1), weights.unsqueeze(1), eves, cfg)  # (N, M)
         secrecy = torch.nn.functional.softplus(r_bs - r_eve, beta=self.beta).mean(-1)
@@ -89,6 +97,8 @@ class FormationRewardModel:
         off = ~torch.eye(k, dtype=torch.bool)
         close = (torch.relu(cfg.min_separation + 0.01 - dist) * off).sum(-1) / max(cfg.min_separation, 1e-9)
         uav_terms = -cfg.energy_weight * energy / cfg.energy_scale - 10.0 * cfg.collision_penalty * close
+        if outside is not None:
+            uav_terms = uav_terms - cfg.out_of_area_penalty * torch.clamp(outside / OUT_OF_AREA_RAMP_M, max=1.0)
         return team_reward(secrecy, uav_terms, cfg)
 
     # ------------------------------------------------------------ multi-slot windows (phase observation)
@@ -150,10 +160,10 @@ class FormationRewardModel:
         state = states.to(torch.float32)
         for t in range(horizon):
             a = torch.clamp(policy(state), -1.0, 1.0).to(torch.float64).reshape(-1, k, FORMATION_ACTION_DIM)
-            new = torch_physics.formation_move(positions, a, eve, self.cfg)
+            new, outside = torch_physics.formation_move(positions, a, eve, self.cfg, excursion=True)
             weights = (a[..., -1] + 1.0) * 0.5
             nxt = eve_path[:, t]
-            total = total + discount ** t * self.slot_reward(positions, new, weights, nxt.unsqueeze(1))
+            total = total + discount ** t * self.slot_reward(positions, new, weights, nxt.unsqueeze(1), outside)
             norm += discount ** t
             state = self.encode(new, weights, nxt, eve).to(torch.float32)
             positions, eve = new, nxt

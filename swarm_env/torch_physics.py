@@ -34,12 +34,15 @@ def velocity_move(positions: torch.Tensor, actions: torch.Tensor, cfg) -> tuple[
     return new, outside
 
 
-def formation_move(positions: torch.Tensor, actions: torch.Tensor, observed_eve: torch.Tensor, cfg) -> torch.Tensor:
+def formation_move(positions: torch.Tensor, actions: torch.Tensor, observed_eve: torch.Tensor, cfg,
+                   excursion: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
     """The formation-mode move of :func:`swarm_env.slot.formation_move`, differentiable (the coarse snap is a
     switch, not a gradient path): ``positions (..., K, 3)``
     m, ``actions (..., K, 11)``, ``observed_eve (..., 3)`` m -> new positions ``(..., K, 3)`` m (the rigid shift
     back inside the area and the speed limits as in numpy; a formation wider than the area is clipped).
-    Away from the phase wrap (``|phi - psi - theta| < pi``) and the limits it is smooth in every channel."""
+    Away from the phase wrap (``|phi - psi - theta| < pi``) and the limits it is smooth in every channel.
+    ``excursion=True`` also returns ``(..., K)`` m by which each commanded position lay outside the area (what
+    the env flags as out-of-area, :func:`swarm_env.slot.formation_move`), the hinge a model penalises."""
     dt = actions.dtype
     scale = torch.tensor([cfg.max_speed_horizontal, cfg.max_speed_horizontal, cfg.max_speed_vertical], dtype=dt)
     velocity = actions[..., :3].mean(dim=-2) * scale
@@ -66,6 +69,7 @@ def formation_move(positions: torch.Tensor, actions: torch.Tensor, observed_eve:
     shift = shift - shift.mean(dim=-1, keepdim=True)
     g_unit = g / torch.clamp(g_norm, min=1e-12).unsqueeze(-1)
     target = centre.unsqueeze(-2) + offsets + shift.unsqueeze(-1) * g_unit.unsqueeze(-2)
+    outside = (torch.relu(low - target) + torch.relu(target - high)).sum(-1)
     lo, hi = target.amin(dim=-2, keepdim=True), target.amax(dim=-2, keepdim=True)
     target = target + torch.relu(low - lo) - torch.relu(hi - high)
     target = torch.maximum(torch.minimum(target, high), low)
@@ -75,7 +79,7 @@ def formation_move(positions: torch.Tensor, actions: torch.Tensor, observed_eve:
     vertical = cfg.max_speed_vertical * cfg.slot_duration
     move = torch.cat([move[..., :2] * torch.clamp(reach / norm, max=1.0),
                       torch.clamp(move[..., 2:], -vertical, vertical)], dim=-1)
-    return positions + move
+    return (positions + move, outside) if excursion else positions + move
 
 
 def _unit(v: torch.Tensor) -> torch.Tensor:

@@ -128,3 +128,28 @@ def test_rollout_rejects_a_bad_horizon_and_the_paper_observation():
         FormationRewardModel(CFG).rollout(lambda s: s, torch.zeros(1, 36), 0)
     with pytest.raises(ValueError, match="observation"):
         FormationRewardModel(SwarmConfig(action_mode="formation")).rollout(lambda s: s, torch.zeros(1, 26), 2)
+
+
+def test_out_of_area_stand_in_flags_what_the_env_flags():
+    """The twin's excursion is positive exactly where the env's formation move flags a UAV out of the area,
+    and the model pays the env's penalty for it once the excursion passes the ramp."""
+    from swarm_env import slot, torch_physics
+
+    states, actions = _states(4)
+    model = FormationRewardModel(CFG)
+    positions, eve = model.decode(torch.tensor(states))
+    rng = np.random.default_rng(3)
+    a = np.clip(actions + rng.normal(0.0, 0.5, actions.shape), -1, 1).reshape(len(states), CFG.num_uavs, 11)
+    a[..., 3:6] = rng.uniform(-1, 1, a[..., 3:6].shape)  # coarse offsets anywhere: some past the edge
+    _, excursion = torch_physics.formation_move(positions, torch.tensor(a), eve, CFG, excursion=True)
+    _, outside = slot.formation_move(positions.numpy(), a, eve.numpy(), CFG)
+    assert outside.any() and not outside.all()
+    np.testing.assert_array_equal(excursion.numpy() > 1e-9, outside)
+    far = excursion.numpy() > 0.05
+    inside = torch.zeros_like(excursion)
+    eves = model.eve_draws(eve)
+    new = torch_physics.formation_move(positions, torch.tensor(a), eve, CFG)
+    weights = torch.tensor((a[..., -1] + 1) / 2)
+    gap = (model.slot_reward(positions, new, weights, eves, inside) - model.slot_reward(positions, new, weights, eves, excursion))
+    np.testing.assert_allclose(gap.numpy(), CFG.out_of_area_penalty * far.sum(-1)
+                               + CFG.out_of_area_penalty * np.where(far, 0, excursion.numpy() / 0.05).sum(-1), rtol=1e-9)
