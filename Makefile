@@ -12,13 +12,13 @@ STAMP_GYM122 := $(VENV_GYM122)/.installed
 CORE_TESTS := tests/test_env_api.py tests/test_env_behaviour.py tests/test_vector.py tests/test_autoreset_modes.py \
 	tests/test_core_views.py tests/test_torchrl.py tests/test_sb3.py tests/test_config.py tests/test_realism.py
 
-.PHONY: run test clean
+.PHONY: run test lint docs clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e '.[dev,ray]'
+	$(PY) -m pip install --quiet -e '.[dev,ray,docs]'
 	touch $(STAMP)
 
 $(STAMP_GYM122): pyproject.toml
@@ -31,9 +31,20 @@ $(STAMP_GYM122): pyproject.toml
 run: $(STAMP)
 	MPLBACKEND=Agg $(VENV)/bin/swarmcb run --out results/main
 
-test: $(STAMP) $(STAMP_GYM122)
-	MPLBACKEND=Agg $(PY) -m pytest -q
+# Lint (ruff check and format --check, configured in pyproject.toml), the docs build, then the suite.
+# The suite in two worker processes (pytest-xdist; one file per worker at a time, so module fixtures run once).
+test: lint docs $(STAMP_GYM122)
+	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 --dist loadfile
 	MPLBACKEND=Agg $(VENV_GYM122)/bin/python -m pytest -q -p no:cacheprovider $(CORE_TESTS)
 
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+# The documentation site into site/; -W -n: a warning (a broken reference, a page outside the toctree) fails it.
+docs: $(STAMP)
+	rm -rf site
+	MPLBACKEND=Agg $(VENV)/bin/sphinx-build -q -W -n --keep-going -b html docs site
+
 clean:
-	rm -rf $(VENV) $(VENV_GYM122) results .pytest_cache .hypothesis
+	rm -rf $(VENV) $(VENV_GYM122) results .pytest_cache .hypothesis site

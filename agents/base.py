@@ -22,9 +22,9 @@ from agents.checkpoint import atomic_save, load_checkpoint
 __all__ = ["Agent", "Learner", "MeanMetrics", "OffPolicyAgent", "UPDATE_METRICS", "UpdateSchedule",
            "evaluation_seed", "mean_metrics"]
 
-# Every metric name a learner's update may report, one name per quantity across
-# algorithms, so the training log has one fixed column set (train.loop writes
-# these columns; a learner reporting another key still reaches TensorBoard).
+#: Every metric name a learner's update may report, one name per quantity across
+#: algorithms, so the training log has one fixed column set (train.loop writes
+#: these columns; a learner reporting another key still reaches TensorBoard).
 UPDATE_METRICS = (
     "critic_loss",    # TD loss of the critics (TD3 family, SAC; summed over the twin critics)
     "q_mean",         # mean online Q1 of the batch's (state, action) pairs

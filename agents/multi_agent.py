@@ -40,7 +40,8 @@ from agents.networks import TwinCritic
 from agents.td3 import (TD3, TD3Config, _adam, _takes_generator, critic_step, normalised_q_loss, smoothed_target_action,
                         td_target)
 
-ActorFactory = Callable[[int, int], nn.Module]  # (in_dim, act_dim) -> actor module
+#: ``(in_dim, act_dim) -> actor module``: how a multi-agent learner builds each actor.
+ActorFactory = Callable[[int, int], nn.Module]
 
 
 class SwarmActors(nn.Module):

@@ -43,7 +43,7 @@ def mish(x: torch.Tensor) -> torch.Tensor:
     both slower with gradients (~470 us / ~340 us; a Function with the
     derivative saved in forward still lost once inside the actor's graph).
     Without gradients (target actor, acting) and on large inputs, the rational
-    form (:func:`_mish_rational`) is faster, 48 vs 76 us at 128x256; there the
+    form (``_mish_rational``) is faster, 48 vs 76 us at 128x256; there the
     two agree to ~2.5e-7 relative, so the no-grad path takes it. See
     benchmarks/profile_update.py.
     """

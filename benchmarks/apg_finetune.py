@@ -8,8 +8,9 @@ continued for as many episodes.  Every policy is evaluated deterministically on 
 validation episodes (seeds :data:`VALIDATION_SEED_BASE` + i: neither training nor evaluation seeds) beside
 LAA on the same episodes.
 
-Run: ``python benchmarks/apg_finetune.py [--dagger-run DIR] [--episodes 40] [--eval-episodes 10]
-[--out runs/apg] [--arms NAME ...]``.
+Run: ``python benchmarks/apg_finetune.py [--dagger-run DIR] [--episodes 60] [--eval-episodes 10]
+[--out runs/apg] [--arms NAME ...]`` (about 5 min per arm and for the control at 60 episodes; a
+window update costs ~2 orders of magnitude more than an imitation update, so APG updates once per 3.3 env steps).
 """
 
 from __future__ import annotations
@@ -30,7 +31,6 @@ ARMS: dict[str, dict] = {  # name -> APG overrides
     "APG, lr 1e-5, bc 1": {"apg_lr": 1e-5, "bc_weight": 1.0},
     "APG, lr 1e-4, bc 1": {"apg_lr": 1e-4, "bc_weight": 1.0},
     "APG, lr 1e-4, bc 0.1": {"apg_lr": 1e-4, "bc_weight": 0.1},
-    "APG, lr 1e-4, bc 0": {"apg_lr": 1e-4, "bc_weight": 0.0},
 }
 
 
@@ -46,7 +46,7 @@ def _row(name: str, run: Path, laa: float, eval_episodes: int) -> str:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--dagger-run", default=None, help="a finished recipe run to start from (default: train one)")
-    p.add_argument("--episodes", type=int, default=40)
+    p.add_argument("--episodes", type=int, default=60)
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--out", default="runs/apg")
     p.add_argument("--arms", nargs="+", choices=sorted(ARMS), default=None)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import torch
 
-from swarm_env.controllers.causal import evaluate_causal
+from swarm_env.evaluation import evaluate_causal
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from swarm_env.controllers.strong import StrongDeployment
 from train.evaluate import evaluate, evaluate_controller, evaluate_deployment, summarise

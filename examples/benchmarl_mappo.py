@@ -1,4 +1,7 @@
-"""BenchMARL MAPPO on the multi-agent SwarmCB env (``swarm_env.benchmarl_task``).
+"""BenchMARL MAPPO on the multi-agent SwarmCB env (``swarm_env.clients.benchmarl``).
+
+One self-contained script to copy: its boilerplate (arguments, seeding, the evaluation loop) is repeated in
+every example on purpose.
 
 A BenchMARL ``Experiment`` trains MAPPO (``MappoConfig``: one shared Tanh-Normal MLP policy for every
 UAV, a centralised MLP critic on the global state) on ``SwarmCBTask.SWARMCB`` (K = 4 UAVs, the paper's
@@ -17,8 +20,8 @@ Run:     python examples/benchmarl_mappo.py --frames 10000 --seed 0
 Time:    about 130 s on this 2-core machine (CPU torch 2.13.0, other work beside it) for the default
          10_000 frames (100 episodes of 100 slots in 5 iterations: 90 s) plus ~10 s of imports and 10
          evaluation episodes; it printed 0.256 bps/Hz.  ``--frames 2000 --frames-per-batch 1000
-         --eval-episodes 1`` takes about 40 s.  For reference, on the same evaluation episodes hovering with
-         every weight at 0.5 (all-zero actions) scores 0.676 bps/Hz and uniformly random actions 0.483: a
+         --eval-episodes 1`` takes about 40 s.  The result line also prints, on the same evaluation episodes,
+         all-zero actions (hover, every weight 0.5) and uniformly random actions: a
          budget this small does not learn (30_000 frames in batches of 6_000, 7 minutes here, gave 0.130).
 """
 
@@ -32,7 +35,9 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from benchmarl.algorithms import MappoConfig
 from benchmarl.experiment import Experiment, ExperimentConfig
 from benchmarl.models.mlp import MlpConfig
-from swarm_env.benchmarl_task import SwarmCBTask
+from swarm_env import SwarmConfig
+from swarm_env.evaluation import baseline_secrecy
+from swarm_env.clients.benchmarl import SwarmCBTask
 
 EVAL_SEED_BASE = 4_000_000_000
 torch.set_num_threads(1)  # the networks are small: more threads only contend on a small CPU
@@ -96,8 +101,11 @@ def main() -> None:
         print(f"trained {experiment.total_frames} frames in {experiment.n_iters_performed} iterations "
               f"in {time.time() - start:.0f} s", flush=True)
         rate, seeds = evaluate(experiment, args.eval_episodes)
+    # The same episodes without learning: what every learned figure is read against.
+    base = baseline_secrecy(SwarmConfig(num_uavs=args.num_uavs, episode_length=args.episode_length), seeds)
     print(f"evaluated secrecy rate: {rate:.3f} bps/Hz per slot over {len(seeds)} episodes "
-          f"(seeds {seeds[0]}..{seeds[-1]})")
+          f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
+          f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,8 @@
 """CleanRL-style single-file TD3 on the natively batched SwarmCB vector env (the whole swarm as one agent).
 
+One self-contained script to copy: its boilerplate (arguments, seeding, the evaluation loop) is repeated in
+every example on purpose.
+
 ``swarm_env.vector.SwarmVectorEnv(num_envs=8, num_uavs=4)`` is a ``gymnasium.vector.VectorEnv`` of 8
 flat envs stepped as one batch (observation the state s = (q, q_E^xy), action every UAV's
 (v_x, v_y, v_z, weight) concatenated, reward the team reward of eq. (20)).  Everything else is in
@@ -23,8 +26,8 @@ Time:  the default 40_000 steps (9_000 gradient steps) took 80 s wall (66 s CPU)
        machine with other work beside it (load ~3-4), 199 s at load ~6; it printed
        ``evaluated secrecy rate: 0.906 bps/Hz per slot over 5 episodes`` with --seed 0.
        ``--total-steps 400 --learning-starts 200 --batch-size 32 --eval-episodes 1`` takes about 3 s.
-For reference, all-zero actions (hover, every weight 0.5) score about 0.68 bps/Hz and uniformly
-random actions about 0.44 on these evaluation episodes.
+The result line also gives, on the same episodes, all-zero actions (hover, every weight 0.5) and
+uniformly random actions (:func:`swarm_env.evaluation.baseline_secrecy`): read the trained figure against them.
 """
 
 import argparse
@@ -36,6 +39,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from swarm_env.evaluation import baseline_secrecy
 from swarm_env.vector import SwarmVectorEnv
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -189,5 +193,8 @@ for _ in range(eval_envs.config.episode_length):  # exactly one episode per env,
     slot_rates.append(infos["secrecy_rate"])
 assert truncations.all()
 rates = np.mean(slot_rates, axis=0)  # per episode: mean over its slots
+# The same episodes without learning: what every learned figure is read against.
+base = baseline_secrecy(eval_envs.config, seeds)
 print(f"evaluated secrecy rate: {np.mean(rates):.3f} bps/Hz per slot over {len(seeds)} episodes "
-      f"(seeds {seeds[0]}..{seeds[-1]})")
+      f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
+      f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}")

@@ -1,5 +1,8 @@
 """RLlib PPO (new API stack) on the unmodified SwarmCB PettingZoo parallel env.
 
+One self-contained script to copy: its boilerplate (arguments, seeding, the evaluation loop) is repeated in
+every example on purpose.
+
 What it does
 ------------
 * Registers ``swarm_env.parallel_env(SwarmConfig(num_uavs=4))`` (wrapped in
@@ -183,8 +186,14 @@ def main(argv=None) -> None:
         algo.stop()
     finally:
         ray.shutdown()
+    from swarm_env import SwarmConfig
+    from swarm_env.evaluation import baseline_secrecy
+
+    # The same episodes without learning: what every learned figure is read against.
+    base = baseline_secrecy(SwarmConfig(num_uavs=args.num_uavs), seeds)
     print(f"evaluated secrecy rate: {rate:.3f} bps/Hz per slot over {len(seeds)} episodes "
-          f"(seeds {seeds[0]}..{seeds[-1]})")
+          f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
+          f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}")
 
 
 if __name__ == "__main__":

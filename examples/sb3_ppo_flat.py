@@ -1,5 +1,8 @@
 """Stable-Baselines3 PPO on the paper's single-agent setting: the whole UAV swarm as one agent.
 
+One self-contained script to copy: its boilerplate (arguments, seeding, the evaluation loop) is repeated in
+every example on purpose.
+
 ``gymnasium.make("SwarmCB-Flat-v0", num_uavs=4)``: observation the state s = (q, q_E^xy) in
 [-1, 1]^(3K + 2), action every UAV's (v_x, v_y, v_z, weight) concatenated, [-1, 1]^(4K), reward the
 team reward of eq. (20).  SB3's ``PPO("MlpPolicy", env, seed=...)`` trains it; then the deterministic
@@ -11,8 +14,8 @@ Time:  the default 60_000 steps (600 episodes) took 110 s wall (57 s CPU) on thi
        with other work beside it (load ~4.5); it printed
        ``evaluated secrecy rate: 1.013 bps/Hz per slot over 5 episodes`` with --seed 0.
        ``--total-steps 200 --n-steps 200 --eval-episodes 1`` takes about 3 s.
-For reference, all-zero actions (hover, every weight 0.5) score about 0.68 bps/Hz and uniformly
-random actions about 0.44 on these evaluation episodes.
+The result line also gives, on the same episodes, all-zero actions (hover, every weight 0.5) and
+uniformly random actions (:func:`swarm_env.evaluation.baseline_secrecy`): read the trained figure against them.
 """
 
 import argparse
@@ -23,6 +26,8 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 
+from swarm_env import SwarmConfig
+from swarm_env.evaluation import baseline_secrecy
 import swarm_env  # noqa: F401  (registers SwarmCB-Flat-v0)
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -55,5 +60,8 @@ for seed in seeds:
         slot_rates.append(info["secrecy_rate"])
         done = terminated or truncated
     rates.append(np.mean(slot_rates))
+# The same episodes without learning: what every learned figure is read against.
+base = baseline_secrecy(SwarmConfig(num_uavs=args.num_uavs), seeds)
 print(f"evaluated secrecy rate: {np.mean(rates):.3f} bps/Hz per slot over {len(seeds)} episodes "
-      f"(seeds {seeds[0]}..{seeds[-1]})")
+      f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
+      f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}")

@@ -1,6 +1,9 @@
 """Stable-Baselines3 PPO on the multi-agent SwarmCB env: one shared policy flies every UAV.
 
-``swarm_env.sb3.sb3_vec_env(config, num_vec_envs=2)`` turns 2 copies of the PettingZoo parallel env
+One self-contained script to copy: its boilerplate (arguments, seeding, the evaluation loop) is repeated in
+every example on purpose.
+
+``swarm_env.clients.sb3.sb3_vec_env(config, num_vec_envs=2)`` turns 2 copies of the PettingZoo parallel env
 with the team reward (``SharedRewardWrapper``) into one SB3 ``VecEnv`` with 2 * K slots, one per UAV
 (observation the UAV's own (4K + 6,) vector, action its (v_x, v_y, v_z, weight), reward the team
 reward), so one SB3 policy is trained for every UAV (parameter sharing), seeded by ``PPO(seed=...)``.
@@ -17,8 +20,8 @@ Run:   python examples/sb3_ppo_multiagent.py --total-steps 200000 --seed 0
 Time:  the default 200_000 steps took 71 s wall (45 s CPU) on this 2-core machine with other work
        beside it (load ~4); it printed ``evaluated secrecy rate: 0.999 bps/Hz per slot over 5 episodes``
        with --seed 0.  ``--total-steps 400 --n-steps 50 --eval-episodes 1`` takes about 3 s.
-For reference, all-zero actions (hover, every weight 0.5) score about 0.68 bps/Hz and uniformly
-random actions about 0.44 on these evaluation episodes.
+The result line also gives, on the same episodes, all-zero actions (hover, every weight 0.5) and
+uniformly random actions (:func:`swarm_env.evaluation.baseline_secrecy`): read the trained figure against them.
 """
 
 import argparse
@@ -28,8 +31,9 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 
+from swarm_env.evaluation import baseline_secrecy
 from swarm_env import SharedRewardWrapper, SwarmConfig, parallel_env
-from swarm_env.sb3 import sb3_vec_env
+from swarm_env.clients.sb3 import sb3_vec_env
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--total-steps", type=int, default=200_000, help="SB3 timesteps: one per UAV per slot")
@@ -70,5 +74,8 @@ for seed in seeds:
         observations, rewards, terminations, truncations, infos = eval_env.step(dict(zip(agents, actions)))
         slot_rates.append(infos[agents[0]]["secrecy_rate"])  # a swarm figure: every UAV's info has it
     rates.append(np.mean(slot_rates))
+# The same episodes without learning: what every learned figure is read against.
+base = baseline_secrecy(config, seeds)
 print(f"evaluated secrecy rate: {np.mean(rates):.3f} bps/Hz per slot over {len(seeds)} episodes "
-      f"(seeds {seeds[0]}..{seeds[-1]})")
+      f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
+      f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}")

@@ -1,5 +1,8 @@
 """TorchRL MAPPO on the multi-agent SwarmCB env: one shared policy for every UAV, a centralised critic.
 
+One self-contained script to copy: its boilerplate (arguments, seeding, the evaluation loop) is repeated in
+every example on purpose.
+
 The PettingZoo parallel env (K = 4 UAVs ``uav_0 .. uav_3``, which TorchRL's ``PettingZooWrapper``
 puts in one group named ``"uav"``) with the paper's team reward (``SharedRewardWrapper``; the bare
 parallel env pays each UAV only its own energy and penalty terms, without the secrecy rate).  Each
@@ -17,8 +20,8 @@ Time:  the default 20_000 frames (200 episodes) took 76 s wall (65 s CPU) on thi
        ``evaluated secrecy rate: 0.928 bps/Hz per slot over 5 episodes`` with --seed 0.
        ``--total-frames 400 --frames-per-batch 200 --minibatch-size 100 --epochs 1 --eval-episodes 1``
        takes about 7 s, most of it importing TorchRL.
-For reference, all-zero actions (hover, every weight 0.5) score about 0.68 bps/Hz and uniformly
-random actions about 0.44 on these evaluation episodes.
+The result line also gives, on the same episodes, all-zero actions (hover, every weight 0.5) and
+uniformly random actions (:func:`swarm_env.evaluation.baseline_secrecy`): read the trained figure against them.
 """
 
 import argparse
@@ -39,6 +42,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
+from swarm_env.evaluation import baseline_secrecy
 from swarm_env import SharedRewardWrapper, SwarmConfig, parallel_env
 
 warnings.filterwarnings("ignore", message="PettingZoo in TorchRL is tested")  # it tests 1.24.3; ours works
@@ -166,5 +170,8 @@ with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         first = eval_env.reset(seed=seed)
         episode = eval_env.rollout(config.episode_length, policy, auto_reset=False, tensordict=first)
         rates.append(episode["next", group, "info", "secrecy_rate"][:, 0].mean().item())  # same for every UAV
+# The same episodes without learning: what every learned figure is read against.
+base = baseline_secrecy(config, seeds)
 print(f"evaluated secrecy rate: {np.mean(rates):.3f} bps/Hz per slot over {len(seeds)} episodes "
-      f"(seeds {seeds[0]}..{seeds[-1]})")
+      f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
+      f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}")

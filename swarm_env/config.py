@@ -44,7 +44,7 @@ class SwarmConfig:
     max_speed_horizontal: float = 20.0
     """V_max m/s for the horizontal speed ||(v_x, v_y)||."""
     max_speed_vertical: float = 10.0
-    """m/s bound on |v_z|."""
+    """m/s bound on ``|v_z|``."""
     episode_length: int = 100
     """N, number of time slots per episode (our choice)."""
     action_mode: str = "velocity"

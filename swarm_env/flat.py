@@ -8,6 +8,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from swarm_env.links import target_index
 from swarm_env.config import SwarmConfig
 from swarm_env.eavesdropper import EveState
 from swarm_env.episode import RENDER_MODES, SingleEpisode, check_uav_actions
@@ -41,7 +42,7 @@ class FlatSwarmEnv(gymnasium.Env):
         self.render_mode = render_mode
         self._agents = [f"uav_{i}" for i in range(config.num_uavs)]
         k = config.num_uavs
-        self.observation_space = spaces.Box(-1.0, 1.0, (state_dim(k, config.observation, config.num_eavesdroppers),), np.float32)
+        self.observation_space = spaces.Box(-1.0, 1.0, (state_dim(config),), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (action_dim(config) * k,), np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -82,7 +83,7 @@ class FlatSwarmEnv(gymnasium.Env):
 class TargetEavesdropperView(gymnasium.ObservationWrapper):
     """A :class:`FlatSwarmEnv` with E > 1 eavesdroppers observed as the one-eavesdropper env it extends: the
     state of the same swarm with only the eavesdropper whose channel is strongest
-    (:func:`swarm_env.controllers.targeting.target_index`; her last step included in the phase observation).
+    (:func:`swarm_env.links.target_index`; her last step included in the phase observation).
     Rewards and infos stay those of all E eavesdroppers.  For running a policy trained with one
     eavesdropper against several (the robustness experiment); with E = 1 it changes nothing."""
 
@@ -94,8 +95,6 @@ class TargetEavesdropperView(gymnasium.ObservationWrapper):
         self.observation_space = spaces.Box(-1.0, 1.0, (state_dim(k, cfg.observation),), np.float32)
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        from swarm_env.controllers.targeting import target_index
-
         sim, view = self.env.unwrapped._episode.sim, self._single
         e = target_index(sim.positions[0], sim.eve_positions()[0].reshape(-1, 3), view.config)
         view.positions, view.weights, view.slot = sim.positions, sim.weights, sim.slot

@@ -18,6 +18,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.episode import RENDER_MODES, SingleEpisode, check_uav_actions
 from swarm_env.simulator import action_dim, obs_dim, state_dim
 from swarm_env.slot import StepOutcome
+from swarm_env.wrappers import REWARD_MODES, SharedRewardWrapper
 
 
 class UavSwarmParallelEnv(ParallelEnv):
@@ -25,12 +26,14 @@ class UavSwarmParallelEnv(ParallelEnv):
 
     Action per agent ``Box(-1, 1, (A,), float32)``, ``A = 4`` in the paper's modes (11 in
     ``action_mode="formation"``, :func:`swarm_env.slot.formation_targets`):
+
     - ``action_mode="velocity"`` (default): ``(v_x, v_y, v_z)`` scaled by
       (V_h, V_h, V_v) with the horizontal norm clipped to V_h, then the weight
       ``I = (a_3 + 1) / 2``.  Moves that leave the area are clipped to it and penalised.
     - ``action_mode="position"``: the paper's literal action, a target position
       within the area bounds (affine map of [-1, 1]) and the weight; a move faster
       than the speed limit is flown but penalised (r_P).
+
     Finite actions outside [-1, 1] are clipped to the Box; a wrong shape, NaN or
     inf, or an agent that is not alive raises ``ValueError``.
 
@@ -58,9 +61,9 @@ class UavSwarmParallelEnv(ParallelEnv):
         self.possible_agents = [f"uav_{i}" for i in range(config.num_uavs)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        self._obs_space = spaces.Box(-1.0, 1.0, (obs_dim(config.num_uavs, config.observation, config.num_eavesdroppers),), np.float32)
+        self._obs_space = spaces.Box(-1.0, 1.0, (obs_dim(config),), np.float32)
         self._act_space = spaces.Box(-1.0, 1.0, (action_dim(config),), np.float32)
-        self.state_space = spaces.Box(-1.0, 1.0, (state_dim(config.num_uavs, config.observation, config.num_eavesdroppers),), np.float32)
+        self.state_space = spaces.Box(-1.0, 1.0, (state_dim(config),), np.float32)
         # The dicts ParallelEnv declares (libraries such as RLlib's PettingZoo wrappers read them from
         # env.unwrapped): the same objects the methods return.
         self.observation_spaces = {a: self._obs_space for a in self.possible_agents}
@@ -179,20 +182,29 @@ def parallel_env(
     config: SwarmConfig | None = None,
     render_mode: str | None = None,
     max_cycles: int | None = None,
+    reward: str = "own",
     **overrides: Any,
-) -> UavSwarmParallelEnv:
+):
     """Make the parallel env.  ``max_cycles`` sets ``episode_length``; other keyword
-    arguments override :class:`SwarmConfig` fields (unknown ones raise ``ValueError``)."""
+    arguments override :class:`SwarmConfig` fields (unknown ones raise ``ValueError``).
+
+    reward: ``"own"`` (default: each UAV's own energy and penalty terms, the raw env), ``"shared"`` (the
+    paper's team reward eq. (20) for every UAV) or ``"difference"`` (the team reward minus the team's without
+    the UAV): the latter two are the raw env inside :class:`swarm_env.wrappers.SharedRewardWrapper`."""
+    if reward != "own" and reward not in REWARD_MODES:
+        raise ValueError(f"reward must be 'own' or one of {REWARD_MODES}, got {reward!r}")
     config = config if config is not None else SwarmConfig()
     if max_cycles is not None:
         overrides["episode_length"] = max_cycles
     if overrides:
         config = SwarmConfig.from_dict({**config.to_dict(), **overrides})
-    return UavSwarmParallelEnv(config=config, render_mode=render_mode)
+    raw = UavSwarmParallelEnv(config=config, render_mode=render_mode)
+    return raw if reward == "own" else SharedRewardWrapper(raw, mode=reward)
 
 
 def env(**kwargs: Any):
-    """The AEC version (``parallel_to_aec``) of :func:`parallel_env`."""
+    """The AEC version (``parallel_to_aec``) of :func:`parallel_env`, with the same options (``reward="shared"``:
+    the team reward for every UAV, for AEC-only libraries)."""
     return parallel_to_aec(parallel_env(**kwargs))
 
 

@@ -169,7 +169,7 @@ def _radiation_integral_of_phases(psi, w, distances, config: SwarmConfig) -> np.
 def radiation_integral(
     positions: np.ndarray, weights: np.ndarray, steer_direction: np.ndarray, config: SwarmConfig
 ) -> np.ndarray:
-    """``(...)``: the closed form of int_0^2pi int_0^pi |AF|^2 sin(theta) dtheta dphi.
+    """``(...)``: the closed form of ``int_0^2pi int_0^pi |AF|^2 sin(theta) dtheta dphi``.
 
     For isotropic elements the integral of ``exp(j c_p (d_k - d_l) . u)`` over
     the sphere is ``4 pi sin(c_p d_kl) / (c_p d_kl)``, so the normaliser of
@@ -263,7 +263,7 @@ class SecrecyMetrics:
     channel_bs, channel_eve: channel gain g (linear).
     rate_bs, rate_eve: R bps/Hz.  secrecy_rate: R_SE = max(R_bs - R_eve, 0) bps/Hz.
     transmit_power: P_U W.
-    With E > 1 eavesdroppers (:func:`eavesdroppers_metrics`) rate_eve is the combined leak, gain_eve and
+    With E > 1 eavesdroppers (:func:`swarm_env.links.eavesdroppers_metrics`) rate_eve is the combined leak, gain_eve and
     channel_eve those of the eavesdropper that hears most; rate_eve_each / gain_eve_each ``(..., E)`` are
     each eavesdropper's own figures (``(..., 1)`` for one).
     """
@@ -289,41 +289,29 @@ class SecrecyMetrics:
 
 def secrecy_metrics(
     positions: np.ndarray, weights: np.ndarray, eve_position: np.ndarray, config: SwarmConfig,
-    distances: np.ndarray | None = None, position_error: np.ndarray | None = None,
-    phase_error: np.ndarray | None = None,
+    distances: np.ndarray | None = None,
 ) -> SecrecyMetrics:
-    """Gains, rates and secrecy rate of the array for one slot (eqs. (1)-(13)).
+    """Gains, rates and secrecy rate of the array for one slot under the paper's far-field model (eqs. (1)-(13)).
 
     positions ``(..., K, 3)`` m, weights ``(..., K)`` in [0, 1] (the excitation
     current weights I_k), eve_position ``(..., 3)`` m.  The beam is steered at
     the base station from the array centre; the eavesdropper sees the same
     beam from its own direction.  ``distances`` optionally passes
     :func:`pairwise_distances` of ``positions`` when the caller has them already.
-    ``config.propagation = 'spherical'`` uses exact path lengths (:mod:`swarm_env.propagation`);
-    ``position_error (..., K, 3)`` m moves where each UAV radiates from (its sync still uses
-    ``positions``), ``phase_error (..., K)`` rad is added to each UAV's sync phase.
+    ``config.propagation = 'spherical'`` and position / phase errors are :mod:`swarm_env.propagation`'s;
+    :func:`swarm_env.links.secrecy_metrics` takes every model (this module does not know the others exist).
     """
+    if config.propagation != "far_field":
+        raise ValueError(f"physics.secrecy_metrics is the far-field model; config.propagation="
+                         f"{config.propagation!r} needs swarm_env.links.secrecy_metrics")
     pos, w = _as_swarm(positions, weights)
-    eve = _as_points("eve_position", eve_position)
-    if position_error is not None:
-        position_error = _as_points("position_error", position_error)
-    if phase_error is not None:
-        phase_error = np.asarray(phase_error, dtype=np.float64)
-        if not np.all(np.isfinite(phase_error)):
-            raise ValueError("phase_error contains NaN or inf")
-    return _secrecy_metrics(pos, w, eve, config, distances, position_error, phase_error)
+    return far_field_metrics(pos, w, _as_points("eve_position", eve_position), config, distances)
 
 
-def _secrecy_metrics(pos: np.ndarray, w: np.ndarray, eve: np.ndarray, config: SwarmConfig,
-                     distances: np.ndarray | None = None, position_error: np.ndarray | None = None,
-                     phase_error: np.ndarray | None = None) -> SecrecyMetrics:
+def far_field_metrics(pos: np.ndarray, w: np.ndarray, eve: np.ndarray, config: SwarmConfig,
+                      distances: np.ndarray | None = None) -> SecrecyMetrics:
     """:func:`secrecy_metrics` on float64 inputs already checked (the env's step validates its
-    actions once; checking every slot's own state again costs a third of a small step).  Spherical
-    propagation or a position / phase error goes to :func:`swarm_env.propagation.link_metrics`."""
-    if config.propagation != "far_field" or position_error is not None or phase_error is not None:
-        from swarm_env.propagation import link_metrics
-
-        return link_metrics(pos, w, eve, config, position_error, phase_error)
+    actions once; checking every slot's own state again costs a third of a small step)."""
     bs = np.asarray(config.bs_position, dtype=np.float64)
     centre = np.mean(pos, axis=-2)
     offsets = pos - centre[..., None, :]
@@ -369,40 +357,12 @@ def link_figures(power_bs: np.ndarray, power_eve: np.ndarray, integral: np.ndarr
     )
 
 
-def eavesdroppers_metrics(pos: np.ndarray, w: np.ndarray, eves: np.ndarray, config: SwarmConfig,
-                          position_error: np.ndarray | None = None,
-                          phase_error: np.ndarray | None = None) -> SecrecyMetrics:
-    """The slot's figures against E eavesdroppers at ``eves (..., E, 3)`` m (checked float64 inputs; the
-    swarm ``pos (..., K, 3)``, ``w (..., K)``).  ``config.eavesdropper_combining``: 'strongest' (each
-    decodes alone; the secrecy rate is against the best of them, ``R_SE = [R_bs - max_e R_e]^+``, which
-    equals ``min_e`` of the single-eavesdropper secrecy rates) or 'colluding' (they add their SNRs, as
-    maximal-ratio combining of their signals would: ``R_eve = log2(1 + sum_e (2^{R_e} - 1))``)."""
-    errors = {}
-    if position_error is not None:
-        errors["position_error"] = position_error[..., None, :, :]
-    if phase_error is not None:
-        errors["phase_error"] = phase_error[..., None, :]
-    each = _secrecy_metrics(pos[..., None, :, :], w[..., None, :], eves, config, None, **errors)
-    if config.eavesdropper_combining == "colluding":
-        rate_eve = np.log2(1.0 + np.sum(np.exp2(each.rate_eve) - 1.0, axis=-1))
-    else:
-        rate_eve = np.max(each.rate_eve, axis=-1)
-    loudest = np.argmax(each.rate_eve, axis=-1)[..., None]
-    rate_bs = each.rate_bs[..., 0]
-    return SecrecyMetrics(
-        gain_bs=each.gain_bs[..., 0], gain_eve=np.take_along_axis(each.gain_eve, loudest, -1)[..., 0],
-        channel_bs=each.channel_bs[..., 0], channel_eve=np.take_along_axis(each.channel_eve, loudest, -1)[..., 0],
-        rate_bs=rate_bs, rate_eve=rate_eve, secrecy_rate=np.maximum(rate_bs - rate_eve, 0.0),
-        transmit_power=each.transmit_power[..., 0], rate_eve_each=each.rate_eve, gain_eve_each=each.gain_eve,
-    )
-
-
 def secrecy_rate_upper_bound(positions: np.ndarray, weights: np.ndarray, config: SwarmConfig) -> np.ndarray:
     """``(...)`` bps/Hz: log2(1 + P_U g_bs K / sigma^2), a perfect null at the
     eavesdropper and full directivity K at the BS.  Directivity K is the maximum for spacings
     >> lambda; at D_min = 4 lambda the sinc couplings of the radiation integral can lift the BS
     gain a little above K (the per-step optimiser measured up to 0.1 % above this bound), and
-    by at most a factor 1 / (1 - (K - 1) / (c_p D_min)) (Gershgorin, |sin x / x| <= 1 / x)."""
+    by at most a factor 1 / (1 - (K - 1) / (c_p D_min)) (Gershgorin, ``|sin x / x| <= 1 / x``)."""
     pos, w = _as_swarm(positions, weights)
     bs = np.asarray(config.bs_position, dtype=np.float64)
     power = config.max_transmit_power * np.sum(w, axis=-1)
@@ -445,7 +405,7 @@ __all__ = [
     "array_centre",
     "array_factor",
     "channel_gain",
-    "eavesdroppers_metrics",
+    "far_field_metrics",
     "flight_energy",
     "flight_power",
     "link_figures",

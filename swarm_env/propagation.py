@@ -1,7 +1,7 @@
 """Beyond the far-field array factor: exact spherical-wave propagation and imperfect swarms.
 
 Pure, batched numpy like :mod:`swarm_env.physics` (``positions (..., K, 3)`` m, ``weights (..., K)``,
-a receiver ``(..., 3)`` m), used by :func:`swarm_env.physics.secrecy_metrics` whenever
+a receiver ``(..., 3)`` m), used by :func:`swarm_env.links.secrecy_metrics` whenever
 ``SwarmConfig.propagation = 'spherical'`` or a position or phase error is given.
 
 The model.  UAV k believes it is at ``q_k`` (its nominal position: what it observes, what it flies, what
@@ -84,7 +84,7 @@ def link_metrics(positions: np.ndarray, weights: np.ndarray, eve_position: np.nd
     """:class:`swarm_env.physics.SecrecyMetrics` under ``config.propagation`` with the UAVs at nominal
     ``positions (..., K, 3)`` m radiating from ``positions + position_error`` and sync phases off by
     ``phase_error (..., K)`` rad (either None: none).  Checked float64 inputs (called by
-    :func:`swarm_env.physics.secrecy_metrics`)."""
+    :func:`swarm_env.links.secrecy_metrics`)."""
     nominal = np.asarray(positions, dtype=np.float64)
     w = np.asarray(weights, dtype=np.float64)
     radiating = nominal if position_error is None else nominal + position_error

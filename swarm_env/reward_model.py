@@ -27,8 +27,8 @@ from swarm_env.config import SwarmConfig
 from swarm_env.slot import FORMATION_ACTION_DIM, team_reward
 
 
-# m: the out-of-area stand-in ramps from 0 to the env's full penalty over this much excursion of a commanded
-# position (the env's flag is a step at 0; a ramp gives the gradient that pulls the formation back inside).
+#: m: the out-of-area stand-in ramps from 0 to the env's full penalty over this much excursion of a commanded
+#: position (the env's flag is a step at 0; a ramp gives the gradient that pulls the formation back inside).
 OUT_OF_AREA_RAMP_M = 0.05
 
 

@@ -21,8 +21,8 @@ from swarm_env.slot import StepOutcome, action_dim, slot_metrics, slot_outcome, 
 
 ACTION_DIM = 4  # the paper's modes: (v_x or x, v_y or y, v_z or z, weight); the formation mode: action_dim(config)
 
-# Keys of ``infos[agent]``, fixed and in this order; every value a numpy float64 scalar (a float subclass:
-# JSON and plain arithmetic take it, and readers that ask for ``.dtype``, such as TorchRL's, find one).
+#: Keys of ``infos[agent]``, fixed and in this order; every value a numpy float64 scalar (a float subclass:
+#: JSON and plain arithmetic take it, and readers that ask for ``.dtype``, such as TorchRL's, find one).
 SWARM_INFO_KEYS = (
     "secrecy_rate", "rate_bs", "rate_eve", "gain_bs", "gain_eve",
     "energy_j", "collisions", "out_of_area",
@@ -31,9 +31,16 @@ UAV_INFO_KEYS = ("uav_energy_j", "uav_collisions", "uav_out_of_area", "uav_speed
 INFO_KEYS = SWARM_INFO_KEYS + UAV_INFO_KEYS
 
 
-def obs_dim(num_uavs: int, observation: str = "paper", num_eavesdroppers: int = 1) -> int:
-    """Length of one UAV's observation, see :meth:`SwarmSimulator.observations`."""
-    e = num_eavesdroppers
+def _sizes(config: SwarmConfig | int, observation: str, num_eavesdroppers: int) -> tuple[int, str, int]:
+    if isinstance(config, SwarmConfig):
+        return config.num_uavs, config.observation, config.num_eavesdroppers
+    return config, observation, num_eavesdroppers
+
+
+def obs_dim(config: SwarmConfig | int, observation: str = "paper", num_eavesdroppers: int = 1) -> int:
+    """Length of one UAV's observation of ``config`` (:meth:`SwarmSimulator.observations`); the older form
+    ``obs_dim(num_uavs, observation, num_eavesdroppers)`` gives the same."""
+    num_uavs, observation, e = _sizes(config, observation, num_eavesdroppers)
     return 4 * num_uavs + 4 + 2 * e + (6 * e if observation == "phase" else 0)
 
 
@@ -52,10 +59,10 @@ def info_keys(config: SwarmConfig) -> tuple[str, ...]:
     return swarm_info_keys(config) + UAV_INFO_KEYS
 
 
-def state_dim(num_uavs: int, observation: str = "paper", num_eavesdroppers: int = 1) -> int:
-    """Length of the global state s = (q, q_E^xy) (``observation='phase'``: plus 2K + 4 phase features),
-    the eavesdropper's part once per eavesdropper."""
-    e = num_eavesdroppers
+def state_dim(config: SwarmConfig | int, observation: str = "paper", num_eavesdroppers: int = 1) -> int:
+    """Length of the global state s = (q, q_E^xy) of ``config`` (``observation='phase'``: plus 2K + 4 phase
+    features), the eavesdropper's part once per eavesdropper; ``state_dim(num_uavs, observation, E)`` too."""
+    num_uavs, observation, e = _sizes(config, observation, num_eavesdroppers)
     return 3 * num_uavs + 2 * e + ((2 * num_uavs + 4) * e if observation == "phase" else 0)
 
 

@@ -14,17 +14,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarm_env import physics
+from swarm_env import links, physics
 from swarm_env.config import SwarmConfig
 
+#: m: slack under D_min before two UAVs count as colliding (float32 actions put a formation at D_min a few um short of it).
 COLLISION_SLACK_M = 1e-4
-FORMATION_ACTION_DIM = 11  # swarm translation (3), coarse offset (3), fine offset (3), phase at the eavesdropper, weight
-# m: the fine offset channel's half-range, and the coarse channel's snap window per axis (a coarse offset within
-# it of the UAV's current offset keeps the current one exactly, so the coarse channel's noise never moves a
-# formation that holds; the fine channel then corrects it by at most this much per slot, to ~1 mm at 0.1 % of its range).
+#: Channels of one UAV's formation-mode action: swarm translation (3), coarse offset (3), fine offset (3), phase at the eavesdropper, weight.
+FORMATION_ACTION_DIM = 11
+#: m: the fine offset channel's half-range, and the coarse channel's snap window per axis (a coarse offset within
+#: it of the UAV's current offset keeps the current one exactly, so the coarse channel's noise never moves a
+#: formation that holds; the fine channel then corrects it by at most this much per slot, to ~1 mm at 0.1 % of its range).
 FINE_OFFSET_M = 0.5
-# |u_E - u_B| below this (the eavesdropper within ~3 degrees of the BS direction) caps the phase channel's
-# along-gradient displacement at pi / (c_p * 0.05) = 1.25 m: no null is worth flying further for there.
+#: ``|u_E - u_B|`` below this (the eavesdropper within ~3 degrees of the BS direction) caps the phase channel's
+#: along-gradient displacement at pi / (c_p * 0.05) = 1.25 m: no null is worth flying further for there.
 MIN_PHASE_GRADIENT = 0.05
 
 
@@ -171,10 +173,10 @@ def slot_metrics(positions: np.ndarray, weights: np.ndarray, eve_position: np.nd
                  distances: np.ndarray | None = None, position_error: np.ndarray | None = None,
                  phase_error: np.ndarray | None = None) -> physics.SecrecyMetrics:
     """The slot's link figures (checked float64 inputs): ``eve_position (..., 3)`` m for one eavesdropper,
-    ``(..., E, 3)`` with ``config.num_eavesdroppers = E > 1`` (:func:`swarm_env.physics.eavesdroppers_metrics`)."""
+    ``(..., E, 3)`` with ``config.num_eavesdroppers = E > 1`` (:func:`swarm_env.links.eavesdroppers_metrics`)."""
     if config.num_eavesdroppers > 1:
-        return physics.eavesdroppers_metrics(positions, weights, eve_position, config, position_error, phase_error)
-    return physics._secrecy_metrics(positions, weights, eve_position, config, distances, position_error, phase_error)
+        return links.eavesdroppers_metrics(positions, weights, eve_position, config, position_error, phase_error)
+    return links.checked_metrics(positions, weights, eve_position, config, distances, position_error, phase_error)
 
 
 def velocity_move(positions: np.ndarray, actions: np.ndarray, config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -213,15 +215,15 @@ def sum_over_uavs(values):
 class StepOutcome:
     """Everything one slot produced, batch-first, computed once by :meth:`SwarmSimulator.step`.
 
-    rewards (B, K): each UAV's own reward terms ``-w2 E_k / E_scale - r_P,k``.
-    team_reward (B,): eq. (20) (:func:`team_reward`).
-    difference_rewards (B, K) or None: team reward minus the team reward of the swarm
-        without UAV k (see :class:`swarm_env.wrappers.SharedRewardWrapper`); only
-        computed when the simulator was built with ``difference_rewards=True``.
-    metrics: physics.SecrecyMetrics with fields shaped (B,).
-    uav_energy (B, K) J; collisions (B, K) neighbours closer than D_min;
-    out_of_area (B, K) 0/1; speed_excess (B, K) relative excess speed;
-    penalty (B, K) r_P per UAV.
+    - rewards (B, K): each UAV's own reward terms ``-w2 E_k / E_scale - r_P,k``;
+    - team_reward (B,): eq. (20) (:func:`team_reward`);
+    - difference_rewards (B, K) or None: team reward minus the team reward of the swarm
+      without UAV k (see :class:`swarm_env.wrappers.SharedRewardWrapper`); only
+      computed when the simulator was built with ``difference_rewards=True``;
+    - metrics: physics.SecrecyMetrics with fields shaped (B,);
+    - uav_energy (B, K) J; collisions (B, K) neighbours closer than D_min;
+      out_of_area (B, K) 0/1; speed_excess (B, K) relative excess speed;
+      penalty (B, K) r_P per UAV.
     """
 
     rewards: np.ndarray
@@ -244,7 +246,7 @@ def slot_outcome(positions: np.ndarray, actions: np.ndarray, eve_position: np.nd
     positions ``(..., K, 3)`` m before the slot, actions ``(..., K, A)`` in [-1, 1] (validated,
     ``A = action_dim(config)``), eve_position ``(..., 3)`` m where the slot's reward sees the eavesdropper
     (``(..., E, 3)`` with E > 1 eavesdroppers), ``position_error (..., K, 3)`` m / ``phase_error (..., K)`` rad
-    the slot's imperfections (:func:`swarm_env.physics.secrecy_metrics`; None: none).  ``observed_eve
+    the slot's imperfections (:func:`swarm_env.links.secrecy_metrics`; None: none).  ``observed_eve
     (..., 3)`` m (``(..., E, 3)``): where the policy saw the eavesdropper(s) at the start of the slot, which the
     formation mode's phase channel refers to (the first eavesdropper's); required in that mode only.  Returns
     ``(new positions (..., K, 3) m, weights (..., K), StepOutcome)``.  The env's step and the

@@ -127,9 +127,9 @@ class SwarmVectorEnv(_BatchedSwarm, VectorEnv):
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
         _BatchedSwarm.__init__(self, config, num_envs)
         k = config.num_uavs
-        self.single_observation_space = spaces.Box(-1.0, 1.0, (state_dim(k, self.config.observation, self.config.num_eavesdroppers),), np.float32)
+        self.single_observation_space = spaces.Box(-1.0, 1.0, (state_dim(self.config),), np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (action_dim(config) * k,), np.float32)
-        self.observation_space = spaces.Box(-1.0, 1.0, (num_envs, state_dim(k, self.config.observation, self.config.num_eavesdroppers)), np.float32)
+        self.observation_space = spaces.Box(-1.0, 1.0, (num_envs, state_dim(self.config)), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (num_envs, action_dim(config) * k), np.float32)
 
     def _masked(self, infos: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -11,7 +11,7 @@ import torch.nn.functional as F
 
 from agents import DiffusionActor, diffusion_coefficients, make_beta_schedule, mish
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)
 
 
 def test_vp_schedule_matches_eq32_by_hand() -> None:

@@ -10,7 +10,7 @@ import torch
 from agents import (ALGORITHMS, Agent, OffPolicyAgent, ReplayBuffer, TD3Config, algorithm_defaults, atomic_save,
                     load_checkpoint, make_agent, make_td3)
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)
 K = 3
 OBS, ACT = 3 * K + 2, 4 * K  # SwarmCB flat layout: K UAV positions + 2 global features; 4 actions per UAV
 SMALL = {"buffer_capacity": 256, "batch_size": 8, "learning_starts": 10}

@@ -7,7 +7,7 @@ import torch
 
 from agents import PPO, SAC, PPOConfig, ReplayBuffer, SACConfig, compute_gae
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)
 W_STAR = np.array([[0.5, -0.3, 0.2], [-0.2, 0.4, 0.3]], dtype=np.float32)  # bandit target a* = W s
 
 

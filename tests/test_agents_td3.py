@@ -11,7 +11,7 @@ import torch
 from agents import (TD3, MLPActor, ReplayBuffer, TD3Config, TransformerActor, TwinCritic, make_ddpg,
                     make_gdmtd3, make_td3, make_transformer_td3)
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)
 OBS, ACT = 26, 32  # K = 8 UAVs: state 3K + 2, action 4K
 
 

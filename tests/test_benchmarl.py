@@ -1,4 +1,4 @@
-"""The BenchMARL task (swarm_env.benchmarl_task): its env passes TorchRL's spec check and a MAPPO
+"""The BenchMARL task (swarm_env.clients.benchmarl): its env passes TorchRL's spec check and a MAPPO
 experiment runs.  Skipped where BenchMARL is not installed (the optional ``benchmarl`` extra)."""
 
 import pytest
@@ -10,7 +10,7 @@ from torchrl.envs import SerialEnv, check_env_specs  # noqa: E402
 from benchmarl.algorithms import MappoConfig  # noqa: E402
 from benchmarl.experiment import Experiment, ExperimentConfig  # noqa: E402
 from benchmarl.models.mlp import MlpConfig  # noqa: E402
-from swarm_env.benchmarl_task import SwarmCBTask  # noqa: E402
+from swarm_env.clients.benchmarl import SwarmCBTask  # noqa: E402
 
 
 def test_task_env_passes_torchrl_spec_check():

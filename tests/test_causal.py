@@ -9,7 +9,8 @@ import torch
 
 from swarm_env import FlatSwarmEnv, SwarmConfig
 from swarm_env import physics as P
-from swarm_env.controllers.causal import CausalController, evaluate_causal, min_power_speed, path_min_distances
+from swarm_env.controllers.causal import CausalController, min_power_speed, path_min_distances
+from swarm_env.evaluation import evaluate_causal
 from swarm_env.controllers.formations import (
     endfire_offsets, line_array_factor, line_design, line_factors, symmetric_factor)
 from swarm_env.simulator import SwarmSimulator
@@ -292,3 +293,4 @@ def test_bad_input_raises():
         ctl.act(pos, np.array([0.0, np.inf, 0.0]))
     with pytest.raises(ValueError, match="episodes"):
         evaluate_causal(CFG8, -1)
+

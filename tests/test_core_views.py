@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from swarm_env import FlatSwarmEnv, SharedRewardWrapper, SwarmArrayEnv, SwarmConfig, parallel_env, physics
+from swarm_env import FlatSwarmEnv, SharedRewardWrapper, SwarmArrayEnv, SwarmConfig, links, parallel_env, physics
 from swarm_env.simulator import SWARM_INFO_KEYS, SwarmSimulator
 from swarm_env.slot import slot_outcome, team_reward
 from swarm_env.vector import SwarmArrayVectorEnv, SwarmVectorEnv
@@ -66,8 +66,9 @@ def test_the_wrapper_reads_the_step_instead_of_recomputing(monkeypatch):
     env = SharedRewardWrapper(parallel_env(config=CFG))
     env.reset(seed=0)
     calls = []
-    real = physics._secrecy_metrics
-    monkeypatch.setattr(physics, "_secrecy_metrics", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = links.checked_metrics
+    monkeypatch.setattr(links, "checked_metrics", lambda *a, **k: calls.append(1) or real(*a, **k))
+    monkeypatch.setattr(links, "secrecy_metrics", lambda *a, **k: pytest.fail("recomputed the secrecy rate"))
     monkeypatch.setattr(physics, "secrecy_metrics", lambda *a, **k: pytest.fail("recomputed the secrecy rate"))
     env.step(dict(zip(env.possible_agents, _actions(1)[0])))
     assert len(calls) == 1  # the one physics call of the env's step
@@ -114,3 +115,13 @@ def test_slot_outcome_is_what_the_env_pays():
         _, r, _, _, _ = env.step(a.reshape(-1))
         assert outcome.team_reward[0] == r
         assert team_reward(outcome.metrics.secrecy_rate, outcome.rewards, CFG)[0] == r
+
+
+def test_obs_and_state_dims_take_the_config():
+    from swarm_env.simulator import obs_dim, state_dim
+
+    for cfg in (SwarmConfig(num_uavs=3), SwarmConfig(num_uavs=5, observation="phase", num_eavesdroppers=2)):
+        sim = SwarmSimulator(cfg, 1)
+        sim.reset(0, 1)
+        assert obs_dim(cfg) == obs_dim(cfg.num_uavs, cfg.observation, cfg.num_eavesdroppers) == sim.observations().shape[-1]
+        assert state_dim(cfg) == state_dim(cfg.num_uavs, cfg.observation, cfg.num_eavesdroppers) == sim.states().shape[-1]

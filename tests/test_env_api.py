@@ -5,6 +5,7 @@ import warnings
 
 import gymnasium
 import numpy as np
+import pytest
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import (
     api_test,
@@ -54,6 +55,26 @@ def test_max_cycles():
 
 def test_aec_api():
     api_test(parallel_to_aec(parallel_env(**SMALL)), num_cycles=60)
+
+
+def test_aec_env_has_the_team_reward_options():
+    """swarmcb_v0.env(reward=...) is the AEC view of the same wrapped env: the API test passes, and every
+    agent's reward is the parallel SharedRewardWrapper's team reward on the same seed and actions."""
+    api_test(swarmcb_v0.env(reward="shared", **SMALL), num_cycles=40)
+    aec = swarmcb_v0.env(reward="shared", **SMALL)
+    par = SharedRewardWrapper(parallel_env(**SMALL))
+    aec.reset(seed=5)
+    par.reset(seed=5)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        actions = {a: rng.uniform(-1, 1, 4).astype(np.float32) for a in par.agents}
+        for agent in aec.agents:
+            aec.step(actions[agent])
+        _, team, *_ = par.step(actions)
+        assert {a: aec.rewards[a] for a in aec.agents} == team
+        assert len(set(team.values())) == 1
+    with pytest.raises(ValueError, match="reward"):
+        parallel_env(reward="team", **SMALL)
 
 
 def test_render():

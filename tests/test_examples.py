@@ -6,10 +6,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-RESULT = re.compile(r"^evaluated secrecy rate: (-?\d+\.\d{3}) bps/Hz per slot over (\d+) episodes \(seeds .+\)$")
+RESULT = re.compile(r"^evaluated secrecy rate: (-?\d+\.\d{3}) bps/Hz per slot over (\d+) episodes \(seeds (\d+)\.\.\d+\); "
+                    r"on the same episodes all-zero actions \(hover\) (\d+\.\d{3}), uniformly random actions (\d+\.\d{3})$")
 
 
 def run_example(script: str, *argv: str) -> float:
@@ -22,6 +24,17 @@ def run_example(script: str, *argv: str) -> float:
     assert match.group(2) == "1"
     rate = float(match.group(1))
     assert math.isfinite(rate) and rate >= 0.0  # a secrecy rate is never negative
+    # The baselines printed beside it are the hovering swarm's on those very episodes (the examples' K = 4).
+    from swarm_env import FlatSwarmEnv, SwarmConfig
+
+    env, seed = FlatSwarmEnv(SwarmConfig(num_uavs=4)), int(match.group(3))
+    obs, _ = env.reset(seed=seed)
+    slots, done = [], False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(np.zeros(env.action_space.shape, np.float32))
+        slots.append(info["secrecy_rate"])
+        done = terminated or truncated
+    assert float(match.group(4)) == pytest.approx(np.mean(slots), abs=5e-4)
     return rate
 
 

@@ -7,7 +7,7 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 from swarm_env import FlatSwarmEnv, SwarmConfig, parallel_env
-from swarm_env import physics
+from swarm_env import links, physics
 from swarm_env.propagation import fraunhofer_distance, link_metrics
 from swarm_env.simulator import SwarmSimulator, info_keys, obs_dim, state_dim
 from swarm_env.vector import SwarmVectorEnv
@@ -25,7 +25,7 @@ def test_spherical_tends_to_far_field_beyond_100x_the_fraunhofer_distance():
     the peak directivity K at the eavesdropper (a sidelobe, where a residual wavefront curvature of a few
     mrad weighs more relative to the small field), and the gap shrinks as 1 / distance."""
     rng = np.random.default_rng(0)
-    for trial in range(5):
+    for _trial in range(5):
         pos, w = _compact_swarm(rng)
         gaps = []
         for factor in (100.0, 1000.0):
@@ -34,7 +34,7 @@ def test_spherical_tends_to_far_field_beyond_100x_the_fraunhofer_distance():
             eve = pos.mean(0) + far * np.array([-0.3, 0.9, -0.1]) * 1.5
             cfg = CFG.replace(bs_position=tuple(bs))
             exact = link_metrics(pos, w, eve, cfg.replace(propagation="spherical"))
-            paper = physics.secrecy_metrics(pos, w, eve, cfg)
+            paper = links.secrecy_metrics(pos, w, eve, cfg)
             assert exact.gain_bs == pytest.approx(paper.gain_bs, rel=1e-3)
             gaps.append(abs(float(exact.gain_eve - paper.gain_eve)))
             assert gaps[-1] <= 1e-3 * CFG.num_uavs
@@ -59,7 +59,7 @@ def test_spherical_two_elements_closed_form():
         power = amp[0] ** 2 + amp[1] ** 2 + 2 * amp[0] * amp[1] * np.cos(phase[0] - phase[1])
         return power / integral
 
-    m = physics.secrecy_metrics(pos, w, eve, cfg)
+    m = links.secrecy_metrics(pos, w, eve, cfg)
     assert float(m.gain_bs) == pytest.approx(gain(bs), rel=1e-10)
     assert float(m.gain_eve) == pytest.approx(gain(eve), rel=1e-10)
     # At the BS the sync makes both contributions add in phase: the gain is (amp_1 + amp_2)^2 / integral.
@@ -74,8 +74,8 @@ def test_spherical_differs_from_far_field_for_a_spread_swarm():
     w = np.ones(8)
     eve = np.array([100.0, -50.0, 0.0])
     assert float(fraunhofer_distance(pos, CFG)) > 10_000.0
-    exact = physics.secrecy_metrics(pos, w, eve, CFG.replace(num_uavs=8, propagation="spherical"))
-    paper = physics.secrecy_metrics(pos, w, eve, CFG.replace(num_uavs=8))
+    exact = links.secrecy_metrics(pos, w, eve, CFG.replace(num_uavs=8, propagation="spherical"))
+    paper = links.secrecy_metrics(pos, w, eve, CFG.replace(num_uavs=8))
     assert abs(float(exact.gain_eve) / float(paper.gain_eve) - 1.0) > 0.05
 
 
@@ -83,8 +83,8 @@ def test_general_path_with_zero_errors_matches_the_far_field_path():
     rng = np.random.default_rng(2)
     pos, w = _compact_swarm(rng, spread=5.0)
     eve = np.array([-40.0, 80.0, 0.0])
-    zero = physics.secrecy_metrics(pos, w, eve, CFG, position_error=np.zeros((4, 3)), phase_error=np.zeros(4))
-    paper = physics.secrecy_metrics(pos, w, eve, CFG)
+    zero = links.secrecy_metrics(pos, w, eve, CFG, position_error=np.zeros((4, 3)), phase_error=np.zeros(4))
+    paper = links.secrecy_metrics(pos, w, eve, CFG)
     for name in ("gain_bs", "gain_eve", "rate_bs", "rate_eve", "secrecy_rate"):
         assert getattr(zero, name) == pytest.approx(getattr(paper, name), rel=1e-9), name
 
@@ -104,7 +104,7 @@ def test_errors_lose_coherence_at_the_bs_as_gaussian_phases_predict(kind):
         sigma = 0.01
         s = CFG.phase_constant * sigma
         errors = dict(position_error=rng.normal(0.0, sigma, (n, 4, 3)))
-    m = physics.secrecy_metrics(np.broadcast_to(pos, (n, 4, 3)), np.broadcast_to(w, (n, 4)),
+    m = links.secrecy_metrics(np.broadcast_to(pos, (n, 4, 3)), np.broadcast_to(w, (n, 4)),
                                 np.array([0.0, 0.0, 0.0]), CFG, **errors)
     psi_bs = physics.steering_phases(pos, np.asarray(CFG.bs_position) - pos.mean(0), CFG)
     # |F(BS)|^2 = gain_bs * integral / (4 pi); the integral of each draw from its own phases and positions.
@@ -138,7 +138,7 @@ def test_zero_error_stds_and_one_eavesdropper_are_the_paper_model_bit_for_bit():
     for a in np.random.default_rng(11).uniform(-1, 1, (5,) + env.action_space.shape):
         info = env.step(a)[4]
         positions, weights, eve = env.joint_state()
-        paper = physics.secrecy_metrics(positions, weights, eve, SwarmConfig(num_uavs=4))
+        paper = links.secrecy_metrics(positions, weights, eve, SwarmConfig(num_uavs=4))
         assert info["secrecy_rate"] == paper.secrecy_rate and info["gain_eve"] == paper.gain_eve
     assert env.observation_space.shape == (3 * 4 + 2,) and eve.shape == (3,)
     assert info_keys(explicit) == INFO_KEYS and obs_dim(4) == 4 * 4 + 6
@@ -174,8 +174,8 @@ def test_several_eavesdroppers_against_single_eavesdropper_figures(combining):
     rng = np.random.default_rng(4)
     pos, w = _compact_swarm(rng, spread=4.0)
     eves = np.array([[-50.0, 30.0, 0.0], [120.0, -80.0, 0.0], [200.0, 190.0, 0.0]])
-    m = physics.eavesdroppers_metrics(pos, w, eves, cfg)
-    single = [physics.secrecy_metrics(pos, w, e, CFG) for e in eves]
+    m = links.eavesdroppers_metrics(pos, w, eves, cfg)
+    single = [links.secrecy_metrics(pos, w, e, CFG) for e in eves]
     assert m.rate_eve_each == pytest.approx([float(s.rate_eve) for s in single], rel=1e-12)
     if combining == "strongest":
         assert float(m.secrecy_rate) == pytest.approx(min(float(s.secrecy_rate) for s in single), rel=1e-12)
@@ -247,3 +247,16 @@ def test_render_draws_every_eavesdropper():
     frame = env.render()
     assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
     env.close()
+
+
+def test_physics_is_the_far_field_model_and_links_dispatch_to_the_others():
+    """physics.secrecy_metrics is the paper's far-field model (and says where the others are); the dispatch in
+    swarm_env.links gives it back in the far field and propagation's figures otherwise."""
+    rng = np.random.default_rng(11)
+    pos, w, eve = rng.uniform(-20, 20, (4, 3)) + [0, 0, 100], rng.uniform(0.2, 1, 4), np.array([60.0, -40.0, 0.0])
+    far = physics.secrecy_metrics(pos, w, eve, CFG)
+    assert links.secrecy_metrics(pos, w, eve, CFG).secrecy_rate == far.secrecy_rate
+    spherical = CFG.replace(propagation="spherical")
+    with pytest.raises(ValueError, match="swarm_env.links.secrecy_metrics"):
+        physics.secrecy_metrics(pos, w, eve, spherical)
+    assert links.secrecy_metrics(pos, w, eve, spherical).secrecy_rate == link_metrics(pos, w, eve, spherical).secrecy_rate

@@ -1,4 +1,4 @@
-"""Stable-Baselines3 on the multi-agent env through swarm_env.sb3: the real client, seeded runs repeat."""
+"""Stable-Baselines3 on the multi-agent env through swarm_env.clients.sb3: the real client, seeded runs repeat."""
 
 import numpy as np
 import pytest
@@ -8,7 +8,7 @@ from swarm_env import SwarmConfig
 from swarm_env.simulator import obs_dim
 
 sb3 = pytest.importorskip("stable_baselines3")
-from swarm_env.sb3 import sb3_vec_env  # noqa: E402
+from swarm_env.clients.sb3 import sb3_vec_env  # noqa: E402
 
 CFG = SwarmConfig(num_uavs=2, episode_length=10)
 
@@ -80,9 +80,19 @@ def test_the_done_step_reports_the_last_slot_not_the_next_reset():
     env.reset()
     reference = SharedRewardWrapper(parallel_env(CFG))
     reference.reset(seed=5)
-    for slot in range(CFG.episode_length):
+    for _slot in range(CFG.episode_length):
         _, _, dones, infos = env.step(np.zeros((2, 4), dtype=np.float32))
         _, _, _, _, expected = reference.step({a: np.zeros(4, dtype=np.float32) for a in reference.agents})
     assert dones.all() and infos[0]["energy_j"] > 0
     assert infos[0]["secrecy_rate"] == expected["uav_0"]["secrecy_rate"]
     assert infos[1]["uav_energy_j"] == expected["uav_1"]["uav_energy_j"]
+
+
+def test_the_old_import_path_still_works_with_a_deprecation_warning():
+    import importlib
+    import sys
+
+    sys.modules.pop("swarm_env.sb3", None)
+    with pytest.warns(DeprecationWarning, match="swarm_env.clients.sb3"):
+        old = importlib.import_module("swarm_env.sb3")
+    assert old.sb3_vec_env is sb3_vec_env

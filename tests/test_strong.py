@@ -9,6 +9,7 @@ import torch
 
 from swarm_env import FlatSwarmEnv, SwarmConfig
 from swarm_env import physics as P
+from swarm_env import links
 from swarm_env.controllers.strong import (
     STRONG_DEPLOYMENTS, StrongDeployment, binomial_weights, cube_offsets, endfire_spacing)
 from swarm_env.slot import velocity_move
@@ -142,6 +143,6 @@ def test_compact_formation_weights_null_every_eavesdropper():
             targets, weights, eves_paid = env.joint_state()
             strongest = eves[int(np.argmax(P.channel_gain(np.broadcast_to(targets.mean(0), eves.shape), eves, cfg)))]
             one = ctl._optimal_weights(targets, strongest)
-            worst = [float(P.eavesdroppers_metrics(targets, w, eves_paid, cfg).secrecy_rate) for w in (weights, one)]
+            worst = [float(links.eavesdroppers_metrics(targets, w, eves_paid, cfg).secrecy_rate) for w in (weights, one)]
             gains.append(worst[0] - worst[1])
     assert np.mean(gains) > 0.2, np.mean(gains)

@@ -26,6 +26,26 @@ def test_info_figures_reach_torchrl_through_its_default_reader():
     assert td["next", "secrecy_rate"].shape == (4,) and (td["next", "energy_j"] > 0).all()
 
 
+def test_the_projects_info_reader_passes_check_env_specs():
+    """TorchRL's documented first step with the info figures read: the default reader declares them float32
+    and check_env_specs fails on the dtype; swarm_env.clients.torchrl declares the env's float64."""
+    import torch
+
+    from swarm_env.clients.torchrl import info_dict_reader
+
+    env = GymWrapper(gymnasium.make("SwarmCB-Flat-v0", num_uavs=2, episode_length=6))
+    env = env.set_info_dict_reader(info_dict_reader(["secrecy_rate", "energy_j", "collisions"]))
+    check_env_specs(env)
+    td = env.rollout(3)
+    assert td["next", "secrecy_rate"].dtype == torch.float64 and (td["next", "energy_j"] > 0).all()
+    plain = GymWrapper(gymnasium.make("SwarmCB-Flat-v0", num_uavs=2, episode_length=6))
+    plain = plain.set_info_dict_reader(default_info_dict_reader(["secrecy_rate", "energy_j"]))
+    with pytest.raises(AssertionError, match="dtype"):  # what the reader is for
+        check_env_specs(plain)
+    with pytest.raises(ValueError, match="secrecy"):
+        info_dict_reader(["secrecy"])
+
+
 @pytest.mark.parametrize("mode", [gymnasium.vector.AutoresetMode.SAME_STEP, gymnasium.vector.AutoresetMode.DISABLED])
 def test_native_vector_env_in_torchrl(mode):
     env = GymWrapper(SwarmVectorEnv(num_envs=3, num_uavs=2, episode_length=4, autoreset_mode=mode))

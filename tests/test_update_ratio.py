@@ -14,7 +14,7 @@ from train.cli import main
 from train.config import TrainConfig
 from train.loop import train
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)
 OBS, ACT = 11, 8
 WARM = 16  # learning_starts: the rows before the threshold do not count
 TINY = {"actor_hidden": [16], "critic_hidden": [16], "batch_size": 8, "learning_starts": WARM}

@@ -157,7 +157,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_baselines(args: argparse.Namespace) -> int:
-    from swarm_env.controllers.causal import evaluate_causal
+    from swarm_env.evaluation import evaluate_causal
     from train.evaluate import POLICY_LABELS, evaluate_baselines, format_table, summarise
 
     cfg = config_from_args(args)

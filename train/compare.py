@@ -185,7 +185,7 @@ def _group_summaries(runs: list[dict[str, Any]], settings: Sequence[str], algos:
 def _add_causal_ceiling(groups: list[dict[str, Any]], runs: list[dict[str, Any]], out: Path) -> None:
     """Per group: ``causal_secrecy``, the causal controller on the runs' evaluation episodes (the ceiling
     without an oracle, cached in ``out``), and ``fraction_of_causal``, the group's secrecy rate over it."""
-    from train.experiment_report import causal_reference
+    from train.references import causal_reference
     from train.loop import load_run_config
 
     for g in groups:

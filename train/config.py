@@ -34,35 +34,35 @@ class ConfigError(ValueError):
 class TrainConfig:
     """One training run.
 
-    algo: one of :data:`agents.registry.ALGORITHMS`.
-    setting: how the swarm is cast as agents: ``flat`` (the paper's single agent),
-        ``ctde`` (per-UAV actors, centralised critics) or ``independent`` (each UAV learns alone).
-    share: multi-agent settings share one actor network across UAVs (one-hot id appended).
-    reward: ``shared`` (the team reward) or ``difference`` (difference rewards), multi-agent only.
-    episodes: training episodes (each ``env.episode_length`` slots).
-    seed: seeds the networks, the exploration and every training episode.
-    eval_every: evaluate every this many episodes (0: only at the end).
-    eval_episodes: episodes per evaluation, deterministic (lowest-noise) policy.
-    checkpoint_every: write the checkpoint every this many episodes (and at the end).
-    save_buffer: include the replay buffer in checkpoints (large; exact resume).
-    torch_threads: intra-op threads for torch.  1 by default: on a 2-core machine with anything
-        else running, 2 threads collapse GDMTD3 from ~115 to 1-30 updates/s (thread contention), while
-        idle they are only ~13 % faster.  Results are bit-identical at 1 and 2 threads where MKL runs its
-        AVX-512 kernels (measured: ``benchmarks/reproducibility.py``), not with its AVX2 kernels.
-    num_envs: collect from this many envs at once (one batched vector env); one
-        update per collected transition (env step) unless ``agent.updates_per_step`` says
-        otherwise (a fraction such as 0.25 trades updates for env steps: one update per 4).
-    demonstrations: episodes of the causal reference controller
-        (:class:`swarm_env.controllers.causal.CausalController`) given to the agent before training, on
-        seeds of their own (:func:`train.demonstrations.demonstration_seed`): DDPGfD-style in the replay buffer,
-        and what ``agent.bc_weight > 0`` clones (any setting with the shared reward, velocity mode,
-        off-policy algorithms).
-    env: overrides of SwarmConfig fields.  agent: overrides of hyper-parameters.
-    demonstrator: keyword arguments of :class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`, what
-        ``--algo dagger`` imitates (``pattern``, ``spacing``, ``spacing_margin``, ``margin``, ``altitude``).
-    init_from: a run folder whose agent checkpoint initialises this run's agent before its first episode
-        (networks, optimiser, counters and, where saved, the stored data): fine-tuning, for example
-        ``--algo apg`` from a ``--algo dagger`` run.  The two agents must have the same state layout.
+    - algo: one of :data:`agents.algorithms.ALGORITHMS`.
+    - setting: how the swarm is cast as agents: ``flat`` (the paper's single agent),
+      ``ctde`` (per-UAV actors, centralised critics) or ``independent`` (each UAV learns alone).
+    - share: multi-agent settings share one actor network across UAVs (one-hot id appended).
+    - reward: ``shared`` (the team reward) or ``difference`` (difference rewards), multi-agent only.
+    - episodes: training episodes (each ``env.episode_length`` slots).
+    - seed: seeds the networks, the exploration and every training episode.
+    - eval_every: evaluate every this many episodes (0: only at the end).
+    - eval_episodes: episodes per evaluation, deterministic (lowest-noise) policy.
+    - checkpoint_every: write the checkpoint every this many episodes (and at the end).
+    - save_buffer: include the replay buffer in checkpoints (large; exact resume).
+    - torch_threads: intra-op threads for torch.  1 by default: on a 2-core machine with anything
+      else running, 2 threads collapse GDMTD3 from ~115 to 1-30 updates/s (thread contention), while
+      idle they are only ~13 % faster.  Results are bit-identical at 1 and 2 threads where MKL runs its
+      AVX-512 kernels (measured: ``benchmarks/reproducibility.py``), not with its AVX2 kernels.
+    - num_envs: collect from this many envs at once (one batched vector env); one
+      update per collected transition (env step) unless ``agent.updates_per_step`` says
+      otherwise (a fraction such as 0.25 trades updates for env steps: one update per 4).
+    - demonstrations: episodes of the causal reference controller
+      (:class:`swarm_env.controllers.causal.CausalController`) given to the agent before training, on
+      seeds of their own (:func:`train.demonstrations.demonstration_seed`): DDPGfD-style in the replay buffer,
+      and what ``agent.bc_weight > 0`` clones (any setting with the shared reward, velocity mode,
+      off-policy algorithms).
+    - env: overrides of SwarmConfig fields.  agent: overrides of hyper-parameters.
+    - demonstrator: keyword arguments of :class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`, what
+      ``--algo dagger`` imitates (``pattern``, ``spacing``, ``spacing_margin``, ``margin``, ``altitude``).
+    - init_from: a run folder whose agent checkpoint initialises this run's agent before its first episode
+      (networks, optimiser, counters and, where saved, the stored data): fine-tuning, for example
+      ``--algo apg`` from a ``--algo dagger`` run.  The two agents must have the same state layout.
     """
 
     algo: str = "gdmtd3"

@@ -21,7 +21,7 @@ DEMONSTRATION_STREAM = 0xDE70
 
 def demonstration_seed(seed: int, episode: int) -> int:
     """Seed of demonstration episode ``episode`` of a run seeded ``seed``: a stream of its own, below
-    :data:`train.evaluate.EVAL_SEED_BASE` (so never an evaluation episode)."""
+    :data:`swarm_env.evaluation.EVAL_SEED_BASE` (so never an evaluation episode)."""
     state = np.random.SeedSequence([int(seed), DEMONSTRATION_STREAM, int(episode)]).generate_state(1, np.uint32)
     return int(state[0]) % 2_000_000_000
 

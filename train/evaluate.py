@@ -3,60 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, Callable
+from typing import Any
 
-import numpy as np
 
-from swarm_env.controllers.deployments import DEPLOYMENTS, DeploymentPolicy
 from swarm_env import FlatSwarmEnv, SwarmConfig
-
-# Evaluation episodes use their own seeds, disjoint from any training episode's
-# (see train.loop.episode_seed), and the same ones for every policy compared.
-EVAL_SEED_BASE = 3_000_000_000
-
-METRICS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area", "penalty")
-
-
-def run_episode(env, policy: Callable[[Any], np.ndarray], seed: int) -> dict[str, float]:
-    """One episode on a :class:`FlatSwarmEnv` or a :class:`SwarmArrayEnv` (its team reward);
-    returns per-step means of secrecy rate (bps/Hz) and energy (J), and per-episode
-    sums of reward, collisions, out-of-area events and penalty."""
-    obs, _ = env.reset(seed=seed)
-    secrecy, energy, reward, collisions, out_of_area, penalty, steps = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0
-    done = False
-    while not done:
-        obs, r, terminated, truncated, info = env.step(policy(obs))
-        done = terminated or truncated
-        secrecy += info["secrecy_rate"]
-        energy += info["energy_j"]
-        reward += info.get("team_reward", r)
-        collisions += info["collisions"]
-        out_of_area += info["out_of_area"]
-        penalty += info["penalty"]
-        steps += 1
-    return {
-        "secrecy_rate": secrecy / steps,
-        "energy_j": energy / steps,
-        "reward": reward,
-        "collisions": collisions,
-        "out_of_area": out_of_area,
-        "penalty": penalty,
-    }
-
-
-def evaluate(env, policy: Callable[[Any], np.ndarray], episodes: int,
-             seed_base: int = EVAL_SEED_BASE) -> list[dict[str, float]]:
-    """``episodes`` evaluation episodes with seeds ``seed_base + i``."""
-    return [run_episode(env, policy, seed_base + i) for i in range(episodes)]
-
-
-def summarise(results: list[dict[str, float]]) -> dict[str, dict[str, float]]:
-    """Mean and std over episodes of every metric."""
-    return {
-        m: {"mean": float(np.mean([r[m] for r in results])), "std": float(np.std([r[m] for r in results]))}
-        for m in METRICS
-    }
-
+from swarm_env.controllers.deployments import DEPLOYMENTS, DeploymentPolicy
+# The episode helpers live on the env's side (the controllers use them); re-exported here, the training layer's API.
+from swarm_env.evaluation import EVAL_SEED_BASE, METRICS, evaluate, evaluate_controller, run_episode, summarise
 
 POLICY_LABELS = {
     "random": "random", "laa": "LAA", "paa": "PAA", "caa": "CAA",
@@ -64,24 +17,6 @@ POLICY_LABELS = {
     "grid_opt": "grid + optimal weights", "cube_opt": "cube + optimal weights",
 }
 """Table names of the deployments: the paper's four, then :data:`swarm_env.controllers.strong.STRONG_DEPLOYMENTS`."""
-
-
-def evaluate_controller(swarm: SwarmConfig, controller: Any, episodes: int,
-                        seed_base: int = EVAL_SEED_BASE, action_mode: str = "velocity") -> list[dict[str, float]]:
-    """A controller ``act(positions (K, 3), eve_position (3,)) -> (K, A)`` with ``reset()`` (its actions in
-    ``action_mode``) on the evaluation episodes; it reads the env's joint state (the UAV positions and the
-    eavesdropper's current position, what a policy observes), never ``next_eve_position()``."""
-    env = FlatSwarmEnv(swarm.replace(action_mode=action_mode))
-
-    def policy(_obs: np.ndarray) -> np.ndarray:
-        positions, _weights, eve_now = env.joint_state()
-        return controller.act(positions, eve_now).reshape(-1)
-
-    results = []
-    for i in range(episodes):
-        controller.reset()
-        results.append(run_episode(env, policy, seed_base + i))
-    return results
 
 
 def evaluate_deployment(name: str, swarm: SwarmConfig, episodes: int, seed: int = 0,
@@ -129,14 +64,7 @@ def evaluate_optimizer(swarm: SwarmConfig, episodes: int, seed_base: int = EVAL_
     from swarm_env.controllers.optimizer import PerStepOptimizer
 
     swarm = swarm.replace(action_mode="velocity")
-    env = FlatSwarmEnv(swarm)
-    optimizer = PerStepOptimizer(swarm, **optimizer_args)
-
-    def policy(_obs: np.ndarray) -> np.ndarray:
-        positions, _weights, eve_now = env.joint_state()
-        return optimizer.act(positions, env.next_eve_position() if oracle else eve_now).reshape(-1)
-
-    return evaluate(env, policy, episodes, seed_base)
+    return evaluate_controller(swarm, PerStepOptimizer(swarm, **optimizer_args), episodes, seed_base, oracle=oracle)
 
 
 def format_table(summaries: dict[str, dict[str, dict[str, float]]],

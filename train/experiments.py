@@ -144,6 +144,7 @@ PAPER["seeds"] = replace(PAPER["seeds"], seeds=(0,))  # the seeds are the values
 # back in about 100 minutes with 2 jobs on this 2-core machine (each well under 30);
 # :func:`estimate_wall_time` prints the estimate.
 _Q = dict(learning_starts=1000, eval_episodes=5, optimizer_episodes=2)
+#: None
 QUICK: dict[str, Plan] = {
     # 2 x 500 gdmtd3 episodes in parallel, then the deployments and the optimiser.
     "deployments": Plan(500, (0, 1), ("gdmtd3",), 50, 10, 1000, optimizer_episodes=3),

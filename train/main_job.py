@@ -28,7 +28,7 @@ from pathlib import Path
 
 import torch
 
-from swarm_env.controllers.causal import evaluate_causal
+from swarm_env.evaluation import evaluate_causal
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from train.config import TrainConfig
 from train.evaluate import (POLICY_LABELS, evaluate, evaluate_baselines, evaluate_controller, evaluate_optimizer,

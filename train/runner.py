@@ -80,7 +80,7 @@ def is_finished(spec: RunSpec) -> bool:
 
     That is: progress.csv has ``episodes`` rows, eval.csv's last row is at
     episode ``episodes``, and config.json matches the spec apart from
-    :data:`_RUNTIME_KEYS`.  An invalid spec is "not finished", so the worker
+    ``_RUNTIME_KEYS``.  An invalid spec is "not finished", so the worker
     runs it and reports its error like any other failure.
     """
     from train.config import from_mapping, resolved

@@ -19,7 +19,7 @@ recipe, trained once in the paper's model and run unchanged in every condition: 
 imperfections; with E > 1 it observes the eavesdropper with the strongest channel,
 :class:`swarm_env.flat.TargetEavesdropperView`, and the other controllers null her).
 
-Both evaluate on the project's evaluation episodes (:data:`train.evaluate.EVAL_SEED_BASE` + i) and write
+Both evaluate on the project's evaluation episodes (:data:`swarm_env.evaluation.EVAL_SEED_BASE` + i) and write
 ``OUT/results.csv``, ``OUT/summary.md``, ``OUT/experiment.json`` and a figure; the learned policies train
 into ``OUT/runs/`` through :func:`train.runner.run_all`, so a second call reuses them.
 """
@@ -41,6 +41,7 @@ from train.evaluate import POLICY_LABELS, evaluate, evaluate_deployment, summari
 from train.logs import atomic_write_text, write_json
 from train.runner import RunSpec, run_all
 
+#: The sweeps ``swarmcb experiment`` runs beside the paper's experiments.
 SWEEPS = ("pareto", "robustness")
 REFERENCE_ENERGY_FACTOR = 1.5
 """The hypervolume's reference point: this many times the hovering swarm's energy per slot, 0 bps/Hz."""
@@ -129,7 +130,7 @@ def _evaluate_learned(run_dir: str, changes: dict[str, Any], episodes: int) -> d
 
 
 def _evaluate_causal(swarm: SwarmConfig, episodes: int, **controller_args: Any) -> dict:
-    from swarm_env.controllers.causal import evaluate_causal
+    from swarm_env.evaluation import evaluate_causal
 
     return summarise(evaluate_causal(swarm, episodes, **controller_args))
 

@@ -40,109 +40,38 @@ It never reads the env's noise or ``next_eve_position()``.  Everything is seeded
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
-import torch
 
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
+from swarm_env.controllers.fallback import SampleAverageFallback
+from swarm_env.controllers.flight import _minimax_centre, _project_discs_box, min_power_speed, path_min_distances
 from swarm_env.controllers.formations import LineDesign, best_line, endfire_offsets, fits, line_design, line_factors
-from swarm_env.controllers.optimizer import adam_ascent
 from swarm_env.controllers.targeting import planning_config, target_eavesdropper
-from swarm_env.eavesdropper import EveState, eve_position_3d, gauss_markov_step
-from swarm_env.slot import COLLISION_SLACK_M, slot_outcome, team_reward, velocity_move
-from swarm_env.torch_physics import flight_power as torch_flight_power
-from swarm_env.torch_physics import rates as torch_rates
-from swarm_env.torch_physics import velocity_move as torch_velocity_move
+from swarm_env.slot import COLLISION_SLACK_M, velocity_move
 
 
-def min_power_speed(config: SwarmConfig) -> float:
-    """m/s: the horizontal speed of least level-flight power (golden-section search on
-    :func:`swarm_env.physics.flight_power`, within ``[0, max_speed_horizontal]``)."""
-    lo, hi = 0.0, float(config.max_speed_horizontal)
-    r = (math.sqrt(5.0) - 1.0) / 2.0
-
-    def power(v: float) -> float:
-        return float(physics.flight_power(np.array([[v, 0.0, 0.0]]), config)[0])
-
-    a, b = hi - r * (hi - lo), lo + r * (hi - lo)
-    for _ in range(80):
-        if power(a) < power(b):
-            hi, b = b, a
-            a = hi - r * (hi - lo)
-        else:
-            lo, a = a, b
-            b = lo + r * (hi - lo)
-    return 0.5 * (lo + hi)
-
-
-def path_min_distances(start: np.ndarray, end: np.ndarray) -> np.ndarray:
-    """``(K, K)`` m: the closest approach of every pair of UAVs flying straight from ``start (K, 3)``
-    to ``end (K, 3)`` at constant velocity within one slot (``inf`` on the diagonal)."""
-    a = start[:, None, :] - start[None, :, :]
-    b = (end[:, None, :] - end[None, :, :]) - a
-    bb = np.sum(b * b, axis=-1)
-    t = np.clip(-np.sum(a * b, axis=-1) / np.where(bb > 0.0, bb, 1.0), 0.0, 1.0)
-    d = np.linalg.norm(a + t[..., None] * b, axis=-1)
-    np.fill_diagonal(d, np.inf)
-    return d
-
-
-def _project_discs_box(point, centres, radius, lo, hi, iterations: int = 300):
-    """Dykstra's projection of ``point (2,)`` onto the intersection of the discs ``centres (K, 2)``
-    of ``radius`` and the box ``[lo, hi] (2,)``; returns (point, whether it lies in every set)."""
-    sets = len(centres) + 1
-    x = np.asarray(point, dtype=np.float64).copy()
-    corrections = np.zeros((sets, 2))
-    for _ in range(iterations):
-        before = x.copy()
-        for i in range(sets):
-            y = x + corrections[i]
-            if i == len(centres):
-                proj = np.clip(y, lo, hi)
-            else:
-                v = y - centres[i]
-                n = np.linalg.norm(v)
-                proj = y if n <= radius else centres[i] + v * (radius / n)
-            corrections[i] = y - proj
-            x = proj
-        if np.max(np.abs(x - before)) < 1e-10:
-            break
-    ok = bool(np.all(x >= lo - 1e-9) and np.all(x <= hi + 1e-9)
-              and np.all(np.linalg.norm(centres - x, axis=-1) <= radius * (1.0 + 1e-9) + 1e-9))
-    return x, ok
-
-
-def _minimax_centre(points: np.ndarray, iterations: int = 400) -> np.ndarray:
-    """``(2,)``: an approximate centre of the smallest disc holding ``points (K, 2)`` (Badoiu-Clarkson)."""
-    c = points.mean(axis=0)
-    for i in range(1, iterations + 1):
-        far = points[np.argmax(np.sum((points - c) ** 2, axis=-1))]
-        c = c + (far - c) / (i + 1.0)
-    return c
-
-
-class CausalController:
+class CausalController(SampleAverageFallback):
     """``act(positions (K, 3) m, eve_position (3,) m) -> action (K, 4) float32`` in velocity mode.
 
-    config: the scenario's ``SwarmConfig`` (``action_mode="velocity"``).  seed: the controller's
-    own random draws (the fallback's eavesdropper samples).
-    spacing: m, the least distance between neighbours on the line (default ``D_min + 5 mm``,
-        at least lambda / 2); margin: m kept from the area's faces.
-    max_length: m, the longest line that is flown without the fallback.
-    choices: admissible multiples tried per zeroing spacing (1: the shortest line; more: the one
-        with the best BS directivity among the combinations, costs ``choices^p`` designs a slot).
-    cruise_speed: m/s of the centre along the track (default: :func:`min_power_speed`).
-    draws, iterations, lr: the fallback's eavesdropper samples, Adam steps and step size (action
-        units: 1e-4 moves a UAV 2 mm horizontally).
-    fallback_length: m, the longest line the fallback starts from; tilts: the fallback also starts from
-        full lines turned from end-fire towards ``u_E - u_B`` by these multiples of gamma (their zeros
-        need shorter spacings but move with the eavesdropper to first order).
-    reach: fraction of the speed limits a planned flight may use (the rest absorbs rounding).
-    climb_rate m/s, climb_deadband m: the centre climbs towards the highest altitude the line allows
-        at most ``climb_rate`` when that is less than ``climb_deadband`` above it (climbing costs
-        ``W v_z``, descending nothing, and the ceiling moves up and down a little every slot).
+    - config: the scenario's ``SwarmConfig`` (``action_mode="velocity"``).  seed: the controller's
+      own random draws (the fallback's eavesdropper samples).
+    - spacing: m, the least distance between neighbours on the line (default ``D_min + 5 mm``,
+      at least lambda / 2); margin: m kept from the area's faces.
+    - max_length: m, the longest line that is flown without the fallback.
+    - choices: admissible multiples tried per zeroing spacing (1: the shortest line; more: the one
+      with the best BS directivity among the combinations, costs ``choices^p`` designs a slot).
+    - cruise_speed: m/s of the centre along the track (default: :func:`min_power_speed`).
+    - draws, iterations, lr: the fallback's eavesdropper samples, Adam steps and step size (action
+      units: 1e-4 moves a UAV 2 mm horizontally).
+    - fallback_length: m, the longest line the fallback starts from; tilts: the fallback also starts from
+      full lines turned from end-fire towards ``u_E - u_B`` by these multiples of gamma (their zeros
+      need shorter spacings but move with the eavesdropper to first order).
+    - reach: fraction of the speed limits a planned flight may use (the rest absorbs rounding).
+    - climb_rate m/s, climb_deadband m: the centre climbs towards the highest altitude the line allows
+      at most ``climb_rate`` when that is less than ``climb_deadband`` above it (climbing costs
+      ``W v_z``, descending nothing, and the ceiling moves up and down a little every slot).
 
     ``stats`` counts slots, ``fallback`` slots, ``gather`` slots (no formation reachable) and
     ``path_conflicts`` (slots where two UAVs' straight flights come closer than D_min mid-slot;
@@ -221,47 +150,6 @@ class CausalController:
         self._track_targets: np.ndarray | None = None
         self.last_design: LineDesign | None = None
         self.stats = {"slots": 0, "fallback": 0, "gather": 0, "path_conflicts": 0}
-
-    def _observe_eve(self, eve_xy: np.ndarray) -> None:
-        """Update the estimates of the eavesdropper's speed, heading and mean heading from her displacement."""
-        cfg = self.cfg
-        if self._prev_eve is not None:
-            d = eve_xy - self._prev_eve
-            dist = float(np.linalg.norm(d))
-            self._speed = dist / cfg.slot_duration
-            if dist > 1e-9:
-                heading = math.atan2(d[1], d[0])
-                unit = d / dist
-                # After a reflection at a wall the model mirrors the mean heading too: mirror the
-                # running mean when she is near a wall it points into and she now moves away from it.
-                near = (cfg.eve_mean_speed + 3.0 * cfg.eve_speed_std) * cfg.slot_duration
-                for axis, (lo, hi) in enumerate((cfg.eve_area_x, cfg.eve_area_y)):
-                    m = self._mean_vec[axis]
-                    if (eve_xy[axis] > hi - near and m > 0 > unit[axis]) or (eve_xy[axis] < lo + near and m < 0 < unit[axis]):
-                        self._mean_vec[axis] = -m
-                self._mean_vec = self._mean_vec + unit
-                self._heading = heading
-        self._prev_eve = eve_xy.copy()
-
-    def eve_draws(self, eve_xy: np.ndarray, n: int) -> np.ndarray:
-        """``(n, 3)`` m: samples of the eavesdropper's next position from the Gauss-Markov model, started at
-        the observed position with the estimated speed, heading and mean heading (uniform headings
-        when nothing has been observed yet), with the controller's own standard-normal noise."""
-        cfg = self.cfg
-        if self._heading is None:
-            heading = self.rng.uniform(-np.pi, np.pi, n)
-            mean_heading = heading
-        else:
-            heading = np.full(n, self._heading)
-            norm = np.linalg.norm(self._mean_vec)
-            mean = math.atan2(self._mean_vec[1], self._mean_vec[0]) if norm > 1e-9 else self._heading
-            # Keep the mean within pi of the heading (the model mixes the two linearly).
-            mean = self._heading + (mean - self._heading + np.pi) % (2 * np.pi) - np.pi
-            mean_heading = np.full(n, mean)
-        speed = np.full(n, cfg.eve_mean_speed if self._speed is None else self._speed)
-        state = EveState(np.broadcast_to(eve_xy, (n, 2)).copy(), speed, heading, mean_heading)
-        noise = self.rng.standard_normal((n, 2))
-        return eve_position_3d(gauss_markov_step(state, noise, cfg).position_xy)
 
     # -------------------------------------------------------------------- formation
     def _fit_box(self, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -445,80 +333,6 @@ class CausalController:
         weights = np.broadcast_to(np.asarray(weight_actions, dtype=np.float64), targets.shape[:-1])[..., None]
         return np.concatenate([np.clip(velocity / self.scale, -1.0, 1.0), weights], axis=-1)
 
-    # -------------------------------------------------------------------- fallback
-    def _surrogate(self, actions: torch.Tensor, positions: torch.Tensor, eve: torch.Tensor) -> torch.Tensor:
-        """``(N,)``: the smooth team reward of ``actions (N, K, 4)`` averaged over the eavesdropper
-        draws ``eve (M, 3)``: softplus for max(., 0), hinges for D_min and the area."""
-        cfg = self.cfg
-        new, outside = torch_velocity_move(positions, actions, cfg)
-        weights = (actions[..., 3] + 1.0) * 0.5
-        r_bs, r_eve = torch_rates(new.unsqueeze(1), weights.unsqueeze(1), eve.unsqueeze(0), cfg)  # (N, M)
-        secrecy = torch.nn.functional.softplus(r_bs - r_eve, beta=8.0).mean(-1)
-        energy = cfg.slot_duration * torch_flight_power((new - positions) / cfg.slot_duration, cfg) / cfg.energy_scale
-        diff = new.unsqueeze(-2) - new.unsqueeze(-3)
-        dist = torch.sqrt((diff * diff).sum(-1) + 1e-12)
-        off = ~torch.eye(new.shape[-2], dtype=torch.bool)
-        too_close = (torch.relu(cfg.min_separation + self.margin - dist) * off).sum(-1) / max(cfg.min_separation, 1e-9)
-        uav_terms = (-cfg.energy_weight * energy - 10.0 * cfg.collision_penalty * too_close
-                     - cfg.out_of_area_penalty * outside)
-        return team_reward(secrecy, uav_terms, cfg)
-
-    def mean_rewards(self, positions: np.ndarray, actions: np.ndarray, eve_draws: np.ndarray) -> np.ndarray:
-        """``(N,)``: the exact team reward of ``actions (N, K, 4)`` averaged over ``eve_draws (M, 3)``
-        (:func:`swarm_env.slot.slot_outcome`, the env's own slot)."""
-        n, m, k = actions.shape[0], eve_draws.shape[0], positions.shape[0]
-        pos = np.broadcast_to(positions, (n, m, k, 3))
-        act = np.broadcast_to(actions[:, None], (n, m, k, 4))
-        _, _, outcome = slot_outcome(pos, act, np.broadcast_to(eve_draws, (n, m, 3)), self.cfg)
-        return outcome.team_reward.mean(axis=-1)
-
-    def _fallback(self, positions: np.ndarray, eve: np.ndarray, targets: np.ndarray) -> np.ndarray:
-        """Sample-average optimisation from ``targets`` (the partial line, or a gathering move) and the
-        lines with every number of zeroing factors (and the tilted full lines) that fit the area and
-        ``fallback_length``, around the targets' centre and the swarm's, moved where every UAV reaches
-        them in one slot, and from which the track's formation is reachable within two slots."""
-        starts, labels = [targets], ["plan"]
-        centres = [targets.mean(axis=0), positions.mean(axis=0)]
-        u_e, u_b = physics.unit_vector(eve - centres[0]), physics.unit_vector(self.bs - centres[0])
-        gamma = math.acos(float(np.clip(np.dot(u_e, u_b), -1.0, 1.0)))
-        options = [(z, 0.0) for z in range(self.full_zeros, -1, -1)]
-        options += [(self.full_zeros, f * gamma) for f in self.tilts]
-        for z, tilt in options:
-            for centre in centres:
-                planned = self.formation(centre, eve, zeros=z, tilt=tilt)
-                if planned is None or planned[1].length > self.fallback_length:
-                    continue
-                found = self._reachable_formation(positions, eve, planned, tilt)
-                if (found is not None and self._reachable(found[0], self._track_targets, slots=2.0)
-                        and not any(np.max(np.abs(found[0] - t)) < 1e-6 for t in starts)):
-                    starts.append(found[0])
-                    labels.append(f"zeros={z}" + (f" tilt={tilt / gamma:g}gamma" if tilt else ""))
-        start = self._to_actions(positions, np.stack(starts))
-        draws = self.eve_draws(eve[:2], self.draws)
-        pool = [start]
-        if self.iterations > 0:
-            pos_t = torch.as_tensor(positions, dtype=torch.float64)
-            eve_t = torch.as_tensor(draws, dtype=torch.float64)
-            pool.append(adam_ascent(lambda a: self._surrogate(a, pos_t, eve_t), start, self.iterations, self.lr))
-        pool = np.concatenate(pool)
-        # Hard constraints the smooth surrogate only leans on: inside the area (less half the margin),
-        # and every pair D_min apart (the unrefined lines always are).
-        end, _ = velocity_move(positions, pool, self.cfg)
-        end = np.clip(end, self.low + 0.5 * self.margin, self.high - 0.5 * self.margin)
-        pool = self._to_actions(positions, end, pool[..., 3])
-        end, _ = velocity_move(positions, pool, self.cfg)
-        gaps = physics.pairwise_distances(end) + np.where(np.eye(len(positions), dtype=bool), np.inf, 0.0)
-        apart = gaps.min(axis=(-1, -2)) >= self.cfg.min_separation + 0.1 * self.margin
-        if not apart.any():  # a gathering move that cannot keep them apart: the exact penalties decide
-            apart[:] = True
-        scores = self.mean_rewards(positions, pool, self.eve_draws(eve[:2], self.draws))
-        # Descending is free but the climb back to the track is not: charge it now.
-        climb_back = self.cfg.uav_weight * np.maximum(positions[None, :, 2] - end[..., 2], 0.0).sum(-1)
-        scores = scores - self.cfg.energy_weight * climb_back / self.cfg.energy_scale
-        best = int(np.argmax(np.where(apart, scores, -np.inf)))
-        self.last_choice = labels[best % len(labels)] + (" +adam" if best >= len(labels) else "")
-        return pool[best]
-
     # ------------------------------------------------------------------------- act
     def act(self, positions: np.ndarray, eve_position: np.ndarray) -> np.ndarray:
         """The slot's velocity-mode action ``(K, 4)`` float32 (weights a_3 = +1 unless the fallback
@@ -555,59 +369,5 @@ class CausalController:
         return action
 
 
-class _ResettingEnv:
-    """A :class:`FlatSwarmEnv` whose ``reset`` also resets the controller, and which records the analytic
-    bound at the positions flown every slot (for :func:`evaluate_causal`)."""
+__all__ = ["CausalController", "min_power_speed", "path_min_distances"]
 
-    def __init__(self, env, controller: CausalController) -> None:
-        self.env, self.controller = env, controller
-        self.bounds: list[float] = []
-
-    def reset(self, **kwargs):
-        self.controller.reset()
-        self.bounds = []
-        return self.env.reset(**kwargs)
-
-    def step(self, action):
-        out = self.env.step(action)
-        positions, weights, _ = self.env.joint_state()
-        self.bounds.append(float(physics.secrecy_rate_upper_bound(positions, weights, self.env.config)))
-        return out
-
-
-def evaluate_causal(swarm: SwarmConfig, episodes: int, seed_base: int | None = None,
-                    **controller_args: Any) -> list[dict[str, float]]:
-    """The causal controller on ``episodes`` seeded episodes (seeds ``seed_base + i``, default
-    :data:`train.evaluate.EVAL_SEED_BASE`), velocity mode, mirroring
-    :func:`train.evaluate.evaluate_optimizer`: per episode the dict of :func:`train.evaluate.run_episode`
-    plus ``bound`` (the mean analytic bound at the positions flown, bps/Hz), ``fallback_share`` and
-    ``gather_share`` (fractions of slots) and ``path_conflicts`` (slots).  The policy reads the env's
-    joint state (UAV positions and the eavesdropper's current position), never ``next_eve_position()``;
-    ``controller_args`` go to :class:`CausalController`."""
-    from swarm_env.flat import FlatSwarmEnv
-    from train.evaluate import EVAL_SEED_BASE, run_episode
-
-    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 0:
-        raise ValueError(f"episodes must be an integer >= 0, got {episodes!r}")
-    seed_base = EVAL_SEED_BASE if seed_base is None else seed_base
-    swarm = swarm.replace(action_mode="velocity")
-    env = FlatSwarmEnv(swarm)
-    controller = CausalController(swarm, **controller_args)
-    wrapped = _ResettingEnv(env, controller)
-
-    def policy(_obs: np.ndarray) -> np.ndarray:
-        positions, _weights, eve_now = env.joint_state()
-        return controller.act(positions, eve_now).reshape(-1)
-
-    results = []
-    for i in range(episodes):
-        row = run_episode(wrapped, policy, seed_base + i)
-        slots = max(controller.stats["slots"], 1)
-        row.update(bound=float(np.mean(wrapped.bounds)), fallback_share=controller.stats["fallback"] / slots,
-                   gather_share=controller.stats["gather"] / slots,
-                   path_conflicts=float(controller.stats["path_conflicts"]))
-        results.append(row)
-    return results
-
-
-__all__ = ["CausalController", "evaluate_causal", "min_power_speed", "path_min_distances"]

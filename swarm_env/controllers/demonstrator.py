@@ -12,7 +12,7 @@ her) re-derived so that its action is a smooth function of what a policy observe
   validation episodes at K = 8 (seeds 2_500_000_000 + i): Thue-Morse 8.572 bps/Hz, binomial 6.484, LAA 2.631;
 - no memory: the action depends only on the UAV positions and the eavesdropper's current position, both in
   the flat state and in every UAV's own observation (:func:`positions_from_state`,
-  :func:`positions_from_observations`), so a label can be recomputed for any state a learner visits (DAgger);
+  ``positions_from_observations``), so a label can be recomputed for any state a learner visits (DAgger);
 - a fixed UAV-to-slot order (UAV k always takes place k of the line) and, by default, a constant spacing
   (``spacing="constant"``): the line turns continuously with her direction.  The zero comes from the
   formation mode's phase channel, the same for every slot: neighbours ``pi`` apart at her observed

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+#: The paper's four deployments (random, LAA, PAA, CAA), by name.
 DEPLOYMENTS = ("random", "laa", "paa", "caa")
 
 

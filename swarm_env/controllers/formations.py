@@ -1,6 +1,6 @@
 """End-fire null formations: compact lines whose array factor has a multiple zero at the eavesdropper.
 
-Pure numpy, no state, no random numbers.  Geometry (see :func:`swarm_env.physics._array_factor`):
+Pure numpy, no state, no random numbers.  Geometry (see ``swarm_env.physics._array_factor``):
 the env steers the beam at the BS from the array centre, so a UAV at offset ``d_k`` from the
 centre contributes ``exp(j c_p d_k . (u - u_B))`` towards a unit direction ``u``.  Put every UAV
 on a line through the centre along ``e = u_E`` (the direction of the eavesdropper, "end-fire"),

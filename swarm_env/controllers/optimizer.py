@@ -58,13 +58,13 @@ def adam_ascent(objective, actions: np.ndarray, iterations: int, lr: float) -> n
 class PerStepOptimizer:
     """``act(positions (K, 3) m, eve_position (3,) m) -> action (K, 4)`` in [-1, 1] (velocity mode).
 
-    config: the scenario's ``SwarmConfig`` (bounds, speed limits, reward weights).
-    eve_position: where the eavesdropper is when the planned slot's reward is computed.
-    candidates: coarse moves scored (plus "hover, full weights");
-    restarts: the best of them, null-steered and refined by gradient ascent;
-    iterations, lr: Adam steps and step size in action units (1e-4 moves a UAV 2 mm
-        horizontally, well below lambda = 12.5 cm);
-    sweeps: fixed-point sweeps of the null steering.
+    - config: the scenario's ``SwarmConfig`` (bounds, speed limits, reward weights).
+    - eve_position: where the eavesdropper is when the planned slot's reward is computed.
+    - candidates: coarse moves scored (plus "hover, full weights");
+    - restarts: the best of them, null-steered and refined by gradient ascent;
+    - iterations, lr: Adam steps and step size in action units (1e-4 moves a UAV 2 mm
+      horizontally, well below lambda = 12.5 cm);
+    - sweeps: fixed-point sweeps of the null steering.
     """
 
     def __init__(self, config, candidates: int = 512, restarts: int = 8, iterations: int = 40, lr: float = 1e-4,

@@ -36,6 +36,7 @@ from swarm_env.controllers.deployments import formation_offsets
 from swarm_env.controllers.formations import fits
 from swarm_env.controllers.targeting import planning_config, target_eavesdropper
 
+#: The null-steering deployments of :class:`StrongDeployment`, by name.
 STRONG_DEPLOYMENTS = ("endfire_binomial", "line_opt", "grid_opt", "cube_opt")
 
 

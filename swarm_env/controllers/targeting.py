@@ -12,21 +12,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm_env import physics
 from swarm_env.config import SwarmConfig
+from swarm_env.links import target_index  # the env's own rule too (TargetEavesdropperView)
 
 
 def planning_config(config: SwarmConfig) -> SwarmConfig:
     """``config`` with one eavesdropper and no imperfections: the model a controller scores its plans in."""
     return config.replace(num_eavesdroppers=1, position_error_std_m=0.0, phase_error_std_rad=0.0)
-
-
-def target_index(positions: np.ndarray, eve_positions: np.ndarray, config: SwarmConfig) -> int:
-    """Of ``eve_positions (E, 3)`` m, the index of the eavesdropper with the largest channel gain from the
-    centre of ``positions (K, 3)`` m."""
-    eves = np.asarray(eve_positions, dtype=np.float64)
-    centre = np.broadcast_to(np.mean(np.asarray(positions, dtype=np.float64), axis=0), eves.shape)
-    return int(np.argmax(physics.channel_gain(centre, eves, config)))
 
 
 def target_eavesdropper(positions: np.ndarray, eve_positions: np.ndarray, config: SwarmConfig) -> np.ndarray:
