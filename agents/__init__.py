@@ -5,22 +5,41 @@ Agents depend only on array shapes, never on ``swarm_env``.  The names below are
 use (PEP 562), so importing one torch-free submodule (``agents.checkpoint``'s atomic writes, for the
 CLI's ``--help``) does not import torch.
 """
+
 from __future__ import annotations
 
 import importlib
 from typing import Any
 
 _WHERE = {
-    "Agent": "base", "OffPolicyAgent": "base", "ReplayBuffer": "buffer",
-    "atomic_save": "checkpoint", "load_checkpoint": "checkpoint",
-    "DiffusionActor": "diffusion", "NoisePredictor": "diffusion", "diffusion_coefficients": "diffusion",
+    "Agent": "base",
+    "OffPolicyAgent": "base",
+    "ReplayBuffer": "buffer",
+    "atomic_save": "checkpoint",
+    "load_checkpoint": "checkpoint",
+    "DiffusionActor": "diffusion",
+    "NoisePredictor": "diffusion",
+    "diffusion_coefficients": "diffusion",
     "make_beta_schedule": "diffusion",
-    "Mish": "networks", "MLPActor": "networks", "TransformerActor": "networks", "TwinCritic": "networks",
-    "mish": "networks", "mlp": "networks",
-    "PPO": "ppo", "PPOConfig": "ppo", "compute_gae": "ppo",
-    "ALGORITHMS": "registry", "algorithm_defaults": "registry", "make_agent": "registry",
-    "SAC": "sac", "SACConfig": "sac",
-    "TD3": "td3", "TD3Config": "td3", "make_ddpg": "td3", "make_gdmtd3": "td3", "make_td3": "td3",
+    "Mish": "networks",
+    "MLPActor": "networks",
+    "TransformerActor": "networks",
+    "TwinCritic": "networks",
+    "mish": "networks",
+    "mlp": "networks",
+    "PPO": "ppo",
+    "PPOConfig": "ppo",
+    "compute_gae": "ppo",
+    "ALGORITHMS": "registry",
+    "algorithm_defaults": "registry",
+    "make_agent": "registry",
+    "SAC": "sac",
+    "SACConfig": "sac",
+    "TD3": "td3",
+    "TD3Config": "td3",
+    "make_ddpg": "td3",
+    "make_gdmtd3": "td3",
+    "make_td3": "td3",
     "make_transformer_td3": "td3",
 }
 

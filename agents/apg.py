@@ -72,8 +72,15 @@ class APGConfig(DAggerConfig):
 class APG(DAgger):
     """DAgger, then analytic policy gradients through ``model`` (module docstring)."""
 
-    def __init__(self, obs_dim: int, act_dim: int, expert: Callable[[np.ndarray], np.ndarray], model: Any,
-                 cfg: APGConfig | None = None, seed: int = 0) -> None:
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        expert: Callable[[np.ndarray], np.ndarray],
+        model: Any,
+        cfg: APGConfig | None = None,
+        seed: int = 0,
+    ) -> None:
         if not callable(getattr(model, "rollout", None)):
             raise ValueError(f"APG needs model= with rollout(policy, states, horizon, discount), got {model!r}")
         cfg = cfg or APGConfig()
@@ -86,8 +93,9 @@ class APG(DAgger):
     def gradient_phase(self) -> bool:
         return self.episodes >= self.cfg.imitation_episodes
 
-    def observe(self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any,
-                truncated: Any) -> dict[str, float]:
+    def observe(
+        self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any, truncated: Any
+    ) -> dict[str, float]:
         metrics = super().observe(obs, action, reward, next_obs, terminated, truncated)
         if self.gradient_phase:
             self.expert_flies = False  # the clone flies; the expert only labels the imitation term
@@ -114,7 +122,7 @@ class APG(DAgger):
         x = torch.as_tensor((self.data_obs[idx] - self.obs_mean) / self.obs_std)
         y = torch.as_tensor((self.data_label[idx] - self.label_mean) / self.label_std)
         imitation = ((self._forward(x) - y) ** 2).mean()
-        starts = torch.as_tensor(self.data_obs[idx[:cfg.apg_batch], 0])
+        starts = torch.as_tensor(self.data_obs[idx[: cfg.apg_batch], 0])
         window, _ = self.window_model.rollout(self._policy_tensor, starts, cfg.horizon, cfg.discount)
         window_return = window.mean()
         loss = cfg.bc_weight * imitation - window_return.to(imitation.dtype)

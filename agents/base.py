@@ -5,6 +5,7 @@ know how to act and update from a batch; :class:`OffPolicyAgent` adds the
 replay buffer, the random warm-up and the update schedule around them.
 :class:`agents.ppo.PPO` implements :class:`Agent` natively.
 """
+
 from __future__ import annotations
 
 import math
@@ -19,25 +20,33 @@ import numpy as np
 from agents.buffer import ReplayBuffer
 from agents.checkpoint import atomic_save, load_checkpoint
 
-__all__ = ["Agent", "Learner", "MeanMetrics", "OffPolicyAgent", "UPDATE_METRICS", "UpdateSchedule",
-           "evaluation_seed", "mean_metrics"]
+__all__ = [
+    "Agent",
+    "Learner",
+    "MeanMetrics",
+    "OffPolicyAgent",
+    "UPDATE_METRICS",
+    "UpdateSchedule",
+    "evaluation_seed",
+    "mean_metrics",
+]
 
 #: Every metric name a learner's update may report, one name per quantity across
 #: algorithms, so the training log has one fixed column set (train.loop writes
 #: these columns; a learner reporting another key still reaches TensorBoard).
 UPDATE_METRICS = (
-    "critic_loss",    # TD loss of the critics (TD3 family, SAC; summed over the twin critics)
-    "q_mean",         # mean online Q1 of the batch's (state, action) pairs
-    "actor_loss",     # TD3 family: -Q1(s, pi(s)), on the delayed actor updates; SAC: alpha log pi - min Q
-    "alpha",          # SAC temperature (before the step)
-    "alpha_loss",     # SAC temperature loss
-    "entropy",        # SAC: -mean log pi of the batch; PPO: Gaussian entropy per state
-    "kl",             # PPO: approximate KL(old || new), (ratio - 1) - log ratio
+    "critic_loss",  # TD loss of the critics (TD3 family, SAC; summed over the twin critics)
+    "q_mean",  # mean online Q1 of the batch's (state, action) pairs
+    "actor_loss",  # TD3 family: -Q1(s, pi(s)), on the delayed actor updates; SAC: alpha log pi - min Q
+    "alpha",  # SAC temperature (before the step)
+    "alpha_loss",  # SAC temperature loss
+    "entropy",  # SAC: -mean log pi of the batch; PPO: Gaussian entropy per state
+    "kl",  # PPO: approximate KL(old || new), (ratio - 1) - log ratio
     "clip_fraction",  # PPO: fraction of samples whose ratio left [1 - clip, 1 + clip]
-    "policy_loss",    # PPO clipped surrogate loss
-    "value_loss",     # PPO value loss
-    "std_mean",       # PPO policy std, mean over action dimensions
-    "bc_loss",        # TD3 family with demonstrations: mean squared error of pi(s_d) to the demonstrated a_d
+    "policy_loss",  # PPO clipped surrogate loss
+    "value_loss",  # PPO value loss
+    "std_mean",  # PPO policy std, mean over action dimensions
+    "bc_loss",  # TD3 family with demonstrations: mean squared error of pi(s_d) to the demonstrated a_d
 )
 
 
@@ -61,8 +70,9 @@ class Agent(Protocol):
 
     def act(self, obs: np.ndarray, explore: bool) -> np.ndarray: ...
 
-    def observe(self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any,
-                truncated: Any) -> dict[str, float]: ...
+    def observe(
+        self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any, truncated: Any
+    ) -> dict[str, float]: ...
 
     def state_dict(self, include_buffer: bool = False) -> dict[str, Any]: ...
 
@@ -130,13 +140,13 @@ class UpdateSchedule:
     MAX_DENOMINATOR = 10**6
 
     def __init__(self, ratio: Any, owner: str) -> None:
-        if isinstance(ratio, bool) or not isinstance(ratio, numbers.Real) or not math.isfinite(ratio) \
-                or not ratio > 0:
+        if isinstance(ratio, bool) or not isinstance(ratio, numbers.Real) or not math.isfinite(ratio) or not ratio > 0:
             raise ValueError(f"{owner}: updates_per_step={ratio!r} must be a finite number > 0")
         frac = Fraction(ratio).limit_denominator(self.MAX_DENOMINATOR)
         if frac == 0:
-            raise ValueError(f"{owner}: updates_per_step={ratio!r} is below the smallest supported ratio, "
-                             f"1/{self.MAX_DENOMINATOR}")
+            raise ValueError(
+                f"{owner}: updates_per_step={ratio!r} is below the smallest supported ratio, 1/{self.MAX_DENOMINATOR}"
+            )
         self.ratio = ratio
         self.numerator, self.denominator = frac.numerator, frac.denominator
         self.credit = 0  # owed fraction of an update, in units of 1/denominator (0 <= credit < denominator)
@@ -174,8 +184,9 @@ class OffPolicyAgent:
       (The one batch that crosses the threshold counts all its rows.)
     """
 
-    def __init__(self, learner: Learner, buffer: ReplayBuffer, learning_starts: int,
-                 updates_per_step: float = 1, seed: int = 0) -> None:
+    def __init__(
+        self, learner: Learner, buffer: ReplayBuffer, learning_starts: int, updates_per_step: float = 1, seed: int = 0
+    ) -> None:
         if not isinstance(learning_starts, int) or learning_starts < 0:
             raise ValueError(f"OffPolicyAgent: learning_starts={learning_starts!r} must be an integer >= 0")
         self.schedule = UpdateSchedule(updates_per_step, "OffPolicyAgent")
@@ -226,8 +237,14 @@ class OffPolicyAgent:
             raise ValueError("OffPolicyAgent.add_demonstrations: no transitions given")
         self.buffer.add(obs, action, reward, next_obs, terminated)
         if self.demos is None:
-            self.demos = ReplayBuffer(self.buffer.obs_dim, self.buffer.act_dim, n, seed=self._demo_seed + 7919,
-                                      device=self.buffer.device, reward_dim=self.buffer.reward_dim)
+            self.demos = ReplayBuffer(
+                self.buffer.obs_dim,
+                self.buffer.act_dim,
+                n,
+                seed=self._demo_seed + 7919,
+                device=self.buffer.device,
+                reward_dim=self.buffer.reward_dim,
+            )
         self.demos.add(obs, action, reward, next_obs, terminated)
 
     def _update(self) -> dict[str, float]:
@@ -236,8 +253,9 @@ class OffPolicyAgent:
             return self.learner.update(batch, demo=self.demos.sample(self.batch_size))
         return self.learner.update(batch)
 
-    def observe(self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any,
-                truncated: Any) -> dict[str, float]:
+    def observe(
+        self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any, truncated: Any
+    ) -> dict[str, float]:
         n = np.asarray(obs).reshape(-1, self.buffer.obs_dim).shape[0]
         # truncated is deliberately unused: only termination cuts the bootstrap.
         self.buffer.add(obs, action, reward, next_obs, terminated)
@@ -248,9 +266,13 @@ class OffPolicyAgent:
 
     def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
         """Learner state, counters and RNG state; the replay buffer (large) only if asked."""
-        sd: dict[str, Any] = {"learner": self.learner.state_dict(), "env_steps": self.env_steps,
-                              "num_updates": self.num_updates, "rng": self.rng.bit_generator.state,
-                              "update_schedule": self.schedule.state_dict()}
+        sd: dict[str, Any] = {
+            "learner": self.learner.state_dict(),
+            "env_steps": self.env_steps,
+            "num_updates": self.num_updates,
+            "rng": self.rng.bit_generator.state,
+            "update_schedule": self.schedule.state_dict(),
+        }
         if include_buffer:
             sd["buffer"] = self.buffer.state_dict()
         if self.demos is not None:  # small (a few episodes), and what the BC term samples: always kept

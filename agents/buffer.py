@@ -1,4 +1,5 @@
 """Uniform experience replay as a preallocated float32 ring buffer."""
+
 from __future__ import annotations
 
 from typing import Any
@@ -24,11 +25,19 @@ class ReplayBuffer:
 
     _FIELDS = ("obs", "action", "reward", "next_obs", "done")
 
-    def __init__(self, obs_dim: int, act_dim: int, capacity: int, seed: int = 0,
-                 device: str | torch.device = "cpu", reward_dim: int = 1) -> None:
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        capacity: int,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+        reward_dim: int = 1,
+    ) -> None:
         if obs_dim <= 0 or act_dim <= 0 or capacity <= 0:
-            raise ValueError(f"ReplayBuffer: obs_dim, act_dim, capacity must be > 0, got "
-                             f"{obs_dim}, {act_dim}, {capacity}")
+            raise ValueError(
+                f"ReplayBuffer: obs_dim, act_dim, capacity must be > 0, got {obs_dim}, {act_dim}, {capacity}"
+            )
         if reward_dim < 1:
             raise ValueError(f"ReplayBuffer: reward_dim must be >= 1, got {reward_dim}")
         self.obs_dim, self.act_dim, self.capacity = obs_dim, act_dim, capacity
@@ -58,7 +67,7 @@ class ReplayBuffer:
         reward = np.asarray(reward, dtype=np.float32).reshape(n, *self._reward_shape)
         done = np.asarray(done, dtype=np.float32).reshape(n)
         if n > self.capacity:  # only the newest `capacity` rows would survive anyway
-            obs, action, reward, next_obs, done = (x[-self.capacity:] for x in (obs, action, reward, next_obs, done))
+            obs, action, reward, next_obs, done = (x[-self.capacity :] for x in (obs, action, reward, next_obs, done))
             n = self.capacity
         idx = (self.ptr + np.arange(n)) % self.capacity
         self.obs[idx], self.action[idx], self.reward[idx] = obs, action, reward
@@ -81,13 +90,20 @@ class ReplayBuffer:
     def state_dict(self) -> dict[str, Any]:
         """Filled rows, write pointer, size and RNG state (numpy arrays / plain types)."""
         sd: dict[str, Any] = {k: getattr(self, k)[: self.size].copy() for k in self._FIELDS}
-        sd.update(obs_dim=self.obs_dim, act_dim=self.act_dim, capacity=self.capacity,
-                  ptr=self.ptr, size=self.size, rng_state=self.rng.bit_generator.state)
+        sd.update(
+            obs_dim=self.obs_dim,
+            act_dim=self.act_dim,
+            capacity=self.capacity,
+            ptr=self.ptr,
+            size=self.size,
+            rng_state=self.rng.bit_generator.state,
+        )
         return sd
 
     @classmethod
-    def from_state_dict(cls, sd: dict[str, Any], device: str | torch.device = "cpu",
-                        reward_dim: int = 1) -> "ReplayBuffer":
+    def from_state_dict(
+        cls, sd: dict[str, Any], device: str | torch.device = "cpu", reward_dim: int = 1
+    ) -> "ReplayBuffer":
         """A buffer of ``sd``'s dimensions and capacity holding its rows and RNG state (:meth:`state_dict`)."""
         buffer = cls(int(sd["obs_dim"]), int(sd["act_dim"]), int(sd["capacity"]), device=device, reward_dim=reward_dim)
         buffer.load_state_dict(sd)

@@ -11,6 +11,7 @@ arrays / scalars our state dicts hold (replay buffer contents, PPO
 normalisers) load too. Numpy ``Generator`` states are plain dicts of ints and
 need no allowlisting.
 """
+
 from __future__ import annotations
 
 import os
@@ -27,8 +28,20 @@ def _numpy_globals() -> list[Any]:
     # from numpy.core to numpy._core in numpy 2.
     reconstruct = np.zeros(1).__reduce__()[0]
     scalar = np.float64(1.0).__reduce__()[0]
-    dtypes = (np.bool_, np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint16, np.uint32, np.uint64,
-              np.float16, np.float32, np.float64)
+    dtypes = (
+        np.bool_,
+        np.int8,
+        np.int16,
+        np.int32,
+        np.int64,
+        np.uint8,
+        np.uint16,
+        np.uint32,
+        np.uint64,
+        np.float16,
+        np.float32,
+        np.float64,
+    )
     return [reconstruct, scalar, np.ndarray, np.dtype] + [type(np.dtype(t)) for t in dtypes]
 
 

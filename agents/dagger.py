@@ -92,15 +92,25 @@ def _mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...]) -> nn.Sequential:
 class DAgger:
     """DAgger with an MLP policy (module docstring); the :class:`agents.base.Agent` interface."""
 
-    def __init__(self, obs_dim: int, act_dim: int, expert: Callable[[np.ndarray], np.ndarray],
-                 cfg: DAggerConfig | None = None, seed: int = 0, num_agents: int | None = None,
-                 share: bool = True, model: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None) -> None:
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        expert: Callable[[np.ndarray], np.ndarray],
+        cfg: DAggerConfig | None = None,
+        seed: int = 0,
+        num_agents: int | None = None,
+        share: bool = True,
+        model: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
+    ) -> None:
         if not callable(expert):
             raise ValueError(f"DAgger needs an expert callable observations -> actions, got {expert!r}")
         self.cfg = cfg = cfg or DAggerConfig()
         if cfg.model_weight > 0 and (model is None or num_agents is not None):
-            raise ValueError("DAgger: model_weight > 0 needs model=, a differentiable reward model of the flat "
-                             "observation and action (the flat setting)")
+            raise ValueError(
+                "DAgger: model_weight > 0 needs model=, a differentiable reward model of the flat "
+                "observation and action (the flat setting)"
+            )
         self.model = model
         self.obs_dim, self.act_dim, self.expert = obs_dim, act_dim, expert
         self.num_agents, self.share = num_agents, share
@@ -179,8 +189,9 @@ class DAgger:
         return y
 
     # -------------------------------------------------------------------- observe
-    def observe(self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any,
-                truncated: Any) -> dict[str, float]:
+    def observe(
+        self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any, truncated: Any
+    ) -> dict[str, float]:
         """Store ``obs`` with the expert's label; at the end of an episode pick who flies the next one;
         run the updates due.  Returns the mean ``bc_loss`` of the updates run (``{}`` if none)."""
         rows, _ = self._rows(obs)
@@ -191,7 +202,7 @@ class DAgger:
         self.size = min(self.size + len(rows), self.cfg.capacity)
         if bool(np.all(np.logical_or(terminated, truncated))):
             self.episodes += 1
-            self.expert_flies = bool(self.rng.random() < self.cfg.beta_decay ** self.episodes)
+            self.expert_flies = bool(self.rng.random() < self.cfg.beta_decay**self.episodes)
             if self.obs_mean is None:
                 self._fix_standardisation()
         if self.obs_mean is None:
@@ -209,8 +220,8 @@ class DAgger:
         return self.cfg.updates_per_step
 
     def _fix_standardisation(self) -> None:
-        obs = self.data_obs[:self.size].reshape(-1, self.in_dim)
-        labels = self.data_label[:self.size].reshape(-1, self.act_dim)
+        obs = self.data_obs[: self.size].reshape(-1, self.in_dim)
+        labels = self.data_label[: self.size].reshape(-1, self.act_dim)
         self.obs_mean, self.obs_std = obs.mean(axis=0), np.maximum(obs.std(axis=0), 1e-3)
         self.label_mean, self.label_std = labels.mean(axis=0), np.maximum(labels.std(axis=0), 1e-2)
 
@@ -226,10 +237,12 @@ class DAgger:
         loss = ((self._forward(x) - y) ** 2).mean()
         model_reward = None
         if cfg.model_weight > 0:
-            rows = x[:cfg.model_batch]
+            rows = x[: cfg.model_batch]
             actions = self._forward(rows) * torch.as_tensor(self.label_std) + torch.as_tensor(self.label_mean)
             obs = rows * torch.as_tensor(self.obs_std) + torch.as_tensor(self.obs_mean)
-            model_reward = self.model(obs.reshape(len(rows), -1), torch.clamp(actions, -1.0, 1.0).reshape(len(rows), -1)).mean()
+            model_reward = self.model(
+                obs.reshape(len(rows), -1), torch.clamp(actions, -1.0, 1.0).reshape(len(rows), -1)
+            ).mean()
             loss = loss - cfg.model_weight * model_reward.to(loss.dtype)
         self.optimiser.zero_grad()
         loss.backward()
@@ -243,14 +256,18 @@ class DAgger:
         """Networks, optimiser, standardisation, counters and RNG states; the aggregated rows with
         ``include_buffer`` (DAgger's data set is its memory: without it a resumed run re-aggregates)."""
         sd: dict[str, Any] = {
-            "nets": self.nets.state_dict(), "optimiser": self.optimiser.state_dict(),
+            "nets": self.nets.state_dict(),
+            "optimiser": self.optimiser.state_dict(),
             "standardisation": [self.obs_mean, self.obs_std, self.label_mean, self.label_std],
-            "num_updates": self.num_updates, "episodes": self.episodes, "expert_flies": self.expert_flies,
-            "update_credit": self._update_credit, "rng": self.rng.bit_generator.state,
+            "num_updates": self.num_updates,
+            "episodes": self.episodes,
+            "expert_flies": self.expert_flies,
+            "update_credit": self._update_credit,
+            "rng": self.rng.bit_generator.state,
             "torch_rng": torch.get_rng_state(),
         }
         if include_buffer:
-            sd["data"] = (self.data_obs[:self.size], self.data_label[:self.size], self.pointer)
+            sd["data"] = (self.data_obs[: self.size], self.data_label[: self.size], self.pointer)
         return sd
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
@@ -264,9 +281,8 @@ class DAgger:
         if "data" in sd:
             obs, labels, pointer = sd["data"]
             self.size, self.pointer = len(obs), int(pointer)
-            self.data_obs[:self.size], self.data_label[:self.size] = obs, labels
+            self.data_obs[: self.size], self.data_label[: self.size] = obs, labels
 
     @property
     def has_demonstrations(self) -> bool:
         return False
-

@@ -9,6 +9,7 @@ time: the chain is trained only by the critic, exactly like a TD3 actor.
 Indexing: steps are ``t = 1..T``; arrays of length ``T`` store step ``t`` at
 index ``t - 1``; ``abar_0 = 1`` by convention.
 """
+
 from __future__ import annotations
 
 import math
@@ -21,8 +22,14 @@ from torch import nn
 
 from agents.networks import Mish, mish
 
-__all__ = ["SCHEDULES", "make_beta_schedule", "diffusion_coefficients",
-           "SinusoidalTimeEmbedding", "NoisePredictor", "DiffusionActor"]
+__all__ = [
+    "SCHEDULES",
+    "make_beta_schedule",
+    "diffusion_coefficients",
+    "SinusoidalTimeEmbedding",
+    "NoisePredictor",
+    "DiffusionActor",
+]
 
 SCHEDULES = ("vp", "linear", "cosine")
 
@@ -76,8 +83,13 @@ def diffusion_coefficients(betas: np.ndarray) -> dict[str, np.ndarray]:
     alpha_bars = np.cumprod(alphas)
     alpha_bars_prev = np.concatenate(([1.0], alpha_bars[:-1]))
     posterior_variances = (1.0 - alpha_bars_prev) / (1.0 - alpha_bars) * betas
-    return {"betas": betas, "alphas": alphas, "alpha_bars": alpha_bars,
-            "alpha_bars_prev": alpha_bars_prev, "posterior_variances": posterior_variances}
+    return {
+        "betas": betas,
+        "alphas": alphas,
+        "alpha_bars": alpha_bars,
+        "alpha_bars_prev": alpha_bars_prev,
+        "posterior_variances": posterior_variances,
+    }
 
 
 class SinusoidalTimeEmbedding(nn.Module):
@@ -113,8 +125,7 @@ class NoisePredictor(nn.Module):
         self.act_dim, self.time_dim = act_dim, time_dim
         self.time_emb = SinusoidalTimeEmbedding(time_dim)
         self.time_mlp = nn.Sequential(nn.Linear(time_dim, 2 * time_dim), Mish(), nn.Linear(2 * time_dim, time_dim))
-        self.state_mlp = nn.Sequential(nn.Linear(obs_dim, hidden), Mish(),
-                                       nn.Linear(hidden, hidden), Mish())
+        self.state_mlp = nn.Sequential(nn.Linear(obs_dim, hidden), Mish(), nn.Linear(hidden, hidden), Mish())
         self.mid_in = nn.Linear(act_dim + time_dim + hidden, hidden)
         self.mid = nn.Sequential(Mish(), nn.Linear(hidden, hidden), Mish(), nn.Linear(hidden, act_dim))
         self._step_embedding: dict[tuple[int, torch.device], torch.Tensor] = {}
@@ -242,8 +253,9 @@ class DiffusionActor(nn.Module):
         # rounding.
         for i in reversed(range(self.T)):  # i = t - 1
             eps = self.eps_net.step(x, conds[i], w_x)
-            x0_hat = torch.clamp(torch.add(x * self._sqrt_recip_abar[i], eps, alpha=-self._sqrt_recipm1_abar[i]),
-                                 lo, hi)
+            x0_hat = torch.clamp(
+                torch.add(x * self._sqrt_recip_abar[i], eps, alpha=-self._sqrt_recipm1_abar[i]), lo, hi
+            )
             mean = torch.add(x * self._coef_xt[i], x0_hat, alpha=self._coef_x0[i])  # eq. (39)
             if i > 0:
                 # DDPM posterior std sqrt(beta_tilde_t); eq. (41)'s (beta_tilde/2)^2 is a misprint.

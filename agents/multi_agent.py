@@ -37,8 +37,16 @@ from torch import nn
 from agents.base import UpdateSchedule, evaluation_seed, mean_metrics
 from agents.buffer import ReplayBuffer
 from agents.networks import TwinCritic
-from agents.td3 import (TD3, TD3Config, _adam, _takes_generator, critic_step, normalised_q_loss, smoothed_target_action,
-                        td_target)
+from agents.td3 import (
+    TD3,
+    TD3Config,
+    _adam,
+    _takes_generator,
+    critic_step,
+    normalised_q_loss,
+    smoothed_target_action,
+    td_target,
+)
 
 #: ``(in_dim, act_dim) -> actor module``: how a multi-agent learner builds each actor.
 ActorFactory = Callable[[int, int], nn.Module]
@@ -80,8 +88,16 @@ class SwarmActors(nn.Module):
 class _MultiAgentBase:
     """Warm-up, replay and counters shared by both multi-agent learners."""
 
-    def __init__(self, num_agents: int, obs_dim: int, state_dim: int, act_dim: int, cfg: TD3Config,
-                 updates_per_step: float, seed: int) -> None:
+    def __init__(
+        self,
+        num_agents: int,
+        obs_dim: int,
+        state_dim: int,
+        act_dim: int,
+        cfg: TD3Config,
+        updates_per_step: float,
+        seed: int,
+    ) -> None:
         UpdateSchedule(updates_per_step, type(self).__name__)  # validate before building any network
         self.num_agents, self.obs_dim, self.state_dim, self.act_dim = num_agents, obs_dim, state_dim, act_dim
         self.cfg = cfg
@@ -96,7 +112,9 @@ class _MultiAgentBase:
         batched = obs.ndim == 3
         obs = obs.reshape(-1, *obs.shape[-2:])
         if obs.shape[1:] != (self.num_agents, self.obs_dim):
-            raise ValueError(f"obs must have shape ([B,] {self.num_agents}, {self.obs_dim}), got {np.shape(observation[1])}")
+            raise ValueError(
+                f"obs must have shape ([B,] {self.num_agents}, {self.obs_dim}), got {np.shape(observation[1])}"
+            )
         return np.asarray(state, dtype=np.float32).reshape(obs.shape[0], self.state_dim), obs, batched
 
     def _warming_up(self) -> bool:
@@ -117,8 +135,15 @@ class _MultiAgentBase:
         if n == 0:
             raise ValueError(f"{type(self).__name__}.add_demonstrations: no transitions given")
         reward = np.asarray(reward, dtype=np.float32).reshape(n, -1).mean(axis=1)
-        return (state, obs, np.asarray(action, dtype=np.float32).reshape(n, self.num_agents, self.act_dim), reward,
-                next_state, next_obs, np.asarray(terminated, dtype=np.float32).reshape(n))
+        return (
+            state,
+            obs,
+            np.asarray(action, dtype=np.float32).reshape(n, self.num_agents, self.act_dim),
+            reward,
+            next_state,
+            next_obs,
+            np.asarray(terminated, dtype=np.float32).reshape(n),
+        )
 
     def _random_actions(self, n: int) -> np.ndarray:
         return self.rng.uniform(-1.0, 1.0, (n, self.num_agents, self.act_dim)).astype(np.float32)
@@ -132,9 +157,20 @@ class CTDETD3(_MultiAgentBase):
     one team Q.  Replay stores ``(s, o_1..o_K)`` as one row.
     """
 
-    def __init__(self, num_agents: int, obs_dim: int, state_dim: int, act_dim: int, make_actor: ActorFactory,
-                 cfg: TD3Config | None = None, share: bool = True, per_agent_reward: bool = False,
-                 updates_per_step: float = 1, seed: int = 0, device: str | torch.device = "cpu") -> None:
+    def __init__(
+        self,
+        num_agents: int,
+        obs_dim: int,
+        state_dim: int,
+        act_dim: int,
+        make_actor: ActorFactory,
+        cfg: TD3Config | None = None,
+        share: bool = True,
+        per_agent_reward: bool = False,
+        updates_per_step: float = 1,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+    ) -> None:
         cfg = cfg or TD3Config()
         super().__init__(num_agents, obs_dim, state_dim, act_dim, cfg, updates_per_step, seed)
         self.device = torch.device(device)
@@ -157,8 +193,14 @@ class CTDETD3(_MultiAgentBase):
         self._eval_seed = evaluation_seed(seed)
         self.eval_generator = torch.Generator(device=self.device).manual_seed(self._eval_seed)
         self.schedule = UpdateSchedule(updates_per_step, "CTDETD3")
-        self.buffer = ReplayBuffer(state_dim + k * obs_dim, k * act_dim, cfg.buffer_capacity, seed=seed,
-                                   device=self.device, reward_dim=k if per_agent_reward else 1)
+        self.buffer = ReplayBuffer(
+            state_dim + k * obs_dim,
+            k * act_dim,
+            cfg.buffer_capacity,
+            seed=seed,
+            device=self.device,
+            reward_dim=k if per_agent_reward else 1,
+        )
         self._demos: ReplayBuffer | None = None
         self._seed = seed
         self.num_updates = 0
@@ -171,11 +213,14 @@ class CTDETD3(_MultiAgentBase):
             a = self._random_actions(obs.shape[0])
         else:
             with torch.inference_mode():
-                t = self.actors(torch.as_tensor(obs, device=self.device),
-                                generator=self.generator if explore else self.eval_generator)
+                t = self.actors(
+                    torch.as_tensor(obs, device=self.device),
+                    generator=self.generator if explore else self.eval_generator,
+                )
                 if explore and self.cfg.exploration_noise > 0:
-                    t = t + self.cfg.exploration_noise * torch.randn(t.shape, generator=self.generator,
-                                                                     device=self.device)
+                    t = t + self.cfg.exploration_noise * torch.randn(
+                        t.shape, generator=self.generator, device=self.device
+                    )
                 a = t.clamp(-1.0, 1.0).cpu().numpy()
         return a if batched else a[0]
 
@@ -183,8 +228,9 @@ class CTDETD3(_MultiAgentBase):
         """Restart the evaluation noise stream (see :meth:`agents.td3.TD3.seed_evaluation`)."""
         self.eval_generator.manual_seed(self._eval_seed)
 
-    def observe(self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: Any,
-                truncated: Any) -> dict[str, float]:
+    def observe(
+        self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: Any, truncated: Any
+    ) -> dict[str, float]:
         """Store one env step (or B); once warm, ``floor(M * updates_per_step)`` updates after M env steps.
         ``reward``: the team reward (scalar, or (K,) of equal values) or per-agent (K,); (B,) / (B, K) for B envs."""
         state, obs, batched = self._split(observation)
@@ -192,38 +238,54 @@ class CTDETD3(_MultiAgentBase):
         n = obs.shape[0]
         reward = np.asarray(reward, dtype=np.float32).reshape(n, -1)
         stored = reward if self.per_agent_reward else reward.mean(axis=1)
-        self.buffer.add(np.concatenate([state, obs.reshape(n, -1)], axis=1), np.asarray(action).reshape(n, -1),
-                        stored, np.concatenate([next_state, next_obs.reshape(n, -1)], axis=1),
-                        np.asarray(terminated, dtype=np.float32).reshape(n))
+        self.buffer.add(
+            np.concatenate([state, obs.reshape(n, -1)], axis=1),
+            np.asarray(action).reshape(n, -1),
+            stored,
+            np.concatenate([next_state, next_obs.reshape(n, -1)], axis=1),
+            np.asarray(terminated, dtype=np.float32).reshape(n),
+        )
         self.env_steps += n
         if len(self.buffer) < max(self.cfg.learning_starts, self.cfg.batch_size):
             return {}
         bs = self.cfg.batch_size
-        return mean_metrics([self.update(self.buffer.sample(bs), self._demos.sample(bs) if self._bc() else None)
-                             for _ in range(self.schedule.due(n))])
+        return mean_metrics(
+            [
+                self.update(self.buffer.sample(bs), self._demos.sample(bs) if self._bc() else None)
+                for _ in range(self.schedule.due(n))
+            ]
+        )
 
-    def add_demonstrations(self, observation: Any, action: Any, reward: Any, next_observation: Any,
-                           terminated: Any) -> None:
+    def add_demonstrations(
+        self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: Any
+    ) -> None:
         """Store demonstrated transitions (``observation = (state (N, S), obs (N, K, D))``, the team reward):
         in the replay buffer (DDPGfD) and in a buffer of their own that the behaviour-cloning term
         (``bc_weight > 0``) samples; not counted as env steps.  Team-reward critics only."""
         if self.per_agent_reward:
             raise ValueError("CTDETD3.add_demonstrations: demonstrations carry the team reward, not difference rewards")
         state, obs, action, reward, next_state, next_obs, done = self._demo_rows(
-            observation, action, reward, next_observation, terminated)
+            observation, action, reward, next_observation, terminated
+        )
         n = obs.shape[0]
-        rows = (np.concatenate([state, obs.reshape(n, -1)], 1), action.reshape(n, -1), reward,
-                np.concatenate([next_state, next_obs.reshape(n, -1)], 1), done)
+        rows = (
+            np.concatenate([state, obs.reshape(n, -1)], 1),
+            action.reshape(n, -1),
+            reward,
+            np.concatenate([next_state, next_obs.reshape(n, -1)], 1),
+            done,
+        )
         self.buffer.add(*rows)
         if self._demos is None:
-            self._demos = ReplayBuffer(self.buffer.obs_dim, self.buffer.act_dim, n, seed=self._seed + 7919,
-                                       device=self.device)
+            self._demos = ReplayBuffer(
+                self.buffer.obs_dim, self.buffer.act_dim, n, seed=self._seed + 7919, device=self.device
+            )
         self._demos.add(*rows)
 
     # --------------------------------------------------------------- learning
     def _unpack(self, flat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         b = flat.shape[0]
-        return flat[:, : self.state_dim], flat[:, self.state_dim:].reshape(b, self.num_agents, self.obs_dim)
+        return flat[:, : self.state_dim], flat[:, self.state_dim :].reshape(b, self.num_agents, self.obs_dim)
 
     def _critic_input(self, state: torch.Tensor) -> torch.Tensor:
         """``(B, S)`` -> ``(B, S)`` (team Q) or ``(B * K, S + K)`` (per-agent Q, agent-major)."""
@@ -244,12 +306,14 @@ class CTDETD3(_MultiAgentBase):
         reps = k if self.per_agent_reward else 1
         with torch.no_grad():
             # Smoothing noise on every agent's target action.
-            next_act = smoothed_target_action(self.actors_target(next_obs, generator=self.generator), cfg,
-                                              self.generator)
+            next_act = smoothed_target_action(
+                self.actors_target(next_obs, generator=self.generator), cfg, self.generator
+            )
             next_joint = next_act.reshape(b, k * self.act_dim).repeat(reps, 1)
             r = reward.T.reshape(-1) if self.per_agent_reward else reward
-            y = td_target(self.critic_target, self._critic_input(next_state), next_joint, r, done.repeat(reps),
-                          cfg.gamma)
+            y = td_target(
+                self.critic_target, self._critic_input(next_state), next_joint, r, done.repeat(reps), cfg.gamma
+            )
         info = critic_step(self.critic, self.critic_opt, self._critic_input(state), action.repeat(reps, 1), y)
         self.num_updates += 1
         if self.num_updates % cfg.policy_delay == 0:
@@ -258,9 +322,15 @@ class CTDETD3(_MultiAgentBase):
                 torch._foreach_lerp_(self._target, self._online, cfg.tau)
         return info
 
-    def actor_step(self, state: torch.Tensor, obs: torch.Tensor, action: torch.Tensor,
-                   agents: Sequence[int], demo: dict[str, torch.Tensor] | None = None,
-                   info: dict[str, float] | None = None) -> float:
+    def actor_step(
+        self,
+        state: torch.Tensor,
+        obs: torch.Tensor,
+        action: torch.Tensor,
+        agents: Sequence[int],
+        demo: dict[str, torch.Tensor] | None = None,
+        info: dict[str, float] | None = None,
+    ) -> float:
         """One actor step for ``agents``: agent i ascends ``Q1(s, a_-i from the batch, pi_i(o_i))``
         (with ``demo`` and ``bc_weight > 0``: ``-Q / mean|Q| + bc_weight * mean (pi(o_d) - a_d)^2``, as
         :class:`agents.td3.TD3`; ``bc_loss`` goes into ``info``).
@@ -274,7 +344,7 @@ class CTDETD3(_MultiAgentBase):
         batch_joint = action.reshape(b, k, a_dim)
         losses = []
         for i in agents:
-            joint = torch.cat([batch_joint[:, :i], pi[:, i:i + 1], batch_joint[:, i + 1:]], dim=1)
+            joint = torch.cat([batch_joint[:, :i], pi[:, i : i + 1], batch_joint[:, i + 1 :]], dim=1)
             if self.per_agent_reward:
                 ids = self.actors.agent_ids[i].expand(b, k)
                 q = self.critic.q1(torch.cat([state, ids], -1), joint.reshape(b, k * a_dim))
@@ -295,7 +365,7 @@ class CTDETD3(_MultiAgentBase):
         grads = torch.autograd.grad(loss, params)  # no critic gradients are computed or left behind
         for p, g in zip(params, grads):
             p.grad = g
-        for g in ([0] if self.actors.share else agents):
+        for g in [0] if self.actors.share else agents:
             self.actor_opts[g].step()
             self.actor_opts[g].zero_grad(set_to_none=True)
         return loss.item()
@@ -303,12 +373,18 @@ class CTDETD3(_MultiAgentBase):
     # ------------------------------------------------------------ checkpoints
     def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
         sd = {
-            "actors": self.actors.state_dict(), "actors_target": self.actors_target.state_dict(),
-            "critic": self.critic.state_dict(), "critic_target": self.critic_target.state_dict(),
-            "actor_opts": [o.state_dict() for o in self.actor_opts], "critic_opt": self.critic_opt.state_dict(),
-            "generator": self.generator.get_state(), "rng": self.rng.bit_generator.state,
-            "num_updates": self.num_updates, "env_steps": self.env_steps,
-            "eval_seed": self._eval_seed, "update_schedule": self.schedule.state_dict(),
+            "actors": self.actors.state_dict(),
+            "actors_target": self.actors_target.state_dict(),
+            "critic": self.critic.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "actor_opts": [o.state_dict() for o in self.actor_opts],
+            "critic_opt": self.critic_opt.state_dict(),
+            "generator": self.generator.get_state(),
+            "rng": self.rng.bit_generator.state,
+            "num_updates": self.num_updates,
+            "env_steps": self.env_steps,
+            "eval_seed": self._eval_seed,
+            "update_schedule": self.schedule.state_dict(),
         }
         if include_buffer:
             sd["buffer"] = self.buffer.state_dict()
@@ -345,9 +421,18 @@ class IndependentTD3(_MultiAgentBase):
     ``updates_per_step`` updates per env step (a fraction: one per ``1 / updates_per_step`` steps).
     """
 
-    def __init__(self, num_agents: int, obs_dim: int, state_dim: int, act_dim: int,
-                 make_learner: Callable[[int, int, int], TD3], cfg: TD3Config | None = None, share: bool = True,
-                 updates_per_step: float = 1, seed: int = 0) -> None:
+    def __init__(
+        self,
+        num_agents: int,
+        obs_dim: int,
+        state_dim: int,
+        act_dim: int,
+        make_learner: Callable[[int, int, int], TD3],
+        cfg: TD3Config | None = None,
+        share: bool = True,
+        updates_per_step: float = 1,
+        seed: int = 0,
+    ) -> None:
         cfg = cfg or TD3Config()
         super().__init__(num_agents, obs_dim, state_dim, act_dim, cfg, updates_per_step, seed)
         self.share = share
@@ -361,23 +446,34 @@ class IndependentTD3(_MultiAgentBase):
         self._demos: list[ReplayBuffer] | None = None
         self._seed = seed
 
-    def add_demonstrations(self, observation: Any, action: Any, reward: Any, next_observation: Any,
-                           terminated: Any) -> None:
+    def add_demonstrations(
+        self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: Any
+    ) -> None:
         """Store demonstrated transitions (``observation = (state (N, S), obs (N, K, D))``, the team reward)
         as every UAV's own rows: in its learner's replay buffer and in a demonstration buffer that the
         behaviour-cloning term (``bc_weight > 0``) samples; not counted as env steps."""
-        _, obs, action, reward, _, next_obs, done = self._demo_rows(observation, action, reward, next_observation,
-                                                                      terminated)
+        _, obs, action, reward, _, next_obs, done = self._demo_rows(
+            observation, action, reward, next_observation, terminated
+        )
         n, k = obs.shape[0], self.num_agents
         x, nx = self._inputs(obs), self._inputs(next_obs)
         if self.share:
-            per_learner = [(x.reshape(n * k, -1), action.reshape(n * k, -1), np.repeat(reward, k),
-                            nx.reshape(n * k, -1), np.repeat(done, k))]
+            per_learner = [
+                (
+                    x.reshape(n * k, -1),
+                    action.reshape(n * k, -1),
+                    np.repeat(reward, k),
+                    nx.reshape(n * k, -1),
+                    np.repeat(done, k),
+                )
+            ]
         else:
             per_learner = [(x[:, i], action[:, i], reward, nx[:, i], done) for i in range(k)]
         if self._demos is None:
-            self._demos = [ReplayBuffer(b.obs_dim, b.act_dim, len(rows[0]), seed=self._seed + 7919 * i + 1)
-                           for i, (b, rows) in enumerate(zip(self.buffers, per_learner))]
+            self._demos = [
+                ReplayBuffer(b.obs_dim, b.act_dim, len(rows[0]), seed=self._seed + 7919 * i + 1)
+                for i, (b, rows) in enumerate(zip(self.buffers, per_learner))
+            ]
         for buffer, demos, rows in zip(self.buffers, self._demos, per_learner):
             buffer.add(*rows)
             demos.add(*rows)
@@ -409,8 +505,9 @@ class IndependentTD3(_MultiAgentBase):
         for learner in self.learners:
             learner.seed_evaluation()
 
-    def observe(self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: Any,
-                truncated: Any) -> dict[str, float]:
+    def observe(
+        self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: Any, truncated: Any
+    ) -> dict[str, float]:
         _, obs, _ = self._split(observation)
         _, next_obs, _ = self._split(next_observation)
         n, k = obs.shape[0], self.num_agents
@@ -419,8 +516,13 @@ class IndependentTD3(_MultiAgentBase):
         action = np.asarray(action).reshape(n, k, self.act_dim)
         done = np.broadcast_to(np.asarray(terminated, dtype=np.float32).reshape(n, 1), (n, k))
         if self.share:
-            self.buffers[0].add(x.reshape(n * k, -1), action.reshape(n * k, -1), rewards.reshape(-1),
-                                nx.reshape(n * k, -1), done.reshape(-1))
+            self.buffers[0].add(
+                x.reshape(n * k, -1),
+                action.reshape(n * k, -1),
+                rewards.reshape(-1),
+                nx.reshape(n * k, -1),
+                done.reshape(-1),
+            )
         else:
             for i in range(k):
                 self.buffers[i].add(x[:, i], action[:, i], rewards[:, i], nx[:, i], done[:, i])
@@ -430,14 +532,19 @@ class IndependentTD3(_MultiAgentBase):
         demos = self._demos if self._bc() else [None] * len(self.learners)
         for learner, buffer, schedule, demo in zip(self.learners, self.buffers, self.schedules, demos):
             if len(buffer) >= max(bs, self.cfg.learning_starts * (k if self.share else 1)):
-                infos += [learner.update(buffer.sample(bs), demo.sample(bs) if demo is not None else None)
-                          for _ in range(schedule.due(n))]
+                infos += [
+                    learner.update(buffer.sample(bs), demo.sample(bs) if demo is not None else None)
+                    for _ in range(schedule.due(n))
+                ]
         return mean_metrics(infos) if infos else {}
 
     def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
-        sd: dict[str, Any] = {"learners": [learner.state_dict() for learner in self.learners],
-                              "rng": self.rng.bit_generator.state, "env_steps": self.env_steps,
-                              "update_schedules": [s.state_dict() for s in self.schedules]}
+        sd: dict[str, Any] = {
+            "learners": [learner.state_dict() for learner in self.learners],
+            "rng": self.rng.bit_generator.state,
+            "env_steps": self.env_steps,
+            "update_schedules": [s.state_dict() for s in self.schedules],
+        }
         if include_buffer:
             sd["buffers"] = [b.state_dict() for b in self.buffers]
         if self._demos is not None:
@@ -464,9 +571,18 @@ MULTI_AGENT_ALGORITHMS = ("gdmtd3", "td3")
 MULTI_AGENT_SETTINGS = ("ctde", "independent")
 
 
-def make_multi_agent(setting: str, algo: str, num_agents: int, obs_dim: int, state_dim: int, act_dim: int,
-                     seed: int = 0, overrides: dict[str, Any] | None = None, share: bool = True,
-                     per_agent_reward: bool = False) -> CTDETD3 | IndependentTD3:
+def make_multi_agent(
+    setting: str,
+    algo: str,
+    num_agents: int,
+    obs_dim: int,
+    state_dim: int,
+    act_dim: int,
+    seed: int = 0,
+    overrides: dict[str, Any] | None = None,
+    share: bool = True,
+    per_agent_reward: bool = False,
+) -> CTDETD3 | IndependentTD3:
     """Build the ``setting`` learner with diffusion (``gdmtd3``) or MLP (``td3``) actors.
 
     ``overrides`` take the same keys as :func:`agents.registry.make_agent` for ``algo``.
@@ -482,17 +598,30 @@ def make_multi_agent(setting: str, algo: str, num_agents: int, obs_dim: int, sta
     cfg, values = parse_overrides(algo, overrides)
     updates_per_step = values.get("updates_per_step", 1)
     if algo == "gdmtd3":
-        diffusion = {key: values[key] for key in ("denoising_steps", "schedule", "beta_min", "beta_max") if key in values}
+        diffusion = {
+            key: values[key] for key in ("denoising_steps", "schedule", "beta_min", "beta_max") if key in values
+        }
 
         def make_actor(in_dim: int, out_dim: int) -> nn.Module:
             return DiffusionActor(in_dim, out_dim, **diffusion)
     else:
+
         def make_actor(in_dim: int, out_dim: int) -> nn.Module:
             return MLPActor(in_dim, out_dim, cfg.actor_hidden)
 
     if setting == "ctde":
-        return CTDETD3(num_agents, obs_dim, state_dim, act_dim, make_actor, cfg, share=share,
-                       per_agent_reward=per_agent_reward, updates_per_step=updates_per_step, seed=seed)
+        return CTDETD3(
+            num_agents,
+            obs_dim,
+            state_dim,
+            act_dim,
+            make_actor,
+            cfg,
+            share=share,
+            per_agent_reward=per_agent_reward,
+            updates_per_step=updates_per_step,
+            seed=seed,
+        )
 
     def make_learner(in_dim: int, out_dim: int, learner_seed: int) -> TD3:
         with torch.random.fork_rng(devices=[]):
@@ -500,9 +629,24 @@ def make_multi_agent(setting: str, algo: str, num_agents: int, obs_dim: int, sta
             actor = make_actor(in_dim, out_dim)
         return TD3(in_dim, out_dim, actor, cfg, seed=learner_seed)
 
-    return IndependentTD3(num_agents, obs_dim, state_dim, act_dim, make_learner, cfg, share=share,
-                          updates_per_step=updates_per_step, seed=seed)
+    return IndependentTD3(
+        num_agents,
+        obs_dim,
+        state_dim,
+        act_dim,
+        make_learner,
+        cfg,
+        share=share,
+        updates_per_step=updates_per_step,
+        seed=seed,
+    )
 
 
-__all__ = ["CTDETD3", "IndependentTD3", "MULTI_AGENT_ALGORITHMS", "MULTI_AGENT_SETTINGS", "SwarmActors",
-           "make_multi_agent"]
+__all__ = [
+    "CTDETD3",
+    "IndependentTD3",
+    "MULTI_AGENT_ALGORITHMS",
+    "MULTI_AGENT_SETTINGS",
+    "SwarmActors",
+    "make_multi_agent",
+]

@@ -5,6 +5,7 @@ relevant, actions of shape ``(B, act_dim)`` in the normalised box ``[-1, 1]``.
 Rescaling to physical units is the environment wrapper's job, so nothing here
 knows about UAVs beyond the token split of :class:`TransformerActor`.
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -72,8 +73,9 @@ def mlp(
     follows the last one. ``len(hidden) + 1`` Linear layers in total.
     """
     if in_dim <= 0 or out_dim <= 0 or any(h <= 0 for h in hidden):
-        raise ValueError(f"mlp: all sizes must be positive, got in_dim={in_dim}, "
-                         f"hidden={tuple(hidden)}, out_dim={out_dim}")
+        raise ValueError(
+            f"mlp: all sizes must be positive, got in_dim={in_dim}, hidden={tuple(hidden)}, out_dim={out_dim}"
+        )
     layers: list[nn.Module] = []
     prev = in_dim
     for h in hidden:
@@ -105,9 +107,7 @@ class TwinCritic(nn.Module):
     ``None``, so no parameters, optimiser state or compute are spent on it.
     """
 
-    def __init__(
-        self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (256, 256), twin: bool = True
-    ) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (256, 256), twin: bool = True) -> None:
         super().__init__()
         self.twin = twin
         self.q1_net = mlp(obs_dim + act_dim, hidden, 1)
@@ -117,9 +117,7 @@ class TwinCritic(nn.Module):
         """First critic only, shape (B,): the one the actor ascends (TD3 eq. 30)."""
         return self.q1_net(torch.cat((obs, act), dim=-1)).squeeze(-1)
 
-    def forward(
-        self, obs: torch.Tensor, act: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
         sa = torch.cat((obs, act), dim=-1)
         q1 = self.q1_net(sa).squeeze(-1)
         q2 = self.q2_net(sa).squeeze(-1) if self.q2_net is not None else None
@@ -158,22 +156,23 @@ class TransformerActor(nn.Module):
     ) -> None:
         super().__init__()
         if num_tokens <= 0 or token_dim <= 0 or global_dim < 0:
-            raise ValueError(f"TransformerActor: need num_tokens>0, token_dim>0, global_dim>=0; "
-                             f"got num_tokens={num_tokens}, token_dim={token_dim}, global_dim={global_dim}")
+            raise ValueError(
+                f"TransformerActor: need num_tokens>0, token_dim>0, global_dim>=0; "
+                f"got num_tokens={num_tokens}, token_dim={token_dim}, global_dim={global_dim}"
+            )
         if obs_dim != num_tokens * token_dim + global_dim:
             raise ValueError(
                 f"TransformerActor: obs_dim={obs_dim} must equal num_tokens*token_dim+global_dim "
-                f"= {num_tokens}*{token_dim}+{global_dim} = {num_tokens * token_dim + global_dim}")
+                f"= {num_tokens}*{token_dim}+{global_dim} = {num_tokens * token_dim + global_dim}"
+            )
         if act_dim % num_tokens != 0:
-            raise ValueError(f"TransformerActor: act_dim={act_dim} must be divisible by "
-                             f"num_tokens={num_tokens}")
+            raise ValueError(f"TransformerActor: act_dim={act_dim} must be divisible by num_tokens={num_tokens}")
         if d_model % nhead != 0:
             raise ValueError(f"TransformerActor: d_model={d_model} must be divisible by nhead={nhead}")
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.num_tokens, self.token_dim, self.global_dim = num_tokens, token_dim, global_dim
         self.embed = nn.Linear(token_dim + global_dim, d_model)
-        layer = nn.TransformerEncoderLayer(
-            d_model, nhead, dim_feedforward, dropout, batch_first=True, norm_first=True)
+        layer = nn.TransformerEncoderLayer(d_model, nhead, dim_feedforward, dropout, batch_first=True, norm_first=True)
         # enable_nested_tensor only matters for padding masks, which we never use.
         self.encoder = nn.TransformerEncoder(layer, num_layers, enable_nested_tensor=False)
         self.head = nn.Linear(d_model, act_dim // num_tokens)
@@ -181,6 +180,6 @@ class TransformerActor(nn.Module):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         b, n = obs.shape[0], self.num_tokens
         tokens = obs[:, : n * self.token_dim].reshape(b, n, self.token_dim)
-        glob = obs[:, n * self.token_dim:].unsqueeze(1).expand(b, n, self.global_dim)
+        glob = obs[:, n * self.token_dim :].unsqueeze(1).expand(b, n, self.global_dim)
         h = self.encoder(self.embed(torch.cat((tokens, glob), dim=-1)))
         return torch.tanh(self.head(h)).reshape(b, self.act_dim)

@@ -14,6 +14,7 @@ grad-norm clipping. Differences, each for a reason:
   :meth:`PPO.observe` stores a transition (or a batch from N parallel envs)
   and runs the update when the rollout of ``rollout_steps`` per env is full.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -113,8 +114,15 @@ class RunningMeanStd:
         self.count = float(sd["count"])
 
 
-def compute_gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray, terminated: np.ndarray,
-                truncated: np.ndarray, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
+def compute_gae(
+    rewards: np.ndarray,
+    values: np.ndarray,
+    next_values: np.ndarray,
+    terminated: np.ndarray,
+    truncated: np.ndarray,
+    gamma: float,
+    lam: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """Generalised advantage estimation over a ``(T, N)`` rollout.
 
     ``values[t] = V(obs_t)`` and ``next_values[t] = V(next_obs_t)``, where
@@ -188,8 +196,14 @@ class PPO:
     ``reward/terminated/truncated (N,)``. N is fixed by the first observe.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, config: PPOConfig | None = None, seed: int = 0,
-                 device: str | torch.device = "cpu") -> None:
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        config: PPOConfig | None = None,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+    ) -> None:
         self.cfg = config if config is not None else PPOConfig()
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.device = torch.device(device)
@@ -235,8 +249,9 @@ class PPO:
         return a[0] if single else a
 
     # ---------------------------------------------------------------- collecting
-    def observe(self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any,
-                truncated: Any) -> dict[str, float]:
+    def observe(
+        self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any, truncated: Any
+    ) -> dict[str, float]:
         """Store one step from N envs (N=1 for unbatched input); when the rollout
         is full, run the PPO update and return its mean metrics, else ``{}``."""
         obs = np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim)
@@ -253,8 +268,11 @@ class PPO:
         raw = action
         if self._last_act is not None:
             last_obs, last_raw = self._last_act
-            if last_obs.shape == obs.shape and np.array_equal(last_obs, obs) \
-                    and np.array_equal(np.clip(last_raw, -1.0, 1.0), action):
+            if (
+                last_obs.shape == obs.shape
+                and np.array_equal(last_obs, obs)
+                and np.array_equal(np.clip(last_raw, -1.0, 1.0), action)
+            ):
                 raw = last_raw
         self._last_act = None
         obs_n, next_n = self._normalize(obs), self._normalize(next_obs)  # stats as act() used them
@@ -284,8 +302,15 @@ class PPO:
         if ro is None or ro.t == 0:
             raise RuntimeError("PPO.advantages: the rollout is empty")
         s = slice(0, ro.t)
-        return compute_gae(ro.reward[s], ro.value[s], ro.next_value[s], ro.terminated[s], ro.truncated[s],
-                           self.cfg.gamma, self.cfg.gae_lambda)
+        return compute_gae(
+            ro.reward[s],
+            ro.value[s],
+            ro.next_value[s],
+            ro.terminated[s],
+            ro.truncated[s],
+            self.cfg.gamma,
+            self.cfg.gae_lambda,
+        )
 
     # ---------------------------------------------------------------- learning
     def _update(self) -> dict[str, float]:
@@ -302,7 +327,7 @@ class PPO:
         for _ in range(cfg.update_epochs):
             perm = self.rng.permutation(total)
             for start in range(0, total, cfg.minibatch_size):
-                mb = torch.as_tensor(perm[start:start + cfg.minibatch_size], device=dev)
+                mb = torch.as_tensor(perm[start : start + cfg.minibatch_size], device=dev)
                 dist = self._dist(b_obs[mb])
                 new_logp = dist.log_prob(b_act[mb]).sum(-1)
                 entropy = dist.entropy().sum(-1).mean()
@@ -311,8 +336,9 @@ class PPO:
                 mb_adv = b_adv[mb]
                 if cfg.normalize_advantages and mb_adv.numel() > 1:
                     mb_adv = (mb_adv - mb_adv.mean()) / (mb_adv.std() + 1e-8)
-                pg_loss = torch.maximum(-mb_adv * ratio,
-                                        -mb_adv * ratio.clamp(1.0 - cfg.clip_coef, 1.0 + cfg.clip_coef)).mean()
+                pg_loss = torch.maximum(
+                    -mb_adv * ratio, -mb_adv * ratio.clamp(1.0 - cfg.clip_coef, 1.0 + cfg.clip_coef)
+                ).mean()
                 v_loss = 0.5 * (self.critic(b_obs[mb]).squeeze(-1) - b_ret[mb]).pow(2).mean()
                 loss = pg_loss - cfg.entropy_coef * entropy + cfg.value_coef * v_loss
                 self.opt.zero_grad(set_to_none=True)
@@ -322,9 +348,13 @@ class PPO:
                 self.num_updates += 1
                 steps += 1
                 with torch.no_grad():  # diagnostics, as in CleanRL (names shared with the other learners)
-                    m = {"policy_loss": pg_loss.item(), "value_loss": v_loss.item(), "entropy": entropy.item(),
-                         "kl": ((ratio - 1.0) - log_ratio).mean().item(),
-                         "clip_fraction": ((ratio - 1.0).abs() > cfg.clip_coef).float().mean().item()}
+                    m = {
+                        "policy_loss": pg_loss.item(),
+                        "value_loss": v_loss.item(),
+                        "entropy": entropy.item(),
+                        "kl": ((ratio - 1.0) - log_ratio).mean().item(),
+                        "clip_fraction": ((ratio - 1.0).abs() > cfg.clip_coef).float().mean().item(),
+                    }
                 for k, val in m.items():
                     sums[k] = sums.get(k, 0.0) + val
         self.num_iterations += 1
@@ -338,11 +368,16 @@ class PPO:
         """Networks, optimiser, normalisers, counters and RNG states; the partial
         rollout only if ``include_buffer`` (otherwise a resumed run restarts it)."""
         sd: dict[str, Any] = {
-            "actor_mean": self.actor_mean.state_dict(), "actor_logstd": self.actor_logstd.detach().clone(),
-            "critic": self.critic.state_dict(), "opt": self.opt.state_dict(),
+            "actor_mean": self.actor_mean.state_dict(),
+            "actor_logstd": self.actor_logstd.detach().clone(),
+            "critic": self.critic.state_dict(),
+            "opt": self.opt.state_dict(),
             "normalisers": {"obs": self.obs_rms.state_dict()},
-            "num_updates": self.num_updates, "num_iterations": self.num_iterations, "env_steps": self.env_steps,
-            "generator": self.generator.get_state(), "rng": self.rng.bit_generator.state,
+            "num_updates": self.num_updates,
+            "num_iterations": self.num_iterations,
+            "env_steps": self.env_steps,
+            "generator": self.generator.get_state(),
+            "rng": self.rng.bit_generator.state,
             "config": dataclasses.asdict(self.cfg),
         }
         if include_buffer and self.rollout is not None:

@@ -18,6 +18,7 @@ algorithm's config dataclass plus a few construction arguments:
 
 :func:`algorithm_defaults` lists exactly these keys with their defaults.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -25,8 +26,8 @@ import typing
 from collections.abc import Mapping
 from typing import Any
 
-from agents.base import Agent, OffPolicyAgent
 from agents.apg import APG, APGConfig
+from agents.base import Agent, OffPolicyAgent
 from agents.buffer import ReplayBuffer
 from agents.dagger import DAgger, DAggerConfig
 from agents.ppo import PPO, PPOConfig
@@ -37,9 +38,16 @@ __all__ = ["ALGORITHMS", "make_agent", "algorithm_defaults", "parse_overrides"]
 
 from agents.algorithms import ALGORITHMS  # noqa: E402 - the one list, torch-free
 
-_CONFIG_CLS: dict[str, type] = {"gdmtd3": TD3Config, "td3": TD3Config, "ddpg": TD3Config,
-                                "transformer_td3": TD3Config, "sac": SACConfig, "ppo": PPOConfig,
-                                "dagger": DAggerConfig, "apg": APGConfig}
+_CONFIG_CLS: dict[str, type] = {
+    "gdmtd3": TD3Config,
+    "td3": TD3Config,
+    "ddpg": TD3Config,
+    "transformer_td3": TD3Config,
+    "sac": SACConfig,
+    "ppo": PPOConfig,
+    "dagger": DAggerConfig,
+    "apg": APGConfig,
+}
 _DDPG_FIXED = ("twin", "policy_delay", "target_smoothing")  # make_ddpg sets these; overriding would be ignored
 
 # Non-config keys: name -> (type, default). Defaults mirror the factory signatures.
@@ -47,10 +55,13 @@ _DDPG_FIXED = ("twin", "policy_delay", "target_smoothing")  # make_ddpg sets the
 # 4 env transitions) are allowed; integers are coerced to it (see agents.base.UpdateSchedule).
 _OFF_POLICY_EXTRAS: dict[str, tuple[type, Any]] = {"updates_per_step": (float, 1.0)}
 _EXTRAS: dict[str, dict[str, tuple[type, Any]]] = {
-    "gdmtd3": {"denoising_steps": (int, 4), "schedule": (str, "vp"), "beta_min": (float, 0.1),
-               "beta_max": (float, 10.0)},
-    "transformer_td3": {"d_model": (int, 64), "nhead": (int, 2), "num_layers": (int, 2),
-                        "dim_feedforward": (int, 128)},
+    "gdmtd3": {
+        "denoising_steps": (int, 4),
+        "schedule": (str, "vp"),
+        "beta_min": (float, 0.1),
+        "beta_max": (float, 10.0),
+    },
+    "transformer_td3": {"d_model": (int, 64), "nhead": (int, 2), "num_layers": (int, 2), "dim_feedforward": (int, 128)},
 }
 
 
@@ -75,6 +86,7 @@ def _specs(algo: str) -> dict[str, tuple[Any, Any]]:
 
 def _coerce(algo: str, key: str, value: Any, tp: Any) -> Any:
     """``value`` as type ``tp`` (int, float, bool, str, tuple[int, ...], X | None) or ValueError naming ``key``."""
+
     def fail() -> ValueError:
         return ValueError(f"{algo} override {key}={value!r}: expected {getattr(tp, '__name__', tp)}")
 
@@ -134,9 +146,16 @@ def parse_overrides(algo: str, overrides: Mapping[str, Any] | None) -> tuple[Any
     return cfg, {k: v for k, v in values.items() if k not in cfg_fields}
 
 
-def make_agent(algo: str, obs_dim: int, act_dim: int, seed: int = 0,
-               overrides: Mapping[str, Any] | None = None,
-               token_layout: tuple[int, int, int] | None = None, expert: Any = None, model: Any = None) -> Agent:
+def make_agent(
+    algo: str,
+    obs_dim: int,
+    act_dim: int,
+    seed: int = 0,
+    overrides: Mapping[str, Any] | None = None,
+    token_layout: tuple[int, int, int] | None = None,
+    expert: Any = None,
+    model: Any = None,
+) -> Agent:
     """Construct ``algo`` as an :class:`Agent` for flat ``(obs_dim,)`` observations
     and ``(act_dim,)`` actions in [-1, 1].
 
@@ -154,14 +173,18 @@ def make_agent(algo: str, obs_dim: int, act_dim: int, seed: int = 0,
         return DAgger(obs_dim, act_dim, expert, cfg, seed=seed)
     if algo == "apg":
         if expert is None or model is None:
-            raise ValueError("apg needs expert= (observations -> the expert's actions) and model= (a world model "
-                             "with rollout(policy, states, horizon, discount))")
+            raise ValueError(
+                "apg needs expert= (observations -> the expert's actions) and model= (a world model "
+                "with rollout(policy, states, horizon, discount))"
+            )
         return APG(obs_dim, act_dim, expert, model, cfg, seed=seed)
     if algo == "ppo":
         return PPO(obs_dim, act_dim, cfg, seed=seed)
     if algo == "transformer_td3" and token_layout is None:
-        raise ValueError("transformer_td3 needs token_layout=(num_tokens, token_dim, global_dim), "
-                         "e.g. (K, 3, 2) for SwarmCB's flat observation")
+        raise ValueError(
+            "transformer_td3 needs token_layout=(num_tokens, token_dim, global_dim), "
+            "e.g. (K, 3, 2) for SwarmCB's flat observation"
+        )
     updates_per_step = extras.pop("updates_per_step", 1)
     if algo == "sac":
         learner: Any = SAC(obs_dim, act_dim, cfg, seed=seed)

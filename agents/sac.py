@@ -5,6 +5,7 @@ Same method surface as :class:`agents.td3.TD3` (``act``, ``update``,
 that :class:`agents.base.OffPolicyAgent` can drive either. All sampling uses
 the learner's own seeded ``torch.Generator``, never the global RNG.
 """
+
 from __future__ import annotations
 
 import copy
@@ -87,8 +88,7 @@ class SquashedGaussianActor(nn.Module):
         log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(log_std) + 1.0)
         return mean, log_std
 
-    def sample(self, obs: torch.Tensor, generator: torch.Generator | None = None
-               ) -> tuple[torch.Tensor, torch.Tensor]:
+    def sample(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Reparameterised sample ``a (B, act_dim)`` and its log-density ``log pi(a|s) (B,)``."""
         mean, log_std = self(obs)
         std = log_std.exp()
@@ -110,8 +110,14 @@ class SAC:
     ``reward``/``done`` ``(B,)`` with ``done`` = terminated only.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, config: SACConfig | None = None, seed: int = 0,
-                 device: str | torch.device = "cpu") -> None:
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        config: SACConfig | None = None,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+    ) -> None:
         self.cfg = config if config is not None else SACConfig()
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.device = torch.device(device)
@@ -156,8 +162,9 @@ class SAC:
         ``q_mean`` (online Q1 on the batch actions).
         """
         cfg = self.cfg
-        obs, act, rew, next_obs, done = (batch[k].to(self.device) for k in
-                                         ("obs", "action", "reward", "next_obs", "done"))
+        obs, act, rew, next_obs, done = (
+            batch[k].to(self.device) for k in ("obs", "action", "reward", "next_obs", "done")
+        )
         alpha = self.log_alpha.detach().exp()
         with torch.no_grad():  # soft Bellman target with the entropy bonus of the next action
             next_act, next_logp = self.actor.sample(next_obs, self.generator)
@@ -188,18 +195,27 @@ class SAC:
         with torch.no_grad():  # theta' <- tau theta + (1 - tau) theta'
             torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)
         self.num_updates += 1
-        return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(),
-                "alpha_loss": alpha_loss.item(), "alpha": alpha.item(),
-                "entropy": -logp.detach().mean().item(), "q_mean": q1.detach().mean().item()}
+        return {
+            "critic_loss": critic_loss.item(),
+            "actor_loss": actor_loss.item(),
+            "alpha_loss": alpha_loss.item(),
+            "alpha": alpha.item(),
+            "entropy": -logp.detach().mean().item(),
+            "q_mean": q1.detach().mean().item(),
+        }
 
     # ------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
         return {
-            "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
-            "critic_target": self.critic_target.state_dict(), "log_alpha": self.log_alpha.detach().clone(),
-            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
             "alpha_opt": self.alpha_opt.state_dict(),
-            "num_updates": self.num_updates, "generator": self.generator.get_state(),
+            "num_updates": self.num_updates,
+            "generator": self.generator.get_state(),
             "config": dataclasses.asdict(self.cfg),
         }
 

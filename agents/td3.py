@@ -10,6 +10,7 @@ training generator for updates and exploring actions, a separate evaluation
 generator for ``act(explore=False)``, so evaluating never shifts the training
 noise (how often a run evaluates does not change what it learns).
 """
+
 from __future__ import annotations
 
 import copy
@@ -109,16 +110,29 @@ class _FusedAdam(torch.optim.Adam):
 
     def _gather_lean(self) -> None:
         g = self.param_groups[0] if len(self.param_groups) == 1 else None
-        if g is None or g["amsgrad"] or g["maximize"] or g["capturable"] or g["differentiable"] \
-                or g["decoupled_weight_decay"] or isinstance(g["lr"], torch.Tensor) or self._lean_broken:
+        if (
+            g is None
+            or g["amsgrad"]
+            or g["maximize"]
+            or g["capturable"]
+            or g["differentiable"]
+            or g["decoupled_weight_decay"]
+            or isinstance(g["lr"], torch.Tensor)
+            or self._lean_broken
+        ):
             return
         params = list(g["params"])
         states = [self.state.get(p, {}) for p in params]
-        if any("step" not in st for st in states) or any(p.device.type != "cpu" or p.dtype != torch.float32
-                                                          or p.is_sparse for p in params):
+        if any("step" not in st for st in states) or any(
+            p.device.type != "cpu" or p.dtype != torch.float32 or p.is_sparse for p in params
+        ):
             return
-        self._lean = (params, [st["exp_avg"] for st in states], [st["exp_avg_sq"] for st in states],
-                      [st["step"] for st in states])
+        self._lean = (
+            params,
+            [st["exp_avg"] for st in states],
+            [st["exp_avg_sq"] for st in states],
+            [st["step"] for st in states],
+        )
 
     def step(self, closure: Any = None) -> Any:
         # (Optimizer wraps this method as it does Adam.step: step hooks still run around it.)
@@ -132,9 +146,23 @@ class _FusedAdam(torch.optim.Adam):
                 try:
                     with torch.no_grad():
                         torch._foreach_add_(steps, 1)  # as torch's _fused_adam, before the kernel
-                        torch._fused_adam_(params, grads, exp_avgs, exp_avg_sqs, [], steps, amsgrad=False,
-                                           lr=g["lr"], beta1=beta1, beta2=beta2, weight_decay=g["weight_decay"],
-                                           eps=g["eps"], maximize=False, grad_scale=None, found_inf=None)
+                        torch._fused_adam_(
+                            params,
+                            grads,
+                            exp_avgs,
+                            exp_avg_sqs,
+                            [],
+                            steps,
+                            amsgrad=False,
+                            lr=g["lr"],
+                            beta1=beta1,
+                            beta2=beta2,
+                            weight_decay=g["weight_decay"],
+                            eps=g["eps"],
+                            maximize=False,
+                            grad_scale=None,
+                            found_inf=None,
+                        )
                     return None
                 except (TypeError, RuntimeError, AttributeError):  # another kernel signature: stay on Adam.step
                     with torch.no_grad():
@@ -166,16 +194,23 @@ def smoothed_target_action(next_act: torch.Tensor, cfg: TD3Config, generator: to
     return (next_act + (noise * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)).clamp(-1.0, 1.0)
 
 
-def td_target(critic_target: TwinCritic, next_obs: torch.Tensor, next_act: torch.Tensor, reward: torch.Tensor,
-              done: torch.Tensor, gamma: float) -> torch.Tensor:
+def td_target(
+    critic_target: TwinCritic,
+    next_obs: torch.Tensor,
+    next_act: torch.Tensor,
+    reward: torch.Tensor,
+    done: torch.Tensor,
+    gamma: float,
+) -> torch.Tensor:
     """y = r + gamma (1 - done) min_i Q'_i(s', a') (eq. 24; one critic for DDPG)."""
     tq1, tq2 = critic_target(next_obs, next_act)
     target_q = torch.minimum(tq1, tq2) if tq2 is not None else tq1
     return reward + gamma * (1.0 - done) * target_q
 
 
-def critic_step(critic: TwinCritic, opt: torch.optim.Optimizer, obs: torch.Tensor, act: torch.Tensor,
-                y: torch.Tensor) -> dict[str, float]:
+def critic_step(
+    critic: TwinCritic, opt: torch.optim.Optimizer, obs: torch.Tensor, act: torch.Tensor, y: torch.Tensor
+) -> dict[str, float]:
     """One Adam step on the critics' TD loss (eq. 27); returns critic_loss and q_mean."""
     q1, q2 = critic(obs, act)
     critic_loss = F.mse_loss(q1, y) + (F.mse_loss(q2, y) if q2 is not None else 0.0)
@@ -204,8 +239,15 @@ class TD3:
     with ``done`` = terminated (truncation must bootstrap).
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, actor: nn.Module, config: TD3Config | None = None,
-                 seed: int = 0, device: str | torch.device = "cpu") -> None:
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        actor: nn.Module,
+        config: TD3Config | None = None,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+    ) -> None:
         self.cfg = config if config is not None else TD3Config()
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.device = torch.device(device)
@@ -249,22 +291,23 @@ class TD3:
             o = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(-1, self.obs_dim)
             a = self._pi(self.actor, o, self.generator if explore else self.eval_generator)
             if explore and self.cfg.exploration_noise > 0:
-                a = a + self.cfg.exploration_noise * torch.randn(
-                    a.shape, generator=self.generator, device=self.device)
+                a = a + self.cfg.exploration_noise * torch.randn(a.shape, generator=self.generator, device=self.device)
             a = a.clamp(-1.0, 1.0).cpu().numpy()
         return a[0] if single else a
 
     # ---------------------------------------------------------------- learning
-    def update(self, batch: Mapping[str, torch.Tensor],
-               demo: Mapping[str, torch.Tensor] | None = None) -> dict[str, float]:
+    def update(
+        self, batch: Mapping[str, torch.Tensor], demo: Mapping[str, torch.Tensor] | None = None
+    ) -> dict[str, float]:
         """One critic step, plus an actor step and soft target update every
         ``policy_delay`` calls. Returns ``critic_loss``, ``q_mean`` (online Q1
         on the batch) and, when the actor was updated, ``actor_loss`` (and ``bc_loss``
         when ``demo``, a batch of demonstrations ``obs (B, obs_dim)``, ``action (B, act_dim)``,
         is given and ``bc_weight > 0``)."""
         cfg = self.cfg
-        obs, act, rew, next_obs, done = (batch[k].to(self.device) for k in
-                                         ("obs", "action", "reward", "next_obs", "done"))
+        obs, act, rew, next_obs, done = (
+            batch[k].to(self.device) for k in ("obs", "action", "reward", "next_obs", "done")
+        )
         with torch.no_grad():
             next_act = smoothed_target_action(self._pi(self.actor_target, next_obs), cfg, self.generator)
             y = td_target(self.critic_target, next_obs, next_act, rew, done, cfg.gamma)
@@ -293,11 +336,16 @@ class TD3:
     # ------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
         return {
-            "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
-            "actor_target": self.actor_target.state_dict(), "critic_target": self.critic_target.state_dict(),
-            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-            "num_updates": self.num_updates, "generator": self.generator.get_state(),
-            "eval_seed": self._eval_seed, "config": dataclasses.asdict(self.cfg),
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "num_updates": self.num_updates,
+            "generator": self.generator.get_state(),
+            "eval_seed": self._eval_seed,
+            "config": dataclasses.asdict(self.cfg),
         }
 
     def load_state_dict(self, sd: Mapping[str, Any]) -> None:
@@ -308,7 +356,9 @@ class TD3:
         self.actor_opt.load_state_dict(sd["actor_opt"])
         self.critic_opt.load_state_dict(sd["critic_opt"])
         self.num_updates = int(sd["num_updates"])
-        self.generator.set_state(sd["generator"].cpu() if isinstance(sd["generator"], torch.Tensor) else sd["generator"])
+        self.generator.set_state(
+            sd["generator"].cpu() if isinstance(sd["generator"], torch.Tensor) else sd["generator"]
+        )
         self._eval_seed = int(sd.get("eval_seed", self._eval_seed))  # older checkpoints: keep this learner's
         self.seed_evaluation()
 
@@ -328,34 +378,53 @@ def _build(factory, seed: int) -> nn.Module:  # type: ignore[no-untyped-def]
         return factory()
 
 
-def make_td3(obs_dim: int, act_dim: int, config: TD3Config | None = None, seed: int = 0,
-             device: str | torch.device = "cpu") -> TD3:
+def make_td3(
+    obs_dim: int, act_dim: int, config: TD3Config | None = None, seed: int = 0, device: str | torch.device = "cpu"
+) -> TD3:
     """TD3 with an MLP actor (hidden sizes ``config.actor_hidden``)."""
     cfg = config or TD3Config()
     actor = _build(lambda: MLPActor(obs_dim, act_dim, cfg.actor_hidden), seed)
     return TD3(obs_dim, act_dim, actor, cfg, seed, device)
 
 
-def make_gdmtd3(obs_dim: int, act_dim: int, config: TD3Config | None = None, seed: int = 0,
-                device: str | torch.device = "cpu", denoising_steps: int = 4, schedule: str = "vp",
-                beta_min: float = 0.1, beta_max: float = 10.0) -> TD3:
+def make_gdmtd3(
+    obs_dim: int,
+    act_dim: int,
+    config: TD3Config | None = None,
+    seed: int = 0,
+    device: str | torch.device = "cpu",
+    denoising_steps: int = 4,
+    schedule: str = "vp",
+    beta_min: float = 0.1,
+    beta_max: float = 10.0,
+) -> TD3:
     """GDMTD3: TD3 whose actor is a :class:`DiffusionActor` (paper Section V)."""
     actor = _build(lambda: DiffusionActor(obs_dim, act_dim, denoising_steps, schedule, beta_min, beta_max), seed)
     return TD3(obs_dim, act_dim, actor, config, seed, device)
 
 
-def make_ddpg(obs_dim: int, act_dim: int, config: TD3Config | None = None, seed: int = 0,
-              device: str | torch.device = "cpu") -> TD3:
+def make_ddpg(
+    obs_dim: int, act_dim: int, config: TD3Config | None = None, seed: int = 0, device: str | torch.device = "cpu"
+) -> TD3:
     """DDPG: MLP actor, single critic, actor updated every step, no target smoothing."""
     cfg = dataclasses.replace(config or TD3Config(), twin=False, policy_delay=1, target_smoothing=False)
     actor = _build(lambda: MLPActor(obs_dim, act_dim, cfg.actor_hidden), seed)
     return TD3(obs_dim, act_dim, actor, cfg, seed, device)
 
 
-def make_transformer_td3(obs_dim: int, act_dim: int, num_tokens: int, token_dim: int, global_dim: int,
-                         config: TD3Config | None = None, seed: int = 0, device: str | torch.device = "cpu",
-                         **transformer_kwargs: Any) -> TD3:
+def make_transformer_td3(
+    obs_dim: int,
+    act_dim: int,
+    num_tokens: int,
+    token_dim: int,
+    global_dim: int,
+    config: TD3Config | None = None,
+    seed: int = 0,
+    device: str | torch.device = "cpu",
+    **transformer_kwargs: Any,
+) -> TD3:
     """TD3 with a :class:`TransformerActor` (one token per UAV)."""
-    actor = _build(lambda: TransformerActor(obs_dim, act_dim, num_tokens, token_dim, global_dim,
-                                            **transformer_kwargs), seed)
+    actor = _build(
+        lambda: TransformerActor(obs_dim, act_dim, num_tokens, token_dim, global_dim, **transformer_kwargs), seed
+    )
     return TD3(obs_dim, act_dim, actor, config, seed, device)

@@ -40,11 +40,18 @@ def bench_gain(quick: bool) -> dict:
     closed = P.radiation_integral(pos[:8], w[:8], steer[:8], cfg)
     coarse = P.radiation_integral_quadrature(pos[:8], w[:8], steer[:8], cfg, 180, 360)
     small_pos = rng.uniform([0, 0, 100], [2, 2, 102], (8, 8, 3))
-    small = np.max(np.abs(P.radiation_integral_quadrature(small_pos, w[:8], steer[:8], cfg, 180, 360)
-                          / P.radiation_integral(small_pos, w[:8], steer[:8], cfg) - 1))
+    small = np.max(
+        np.abs(
+            P.radiation_integral_quadrature(small_pos, w[:8], steer[:8], cfg, 180, 360)
+            / P.radiation_integral(small_pos, w[:8], steer[:8], cfg)
+            - 1
+        )
+    )
     return {
-        "closed_form_single_us": single * 1e6, "closed_form_batched_us_per_swarm": batched * 1e6,
-        "grid_180x360_us": grid * 1e6, "speedup_single": grid / single,
+        "closed_form_single_us": single * 1e6,
+        "closed_form_batched_us_per_swarm": batched * 1e6,
+        "grid_180x360_us": grid * 1e6,
+        "speedup_single": grid / single,
         "grid_rel_error_40m_swarm": float(np.max(np.abs(coarse / closed - 1))),
         "grid_rel_error_2m_swarm": float(small),
     }
@@ -102,17 +109,21 @@ def bench_models(quick: bool) -> dict:
     from swarm_env import SwarmConfig
     from swarm_env.vector import SwarmVectorEnv
 
-    models = {"far_field": {}, "spherical": {"propagation": "spherical"},
-              "errors": {"position_error_std_m": 0.01, "phase_error_std_rad": 0.1},
-              "E=3": {"num_eavesdroppers": 3}}
+    models = {
+        "far_field": {},
+        "spherical": {"propagation": "spherical"},
+        "errors": {"position_error_std_m": 0.01, "phase_error_std_rad": 0.1},
+        "E=3": {"num_eavesdroppers": 3},
+    }
     out: dict[str, Any] = {}
     for b in (1, 1024):
         actions = np.random.default_rng(0).uniform(-1, 1, (b, 32))
         for name, changes in models.items():
             venv = SwarmVectorEnv(SwarmConfig(num_uavs=8, **changes), num_envs=b)
             venv.reset(seed=0)
-            out[f"B={b}_{name}_us_per_env_step"] = best_time(
-                lambda: venv.step(actions), max(5, (200 if quick else 2000) // b), 3) / b * 1e6
+            out[f"B={b}_{name}_us_per_env_step"] = (
+                best_time(lambda: venv.step(actions), max(5, (200 if quick else 2000) // b), 3) / b * 1e6
+            )
     return out
 
 
@@ -139,8 +150,13 @@ def bench_update(quick: bool) -> dict:
     obs_dim, act_dim = 3 * k + 2, 4 * k
     buf = ReplayBuffer(obs_dim, act_dim, 10_000, seed=0)
     rng = np.random.default_rng(0)
-    buf.add(rng.uniform(-1, 1, (5000, obs_dim)), rng.uniform(-1, 1, (5000, act_dim)), rng.normal(size=5000),
-            rng.uniform(-1, 1, (5000, obs_dim)), np.zeros(5000))
+    buf.add(
+        rng.uniform(-1, 1, (5000, obs_dim)),
+        rng.uniform(-1, 1, (5000, act_dim)),
+        rng.normal(size=5000),
+        rng.uniform(-1, 1, (5000, obs_dim)),
+        np.zeros(5000),
+    )
     out = {}
     for name, make in (("gdmtd3", make_gdmtd3), ("td3", make_td3)):
         learner = make(obs_dim, act_dim, seed=0)
@@ -182,9 +198,16 @@ def bench_loop_speed(quick: bool) -> dict:
     return {**bench_loop(quick), **bench_collection(quick)}
 
 
-BENCHES = [("gain", bench_gain), ("env", bench_env), ("vec", bench_vec), ("models", bench_models),
-           ("scale", bench_scale),
-           ("update", bench_update), ("loop", bench_loop_speed), ("memory", bench_memory)]
+BENCHES = [
+    ("gain", bench_gain),
+    ("env", bench_env),
+    ("vec", bench_vec),
+    ("models", bench_models),
+    ("scale", bench_scale),
+    ("update", bench_update),
+    ("loop", bench_loop_speed),
+    ("memory", bench_memory),
+]
 
 
 def _peer(result: dict, key: str) -> str:
@@ -200,38 +223,76 @@ def table(results: dict) -> str:
         f"B={n}: {lp[f'num_envs={n}_utd=1_env_steps_per_s']:,.0f} env-steps/s & "
         f"{lp[f'num_envs={n}_utd=1_updates_per_s']:,.0f} upd/s (UTD 1), "
         f"{lp[f'num_envs={n}_utd=0.125_env_steps_per_s']:,.0f} & {lp[f'num_envs={n}_utd=0.125_updates_per_s']:,.0f} (UTD 1/8)"
-        for n in (1, 8, 32) if f"num_envs={n}_utd=1_env_steps_per_s" in lp)
+        for n in (1, 8, 32)
+        if f"num_envs={n}_utd=1_env_steps_per_s" in lp
+    )
     rows = [
-        ("gain", f"closed form {g['closed_form_single_us']:.1f} us single, {g['closed_form_batched_us_per_swarm']:.2f} "
-                 f"us/swarm batched (1024); 180x360 grid {g['grid_180x360_us'] / 1e3:.1f} ms ({g['speedup_single']:.0f}x); "
-                 f"grid error {g['grid_rel_error_40m_swarm']:.1e} (40 m swarm), {g['grid_rel_error_2m_swarm']:.0e} (2 m)",
-         ">= 1000x faster than the grid; batched <= 10 us/swarm"),
+        (
+            "gain",
+            f"closed form {g['closed_form_single_us']:.1f} us single, {g['closed_form_batched_us_per_swarm']:.2f} "
+            f"us/swarm batched (1024); 180x360 grid {g['grid_180x360_us'] / 1e3:.1f} ms ({g['speedup_single']:.0f}x); "
+            f"grid error {g['grid_rel_error_40m_swarm']:.1e} (40 m swarm), {g['grid_rel_error_2m_swarm']:.0e} (2 m)",
+            ">= 1000x faster than the grid; batched <= 10 us/swarm",
+        ),
         ("env: parallel + SharedRewardWrapper, K = 8", f"{e['steps_per_s']:,.0f} steps/s", ">= 5,000 steps/s"),
         ("env: FlatSwarmEnv, K = 8", f"{e['flat_steps_per_s']:,.0f} steps/s", ">= 8,000 steps/s"),
-        ("vec: SwarmVectorEnv, K = 8", ", ".join(f"{key.split('_')[0]}: {val:,.0f}" for key, val in v.items()
-                                                if key.startswith("B=")) + " env-steps/s",
-         ">= VMAS simple_spread at B = 1024"),
-        ("peer: VMAS simple_spread, N = 8", f"B=1024: {_peer(vmas, 'B=1024_env_steps_per_s')} env-steps/s"
-         + ("" if vmas_1024 is None else f" (ours / VMAS = {ours_1024 / vmas_1024:.2f})"), "reference"),
+        (
+            "vec: SwarmVectorEnv, K = 8",
+            ", ".join(f"{key.split('_')[0]}: {val:,.0f}" for key, val in v.items() if key.startswith("B="))
+            + " env-steps/s",
+            ">= VMAS simple_spread at B = 1024",
+        ),
+        (
+            "peer: VMAS simple_spread, N = 8",
+            f"B=1024: {_peer(vmas, 'B=1024_env_steps_per_s')} env-steps/s"
+            + ("" if vmas_1024 is None else f" (ours / VMAS = {ours_1024 / vmas_1024:.2f})"),
+            "reference",
+        ),
         ("peer: MPE2 simple_spread, N = 8 (parallel env)", f"{_peer(v['mpe2'], 'steps_per_s')} steps/s", "reference"),
-        ("models: SwarmVectorEnv step, K = 8", "; ".join(
-            f"B={b}: " + ", ".join(f"{name} {results['models'][f'B={b}_{name}_us_per_env_step']:.1f} us "
-                                   f"({results['models'][f'B={b}_{name}_us_per_env_step'] / results['models'][f'B={b}_far_field_us_per_env_step']:.2f}x)"
-                                   for name in ("far_field", "spherical", "errors", "E=3"))
-            for b in (1, 1024)), "reported (per env-step; x: against far field, same run)"),
-        ("scale", ", ".join(f"{key.split('_')[0]}: {val:.0f} us" for key, val in s.items() if key.startswith("K="))
-         + f"; cost ~ K^{s['fitted_exponent']:.2f}", "reported"),
-        ("update (isolated, 2 threads)", f"GDMTD3 {u['gdmtd3_updates_per_s']:.0f}/s, TD3 {u['td3_updates_per_s']:.0f}/s",
-         "GDMTD3 >= 150/s, TD3 >= 350/s"),
-        (f"loop: swarmcb train flat K = 8 (torch_threads = {lp['torch_threads']})",
-         f"GDMTD3 {lp['gdmtd3_loop_updates_per_s']:.0f}/s = {lp['gdmtd3_loop_fraction']:.0%} of isolated "
-         f"{lp['gdmtd3_isolated_updates_per_s']:.0f}/s; TD3 {lp['td3_loop_updates_per_s']:.0f}/s = "
-         f"{lp['td3_loop_fraction']:.0%} of {lp['td3_isolated_updates_per_s']:.0f}/s", ">= 90 % of isolated"),
+        (
+            "models: SwarmVectorEnv step, K = 8",
+            "; ".join(
+                f"B={b}: "
+                + ", ".join(
+                    f"{name} {results['models'][f'B={b}_{name}_us_per_env_step']:.1f} us "
+                    f"({results['models'][f'B={b}_{name}_us_per_env_step'] / results['models'][f'B={b}_far_field_us_per_env_step']:.2f}x)"
+                    for name in ("far_field", "spherical", "errors", "E=3")
+                )
+                for b in (1, 1024)
+            ),
+            "reported (per env-step; x: against far field, same run)",
+        ),
+        (
+            "scale",
+            ", ".join(f"{key.split('_')[0]}: {val:.0f} us" for key, val in s.items() if key.startswith("K="))
+            + f"; cost ~ K^{s['fitted_exponent']:.2f}",
+            "reported",
+        ),
+        (
+            "update (isolated, 2 threads)",
+            f"GDMTD3 {u['gdmtd3_updates_per_s']:.0f}/s, TD3 {u['td3_updates_per_s']:.0f}/s",
+            "GDMTD3 >= 150/s, TD3 >= 350/s",
+        ),
+        (
+            f"loop: swarmcb train flat K = 8 (torch_threads = {lp['torch_threads']})",
+            f"GDMTD3 {lp['gdmtd3_loop_updates_per_s']:.0f}/s = {lp['gdmtd3_loop_fraction']:.0%} of isolated "
+            f"{lp['gdmtd3_isolated_updates_per_s']:.0f}/s; TD3 {lp['td3_loop_updates_per_s']:.0f}/s = "
+            f"{lp['td3_loop_fraction']:.0%} of {lp['td3_isolated_updates_per_s']:.0f}/s",
+            ">= 90 % of isolated",
+        ),
         ("loop: num_envs (TD3, flat)", collection, "reported"),
-        ("act", f"GDMTD3 {u['gdmtd3_act_one_ms']:.2f} ms (1 state), {u['gdmtd3_act_batch64_ms']:.2f} ms (64); "
-                f"TD3 {u['td3_act_one_ms']:.3f} ms", "<= 0.5 ms for one state"),
-        ("memory", f"{m['resident_bytes'] / 1e6:.0f} MB resident for {m['capacity']:,} transitions "
-                   f"(raw {m['raw_float32_bytes'] / 1e6:.0f} MB, ratio {m['ratio']:.3f})", "within 10% of raw float32"),
+        (
+            "act",
+            f"GDMTD3 {u['gdmtd3_act_one_ms']:.2f} ms (1 state), {u['gdmtd3_act_batch64_ms']:.2f} ms (64); "
+            f"TD3 {u['td3_act_one_ms']:.3f} ms",
+            "<= 0.5 ms for one state",
+        ),
+        (
+            "memory",
+            f"{m['resident_bytes'] / 1e6:.0f} MB resident for {m['capacity']:,} transitions "
+            f"(raw {m['raw_float32_bytes'] / 1e6:.0f} MB, ratio {m['ratio']:.3f})",
+            "within 10% of raw float32",
+        ),
     ]
     lines = ["| benchmark | measured | target |", "|---|---|---|"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
@@ -248,8 +309,12 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         results[name] = fn(args.quick)
         print(f"{name}: done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
-    results["machine"] = {"python": platform.python_version(), "cpus": os.cpu_count(), "quick": args.quick,
-                          "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3}
+    results["machine"] = {
+        "python": platform.python_version(),
+        "cpus": os.cpu_count(),
+        "quick": args.quick,
+        "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3,
+    }
     from train.logs import write_json
 
     write_json(args.out, results)

@@ -39,16 +39,26 @@ ARMS = {
     "td3_bc40_phase": dict(algo="td3", demonstrations=100, agent={"bc_weight": 40.0}, env=PHASE),
     "ctde_td3_paper": dict(algo="td3", setting="ctde"),
     "ctde_td3_bc_phase": dict(algo="td3", setting="ctde", demonstrations=100, agent={"bc_weight": 0.4}, env=PHASE),
-    "independent_td3_bc_phase": dict(algo="td3", setting="independent", demonstrations=100,
-                                     agent={"bc_weight": 0.4}, env=PHASE),
+    "independent_td3_bc_phase": dict(
+        algo="td3", setting="independent", demonstrations=100, agent={"bc_weight": 0.4}, env=PHASE
+    ),
 }
 
 
 def run_arm(name: str, episodes: int, out: Path) -> dict:
     arm = ARMS[name]
-    cfg = TrainConfig(algo=arm["algo"], setting=arm.get("setting", "flat"), episodes=episodes, seed=0,
-                      eval_every=50, eval_episodes=3, checkpoint_every=50, demonstrations=arm.get("demonstrations", 0),
-                      env=arm.get("env", {}), agent={"learning_starts": 1000, **arm.get("agent", {})})
+    cfg = TrainConfig(
+        algo=arm["algo"],
+        setting=arm.get("setting", "flat"),
+        episodes=episodes,
+        seed=0,
+        eval_every=50,
+        eval_episodes=3,
+        checkpoint_every=50,
+        demonstrations=arm.get("demonstrations", 0),
+        env=arm.get("env", {}),
+        agent={"learning_starts": 1000, **arm.get("agent", {})},
+    )
     run_dir = out / f"{name}_{episodes}"
     start = time.perf_counter()
     train(cfg, run_dir, resume=(run_dir / "config.json").exists(), progress=False)
@@ -57,9 +67,13 @@ def run_arm(name: str, episodes: int, out: Path) -> dict:
     env, agent, _ = load_trained(run_dir)
     agent.seed_evaluation()
     s = summarise(evaluate(env, lambda o: agent.act(o, explore=False), 10, seed_base=VALIDATION_SEED_BASE))
-    row = {"arm": name, "episodes": episodes, "train_s": round(seconds),
-           **{k: round(s[k]["mean"], 3) for k in ("secrecy_rate", "energy_j", "reward", "collisions")},
-           "secrecy_std": round(s["secrecy_rate"]["std"], 3)}
+    row = {
+        "arm": name,
+        "episodes": episodes,
+        "train_s": round(seconds),
+        **{k: round(s[k]["mean"], 3) for k in ("secrecy_rate", "energy_j", "reward", "collisions")},
+        "secrecy_std": round(s["secrecy_rate"]["std"], 3),
+    }
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "results.jsonl", "a") as fh:
         fh.write(json.dumps(row) + "\n")

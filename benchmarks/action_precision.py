@@ -30,13 +30,19 @@ from swarm_env.slot import formation_actions, velocity_move
 CHANNELS: dict[str, dict[str, slice]] = {
     "velocity": {"velocity": slice(0, 3), "weight": slice(3, 4)},
     "position": {"position": slice(0, 3), "weight": slice(3, 4)},
-    "formation": {"translation": slice(0, 3), "coarse offset": slice(3, 6), "fine offset": slice(6, 9),
-                  "phase": slice(9, 10), "weight": slice(10, 11)},
+    "formation": {
+        "translation": slice(0, 3),
+        "coarse offset": slice(3, 6),
+        "fine offset": slice(6, 9),
+        "phase": slice(9, 10),
+        "weight": slice(10, 11),
+    },
 }
 
 
-def network_output(action: np.ndarray, channels: slice | None, levels: int, noise: float,
-                   rng: np.random.Generator) -> np.ndarray:
+def network_output(
+    action: np.ndarray, channels: slice | None, levels: int, noise: float, rng: np.random.Generator
+) -> np.ndarray:
     """``action (K, A)`` with the ``channels`` of every UAV rounded to ``1/levels`` of the range [-1, 1] and
     Gaussian noise of ``noise`` times the range (2) added, clipped to [-1, 1]; None: untouched."""
     out = np.array(action, dtype=np.float64)
@@ -73,7 +79,9 @@ def fly(cfg: SwarmConfig, mode: str, channels: slice | None, levels: int, noise:
         for _ in range(cfg.episode_length):
             positions, _, eve = env.joint_state()
             action = controller.act(positions, eve)
-            expressed = network_output(in_mode(mode, positions, action, eve, velocity_cfg), channels, levels, noise, rng)
+            expressed = network_output(
+                in_mode(mode, positions, action, eve, velocity_cfg), channels, levels, noise, rng
+            )
             _, _, _, _, info = env.step(expressed.reshape(-1).astype(np.float32))
             secrecy.append(info["secrecy_rate"])
     return float(np.mean(secrecy))
@@ -87,8 +95,17 @@ def precision_table(uavs: list[int], episodes: int, seed_base: int, pairs: list[
         cfg = SwarmConfig(num_uavs=k)
         start = time.perf_counter()
         reference = fly(cfg, "velocity", None, 1, 0.0, seeds)
-        rows.append(dict(uavs=k, levels="-", noise="-", mode="velocity", channels="none (the controller)",
-                         secrecy=reference, fraction=1.0))
+        rows.append(
+            dict(
+                uavs=k,
+                levels="-",
+                noise="-",
+                mode="velocity",
+                channels="none (the controller)",
+                secrecy=reference,
+                fraction=1.0,
+            )
+        )
         for levels, noise in pairs:
             for mode, groups in CHANNELS.items():
                 options = [("all", slice(0, None))] + list(groups.items())
@@ -98,11 +115,23 @@ def precision_table(uavs: list[int], episodes: int, seed_base: int, pairs: list[
                     if name == "none" and (levels, noise) != pairs[0]:
                         continue
                     value = fly(cfg, mode, channels, levels, noise, seeds)
-                    rows.append(dict(uavs=k, levels=levels, noise=noise, mode=mode, channels=name, secrecy=value,
-                                     fraction=value / max(reference, 1e-12)))
+                    rows.append(
+                        dict(
+                            uavs=k,
+                            levels=levels,
+                            noise=noise,
+                            mode=mode,
+                            channels=name,
+                            secrecy=value,
+                            fraction=value / max(reference, 1e-12),
+                        )
+                    )
                     r = rows[-1]
-                    print(f"| {k} | 1/{levels} + {100 * noise:g} % | {mode} | {name} | {value:.3f} | "
-                          f"{100 * r['fraction']:.1f} % |", flush=True)
+                    print(
+                        f"| {k} | 1/{levels} + {100 * noise:g} % | {mode} | {name} | {value:.3f} | "
+                        f"{100 * r['fraction']:.1f} % |",
+                        flush=True,
+                    )
         print(f"# K = {k}: controller {reference:.3f} bps/Hz; {time.perf_counter() - start:.0f} s", flush=True)
     return rows
 
@@ -120,8 +149,10 @@ def main() -> None:
     if any(n < 0 for n in args.noise) or any(lv < 1 for lv in args.levels):
         p.error("--levels must be >= 1 and --noise >= 0")
     torch.set_num_threads(1)
-    print("| K | rounding + noise | mode | channels perturbed | secrecy (bps/Hz per slot) | of the controller |\n"
-          "|---|---|---|---|---|---|")
+    print(
+        "| K | rounding + noise | mode | channels perturbed | secrecy (bps/Hz per slot) | of the controller |\n"
+        "|---|---|---|---|---|---|"
+    )
     precision_table(args.uavs, args.episodes, args.seed_base, list(zip(args.levels, args.noise)))
 
 

@@ -39,8 +39,10 @@ def _row(name: str, run: Path, laa: float, eval_episodes: int) -> str:
     s = summarise(evaluate(env, lambda o: learner.act(o, explore=False), eval_episodes, VALIDATION_SEED_BASE))
     seconds = float((run / "progress.csv").read_text().splitlines()[-1].split(",")[9])
     r = s["secrecy_rate"]["mean"]
-    return (f"| {name} | {r:.3f} ± {s['secrecy_rate']['std']:.3f} | {r / laa:.2f} | {s['energy_j']['mean']:.1f} | "
-            f"{s['collisions']['mean']:.2f} | {s['out_of_area']['mean']:.2f} | {seconds:.0f} |")
+    return (
+        f"| {name} | {r:.3f} ± {s['secrecy_rate']['std']:.3f} | {r / laa:.2f} | {s['energy_j']['mean']:.1f} | "
+        f"{s['collisions']['mean']:.2f} | {s['out_of_area']['mean']:.2f} | {seconds:.0f} |"
+    )
 
 
 def main() -> None:
@@ -55,13 +57,17 @@ def main() -> None:
     out = Path(args.out)
     base_run = Path(args.dagger_run) if args.dagger_run else out / "dagger"
     if not args.dagger_run:
-        train(replace(recipe_config(), eval_every=0), base_run, resume=(base_run / "config.json").exists(),
-              progress=False)
+        train(
+            replace(recipe_config(), eval_every=0), base_run, resume=(base_run / "config.json").exists(), progress=False
+        )
     base = load_run_config(base_run)
-    laa = evaluate_deployment("laa", base.swarm_config(), args.eval_episodes,
-                              seed_base=VALIDATION_SEED_BASE)["secrecy_rate"]["mean"]
-    print(f"LAA on these episodes: {laa:.3f}\n| policy | secrecy | x LAA | energy (J) | collisions / ep | "
-          f"out of area / ep | training (s) |\n|---|---|---|---|---|---|---|")
+    laa = evaluate_deployment("laa", base.swarm_config(), args.eval_episodes, seed_base=VALIDATION_SEED_BASE)[
+        "secrecy_rate"
+    ]["mean"]
+    print(
+        f"LAA on these episodes: {laa:.3f}\n| policy | secrecy | x LAA | energy (J) | collisions / ep | "
+        f"out of area / ep | training (s) |\n|---|---|---|---|---|---|---|"
+    )
     print(_row(f"DAgger clone ({base.episodes} episodes)", base_run, laa, args.eval_episodes), flush=True)
     control = out / "dagger_continued"
     if not (control / "config.json").exists():
@@ -71,8 +77,14 @@ def main() -> None:
     for index, (name, overrides) in enumerate(ARMS.items()):
         if args.arms and name not in args.arms:
             continue
-        cfg = replace(base, algo="apg", episodes=args.episodes, eval_every=0, init_from=str(base_run),
-                      agent={**base.agent, "imitation_episodes": 0, "apg_updates_per_step": 0.3, **overrides})
+        cfg = replace(
+            base,
+            algo="apg",
+            episodes=args.episodes,
+            eval_every=0,
+            init_from=str(base_run),
+            agent={**base.agent, "imitation_episodes": 0, "apg_updates_per_step": 0.3, **overrides},
+        )
         run = out / f"apg{index}"
         train(cfg, run, resume=(run / "config.json").exists(), progress=False)
         print(_row(f"{name} (+{args.episodes} episodes)", run, laa, args.eval_episodes), flush=True)

@@ -17,8 +17,12 @@ def main(samples: int = 20_000, seed: int = 0) -> None:
     k = cfg.num_uavs
     rng = np.random.default_rng(seed)
     eve = np.concatenate(
-        [rng.uniform([cfg.eve_area_x[0], cfg.eve_area_y[0]], [cfg.eve_area_x[1], cfg.eve_area_y[1]], (samples, 2)),
-         np.zeros((samples, 1))], axis=-1)
+        [
+            rng.uniform([cfg.eve_area_x[0], cfg.eve_area_y[0]], [cfg.eve_area_x[1], cfg.eve_area_y[1]], (samples, 2)),
+            np.zeros((samples, 1)),
+        ],
+        axis=-1,
+    )
     low, high = (np.array(b) for b in cfg.uav_bounds)
     pos = rng.uniform(low, high, (samples, k, 3))
     weights = rng.uniform(0.0, 1.0, (samples, k))

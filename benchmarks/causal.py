@@ -84,17 +84,22 @@ def oracle_policy(cfg: SwarmConfig):
 
 
 def summary(rows: dict[str, np.ndarray], cfg: SwarmConfig) -> dict[str, float]:
-    floor = cfg.num_uavs * cfg.slot_duration * float(
-        P.flight_power(np.array([[min_power_speed(cfg), 0.0, 0.0]]), cfg)[0])
+    floor = (
+        cfg.num_uavs * cfg.slot_duration * float(P.flight_power(np.array([[min_power_speed(cfg), 0.0, 0.0]]), cfg)[0])
+    )
     modes = rows["mode"]
     return {
-        "secrecy": float(np.mean(rows["secrecy"])), "secrecy_std": float(np.std(rows["secrecy"])),
-        "bound": float(np.mean(rows["bound"])), "fraction": float(np.mean(rows["secrecy"]) / np.mean(rows["bound"])),
-        "energy": float(np.mean(rows["energy"])), "energy_floor": float(np.mean(rows["energy"]) / floor),
+        "secrecy": float(np.mean(rows["secrecy"])),
+        "secrecy_std": float(np.std(rows["secrecy"])),
+        "bound": float(np.mean(rows["bound"])),
+        "fraction": float(np.mean(rows["secrecy"]) / np.mean(rows["bound"])),
+        "energy": float(np.mean(rows["energy"])),
+        "energy_floor": float(np.mean(rows["energy"]) / floor),
         "zero": float(np.mean(rows["secrecy"] <= 1e-12)),
         "fallback": float(np.mean([m in ("partial", "gather") for m in modes])) if modes[0] else float("nan"),
         "gather": float(np.mean([m == "gather" for m in modes])) if modes[0] else float("nan"),
-        "ms": 1000.0 * float(np.mean(rows["seconds"])), "violations": len(rows.get("violations", [])),
+        "ms": 1000.0 * float(np.mean(rows["seconds"])),
+        "violations": len(rows.get("violations", [])),
     }
 
 
@@ -111,19 +116,26 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)
     seeds = [args.seed_base + i for i in range(args.episodes)]
     oracle_seeds = seeds[: args.oracle_episodes]
-    print(f"causal controller, {args.episodes} episodes x {args.slots} slots per K (seeds {seeds[0]}...); "
-          f"oracle on the first {len(oracle_seeds)}")
-    print("| K | secrecy (bps/Hz per slot) | bound where it flies | secrecy / bound | energy (J per slot) "
-          "| energy / floor | zero-secrecy slots | fallback share | gathering | ms per slot | collisions or out-of-area slots |")
+    print(
+        f"causal controller, {args.episodes} episodes x {args.slots} slots per K (seeds {seeds[0]}...); "
+        f"oracle on the first {len(oracle_seeds)}"
+    )
+    print(
+        "| K | secrecy (bps/Hz per slot) | bound where it flies | secrecy / bound | energy (J per slot) "
+        "| energy / floor | zero-secrecy slots | fallback share | gathering | ms per slot | collisions or out-of-area slots |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     oracle_lines = []
     for k in args.ks:
         cfg = SwarmConfig(num_uavs=k, episode_length=args.slots)
         rows = fly(cfg, seeds, causal_policy(cfg))
         s = summary(rows, cfg)
-        print(f"| {k} | {s['secrecy']:.3f} ± {s['secrecy_std']:.3f} | {s['bound']:.3f} | {s['fraction']:.4f} | "
-              f"{s['energy']:.1f} | {s['energy_floor']:.4f} | {s['zero']:.4f} | {s['fallback']:.4f} | "
-              f"{s['gather']:.4f} | {s['ms']:.1f} | {s['violations']} |", flush=True)
+        print(
+            f"| {k} | {s['secrecy']:.3f} ± {s['secrecy_std']:.3f} | {s['bound']:.3f} | {s['fraction']:.4f} | "
+            f"{s['energy']:.1f} | {s['energy_floor']:.4f} | {s['zero']:.4f} | {s['fallback']:.4f} | "
+            f"{s['gather']:.4f} | {s['ms']:.1f} | {s['violations']} |",
+            flush=True,
+        )
         if oracle_seeds:
             per_episode = args.slots
             same = {key: v[: per_episode * len(oracle_seeds)] for key, v in rows.items() if key != "violations"}
@@ -131,12 +143,17 @@ def main(argv: list[str] | None = None) -> None:
             o = summary(fly(cfg, oracle_seeds, oracle_policy(cfg)), cfg)
             oracle_lines.append(
                 f"| {k} | {o['secrecy']:.3f} ± {o['secrecy_std']:.3f} | {o['bound']:.3f} | {o['fraction']:.4f} | "
-                f"{o['energy']:.1f} | {o['ms']:.0f} | {c['secrecy']:.3f} | {c['bound']:.3f} | {c['energy']:.1f} |")
+                f"{o['energy']:.1f} | {o['ms']:.0f} | {c['secrecy']:.3f} | {c['bound']:.3f} | {c['energy']:.1f} |"
+            )
     if oracle_lines:
-        print(f"\noracle per-step optimiser (reads next_eve_position()) on the first {len(oracle_seeds)} episodes, "
-              "and the causal controller on the same episodes")
-        print("| K | oracle secrecy | oracle bound | oracle secrecy / bound | oracle energy (J) | oracle ms per slot "
-              "| causal secrecy | causal bound | causal energy (J) |")
+        print(
+            f"\noracle per-step optimiser (reads next_eve_position()) on the first {len(oracle_seeds)} episodes, "
+            "and the causal controller on the same episodes"
+        )
+        print(
+            "| K | oracle secrecy | oracle bound | oracle secrecy / bound | oracle energy (J) | oracle ms per slot "
+            "| causal secrecy | causal bound | causal energy (J) |"
+        )
         print("|---|---|---|---|---|---|---|---|---|")
         print("\n".join(oracle_lines))
 

@@ -24,8 +24,10 @@ from train.main_job import recipe_config
 VALIDATION_SEED_BASE = 2_500_000_000
 LEVERS: dict[str, tuple[dict, dict]] = {  # name -> (demonstrator options, agent overrides)
     "binomial, 1 m": ({"pattern": "binomial", "spacing_margin": 0.5}, {}),
-    "binomial, 1 m, + analytic gradient (model_weight 0.01)": ({"pattern": "binomial", "spacing_margin": 0.5},
-                                                               {"model_weight": 0.01}),
+    "binomial, 1 m, + analytic gradient (model_weight 0.01)": (
+        {"pattern": "binomial", "spacing_margin": 0.5},
+        {"model_weight": 0.01},
+    ),
     "Thue-Morse, 1 m": ({"pattern": "thue_morse", "spacing_margin": 0.5}, {}),
     "Thue-Morse, 1.5 m (the recipe)": ({}, {}),
 }
@@ -40,10 +42,13 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     base = recipe_config(args.episodes)
-    laa = evaluate_deployment("laa", base.swarm_config(), args.eval_episodes,
-                              seed_base=VALIDATION_SEED_BASE)["secrecy_rate"]["mean"]
-    print(f"LAA on these episodes: {laa:.3f}\n| lever | secrecy | of its demonstrator | x LAA | energy (J) | "
-          f"collisions / ep | out of area / ep | training (s) |\n|---|---|---|---|---|---|---|---|")
+    laa = evaluate_deployment("laa", base.swarm_config(), args.eval_episodes, seed_base=VALIDATION_SEED_BASE)[
+        "secrecy_rate"
+    ]["mean"]
+    print(
+        f"LAA on these episodes: {laa:.3f}\n| lever | secrecy | of its demonstrator | x LAA | energy (J) | "
+        f"collisions / ep | out of area / ep | training (s) |\n|---|---|---|---|---|---|---|---|"
+    )
     for index, (name, (demo, agent)) in enumerate(LEVERS.items()):
         if args.only and name not in args.only:
             continue
@@ -52,12 +57,18 @@ def main() -> None:
         train(cfg, run, resume=(run / "config.json").exists(), progress=False)
         env, learner, _ = load_trained(run)
         s = summarise(evaluate(env, lambda o: learner.act(o, explore=False), args.eval_episodes, VALIDATION_SEED_BASE))
-        d = summarise(evaluate_controller(cfg.swarm_config(), cfg.make_demonstrator(), args.eval_episodes,
-                                          VALIDATION_SEED_BASE, "formation"))["secrecy_rate"]["mean"]
+        d = summarise(
+            evaluate_controller(
+                cfg.swarm_config(), cfg.make_demonstrator(), args.eval_episodes, VALIDATION_SEED_BASE, "formation"
+            )
+        )["secrecy_rate"]["mean"]
         seconds = float((run / "progress.csv").read_text().splitlines()[-1].split(",")[9])
         r = s["secrecy_rate"]["mean"]
-        print(f"| {name} | {r:.3f} | {r / d:.1%} | {r / laa:.2f} | {s['energy_j']['mean']:.1f} | "
-              f"{s['collisions']['mean']:.2f} | {s['out_of_area']['mean']:.2f} | {seconds:.0f} |", flush=True)
+        print(
+            f"| {name} | {r:.3f} | {r / d:.1%} | {r / laa:.2f} | {s['energy_j']['mean']:.1f} | "
+            f"{s['collisions']['mean']:.2f} | {s['out_of_area']['mean']:.2f} | {seconds:.0f} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -23,8 +23,11 @@ from train.evaluate import evaluate, evaluate_deployment, summarise
 from train.loop import load_trained, train
 from train.main_job import recipe_config
 
-SETTINGS = {"flat": dict(setting="flat"), "shared (ctde)": dict(setting="ctde", share=True),
-            "separate (independent)": dict(setting="independent", share=False)}
+SETTINGS = {
+    "flat": dict(setting="flat"),
+    "shared (ctde)": dict(setting="ctde", share=True),
+    "separate (independent)": dict(setting="independent", share=False),
+}
 
 
 def main() -> None:
@@ -44,16 +47,24 @@ def main() -> None:
             env, agent, _ = load_trained(run)
             s = summarise(evaluate(env, lambda o: agent.act(o, explore=False), args.eval_episodes))
             rows.setdefault(name, []).append(s)
-            print(f"| {name} | {seed} | {s['secrecy_rate']['mean']:.3f} | {s['energy_j']['mean']:.0f} | "
-                  f"{s['collisions']['mean']:.2f} |", flush=True)
-    laa = evaluate_deployment("laa", recipe_config(1).swarm_config().replace(action_mode="position"),
-                              args.eval_episodes)
-    print(f"| LAA | - | {laa['secrecy_rate']['mean']:.3f} | {laa['energy_j']['mean']:.0f} | "
-          f"{laa['collisions']['mean']:.2f} |")
+            print(
+                f"| {name} | {seed} | {s['secrecy_rate']['mean']:.3f} | {s['energy_j']['mean']:.0f} | "
+                f"{s['collisions']['mean']:.2f} |",
+                flush=True,
+            )
+    laa = evaluate_deployment(
+        "laa", recipe_config(1).swarm_config().replace(action_mode="position"), args.eval_episodes
+    )
+    print(
+        f"| LAA | - | {laa['secrecy_rate']['mean']:.3f} | {laa['energy_j']['mean']:.0f} | "
+        f"{laa['collisions']['mean']:.2f} |"
+    )
     for name, summaries in rows.items():
         values = np.array([s["secrecy_rate"]["mean"] for s in summaries])
-        print(f"{name}: {values.mean():.3f} +- {values.std():.3f} over seeds {args.seeds} "
-              f"({values.mean() / laa['secrecy_rate']['mean']:.2f}x LAA)")
+        print(
+            f"{name}: {values.mean():.3f} +- {values.std():.3f} over seeds {args.seeds} "
+            f"({values.mean() / laa['secrecy_rate']['mean']:.2f}x LAA)"
+        )
 
 
 if __name__ == "__main__":

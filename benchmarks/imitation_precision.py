@@ -56,8 +56,11 @@ def main() -> None:
             with torch.no_grad():
                 err = ((actor(xt) - yt).numpy() * scale)[steady].reshape(-1, cfg.num_uavs, 4)[..., :3]
             axes = np.sqrt((err**2).mean(axis=(0, 1)))
-            print(f"| {step} | {loss.item():.2e} | {', '.join(f'{a:.4f}' for a in axes)} | "
-                  f"{np.sqrt((err**2).mean()):.4f} |", flush=True)
+            print(
+                f"| {step} | {loss.item():.2e} | {', '.join(f'{a:.4f}' for a in axes)} | "
+                f"{np.sqrt((err**2).mean()):.4f} |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import torch
 
-from swarm_env.evaluation import evaluate_causal
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from swarm_env.controllers.strong import StrongDeployment
+from swarm_env.evaluation import evaluate_causal
 from train.evaluate import evaluate, evaluate_controller, evaluate_deployment, summarise
 from train.loop import load_trained, train
 from train.main_job import recipe_config
@@ -41,20 +41,32 @@ def main() -> None:
     train(cfg, run, resume=(run / "config.json").exists(), progress=False)
     env, agent, _ = load_trained(run)
     swarm = cfg.swarm_config()
-    rows = {"learned (recipe trained under the error)": summarise(evaluate(env, lambda o: agent.act(o, explore=False),
-                                                                             args.eval_episodes)),
-            "end-fire demonstrator": summarise(evaluate_controller(swarm, EndfireDemonstrator(swarm),
-                                                                   args.eval_episodes, action_mode="formation")),
-            "causal controller": summarise(evaluate_causal(swarm, args.eval_episodes)),
-            "end-fire binomial line": summarise(evaluate_controller(
-                swarm.replace(action_mode="velocity"), StrongDeployment("endfire_binomial", swarm.replace(
-                    action_mode="velocity")), args.eval_episodes)),
-            "LAA": evaluate_deployment("laa", swarm, args.eval_episodes)}
-    print(f"| policy (position error {args.error * 100:g} cm) | secrecy (bps/Hz per slot) | energy (J) | "
-          f"collisions / episode |\n|---|---|---|---|")
+    rows = {
+        "learned (recipe trained under the error)": summarise(
+            evaluate(env, lambda o: agent.act(o, explore=False), args.eval_episodes)
+        ),
+        "end-fire demonstrator": summarise(
+            evaluate_controller(swarm, EndfireDemonstrator(swarm), args.eval_episodes, action_mode="formation")
+        ),
+        "causal controller": summarise(evaluate_causal(swarm, args.eval_episodes)),
+        "end-fire binomial line": summarise(
+            evaluate_controller(
+                swarm.replace(action_mode="velocity"),
+                StrongDeployment("endfire_binomial", swarm.replace(action_mode="velocity")),
+                args.eval_episodes,
+            )
+        ),
+        "LAA": evaluate_deployment("laa", swarm, args.eval_episodes),
+    }
+    print(
+        f"| policy (position error {args.error * 100:g} cm) | secrecy (bps/Hz per slot) | energy (J) | "
+        f"collisions / episode |\n|---|---|---|---|"
+    )
     for name, s in rows.items():
-        print(f"| {name} | {s['secrecy_rate']['mean']:.3f} ± {s['secrecy_rate']['std']:.3f} | "
-              f"{s['energy_j']['mean']:.0f} | {s['collisions']['mean']:.2f} |")
+        print(
+            f"| {name} | {s['secrecy_rate']['mean']:.3f} ± {s['secrecy_rate']['std']:.3f} | "
+            f"{s['energy_j']['mean']:.0f} | {s['collisions']['mean']:.2f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -34,8 +34,17 @@ def _train(algo: str, episodes: int, num_envs: int, agent: dict, out: Path):
     from train.config import TrainConfig
     from train.loop import train
 
-    cfg = TrainConfig(algo=algo, setting="flat", episodes=episodes, eval_every=0, eval_episodes=1,
-                      checkpoint_every=10_000, num_envs=num_envs, env={"num_uavs": K}, agent=agent)
+    cfg = TrainConfig(
+        algo=algo,
+        setting="flat",
+        episodes=episodes,
+        eval_every=0,
+        eval_episodes=1,
+        checkpoint_every=10_000,
+        num_envs=num_envs,
+        env={"num_uavs": K},
+        agent=agent,
+    )
     train(cfg, out, progress=False)
     return cfg, _progress(out)
 
@@ -50,8 +59,13 @@ def isolated_update_rate(algo: str, threads: int) -> float:
     obs_dim, act_dim = 3 * K + 2, 4 * K
     rng = np.random.default_rng(0)
     buf = ReplayBuffer(obs_dim, act_dim, 10_000, seed=0)
-    buf.add(rng.uniform(-1, 1, (5000, obs_dim)), rng.uniform(-1, 1, (5000, act_dim)), rng.normal(size=5000),
-            rng.uniform(-1, 1, (5000, obs_dim)), np.zeros(5000))
+    buf.add(
+        rng.uniform(-1, 1, (5000, obs_dim)),
+        rng.uniform(-1, 1, (5000, act_dim)),
+        rng.normal(size=5000),
+        rng.uniform(-1, 1, (5000, obs_dim)),
+        np.zeros(5000),
+    )
     learner = {"gdmtd3": make_gdmtd3, "td3": make_td3}[algo](obs_dim, act_dim, seed=0)
     return 1.0 / best_time(lambda: learner.update(buf.sample(128)), 200, 3)
 
@@ -65,9 +79,10 @@ def bench_loop(quick: bool) -> dict:
     for algo in ("gdmtd3", "td3"):
         isolated = isolated_update_rate(algo, threads)
         with tempfile.TemporaryDirectory() as tmp:
-            _, rows = _train(algo, warm + (2 if quick else 5), 1, {"learning_starts": warm * EPISODE},
-                             Path(tmp) / "run")
-        learning = [r for r in rows[warm + 1:]]  # the first learning episode includes the threshold
+            _, rows = _train(
+                algo, warm + (2 if quick else 5), 1, {"learning_starts": warm * EPISODE}, Path(tmp) / "run"
+            )
+        learning = [r for r in rows[warm + 1 :]]  # the first learning episode includes the threshold
         loop = float(np.mean([r["updates_per_s"] for r in learning]))
         out[f"{algo}_isolated_updates_per_s"] = isolated
         out[f"{algo}_loop_updates_per_s"] = loop
@@ -77,18 +92,24 @@ def bench_loop(quick: bool) -> dict:
 
 def bench_collection(quick: bool) -> dict:
     out = {}
-    for num_envs in ((1, 8) if quick else (1, 8, 32)):  # B = 32 at UTD 1 is 6,400 updates: not a smoke run
+    for num_envs in (1, 8) if quick else (1, 8, 32):  # B = 32 at UTD 1 is 6,400 updates: not a smoke run
         for ratio in (1.0, 0.125):
             episodes = num_envs * (2 if num_envs == 1 or quick else 1) + num_envs
             with tempfile.TemporaryDirectory() as tmp:
-                _, rows = _train("td3", episodes, num_envs,
-                                 {"learning_starts": num_envs * EPISODE, "updates_per_step": ratio},
-                                 Path(tmp) / "run")
+                _, rows = _train(
+                    "td3",
+                    episodes,
+                    num_envs,
+                    {"learning_starts": num_envs * EPISODE, "updates_per_step": ratio},
+                    Path(tmp) / "run",
+                )
             # Rows of one batch share their wall time; the batches after the warm-up one are timed.
             last = rows[-1]
             first = rows[num_envs - 1]
             seconds = last["wall_time_s"] - first["wall_time_s"]
-            out[f"num_envs={num_envs}_utd={ratio:g}_env_steps_per_s"] = (last["env_steps"] - first["env_steps"]) / seconds
+            out[f"num_envs={num_envs}_utd={ratio:g}_env_steps_per_s"] = (
+                last["env_steps"] - first["env_steps"]
+            ) / seconds
             out[f"num_envs={num_envs}_utd={ratio:g}_updates_per_s"] = (last["updates"] - first["updates"]) / seconds
     return out
 

@@ -16,9 +16,9 @@ import time
 import numpy as np
 import torch
 
-from swarm_env.controllers.optimizer import PerStepOptimizer
 from swarm_env import FlatSwarmEnv, SwarmConfig
 from swarm_env import physics as P
+from swarm_env.controllers.optimizer import PerStepOptimizer
 from train.evaluate import EVAL_SEED_BASE
 
 
@@ -39,8 +39,12 @@ def measure(num_uavs: int, oracle: bool = True) -> dict[str, float]:
         bound.append(float(P.secrecy_rate_upper_bound(new, weights, cfg)))
     seconds = (time.perf_counter() - start) / len(secrecy)
     ratio = np.array(secrecy) / np.array(bound)
-    return {"secrecy": float(np.mean(secrecy)), "bound": float(np.mean(bound)), "min_ratio": float(ratio.min()),
-            "s_per_slot": seconds}
+    return {
+        "secrecy": float(np.mean(secrecy)),
+        "bound": float(np.mean(bound)),
+        "min_ratio": float(ratio.min()),
+        "s_per_slot": seconds,
+    }
 
 
 def main(ks: list[int]) -> None:
@@ -49,8 +53,10 @@ def main(ks: list[int]) -> None:
     print("|---|---|---|---|---|---|")
     for k in ks:
         with_oracle, without = measure(k), measure(k, oracle=False)
-        print(f"| {k} | {with_oracle['secrecy']:.3f} | {with_oracle['bound']:.3f} | {with_oracle['min_ratio']:.4f} | "
-              f"{with_oracle['s_per_slot']:.3f} | {without['secrecy']:.3f} |")
+        print(
+            f"| {k} | {with_oracle['secrecy']:.3f} | {with_oracle['bound']:.3f} | {with_oracle['min_ratio']:.4f} | "
+            f"{with_oracle['s_per_slot']:.3f} | {without['secrecy']:.3f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -41,8 +41,15 @@ def bench_vmas(quick: bool) -> dict:
     out: dict[str, Any] = {"vmas_version": getattr(vmas, "__version__", "?")}
     try:
         for b, full_steps in ((64, 300), (1024, 60)):
-            env = vmas.make_env(scenario="simple_spread", num_envs=b, device="cpu", continuous_actions=True,
-                                max_steps=None, seed=0, n_agents=N_AGENTS)
+            env = vmas.make_env(
+                scenario="simple_spread",
+                num_envs=b,
+                device="cpu",
+                continuous_actions=True,
+                max_steps=None,
+                seed=0,
+                n_agents=N_AGENTS,
+            )
             env.reset()
             steps = max(5, full_steps // 10) if quick else full_steps
             actions = [env.get_random_actions() for _ in range(steps)]  # per step: 8 tensors of (B, 2)
@@ -71,6 +78,7 @@ def _mpe2_simple_spread():
 def bench_mpe2(quick: bool) -> dict:
     try:
         import mpe2
+
         spread = _mpe2_simple_spread()
     except ImportError as exc:
         return {"skipped": f"mpe2 not importable ({exc}); pip install -e '.[bench]'"}
@@ -90,8 +98,11 @@ def bench_mpe2(quick: bool) -> dict:
             env.reset()
 
     per = best_time(step, n, 3)
-    return {"mpe2_version": getattr(mpe2, "__version__", "?"), "env": spread.__name__.rsplit(".", 1)[-1],
-            "steps_per_s": 1.0 / per}
+    return {
+        "mpe2_version": getattr(mpe2, "__version__", "?"),
+        "env": spread.__name__.rsplit(".", 1)[-1],
+        "steps_per_s": 1.0 / per,
+    }
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ agents.networks.mish. Usage::
 
     PYTHONPATH=. python benchmarks/profile_update.py [--updates 200]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -50,23 +51,30 @@ def main() -> None:
     buf = ReplayBuffer(obs_dim, act_dim, 10_000, seed=0)
     rng = np.random.default_rng(0)
     n = 5_000
-    buf.add(rng.standard_normal((n, obs_dim)), rng.uniform(-1, 1, (n, act_dim)), rng.standard_normal(n),
-            rng.standard_normal((n, obs_dim)), np.zeros(n))
+    buf.add(
+        rng.standard_normal((n, obs_dim)),
+        rng.uniform(-1, 1, (n, act_dim)),
+        rng.standard_normal(n),
+        rng.standard_normal((n, obs_dim)),
+        np.zeros(n),
+    )
     batches = [buf.sample(batch) for _ in range(64)]
-    for name, agent in [("GDMTD3 (T=4)", make_gdmtd3(obs_dim, act_dim, denoising_steps=4)),
-                        ("TD3", make_td3(obs_dim, act_dim))]:
+    for name, agent in [
+        ("GDMTD3 (T=4)", make_gdmtd3(obs_dim, act_dim, denoising_steps=4)),
+        ("TD3", make_td3(obs_dim, act_dim)),
+    ]:
         i = 0
 
         def step() -> None:
             nonlocal i
             agent.update(batches[i % len(batches)])
             i += 1
+
         # Blocks of 40 (even) so, with policy_delay=2, each mixes critic-only and critic+actor updates equally.
         dt = time_fn(step, args.updates, repeats=max(args.updates // 40, 1))
         obs1 = np.zeros(obs_dim, dtype=np.float32)
         dta = time_fn(lambda: agent.act(obs1, explore=True), 500)
-        print(f"{name:14s} update: {dt * 1e3:6.2f} ms  ({1 / dt:7.1f} updates/s)   "
-              f"act(1 obs): {dta * 1e3:5.2f} ms")
+        print(f"{name:14s} update: {dt * 1e3:6.2f} ms  ({1 / dt:7.1f} updates/s)   act(1 obs): {dta * 1e3:5.2f} ms")
 
 
 if __name__ == "__main__":

@@ -48,17 +48,21 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 
-NUMPY_AVX2 = "X86_V4 AVX512_ICL AVX512_SPR"          # numpy >= 2.4 dispatch groups above AVX2 (x86-64-v3)
-NUMPY_BASELINE = "X86_V3 " + NUMPY_AVX2               # down to numpy's baseline, x86-64-v2 (SSE4.2)
-NO_MKLDNN = "SWARMCB_REPRO_NO_MKLDNN"                # private: the child sets torch.backends.mkldnn.enabled = False
-PREPEND = "SWARMCB_REPRO_PATH"                       # private: put this folder first on the child's PYTHONPATH
+NUMPY_AVX2 = "X86_V4 AVX512_ICL AVX512_SPR"  # numpy >= 2.4 dispatch groups above AVX2 (x86-64-v3)
+NUMPY_BASELINE = "X86_V3 " + NUMPY_AVX2  # down to numpy's baseline, x86-64-v2 (SSE4.2)
+NO_MKLDNN = "SWARMCB_REPRO_NO_MKLDNN"  # private: the child sets torch.backends.mkldnn.enabled = False
+PREPEND = "SWARMCB_REPRO_PATH"  # private: put this folder first on the child's PYTHONPATH
 
 # OpenMP threads that sleep instead of spinning while they wait: numerics unchanged (checked by the
 # "omp passive" row), but 2 threads on a busy 2-core machine no longer collapse (a short gdmtd3 run
 # measured 138 s spinning, 22 s passive, load average 7), so the 2-thread rows finish in time.
 PASSIVE = {"OMP_WAIT_POLICY": "PASSIVE"}
-AVX2_MACHINE = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_ENABLE_INSTRUCTIONS": "AVX2",
-                "NPY_DISABLE_CPU_FEATURES": NUMPY_AVX2, "OPENBLAS_CORETYPE": "Haswell"}
+AVX2_MACHINE = {
+    "ATEN_CPU_CAPABILITY": "avx2",
+    "MKL_ENABLE_INSTRUCTIONS": "AVX2",
+    "NPY_DISABLE_CPU_FEATURES": NUMPY_AVX2,
+    "OPENBLAS_CORETYPE": "Haswell",
+}
 
 # name -> (environment variables, torch threads)
 CONDITIONS: dict[str, tuple[dict[str, str], int]] = {
@@ -71,7 +75,7 @@ CONDITIONS: dict[str, tuple[dict[str, str], int]] = {
     "aten=default": ({"ATEN_CPU_CAPABILITY": "default"}, 1),
     "mkl=AVX2": ({"MKL_ENABLE_INSTRUCTIONS": "AVX2"}, 1),
     "mkl_cbwr=AVX2": ({"MKL_CBWR": "AVX2"}, 1),
-    "mkl_cbwr=COMPATIBLE": ({"MKL_CBWR": "COMPATIBLE"}, 1),   # SGEMM ~8x slower
+    "mkl_cbwr=COMPATIBLE": ({"MKL_CBWR": "COMPATIBLE"}, 1),  # SGEMM ~8x slower
     "mkl=AVX2 + threads2": ({"MKL_ENABLE_INSTRUCTIONS": "AVX2", **PASSIVE}, 2),
     "aten=avx2 + threads2": ({"ATEN_CPU_CAPABILITY": "avx2", **PASSIVE}, 2),
     "mkl_cbwr=AVX2 + threads2": ({"MKL_CBWR": "AVX2", **PASSIVE}, 2),
@@ -88,6 +92,7 @@ CONDITIONS: dict[str, tuple[dict[str, str], int]] = {
 }
 
 assert not any("," in name for name in CONDITIONS), "--conditions splits on commas"
+
 
 # ------------------------------------------------------------------------------ children
 def _numpy_simd() -> str:
@@ -124,8 +129,13 @@ def child_physics(steps: int, out: Path) -> dict:
     np.savez(out, observations=observations, values=values)
     full = hashlib.sha256(observations.tobytes() + values.tobytes()).hexdigest()
     learner = hashlib.sha256(observations.tobytes() + values[:, 0].astype(np.float32).tobytes()).hexdigest()
-    return {"physics_hash": full, "learner_hash": learner, "numpy_simd": _numpy_simd(),
-            "numpy": np.__version__, "swarm_env": str(Path(swarm_env.__file__).parent)}
+    return {
+        "physics_hash": full,
+        "learner_hash": learner,
+        "numpy_simd": _numpy_simd(),
+        "numpy": np.__version__,
+        "swarm_env": str(Path(swarm_env.__file__).parent),
+    }
 
 
 def child_train(algo: str, out: Path, episodes: int, learning_starts: int, threads: int) -> dict:
@@ -137,9 +147,28 @@ def child_train(algo: str, out: Path, episodes: int, learning_starts: int, threa
     from train.cli import main
 
     start = time.perf_counter()
-    rc = main(["train", "--algo", algo, "--episodes", str(episodes), "--set", f"agent.learning_starts={learning_starts}",
-               "--eval-every", "0", "--eval-episodes", "2", "--torch-threads", str(threads), "--seed", "0",
-               "--out", str(out), "--no-progress"])
+    rc = main(
+        [
+            "train",
+            "--algo",
+            algo,
+            "--episodes",
+            str(episodes),
+            "--set",
+            f"agent.learning_starts={learning_starts}",
+            "--eval-every",
+            "0",
+            "--eval-episodes",
+            "2",
+            "--torch-threads",
+            str(threads),
+            "--seed",
+            "0",
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    )
     wall = time.perf_counter() - start
     if rc:
         raise SystemExit(rc)
@@ -152,10 +181,17 @@ def child_train(algo: str, out: Path, episodes: int, learning_starts: int, threa
     np.save(out / "actor.npy", np.concatenate([actor[k].detach().reshape(-1).numpy() for k in sorted(actor)]))
     with open(out / "eval.csv") as f:
         last = list(csv.DictReader(f))[-1]
-    return {"actor_hash": h.hexdigest(), "updates": int(ck["agent"]["learner"]["num_updates"]),
-            "secrecy": float(last["secrecy_rate"]), "reward": float(last["reward"]), "wall_s": wall,
-            "torch_capability": torch.backends.cpu.get_cpu_capability(), "threads": torch.get_num_threads(),
-            "mkldnn": torch.backends.mkldnn.enabled, "numpy_simd": _numpy_simd()}
+    return {
+        "actor_hash": h.hexdigest(),
+        "updates": int(ck["agent"]["learner"]["num_updates"]),
+        "secrecy": float(last["secrecy_rate"]),
+        "reward": float(last["reward"]),
+        "wall_s": wall,
+        "torch_capability": torch.backends.cpu.get_cpu_capability(),
+        "threads": torch.get_num_threads(),
+        "mkldnn": torch.backends.mkldnn.enabled,
+        "numpy_simd": _numpy_simd(),
+    }
 
 
 # ------------------------------------------------------------------------------ parent
@@ -166,12 +202,21 @@ class ChildFailed(RuntimeError):
 def run_child(args: list[str], env_vars: dict[str, str], timeout: float, tree: Path) -> dict:
     env_vars = dict(env_vars)
     front = [env_vars.pop(PREPEND)] if PREPEND in env_vars else []
-    env = {**os.environ, **env_vars,
-           "PYTHONPATH": os.pathsep.join([*front, str(tree), os.environ.get("PYTHONPATH", "")])}
+    env = {
+        **os.environ,
+        **env_vars,
+        "PYTHONPATH": os.pathsep.join([*front, str(tree), os.environ.get("PYTHONPATH", "")]),
+    }
     for key in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         env.pop(key, None)  # torch.set_num_threads decides
-    proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), *args], env=env, cwd=tree,
-                          capture_output=True, text=True, timeout=timeout)
+    proc = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), *args],
+        env=env,
+        cwd=tree,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
     if proc.returncode:
         raise ChildFailed(proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -179,7 +224,9 @@ def run_child(args: list[str], env_vars: dict[str, str], timeout: float, tree: P
 
 def progress_rows(run: Path) -> list[dict]:
     with open(run / "progress.csv") as f:
-        return [{k: v for k, v in row.items() if k not in ("wall_time_s", "updates_per_s")} for row in csv.DictReader(f)]
+        return [
+            {k: v for k, v in row.items() if k not in ("wall_time_s", "updates_per_s")} for row in csv.DictReader(f)
+        ]
 
 
 def first_difference(a: list[dict], b: list[dict]) -> str:
@@ -198,9 +245,14 @@ def versions() -> str:
     dnnl = next((ln.strip() for ln in cfg.splitlines() if "MKL-DNN" in ln or "oneDNN" in ln), "")
     import platform
 
-    cpu = next((ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name")), platform.processor())
-    return (f"python {platform.python_version()}, torch {torch.__version__} (capability {torch.backends.cpu.get_cpu_capability()},"
-            f" BLAS {blas}, {dnnl}), numpy {np.__version__} (SIMD {_numpy_simd()}), CPU {cpu}, {os.cpu_count()} cores")
+    cpu = next(
+        (ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name")),
+        platform.processor(),
+    )
+    return (
+        f"python {platform.python_version()}, torch {torch.__version__} (capability {torch.backends.cpu.get_cpu_capability()},"
+        f" BLAS {blas}, {dnnl}), numpy {np.__version__} (SIMD {_numpy_simd()}), CPU {cpu}, {os.cpu_count()} cores"
+    )
 
 
 def main() -> None:
@@ -212,12 +264,21 @@ def main() -> None:
     p.add_argument("--physics-steps", type=int, default=200)
     p.add_argument("--timeout", type=float, default=120.0, help="seconds per subprocess")
     p.add_argument("--json", type=Path, help="also write the rows here")
-    p.add_argument("--tree", type=Path, default=ROOT,
-                   help="source tree the children import swarm_env/agents/train from (default: this repository; "
-                        "e.g. a `git archive HEAD` copy to measure a commit while the working tree changes)")
-    p.add_argument("--numpy-dir", type=Path, action="append", default=[],
-                   help="a folder holding another numpy (pip install --target DIR numpy==X): adds the condition "
-                        "'numpy from DIR' (repeatable)")
+    p.add_argument(
+        "--tree",
+        type=Path,
+        default=ROOT,
+        help="source tree the children import swarm_env/agents/train from (default: this repository; "
+        "e.g. a `git archive HEAD` copy to measure a commit while the working tree changes)",
+    )
+    p.add_argument(
+        "--numpy-dir",
+        type=Path,
+        action="append",
+        default=[],
+        help="a folder holding another numpy (pip install --target DIR numpy==X): adds the condition "
+        "'numpy from DIR' (repeatable)",
+    )
     p.add_argument("--child", choices=("physics", "train"), help=argparse.SUPPRESS)
     p.add_argument("--algo", help=argparse.SUPPRESS)
     p.add_argument("--out", type=Path, help=argparse.SUPPRESS)
@@ -237,7 +298,9 @@ def main() -> None:
 
     import numpy as np
 
-    names = list(CONDITIONS) if args.conditions is None else [n.strip() for n in args.conditions.split(",") if n.strip()]
+    names = (
+        list(CONDITIONS) if args.conditions is None else [n.strip() for n in args.conditions.split(",") if n.strip()]
+    )
     for folder in args.numpy_dir:
         CONDITIONS[f"numpy from {folder}"] = ({PREPEND: str(folder.resolve())}, 1)
         names.append(f"numpy from {folder}")
@@ -248,8 +311,11 @@ def main() -> None:
         names.insert(0, "baseline")
     algos = [a.strip() for a in args.algos.split(",") if a.strip()]
     print(versions())
-    print(f"short run: flat K = 8, --episodes {args.episodes}, learning_starts {args.learning_starts} "
-          f"({(args.episodes * 100 - args.learning_starts) + 1} updates), eval on 2 episodes, seed 0\n", flush=True)
+    print(
+        f"short run: flat K = 8, --episodes {args.episodes}, learning_starts {args.learning_starts} "
+        f"({(args.episodes * 100 - args.learning_starts) + 1} updates), eval on 2 episodes, seed 0\n",
+        flush=True,
+    )
 
     rows = []
     base: dict = {}
@@ -258,8 +324,12 @@ def main() -> None:
         for i, name in enumerate(names):
             env_vars, threads = CONDITIONS[name]
             phys_file = Path(tmp) / f"{i}-physics.npz"
-            phys = run_child(["--child", "physics", "--physics-steps", str(args.physics_steps), "--out", str(phys_file)],
-                             env_vars, args.timeout, args.tree)
+            phys = run_child(
+                ["--child", "physics", "--physics-steps", str(args.physics_steps), "--out", str(phys_file)],
+                env_vars,
+                args.timeout,
+                args.tree,
+            )
             with np.load(phys_file) as z:
                 arrays = {k: z[k] for k in z.files}
             ref_phys = base.setdefault("physics", {**phys, **arrays})
@@ -267,33 +337,65 @@ def main() -> None:
                 print(f"code from: {phys['swarm_env']}", flush=True)
             differ = arrays["values"] != ref_phys["values"]
             rel = np.abs(arrays["values"] - ref_phys["values"]) / np.maximum(np.abs(ref_phys["values"]), 1e-300)
-            phys_cols = {"numpy_simd": f"{phys['numpy']}/{phys['numpy_simd']}", "physics_hash": phys["physics_hash"][:12],
-                         "physics_same": phys["physics_hash"] == ref_phys["physics_hash"],
-                         "learner_same": phys["learner_hash"] == ref_phys["learner_hash"],
-                         "obs_same": bool(np.array_equal(arrays["observations"], ref_phys["observations"])),
-                         "f64_values_differ": f"{int(differ.sum())}/{differ.size}", "max_rel_diff": float(rel.max())}
+            phys_cols = {
+                "numpy_simd": f"{phys['numpy']}/{phys['numpy_simd']}",
+                "physics_hash": phys["physics_hash"][:12],
+                "physics_same": phys["physics_hash"] == ref_phys["physics_hash"],
+                "learner_same": phys["learner_hash"] == ref_phys["learner_hash"],
+                "obs_same": bool(np.array_equal(arrays["observations"], ref_phys["observations"])),
+                "f64_values_differ": f"{int(differ.sum())}/{differ.size}",
+                "max_rel_diff": float(rel.max()),
+            }
             for algo in algos:
                 out = Path(tmp) / f"{i}-{algo}"
                 try:
-                    res = run_child(["--child", "train", "--algo", algo, "--out", str(out), "--threads", str(threads),
-                                     "--episodes", str(args.episodes), "--learning-starts", str(args.learning_starts)],
-                                    env_vars, args.timeout, args.tree)
+                    res = run_child(
+                        [
+                            "--child",
+                            "train",
+                            "--algo",
+                            algo,
+                            "--out",
+                            str(out),
+                            "--threads",
+                            str(threads),
+                            "--episodes",
+                            str(args.episodes),
+                            "--learning-starts",
+                            str(args.learning_starts),
+                        ],
+                        env_vars,
+                        args.timeout,
+                        args.tree,
+                    )
                 except (subprocess.TimeoutExpired, ChildFailed) as exc:
-                    why = f"timed out after {args.timeout:.0f} s" if isinstance(exc, subprocess.TimeoutExpired) \
+                    why = (
+                        f"timed out after {args.timeout:.0f} s"
+                        if isinstance(exc, subprocess.TimeoutExpired)
                         else f"failed: {exc}"
+                    )
                     print(f"  {name:28s} {algo:7s} {why}", flush=True)
                     rows.append({"condition": name, "algo": algo, "failed": why, "threads": threads, **phys_cols})
                     continue
                 actor = np.load(out / "actor.npy")
                 prog = progress_rows(out)
                 ref = base.setdefault(algo, {"hash": res["actor_hash"], "actor": actor, "progress": prog})
-                row = {"condition": name, "algo": algo, "env": env_vars, "threads": res["threads"],
-                       "torch_capability": res["torch_capability"], **phys_cols,
-                       "actor_hash": res["actor_hash"][:12], "identical": res["actor_hash"] == ref["hash"],
-                       "max_abs_diff": float(np.max(np.abs(actor - ref["actor"]))),
-                       "first_diff_episode": first_difference(prog, ref["progress"]),
-                       "secrecy": res["secrecy"], "reward": res["reward"], "updates": res["updates"],
-                       "wall_s": res["wall_s"]}
+                row = {
+                    "condition": name,
+                    "algo": algo,
+                    "env": env_vars,
+                    "threads": res["threads"],
+                    "torch_capability": res["torch_capability"],
+                    **phys_cols,
+                    "actor_hash": res["actor_hash"][:12],
+                    "identical": res["actor_hash"] == ref["hash"],
+                    "max_abs_diff": float(np.max(np.abs(actor - ref["actor"]))),
+                    "first_diff_episode": first_difference(prog, ref["progress"]),
+                    "secrecy": res["secrecy"],
+                    "reward": res["reward"],
+                    "updates": res["updates"],
+                    "wall_s": res["wall_s"],
+                }
                 rows.append(row)
                 print(f"  {name:28s} {algo:7s} done in {res['wall_s']:5.1f} s", flush=True)
 
@@ -303,20 +405,38 @@ def main() -> None:
     print("reward as float32); differ: float64 values that differ / all, max relative difference.")
     print("training: actor sha256 after the short run; 1st diff ep: first progress.csv row that differs (1-3: random")
     print("actions, so the physics; 4-8: updates).  Evaluated on 2 episodes, deterministic policy.\n")
-    head = ("condition", "algo", "thr", "aten", "numpy", "physics f64 same", "f32 same", "f64 differ (max rel)",
-            "actor sha256", "identical", "max abs d actor", "1st diff ep", "eval secrecy", "eval reward")
+    head = (
+        "condition",
+        "algo",
+        "thr",
+        "aten",
+        "numpy",
+        "physics f64 same",
+        "f32 same",
+        "f64 differ (max rel)",
+        "actor sha256",
+        "identical",
+        "max abs d actor",
+        "1st diff ep",
+        "eval secrecy",
+        "eval reward",
+    )
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     yes = {True: "yes", False: "NO"}
     for r in rows:
-        phys_txt = (f"{r['numpy_simd']} | {yes[r['physics_same']]} | {yes[r['learner_same']]} | "
-                    f"{r['f64_values_differ']} ({r['max_rel_diff']:.0e})")
+        phys_txt = (
+            f"{r['numpy_simd']} | {yes[r['physics_same']]} | {yes[r['learner_same']]} | "
+            f"{r['f64_values_differ']} ({r['max_rel_diff']:.0e})"
+        )
         if r.get("failed"):
             print(f"| {r['condition']} | {r['algo']} | {r['threads']} | | {phys_txt} | {r['failed'][:90]} | | | | | |")
             continue
-        print(f"| {r['condition']} | {r['algo']} | {r['threads']} | {r['torch_capability']} | {phys_txt} | "
-              f"{r['actor_hash']} | {yes[r['identical']]} | {r['max_abs_diff']:.1e} | {r['first_diff_episode']} | "
-              f"{r['secrecy']:.6f} | {r['reward']:.3f} |")
+        print(
+            f"| {r['condition']} | {r['algo']} | {r['threads']} | {r['torch_capability']} | {phys_txt} | "
+            f"{r['actor_hash']} | {yes[r['identical']]} | {r['max_abs_diff']:.1e} | {r['first_diff_episode']} | "
+            f"{r['secrecy']:.6f} | {r['reward']:.3f} |"
+        )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
 

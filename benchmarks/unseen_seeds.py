@@ -32,14 +32,19 @@ def main() -> None:
         rows[name] = summarise(evaluate(env, lambda o: agent.act(o, explore=False), args.episodes, UNSEEN_SEED_BASE))
     swarm = cfg.swarm_config()
     rows["LAA"] = evaluate_deployment("laa", swarm, args.episodes, seed_base=UNSEEN_SEED_BASE)
-    rows["demonstrator"] = summarise(evaluate_controller(swarm, EndfireDemonstrator(swarm), args.episodes,
-                                                         UNSEEN_SEED_BASE, "formation"))
+    rows["demonstrator"] = summarise(
+        evaluate_controller(swarm, EndfireDemonstrator(swarm), args.episodes, UNSEEN_SEED_BASE, "formation")
+    )
     laa = rows["LAA"]["secrecy_rate"]["mean"]
-    print(f"| policy ({args.episodes} episodes, seeds {UNSEEN_SEED_BASE}+) | secrecy | x LAA | energy (J) | "
-          f"collisions / ep |\n|---|---|---|---|---|")
+    print(
+        f"| policy ({args.episodes} episodes, seeds {UNSEEN_SEED_BASE}+) | secrecy | x LAA | energy (J) | "
+        f"collisions / ep |\n|---|---|---|---|---|"
+    )
     for name, s in rows.items():
-        print(f"| {name} | {s['secrecy_rate']['mean']:.3f} ± {s['secrecy_rate']['std']:.3f} | "
-              f"{s['secrecy_rate']['mean'] / laa:.2f} | {s['energy_j']['mean']:.1f} | {s['collisions']['mean']:.2f} |")
+        print(
+            f"| {name} | {s['secrecy_rate']['mean']:.3f} ± {s['secrecy_rate']['std']:.3f} | "
+            f"{s['secrecy_rate']['mean'] / laa:.2f} | {s['energy_j']['mean']:.1f} | {s['collisions']['mean']:.2f} |"
+        )
 
 
 if __name__ == "__main__":

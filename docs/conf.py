@@ -25,12 +25,18 @@ nitpicky = True
 # Names outside the project (numpy, torch, gymnasium, PettingZoo, ...) and the typing module's: no offline
 # inventory to resolve them against.
 nitpick_ignore_regex = [
-    (r"py:.*", r"(np|numpy|torch|gymnasium|pettingzoo|supersuit|matplotlib|tensordict|torchrl|ray|benchmarl|"
-               r"stable_baselines3|collections|typing|dataclasses|pathlib|concurrent|argparse|nn|os)(\..*)?"),
-    (r"py:.*", r"(Any|Callable|Sequence|Mapping|Iterator|Path|Literal|NamedTuple|ndarray|Tensor|Box|Generator|"
-               r"ParallelEnv|BaseParallelWrapper|VectorEnv|Env|Wrapper|ObservationWrapper|AutoresetMode|TaskClass|"
-               r"Task|EnvBase|Composite|default_info_dict_reader|Module|optional|int|float|str|bool|dict|list|tuple|"
-               r"None|object|type)"),
+    (
+        r"py:.*",
+        r"(np|numpy|torch|gymnasium|pettingzoo|supersuit|matplotlib|tensordict|torchrl|ray|benchmarl|"
+        r"stable_baselines3|collections|typing|dataclasses|pathlib|concurrent|argparse|nn|os)(\..*)?",
+    ),
+    (
+        r"py:.*",
+        r"(Any|Callable|Sequence|Mapping|Iterator|Path|Literal|NamedTuple|ndarray|Tensor|Box|Generator|"
+        r"ParallelEnv|BaseParallelWrapper|VectorEnv|Env|Wrapper|ObservationWrapper|AutoresetMode|TaskClass|"
+        r"Task|EnvBase|Composite|default_info_dict_reader|Module|optional|int|float|str|bool|dict|list|tuple|"
+        r"None|object|type)",
+    ),
     # Gymnasium's own attributes named in the envs' docstrings.
     (r"py:attr", r"(np_random_seed|render_mode|env|observation_space|action_space)"),
     # Private base classes shown by show-inheritance (private: not part of the documented API).
@@ -38,7 +44,6 @@ nitpick_ignore_regex = [
 ]
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
-autodoc_default_options = {"members": True, "undoc-members": True, "show-inheritance": True,
-                           "ignore-module-all": True}
+autodoc_default_options = {"members": True, "undoc-members": True, "show-inheritance": True, "ignore-module-all": True}
 suppress_warnings = ["myst.header"]
 autodoc_inherit_docstrings = False  # the base classes (Gymnasium, PettingZoo) document their own API

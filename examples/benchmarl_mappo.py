@@ -30,14 +30,14 @@ import tempfile
 import time
 
 import torch
-from torchrl.envs.utils import ExplorationType, set_exploration_type
-
 from benchmarl.algorithms import MappoConfig
 from benchmarl.experiment import Experiment, ExperimentConfig
 from benchmarl.models.mlp import MlpConfig
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
 from swarm_env import SwarmConfig
-from swarm_env.evaluation import baseline_secrecy
 from swarm_env.clients.benchmarl import SwarmCBTask
+from swarm_env.evaluation import baseline_secrecy
 
 EVAL_SEED_BASE = 4_000_000_000
 torch.set_num_threads(1)  # the networks are small: more threads only contend on a small CPU
@@ -58,9 +58,14 @@ def make_experiment(args, save_folder: str) -> Experiment:
     config.create_json = config.checkpoint_at_end = False
     config.checkpoint_interval = 0
     config.save_folder = save_folder
-    return Experiment(task=task, algorithm_config=MappoConfig.get_from_yaml(),
-                      model_config=MlpConfig.get_from_yaml(), critic_model_config=MlpConfig.get_from_yaml(),
-                      seed=args.seed, config=config)
+    return Experiment(
+        task=task,
+        algorithm_config=MappoConfig.get_from_yaml(),
+        model_config=MlpConfig.get_from_yaml(),
+        critic_model_config=MlpConfig.get_from_yaml(),
+        seed=args.seed,
+        config=config,
+    )
 
 
 @torch.no_grad()
@@ -72,8 +77,9 @@ def evaluate(experiment: Experiment, episodes: int) -> tuple[float, list[int]]:
         env = experiment.task.get_env_fun(num_envs=1, continuous_actions=True, seed=seed, device="cpu")()
         # rollout() would reset again without a seed (the next episode of the chain): reset with it here.
         with set_exploration_type(ExplorationType.DETERMINISTIC):
-            td = env.rollout(experiment.max_steps, policy=experiment.policy, auto_reset=False,
-                             tensordict=env.reset(seed=seed))
+            td = env.rollout(
+                experiment.max_steps, policy=experiment.policy, auto_reset=False, tensordict=env.reset(seed=seed)
+            )
         # The swarm's secrecy rate is in every UAV's info; each row of td is one slot.
         rates.append(td["next", "uav", "info", "secrecy_rate"][:, 0].mean().item())
         env.close()
@@ -98,14 +104,19 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="benchmarl-swarmcb-") as folder:
         experiment = make_experiment(args, folder)
         experiment.run()
-        print(f"trained {experiment.total_frames} frames in {experiment.n_iters_performed} iterations "
-              f"in {time.time() - start:.0f} s", flush=True)
+        print(
+            f"trained {experiment.total_frames} frames in {experiment.n_iters_performed} iterations "
+            f"in {time.time() - start:.0f} s",
+            flush=True,
+        )
         rate, seeds = evaluate(experiment, args.eval_episodes)
     # The same episodes without learning: what every learned figure is read against.
     base = baseline_secrecy(SwarmConfig(num_uavs=args.num_uavs, episode_length=args.episode_length), seeds)
-    print(f"evaluated secrecy rate: {rate:.3f} bps/Hz per slot over {len(seeds)} episodes "
-          f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
-          f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}")
+    print(
+        f"evaluated secrecy rate: {rate:.3f} bps/Hz per slot over {len(seeds)} episodes "
+        f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
+        f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}"
+    )
 
 
 if __name__ == "__main__":

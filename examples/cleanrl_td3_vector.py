@@ -111,8 +111,10 @@ class ReplayBuffer:
 
     def sample(self, batch_size: int):
         idx = rng.integers(0, self.size if self.full else self.pos, batch_size)
-        return [torch.as_tensor(a[idx], device=device)
-                for a in (self.obs, self.actions, self.rewards, self.next_obs, self.dones)]
+        return [
+            torch.as_tensor(a[idx], device=device)
+            for a in (self.obs, self.actions, self.rewards, self.next_obs, self.dones)
+        ]
 
 
 actor, target_actor = Actor().to(device), Actor().to(device)
@@ -149,8 +151,11 @@ while global_step < args.total_steps:
         finished.append(episode_secrecy[i] / episode_slots[i])
         episode_secrecy[i] = episode_slots[i] = 0
         if len(finished) % 40 == 0:
-            print(f"step {global_step:6d}  episodes {len(finished):4d}  secrecy rate/slot (last 40) "
-                  f"{np.mean(finished[-40:]):.3f}  ({time.time() - start:.0f} s)", flush=True)
+            print(
+                f"step {global_step:6d}  episodes {len(finished):4d}  secrecy rate/slot (last 40) "
+                f"{np.mean(finished[-40:]):.3f}  ({time.time() - start:.0f} s)",
+                flush=True,
+            )
     autoreset = terminations | truncations
     obs = next_obs
 
@@ -195,6 +200,8 @@ assert truncations.all()
 rates = np.mean(slot_rates, axis=0)  # per episode: mean over its slots
 # The same episodes without learning: what every learned figure is read against.
 base = baseline_secrecy(eval_envs.config, seeds)
-print(f"evaluated secrecy rate: {np.mean(rates):.3f} bps/Hz per slot over {len(seeds)} episodes "
-      f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
-      f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}")
+print(
+    f"evaluated secrecy rate: {np.mean(rates):.3f} bps/Hz per slot over {len(seeds)} episodes "
+    f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
+    f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}"
+)

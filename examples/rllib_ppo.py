@@ -179,8 +179,11 @@ def main(argv=None) -> None:
             runners = result.get("env_runners", {})
             ret = runners.get("episode_return_mean", float("nan"))
             steps = result.get("num_env_steps_sampled_lifetime", runners.get("num_env_steps_sampled_lifetime", 0))
-            print(f"iter {it:3d}  env steps {int(steps):7d}  episode return mean (sum over UAVs) {ret:9.3f}"
-                  f"  ({time.time() - start:6.1f} s)", flush=True)
+            print(
+                f"iter {it:3d}  env steps {int(steps):7d}  episode return mean (sum over UAVs) {ret:9.3f}"
+                f"  ({time.time() - start:6.1f} s)",
+                flush=True,
+            )
         module = algo.get_module(MODULE_ID)
         rate, seeds = evaluate(module, args.num_uavs, args.reward, args.eval_episodes)
         algo.stop()
@@ -191,9 +194,11 @@ def main(argv=None) -> None:
 
     # The same episodes without learning: what every learned figure is read against.
     base = baseline_secrecy(SwarmConfig(num_uavs=args.num_uavs), seeds)
-    print(f"evaluated secrecy rate: {rate:.3f} bps/Hz per slot over {len(seeds)} episodes "
-          f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
-          f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}")
+    print(
+        f"evaluated secrecy rate: {rate:.3f} bps/Hz per slot over {len(seeds)} episodes "
+        f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
+        f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}"
+    )
 
 
 if __name__ == "__main__":

@@ -26,9 +26,9 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 
+import swarm_env  # noqa: F401  (registers SwarmCB-Flat-v0)
 from swarm_env import SwarmConfig
 from swarm_env.evaluation import baseline_secrecy
-import swarm_env  # noqa: F401  (registers SwarmCB-Flat-v0)
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--total-steps", type=int, default=60_000, help="env steps (swarm slots) to train on")
@@ -41,8 +41,19 @@ args = parser.parse_args()
 torch.set_num_threads(1)  # small networks: threads only add overhead on 2 cores
 
 env = gymnasium.make("SwarmCB-Flat-v0", num_uavs=args.num_uavs)
-model = PPO("MlpPolicy", env, n_steps=min(args.n_steps, args.total_steps), batch_size=100, n_epochs=5,
-            gamma=0.99, gae_lambda=0.95, learning_rate=3e-4, seed=args.seed, device="cpu", verbose=0)
+model = PPO(
+    "MlpPolicy",
+    env,
+    n_steps=min(args.n_steps, args.total_steps),
+    batch_size=100,
+    n_epochs=5,
+    gamma=0.99,
+    gae_lambda=0.95,
+    learning_rate=3e-4,
+    seed=args.seed,
+    device="cpu",
+    verbose=0,
+)
 start = time.time()
 model.learn(total_timesteps=args.total_steps)
 print(f"trained {model.num_timesteps} steps in {time.time() - start:.0f} s", flush=True)
@@ -62,6 +73,8 @@ for seed in seeds:
     rates.append(np.mean(slot_rates))
 # The same episodes without learning: what every learned figure is read against.
 base = baseline_secrecy(SwarmConfig(num_uavs=args.num_uavs), seeds)
-print(f"evaluated secrecy rate: {np.mean(rates):.3f} bps/Hz per slot over {len(seeds)} episodes "
-      f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
-      f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}")
+print(
+    f"evaluated secrecy rate: {np.mean(rates):.3f} bps/Hz per slot over {len(seeds)} episodes "
+    f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
+    f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}"
+)

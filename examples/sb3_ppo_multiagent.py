@@ -31,9 +31,9 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 
-from swarm_env.evaluation import baseline_secrecy
 from swarm_env import SharedRewardWrapper, SwarmConfig, parallel_env
 from swarm_env.clients.sb3 import sb3_vec_env
+from swarm_env.evaluation import baseline_secrecy
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--total-steps", type=int, default=200_000, help="SB3 timesteps: one per UAV per slot")
@@ -53,9 +53,20 @@ agent_index = np.eye(K, dtype=np.float32)  # row k: UAV k's one-hot index
 
 vec_env = sb3_vec_env(config, num_vec_envs=args.num_vec_envs, agent_index=True)  # num_vec_envs * K slots
 n_steps = max(1, min(args.n_steps, args.total_steps // vec_env.num_envs))
-model = PPO("MlpPolicy", vec_env, n_steps=n_steps, batch_size=min(400, n_steps * vec_env.num_envs), n_epochs=5,
-            gamma=0.99, gae_lambda=0.95, learning_rate=3e-4, seed=args.seed, device="cpu", verbose=0,
-            policy_kwargs={"log_std_init": -1.0})  # initial std 0.37: less flying into the walls
+model = PPO(
+    "MlpPolicy",
+    vec_env,
+    n_steps=n_steps,
+    batch_size=min(400, n_steps * vec_env.num_envs),
+    n_epochs=5,
+    gamma=0.99,
+    gae_lambda=0.95,
+    learning_rate=3e-4,
+    seed=args.seed,
+    device="cpu",
+    verbose=0,
+    policy_kwargs={"log_std_init": -1.0},
+)  # initial std 0.37: less flying into the walls
 start = time.time()
 model.learn(total_timesteps=args.total_steps)
 print(f"trained {model.num_timesteps} UAV-steps in {time.time() - start:.0f} s", flush=True)
@@ -76,6 +87,8 @@ for seed in seeds:
     rates.append(np.mean(slot_rates))
 # The same episodes without learning: what every learned figure is read against.
 base = baseline_secrecy(config, seeds)
-print(f"evaluated secrecy rate: {np.mean(rates):.3f} bps/Hz per slot over {len(seeds)} episodes "
-      f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
-      f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}")
+print(
+    f"evaluated secrecy rate: {np.mean(rates):.3f} bps/Hz per slot over {len(seeds)} episodes "
+    f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
+    f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}"
+)

@@ -42,8 +42,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
-from swarm_env.evaluation import baseline_secrecy
 from swarm_env import SharedRewardWrapper, SwarmConfig, parallel_env
+from swarm_env.evaluation import baseline_secrecy
 
 warnings.filterwarnings("ignore", message="PettingZoo in TorchRL is tested")  # it tests 1.24.3; ours works
 
@@ -83,6 +83,7 @@ obs_dim = env.observation_spec[group, "observation"].shape[-1]  # 4K + 6
 act_dim = env.full_action_spec[group, "action"].shape[-1]  # 4
 state_dim = env.observation_spec["state"].shape[-1]  # 3K + 2
 
+
 # ---- policy: one MLP shared by every UAV, (observation, UAV index) -> (loc, scale) of a Tanh-Normal in [-1, 1]^4.
 # The one-hot UAV index matters: the observation carries no agent identity, so a shared deterministic
 # policy without it sends every UAV to the same spot (they stack up and collide, the secrecy rate collapses).
@@ -93,8 +94,16 @@ class WithAgentIndex(nn.Module):
 
 policy_net = nn.Sequential(
     WithAgentIndex(),
-    MultiAgentMLP(n_agent_inputs=obs_dim + n_agents, n_agent_outputs=2 * act_dim, n_agents=n_agents,
-                  centralized=False, share_params=True, depth=2, num_cells=128, activation_class=nn.Tanh),
+    MultiAgentMLP(
+        n_agent_inputs=obs_dim + n_agents,
+        n_agent_outputs=2 * act_dim,
+        n_agents=n_agents,
+        centralized=False,
+        share_params=True,
+        depth=2,
+        num_cells=128,
+        activation_class=nn.Tanh,
+    ),
     NormalParamExtractor(scale_mapping="biased_softplus_0.5"),  # initial std 0.5: less flying into the walls
 )
 policy = ProbabilisticActor(
@@ -113,8 +122,9 @@ policy = ProbabilisticActor(
 class StateCritic(nn.Module):
     def __init__(self) -> None:
         super().__init__()
-        self.mlp = nn.Sequential(nn.Linear(state_dim, 128), nn.Tanh(), nn.Linear(128, 128), nn.Tanh(),
-                                 nn.Linear(128, 1))
+        self.mlp = nn.Sequential(
+            nn.Linear(state_dim, 128), nn.Tanh(), nn.Linear(128, 128), nn.Tanh(), nn.Linear(128, 1)
+        )
 
     def forward(self, state: torch.Tensor) -> torch.Tensor:
         value = self.mlp(state)  # (..., 1)
@@ -124,16 +134,35 @@ class StateCritic(nn.Module):
 critic = TensorDictModule(StateCritic(), in_keys=["state"], out_keys=[(group, "state_value")])
 
 # ---- collector, buffer, loss (PPO clip + GAE over the per-UAV team rewards)
-collector = Collector(env, policy, frames_per_batch=args.frames_per_batch, total_frames=args.total_frames,
-                      auto_register_policy_transforms=False)  # a feed-forward policy needs no InitTracker
-buffer = ReplayBuffer(storage=LazyTensorStorage(args.frames_per_batch), sampler=SamplerWithoutReplacement(),
-                      batch_size=args.minibatch_size)
-loss_module = ClipPPOLoss(policy, critic, clip_epsilon=args.clip_epsilon, entropy_coeff=args.entropy_coeff,
-                          loss_critic_type="l2", normalize_advantage=True,
-                          normalize_advantage_exclude_dims=(-2,))  # normalise over the batch, per UAV
-loss_module.set_keys(reward=(group, "reward"), action=(group, "action"), value=(group, "state_value"),
-                     sample_log_prob=(group, "action_log_prob"),
-                     done=(group, "done"), terminated=(group, "terminated"))  # per-agent done: the rewards' shape
+collector = Collector(
+    env,
+    policy,
+    frames_per_batch=args.frames_per_batch,
+    total_frames=args.total_frames,
+    auto_register_policy_transforms=False,
+)  # a feed-forward policy needs no InitTracker
+buffer = ReplayBuffer(
+    storage=LazyTensorStorage(args.frames_per_batch),
+    sampler=SamplerWithoutReplacement(),
+    batch_size=args.minibatch_size,
+)
+loss_module = ClipPPOLoss(
+    policy,
+    critic,
+    clip_epsilon=args.clip_epsilon,
+    entropy_coeff=args.entropy_coeff,
+    loss_critic_type="l2",
+    normalize_advantage=True,
+    normalize_advantage_exclude_dims=(-2,),
+)  # normalise over the batch, per UAV
+loss_module.set_keys(
+    reward=(group, "reward"),
+    action=(group, "action"),
+    value=(group, "state_value"),
+    sample_log_prob=(group, "action_log_prob"),
+    done=(group, "done"),
+    terminated=(group, "terminated"),
+)  # per-agent done: the rewards' shape
 loss_module.make_value_estimator(ValueEstimators.GAE, gamma=args.gamma, lmbda=args.lmbda)
 optimizer = torch.optim.Adam(loss_module.parameters(), args.lr)
 
@@ -141,8 +170,9 @@ start = time.time()
 frames = 0
 for iteration, batch in enumerate(collector):
     with torch.no_grad():
-        loss_module.value_estimator(batch, params=loss_module.critic_network_params,
-                                    target_params=loss_module.target_critic_network_params)
+        loss_module.value_estimator(
+            batch, params=loss_module.critic_network_params, target_params=loss_module.target_critic_network_params
+        )
     buffer.extend(batch.reshape(-1))
     for _ in range(args.epochs):
         for _ in range(args.frames_per_batch // args.minibatch_size):
@@ -157,8 +187,11 @@ for iteration, batch in enumerate(collector):
     frames += batch.numel()
     secrecy = batch["next", group, "info", "secrecy_rate"][:, 0].mean().item()
     reward = batch["next", group, "reward"][:, 0].mean().item()
-    print(f"iter {iteration:3d}  frames {frames:6d}  team reward/slot {reward:7.3f}  "
-          f"secrecy rate/slot {secrecy:.3f}  ({time.time() - start:.0f} s)", flush=True)
+    print(
+        f"iter {iteration:3d}  frames {frames:6d}  team reward/slot {reward:7.3f}  "
+        f"secrecy rate/slot {secrecy:.3f}  ({time.time() - start:.0f} s)",
+        flush=True,
+    )
 collector.shutdown()
 
 # ---- evaluation: the deterministic policy on fresh seeded episodes (not the project's 3_000_000_000 + i)
@@ -172,6 +205,8 @@ with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         rates.append(episode["next", group, "info", "secrecy_rate"][:, 0].mean().item())  # same for every UAV
 # The same episodes without learning: what every learned figure is read against.
 base = baseline_secrecy(config, seeds)
-print(f"evaluated secrecy rate: {np.mean(rates):.3f} bps/Hz per slot over {len(seeds)} episodes "
-      f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
-      f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}")
+print(
+    f"evaluated secrecy rate: {np.mean(rates):.3f} bps/Hz per slot over {len(seeds)} episodes "
+    f"(seeds {seeds[0]}..{seeds[-1]}); on the same episodes all-zero actions (hover) "
+    f"{base['zero']:.3f}, uniformly random actions {base['random']:.3f}"
+)

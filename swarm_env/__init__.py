@@ -15,8 +15,11 @@ from swarm_env.wrappers import SharedRewardWrapper
 
 if "SwarmCB-Flat-v0" not in gymnasium.registry:
     # vector_entry_point: gymnasium.make_vec("SwarmCB-Flat-v0", num_envs=B) returns the batched SwarmVectorEnv.
-    gymnasium.register(id="SwarmCB-Flat-v0", entry_point="swarm_env.flat:FlatSwarmEnv",
-                       vector_entry_point="swarm_env.vector:SwarmVectorEnv")
+    gymnasium.register(
+        id="SwarmCB-Flat-v0",
+        entry_point="swarm_env.flat:FlatSwarmEnv",
+        vector_entry_point="swarm_env.vector:SwarmVectorEnv",
+    )
 
 __all__ = [
     "FlatSwarmEnv",

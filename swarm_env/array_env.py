@@ -45,7 +45,11 @@ class SwarmArrayEnv:
         self.agents = [f"uav_{i}" for i in range(k)]
         observation = self.config.observation
         self.num_agents, self.obs_dim, self.state_dim, self.act_dim = (
-            k, obs_dim(k, observation, config.num_eavesdroppers), state_dim(k, observation, config.num_eavesdroppers), action_dim(config))
+            k,
+            obs_dim(k, observation, config.num_eavesdroppers),
+            state_dim(k, observation, config.num_eavesdroppers),
+            action_dim(config),
+        )
 
     def _observe(self) -> MultiAgentObs:
         sim = self._episode.sim

@@ -184,16 +184,22 @@ class SwarmConfig:
     @property
     def induced_power(self) -> float:
         """P_i W, eq. (15): induced power in hover."""
-        return (1.0 + self.induced_power_correction) * self.uav_weight**1.5 / math.sqrt(
-            2.0 * self.air_density * self.rotor_disc_area
+        return (
+            (1.0 + self.induced_power_correction)
+            * self.uav_weight**1.5
+            / math.sqrt(2.0 * self.air_density * self.rotor_disc_area)
         )
 
     @property
     def profile_power(self) -> float:
         """P_0 W, eq. (15): blade profile power in hover."""
         return (
-            self.profile_drag_coefficient / 8.0 * self.air_density * self.rotor_solidity
-            * self.rotor_disc_area * (self.blade_angular_velocity * self.rotor_radius) ** 3
+            self.profile_drag_coefficient
+            / 8.0
+            * self.air_density
+            * self.rotor_solidity
+            * self.rotor_disc_area
+            * (self.blade_angular_velocity * self.rotor_radius) ** 3
         )
 
     @property
@@ -225,9 +231,7 @@ class SwarmConfig:
         unknown = sorted(set(values) - known)
         if unknown:
             raise ValueError(f"SwarmConfig: unknown field(s) {unknown}; known fields: {sorted(known)}")
-        converted = {
-            k: tuple(v) if isinstance(v, list) else v for k, v in values.items()
-        }
+        converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
         return cls(**converted)
 
     def to_dict(self) -> dict[str, Any]:
@@ -246,17 +250,39 @@ class SwarmConfig:
 
 
 _POSITIVE = (
-    "slot_duration", "max_speed_horizontal", "max_speed_vertical", "carrier_frequency",
-    "speed_of_light", "max_transmit_power", "eve_mean_speed", "uav_weight",
-    "rotor_induced_velocity", "tip_speed", "air_density", "rotor_solidity",
-    "rotor_disc_area", "blade_angular_velocity", "rotor_radius", "path_loss_exponent",
-    "los_c0", "los_c1",
+    "slot_duration",
+    "max_speed_horizontal",
+    "max_speed_vertical",
+    "carrier_frequency",
+    "speed_of_light",
+    "max_transmit_power",
+    "eve_mean_speed",
+    "uav_weight",
+    "rotor_induced_velocity",
+    "tip_speed",
+    "air_density",
+    "rotor_solidity",
+    "rotor_disc_area",
+    "blade_angular_velocity",
+    "rotor_radius",
+    "path_loss_exponent",
+    "los_c0",
+    "los_c1",
 )
 _NON_NEGATIVE = (
-    "min_separation", "eve_speed_std", "eve_heading_std", "fuselage_drag_ratio",
-    "induced_power_correction", "profile_drag_coefficient", "secrecy_weight", "position_error_std_m",
+    "min_separation",
+    "eve_speed_std",
+    "eve_heading_std",
+    "fuselage_drag_ratio",
+    "induced_power_correction",
+    "profile_drag_coefficient",
+    "secrecy_weight",
+    "position_error_std_m",
     "phase_error_std_rad",
-    "energy_weight", "collision_penalty", "out_of_area_penalty", "speed_penalty",
+    "energy_weight",
+    "collision_penalty",
+    "out_of_area_penalty",
+    "speed_penalty",
 )
 _BOUNDS = ("area_x", "area_y", "altitude", "eve_area_x", "eve_area_y")
 
@@ -272,20 +298,22 @@ def _finite_number(name: str, value: Any) -> float:
 def _validate(cfg: SwarmConfig) -> None:
     if isinstance(cfg.num_uavs, bool) or not isinstance(cfg.num_uavs, int) or cfg.num_uavs < 1:
         raise ValueError(f"SwarmConfig.num_uavs must be an integer >= 1, got {cfg.num_uavs!r}")
-    if (isinstance(cfg.episode_length, bool) or not isinstance(cfg.episode_length, int)
-            or cfg.episode_length < 1):
-        raise ValueError(
-            f"SwarmConfig.episode_length must be an integer >= 1, got {cfg.episode_length!r}"
-        )
+    if isinstance(cfg.episode_length, bool) or not isinstance(cfg.episode_length, int) or cfg.episode_length < 1:
+        raise ValueError(f"SwarmConfig.episode_length must be an integer >= 1, got {cfg.episode_length!r}")
     if cfg.action_mode not in ACTION_MODES:
         raise ValueError(f"SwarmConfig.action_mode must be one of {ACTION_MODES}, got {cfg.action_mode!r}")
     if cfg.propagation not in PROPAGATIONS:
         raise ValueError(f"SwarmConfig.propagation must be one of {PROPAGATIONS}, got {cfg.propagation!r}")
     if cfg.eavesdropper_combining not in EAVESDROPPER_COMBININGS:
-        raise ValueError(f"SwarmConfig.eavesdropper_combining must be one of {EAVESDROPPER_COMBININGS}, "
-                         f"got {cfg.eavesdropper_combining!r}")
-    if (isinstance(cfg.num_eavesdroppers, bool) or not isinstance(cfg.num_eavesdroppers, int)
-            or cfg.num_eavesdroppers < 1):
+        raise ValueError(
+            f"SwarmConfig.eavesdropper_combining must be one of {EAVESDROPPER_COMBININGS}, "
+            f"got {cfg.eavesdropper_combining!r}"
+        )
+    if (
+        isinstance(cfg.num_eavesdroppers, bool)
+        or not isinstance(cfg.num_eavesdroppers, int)
+        or cfg.num_eavesdroppers < 1
+    ):
         raise ValueError(f"SwarmConfig.num_eavesdroppers must be an integer >= 1, got {cfg.num_eavesdroppers!r}")
     if cfg.observation not in OBSERVATIONS:
         raise ValueError(f"SwarmConfig.observation must be one of {OBSERVATIONS}, got {cfg.observation!r}")
@@ -327,5 +355,11 @@ def config_field_names() -> list[str]:
     return [f.name for f in fields(SwarmConfig)]
 
 
-__all__ = ["SwarmConfig", "ACTION_MODES", "EAVESDROPPER_COMBININGS", "OBSERVATIONS", "PROPAGATIONS",
-           "config_field_names"]
+__all__ = [
+    "SwarmConfig",
+    "ACTION_MODES",
+    "EAVESDROPPER_COMBININGS",
+    "OBSERVATIONS",
+    "PROPAGATIONS",
+    "config_field_names",
+]

@@ -52,8 +52,9 @@ def run_episode(env, policy: Callable[[Any], np.ndarray], seed: int) -> dict[str
     }
 
 
-def evaluate(env, policy: Callable[[Any], np.ndarray], episodes: int,
-             seed_base: int = EVAL_SEED_BASE) -> list[dict[str, float]]:
+def evaluate(
+    env, policy: Callable[[Any], np.ndarray], episodes: int, seed_base: int = EVAL_SEED_BASE
+) -> list[dict[str, float]]:
     """``episodes`` evaluation episodes with seeds ``seed_base + i``."""
     return [run_episode(env, policy, seed_base + i) for i in range(episodes)]
 
@@ -66,9 +67,14 @@ def summarise(results: list[dict[str, float]]) -> dict[str, dict[str, float]]:
     }
 
 
-def evaluate_controller(swarm: SwarmConfig, controller: Any, episodes: int,
-                        seed_base: int = EVAL_SEED_BASE, action_mode: str = "velocity",
-                        oracle: bool = False) -> list[dict[str, float]]:
+def evaluate_controller(
+    swarm: SwarmConfig,
+    controller: Any,
+    episodes: int,
+    seed_base: int = EVAL_SEED_BASE,
+    action_mode: str = "velocity",
+    oracle: bool = False,
+) -> list[dict[str, float]]:
     """A controller ``act(positions (K, 3), eve_position (3,)) -> (K, A)`` (its actions in ``action_mode``;
     its ``reset()``, where it has one, before each episode) on the evaluation episodes.  It reads the env's
     joint state: the UAV positions and the eavesdropper's current position (what a policy observes) or, with
@@ -85,7 +91,6 @@ def evaluate_controller(swarm: SwarmConfig, controller: Any, episodes: int,
             controller.reset()
         results.append(run_episode(env, policy, seed_base + i))
     return results
-
 
 
 class _ResettingEnv:
@@ -108,8 +113,9 @@ class _ResettingEnv:
         return out
 
 
-def evaluate_causal(swarm: SwarmConfig, episodes: int, seed_base: int | None = None,
-                    **controller_args: Any) -> list[dict[str, float]]:
+def evaluate_causal(
+    swarm: SwarmConfig, episodes: int, seed_base: int | None = None, **controller_args: Any
+) -> list[dict[str, float]]:
     """The causal controller on ``episodes`` seeded episodes (seeds ``seed_base + i``, default
     :data:`EVAL_SEED_BASE`), velocity mode, mirroring
     :func:`train.evaluate.evaluate_optimizer`: per episode the dict of :func:`run_episode`
@@ -133,11 +139,15 @@ def evaluate_causal(swarm: SwarmConfig, episodes: int, seed_base: int | None = N
     for i in range(episodes):
         row = run_episode(wrapped, policy, seed_base + i)
         slots = max(controller.stats["slots"], 1)
-        row.update(bound=float(np.mean(wrapped.bounds)), fallback_share=controller.stats["fallback"] / slots,
-                   gather_share=controller.stats["gather"] / slots,
-                   path_conflicts=float(controller.stats["path_conflicts"]))
+        row.update(
+            bound=float(np.mean(wrapped.bounds)),
+            fallback_share=controller.stats["fallback"] / slots,
+            gather_share=controller.stats["gather"] / slots,
+            path_conflicts=float(controller.stats["path_conflicts"]),
+        )
         results.append(row)
     return results
+
 
 def baseline_secrecy(config: SwarmConfig, seeds: Sequence[int], seed: int = 0) -> dict[str, float]:
     """bps/Hz: the mean per-slot secrecy rate of the two policies every learned figure should be read against,
@@ -148,10 +158,17 @@ def baseline_secrecy(config: SwarmConfig, seeds: Sequence[int], seed: int = 0) -
     rng = np.random.default_rng(seed)
     shape = env.action_space.shape
     zero = [run_episode(env, lambda _o: np.zeros(shape, np.float32), s)["secrecy_rate"] for s in seeds]
-    rand = [run_episode(env, lambda _o: rng.uniform(-1, 1, shape).astype(np.float32), s)["secrecy_rate"]
-            for s in seeds]
+    rand = [run_episode(env, lambda _o: rng.uniform(-1, 1, shape).astype(np.float32), s)["secrecy_rate"] for s in seeds]
     return {"zero": float(np.mean(zero)), "random": float(np.mean(rand))}
 
 
-__all__ = ["EVAL_SEED_BASE", "METRICS", "baseline_secrecy", "evaluate", "evaluate_causal", "evaluate_controller", "run_episode",
-           "summarise"]
+__all__ = [
+    "EVAL_SEED_BASE",
+    "METRICS",
+    "baseline_secrecy",
+    "evaluate",
+    "evaluate_causal",
+    "evaluate_controller",
+    "run_episode",
+    "summarise",
+]

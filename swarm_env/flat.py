@@ -8,11 +8,11 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from swarm_env.links import target_index
 from swarm_env.config import SwarmConfig
 from swarm_env.eavesdropper import EveState
 from swarm_env.episode import RENDER_MODES, SingleEpisode, check_uav_actions
-from swarm_env.simulator import action_dim, SwarmSimulator, state_dim
+from swarm_env.links import target_index
+from swarm_env.simulator import SwarmSimulator, action_dim, state_dim
 
 
 class FlatSwarmEnv(gymnasium.Env):
@@ -98,6 +98,6 @@ class TargetEavesdropperView(gymnasium.ObservationWrapper):
         sim, view = self.env.unwrapped._episode.sim, self._single
         e = target_index(sim.positions[0], sim.eve_positions()[0].reshape(-1, 3), view.config)
         view.positions, view.weights, view.slot = sim.positions, sim.weights, sim.slot
-        view.eve = EveState(*(np.asarray(f)[:, e:e + 1] for f in sim.eve))
-        view.prev_eve_xy = sim.prev_eve_xy[:, e:e + 1]
+        view.eve = EveState(*(np.asarray(f)[:, e : e + 1] for f in sim.eve))
+        view.prev_eve_xy = sim.prev_eve_xy[:, e : e + 1]
         return view.states()[0]

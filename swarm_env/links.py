@@ -16,8 +16,12 @@ from swarm_env.propagation import link_metrics
 
 
 def secrecy_metrics(
-    positions: np.ndarray, weights: np.ndarray, eve_position: np.ndarray, config: SwarmConfig,
-    distances: np.ndarray | None = None, position_error: np.ndarray | None = None,
+    positions: np.ndarray,
+    weights: np.ndarray,
+    eve_position: np.ndarray,
+    config: SwarmConfig,
+    distances: np.ndarray | None = None,
+    position_error: np.ndarray | None = None,
     phase_error: np.ndarray | None = None,
 ) -> SecrecyMetrics:
     """Gains, rates and secrecy rate of one slot (eqs. (1)-(13)) under ``config.propagation``.
@@ -37,9 +41,15 @@ def secrecy_metrics(
     return checked_metrics(pos, w, eve, config, distances, position_error, phase_error)
 
 
-def checked_metrics(pos: np.ndarray, w: np.ndarray, eve: np.ndarray, config: SwarmConfig,
-                    distances: np.ndarray | None = None, position_error: np.ndarray | None = None,
-                    phase_error: np.ndarray | None = None) -> SecrecyMetrics:
+def checked_metrics(
+    pos: np.ndarray,
+    w: np.ndarray,
+    eve: np.ndarray,
+    config: SwarmConfig,
+    distances: np.ndarray | None = None,
+    position_error: np.ndarray | None = None,
+    phase_error: np.ndarray | None = None,
+) -> SecrecyMetrics:
     """:func:`secrecy_metrics` on float64 inputs already checked: the far-field model where it applies,
     :func:`swarm_env.propagation.link_metrics` for spherical propagation or an error."""
     if config.propagation != "far_field" or position_error is not None or phase_error is not None:
@@ -47,9 +57,14 @@ def checked_metrics(pos: np.ndarray, w: np.ndarray, eve: np.ndarray, config: Swa
     return far_field_metrics(pos, w, eve, config, distances)
 
 
-def eavesdroppers_metrics(pos: np.ndarray, w: np.ndarray, eves: np.ndarray, config: SwarmConfig,
-                          position_error: np.ndarray | None = None,
-                          phase_error: np.ndarray | None = None) -> SecrecyMetrics:
+def eavesdroppers_metrics(
+    pos: np.ndarray,
+    w: np.ndarray,
+    eves: np.ndarray,
+    config: SwarmConfig,
+    position_error: np.ndarray | None = None,
+    phase_error: np.ndarray | None = None,
+) -> SecrecyMetrics:
     """The slot's figures against E eavesdroppers at ``eves (..., E, 3)`` m (checked float64 inputs; the
     swarm ``pos (..., K, 3)``, ``w (..., K)``).  ``config.eavesdropper_combining``: 'strongest' (each
     decodes alone; the secrecy rate is against the best of them, ``R_SE = [R_bs - max_e R_e]^+``, which
@@ -68,12 +83,17 @@ def eavesdroppers_metrics(pos: np.ndarray, w: np.ndarray, eves: np.ndarray, conf
     loudest = np.argmax(each.rate_eve, axis=-1)[..., None]
     rate_bs = each.rate_bs[..., 0]
     return SecrecyMetrics(
-        gain_bs=each.gain_bs[..., 0], gain_eve=np.take_along_axis(each.gain_eve, loudest, -1)[..., 0],
-        channel_bs=each.channel_bs[..., 0], channel_eve=np.take_along_axis(each.channel_eve, loudest, -1)[..., 0],
-        rate_bs=rate_bs, rate_eve=rate_eve, secrecy_rate=np.maximum(rate_bs - rate_eve, 0.0),
-        transmit_power=each.transmit_power[..., 0], rate_eve_each=each.rate_eve, gain_eve_each=each.gain_eve,
+        gain_bs=each.gain_bs[..., 0],
+        gain_eve=np.take_along_axis(each.gain_eve, loudest, -1)[..., 0],
+        channel_bs=each.channel_bs[..., 0],
+        channel_eve=np.take_along_axis(each.channel_eve, loudest, -1)[..., 0],
+        rate_bs=rate_bs,
+        rate_eve=rate_eve,
+        secrecy_rate=np.maximum(rate_bs - rate_eve, 0.0),
+        transmit_power=each.transmit_power[..., 0],
+        rate_eve_each=each.rate_eve,
+        gain_eve_each=each.gain_eve,
     )
-
 
 
 def target_index(positions: np.ndarray, eve_positions: np.ndarray, config: SwarmConfig) -> int:

@@ -130,7 +130,8 @@ class UavSwarmParallelEnv(ParallelEnv):
             for agent in actions:
                 if agent not in self.agents:
                     raise ValueError(
-                        f"action given for agent {agent!r}, which is not alive; alive agents: {self.agents}")
+                        f"action given for agent {agent!r}, which is not alive; alive agents: {self.agents}"
+                    )
             missing = [a for a in self.agents if a not in actions]
             if missing:
                 raise ValueError(f"missing actions for alive agents {missing}")

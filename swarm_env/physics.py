@@ -39,9 +39,7 @@ def _as_swarm(positions: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, n
         raise ValueError(f"positions must have shape (..., K, 3), got {pos.shape}")
     w = np.asarray(weights, dtype=np.float64)
     if w.ndim < 1 or w.shape[-1] != pos.shape[-2]:
-        raise ValueError(
-            f"weights must have shape (..., K) with K={pos.shape[-2]} matching positions, got {w.shape}"
-        )
+        raise ValueError(f"weights must have shape (..., K) with K={pos.shape[-2]} matching positions, got {w.shape}")
     if not np.all(np.isfinite(w)):
         raise ValueError("weights contain NaN or inf")
     if np.any(w < 0.0) or np.any(w > 1.0):
@@ -288,7 +286,10 @@ class SecrecyMetrics:
 
 
 def secrecy_metrics(
-    positions: np.ndarray, weights: np.ndarray, eve_position: np.ndarray, config: SwarmConfig,
+    positions: np.ndarray,
+    weights: np.ndarray,
+    eve_position: np.ndarray,
+    config: SwarmConfig,
     distances: np.ndarray | None = None,
 ) -> SecrecyMetrics:
     """Gains, rates and secrecy rate of the array for one slot under the paper's far-field model (eqs. (1)-(13)).
@@ -302,14 +303,17 @@ def secrecy_metrics(
     :func:`swarm_env.links.secrecy_metrics` takes every model (this module does not know the others exist).
     """
     if config.propagation != "far_field":
-        raise ValueError(f"physics.secrecy_metrics is the far-field model; config.propagation="
-                         f"{config.propagation!r} needs swarm_env.links.secrecy_metrics")
+        raise ValueError(
+            f"physics.secrecy_metrics is the far-field model; config.propagation="
+            f"{config.propagation!r} needs swarm_env.links.secrecy_metrics"
+        )
     pos, w = _as_swarm(positions, weights)
     return far_field_metrics(pos, w, _as_points("eve_position", eve_position), config, distances)
 
 
-def far_field_metrics(pos: np.ndarray, w: np.ndarray, eve: np.ndarray, config: SwarmConfig,
-                      distances: np.ndarray | None = None) -> SecrecyMetrics:
+def far_field_metrics(
+    pos: np.ndarray, w: np.ndarray, eve: np.ndarray, config: SwarmConfig, distances: np.ndarray | None = None
+) -> SecrecyMetrics:
     """:func:`secrecy_metrics` on float64 inputs already checked (the env's step validates its
     actions once; checking every slot's own state again costs a third of a small step)."""
     bs = np.asarray(config.bs_position, dtype=np.float64)
@@ -320,13 +324,28 @@ def far_field_metrics(pos: np.ndarray, w: np.ndarray, eve: np.ndarray, config: S
     integral = _radiation_integral(pos, offsets, w, to_bs, config, distances)
     # Towards the steering direction every phase cancels: AF = sum_k I_k exactly.
     total_weight = np.add.reduce(w, axis=-1)
-    return link_figures(total_weight ** 2, np.abs(_array_factor(offsets, w, to_bs, to_eve, config)) ** 2, integral,
-                        centre, eve, total_weight, config, np.broadcast_shapes(pos.shape[:-2], w.shape[:-1], eve.shape[:-1]))
+    return link_figures(
+        total_weight**2,
+        np.abs(_array_factor(offsets, w, to_bs, to_eve, config)) ** 2,
+        integral,
+        centre,
+        eve,
+        total_weight,
+        config,
+        np.broadcast_shapes(pos.shape[:-2], w.shape[:-1], eve.shape[:-1]),
+    )
 
 
-def link_figures(power_bs: np.ndarray, power_eve: np.ndarray, integral: np.ndarray, centre: np.ndarray,
-                 eve: np.ndarray, total_weight: np.ndarray, config: SwarmConfig,
-                 shape: tuple[int, ...]) -> SecrecyMetrics:
+def link_figures(
+    power_bs: np.ndarray,
+    power_eve: np.ndarray,
+    integral: np.ndarray,
+    centre: np.ndarray,
+    eve: np.ndarray,
+    total_weight: np.ndarray,
+    config: SwarmConfig,
+    shape: tuple[int, ...],
+) -> SecrecyMetrics:
     """The slot's :class:`SecrecyMetrics` from the array's ``|F|^2`` at the BS and at the eavesdropper and the
     radiation integral (the gains ``G = 4 pi |F|^2 / integral``, eqs. (10)-(11); 0 when nothing radiates),
     the array centre ``(..., 3)`` m (the channels are the centre's, eqs. (3)-(6)), the eavesdropper ``(..., 3)``
@@ -352,9 +371,7 @@ def link_figures(power_bs: np.ndarray, power_eve: np.ndarray, integral: np.ndarr
         secrecy_rate=np.maximum(rate_bs - rate_eve, 0.0),
         transmit_power=power,
     )
-    return SecrecyMetrics(
-        **{k: v if np.shape(v) == shape else np.broadcast_to(v, shape) for k, v in fields.items()}
-    )
+    return SecrecyMetrics(**{k: v if np.shape(v) == shape else np.broadcast_to(v, shape) for k, v in fields.items()})
 
 
 def secrecy_rate_upper_bound(positions: np.ndarray, weights: np.ndarray, config: SwarmConfig) -> np.ndarray:
@@ -387,8 +404,7 @@ def _flight_power(vel: np.ndarray, config: SwarmConfig) -> np.ndarray:
     induced = config.induced_power * np.sqrt(1.0 / (np.sqrt(1.0 + x * x) + x))
     profile = config.profile_power * (1.0 + 3.0 * v2 / config.tip_speed**2)
     parasite = (
-        0.5 * config.fuselage_drag_ratio * config.air_density * config.rotor_solidity
-        * config.rotor_disc_area * v2 ** 1.5
+        0.5 * config.fuselage_drag_ratio * config.air_density * config.rotor_solidity * config.rotor_disc_area * v2**1.5
     )
     climb = config.uav_weight * np.maximum(vel[..., 2], 0.0)
     return induced + profile + parasite + climb

@@ -61,8 +61,14 @@ def sync_phases(positions: np.ndarray, config: SwarmConfig, phase_error: np.ndar
     return psi if phase_error is None else psi + phase_error
 
 
-def received_field(centre: np.ndarray, radiating: np.ndarray, weights: np.ndarray, psi: np.ndarray,
-                   receiver: np.ndarray, config: SwarmConfig) -> np.ndarray:
+def received_field(
+    centre: np.ndarray,
+    radiating: np.ndarray,
+    weights: np.ndarray,
+    psi: np.ndarray,
+    receiver: np.ndarray,
+    config: SwarmConfig,
+) -> np.ndarray:
     """F(x) ``(...)`` complex: the array's field at ``receiver (..., 3)`` m (see the module docstring), UAVs
     radiating from ``radiating (..., K, 3)`` m with sync phases ``psi (..., K)``; ``centre (..., 3)`` m is the
     nominal array centre (the phase and distance reference)."""
@@ -79,8 +85,14 @@ def received_field(centre: np.ndarray, radiating: np.ndarray, weights: np.ndarra
     return np.sum(weights * np.exp(1j * phase), axis=-1)
 
 
-def link_metrics(positions: np.ndarray, weights: np.ndarray, eve_position: np.ndarray, config: SwarmConfig,
-                 position_error: np.ndarray | None = None, phase_error: np.ndarray | None = None) -> SecrecyMetrics:
+def link_metrics(
+    positions: np.ndarray,
+    weights: np.ndarray,
+    eve_position: np.ndarray,
+    config: SwarmConfig,
+    position_error: np.ndarray | None = None,
+    phase_error: np.ndarray | None = None,
+) -> SecrecyMetrics:
     """:class:`swarm_env.physics.SecrecyMetrics` under ``config.propagation`` with the UAVs at nominal
     ``positions (..., K, 3)`` m radiating from ``positions + position_error`` and sync phases off by
     ``phase_error (..., K)`` rad (either None: none).  Checked float64 inputs (called by
@@ -95,8 +107,16 @@ def link_metrics(positions: np.ndarray, weights: np.ndarray, eve_position: np.nd
     integral = _radiation_integral_of_phases(psi, w, pairwise_distances(radiating), config)
     power_bs = np.abs(received_field(centre, radiating, w, psi, bs, config)) ** 2
     power_eve = np.abs(received_field(centre, radiating, w, psi, eve, config)) ** 2
-    return link_figures(power_bs, power_eve, integral, centre, eve, np.sum(w, axis=-1), config,
-                        np.broadcast_shapes(nominal.shape[:-2], w.shape[:-1], eve.shape[:-1]))
+    return link_figures(
+        power_bs,
+        power_eve,
+        integral,
+        centre,
+        eve,
+        np.sum(w, axis=-1),
+        config,
+        np.broadcast_shapes(nominal.shape[:-2], w.shape[:-1], eve.shape[:-1]),
+    )
 
 
 __all__ = ["fraunhofer_distance", "link_metrics", "received_field", "sync_phases"]

@@ -37,8 +37,9 @@ class SwarmRenderer:
         self.ax_top = self.fig.add_subplot(1, 2, 1)
         self.ax_beam = self.fig.add_subplot(1, 2, 2, projection="polar")
 
-    def draw(self, positions: np.ndarray, weights: np.ndarray, eve: np.ndarray,
-             eve_trail: np.ndarray, slot: int) -> np.ndarray:
+    def draw(
+        self, positions: np.ndarray, weights: np.ndarray, eve: np.ndarray, eve_trail: np.ndarray, slot: int
+    ) -> np.ndarray:
         """Render the slot; positions (K, 3) m, weights (K,), eve (3,) m (``(E, 3)`` for E > 1), trail
         (n, E, 2) m."""
         from swarm_env.slot import slot_metrics
@@ -49,8 +50,12 @@ class SwarmRenderer:
         to_bs = physics.unit_vector(bs - centre)
         eves = np.asarray(eve, dtype=np.float64).reshape(-1, 3)
         trail = np.asarray(eve_trail, dtype=np.float64).reshape(len(eve_trail), -1, 2)
-        metrics = slot_metrics(np.asarray(positions, dtype=np.float64), np.asarray(weights, dtype=np.float64),
-                               np.asarray(eve, dtype=np.float64), cfg)
+        metrics = slot_metrics(
+            np.asarray(positions, dtype=np.float64),
+            np.asarray(weights, dtype=np.float64),
+            np.asarray(eve, dtype=np.float64),
+            cfg,
+        )
 
         ax = self.ax_top
         ax.clear()
@@ -69,9 +74,7 @@ class SwarmRenderer:
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         ax.legend(loc="lower right", fontsize=7)
-        ax.set_title(
-            f"slot {slot}  R_SE={float(metrics.secrecy_rate):.2f} bps/Hz", fontsize=9
-        )
+        ax.set_title(f"slot {slot}  R_SE={float(metrics.secrecy_rate):.2f} bps/Hz", fontsize=9)
 
         theta_bs = np.arccos(np.clip(to_bs[2], -1.0, 1.0))
         dirs = physics.spherical_direction(np.full_like(_AZIMUTHS, theta_bs), _AZIMUTHS)
@@ -79,7 +82,9 @@ class SwarmRenderer:
         gain = physics.antenna_gain(
             np.broadcast_to(positions, (n,) + positions.shape),
             np.broadcast_to(weights, (n,) + weights.shape),
-            to_bs, dirs, cfg,
+            to_bs,
+            dirs,
+            cfg,
         )
         gain_db = 10.0 * np.log10(np.maximum(gain, 1e-3))
         axb = self.ax_beam

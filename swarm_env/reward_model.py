@@ -26,7 +26,6 @@ from swarm_env import torch_physics
 from swarm_env.config import SwarmConfig
 from swarm_env.slot import FORMATION_ACTION_DIM, team_reward
 
-
 #: m: the out-of-area stand-in ramps from 0 to the env's full penalty over this much excursion of a commanded
 #: position (the env's flag is a step at 0; a ramp gives the gradient that pulls the formation back inside).
 OUT_OF_AREA_RAMP_M = 0.05
@@ -58,8 +57,8 @@ class FormationRewardModel:
         """``(positions (N, K, 3) m, eavesdropper (N, 3) m)`` from flat states ``(N, S)``."""
         k = self.cfg.num_uavs
         s = states.to(torch.float64)
-        positions = self.low + (s[:, :3 * k].reshape(-1, k, 3) + 1.0) * 0.5 * self.span
-        xy = self.eve_low + (s[:, 3 * k:3 * k + 2] + 1.0) * 0.5 * self.eve_span
+        positions = self.low + (s[:, : 3 * k].reshape(-1, k, 3) + 1.0) * 0.5 * self.span
+        xy = self.eve_low + (s[:, 3 * k : 3 * k + 2] + 1.0) * 0.5 * self.eve_span
         return positions, torch.cat([xy, torch.zeros_like(xy[:, :1])], dim=-1)
 
     def eve_draws(self, eve: torch.Tensor) -> torch.Tensor:
@@ -67,24 +66,34 @@ class FormationRewardModel:
         cfg = self.cfg
         offset = torch.rand(1, generator=self.generator, dtype=torch.float64) * 2.0 * math.pi
         angles = offset + torch.arange(self.draws, dtype=torch.float64) * (2.0 * math.pi / self.draws)
-        step = cfg.eve_mean_speed * cfg.slot_duration * torch.stack(
-            [torch.cos(angles), torch.sin(angles), torch.zeros_like(angles)], dim=-1)  # (M, 3)
+        step = (
+            cfg.eve_mean_speed
+            * cfg.slot_duration
+            * torch.stack([torch.cos(angles), torch.sin(angles), torch.zeros_like(angles)], dim=-1)
+        )  # (M, 3)
         return eve.unsqueeze(1) + step.unsqueeze(0)
 
     def __call__(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         positions, eve = self.decode(states)
         return self.expected_reward(positions, eve, actions, self.eve_draws(eve))
 
-    def expected_reward(self, positions: torch.Tensor, eve: torch.Tensor, actions: torch.Tensor,
-                        eves: torch.Tensor) -> torch.Tensor:
+    def expected_reward(
+        self, positions: torch.Tensor, eve: torch.Tensor, actions: torch.Tensor, eves: torch.Tensor
+    ) -> torch.Tensor:
         """``(N,)``: the smooth team reward of ``actions (N, 11K)`` from ``positions (N, K, 3)`` m with the
         eavesdropper seen at ``eve (N, 3)`` m, averaged over her positions ``eves (N, M, 3)`` m at pay time."""
         a = actions.to(torch.float64).reshape(-1, self.cfg.num_uavs, FORMATION_ACTION_DIM)
         new, outside = torch_physics.formation_move(positions, a, eve, self.cfg, excursion=True)
         return self.slot_reward(positions, new, (a[..., -1] + 1.0) * 0.5, eves, outside)
 
-    def slot_reward(self, positions: torch.Tensor, new: torch.Tensor, weights: torch.Tensor,
-                    eves: torch.Tensor, outside: torch.Tensor | None = None) -> torch.Tensor:
+    def slot_reward(
+        self,
+        positions: torch.Tensor,
+        new: torch.Tensor,
+        weights: torch.Tensor,
+        eves: torch.Tensor,
+        outside: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """``(N,)``: the smooth team reward of the move ``positions -> new (N, K, 3)`` m with excitation
         ``weights (N, K)``, averaged over the eavesdropper's positions ``eves (N, M, 3)`` m at pay time;
         ``outside (N, K)`` m: how far each commanded position lay outside the area (None: nowhere)."""
@@ -102,8 +111,9 @@ class FormationRewardModel:
         return team_reward(secrecy, uav_terms, cfg)
 
     # ------------------------------------------------------------ multi-slot windows (phase observation)
-    def encode(self, positions: torch.Tensor, weights: torch.Tensor, eve: torch.Tensor,
-               previous_eve: torch.Tensor) -> torch.Tensor:
+    def encode(
+        self, positions: torch.Tensor, weights: torch.Tensor, eve: torch.Tensor, previous_eve: torch.Tensor
+    ) -> torch.Tensor:
         """The flat state ``(N, 5K + 6)`` of :meth:`swarm_env.simulator.SwarmSimulator.states` with
         ``observation='phase'``, differentiable: UAVs at ``positions (N, K, 3)`` m with ``weights (N, K)``, the
         eavesdropper at ``eve (N, 3)`` m, one slot after ``previous_eve (N, 3)`` m (float64)."""
@@ -115,8 +125,10 @@ class FormationRewardModel:
         psi = cfg.phase_constant * torch.einsum("nkd,nd->nk", positions - centre.unsqueeze(-2), g)
         cos_psi, sin_psi = torch.cos(psi), torch.sin(psi)
         total = torch.clamp(weights.sum(-1, keepdim=True), min=1e-12)
-        af = torch.cat([(weights * cos_psi).sum(-1, keepdim=True), (weights * sin_psi).sum(-1, keepdim=True)],
-                       dim=-1) / total
+        af = (
+            torch.cat([(weights * cos_psi).sum(-1, keepdim=True), (weights * sin_psi).sum(-1, keepdim=True)], dim=-1)
+            / total
+        )
         step = (eve[:, :2] - previous_eve[:, :2]) / self.largest_step
         state = torch.cat([q.reshape(len(q), -1), xy, cos_psi, sin_psi, af, step], dim=-1)
         return torch.clamp(state, -1.0, 1.0)
@@ -131,26 +143,36 @@ class FormationRewardModel:
         speed = torch.linalg.vector_norm(last, dim=-1) / cfg.slot_duration
         heading = torch.atan2(last[:, 1], last[:, 0])
         mean_heading = heading
-        a, scale = cfg.eve_memory, math.sqrt(1.0 - cfg.eve_memory ** 2)
+        a, scale = cfg.eve_memory, math.sqrt(1.0 - cfg.eve_memory**2)
         xy, path = eve[:, :2], []
         for _ in range(horizon):
             w = torch.randn((len(states), 2), generator=self.generator, dtype=torch.float64)
             speed = torch.clamp(a * speed + (1 - a) * cfg.eve_mean_speed + scale * cfg.eve_speed_std * w[:, 0], min=0.0)
             heading = a * heading + (1 - a) * mean_heading + scale * cfg.eve_heading_std * w[:, 1]
-            xy = xy + cfg.slot_duration * speed.unsqueeze(-1) * torch.stack([torch.cos(heading), torch.sin(heading)], -1)
+            xy = xy + cfg.slot_duration * speed.unsqueeze(-1) * torch.stack(
+                [torch.cos(heading), torch.sin(heading)], -1
+            )
             path.append(torch.cat([xy, torch.zeros_like(xy[:, :1])], dim=-1))
         return torch.stack(path, dim=1)
 
-    def rollout(self, policy: Callable[[torch.Tensor], torch.Tensor], states: torch.Tensor, horizon: int,
-                discount: float = 1.0, eve_path: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def rollout(
+        self,
+        policy: Callable[[torch.Tensor], torch.Tensor],
+        states: torch.Tensor,
+        horizon: int,
+        discount: float = 1.0,
+        eve_path: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Fly ``policy`` (flat states ``(N, 5K + 6)`` float32 -> actions ``(N, 11K)`` in [-1, 1]) for ``horizon``
         slots from ``states`` through the twin, the eavesdropper on ``eve_path (N, horizon, 3)`` m (default
         :meth:`eve_paths`, sampled): returns (the discounted mean of the slots' smooth team rewards ``(N,)``,
         the UAV positions after each slot ``(N, horizon, K, 3)`` m).  Differentiable in the policy's parameters
         through every slot (the next state is the twin's, as in analytic policy gradients / SHAC)."""
         if self.cfg.observation != "phase" or self.cfg.num_eavesdroppers != 1:
-            raise ValueError("FormationRewardModel.rollout needs observation='phase' and one eavesdropper (the "
-                             f"state it re-encodes), got {self.cfg.observation!r} with {self.cfg.num_eavesdroppers}")
+            raise ValueError(
+                "FormationRewardModel.rollout needs observation='phase' and one eavesdropper (the "
+                f"state it re-encodes), got {self.cfg.observation!r} with {self.cfg.num_eavesdroppers}"
+            )
         if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
             raise ValueError(f"FormationRewardModel.rollout: horizon must be an integer >= 1, got {horizon!r}")
         if eve_path is None:
@@ -163,8 +185,8 @@ class FormationRewardModel:
             new, outside = torch_physics.formation_move(positions, a, eve, self.cfg, excursion=True)
             weights = (a[..., -1] + 1.0) * 0.5
             nxt = eve_path[:, t]
-            total = total + discount ** t * self.slot_reward(positions, new, weights, nxt.unsqueeze(1), outside)
-            norm += discount ** t
+            total = total + discount**t * self.slot_reward(positions, new, weights, nxt.unsqueeze(1), outside)
+            norm += discount**t
             state = self.encode(new, weights, nxt, eve).to(torch.float32)
             positions, eve = new, nxt
             trail.append(new)

@@ -5,5 +5,8 @@ import warnings
 from swarm_env.clients.sb3 import *  # noqa: F401,F403
 from swarm_env.clients.sb3 import __all__  # noqa: F401
 
-warnings.warn("swarm_env.sb3 moved to swarm_env.clients.sb3; the old path goes in the next release",
-              DeprecationWarning, stacklevel=2)
+warnings.warn(
+    "swarm_env.sb3 moved to swarm_env.clients.sb3; the old path goes in the next release",
+    DeprecationWarning,
+    stacklevel=2,
+)

@@ -24,8 +24,14 @@ ACTION_DIM = 4  # the paper's modes: (v_x or x, v_y or y, v_z or z, weight); the
 #: Keys of ``infos[agent]``, fixed and in this order; every value a numpy float64 scalar (a float subclass:
 #: JSON and plain arithmetic take it, and readers that ask for ``.dtype``, such as TorchRL's, find one).
 SWARM_INFO_KEYS = (
-    "secrecy_rate", "rate_bs", "rate_eve", "gain_bs", "gain_eve",
-    "energy_j", "collisions", "out_of_area",
+    "secrecy_rate",
+    "rate_bs",
+    "rate_eve",
+    "gain_bs",
+    "gain_eve",
+    "energy_j",
+    "collisions",
+    "out_of_area",
 )
 UAV_INFO_KEYS = ("uav_energy_j", "uav_collisions", "uav_out_of_area", "uav_speed_excess", "uav_penalty")
 INFO_KEYS = SWARM_INFO_KEYS + UAV_INFO_KEYS
@@ -166,8 +172,15 @@ class SwarmSimulator:
         self.eve = gauss_markov_step(self.eve, self._eve_noise(), cfg)
         self.slot = self.slot + 1
         self.positions, self.weights, outcome = slot_outcome(
-            self.positions, actions, self.eve_positions(), cfg, self.difference_rewards, position_error, phase_error,
-            observed)
+            self.positions,
+            actions,
+            self.eve_positions(),
+            cfg,
+            self.difference_rewards,
+            position_error,
+            phase_error,
+            observed,
+        )
         return outcome
 
     def imperfections(self) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -178,7 +191,8 @@ class SwarmSimulator:
         position_error = phase_error = None
         if cfg.position_error_std_m > 0.0:
             position_error = cfg.position_error_std_m * counter_normal(self.keys, self.slot, 3 * k, stream=1).reshape(
-                self.num_envs, k, 3)
+                self.num_envs, k, 3
+            )
         if cfg.phase_error_std_rad > 0.0:
             phase_error = cfg.phase_error_std_rad * counter_normal(self.keys, self.slot, k, stream=2)
         return position_error, phase_error
@@ -229,7 +243,8 @@ class SwarmSimulator:
         w_others = w[:, others]
         e = self.config.num_eavesdroppers
         eve_rel = ((self.eve.position_xy[:, None, :, :] - pos[:, :, None, :2]) / self.eve_rel_scale).reshape(
-            self.num_envs, k, 2 * e)
+            self.num_envs, k, 2 * e
+        )
         to_bs = physics.unit_vector(self.bs - pos)
         time = np.broadcast_to((self.slot / self.config.episode_length)[:, None, None], (self.num_envs, k, 1))
         parts = [own, w[..., None], rel_others, w_others, eve_rel, to_bs, time]
@@ -293,7 +308,10 @@ class SwarmSimulator:
             "rate_eve": np.array(m.rate_eve, dtype=np.float64),
             "gain_bs": np.array(m.gain_bs, dtype=np.float64),
             "gain_eve": np.array(m.gain_eve, dtype=np.float64),
-            "energy_j": energy, "collisions": collisions, "out_of_area": out_of_area, "penalty": penalty,
+            "energy_j": energy,
+            "collisions": collisions,
+            "out_of_area": out_of_area,
+            "penalty": penalty,
             **self._each_eavesdropper(m),
         }
 
@@ -331,7 +349,16 @@ class SwarmSimulator:
             for i in range(k)
         ]
 
+
 __all__ = [
-    "ACTION_DIM", "INFO_KEYS", "action_dim", "SWARM_INFO_KEYS", "UAV_INFO_KEYS",
-    "SwarmSimulator", "info_keys", "obs_dim", "state_dim", "swarm_info_keys",
+    "ACTION_DIM",
+    "INFO_KEYS",
+    "action_dim",
+    "SWARM_INFO_KEYS",
+    "UAV_INFO_KEYS",
+    "SwarmSimulator",
+    "info_keys",
+    "obs_dim",
+    "state_dim",
+    "swarm_info_keys",
 ]

@@ -78,8 +78,9 @@ def limit_speed(old: np.ndarray, target: np.ndarray, config: SwarmConfig) -> np.
     return old + move
 
 
-def formation_targets(positions: np.ndarray, actions: np.ndarray, observed_eve: np.ndarray,
-                      config: SwarmConfig) -> np.ndarray:
+def formation_targets(
+    positions: np.ndarray, actions: np.ndarray, observed_eve: np.ndarray, config: SwarmConfig
+) -> np.ndarray:
     """The formation mode's commanded positions ``(..., K, 3)`` m, before the area and the speed limits.
 
     ``positions (..., K, 3)`` m now, ``actions (..., K, 11)`` in [-1, 1], ``observed_eve (..., 3)`` m the
@@ -123,8 +124,9 @@ def formation_targets(positions: np.ndarray, actions: np.ndarray, observed_eve: 
     return centre[..., None, :] + offsets + shift[..., None] * g_unit[..., None, :]
 
 
-def formation_move(positions: np.ndarray, actions: np.ndarray, observed_eve: np.ndarray,
-                   config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+def formation_move(
+    positions: np.ndarray, actions: np.ndarray, observed_eve: np.ndarray, config: SwarmConfig
+) -> tuple[np.ndarray, np.ndarray]:
     """The formation mode's move of one slot, pure and batched: (new positions ``(..., K, 3)`` m, ``(..., K)``
     bool: the UAV's commanded position lay outside the area).
 
@@ -147,8 +149,9 @@ def fine_offsets(target: np.ndarray, current: np.ndarray) -> np.ndarray:
     return np.clip((target - current) / FINE_OFFSET_M, -0.999, 0.999)
 
 
-def formation_actions(positions: np.ndarray, new_positions: np.ndarray, weights: np.ndarray,
-                      observed_eve: np.ndarray, config: SwarmConfig) -> np.ndarray:
+def formation_actions(
+    positions: np.ndarray, new_positions: np.ndarray, weights: np.ndarray, observed_eve: np.ndarray, config: SwarmConfig
+) -> np.ndarray:
     """``(..., K, 11)``: the formation-mode action that flies ``positions`` to ``new_positions (..., K, 3)`` m
     (both inside the area, the move within the speed bounds) with ``weights (..., K)`` in [0, 1]; the exact
     inverse of :func:`formation_move` up to float64 rounding.  It expresses any controller's move in this
@@ -165,13 +168,27 @@ def formation_actions(positions: np.ndarray, new_positions: np.ndarray, weights:
     g = phase_gradient(centre, np.asarray(observed_eve, dtype=np.float64), cfg)
     psi = cfg.phase_constant * np.einsum("...kd,...d->...k", offsets, g)
     weights = np.broadcast_to(np.asarray(weights, dtype=np.float64), old.shape[:-1])
-    return np.concatenate([np.broadcast_to(translation[..., None, :], old.shape), offsets / offset_range(cfg), fine,
-                           (_wrap(psi) / np.pi)[..., None], (2.0 * weights - 1.0)[..., None]], axis=-1)
+    return np.concatenate(
+        [
+            np.broadcast_to(translation[..., None, :], old.shape),
+            offsets / offset_range(cfg),
+            fine,
+            (_wrap(psi) / np.pi)[..., None],
+            (2.0 * weights - 1.0)[..., None],
+        ],
+        axis=-1,
+    )
 
 
-def slot_metrics(positions: np.ndarray, weights: np.ndarray, eve_position: np.ndarray, config: SwarmConfig,
-                 distances: np.ndarray | None = None, position_error: np.ndarray | None = None,
-                 phase_error: np.ndarray | None = None) -> physics.SecrecyMetrics:
+def slot_metrics(
+    positions: np.ndarray,
+    weights: np.ndarray,
+    eve_position: np.ndarray,
+    config: SwarmConfig,
+    distances: np.ndarray | None = None,
+    position_error: np.ndarray | None = None,
+    phase_error: np.ndarray | None = None,
+) -> physics.SecrecyMetrics:
     """The slot's link figures (checked float64 inputs): ``eve_position (..., 3)`` m for one eavesdropper,
     ``(..., E, 3)`` with ``config.num_eavesdroppers = E > 1`` (:func:`swarm_env.links.eavesdroppers_metrics`)."""
     if config.num_eavesdroppers > 1:
@@ -237,10 +254,16 @@ class StepOutcome:
     penalty: np.ndarray
 
 
-def slot_outcome(positions: np.ndarray, actions: np.ndarray, eve_position: np.ndarray, config: SwarmConfig,
-                 difference_rewards: bool = False, position_error: np.ndarray | None = None,
-                 phase_error: np.ndarray | None = None,
-                 observed_eve: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, StepOutcome]:
+def slot_outcome(
+    positions: np.ndarray,
+    actions: np.ndarray,
+    eve_position: np.ndarray,
+    config: SwarmConfig,
+    difference_rewards: bool = False,
+    position_error: np.ndarray | None = None,
+    phase_error: np.ndarray | None = None,
+    observed_eve: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, StepOutcome]:
     """One slot, pure and batched: the move, the link figures, energy, penalties and rewards.
 
     positions ``(..., K, 3)`` m before the slot, actions ``(..., K, A)`` in [-1, 1] (validated,
@@ -272,10 +295,9 @@ def slot_outcome(positions: np.ndarray, actions: np.ndarray, eve_position: np.nd
         new = low + (actions[..., :3] + 1.0) * 0.5 * (high - low)
         out_of_area = np.zeros(old.shape[:-1])
         flown_xy_z = (new - old) / cfg.slot_duration
-        speed_excess = (
-            np.maximum(np.linalg.norm(flown_xy_z[..., :2], axis=-1) / cfg.max_speed_horizontal - 1.0, 0.0)
-            + np.maximum(np.abs(flown_xy_z[..., 2]) / cfg.max_speed_vertical - 1.0, 0.0)
-        )
+        speed_excess = np.maximum(
+            np.linalg.norm(flown_xy_z[..., :2], axis=-1) / cfg.max_speed_horizontal - 1.0, 0.0
+        ) + np.maximum(np.abs(flown_xy_z[..., 2]) / cfg.max_speed_vertical - 1.0, 0.0)
     flown = (new - old) / cfg.slot_duration
     weights = (actions[..., -1] + 1.0) * 0.5
 
@@ -288,22 +310,24 @@ def slot_outcome(positions: np.ndarray, actions: np.ndarray, eve_position: np.nd
     close = (dist < cfg.min_separation - COLLISION_SLACK_M) & ~np.eye(cfg.num_uavs, dtype=bool)
     collisions = close.sum(axis=-1).astype(np.float64)
     penalty = (
-        cfg.collision_penalty * collisions
-        + cfg.out_of_area_penalty * out_of_area
-        + cfg.speed_penalty * speed_excess
+        cfg.collision_penalty * collisions + cfg.out_of_area_penalty * out_of_area + cfg.speed_penalty * speed_excess
     )
     rewards = -cfg.energy_weight * uav_energy / cfg.energy_scale - penalty
     team = team_reward(metrics.secrecy_rate, rewards, cfg)
-    difference = (_difference_rewards(new, weights, eve_position, metrics.secrecy_rate, rewards, cfg,
-                                      position_error, phase_error)
-                  if difference_rewards else None)
-    outcome = StepOutcome(rewards, team, difference, metrics, uav_energy, collisions, out_of_area, speed_excess,
-                          penalty)
+    difference = (
+        _difference_rewards(new, weights, eve_position, metrics.secrecy_rate, rewards, cfg, position_error, phase_error)
+        if difference_rewards
+        else None
+    )
+    outcome = StepOutcome(
+        rewards, team, difference, metrics, uav_energy, collisions, out_of_area, speed_excess, penalty
+    )
     return new, weights, outcome
 
 
-def _difference_rewards(positions, weights, eve_position, secrecy, rewards, cfg: SwarmConfig,
-                        position_error=None, phase_error=None) -> np.ndarray:
+def _difference_rewards(
+    positions, weights, eve_position, secrecy, rewards, cfg: SwarmConfig, position_error=None, phase_error=None
+) -> np.ndarray:
     """``(..., K)``: ``w1 (R_SE - R_SE^{-k}) + r_k``, R_SE^{-k} the secrecy rate with UAV k silenced
     (weight 0), all K counterfactual arrays of every batch entry in one physics call."""
     k = positions.shape[-2]
@@ -314,11 +338,36 @@ def _difference_rewards(positions, weights, eve_position, secrecy, rewards, cfg:
     eve = eve[..., None, :, :] if cfg.num_eavesdroppers > 1 else eve[..., None, :]
     position_error = None if position_error is None else position_error[..., None, :, :]
     phase_error = None if phase_error is None else phase_error[..., None, :]
-    without = slot_metrics(np.broadcast_to(positions[..., None, :, :], batch + (k, k, 3)), silenced, eve, cfg,
-                           None, position_error, phase_error).secrecy_rate
+    without = slot_metrics(
+        np.broadcast_to(positions[..., None, :, :], batch + (k, k, 3)),
+        silenced,
+        eve,
+        cfg,
+        None,
+        position_error,
+        phase_error,
+    ).secrecy_rate
     return cfg.secrecy_weight * (secrecy[..., None] - without) + rewards
 
 
-__all__ = ["COLLISION_SLACK_M", "FINE_OFFSET_M", "FORMATION_ACTION_DIM", "MIN_PHASE_GRADIENT", "StepOutcome", "action_dim",
-           "commanded_velocity", "fine_offsets", "formation_actions", "formation_move", "formation_targets", "limit_speed", "offset_range",
-           "phase_gradient", "slot_metrics", "slot_outcome", "sum_over_uavs", "team_reward", "velocity_move"]
+__all__ = [
+    "COLLISION_SLACK_M",
+    "FINE_OFFSET_M",
+    "FORMATION_ACTION_DIM",
+    "MIN_PHASE_GRADIENT",
+    "StepOutcome",
+    "action_dim",
+    "commanded_velocity",
+    "fine_offsets",
+    "formation_actions",
+    "formation_move",
+    "formation_targets",
+    "limit_speed",
+    "offset_range",
+    "phase_gradient",
+    "slot_metrics",
+    "slot_outcome",
+    "sum_over_uavs",
+    "team_reward",
+    "velocity_move",
+]

@@ -20,8 +20,9 @@ def velocity_move(positions: torch.Tensor, actions: torch.Tensor, cfg) -> tuple[
     """The velocity-mode move of :func:`swarm_env.slot.velocity_move`, differentiable:
     ``positions (..., K, 3)`` m, ``actions (..., K, 4)`` -> (new positions clipped to the area,
     ``(..., K)`` m by which the unclipped move left the area, the hinge the surrogates penalise)."""
-    scale = torch.tensor([cfg.max_speed_horizontal, cfg.max_speed_horizontal, cfg.max_speed_vertical],
-                         dtype=actions.dtype)
+    scale = torch.tensor(
+        [cfg.max_speed_horizontal, cfg.max_speed_horizontal, cfg.max_speed_vertical], dtype=actions.dtype
+    )
     velocity = actions[..., :3] * scale
     # sqrt(. + tiny): the norm's gradient is undefined at exactly zero velocity.
     horizontal = torch.sqrt((velocity[..., :2] ** 2).sum(-1, keepdim=True) + 1e-12)
@@ -34,8 +35,9 @@ def velocity_move(positions: torch.Tensor, actions: torch.Tensor, cfg) -> tuple[
     return new, outside
 
 
-def formation_move(positions: torch.Tensor, actions: torch.Tensor, observed_eve: torch.Tensor, cfg,
-                   excursion: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+def formation_move(
+    positions: torch.Tensor, actions: torch.Tensor, observed_eve: torch.Tensor, cfg, excursion: bool = False
+) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
     """The formation-mode move of :func:`swarm_env.slot.formation_move`, differentiable (the coarse snap is a
     switch, not a gradient path): ``positions (..., K, 3)``
     m, ``actions (..., K, 11)``, ``observed_eve (..., 3)`` m -> new positions ``(..., K, 3)`` m (the rigid shift
@@ -47,15 +49,17 @@ def formation_move(positions: torch.Tensor, actions: torch.Tensor, observed_eve:
     scale = torch.tensor([cfg.max_speed_horizontal, cfg.max_speed_horizontal, cfg.max_speed_vertical], dtype=dt)
     velocity = actions[..., :3].mean(dim=-2) * scale
     horizontal = torch.sqrt((velocity[..., :2] ** 2).sum(-1, keepdim=True) + 1e-12)
-    velocity = torch.cat([velocity[..., :2] * torch.clamp(cfg.max_speed_horizontal / horizontal, max=1.0),
-                          velocity[..., 2:]], dim=-1)
+    velocity = torch.cat(
+        [velocity[..., :2] * torch.clamp(cfg.max_speed_horizontal / horizontal, max=1.0), velocity[..., 2:]], dim=-1
+    )
     now = positions.mean(dim=-2)
     centre = now + velocity * cfg.slot_duration
     low, high = (torch.tensor(b, dtype=dt) for b in cfg.uav_bounds)
     current = positions - now.unsqueeze(-2)
     coarse = actions[..., 3:6] * (high - low)
-    offsets = torch.where(torch.abs(coarse - current) < FINE_OFFSET_M, current + actions[..., 6:9] * FINE_OFFSET_M,
-                          coarse)
+    offsets = torch.where(
+        torch.abs(coarse - current) < FINE_OFFSET_M, current + actions[..., 6:9] * FINE_OFFSET_M, coarse
+    )
     offsets = offsets - offsets.mean(dim=-2, keepdim=True)
     bs = torch.tensor(cfg.bs_position, dtype=dt)
     g = _unit(observed_eve - centre) - _unit(bs - centre)
@@ -77,8 +81,9 @@ def formation_move(positions: torch.Tensor, actions: torch.Tensor, observed_eve:
     reach = cfg.max_speed_horizontal * cfg.slot_duration
     norm = torch.sqrt((move[..., :2] ** 2).sum(-1, keepdim=True) + 1e-24)
     vertical = cfg.max_speed_vertical * cfg.slot_duration
-    move = torch.cat([move[..., :2] * torch.clamp(reach / norm, max=1.0),
-                      torch.clamp(move[..., 2:], -vertical, vertical)], dim=-1)
+    move = torch.cat(
+        [move[..., :2] * torch.clamp(reach / norm, max=1.0), torch.clamp(move[..., 2:], -vertical, vertical)], dim=-1
+    )
     return (positions + move, outside) if excursion else positions + move
 
 
@@ -114,7 +119,8 @@ def rates(positions: torch.Tensor, weights: torch.Tensor, eve: torch.Tensor, cfg
     kernel = torch.where(eye, torch.ones_like(x), torch.sin(x) / x)
     a_cos, a_sin = weights * torch.cos(psi), weights * torch.sin(psi)
     integral = torch.einsum("...k,...kl,...l->...", a_cos, kernel, a_cos) + torch.einsum(
-        "...k,...kl,...l->...", a_sin, kernel, a_sin)
+        "...k,...kl,...l->...", a_sin, kernel, a_sin
+    )
     integral = torch.clamp(integral, min=_TINY)
     phase = cp * torch.einsum("...kd,...d->...k", offsets, to_eve - to_bs)
     af_eve2 = (weights * torch.cos(phase)).sum(-1) ** 2 + (weights * torch.sin(phase)).sum(-1) ** 2
@@ -133,8 +139,14 @@ def flight_power(velocities: torch.Tensor, cfg) -> torch.Tensor:
     x = v2 / (2.0 * cfg.rotor_induced_velocity**2)
     induced = cfg.induced_power * torch.sqrt(1.0 / (torch.sqrt(1.0 + x * x) + x))
     profile = cfg.profile_power * (1.0 + 3.0 * v2 / cfg.tip_speed**2)
-    parasite = (0.5 * cfg.fuselage_drag_ratio * cfg.air_density * cfg.rotor_solidity * cfg.rotor_disc_area
-                * torch.clamp(v2, min=_TINY) ** 1.5)
+    parasite = (
+        0.5
+        * cfg.fuselage_drag_ratio
+        * cfg.air_density
+        * cfg.rotor_solidity
+        * cfg.rotor_disc_area
+        * torch.clamp(v2, min=_TINY) ** 1.5
+    )
     climb = cfg.uav_weight * torch.clamp(velocities[..., 2], min=0.0)
     return induced + profile + parasite + climb
 

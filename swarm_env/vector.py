@@ -26,7 +26,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from swarm_env.array_env import MultiAgentObs
 from swarm_env.config import SwarmConfig
-from swarm_env.simulator import action_dim, SWARM_INFO_KEYS, SwarmSimulator, obs_dim, state_dim
+from swarm_env.simulator import SWARM_INFO_KEYS, SwarmSimulator, action_dim, obs_dim, state_dim
 from swarm_env.slot import StepOutcome
 
 INFO_KEYS = SWARM_INFO_KEYS + ("penalty", "team_reward")
@@ -65,8 +65,9 @@ class _BatchedSwarm:
         k = self.config.num_uavs
         a = action_dim(self.config)
         if joint.shape != (self.num_envs, k, a):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {k * a}) or "
-                             f"({self.num_envs}, {k}, {a}), got {joint.shape}")
+            raise ValueError(
+                f"actions must have shape ({self.num_envs}, {k * a}) or ({self.num_envs}, {k}, {a}), got {joint.shape}"
+            )
         bad = ~np.all(np.isfinite(joint), axis=(1, 2))
         if np.any(bad):
             raise ValueError(f"actions of envs {np.flatnonzero(bad).tolist()} contain NaN or inf")
@@ -115,15 +116,22 @@ class SwarmVectorEnv(_BatchedSwarm, VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, config: SwarmConfig | None = None, num_envs: int = 1,
-                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **overrides: Any) -> None:
+    def __init__(
+        self,
+        config: SwarmConfig | None = None,
+        num_envs: int = 1,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        **overrides: Any,
+    ) -> None:
         config = config if config is not None else SwarmConfig()
         config = config.with_overrides(overrides, "SwarmVectorEnv.__init__")
         try:
             self.autoreset_mode = AutoresetMode(autoreset_mode)
         except ValueError:
-            raise ValueError(f"SwarmVectorEnv: autoreset_mode must be one of "
-                             f"{[m.value for m in AutoresetMode]}, got {autoreset_mode!r}") from None
+            raise ValueError(
+                f"SwarmVectorEnv: autoreset_mode must be one of "
+                f"{[m.value for m in AutoresetMode]}, got {autoreset_mode!r}"
+            ) from None
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
         _BatchedSwarm.__init__(self, config, num_envs)
         k = config.num_uavs
@@ -143,8 +151,9 @@ class SwarmVectorEnv(_BatchedSwarm, VectorEnv):
         if options is not None and "reset_mask" in options:
             mask = options["reset_mask"]
             if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != (self.num_envs,):
-                raise ValueError(f"options['reset_mask'] must be a numpy bool array of shape ({self.num_envs},), "
-                                 f"got {mask!r}")
+                raise ValueError(
+                    f"options['reset_mask'] must be a numpy bool array of shape ({self.num_envs},), got {mask!r}"
+                )
             if not mask.any():
                 raise ValueError(f"options['reset_mask'] must hold at least one True, got {mask!r}")
         infos = self._reset(seed, mask)
@@ -163,8 +172,10 @@ class SwarmVectorEnv(_BatchedSwarm, VectorEnv):
             return self.sim.states(), rewards, terms, truncs, self._masked(infos)
         if self.autoreset_mode == AutoresetMode.DISABLED and np.any(self._needs_reset):
             ended = np.flatnonzero(self._needs_reset).tolist()
-            raise ValueError(f"SwarmVectorEnv (autoreset_mode=DISABLED): envs {ended} have ended; reset them with "
-                             f"reset(options={{'reset_mask': mask}}) before stepping")
+            raise ValueError(
+                f"SwarmVectorEnv (autoreset_mode=DISABLED): envs {ended} have ended; reset them with "
+                f"reset(options={{'reset_mask': mask}}) before stepping"
+            )
         joint = self._validated(arr)
         outcome = self.sim.step(joint)
         infos = self._infos(outcome)
@@ -183,8 +194,10 @@ class SwarmVectorEnv(_BatchedSwarm, VectorEnv):
             for i in idx:
                 final_obs[i] = states[i]
             masked["final_obs"], masked["_final_obs"] = final_obs, truncated.copy()
-            masked["final_info"] = {**{k: v.copy() for k, v in infos.items()},
-                                    **{f"_{k}": truncated.copy() for k in infos}}
+            masked["final_info"] = {
+                **{k: v.copy() for k, v in infos.items()},
+                **{f"_{k}": truncated.copy() for k in infos},
+            }
             masked["_final_info"] = truncated.copy()
             self._reset_envs(idx, [None] * len(idx))
             fresh = self._infos(None)
@@ -206,7 +219,11 @@ class SwarmArrayVectorEnv(_BatchedSwarm):
         k = self.config.num_uavs
         observation = self.config.observation
         self.num_agents, self.obs_dim, self.state_dim, self.act_dim = (
-            k, obs_dim(k, observation, config.num_eavesdroppers), state_dim(k, observation, config.num_eavesdroppers), action_dim(config))
+            k,
+            obs_dim(k, observation, config.num_eavesdroppers),
+            state_dim(k, observation, config.num_eavesdroppers),
+            action_dim(config),
+        )
 
     def _observe(self) -> MultiAgentObs:
         return MultiAgentObs(self.sim.states(), self.sim.observations())

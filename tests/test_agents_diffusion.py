@@ -1,5 +1,6 @@
 """Diffusion actor: schedules vs. the paper's closed forms, sampler bounds,
 gradient flow, reproducibility, and the fast Mish."""
+
 from __future__ import annotations
 
 import math
@@ -124,14 +125,19 @@ def test_fast_mish_matches_builtin_forward_and_backward() -> None:
     torch.testing.assert_close(x1.grad, x2.grad, atol=1e-6, rtol=1e-6)
     # Against float64 ground truth as well, not just the builtin.
     xd = x.double()
-    torch.testing.assert_close(y1.double(), xd * torch.tanh(torch.log1p(torch.exp(-xd.abs())) + xd.clamp(min=0)),
-                               atol=1e-6, rtol=1e-6)
+    torch.testing.assert_close(
+        y1.double(), xd * torch.tanh(torch.log1p(torch.exp(-xd.abs())) + xd.clamp(min=0)), atol=1e-6, rtol=1e-6
+    )
 
 
 def test_mish_without_gradients_takes_the_rational_form_and_matches_float64() -> None:
     # Large enough for the no-grad rational path; the extremes check the e^x clamp and both tails.
-    x = torch.cat([torch.linspace(-50, 50, 20001),
-                   torch.tensor([-1e4, -100.0, -87.0, -20.0, 0.0, 9.0, 19.99, 20.0, 20.01, 88.0, 100.0, 1e4])])
+    x = torch.cat(
+        [
+            torch.linspace(-50, 50, 20001),
+            torch.tensor([-1e4, -100.0, -87.0, -20.0, 0.0, 9.0, 19.99, 20.0, 20.01, 88.0, 100.0, 1e4]),
+        ]
+    )
     xd = x.double()
     truth = xd * torch.tanh(torch.log1p(torch.exp(-xd.abs())) + xd.clamp(min=0))
     with torch.no_grad():

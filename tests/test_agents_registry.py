@@ -1,4 +1,5 @@
 """OffPolicyAgent schedule, registry construction/overrides, and crash-safe checkpoints."""
+
 from __future__ import annotations
 
 import os
@@ -7,8 +8,18 @@ import numpy as np
 import pytest
 import torch
 
-from agents import (ALGORITHMS, Agent, OffPolicyAgent, ReplayBuffer, TD3Config, algorithm_defaults, atomic_save,
-                    load_checkpoint, make_agent, make_td3)
+from agents import (
+    ALGORITHMS,
+    Agent,
+    OffPolicyAgent,
+    ReplayBuffer,
+    TD3Config,
+    algorithm_defaults,
+    atomic_save,
+    load_checkpoint,
+    make_agent,
+    make_td3,
+)
 
 torch.set_num_threads(1)
 K = 3
@@ -16,11 +27,17 @@ OBS, ACT = 3 * K + 2, 4 * K  # SwarmCB flat layout: K UAV positions + 2 global f
 SMALL = {"buffer_capacity": 256, "batch_size": 8, "learning_starts": 10}
 
 
-def _off_policy(learning_starts: int = 10, updates_per_step: int = 1, seed: int = 0,
-                noise: float = 0.1) -> OffPolicyAgent:
+def _off_policy(
+    learning_starts: int = 10, updates_per_step: int = 1, seed: int = 0, noise: float = 0.1
+) -> OffPolicyAgent:
     cfg = TD3Config(batch_size=8, actor_hidden=(16,), critic_hidden=(16,), exploration_noise=noise)
-    return OffPolicyAgent(make_td3(OBS, ACT, cfg, seed=seed), ReplayBuffer(OBS, ACT, 256, seed=seed),
-                          learning_starts, updates_per_step, seed=seed)
+    return OffPolicyAgent(
+        make_td3(OBS, ACT, cfg, seed=seed),
+        ReplayBuffer(OBS, ACT, 256, seed=seed),
+        learning_starts,
+        updates_per_step,
+        seed=seed,
+    )
 
 
 def _expert(obs: np.ndarray) -> np.ndarray:
@@ -38,8 +55,7 @@ class _WindowModel:
         return -(policy(states) ** 2).mean(-1), None
 
 
-def _step(agent: Agent, rng: np.random.Generator, n: int | None = None,
-          terminated=None, truncated=None):  # type: ignore[no-untyped-def]
+def _step(agent: Agent, rng: np.random.Generator, n: int | None = None, terminated=None, truncated=None):  # type: ignore[no-untyped-def]
     shape = (OBS,) if n is None else (n, OBS)
     o = rng.standard_normal(shape).astype(np.float32)
     a = agent.act(o, explore=True)
@@ -125,10 +141,10 @@ class _Boom:
 
 
 def test_atomic_save_no_temp_and_interrupted_save_keeps_old_file(  # type: ignore[no-untyped-def]
-        tmp_path, monkeypatch) -> None:
+    tmp_path, monkeypatch
+) -> None:
     path = tmp_path / "ckpt.pt"
-    atomic_save({"x": torch.arange(3), "a": np.arange(4.0), "rng": np.random.default_rng(0).bit_generator.state},
-                path)
+    atomic_save({"x": torch.arange(3), "a": np.arange(4.0), "rng": np.random.default_rng(0).bit_generator.state}, path)
     assert os.listdir(tmp_path) == ["ckpt.pt"]
     with pytest.raises(RuntimeError, match="boom"):  # fails halfway through writing
         atomic_save({"x": torch.zeros(10_000), "bad": _Boom()}, path)
@@ -164,10 +180,19 @@ def test_load_checkpoint_errors_name_the_path(tmp_path) -> None:  # type: ignore
 # ------------------------------------------------------------------ registry
 @pytest.mark.parametrize("algo", ALGORITHMS)
 def test_every_algorithm_constructs_and_acts(algo: str) -> None:
-    overrides = {"ppo": {"rollout_steps": 4}, "dagger": {"capacity": 64},
-                 "apg": {"capacity": 64}}.get(algo, {"buffer_capacity": 64})
-    agent = make_agent(algo, OBS, ACT, seed=0, overrides=overrides, token_layout=(K, 3, 2), expert=_expert,
-                       model=_WindowModel() if algo == "apg" else None)
+    overrides = {"ppo": {"rollout_steps": 4}, "dagger": {"capacity": 64}, "apg": {"capacity": 64}}.get(
+        algo, {"buffer_capacity": 64}
+    )
+    agent = make_agent(
+        algo,
+        OBS,
+        ACT,
+        seed=0,
+        overrides=overrides,
+        token_layout=(K, 3, 2),
+        expert=_expert,
+        model=_WindowModel() if algo == "apg" else None,
+    )
     assert isinstance(agent, Agent)
     rng = np.random.default_rng(0)
     for explore in (True, False):
@@ -183,15 +208,29 @@ def test_every_algorithm_constructs_and_acts(algo: str) -> None:
 def test_make_agent_is_seeded() -> None:
     obs = np.random.default_rng(0).standard_normal((3, OBS)).astype(np.float32)
     for algo in ("sac", "ppo", "gdmtd3"):
-        acts = [make_agent(algo, OBS, ACT, seed=s, overrides={"learning_starts": 0} if algo != "ppo" else None)
-                .act(obs, explore=True) for s in (1, 1, 2)]
+        acts = [
+            make_agent(algo, OBS, ACT, seed=s, overrides={"learning_starts": 0} if algo != "ppo" else None).act(
+                obs, explore=True
+            )
+            for s in (1, 1, 2)
+        ]
         np.testing.assert_array_equal(acts[0], acts[1])
         assert not np.array_equal(acts[0], acts[2])
 
 
 def test_overrides_are_applied_and_coerced() -> None:
-    agent = make_agent("gdmtd3", OBS, ACT, overrides={"gamma": 1, "actor_hidden": [32], "denoising_steps": 3.0,
-                                                      "updates_per_step": 2, "learning_starts": 0})
+    agent = make_agent(
+        "gdmtd3",
+        OBS,
+        ACT,
+        overrides={
+            "gamma": 1,
+            "actor_hidden": [32],
+            "denoising_steps": 3.0,
+            "updates_per_step": 2,
+            "learning_starts": 0,
+        },
+    )
     assert agent.learner.cfg.gamma == 1.0 and isinstance(agent.learner.cfg.gamma, float)
     assert agent.learner.actor.T == 3 and agent.updates_per_step == 2 and agent.learning_starts == 0
     sac = make_agent("sac", OBS, ACT, overrides={"target_entropy": -2, "critic_hidden": (8, 8)})
@@ -214,8 +253,7 @@ def test_registry_errors_name_the_problem() -> None:
         make_agent("ddpg", OBS, ACT, overrides={"twin": True})
     with pytest.raises(ValueError, match="updates_per_step"):
         make_agent("ppo", OBS, ACT, overrides={"updates_per_step": 2})
-    for key, bad in [("batch_size", 1.5), ("gamma", "0.9"), ("twin", 1), ("actor_hidden", 256),
-                     ("batch_size", True)]:
+    for key, bad in [("batch_size", 1.5), ("gamma", "0.9"), ("twin", 1), ("actor_hidden", 256), ("batch_size", True)]:
         with pytest.raises(ValueError, match=key):
             make_agent("td3", OBS, ACT, overrides={key: bad})
     with pytest.raises(ValueError, match="gamma"):  # right type, invalid value: the config's own check

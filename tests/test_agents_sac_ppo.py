@@ -1,4 +1,5 @@
 """SAC and PPO: learning, GAE, rollout mechanics, seeding and checkpoints."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -44,8 +45,9 @@ def test_ppo_learns_one_step_bandit_vectorised() -> None:
     """N=4 envs through the batched observe path, 20 rollouts of 64 steps.
     Measured (seeds 0-2): -0.002..-0.003; zero action ~-0.23, random ~-0.88."""
     rng = np.random.default_rng(0)
-    cfg = PPOConfig(rollout_steps=64, minibatch_size=64, lr=1e-3, actor_hidden=(64, 64), critic_hidden=(64, 64),
-                    init_log_std=-0.5)
+    cfg = PPOConfig(
+        rollout_steps=64, minibatch_size=64, lr=1e-3, actor_hidden=(64, 64), critic_hidden=(64, 64), init_log_std=-0.5
+    )
     agent = PPO(3, 2, cfg, seed=0)
     s = rng.uniform(-1, 1, (4, 3)).astype(np.float32)
     infos = []
@@ -184,9 +186,17 @@ def test_sac_act_shapes_determinism_and_no_global_rng_use() -> None:
     assert SAC(5, 3, SACConfig(target_entropy=-1.5)).target_entropy == -1.5
 
 
-@pytest.mark.parametrize("cls,field,value", [(SACConfig, "tau", 0.0), (SACConfig, "batch_size", 0),
-                                             (SACConfig, "init_alpha", -1.0), (PPOConfig, "clip_coef", 0.0),
-                                             (PPOConfig, "rollout_steps", 1.5), (PPOConfig, "gae_lambda", 2.0)])
+@pytest.mark.parametrize(
+    "cls,field,value",
+    [
+        (SACConfig, "tau", 0.0),
+        (SACConfig, "batch_size", 0),
+        (SACConfig, "init_alpha", -1.0),
+        (PPOConfig, "clip_coef", 0.0),
+        (PPOConfig, "rollout_steps", 1.5),
+        (PPOConfig, "gae_lambda", 2.0),
+    ],
+)
 def test_config_validation_names_field(cls, field, value) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ValueError, match=field):
         cls(**{field: value})
@@ -197,8 +207,13 @@ def test_config_validation_names_field(cls, field, value) -> None:  # type: igno
 def test_sac_checkpoint_round_trip(tmp_path) -> None:  # type: ignore[no-untyped-def]
     rng = np.random.default_rng(0)
     buf = ReplayBuffer(4, 2, 512, seed=0)
-    buf.add(rng.standard_normal((256, 4)), rng.uniform(-1, 1, (256, 2)), rng.standard_normal(256),
-            rng.standard_normal((256, 4)), rng.integers(0, 2, 256))
+    buf.add(
+        rng.standard_normal((256, 4)),
+        rng.uniform(-1, 1, (256, 2)),
+        rng.standard_normal(256),
+        rng.standard_normal((256, 4)),
+        rng.integers(0, 2, 256),
+    )
     cfg = SACConfig(actor_hidden=(32,), critic_hidden=(32,))
     agent = SAC(4, 2, cfg, seed=0)
     for _ in range(3):

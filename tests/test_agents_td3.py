@@ -1,4 +1,5 @@
 """TD3 learner, factories, replay buffer and network shapes."""
+
 from __future__ import annotations
 
 import copy
@@ -8,8 +9,18 @@ import numpy as np
 import pytest
 import torch
 
-from agents import (TD3, MLPActor, ReplayBuffer, TD3Config, TransformerActor, TwinCritic, make_ddpg,
-                    make_gdmtd3, make_td3, make_transformer_td3)
+from agents import (
+    TD3,
+    MLPActor,
+    ReplayBuffer,
+    TD3Config,
+    TransformerActor,
+    TwinCritic,
+    make_ddpg,
+    make_gdmtd3,
+    make_td3,
+    make_transformer_td3,
+)
 
 torch.set_num_threads(1)
 OBS, ACT = 26, 32  # K = 8 UAVs: state 3K + 2, action 4K
@@ -18,8 +29,13 @@ OBS, ACT = 26, 32  # K = 8 UAVs: state 3K + 2, action 4K
 def _filled_buffer(obs_dim: int = OBS, act_dim: int = ACT, n: int = 512, seed: int = 0) -> ReplayBuffer:
     rng = np.random.default_rng(seed)
     buf = ReplayBuffer(obs_dim, act_dim, 1024, seed=seed)
-    buf.add(rng.standard_normal((n, obs_dim)), rng.uniform(-1, 1, (n, act_dim)), rng.standard_normal(n),
-            rng.standard_normal((n, obs_dim)), rng.integers(0, 2, n))
+    buf.add(
+        rng.standard_normal((n, obs_dim)),
+        rng.uniform(-1, 1, (n, act_dim)),
+        rng.standard_normal(n),
+        rng.standard_normal((n, obs_dim)),
+        rng.integers(0, 2, n),
+    )
     return buf
 
 
@@ -146,8 +162,13 @@ def test_buffer_ring_wraparound_and_sample_shapes() -> None:
     for i in range(3):
         buf.add([i, i], [i], i, [i + 1, i + 1], 0)
     assert len(buf) == 3 and buf.ptr == 3
-    buf.add(np.array([[3, 3], [4, 4], [5, 5], [6, 6]]), np.arange(3, 7)[:, None], np.arange(3, 7),
-            np.array([[4, 4], [5, 5], [6, 6], [7, 7]]), [0, 0, 0, 1])
+    buf.add(
+        np.array([[3, 3], [4, 4], [5, 5], [6, 6]]),
+        np.arange(3, 7)[:, None],
+        np.arange(3, 7),
+        np.array([[4, 4], [5, 5], [6, 6], [7, 7]]),
+        [0, 0, 0, 1],
+    )
     assert len(buf) == 5 and buf.ptr == 2
     np.testing.assert_array_equal(buf.reward, [5, 6, 2, 3, 4])  # 0 and 1 overwritten
     np.testing.assert_array_equal(buf.obs[:, 0], [5, 6, 2, 3, 4])

@@ -18,8 +18,15 @@ AGENT = {"hidden": [32, 32], "batch_size": 32, "apg_batch": 8, "horizon": 3, "lr
 
 
 def _dagger_run(tmp_path):
-    cfg = TrainConfig(algo="dagger", episodes=3, eval_every=0, eval_episodes=1, save_buffer=True, env=ENV,
-                      agent={k: v for k, v in AGENT.items() if k in ("hidden", "batch_size", "lr_decay_updates")})
+    cfg = TrainConfig(
+        algo="dagger",
+        episodes=3,
+        eval_every=0,
+        eval_episodes=1,
+        save_buffer=True,
+        env=ENV,
+        agent={k: v for k, v in AGENT.items() if k in ("hidden", "batch_size", "lr_decay_updates")},
+    )
     return train(cfg, tmp_path / "dagger", progress=False)
 
 
@@ -29,9 +36,16 @@ def test_gradient_phase_ascends_the_window_return(tmp_path):
     run = _dagger_run(tmp_path)
     cfg = SwarmConfig(**ENV)
     model = FormationRewardModel(cfg, seed=1)
-    agent = APG(5 * 4 + 6, 11 * 4, EndfireDemonstrator(cfg).act_on_states, model,
-                APGConfig(hidden=(32, 32), batch_size=24, apg_batch=24, horizon=3, apg_lr=1e-6, bc_weight=0.0,
-                          imitation_episodes=0), seed=0)
+    agent = APG(
+        5 * 4 + 6,
+        11 * 4,
+        EndfireDemonstrator(cfg).act_on_states,
+        model,
+        APGConfig(
+            hidden=(32, 32), batch_size=24, apg_batch=24, horizon=3, apg_lr=1e-6, bc_weight=0.0, imitation_episodes=0
+        ),
+        seed=0,
+    )
     from train.loop import load_agent_checkpoint
 
     load_agent_checkpoint(agent, run / "checkpoint.pt", 4)
@@ -54,8 +68,15 @@ def test_gradient_phase_ascends_the_window_return(tmp_path):
 
 def test_apg_fine_tunes_a_dagger_run(tmp_path):
     run = _dagger_run(tmp_path)
-    cfg = TrainConfig(algo="apg", episodes=2, eval_every=0, eval_episodes=1, env=ENV, init_from=str(run),
-                      agent={**AGENT, "imitation_episodes": 0, "apg_updates_per_step": 0.5})
+    cfg = TrainConfig(
+        algo="apg",
+        episodes=2,
+        eval_every=0,
+        eval_episodes=1,
+        env=ENV,
+        init_from=str(run),
+        agent={**AGENT, "imitation_episodes": 0, "apg_updates_per_step": 0.5},
+    )
     out = train(cfg, tmp_path / "apg", progress=False)
     _, agent, _ = load_trained(out)
     assert agent.episodes == 3 + 2  # the DAgger run's counter, carried over: its checkpoint was loaded

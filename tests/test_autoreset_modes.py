@@ -41,8 +41,9 @@ def test_every_autoreset_mode_matches_gymnasiums_sync_vector_env(mode):
             np.testing.assert_array_equal(r1[4]["_final_obs"], done)
             for i in np.flatnonzero(done):
                 np.testing.assert_array_equal(r1[4]["final_obs"][i], r2[4]["final_obs"][i])
-            np.testing.assert_allclose(r1[4]["final_info"]["secrecy_rate"][done],
-                                       r2[4]["final_info"]["secrecy_rate"][done], rtol=1e-12)
+            np.testing.assert_allclose(
+                r1[4]["final_info"]["secrecy_rate"][done], r2[4]["final_info"]["secrecy_rate"][done], rtol=1e-12
+            )
 
 
 def test_disabled_mode_refuses_to_step_an_ended_env_and_bad_masks():

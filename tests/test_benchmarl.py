@@ -5,11 +5,11 @@ import pytest
 
 pytest.importorskip("benchmarl")
 import torch  # noqa: E402
-from torchrl.envs import SerialEnv, check_env_specs  # noqa: E402
-
 from benchmarl.algorithms import MappoConfig  # noqa: E402
 from benchmarl.experiment import Experiment, ExperimentConfig  # noqa: E402
 from benchmarl.models.mlp import MlpConfig  # noqa: E402
+from torchrl.envs import SerialEnv, check_env_specs  # noqa: E402
+
 from swarm_env.clients.benchmarl import SwarmCBTask  # noqa: E402
 
 
@@ -55,7 +55,13 @@ def test_two_iteration_mappo_experiment_runs(tmp_path):
     config.save_folder = str(tmp_path)
     model = MlpConfig.get_from_yaml()
     model.num_cells = [16]
-    experiment = Experiment(task=task, algorithm_config=MappoConfig.get_from_yaml(), model_config=model,
-                            critic_model_config=model, seed=0, config=config)
+    experiment = Experiment(
+        task=task,
+        algorithm_config=MappoConfig.get_from_yaml(),
+        model_config=model,
+        critic_model_config=model,
+        seed=0,
+        config=config,
+    )
     experiment.run()
     assert experiment.n_iters_performed == 2 and experiment.total_frames == 80

@@ -10,9 +10,13 @@ import torch
 from swarm_env import FlatSwarmEnv, SwarmConfig
 from swarm_env import physics as P
 from swarm_env.controllers.causal import CausalController, min_power_speed, path_min_distances
-from swarm_env.evaluation import evaluate_causal
 from swarm_env.controllers.formations import (
-    endfire_offsets, line_array_factor, line_design, line_factors, symmetric_factor)
+    line_array_factor,
+    line_design,
+    line_factors,
+    symmetric_factor,
+)
+from swarm_env.evaluation import evaluate_causal
 from swarm_env.simulator import SwarmSimulator
 from swarm_env.slot import velocity_move
 from train.evaluate import EVAL_SEED_BASE
@@ -28,8 +32,10 @@ def level_power(v, cfg):
 
 
 # ----------------------------------------------------------------------------- formations
-@pytest.mark.parametrize("k, factors", [(1, ()), (2, (2,)), (4, (2, 2)), (6, (3, 2)), (7, (7,)), (12, (3, 2, 2)),
-                                        (16, (2, 2, 2, 2)), (45, (5, 3, 3))])
+@pytest.mark.parametrize(
+    "k, factors",
+    [(1, ()), (2, (2,)), (4, (2, 2)), (6, (3, 2)), (7, (7,)), (12, (3, 2, 2)), (16, (2, 2, 2, 2)), (45, (5, 3, 3))],
+)
 def test_line_factors(k, factors):
     assert line_factors(k) == factors
     assert math.prod(factors) == k
@@ -72,7 +78,7 @@ def test_zero_order_at_the_eavesdropper(k):
     expected = {2: {1}, 3: {1}, 4: {2}, 5: {2}, 6: {2}, 7: {2, 3}, 8: {3}, 10: {3}, 12: {3}, 16: {4}}[k]
     assert d.order in expected
     af = [abs(np.exp(1j * alpha * (1 - eta) * d.positions).sum()) for eta in (2e-3, 1e-3)]
-    assert af[0] / af[1] == pytest.approx(2.0 ** d.order, rel=0.05)
+    assert af[0] / af[1] == pytest.approx(2.0**d.order, rel=0.05)
 
 
 def test_symmetric_factor_is_a_double_zero_with_the_gaps_asked():
@@ -135,7 +141,10 @@ def test_endfire_formation_nulls_the_eavesdropper_and_her_5_m_neighbourhood(k, m
             assert af5[i] / af25[i] == pytest.approx(2.0 ** (4 * p), rel=0.3)
         broadside = np.cross(u, [0.0, 0.0, 1.0])
         side = centre + design.positions[:, None] * broadside / np.linalg.norm(broadside)
-        assert np.abs(P.array_factor(side, np.ones(k), bs - centre, eve + 5 * step - centre, cfg)).max() ** 2 / k**2 > 1e3 * margin
+        assert (
+            np.abs(P.array_factor(side, np.ones(k), bs - centre, eve + 5 * step - centre, cfg)).max() ** 2 / k**2
+            > 1e3 * margin
+        )
         checked += 1
     assert checked >= 30
 
@@ -173,8 +182,9 @@ def test_eavesdropper_estimate_and_draws_follow_the_observed_motion():
     assert np.allclose(draws[:, 2], 0.0)
     # The Gauss-Markov step: speed 0.1 s + 0.9 * 5 + N(0, 0.99), heading 0.1 h + 0.9 h + N(0, 0.99).
     assert np.mean(np.linalg.norm(moves, axis=-1)) == pytest.approx(5.0, abs=0.1)
-    mean_dir = math.atan2(np.mean(np.sin(np.arctan2(moves[:, 1], moves[:, 0]))),
-                          np.mean(np.cos(np.arctan2(moves[:, 1], moves[:, 0]))))
+    mean_dir = math.atan2(
+        np.mean(np.sin(np.arctan2(moves[:, 1], moves[:, 0]))), np.mean(np.cos(np.arctan2(moves[:, 1], moves[:, 0])))
+    )
     assert mean_dir == pytest.approx(heading, abs=0.05)
 
 
@@ -186,8 +196,10 @@ def flown():
     torch.set_num_threads(1)
     out = {}
     with pytest.MonkeyPatch.context() as mp:
+
         def oracle(*_args, **_kwargs):
             raise AssertionError("the causal controller read the eavesdropper's next position")
+
         mp.setattr(SwarmSimulator, "next_eve_positions", oracle)
         mp.setattr(FlatSwarmEnv, "next_eve_position", oracle)
         for k in (4, 8, 16):
@@ -293,4 +305,3 @@ def test_bad_input_raises():
         ctl.act(pos, np.array([0.0, np.inf, 0.0]))
     with pytest.raises(ValueError, match="episodes"):
         evaluate_causal(CFG8, -1)
-

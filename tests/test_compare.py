@@ -9,8 +9,14 @@ import pytest
 from train.compare import add_compare_parser, build_specs, compare
 from train.config import ConfigError
 
-TINY_SETS = ["env.episode_length=10", "agent.learning_starts=20", "agent.batch_size=16",
-             "eval_every=2", "eval_episodes=1", "checkpoint_every=1"]
+TINY_SETS = [
+    "env.episode_length=10",
+    "agent.learning_starts=20",
+    "agent.batch_size=16",
+    "eval_every=2",
+    "eval_episodes=1",
+    "checkpoint_every=1",
+]
 
 
 def parser():
@@ -25,8 +31,24 @@ def file_mtimes(folder):
 
 def test_compare_two_settings_then_skip_the_finished_runs(tmp_path, capsys):
     out = tmp_path / "cmp"
-    argv = ["compare", "--settings", "flat,ctde", "--algos", "td3", "--seeds", "0", "--uavs", "2",
-            "--episodes", "3", "--jobs", "2", "--out", str(out), "--no-progress"]
+    argv = [
+        "compare",
+        "--settings",
+        "flat,ctde",
+        "--algos",
+        "td3",
+        "--seeds",
+        "0",
+        "--uavs",
+        "2",
+        "--episodes",
+        "3",
+        "--jobs",
+        "2",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     for item in TINY_SETS:
         argv += ["--set", item]
     args = parser().parse_args(argv)
@@ -55,7 +77,8 @@ def test_compare_two_settings_then_skip_the_finished_runs(tmp_path, capsys):
     for r in rows:
         assert float(r["causal_secrecy"]) > 0
         assert float(r["fraction_of_causal"]) == pytest.approx(
-            float(r["secrecy_rate_mean"]) / float(r["causal_secrecy"]), rel=1e-4)
+            float(r["secrecy_rate_mean"]) / float(r["causal_secrecy"]), rel=1e-4
+        )
     assert len(list(out.glob("causal-*.json"))) == 1 and "of causal ceiling" in md
 
     before = file_mtimes(out / "runs")
@@ -69,30 +92,37 @@ def test_compare_two_settings_then_skip_the_finished_runs(tmp_path, capsys):
 
 
 def test_compare_function_with_a_base_mapping(tmp_path):
-    base = {"env": {"episode_length": 10}, "agent": {"learning_starts": 20, "batch_size": 16},
-            "eval_every": 0, "eval_episodes": 1}
+    base = {
+        "env": {"episode_length": 10},
+        "agent": {"learning_starts": 20, "batch_size": 16},
+        "eval_every": 0,
+        "eval_episodes": 1,
+    }
     report = compare(["flat"], ["td3"], [0, 1], uavs=2, episodes=2, out=tmp_path, jobs=2, base=base)
     assert [g["finished"] for g in report["groups"]] == [2]
     assert all(r["final_episode"] == 2 for r in report["runs"])  # eval_every=0: only the final evaluation
     assert report["total_train_wall_time_s"] == pytest.approx(sum(r["wall_time_s"] for r in report["runs"]))
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--settings", "flat,hierarchical"], "hierarchical"),
-    (["--algos", "td3,dqn"], "dqn"),
-    (["--algos", ""], "algos"),
-    (["--seeds", "0,,1"], "seeds"),
-    (["--seeds", "0,x"], "seeds"),
-    (["--seeds", "0,-1"], "seed"),
-    (["--seeds", "1,1"], "repeats"),
-    (["--uavs", "0"], "uavs"),
-    (["--episodes", "-5"], "episodes"),
-    (["--jobs", "0"], "jobs"),
-    (["--set", "seed=3"], "--seeds"),
-    (["--set", "env.no_such_field=1"], "no_such_field"),
-    (["--set", "agent.batch_size=big"], "batch_size"),
-    (["--ray-address", "127.0.0.1:6379"], "--backend ray"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--settings", "flat,hierarchical"], "hierarchical"),
+        (["--algos", "td3,dqn"], "dqn"),
+        (["--algos", ""], "algos"),
+        (["--seeds", "0,,1"], "seeds"),
+        (["--seeds", "0,x"], "seeds"),
+        (["--seeds", "0,-1"], "seed"),
+        (["--seeds", "1,1"], "repeats"),
+        (["--uavs", "0"], "uavs"),
+        (["--episodes", "-5"], "episodes"),
+        (["--jobs", "0"], "jobs"),
+        (["--set", "seed=3"], "--seeds"),
+        (["--set", "env.no_such_field=1"], "no_such_field"),
+        (["--set", "agent.batch_size=big"], "batch_size"),
+        (["--ray-address", "127.0.0.1:6379"], "--backend ray"),
+    ],
+)
 def test_bad_input_is_a_one_line_config_error(tmp_path, argv, message):
     args = parser().parse_args(["compare", "--settings", "flat", "--out", str(tmp_path)] + argv)
     with pytest.raises(ConfigError, match=message) as info:
@@ -102,8 +132,16 @@ def test_bad_input_is_a_one_line_config_error(tmp_path, argv, message):
 
 
 def test_specs_name_their_folders_and_apply_overrides_per_algorithm(tmp_path):
-    specs = build_specs(["flat"], ["gdmtd3", "td3"], [0, 2], uavs=3, episodes=7, out=tmp_path,
-                        base={"agent": {"learning_starts": 50}}, overrides=["agent.batch_size=8"])
+    specs = build_specs(
+        ["flat"],
+        ["gdmtd3", "td3"],
+        [0, 2],
+        uavs=3,
+        episodes=7,
+        out=tmp_path,
+        base={"agent": {"learning_starts": 50}},
+        overrides=["agent.batch_size=8"],
+    )
     assert [s.name for s in specs] == ["flat-gdmtd3-s0", "flat-gdmtd3-s2", "flat-td3-s0", "flat-td3-s2"]
     assert specs[3].run_dir == str(tmp_path / "runs" / "flat-td3-s2")
     assert all(s.config["agent"] == {"learning_starts": 50, "batch_size": 8} for s in specs)

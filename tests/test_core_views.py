@@ -123,5 +123,11 @@ def test_obs_and_state_dims_take_the_config():
     for cfg in (SwarmConfig(num_uavs=3), SwarmConfig(num_uavs=5, observation="phase", num_eavesdroppers=2)):
         sim = SwarmSimulator(cfg, 1)
         sim.reset(0, 1)
-        assert obs_dim(cfg) == obs_dim(cfg.num_uavs, cfg.observation, cfg.num_eavesdroppers) == sim.observations().shape[-1]
-        assert state_dim(cfg) == state_dim(cfg.num_uavs, cfg.observation, cfg.num_eavesdroppers) == sim.states().shape[-1]
+        assert (
+            obs_dim(cfg)
+            == obs_dim(cfg.num_uavs, cfg.observation, cfg.num_eavesdroppers)
+            == sim.observations().shape[-1]
+        )
+        assert (
+            state_dim(cfg) == state_dim(cfg.num_uavs, cfg.observation, cfg.num_eavesdroppers) == sim.states().shape[-1]
+        )

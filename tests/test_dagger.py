@@ -48,8 +48,9 @@ def test_demonstrator_holds_a_line_with_a_null_at_the_observed_eavesdropper(patt
     assert gain.gain_eve < 1e-6 * gain.gain_bs  # a deep null at where she was seen
     # and a robust one: her largest Gauss-Markov step (8 m) in any direction keeps it 40 dB below the beam
     ring = np.stack([np.cos(np.linspace(0, 2 * np.pi, 16)), np.sin(np.linspace(0, 2 * np.pi, 16)), np.zeros(16)], -1)
-    moved = physics.secrecy_metrics(np.broadcast_to(held, (16, 8, 3)), np.broadcast_to(weights, (16, 8)),
-                                    eve + 8.0 * ring, CFG)
+    moved = physics.secrecy_metrics(
+        np.broadcast_to(held, (16, 8, 3)), np.broadcast_to(weights, (16, 8)), eve + 8.0 * ring, CFG
+    )
     assert np.all(moved.gain_eve < 1e-4 * moved.gain_bs)
 
 
@@ -61,7 +62,7 @@ def test_thue_morse_pattern_is_the_product_of_two_element_arrays():
     phases = np.pi * demo.phases - np.pi * demo.phases[0]
     for theta in (0.0, 0.01, 0.3, 2.0):
         af = np.sum(np.exp(1j * (phases + theta * k)))
-        product = np.prod([1 - np.exp(1j * (2 ** i) * theta) for i in range(3)])
+        product = np.prod([1 - np.exp(1j * (2**i) * theta) for i in range(3)])
         assert abs(abs(af) - abs(product)) < 1e-9
     assert abs(np.sum(np.exp(1j * (phases + 0.01 * k)))) < 1e-5  # third order: ~0.01^3
     with pytest.raises(ValueError, match="power of 2"):
@@ -83,8 +84,13 @@ def test_dagger_aggregates_expert_labels_and_learns_to_imitate():
     cfg = CFG.replace(num_uavs=4, episode_length=25)
     demo = EndfireDemonstrator(cfg)
     env = FlatSwarmEnv(cfg)
-    agent = DAgger(env.observation_space.shape[0], env.action_space.shape[0], demo.act_on_states,
-                   DAggerConfig(hidden=(128, 128), batch_size=128, updates_per_step=8, lr_decay_updates=2000), seed=0)
+    agent = DAgger(
+        env.observation_space.shape[0],
+        env.action_space.shape[0],
+        demo.act_on_states,
+        DAggerConfig(hidden=(128, 128), batch_size=128, updates_per_step=8, lr_decay_updates=2000),
+        seed=0,
+    )
     before = None
     for episode in range(12):
         obs, _ = env.reset(seed=SEEDS + 10 + episode)
@@ -109,16 +115,28 @@ def test_dagger_checkpoint_round_trip_and_config_errors():
     env = SwarmArrayEnv(cfg)
     agent = make_agent("dagger", env.obs_dim, env.act_dim, seed=1, overrides={"hidden": [32]}, expert=lambda o: o)
     assert isinstance(agent, DAgger)
-    multi = DAgger(env.obs_dim, env.act_dim, demo.act_on_observations, DAggerConfig(hidden=(32,), batch_size=8),
-                   seed=2, num_agents=3)
+    multi = DAgger(
+        env.obs_dim,
+        env.act_dim,
+        demo.act_on_observations,
+        DAggerConfig(hidden=(32,), batch_size=8),
+        seed=2,
+        num_agents=3,
+    )
     obs, _ = env.reset(seed=SEEDS)
     for _ in range(cfg.episode_length):
         action = multi.act(obs, explore=True)
         nxt, r, term, trunc, _ = env.step(action)
         multi.observe(obs, action, r, nxt, term, trunc)
         obs = nxt
-    clone = DAgger(env.obs_dim, env.act_dim, demo.act_on_observations, DAggerConfig(hidden=(32,), batch_size=8),
-                   seed=3, num_agents=3)
+    clone = DAgger(
+        env.obs_dim,
+        env.act_dim,
+        demo.act_on_observations,
+        DAggerConfig(hidden=(32,), batch_size=8),
+        seed=3,
+        num_agents=3,
+    )
     clone.load_state_dict(multi.state_dict(include_buffer=True))
     np.testing.assert_array_equal(clone.act(obs, explore=False), multi.act(obs, explore=False))
     assert clone.size == multi.size
@@ -129,8 +147,10 @@ def test_dagger_checkpoint_round_trip_and_config_errors():
     with pytest.raises(ConfigError, match="formation"):
         TrainConfig(algo="dagger", episodes=1)
     formation = {"action_mode": "formation"}
-    assert TrainConfig(algo="dagger", env=formation, demonstrator={"pattern": "binomial"}).make_demonstrator().pattern \
+    assert (
+        TrainConfig(algo="dagger", env=formation, demonstrator={"pattern": "binomial"}).make_demonstrator().pattern
         == "binomial"
+    )
     with pytest.raises(ConfigError, match="pattern"):
         TrainConfig(algo="dagger", env=formation, demonstrator={"pattern": "ring"})
     with pytest.raises(ConfigError, match="foo"):

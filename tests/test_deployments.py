@@ -3,9 +3,9 @@ import math
 import numpy as np
 import pytest
 
-from swarm_env.controllers.deployments import DeploymentPolicy, formation_offsets
 from swarm_env import FlatSwarmEnv, SwarmConfig
 from swarm_env import physics as P
+from swarm_env.controllers.deployments import DeploymentPolicy, formation_offsets
 
 CFG = SwarmConfig(action_mode="position", episode_length=5)
 LOW, HIGH = CFG.uav_bounds

@@ -119,9 +119,10 @@ def test_difference_reward_of_a_silent_uav_is_its_own_terms():
     pos, w, eve = base.joint_state()
     w_minus = w.copy()
     w_minus[1] = 0.0
-    delta = P.secrecy_metrics(pos, w, eve, base.config).secrecy_rate - P.secrecy_metrics(
-        pos, w_minus, eve, base.config
-    ).secrecy_rate
+    delta = (
+        P.secrecy_metrics(pos, w, eve, base.config).secrecy_rate
+        - P.secrecy_metrics(pos, w_minus, eve, base.config).secrecy_rate
+    )
     own1 = -infos["uav_1"]["uav_energy_j"] / base.config.energy_scale - infos["uav_1"]["uav_penalty"]
     assert rewards["uav_1"] == pytest.approx(float(delta) + own1)
 
@@ -213,7 +214,7 @@ def test_flat_env_matches_the_parallel_env():
     for _ in range(8):
         action = rng.uniform(-1, 1, 12).astype(np.float32)
         s, r, term, trunc, info = flat.step(action)
-        _, rewards, _, truncs, infos = par.step({f"uav_{k}": action[4 * k: 4 * k + 4] for k in range(3)})
+        _, rewards, _, truncs, infos = par.step({f"uav_{k}": action[4 * k : 4 * k + 4] for k in range(3)})
         assert r == rewards["uav_0"] and trunc == truncs["uav_0"] and not term
         np.testing.assert_array_equal(s, par.state())
         assert info["secrecy_rate"] == infos["uav_0"]["secrecy_rate"]

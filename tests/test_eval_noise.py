@@ -46,8 +46,17 @@ def test_eval_every_does_not_change_the_training_run(tmp_path, setting):
     every evaluation would shift the training noise, so the two runs would part ways."""
     runs = []
     for eval_every in (1, 3):
-        cfg = TrainConfig(algo="gdmtd3", setting=setting, episodes=4, seed=0, eval_every=eval_every, eval_episodes=2,
-                          checkpoint_every=1000, env=ENV, agent={"learning_starts": 15, "batch_size": 8})
+        cfg = TrainConfig(
+            algo="gdmtd3",
+            setting=setting,
+            episodes=4,
+            seed=0,
+            eval_every=eval_every,
+            eval_episodes=2,
+            checkpoint_every=1000,
+            env=ENV,
+            agent={"learning_starts": 15, "batch_size": 8},
+        )
         runs.append(train(cfg, tmp_path / f"every{eval_every}", progress=False))
     with open(runs[0] / "eval.csv") as a, open(runs[1] / "eval.csv") as b:
         assert len(a.readlines()) == 1 + 4 and len(b.readlines()) == 1 + 2  # they did evaluate differently often
@@ -61,11 +70,21 @@ def test_eval_every_does_not_change_the_training_run(tmp_path, setting):
 def test_an_evaluation_depends_only_on_the_parameters(tmp_path):
     """The loop restarts the evaluation stream before each evaluation: the final evaluation of a run
     equals a fresh evaluation of its checkpoint, however many evaluations came before."""
+
     def final_eval(eval_every):
-        cfg = TrainConfig(algo="gdmtd3", episodes=3, seed=1, eval_every=eval_every, eval_episodes=2,
-                          checkpoint_every=1000, env=ENV, agent={"learning_starts": 15, "batch_size": 8})
+        cfg = TrainConfig(
+            algo="gdmtd3",
+            episodes=3,
+            seed=1,
+            eval_every=eval_every,
+            eval_episodes=2,
+            checkpoint_every=1000,
+            env=ENV,
+            agent={"learning_starts": 15, "batch_size": 8},
+        )
         with open(train(cfg, tmp_path / f"e{eval_every}", progress=False) / "eval.csv", newline="") as fh:
             return list(csv.DictReader(fh))[-1]
+
     last = final_eval(1)
     assert last == final_eval(0)
     env, agent, _ = load_trained(tmp_path / "e1")  # what `swarmcb eval` does
@@ -79,11 +98,15 @@ def _learners():
     rng = np.random.default_rng(0)
     flat_obs = rng.uniform(-1, 1, (3, 11)).astype(np.float32)
     multi_obs = (rng.uniform(-1, 1, (3, 8)).astype(np.float32), rng.uniform(-1, 1, (3, 2, 14)).astype(np.float32))
-    out = [(algo, make_agent(algo, 11, 8, seed=2, overrides={"learning_starts": 0}), flat_obs)
-           for algo in ("gdmtd3", "td3", "sac")]
+    out = [
+        (algo, make_agent(algo, 11, 8, seed=2, overrides={"learning_starts": 0}), flat_obs)
+        for algo in ("gdmtd3", "td3", "sac")
+    ]
     out.append(("ppo", make_agent("ppo", 11, 8, seed=2), flat_obs))
-    out += [(setting, make_multi_agent(setting, "gdmtd3", 2, 14, 8, 4, seed=2, overrides={"learning_starts": 0}),
-             multi_obs) for setting in ("ctde", "independent")]
+    out += [
+        (setting, make_multi_agent(setting, "gdmtd3", 2, 14, 8, 4, seed=2, overrides={"learning_starts": 0}), multi_obs)
+        for setting in ("ctde", "independent")
+    ]
     return out
 
 

@@ -10,13 +10,20 @@ import numpy as np
 import pytest
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-RESULT = re.compile(r"^evaluated secrecy rate: (-?\d+\.\d{3}) bps/Hz per slot over (\d+) episodes \(seeds (\d+)\.\.\d+\); "
-                    r"on the same episodes all-zero actions \(hover\) (\d+\.\d{3}), uniformly random actions (\d+\.\d{3})$")
+RESULT = re.compile(
+    r"^evaluated secrecy rate: (-?\d+\.\d{3}) bps/Hz per slot over (\d+) episodes \(seeds (\d+)\.\.\d+\); "
+    r"on the same episodes all-zero actions \(hover\) (\d+\.\d{3}), uniformly random actions (\d+\.\d{3})$"
+)
 
 
 def run_example(script: str, *argv: str) -> float:
-    out = subprocess.run([sys.executable, str(EXAMPLES / script), *argv, "--seed", "1", "--eval-episodes", "1"],
-                         capture_output=True, text=True, timeout=180, cwd=EXAMPLES.parent)
+    out = subprocess.run(
+        [sys.executable, str(EXAMPLES / script), *argv, "--seed", "1", "--eval-episodes", "1"],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        cwd=EXAMPLES.parent,
+    )
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
     last = out.stdout.strip().splitlines()[-1]
     match = RESULT.match(last)
@@ -40,8 +47,17 @@ def run_example(script: str, *argv: str) -> float:
 
 def test_torchrl_mappo():
     pytest.importorskip("torchrl")
-    run_example("torchrl_mappo.py", "--total-frames", "400", "--frames-per-batch", "200", "--minibatch-size", "100",
-                "--epochs", "1")
+    run_example(
+        "torchrl_mappo.py",
+        "--total-frames",
+        "400",
+        "--frames-per-batch",
+        "200",
+        "--minibatch-size",
+        "100",
+        "--epochs",
+        "1",
+    )
 
 
 def test_sb3_ppo_flat():

@@ -10,9 +10,20 @@ from train.config import ConfigError
 from train.experiments import EXPERIMENTS, PAPER, QUICK, add_experiment_parser, prepare_experiment
 
 # Shrinks every run: 3 episodes of 5 slots, updates after 5 transitions, one seed.
-TINY = ["episodes=3", "env.episode_length=5", "eval_every=1", "eval_episodes=2", "checkpoint_every=1",
-        "agent.learning_starts=5", "agent.batch_size=8", "experiment.seeds=[0]",
-        "experiment.optimizer_episodes=1", "optimizer.candidates=8", "optimizer.restarts=2", "optimizer.iterations=3"]
+TINY = [
+    "episodes=3",
+    "env.episode_length=5",
+    "eval_every=1",
+    "eval_episodes=2",
+    "checkpoint_every=1",
+    "agent.learning_starts=5",
+    "agent.batch_size=8",
+    "experiment.seeds=[0]",
+    "experiment.optimizer_episodes=1",
+    "optimizer.candidates=8",
+    "optimizer.restarts=2",
+    "optimizer.iterations=3",
+]
 # Per experiment: K=2 unless it sets K itself, and short lists of the compared values.
 EXTRA = {
     "deployments": ["env.num_uavs=2"],
@@ -66,16 +77,30 @@ def test_experiment_end_to_end_on_a_tiny_budget(name, tmp_path, capsys):
     assert all(r["status"] == "done" and r["final_episode"] == 3 for r in report["runs"])  # episodes=3 wins
     for f in ("summary.md", "results.csv", "runs.csv", "experiment.json"):
         assert (out / f).stat().st_size > 0
-    figures = ["deployments.png"] if name == "deployments" else \
-        ["curves_reward.png", "curves_secrecy_rate.png", "curves_energy_j.png", "final.png"]
+    figures = (
+        ["deployments.png"]
+        if name == "deployments"
+        else ["curves_reward.png", "curves_secrecy_rate.png", "curves_energy_j.png", "final.png"]
+    )
     for f in figures:
         assert (out / f).stat().st_size > 1000, f
     with open(out / "results.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     md = (out / "summary.md").read_text()
     if name == "deployments":
-        assert [r["policy"] for r in rows] == ["gdmtd3", "random", "laa", "paa", "caa", "endfire_binomial",
-                                               "line_opt", "grid_opt", "cube_opt", "causal", "optimizer"]
+        assert [r["policy"] for r in rows] == [
+            "gdmtd3",
+            "random",
+            "laa",
+            "paa",
+            "caa",
+            "endfire_binomial",
+            "line_opt",
+            "grid_opt",
+            "cube_opt",
+            "causal",
+            "optimizer",
+        ]
         assert float(rows[-1]["fraction_of_optimizer"]) == pytest.approx(1.0)
         assert all(r["fraction_of_optimizer"] != "" for r in rows)
         causal = {r["policy"]: float(r["fraction_of_causal"]) for r in rows}
@@ -93,7 +118,8 @@ def test_experiment_end_to_end_on_a_tiny_budget(name, tmp_path, capsys):
         assert "secrecy / optimiser" in md and "secrecy / causal" in md
         for r in rows:  # the causal ceiling of the group's own scenario and evaluation episodes
             assert float(r["fraction_of_causal"]) == pytest.approx(
-                float(r["secrecy_rate_mean"]) / float(r["causal_secrecy"]), rel=1e-4)
+                float(r["secrecy_rate_mean"]) / float(r["causal_secrecy"]), rel=1e-4
+            )
     for run in report["runs"]:
         saved = json.loads((out / "runs" / run["name"] / "config.json").read_text())
         assert saved["episodes"] == 3 and saved["env"]["episode_length"] == 5
@@ -103,8 +129,9 @@ def test_experiment_end_to_end_on_a_tiny_budget(name, tmp_path, capsys):
         else:
             assert "learning_starts" not in saved["agent"]  # agent.* keys go only where they exist
     if name == "steps":
-        assert {json.loads((out / "runs" / r / "config.json").read_text())["agent"]["denoising_steps"]
-                for r in RUNS[name]} == {1, 2}
+        assert {
+            json.loads((out / "runs" / r / "config.json").read_text())["agent"]["denoising_steps"] for r in RUNS[name]
+        } == {1, 2}
 
 
 def test_second_call_skips_the_finished_runs(tmp_path, capsys):
@@ -127,19 +154,22 @@ def test_unknown_name_is_a_config_error(tmp_path):
     assert not any(tmp_path.iterdir())  # nothing was started
 
 
-@pytest.mark.parametrize("name, preset, overrides, message", [
-    ("drl", "fast", [], "unknown preset 'fast'"),
-    ("schedules", "quick", ["agent.schedule=vp"], "would make every group"),
-    ("drl", "quick", ["algo=td3"], "would make every group"),
-    ("uavs", "quick", ["env.num_uavs=2"], "would make every group"),
-    ("drl", "quick", ["experiment.values=[td3,nope]"], "unknown algorithm"),
-    ("drl", "quick", ["agent.nonsense=1"], "unknown agent field"),
-    ("drl", "quick", ["optimizer.steps=5"], "optimizer.candidates"),
-    ("drl", "quick", ["experiment.optimizer_episodes=-1"], "integer >= 0"),
-    ("deployments", "quick", ["experiment.values=[1]"], "compares no values"),
-    ("steps", "quick", ["experiment.wat=1"], "unknown key"),
-    ("steps", "quick", ["experiment.values=[1,1]"], "no repeats"),
-])
+@pytest.mark.parametrize(
+    "name, preset, overrides, message",
+    [
+        ("drl", "fast", [], "unknown preset 'fast'"),
+        ("schedules", "quick", ["agent.schedule=vp"], "would make every group"),
+        ("drl", "quick", ["algo=td3"], "would make every group"),
+        ("uavs", "quick", ["env.num_uavs=2"], "would make every group"),
+        ("drl", "quick", ["experiment.values=[td3,nope]"], "unknown algorithm"),
+        ("drl", "quick", ["agent.nonsense=1"], "unknown agent field"),
+        ("drl", "quick", ["optimizer.steps=5"], "optimizer.candidates"),
+        ("drl", "quick", ["experiment.optimizer_episodes=-1"], "integer >= 0"),
+        ("deployments", "quick", ["experiment.values=[1]"], "compares no values"),
+        ("steps", "quick", ["experiment.wat=1"], "unknown key"),
+        ("steps", "quick", ["experiment.values=[1,1]"], "no repeats"),
+    ],
+)
 def test_bad_input_is_a_one_line_config_error(name, preset, overrides, message):
     with pytest.raises(ConfigError, match=message) as info:
         prepare_experiment(name, preset, overrides=overrides)

@@ -7,10 +7,26 @@ import torch
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
-from swarm_env import FlatSwarmEnv, SharedRewardWrapper, SwarmArrayEnv, SwarmConfig, parallel_env, swarmcb_v0
-from swarm_env import torch_physics
-from swarm_env.slot import (FINE_OFFSET_M, FORMATION_ACTION_DIM, action_dim, formation_actions, formation_move, formation_targets,
-                            offset_range, phase_gradient, slot_outcome)
+from swarm_env import (
+    FlatSwarmEnv,
+    SharedRewardWrapper,
+    SwarmArrayEnv,
+    SwarmConfig,
+    parallel_env,
+    swarmcb_v0,
+    torch_physics,
+)
+from swarm_env.slot import (
+    FINE_OFFSET_M,
+    FORMATION_ACTION_DIM,
+    action_dim,
+    formation_actions,
+    formation_move,
+    formation_targets,
+    offset_range,
+    phase_gradient,
+    slot_outcome,
+)
 from swarm_env.vector import SwarmArrayVectorEnv, SwarmVectorEnv
 
 CFG = SwarmConfig(num_uavs=8, action_mode="formation", episode_length=20)

@@ -24,8 +24,16 @@ def random_strategy():
 
 @pytest.mark.parametrize("algo", ["td3", "gdmtd3"])
 def test_trained_agent_beats_the_random_strategy(tmp_path, algo, random_strategy):
-    cfg = TrainConfig(algo=algo, episodes=80, seed=0, eval_every=0, eval_episodes=1, checkpoint_every=1000,
-                      env=ENV, agent={"learning_starts": 200, "batch_size": 64})
+    cfg = TrainConfig(
+        algo=algo,
+        episodes=80,
+        seed=0,
+        eval_every=0,
+        eval_episodes=1,
+        checkpoint_every=1000,
+        env=ENV,
+        agent={"learning_starts": 200, "batch_size": 64},
+    )
     train(cfg, tmp_path / algo, progress=False)
     env = FlatSwarmEnv(cfg.swarm_config())
     agent = build_agent(cfg, env)

@@ -9,9 +9,15 @@ from train.main_job import CAUSAL, DEMONSTRATOR, ORACLE, PAPER, RECIPE, run_main
 
 
 def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
-    kwargs = dict(episodes=2, recipe_episodes=2, eval_episodes=2, progress=False,
-                  optimizer_episodes=1, optimizer_args=dict(candidates=16, restarts=2, iterations=2),
-                  weight_iterations=5)
+    kwargs = dict(
+        episodes=2,
+        recipe_episodes=2,
+        eval_episodes=2,
+        progress=False,
+        optimizer_episodes=1,
+        optimizer_args=dict(candidates=16, restarts=2, iterations=2),
+        weight_iterations=5,
+    )
     out = run_main_job(tmp_path, **kwargs)
     for name in ("results.md", "results.csv", "results.json", "curves.png", "comparison.png"):
         assert (out / name).stat().st_size > 0, name
@@ -19,9 +25,21 @@ def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
         rows = list(csv.DictReader(fh))
     secrecy = {r["policy"]: float(r["mean"]) for r in rows if r["metric"] == "secrecy_rate"}
     fraction = {r["policy"]: float(r["mean"]) for r in rows if r["metric"] == "fraction_of_causal"}
-    assert set(secrecy) == {PAPER, RECIPE, "random", "LAA", "PAA", "CAA", "end-fire binomial line",
-                            "line + optimal weights", "grid + optimal weights", "cube + optimal weights", CAUSAL,
-                            ORACLE, DEMONSTRATOR.format(pattern="thue-morse")}
+    assert set(secrecy) == {
+        PAPER,
+        RECIPE,
+        "random",
+        "LAA",
+        "PAA",
+        "CAA",
+        "end-fire binomial line",
+        "line + optimal weights",
+        "grid + optimal weights",
+        "cube + optimal weights",
+        CAUSAL,
+        ORACLE,
+        DEMONSTRATOR.format(pattern="thue-morse"),
+    }
     # The causal controller tops everything but the oracle (measured: 8.8 bps/Hz vs at most ~7 for the rest).
     assert fraction[CAUSAL] == 1.0
     assert all(v < 1.0 for k, v in fraction.items() if k not in (CAUSAL, ORACLE))

@@ -15,8 +15,18 @@ SMALL = {"learning_starts": 8, "batch_size": 8}
 
 def make(setting, algo, k, share=True, per_agent_reward=False):
     env = SwarmArrayEnv(SwarmConfig(num_uavs=k, episode_length=12), "difference" if per_agent_reward else "shared")
-    agent = make_multi_agent(setting, algo, k, env.obs_dim, env.state_dim, env.act_dim, seed=0, overrides=SMALL,
-                             share=share, per_agent_reward=per_agent_reward)
+    agent = make_multi_agent(
+        setting,
+        algo,
+        k,
+        env.obs_dim,
+        env.state_dim,
+        env.act_dim,
+        seed=0,
+        overrides=SMALL,
+        share=share,
+        per_agent_reward=per_agent_reward,
+    )
     return env, agent
 
 
@@ -123,8 +133,17 @@ def test_multi_agent_training_beats_the_random_strategy(tmp_path, setting, algo,
     # Measured when written (K = 2, 80 episodes of 25 slots, seeds 0 / 1): secrecy rate per step
     # ctde/gdmtd3 0.277 / 0.315, independent/td3 0.359 / 0.278, random 0.124; reward per episode
     # ctde/gdmtd3 -18.2 / -22.5, independent/td3 -16.1 / -18.1, random -59.9.
-    cfg = TrainConfig(setting=setting, algo=algo, episodes=80, seed=0, eval_every=0, eval_episodes=1,
-                      checkpoint_every=1000, env=ENV, agent={"learning_starts": 200, "batch_size": 64})
+    cfg = TrainConfig(
+        setting=setting,
+        algo=algo,
+        episodes=80,
+        seed=0,
+        eval_every=0,
+        eval_episodes=1,
+        checkpoint_every=1000,
+        env=ENV,
+        agent={"learning_starts": 200, "batch_size": 64},
+    )
     train(cfg, tmp_path / "run", progress=False)
     env = make_env(cfg, evaluation=True)
     agent = build_agent(cfg, env)

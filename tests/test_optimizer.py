@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from swarm_env.controllers.optimizer import PerStepOptimizer
-from swarm_env.torch_physics import flight_power, rates
 from swarm_env import SharedRewardWrapper, SwarmConfig, parallel_env
 from swarm_env import physics as P
+from swarm_env.controllers.optimizer import PerStepOptimizer
+from swarm_env.torch_physics import flight_power, rates
 
 CFG = SwarmConfig(num_uavs=4, episode_length=6)
 
@@ -71,8 +71,15 @@ def _optimizer_episode(opt, seed=3):
         new, weights, eve_now = env.unwrapped.joint_state()
         np.testing.assert_allclose(eve_now, eve)  # the oracle saw the slot's eavesdropper
         secrecy = float(P.secrecy_metrics(new, weights, eve_now, CFG).secrecy_rate)
-        rows.append((planned, rewards[env.possible_agents[0]], random_mean, secrecy,
-                     float(P.secrecy_rate_upper_bound(new, weights, CFG))))
+        rows.append(
+            (
+                planned,
+                rewards[env.possible_agents[0]],
+                random_mean,
+                secrecy,
+                float(P.secrecy_rate_upper_bound(new, weights, CFG)),
+            )
+        )
     return np.array(rows)
 
 
@@ -87,7 +94,7 @@ def test_optimizer_beats_random_actions_every_step_and_stays_under_the_bound():
     # caps the lift at 1 / (1 - (K - 1) / (c_p D_min)), since |sin x / x| <= 1 / x.
     assert np.all(secrecy <= bound + 0.01)
     lift = 1.0 / (1.0 - (CFG.num_uavs - 1) / (CFG.phase_constant * CFG.min_separation))
-    assert np.all(secrecy <= np.log2(1.0 + (2.0 ** bound - 1.0) * lift))
+    assert np.all(secrecy <= np.log2(1.0 + (2.0**bound - 1.0) * lift))
     # Null steering: equal weights with evenly spread phases cancel at the eavesdropper, so the
     # secrecy rate reaches the bound (measured: >= 99.9 % of it on every slot).
     assert np.all(secrecy >= 0.98 * bound)

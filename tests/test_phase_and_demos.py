@@ -44,14 +44,15 @@ def test_phase_features_are_the_array_factor_terms_and_her_last_step():
         obs, *_ = env.step(rng.uniform(-1, 1, 32).astype(np.float32))
     positions, weights, eve = env.joint_state()
     k = 8
-    cos_psi, sin_psi = obs[26:26 + k], obs[26 + k:26 + 2 * k]
-    af = obs[26 + 2 * k:28 + 2 * k]
+    cos_psi, sin_psi = obs[26 : 26 + k], obs[26 + k : 26 + 2 * k]
+    af = obs[26 + 2 * k : 28 + 2 * k]
     centre = positions.mean(axis=0)
     # physics.array_factor: steered at the BS, towards the eavesdropper (an independent formula).
     expected = P.array_factor(positions, weights, np.asarray(PHASE.bs_position) - centre, eve - centre, PHASE)
     np.testing.assert_allclose(af[0] + 1j * af[1], expected / weights.sum(), atol=1e-6)
-    np.testing.assert_allclose(np.sum(weights * (cos_psi + 1j * sin_psi)) / weights.sum(), expected / weights.sum(),
-                               atol=1e-6)
+    np.testing.assert_allclose(
+        np.sum(weights * (cos_psi + 1j * sin_psi)) / weights.sum(), expected / weights.sum(), atol=1e-6
+    )
     largest = PHASE.eve_mean_speed + 3 * PHASE.eve_speed_std
     np.testing.assert_allclose(obs[-2:], np.clip((eve - eve_before)[:2] / largest, -1, 1), atol=1e-6)
 
@@ -100,9 +101,16 @@ def test_demonstrations_are_the_envs_own_transitions_on_seeds_of_their_own():
 
 def test_bc_weight_zero_is_plain_td3_and_bc_fits_the_demonstrations():
     rng = np.random.default_rng(0)
-    batch = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in dict(
-        obs=rng.uniform(-1, 1, (64, 6)), action=rng.uniform(-1, 1, (64, 2)), reward=rng.normal(size=64),
-        next_obs=rng.uniform(-1, 1, (64, 6)), done=np.zeros(64)).items()}
+    batch = {
+        k: torch.as_tensor(v, dtype=torch.float32)
+        for k, v in dict(
+            obs=rng.uniform(-1, 1, (64, 6)),
+            action=rng.uniform(-1, 1, (64, 2)),
+            reward=rng.normal(size=64),
+            next_obs=rng.uniform(-1, 1, (64, 6)),
+            done=np.zeros(64),
+        ).items()
+    }
     demo = {"obs": batch["obs"], "action": torch.tanh(batch["obs"][:, :2] * 2.0)}
     plain, with_demo = (make_agent("td3", 6, 2, seed=3, overrides={"learning_starts": 0}).learner for _ in range(2))
     for _ in range(4):
@@ -119,8 +127,13 @@ def test_bc_weight_zero_is_plain_td3_and_bc_fits_the_demonstrations():
 def test_agent_keeps_demonstrations_apart_from_its_env_steps_and_in_checkpoints():
     agent = make_agent("td3", 6, 2, seed=0, overrides={"learning_starts": 5, "bc_weight": 1.0, "batch_size": 4})
     rng = np.random.default_rng(0)
-    agent.add_demonstrations(rng.uniform(-1, 1, (10, 6)), rng.uniform(-1, 1, (10, 2)), np.zeros(10),
-                             rng.uniform(-1, 1, (10, 6)), np.zeros(10))
+    agent.add_demonstrations(
+        rng.uniform(-1, 1, (10, 6)),
+        rng.uniform(-1, 1, (10, 2)),
+        np.zeros(10),
+        rng.uniform(-1, 1, (10, 6)),
+        np.zeros(10),
+    )
     assert len(agent.buffer) == 10 and agent.env_steps == 0 and agent.has_demonstrations
     info = agent.observe(rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 2), 0.0, rng.uniform(-1, 1, 6), False, False)
     assert agent.num_updates == 1 and "critic_loss" in info
@@ -138,9 +151,16 @@ def test_agent_keeps_demonstrations_apart_from_its_env_steps_and_in_checkpoints(
 
 
 def test_train_with_demonstrations_and_resume_does_not_add_them_twice(tmp_path):
-    cfg = TrainConfig(algo="td3", episodes=2, eval_every=0, eval_episodes=1, checkpoint_every=1, demonstrations=1,
-                      env={"num_uavs": 2, "episode_length": 5}, agent={"learning_starts": 4, "bc_weight": 1.0,
-                                                                        "batch_size": 4})
+    cfg = TrainConfig(
+        algo="td3",
+        episodes=2,
+        eval_every=0,
+        eval_episodes=1,
+        checkpoint_every=1,
+        demonstrations=1,
+        env={"num_uavs": 2, "episode_length": 5},
+        agent={"learning_starts": 4, "bc_weight": 1.0, "batch_size": 4},
+    )
     train(cfg, tmp_path / "run", progress=False)
     _, agent, _ = load_trained(tmp_path / "run")
     assert len(agent.demos) == 5
@@ -158,32 +178,60 @@ def test_multi_agent_learners_take_demonstrations_and_clone_them(setting, share,
     assert state.shape == (16, state_dim(2)) and agent_obs.shape == (16, 2, obs_dim(2))
     assert demos["action"].shape == (16, 2, 4)
     from agents.multi_agent import make_multi_agent
-    agent = make_multi_agent(setting, "td3", 2, obs_dim(2), state_dim(2), 4, seed=0, share=share,
-                             overrides={"learning_starts": 0, "batch_size": 16, "bc_weight": 20.0})
+
+    agent = make_multi_agent(
+        setting,
+        "td3",
+        2,
+        obs_dim(2),
+        state_dim(2),
+        4,
+        seed=0,
+        share=share,
+        overrides={"learning_starts": 0, "batch_size": 16, "bc_weight": 20.0},
+    )
     agent.add_demonstrations(demos["obs"], demos["action"], demos["reward"], demos["next_obs"], demos["terminated"])
     assert agent.has_demonstrations and agent.env_steps == 0
     losses = []
     for t in range(300):
         i = t % 16
-        info = agent.observe((state[i], agent_obs[i]), demos["action"][i], demos["reward"][i],
-                             (demos["next_obs"][0][i], demos["next_obs"][1][i]), False, False)
+        info = agent.observe(
+            (state[i], agent_obs[i]),
+            demos["action"][i],
+            demos["reward"][i],
+            (demos["next_obs"][0][i], demos["next_obs"][1][i]),
+            False,
+            False,
+        )
         if "bc_loss" in info:
             losses.append(info["bc_loss"])
     assert losses and losses[-1] < 0.5 * losses[0]
-    clone = make_multi_agent(setting, "td3", 2, obs_dim(2), state_dim(2), 4, seed=0, share=share,
-                             overrides={"learning_starts": 0, "batch_size": 16, "bc_weight": 20.0})
+    clone = make_multi_agent(
+        setting,
+        "td3",
+        2,
+        obs_dim(2),
+        state_dim(2),
+        4,
+        seed=0,
+        share=share,
+        overrides={"learning_starts": 0, "batch_size": 16, "bc_weight": 20.0},
+    )
     clone.load_state_dict(agent.state_dict())
     assert clone.has_demonstrations
     buffers = clone.buffers if setting == "independent" else [clone.buffer]
     assert all(len(b) > 0 for b in buffers)  # the resumed replay buffers start with the demonstrations
 
 
-@pytest.mark.parametrize("changes, message", [
-    ({"setting": "ctde", "algo": "td3", "reward": "difference"}, "reward='shared'"),
-    ({"env": {"action_mode": "position"}}, "action_mode='velocity'"),
-    ({"algo": "ppo"}, "off-policy"),
-    ({"demonstrations": -1}, "demonstrations must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"setting": "ctde", "algo": "td3", "reward": "difference"}, "reward='shared'"),
+        ({"env": {"action_mode": "position"}}, "action_mode='velocity'"),
+        ({"algo": "ppo"}, "off-policy"),
+        ({"demonstrations": -1}, "demonstrations must be >= 0"),
+    ],
+)
 def test_demonstration_config_errors_name_the_problem(changes, message):
     with pytest.raises(ConfigError, match=message):
         TrainConfig(**{"demonstrations": 2, **changes})

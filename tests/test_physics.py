@@ -103,13 +103,15 @@ def test_single_uav_rates_follow_eq_7_and_13():
     pos = np.array([[20.0, 20.0, 110.0]])
     eve = np.array([100.0, -30.0, 0.0])
     m = P.secrecy_metrics(pos, [0.5], eve, CFG)
+
     # Independent evaluation of eqs. (3)-(7) for one isotropic element.
     def gain(tx, rx):
         d = math.dist(tx, rx)
         xi = math.degrees(math.asin((tx[2] - rx[2]) / d))
         p = 1 / (1 + 9.61 * math.exp(-0.16 * (xi - 9.61)))
-        mu = p * 10 ** 0.1 + (1 - p) * 10 ** 2.0
+        mu = p * 10**0.1 + (1 - p) * 10**2.0
         return 1 / (mu * (4 * math.pi * 2.4e9 / 299_792_458.0 * d) ** 2)
+
     noise = 10 ** (-9.7) * 1e-3
     r_bs = math.log2(1 + 0.05 * gain(pos[0], CFG.bs_position) / noise)
     r_e = math.log2(1 + 0.05 * gain(pos[0], eve) / noise)

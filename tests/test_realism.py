@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
 
-from swarm_env import FlatSwarmEnv, SwarmConfig, parallel_env
-from swarm_env import links, physics
+from swarm_env import FlatSwarmEnv, SwarmConfig, links, parallel_env, physics
 from swarm_env.propagation import fraunhofer_distance, link_metrics
 from swarm_env.simulator import SwarmSimulator, info_keys, obs_dim, state_dim
 from swarm_env.vector import SwarmVectorEnv
@@ -104,8 +103,9 @@ def test_errors_lose_coherence_at_the_bs_as_gaussian_phases_predict(kind):
         sigma = 0.01
         s = CFG.phase_constant * sigma
         errors = dict(position_error=rng.normal(0.0, sigma, (n, 4, 3)))
-    m = links.secrecy_metrics(np.broadcast_to(pos, (n, 4, 3)), np.broadcast_to(w, (n, 4)),
-                                np.array([0.0, 0.0, 0.0]), CFG, **errors)
+    m = links.secrecy_metrics(
+        np.broadcast_to(pos, (n, 4, 3)), np.broadcast_to(w, (n, 4)), np.array([0.0, 0.0, 0.0]), CFG, **errors
+    )
     psi_bs = physics.steering_phases(pos, np.asarray(CFG.bs_position) - pos.mean(0), CFG)
     # |F(BS)|^2 = gain_bs * integral / (4 pi); the integral of each draw from its own phases and positions.
     radiating = pos + errors.get("position_error", np.zeros((n, 4, 3)))
@@ -129,8 +129,9 @@ def test_zero_error_stds_and_one_eavesdropper_are_the_paper_model_bit_for_bit():
     holds (the public physics call on its positions, weights and eavesdropper), with the paper's spaces and keys."""
     from swarm_env.simulator import INFO_KEYS
 
-    explicit = CFG.replace(propagation="far_field", position_error_std_m=0.0, phase_error_std_rad=0.0,
-                           num_eavesdroppers=1)
+    explicit = CFG.replace(
+        propagation="far_field", position_error_std_m=0.0, phase_error_std_rad=0.0, num_eavesdroppers=1
+    )
     assert _episode(explicit, 5) == _episode(CFG, 5)
     assert SwarmSimulator(explicit).imperfections() == (None, None)
     env = FlatSwarmEnv(explicit)
@@ -231,8 +232,8 @@ def test_target_view_is_the_one_eavesdropper_state_of_the_strongest():
     # The same state built from scratch: a one-eavesdropper simulator holding that eavesdropper.
     single = SwarmSimulator(cfg.replace(num_eavesdroppers=1))
     single.positions, single.weights, single.slot = sim.positions.copy(), sim.weights.copy(), sim.slot.copy()
-    single.eve = type(sim.eve)(*(f[:, e:e + 1].copy() for f in sim.eve))
-    single.prev_eve_xy = sim.prev_eve_xy[:, e:e + 1].copy()
+    single.eve = type(sim.eve)(*(f[:, e : e + 1].copy() for f in sim.eve))
+    single.prev_eve_xy = sim.prev_eve_xy[:, e : e + 1].copy()
     assert obs.shape == env.observation_space.shape == (state_dim(4, "phase"),)
     assert np.array_equal(obs, single.states()[0])
     one = TargetEavesdropperView(FlatSwarmEnv(cfg.replace(num_eavesdroppers=1)))
@@ -259,4 +260,6 @@ def test_physics_is_the_far_field_model_and_links_dispatch_to_the_others():
     spherical = CFG.replace(propagation="spherical")
     with pytest.raises(ValueError, match="swarm_env.links.secrecy_metrics"):
         physics.secrecy_metrics(pos, w, eve, spherical)
-    assert links.secrecy_metrics(pos, w, eve, spherical).secrecy_rate == link_metrics(pos, w, eve, spherical).secrecy_rate
+    assert (
+        links.secrecy_metrics(pos, w, eve, spherical).secrecy_rate == link_metrics(pos, w, eve, spherical).secrecy_rate
+    )

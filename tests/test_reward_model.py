@@ -36,7 +36,9 @@ def test_model_is_the_env_slot_averaged_over_its_draws():
     for n in range(len(states)):
         pos = np.broadcast_to(positions[n].numpy(), (4, k, 3))
         act = np.broadcast_to(actions[n].reshape(k, -1), (4, k, 11))
-        _, _, outcome = slot_outcome(pos, act, eves[n].numpy(), CFG, observed_eve=np.broadcast_to(eve[n].numpy(), (4, 3)))
+        _, _, outcome = slot_outcome(
+            pos, act, eves[n].numpy(), CFG, observed_eve=np.broadcast_to(eve[n].numpy(), (4, 3))
+        )
         exact.append(outcome.team_reward.mean())
     # float32 states (um), the softplus (beta 200: < 0.01 bps/Hz where R_SE > 0.05) and no collisions here
     np.testing.assert_allclose(value, exact, atol=0.02)
@@ -150,6 +152,12 @@ def test_out_of_area_stand_in_flags_what_the_env_flags():
     eves = model.eve_draws(eve)
     new = torch_physics.formation_move(positions, torch.tensor(a), eve, CFG)
     weights = torch.tensor((a[..., -1] + 1) / 2)
-    gap = (model.slot_reward(positions, new, weights, eves, inside) - model.slot_reward(positions, new, weights, eves, excursion))
-    np.testing.assert_allclose(gap.numpy(), CFG.out_of_area_penalty * far.sum(-1)
-                               + CFG.out_of_area_penalty * np.where(far, 0, excursion.numpy() / 0.05).sum(-1), rtol=1e-9)
+    gap = model.slot_reward(positions, new, weights, eves, inside) - model.slot_reward(
+        positions, new, weights, eves, excursion
+    )
+    np.testing.assert_allclose(
+        gap.numpy(),
+        CFG.out_of_area_penalty * far.sum(-1)
+        + CFG.out_of_area_penalty * np.where(far, 0, excursion.numpy() / 0.05).sum(-1),
+        rtol=1e-9,
+    )

@@ -9,8 +9,14 @@ from train.config import ConfigError
 from train.runner import RunSpec, complete_rows, is_finished, run_all
 
 TINY = {
-    "algo": "td3", "setting": "flat", "episodes": 3, "seed": 0, "eval_every": 2, "eval_episodes": 1,
-    "checkpoint_every": 1, "env": {"num_uavs": 2, "episode_length": 10},
+    "algo": "td3",
+    "setting": "flat",
+    "episodes": 3,
+    "seed": 0,
+    "eval_every": 2,
+    "eval_episodes": 1,
+    "checkpoint_every": 1,
+    "env": {"num_uavs": 2, "episode_length": 10},
     "agent": {"learning_starts": 20, "batch_size": 16},
 }
 

@@ -14,8 +14,16 @@ CFG = SwarmConfig(num_uavs=2, episode_length=10)
 
 
 def trained_parameters(seed: int) -> torch.Tensor:
-    model = sb3.PPO("MlpPolicy", sb3_vec_env(CFG, num_vec_envs=2), n_steps=16, batch_size=32, n_epochs=2,
-                    seed=seed, verbose=0, device="cpu")
+    model = sb3.PPO(
+        "MlpPolicy",
+        sb3_vec_env(CFG, num_vec_envs=2),
+        n_steps=16,
+        batch_size=32,
+        n_epochs=2,
+        seed=seed,
+        verbose=0,
+        device="cpu",
+    )
     model.learn(96)
     return torch.cat([p.detach().flatten() for p in model.policy.parameters()])
 
@@ -49,8 +57,16 @@ def test_sb3_on_the_flat_env_passes_its_checker_and_repeats():
     check_env(gymnasium.make("SwarmCB-Flat-v0", num_uavs=2, episode_length=10).unwrapped)
 
     def run(seed):
-        model = sb3.PPO("MlpPolicy", gymnasium.make("SwarmCB-Flat-v0", num_uavs=2, episode_length=10), n_steps=32,
-                        batch_size=32, n_epochs=2, seed=seed, verbose=0, device="cpu")
+        model = sb3.PPO(
+            "MlpPolicy",
+            gymnasium.make("SwarmCB-Flat-v0", num_uavs=2, episode_length=10),
+            n_steps=32,
+            batch_size=32,
+            n_epochs=2,
+            seed=seed,
+            verbose=0,
+            device="cpu",
+        )
         model.learn(64)
         return torch.cat([p.detach().flatten() for p in model.policy.parameters()])
 

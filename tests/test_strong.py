@@ -7,11 +7,15 @@ import numpy as np
 import pytest
 import torch
 
-from swarm_env import FlatSwarmEnv, SwarmConfig
+from swarm_env import FlatSwarmEnv, SwarmConfig, links
 from swarm_env import physics as P
-from swarm_env import links
 from swarm_env.controllers.strong import (
-    STRONG_DEPLOYMENTS, StrongDeployment, binomial_weights, cube_offsets, endfire_spacing)
+    STRONG_DEPLOYMENTS,
+    StrongDeployment,
+    binomial_weights,
+    cube_offsets,
+    endfire_spacing,
+)
 from swarm_env.slot import velocity_move
 from swarm_env.torch_physics import rates as torch_rates
 from train.evaluate import EVAL_SEED_BASE, evaluate_baselines, evaluate_controller, summarise
@@ -95,6 +99,7 @@ def test_strong_deployments_beat_the_paper_line_on_seeded_episodes():
         out[name] = summarise(evaluate_controller(CFG8, StrongDeployment(name, CFG8), 3, seed_base=TEST_SEED_BASE))
     from swarm_env.controllers.deployments import DeploymentPolicy
     from train.evaluate import evaluate
+
     paper = CFG8.replace(action_mode="position")
     laa = DeploymentPolicy("laa", 8, *paper.uav_bounds)
     laa_s = summarise(evaluate(FlatSwarmEnv(paper), laa.act, 3, seed_base=TEST_SEED_BASE))["secrecy_rate"]["mean"]
@@ -143,6 +148,8 @@ def test_compact_formation_weights_null_every_eavesdropper():
             targets, weights, eves_paid = env.joint_state()
             strongest = eves[int(np.argmax(P.channel_gain(np.broadcast_to(targets.mean(0), eves.shape), eves, cfg)))]
             one = ctl._optimal_weights(targets, strongest)
-            worst = [float(links.eavesdroppers_metrics(targets, w, eves_paid, cfg).secrecy_rate) for w in (weights, one)]
+            worst = [
+                float(links.eavesdroppers_metrics(targets, w, eves_paid, cfg).secrecy_rate) for w in (weights, one)
+            ]
             gains.append(worst[0] - worst[1])
     assert np.mean(gains) > 0.2, np.mean(gains)

@@ -35,14 +35,26 @@ TINY = ["experiment.eval_episodes=1", "experiment.train_episodes=2", "experiment
 
 
 def test_robustness_sweep_end_to_end(tmp_path):
-    report = run_sweep("robustness", "quick", tmp_path, jobs=1, echo=lambda _: None, overrides=TINY + [
-        "experiment.position_errors_m=[0.05]", "experiment.phase_errors_deg=[]", "experiment.eavesdroppers=[3]"])
+    report = run_sweep(
+        "robustness",
+        "quick",
+        tmp_path,
+        jobs=1,
+        echo=lambda _: None,
+        overrides=TINY
+        + ["experiment.position_errors_m=[0.05]", "experiment.phase_errors_deg=[]", "experiment.eavesdroppers=[3]"],
+    )
     rows = list(csv.DictReader((tmp_path / "results.csv").open()))
     assert {r["condition"] for r in rows} == {"paper model", "50 mm", "spherical", "E = 3", "E = 3 colluding"}
     rate = {(r["condition"], r["policy"]): float(r["secrecy_rate"]) for r in rows}
     assert all(rate[("E = 3 colluding", p)] <= rate[("E = 3", p)] + 1e-12 for p in {p for _, p in rate})
-    assert {r["policy"] for r in rows} == {"LAA", "end-fire binomial line", "causal controller", "learned (recipe)",
-                                           "line + optimal weights (nulls every eavesdropper)"}
+    assert {r["policy"] for r in rows} == {
+        "LAA",
+        "end-fire binomial line",
+        "causal controller",
+        "learned (recipe)",
+        "line + optimal weights (nulls every eavesdropper)",
+    }
     assert all(np.isfinite(float(r["secrecy_rate"])) for r in rows)
     causal = {r["condition"]: float(r["secrecy_rate"]) for r in rows if r["policy"] == "causal controller"}
     # A 5 cm error is 0.4 lambda: the null at the eavesdropper and the BS coherence are gone.
@@ -53,8 +65,14 @@ def test_robustness_sweep_end_to_end(tmp_path):
 
 
 def test_pareto_sweep_end_to_end(tmp_path):
-    run_sweep("pareto", "quick", tmp_path, jobs=1, echo=lambda _: None,
-              overrides=TINY + ["experiment.energy_weights=[1]", "experiment.cruise_speeds=[null, 16]"])
+    run_sweep(
+        "pareto",
+        "quick",
+        tmp_path,
+        jobs=1,
+        echo=lambda _: None,
+        overrides=TINY + ["experiment.energy_weights=[1]", "experiment.cruise_speeds=[null, 16]"],
+    )
     report = json.loads((tmp_path / "experiment.json").read_text())
     families = {r["family"] for r in report["rows"]}
     assert families == {"learned (recipe)", "causal controller", "deployments"}
@@ -66,7 +84,9 @@ def test_pareto_sweep_end_to_end(tmp_path):
 
 def test_sweep_overrides_are_checked_by_name():
     with pytest.raises(ConfigError, match="experiment.eval_episodes takes an integer"):
-        run_sweep("pareto", "quick", __import__("pathlib").Path("/nonexistent"), overrides=["experiment.eval_episodes=0"])
+        run_sweep(
+            "pareto", "quick", __import__("pathlib").Path("/nonexistent"), overrides=["experiment.eval_episodes=0"]
+        )
     with pytest.raises(ConfigError, match="KEY one of"):
         run_sweep("robustness", "quick", __import__("pathlib").Path("/nonexistent"), overrides=["experiment.nope=1"])
     assert QUICK_SWEEPS["robustness"].position_errors_m[-1] == 0.05

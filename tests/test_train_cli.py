@@ -10,9 +10,21 @@ import pytest
 from train.cli import main
 
 TINY = [
-    "--uavs", "2", "--set", "env.episode_length=10", "--set", "agent.learning_starts=20",
-    "--set", "agent.batch_size=16", "--eval-every", "2", "--eval-episodes", "1",
-    "--checkpoint-every", "1", "--no-progress",
+    "--uavs",
+    "2",
+    "--set",
+    "env.episode_length=10",
+    "--set",
+    "agent.learning_starts=20",
+    "--set",
+    "agent.batch_size=16",
+    "--eval-every",
+    "2",
+    "--eval-episodes",
+    "1",
+    "--checkpoint-every",
+    "1",
+    "--no-progress",
 ]
 
 
@@ -24,8 +36,12 @@ def rows(path):
 def test_train_eval_plot_baselines_in_a_subprocess(tmp_path):
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "train.cli"]
-    out = subprocess.run(cmd + ["train", "--algo", "td3", "--episodes", "3", "--out", str(run)] + TINY,
-                         capture_output=True, text=True, timeout=300)
+    out = subprocess.run(
+        cmd + ["train", "--algo", "td3", "--episodes", "3", "--out", str(run)] + TINY,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr
     assert {"config.json", "progress.csv", "eval.csv", "checkpoint.pt"} <= {p.name for p in run.iterdir()}
     progress = rows(run / "progress.csv")
@@ -43,11 +59,34 @@ def test_train_eval_plot_baselines_in_a_subprocess(tmp_path):
 
     assert main(["plot", str(run), "--metric", "energy_j", "--out", str(tmp_path / "e.png")]) == 0
     assert (tmp_path / "e.png").stat().st_size > 1000
-    assert main(["baselines", "--uavs", "2", "--set", "env.episode_length=5", "--episodes", "2",
-                 "--out", str(tmp_path / "base")]) == 0
+    assert (
+        main(
+            [
+                "baselines",
+                "--uavs",
+                "2",
+                "--set",
+                "env.episode_length=5",
+                "--episodes",
+                "2",
+                "--out",
+                str(tmp_path / "base"),
+            ]
+        )
+        == 0
+    )
     base = json.loads((tmp_path / "base" / "baselines.json").read_text())
-    assert set(base["metrics"]) == {"random", "laa", "paa", "caa", "endfire_binomial", "line_opt", "grid_opt",
-                                    "cube_opt", "causal"}
+    assert set(base["metrics"]) == {
+        "random",
+        "laa",
+        "paa",
+        "caa",
+        "endfire_binomial",
+        "line_opt",
+        "grid_opt",
+        "cube_opt",
+        "causal",
+    }
 
 
 def test_resume_continues_counters_and_appends_to_the_log(tmp_path):
@@ -66,8 +105,10 @@ def test_resume_continues_counters_and_appends_to_the_log(tmp_path):
 
 def test_toml_config_and_set_overrides(tmp_path):
     toml = tmp_path / "my.toml"
-    toml.write_text('algo = "ddpg"\nepisodes = 1\n[env]\nnum_uavs = 3\nepisode_length = 5\n'
-                    '[agent]\nlearning_starts = 5\nbatch_size = 8\n')
+    toml.write_text(
+        'algo = "ddpg"\nepisodes = 1\n[env]\nnum_uavs = 3\nepisode_length = 5\n'
+        "[agent]\nlearning_starts = 5\nbatch_size = 8\n"
+    )
     run = tmp_path / "run"
     assert main(["train", "--config", str(toml), "--set", "env.num_uavs=2", "--out", str(run), "--no-progress"]) == 0
     config = json.loads((run / "config.json").read_text())
@@ -114,23 +155,59 @@ def test_num_envs_collects_batches_with_one_update_per_transition(tmp_path):
     # 3 batches x 2 envs x 10 slots = 60 transitions; updates from the 20th on: 60 - 20 + 2 (the crossing batch)
     assert int(progress[-1]["updates"]) == 42
     run2 = tmp_path / "ups"
-    assert main(["train", "--algo", "td3", "--episodes", "3", "--updates-per-step", "2", "--out", str(run2)]
-                + TINY) == 0
+    assert (
+        main(["train", "--algo", "td3", "--episodes", "3", "--updates-per-step", "2", "--out", str(run2)] + TINY) == 0
+    )
     assert int(rows(run2 / "progress.csv")[-1]["updates"]) == 2 * (30 - 20 + 1)
-    assert main(["train", "--setting", "ctde", "--algo", "td3", "--num-envs", "2", "--reward", "difference",
-                 "--out", str(tmp_path / "bad")] + TINY) == 2
+    assert (
+        main(
+            [
+                "train",
+                "--setting",
+                "ctde",
+                "--algo",
+                "td3",
+                "--num-envs",
+                "2",
+                "--reward",
+                "difference",
+                "--out",
+                str(tmp_path / "bad"),
+            ]
+            + TINY
+        )
+        == 2
+    )
     for setting in ("ctde", "independent"):
         run3 = tmp_path / setting
-        assert main(["train", "--setting", setting, "--algo", "td3", "--episodes", "4", "--num-envs", "2",
-                     "--out", str(run3)] + TINY) == 0
+        assert (
+            main(
+                [
+                    "train",
+                    "--setting",
+                    setting,
+                    "--algo",
+                    "td3",
+                    "--episodes",
+                    "4",
+                    "--num-envs",
+                    "2",
+                    "--out",
+                    str(run3),
+                ]
+                + TINY
+            )
+            == 0
+        )
         progress = rows(run3 / "progress.csv")
         assert len(progress) == 4 and int(progress[-1]["updates"]) > 0
 
 
 def test_benchmarks_quick_writes_valid_json(tmp_path):
     out = tmp_path / "bench.json"
-    res = subprocess.run([sys.executable, "-m", "benchmarks", "--quick", "--out", str(out)],
-                         capture_output=True, text=True, timeout=600)
+    res = subprocess.run(
+        [sys.executable, "-m", "benchmarks", "--quick", "--out", str(out)], capture_output=True, text=True, timeout=600
+    )
     assert res.returncode == 0, res.stderr
     data = json.loads(out.read_text())
     assert {"gain", "env", "vec", "scale", "update", "memory"} <= set(data)
@@ -175,8 +252,25 @@ def test_new_user_errors_are_one_line_and_name_what_differs(tmp_path, capsys):
     assert main(["train", "--set", "episodes=abc", "--out", str(tmp_path / "y")]) == 2
     assert "episodes expects an integer, got 'abc'" in capsys.readouterr().err
     # A budget that ends before learning starts says so.
-    assert main(["train", "--algo", "td3", "--episodes", "1", "--uavs", "2", "--set", "env.episode_length=5",
-                 "--no-progress", "--out", str(tmp_path / "short")]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                "td3",
+                "--episodes",
+                "1",
+                "--uavs",
+                "2",
+                "--set",
+                "env.episode_length=5",
+                "--no-progress",
+                "--out",
+                str(tmp_path / "short"),
+            ]
+        )
+        == 0
+    )
     assert "will never update its networks" in capsys.readouterr().out
 
 
@@ -204,8 +298,23 @@ def test_help_does_not_import_torch():
 
 
 def test_progress_bar_gives_no_estimate_until_learning_starts(tmp_path, capsys):
-    argv = ["train", "--algo", "td3", "--episodes", "5", "--uavs", "2", "--set", "env.episode_length=20",
-            "--set", "agent.learning_starts=40", "--set", "agent.batch_size=16", "--out", str(tmp_path / "r")]
+    argv = [
+        "train",
+        "--algo",
+        "td3",
+        "--episodes",
+        "5",
+        "--uavs",
+        "2",
+        "--set",
+        "env.episode_length=20",
+        "--set",
+        "agent.learning_starts=40",
+        "--set",
+        "agent.batch_size=16",
+        "--out",
+        str(tmp_path / "r"),
+    ]
     assert main(argv) == 0
     frames = capsys.readouterr().err.replace("\r", "\n").splitlines()
     warm = [f for f in frames if "warm-up: no estimate yet" in f]

@@ -27,8 +27,9 @@ def finite(cell):
 
 
 def run(tmp_path, name, **fields):
-    cfg = TrainConfig(episodes=EPISODES, seed=0, eval_every=0, eval_episodes=1, checkpoint_every=1000, env=ENV,
-                      **fields)
+    cfg = TrainConfig(
+        episodes=EPISODES, seed=0, eval_every=0, eval_episodes=1, checkpoint_every=1000, env=ENV, **fields
+    )
     return rows(train(cfg, tmp_path / name, progress=False) / "progress.csv")
 
 
@@ -38,13 +39,16 @@ def updated_rows(progress):
     return [r for r, b in zip(progress, before) if int(r["updates"]) > b]
 
 
-@pytest.mark.parametrize("setting, algo, expected", [
-    ("flat", "td3", ("critic_loss", "q_mean", "actor_loss")),
-    ("flat", "gdmtd3", ("critic_loss", "q_mean", "actor_loss")),
-    ("flat", "sac", ("critic_loss", "q_mean", "actor_loss", "alpha", "alpha_loss", "entropy")),
-    ("ctde", "gdmtd3", ("critic_loss", "q_mean", "actor_loss")),
-    ("independent", "td3", ("critic_loss", "q_mean", "actor_loss")),
-])
+@pytest.mark.parametrize(
+    "setting, algo, expected",
+    [
+        ("flat", "td3", ("critic_loss", "q_mean", "actor_loss")),
+        ("flat", "gdmtd3", ("critic_loss", "q_mean", "actor_loss")),
+        ("flat", "sac", ("critic_loss", "q_mean", "actor_loss", "alpha", "alpha_loss", "entropy")),
+        ("ctde", "gdmtd3", ("critic_loss", "q_mean", "actor_loss")),
+        ("independent", "td3", ("critic_loss", "q_mean", "actor_loss")),
+    ],
+)
 def test_off_policy_update_metrics_reach_progress_csv(tmp_path, setting, algo, expected):
     progress = run(tmp_path, algo, algo=algo, setting=setting, agent=OFF_POLICY)
     assert list(progress[0]) == list(PROGRESS_COLUMNS)
@@ -64,8 +68,7 @@ def test_off_policy_update_metrics_reach_progress_csv(tmp_path, setting, algo, e
 
 def test_ppo_reports_kl_and_clip_fraction(tmp_path):
     # One rollout of 10 steps per episode: an update (2 epochs x 2 minibatches) at the end of each.
-    progress = run(tmp_path, "ppo", algo="ppo",
-                   agent={"rollout_steps": 10, "minibatch_size": 5, "update_epochs": 2})
+    progress = run(tmp_path, "ppo", algo="ppo", agent={"rollout_steps": 10, "minibatch_size": 5, "update_epochs": 2})
     assert [int(r["updates"]) for r in progress] == [4, 8, 12, 16]
     for r in progress:
         assert all(finite(r[m]) for m in ("kl", "clip_fraction", "policy_loss", "value_loss", "entropy"))

@@ -61,8 +61,17 @@ def test_flat_agent_runs_floor_of_rows_times_ratio(ratio, batch):
 @pytest.mark.parametrize("setting, share", [("ctde", True), ("independent", True), ("independent", False)])
 def test_multi_agent_learners_follow_the_same_schedule(setting, share, ratio):
     k = 2
-    agent = make_multi_agent(setting, "td3", k, obs_dim=6, state_dim=5, act_dim=4, seed=0,
-                             overrides={**TINY, "updates_per_step": float(ratio)}, share=share)
+    agent = make_multi_agent(
+        setting,
+        "td3",
+        k,
+        obs_dim=6,
+        state_dim=5,
+        act_dim=4,
+        seed=0,
+        overrides={**TINY, "updates_per_step": float(ratio)},
+        share=share,
+    )
     # A shared independent learner stores every UAV's row, so its threshold is k * learning_starts rows,
     # reached after the same WARM env steps; unshared, each of the k learners runs the schedule.
     per_learner = k if (setting == "independent" and not share) else 1
@@ -103,9 +112,23 @@ def test_bad_ratios_are_rejected_naming_the_field_and_value(bad):
 
 
 def test_cli_and_loop_take_a_fraction(tmp_path, capsys):
-    base = ["--uavs", "2", "--set", "env.episode_length=10", "--set", "agent.learning_starts=16",
-            "--set", "agent.batch_size=8", "--num-envs", "8", "--episodes", "8", "--eval-episodes", "1",
-            "--no-progress"]
+    base = [
+        "--uavs",
+        "2",
+        "--set",
+        "env.episode_length=10",
+        "--set",
+        "agent.learning_starts=16",
+        "--set",
+        "agent.batch_size=8",
+        "--num-envs",
+        "8",
+        "--episodes",
+        "8",
+        "--eval-episodes",
+        "1",
+        "--no-progress",
+    ]
     for ratio in ("0.25", "2"):
         out = tmp_path / ratio
         assert main(["train", "--algo", "td3", "--updates-per-step", ratio, "--out", str(out)] + base) == 0

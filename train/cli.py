@@ -21,11 +21,19 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from train.compare import add_compare_parser
-from train.experiments import add_experiment_parser
 from agents.algorithms import ALGORITHMS
-from train.config import (REWARD_MODES, SETTINGS, TRAIN_FIELDS, ConfigError, TrainConfig, apply_overrides,
-                          from_mapping, load_toml)
+from train.compare import add_compare_parser
+from train.config import (
+    REWARD_MODES,
+    SETTINGS,
+    TRAIN_FIELDS,
+    ConfigError,
+    TrainConfig,
+    apply_overrides,
+    from_mapping,
+    load_toml,
+)
+from train.experiments import add_experiment_parser
 from train.logs import write_json
 
 _FLAG_FIELDS = [name for name in TRAIN_FIELDS if name not in ("env", "agent")]
@@ -40,6 +48,7 @@ def _count(minimum: int):
         if value < minimum:
             raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
         return value
+
     return parse
 
 
@@ -56,31 +65,59 @@ def _ratio(text: str) -> float:
 
 def _add_config_flags(p: argparse.ArgumentParser, names: Sequence[str] = tuple(_FLAG_FIELDS)) -> None:
     p.add_argument("--config", help="TOML file with TrainConfig fields and [env] / [agent] tables")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override any field: episodes=100, env.num_uavs=4, agent.batch_size=64 (repeatable)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override any field: episodes=100, env.num_uavs=4, agent.batch_size=64 (repeatable)",
+    )
     p.add_argument("--uavs", type=_count(1), help="shorthand for --set env.num_uavs=N")
     if "episodes" in names:
-        p.add_argument("--updates-per-step", type=_ratio, metavar="RATIO",
-                       help="updates per env transition, e.g. 2 or 0.25 (one update per 4 transitions); "
-                            "shorthand for --set agent.updates_per_step=RATIO")
+        p.add_argument(
+            "--updates-per-step",
+            type=_ratio,
+            metavar="RATIO",
+            help="updates per env transition, e.g. 2 or 0.25 (one update per 4 transitions); "
+            "shorthand for --set agent.updates_per_step=RATIO",
+        )
     for name in names:
         default = TRAIN_FIELDS[name].default
         flag = "--" + name.replace("_", "-")
         if isinstance(default, bool) and default:
-            p.add_argument("--no-" + name.replace("_", "-"), dest=name, action="store_const", const="false",
-                           default=None, help=f"set TrainConfig.{name} to false (default {default})")
+            p.add_argument(
+                "--no-" + name.replace("_", "-"),
+                dest=name,
+                action="store_const",
+                const="false",
+                default=None,
+                help=f"set TrainConfig.{name} to false (default {default})",
+            )
         elif isinstance(default, bool):
-            p.add_argument(flag, dest=name, action="store_const", const="true", default=None,
-                           help=f"TrainConfig.{name} (default {default})")
+            p.add_argument(
+                flag,
+                dest=name,
+                action="store_const",
+                const="true",
+                default=None,
+                help=f"TrainConfig.{name} (default {default})",
+            )
         elif isinstance(default, int):
             minimum = 1 if name in ("episodes", "torch_threads", "checkpoint_every", "num_envs") else 0
-            p.add_argument(flag, dest=name, type=_count(minimum), default=None,
-                           help=f"TrainConfig.{name} (default {default})")
+            p.add_argument(
+                flag, dest=name, type=_count(minimum), default=None, help=f"TrainConfig.{name} (default {default})"
+            )
         else:
             choices = _CHOICES.get(name)
             listed = f": one of {', '.join(choices)}" if choices else ""
-            p.add_argument(flag, dest=name, default=None, metavar=name.upper(),
-                           help=f"TrainConfig.{name}{listed} (default {default})")
+            p.add_argument(
+                flag,
+                dest=name,
+                default=None,
+                metavar=name.upper(),
+                help=f"TrainConfig.{name}{listed} (default {default})",
+            )
 
 
 def _assignments(args: argparse.Namespace) -> list[str]:
@@ -150,8 +187,16 @@ def cmd_eval(args: argparse.Namespace) -> int:
     summary = summarise(evaluate(env, lambda o: agent.act(o, explore=False), args.episodes))
     name = f"{cfg.setting}/{cfg.algo} (episode {ck['episode']})"
     print(format_table({name: summary}))
-    write_json(run / "eval.json", {"algo": cfg.algo, "setting": cfg.setting, "trained_episodes": ck["episode"],
-                                   "eval_episodes": args.episodes, "metrics": summary})
+    write_json(
+        run / "eval.json",
+        {
+            "algo": cfg.algo,
+            "setting": cfg.setting,
+            "trained_episodes": ck["episode"],
+            "eval_episodes": args.episodes,
+            "metrics": summary,
+        },
+    )
     print(f"wrote {run / 'eval.json'}")
     return 0
 
@@ -166,8 +211,10 @@ def cmd_baselines(args: argparse.Namespace) -> int:
     results["causal"] = summarise(evaluate_causal(cfg.swarm_config(), args.episodes))
     labels = {**POLICY_LABELS, "causal": "causal controller (ceiling)"}
     print(format_table({labels[k]: v for k, v in results.items()}, ceiling=results["causal"]["secrecy_rate"]["mean"]))
-    write_json(out / "baselines.json", {"eval_episodes": args.episodes, "env": cfg.swarm_config().to_dict(),
-                                        "metrics": results})
+    write_json(
+        out / "baselines.json",
+        {"eval_episodes": args.episodes, "env": cfg.swarm_config().to_dict(), "metrics": results},
+    )
     print(f"wrote {out / 'baselines.json'}")
     return 0
 
@@ -187,8 +234,15 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from train.main_job import run_main_job
 
-    run_main_job(Path(args.out), episodes=args.episodes, seed=args.seed, eval_episodes=args.eval_episodes,
-                 progress=not args.no_progress, torch_threads=args.torch_threads, jobs=args.jobs)
+    run_main_job(
+        Path(args.out),
+        episodes=args.episodes,
+        seed=args.seed,
+        eval_episodes=args.eval_episodes,
+        progress=not args.no_progress,
+        torch_threads=args.torch_threads,
+        jobs=args.jobs,
+    )
     return 0
 
 
@@ -221,7 +275,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--uavs", type=_count(1), help="evaluate on another swarm size (must match the checkpoint)")
     p.set_defaults(func=cmd_eval)
 
-    p = sub.add_parser("baselines", help="evaluate the deployments (random, LAA, PAA, CAA and the null-steering ones) and the causal controller")
+    p = sub.add_parser(
+        "baselines",
+        help="evaluate the deployments (random, LAA, PAA, CAA and the null-steering ones) and the causal controller",
+    )
     _add_config_flags(p, names=("seed",))
     p.add_argument("--episodes", type=_count(1), default=50, help="evaluation episodes per strategy")
     p.add_argument("--out", required=True, help="folder for baselines.json")
@@ -229,9 +286,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plot", help="learning curves of one or more runs as PNG")
     p.add_argument("runs", nargs="+", help="run folders")
-    p.add_argument("--metric", default="secrecy_rate",
-                   help="any progress.csv column: reward, secrecy_rate, energy_j, penalty, ... or an update "
-                        "metric such as critic_loss, q_mean, actor_loss, alpha, entropy, kl, clip_fraction")
+    p.add_argument(
+        "--metric",
+        default="secrecy_rate",
+        help="any progress.csv column: reward, secrecy_rate, energy_j, penalty, ... or an update "
+        "metric such as critic_loss, q_mean, actor_loss, alpha, entropy, kl, clip_fraction",
+    )
     p.add_argument("--window", type=_count(1), default=20, help="moving-average window (episodes)")
     p.add_argument("--out", help="PNG path (default: RUN/curve_METRIC.png of the first run)")
     p.set_defaults(func=cmd_plot)
@@ -239,18 +299,34 @@ def build_parser() -> argparse.ArgumentParser:
     add_compare_parser(sub)
     add_experiment_parser(sub)
 
-    p = sub.add_parser("run", help="the main job: the paper's GDMTD3 and the recipe against every deployment, "
-                                   "the causal ceiling and the oracle")
+    p = sub.add_parser(
+        "run",
+        help="the main job: the paper's GDMTD3 and the recipe against every deployment, "
+        "the causal ceiling and the oracle",
+    )
     p.add_argument("--out", default="results/main", help="folder for the runs and results (default results/main)")
-    p.add_argument("--episodes", type=_count(1), default=None,
-                   help="training episodes of the paper's GDMTD3 (default: the main-job budget, 100)")
+    p.add_argument(
+        "--episodes",
+        type=_count(1),
+        default=None,
+        help="training episodes of the paper's GDMTD3 (default: the main-job budget, 100)",
+    )
     p.add_argument("--seed", type=_count(0), default=0, help="training seed of both runs (default 0)")
-    p.add_argument("--eval-episodes", type=_count(1), default=20,
-                   help="seeded evaluation episodes of every policy (default 20)")
-    p.add_argument("--torch-threads", type=_count(1), default=None,
-                   help="intra-op torch threads for training (default: the training config's, 1)")
-    p.add_argument("--jobs", type=_count(1), default=2,
-                   help="train the two learners at once in this many processes (default 2; 1: one after the other)")
+    p.add_argument(
+        "--eval-episodes", type=_count(1), default=20, help="seeded evaluation episodes of every policy (default 20)"
+    )
+    p.add_argument(
+        "--torch-threads",
+        type=_count(1),
+        default=None,
+        help="intra-op torch threads for training (default: the training config's, 1)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=_count(1),
+        default=2,
+        help="train the two learners at once in this many processes (default 2; 1: one after the other)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_run)
     return parser

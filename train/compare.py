@@ -33,8 +33,13 @@ METRICS = ("reward", "secrecy_rate", "energy_j")
 
 # The grid sets these itself; a --set of one would make every run of a group identical
 # (or contradict --episodes / --uavs), so it is refused.
-GRID_KEYS = {"algo": "--algos", "setting": "--settings", "seed": "--seeds", "episodes": "--episodes",
-             "env.num_uavs": "--uavs"}
+GRID_KEYS = {
+    "algo": "--algos",
+    "setting": "--settings",
+    "seed": "--seeds",
+    "episodes": "--episodes",
+    "env.num_uavs": "--uavs",
+}
 
 
 def run_name(setting: str, algo: str, seed: int) -> str:
@@ -56,8 +61,16 @@ def _check_count(name: str, value: Any, minimum: int) -> None:
         raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
 
 
-def build_specs(settings: Sequence[str], algos: Sequence[str], seeds: Sequence[int], uavs: int, episodes: int,
-                out: Path, base: Mapping[str, Any] | None = None, overrides: Sequence[str] = ()) -> list[RunSpec]:
+def build_specs(
+    settings: Sequence[str],
+    algos: Sequence[str],
+    seeds: Sequence[int],
+    uavs: int,
+    episodes: int,
+    out: Path,
+    base: Mapping[str, Any] | None = None,
+    overrides: Sequence[str] = (),
+) -> list[RunSpec]:
     """One validated :class:`RunSpec` per (setting, algo, seed).
 
     Each run's mapping is ``base`` (a TrainConfig mapping), then the grid values,
@@ -85,8 +98,13 @@ def build_specs(settings: Sequence[str], algos: Sequence[str], seeds: Sequence[i
         for algo in algos:
             for seed in seeds:
                 values = {
-                    **base, "setting": setting, "algo": algo, "seed": seed, "episodes": episodes,
-                    "env": {**base.get("env", {}), "num_uavs": uavs}, "agent": dict(base.get("agent", {})),
+                    **base,
+                    "setting": setting,
+                    "algo": algo,
+                    "seed": seed,
+                    "episodes": episodes,
+                    "env": {**base.get("env", {}), "num_uavs": uavs},
+                    "agent": dict(base.get("agent", {})),
                 }
                 values = apply_overrides(values, list(overrides))
                 name = run_name(setting, algo, seed)
@@ -98,9 +116,21 @@ def build_specs(settings: Sequence[str], algos: Sequence[str], seeds: Sequence[i
     return specs
 
 
-def compare(settings: list[str], algos: list[str], seeds: list[int], uavs: int, episodes: int, out: Path,
-            jobs: int = 2, backend: str = "local", ray_address: str | None = None, base: dict | None = None,
-            overrides: Sequence[str] = (), window: int | None = None, progress: bool = False) -> dict:
+def compare(
+    settings: list[str],
+    algos: list[str],
+    seeds: list[int],
+    uavs: int,
+    episodes: int,
+    out: Path,
+    jobs: int = 2,
+    backend: str = "local",
+    ray_address: str | None = None,
+    base: dict | None = None,
+    overrides: Sequence[str] = (),
+    window: int | None = None,
+    progress: bool = False,
+) -> dict:
     """Train the grid (skipping finished runs), then write the figures and tables into ``out``.
 
     base: TrainConfig mapping applied to every run (e.g. ``{"env": {"episode_length": 20},
@@ -128,12 +158,24 @@ def compare(settings: list[str], algos: list[str], seeds: list[int], uavs: int, 
 
     total = sum(r["wall_time_s"] or 0.0 for r in runs)
     report = {
-        "settings": list(settings), "algos": list(algos), "seeds": list(seeds), "uavs": uavs,
-        "episodes": episodes, "backend": backend, "jobs": jobs, "smoothing_window": window,
-        "groups": groups, "runs": runs,
-        "total_train_wall_time_s": total, "this_call_wall_time_s": elapsed,
-        "files": {"figures": pngs, "table_md": str(out / "results.md"), "table_csv": str(out / "results.csv"),
-                  "runs_csv": str(out / "runs.csv")},
+        "settings": list(settings),
+        "algos": list(algos),
+        "seeds": list(seeds),
+        "uavs": uavs,
+        "episodes": episodes,
+        "backend": backend,
+        "jobs": jobs,
+        "smoothing_window": window,
+        "groups": groups,
+        "runs": runs,
+        "total_train_wall_time_s": total,
+        "this_call_wall_time_s": elapsed,
+        "files": {
+            "figures": pngs,
+            "table_md": str(out / "results.md"),
+            "table_csv": str(out / "results.csv"),
+            "runs_csv": str(out / "runs.csv"),
+        },
     }
     atomic_write_text(out / "results.md", results_markdown(report))
     atomic_write_text(out / "results.csv", _groups_csv(groups))
@@ -147,9 +189,17 @@ def run_summary(spec: RunSpec, result: RunResult) -> dict[str, Any]:
     """A run's figures from its folder: the final evaluation and its training wall time."""
     cfg = spec.config
     run: dict[str, Any] = {
-        "name": spec.name, "setting": cfg["setting"], "algo": cfg["algo"], "seed": cfg["seed"],
-        "run_dir": result.run_dir, "status": result.status, "error": result.error,
-        "call_wall_time_s": result.wall_time_s, "wall_time_s": None, "final": None, "final_episode": None,
+        "name": spec.name,
+        "setting": cfg["setting"],
+        "algo": cfg["algo"],
+        "seed": cfg["seed"],
+        "run_dir": result.run_dir,
+        "status": result.status,
+        "error": result.error,
+        "call_wall_time_s": result.wall_time_s,
+        "wall_time_s": None,
+        "final": None,
+        "final_episode": None,
     }
     if result.status == "failed":
         return run
@@ -172,12 +222,15 @@ def _group_summaries(runs: list[dict[str, Any]], settings: Sequence[str], algos:
             mine = [r for r in runs if r["setting"] == setting and r["algo"] == algo]
             ok = [r for r in mine if r["final"] is not None]
             group: dict[str, Any] = {
-                "setting": setting, "algo": algo, "seeds": len(mine), "finished": len(ok),
+                "setting": setting,
+                "algo": algo,
+                "seeds": len(mine),
+                "finished": len(ok),
                 "wall_time_s": sum(r["wall_time_s"] or 0.0 for r in mine),
             }
             for m in METRICS:
                 values = [r["final"][m] for r in ok]
-                group[m] = ({"mean": float(np.mean(values)), "std": float(np.std(values))} if values else None)
+                group[m] = {"mean": float(np.mean(values)), "std": float(np.std(values))} if values else None
             groups.append(group)
     return groups
 
@@ -185,8 +238,8 @@ def _group_summaries(runs: list[dict[str, Any]], settings: Sequence[str], algos:
 def _add_causal_ceiling(groups: list[dict[str, Any]], runs: list[dict[str, Any]], out: Path) -> None:
     """Per group: ``causal_secrecy``, the causal controller on the runs' evaluation episodes (the ceiling
     without an oracle, cached in ``out``), and ``fraction_of_causal``, the group's secrecy rate over it."""
-    from train.references import causal_reference
     from train.loop import load_run_config
+    from train.references import causal_reference
 
     for g in groups:
         g["causal_secrecy"] = g["fraction_of_causal"] = None
@@ -206,24 +259,31 @@ def cell(stat: Mapping[str, float] | None) -> str:
 def results_markdown(report: Mapping[str, Any]) -> str:
     """The two tables of ``results.md``: per (setting, algo), then per run."""
     lines = [
-        "# Comparison of settings and algorithms", "",
+        "# Comparison of settings and algorithms",
+        "",
         f"K = {report['uavs']} UAVs, {report['episodes']} training episodes per run, seeds "
         f"{', '.join(map(str, report['seeds']))}. Final evaluation (last row of each run's eval.csv), "
-        "mean ± std over seeds; wall time is the sum of the runs' training times; \"of causal ceiling\" is "
-        "the secrecy rate over the causal controller's on the same evaluation episodes.", "",
+        'mean ± std over seeds; wall time is the sum of the runs\' training times; "of causal ceiling" is '
+        "the secrecy rate over the causal controller's on the same evaluation episodes.",
+        "",
         "| setting/algo | seeds | secrecy rate | energy (J) | reward | wall time (s) | of causal ceiling |",
         "|---|---|---|---|---|---|---|",
     ]
     for g in report["groups"]:
         seeds = f"{g['finished']}/{g['seeds']}"
         frac = g.get("fraction_of_causal")
-        lines.append(f"| {g['setting']}/{g['algo']} | {seeds} | {cell(g['secrecy_rate'])} | "
-                     f"{cell(g['energy_j'])} | {cell(g['reward'])} | {g['wall_time_s']:.1f} | "
-                     f"{'n/a' if frac is None else f'{frac:.1%}'} |")
+        lines.append(
+            f"| {g['setting']}/{g['algo']} | {seeds} | {cell(g['secrecy_rate'])} | "
+            f"{cell(g['energy_j'])} | {cell(g['reward'])} | {g['wall_time_s']:.1f} | "
+            f"{'n/a' if frac is None else f'{frac:.1%}'} |"
+        )
     lines += ["", *runs_markdown(report["runs"])]
-    lines += ["", f"Total training wall time {report['total_train_wall_time_s']:.1f} s over {len(report['runs'])} "
-              f"runs; this call took {report['this_call_wall_time_s']:.1f} s ({report['backend']} backend, "
-              f"{report['jobs']} jobs)."]
+    lines += [
+        "",
+        f"Total training wall time {report['total_train_wall_time_s']:.1f} s over {len(report['runs'])} "
+        f"runs; this call took {report['this_call_wall_time_s']:.1f} s ({report['backend']} backend, "
+        f"{report['jobs']} jobs).",
+    ]
     lines += failed_markdown(report["runs"])
     return "\n".join(lines) + "\n"
 
@@ -244,20 +304,28 @@ def failed_markdown(runs: Sequence[Mapping[str, Any]]) -> list[str]:
     failed = [r for r in runs if r["status"] == "failed"]
     if not failed:
         return []
-    return ["", "Failed runs (run the command again to retry them):", "", *[f"- {r['name']}: {r['error']}" for r in failed]]
+    return [
+        "",
+        "Failed runs (run the command again to retry them):",
+        "",
+        *[f"- {r['name']}: {r['error']}" for r in failed],
+    ]
 
 
 def _groups_csv(groups: Sequence[Mapping[str, Any]]) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf)
-    writer.writerow(["setting", "algo", "seeds", "finished"]
-                    + [f"{m}_{s}" for m in METRICS for s in ("mean", "std")]
-                    + ["wall_time_s", "causal_secrecy", "fraction_of_causal"])
+    writer.writerow(
+        ["setting", "algo", "seeds", "finished"]
+        + [f"{m}_{s}" for m in METRICS for s in ("mean", "std")]
+        + ["wall_time_s", "causal_secrecy", "fraction_of_causal"]
+    )
     for g in groups:
         stats = [("" if g[m] is None else f"{g[m][s]:.6g}") for m in METRICS for s in ("mean", "std")]
         causal = [("" if g.get(k) is None else f"{g[k]:.6g}") for k in ("causal_secrecy", "fraction_of_causal")]
-        writer.writerow([g["setting"], g["algo"], g["seeds"], g["finished"], *stats, f"{g['wall_time_s']:.3f}",
-                         *causal])
+        writer.writerow(
+            [g["setting"], g["algo"], g["seeds"], g["finished"], *stats, f"{g['wall_time_s']:.3f}", *causal]
+        )
     return buf.getvalue()
 
 
@@ -274,13 +342,19 @@ def runs_csv(runs: Sequence[Mapping[str, Any]]) -> str:
 
 
 # ------------------------------------------------------------------------------ figures
-def _plot_metric(runs: list[dict[str, Any]], settings: Sequence[str], algos: Sequence[str], metric: str,
-                 window: int, out: Path) -> Path:
+def _plot_metric(
+    runs: list[dict[str, Any]], settings: Sequence[str], algos: Sequence[str], metric: str, window: int, out: Path
+) -> Path:
     """``curves_{metric}.png``: per (setting, algo) the mean over seeds of the smoothed
     training curve, with a min..max band over the seeds."""
-    groups = [(f"{setting}/{algo}", [r["run_dir"] for r in runs
-                                      if r["setting"] == setting and r["algo"] == algo and r["status"] != "failed"])
-              for setting in settings for algo in algos]
+    groups = [
+        (
+            f"{setting}/{algo}",
+            [r["run_dir"] for r in runs if r["setting"] == setting and r["algo"] == algo and r["status"] != "failed"],
+        )
+        for setting in settings
+        for algo in algos
+    ]
     return plot_seed_bands(groups, metric, window, out / f"curves_{metric}.png")
 
 
@@ -307,22 +381,32 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.ray_address is not None and args.backend != "ray":
         raise ConfigError("--ray-address needs --backend ray")
     report = compare(
-        settings=_split("settings", args.settings), algos=_split("algos", args.algos),
-        seeds=_ints("seeds", args.seeds), uavs=args.uavs, episodes=args.episodes, out=Path(args.out),
-        jobs=args.jobs, backend=args.backend, ray_address=args.ray_address, overrides=args.overrides,
+        settings=_split("settings", args.settings),
+        algos=_split("algos", args.algos),
+        seeds=_ints("seeds", args.seeds),
+        uavs=args.uavs,
+        episodes=args.episodes,
+        out=Path(args.out),
+        jobs=args.jobs,
+        backend=args.backend,
+        ray_address=args.ray_address,
+        overrides=args.overrides,
         progress=not args.no_progress,
     )
     out = Path(args.out)
     print(results_markdown(report))
-    print(f"results in {out}/: results.md, results.csv, runs.csv, compare.json, "
-          f"{', '.join(Path(p).name for p in report['files']['figures'])}; run folders in {out / 'runs'}/")
+    print(
+        f"results in {out}/: results.md, results.csv, runs.csv, compare.json, "
+        f"{', '.join(Path(p).name for p in report['files']['figures'])}; run folders in {out / 'runs'}/"
+    )
     return 1 if any(r["status"] == "failed" for r in report["runs"]) else 0
 
 
 def add_compare_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Register ``compare`` on a ``parser.add_subparsers()`` object; sets ``func=cmd_compare``."""
-    p = subparsers.add_parser("compare", help="train settings x algorithms x seeds and compare them",
-                              description=__doc__.split("\n\n")[0])
+    p = subparsers.add_parser(
+        "compare", help="train settings x algorithms x seeds and compare them", description=__doc__.split("\n\n")[0]
+    )
     p.add_argument("--settings", default="flat,ctde,independent", help="comma-separated settings")
     p.add_argument("--algos", default="gdmtd3,td3", help="comma-separated algorithms")
     p.add_argument("--seeds", default="0,1,2", help="comma-separated seeds")
@@ -332,13 +416,27 @@ def add_compare_parser(subparsers: argparse._SubParsersAction) -> argparse.Argum
     p.add_argument("--out", default="runs/cmp", help="output folder (run folders go to OUT/runs/)")
     p.add_argument("--backend", choices=BACKENDS, default="local", help="local processes or Ray tasks")
     p.add_argument("--ray-address", default=None, help="existing Ray cluster (default: start a local Ray)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config field of every run: env.episode_length=20, "
-                        "agent.learning_starts=100, eval_every=5 (repeatable)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config field of every run: env.episode_length=20, "
+        "agent.learning_starts=100, eval_every=5 (repeatable)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no line per finished run")
     p.set_defaults(func=cmd_compare)
     return p
 
 
-__all__ = ["GRID_KEYS", "METRICS", "add_compare_parser", "build_specs", "cmd_compare", "compare",
-           "results_markdown", "run_name"]
+__all__ = [
+    "GRID_KEYS",
+    "METRICS",
+    "add_compare_parser",
+    "build_specs",
+    "cmd_compare",
+    "compare",
+    "results_markdown",
+    "run_name",
+]

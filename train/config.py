@@ -90,8 +90,16 @@ class TrainConfig:
             raise ConfigError(f"unknown algorithm {self.algo!r}; choose from {', '.join(ALGORITHMS)}")
         if self.setting not in SETTINGS:
             raise ConfigError(f"unknown setting {self.setting!r}; choose from {', '.join(SETTINGS)}")
-        for name in ("episodes", "eval_every", "eval_episodes", "checkpoint_every", "torch_threads", "seed",
-                     "num_envs", "demonstrations"):
+        for name in (
+            "episodes",
+            "eval_every",
+            "eval_episodes",
+            "checkpoint_every",
+            "torch_threads",
+            "seed",
+            "num_envs",
+            "demonstrations",
+        ):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ConfigError(f"{name} must be an integer, got {value!r}")
@@ -106,11 +114,14 @@ class TrainConfig:
             from agents.multi_agent import MULTI_AGENT_ALGORITHMS
 
             if self.algo not in MULTI_AGENT_ALGORITHMS + ("dagger",):
-                raise ConfigError(f"setting {self.setting} supports --algo {', '.join(MULTI_AGENT_ALGORITHMS)}, "
-                                  f"not {self.algo!r}")
+                raise ConfigError(
+                    f"setting {self.setting} supports --algo {', '.join(MULTI_AGENT_ALGORITHMS)}, not {self.algo!r}"
+                )
         if self.setting != "flat" and self.num_envs > 1 and self.reward != "shared":
-            raise ConfigError("num_envs > 1 with reward='difference' is not supported: the batched "
-                              "multi-agent env pays the shared team reward")
+            raise ConfigError(
+                "num_envs > 1 with reward='difference' is not supported: the batched "
+                "multi-agent env pays the shared team reward"
+            )
         for name in ("save_buffer", "share"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
@@ -118,26 +129,35 @@ class TrainConfig:
             raise ConfigError(f"save_buffer must be true or false, got {self.save_buffer!r}")
         swarm = self.swarm_config()  # validates the env table now, not mid-run
         if self.algo == "apg" and (self.setting != "flat" or swarm.observation != "phase"):
-            raise ConfigError(f"--algo apg flies its windows from the flat phase state: it needs --setting flat and "
-                              f"env.observation='phase' (got {self.setting!r}, {swarm.observation!r})")
+            raise ConfigError(
+                f"--algo apg flies its windows from the flat phase state: it needs --setting flat and "
+                f"env.observation='phase' (got {self.setting!r}, {swarm.observation!r})"
+            )
         if self.algo in ("dagger", "apg") and swarm.action_mode != "formation":
-            raise ConfigError(f"--algo {self.algo} imitates the end-fire demonstrator, whose actions are the formation "
-                              f"mode's: set env.action_mode='formation' (got {swarm.action_mode!r})")
+            raise ConfigError(
+                f"--algo {self.algo} imitates the end-fire demonstrator, whose actions are the formation "
+                f"mode's: set env.action_mode='formation' (got {swarm.action_mode!r})"
+            )
         if self.init_from is not None:
             if not isinstance(self.init_from, str) or not (Path(self.init_from) / "checkpoint.pt").exists():
                 raise ConfigError(f"init_from must be a run folder holding checkpoint.pt, got {self.init_from!r}")
         if self.demonstrator:
             if self.algo not in ("dagger", "apg"):
-                raise ConfigError(f"demonstrator options {sorted(self.demonstrator)} are for --algo dagger, "
-                                  f"not {self.algo!r}")
+                raise ConfigError(
+                    f"demonstrator options {sorted(self.demonstrator)} are for --algo dagger, not {self.algo!r}"
+                )
             self.make_demonstrator()
         if self.demonstrations:
             if self.reward != "shared":
-                raise ConfigError(f"demonstrations={self.demonstrations} carry the team reward: they need "
-                                  f"reward='shared', got {self.reward!r}")
+                raise ConfigError(
+                    f"demonstrations={self.demonstrations} carry the team reward: they need "
+                    f"reward='shared', got {self.reward!r}"
+                )
             if swarm.action_mode != "velocity":
-                raise ConfigError(f"demonstrations={self.demonstrations} needs env.action_mode='velocity' (the causal "
-                                  f"controller's), got {swarm.action_mode!r}")
+                raise ConfigError(
+                    f"demonstrations={self.demonstrations} needs env.action_mode='velocity' (the causal "
+                    f"controller's), got {swarm.action_mode!r}"
+                )
             if self.algo == "ppo":
                 raise ConfigError("demonstrations need an off-policy algorithm (a replay buffer), not 'ppo'")
 
@@ -186,8 +206,9 @@ def _coerce(name: str, raw: str, current: Any) -> Any:
         value = tuple(value)
     if current is not None and not isinstance(current, (dict,)) and type(value) is not type(current):
         if not (isinstance(current, float) and isinstance(value, float)):
-            kind = {bool: "true or false", int: "an integer", float: "a number", str: "a string",
-                    tuple: "a list"}.get(type(current), type(current).__name__)
+            kind = {bool: "true or false", int: "an integer", float: "a number", str: "a string", tuple: "a list"}.get(
+                type(current), type(current).__name__
+            )
             raise ConfigError(f"{name} expects {kind}, got {raw!r}")
     return value
 
@@ -220,13 +241,15 @@ def apply_overrides(base: Mapping[str, Any], assignments: list[str]) -> dict[str
             current = out.get("agent", {}).get(name, defaults[name])
             out.setdefault("agent", {})[name] = _coerce(key, raw, current)
         elif key.startswith("demonstrator."):
-            out.setdefault("demonstrator", {})[key[len("demonstrator."):]] = _coerce(key, raw, None)
+            out.setdefault("demonstrator", {})[key[len("demonstrator.") :]] = _coerce(key, raw, None)
         elif key in TRAIN_FIELDS and key not in ("env", "agent", "demonstrator"):
             current = out.get(key, TRAIN_FIELDS[key].default)
             out[key] = _coerce(key, raw, current)
         else:
-            raise ConfigError(f"unknown config key {key!r}; top-level keys: "
-                              f"{', '.join(k for k in TRAIN_FIELDS if k not in ('env', 'agent'))}, env.*, agent.*")
+            raise ConfigError(
+                f"unknown config key {key!r}; top-level keys: "
+                f"{', '.join(k for k in TRAIN_FIELDS if k not in ('env', 'agent'))}, env.*, agent.*"
+            )
     return out
 
 
@@ -272,5 +295,12 @@ def resolved(cfg: TrainConfig) -> dict[str, Any]:
 
 
 __all__ = [
-    "ConfigError", "REWARD_MODES", "SETTINGS", "TrainConfig", "apply_overrides", "from_mapping", "load_toml", "resolved",
+    "ConfigError",
+    "REWARD_MODES",
+    "SETTINGS",
+    "TrainConfig",
+    "apply_overrides",
+    "from_mapping",
+    "load_toml",
+    "resolved",
 ]

@@ -28,18 +28,37 @@ def main(argv: list[str] | None = None) -> None:
     while env.agents:
         _, rewards, _, _, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
         i = infos["uav_0"]
-        rows.append([env.unwrapped.slot, i["secrecy_rate"], i["rate_bs"], i["rate_eve"],
-                     i["gain_bs"], i["gain_eve"], i["energy_j"], rewards["uav_0"]])
-        print(f"{rows[-1][0]:>4d} " + " ".join(f"{v:>6.2f}" for v in rows[-1][1:6])
-              + f" {rows[-1][6]:>8.1f} {rows[-1][7]:>8.3f}")
+        rows.append(
+            [
+                env.unwrapped.slot,
+                i["secrecy_rate"],
+                i["rate_bs"],
+                i["rate_eve"],
+                i["gain_bs"],
+                i["gain_eve"],
+                i["energy_j"],
+                rewards["uav_0"],
+            ]
+        )
+        print(
+            f"{rows[-1][0]:>4d} "
+            + " ".join(f"{v:>6.2f}" for v in rows[-1][1:6])
+            + f" {rows[-1][6]:>8.1f} {rows[-1][7]:>8.3f}"
+        )
     frame = env.render()
     import matplotlib.image
 
     matplotlib.image.imsave(out / "frame.png", frame)
     table = np.array(rows)
     tmp = out / "metrics.csv.tmp"
-    np.savetxt(tmp, table, delimiter=",", fmt="%.6g",
-               header="slot,secrecy_rate,rate_bs,rate_eve,gain_bs,gain_eve,energy_j,reward", comments="")
+    np.savetxt(
+        tmp,
+        table,
+        delimiter=",",
+        fmt="%.6g",
+        header="slot,secrecy_rate,rate_bs,rate_eve,gain_bs,gain_eve,energy_j,reward",
+        comments="",
+    )
     os.replace(tmp, out / "metrics.csv")
     print(f"mean secrecy rate {table[:, 1].mean():.3f} bps/Hz, mean energy {table[:, 6].mean():.1f} J/slot")
     print(f"wrote {out / 'frame.png'} and {out / 'metrics.csv'}")

@@ -26,8 +26,9 @@ def demonstration_seed(seed: int, episode: int) -> int:
     return int(state[0]) % 2_000_000_000
 
 
-def causal_demonstrations(swarm: SwarmConfig, episodes: int, seed: int = 0, setting: str = "flat",
-                          **controller_args) -> dict:
+def causal_demonstrations(
+    swarm: SwarmConfig, episodes: int, seed: int = 0, setting: str = "flat", **controller_args
+) -> dict:
     """``episodes`` episodes of the causal controller: ``obs``, ``action``, ``reward`` (the team reward),
     ``next_obs``, ``terminated`` with one row per slot (``episodes * N`` rows), float32; plus
     ``secrecy_rate (episodes,)``, the per-slot mean of each episode (what the demonstrations are worth).
@@ -39,7 +40,9 @@ def causal_demonstrations(swarm: SwarmConfig, episodes: int, seed: int = 0, sett
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"causal_demonstrations: episodes must be an integer >= 1, got {episodes!r}")
     if swarm.action_mode != "velocity":
-        raise ValueError(f"causal_demonstrations: the controller acts in velocity mode, got action_mode={swarm.action_mode!r}")
+        raise ValueError(
+            f"causal_demonstrations: the controller acts in velocity mode, got action_mode={swarm.action_mode!r}"
+        )
     multi = setting != "flat"
     env = SwarmArrayEnv(swarm, reward_mode="shared") if multi else FlatSwarmEnv(swarm)
     controller = CausalController(swarm, seed=seed, **controller_args)
@@ -55,8 +58,13 @@ def causal_demonstrations(swarm: SwarmConfig, episodes: int, seed: int = 0, sett
             action = action if multi else action.reshape(-1)
             next_obs, reward, terminated, truncated, info = env.step(action)
             reward = info["team_reward"] if multi else reward
-            for key, value in (("obs", obs), ("action", action), ("reward", reward), ("next_obs", next_obs),
-                               ("terminated", terminated)):
+            for key, value in (
+                ("obs", obs),
+                ("action", action),
+                ("reward", reward),
+                ("next_obs", next_obs),
+                ("terminated", terminated),
+            ):
                 rows[key].append(value)
             total += info["secrecy_rate"]
             steps += 1
@@ -65,8 +73,10 @@ def causal_demonstrations(swarm: SwarmConfig, episodes: int, seed: int = 0, sett
     out: dict = {k: np.asarray(v, dtype=np.float32) for k, v in rows.items() if k not in ("obs", "next_obs")}
     for key in ("obs", "next_obs"):
         if multi:
-            out[key] = (np.asarray([o.state for o in rows[key]], dtype=np.float32),
-                        np.asarray([o.obs for o in rows[key]], dtype=np.float32))
+            out[key] = (
+                np.asarray([o.state for o in rows[key]], dtype=np.float32),
+                np.asarray([o.obs for o in rows[key]], dtype=np.float32),
+            )
         else:
             out[key] = np.asarray(rows[key], dtype=np.float32)
     out["secrecy_rate"] = np.asarray(secrecy)

@@ -32,24 +32,29 @@ def group_summary(group, runs: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
     """Final evaluation (last eval.csv row) mean and population std over the group's seeds."""
     mine = [runs[s.name] for s in group.specs]
     ok = [r for r in mine if r["final"] is not None]
-    summary: dict[str, Any] = {"label": group.label, "value": group.value, "seeds": len(mine),
-                               "finished": len(ok), "wall_time_s": sum(r["wall_time_s"] or 0.0 for r in mine)}
+    summary: dict[str, Any] = {
+        "label": group.label,
+        "value": group.value,
+        "seeds": len(mine),
+        "finished": len(ok),
+        "wall_time_s": sum(r["wall_time_s"] or 0.0 for r in mine),
+    }
     for m in METRICS:
         vals = [r["final"][m] for r in ok]
         summary[m] = {"mean": float(np.mean(vals)), "std": float(np.std(vals))} if vals else None
     return summary
 
 
-def plot_curves(groups: Sequence, runs: Mapping[str, dict[str, Any]], metric: str, window: int,
-                out: Path) -> Path:
+def plot_curves(groups: Sequence, runs: Mapping[str, dict[str, Any]], metric: str, window: int, out: Path) -> Path:
     """``curves_{metric}.png``: per group the mean over seeds of the smoothed progress.csv
     curve, with a min..max band over the seeds (as ``swarmcb compare``)."""
     bands = [(g.label, [s.run_dir for s in g.specs if runs[s.name]["status"] != "failed"]) for g in groups]
     return plot_seed_bands(bands, metric, window, out / f"curves_{metric}.png")
 
 
-def add_causal_fractions(groups: Sequence, summaries: Sequence[dict[str, Any]],
-                         runs: Mapping[str, dict[str, Any]], out: Path) -> None:
+def add_causal_fractions(
+    groups: Sequence, summaries: Sequence[dict[str, Any]], runs: Mapping[str, dict[str, Any]], out: Path
+) -> None:
     """Set ``causal_secrecy`` (the causal controller on the group's evaluation episodes) and
     ``fraction_of_causal`` (the group's final secrecy rate over it) in each group summary."""
     from train.loop import load_run_config
@@ -61,8 +66,10 @@ def add_causal_fractions(groups: Sequence, summaries: Sequence[dict[str, Any]],
             continue
         cfg = load_run_config(finished[0].run_dir)
         ceiling = causal_reference(cfg.swarm_config(), cfg.eval_episodes, out)["secrecy_rate"]["mean"]
-        summary.update(causal_secrecy=ceiling,
-                       fraction_of_causal=summary["secrecy_rate"]["mean"] / ceiling if ceiling > 0 else None)
+        summary.update(
+            causal_secrecy=ceiling,
+            fraction_of_causal=summary["secrecy_rate"]["mean"] / ceiling if ceiling > 0 else None,
+        )
 
 
 def trained_secrecy(run_dir: str, episodes: int) -> float:
@@ -77,9 +84,14 @@ def trained_secrecy(run_dir: str, episodes: int) -> float:
     return summarise(results)["secrecy_rate"]["mean"]
 
 
-def add_optimizer_fractions(groups: Sequence, summaries: Sequence[dict[str, Any]],
-                            runs: Mapping[str, dict[str, Any]], episodes: int,
-                            optimizer_args: Mapping[str, Any], out: Path) -> None:
+def add_optimizer_fractions(
+    groups: Sequence,
+    summaries: Sequence[dict[str, Any]],
+    runs: Mapping[str, dict[str, Any]],
+    episodes: int,
+    optimizer_args: Mapping[str, Any],
+    out: Path,
+) -> None:
     """Set ``optimizer_secrecy``, ``secrecy_on_optimizer_episodes`` and ``fraction_of_optimizer``
     in each group summary (None where no run finished or ``episodes`` is 0)."""
     from train.loop import load_run_config
@@ -92,12 +104,21 @@ def add_optimizer_fractions(groups: Sequence, summaries: Sequence[dict[str, Any]
         swarm = load_run_config(finished[0].run_dir).swarm_config()
         reference = optimizer_reference(swarm, episodes, optimizer_args, out)["secrecy_rate"]["mean"]
         learned = float(np.mean([trained_secrecy(s.run_dir, episodes) for s in finished]))
-        summary.update(optimizer_secrecy=reference, secrecy_on_optimizer_episodes=learned,
-                       fraction_of_optimizer=learned / reference if reference > 0 else None)
+        summary.update(
+            optimizer_secrecy=reference,
+            secrecy_on_optimizer_episodes=learned,
+            fraction_of_optimizer=learned / reference if reference > 0 else None,
+        )
 
 
-def deployments_report(group, runs: Mapping[str, dict[str, Any]], optimizer_episodes: int,
-                       optimizer_args: Mapping[str, Any], out: Path, report: dict[str, Any]) -> dict[str, Any]:
+def deployments_report(
+    group,
+    runs: Mapping[str, dict[str, Any]],
+    optimizer_episodes: int,
+    optimizer_args: Mapping[str, Any],
+    out: Path,
+    report: dict[str, Any],
+) -> dict[str, Any]:
     """GDMTD3's final evaluation, the four deployments and the optimiser on the same seeded
     evaluation episodes; the fractions of the optimiser's secrecy rate use only the
     (fewer) episodes the optimiser ran, for every policy."""
@@ -139,8 +160,14 @@ def deployments_report(group, runs: Mapping[str, dict[str, Any]], optimizer_epis
     report["figures"] = [str(plot_comparison(policies, out / "deployments.png"))]
     buf = io.StringIO()
     writer = csv.writer(buf)
-    writer.writerow(["policy", *[f"{m}_{s}" for m in METRICS for s in ("mean", "std")], "fraction_of_causal",
-                     "fraction_of_optimizer"])
+    writer.writerow(
+        [
+            "policy",
+            *[f"{m}_{s}" for m in METRICS for s in ("mean", "std")],
+            "fraction_of_causal",
+            "fraction_of_optimizer",
+        ]
+    )
     for pname, s in policies.items():
         stats = [f"{s[m][k]:.6g}" for m in METRICS for k in ("mean", "std")]
         fracs = [s["fraction_of_causal"], s["fraction_of_optimizer"]]
@@ -156,35 +183,51 @@ def _fraction(value: float | None) -> str:
 
 def summary_markdown(report: Mapping[str, Any]) -> str:
     """``summary.md``: what ran, the per-group (or per-policy) table and the per-run table."""
-    lines = [f"# {report['title']}", "",
-             f"Experiment `{report['experiment']}`, preset `{report['preset']}`: {report['episodes']} training "
-             f"episodes per run, seeds {', '.join(map(str, report['seeds']))}"
-             + (f", overrides `{' '.join(report['overrides'])}`" if report["overrides"] else "") + ".", ""]
+    lines = [
+        f"# {report['title']}",
+        "",
+        f"Experiment `{report['experiment']}`, preset `{report['preset']}`: {report['episodes']} training "
+        f"episodes per run, seeds {', '.join(map(str, report['seeds']))}"
+        + (f", overrides `{' '.join(report['overrides'])}`" if report["overrides"] else "")
+        + ".",
+        "",
+    ]
     if "policies" in report:
-        lines += [f"Final evaluation on the same {report['eval_episodes']} seeded episodes (GDMTD3: mean ± std "
-                  "over seeds of each run's last eval.csv row; deployments: over episodes); the optimiser ran "
-                  f"the first {report['optimizer_episodes']} of them, and every fraction of its secrecy rate is "
-                  "taken on those episodes; the causal controller (the ceiling without an oracle) ran all of them.", "",
-                  "| policy | secrecy rate | energy (J) | reward | secrecy / causal ceiling | secrecy / optimiser |",
-                  "|---|---|---|---|---|---|"]
+        lines += [
+            f"Final evaluation on the same {report['eval_episodes']} seeded episodes (GDMTD3: mean ± std "
+            "over seeds of each run's last eval.csv row; deployments: over episodes); the optimiser ran "
+            f"the first {report['optimizer_episodes']} of them, and every fraction of its secrecy rate is "
+            "taken on those episodes; the causal controller (the ceiling without an oracle) ran all of them.",
+            "",
+            "| policy | secrecy rate | energy (J) | reward | secrecy / causal ceiling | secrecy / optimiser |",
+            "|---|---|---|---|---|---|",
+        ]
         for pname, s in report["policies"].items():
-            lines.append(f"| {pname} | {cell(s['secrecy_rate'])} | {cell(s['energy_j'])} | "
-                         f"{cell(s['reward'])} | {_fraction(s.get('fraction_of_causal'))} | "
-                         f"{_fraction(s['fraction_of_optimizer'])} |")
+            lines.append(
+                f"| {pname} | {cell(s['secrecy_rate'])} | {cell(s['energy_j'])} | "
+                f"{cell(s['reward'])} | {_fraction(s.get('fraction_of_causal'))} | "
+                f"{_fraction(s['fraction_of_optimizer'])} |"
+            )
     else:
-        lines += ["Final evaluation (last row of each run's eval.csv), mean ± std over seeds.  The last two "
-                  f"columns are measured on the first {report.get('optimizer_episodes', 0)} evaluation "
-                  "episodes: the per-step optimiser's secrecy rate there, and the group's (mean over seeds) "
-                  "as a fraction of it.  The causal columns: the causal controller (the ceiling without an "
-                  "oracle) on the group's own evaluation episodes, and the group's secrecy rate as a fraction of it.", "",
-                  "| group | seeds | secrecy rate | energy (J) | reward | wall time (s) | causal ceiling | "
-                  "secrecy / causal | optimiser secrecy | secrecy / optimiser |", "|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "Final evaluation (last row of each run's eval.csv), mean ± std over seeds.  The last two "
+            f"columns are measured on the first {report.get('optimizer_episodes', 0)} evaluation "
+            "episodes: the per-step optimiser's secrecy rate there, and the group's (mean over seeds) "
+            "as a fraction of it.  The causal columns: the causal controller (the ceiling without an "
+            "oracle) on the group's own evaluation episodes, and the group's secrecy rate as a fraction of it.",
+            "",
+            "| group | seeds | secrecy rate | energy (J) | reward | wall time (s) | causal ceiling | "
+            "secrecy / causal | optimiser secrecy | secrecy / optimiser |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for g in report["groups"]:
             ref, causal = g.get("optimizer_secrecy"), g.get("causal_secrecy")
-            lines.append(f"| {g['label']} | {g['finished']}/{g['seeds']} | {cell(g['secrecy_rate'])} | "
-                         f"{cell(g['energy_j'])} | {cell(g['reward'])} | {g['wall_time_s']:.1f} | "
-                         f"{'n/a' if causal is None else f'{causal:.3f}'} | {_fraction(g.get('fraction_of_causal'))} | "
-                         f"{'n/a' if ref is None else f'{ref:.3f}'} | {_fraction(g.get('fraction_of_optimizer'))} |")
+            lines.append(
+                f"| {g['label']} | {g['finished']}/{g['seeds']} | {cell(g['secrecy_rate'])} | "
+                f"{cell(g['energy_j'])} | {cell(g['reward'])} | {g['wall_time_s']:.1f} | "
+                f"{'n/a' if causal is None else f'{causal:.3f}'} | {_fraction(g.get('fraction_of_causal'))} | "
+                f"{'n/a' if ref is None else f'{ref:.3f}'} | {_fraction(g.get('fraction_of_optimizer'))} |"
+            )
     lines += ["", *runs_markdown(report["runs"])]
     lines += ["", "Figures: " + ", ".join(Path(p).name for p in report["figures"]) + "."]
     lines += failed_markdown(report["runs"])
@@ -195,18 +238,46 @@ def groups_csv(groups: Sequence[Mapping[str, Any]]) -> str:
     """``results.csv`` of a non-deployments experiment: one row per group."""
     buf = io.StringIO()
     writer = csv.writer(buf)
-    writer.writerow(["group", "value", "seeds", "finished", *[f"{m}_{s}" for m in METRICS for s in ("mean", "std")],
-                     "wall_time_s", "causal_secrecy", "fraction_of_causal", "optimizer_secrecy",
-                     "secrecy_on_optimizer_episodes", "fraction_of_optimizer"])
+    writer.writerow(
+        [
+            "group",
+            "value",
+            "seeds",
+            "finished",
+            *[f"{m}_{s}" for m in METRICS for s in ("mean", "std")],
+            "wall_time_s",
+            "causal_secrecy",
+            "fraction_of_causal",
+            "optimizer_secrecy",
+            "secrecy_on_optimizer_episodes",
+            "fraction_of_optimizer",
+        ]
+    )
     for g in groups:
         stats = [("" if g[m] is None else f"{g[m][s]:.6g}") for m in METRICS for s in ("mean", "std")]
-        extra = [("" if g.get(k) is None else f"{g[k]:.6g}")
-                 for k in ("causal_secrecy", "fraction_of_causal", "optimizer_secrecy", "secrecy_on_optimizer_episodes",
-                           "fraction_of_optimizer")]
-        writer.writerow([g["label"], g["value"], g["seeds"], g["finished"], *stats, f"{g['wall_time_s']:.3f}",
-                         *extra])
+        extra = [
+            ("" if g.get(k) is None else f"{g[k]:.6g}")
+            for k in (
+                "causal_secrecy",
+                "fraction_of_causal",
+                "optimizer_secrecy",
+                "secrecy_on_optimizer_episodes",
+                "fraction_of_optimizer",
+            )
+        ]
+        writer.writerow([g["label"], g["value"], g["seeds"], g["finished"], *stats, f"{g['wall_time_s']:.3f}", *extra])
     return buf.getvalue()
 
 
-__all__ = ["add_causal_fractions", "add_optimizer_fractions", "causal_reference", "deployments_report", "group_summary", "groups_csv", "optimizer_reference",
-           "plot_curves", "summary_markdown", "trained_secrecy"]
+__all__ = [
+    "add_causal_fractions",
+    "add_optimizer_fractions",
+    "causal_reference",
+    "deployments_report",
+    "group_summary",
+    "groups_csv",
+    "optimizer_reference",
+    "plot_curves",
+    "summary_markdown",
+    "trained_secrecy",
+]

@@ -62,8 +62,15 @@ from typing import Any, Callable, Mapping, Sequence
 
 from train.compare import METRICS, run_summary, runs_csv
 from train.config import ConfigError, apply_overrides, from_mapping
-from train.experiment_report import (add_causal_fractions, add_optimizer_fractions, deployments_report,
-                                     group_summary, groups_csv, plot_curves, summary_markdown)
+from train.experiment_report import (
+    add_causal_fractions,
+    add_optimizer_fractions,
+    deployments_report,
+    group_summary,
+    groups_csv,
+    plot_curves,
+    summary_markdown,
+)
 from train.logs import atomic_write_text, write_json
 from train.plots import plot_comparison
 from train.runner import BACKENDS, RunSpec, run_all
@@ -109,33 +116,69 @@ def _gdm(**agent: Any) -> dict[str, Any]:
     return {"algo": "gdmtd3", "setting": "flat", "agent": dict(agent)}
 
 
-EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
-    Experiment("deployments", "GDMTD3 vs deployment strategies and the per-step optimiser", None,
-               lambda v: _gdm(), lambda v: "gdmtd3"),
-    Experiment("drl", "GDMTD3 vs DRL benchmarks", "algo",
-               lambda v: {"algo": v, "setting": "flat", "agent": {}}, str),
-    # One group per seed: the figure shows each seed's curve, not their mean.
-    Experiment("seeds", "GDMTD3 with different random seeds", "seed", lambda v: _gdm(), lambda v: f"seed {v}"),
-    Experiment("schedules", "GDMTD3 with different noise schedules", "agent.schedule",
-               lambda v: _gdm(schedule=v), str),
-    Experiment("steps", "GDMTD3 with different denoising steps T", "agent.denoising_steps",
-               lambda v: _gdm(denoising_steps=v), lambda v: f"T={v}"),
-    Experiment("uavs", "GDMTD3 with different numbers of UAVs K", "env.num_uavs",
-               lambda v: {**_gdm(), "env": {"num_uavs": v}}, lambda v: f"K={v}"),
-    Experiment("settings", "GDMTD3 as one agent (flat), CTDE or independent learners", "setting",
-               lambda v: {"algo": "gdmtd3", "setting": v, "agent": {}}, str),
-)}
+EXPERIMENTS: dict[str, Experiment] = {
+    e.name: e
+    for e in (
+        Experiment(
+            "deployments",
+            "GDMTD3 vs deployment strategies and the per-step optimiser",
+            None,
+            lambda v: _gdm(),
+            lambda v: "gdmtd3",
+        ),
+        Experiment(
+            "drl", "GDMTD3 vs DRL benchmarks", "algo", lambda v: {"algo": v, "setting": "flat", "agent": {}}, str
+        ),
+        # One group per seed: the figure shows each seed's curve, not their mean.
+        Experiment("seeds", "GDMTD3 with different random seeds", "seed", lambda v: _gdm(), lambda v: f"seed {v}"),
+        Experiment(
+            "schedules", "GDMTD3 with different noise schedules", "agent.schedule", lambda v: _gdm(schedule=v), str
+        ),
+        Experiment(
+            "steps",
+            "GDMTD3 with different denoising steps T",
+            "agent.denoising_steps",
+            lambda v: _gdm(denoising_steps=v),
+            lambda v: f"T={v}",
+        ),
+        Experiment(
+            "uavs",
+            "GDMTD3 with different numbers of UAVs K",
+            "env.num_uavs",
+            lambda v: {**_gdm(), "env": {"num_uavs": v}},
+            lambda v: f"K={v}",
+        ),
+        Experiment(
+            "settings",
+            "GDMTD3 as one agent (flat), CTDE or independent learners",
+            "setting",
+            lambda v: {"algo": "gdmtd3", "setting": v, "agent": {}},
+            str,
+        ),
+    )
+}
 
 _ALGOS = ("gdmtd3", "td3", "ddpg", "sac", "ppo", "transformer_td3")
 _PAPER_VALUES: dict[str, tuple[Any, ...]] = {
-    "deployments": ("gdmtd3",), "drl": _ALGOS, "seeds": (0, 1, 2, 3, 4), "schedules": ("vp", "linear", "cosine"),
-    "steps": tuple(range(1, 11)), "uavs": (4, 8, 12, 16), "settings": ("flat", "ctde", "independent"),
+    "deployments": ("gdmtd3",),
+    "drl": _ALGOS,
+    "seeds": (0, 1, 2, 3, 4),
+    "schedules": ("vp", "linear", "cosine"),
+    "steps": tuple(range(1, 11)),
+    "uavs": (4, 8, 12, 16),
+    "settings": ("flat", "ctde", "independent"),
 }
 
 # Table III: M = 8000 episodes, K = 8, B = 128, gamma = 0.9, T = 4 (the algorithm defaults).
 PAPER: dict[str, Plan] = {
-    name: Plan(episodes=8000, seeds=(0, 1, 2), values=values, eval_every=50, eval_episodes=50 if
-               name == "deployments" else 5, optimizer_episodes=10)
+    name: Plan(
+        episodes=8000,
+        seeds=(0, 1, 2),
+        values=values,
+        eval_every=50,
+        eval_episodes=50 if name == "deployments" else 5,
+        optimizer_episodes=10,
+    )
     for name, values in _PAPER_VALUES.items()
 }
 PAPER["seeds"] = replace(PAPER["seeds"], seeds=(0,))  # the seeds are the values; each group is one seed
@@ -244,11 +287,14 @@ def split_overrides(exp: Experiment, plan: Plan, overrides: Sequence[str]) -> tu
             except ValueError:
                 raise ConfigError(f"--set {item}: expected a number") from None
         elif key.startswith("experiment."):
-            raise ConfigError(f"unknown key {key!r}; experiment.seeds, experiment.values, "
-                              "experiment.optimizer_episodes")
+            raise ConfigError(
+                f"unknown key {key!r}; experiment.seeds, experiment.values, experiment.optimizer_episodes"
+            )
         elif key in ("algo", "setting", "seed") or key == exp.axis:
-            raise ConfigError(f"--set {key}=... would make every group of {exp.name} the same; "
-                              "use --set experiment.values=... or experiment.seeds=...")
+            raise ConfigError(
+                f"--set {key}=... would make every group of {exp.name} the same; "
+                "use --set experiment.values=... or experiment.seeds=..."
+            )
         else:
             rest.append(item)
     return replace(plan, optimizer=optimizer), rest
@@ -288,7 +334,9 @@ def build_groups(exp: Experiment, plan: Plan, overrides: Sequence[str], out: Pat
     values = plan.values
     algos = {exp.group(v)["algo"] for v in values}
     if not algos <= set(ALGORITHMS):
-        raise ConfigError(f"unknown algorithm(s) {sorted(algos - set(ALGORITHMS))}; choose from {', '.join(ALGORITHMS)}")
+        raise ConfigError(
+            f"unknown algorithm(s) {sorted(algos - set(ALGORITHMS))}; choose from {', '.join(ALGORITHMS)}"
+        )
     agent_keys = set().union(*(algorithm_defaults(a) for a in algos))
     groups = []
     for value in values:
@@ -300,8 +348,15 @@ def build_groups(exp: Experiment, plan: Plan, overrides: Sequence[str], out: Pat
             agent = dict(base["agent"])
             if plan.learning_starts is not None and "learning_starts" in algorithm_defaults(algo):
                 agent = {"learning_starts": plan.learning_starts, **agent}
-            mapping = {**base, "seed": seed, "episodes": plan.episodes, "eval_every": plan.eval_every,
-                       "eval_episodes": plan.eval_episodes, "agent": agent, "env": dict(base.get("env", {}))}
+            mapping = {
+                **base,
+                "seed": seed,
+                "episodes": plan.episodes,
+                "eval_every": plan.eval_every,
+                "eval_episodes": plan.eval_episodes,
+                "agent": agent,
+                "env": dict(base.get("env", {})),
+            }
             name = _run_name(exp, value, seed)
             try:
                 mapping = apply_overrides(mapping, _for_algo(algo, overrides, agent_keys))
@@ -335,8 +390,9 @@ class Prepared:
     estimate_s: float
 
 
-def prepare_experiment(name: str, preset: str = "quick", out: str | Path | None = None, jobs: int = 2,
-                       overrides: Sequence[str] = ()) -> Prepared:
+def prepare_experiment(
+    name: str, preset: str = "quick", out: str | Path | None = None, jobs: int = 2, overrides: Sequence[str] = ()
+) -> Prepared:
     """Validate everything and build the runs, without training (bad input: ConfigError)."""
     if name not in EXPERIMENTS:
         raise ConfigError(f"unknown experiment {name!r}; choose from {', '.join(EXPERIMENTS)}")
@@ -353,14 +409,24 @@ def prepare_experiment(name: str, preset: str = "quick", out: str | Path | None 
     specs = sorted((s for g in groups for s in g.specs), key=lambda s: -costs[s.name])
     estimate = estimate_wall_time([costs[s.name] for s in specs], jobs)
     # The optimiser's reference runs once per distinct scenario (K) after the training.
-    estimate += sum(_optimizer_cost(k, s.config, plan) for k, s in
-                    {s.config.get("env", {}).get("num_uavs", 8): s for s in specs}.items())
+    estimate += sum(
+        _optimizer_cost(k, s.config, plan)
+        for k, s in {s.config.get("env", {}).get("num_uavs", 8): s for s in specs}.items()
+    )
     return Prepared(exp, preset, plan, groups, specs, estimate)
 
 
-def run_experiment(name: str, preset: str = "quick", out: str | Path | None = None, jobs: int = 2,
-                   backend: str = "local", overrides: Sequence[str] = (), ray_address: str | None = None,
-                   progress: bool = False, echo: Callable[[str], None] = print) -> dict[str, Any]:
+def run_experiment(
+    name: str,
+    preset: str = "quick",
+    out: str | Path | None = None,
+    jobs: int = 2,
+    backend: str = "local",
+    overrides: Sequence[str] = (),
+    ray_address: str | None = None,
+    progress: bool = False,
+    echo: Callable[[str], None] = print,
+) -> dict[str, Any]:
     """Train (or skip) the experiment's runs, then write its figures, CSVs and ``summary.md``.
 
     Returns the content of ``experiment.json`` in the output folder.  ``echo`` receives
@@ -369,27 +435,38 @@ def run_experiment(name: str, preset: str = "quick", out: str | Path | None = No
     if backend not in BACKENDS:
         raise ConfigError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
     prepared = prepare_experiment(name, preset, out, jobs, overrides)
-    exp, plan, groups, specs, estimate = (prepared.experiment, prepared.plan, prepared.groups, prepared.specs,
-                                          prepared.estimate_s)
+    exp, plan, groups, specs, estimate = (
+        prepared.experiment,
+        prepared.plan,
+        prepared.groups,
+        prepared.specs,
+        prepared.estimate_s,
+    )
     out = Path(out) if out is not None else DEFAULT_OUT / name
     echo(_preset_notice(exp, preset, plan, specs, jobs, estimate))
 
     start = time.perf_counter()
-    results = {r.name: r for r in run_all(specs, backend=backend, jobs=jobs, ray_address=ray_address,
-                                          progress=progress)}
+    results = {
+        r.name: r for r in run_all(specs, backend=backend, jobs=jobs, ray_address=ray_address, progress=progress)
+    }
     runs = {s.name: run_summary(s, results[s.name]) for s in specs}
     summaries = [group_summary(g, runs) for g in groups]
     out.mkdir(parents=True, exist_ok=True)
     report: dict[str, Any] = {
-        "experiment": name, "title": exp.title, "preset": preset,
+        "experiment": name,
+        "title": exp.title,
+        "preset": preset,
         "episodes": max(s.config["episodes"] for s in specs),  # after --set episodes=
-        "seeds": list(plan.seeds), "values": list(plan.values), "overrides": list(overrides),
-        "groups": summaries, "runs": [runs[s.name] for g in groups for s in g.specs],
-        "estimated_wall_time_s": estimate, "figures": [],
+        "seeds": list(plan.seeds),
+        "values": list(plan.values),
+        "overrides": list(overrides),
+        "groups": summaries,
+        "runs": [runs[s.name] for g in groups for s in g.specs],
+        "estimated_wall_time_s": estimate,
+        "figures": [],
     }
     if name == "deployments":
-        report["policies"] = deployments_report(groups[0], runs, plan.optimizer_episodes, plan.optimizer, out,
-                                                report)
+        report["policies"] = deployments_report(groups[0], runs, plan.optimizer_episodes, plan.optimizer, out, report)
     else:
         window = max(1, min(50, plan.episodes // 20))
         report["smoothing_window"] = window
@@ -414,25 +491,33 @@ def _optimizer_cost(num_uavs: int, config: Mapping[str, Any], plan: Plan) -> flo
     return slots * (_OPTIMIZER_SLOT_S * iterations / 40 * max(1.0, num_uavs / 8) ** 0.5)
 
 
-def _preset_notice(exp: Experiment, preset: str, plan: Plan, specs: Sequence[RunSpec], jobs: int,
-                   estimate: float) -> str:
+def _preset_notice(
+    exp: Experiment, preset: str, plan: Plan, specs: Sequence[RunSpec], jobs: int, estimate: float
+) -> str:
     """What is about to run; for the quick preset, what it scaled down from the paper's."""
     paper = PAPER[exp.name]
     episodes = sorted({s.config["episodes"] for s in specs})
     seeds, paper_seeds = (plan.values, paper.values) if exp.axis == "seed" else (plan.seeds, paper.seeds)
-    lines = [f"experiment {exp.name} ({exp.title}), preset {preset}: {len(specs)} runs, "
-             f"{'/'.join(map(str, episodes))} episodes each, estimated ~{estimate / 60:.0f} min with {jobs} jobs "
-             "(1 thread per run, 100-slot K=8 costs measured on a 2-core machine)"]
+    lines = [
+        f"experiment {exp.name} ({exp.title}), preset {preset}: {len(specs)} runs, "
+        f"{'/'.join(map(str, episodes))} episodes each, estimated ~{estimate / 60:.0f} min with {jobs} jobs "
+        "(1 thread per run, 100-slot K=8 costs measured on a 2-core machine)"
+    ]
     if preset == "quick":
-        scaled = [f"episodes {plan.episodes} (paper {paper.episodes})",
-                  f"seeds {list(seeds)} (paper {list(paper_seeds)})",
-                  f"agent.learning_starts {plan.learning_starts} (paper: the default, 10000)",
-                  f"eval every {plan.eval_every} episodes"]
+        scaled = [
+            f"episodes {plan.episodes} (paper {paper.episodes})",
+            f"seeds {list(seeds)} (paper {list(paper_seeds)})",
+            f"agent.learning_starts {plan.learning_starts} (paper: the default, 10000)",
+            f"eval every {plan.eval_every} episodes",
+        ]
         if exp.axis not in (None, "seed") and tuple(plan.values) != paper.values:
             scaled.append(f"values {list(plan.values)} (paper {list(paper.values)})")
         scaled.append(f"optimiser episodes {plan.optimizer_episodes} (paper {paper.optimizer_episodes})")
-        lines.append("quick preset, scaled down from the paper's Table III: " + "; ".join(scaled)
-                     + " (--set overrides apply on top)")
+        lines.append(
+            "quick preset, scaled down from the paper's Table III: "
+            + "; ".join(scaled)
+            + " (--set overrides apply on top)"
+        )
     return "\n".join(lines)
 
 
@@ -448,20 +533,33 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         if args.backend != "local":
             raise ConfigError(f"experiment {args.name} runs on the local backend only")
         out = Path(args.out) if args.out else DEFAULT_OUT / args.name
-        report = run_sweep(args.name, args.preset, out, jobs=args.jobs, progress=not args.no_progress,
-                           overrides=args.overrides)
+        report = run_sweep(
+            args.name, args.preset, out, jobs=args.jobs, progress=not args.no_progress, overrides=args.overrides
+        )
         print(sweep_markdown(report))
-        print(f"results in {out}/: summary.md, results.csv, experiment.json, {Path(report['figure']).name}; "
-              f"trained runs in {out / 'runs'}/")
+        print(
+            f"results in {out}/: summary.md, results.csv, experiment.json, {Path(report['figure']).name}; "
+            f"trained runs in {out / 'runs'}/"
+        )
         return 0
     if args.ray_address is not None and args.backend != "ray":
         raise ConfigError("--ray-address needs --backend ray")
-    report = run_experiment(args.name, preset=args.preset, out=args.out, jobs=args.jobs, backend=args.backend,
-                            overrides=args.overrides, ray_address=args.ray_address, progress=not args.no_progress)
+    report = run_experiment(
+        args.name,
+        preset=args.preset,
+        out=args.out,
+        jobs=args.jobs,
+        backend=args.backend,
+        overrides=args.overrides,
+        ray_address=args.ray_address,
+        progress=not args.no_progress,
+    )
     out = Path(args.out) if args.out else DEFAULT_OUT / args.name
     print(summary_markdown(report))
-    print(f"results in {out}/: summary.md, results.csv, runs.csv, experiment.json, "
-          f"{', '.join(Path(p).name for p in report['figures'])}; run folders in {out / 'runs'}/")
+    print(
+        f"results in {out}/: summary.md, results.csv, runs.csv, experiment.json, "
+        f"{', '.join(Path(p).name for p in report['figures'])}; run folders in {out / 'runs'}/"
+    )
     return 1 if any(r["status"] == "failed" for r in report["runs"]) else 0
 
 
@@ -470,21 +568,40 @@ def add_experiment_parser(subparsers: argparse._SubParsersAction) -> argparse.Ar
 
     NAME and --preset are checked by :func:`run_experiment` (a ConfigError), not by argparse.
     """
-    p = subparsers.add_parser("experiment", help="reproduce one of the paper's figures (Section VI)",
-                              description=__doc__.split("\n\n")[0])
+    p = subparsers.add_parser(
+        "experiment", help="reproduce one of the paper's figures (Section VI)", description=__doc__.split("\n\n")[0]
+    )
     p.add_argument("name", metavar="NAME", help=", ".join((*EXPERIMENTS, "pareto", "robustness")))
     p.add_argument("--preset", default="quick", help="quick (scaled to ~30 min on 2 cores, default) or paper")
     p.add_argument("--out", default=None, help=f"output folder (default {DEFAULT_OUT}/NAME)")
     p.add_argument("--jobs", type=int, default=2, help="runs at a time (local backend / local Ray)")
     p.add_argument("--backend", choices=BACKENDS, default="local", help="local processes or Ray tasks")
     p.add_argument("--ray-address", default=None, help="existing Ray cluster (default: start a local Ray)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override every run (episodes=3, env.num_uavs=2, agent.batch_size=8) or the "
-                        "experiment (experiment.seeds=[0], experiment.values=[2,3], optimizer.iterations=5)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override every run (episodes=3, env.num_uavs=2, agent.batch_size=8) or the "
+        "experiment (experiment.seeds=[0], experiment.values=[2,3], optimizer.iterations=5)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no line per finished run")
     p.set_defaults(func=cmd_experiment)
     return p
 
 
-__all__ = ["EXPERIMENTS", "PAPER", "PRESETS", "QUICK", "Plan", "add_experiment_parser", "build_groups",
-           "cmd_experiment", "estimate_wall_time", "run_experiment", "split_overrides", "summary_markdown"]
+__all__ = [
+    "EXPERIMENTS",
+    "PAPER",
+    "PRESETS",
+    "QUICK",
+    "Plan",
+    "add_experiment_parser",
+    "build_groups",
+    "cmd_experiment",
+    "estimate_wall_time",
+    "run_experiment",
+    "split_overrides",
+    "summary_markdown",
+]

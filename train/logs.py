@@ -48,7 +48,7 @@ class CsvLog:
         else:
             with self.path.open(newline="", encoding="utf-8") as fh:
                 header = next(csv.reader(fh), [])
-            if header != self.columns and header and header == self.columns[:len(header)]:
+            if header != self.columns and header and header == self.columns[: len(header)]:
                 self._add_columns(header)
             elif header != self.columns:
                 raise ValueError(f"{self.path} has columns {header}, expected {self.columns}")

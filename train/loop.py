@@ -33,8 +33,17 @@ from train.evaluate import evaluate, summarise
 from train.logs import CsvLog, Scalars, read_json, write_json
 
 EPISODE_COLUMNS = (
-    "episode", "env_steps", "updates", "reward", "secrecy_rate", "energy_j",
-    "penalty", "collisions", "out_of_area", "wall_time_s", "updates_per_s",
+    "episode",
+    "env_steps",
+    "updates",
+    "reward",
+    "secrecy_rate",
+    "energy_j",
+    "penalty",
+    "collisions",
+    "out_of_area",
+    "wall_time_s",
+    "updates_per_s",
 )
 # A fixed superset of every learner's update metrics, after the episode figures:
 # one schema for every algorithm, so runs compare and resume alike.
@@ -131,14 +140,26 @@ def build_agent(cfg: TrainConfig, env):
             return _dagger(cfg, env)
         if cfg.setting != "flat":
             return make_multi_agent(
-                cfg.setting, cfg.algo, env.num_agents, env.obs_dim, env.state_dim, env.act_dim, seed=cfg.seed,
-                overrides=cfg.agent, share=cfg.share, per_agent_reward=cfg.reward == "difference",
+                cfg.setting,
+                cfg.algo,
+                env.num_agents,
+                env.obs_dim,
+                env.state_dim,
+                env.act_dim,
+                seed=cfg.seed,
+                overrides=cfg.agent,
+                share=cfg.share,
+                per_agent_reward=cfg.reward == "difference",
             )
         obs_space = getattr(env, "single_observation_space", env.observation_space)
         act_space = getattr(env, "single_action_space", env.action_space)
         return make_agent(
-            cfg.algo, obs_space.shape[0], act_space.shape[0], seed=cfg.seed,
-            overrides=cfg.agent, token_layout=token_layout(env.config.num_uavs),
+            cfg.algo,
+            obs_space.shape[0],
+            act_space.shape[0],
+            seed=cfg.seed,
+            overrides=cfg.agent,
+            token_layout=token_layout(env.config.num_uavs),
         )
     except ValueError as exc:
         raise ConfigError(f"agent: {exc}") from exc
@@ -159,8 +180,14 @@ def _dagger(cfg: TrainConfig, env):
 
         obs_space = getattr(env, "single_observation_space", env.observation_space)
         act_space = getattr(env, "single_action_space", env.action_space)
-        return APG(obs_space.shape[0], act_space.shape[0], demonstrator.act_on_states,
-                   FormationRewardModel(cfg.swarm_config(), seed=cfg.seed), agent_cfg, seed=cfg.seed)
+        return APG(
+            obs_space.shape[0],
+            act_space.shape[0],
+            demonstrator.act_on_states,
+            FormationRewardModel(cfg.swarm_config(), seed=cfg.seed),
+            agent_cfg,
+            seed=cfg.seed,
+        )
     if cfg.setting == "flat":
         obs_space = getattr(env, "single_observation_space", env.observation_space)
         act_space = getattr(env, "single_action_space", env.action_space)
@@ -169,10 +196,18 @@ def _dagger(cfg: TrainConfig, env):
             from swarm_env.reward_model import FormationRewardModel
 
             model = FormationRewardModel(cfg.swarm_config(), seed=cfg.seed)
-        return DAgger(obs_space.shape[0], act_space.shape[0], demonstrator.act_on_states, agent_cfg, seed=cfg.seed,
-                      model=model)
-    return DAgger(env.obs_dim, env.act_dim, demonstrator.act_on_observations, agent_cfg, seed=cfg.seed,
-                  num_agents=env.num_agents, share=cfg.share)
+        return DAgger(
+            obs_space.shape[0], act_space.shape[0], demonstrator.act_on_states, agent_cfg, seed=cfg.seed, model=model
+        )
+    return DAgger(
+        env.obs_dim,
+        env.act_dim,
+        demonstrator.act_on_observations,
+        agent_cfg,
+        seed=cfg.seed,
+        num_agents=env.num_agents,
+        share=cfg.share,
+    )
 
 
 def load_run_config(run_dir: str | Path) -> TrainConfig:
@@ -215,8 +250,11 @@ def load_trained(run_dir: str | Path, cfg: TrainConfig | None = None):
 def _differences(key: str, given: Any, saved: Any) -> list[str]:
     """``["env.num_uavs: 8 given, 4 in the run"]``: every leaf where two resolved configs differ."""
     if isinstance(given, Mapping) and isinstance(saved, Mapping):
-        return [d for k in sorted(set(given) | set(saved))
-                for d in _differences(f"{key}.{k}", given.get(k, "(unset)"), saved.get(k, "(unset)"))]
+        return [
+            d
+            for k in sorted(set(given) | set(saved))
+            for d in _differences(f"{key}.{k}", given.get(k, "(unset)"), saved.get(k, "(unset)"))
+        ]
     return [] if given == saved else [f"{key}: {given!r} given, {saved!r} in the run"]
 
 
@@ -261,8 +299,10 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
         try:
             load_agent_checkpoint(agent, Path(cfg.init_from) / CHECKPOINT, swarm.num_uavs)
         except (KeyError, RuntimeError) as exc:
-            raise ConfigError(f"init_from {cfg.init_from}: its agent state does not fit --algo {cfg.algo} "
-                              f"({type(exc).__name__}: {exc})") from exc
+            raise ConfigError(
+                f"init_from {cfg.init_from}: its agent state does not fit --algo {cfg.algo} "
+                f"({type(exc).__name__}: {exc})"
+            ) from exc
     if resume and (run_dir / CHECKPOINT).exists():
         ck = load_agent_checkpoint(agent, run_dir / CHECKPOINT, swarm.num_uavs)
         start, wall_offset = int(ck["episode"]), float(ck["wall_time_s"])
@@ -275,8 +315,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
         from train.demonstrations import causal_demonstrations
 
         demos = causal_demonstrations(swarm, cfg.demonstrations, seed=cfg.seed, setting=cfg.setting)
-        agent.add_demonstrations(demos["obs"], demos["action"], demos["reward"], demos["next_obs"],
-                                 demos["terminated"])
+        agent.add_demonstrations(demos["obs"], demos["action"], demos["reward"], demos["next_obs"], demos["terminated"])
     # Off-policy learners update once their buffer (demonstrations included) holds
     # max(learning_starts, batch_size) rows.
     agent_cfg = getattr(agent, "cfg", getattr(getattr(agent, "learner", None), "cfg", None))
@@ -284,10 +323,12 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     rows = (cfg.episodes + cfg.demonstrations) * swarm.episode_length
     needed = None if starts is None else max(starts, getattr(agent_cfg, "batch_size", 0))
     if needed is not None and rows < needed:
-        print(f"warning: {cfg.episodes} episodes are {cfg.episodes * swarm.episode_length} env steps, fewer than the "
-              f"{needed} that updates wait for (learning_starts={starts}, batch_size="
-              f"{getattr(agent_cfg, 'batch_size', '?')}): this run will never update its networks (lower "
-              f"agent.learning_starts or train more episodes)")
+        print(
+            f"warning: {cfg.episodes} episodes are {cfg.episodes * swarm.episode_length} env steps, fewer than the "
+            f"{needed} that updates wait for (learning_starts={starts}, batch_size="
+            f"{getattr(agent_cfg, 'batch_size', '?')}): this run will never update its networks (lower "
+            f"agent.learning_starts or train more episodes)"
+        )
     scalars = Scalars(run_dir / "tensorboard")
     policy = lambda obs: agent.act(obs, explore=False)  # noqa: E731 - evaluation policy
     # Every evaluation restarts the evaluation noise (diffusion chains) at its seed: its figures
@@ -298,8 +339,15 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     # Warm-up episodes (random actions, no updates) run many times faster than learning ones, so an
     # estimate of the time left made from them is far too short: the bar shows none until updates start.
     warming_up = agent.num_updates == 0
-    bar = tqdm(total=cfg.episodes, initial=start, desc=f"{cfg.setting}/{cfg.algo}", unit="ep",
-               disable=not progress, dynamic_ncols=True, bar_format=WARM_UP_BAR if warming_up else None)
+    bar = tqdm(
+        total=cfg.episodes,
+        initial=start,
+        desc=f"{cfg.setting}/{cfg.algo}",
+        unit="ep",
+        disable=not progress,
+        dynamic_ncols=True,
+        bar_format=WARM_UP_BAR if warming_up else None,
+    )
     episode = start
     while episode < cfg.episodes:
         batch = min(cfg.num_envs, cfg.episodes - episode)  # a short last batch still uses B envs, logs `batch`
@@ -325,8 +373,9 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
                 **{k: metrics.get(k) for k in UPDATE_METRICS},
             }
             log.append(row)
-            scalars.log({k: float(row[k]) for k in ("reward", "secrecy_rate", "energy_j", "penalty")}, episode,
-                        "train/")
+            scalars.log(
+                {k: float(row[k]) for k in ("reward", "secrecy_rate", "energy_j", "penalty")}, episode, "train/"
+            )
             scalars.log(metrics, episode, "train/")
         if warming_up and agent.num_updates:
             warming_up = False
@@ -335,20 +384,29 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
                 bar.reset(total=cfg.episodes)  # the rate (and so the estimate) from learning episodes only
                 bar.update(episode - batch)
         bar.update(batch)
-        bar.set_postfix(reward=f"{row['reward']:.1f}", R_SE=f"{row['secrecy_rate']:.2f}",
-                        E=f"{row['energy_j']:.0f}", upd_s=f"{row['updates_per_s']:.0f}")
+        bar.set_postfix(
+            reward=f"{row['reward']:.1f}",
+            R_SE=f"{row['secrecy_rate']:.2f}",
+            E=f"{row['energy_j']:.0f}",
+            upd_s=f"{row['updates_per_s']:.0f}",
+        )
 
         last = episode == cfg.episodes
         crossed = lambda period: period and (episode // period) > ((episode - batch) // period)  # noqa: E731
         if crossed(cfg.eval_every) or last:
             seed_evaluation()
             s = summarise(evaluate(eval_env, policy, cfg.eval_episodes))
-            eval_log.append({
-                "episode": episode,
-                "secrecy_rate": s["secrecy_rate"]["mean"], "secrecy_rate_std": s["secrecy_rate"]["std"],
-                "energy_j": s["energy_j"]["mean"], "energy_j_std": s["energy_j"]["std"],
-                "reward": s["reward"]["mean"], "reward_std": s["reward"]["std"],
-            })
+            eval_log.append(
+                {
+                    "episode": episode,
+                    "secrecy_rate": s["secrecy_rate"]["mean"],
+                    "secrecy_rate_std": s["secrecy_rate"]["std"],
+                    "energy_j": s["energy_j"]["mean"],
+                    "energy_j_std": s["energy_j"]["std"],
+                    "reward": s["reward"]["mean"],
+                    "reward_std": s["reward"]["std"],
+                }
+            )
             scalars.log({k: s[k]["mean"] for k in ("reward", "secrecy_rate", "energy_j")}, episode, "eval/")
         if crossed(cfg.checkpoint_every) or last:
             atomic_save(
@@ -369,6 +427,20 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     return run_dir
 
 
-__all__ = ["CHECKPOINT", "EPISODE_COLUMNS", "EVAL_COLUMNS", "PROGRESS_COLUMNS", "UpdateMetrics", "build_agent",
-           "collect_episodes", "episode_seed", "load_agent_checkpoint", "load_run_config", "load_trained", "make_env",
-           "prepare_run", "token_layout", "train"]
+__all__ = [
+    "CHECKPOINT",
+    "EPISODE_COLUMNS",
+    "EVAL_COLUMNS",
+    "PROGRESS_COLUMNS",
+    "UpdateMetrics",
+    "build_agent",
+    "collect_episodes",
+    "episode_seed",
+    "load_agent_checkpoint",
+    "load_run_config",
+    "load_trained",
+    "make_env",
+    "prepare_run",
+    "token_layout",
+    "train",
+]

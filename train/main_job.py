@@ -28,15 +28,22 @@ from pathlib import Path
 
 import torch
 
-from swarm_env.evaluation import evaluate_causal
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
+from swarm_env.evaluation import evaluate_causal
 from train.config import TrainConfig
-from train.evaluate import (POLICY_LABELS, evaluate, evaluate_baselines, evaluate_controller, evaluate_optimizer,
-                            format_table, summarise)
+from train.evaluate import (
+    POLICY_LABELS,
+    evaluate,
+    evaluate_baselines,
+    evaluate_controller,
+    evaluate_optimizer,
+    format_table,
+    summarise,
+)
 from train.logs import atomic_write_text, write_json
 from train.loop import load_trained, train
-from train.runner import RunSpec, run_all
 from train.plots import figure, plot_comparison, read_progress, smooth
+from train.runner import RunSpec, run_all
 
 MAIN_JOB_EPISODES = 100
 """Training episodes of the paper's GDMTD3 in the main job (90 of them learning, after 1,000 warm-up steps): what
@@ -54,8 +61,15 @@ def main_job_config(episodes: int = MAIN_JOB_EPISODES, seed: int = 0, torch_thre
     setting, not part of the run)."""
     threads = {} if torch_threads is None else {"torch_threads": torch_threads}
     return TrainConfig(
-        algo="gdmtd3", episodes=episodes, seed=seed, eval_every=50, eval_episodes=5, checkpoint_every=25,
-        save_buffer=True, agent={"learning_starts": 1000}, **threads,
+        algo="gdmtd3",
+        episodes=episodes,
+        seed=seed,
+        eval_every=50,
+        eval_episodes=5,
+        checkpoint_every=25,
+        save_buffer=True,
+        agent={"learning_starts": 1000},
+        **threads,
     )
 
 
@@ -65,10 +79,21 @@ def recipe_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads:
     the demonstrator flies episode i with probability 0.5^i."""
     threads = {} if torch_threads is None else {"torch_threads": torch_threads}
     return TrainConfig(
-        algo="dagger", episodes=episodes, seed=seed, eval_every=50, eval_episodes=5, checkpoint_every=25,
-        save_buffer=True, env={"observation": "phase", "action_mode": "formation"},
-        agent={"hidden": [256, 256, 256], "batch_size": 256, "updates_per_step": 1.0,
-               "lr_decay_updates": 100 * RECIPE_EPISODES}, **threads,
+        algo="dagger",
+        episodes=episodes,
+        seed=seed,
+        eval_every=50,
+        eval_episodes=5,
+        checkpoint_every=25,
+        save_buffer=True,
+        env={"observation": "phase", "action_mode": "formation"},
+        agent={
+            "hidden": [256, 256, 256],
+            "batch_size": 256,
+            "updates_per_step": 1.0,
+            "lr_decay_updates": 100 * RECIPE_EPISODES,
+        },
+        **threads,
     )
 
 
@@ -77,10 +102,19 @@ def _train_time(run_dir: Path) -> float:
     return float(read_progress(run_dir)["wall_time_s"][-1])
 
 
-def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_episodes: int = 20,
-                 progress: bool = True, optimizer_episodes: int = 2, optimizer_args: dict | None = None,
-                 torch_threads: int | None = None, recipe_episodes: int | None = None,
-                 weight_iterations: int = 200, jobs: int = 2) -> Path:
+def run_main_job(
+    out: Path,
+    episodes: int | None = None,
+    seed: int = 0,
+    eval_episodes: int = 20,
+    progress: bool = True,
+    optimizer_episodes: int = 2,
+    optimizer_args: dict | None = None,
+    torch_threads: int | None = None,
+    recipe_episodes: int | None = None,
+    weight_iterations: int = 200,
+    jobs: int = 2,
+) -> Path:
     """Train (or resume) both learners, evaluate, write the files listed in the module docstring; returns ``out``.
 
     episodes / recipe_episodes: training episodes of the paper's GDMTD3 / the recipe (defaults
@@ -92,14 +126,20 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
     if not 0 <= optimizer_episodes <= eval_episodes:
         raise ValueError(f"optimizer_episodes must be in [0, eval_episodes={eval_episodes}], got {optimizer_episodes}")
     start = time.perf_counter()
-    runs = {PAPER: (main_job_config(episodes or MAIN_JOB_EPISODES, seed, torch_threads), out / "gdmtd3"),
-            RECIPE: (recipe_config(recipe_episodes or RECIPE_EPISODES, seed, torch_threads),
-                     out / "recipe")}
+    runs = {
+        PAPER: (main_job_config(episodes or MAIN_JOB_EPISODES, seed, torch_threads), out / "gdmtd3"),
+        RECIPE: (recipe_config(recipe_episodes or RECIPE_EPISODES, seed, torch_threads), out / "recipe"),
+    }
     if jobs > 1:
         # One process per learner, one torch thread each: the two runs share nothing but the cores, and each
         # gives the numbers it gives alone (seeded; tests/test_main_job.py checks resume against straight).
-        print("training " + " and ".join(f"{name} for {cfg.episodes} episodes into {run_dir}"
-                                         for name, (cfg, run_dir) in runs.items()) + f", {jobs} processes")
+        print(
+            "training "
+            + " and ".join(
+                f"{name} for {cfg.episodes} episodes into {run_dir}" for name, (cfg, run_dir) in runs.items()
+            )
+            + f", {jobs} processes"
+        )
         specs = [RunSpec(name, cfg.to_dict(), str(run_dir)) for name, (cfg, run_dir) in runs.items()]
         for result in run_all(specs, jobs=jobs, progress=progress):
             if result.status == "failed":
@@ -125,7 +165,8 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
     summaries.update({POLICY_LABELS[name]: s for name, s in baselines.items()})
     demonstrator = EndfireDemonstrator(swarm)
     summaries[DEMONSTRATOR.format(pattern=demonstrator.pattern.replace("_", "-"))] = summarise(
-        evaluate_controller(swarm, demonstrator, eval_episodes, action_mode="formation"))
+        evaluate_controller(swarm, demonstrator, eval_episodes, action_mode="formation")
+    )
     causal = evaluate_causal(swarm, eval_episodes)
     summaries[CAUSAL] = summarise(causal)
     ceiling = summaries[CAUSAL]["secrecy_rate"]["mean"]
@@ -137,18 +178,22 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
         summaries[ORACLE] = summarise(evaluate_optimizer(swarm, optimizer_episodes, **(optimizer_args or {})))
         ceilings[ORACLE] = summarise(causal[:optimizer_episodes])["secrecy_rate"]["mean"]
         oracle = summaries[ORACLE]["secrecy_rate"]["mean"]
-        subset = {name: summarise(rows[:optimizer_episodes])["secrecy_rate"]["mean"] for name, rows in per_episode.items()}
+        subset = {
+            name: summarise(rows[:optimizer_episodes])["secrecy_rate"]["mean"] for name, rows in per_episode.items()
+        }
         subset[CAUSAL] = ceilings[ORACLE]
-        fractions = (f"On the first {optimizer_episodes} episodes (the oracle's) the secrecy rate as a fraction of the "
-                     f"per-step optimiser's: " + ", ".join(f"{name} {v / oracle:.1%}" for name, v in subset.items())
-                     + ".\n\n")
+        fractions = (
+            f"On the first {optimizer_episodes} episodes (the oracle's) the secrecy rate as a fraction of the "
+            f"per-step optimiser's: " + ", ".join(f"{name} {v / oracle:.1%}" for name, v in subset.items()) + ".\n\n"
+        )
 
     laa = summaries["LAA"]
     goals = "".join(
         f"- {name}: secrecy {summaries[name]['secrecy_rate']['mean'] / laa['secrecy_rate']['mean']:.2f}x LAA's, energy "
         f"{summaries[name]['energy_j']['mean']:.0f} J against LAA's {laa['energy_j']['mean']:.0f} J, "
         f"{summaries[name]['collisions']['mean']:.2f} collisions per episode (LAA {laa['collisions']['mean']:.2f}).\n"
-        for name in runs)
+        for name in runs
+    )
     table = format_table(summaries, ceiling=ceilings)
     total_time = time.perf_counter() - start
     md = (
@@ -156,7 +201,7 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
         f"Default scenario (K = {swarm.num_uavs}, N = {swarm.episode_length} slots). {PAPER} trained for "
         f"{runs[PAPER][0].episodes} episodes, {RECIPE} for {runs[RECIPE][0].episodes} (seed {seed}); every policy "
         f"evaluated on the same {eval_episodes} seeded episodes (the oracle on the first {optimizer_episodes}). "
-        f"Mean ± std over episodes; \"of causal ceiling\" is the mean secrecy rate over the causal controller's on "
+        f'Mean ± std over episodes; "of causal ceiling" is the mean secrecy rate over the causal controller\'s on '
         f"the same episodes.\n\n{table}\n\n{fractions}"
         f"Goals of the project (K = 8, deterministic policies):\n{goals}\n"
         f"Training took {train_times[PAPER]:.0f} s ({PAPER}) and {train_times[RECIPE]:.0f} s ({RECIPE}); "
@@ -171,18 +216,28 @@ def run_main_job(out: Path, episodes: int | None = None, seed: int = 0, eval_epi
             writer.writerow([name, metric, f"{v['mean']:.6g}", f"{v['std']:.6g}"])
         writer.writerow([name, "fraction_of_causal", f"{s['secrecy_rate']['mean'] / ceilings[name]:.6g}", ""])
     atomic_write_text(out / "results.csv", buf.getvalue())
-    write_json(out / "results.json", {"configs": {name: cfg.to_dict() for name, (cfg, _) in runs.items()},
-                                      "eval_episodes": eval_episodes, "optimizer_episodes": optimizer_episodes,
-                                      "train_time_s": train_times, "call_time_s": total_time,
-                                      "causal_ceiling": ceiling, "metrics": summaries})
+    write_json(
+        out / "results.json",
+        {
+            "configs": {name: cfg.to_dict() for name, (cfg, _) in runs.items()},
+            "eval_episodes": eval_episodes,
+            "optimizer_episodes": optimizer_episodes,
+            "train_time_s": train_times,
+            "call_time_s": total_time,
+            "causal_ceiling": ceiling,
+            "metrics": summaries,
+        },
+    )
     _plot_training({name: run_dir for name, (_, run_dir) in runs.items()}, out / "curves.png")
     plot_comparison(summaries, out / "comparison.png")
     print(table)
     if fractions:
         print("\n" + fractions.strip())
     print("\n" + goals.strip())
-    print(f"\nresults in {out}/: results.md, results.csv, results.json, curves.png, comparison.png; "
-          f"this call {total_time:.0f} s")
+    print(
+        f"\nresults in {out}/: results.md, results.csv, results.json, curves.png, comparison.png; "
+        f"this call {total_time:.0f} s"
+    )
     return out
 
 
@@ -191,9 +246,14 @@ def _plot_training(run_dirs: dict[str, Path], out_png: Path) -> None:
     axes = [fig.add_subplot(1, 3, i + 1) for i in range(3)]
     for (name, run_dir), color in zip(run_dirs.items(), ("tab:blue", "tab:orange")):
         data = read_progress(run_dir)
-        for ax, (key, label) in zip(axes, [("reward", "reward per episode"),
-                                           ("secrecy_rate", "secrecy rate per step (bps/Hz)"),
-                                           ("energy_j", "energy per step (J)")]):
+        for ax, (key, label) in zip(
+            axes,
+            [
+                ("reward", "reward per episode"),
+                ("secrecy_rate", "secrecy rate per step (bps/Hz)"),
+                ("energy_j", "energy per step (J)"),
+            ],
+        ):
             ax.plot(data["episode"], data[key], color=color, alpha=0.2, lw=0.8)
             ax.plot(data["episode"], smooth(data[key], 20), color=color, lw=1.5, label=name)
             ax.set_xlabel("episode")

@@ -61,8 +61,13 @@ def smooth(values: np.ndarray, window: int) -> np.ndarray:
         return np.where(n > 0, (cumsum[idx] - cumsum[lo]) / n, np.nan)
 
 
-def plot_curves(run_dirs: Sequence[str | Path], metric: str, out_png: str | Path,
-                labels: Sequence[str] | None = None, window: int = 20) -> Path:
+def plot_curves(
+    run_dirs: Sequence[str | Path],
+    metric: str,
+    out_png: str | Path,
+    labels: Sequence[str] | None = None,
+    window: int = 20,
+) -> Path:
     """One line per run of ``metric`` (any progress.csv column) against the episode, smoothed
     over ``window``. ValueError (one line) for a metric a run does not log, naming the ones it
     does, or one that has no value at all in a run (e.g. ``alpha`` of a TD3 run)."""
@@ -72,8 +77,9 @@ def plot_curves(run_dirs: Sequence[str | Path], metric: str, out_png: str | Path
         if metric not in available:
             raise ValueError(f"unknown metric {metric!r} for {run}; available: {', '.join(available)}")
         if np.all(np.isnan(data[metric])):
-            raise ValueError(f"metric {metric!r} has no values in {run} (its algorithm does not report it, "
-                             f"or no update ran yet)")
+            raise ValueError(
+                f"metric {metric!r} has no values in {run} (its algorithm does not report it, or no update ran yet)"
+            )
     fig = figure()
     ax = fig.add_subplot(1, 1, 1)
     for i, (run, data) in enumerate(runs):
@@ -90,8 +96,9 @@ def plot_curves(run_dirs: Sequence[str | Path], metric: str, out_png: str | Path
     return out_png
 
 
-def plot_seed_bands(groups: Sequence[tuple[str, Sequence[str | Path]]], metric: str, window: int,
-                    out_png: str | Path) -> Path:
+def plot_seed_bands(
+    groups: Sequence[tuple[str, Sequence[str | Path]]], metric: str, window: int, out_png: str | Path
+) -> Path:
     """Per ``(label, run_dirs)`` group the mean over its runs (seeds) of the smoothed ``metric``
     curve, with a min..max band where there are several; runs with no progress rows yet are
     skipped, and curves are cut to the shortest run of their group."""
@@ -110,7 +117,7 @@ def plot_seed_bands(groups: Sequence[tuple[str, Sequence[str | Path]]], metric: 
         n = min(len(c[1]) for c in curves)
         stack = np.stack([c[1][:n] for c in curves])
         x = curves[0][0][:n]
-        line, = ax.plot(x, stack.mean(axis=0), lw=1.5, label=label)
+        (line,) = ax.plot(x, stack.mean(axis=0), lw=1.5, label=label)
         if len(curves) > 1:
             ax.fill_between(x, stack.min(axis=0), stack.max(axis=0), color=line.get_color(), alpha=0.2, lw=0)
     ax.set_xlabel("episode")
@@ -131,8 +138,9 @@ def plot_comparison(summaries: Mapping[str, Mapping[str, Mapping[str, float]]], 
     fig = figure(9.0, 3.8)
     names = list(summaries)
     x = np.arange(len(names))
-    for j, (metric, label) in enumerate([("secrecy_rate", "secrecy rate per step (bps/Hz)"),
-                                         ("energy_j", "energy per step (J)")]):
+    for j, (metric, label) in enumerate(
+        [("secrecy_rate", "secrecy rate per step (bps/Hz)"), ("energy_j", "energy per step (J)")]
+    ):
         ax = fig.add_subplot(1, 2, j + 1)
         means = [summaries[n][metric]["mean"] for n in names]
         stds = [summaries[n][metric]["std"] for n in names]
@@ -148,5 +156,13 @@ def plot_comparison(summaries: Mapping[str, Mapping[str, Mapping[str, float]]], 
     return out_png
 
 
-__all__ = ["CURVE_METRICS", "figure", "metric_label", "plot_comparison", "plot_curves", "plot_seed_bands",
-           "read_progress", "smooth"]
+__all__ = [
+    "CURVE_METRICS",
+    "figure",
+    "metric_label",
+    "plot_comparison",
+    "plot_curves",
+    "plot_seed_bands",
+    "read_progress",
+    "smooth",
+]

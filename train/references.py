@@ -62,8 +62,11 @@ def optimizer_reference(swarm, episodes: int, optimizer_args: Mapping[str, Any],
         summary["wall_time_s"] = time.perf_counter() - start
         return summary
 
-    key = {"swarm": asdict(swarm.replace(action_mode="velocity")), "episodes": episodes,
-           "optimizer": dict(optimizer_args)}
+    key = {
+        "swarm": asdict(swarm.replace(action_mode="velocity")),
+        "episodes": episodes,
+        "optimizer": dict(optimizer_args),
+    }
     return _cached_summary("optimizer", key, out, measure)
 
 

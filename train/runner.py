@@ -135,8 +135,13 @@ def run_one(name: str, config: Mapping[str, Any], run_dir: str, torch_threads: i
 
 
 # ------------------------------------------------------------------------------ runner
-def run_all(specs: Sequence[RunSpec], backend: str = "local", jobs: int = 2, ray_address: str | None = None,
-            progress: bool = False) -> list[RunResult]:
+def run_all(
+    specs: Sequence[RunSpec],
+    backend: str = "local",
+    jobs: int = 2,
+    ray_address: str | None = None,
+    progress: bool = False,
+) -> list[RunResult]:
     """Run every spec that is not finished yet; results come back in the order of ``specs``.
 
     backend: ``local`` (``jobs`` worker processes) or ``ray`` (``ray_address``:
@@ -186,12 +191,14 @@ def _check_unique(specs: Sequence[RunSpec]) -> None:
 def _report(progress: bool, result: RunResult, done: int, total: int) -> None:
     if progress:
         extra = f": {result.error}" if result.error else ""
-        print(f"[{done}/{total}] {result.name} {result.status} ({result.wall_time_s:.1f} s){extra}",
-              file=sys.stderr, flush=True)
+        print(
+            f"[{done}/{total}] {result.name} {result.status} ({result.wall_time_s:.1f} s){extra}",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
-def _run_local(specs: Sequence[RunSpec], index: Sequence[int], jobs: int, _address: str | None,
-               threads: int | None):
+def _run_local(specs: Sequence[RunSpec], index: Sequence[int], jobs: int, _address: str | None, threads: int | None):
     """Yield ``(index, RunResult)`` as local worker processes finish."""
     # spawn, not fork: forking a process that has imported torch (threads,
     # OpenMP state) can deadlock the child, and spawn behaves the same on every OS.
@@ -206,8 +213,7 @@ def _run_local(specs: Sequence[RunSpec], index: Sequence[int], jobs: int, _addre
                 yield i, RunResult(spec.name, spec.run_dir, "failed", 0.0, f"worker process died: {exc!r}")
 
 
-def _run_ray(specs: Sequence[RunSpec], index: Sequence[int], jobs: int, address: str | None,
-             threads: int | None):
+def _run_ray(specs: Sequence[RunSpec], index: Sequence[int], jobs: int, address: str | None, threads: int | None):
     """Yield ``(index, RunResult)`` as Ray tasks finish."""
     try:
         import ray

@@ -34,7 +34,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-
 from swarm_env import FlatSwarmEnv, SwarmConfig
 from train.config import ConfigError
 from train.evaluate import POLICY_LABELS, evaluate, evaluate_deployment, summarise
@@ -64,15 +63,32 @@ class SweepPlan:
 
 QUICK_SWEEPS = {
     "pareto": SweepPlan(5, 200, 50, energy_weights=(0.25, 1.0, 4.0), cruise_speeds=(4.0, None, 16.0)),
-    "robustness": SweepPlan(5, 300, 100, position_errors_m=(0.0, 0.002, 0.005, 0.01, 0.02, 0.05),
-                            phase_errors_deg=(5.0, 10.0, 20.0, 30.0), eavesdroppers=(2, 3)),
+    "robustness": SweepPlan(
+        5,
+        300,
+        100,
+        position_errors_m=(0.0, 0.002, 0.005, 0.01, 0.02, 0.05),
+        phase_errors_deg=(5.0, 10.0, 20.0, 30.0),
+        eavesdroppers=(2, 3),
+    ),
 }
 """Sized to run in well under 30 minutes each on the 2-core machine (measured: see the README)."""
 PAPER_SWEEPS = {
-    "pareto": SweepPlan(20, 1500, 100, energy_weights=(0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0),
-                        cruise_speeds=(2.0, 4.0, 8.0, None, 14.0, 18.0)),
-    "robustness": SweepPlan(20, 1500, 100, position_errors_m=(0.0, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05),
-                            phase_errors_deg=(2.0, 5.0, 10.0, 20.0, 30.0), eavesdroppers=(2, 3)),
+    "pareto": SweepPlan(
+        20,
+        1500,
+        100,
+        energy_weights=(0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0),
+        cruise_speeds=(2.0, 4.0, 8.0, None, 14.0, 18.0),
+    ),
+    "robustness": SweepPlan(
+        20,
+        1500,
+        100,
+        position_errors_m=(0.0, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05),
+        phase_errors_deg=(2.0, 5.0, 10.0, 20.0, 30.0),
+        eavesdroppers=(2, 3),
+    ),
 }
 
 
@@ -143,44 +159,82 @@ def _mean(summary: dict, metric: str) -> float:
 def run_pareto(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Callable[[str], None]) -> dict:
     swarm = SwarmConfig()
     specs = [_learned_spec(f"recipe_w{w:g}", plan, {"energy_weight": w}, out) for w in plan.energy_weights]
-    echo(f"pareto: training the recipe at energy weights {list(plan.energy_weights)} ({plan.train_episodes} "
-         f"episodes each), then evaluating {plan.eval_episodes} episodes per point")
+    echo(
+        f"pareto: training the recipe at energy weights {list(plan.energy_weights)} ({plan.train_episodes} "
+        f"episodes each), then evaluating {plan.eval_episodes} episodes per point"
+    )
     _train(specs, jobs, progress)
     from swarm_env.controllers.causal import min_power_speed
 
     rows = []
     for w, spec in zip(plan.energy_weights, specs):
-        rows.append(dict(family="learned (recipe)", policy=f"recipe, w2 = {w:g}", energy_weight=w, cruise_speed=None,
-                         **_figures(_evaluate_learned(spec.run_dir, {}, plan.eval_episodes))))
+        rows.append(
+            dict(
+                family="learned (recipe)",
+                policy=f"recipe, w2 = {w:g}",
+                energy_weight=w,
+                cruise_speed=None,
+                **_figures(_evaluate_learned(spec.run_dir, {}, plan.eval_episodes)),
+            )
+        )
     for w in plan.energy_weights:
         for speed in plan.cruise_speeds:
             shown = min_power_speed(swarm) if speed is None else speed
             summary = _evaluate_causal(swarm.replace(energy_weight=w), plan.eval_episodes, cruise_speed=speed)
-            rows.append(dict(family="causal controller", policy=f"causal, w2 = {w:g}, {shown:.1f} m/s",
-                             energy_weight=w, cruise_speed=shown, **_figures(summary)))
+            rows.append(
+                dict(
+                    family="causal controller",
+                    policy=f"causal, w2 = {w:g}, {shown:.1f} m/s",
+                    energy_weight=w,
+                    cruise_speed=shown,
+                    **_figures(summary),
+                )
+            )
     for name in ("laa", "paa", "caa", "endfire_binomial", "line_opt", "cube_opt"):
-        rows.append(dict(family="deployments", policy=POLICY_LABELS[name], energy_weight=None, cruise_speed=None,
-                         **_figures(evaluate_deployment(name, swarm, plan.eval_episodes))))
+        rows.append(
+            dict(
+                family="deployments",
+                policy=POLICY_LABELS[name],
+                energy_weight=None,
+                cruise_speed=None,
+                **_figures(evaluate_deployment(name, swarm, plan.eval_episodes)),
+            )
+        )
     reference = (REFERENCE_ENERGY_FACTOR * swarm.energy_scale, 0.0)
-    points = {family: [(r["energy_j"], r["secrecy_rate"]) for r in rows if r["family"] == family]
-              for family in dict.fromkeys(r["family"] for r in rows)}
+    points = {
+        family: [(r["energy_j"], r["secrecy_rate"]) for r in rows if r["family"] == family]
+        for family in dict.fromkeys(r["family"] for r in rows)
+    }
     volumes = {family: hypervolume(p, reference) for family, p in points.items()}
     volumes["all"] = hypervolume([p for ps in points.values() for p in ps], reference)
     front = pareto_front([(r["energy_j"], r["secrecy_rate"]) for r in rows])
     for r in rows:
         r["on_front"] = (r["energy_j"], r["secrecy_rate"]) in front
     figure = _plot_pareto(rows, front, out / "pareto.png")
-    lines = [f"Pareto front over {plan.eval_episodes} evaluation episodes per point (K = {swarm.num_uavs}); "
-             f"hypervolume against the reference point ({reference[0]:.0f} J/slot, 0 bps/Hz) = "
-             f"{REFERENCE_ENERGY_FACTOR} x the hovering swarm's energy per slot:", ""]
+    lines = [
+        f"Pareto front over {plan.eval_episodes} evaluation episodes per point (K = {swarm.num_uavs}); "
+        f"hypervolume against the reference point ({reference[0]:.0f} J/slot, 0 bps/Hz) = "
+        f"{REFERENCE_ENERGY_FACTOR} x the hovering swarm's energy per slot:",
+        "",
+    ]
     lines += [f"- {family}: {v:.1f} J·bps/Hz" for family, v in volumes.items()]
-    return dict(rows=rows, hypervolume=volumes, reference_point=list(reference), front=front, figure=str(figure),
-                text="\n".join(lines))
+    return dict(
+        rows=rows,
+        hypervolume=volumes,
+        reference_point=list(reference),
+        front=front,
+        figure=str(figure),
+        text="\n".join(lines),
+    )
 
 
 def _figures(summary: dict) -> dict[str, float]:
-    return dict(secrecy_rate=_mean(summary, "secrecy_rate"), secrecy_std=summary["secrecy_rate"]["std"],
-                energy_j=_mean(summary, "energy_j"), collisions=_mean(summary, "collisions"))
+    return dict(
+        secrecy_rate=_mean(summary, "secrecy_rate"),
+        secrecy_std=summary["secrecy_rate"]["std"],
+        energy_j=_mean(summary, "energy_j"),
+        collisions=_mean(summary, "collisions"),
+    )
 
 
 def _plot_pareto(rows: list[dict], front: list[tuple[float, float]], path: Path) -> Path:
@@ -195,8 +249,9 @@ def _plot_pareto(rows: list[dict], front: list[tuple[float, float]], path: Path)
     ax.plot(*zip(*front), "k--", lw=1, label="non-dominated front")
     for r in rows:
         if r["family"] == "deployments":
-            ax.annotate(r["policy"], (r["energy_j"], r["secrecy_rate"]), fontsize=6, xytext=(3, 3),
-                        textcoords="offset points")
+            ax.annotate(
+                r["policy"], (r["energy_j"], r["secrecy_rate"]), fontsize=6, xytext=(3, 3), textcoords="offset points"
+            )
     ax.set_xlabel("energy per slot (J)")
     ax.set_ylabel("secrecy rate (bps/Hz per slot)")
     ax.legend(fontsize=7)
@@ -213,24 +268,29 @@ ROBUSTNESS_POLICIES = ("laa", "endfire_binomial", "line_opt", "causal", "learned
 def robustness_conditions(plan: SweepPlan) -> list[tuple[str, str, dict[str, Any]]]:
     """``(axis, value label, SwarmConfig changes)`` of every condition, the ideal one first."""
     conditions = [("ideal", "paper model", {})]
-    conditions += [("position error", f"{1000 * s:g} mm", {"position_error_std_m": s})
-                   for s in plan.position_errors_m if s > 0]
-    conditions += [("phase error", f"{d:g} deg", {"phase_error_std_rad": math.radians(d)})
-                   for d in plan.phase_errors_deg if d > 0]
+    conditions += [
+        ("position error", f"{1000 * s:g} mm", {"position_error_std_m": s}) for s in plan.position_errors_m if s > 0
+    ]
+    conditions += [
+        ("phase error", f"{d:g} deg", {"phase_error_std_rad": math.radians(d)}) for d in plan.phase_errors_deg if d > 0
+    ]
     conditions.append(("propagation", "spherical", {"propagation": "spherical"}))
     conditions += [("eavesdroppers", f"E = {e}", {"num_eavesdroppers": e}) for e in plan.eavesdroppers if e > 1]
     if any(e > 1 for e in plan.eavesdroppers):  # the largest E again, the eavesdroppers combining their signals
         e = max(plan.eavesdroppers)
-        conditions.append(("eavesdroppers", f"E = {e} colluding",
-                           {"num_eavesdroppers": e, "eavesdropper_combining": "colluding"}))
+        conditions.append(
+            ("eavesdroppers", f"E = {e} colluding", {"num_eavesdroppers": e, "eavesdropper_combining": "colluding"})
+        )
     return conditions
 
 
 def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Callable[[str], None]) -> dict:
     swarm = SwarmConfig()
     spec = _learned_spec("recipe", plan, {}, out)
-    echo(f"robustness: training the recipe ({plan.train_episodes} episodes), then {len(robustness_conditions(plan))} "
-         f"conditions x {len(ROBUSTNESS_POLICIES)} policies x {plan.eval_episodes} episodes")
+    echo(
+        f"robustness: training the recipe ({plan.train_episodes} episodes), then {len(robustness_conditions(plan))} "
+        f"conditions x {len(ROBUSTNESS_POLICIES)} policies x {plan.eval_episodes} episodes"
+    )
     _train([spec], jobs, progress)
     rows = []
     for axis, label, changes in robustness_conditions(plan):
@@ -247,13 +307,21 @@ def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: 
     for r in rows:
         r["of_ideal"] = r["secrecy_rate"] / ideal[r["policy"]] if ideal[r["policy"]] > 0 else float("nan")
     figure = _plot_robustness(rows, out / "robustness.png")
-    return dict(rows=rows, figure=str(figure), text=f"secrecy rate over {plan.eval_episodes} evaluation episodes per "
-                f"cell (K = {swarm.num_uavs}); 'of ideal' is each policy's fraction of its own paper-model figure")
+    return dict(
+        rows=rows,
+        figure=str(figure),
+        text=f"secrecy rate over {plan.eval_episodes} evaluation episodes per "
+        f"cell (K = {swarm.num_uavs}); 'of ideal' is each policy's fraction of its own paper-model figure",
+    )
 
 
-_ROBUST_LABELS = {"laa": "LAA", "endfire_binomial": "end-fire binomial line",
-                  "line_opt": "line + optimal weights (nulls every eavesdropper)", "causal": "causal controller",
-                  "learned": "learned (recipe)"}
+_ROBUST_LABELS = {
+    "laa": "LAA",
+    "endfire_binomial": "end-fire binomial line",
+    "line_opt": "line + optimal weights (nulls every eavesdropper)",
+    "causal": "causal controller",
+    "learned": "learned (recipe)",
+}
 
 
 def _plot_robustness(rows: list[dict], path: Path) -> Path:
@@ -277,8 +345,15 @@ def _plot_robustness(rows: list[dict], path: Path) -> Path:
 
 
 # ---------------------------------------------------------------------------------- entry
-def run_sweep(name: str, preset: str, out: Path, jobs: int = 2, progress: bool = False,
-              overrides: Sequence[str] = (), echo: Callable[[str], None] = print) -> dict[str, Any]:
+def run_sweep(
+    name: str,
+    preset: str,
+    out: Path,
+    jobs: int = 2,
+    progress: bool = False,
+    overrides: Sequence[str] = (),
+    echo: Callable[[str], None] = print,
+) -> dict[str, Any]:
     """Run the sweep ``name`` (:data:`SWEEPS`) with ``preset``; writes ``OUT/results.csv``, ``summary.md``,
     ``experiment.json`` and the figure; returns the report."""
     if name not in SWEEPS:
@@ -288,8 +363,14 @@ def run_sweep(name: str, preset: str, out: Path, jobs: int = 2, progress: bool =
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     report = (run_pareto if name == "pareto" else run_robustness)(plan, out, jobs, progress, echo)
-    report.update(experiment=name, preset=preset, plan=vars(plan), overrides=list(overrides),
-                  this_call_wall_time_s=time.perf_counter() - start, figures=[report["figure"]])
+    report.update(
+        experiment=name,
+        preset=preset,
+        plan=vars(plan),
+        overrides=list(overrides),
+        this_call_wall_time_s=time.perf_counter() - start,
+        figures=[report["figure"]],
+    )
     atomic_write_text(out / "results.csv", _csv(report["rows"]))
     atomic_write_text(out / "summary.md", sweep_markdown(report))
     write_json(out / "experiment.json", report)
@@ -334,19 +415,38 @@ def sweep_markdown(report: dict) -> str:
     rows = report["rows"]
     lines = [f"# {report['experiment']} ({report['preset']} preset)", "", report["text"], ""]
     if report["experiment"] == "pareto":
-        lines += ["| family | policy | energy (J/slot) | secrecy rate (bps/Hz) | on the front |", "|---|---|---|---|---|"]
-        lines += [f"| {r['family']} | {r['policy']} | {r['energy_j']:.1f} | {r['secrecy_rate']:.3f} ± "
-                  f"{r['secrecy_std']:.3f} | {'yes' if r['on_front'] else ''} |" for r in rows]
+        lines += [
+            "| family | policy | energy (J/slot) | secrecy rate (bps/Hz) | on the front |",
+            "|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {r['family']} | {r['policy']} | {r['energy_j']:.1f} | {r['secrecy_rate']:.3f} ± "
+            f"{r['secrecy_std']:.3f} | {'yes' if r['on_front'] else ''} |"
+            for r in rows
+        ]
     else:
         policies = list(dict.fromkeys(r["policy"] for r in rows))
         lines += ["| condition | " + " | ".join(policies) + " |", "|---|" + "---|" * len(policies)]
         for condition in dict.fromkeys(r["condition"] for r in rows):
             cells = {r["policy"]: r for r in rows if r["condition"] == condition}
-            lines.append(f"| {condition} | " + " | ".join(
-                f"{cells[p]['secrecy_rate']:.3f} ({100 * cells[p]['of_ideal']:.0f} %)" for p in policies) + " |")
+            lines.append(
+                f"| {condition} | "
+                + " | ".join(f"{cells[p]['secrecy_rate']:.3f} ({100 * cells[p]['of_ideal']:.0f} %)" for p in policies)
+                + " |"
+            )
     lines += ["", f"This call took {report['this_call_wall_time_s']:.0f} s."]
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["PAPER_SWEEPS", "QUICK_SWEEPS", "REFERENCE_ENERGY_FACTOR", "SWEEPS", "SweepPlan", "hypervolume",
-           "pareto_front", "robustness_conditions", "run_sweep", "sweep_markdown"]
+__all__ = [
+    "PAPER_SWEEPS",
+    "QUICK_SWEEPS",
+    "REFERENCE_ENERGY_FACTOR",
+    "SWEEPS",
+    "SweepPlan",
+    "hypervolume",
+    "pareto_front",
+    "robustness_conditions",
+    "run_sweep",
+    "sweep_markdown",
+]

@@ -56,8 +56,9 @@ def _split(config: Dict) -> tuple[SwarmConfig, str]:
 class SwarmCBClass(TaskClass):
     """BenchMARL's description of the SwarmCB env (see the module docstring)."""
 
-    def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: Optional[int],
-                    device) -> Callable[[], EnvBase]:
+    def get_env_fun(
+        self, num_envs: int, continuous_actions: bool, seed: Optional[int], device
+    ) -> Callable[[], EnvBase]:
         swarm_config, reward_mode = _split(copy.deepcopy(self.config))
         counter = itertools.count()
 
@@ -66,8 +67,7 @@ class SwarmCBClass(TaskClass):
             if reward_mode != "own":
                 env = SharedRewardWrapper(env, mode=reward_mode)
             n = next(counter)
-            return PettingZooWrapper(env, return_state=True, seed=None if seed is None else seed + n,
-                                     device=device)
+            return PettingZooWrapper(env, return_state=True, seed=None if seed is None else seed + n, device=device)
 
         return make
 

@@ -18,8 +18,9 @@ import numpy as np
 from swarm_env.config import SwarmConfig
 
 
-def sb3_vec_env(config: SwarmConfig | None = None, num_vec_envs: int = 1, reward_mode: str = "shared",
-                agent_index: bool = False) -> Any:
+def sb3_vec_env(
+    config: SwarmConfig | None = None, num_vec_envs: int = 1, reward_mode: str = "shared", agent_index: bool = False
+) -> Any:
     """An SB3 ``VecEnv`` with ``num_vec_envs * K`` slots: ``num_vec_envs`` copies of
     ``SharedRewardWrapper(parallel_env(config), mode=reward_mode)``, each UAV a slot (observation ``(4K + 6,)``,
     action ``(4,)``, its agent's reward).  Seed it the SB3 way: ``PPO(..., env, seed=s)`` or ``env.seed(s)``
@@ -51,9 +52,11 @@ def sb3_vec_env(config: SwarmConfig | None = None, num_vec_envs: int = 1, reward
             if agent_index:
                 self._index = np.eye(num_uavs, dtype=np.float32)[np.arange(self.num_envs) % num_uavs]
                 box = self.observation_space
-                self.observation_space = spaces.Box(np.concatenate([box.low, np.zeros(num_uavs, np.float32)]),
-                                                    np.concatenate([box.high, np.ones(num_uavs, np.float32)]),
-                                                    dtype=np.float32)
+                self.observation_space = spaces.Box(
+                    np.concatenate([box.low, np.zeros(num_uavs, np.float32)]),
+                    np.concatenate([box.high, np.ones(num_uavs, np.float32)]),
+                    dtype=np.float32,
+                )
 
         def _with_index(self, observations: np.ndarray) -> np.ndarray:
             return observations if self._index is None else np.concatenate([observations, self._index], axis=1)
@@ -73,8 +76,9 @@ def sb3_vec_env(config: SwarmConfig | None = None, num_vec_envs: int = 1, reward
             for i in np.flatnonzero(dones):
                 infos[i]["TimeLimit.truncated"] = True
                 if self._index is not None and "terminal_observation" in infos[i]:
-                    infos[i]["terminal_observation"] = np.concatenate([infos[i]["terminal_observation"],
-                                                                       self._index[i]])
+                    infos[i]["terminal_observation"] = np.concatenate(
+                        [infos[i]["terminal_observation"], self._index[i]]
+                    )
             return self._with_index(observations), rewards, dones, infos
 
     class LastStepInfos(BaseParallelWrapper):
@@ -87,8 +91,7 @@ def sb3_vec_env(config: SwarmConfig | None = None, num_vec_envs: int = 1, reward
 
     config = config if config is not None else SwarmConfig()
     env = LastStepInfos(SharedRewardWrapper(parallel_env(config), mode=reward_mode))
-    vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), num_vec_envs, num_cpus=0,
-                                base_class="gymnasium")
+    vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), num_vec_envs, num_cpus=0, base_class="gymnasium")
     return SeededSB3VecEnv(vec, config.num_uavs)
 
 

@@ -78,11 +78,25 @@ class CausalController(SampleAverageFallback):
     the env checks only the slot's end).  ``last_mode`` is the last slot's mode.
     """
 
-    def __init__(self, config: SwarmConfig, seed: int = 0, *, spacing: float | None = None, margin: float = 0.01,
-                 max_length: float = 16.0, choices: int = 1, cruise_speed: float | None = None,
-                 draws: int = 128, iterations: int = 60, lr: float = 2e-4, reach: float = 0.995,
-                 climb_rate: float = 0.02, climb_deadband: float = 0.5, fallback_length: float = 60.0,
-                 tilts: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0)) -> None:
+    def __init__(
+        self,
+        config: SwarmConfig,
+        seed: int = 0,
+        *,
+        spacing: float | None = None,
+        margin: float = 0.01,
+        max_length: float = 16.0,
+        choices: int = 1,
+        cruise_speed: float | None = None,
+        draws: int = 128,
+        iterations: int = 60,
+        lr: float = 2e-4,
+        reach: float = 0.995,
+        climb_rate: float = 0.02,
+        climb_deadband: float = 0.5,
+        fallback_length: float = 60.0,
+        tilts: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0),
+    ) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
         if config.action_mode != "velocity":
@@ -110,9 +124,15 @@ class CausalController(SampleAverageFallback):
             raise ValueError(f"CausalController.reach must lie in (0, 1], got {reach!r}")
         self.cruise_speed = min_power_speed(config) if cruise_speed is None else float(cruise_speed)
         if not math.isfinite(self.cruise_speed) or not 0.0 <= self.cruise_speed <= config.max_speed_horizontal:
-            raise ValueError(f"CausalController.cruise_speed must lie in [0, {config.max_speed_horizontal}], "
-                             f"got {cruise_speed!r}")
-        self.spacing, self.margin, self.max_length, self.choices = float(spacing), float(margin), float(max_length), int(choices)
+            raise ValueError(
+                f"CausalController.cruise_speed must lie in [0, {config.max_speed_horizontal}], got {cruise_speed!r}"
+            )
+        self.spacing, self.margin, self.max_length, self.choices = (
+            float(spacing),
+            float(margin),
+            float(max_length),
+            int(choices),
+        )
         self.draws, self.iterations, self.lr, self.reach = int(draws), int(iterations), float(lr), float(reach)
         if not isinstance(fallback_length, (int, float, np.floating)) or not fallback_length > 0:
             raise ValueError(f"CausalController.fallback_length must be a number > 0, got {fallback_length!r}")
@@ -193,8 +213,9 @@ class CausalController(SampleAverageFallback):
             e, alpha = self.line_direction(centre, eve, tilt)
             if zeros is None:
                 score = self._directivity_score(centre, e) if self.choices > 1 else None
-                design = best_line(k, alpha, self.spacing, e, self.low, self.high, self.margin, self.max_length,
-                                   self.choices, score)
+                design = best_line(
+                    k, alpha, self.spacing, e, self.low, self.high, self.margin, self.max_length, self.choices, score
+                )
                 offsets = endfire_offsets(design, e)
             else:
                 design = line_design(k, alpha, self.spacing, zeros)
@@ -228,8 +249,9 @@ class CausalController(SampleAverageFallback):
         vert = np.abs(move[:, 2]) <= cfg.max_speed_vertical * reach
         return bool(np.all(horiz & vert))
 
-    def _reachable_centre(self, positions: np.ndarray, assigned: np.ndarray, nominal: np.ndarray,
-                          lo: np.ndarray, hi: np.ndarray):
+    def _reachable_centre(
+        self, positions: np.ndarray, assigned: np.ndarray, nominal: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ):
         """The centre nearest ``nominal`` from which every UAV reaches its place in one slot, or None."""
         cfg = self.cfg
         rh = cfg.max_speed_horizontal * cfg.slot_duration * self.reach * (1.0 - 1e-3)
@@ -259,8 +281,12 @@ class CausalController(SampleAverageFallback):
             centre = np.clip(centre, lo, hi)
         targets = centre + assigned
         move = targets - positions
-        rho = max(float(np.max(np.linalg.norm(move[:, :2], axis=-1))) / (cfg.max_speed_horizontal * cfg.slot_duration * self.reach),
-                  float(np.max(np.abs(move[:, 2]))) / (cfg.max_speed_vertical * cfg.slot_duration * self.reach), 1e-12)
+        rho = max(
+            float(np.max(np.linalg.norm(move[:, :2], axis=-1)))
+            / (cfg.max_speed_horizontal * cfg.slot_duration * self.reach),
+            float(np.max(np.abs(move[:, 2]))) / (cfg.max_speed_vertical * cfg.slot_duration * self.reach),
+            1e-12,
+        )
         t_max = min(1.0, 1.0 / rho)
         best, best_t, best_gap = None, 0.0, -np.inf
         for t in np.linspace(t_max, max(0.0, 1.0 - t_max) if rho <= 2.0 else 0.5 * t_max, 9):
@@ -370,4 +396,3 @@ class CausalController(SampleAverageFallback):
 
 
 __all__ = ["CausalController", "min_power_speed", "path_min_distances"]
-

@@ -54,8 +54,15 @@ class EndfireDemonstrator:
     weights, phases ``pi popcount(k)``, a log2(K)-fold zero); None: 'thue_morse' where K allows it.
     """
 
-    def __init__(self, config: SwarmConfig, spacing: str = "constant", margin: float = 1.0,
-                 spacing_margin: float = 1.0, altitude: str = "hold", pattern: str | None = None) -> None:
+    def __init__(
+        self,
+        config: SwarmConfig,
+        spacing: str = "constant",
+        margin: float = 1.0,
+        spacing_margin: float = 1.0,
+        altitude: str = "hold",
+        pattern: str | None = None,
+    ) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
         if spacing not in SPACINGS:
@@ -110,12 +117,16 @@ class EndfireDemonstrator:
             if self.spacing_rule == "endfire":
                 cos_gamma = float(np.dot(e, physics.unit_vector(self.bs - centre)))
                 extent = np.abs(e) * (k - 1)
-                room = np.min(np.where(extent > 1e-12, (self.high - self.low - 2 * self.margin)
-                                       / np.maximum(extent, 1e-12), np.inf))
+                room = np.min(
+                    np.where(
+                        extent > 1e-12, (self.high - self.low - 2 * self.margin) / np.maximum(extent, 1e-12), np.inf
+                    )
+                )
                 spacing, _ = endfire_spacing(self.cfg.phase_constant * (1.0 - cos_gamma), self.spacing, float(room))
             offsets = self.slots[:, None] * spacing * e[None, :]
-            centre = np.clip(anchor, self.low + self.margin - offsets.min(axis=0),
-                             self.high - self.margin - offsets.max(axis=0))
+            centre = np.clip(
+                anchor, self.low + self.margin - offsets.min(axis=0), self.high - self.margin - offsets.max(axis=0)
+            )
         return centre, offsets
 
     def act(self, positions: np.ndarray, eve_position: np.ndarray) -> np.ndarray:
@@ -124,7 +135,9 @@ class EndfireDemonstrator:
         k = self.cfg.num_uavs
         positions = np.asarray(positions, dtype=np.float64)
         if positions.shape != (k, 3) or not np.all(np.isfinite(positions)):
-            raise ValueError(f"EndfireDemonstrator.act: positions must be finite with shape ({k}, 3), got {positions!r}")
+            raise ValueError(
+                f"EndfireDemonstrator.act: positions must be finite with shape ({k}, 3), got {positions!r}"
+            )
         eve = target_eavesdropper(positions, np.asarray(eve_position, dtype=np.float64), self.cfg)
         if eve.shape != (3,) or not np.all(np.isfinite(eve)):
             raise ValueError(f"EndfireDemonstrator.act: eve_position must be finite with shape (3,), got {eve!r}")
@@ -135,8 +148,16 @@ class EndfireDemonstrator:
             centre[2] = max(min(centre[2], float(np.min(positions[:, 2] - offsets[:, 2]))), floor)
         translation = np.clip((centre - now) / self.cfg.slot_duration / self.scale, -1.0, 1.0)
         fine = fine_offsets(offsets, positions - now)
-        action = np.concatenate([np.broadcast_to(translation, (k, 3)), offsets / offset_range(self.cfg), fine,
-                                 self.phases[:, None], 2.0 * self.weights[:, None] - 1.0], axis=-1)
+        action = np.concatenate(
+            [
+                np.broadcast_to(translation, (k, 3)),
+                offsets / offset_range(self.cfg),
+                fine,
+                self.phases[:, None],
+                2.0 * self.weights[:, None] - 1.0,
+            ],
+            axis=-1,
+        )
         return action.astype(np.float32)
 
     def act_on_states(self, states: np.ndarray) -> np.ndarray:
@@ -162,14 +183,16 @@ def positions_from_state(states: np.ndarray, config: SwarmConfig) -> tuple[np.nd
     s = np.atleast_2d(np.asarray(states, dtype=np.float64))
     k = config.num_uavs
     low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
-    positions = low + (s[:, :3 * k].reshape(-1, k, 3) + 1.0) * 0.5 * (high - low)
+    positions = low + (s[:, : 3 * k].reshape(-1, k, 3) + 1.0) * 0.5 * (high - low)
     eve_low = np.array([config.eve_area_x[0], config.eve_area_y[0]])
     eve_high = np.array([config.eve_area_x[1], config.eve_area_y[1]])
-    eve_xy = eve_low + (s[:, 3 * k:3 * k + 2] + 1.0) * 0.5 * (eve_high - eve_low)
+    eve_xy = eve_low + (s[:, 3 * k : 3 * k + 2] + 1.0) * 0.5 * (eve_high - eve_low)
     return positions, eve_position_3d(eve_xy)
 
 
-def positions_from_observation(observation: np.ndarray, agent: int, config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+def positions_from_observation(
+    observation: np.ndarray, agent: int, config: SwarmConfig
+) -> tuple[np.ndarray, np.ndarray]:
     """``(positions (K, 3) m, eavesdropper (3,) m)`` from UAV ``agent``'s own observation (its position, the
     others' offsets, the first eavesdropper's x-y offset: :meth:`SwarmSimulator.observations`)."""
     o = np.asarray(observation, dtype=np.float64)
@@ -177,14 +200,21 @@ def positions_from_observation(observation: np.ndarray, agent: int, config: Swar
     low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
     span = high - low
     own = low + (o[:3] + 1.0) * 0.5 * span
-    others = own + o[4:4 + 3 * (k - 1)].reshape(k - 1, 3) * span
+    others = own + o[4 : 4 + 3 * (k - 1)].reshape(k - 1, 3) * span
     positions = np.insert(others, agent, own, axis=0)
     eve_low = np.array([config.eve_area_x[0], config.eve_area_y[0]])
     eve_high = np.array([config.eve_area_x[1], config.eve_area_y[1]])
     rel_scale = np.maximum(eve_high - low[:2], high[:2] - eve_low)
     start = 4 + 3 * (k - 1) + (k - 1)
-    eve_xy = own[:2] + o[start:start + 2] * rel_scale
+    eve_xy = own[:2] + o[start : start + 2] * rel_scale
     return positions, eve_position_3d(eve_xy)
 
 
-__all__ = ["ALTITUDES", "EndfireDemonstrator", "PATTERNS", "SPACINGS", "positions_from_observation", "positions_from_state"]
+__all__ = [
+    "ALTITUDES",
+    "EndfireDemonstrator",
+    "PATTERNS",
+    "SPACINGS",
+    "positions_from_observation",
+    "positions_from_state",
+]

@@ -46,7 +46,9 @@ class SampleAverageFallback:
                 near = (cfg.eve_mean_speed + 3.0 * cfg.eve_speed_std) * cfg.slot_duration
                 for axis, (lo, hi) in enumerate((cfg.eve_area_x, cfg.eve_area_y)):
                     m = self._mean_vec[axis]
-                    if (eve_xy[axis] > hi - near and m > 0 > unit[axis]) or (eve_xy[axis] < lo + near and m < 0 < unit[axis]):
+                    if (eve_xy[axis] > hi - near and m > 0 > unit[axis]) or (
+                        eve_xy[axis] < lo + near and m < 0 < unit[axis]
+                    ):
                         self._mean_vec[axis] = -m
                 self._mean_vec = self._mean_vec + unit
                 self._heading = heading
@@ -86,8 +88,9 @@ class SampleAverageFallback:
         dist = torch.sqrt((diff * diff).sum(-1) + 1e-12)
         off = ~torch.eye(new.shape[-2], dtype=torch.bool)
         too_close = (torch.relu(cfg.min_separation + self.margin - dist) * off).sum(-1) / max(cfg.min_separation, 1e-9)
-        uav_terms = (-cfg.energy_weight * energy - 10.0 * cfg.collision_penalty * too_close
-                     - cfg.out_of_area_penalty * outside)
+        uav_terms = (
+            -cfg.energy_weight * energy - 10.0 * cfg.collision_penalty * too_close - cfg.out_of_area_penalty * outside
+        )
         return team_reward(secrecy, uav_terms, cfg)
 
     def mean_rewards(self, positions: np.ndarray, actions: np.ndarray, eve_draws: np.ndarray) -> np.ndarray:
@@ -116,8 +119,11 @@ class SampleAverageFallback:
                 if planned is None or planned[1].length > self.fallback_length:
                     continue
                 found = self._reachable_formation(positions, eve, planned, tilt)
-                if (found is not None and self._reachable(found[0], self._track_targets, slots=2.0)
-                        and not any(np.max(np.abs(found[0] - t)) < 1e-6 for t in starts)):
+                if (
+                    found is not None
+                    and self._reachable(found[0], self._track_targets, slots=2.0)
+                    and not any(np.max(np.abs(found[0] - t)) < 1e-6 for t in starts)
+                ):
                     starts.append(found[0])
                     labels.append(f"zeros={z}" + (f" tilt={tilt / gamma:g}gamma" if tilt else ""))
         start = self._to_actions(positions, np.stack(starts))

@@ -64,8 +64,11 @@ def _project_discs_box(point, centres, radius, lo, hi, iterations: int = 300):
             x = proj
         if np.max(np.abs(x - before)) < 1e-10:
             break
-    ok = bool(np.all(x >= lo - 1e-9) and np.all(x <= hi + 1e-9)
-              and np.all(np.linalg.norm(centres - x, axis=-1) <= radius * (1.0 + 1e-9) + 1e-9))
+    ok = bool(
+        np.all(x >= lo - 1e-9)
+        and np.all(x <= hi + 1e-9)
+        and np.all(np.linalg.norm(centres - x, axis=-1) <= radius * (1.0 + 1e-9) + 1e-9)
+    )
     return x, ok
 
 

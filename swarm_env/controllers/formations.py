@@ -147,7 +147,7 @@ def symmetric_factor(f: int, gap: float) -> tuple[np.ndarray, int] | None:
 
 @functools.lru_cache(maxsize=4096)
 def _symmetric_factor_cached(f: int, index: int):
-    gap = _GAP_GRID ** index
+    gap = _GAP_GRID**index
     m = (f - 1) // 2
     for order in range(m, 1, -1):
         a = _solve_symmetric(m, gap, order)
@@ -187,8 +187,9 @@ def _solve_symmetric(m: int, gap: float, order: int, iterations: int = 60) -> np
     return a[np.argmin(a[:, -1])]
 
 
-def line_design(num_uavs: int, alpha: float, spacing: float, zeros: int | None = None,
-                extra: tuple[int, ...] | None = None) -> LineDesign:
+def line_design(
+    num_uavs: int, alpha: float, spacing: float, zeros: int | None = None, extra: tuple[int, ...] | None = None
+) -> LineDesign:
     """The mixed-radix line for K UAVs with ``zeros`` zeroing factors (default: all of them).
 
     alpha rad/m: ``c_p (1 - cos gamma)``; spacing m: the minimum distance D between neighbours;
@@ -256,8 +257,19 @@ def fits(offsets: np.ndarray, low: np.ndarray, high: np.ndarray, margin: float) 
     return bool(np.all(extent <= (np.asarray(high) - np.asarray(low)) - 2.0 * margin))
 
 
-def best_line(num_uavs: int, alpha: float, spacing: float, direction: np.ndarray, low, high, margin: float,
-              max_length: float, choices: int = 1, score=None, slack: float = 0.5) -> LineDesign:
+def best_line(
+    num_uavs: int,
+    alpha: float,
+    spacing: float,
+    direction: np.ndarray,
+    low,
+    high,
+    margin: float,
+    max_length: float,
+    choices: int = 1,
+    score=None,
+    slack: float = 0.5,
+) -> LineDesign:
     """The design with the most zeroing factors whose line is at most ``max_length`` m long and fits the box.
 
     With ``choices > 1`` every combination of the first ``choices`` admissible multiples of the
@@ -280,5 +292,14 @@ def best_line(num_uavs: int, alpha: float, spacing: float, direction: np.ndarray
     raise ValueError(f"even the compact line of {num_uavs} UAVs at spacing={spacing} m does not fit the area")
 
 
-__all__ = ["LineDesign", "best_line", "endfire_offsets", "fits", "line_array_factor", "line_design",
-           "line_factors", "line_positions", "symmetric_factor"]
+__all__ = [
+    "LineDesign",
+    "best_line",
+    "endfire_offsets",
+    "fits",
+    "line_array_factor",
+    "line_design",
+    "line_factors",
+    "line_positions",
+    "symmetric_factor",
+]

@@ -32,11 +32,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from swarm_env import physics  # the physics API: the exact reward ranks the candidates
 from swarm_env.controllers.targeting import planning_config, target_eavesdropper
+from swarm_env.slot import slot_outcome, team_reward, velocity_move
 from swarm_env.torch_physics import flight_power, rates
 from swarm_env.torch_physics import velocity_move as torch_velocity_move
-from swarm_env import physics  # the physics API: the exact reward ranks the candidates
-from swarm_env.slot import slot_outcome, team_reward, velocity_move
 
 _MAX_NULL_SHIFT_M = 2.0  # larger corrections (eavesdropper almost behind the BS) are left to the gradient
 
@@ -67,19 +67,36 @@ class PerStepOptimizer:
     - sweeps: fixed-point sweeps of the null steering.
     """
 
-    def __init__(self, config, candidates: int = 512, restarts: int = 8, iterations: int = 40, lr: float = 1e-4,
-                 sweeps: int = 4, seed: int = 0) -> None:
+    def __init__(
+        self,
+        config,
+        candidates: int = 512,
+        restarts: int = 8,
+        iterations: int = 40,
+        lr: float = 1e-4,
+        sweeps: int = 4,
+        seed: int = 0,
+    ) -> None:
         if config.action_mode != "velocity":
             raise ValueError("PerStepOptimizer plans velocity-mode actions; use action_mode='velocity'")
-        for name, value, minimum in (("candidates", candidates, 1), ("restarts", restarts, 1),
-                                     ("iterations", iterations, 0), ("sweeps", sweeps, 0)):
+        for name, value, minimum in (
+            ("candidates", candidates, 1),
+            ("restarts", restarts, 1),
+            ("iterations", iterations, 0),
+            ("sweeps", sweeps, 0),
+        ):
             if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
                 raise ValueError(f"PerStepOptimizer.{name} must be an integer >= {minimum}, got {value!r}")
         if not np.isfinite(lr) or lr <= 0:
             raise ValueError(f"PerStepOptimizer.lr must be a finite number > 0, got {lr!r}")
         self.cfg = planning_config(config)
         self.candidates, self.restarts, self.iterations, self.lr, self.sweeps = (
-            candidates, min(restarts, candidates + 1), iterations, lr, sweeps)
+            candidates,
+            min(restarts, candidates + 1),
+            iterations,
+            lr,
+            sweeps,
+        )
         self.rng = np.random.default_rng(seed)
         low, high = config.uav_bounds
         self.low, self.high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
@@ -98,8 +115,9 @@ class PerStepOptimizer:
         return np.concatenate([np.clip(velocity / self.scale, -1.0, 1.0), 2.0 * weights[..., None] - 1.0], axis=-1)
 
     # ---------------------------------------------------------------------- scores
-    def exact_rewards(self, positions: np.ndarray, eve_position: np.ndarray, actions: np.ndarray,
-                      assume_null: bool = False) -> np.ndarray:
+    def exact_rewards(
+        self, positions: np.ndarray, eve_position: np.ndarray, actions: np.ndarray, assume_null: bool = False
+    ) -> np.ndarray:
         """``(N,)`` team rewards of ``actions (N, K, 4)``: the env's own slot
         (:func:`swarm_env.slot.slot_outcome`) with the eavesdropper at ``eve_position``.
         ``assume_null``: score ``R_bs`` in place of the secrecy rate (the coarse stage)."""
@@ -143,7 +161,10 @@ class PerStepOptimizer:
             # The common rotation is free: take the one closest to the current phases.
             rotation = np.angle(np.exp(1j * (phase - targets)).sum(-1, keepdims=True))
             error = np.angle(np.exp(1j * (targets + rotation - phase)))
-            moved = moved + (error / (cp * np.maximum(norm, 1e-12)))[..., None] * (delta / np.maximum(norm, 1e-12))[:, None, :]
+            moved = (
+                moved
+                + (error / (cp * np.maximum(norm, 1e-12)))[..., None] * (delta / np.maximum(norm, 1e-12))[:, None, :]
+            )
         ok = np.all(np.linalg.norm(moved - new, axis=-1) < _MAX_NULL_SHIFT_M, axis=-1)
         steered = self._to_actions(positions, moved, np.ones(moved.shape[:-1]))
         return np.where(ok[:, None, None], steered, actions)
@@ -160,8 +181,9 @@ class PerStepOptimizer:
         dist = torch.sqrt((diff * diff).sum(-1) + 1e-12)
         off = ~torch.eye(new.shape[-2], dtype=torch.bool)
         too_close = (torch.relu(cfg.min_separation - dist) * off).sum(-1) / max(cfg.min_separation, 1e-9)
-        uav_terms = (-cfg.energy_weight * energy - 10.0 * cfg.collision_penalty * too_close
-                     - cfg.out_of_area_penalty * outside)
+        uav_terms = (
+            -cfg.energy_weight * energy - 10.0 * cfg.collision_penalty * too_close - cfg.out_of_area_penalty * outside
+        )
         return team_reward(secrecy, uav_terms, cfg)
 
     def _refine(self, positions: np.ndarray, eve: np.ndarray, actions: np.ndarray) -> np.ndarray:
@@ -179,8 +201,10 @@ class PerStepOptimizer:
         positions = np.asarray(positions, dtype=np.float64)
         eve = target_eavesdropper(positions, eve_position, self.cfg)
         if positions.ndim != 2 or positions.shape[1] != 3 or eve.shape != (3,):
-            raise ValueError(f"PerStepOptimizer.act needs positions (K, 3) and eve_position (3,), got "
-                             f"{positions.shape} and {eve.shape}")
+            raise ValueError(
+                f"PerStepOptimizer.act needs positions (K, 3) and eve_position (3,), got "
+                f"{positions.shape} and {eve.shape}"
+            )
         if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(eve))):
             raise ValueError("PerStepOptimizer.act: positions and eve_position must be finite")
         coarse = self._coarse(positions.shape[0])

@@ -75,9 +75,16 @@ class StrongDeployment:
     ``stats`` counts ``slots`` and ``no_null`` slots (``endfire_binomial`` without a zero).
     """
 
-    def __init__(self, name: str, config: SwarmConfig, spacing: float | None = None, margin: float = 0.01,
-                 iterations: int = 200, lr: float = 0.02,
-                 robust_radius: float = 5.0) -> None:
+    def __init__(
+        self,
+        name: str,
+        config: SwarmConfig,
+        spacing: float | None = None,
+        margin: float = 0.01,
+        iterations: int = 200,
+        lr: float = 0.02,
+        robust_radius: float = 5.0,
+    ) -> None:
         if name not in STRONG_DEPLOYMENTS:
             raise ValueError(f"unknown strong deployment {name!r}; choose from {STRONG_DEPLOYMENTS}")
         if not isinstance(config, SwarmConfig):
@@ -86,8 +93,9 @@ class StrongDeployment:
             raise ValueError(f"StrongDeployment plans velocity-mode actions; got action_mode={config.action_mode!r}")
         spacing = config.min_separation + 0.005 if spacing is None else spacing
         if not isinstance(spacing, (int, float)) or not math.isfinite(spacing) or spacing < config.min_separation:
-            raise ValueError(f"StrongDeployment.spacing must be a number >= min_separation={config.min_separation}, "
-                             f"got {spacing!r}")
+            raise ValueError(
+                f"StrongDeployment.spacing must be a number >= min_separation={config.min_separation}, got {spacing!r}"
+            )
         if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0:
             raise ValueError(f"StrongDeployment.iterations must be an integer >= 0, got {iterations!r}")
         self.name, self.cfg = name, planning_config(config)
@@ -115,7 +123,9 @@ class StrongDeployment:
 
     def _anchor(self, offsets: np.ndarray) -> np.ndarray:
         """The centre nearest the corner (x_max, y_max, z_max) that keeps every UAV inside the area."""
-        return np.clip(self.high, self.low + self.margin - offsets.min(axis=0), self.high - self.margin - offsets.max(axis=0))
+        return np.clip(
+            self.high, self.low + self.margin - offsets.min(axis=0), self.high - self.margin - offsets.max(axis=0)
+        )
 
     def _endfire(self, eve: np.ndarray) -> np.ndarray:
         k = self.cfg.num_uavs
@@ -126,8 +136,9 @@ class StrongDeployment:
             cos_gamma = float(np.dot(e, physics.unit_vector(self.bs - centre)))
             alpha = self.cfg.phase_constant * (1.0 - cos_gamma)
             extent = np.abs(e) * (k - 1)
-            room = np.min(np.where(extent > 1e-12, (self.high - self.low - 2.0 * self.margin) / np.maximum(extent, 1e-12),
-                                   np.inf))
+            room = np.min(
+                np.where(extent > 1e-12, (self.high - self.low - 2.0 * self.margin) / np.maximum(extent, 1e-12), np.inf)
+            )
             spacing, zeros = endfire_spacing(alpha, self.spacing, float(room))
             offsets = (np.arange(k) - (k - 1) / 2.0)[:, None] * spacing * e[None, :]
             centre = self._anchor(offsets)
@@ -176,8 +187,11 @@ class StrongDeployment:
             q = pc**2 + ps**2  # (M,)
             v = b * total * q / integral
             grad_q = 2.0 * (pc[:, None] * ce + ps[:, None] * se)  # (M, K)
-            grad_v = b[:, None] * (q[:, None] / integral + total * grad_q / integral
-                                   - (total * q / integral**2)[:, None] * 2.0 * mw[None, :])
+            grad_v = b[:, None] * (
+                q[:, None] / integral
+                + total * grad_q / integral
+                - (total * q / integral**2)[:, None] * 2.0 * mw[None, :]
+            )
             value = (math.log2(1.0 + u) - np.log2(1.0 + v)).mean()
             grad = (grad_u / (1.0 + u) - (grad_v / (1.0 + v)[:, None]).mean(axis=0)) / math.log(2.0)
             return float(value), grad
