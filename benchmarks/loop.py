@@ -49,8 +49,9 @@ def _train(algo: str, episodes: int, num_envs: int, agent: dict, out: Path):
     return cfg, _progress(out)
 
 
-def isolated_update_rate(algo: str, threads: int) -> float:
-    """Updates/s of ``learner.update`` on 128-row batches from a 5,000-row buffer."""
+def isolated_update_rate(algo: str, threads: int, updates: int = 200) -> float:
+    """Updates/s of ``learner.update`` on 128-row batches from a 5,000-row buffer (best of 3 blocks of
+    ``updates / 3``)."""
     import torch
 
     from agents import ReplayBuffer, make_gdmtd3, make_td3
@@ -67,7 +68,7 @@ def isolated_update_rate(algo: str, threads: int) -> float:
         np.zeros(5000),
     )
     learner = {"gdmtd3": make_gdmtd3, "td3": make_td3}[algo](obs_dim, act_dim, seed=0)
-    return 1.0 / best_time(lambda: learner.update(buf.sample(128)), 200, 3)
+    return 1.0 / best_time(lambda: learner.update(buf.sample(128)), updates, 3)
 
 
 def bench_loop(quick: bool) -> dict:
@@ -77,7 +78,7 @@ def bench_loop(quick: bool) -> dict:
     warm = 2  # episodes of random warm-up (learning_starts = 2 episodes)
     out = {"torch_threads": threads}
     for algo in ("gdmtd3", "td3"):
-        isolated = isolated_update_rate(algo, threads)
+        isolated = isolated_update_rate(algo, threads, 30 if quick else 200)
         with tempfile.TemporaryDirectory() as tmp:
             _, rows = _train(
                 algo, warm + (2 if quick else 5), 1, {"learning_starts": warm * EPISODE}, Path(tmp) / "run"
@@ -94,7 +95,8 @@ def bench_collection(quick: bool) -> dict:
     out = {}
     for num_envs in (1, 8) if quick else (1, 8, 32):  # B = 32 at UTD 1 is 6,400 updates: not a smoke run
         for ratio in (1.0, 0.125):
-            episodes = num_envs * (2 if num_envs == 1 or quick else 1) + num_envs
+            # quick: the warm-up batch and one timed batch (a smoke run, not a figure to report)
+            episodes = 2 * num_envs if quick else num_envs * (2 if num_envs == 1 else 1) + num_envs
             with tempfile.TemporaryDirectory() as tmp:
                 _, rows = _train(
                     "td3",
