@@ -11,7 +11,14 @@ from __future__ import annotations
 import numpy as np
 
 from swarm_env.config import SwarmConfig
-from swarm_env.physics import SecrecyMetrics, _as_points, _as_swarm, channel_gain, far_field_metrics
+from swarm_env.physics import (
+    SecrecyMetrics,
+    _as_points,
+    _as_swarm,
+    channel_gain,
+    far_field_metrics,
+    transmission_rate,
+)
 from swarm_env.propagation import link_metrics
 
 
@@ -104,4 +111,51 @@ def target_index(positions: np.ndarray, eve_positions: np.ndarray, config: Swarm
     return int(np.argmax(channel_gain(centre, eves, config)))
 
 
-__all__ = ["checked_metrics", "eavesdroppers_metrics", "secrecy_metrics", "target_index"]
+def phase_error_variance(config: SwarmConfig) -> float:
+    """rad^2: the variance ``s^2`` of each UAV's phase error at the BS under ``config``'s imperfections: its sync
+    error ``phase_error_std_rad`` plus its position error of ``position_error_std_m`` per axis seen along the
+    BS direction, ``c_p e . u_B`` (far field)."""
+    return (config.phase_constant * config.position_error_std_m) ** 2 + config.phase_error_std_rad**2
+
+
+def expected_secrecy_rate_upper_bound(positions: np.ndarray, weights: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """``(...)`` bps/Hz: an upper bound on the expected secrecy rate of a slot flown at ``positions (..., K, 3)`` m
+    with ``weights (..., K)`` under ``config``'s position and phase errors.
+
+    ``E[R_SE] <= E[R_bs] <= log2(1 + P_U g_bs E[G_bs] / sigma^2)`` (a perfect null on every eavesdropper, then
+    Jensen: ``log2(1 + x)`` is concave), and with independent Gaussian phase errors of variance ``s^2``
+    (:func:`phase_error_variance`) the BS field's expected power is ``(sum I)^2 e^{-s^2} + sum I^2 (1 - e^{-s^2})``
+    (tested against sampled errors), so the BS directivity is at most ``K e^{-s^2} + 1 - e^{-s^2}`` (equal
+    weights; ``K`` without errors: :func:`swarm_env.physics.secrecy_rate_upper_bound`, which this equals at
+    zero error).  As that bound, it takes the radiated power as uncoupled (the sinc couplings at ``D_min = 4
+    lambda`` lift the BS gain by at most 0.1 % in every measurement); it is the far-field model's.
+    """
+    pos, w = _as_swarm(positions, weights)
+    k = pos.shape[-2]
+    coherent = np.exp(-phase_error_variance(config))
+    directivity = k * coherent + (1.0 - coherent)
+    bs = np.asarray(config.bs_position, dtype=np.float64)
+    power = config.max_transmit_power * np.sum(w, axis=-1)
+    return transmission_rate(power, channel_gain(np.mean(pos, axis=-2), bs, config), directivity, config)
+
+
+def secrecy_bound_in_area(config: SwarmConfig, points_per_axis: int = 9) -> float:
+    """bps/Hz: :func:`expected_secrecy_rate_upper_bound` at the best place of the UAV area for any policy (every
+    weight 1, the array centre on a ``points_per_axis``-point grid of the area, faces included, the best BS
+    channel taken): what the physics allows a slot under ``config``'s imperfections, whatever the formation."""
+    low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
+    axes = [np.linspace(lo, hi, points_per_axis) for lo, hi in zip(low, high)]
+    centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 1, 3)
+    k = config.num_uavs
+    return float(np.max(expected_secrecy_rate_upper_bound(centres + np.zeros((1, k, 3)), np.ones((1, k)), config)))
+
+
+__all__ = [
+    "checked_metrics",
+    "eavesdroppers_metrics",
+    "expected_secrecy_rate_upper_bound",
+    "phase_error_variance",
+    "secrecy_bound_in_area",
+    "secrecy_metrics",
+    "target_index",
+]

@@ -263,3 +263,31 @@ def test_physics_is_the_far_field_model_and_links_dispatch_to_the_others():
     assert (
         links.secrecy_metrics(pos, w, eve, spherical).secrecy_rate == link_metrics(pos, w, eve, spherical).secrecy_rate
     )
+
+
+def test_the_expected_secrecy_bound_holds_under_errors_and_is_the_ideal_one_without():
+    """links.expected_secrecy_rate_upper_bound: the ideal bound at zero error; under sampled position and phase
+    errors the mean BS rate of an equal-weight swarm (spacings >> lambda, the couplings negligible) stays
+    below it and within 2 % of it (Jensen's gap is small), and the mean secrecy rate below it."""
+    rng = np.random.default_rng(8)
+    pos = np.array([[0.0, 0.0, 100.0], [7.0, 1.0, 101.0], [2.0, 9.0, 99.0], [11.0, 8.0, 100.0]])
+    w = np.ones(4)
+    assert links.expected_secrecy_rate_upper_bound(pos, w, CFG) == pytest.approx(
+        physics.secrecy_rate_upper_bound(pos, w, CFG), rel=1e-12
+    )
+    n = 20_000
+    for cfg in (CFG.replace(position_error_std_m=0.01), CFG.replace(phase_error_std_rad=0.5)):
+        errors = dict(
+            position_error=rng.normal(0.0, cfg.position_error_std_m, (n, 4, 3)),
+            phase_error=rng.normal(0.0, cfg.phase_error_std_rad, (n, 4)),
+        )
+        m = links.secrecy_metrics(
+            np.broadcast_to(pos, (n, 4, 3)), np.broadcast_to(w, (n, 4)), np.array([60.0, -30.0, 0.0]), cfg, **errors
+        )
+        bound = float(links.expected_secrecy_rate_upper_bound(pos, w, cfg))
+        assert bound < float(physics.secrecy_rate_upper_bound(pos, w, cfg))  # the error costs coherence
+        assert np.mean(m.secrecy_rate) <= np.mean(m.rate_bs) <= bound
+        assert np.mean(m.rate_bs) >= 0.98 * bound
+    low, high = (np.asarray(b) for b in CFG.uav_bounds)
+    at_centre = links.expected_secrecy_rate_upper_bound(np.broadcast_to((low + high) / 2, (4, 3)), w, CFG)
+    assert links.secrecy_bound_in_area(CFG) >= float(at_centre)

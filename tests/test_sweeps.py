@@ -54,6 +54,7 @@ def test_robustness_sweep_end_to_end(tmp_path):
         "causal controller",
         "learned (recipe)",
         "line + optimal weights (nulls every eavesdropper)",
+        "E-null controller (a zero on every eavesdropper)",
     }
     assert all(np.isfinite(float(r["secrecy_rate"])) for r in rows)
     causal = {r["condition"]: float(r["secrecy_rate"]) for r in rows if r["policy"] == "causal controller"}
@@ -61,7 +62,12 @@ def test_robustness_sweep_end_to_end(tmp_path):
     assert causal["50 mm"] < 0.5 * causal["paper model"]
     assert (tmp_path / "robustness.png").stat().st_size > 0
     assert json.loads((tmp_path / "experiment.json").read_text())["experiment"] == "robustness"
-    assert "| condition |" in (tmp_path / "summary.md").read_text() and report["rows"]
+    assert "| condition | bound |" in (tmp_path / "summary.md").read_text() and report["rows"]
+    # Every cell is read against its condition's bound, which no policy exceeds (the sinc couplings the bound
+    # neglects lift the BS gain by at most 0.1 %), and which 5 cm of position error lowers.
+    bound = {r["condition"]: float(r["bound"]) for r in rows}
+    assert all(float(r["of_bound"]) <= 1.002 for r in rows)
+    assert bound["50 mm"] < bound["paper model"] == bound["E = 3"] == bound["spherical"]
 
 
 def test_pareto_sweep_end_to_end(tmp_path):

@@ -13,8 +13,10 @@ stated reference point (:data:`REFERENCE_ENERGY_FACTOR` x the hovering swarm's e
 
 **robustness** - secrecy rate against the position error (``SwarmConfig.position_error_std_m``), the
 phase-synchronisation error (``phase_error_std_rad``), the propagation model and the number of
-eavesdroppers, for LAA, the end-fire binomial line, the line with per-slot optimal weights (the one policy
-here whose weights null every eavesdropper), the causal controller and the learned policy (the
+eavesdroppers, for LAA, the end-fire binomial line, the line with per-slot optimal weights (its weights null
+every eavesdropper), the causal controller, the E-null controller
+(:class:`swarm_env.controllers.multinull.MultiNullController`: a formation with a zero on every eavesdropper)
+and the learned policy (the
 recipe, trained once in the paper's model and run unchanged in every condition: it never sees the
 imperfections; with E > 1 it observes the eavesdropper with the strongest channel,
 :class:`swarm_env.flat.TargetEavesdropperView`, and the other controllers null her).
@@ -35,6 +37,9 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from swarm_env import FlatSwarmEnv, SwarmConfig
+from swarm_env.controllers.multinull import MultiNullController
+from swarm_env.evaluation import evaluate_controller
+from swarm_env.links import secrecy_bound_in_area
 from train.config import ConfigError
 from train.evaluate import POLICY_LABELS, evaluate, evaluate_deployment, summarise
 from train.logs import atomic_write_text, write_json
@@ -262,7 +267,7 @@ def _plot_pareto(rows: list[dict], front: list[tuple[float, float]], path: Path)
 
 
 # ------------------------------------------------------------------------------ robustness
-ROBUSTNESS_POLICIES = ("laa", "endfire_binomial", "line_opt", "causal", "learned")
+ROBUSTNESS_POLICIES = ("laa", "endfire_binomial", "line_opt", "causal", "multinull", "learned")
 
 
 def robustness_conditions(plan: SweepPlan) -> list[tuple[str, str, dict[str, Any]]]:
@@ -298,20 +303,29 @@ def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: 
         for policy in ROBUSTNESS_POLICIES:
             if policy == "causal":
                 summary = _evaluate_causal(cfg, plan.eval_episodes)
+            elif policy == "multinull":
+                summary = summarise(evaluate_controller(cfg, MultiNullController(cfg), plan.eval_episodes))
             elif policy == "learned":
                 summary = _evaluate_learned(spec.run_dir, changes, plan.eval_episodes)
             else:
                 summary = evaluate_deployment(policy, cfg, plan.eval_episodes)
             rows.append(dict(axis=axis, condition=label, policy=_ROBUST_LABELS[policy], **_figures(summary)))
     ideal = {r["policy"]: r["secrecy_rate"] for r in rows if r["axis"] == "ideal"}
+    bounds = {
+        label: secrecy_bound_in_area(swarm.replace(**changes)) for _, label, changes in robustness_conditions(plan)
+    }
     for r in rows:
         r["of_ideal"] = r["secrecy_rate"] / ideal[r["policy"]] if ideal[r["policy"]] > 0 else float("nan")
+        r["bound"] = bounds[r["condition"]]
+        r["of_bound"] = r["secrecy_rate"] / r["bound"]
     figure = _plot_robustness(rows, out / "robustness.png")
     return dict(
         rows=rows,
         figure=str(figure),
         text=f"secrecy rate over {plan.eval_episodes} evaluation episodes per "
-        f"cell (K = {swarm.num_uavs}); 'of ideal' is each policy's fraction of its own paper-model figure",
+        f"cell (K = {swarm.num_uavs}); each cell's fraction of the policy's own paper-model figure, then of the "
+        f"condition's bound (swarm_env.links.secrecy_bound_in_area: the expected-secrecy bound under the "
+        f"condition's errors at the best place of the area; it does not depend on E or the propagation model)",
     )
 
 
@@ -320,6 +334,7 @@ _ROBUST_LABELS = {
     "endfire_binomial": "end-fire binomial line",
     "line_opt": "line + optimal weights (nulls every eavesdropper)",
     "causal": "causal controller",
+    "multinull": "E-null controller (a zero on every eavesdropper)",
     "learned": "learned (recipe)",
 }
 
@@ -426,12 +441,17 @@ def sweep_markdown(report: dict) -> str:
         ]
     else:
         policies = list(dict.fromkeys(r["policy"] for r in rows))
-        lines += ["| condition | " + " | ".join(policies) + " |", "|---|" + "---|" * len(policies)]
+        lines += ["| condition | bound | " + " | ".join(policies) + " |", "|---|---|" + "---|" * len(policies)]
         for condition in dict.fromkeys(r["condition"] for r in rows):
             cells = {r["policy"]: r for r in rows if r["condition"] == condition}
+            bound = next(iter(cells.values()))["bound"]
             lines.append(
-                f"| {condition} | "
-                + " | ".join(f"{cells[p]['secrecy_rate']:.3f} ({100 * cells[p]['of_ideal']:.0f} %)" for p in policies)
+                f"| {condition} | {bound:.3f} | "
+                + " | ".join(
+                    f"{cells[p]['secrecy_rate']:.3f} ({100 * cells[p]['of_ideal']:.0f} % of ideal, "
+                    f"{100 * cells[p]['of_bound']:.0f} % of bound)"
+                    for p in policies
+                )
                 + " |"
             )
     lines += ["", f"This call took {report['this_call_wall_time_s']:.0f} s."]

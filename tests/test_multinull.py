@@ -1,0 +1,54 @@
+"""The E-null controller: its formation zeros the array factor at every eavesdropper it is given, keeps the
+UAVs apart, and never reads where they will be."""
+
+import numpy as np
+import pytest
+
+from swarm_env import FlatSwarmEnv, SwarmConfig, physics
+from swarm_env.controllers.multinull import MultiNullController
+from swarm_env.evaluation import evaluate_controller
+
+CFG = SwarmConfig(num_uavs=8, num_eavesdroppers=3)
+
+
+def _af_at(offsets, centre, eve, cfg):
+    """|AF| / sum I at the eavesdropper, the beam steered at the BS, every weight 1."""
+    positions = centre + offsets
+    to_bs, to_eve = np.asarray(cfg.bs_position) - centre, eve - centre
+    return float(np.abs(physics.array_factor(positions, np.ones(len(positions)), to_bs, to_eve, cfg)) / len(positions))
+
+
+@pytest.mark.parametrize("eves", [1, 2, 3])
+def test_the_formation_zeros_every_eavesdropper_and_keeps_the_uavs_apart(eves):
+    cfg = CFG.replace(num_eavesdroppers=eves)
+    controller = MultiNullController(cfg)
+    rng = np.random.default_rng(eves)
+    centre = np.array([38.0, 38.0, 100.0])
+    for _ in range(5):
+        positions = rng.uniform([-200, -200, 0], [240, 240, 0], (eves, 3))
+        offsets, unzeroed = controller.formation(centre, positions)
+        assert unzeroed == 0
+        gaps = np.linalg.norm(offsets[:, None] - offsets[None], axis=-1) + np.eye(8) * 1e9
+        assert gaps.min() >= cfg.min_separation + 0.5 - 1e-9
+        for eve in positions:  # each eavesdropper sits on a zero of some factor: the product vanishes
+            assert _af_at(offsets, centre, eve, cfg) < 1e-6
+        # and the zero is robust: 5 m away (her move within a slot) the leak stays small
+        for eve in positions:
+            moved = eve + np.array([3.0, 4.0, 0.0])
+            assert _af_at(offsets, centre, moved, cfg) < 0.05
+
+
+def test_it_never_reads_the_next_eavesdropper_position(monkeypatch):
+    def oracle(*_a, **_k):
+        raise AssertionError("the controller read the eavesdropper's next position")
+
+    monkeypatch.setattr(FlatSwarmEnv, "next_eve_position", oracle)
+    (row,) = evaluate_controller(CFG.replace(episode_length=6), MultiNullController(CFG), 1)
+    assert np.isfinite(row["secrecy_rate"])
+
+
+def test_bad_input_names_what_is_wrong():
+    with pytest.raises(ValueError, match="power of 2"):
+        MultiNullController(SwarmConfig(num_uavs=6))
+    with pytest.raises(ValueError, match="positions"):
+        MultiNullController(CFG).act(np.zeros((3, 3)), np.zeros((3, 3)))
