@@ -52,3 +52,17 @@ def test_bad_input_names_what_is_wrong():
         MultiNullController(SwarmConfig(num_uavs=6))
     with pytest.raises(ValueError, match="positions"):
         MultiNullController(CFG).act(np.zeros((3, 3)), np.zeros((3, 3)))
+
+
+def test_error_aware_placement_is_the_blind_one_without_errors_and_moves_away_from_her_with_them():
+    blind, aware = MultiNullController(CFG), MultiNullController(CFG, error_aware=True)
+    rng = np.random.default_rng(4)
+    positions = rng.uniform([5, 5, 105], [35, 35, 115], (8, 3))
+    eves = np.array([[150.0, 150.0, 0.0], [-150.0, 200.0, 0.0], [200.0, -150.0, 0.0]])  # one towards the BS
+    np.testing.assert_array_equal(blind.act(positions, eves), aware.act(positions, eves))
+    noisy = CFG.replace(position_error_std_m=0.01)
+    controller = MultiNullController(noisy, error_aware=True)
+    corner = np.array([controller.high[0], controller.high[1], positions[:, 2].mean()])
+    chosen = controller.anchor(positions.mean(axis=0), eves)
+    assert controller.expected_secrecy(chosen[None], eves)[0] > controller.expected_secrecy(corner[None], eves)[0]
+    assert np.linalg.norm(chosen[:2] - eves[0, :2]) > np.linalg.norm(corner[:2] - eves[0, :2])

@@ -55,6 +55,7 @@ def test_robustness_sweep_end_to_end(tmp_path):
         "learned (recipe)",
         "line + optimal weights (nulls every eavesdropper)",
         "E-null controller (a zero on every eavesdropper)",
+        "E-null controller, error-aware (places itself by the expected secrecy)",
     }
     assert all(np.isfinite(float(r["secrecy_rate"])) for r in rows)
     causal = {r["condition"]: float(r["secrecy_rate"]) for r in rows if r["policy"] == "causal controller"}

@@ -15,8 +15,9 @@ stated reference point (:data:`REFERENCE_ENERGY_FACTOR` x the hovering swarm's e
 phase-synchronisation error (``phase_error_std_rad``), the propagation model and the number of
 eavesdroppers, for LAA, the end-fire binomial line, the line with per-slot optimal weights (its weights null
 every eavesdropper), the causal controller, the E-null controller
-(:class:`swarm_env.controllers.multinull.MultiNullController`: a formation with a zero on every eavesdropper)
-and the learned policy (the
+(:class:`swarm_env.controllers.multinull.MultiNullController`: a formation with a zero on every eavesdropper),
+the same controller error-aware (it places the formation by the secrecy rate the condition's errors leave) and
+the learned policy (the
 recipe, trained once in the paper's model and run unchanged in every condition: it never sees the
 imperfections; with E > 1 it observes the eavesdropper with the strongest channel,
 :class:`swarm_env.flat.TargetEavesdropperView`, and the other controllers null her).
@@ -267,7 +268,7 @@ def _plot_pareto(rows: list[dict], front: list[tuple[float, float]], path: Path)
 
 
 # ------------------------------------------------------------------------------ robustness
-ROBUSTNESS_POLICIES = ("laa", "endfire_binomial", "line_opt", "causal", "multinull", "learned")
+ROBUSTNESS_POLICIES = ("laa", "endfire_binomial", "line_opt", "causal", "multinull", "multinull_aware", "learned")
 
 
 def robustness_conditions(plan: SweepPlan) -> list[tuple[str, str, dict[str, Any]]]:
@@ -303,8 +304,9 @@ def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: 
         for policy in ROBUSTNESS_POLICIES:
             if policy == "causal":
                 summary = _evaluate_causal(cfg, plan.eval_episodes)
-            elif policy == "multinull":
-                summary = summarise(evaluate_controller(cfg, MultiNullController(cfg), plan.eval_episodes))
+            elif policy in ("multinull", "multinull_aware"):
+                controller = MultiNullController(cfg, error_aware=policy == "multinull_aware")
+                summary = summarise(evaluate_controller(cfg, controller, plan.eval_episodes))
             elif policy == "learned":
                 summary = _evaluate_learned(spec.run_dir, changes, plan.eval_episodes)
             else:
@@ -335,6 +337,7 @@ _ROBUST_LABELS = {
     "line_opt": "line + optimal weights (nulls every eavesdropper)",
     "causal": "causal controller",
     "multinull": "E-null controller (a zero on every eavesdropper)",
+    "multinull_aware": "E-null controller, error-aware (places itself by the expected secrecy)",
     "learned": "learned (recipe)",
 }
 

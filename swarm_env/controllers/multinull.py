@@ -29,18 +29,28 @@ import numpy as np
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
 from swarm_env.controllers.strong import endfire_spacing
+from swarm_env.links import phase_error_variance
 
 
 class MultiNullController:
     """``act(positions (K, 3) m, eve_positions (E, 3) | (3,) m) -> (K, 4)`` velocity-mode action (module docstring).
 
     config: the scenario (K a power of 2).  margin: m kept from the area's faces.  spacing_margin: m above
-    D_min of the shortest spacing (any two UAVs stay at least half of it above D_min).  multiples: how many odd multiples of each factor's zeroing spacing are tried
+    D_min of the shortest spacing (any two UAVs stay at least half of it above D_min).
+    error_aware: with ``config``'s position or phase errors, choose where the formation hovers by the expected
+    secrecy rate the errors leave (:meth:`expected_secrecy`) on a ``grid``-point grid of the area per axis,
+    instead of the corner with the best BS channel.  multiples: how many odd multiples of each factor's zeroing spacing are tried
     above each of ``(D_min + spacing_margin) 2^j``, j < log2 K.
     """
 
     def __init__(
-        self, config: SwarmConfig, margin: float = 1.0, spacing_margin: float = 1.0, multiples: int = 2
+        self,
+        config: SwarmConfig,
+        margin: float = 1.0,
+        spacing_margin: float = 1.0,
+        multiples: int = 2,
+        error_aware: bool = False,
+        grid: int = 9,
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
@@ -52,6 +62,11 @@ class MultiNullController:
                 raise ValueError(f"MultiNullController.{name} must be a finite number >= 0, got {value!r}")
         if isinstance(multiples, bool) or not isinstance(multiples, int) or multiples < 1:
             raise ValueError(f"MultiNullController.multiples must be an integer >= 1, got {multiples!r}")
+        if not isinstance(error_aware, bool):
+            raise ValueError(f"MultiNullController.error_aware must be true or false, got {error_aware!r}")
+        if isinstance(grid, bool) or not isinstance(grid, int) or grid < 2:
+            raise ValueError(f"MultiNullController.grid must be an integer >= 2, got {grid!r}")
+        self.error_aware, self.grid = error_aware, grid
         self.cfg = config.replace(action_mode="velocity")
         self.margin, self.spacing_margin, self.multiples = float(margin), float(spacing_margin), multiples
         self.factors = k.bit_length() - 1
@@ -103,20 +118,50 @@ class MultiNullController:
             unzeroed += not endfire_spacing(alpha, floor, room)[1]
             directions.append(u_e)
             options.append(spacings)
-        best, best_extent = None, math.inf
-        for choice in itertools.product(*options):
-            vectors = np.array(choice)[:, None] * np.array(directions)
-            gaps = np.linalg.norm(self.differences @ vectors, axis=-1)
-            offsets = self.bits @ vectors
-            offsets -= offsets.mean(axis=0)
-            extent = float(np.max(offsets.max(axis=0) - offsets.min(axis=0)))
-            if gaps.min() >= apart and extent <= room and extent < best_extent:
-                best, best_extent = offsets, extent
+        choices = np.array(list(itertools.product(*options)))  # (M, p): every combination of the spacings
+        vectors = choices[:, :, None] * np.array(directions)[None]  # (M, p, 3)
+        gaps = np.linalg.norm(np.einsum("dp,mpx->mdx", self.differences, vectors), axis=-1).min(axis=-1)
+        offsets = np.einsum("kp,mpx->mkx", self.bits, vectors)
+        offsets -= offsets.mean(axis=1, keepdims=True)
+        extent = (offsets.max(axis=1) - offsets.min(axis=1)).max(axis=-1)
+        ok = (gaps >= apart) & (extent <= room)
+        best = offsets[int(np.argmin(np.where(ok, extent, np.inf)))] if ok.any() else None
         if best is None:  # no combination keeps them apart inside the area: a line along the first factor
             line = (np.arange(len(self.bits)) - (len(self.bits) - 1) / 2.0) * floor
             best = line[:, None] * directions[0][None, :]
             unzeroed = self.factors
         return best, unzeroed
+
+    def expected_secrecy(self, centres: np.ndarray, eves: np.ndarray) -> np.ndarray:
+        """``(N,)`` bps/Hz: the secrecy rate expected of the formation hovering at ``centres (N, 3)`` m under the
+        config's errors, every weight 1 and a nominal zero on every eavesdropper of ``eves (E, 3)`` m.
+
+        With independent Gaussian phase errors of variance ``s^2`` (:func:`swarm_env.links.phase_error_variance`;
+        a position error's phase is ``c_p e . u`` towards any direction u, the same variance), the field's
+        expected power towards u is ``|AF(u)|^2 e^{-s^2} + K (1 - e^{-s^2})``: the BS keeps
+        ``K^2 e^{-s^2} + K (1 - e^{-s^2})``, and a nominal zero leaks ``K (1 - e^{-s^2})`` whatever the
+        formation, so the place is what is left to choose: the BS channel against the eavesdroppers'
+        (``strongest``: the loudest one; ``colluding``: their sum).  Each rate is taken at its expected gain
+        (the uncoupled radiated power, as :func:`swarm_env.links.expected_secrecy_rate_upper_bound`)."""
+        cfg = self.cfg
+        k = cfg.num_uavs
+        coherent = math.exp(-phase_error_variance(cfg))
+        snr = cfg.max_transmit_power * k / cfg.noise_power
+        g_bs = physics.channel_gain(centres, np.broadcast_to(self.bs, centres.shape), cfg)
+        g_e = physics.channel_gain(centres[:, None, :], eves[None, :, :], cfg)  # (N, E)
+        leak = g_e.sum(-1) if cfg.eavesdropper_combining == "colluding" else g_e.max(-1)
+        r_bs = np.log2(1.0 + snr * g_bs * (k * coherent + 1.0 - coherent))
+        r_eve = np.log2(1.0 + snr * leak * (1.0 - coherent))
+        return np.maximum(r_bs - r_eve, 0.0)
+
+    def anchor(self, now: np.ndarray, eves: np.ndarray) -> np.ndarray:
+        """``(3,)`` m: where the formation hovers: the corner ``(x_max, y_max)`` at the swarm's altitude ``now[2]``
+        or, error-aware under errors, the best place of the area by :meth:`expected_secrecy`."""
+        if not self.error_aware or phase_error_variance(self.cfg) == 0.0:
+            return np.array([self.high[0], self.high[1], now[2]])
+        axes = [np.linspace(lo + self.margin, hi - self.margin, self.grid) for lo, hi in zip(self.low, self.high)]
+        centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        return centres[int(np.argmax(self.expected_secrecy(centres, eves)))]
 
     def act(self, positions: np.ndarray, eve_positions: np.ndarray) -> np.ndarray:
         """The slot's velocity-mode action ``(K, 4)`` float32: every UAV flies to its place of the formation
@@ -131,7 +176,7 @@ class MultiNullController:
         if eves.shape[-1] != 3 or not np.all(np.isfinite(eves)):
             raise ValueError(f"MultiNullController.act: eve_positions must be finite (E, 3) m, got {eve_positions!r}")
         now = positions.mean(axis=0)
-        anchor = np.array([self.high[0], self.high[1], now[2]])
+        anchor = self.anchor(now, eves)
         centre = np.clip(anchor, self.low + self.margin, self.high - self.margin)
         for _ in range(3):  # the directions depend on the centre, the centre on the formation's extent
             offsets, unzeroed = self.formation(centre, eves)
