@@ -43,8 +43,10 @@ def test_it_never_reads_the_next_eavesdropper_position(monkeypatch):
         raise AssertionError("the controller read the eavesdropper's next position")
 
     monkeypatch.setattr(FlatSwarmEnv, "next_eve_position", oracle)
-    (row,) = evaluate_controller(CFG.replace(episode_length=6), MultiNullController(CFG), 1)
-    assert np.isfinite(row["secrecy_rate"])
+    noisy = CFG.replace(episode_length=6, position_error_std_m=0.01)
+    for controller in (MultiNullController(noisy), MultiNullController(noisy, error_aware=True)):
+        (row,) = evaluate_controller(noisy, controller, 1)
+        assert np.isfinite(row["secrecy_rate"])
 
 
 def test_bad_input_names_what_is_wrong():

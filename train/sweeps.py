@@ -206,6 +206,17 @@ def run_pareto(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Call
                 **_figures(evaluate_deployment(name, swarm, plan.eval_episodes)),
             )
         )
+    # The E-null controller's actions do not depend on omega_2 either: one point, beside the deployments.
+    enull = summarise(evaluate_controller(swarm, MultiNullController(swarm), plan.eval_episodes))
+    rows.append(
+        dict(
+            family="deployments",
+            policy=_ROBUST_LABELS["multinull"],
+            energy_weight=None,
+            cruise_speed=None,
+            **_figures(enull),
+        )
+    )
     reference = (REFERENCE_ENERGY_FACTOR * swarm.energy_scale, 0.0)
     points = {
         family: [(r["energy_j"], r["secrecy_rate"]) for r in rows if r["family"] == family]
