@@ -32,9 +32,9 @@ run: $(STAMP)
 	MPLBACKEND=Agg $(VENV)/bin/swarmcb run --out results/main
 
 # Lint (ruff check and format --check, configured in pyproject.toml), the docs build, then the suite.
-# The suite in two worker processes (pytest-xdist; one file per worker at a time, so module fixtures run once).
+# The suite in two worker processes (pytest-xdist; an idle worker takes tests from the busy one).
 test: lint docs $(STAMP_GYM122)
-	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 --dist loadfile
+	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 --dist worksteal
 	MPLBACKEND=Agg $(VENV_GYM122)/bin/python -m pytest -q -p no:cacheprovider $(CORE_TESTS)
 
 lint: $(STAMP)
