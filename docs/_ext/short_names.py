@@ -6,7 +6,6 @@ only looks in the current module.  A short name that matches no object, or sever
 nitpicky mode still fails on it.
 """
 
-from docutils import nodes
 from sphinx.addnodes import pending_xref
 from sphinx.util.nodes import make_refnode
 
@@ -29,6 +28,3 @@ def _resolve(app, env, node: pending_xref, contnode):
 def setup(app):
     app.connect("missing-reference", _resolve)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
-
-
-__all__ = ["nodes", "setup"]
