@@ -5,10 +5,12 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-# The core (env, vector, client) tests also run against gymnasium 1.2.2, the version RLlib pins,
-# in a second venv: the project supports gymnasium 1.2.2 and 1.4.
-VENV_GYM122 := .venv-gym122
-STAMP_GYM122 := $(VENV_GYM122)/.installed
+# The core (env, vector, client) tests also run against gymnasium 1.2.2, the version RLlib pins: gymnasium 1.2.2
+# alone is installed into .gym122 and put ahead of the venv's 1.4 on PYTHONPATH (every other package of a venv
+# resolved for 1.2.2 is the same version as this one's: measured with pip freeze), so the project supports
+# gymnasium 1.2.2 and 1.4 without a second venv to install.
+GYM122 := .gym122
+STAMP_GYM122 := $(GYM122)/.installed
 CORE_TESTS := tests/test_env_api.py tests/test_env_behaviour.py tests/test_vector.py tests/test_autoreset_modes.py \
 	tests/test_core_views.py tests/test_torchrl.py tests/test_sb3.py tests/test_config.py tests/test_realism.py
 
@@ -21,11 +23,9 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev,ray,docs]'
 	touch $(STAMP)
 
-$(STAMP_GYM122): pyproject.toml
-	$(PYTHON) -m venv $(VENV_GYM122)
-	$(VENV_GYM122)/bin/python -m pip install --quiet --upgrade pip
-	$(VENV_GYM122)/bin/python -m pip install --quiet torch==2.13.0
-	$(VENV_GYM122)/bin/python -m pip install --quiet -e '.[dev]' 'gymnasium==1.2.2'
+$(STAMP_GYM122): $(STAMP)
+	rm -rf $(GYM122)
+	$(PY) -m pip install --quiet --no-deps --target $(GYM122) 'gymnasium==1.2.2'
 	touch $(STAMP_GYM122)
 
 run: $(STAMP)
@@ -35,7 +35,8 @@ run: $(STAMP)
 # The suite in two worker processes (pytest-xdist; an idle worker takes tests from the busy one).
 test: lint docs $(STAMP_GYM122)
 	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 --dist worksteal
-	MPLBACKEND=Agg $(VENV_GYM122)/bin/python -m pytest -q -p no:cacheprovider $(CORE_TESTS)
+	PYTHONPATH=$(GYM122) $(PY) -c "import gymnasium; assert gymnasium.__version__ == '1.2.2', gymnasium.__version__"
+	PYTHONPATH=$(GYM122) MPLBACKEND=Agg $(PY) -m pytest -q -p no:cacheprovider $(CORE_TESTS)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
@@ -47,4 +48,4 @@ docs: $(STAMP)
 	MPLBACKEND=Agg $(VENV)/bin/sphinx-build -q -W -n --keep-going -b html docs site
 
 clean:
-	rm -rf $(VENV) $(VENV_GYM122) results .pytest_cache .hypothesis site
+	rm -rf $(VENV) $(GYM122) results .pytest_cache .hypothesis site
