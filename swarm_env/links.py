@@ -118,6 +118,13 @@ def phase_error_variance(config: SwarmConfig) -> float:
     return (config.phase_constant * config.position_error_std_m) ** 2 + config.phase_error_std_rad**2
 
 
+def expected_directivity(num_uavs: int, config: SwarmConfig) -> float:
+    """The largest expected BS directivity ``K e^{-s^2} + 1 - e^{-s^2}`` of ``num_uavs`` UAVs under ``config``'s
+    errors (equal weights, uncoupled radiated power; ``s^2``: :func:`phase_error_variance`); ``K`` without them."""
+    coherent = float(np.exp(-phase_error_variance(config)))
+    return num_uavs * coherent + (1.0 - coherent)
+
+
 def expected_secrecy_rate_upper_bound(positions: np.ndarray, weights: np.ndarray, config: SwarmConfig) -> np.ndarray:
     """``(...)`` bps/Hz: an upper bound on the expected secrecy rate of a slot flown at ``positions (..., K, 3)`` m
     with ``weights (..., K)`` under ``config``'s position and phase errors.
@@ -131,9 +138,7 @@ def expected_secrecy_rate_upper_bound(positions: np.ndarray, weights: np.ndarray
     lambda`` lift the BS gain by at most 0.1 % in every measurement); it is the far-field model's.
     """
     pos, w = _as_swarm(positions, weights)
-    k = pos.shape[-2]
-    coherent = np.exp(-phase_error_variance(config))
-    directivity = k * coherent + (1.0 - coherent)
+    directivity = expected_directivity(pos.shape[-2], config)
     bs = np.asarray(config.bs_position, dtype=np.float64)
     power = config.max_transmit_power * np.sum(w, axis=-1)
     return transmission_rate(power, channel_gain(np.mean(pos, axis=-2), bs, config), directivity, config)
@@ -153,6 +158,7 @@ def secrecy_bound_in_area(config: SwarmConfig, points_per_axis: int = 9) -> floa
 __all__ = [
     "checked_metrics",
     "eavesdroppers_metrics",
+    "expected_directivity",
     "expected_secrecy_rate_upper_bound",
     "phase_error_variance",
     "secrecy_bound_in_area",

@@ -309,9 +309,10 @@ def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: 
         f"conditions x {len(ROBUSTNESS_POLICIES)} policies x {plan.eval_episodes} episodes"
     )
     _train([spec], jobs, progress)
-    rows = []
+    rows, bounds = [], {}
     for axis, label, changes in robustness_conditions(plan):
         cfg = swarm.replace(**changes)
+        bounds[label] = secrecy_bound_in_area(cfg)  # what the physics allows under this condition, any policy
         for policy in ROBUSTNESS_POLICIES:
             if policy == "causal":
                 summary = _evaluate_causal(cfg, plan.eval_episodes)
@@ -324,9 +325,6 @@ def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: 
                 summary = evaluate_deployment(policy, cfg, plan.eval_episodes)
             rows.append(dict(axis=axis, condition=label, policy=_ROBUST_LABELS[policy], **_figures(summary)))
     ideal = {r["policy"]: r["secrecy_rate"] for r in rows if r["axis"] == "ideal"}
-    bounds = {
-        label: secrecy_bound_in_area(swarm.replace(**changes)) for _, label, changes in robustness_conditions(plan)
-    }
     for r in rows:
         r["of_ideal"] = r["secrecy_rate"] / ideal[r["policy"]] if ideal[r["policy"]] > 0 else float("nan")
         r["bound"] = bounds[r["condition"]]

@@ -29,7 +29,7 @@ import numpy as np
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
 from swarm_env.controllers.strong import endfire_spacing
-from swarm_env.links import phase_error_variance
+from swarm_env.links import expected_directivity, phase_error_variance
 
 
 class MultiNullController:
@@ -150,7 +150,7 @@ class MultiNullController:
         g_bs = physics.channel_gain(centres, np.broadcast_to(self.bs, centres.shape), cfg)
         g_e = physics.channel_gain(centres[:, None, :], eves[None, :, :], cfg)  # (N, E)
         leak = g_e.sum(-1) if cfg.eavesdropper_combining == "colluding" else g_e.max(-1)
-        r_bs = np.log2(1.0 + snr * g_bs * (k * coherent + 1.0 - coherent))
+        r_bs = np.log2(1.0 + snr * g_bs * expected_directivity(k, cfg))
         r_eve = np.log2(1.0 + snr * leak * (1.0 - coherent))
         return np.maximum(r_bs - r_eve, 0.0)
 
