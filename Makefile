@@ -16,16 +16,19 @@ CORE_TESTS := tests/test_env_api.py tests/test_env_behaviour.py tests/test_vecto
 
 .PHONY: run test lint docs clean
 
+# pip installs torch (pip's configuration may point at a local CPU build) and uv; uv installs the rest, which it
+# resolves to the same versions as pip (measured with pip freeze) in a fifth of the time: 24 s against 80 s for
+# pip alone, on this 2-core machine with warm caches, 2026-12-20.  Neither compiles bytecode at install: Python
+# compiles what is imported, when it is imported.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e '.[dev,ray,docs]'
+	$(PY) -m pip install --quiet --no-compile torch==2.13.0 uv
+	$(VENV)/bin/uv pip install --quiet --python $(PY) -e '.[dev,ray,docs]'
 	touch $(STAMP)
 
 $(STAMP_GYM122): $(STAMP)
 	rm -rf $(GYM122)
-	$(PY) -m pip install --quiet --no-deps --target $(GYM122) 'gymnasium==1.2.2'
+	$(VENV)/bin/uv pip install --quiet --no-deps --target $(GYM122) 'gymnasium==1.2.2'
 	touch $(STAMP_GYM122)
 
 run: $(STAMP)

@@ -23,6 +23,9 @@ from benchmarks.timing import best_time
 
 K = 8
 EPISODE = 100  # slots, the default scenario's episode length
+# A --quick (smoke) run: episodes of 20 slots and batches of 16 rows, so it updates from its third episode at
+# a fraction of the cost; its rates are not the real loop's.
+QUICK_EPISODE, QUICK_BATCH = 20, 16
 
 
 def _progress(run_dir: Path) -> list[dict[str, float]]:
@@ -30,7 +33,7 @@ def _progress(run_dir: Path) -> list[dict[str, float]]:
         return [{k: float(v) for k, v in row.items() if v not in ("", None)} for row in csv.DictReader(fh)]
 
 
-def _train(algo: str, episodes: int, num_envs: int, agent: dict, out: Path):
+def _train(algo: str, episodes: int, num_envs: int, agent: dict, out: Path, episode_length: int = EPISODE):
     from train.config import TrainConfig
     from train.loop import train
 
@@ -42,7 +45,7 @@ def _train(algo: str, episodes: int, num_envs: int, agent: dict, out: Path):
         eval_episodes=1,
         checkpoint_every=10_000,
         num_envs=num_envs,
-        env={"num_uavs": K},
+        env={"num_uavs": K, "episode_length": episode_length},
         agent=agent,
     )
     train(cfg, out, progress=False)
@@ -76,12 +79,18 @@ def bench_loop(quick: bool) -> dict:
 
     threads = TrainConfig().torch_threads
     warm = 2  # episodes of random warm-up (learning_starts = 2 episodes)
+    episode, small = (QUICK_EPISODE, {"batch_size": QUICK_BATCH}) if quick else (EPISODE, {})
     out = {"torch_threads": threads}
     for algo in ("gdmtd3", "td3"):
         isolated = isolated_update_rate(algo, threads, 30 if quick else 200)
         with tempfile.TemporaryDirectory() as tmp:
             _, rows = _train(
-                algo, warm + (2 if quick else 5), 1, {"learning_starts": warm * EPISODE}, Path(tmp) / "run"
+                algo,
+                warm + (2 if quick else 5),
+                1,
+                {"learning_starts": warm * episode, **small},
+                Path(tmp) / "run",
+                episode,
             )
         learning = [r for r in rows[warm + 1 :]]  # the first learning episode includes the threshold
         loop = float(np.mean([r["updates_per_s"] for r in learning]))
@@ -93,6 +102,7 @@ def bench_loop(quick: bool) -> dict:
 
 def bench_collection(quick: bool) -> dict:
     out = {}
+    episode, small = (QUICK_EPISODE, {"batch_size": QUICK_BATCH}) if quick else (EPISODE, {})
     for num_envs in (1, 8) if quick else (1, 8, 32):  # B = 32 at UTD 1 is 6,400 updates: not a smoke run
         for ratio in (1.0, 0.125):
             # quick: the warm-up batch and one timed batch (a smoke run, not a figure to report)
@@ -102,8 +112,9 @@ def bench_collection(quick: bool) -> dict:
                     "td3",
                     episodes,
                     num_envs,
-                    {"learning_starts": num_envs * EPISODE, "updates_per_step": ratio},
+                    {"learning_starts": num_envs * episode, "updates_per_step": ratio, **small},
                     Path(tmp) / "run",
+                    episode,
                 )
             # Rows of one batch share their wall time; the batches after the warm-up one are timed.
             last = rows[-1]

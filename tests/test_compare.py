@@ -44,7 +44,7 @@ def test_compare_two_settings_then_skip_the_finished_runs(tmp_path, capsys):
         "--episodes",
         "3",
         "--jobs",
-        "2",
+        "1",
         "--out",
         str(out),
         "--no-progress",
@@ -98,7 +98,7 @@ def test_compare_function_with_a_base_mapping(tmp_path):
         "eval_every": 0,
         "eval_episodes": 1,
     }
-    report = compare(["flat"], ["td3"], [0, 1], uavs=2, episodes=2, out=tmp_path, jobs=2, base=base)
+    report = compare(["flat"], ["td3"], [0, 1], uavs=2, episodes=2, out=tmp_path, jobs=1, base=base)
     assert [g["finished"] for g in report["groups"]] == [2]
     assert all(r["final_episode"] == 2 for r in report["runs"])  # eval_every=0: only the final evaluation
     assert report["total_train_wall_time_s"] == pytest.approx(sum(r["wall_time_s"] for r in report["runs"]))

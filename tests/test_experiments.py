@@ -52,7 +52,7 @@ def parser():
 
 
 def argv(name, out, extra=()):
-    items = ["experiment", name, "--preset", "quick", "--out", str(out), "--jobs", "2", "--no-progress"]
+    items = ["experiment", name, "--preset", "quick", "--out", str(out), "--jobs", "1", "--no-progress"]
     for item in [*TINY, *EXTRA[name], *extra]:
         items += ["--set", item]
     return items

@@ -77,17 +77,20 @@ def test_run_takes_torch_threads_and_passes_them_to_the_training_config(monkeypa
 
 def test_an_interrupted_main_job_resumed_gives_the_uninterrupted_numbers(tmp_path):
     # Both runs keep their replay buffers (and the recipe its demonstrations) in the checkpoint, so a job
-    # stopped after 11 training episodes (learning starts after 10) and run again to 13 equals one that
-    # trained 13 at once.
-    kwargs = dict(eval_episodes=1, progress=False, optimizer_episodes=0, weight_iterations=2)
-    run_main_job(tmp_path / "resumed", episodes=11, recipe_episodes=11, **kwargs)
-    resumed = run_main_job(tmp_path / "resumed", episodes=13, recipe_episodes=13, **kwargs)
-    straight = run_main_job(tmp_path / "straight", episodes=13, recipe_episodes=13, **kwargs)
+    # stopped with updates behind both learners (GDMTD3 learns from episode 11, the recipe from episode 2) and
+    # run again one episode further equals one that trained that far at once.  One job (in this process): the
+    # two-process path is the test above's.
+    stop = {"gdmtd3": 11, "recipe": 2}
+    kwargs = dict(eval_episodes=1, progress=False, optimizer_episodes=0, weight_iterations=2, jobs=1)
+    run_main_job(tmp_path / "resumed", episodes=stop["gdmtd3"], recipe_episodes=stop["recipe"], **kwargs)
+    further = dict(episodes=stop["gdmtd3"] + 1, recipe_episodes=stop["recipe"] + 1, **kwargs)
+    resumed = run_main_job(tmp_path / "resumed", **further)
+    straight = run_main_job(tmp_path / "straight", **further)
     for name in ("gdmtd3", "recipe"):
         a = (resumed / name / "progress.csv").read_text().splitlines()
         b = (straight / name / "progress.csv").read_text().splitlines()
-        assert len(a) == len(b) == 14
-        assert int(a[11].split(",")[2]) > 0  # updates ran before the stop, so the buffer matters
+        assert len(a) == len(b) == stop[name] + 2  # the header and every episode
+        assert int(a[stop[name]].split(",")[2]) > 0  # updates ran before the stop, so the buffer matters
         # every column but the wall-clock ones
         cut = lambda row: [v for i, v in enumerate(row.split(",")) if i not in (9, 10)]  # noqa: E731
         assert [cut(r) for r in a] == [cut(r) for r in b]

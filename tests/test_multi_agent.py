@@ -128,15 +128,17 @@ def random_strategy():
     return evaluate_deployment("random", TrainConfig(env=ENV).swarm_config(), 20)  # only the row compared
 
 
-@pytest.mark.parametrize("setting, algo", [("ctde", "gdmtd3"), ("independent", "td3")])
-def test_multi_agent_training_beats_the_random_strategy(tmp_path, setting, algo, random_strategy):
+@pytest.mark.parametrize("setting, algo, episodes", [("ctde", "gdmtd3", 60), ("independent", "td3", 80)])
+def test_multi_agent_training_beats_the_random_strategy(tmp_path, setting, algo, episodes, random_strategy):
     # Measured when written (K = 2, 80 episodes of 25 slots, seeds 0 / 1): secrecy rate per step
     # ctde/gdmtd3 0.277 / 0.315, independent/td3 0.359 / 0.278, random 0.124; reward per episode
-    # ctde/gdmtd3 -18.2 / -22.5, independent/td3 -16.1 / -18.1, random -59.9.
+    # ctde/gdmtd3 -18.2 / -22.5, independent/td3 -16.1 / -18.1, random -59.9.  ctde/gdmtd3 at 60 episodes
+    # (2026-12-20, seeds 0 / 1 / 2): secrecy 0.395 / 0.446 / 0.349, reward -15.5 / -14.3 / -20.1; at 40 episodes
+    # seed 0's reward (-47.8) fails the margin, so 60 is the shortest budget measured to keep it.
     cfg = TrainConfig(
         setting=setting,
         algo=algo,
-        episodes=80,
+        episodes=episodes,
         seed=0,
         eval_every=0,
         eval_episodes=1,

@@ -31,7 +31,12 @@ def test_hypervolume_equals_the_dominated_area_counted_on_a_grid():
     assert hypervolume([(6.0, 3.0)], (5.0, 1.0)) == 0.0  # beyond the reference point
 
 
-TINY = ["experiment.eval_episodes=1", "experiment.train_episodes=2", "experiment.demonstrations=1"]
+TINY = [
+    "experiment.eval_episodes=1",
+    "experiment.train_episodes=2",
+    "experiment.demonstrations=1",
+    "experiment.weight_iterations=5",
+]
 
 
 def test_robustness_sweep_end_to_end(tmp_path):

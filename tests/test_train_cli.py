@@ -127,11 +127,25 @@ def test_toml_config_and_set_overrides(tmp_path):
         (["eval", "{tmp}/nowhere"], "nowhere"),
     ],
 )
-def test_bad_input_is_one_line_exit_2_no_traceback(tmp_path, argv, message):
+def test_bad_input_is_one_line_exit_2_no_traceback(tmp_path, argv, message, capsys):
+    # In this process (an interpreter per case costs seconds of torch import); the entry point as a user
+    # starts it is the next test's.
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    try:
+        code = main(argv)
+    except SystemExit as stop:  # argparse's own errors
+        code = stop.code
+    err = capsys.readouterr().err
+    assert code == 2
+    assert message in err and "Traceback" not in err
+    assert len([ln for ln in err.splitlines() if "error" in ln]) == 1
+
+
+def test_bad_input_from_the_command_line_is_one_line_exit_2(tmp_path):
+    argv = ["train", "--set", "env.num_drones=3", "--out", str(tmp_path / "b")]
     out = subprocess.run([sys.executable, "-m", "train.cli"] + argv, capture_output=True, text=True, timeout=120)
     assert out.returncode == 2
-    assert message in out.stderr and "Traceback" not in out.stderr
+    assert "num_drones" in out.stderr and "Traceback" not in out.stderr
     assert len([ln for ln in out.stderr.splitlines() if "error" in ln]) == 1
 
 

@@ -9,7 +9,9 @@ trained again with ``resume=True`` when its folder already holds a
 
 Two backends run the same worker function :func:`run_one`:
 
-* ``local``: a ``ProcessPoolExecutor`` with ``jobs`` spawned workers;
+* ``local``: a ``ProcessPoolExecutor`` with ``jobs`` spawned workers, or, when only one run trains at a time
+  (``jobs=1`` or a single run to train), this process itself: no interpreter to start, and a debugger or a
+  profiler sees the training;
 * ``ray``: one ``num_cpus=1`` Ray task per run, on a local Ray (``ray_address``
   None) or an existing cluster (whose nodes must share the run folders' file
   system and have this package installed).  Ray is optional: ``pip install .[ray]``.
@@ -199,7 +201,19 @@ def _report(progress: bool, result: RunResult, done: int, total: int) -> None:
 
 
 def _run_local(specs: Sequence[RunSpec], index: Sequence[int], jobs: int, _address: str | None, threads: int | None):
-    """Yield ``(index, RunResult)`` as local worker processes finish."""
+    """Yield ``(index, RunResult)`` as local worker processes finish (in order, in this process, for one job)."""
+    if min(jobs, len(specs)) == 1:
+        # A spawned worker costs an interpreter and torch's import (seconds) and buys nothing when the runs
+        # go one at a time; the caller's torch thread count is put back after each run, which sets its own.
+        import torch
+
+        caller_threads = torch.get_num_threads()
+        for s, i in zip(specs, index):
+            try:
+                yield i, run_one(s.name, s.config, s.run_dir, threads)
+            finally:
+                torch.set_num_threads(caller_threads)
+        return
     # spawn, not fork: forking a process that has imported torch (threads,
     # OpenMP state) can deadlock the child, and spawn behaves the same on every OS.
     ctx = multiprocessing.get_context("spawn")

@@ -55,7 +55,8 @@ REFERENCE_ENERGY_FACTOR = 1.5
 @dataclass(frozen=True)
 class SweepPlan:
     """The budget of a sweep: evaluation episodes per point, the learned policy's training episodes and
-    demonstration episodes, and the swept values (m for position errors, degrees for phase errors)."""
+    demonstration episodes, the swept values (m for position errors, degrees for phase errors), and the Adam
+    steps per slot of the deployments' per-slot optimal weights (as the main job's ``weight_iterations``)."""
 
     eval_episodes: int
     train_episodes: int
@@ -65,6 +66,7 @@ class SweepPlan:
     position_errors_m: tuple[float, ...] = ()
     phase_errors_deg: tuple[float, ...] = ()
     eavesdroppers: tuple[int, ...] = ()
+    weight_iterations: int = 200
 
 
 QUICK_SWEEPS = {
@@ -203,7 +205,9 @@ def run_pareto(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Call
                 policy=POLICY_LABELS[name],
                 energy_weight=None,
                 cruise_speed=None,
-                **_figures(evaluate_deployment(name, swarm, plan.eval_episodes)),
+                **_figures(
+                    evaluate_deployment(name, swarm, plan.eval_episodes, weight_iterations=plan.weight_iterations)
+                ),
             )
         )
     # The E-null controller's actions do not depend on omega_2 either: one point, beside the deployments.
@@ -322,7 +326,7 @@ def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: 
             elif policy == "learned":
                 summary = _evaluate_learned(spec.run_dir, changes, plan.eval_episodes)
             else:
-                summary = evaluate_deployment(policy, cfg, plan.eval_episodes)
+                summary = evaluate_deployment(policy, cfg, plan.eval_episodes, weight_iterations=plan.weight_iterations)
             rows.append(dict(axis=axis, condition=label, policy=_ROBUST_LABELS[policy], **_figures(summary)))
     ideal = {r["policy"]: r["secrecy_rate"] for r in rows if r["axis"] == "ideal"}
     for r in rows:
