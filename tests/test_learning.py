@@ -4,7 +4,9 @@ K = 2, 25-slot episodes, 80 training episodes (2000 steps, 1801 updates), seed 0
 Measured when this test was written (seeds 0 and 1): evaluated secrecy rate
 per step TD3 0.301 / 0.285, GDMTD3 0.254 / 0.292, random strategy 0.124; episode
 reward TD3 -16.9 / -16.4, GDMTD3 -20.1 / -17.7, random -59.9.  The margins
-below (1.5x the random secrecy rate, +20 reward) sit well inside that.
+below (1.5x the random secrecy rate, +20 reward) sit well inside that.  GDMTD3 trains 60 episodes (1500 steps,
+1301 updates): measured 2026-12-20 on seeds 0 / 1 / 2, secrecy 0.322 / 0.415 / 0.404 and reward -30.5 / -21.1 /
+-35.4, each inside both margins (at 40 episodes every seed's reward, -57.1 / -59.6 / -49.5, misses the +20).
 """
 
 import pytest
@@ -22,11 +24,11 @@ def random_strategy():
     return evaluate_deployment("random", TrainConfig(env=ENV).swarm_config(), 20)  # only the row compared
 
 
-@pytest.mark.parametrize("algo", ["td3", "gdmtd3"])
-def test_trained_agent_beats_the_random_strategy(tmp_path, algo, random_strategy):
+@pytest.mark.parametrize("algo, episodes", [("td3", 80), ("gdmtd3", 60)])
+def test_trained_agent_beats_the_random_strategy(tmp_path, algo, episodes, random_strategy):
     cfg = TrainConfig(
         algo=algo,
-        episodes=80,
+        episodes=episodes,
         seed=0,
         eval_every=0,
         eval_episodes=1,

@@ -41,7 +41,7 @@ from train.evaluate import (
     summarise,
 )
 from train.logs import atomic_write_text, write_json
-from train.loop import load_trained, train
+from train.loop import load_trained
 from train.plots import figure, plot_comparison, read_progress, smooth
 from train.runner import RunSpec, run_all
 
@@ -130,25 +130,17 @@ def run_main_job(
         PAPER: (main_job_config(episodes or MAIN_JOB_EPISODES, seed, torch_threads), out / "gdmtd3"),
         RECIPE: (recipe_config(recipe_episodes or RECIPE_EPISODES, seed, torch_threads), out / "recipe"),
     }
-    if jobs > 1:
-        # One process per learner, one torch thread each: the two runs share nothing but the cores, and each
-        # gives the numbers it gives alone (seeded; tests/test_main_job.py checks resume against straight).
-        print(
-            "training "
-            + " and ".join(
-                f"{name} for {cfg.episodes} episodes into {run_dir}" for name, (cfg, run_dir) in runs.items()
-            )
-            + f", {jobs} processes"
-        )
-        specs = [RunSpec(name, cfg.to_dict(), str(run_dir)) for name, (cfg, run_dir) in runs.items()]
-        for result in run_all(specs, jobs=jobs, progress=progress):
-            if result.status == "failed":
-                raise RuntimeError(f"training {result.name} into {result.run_dir} failed: {result.error}")
-    else:
-        for name, (cfg, run_dir) in runs.items():
-            resume = (run_dir / "config.json").exists()
-            print(f"training {name} for {cfg.episodes} episodes into {run_dir}" + (" (resuming)" if resume else ""))
-            train(cfg, run_dir, resume=resume, progress=progress)
+    # jobs=2: one process per learner, one torch thread each; the two runs share nothing but the cores, and each
+    # gives the numbers it gives alone (seeded; tests/test_main_job.py checks resume against straight).
+    print(
+        "training "
+        + " and ".join(f"{name} for {cfg.episodes} episodes into {run_dir}" for name, (cfg, run_dir) in runs.items())
+        + (f", {jobs} processes" if jobs > 1 else ", one after the other")
+    )
+    specs = [RunSpec(name, cfg.to_dict(), str(run_dir)) for name, (cfg, run_dir) in runs.items()]
+    for result in run_all(specs, jobs=jobs, progress=progress):
+        if result.status == "failed":
+            raise RuntimeError(f"training {result.name} into {result.run_dir} failed: {result.error}")
     train_times = {name: _train_time(run_dir) for name, (_, run_dir) in runs.items()}
 
     swarm = runs[PAPER][0].swarm_config()
