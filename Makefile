@@ -39,7 +39,7 @@ run: $(STAMP)
 test: lint docs $(STAMP_GYM122)
 	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 --dist worksteal
 	PYTHONPATH=$(GYM122) $(PY) -c "import gymnasium; assert gymnasium.__version__ == '1.2.2', gymnasium.__version__"
-	PYTHONPATH=$(GYM122) MPLBACKEND=Agg $(PY) -m pytest -q -n 2 --dist worksteal -p no:cacheprovider $(CORE_TESTS)
+	PYTHONPATH=$(GYM122) MPLBACKEND=Agg $(PY) -m pytest -q -p no:cacheprovider $(CORE_TESTS)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
