@@ -17,9 +17,9 @@ CORE_TESTS := tests/test_env_api.py tests/test_env_behaviour.py tests/test_vecto
 .PHONY: run test lint docs clean
 
 # pip installs torch (pip's configuration may point at a local CPU build) and uv; uv installs the rest, which it
-# resolves to the same versions as pip (measured with pip freeze) in a fifth of the time: 24 s against 80 s for
-# pip alone, on this 2-core machine with warm caches, 2026-12-20.  Neither compiles bytecode at install: Python
-# compiles what is imported, when it is imported.
+# resolves to the same versions as pip (compared with pip freeze) in a fraction of the time: the whole venv in
+# 24 s against pip's 80 s (docs/getting-started.md).  Neither compiles bytecode at install: Python compiles what
+# is imported, when it is imported.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --no-compile torch==2.13.0 uv

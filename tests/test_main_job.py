@@ -1,8 +1,10 @@
 """train.main_job: the `make run` job end to end on a tiny budget, with the optimiser's ceiling."""
 
 import csv
+import json
 import re
 
+import numpy as np
 import pytest
 
 from train.main_job import CAUSAL, DEMONSTRATOR, ORACLE, PAPER, RECIPE, run_main_job
@@ -47,6 +49,8 @@ def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
     listed = md.split("as a fraction of the per-step optimiser's: ")[1].split(".\n")[0]
     assert f"{PAPER} " in listed and f"{CAUSAL} " in listed
     assert "LAA's" in md
+    machine = json.loads((out / "results.json").read_text())["machine"]  # which CPU and versions gave the table
+    assert machine["packages"]["numpy"] == np.__version__ and machine["cpu"] and machine["cpu_count"] >= 1
     # A second call finds both runs finished and reports their own training time, not the call's.
     trained = re.findall(r"Training took (\d+) s", md)
     md2 = (run_main_job(tmp_path, **kwargs) / "results.md").read_text()

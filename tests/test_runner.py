@@ -30,12 +30,21 @@ def episodes_logged(run_dir):
         return [int(r["episode"]) for r in csv.DictReader(fh)]
 
 
-def test_a_failing_run_does_not_affect_another(tmp_path):
+@pytest.mark.parametrize("jobs", [1, 2])  # in this process, and in two worker processes
+def test_a_failing_run_does_not_affect_another(tmp_path, jobs):
     specs = [
         RunSpec("bad", tiny(algo="no-such-algo"), str(tmp_path / "bad")),
         RunSpec("good", tiny(), str(tmp_path / "good")),
     ]
-    bad, good = run_all(specs, jobs=2)
+    import torch
+
+    caller = torch.get_num_threads()
+    torch.set_num_threads(caller + 1)  # a run in this process sets its own count (1) and must put this back
+    try:
+        bad, good = run_all(specs, jobs=jobs)
+        assert torch.get_num_threads() == caller + 1
+    finally:
+        torch.set_num_threads(caller)
     assert bad.status == "failed" and "no-such-algo" in bad.error and bad.name == "bad"
     assert good.status == "done" and good.error is None and good.wall_time_s > 0
     assert episodes_logged(tmp_path / "good") == [1, 2, 3]

@@ -30,6 +30,39 @@ def read_json(path: str | Path) -> Any:
         raise ValueError(f"{path} is not valid JSON: {exc}") from None
 
 
+def provenance() -> dict[str, Any]:
+    """Where a result was computed: the Python and package versions, the CPU model and its best SIMD level.
+
+    A learned policy reproduces to every digit only on the same matrix-multiply kernels, which MKL picks by CPU
+    (docs/reproducibility.md), so a results file says which CPU gave it."""
+    import platform
+    from importlib import metadata
+
+    import numpy as np
+    import torch
+
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            model = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")), model)
+    except OSError:  # not Linux: platform's name is what there is
+        pass
+    versions = {}
+    for name in ("numpy", "torch", "gymnasium", "pettingzoo", "supersuit"):
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return {
+        "python": platform.python_version(),
+        "packages": versions,
+        "cpu": model,
+        "cpu_count": os.cpu_count(),
+        "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "cpu_has_avx512f": bool(np._core._multiarray_umath.__cpu_features__.get("AVX512F")),
+    }
+
+
 class CsvLog:
     """One row per line, flushed and fsynced as written, so a crash loses at most
     the row being written; :meth:`truncate` cuts it back to a checkpoint's rows.

@@ -40,7 +40,7 @@ from train.evaluate import (
     format_table,
     summarise,
 )
-from train.logs import atomic_write_text, write_json
+from train.logs import atomic_write_text, provenance, write_json
 from train.loop import load_trained
 from train.plots import figure, plot_comparison, read_progress, smooth
 from train.runner import RunSpec, run_all
@@ -218,6 +218,7 @@ def run_main_job(
             "call_time_s": total_time,
             "causal_ceiling": ceiling,
             "metrics": summaries,
+            "machine": provenance(),
         },
     )
     _plot_training({name: run_dir for name, (_, run_dir) in runs.items()}, out / "curves.png")
