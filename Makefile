@@ -14,7 +14,7 @@ STAMP_GYM122 := $(GYM122)/.installed
 CORE_TESTS := tests/test_env_api.py tests/test_env_behaviour.py tests/test_vector.py tests/test_autoreset_modes.py \
 	tests/test_core_views.py tests/test_torchrl.py tests/test_sb3.py tests/test_config.py tests/test_realism.py
 
-.PHONY: run test lint docs clean
+.PHONY: run test lint docs core-tests clean
 
 # pip installs torch (pip's configuration may point at a local CPU build) and uv; uv installs the rest, which it
 # resolves to the same versions as pip (compared with pip freeze) in a fraction of the time
@@ -36,10 +36,14 @@ $(STAMP_GYM122): $(STAMP)
 run: $(STAMP)
 	MPLBACKEND=Agg $(VENV)/bin/swarmcb run --out results/main
 
-# Lint (ruff check and format --check, configured in pyproject.toml), the docs build, then the suite.
-# The suite in two worker processes (pytest-xdist; an idle worker takes tests from the busy one).
-test: lint docs $(STAMP_GYM122)
+# Lint (ruff check and format --check, configured in pyproject.toml); the docs build and the core tests on
+# gymnasium 1.2.2 side by side (each is one process: together they keep both cores busy); then the suite in two
+# worker processes (pytest-xdist; an idle worker takes tests from the busy one).
+test: lint $(STAMP_GYM122)
+	$(MAKE) --no-print-directory -j 2 docs core-tests
 	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 --dist worksteal
+
+core-tests: $(STAMP_GYM122)
 	PYTHONPATH=$(GYM122) $(PY) -c "import gymnasium; assert gymnasium.__version__ == '1.2.2', gymnasium.__version__"
 	PYTHONPATH=$(GYM122) MPLBACKEND=Agg $(PY) -m pytest -q -p no:cacheprovider $(CORE_TESTS)
 

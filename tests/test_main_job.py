@@ -19,6 +19,7 @@ def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
         optimizer_episodes=1,
         optimizer_args=dict(candidates=16, restarts=2, iterations=2),
         weight_iterations=5,
+        jobs=1,  # the runner's two-process pool is tests/test_runner.py's; the job's code is the same for any jobs
     )
     out = run_main_job(tmp_path, **kwargs)
     for name in ("results.md", "results.csv", "results.json", "curves.png", "comparison.png"):
@@ -82,8 +83,7 @@ def test_run_takes_torch_threads_and_passes_them_to_the_training_config(monkeypa
 def test_an_interrupted_main_job_resumed_gives_the_uninterrupted_numbers(tmp_path):
     # Both runs keep their replay buffers (and the recipe its demonstrations) in the checkpoint, so a job
     # stopped with updates behind both learners (GDMTD3 learns from episode 11, the recipe from episode 2) and
-    # run again one episode further equals one that trained that far at once.  One job (in this process): the
-    # two-process path is the test above's.
+    # run again one episode further equals one that trained that far at once.  One job (in this process).
     stop = {"gdmtd3": 11, "recipe": 2}
     kwargs = dict(eval_episodes=1, progress=False, optimizer_episodes=0, weight_iterations=2, jobs=1)
     run_main_job(tmp_path / "resumed", episodes=stop["gdmtd3"], recipe_episodes=stop["recipe"], **kwargs)

@@ -33,7 +33,7 @@ def rows(path):
         return list(csv.DictReader(fh))
 
 
-def test_train_eval_plot_baselines_in_a_subprocess(tmp_path):
+def test_train_eval_plot_baselines_in_a_subprocess(tmp_path, capsys):
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "train.cli"]
     out = subprocess.run(
@@ -51,11 +51,10 @@ def test_train_eval_plot_baselines_in_a_subprocess(tmp_path):
     assert config["env"]["num_uavs"] == 2 and config["agent"]["batch_size"] == 16
     assert config["agent"]["gamma"] == 0.9  # resolved: every hyper-parameter, not just the overrides
 
-    out = subprocess.run(cmd + ["eval", str(run), "--episodes", "2"], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
+    assert main(["eval", str(run), "--episodes", "2"]) == 0  # the rest in this process: the entry point is tested
     ev = json.loads((run / "eval.json").read_text())
     assert ev["eval_episodes"] == 2 and set(ev["metrics"]) >= {"secrecy_rate", "energy_j", "reward", "collisions"}
-    assert "secrecy rate" in out.stdout
+    assert "secrecy rate" in capsys.readouterr().out
 
     assert main(["plot", str(run), "--metric", "energy_j", "--out", str(tmp_path / "e.png")]) == 0
     assert (tmp_path / "e.png").stat().st_size > 1000
