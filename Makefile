@@ -19,8 +19,8 @@ CORE_TESTS := tests/test_env_api.py tests/test_env_behaviour.py tests/test_vecto
 # pip installs torch (pip's configuration may point at a local CPU build) and uv; uv installs the rest, which it
 # resolves to the same versions as pip (compared with pip freeze) in a fraction of the time
 # (docs/getting-started.md).  The bytecode is compiled at install, on every core: without it each of the
-# suite's processes compiles what it imports, and a fresh clone's suite ran 55 s longer.  compileall skips,
-# quietly, torch's few files written for newer Pythons (they are never imported here).
+# suite's processes compiles what it imports (a fresh clone's suite: 238 s, against 201-213 s with it).
+# compileall skips, quietly, torch's few files written for newer Pythons (they are never imported here).
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --no-compile torch==2.13.0 uv
