@@ -325,7 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--jobs",
         type=_count(1),
         default=2,
-        help="train the two learners at once in this many processes (default 2; 1: one after the other)",
+        help="train the two learners at once in this many processes (default 2; 1: one after the other, in this process)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_run)

@@ -412,7 +412,12 @@ def add_compare_parser(subparsers: argparse._SubParsersAction) -> argparse.Argum
     p.add_argument("--seeds", default="0,1,2", help="comma-separated seeds")
     p.add_argument("--uavs", type=int, default=8, help="number of UAVs K")
     p.add_argument("--episodes", type=int, default=500, help="training episodes per run")
-    p.add_argument("--jobs", type=int, default=2, help="runs at a time (local backend / local Ray)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=2,
+        help="runs at a time (local backend / local Ray; 1: in this process, one after the other)",
+    )
     p.add_argument("--out", default="runs/cmp", help="output folder (run folders go to OUT/runs/)")
     p.add_argument("--backend", choices=BACKENDS, default="local", help="local processes or Ray tasks")
     p.add_argument("--ray-address", default=None, help="existing Ray cluster (default: start a local Ray)")

@@ -574,7 +574,12 @@ def add_experiment_parser(subparsers: argparse._SubParsersAction) -> argparse.Ar
     p.add_argument("name", metavar="NAME", help=", ".join((*EXPERIMENTS, "pareto", "robustness")))
     p.add_argument("--preset", default="quick", help="quick (scaled to ~30 min on 2 cores, default) or paper")
     p.add_argument("--out", default=None, help=f"output folder (default {DEFAULT_OUT}/NAME)")
-    p.add_argument("--jobs", type=int, default=2, help="runs at a time (local backend / local Ray)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=2,
+        help="runs at a time (local backend / local Ray; 1: in this process, one after the other)",
+    )
     p.add_argument("--backend", choices=BACKENDS, default="local", help="local processes or Ray tasks")
     p.add_argument("--ray-address", default=None, help="existing Ray cluster (default: start a local Ray)")
     p.add_argument(

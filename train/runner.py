@@ -146,7 +146,7 @@ def run_all(
 ) -> list[RunResult]:
     """Run every spec that is not finished yet; results come back in the order of ``specs``.
 
-    backend: ``local`` (``jobs`` worker processes) or ``ray`` (``ray_address``:
+    backend: ``local`` (``jobs`` worker processes; one job trains in this process) or ``ray`` (``ray_address``:
     None starts a local Ray with ``jobs`` CPUs unless Ray is already initialised).
     progress: print one line per run as it ends.
     """
