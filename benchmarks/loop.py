@@ -28,6 +28,11 @@ EPISODE = 100  # slots, the default scenario's episode length
 QUICK_EPISODE, QUICK_BATCH = 20, 16
 
 
+def _scale(quick: bool) -> tuple[int, dict]:
+    """``(slots per episode, agent overrides)`` of a full or a --quick run."""
+    return (QUICK_EPISODE, {"batch_size": QUICK_BATCH}) if quick else (EPISODE, {})
+
+
 def _progress(run_dir: Path) -> list[dict[str, float]]:
     with open(run_dir / "progress.csv", newline="") as fh:
         return [{k: float(v) for k, v in row.items() if v not in ("", None)} for row in csv.DictReader(fh)]
@@ -79,7 +84,7 @@ def bench_loop(quick: bool) -> dict:
 
     threads = TrainConfig().torch_threads
     warm = 2  # episodes of random warm-up (learning_starts = 2 episodes)
-    episode, small = (QUICK_EPISODE, {"batch_size": QUICK_BATCH}) if quick else (EPISODE, {})
+    episode, small = _scale(quick)
     out = {"torch_threads": threads}
     for algo in ("gdmtd3", "td3"):
         isolated = isolated_update_rate(algo, threads, 30 if quick else 200)
@@ -102,7 +107,7 @@ def bench_loop(quick: bool) -> dict:
 
 def bench_collection(quick: bool) -> dict:
     out = {}
-    episode, small = (QUICK_EPISODE, {"batch_size": QUICK_BATCH}) if quick else (EPISODE, {})
+    episode, small = _scale(quick)
     for num_envs in (1, 8) if quick else (1, 8, 32):  # B = 32 at UTD 1 is 6,400 updates: not a smoke run
         for ratio in (1.0, 0.125):
             # quick: the warm-up batch and one timed batch (a smoke run, not a figure to report)

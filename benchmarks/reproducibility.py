@@ -95,15 +95,6 @@ assert not any("," in name for name in CONDITIONS), "--conditions splits on comm
 
 
 # ------------------------------------------------------------------------------ children
-def _numpy_simd() -> str:
-    import numpy as np
-
-    core = getattr(np, "_core", None) or np.core  # numpy < 2 names it np.core
-    core = core._multiarray_umath
-    found = [k for k in core.__cpu_dispatch__ if core.__cpu_features__.get(k)]
-    return found[-1] if found else "+".join(core.__cpu_baseline__)
-
-
 def child_physics(steps: int, out: Path) -> dict:
     """``physics_hash``: observations (float32) and reward, secrecy rate, energy as the env returns them
     (float64).  ``learner_hash``: what a learner stores, observations and the reward as float32 (the replay
@@ -112,6 +103,7 @@ def child_physics(steps: int, out: Path) -> dict:
 
     import swarm_env
     from swarm_env import FlatSwarmEnv, SwarmConfig
+    from train.logs import numpy_simd
 
     env = FlatSwarmEnv(SwarmConfig(num_uavs=8))
     rng = np.random.default_rng(0)
@@ -132,7 +124,7 @@ def child_physics(steps: int, out: Path) -> dict:
     return {
         "physics_hash": full,
         "learner_hash": learner,
-        "numpy_simd": _numpy_simd(),
+        "numpy_simd": numpy_simd(),
         "numpy": np.__version__,
         "swarm_env": str(Path(swarm_env.__file__).parent),
     }
@@ -145,6 +137,7 @@ def child_train(algo: str, out: Path, episodes: int, learning_starts: int, threa
     if os.environ.get(NO_MKLDNN):
         torch.backends.mkldnn.enabled = False
     from train.cli import main
+    from train.logs import numpy_simd
 
     start = time.perf_counter()
     rc = main(
@@ -190,7 +183,7 @@ def child_train(algo: str, out: Path, episodes: int, learning_starts: int, threa
         "torch_capability": torch.backends.cpu.get_cpu_capability(),
         "threads": torch.get_num_threads(),
         "mkldnn": torch.backends.mkldnn.enabled,
-        "numpy_simd": _numpy_simd(),
+        "numpy_simd": numpy_simd(),
     }
 
 
@@ -240,18 +233,16 @@ def versions() -> str:
     import numpy as np
     import torch
 
+    from train.logs import cpu_model, numpy_simd
+
     cfg = torch.__config__.show()
     blas = "MKL" if "USE_MKL=ON" in cfg else "?"
     dnnl = next((ln.strip() for ln in cfg.splitlines() if "MKL-DNN" in ln or "oneDNN" in ln), "")
     import platform
 
-    cpu = next(
-        (ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name")),
-        platform.processor(),
-    )
     return (
         f"python {platform.python_version()}, torch {torch.__version__} (capability {torch.backends.cpu.get_cpu_capability()},"
-        f" BLAS {blas}, {dnnl}), numpy {np.__version__} (SIMD {_numpy_simd()}), CPU {cpu}, {os.cpu_count()} cores"
+        f" BLAS {blas}, {dnnl}), numpy {np.__version__} (SIMD {numpy_simd()}), CPU {cpu_model()}, {os.cpu_count()} cores"
     )
 
 

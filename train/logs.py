@@ -30,23 +30,39 @@ def read_json(path: str | Path) -> Any:
         raise ValueError(f"{path} is not valid JSON: {exc}") from None
 
 
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` on Linux; elsewhere what the ``platform`` module knows)."""
+    import platform
+
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            found = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")), None)
+    except OSError:  # not Linux
+        found = None
+    return found or platform.processor() or platform.machine()
+
+
+def numpy_simd() -> str:
+    """The highest SIMD extension numpy dispatches to on this CPU (``AVX512_SKX``, ``AVX2``, ...), or its
+    compiled baseline when it dispatches to none."""
+    import numpy as np
+
+    core = (getattr(np, "_core", None) or np.core)._multiarray_umath  # numpy < 2 names it np.core
+    found = [k for k in core.__cpu_dispatch__ if core.__cpu_features__.get(k)]
+    return found[-1] if found else "+".join(core.__cpu_baseline__)
+
+
 def provenance() -> dict[str, Any]:
-    """Where a result was computed: the Python and package versions, the CPU model and its best SIMD level.
+    """Where a result was computed: the Python and package versions, the CPU model, torch's CPU capability and
+    numpy's SIMD level.
 
     A learned policy reproduces to every digit only on the same matrix-multiply kernels, which MKL picks by CPU
     (docs/reproducibility.md), so a results file says which CPU gave it."""
     import platform
     from importlib import metadata
 
-    import numpy as np
     import torch
 
-    model = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            model = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")), model)
-    except OSError:  # not Linux: platform's name is what there is
-        pass
     versions = {}
     for name in ("numpy", "torch", "gymnasium", "pettingzoo", "supersuit"):
         try:
@@ -56,10 +72,10 @@ def provenance() -> dict[str, Any]:
     return {
         "python": platform.python_version(),
         "packages": versions,
-        "cpu": model,
+        "cpu": cpu_model(),
         "cpu_count": os.cpu_count(),
         "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
-        "cpu_has_avx512f": bool(np._core._multiarray_umath.__cpu_features__.get("AVX512F")),
+        "numpy_simd": numpy_simd(),
     }
 
 
