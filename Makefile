@@ -21,7 +21,8 @@ CORE_TESTS := tests/test_env_api.py tests/test_env_behaviour.py tests/test_vecto
 # (docs/getting-started.md).  The bytecode is compiled at install, on every core: without it each of the
 # suite's processes compiles what it imports (a fresh clone's suite: 238 s, against 201-213 s with it).
 # compileall skips, quietly, torch's few files written for newer Pythons (they are never imported here).
-$(STAMP): pyproject.toml
+# The stamp depends on this Makefile too: a venv made by an older install recipe is brought up to this one.
+$(STAMP): pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --no-compile torch==2.13.0 uv
 	$(VENV)/bin/uv pip install --quiet --compile-bytecode --python $(PY) -e '.[dev,ray,docs]'
