@@ -5,6 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from truths import level_power_by_hand
 
 from swarm_env import FlatSwarmEnv, SharedRewardWrapper, SwarmConfig, parallel_env
 from swarm_env import physics as P
@@ -60,8 +61,7 @@ def test_velocity_mode_moves_and_clips_the_horizontal_speed():
     np.testing.assert_allclose(np.linalg.norm(moved[:, :2], axis=1), 20.0)  # not 20 * sqrt(2)
     np.testing.assert_allclose(moved[:, 0], moved[:, 1])
     np.testing.assert_allclose(weights, 1.0)
-    expected = P.flight_power(np.array([[20 / np.sqrt(2), 20 / np.sqrt(2), 0.0]]), env.config)[0]
-    assert infos["uav_0"]["uav_energy_j"] == pytest.approx(expected)
+    assert infos["uav_0"]["uav_energy_j"] == pytest.approx(level_power_by_hand(20.0), rel=1e-10)  # eq. (14) by hand
 
 
 def test_leaving_the_area_is_clipped_and_penalised():
@@ -90,7 +90,8 @@ def test_position_mode_reaches_target_and_penalises_speed_and_collisions():
     flown = after - before
     excess = max(np.linalg.norm(flown[0, :2]) / 20 - 1, 0) + max(abs(flown[0, 2]) / 10 - 1, 0)
     assert infos["uav_0"]["uav_speed_excess"] == pytest.approx(excess)
-    energy = P.flight_power(flown[:1], env.config)[0]
+    climb = 19.6 * max(flown[0, 2], 0.0)  # eq. (16)
+    energy = level_power_by_hand(float(np.linalg.norm(flown[0, :2]))) + climb  # eq. (14) by hand
     assert rewards["uav_0"] == pytest.approx(-energy / env.config.energy_scale - 1.0 - excess)
     assert speed.max() > 0
 

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 from pettingzoo.test import parallel_api_test
+from truths import BS, C_P
 
 from agents.registry import make_agent
 from swarm_env import FlatSwarmEnv, SwarmConfig
-from swarm_env import physics as P
 from swarm_env.controllers.causal import CausalController
 from swarm_env.parallel_env import parallel_env
 from swarm_env.simulator import obs_dim, state_dim
@@ -47,12 +47,16 @@ def test_phase_features_are_the_array_factor_terms_and_her_last_step():
     cos_psi, sin_psi = obs[26 : 26 + k], obs[26 + k : 26 + 2 * k]
     af = obs[26 + 2 * k : 28 + 2 * k]
     centre = positions.mean(axis=0)
-    # physics.array_factor: steered at the BS, towards the eavesdropper (an independent formula).
-    expected = P.array_factor(positions, weights, np.asarray(PHASE.bs_position) - centre, eve - centre, PHASE)
-    np.testing.assert_allclose(af[0] + 1j * af[1], expected / weights.sum(), atol=1e-6)
-    np.testing.assert_allclose(
-        np.sum(weights * (cos_psi + 1j * sin_psi)) / weights.sum(), expected / weights.sum(), atol=1e-6
-    )
+    # Eqs. (1)-(2) by hand: UAV k's phase at the eavesdropper relative to the BS-steered beam is
+    # psi_k = c_p (q_k - q_c) . (u_E - u_B), c_p = 2 pi f_c / c; the features are cos psi_k, sin psi_k (absolute,
+    # each UAV's own) and AF_E / sum I = sum_k I_k e^{j psi_k} / sum_k I_k.
+    u_e = (eve - centre) / np.linalg.norm(eve - centre)
+    u_b = (BS - centre) / np.linalg.norm(BS - centre)
+    psi = C_P * (positions - centre) @ (u_e - u_b)
+    np.testing.assert_allclose(cos_psi, np.cos(psi), atol=1e-6)
+    np.testing.assert_allclose(sin_psi, np.sin(psi), atol=1e-6)
+    expected = np.sum(weights * np.exp(1j * psi)) / weights.sum()
+    np.testing.assert_allclose(af[0] + 1j * af[1], expected, atol=1e-6)
     largest = PHASE.eve_mean_speed + 3 * PHASE.eve_speed_std
     np.testing.assert_allclose(obs[-2:], np.clip((eve - eve_before)[:2] / largest, -1, 1), atol=1e-6)
 
@@ -227,7 +231,7 @@ def test_multi_agent_learners_take_demonstrations_and_clone_them(setting, share,
     "changes, message",
     [
         ({"setting": "ctde", "algo": "td3", "reward": "difference"}, "reward='shared'"),
-        ({"env": {"action_mode": "position"}}, "action_mode='velocity'"),
+        ({"demonstrations_from": "oracle"}, "demonstrations_from 'oracle'"),
         ({"algo": "ppo"}, "off-policy"),
         ({"demonstrations": -1}, "demonstrations must be >= 0"),
     ],

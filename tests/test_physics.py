@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from truths import P_0, P_I, level_power_by_hand
 
 from swarm_env import SwarmConfig
 from swarm_env import physics as P
@@ -170,9 +171,11 @@ def test_vertical_power_eq_16_and_energy_eq_17():
     up = P.flight_power(np.array([[0.0, 0.0, 3.0]]), cfg)[0]
     down = P.flight_power(np.array([[0.0, 0.0, -3.0]]), cfg)[0]
     assert up - down == pytest.approx(19.6 * 3.0)
-    assert down == pytest.approx(cfg.hover_power)
+    assert down == pytest.approx(P_I + P_0)
     vel = np.array([[[1.0, 2.0, 0.5], [0.0, -4.0, -1.0]]])
-    assert P.flight_energy(vel, cfg)[0] == pytest.approx(2.0 * P.flight_power(vel, cfg).sum())
+    # eq. (17) with eq. (14) worked by hand (tests/truths.py), not with flight_power itself
+    by_hand = level_power_by_hand(math.sqrt(5.0)) + 19.6 * 0.5 + level_power_by_hand(4.0)
+    assert P.flight_energy(vel, cfg)[0] == pytest.approx(2.0 * by_hand, rel=1e-10)
 
 
 def test_upper_bound_is_the_closed_form():

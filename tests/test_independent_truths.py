@@ -1,0 +1,466 @@
+"""The equations that matter against truths worked by hand, not against the code's own output.
+
+Each test names the paper equation it checks (the numbering of the package's docstrings: eq. (1) the array factor,
+(2) the open-loop sync phase, (3)-(6) the channel, (7)/(13) the rates, (10)-(11) the gains, (14) level flight,
+(15) hover powers, (16) climb, (17) slot energy, (20) the reward, (25) target policy smoothing).  The constants
+are Table II's, written out here as numbers rather than read from :class:`SwarmConfig`'s derived properties, so a
+slip in a formula of the package cannot cancel out of a test.  Every test runs in well under a second or two and
+was checked against a planted mutation it must catch (docs/development.md, mutation testing).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+from truths import (
+    BS,
+    C_P,
+    LAMBDA,
+    P_0,
+    P_I,
+    P_MAX,
+    SIGMA2,
+    W_N,
+    channel_by_hand,
+    level_power_by_hand,
+    rate_by_hand,
+)
+
+from agents import TD3Config, make_td3
+from agents.multi_agent import make_multi_agent
+from agents.td3 import smoothed_target_action
+from swarm_env import SwarmConfig, links
+from swarm_env import physics as P
+from swarm_env.eavesdropper import EveState, gauss_markov_step
+from swarm_env.slot import formation_actions, formation_move, slot_outcome, team_reward
+
+CFG = SwarmConfig()
+
+
+def unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v)
+
+
+def test_table_ii_hover_powers_eq_15():
+    assert P_I == pytest.approx(85.98, abs=0.01) and P_0 == pytest.approx(79.86, abs=0.01)
+    assert CFG.induced_power == pytest.approx(P_I, rel=1e-12)
+    assert CFG.profile_power == pytest.approx(P_0, rel=1e-12)
+    assert CFG.noise_power == pytest.approx(SIGMA2, rel=1e-12) and CFG.phase_constant == pytest.approx(C_P)
+
+
+# ------------------------------------------------------------------ eq. (14)-(17): energy
+@pytest.mark.parametrize("speed", [0.5, 3.0, 7.5, 10.0, 15.0, 20.0, 28.0])
+def test_flight_power_at_speed_is_eq_14_worked_by_hand(speed):
+    """The level-flight power at V > 0 in any horizontal direction (the profile term 3 V^2 / U_tip^2 is 2 W of
+    ~150 at 20 m/s: a relative tolerance of 1e-10 sees a 2 for the 3)."""
+    angles = np.array([0.0, 0.7, 2.0, -2.6])
+    vel = np.stack([speed * np.cos(angles), speed * np.sin(angles), np.zeros(4)], axis=-1)
+    assert P.flight_power(vel, CFG) == pytest.approx(np.full(4, level_power_by_hand(speed)), rel=1e-10)
+
+
+def test_climb_descent_and_slot_energy_are_eqs_16_and_17_by_hand():
+    cfg = CFG.replace(slot_duration=2.0)
+    vel = np.array([[[3.0, 4.0, 2.5], [0.0, -12.0, -4.0], [0.0, 0.0, 0.0]]])
+    expected_power = [
+        level_power_by_hand(5.0) + W_N * 2.5,  # climbing: W v_z (eq. (16))
+        level_power_by_hand(12.0),  # descending: unpowered
+        P_I + P_0,  # hover: 165.84 W
+    ]
+    assert P.flight_power(vel, cfg)[0] == pytest.approx(expected_power, rel=1e-10)
+    assert expected_power[2] == pytest.approx(165.84, abs=0.01)
+    # eq. (17): E = sum_k delta_t P_k, delta_t = 2 s
+    assert P.flight_energy(vel, cfg)[0] == pytest.approx(2.0 * sum(expected_power), rel=1e-10)
+
+
+# ---------------------------------------------------------------------- eq. (20): reward
+TEAM = SwarmConfig(num_uavs=4, secrecy_weight=0.7, energy_weight=0.3, collision_penalty=2.5, out_of_area_penalty=1.7)
+
+
+def _reward_scene():
+    """K = 4 in the velocity mode: UAV 0 has two neighbours within D_min = 0.5 m (0.3 m each side), UAVs 1 and 2
+    one each (0.6 m apart), UAV 3 is alone.  UAVs 0-2 fly (5, 6, 1) m/s from the y = 40 m edge, so their y is
+    clipped (flown (5, 0, 1) m/s, out of area); UAV 3 flies (0, 10, 0) m/s.  Only UAV 0 radiates (weight 1), so
+    the array is one isotropic element: G = 1 towards the BS and the eavesdropper."""
+    positions = np.array([[20.0, 40.0, 110.0], [20.3, 40.0, 110.0], [19.7, 40.0, 110.0], [5.0, 5.0, 105.0]])
+    actions = np.array([[0.25, 0.3, 0.1, 1.0], [0.25, 0.3, 0.1, -1.0], [0.25, 0.3, 0.1, -1.0], [0.0, 0.5, 0.0, -1.0]])
+    eve = np.array([-600.0, -600.0, 0.0])
+    return positions, actions, eve
+
+
+def _reward_by_hand():
+    new = np.array([[25.0, 40.0, 111.0], [25.3, 40.0, 111.0], [24.7, 40.0, 111.0], [5.0, 15.0, 105.0]])
+    centre = new.mean(axis=0)
+    r_bs = rate_by_hand(P_MAX, channel_by_hand(centre, BS), 1.0)
+    r_eve = rate_by_hand(P_MAX, channel_by_hand(centre, np.array([-600.0, -600.0, 0.0])), 1.0)
+    secrecy = max(r_bs - r_eve, 0.0)
+    energy = np.array([level_power_by_hand(math.hypot(5.0, 0.0)) + W_N * 1.0] * 3 + [level_power_by_hand(10.0)])
+    collisions = np.array([2.0, 1.0, 1.0, 0.0])  # one count per neighbour closer than D_min
+    out = np.array([1.0, 1.0, 1.0, 0.0])
+    energy_scale = 4 * (P_I + P_0) * 1.0  # K UAVs hovering for one slot
+    own = -0.3 * energy / energy_scale - (2.5 * collisions + 1.7 * out)
+    return new, secrecy, energy, collisions, own
+
+
+def test_team_reward_is_eq_20_by_hand_with_distinct_weights_and_two_close_neighbours():
+    """r = w1 R_SE + sum_k (-w2 E_k / E_scale - r_P,k), w1 = 0.7 != w2 = 0.3, r_P = 2.5 per close neighbour +
+    1.7 per clipped move: R_SE from eqs. (3)-(7), (13) of one isotropic element, E_k from eqs. (14)-(17)."""
+    positions, actions, eve = _reward_scene()
+    new, secrecy, energy, collisions, own = _reward_by_hand()
+    assert secrecy > 1.0  # the eavesdropper is far: R_SE matters in the sum
+    flown, weights, out = slot_outcome(positions, actions, eve, TEAM, difference_rewards=True)
+    np.testing.assert_allclose(flown, new, atol=1e-12)
+    np.testing.assert_array_equal(weights, [1.0, 0.0, 0.0, 0.0])
+    assert out.metrics.secrecy_rate == pytest.approx(secrecy, rel=1e-10)
+    np.testing.assert_allclose(out.uav_energy, energy, rtol=1e-10)
+    np.testing.assert_array_equal(out.collisions, collisions)
+    np.testing.assert_array_equal(out.out_of_area, [1.0, 1.0, 1.0, 0.0])
+    np.testing.assert_allclose(out.rewards, own, rtol=1e-10)
+    assert out.team_reward == pytest.approx(0.7 * secrecy + own.sum(), rel=1e-10)
+    # Difference rewards: w1 (R_SE - R_SE without k) + r_k; silencing UAV 0 silences the array (R_SE 0),
+    # silencing any other changes nothing.
+    np.testing.assert_allclose(out.difference_rewards, own + np.array([0.7 * secrecy, 0.0, 0.0, 0.0]), rtol=1e-10)
+    # team_reward alone: eq. (20) on given terms
+    assert team_reward(np.array(2.0), np.array([-0.5, -0.25, 1.0]), TEAM) == pytest.approx(0.7 * 2.0 + 0.25)
+
+
+def test_position_mode_speed_penalty_is_the_relative_excess_by_hand():
+    """The position mode's r_P: speed_penalty per unit of relative excess over V_max = 20 m/s and V_z = 10 m/s."""
+    cfg = SwarmConfig(num_uavs=3, action_mode="position", speed_penalty=0.9, energy_weight=0.4, secrecy_weight=2.0)
+    old = np.array([[10.0, 10.0, 110.0], [30.0, 30.0, 110.0], [10.0, 30.0, 100.0]])
+    new = np.array([[40.0, 10.0, 110.0], [30.0, 30.0, 110.0], [10.0, 40.0, 115.0]])  # 30 m/s; hold; 10 + 15 m/s
+    low, high = np.array([0.0, 0.0, 100.0]), np.array([40.0, 40.0, 120.0])
+    actions = np.concatenate([2.0 * (new - low) / (high - low) - 1.0, -np.ones((3, 1))], axis=-1)
+    _, _, out = slot_outcome(old, actions, np.array([0.0, 0.0, 0.0]), cfg)
+    excess = np.array([30.0 / 20.0 - 1.0, 0.0, 15.0 / 10.0 - 1.0])
+    np.testing.assert_allclose(out.speed_excess, excess, atol=1e-12)
+    energy = np.array([level_power_by_hand(30.0), P_I + P_0, level_power_by_hand(10.0) + W_N * 15.0])
+    own = -0.4 * energy / (3 * (P_I + P_0)) - 0.9 * excess
+    np.testing.assert_allclose(out.rewards, own, rtol=1e-10)
+    assert out.team_reward == pytest.approx(own.sum(), rel=1e-10)  # nothing radiates: R_SE = 0
+
+
+# -------------------------------------------------- eqs. (1)-(2), (10)-(11), (13): two elements
+D_PAIR = 0.4 * LAMBDA
+W1, W2 = 0.9, 0.6
+CENTRE = np.array([20.0, 20.0, 110.0])
+EVE = np.array([-150.0, 100.0, 0.0])
+
+
+def _pair():
+    return CENTRE + np.array([[-D_PAIR / 2, 0.0, 0.0], [D_PAIR / 2, 0.0, 0.0]])
+
+
+def _pair_by_hand():
+    """Offsets -+ D/2 along x, steered at the BS: AF(u) = w1 e^{-jx} + w2 e^{jx}, x = c_p D/2 (u - u_B)_x (eqs. (1)
+    and (2)); the radiation integral 4 pi (w1^2 + w2^2 + 2 w1 w2 cos(c_p D u_Bx) sin(c_p D) / (c_p D))."""
+    u_b, u_e = unit(BS - CENTRE), unit(EVE - CENTRE)
+    x = C_P * D_PAIR / 2.0 * (u_e[0] - u_b[0])
+    af_eve = W1 * np.exp(-1j * x) + W2 * np.exp(1j * x)
+    coupling = math.cos(C_P * D_PAIR * u_b[0]) * math.sin(C_P * D_PAIR) / (C_P * D_PAIR)
+    integral = 4.0 * math.pi * (W1**2 + W2**2 + 2.0 * W1 * W2 * coupling)
+    gain_eve = 4.0 * math.pi * abs(af_eve) ** 2 / integral
+    gain_bs = 4.0 * math.pi * (W1 + W2) ** 2 / integral
+    return af_eve, integral, gain_bs, gain_eve
+
+
+def test_two_element_array_factor_away_from_the_steering_direction_is_eq_1_in_closed_form():
+    af_eve, integral, _, _ = _pair_by_hand()
+    got = P.array_factor(_pair(), [W1, W2], BS - CENTRE, EVE - CENTRE, CFG)
+    assert abs(got - af_eve) < 1e-12  # the complex value: its phase too
+    x = C_P * D_PAIR / 2.0 * (unit(EVE - CENTRE)[0] - unit(BS - CENTRE)[0])
+    assert abs(got) ** 2 == pytest.approx(W1**2 + W2**2 + 2 * W1 * W2 * math.cos(2 * x), rel=1e-12)
+    assert P.radiation_integral(_pair(), [W1, W2], BS - CENTRE, CFG) == pytest.approx(integral, rel=1e-12)
+    # towards the steering direction every phase cancels
+    assert P.array_factor(_pair(), [W1, W2], BS - CENTRE, BS - CENTRE, CFG) == pytest.approx(W1 + W2)
+
+
+@pytest.mark.parametrize("route", ["physics", "links, zero phase error"])
+def test_two_element_gain_and_rates_at_the_eavesdropper_are_eqs_10_11_13_in_closed_form(route):
+    _, _, gain_bs, gain_eve = _pair_by_hand()
+    assert 0.05 < gain_eve < 1.0 < gain_bs  # off the beam: a real test of the eavesdropper's direction
+    if route == "physics":
+        m = P.secrecy_metrics(_pair(), [W1, W2], EVE, CFG)
+    else:  # through swarm_env.propagation's far-field field (any error routes there)
+        m = links.secrecy_metrics(_pair(), [W1, W2], EVE, CFG, phase_error=np.zeros(2))
+    power = P_MAX * (W1 + W2)
+    r_bs = rate_by_hand(power, channel_by_hand(CENTRE, BS), gain_bs)
+    r_eve = rate_by_hand(power, channel_by_hand(CENTRE, EVE), gain_eve)
+    assert m.gain_bs == pytest.approx(gain_bs, rel=1e-10) and m.gain_eve == pytest.approx(gain_eve, rel=1e-10)
+    assert m.channel_eve == pytest.approx(channel_by_hand(CENTRE, EVE), rel=1e-12)
+    assert m.rate_bs == pytest.approx(r_bs, rel=1e-10) and m.rate_eve == pytest.approx(r_eve, rel=1e-10)
+    assert m.secrecy_rate == pytest.approx(max(r_bs - r_eve, 0.0), rel=1e-10, abs=1e-12)
+    assert m.transmit_power == pytest.approx(power)
+
+
+def test_two_element_spherical_field_is_the_exact_path_sum_by_hand():
+    """Spherical propagation (swarm_env.propagation): each UAV syncs on its exact path to the BS, psi_k = c_p (r_kB -
+    d_B), so at the BS F = sum_k w_k d_B / r_kB (alpha = 2) and at the eavesdropper F = sum_k w_k (d_E / r_kE)
+    exp(j c_p [(r_kB - d_B) - (r_kE - d_E)]); P_rad = 4 pi sum_kl w_k w_l cos(psi_k - psi_l) sinc(c_p d_kl)."""
+    cfg = CFG.replace(propagation="spherical")
+    pos, w = _pair(), np.array([W1, W2])
+    r_b, r_e = np.linalg.norm(pos - BS, axis=1), np.linalg.norm(pos - EVE, axis=1)
+    d_b, d_e = np.linalg.norm(CENTRE - BS), np.linalg.norm(CENTRE - EVE)
+    psi = C_P * (r_b - d_b)
+    f_bs = np.sum(w * d_b / r_b)
+    f_eve = np.sum(w * d_e / r_e * np.exp(1j * (psi - C_P * (r_e - d_e))))
+    p_rad = (
+        4.0
+        * math.pi
+        * (W1**2 + W2**2 + 2 * W1 * W2 * math.cos(psi[0] - psi[1]) * math.sin(C_P * D_PAIR) / (C_P * D_PAIR))
+    )
+    m = links.secrecy_metrics(pos, w, EVE, cfg)
+    assert m.gain_bs == pytest.approx(4 * math.pi * f_bs**2 / p_rad, rel=1e-9)
+    assert m.gain_eve == pytest.approx(4 * math.pi * abs(f_eve) ** 2 / p_rad, rel=1e-9)
+    power = P_MAX * (W1 + W2)
+    assert m.rate_eve == pytest.approx(
+        rate_by_hand(power, channel_by_hand(CENTRE, EVE), 4 * math.pi * abs(f_eve) ** 2 / p_rad), rel=1e-9
+    )
+
+
+# --------------------------------------------------------------- Gauss-Markov (paper VI-A)
+def _stationary_run(a: float, steps: int = 30, n: int = 20000, seed: int = 0):
+    """n eavesdroppers started in the stationary law (speed N(5, 1), heading N(mean, 1)) in an area too large to
+    reach a wall, ``steps`` slots."""
+    cfg = CFG.replace(eve_memory=a, eve_area_x=(-1e7, 1e7), eve_area_y=(-1e7, 1e7))
+    rng = np.random.default_rng(seed)
+    mean = rng.uniform(-np.pi, np.pi, n)
+    state = EveState(np.zeros((n, 2)), 5.0 + rng.standard_normal(n), mean + rng.standard_normal(n), mean.copy())
+    speeds, deviations = [state.speed], [state.heading - state.mean_heading]
+    for _ in range(steps):
+        state = gauss_markov_step(state, rng.standard_normal((n, 2)), cfg)
+        speeds.append(state.speed)
+        deviations.append(state.heading - state.mean_heading)
+    return np.array(speeds), np.array(deviations)
+
+
+@pytest.mark.parametrize("a", [0.1, 0.9])
+def test_gauss_markov_stationary_spread_and_lag_one_autocorrelation_equal_a(a):
+    """s_n = a s_{n-1} + (1 - a) s_mean + sqrt(1 - a^2) sigma w: the stationary law N(s_mean, sigma^2) is kept
+    (sigma = 1 for speed and heading), and corr(s_n, s_{n+1}) = a.  With sqrt(1 - a) in place of sqrt(1 - a^2) the
+    spread is 1 / sqrt(1 + a): 0.953 at a = 0.1, 0.725 at a = 0.9.  Standard errors here: ~0.002."""
+    speeds, deviations = _stationary_run(a)
+    for series, mean in ((speeds, 5.0), (deviations, 0.0)):
+        x = series - mean
+        assert x.mean() == pytest.approx(0.0, abs=0.01)
+        assert x.std() == pytest.approx(1.0, abs=0.012)
+        lag1 = np.mean(x[1:] * x[:-1]) / np.mean(x * x)
+        assert lag1 == pytest.approx(a, abs=0.012)
+
+
+def _wall_cases():
+    """(start xy, heading, mean heading, the expected mirrored heading and mean, the reflected coordinate) for each
+    wall of the [-200, 240]^2 area; a = 0.5, zero noise, speed 5 m/s: the heading is h = (h0 + m) / 2 and the
+    step of 5 m crosses the wall by ~3.9 m."""
+    h = math.pi / 2
+    return {
+        "x_hi": ((239.0, 0.0), 0.0, 0.4, (math.pi - 0.2, math.pi - 0.4), ("x", 480.0 - (239.0 + 5 * math.cos(0.2)))),
+        "x_lo": (
+            (-199.0, 0.0),
+            math.pi,
+            math.pi - 0.4,
+            (0.2, 0.4),
+            ("x", -400.0 - (-199.0 + 5 * math.cos(math.pi - 0.2))),
+        ),
+        "y_hi": ((0.0, 239.0), h, h + 0.4, (-(h + 0.2), -(h + 0.4)), ("y", 480.0 - (239.0 + 5 * math.sin(h + 0.2)))),
+        "y_lo": ((0.0, -199.0), -h, -h - 0.4, (h + 0.2, h + 0.4), ("y", -400.0 - (-199.0 + 5 * math.sin(-h - 0.2)))),
+    }
+
+
+@pytest.mark.parametrize("wall", ["x_hi", "x_lo", "y_hi", "y_lo"])
+def test_gauss_markov_mirrors_the_heading_and_its_mean_at_each_wall(wall):
+    """x-walls map h -> pi - h, y-walls h -> -h, the mean heading too (else the mean drives her back into the wall)."""
+    xy, heading, mean, (want_h, want_m), (axis, want_coord) = _wall_cases()[wall]
+    cfg = CFG.replace(eve_memory=0.5)
+    state = EveState(np.array([xy]), np.array([5.0]), np.array([heading]), np.array([mean]))
+    new = gauss_markov_step(state, np.zeros((1, 2)), cfg)
+    assert new.speed[0] == pytest.approx(5.0)
+    assert new.heading[0] == pytest.approx(want_h, abs=1e-12)
+    assert new.mean_heading[0] == pytest.approx(want_m, abs=1e-12)
+    coord = new.position_xy[0, 0 if axis == "x" else 1]
+    assert coord == pytest.approx(want_coord, abs=1e-9)
+    other = new.position_xy[0, 1 if axis == "x" else 0]
+    h = (heading + mean) / 2
+    start_other = xy[1] if axis == "x" else xy[0]
+    assert other == pytest.approx(start_other + 5 * (math.sin(h) if axis == "x" else math.cos(h)), abs=1e-9)
+    # and the next slot heads away from the wall: its mean no longer points at it
+    after = gauss_markov_step(new, np.zeros((1, 2)), cfg)
+    step = after.position_xy[0] - new.position_xy[0]
+    outward = {"x_hi": step[0], "x_lo": -step[0], "y_hi": step[1], "y_lo": -step[1]}[wall]
+    assert outward < 0.0
+
+
+def test_gauss_markov_speed_is_floored_at_zero():
+    cfg = CFG.replace(eve_memory=0.5)
+    state = EveState(np.array([[0.0, 0.0]]), np.array([1.0]), np.array([0.3]), np.array([0.3]))
+    new = gauss_markov_step(state, np.array([[-20.0, 0.0]]), cfg)  # 0.5 + 2.5 - sqrt(0.75) 20 < 0
+    assert new.speed[0] == 0.0 and np.array_equal(new.position_xy, [[0.0, 0.0]])
+
+
+# --------------------------------------------------------- eq. (25): target policy smoothing
+def _clipped_normal_std(sigma: float, c: float) -> float:
+    """std of clip(N(0, sigma^2), -c, c): E[Y^2] = sigma^2 [(2 Phi(z) - 1) - 2 z phi(z)] + 2 c^2 (1 - Phi(z)), z = c / sigma."""
+    z = c / sigma
+    phi = math.exp(-0.5 * z * z) / math.sqrt(2 * math.pi)
+    big_phi = 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
+    return math.sqrt(sigma**2 * ((2 * big_phi - 1) - 2 * z * phi) + 2 * c**2 * (1 - big_phi))
+
+
+def test_clipped_normal_std_formula_against_its_limits():
+    assert _clipped_normal_std(0.2, 100.0) == pytest.approx(0.2)  # no clipping
+    assert _clipped_normal_std(100.0, 0.5) == pytest.approx(0.5, rel=1e-2)  # all clipped: +-c
+
+
+def test_smoothed_target_action_is_clipped_gaussian_noise_eq_25():
+    """sa = mu'(s) + eps, eps ~ clip(N(0, sigma^2), -c, c), then clipped to the action box [-1, 1]; sigma = 0.4,
+    c = 0.5: 21.1 % of the noise sits on +-c (2 (1 - Phi(1.25))) and its std is 0.3215."""
+    cfg = TD3Config(policy_noise=0.4, noise_clip=0.5)
+    gen = torch.Generator().manual_seed(0)
+    eps = smoothed_target_action(torch.zeros(100_000, 4), cfg, gen).numpy().ravel()
+    assert np.abs(eps).max() <= 0.5 + 1e-7
+    z = 0.5 / 0.4
+    on_bounds = 2.0 * (1.0 - 0.5 * (1.0 + math.erf(z / math.sqrt(2.0))))
+    assert np.mean(np.abs(eps) >= 0.5 - 1e-7) == pytest.approx(on_bounds, abs=0.004)
+    assert eps.std() == pytest.approx(_clipped_normal_std(0.4, 0.5), abs=0.002)
+    assert eps.mean() == pytest.approx(0.0, abs=0.003)
+    # near the box's edge: mu' = 0.9, so sa = min(0.9 + eps, 1): P(sa = 1) = P(eps >= 0.1)
+    near = smoothed_target_action(torch.full((100_000,), 0.9), cfg, gen).numpy()
+    assert near.max() <= 1.0 and near.min() >= 0.4 - 1e-6
+    p_edge = 1.0 - 0.5 * (1.0 + math.erf(0.1 / 0.4 / math.sqrt(2.0)))
+    assert np.mean(near >= 1.0 - 1e-7) == pytest.approx(p_edge, abs=0.005)
+    # off: the target action itself
+    off = TD3Config(target_smoothing=False, policy_noise=0.4)
+    x = torch.linspace(-1, 1, 11)
+    assert torch.equal(smoothed_target_action(x, off, gen), x)
+
+
+class _RecordingCritic(nn.Module):
+    """A target critic that records the target actions it is asked about and values each at 0."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: list[torch.Tensor] = []
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor):
+        self.seen.append(act.detach().clone())
+        zero = torch.zeros(act.shape[0])
+        return zero, zero
+
+
+def _batch(obs_dim: int, act_dim: int, n: int = 4096, seed: int = 0) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    return {
+        "obs": torch.randn(n, obs_dim, generator=g),
+        "action": torch.rand(n, act_dim, generator=g) * 2 - 1,
+        "reward": torch.randn(n, generator=g),
+        "next_obs": torch.randn(n, obs_dim, generator=g),
+        "done": torch.zeros(n),
+    }
+
+
+@pytest.mark.parametrize("smoothing", [True, False])
+def test_td3_update_bootstraps_on_the_smoothed_target_action_eq_25(smoothing):
+    """The Bellman target of TD3.update (eq. 24) asks the target critics about mu'(s') + clip(N(0, 0.3^2), -0.5, 0.5):
+    the noise it added has the clipped normal's std (0.2934) and bounds; without smoothing, mu'(s') itself."""
+    cfg = TD3Config(policy_noise=0.3, noise_clip=0.5, target_smoothing=smoothing, policy_delay=2)
+    agent = make_td3(5, 3, cfg, seed=0)
+    agent.critic_target = _RecordingCritic()
+    batch = _batch(5, 3)
+    agent.update(batch)
+    with torch.no_grad():
+        target_action = agent.actor_target(batch["next_obs"])
+    (seen,) = agent.critic_target.seen
+    inside = (target_action.abs() < 0.45).all(dim=1)  # the box clip [-1, 1] cannot touch these
+    assert inside.float().mean() > 0.9
+    eps = (seen - target_action)[inside].numpy()
+    if smoothing:
+        assert np.abs(eps).max() <= 0.5 + 1e-6
+        assert eps.std() == pytest.approx(_clipped_normal_std(0.3, 0.5), abs=0.006)
+        assert np.corrcoef(eps[:, 0], eps[:, 1])[0, 1] == pytest.approx(0.0, abs=0.05)  # per dimension
+    else:
+        np.testing.assert_array_equal(eps, 0.0)
+
+
+def test_ctde_update_smooths_every_agents_target_action_eq_25():
+    k, obs_dim, state_dim, act_dim = 3, 4, 5, 2
+    agent = make_multi_agent(
+        "ctde", "td3", k, obs_dim, state_dim, act_dim, seed=0, overrides={"policy_noise": 0.3, "noise_clip": 0.5}
+    )
+    agent.critic_target = _RecordingCritic()
+    batch = _batch(state_dim + k * obs_dim, k * act_dim, n=2048)
+    agent.update(batch)
+    with torch.no_grad():
+        target = agent.actors_target(batch["next_obs"][:, state_dim:].reshape(-1, k, obs_dim)).reshape(-1, k * act_dim)
+    (seen,) = agent.critic_target.seen
+    inside = (target.abs() < 0.45).all(dim=1)
+    eps = (seen - target)[inside].numpy()
+    assert np.abs(eps).max() <= 0.5 + 1e-6
+    # every agent's channels carry the noise
+    np.testing.assert_allclose(eps.std(axis=0), _clipped_normal_std(0.3, 0.5), atol=0.02)
+
+
+# ------------------------------------------------------------ formation mode: absolute phases
+FORM = SwarmConfig(num_uavs=8, action_mode="formation")
+FORM_EVE = np.array([60.0, -120.0, 0.0])
+
+
+def _psi_by_hand(positions: np.ndarray, eve: np.ndarray) -> np.ndarray:
+    """psi_k = c_p (q_k - q_c) . (u_E - u_B): UAV k's phase at the eavesdropper relative to the BS-steered beam, the
+    exponent of eq. (1) with eq. (2)'s sync."""
+    centre = positions.mean(axis=0)
+    return C_P * (positions - centre) @ (unit(eve - centre) - unit(BS - centre))
+
+
+def _wrap(x):
+    return np.angle(np.exp(1j * np.asarray(x)))
+
+
+def test_formation_inverse_reports_each_uavs_absolute_phase():
+    """formation_actions' phase channel is psi_k / pi (wrapped), absolutely: no common offset is free there."""
+    rng = np.random.default_rng(3)
+    old = np.array([20.0, 20.0, 110.0]) + rng.uniform(-2, 2, (8, 3))
+    new = old + rng.uniform(-0.3, 0.3, (8, 3))
+    action = formation_actions(old, new, np.ones(8), FORM_EVE, FORM)
+    np.testing.assert_allclose(action[:, 9], _wrap(_psi_by_hand(new, FORM_EVE)) / np.pi, atol=1e-9)
+
+
+@pytest.mark.parametrize("phases", [(0.8, 0.2), (-0.9, 0.7), (0.1, 0.95), (0.3, -0.3)])
+def test_formation_two_uavs_take_the_least_move_to_the_asked_phase_difference(phases):
+    """K = 2, centre fixed: psi_1 = -psi_2 (the offsets are opposite), and the channel asks psi_1 - psi_2 =
+    pi (a_1 - a_2) mod 2 pi.  The least move from psi_1 = p gives psi_1 = p + delta, delta = [pi (a_1 - a_2) / 2 - p]
+    reduced mod pi into [-pi/2, pi/2): the absolute phases, not only their difference."""
+    cfg = SwarmConfig(num_uavs=2, action_mode="formation")
+    old = np.array([[20.0, 20.0, 110.0], [20.7, 20.2, 110.0]])
+    action = formation_actions(old, old, np.ones(2), FORM_EVE, cfg)
+    action[:, 9] = phases
+    flown, _ = formation_move(old, action, FORM_EVE, cfg)
+    p = _psi_by_hand(old, FORM_EVE)[0]
+    half = np.pi * (phases[0] - phases[1]) / 2.0
+    delta = (half - p + np.pi / 2) % np.pi - np.pi / 2
+    psi = _psi_by_hand(flown, FORM_EVE)
+    np.testing.assert_allclose(psi, [p + delta, -(p + delta)], atol=1e-7)
+    np.testing.assert_allclose(flown.mean(axis=0), old.mean(axis=0), atol=1e-12)
+
+
+def test_formation_phase_channel_sets_the_absolute_phases_of_its_definition():
+    """K = 8, phases asked at random: psi_k' = psi_k + wrap(e_k - theta) - mean_j wrap(e_j - theta), e_k = pi a_k
+    - psi_k, theta the circular mean of e (slot.formation_targets' docstring), checked as numbers (not mod 2 pi)."""
+    rng = np.random.default_rng(5)
+    old = np.array([20.0, 20.0, 110.0]) + (np.arange(8) - 3.5)[:, None] * np.array([0.7, 0.2, 0.1])
+    for _ in range(5):
+        action = formation_actions(old, old, np.ones(8), FORM_EVE, FORM)
+        asked = rng.uniform(-1, 1, 8)
+        action[:, 9] = asked
+        flown, _ = formation_move(old, action, FORM_EVE, FORM)
+        psi = _psi_by_hand(old, FORM_EVE)
+        e = np.pi * asked - psi
+        theta = np.angle(np.exp(1j * e).sum())
+        correction = _wrap(e - theta)
+        np.testing.assert_allclose(_psi_by_hand(flown, FORM_EVE), psi + correction - correction.mean(), atol=1e-7)
+        # and the relative phases are the asked ones
+        rel = _wrap(_psi_by_hand(flown, FORM_EVE) - np.pi * asked)
+        assert np.ptp(np.unwrap(rel)) < 1e-6
