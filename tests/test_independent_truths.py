@@ -33,10 +33,10 @@ from truths import (
 from agents import TD3Config, make_td3
 from agents.multi_agent import make_multi_agent
 from agents.td3 import smoothed_target_action
-from swarm_env import SwarmConfig, links
+from swarm_env import SwarmConfig, links, propagation
 from swarm_env import physics as P
 from swarm_env.eavesdropper import EveState, gauss_markov_step
-from swarm_env.slot import formation_actions, formation_move, slot_outcome, team_reward
+from swarm_env.slot import formation_actions, formation_move, limit_speed, slot_outcome, team_reward
 
 CFG = SwarmConfig()
 
@@ -464,3 +464,179 @@ def test_formation_phase_channel_sets_the_absolute_phases_of_its_definition():
         # and the relative phases are the asked ones
         rel = _wrap(_psi_by_hand(flown, FORM_EVE) - np.pi * asked)
         assert np.ptp(np.unwrap(rel)) < 1e-6
+
+
+# ------------------------------------------- propagation and links: absolute values, batches, errors
+def test_sync_phases_are_eq_2_and_the_exact_path_absolutely_plus_the_phase_error():
+    """Far field (eq. (2)): psi_k = -c_p (q_k - q_c) . u_B; spherical: psi_k = c_p (|q_k - w_B| - |q_c - w_B|);
+    a phase error is added to each UAV's own phase.  Absolute values: a common phase would pass any gain test."""
+    pos = np.array([[20.0, 20.0, 110.0], [21.0, 19.5, 111.0], [19.2, 20.4, 109.5]])
+    centre = pos.mean(axis=0)
+    eps = np.array([0.1, -0.25, 0.4])
+    far = -C_P * (pos - centre) @ unit(BS - centre)
+    np.testing.assert_allclose(propagation.sync_phases(pos, CFG), far, atol=1e-9)
+    np.testing.assert_allclose(propagation.sync_phases(pos, CFG, eps), far + eps, atol=1e-9)
+    exact = C_P * (np.linalg.norm(pos - BS, axis=1) - np.linalg.norm(centre - BS))
+    spherical = CFG.replace(propagation="spherical")
+    np.testing.assert_allclose(propagation.sync_phases(pos, spherical, eps), exact + eps, atol=1e-7)
+
+
+@pytest.mark.parametrize("alpha", [2.0, 3.0])
+def test_received_field_is_the_documented_sum_as_a_complex_number_for_a_batch(alpha):
+    """swarm_env.propagation's F(x): far field sum_k a_k exp(j c_p (p_k - q_c) . u_x), spherical sum_k a_k
+    (d_x / r_kx)^(alpha / 2) exp(-j c_p (r_kx - d_x)); a batch of two swarms, alpha = 3 to see the amplitude's power."""
+    rng = np.random.default_rng(2)
+    nominal = np.array([20.0, 20.0, 110.0]) + rng.uniform(-1, 1, (2, 3, 3))
+    radiating = nominal + rng.normal(0, 0.05, nominal.shape)
+    centre = nominal.mean(axis=1)
+    w = rng.uniform(0.2, 1.0, (2, 3))
+    psi = rng.uniform(-np.pi, np.pi, (2, 3))
+    rx = np.array([[-150.0, 100.0, 0.0], [200.0, -180.0, 0.0]])
+    a = w * np.exp(1j * psi)
+    for model in ("far_field", "spherical"):
+        cfg = CFG.replace(propagation=model, path_loss_exponent=alpha)
+        got = propagation.received_field(centre, radiating, w, psi, rx, cfg)
+        for b in range(2):
+            if model == "far_field":
+                want = np.sum(a[b] * np.exp(1j * C_P * (radiating[b] - centre[b]) @ unit(rx[b] - centre[b])))
+            else:
+                d_x = np.linalg.norm(centre[b] - rx[b])
+                r = np.linalg.norm(radiating[b] - rx[b], axis=1)
+                want = np.sum(a[b] * (d_x / r) ** (alpha / 2) * np.exp(-1j * C_P * (r - d_x)))
+            assert abs(got[b] - want) < 1e-9 * abs(want) + 1e-12, (model, b)
+
+
+def test_a_position_error_moves_where_each_uav_radiates_from_in_closed_form():
+    """Two UAVs at -+D/2 along x, UAV 2 radiating from D/2 + e (sync from its nominal place): at the BS
+    F = w1 + w2 exp(j c_p e u_Bx), at the eavesdropper w1 e^{-jx} + w2 e^{jx} exp(j c_p e u_Ex)."""
+    e = 0.03
+    error = np.array([[0.0, 0.0, 0.0], [e, 0.0, 0.0]])
+    u_b, u_e = unit(BS - CENTRE), unit(EVE - CENTRE)
+    x = C_P * D_PAIR / 2.0 * (u_e[0] - u_b[0])
+    f_bs = W1 + W2 * np.exp(1j * C_P * e * u_b[0])
+    f_eve = W1 * np.exp(-1j * x) + W2 * np.exp(1j * (x + C_P * e * u_e[0]))
+    # P_rad from the radiating distance D + e, the sync phases' difference c_p D u_Bx
+    s = math.sin(C_P * (D_PAIR + e)) / (C_P * (D_PAIR + e))
+    p_rad = 4 * math.pi * (W1**2 + W2**2 + 2 * W1 * W2 * math.cos(C_P * D_PAIR * u_b[0]) * s)
+    m = links.secrecy_metrics(_pair(), [W1, W2], EVE, CFG, position_error=error)
+    assert m.gain_bs == pytest.approx(4 * math.pi * abs(f_bs) ** 2 / p_rad, rel=1e-9)
+    assert m.gain_eve == pytest.approx(4 * math.pi * abs(f_eve) ** 2 / p_rad, rel=1e-9)
+
+
+@pytest.mark.parametrize("model", ["far_field", "spherical"])
+def test_link_figures_broadcast_a_batch_of_swarms_and_many_eavesdroppers(model):
+    """B swarms with one weight vector and one eavesdropper give (B,) figures, each its own swarm's; one swarm and
+    E eavesdroppers give (E,), each its own eavesdropper's."""
+    cfg = CFG.replace(propagation=model)
+    rng = np.random.default_rng(4)
+    swarms = np.array([20.0, 20.0, 110.0]) + rng.uniform(-2, 2, (3, 4, 3))
+    w = np.array([1.0, 0.5, 0.8, 0.3])
+    eves = np.array([[-150.0, 100.0, 0.0], [200.0, -180.0, 0.0]])
+    error = np.zeros(4)
+    batch = links.secrecy_metrics(swarms, w, eves[0], cfg, phase_error=error)
+    many = links.secrecy_metrics(swarms[0], w, eves, cfg, phase_error=error)
+    assert batch.rate_eve.shape == (3,) and many.rate_eve.shape == (2,)
+    for b in range(3):
+        one = links.secrecy_metrics(swarms[b], w, eves[0], cfg, phase_error=error)
+        assert batch.rate_eve[b] == pytest.approx(float(one.rate_eve), rel=1e-12)
+        assert batch.gain_bs[b] == pytest.approx(float(one.gain_bs), rel=1e-12)
+    for e in range(2):
+        one = links.secrecy_metrics(swarms[0], w, eves[e], cfg, phase_error=error)
+        assert many.rate_eve[e] == pytest.approx(float(one.rate_eve), rel=1e-12)
+
+
+def test_fraunhofer_distance_is_2_d_squared_over_lambda_per_swarm():
+    line = np.array([[0.0, 0.0, 100.0], [0.3, 0.0, 100.0], [1.0, 0.0, 100.0]])  # D = 1 m
+    square = np.array([[0.0, 0.0, 100.0], [2.0, 0.0, 100.0], [0.0, 2.0, 100.0]])  # D = 2 sqrt(2) m
+    got = propagation.fraunhofer_distance(np.stack([line, square]), CFG)
+    np.testing.assert_allclose(got, [2.0 * 1.0 / LAMBDA, 2.0 * 8.0 / LAMBDA], rtol=1e-12)
+
+
+def test_target_index_is_the_eavesdropper_with_the_best_channel_from_the_centre():
+    """From the centre (20, 20, 110) the eavesdropper below it is both closer and higher in elevation than the
+    one at (60, 60, 0): eqs. (3)-(6) by hand pick it (a wrong centre, e.g. (50, 50, 50), picks the other)."""
+    pos = np.array([[19.0, 20.0, 110.0], [21.0, 20.0, 110.0], [20.0, 19.0, 109.0], [20.0, 21.0, 111.0]])
+    eves = np.array([[60.0, 60.0, 0.0], [20.0, 20.0, 0.0]])
+    centre = pos.mean(axis=0)
+    by_hand = int(np.argmax([channel_by_hand(centre, e) for e in eves]))
+    assert by_hand == 1 and links.target_index(pos, eves, CFG) == 1
+
+
+def test_secrecy_bounds_by_hand_per_swarm_and_in_the_area():
+    """physics.secrecy_rate_upper_bound = log2(1 + P_max sum_k I_k g_B K / sigma^2); with errors of variance s^2 the
+    directivity is K e^{-s^2} + 1 - e^{-s^2} (links.expected_secrecy_rate_upper_bound); secrecy_bound_in_area the
+    best of these over the area's 9^3 grid with every weight 1.  A batch of two swarms: each its own bound."""
+    k = 3
+    offsets = np.array([[-0.5, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0]])
+    centres = np.array([[10.0, 10.0, 105.0], [35.0, 30.0, 118.0]])
+    swarms = centres[:, None, :] + offsets
+    w = np.array([[1.0, 0.5, 0.25], [0.2, 0.9, 1.0]])
+    for b in range(2):
+        g = channel_by_hand(swarms[b].mean(axis=0), BS)
+        want = rate_by_hand(P_MAX * w[b].sum(), g, float(k))
+        assert P.secrecy_rate_upper_bound(swarms, w, CFG)[b] == pytest.approx(want, rel=1e-10)
+    noisy = CFG.replace(num_uavs=k, phase_error_std_rad=0.3, position_error_std_m=0.01)
+    s2 = 0.3**2 + (C_P * 0.01) ** 2
+    directivity = k * math.exp(-s2) + 1 - math.exp(-s2)
+    for b in range(2):
+        g = channel_by_hand(swarms[b].mean(axis=0), BS)
+        want = rate_by_hand(P_MAX * w[b].sum(), g, directivity)
+        assert links.expected_secrecy_rate_upper_bound(swarms, w, noisy)[b] == pytest.approx(want, rel=1e-10)
+    grid = [np.linspace(0, 40, 9), np.linspace(0, 40, 9), np.linspace(100, 120, 9)]
+    best = max(
+        rate_by_hand(P_MAX * k, channel_by_hand(np.array([x, y, z]), BS), directivity)
+        for x in grid[0]
+        for y in grid[1]
+        for z in grid[2]
+    )
+    assert links.secrecy_bound_in_area(noisy) == pytest.approx(best, rel=1e-10)
+
+
+def test_slot_energy_of_a_batch_sums_over_the_uavs_only_eq_17():
+    vel = np.zeros((2, 3, 4, 3))
+    vel[..., 0] = np.arange(24).reshape(2, 3, 4) * 0.5  # 0 .. 11.5 m/s along x
+    got = P.flight_energy(vel, CFG)
+    assert got.shape == (2, 3)
+    for i in range(2):
+        for j in range(3):
+            want = sum(level_power_by_hand(v) for v in vel[i, j, :, 0])
+            assert got[i, j] == pytest.approx(want, rel=1e-10)
+
+
+# ------------------------------------------------------------ speed limits and slot durations
+def test_speed_limit_scales_with_the_slot_duration():
+    """A move of one slot is at most V_max delta_t horizontally and V_z delta_t vertically, the horizontal part
+    shortened along its direction: delta_t = 2 s allows 40 m and 20 m; delta_t = 0.02 s, 0.4 m and 0.2 m."""
+    old = np.array([[10.0, 10.0, 110.0]])
+    long = CFG.replace(slot_duration=2.0)
+    np.testing.assert_allclose(limit_speed(old, old + [[60.0, 80.0, 30.0]], long), old + [[24.0, 32.0, 20.0]])
+    np.testing.assert_allclose(limit_speed(old, old + [[30.0, 0.0, -5.0]], long), old + [[30.0, 0.0, -5.0]])
+    short = CFG.replace(slot_duration=0.02)
+    np.testing.assert_allclose(limit_speed(old, old + [[0.3, 0.4, 0.5]], short), old + [[0.24, 0.32, 0.2]])
+
+
+def test_formation_translation_is_velocity_times_the_slot_duration():
+    """delta_t = 2 s: votes of (0.25, -0.1, 0.2) move the centre by (5, -2, 2) m/s x 2 s, and the inverse reads
+    that move back as the same votes."""
+    cfg = FORM.replace(slot_duration=2.0)
+    old = np.array([20.0, 20.0, 110.0]) + (np.arange(8) - 3.5)[:, None] * np.array([0.7, 0.2, 0.0])
+    hold = formation_actions(old, old, np.ones(8), FORM_EVE, cfg)
+    moved = hold.copy()
+    moved[:, 0:3] = [0.25, -0.1, 0.2]
+    flown, outside = formation_move(old, moved, FORM_EVE, cfg)
+    np.testing.assert_allclose(flown.mean(axis=0), old.mean(axis=0) + [10.0, -4.0, 4.0], atol=1e-6)
+    assert not outside.any()
+    back = formation_actions(old, old + [10.0, -4.0, 4.0], np.ones(8), FORM_EVE, cfg)
+    np.testing.assert_allclose(back[:, 0:3], np.broadcast_to([0.25, -0.1, 0.2], (8, 3)), atol=1e-12)
+
+
+def test_formation_edge_flags_exactly_the_uavs_commanded_outside_for_each_swarm_of_a_batch():
+    """Swarm 0 holds a formation whose lowest UAV sits exactly on the floor z = 100 m (inside: not flagged); swarm 1
+    is commanded 0.5 m below it (its lowest UAV flagged, the others not)."""
+    cfg = FORM.replace(num_uavs=3)
+    base = np.array([[20.0, 20.0, 100.0], [20.7, 20.0, 100.6], [19.3, 20.0, 101.2]])
+    batch = np.stack([base, base])
+    actions = formation_actions(batch, batch, np.ones((2, 3)), np.broadcast_to(FORM_EVE, (2, 3)), cfg)
+    actions[1, :, 2] = -0.05  # vote -0.5 m/s down for one second: the lowest UAV's target is z = 99.5 m
+    _, outside = formation_move(batch, actions, np.broadcast_to(FORM_EVE, (2, 3)), cfg)
+    np.testing.assert_array_equal(outside, [[False, False, False], [True, False, False]])
