@@ -14,7 +14,7 @@ STAMP_GYM122 := $(GYM122)/.installed
 CORE_TESTS := tests/test_env_api.py tests/test_env_behaviour.py tests/test_vector.py tests/test_autoreset_modes.py \
 	tests/test_core_views.py tests/test_torchrl.py tests/test_sb3.py tests/test_config.py tests/test_realism.py
 
-.PHONY: run test lint docs core-tests clean
+.PHONY: run test lint docs core-tests mutation clean
 
 # pip installs torch (pip's configuration may point at a local CPU build) and uv; uv installs the rest, which it
 # resolves to the same versions as pip (compared with pip freeze) in a fraction of the time
@@ -57,5 +57,15 @@ docs: $(STAMP)
 	rm -rf site
 	MPLBACKEND=Agg $(VENV)/bin/sphinx-build -q -W -n --keep-going -b html docs site
 
+# Mutation testing of the cores ([tool.mutmut] in pyproject.toml lists the modules and the fast tests; not part of
+# make test, which it would outgrow on 2 cores): one mutant at a time, niced, then the score (docs/development.md).
+# mutmut keeps its results in mutants/ and runs again only the mutants whose code or tests changed.
+# MUTANTS='swarm_env.physics*' (fnmatch patterns of mutant names) runs part of them.
+MUTANTS ?=
+mutation: $(STAMP)
+	MPLBACKEND=Agg nice -n 19 $(VENV)/bin/mutmut run --max-children 1 $(MUTANTS)
+	$(VENV)/bin/mutmut export-cicd-stats
+	cat mutants/mutmut-cicd-stats.json
+
 clean:
-	rm -rf $(VENV) $(GYM122) results .pytest_cache .hypothesis site
+	rm -rf $(VENV) $(GYM122) results .pytest_cache .hypothesis site mutants
