@@ -30,7 +30,7 @@ from truths import (
     rate_by_hand,
 )
 
-from agents import TD3Config, make_td3
+from agents import TD3Config, make_ddpg, make_gdmtd3, make_td3
 from agents.multi_agent import make_multi_agent
 from agents.td3 import smoothed_target_action
 from swarm_env import SwarmConfig, links, propagation
@@ -640,3 +640,42 @@ def test_formation_edge_flags_exactly_the_uavs_commanded_outside_for_each_swarm_
     actions[1, :, 2] = -0.05  # vote -0.5 m/s down for one second: the lowest UAV's target is z = 99.5 m
     _, outside = formation_move(batch, actions, np.broadcast_to(FORM_EVE, (2, 3)), cfg)
     np.testing.assert_array_equal(outside, [[False, False, False], [True, False, False]])
+
+
+# ---------------------------------------------------------------- acting: exploration and seeds
+def test_exploration_adds_gaussian_noise_from_the_seeded_training_generator():
+    """act(explore=True) = clip(mu(s) + sigma N(0, 1), -1, 1) per dimension, the noise drawn from the learner's
+    training generator seeded with its seed (so a run is reproducible); float64 observations are accepted."""
+    cfg = TD3Config(exploration_noise=0.3)
+    agent = make_td3(5, 3, cfg, seed=7)
+    obs = np.random.default_rng(0).standard_normal((4000, 5))  # float64
+    mean = agent.act(obs, explore=False)
+    noisy = agent.act(obs, explore=True)
+    draw = torch.randn((4000, 3), generator=torch.Generator().manual_seed(7)).numpy()
+    np.testing.assert_allclose(noisy, np.clip(mean + 0.3 * draw, -1, 1), atol=1e-6)
+    inside = np.abs(mean) < 0.1
+    assert (noisy - mean)[inside].std() == pytest.approx(0.3, abs=0.015)
+
+
+def test_diffusion_evaluation_draws_from_its_own_generator_not_the_training_one():
+    """A diffusion actor samples its chain in both modes: evaluation from the evaluation generator (restarted by
+    seed_evaluation, so it repeats), never from the training generator (whose state it leaves as it was)."""
+    agent = make_gdmtd3(5, 3, seed=0)
+    obs = np.random.default_rng(1).standard_normal((16, 5)).astype(np.float32)
+    before = agent.generator.get_state()
+    agent.seed_evaluation()
+    first = agent.act(obs, explore=False)
+    assert torch.equal(agent.generator.get_state(), before)
+    agent.seed_evaluation()
+    np.testing.assert_array_equal(agent.act(obs, explore=False), first)
+    agent.act(obs, explore=True)
+    assert not torch.equal(agent.generator.get_state(), before)
+
+
+def test_gdmtd3_and_ddpg_factories_follow_the_paper_and_the_config():
+    """Table III: T = 4 denoising steps; DDPG's MLP actor takes the config's hidden sizes, one critic, no smoothing."""
+    assert make_gdmtd3(5, 3).actor.T == 4
+    ddpg = make_ddpg(5, 3, TD3Config(actor_hidden=(32, 16)))
+    widths = [m.out_features for m in ddpg.actor.modules() if isinstance(m, nn.Linear)]
+    assert widths == [32, 16, 3]
+    assert ddpg.cfg.twin is False and ddpg.cfg.target_smoothing is False and ddpg.cfg.policy_delay == 1
