@@ -679,3 +679,42 @@ def test_gdmtd3_and_ddpg_factories_follow_the_paper_and_the_config():
     widths = [m.out_features for m in ddpg.actor.modules() if isinstance(m, nn.Linear)]
     assert widths == [32, 16, 3]
     assert ddpg.cfg.twin is False and ddpg.cfg.target_smoothing is False and ddpg.cfg.policy_delay == 1
+
+
+def test_gauss_markov_spreads_scale_with_their_own_stds():
+    """sigma_s = 2 m/s and sigma_h = 0.5 rad at a = 0.5: the stationary spreads are those stds themselves."""
+    cfg = CFG.replace(eve_memory=0.5, eve_speed_std=2.0, eve_heading_std=0.5, eve_mean_speed=12.0)
+    cfg = cfg.replace(eve_area_x=(-1e7, 1e7), eve_area_y=(-1e7, 1e7))
+    rng = np.random.default_rng(3)
+    n = 20000
+    state = EveState(np.zeros((n, 2)), 12.0 + 2.0 * rng.standard_normal(n), 0.5 * rng.standard_normal(n), np.zeros(n))
+    speeds, headings = [], []
+    for _ in range(20):
+        state = gauss_markov_step(state, rng.standard_normal((n, 2)), cfg)
+        speeds.append(state.speed)
+        headings.append(state.heading - state.mean_heading)
+    assert np.std(speeds) == pytest.approx(2.0, abs=0.03) and np.mean(speeds) == pytest.approx(12.0, abs=0.03)
+    assert np.std(headings) == pytest.approx(0.5, abs=0.008)
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_gauss_markov_ending_exactly_on_a_wall_is_inside_and_a_long_step_is_clipped(axis):
+    """The area is closed: a step ending exactly on x = 240 (or y = 240) is no wall hit (nothing is mirrored); a step
+    of 1000 m from 239 m reflects to -759 m, beyond the far wall, and is clipped onto it (-200 m)."""
+    cfg = CFG.replace(eve_memory=1.0)  # the speed and heading stay as they are
+    heading = 0.0 if axis == 0 else math.pi / 2
+    start = np.zeros((1, 2))
+    start[0, axis] = 235.0
+    state = EveState(start, np.array([5.0]), np.array([heading]), np.array([heading]))
+    new = gauss_markov_step(state, np.zeros((1, 2)), cfg)
+    assert new.position_xy[0, axis] == pytest.approx(240.0, abs=1e-9)
+    assert new.heading[0] == heading and new.mean_heading[0] == heading
+    start[0, axis] = 239.0
+    far = gauss_markov_step(state._replace(position_xy=start, speed=np.array([1000.0])), np.zeros((1, 2)), cfg)
+    assert far.position_xy[0, axis] == pytest.approx(-200.0)
+    start[0, axis] = -199.0
+    back = np.pi - heading if axis == 0 else -heading
+    low = gauss_markov_step(
+        EveState(start, np.array([1000.0]), np.array([back]), np.array([back])), np.zeros((1, 2)), cfg
+    )
+    assert low.position_xy[0, axis] == pytest.approx(240.0)
