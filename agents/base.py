@@ -47,6 +47,7 @@ UPDATE_METRICS = (
     "value_loss",  # PPO value loss
     "std_mean",  # PPO policy std, mean over action dimensions
     "bc_loss",  # TD3 family with demonstrations: mean squared error of pi(s_d) to the demonstrated a_d
+    "q_policy",  # TD3 family: mean Q1(s, pi(s)) on the batch, the critic's return of the policy (its model)
 )
 
 
@@ -248,7 +249,7 @@ class OffPolicyAgent:
         self.demos.add(obs, action, reward, next_obs, terminated)
 
     def _update(self) -> dict[str, float]:
-        batch = self.buffer.sample(self.batch_size)
+        batch = self.buffer.sample_mixed(self.batch_size, self.demos, getattr(self.learner.cfg, "demo_fraction", 0.0))
         if self.demos is not None and getattr(self.learner.cfg, "bc_weight", 0.0) > 0:
             return self.learner.update(batch, demo=self.demos.sample(self.batch_size))
         return self.learner.update(batch)

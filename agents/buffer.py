@@ -83,6 +83,15 @@ class ReplayBuffer:
         idx = self.rng.integers(0, self.size, size=batch_size)
         return {k: torch.from_numpy(getattr(self, k)[idx]).to(self.device) for k in self._FIELDS}
 
+    def sample_mixed(self, batch_size: int, demos: "ReplayBuffer | None", fraction: float) -> dict[str, torch.Tensor]:
+        """:meth:`sample` with ``round(fraction * batch_size)`` of the rows drawn from ``demos`` instead (RLPD's
+        symmetric sampling at 0.5); this buffer alone where ``demos`` is None or empty, or ``fraction`` is 0."""
+        n_demo = int(round(fraction * batch_size)) if demos is not None and len(demos) else 0
+        if n_demo == 0:
+            return self.sample(batch_size)
+        online, demo = self.sample(batch_size - n_demo), demos.sample(n_demo)
+        return {k: torch.cat([online[k], demo[k]]) for k in self._FIELDS}
+
     def rows(self) -> tuple[np.ndarray, ...]:
         """The filled rows ``(obs, action, reward, next_obs, done)``, in storage order, as ``add`` takes them."""
         return tuple(getattr(self, k)[: self.size] for k in self._FIELDS)

@@ -42,8 +42,12 @@ from agents.td3 import (
     TD3Config,
     _adam,
     _takes_generator,
+    bc_weight_at,
+    channel_scale,
     critic_step,
     normalised_q_loss,
+    on_base,
+    set_residual_ramp,
     smoothed_target_action,
     td_target,
 )
@@ -81,8 +85,8 @@ class SwarmActors(nn.Module):
         return torch.stack([self._run(self.nets[i], obs[:, i], generator) for i in range(k)], dim=1)
 
     def agent_parameters(self, agent: int) -> list[nn.Parameter]:
-        """The parameters that produce ``agent``'s action."""
-        return list(self.nets[0 if self.share else agent].parameters())
+        """The trainable parameters that produce ``agent``'s action (a frozen base policy's are left out)."""
+        return [p for p in self.nets[0 if self.share else agent].parameters() if p.requires_grad]
 
 
 class _MultiAgentBase:
@@ -181,14 +185,19 @@ class CTDETD3(_MultiAgentBase):
             self.actors = SwarmActors(make_actor, k, obs_dim, act_dim, share).to(self.device)
             torch.manual_seed(seed)
             critic_in = state_dim + (k if per_agent_reward else 0)
-            self.critic = TwinCritic(critic_in, k * act_dim, cfg.critic_hidden, twin=cfg.twin).to(self.device)
+            self.critic = TwinCritic(
+                critic_in, k * act_dim, cfg.critic_hidden, twin=cfg.twin, layer_norm=cfg.critic_layer_norm
+            ).to(self.device)
         self.actors_target = copy.deepcopy(self.actors).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         groups = [self.actors.agent_parameters(0)] if share else [self.actors.agent_parameters(i) for i in range(k)]
         self.actor_opts = [_adam(g, cfg.actor_lr) for g in groups]
         self.critic_opt = _adam(self.critic.parameters(), cfg.critic_lr)
-        self._online = list(self.actors.parameters()) + list(self.critic.parameters())
-        self._target = list(self.actors_target.parameters()) + list(self.critic_target.parameters())
+        trained = [p.requires_grad for p in self.actors.parameters()]  # a frozen base has no target to track
+        self._online = [p for p in self.actors.parameters() if p.requires_grad] + list(self.critic.parameters())
+        self._target = [p for p, t in zip(self.actors_target.parameters(), trained) if t] + list(
+            self.critic_target.parameters()
+        )
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
         self._eval_seed = evaluation_seed(seed)
         self.eval_generator = torch.Generator(device=self.device).manual_seed(self._eval_seed)
@@ -204,6 +213,8 @@ class CTDETD3(_MultiAgentBase):
         self._demos: ReplayBuffer | None = None
         self._seed = seed
         self.num_updates = 0
+        self.noise_scale = channel_scale(cfg.noise_scale, act_dim, self.device)  # one agent's channels
+        set_residual_ramp((self.actors, self.actors_target), cfg, 0)
 
     # ----------------------------------------------------------------- acting
     def act(self, observation: Any, explore: bool) -> np.ndarray:
@@ -218,9 +229,10 @@ class CTDETD3(_MultiAgentBase):
                     generator=self.generator if explore else self.eval_generator,
                 )
                 if explore and self.cfg.exploration_noise > 0:
-                    t = t + self.cfg.exploration_noise * torch.randn(
+                    noise = self.cfg.exploration_noise * torch.randn(
                         t.shape, generator=self.generator, device=self.device
                     )
+                    t = t + (noise if self.noise_scale is None else noise * self.noise_scale)
                 a = t.clamp(-1.0, 1.0).cpu().numpy()
         return a if batched else a[0]
 
@@ -248,10 +260,12 @@ class CTDETD3(_MultiAgentBase):
         self.env_steps += n
         if len(self.buffer) < max(self.cfg.learning_starts, self.cfg.batch_size):
             return {}
-        bs = self.cfg.batch_size
+        bs, fraction = self.cfg.batch_size, self.cfg.demo_fraction
         return mean_metrics(
             [
-                self.update(self.buffer.sample(bs), self._demos.sample(bs) if self._bc() else None)
+                self.update(
+                    self.buffer.sample_mixed(bs, self._demos, fraction), self._demos.sample(bs) if self._bc() else None
+                )
                 for _ in range(self.schedule.due(n))
             ]
         )
@@ -307,7 +321,7 @@ class CTDETD3(_MultiAgentBase):
         with torch.no_grad():
             # Smoothing noise on every agent's target action.
             next_act = smoothed_target_action(
-                self.actors_target(next_obs, generator=self.generator), cfg, self.generator
+                self.actors_target(next_obs, generator=self.generator), cfg, self.generator, self.noise_scale
             )
             next_joint = next_act.reshape(b, k * self.act_dim).repeat(reps, 1)
             r = reward.T.reshape(-1) if self.per_agent_reward else reward
@@ -316,8 +330,11 @@ class CTDETD3(_MultiAgentBase):
             )
         info = critic_step(self.critic, self.critic_opt, self._critic_input(state), action.repeat(reps, 1), y)
         self.num_updates += 1
+        set_residual_ramp((self.actors, self.actors_target), cfg, self.num_updates)
         if self.num_updates % cfg.policy_delay == 0:
-            info["actor_loss"] = self.actor_step(state, obs, action, range(k), demo=demo, info=info)
+            loss = self.actor_step(state, obs, action, range(k), demo=demo, info=info)
+            if loss is not None:
+                info["actor_loss"] = loss
             with torch.no_grad():
                 torch._foreach_lerp_(self._target, self._online, cfg.tau)
         return info
@@ -330,35 +347,44 @@ class CTDETD3(_MultiAgentBase):
         agents: Sequence[int],
         demo: dict[str, torch.Tensor] | None = None,
         info: dict[str, float] | None = None,
-    ) -> float:
+    ) -> float | None:
         """One actor step for ``agents``: agent i ascends ``Q1(s, a_-i from the batch, pi_i(o_i))``
         (with ``demo`` and ``bc_weight > 0``: ``-Q / mean|Q| + bc_weight * mean (pi(o_d) - a_d)^2``, as
-        :class:`agents.td3.TD3`; ``bc_loss`` goes into ``info``).
+        :class:`agents.td3.TD3`; ``bc_loss`` goes into ``info``).  Within the first ``critic_warmup`` updates
+        the Q term is left out: the step is the behaviour-cloning term alone, or none.
 
-        Returns the mean actor loss.  Without sharing, only the listed agents'
+        Returns the mean actor loss (None: no step).  Without sharing, only the listed agents'
         networks receive gradients and optimiser steps.
         """
         k, b, a_dim = self.num_agents, state.shape[0], self.act_dim
         agents = list(agents)
-        pi = self.actors(obs, generator=self.generator)  # (B, K, A)
-        batch_joint = action.reshape(b, k, a_dim)
-        losses = []
-        for i in agents:
-            joint = torch.cat([batch_joint[:, :i], pi[:, i : i + 1], batch_joint[:, i + 1 :]], dim=1)
-            if self.per_agent_reward:
-                ids = self.actors.agent_ids[i].expand(b, k)
-                q = self.critic.q1(torch.cat([state, ids], -1), joint.reshape(b, k * a_dim))
-            else:
-                q = self.critic.q1(state, joint.reshape(b, k * a_dim))
-            use_bc = demo is not None and self.cfg.bc_weight > 0
-            losses.append(normalised_q_loss(q) if use_bc else -q.mean())
-        loss = torch.stack(losses).mean()
-        if demo is not None and self.cfg.bc_weight > 0:
+        use_q = self.num_updates > self.cfg.critic_warmup
+        bc_weight = bc_weight_at(self.cfg, self.num_updates) if demo is not None else 0.0
+        if not (use_q or bc_weight > 0):
+            return None
+        loss = torch.zeros((), device=self.device)
+        if use_q:
+            pi = self.actors(obs, generator=self.generator)  # (B, K, A)
+            batch_joint = action.reshape(b, k, a_dim)
+            losses, q_policy = [], []
+            for i in agents:
+                joint = torch.cat([batch_joint[:, :i], pi[:, i : i + 1], batch_joint[:, i + 1 :]], dim=1)
+                if self.per_agent_reward:
+                    ids = self.actors.agent_ids[i].expand(b, k)
+                    q = self.critic.q1(torch.cat([state, ids], -1), joint.reshape(b, k * a_dim))
+                else:
+                    q = self.critic.q1(state, joint.reshape(b, k * a_dim))
+                losses.append(normalised_q_loss(q) if bc_weight > 0 else -q.mean())
+                q_policy.append(q.mean().item())
+            loss = torch.stack(losses).mean()
+            if info is not None:
+                info["q_policy"] = float(np.mean(q_policy))
+        if bc_weight > 0:
             _, d_obs = self._unpack(demo["obs"].to(self.device))
             d_act = demo["action"].to(self.device).reshape(-1, k, a_dim)
             pi_d = self.actors(d_obs, generator=self.generator)
             bc = ((pi_d[:, agents] - d_act[:, agents]) ** 2).mean()
-            loss = loss + self.cfg.bc_weight * bc
+            loss = loss + bc_weight * bc
             if info is not None:
                 info["bc_loss"] = bc.item()
         params = [p for g in ([0] if self.actors.share else agents) for p in self.actors.agent_parameters(g)]
@@ -401,6 +427,7 @@ class CTDETD3(_MultiAgentBase):
         self.generator.set_state(sd["generator"])
         self.rng.bit_generator.state = sd["rng"]
         self.num_updates, self.env_steps = int(sd["num_updates"]), int(sd["env_steps"])
+        set_residual_ramp((self.actors, self.actors_target), self.cfg, self.num_updates)
         self._eval_seed = int(sd.get("eval_seed", self._eval_seed))  # older checkpoints: keep this learner's
         self.seed_evaluation()
         self.schedule.load_state_dict(sd.get("update_schedule"))
@@ -582,10 +609,13 @@ def make_multi_agent(
     overrides: dict[str, Any] | None = None,
     share: bool = True,
     per_agent_reward: bool = False,
+    base: nn.Module | None = None,
 ) -> CTDETD3 | IndependentTD3:
     """Build the ``setting`` learner with diffusion (``gdmtd3``) or MLP (``td3``) actors.
 
-    ``overrides`` take the same keys as :func:`agents.registry.make_agent` for ``algo``.
+    ``overrides`` take the same keys as :func:`agents.registry.make_agent` for ``algo``.  ``base``: a frozen
+    policy of the actor's input (the UAV's observation and, shared, its one-hot id), on which every actor is a
+    bounded residual (:func:`agents.td3.on_base`).
     """
     from agents.diffusion import DiffusionActor
     from agents.networks import MLPActor
@@ -601,13 +631,15 @@ def make_multi_agent(
         diffusion = {
             key: values[key] for key in ("denoising_steps", "schedule", "beta_min", "beta_max") if key in values
         }
+        if "diffusion_hidden" in values:
+            diffusion["hidden"] = values["diffusion_hidden"]
 
         def make_actor(in_dim: int, out_dim: int) -> nn.Module:
-            return DiffusionActor(in_dim, out_dim, **diffusion)
+            return on_base(DiffusionActor(in_dim, out_dim, **diffusion), base, cfg, out_dim)
     else:
 
         def make_actor(in_dim: int, out_dim: int) -> nn.Module:
-            return MLPActor(in_dim, out_dim, cfg.actor_hidden)
+            return on_base(MLPActor(in_dim, out_dim, cfg.actor_hidden), base, cfg, out_dim)
 
     if setting == "ctde":
         return CTDETD3(

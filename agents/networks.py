@@ -66,11 +66,12 @@ def mlp(
     out_dim: int,
     activation: type[nn.Module] = nn.ReLU,
     output_activation: type[nn.Module] | None = None,
+    layer_norm: bool = False,
 ) -> nn.Sequential:
     """Fully connected stack ``in_dim -> hidden[0] -> ... -> out_dim``.
 
-    ``activation`` follows every hidden layer; ``output_activation`` (if any)
-    follows the last one. ``len(hidden) + 1`` Linear layers in total.
+    ``activation`` follows every hidden layer (after a LayerNorm with ``layer_norm``); ``output_activation``
+    (if any) follows the last one. ``len(hidden) + 1`` Linear layers in total.
     """
     if in_dim <= 0 or out_dim <= 0 or any(h <= 0 for h in hidden):
         raise ValueError(
@@ -79,7 +80,7 @@ def mlp(
     layers: list[nn.Module] = []
     prev = in_dim
     for h in hidden:
-        layers += [nn.Linear(prev, h), activation()]
+        layers += [nn.Linear(prev, h), *([nn.LayerNorm(h)] if layer_norm else []), activation()]
         prev = h
     layers.append(nn.Linear(prev, out_dim))
     if output_activation is not None:
@@ -105,13 +106,22 @@ class TwinCritic(nn.Module):
     ``forward(obs (B, obs_dim), act (B, act_dim)) -> (q1 (B,), q2 (B,))``.
     With ``twin=False`` (DDPG) the second network is never built and ``q2`` is
     ``None``, so no parameters, optimiser state or compute are spent on it.
+    ``layer_norm``: a LayerNorm before every hidden activation (RLPD, Ball et al. 2023: it bounds how far
+    the critic extrapolates to actions no transition shows).
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (256, 256), twin: bool = True) -> None:
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        hidden: Sequence[int] = (256, 256),
+        twin: bool = True,
+        layer_norm: bool = False,
+    ) -> None:
         super().__init__()
         self.twin = twin
-        self.q1_net = mlp(obs_dim + act_dim, hidden, 1)
-        self.q2_net = mlp(obs_dim + act_dim, hidden, 1) if twin else None
+        self.q1_net = mlp(obs_dim + act_dim, hidden, 1, layer_norm=layer_norm)
+        self.q2_net = mlp(obs_dim + act_dim, hidden, 1, layer_norm=layer_norm) if twin else None
 
     def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """First critic only, shape (B,): the one the actor ascends (TD3 eq. 30)."""

@@ -9,7 +9,7 @@ algorithm's config dataclass plus a few construction arguments:
   ``target_smoothing``, which define it), plus ``updates_per_step`` (the
   update-to-data ratio, a number > 0: 2 = two updates per env transition, 0.25 = one per four);
   ``gdmtd3`` adds ``denoising_steps``, ``schedule``, ``beta_min``,
-  ``beta_max``; ``transformer_td3`` adds ``d_model``, ``nhead``,
+  ``beta_max``, ``diffusion_hidden`` (the noise predictor's width; the paper's 256); ``transformer_td3`` adds ``d_model``, ``nhead``,
   ``num_layers``, ``dim_feedforward``.
 * ``sac``: :class:`SACConfig` fields plus ``updates_per_step``.
 * ``ppo``: :class:`PPOConfig` fields.
@@ -60,6 +60,7 @@ _EXTRAS: dict[str, dict[str, tuple[type, Any]]] = {
         "schedule": (str, "vp"),
         "beta_min": (float, 0.1),
         "beta_max": (float, 10.0),
+        "diffusion_hidden": (int, 256),
     },
     "transformer_td3": {"d_model": (int, 64), "nhead": (int, 2), "num_layers": (int, 2), "dim_feedforward": (int, 128)},
 }
@@ -155,9 +156,13 @@ def make_agent(
     token_layout: tuple[int, int, int] | None = None,
     expert: Any = None,
     model: Any = None,
+    base: Any = None,
 ) -> Agent:
     """Construct ``algo`` as an :class:`Agent` for flat ``(obs_dim,)`` observations
     and ``(act_dim,)`` actions in [-1, 1].
+
+    ``base``: a frozen policy ``(B, obs_dim) -> (B, act_dim)`` on which the ``td3`` / ``gdmtd3`` actor is a
+    bounded residual (:class:`agents.residual.ResidualActor`, reach ``residual_scale``).
 
     ``token_layout = (num_tokens, token_dim, global_dim)`` is required by
     ``transformer_td3`` (SwarmCB's flat env: ``(K, 3, 2)``) and ignored by
@@ -186,14 +191,16 @@ def make_agent(
             "e.g. (K, 3, 2) for SwarmCB's flat observation"
         )
     updates_per_step = extras.pop("updates_per_step", 1)
+    if base is not None and algo not in ("td3", "gdmtd3"):
+        raise ValueError(f"a residual on a base policy is built for td3 and gdmtd3, not {algo!r}")
     if algo == "sac":
         learner: Any = SAC(obs_dim, act_dim, cfg, seed=seed)
     elif algo == "td3":
-        learner = make_td3(obs_dim, act_dim, cfg, seed=seed)
+        learner = make_td3(obs_dim, act_dim, cfg, seed=seed, base=base)
     elif algo == "ddpg":
         learner = make_ddpg(obs_dim, act_dim, cfg, seed=seed)
     elif algo == "gdmtd3":
-        learner = make_gdmtd3(obs_dim, act_dim, cfg, seed=seed, **extras)
+        learner = make_gdmtd3(obs_dim, act_dim, cfg, seed=seed, base=base, **extras)
     else:
         assert token_layout is not None
         num_tokens, token_dim, global_dim = token_layout

@@ -61,6 +61,32 @@ class TD3Config:
     Diffusion-QL idea of Wang et al. 2023 with the sampled action's squared error as the BC term): with
     demonstrations the actor minimises ``-Q / mean|Q| + bc_weight * mean (pi(s_d) - a_d)^2`` on a batch
     ``(s_d, a_d)`` of them; 0 (default) is plain TD3, ``-Q``."""
+    bc_decay_updates: int = 0
+    """> 0: the behaviour-cloning weight falls linearly from ``bc_weight`` to 0 over this many updates (TD3+BC
+    lowered for online fine-tuning); 0 keeps it constant."""
+    critic_warmup: int = 0
+    """Updates before the actor's Q term starts: until then the actor steps on the behaviour-cloning term alone
+    (with demonstrations and ``bc_weight > 0``) or not at all, so a fresh critic fits the returns of the policy
+    it was given before it moves it (WSRL's warm start, DPPO's critic warm-up)."""
+    demo_fraction: float = 0.0
+    """Fraction of every update's batch drawn from the demonstrations, the rest from the replay buffer (RLPD's
+    symmetric sampling is 0.5); 0 samples the replay buffer alone (where demonstrations are stored too)."""
+    noise_scale: tuple[float, ...] = ()
+    """Per action channel factor on the exploration and target-smoothing noise, tiled to the action's length
+    (one UAV's channels to the swarm's): a formation offset needs millimetres of noise where the swarm's
+    translation takes metres per second.  () is 1 on every channel."""
+    residual_scale: tuple[float, ...] = ()
+    """With a frozen base policy (:class:`agents.residual.ResidualActor`): the residual's reach per action
+    channel in action units, tiled like ``noise_scale``; () is 1 on every channel."""
+    residual_shift: tuple[float, ...] = ()
+    """The centre of the residual's reach per channel (``base + shift + scale * r``), tiled like
+    ``residual_scale``; () is 0 (a reach symmetric about the base).  ``|shift| = scale`` makes it one-sided."""
+    critic_layer_norm: bool = False
+    """A LayerNorm before every hidden activation of the critics (RLPD's cure for a fresh critic's
+    extrapolation to actions no transition shows)."""
+    residual_ramp_updates: int = 0
+    """> 0: the residual's share rises linearly from 0 to 1 over this many updates (the policy starts as its
+    base exactly, whatever the fresh residual network outputs); 0: the full residual from the start."""
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> ValueError:
@@ -77,8 +103,18 @@ class TD3Config:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise bad(name, "must be an integer >= 1")
-        if not isinstance(self.learning_starts, int) or self.learning_starts < 0:
-            raise bad("learning_starts", "must be an integer >= 0")
+        for name in ("learning_starts", "bc_decay_updates", "critic_warmup", "residual_ramp_updates"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise bad(name, "must be an integer >= 0")
+        if not 0.0 <= self.demo_fraction < 1.0:
+            raise bad("demo_fraction", "must be in [0, 1)")
+        for name in ("noise_scale", "residual_scale", "residual_shift"):
+            v = tuple(getattr(self, name))
+            floor = -1.0 if name == "residual_shift" else 0.0
+            if any(not isinstance(x, (int, float)) or isinstance(x, bool) or not x >= floor for x in v):
+                raise bad(name, f"must be a tuple of numbers >= {floor:g}")
+            object.__setattr__(self, name, tuple(float(x) for x in v))
         for name in ("policy_noise", "noise_clip", "exploration_noise", "bc_weight"):
             if not getattr(self, name) >= 0.0:
                 raise bad(name, "must be >= 0")
@@ -186,12 +222,44 @@ def _adam(params: Any, lr: float) -> torch.optim.Adam:
         return torch.optim.Adam(params, lr=lr)
 
 
-def smoothed_target_action(next_act: torch.Tensor, cfg: TD3Config, generator: torch.Generator) -> torch.Tensor:
-    """Target policy smoothing (eq. 25): clipped Gaussian noise per action dimension."""
+def smoothed_target_action(
+    next_act: torch.Tensor, cfg: TD3Config, generator: torch.Generator, channel_scale: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Target policy smoothing (eq. 25): clipped Gaussian noise per action dimension, times ``channel_scale``
+    (broadcast over the last dimension; :func:`channel_scale`) where given."""
     if not (cfg.target_smoothing and cfg.policy_noise > 0):
         return next_act
     noise = torch.randn(next_act.shape, generator=generator, device=next_act.device)
-    return (next_act + (noise * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)).clamp(-1.0, 1.0)
+    noise = (noise * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
+    return (next_act + (noise if channel_scale is None else noise * channel_scale)).clamp(-1.0, 1.0)
+
+
+def channel_scale(values: tuple[float, ...], act_dim: int, device: torch.device) -> torch.Tensor | None:
+    """``(act_dim,)`` float32: ``values`` tiled to the action's length (None where ``values`` is empty);
+    ValueError where their number does not divide ``act_dim``."""
+    if not values:
+        return None
+    if act_dim % len(values):
+        raise ValueError(f"{len(values)} per-channel values do not divide the action's {act_dim} channels")
+    return torch.as_tensor(values * (act_dim // len(values)), dtype=torch.float32, device=device)
+
+
+def bc_weight_at(cfg: TD3Config, updates: int) -> float:
+    """The behaviour-cloning weight after ``updates`` updates (``bc_decay_updates``: linear to 0)."""
+    if cfg.bc_decay_updates <= 0:
+        return cfg.bc_weight
+    return cfg.bc_weight * max(0.0, 1.0 - updates / cfg.bc_decay_updates)
+
+
+def set_residual_ramp(modules: tuple[nn.Module, ...], cfg: TD3Config, updates: int) -> None:
+    """Bring every :class:`agents.residual.ResidualActor` in ``modules`` to its share after ``updates``."""
+    if cfg.residual_ramp_updates <= 0:
+        return
+    share = min(1.0, updates / cfg.residual_ramp_updates)
+    for module in modules:
+        for sub in module.modules():
+            if hasattr(sub, "set_ramp"):
+                sub.set_ramp(share)
 
 
 def td_target(
@@ -254,19 +322,26 @@ class TD3:
         self.actor = actor.to(self.device)
         with torch.random.fork_rng(devices=[]):  # seeded init without touching global RNG
             torch.manual_seed(seed)
-            self.critic = TwinCritic(obs_dim, act_dim, self.cfg.critic_hidden, twin=self.cfg.twin).to(self.device)
+            self.critic = TwinCritic(
+                obs_dim, act_dim, self.cfg.critic_hidden, twin=self.cfg.twin, layer_norm=self.cfg.critic_layer_norm
+            ).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.actor_opt = _adam(self.actor.parameters(), self.cfg.actor_lr)
+        self.actor_opt = _adam([p for p in self.actor.parameters() if p.requires_grad], self.cfg.actor_lr)
         self.critic_opt = _adam(self.critic.parameters(), self.cfg.critic_lr)
-        self._actor_params = list(self.actor.parameters())
+        self._actor_params = [p for p in self.actor.parameters() if p.requires_grad]  # not a frozen base's
         self._online_params = self._actor_params + list(self.critic.parameters())
-        self._target_params = list(self.actor_target.parameters()) + list(self.critic_target.parameters())
+        trained = [p.requires_grad for p in self.actor.parameters()]  # a frozen base has no target to track
+        self._target_params = [p for p, t in zip(self.actor_target.parameters(), trained) if t] + list(
+            self.critic_target.parameters()
+        )
         self._actor_gen_kw = _takes_generator(self.actor)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
         self._eval_seed = evaluation_seed(seed)
         self.eval_generator = torch.Generator(device=self.device).manual_seed(self._eval_seed)
         self.num_updates = 0
+        self.noise_scale = channel_scale(self.cfg.noise_scale, act_dim, self.device)
+        set_residual_ramp((self.actor, self.actor_target), self.cfg, 0)
 
     # ------------------------------------------------------------------ acting
     def _pi(self, module: nn.Module, obs: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
@@ -291,7 +366,8 @@ class TD3:
             o = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(-1, self.obs_dim)
             a = self._pi(self.actor, o, self.generator if explore else self.eval_generator)
             if explore and self.cfg.exploration_noise > 0:
-                a = a + self.cfg.exploration_noise * torch.randn(a.shape, generator=self.generator, device=self.device)
+                noise = self.cfg.exploration_noise * torch.randn(a.shape, generator=self.generator, device=self.device)
+                a = a + (noise if self.noise_scale is None else noise * self.noise_scale)
             a = a.clamp(-1.0, 1.0).cpu().numpy()
         return a[0] if single else a
 
@@ -309,28 +385,36 @@ class TD3:
             batch[k].to(self.device) for k in ("obs", "action", "reward", "next_obs", "done")
         )
         with torch.no_grad():
-            next_act = smoothed_target_action(self._pi(self.actor_target, next_obs), cfg, self.generator)
+            next_act = smoothed_target_action(
+                self._pi(self.actor_target, next_obs), cfg, self.generator, self.noise_scale
+            )
             y = td_target(self.critic_target, next_obs, next_act, rew, done, cfg.gamma)
         info = critic_step(self.critic, self.critic_opt, obs, act, y)
         self.num_updates += 1
+        set_residual_ramp((self.actor, self.actor_target), cfg, self.num_updates)
 
         if self.num_updates % cfg.policy_delay == 0:
-            q = self.critic.q1(obs, self._pi(self.actor, obs))
-            if demo is not None and cfg.bc_weight > 0:
-                d_obs, d_act = demo["obs"].to(self.device), demo["action"].to(self.device)
-                bc_loss = F.mse_loss(self._pi(self.actor, d_obs), d_act)
-                actor_loss = normalised_q_loss(q) + cfg.bc_weight * bc_loss
-                info["bc_loss"] = bc_loss.item()
-            else:
-                actor_loss = -q.mean()
-            # autograd.grad (not backward) so no critic weight gradients are computed or left behind.
-            grads = torch.autograd.grad(actor_loss, self._actor_params)
-            for p, g in zip(self._actor_params, grads):
-                p.grad = g
-            self.actor_opt.step()
+            use_q = self.num_updates > cfg.critic_warmup
+            bc_weight = bc_weight_at(cfg, self.num_updates) if demo is not None else 0.0
+            if use_q or bc_weight > 0:
+                q = self.critic.q1(obs, self._pi(self.actor, obs)) if use_q else None
+                if q is not None:
+                    info["q_policy"] = q.mean().item()
+                if bc_weight > 0:
+                    d_obs, d_act = demo["obs"].to(self.device), demo["action"].to(self.device)
+                    bc_loss = F.mse_loss(self._pi(self.actor, d_obs), d_act)
+                    actor_loss = bc_weight * bc_loss if q is None else normalised_q_loss(q) + bc_weight * bc_loss
+                    info["bc_loss"] = bc_loss.item()
+                else:
+                    actor_loss = -q.mean()
+                # autograd.grad (not backward) so no critic weight gradients are computed or left behind.
+                grads = torch.autograd.grad(actor_loss, self._actor_params)
+                for p, g in zip(self._actor_params, grads):
+                    p.grad = g
+                self.actor_opt.step()
+                info["actor_loss"] = actor_loss.item()
             with torch.no_grad():  # theta' <- tau theta + (1 - tau) theta', eqs. (31)-(32)
                 torch._foreach_lerp_(self._target_params, self._online_params, cfg.tau)
-            info["actor_loss"] = actor_loss.item()
         return info
 
     # ------------------------------------------------------------ checkpoints
@@ -356,6 +440,7 @@ class TD3:
         self.actor_opt.load_state_dict(sd["actor_opt"])
         self.critic_opt.load_state_dict(sd["critic_opt"])
         self.num_updates = int(sd["num_updates"])
+        set_residual_ramp((self.actor, self.actor_target), self.cfg, self.num_updates)
         self.generator.set_state(
             sd["generator"].cpu() if isinstance(sd["generator"], torch.Tensor) else sd["generator"]
         )
@@ -378,12 +463,30 @@ def _build(factory, seed: int) -> nn.Module:  # type: ignore[no-untyped-def]
         return factory()
 
 
+def on_base(actor: nn.Module, base: nn.Module | None, cfg: TD3Config, act_dim: int) -> nn.Module:
+    """``actor`` itself, or with a frozen ``base`` policy the bounded residual on it
+    (:class:`agents.residual.ResidualActor`, reach ``cfg.residual_scale`` per channel)."""
+    if base is None:
+        return actor
+    from agents.residual import ResidualActor
+
+    scale = channel_scale(cfg.residual_scale, act_dim, torch.device("cpu"))
+    shift = channel_scale(cfg.residual_shift, act_dim, torch.device("cpu"))
+    return ResidualActor(base, actor, torch.ones(act_dim) if scale is None else scale, shift)
+
+
 def make_td3(
-    obs_dim: int, act_dim: int, config: TD3Config | None = None, seed: int = 0, device: str | torch.device = "cpu"
+    obs_dim: int,
+    act_dim: int,
+    config: TD3Config | None = None,
+    seed: int = 0,
+    device: str | torch.device = "cpu",
+    base: nn.Module | None = None,
 ) -> TD3:
-    """TD3 with an MLP actor (hidden sizes ``config.actor_hidden``)."""
+    """TD3 with an MLP actor (hidden sizes ``config.actor_hidden``); with ``base`` (a frozen policy of the same
+    observation) the actor is a bounded residual on it (:func:`on_base`)."""
     cfg = config or TD3Config()
-    actor = _build(lambda: MLPActor(obs_dim, act_dim, cfg.actor_hidden), seed)
+    actor = _build(lambda: on_base(MLPActor(obs_dim, act_dim, cfg.actor_hidden), base, cfg, act_dim), seed)
     return TD3(obs_dim, act_dim, actor, cfg, seed, device)
 
 
@@ -397,10 +500,22 @@ def make_gdmtd3(
     schedule: str = "vp",
     beta_min: float = 0.1,
     beta_max: float = 10.0,
+    base: nn.Module | None = None,
+    diffusion_hidden: int = 256,
 ) -> TD3:
-    """GDMTD3: TD3 whose actor is a :class:`DiffusionActor` (paper Section V)."""
-    actor = _build(lambda: DiffusionActor(obs_dim, act_dim, denoising_steps, schedule, beta_min, beta_max), seed)
-    return TD3(obs_dim, act_dim, actor, config, seed, device)
+    """GDMTD3: TD3 whose actor is a :class:`DiffusionActor` (paper Section V); with ``base`` a bounded
+    residual on that frozen policy (:func:`on_base`)."""
+    cfg = config or TD3Config()
+    actor = _build(
+        lambda: on_base(
+            DiffusionActor(obs_dim, act_dim, denoising_steps, schedule, beta_min, beta_max, hidden=diffusion_hidden),
+            base,
+            cfg,
+            act_dim,
+        ),
+        seed,
+    )
+    return TD3(obs_dim, act_dim, actor, cfg, seed, device)
 
 
 def make_ddpg(

@@ -180,6 +180,29 @@ def formation_actions(
     )
 
 
+def move_actions(
+    positions: np.ndarray, new_positions: np.ndarray, weights: np.ndarray, observed_eve: np.ndarray, config: SwarmConfig
+) -> np.ndarray:
+    """``(..., K, A)`` in [-1, 1]: the action in ``config.action_mode`` that flies ``positions (..., K, 3)`` m to
+    ``new_positions (..., K, 3)`` m (inside the area, the move within the speed bounds) with ``weights (..., K)``
+    in [0, 1]; ``observed_eve (..., 3)`` m is where the policy sees the eavesdropper (the formation mode's phase
+    channel refers to it).  The inverse of each mode's move (:func:`velocity_move`, :func:`formation_move`, the
+    position mode's target) up to float64 rounding, so any controller's move can be replayed in any mode."""
+    cfg = config
+    if cfg.action_mode == "formation":
+        return formation_actions(positions, new_positions, weights, observed_eve, cfg)
+    old = np.asarray(positions, dtype=np.float64)
+    new = np.asarray(new_positions, dtype=np.float64)
+    if cfg.action_mode == "velocity":
+        scale = np.array([cfg.max_speed_horizontal, cfg.max_speed_horizontal, cfg.max_speed_vertical])
+        channels = (new - old) / cfg.slot_duration / scale
+    else:  # position: the target itself, scaled to the area
+        low, high = (np.asarray(b, dtype=np.float64) for b in cfg.uav_bounds)
+        channels = 2.0 * (new - low) / (high - low) - 1.0
+    weights = np.broadcast_to(np.asarray(weights, dtype=np.float64), old.shape[:-1])
+    return np.concatenate([np.clip(channels, -1.0, 1.0), (2.0 * weights - 1.0)[..., None]], axis=-1)
+
+
 def slot_metrics(
     positions: np.ndarray,
     weights: np.ndarray,
@@ -363,6 +386,7 @@ __all__ = [
     "formation_move",
     "formation_targets",
     "limit_speed",
+    "move_actions",
     "offset_range",
     "phase_gradient",
     "slot_metrics",

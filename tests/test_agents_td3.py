@@ -73,7 +73,7 @@ def test_update_returns_losses_and_respects_policy_delay() -> None:
     assert set(info1) == {"critic_loss", "q_mean"}
     assert all(torch.equal(a, b) for a, b in zip(actor_before, agent.actor.parameters()))
     info2 = agent.update(buf.sample(128))
-    assert set(info2) == {"critic_loss", "q_mean", "actor_loss"}
+    assert set(info2) == {"critic_loss", "q_mean", "actor_loss", "q_policy"}
     assert all(np.isfinite(v) for v in info2.values())
     assert not all(torch.equal(a, b) for a, b in zip(actor_before, agent.actor.parameters()))
 

@@ -7,13 +7,14 @@ import re
 import numpy as np
 import pytest
 
-from train.main_job import CAUSAL, DEMONSTRATOR, ORACLE, PAPER, RECIPE, run_main_job
+from train.main_job import CAUSAL, CLONE, DEMONSTRATOR, MISSION, ORACLE, PAPER, RECIPE, run_main_job
 
 
 def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
     kwargs = dict(
         episodes=2,
         recipe_episodes=2,
+        mission_episodes=2,
         eval_episodes=2,
         progress=False,
         optimizer_episodes=1,
@@ -31,6 +32,8 @@ def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
     assert set(secrecy) == {
         PAPER,
         RECIPE,
+        CLONE,
+        MISSION,
         "random",
         "LAA",
         "PAA",

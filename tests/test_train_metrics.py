@@ -42,11 +42,11 @@ def updated_rows(progress):
 @pytest.mark.parametrize(
     "setting, algo, expected",
     [
-        ("flat", "td3", ("critic_loss", "q_mean", "actor_loss")),
-        ("flat", "gdmtd3", ("critic_loss", "q_mean", "actor_loss")),
+        ("flat", "td3", ("critic_loss", "q_mean", "actor_loss", "q_policy")),
+        ("flat", "gdmtd3", ("critic_loss", "q_mean", "actor_loss", "q_policy")),
         ("flat", "sac", ("critic_loss", "q_mean", "actor_loss", "alpha", "alpha_loss", "entropy")),
-        ("ctde", "gdmtd3", ("critic_loss", "q_mean", "actor_loss")),
-        ("independent", "td3", ("critic_loss", "q_mean", "actor_loss")),
+        ("ctde", "gdmtd3", ("critic_loss", "q_mean", "actor_loss", "q_policy")),
+        ("independent", "td3", ("critic_loss", "q_mean", "actor_loss", "q_policy")),
     ],
 )
 def test_off_policy_update_metrics_reach_progress_csv(tmp_path, setting, algo, expected):

@@ -52,11 +52,16 @@ class TrainConfig:
     - num_envs: collect from this many envs at once (one batched vector env); one
       update per collected transition (env step) unless ``agent.updates_per_step`` says
       otherwise (a fraction such as 0.25 trades updates for env steps: one update per 4).
-    - demonstrations: episodes of the causal reference controller
-      (:class:`swarm_env.controllers.causal.CausalController`) given to the agent before training, on
-      seeds of their own (:func:`train.demonstrations.demonstration_seed`): DDPGfD-style in the replay buffer,
-      and what ``agent.bc_weight > 0`` clones (any setting with the shared reward, velocity mode,
-      off-policy algorithms).
+    - demonstrations: episodes of a reference controller (``demonstrations_from``) given to the agent before
+      training, on seeds of their own (:func:`train.demonstrations.demonstration_seed`), in the run's own
+      action mode and observation: DDPGfD-style in the replay buffer, what ``agent.bc_weight > 0`` clones and
+      what ``agent.demo_fraction`` mixes into every batch (any setting with the shared reward, off-policy
+      algorithms).
+    - demonstrations_from: ``causal`` (the causal controller, default), ``endfire`` (the DAgger recipe's
+      end-fire demonstrator, with the ``demonstrator`` options) or ``multinull`` (the E-null controller).
+    - residual_base: a ``--algo dagger`` run folder of the same setting, env and observation whose clone is
+      frozen as the base policy: the ``td3`` / ``gdmtd3`` actor is a bounded residual on it
+      (:class:`agents.residual.ResidualActor`; its reach per channel ``agent.residual_scale``).
     - env: overrides of SwarmConfig fields.  agent: overrides of hyper-parameters.
     - demonstrator: keyword arguments of :class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`, what
       ``--algo dagger`` imitates (``pattern``, ``spacing``, ``spacing_margin``, ``margin``, ``altitude``).
@@ -82,6 +87,8 @@ class TrainConfig:
     agent: dict[str, Any] = field(default_factory=dict)
     demonstrator: dict[str, Any] = field(default_factory=dict)
     init_from: str | None = None
+    demonstrations_from: str = "causal"
+    residual_base: str | None = None
 
     def __post_init__(self) -> None:
         from agents.registry import ALGORITHMS
@@ -141,10 +148,26 @@ class TrainConfig:
         if self.init_from is not None:
             if not isinstance(self.init_from, str) or not (Path(self.init_from) / "checkpoint.pt").exists():
                 raise ConfigError(f"init_from must be a run folder holding checkpoint.pt, got {self.init_from!r}")
-        if self.demonstrator:
-            if self.algo not in ("dagger", "apg"):
+        from train.demonstrations import DEMONSTRATION_SOURCES
+
+        if self.demonstrations_from not in DEMONSTRATION_SOURCES:
+            raise ConfigError(
+                f"unknown demonstrations_from {self.demonstrations_from!r}; choose from "
+                f"{', '.join(DEMONSTRATION_SOURCES)}"
+            )
+        if self.residual_base is not None:
+            if not isinstance(self.residual_base, str) or not (Path(self.residual_base) / "checkpoint.pt").exists():
                 raise ConfigError(
-                    f"demonstrator options {sorted(self.demonstrator)} are for --algo dagger, not {self.algo!r}"
+                    f"residual_base must be a --algo dagger run folder holding checkpoint.pt, got {self.residual_base!r}"
+                )
+            if self.algo not in ("td3", "gdmtd3"):
+                raise ConfigError(f"residual_base needs --algo td3 or gdmtd3 (a residual actor), not {self.algo!r}")
+        if self.demonstrator:
+            endfire_demos = self.demonstrations and self.demonstrations_from == "endfire"
+            if self.algo not in ("dagger", "apg") and not endfire_demos:
+                raise ConfigError(
+                    f"demonstrator options {sorted(self.demonstrator)} are for --algo dagger or "
+                    f"demonstrations_from='endfire', not {self.algo!r}"
                 )
             self.make_demonstrator()
         if self.demonstrations:
@@ -152,11 +175,6 @@ class TrainConfig:
                 raise ConfigError(
                     f"demonstrations={self.demonstrations} carry the team reward: they need "
                     f"reward='shared', got {self.reward!r}"
-                )
-            if swarm.action_mode != "velocity":
-                raise ConfigError(
-                    f"demonstrations={self.demonstrations} needs env.action_mode='velocity' (the causal "
-                    f"controller's), got {swarm.action_mode!r}"
                 )
             if self.algo == "ppo":
                 raise ConfigError("demonstrations need an off-policy algorithm (a replay buffer), not 'ppo'")

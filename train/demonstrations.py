@@ -1,22 +1,30 @@
-"""Demonstrations from the causal reference controller, for learners that learn from them.
+"""Demonstrations from any reference controller, in any action mode, for the learners that learn from them.
 
-:func:`causal_demonstrations` runs :class:`swarm_env.controllers.causal.CausalController` on the
-setting's env (:class:`swarm_env.FlatSwarmEnv`, or :class:`swarm_env.array_env.SwarmArrayEnv` for the
-multi-agent settings) and returns its transitions in that env's own observation and action spaces
-(whatever ``SwarmConfig.observation`` says), so an agent stores them exactly as it stores its own.
-The controller reads the env's joint state (the UAV positions and the eavesdropper's current position) to
-act; the agent only ever sees the arrays.
+:func:`demonstrations` runs a controller (:data:`DEMONSTRATION_SOURCES`: the causal controller, the end-fire
+demonstrator the DAgger recipe imitates, the E-null controller) on the setting's env
+(:class:`swarm_env.FlatSwarmEnv`, or :class:`swarm_env.array_env.SwarmArrayEnv` for the multi-agent settings)
+and returns its transitions in that env's own observation and action spaces (whatever
+``SwarmConfig.observation`` and ``SwarmConfig.action_mode`` say: a controller that plans in another mode is
+replayed through :class:`swarm_env.controllers.adapter.InActionMode`), so an agent stores them exactly as it
+stores its own.  The controller reads the env's joint state (the UAV positions and the eavesdroppers' current
+positions) to act; the agent only ever sees the arrays: the flat state, or the global state for a centralised
+critic beside each UAV's own observation for its actor.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
 from swarm_env import FlatSwarmEnv, SwarmConfig
 from swarm_env.array_env import SwarmArrayEnv
-from swarm_env.controllers.causal import CausalController
+from swarm_env.controllers.adapter import InActionMode
 
 DEMONSTRATION_STREAM = 0xDE70
+
+#: name -> the action mode the controller plans in.
+DEMONSTRATION_SOURCES = {"causal": "velocity", "endfire": "formation", "multinull": "velocity"}
 
 
 def demonstration_seed(seed: int, episode: int) -> int:
@@ -26,32 +34,51 @@ def demonstration_seed(seed: int, episode: int) -> int:
     return int(state[0]) % 2_000_000_000
 
 
-def causal_demonstrations(
-    swarm: SwarmConfig, episodes: int, seed: int = 0, setting: str = "flat", **controller_args
-) -> dict:
-    """``episodes`` episodes of the causal controller: ``obs``, ``action``, ``reward`` (the team reward),
-    ``next_obs``, ``terminated`` with one row per slot (``episodes * N`` rows), float32; plus
-    ``secrecy_rate (episodes,)``, the per-slot mean of each episode (what the demonstrations are worth).
+def make_controller(source: str, swarm: SwarmConfig, seed: int = 0, **controller_args: Any) -> InActionMode:
+    """The controller ``source`` (:data:`DEMONSTRATION_SOURCES`) acting in ``swarm.action_mode``;
+    ``controller_args`` go to its constructor."""
+    if source not in DEMONSTRATION_SOURCES:
+        raise ValueError(f"demonstrations: unknown source {source!r}; valid: {', '.join(DEMONSTRATION_SOURCES)}")
+    native = DEMONSTRATION_SOURCES[source]
+    planning = swarm.replace(action_mode=native)
+    if source == "causal":
+        from swarm_env.controllers.causal import CausalController
 
-    setting: ``"flat"`` (:class:`FlatSwarmEnv`: ``obs (rows, S)``, ``action (rows, 4K)``) or a multi-agent
+        controller = CausalController(planning, seed=seed, **controller_args)
+    elif source == "endfire":
+        from swarm_env.controllers.demonstrator import EndfireDemonstrator
+
+        controller = EndfireDemonstrator(planning, **controller_args)
+    else:
+        from swarm_env.controllers.multinull import MultiNullController
+
+        controller = MultiNullController(planning, **controller_args)
+    return InActionMode(controller, native, swarm)
+
+
+def demonstrations(
+    swarm: SwarmConfig, episodes: int, seed: int = 0, setting: str = "flat", source: str = "causal", **controller_args
+) -> dict:
+    """``episodes`` episodes of the controller ``source``: ``obs``, ``action``, ``reward`` (the team reward),
+    ``next_obs``, ``terminated`` with one row per slot (``episodes * N`` rows), float32; plus
+    ``secrecy_rate (episodes,)`` and ``team_reward (episodes,)``, each episode's per-slot mean secrecy rate and
+    its summed team reward (what the demonstrations are worth).
+
+    setting: ``"flat"`` (:class:`FlatSwarmEnv`: ``obs (rows, S)``, ``action (rows, A K)``) or a multi-agent
     setting (:class:`swarm_env.array_env.SwarmArrayEnv` with the team reward: ``obs`` and ``next_obs`` are
     ``(state (rows, S), agent_obs (rows, K, D))`` pairs, as the multi-agent learners take them,
-    ``action (rows, K, 4)``)."""
+    ``action (rows, K, A)``)."""
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"causal_demonstrations: episodes must be an integer >= 1, got {episodes!r}")
-    if swarm.action_mode != "velocity":
-        raise ValueError(
-            f"causal_demonstrations: the controller acts in velocity mode, got action_mode={swarm.action_mode!r}"
-        )
+        raise ValueError(f"demonstrations: episodes must be an integer >= 1, got {episodes!r}")
+    controller = make_controller(source, swarm, seed=seed, **controller_args)
     multi = setting != "flat"
     env = SwarmArrayEnv(swarm, reward_mode="shared") if multi else FlatSwarmEnv(swarm)
-    controller = CausalController(swarm, seed=seed, **controller_args)
     rows: dict[str, list] = {k: [] for k in ("obs", "action", "reward", "next_obs", "terminated")}
-    secrecy = []
+    secrecy, returns = [], []
     for i in range(episodes):
         obs, _ = env.reset(seed=demonstration_seed(seed, i))
         controller.reset()
-        done, total, steps = False, 0.0, 0
+        done, total, ret, steps = False, 0.0, 0.0, 0
         while not done:
             positions, _weights, eve_now = env.joint_state()
             action = controller.act(positions, eve_now)
@@ -67,9 +94,11 @@ def causal_demonstrations(
             ):
                 rows[key].append(value)
             total += info["secrecy_rate"]
+            ret += float(reward)
             steps += 1
             obs, done = next_obs, terminated or truncated
         secrecy.append(total / steps)
+        returns.append(ret)
     out: dict = {k: np.asarray(v, dtype=np.float32) for k, v in rows.items() if k not in ("obs", "next_obs")}
     for key in ("obs", "next_obs"):
         if multi:
@@ -80,7 +109,19 @@ def causal_demonstrations(
         else:
             out[key] = np.asarray(rows[key], dtype=np.float32)
     out["secrecy_rate"] = np.asarray(secrecy)
+    out["team_reward"] = np.asarray(returns)
     return out
 
 
-__all__ = ["causal_demonstrations", "demonstration_seed"]
+def causal_demonstrations(swarm: SwarmConfig, episodes: int, seed: int = 0, setting: str = "flat", **controller_args):
+    """:func:`demonstrations` of the causal controller (``source="causal"``), in ``swarm``'s action mode."""
+    return demonstrations(swarm, episodes, seed, setting, "causal", **controller_args)
+
+
+__all__ = [
+    "DEMONSTRATION_SOURCES",
+    "causal_demonstrations",
+    "demonstration_seed",
+    "demonstrations",
+    "make_controller",
+]

@@ -133,8 +133,34 @@ def collect_episodes(env, agent, seeds: list[int]) -> tuple[dict[str, np.ndarray
     return totals, steps, metrics.means()
 
 
+def load_base_policy(run_dir: str | Path, cfg: TrainConfig):
+    """The clone of the ``--algo dagger`` run in ``run_dir``, frozen (:class:`agents.residual.FrozenPolicy`): the
+    base of ``cfg``'s residual actor.  ConfigError where that run is not a DAgger run of ``cfg``'s setting,
+    env and observation, or holds one network per UAV."""
+    from agents.residual import FrozenPolicy
+
+    base_cfg = load_run_config(run_dir)
+    if base_cfg.algo != "dagger":
+        raise ConfigError(f"residual_base {run_dir}: a --algo dagger run is needed, it is {base_cfg.algo!r}")
+    mine, theirs = cfg.swarm_config(), base_cfg.swarm_config()
+    if (base_cfg.setting == "flat") != (cfg.setting == "flat") or mine != theirs:
+        raise ConfigError(
+            f"residual_base {run_dir}: its setting {base_cfg.setting!r} and env {theirs.to_dict()} must match "
+            f"this run's {cfg.setting!r} and env (the base reads the actor's own inputs)"
+        )
+    from agents.registry import parse_overrides
+
+    state = load_checkpoint(Path(run_dir) / CHECKPOINT, map_location="cpu")["agent"]
+    hidden = parse_overrides("dagger", base_cfg.agent)[0].hidden
+    try:
+        return FrozenPolicy.from_dagger_state(state, hidden)
+    except (KeyError, RuntimeError, ValueError) as exc:
+        raise ConfigError(f"residual_base {run_dir}: {exc}") from exc
+
+
 def build_agent(cfg: TrainConfig, env):
     """The agent for ``cfg`` on ``env``'s spaces (errors are ConfigErrors)."""
+    base = None if cfg.residual_base is None else load_base_policy(cfg.residual_base, cfg)
     try:
         if cfg.algo in ("dagger", "apg"):
             return _dagger(cfg, env)
@@ -150,6 +176,7 @@ def build_agent(cfg: TrainConfig, env):
                 overrides=cfg.agent,
                 share=cfg.share,
                 per_agent_reward=cfg.reward == "difference",
+                base=base,
             )
         obs_space = getattr(env, "single_observation_space", env.observation_space)
         act_space = getattr(env, "single_action_space", env.action_space)
@@ -160,6 +187,7 @@ def build_agent(cfg: TrainConfig, env):
             seed=cfg.seed,
             overrides=cfg.agent,
             token_layout=token_layout(env.config.num_uavs),
+            base=base,
         )
     except ValueError as exc:
         raise ConfigError(f"agent: {exc}") from exc
@@ -312,9 +340,12 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
         log.truncate(0)
         eval_log.truncate(0)
     if cfg.demonstrations and not agent.has_demonstrations:
-        from train.demonstrations import causal_demonstrations
+        from train.demonstrations import demonstrations
 
-        demos = causal_demonstrations(swarm, cfg.demonstrations, seed=cfg.seed, setting=cfg.setting)
+        options = cfg.demonstrator if cfg.demonstrations_from == "endfire" else {}
+        demos = demonstrations(
+            swarm, cfg.demonstrations, seed=cfg.seed, setting=cfg.setting, source=cfg.demonstrations_from, **options
+        )
         agent.add_demonstrations(demos["obs"], demos["action"], demos["reward"], demos["next_obs"], demos["terminated"])
     # Off-policy learners update once their buffer (demonstrations included) holds
     # max(learning_starts, batch_size) rows.

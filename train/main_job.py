@@ -22,6 +22,7 @@ gives the numbers of an uninterrupted one.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import time
 from pathlib import Path
@@ -51,7 +52,10 @@ fits ``make run``'s 20 minutes on the 2-core machine beside the recipe; its secr
 more (400 episodes: 0.921 bps/Hz; 1500: within the episode noise, README "Results")."""
 RECIPE_EPISODES = 200
 """Training episodes of the recipe in the main job (100 updates each, ~3 min)."""
+MISSION_EPISODES = 40
+"""Fine-tuning episodes of the mission's row (GDMTD3, centralised critic, formation mode) from its DAgger clone."""
 PAPER, RECIPE = "GDMTD3 (paper)", "DAgger, formation mode"
+CLONE, MISSION = "DAgger clone, ctde (the mission's base)", "GDMTD3, centralised critic, formation mode"
 CAUSAL, ORACLE = "causal controller (ceiling)", "optimiser (oracle)"
 DEMONSTRATOR = "end-fire {pattern} line (the recipe's demonstrator)"
 
@@ -97,6 +101,19 @@ def recipe_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads:
     )
 
 
+def clone_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads: int | None = None) -> TrainConfig:
+    """The recipe in the ctde setting (one network shared by the UAVs with a one-hot id, each UAV's own
+    observation): the frozen base of the mission's row (:func:`train.finetune.mission_config`)."""
+    return dataclasses.replace(recipe_config(episodes, seed, torch_threads), setting="ctde")
+
+
+def _train(runs: dict[str, tuple[TrainConfig, Path]], jobs: int, progress: bool) -> None:
+    specs = [RunSpec(name, cfg.to_dict(), str(run_dir)) for name, (cfg, run_dir) in runs.items()]
+    for result in run_all(specs, jobs=jobs, progress=progress):
+        if result.status == "failed":
+            raise RuntimeError(f"training {result.name} into {result.run_dir} failed: {result.error}")
+
+
 def _train_time(run_dir: Path) -> float:
     """s: the run's own training wall time (its last progress row), right on a resumed or finished run too."""
     return float(read_progress(run_dir)["wall_time_s"][-1])
@@ -114,11 +131,13 @@ def run_main_job(
     recipe_episodes: int | None = None,
     weight_iterations: int = 200,
     jobs: int = 2,
+    mission_episodes: int | None = None,
 ) -> Path:
     """Train (or resume) both learners, evaluate, write the files listed in the module docstring; returns ``out``.
 
-    episodes / recipe_episodes: training episodes of the paper's GDMTD3 / the recipe (defaults
-    :data:`MAIN_JOB_EPISODES`, :data:`RECIPE_EPISODES`).  optimizer_episodes: evaluation episodes of the
+    episodes / recipe_episodes / mission_episodes: training episodes of the paper's GDMTD3 / the recipe and the
+    mission's ctde clone / the mission's fine-tune from that clone (defaults :data:`MAIN_JOB_EPISODES`,
+    :data:`RECIPE_EPISODES`, :data:`MISSION_EPISODES`).  optimizer_episodes: evaluation episodes of the
     per-step optimiser (about 10 s each at K = 8).  weight_iterations: the strong deployments' per-slot
     weight optimisation steps.  jobs: with 2 (the default) the two learners train at once, one process and one
     torch thread each (the numbers of a run do not depend on it); 1 trains them one after the other here.
@@ -126,21 +145,29 @@ def run_main_job(
     if not 0 <= optimizer_episodes <= eval_episodes:
         raise ValueError(f"optimizer_episodes must be in [0, eval_episodes={eval_episodes}], got {optimizer_episodes}")
     start = time.perf_counter()
+    recipe_episodes = recipe_episodes or RECIPE_EPISODES
     runs = {
         PAPER: (main_job_config(episodes or MAIN_JOB_EPISODES, seed, torch_threads), out / "gdmtd3"),
-        RECIPE: (recipe_config(recipe_episodes or RECIPE_EPISODES, seed, torch_threads), out / "recipe"),
+        RECIPE: (recipe_config(recipe_episodes, seed, torch_threads), out / "recipe"),
+        CLONE: (clone_config(recipe_episodes, seed, torch_threads), out / "clone_ctde"),
     }
-    # jobs=2: one process per learner, one torch thread each; the two runs share nothing but the cores, and each
-    # gives the numbers it gives alone (seeded; tests/test_main_job.py checks resume against straight).
+    # jobs=2: one process per learner, one torch thread each; the runs share nothing but the cores, and each
+    # gives the numbers it gives alone (seeded; tests/test_main_job.py checks resume against straight).  The
+    # mission's fine-tune starts from the clone, so it trains once the first three are done.
     print(
         "training "
-        + " and ".join(f"{name} for {cfg.episodes} episodes into {run_dir}" for name, (cfg, run_dir) in runs.items())
+        + ", ".join(f"{name} for {cfg.episodes} episodes into {run_dir}" for name, (cfg, run_dir) in runs.items())
         + (f", {jobs} processes" if jobs > 1 else ", one after the other")
+        + f"; then {MISSION} from the clone"
     )
-    specs = [RunSpec(name, cfg.to_dict(), str(run_dir)) for name, (cfg, run_dir) in runs.items()]
-    for result in run_all(specs, jobs=jobs, progress=progress):
-        if result.status == "failed":
-            raise RuntimeError(f"training {result.name} into {result.run_dir} failed: {result.error}")
+    _train(runs, jobs, progress)
+    from train.finetune import mission_config
+
+    mission = mission_config(str((out / "clone_ctde").resolve()), mission_episodes or MISSION_EPISODES, seed)
+    if torch_threads is not None:
+        mission = dataclasses.replace(mission, torch_threads=torch_threads)
+    runs[MISSION] = (mission, out / "mission")
+    _train({MISSION: runs[MISSION]}, 1, progress)
     train_times = {name: _train_time(run_dir) for name, (_, run_dir) in runs.items()}
 
     swarm = runs[PAPER][0].swarm_config()
@@ -191,13 +218,15 @@ def run_main_job(
     md = (
         f"# Main job: learned swarms against the deployments and the ceilings\n\n"
         f"Default scenario (K = {swarm.num_uavs}, N = {swarm.episode_length} slots). {PAPER} trained for "
-        f"{runs[PAPER][0].episodes} episodes, {RECIPE} for {runs[RECIPE][0].episodes} (seed {seed}); every policy "
+        f"{runs[PAPER][0].episodes} episodes, {RECIPE} and {CLONE} for {runs[RECIPE][0].episodes}, {MISSION} "
+        f"{runs[MISSION][0].episodes} more from that clone (seed {seed}); every policy "
         f"evaluated on the same {eval_episodes} seeded episodes (the oracle on the first {optimizer_episodes}). "
         f'Mean ± std over episodes; "of causal ceiling" is the mean secrecy rate over the causal controller\'s on '
         f"the same episodes.\n\n{table}\n\n{fractions}"
         f"Goals of the project (K = 8, deterministic policies):\n{goals}\n"
-        f"Training took {train_times[PAPER]:.0f} s ({PAPER}) and {train_times[RECIPE]:.0f} s ({RECIPE}); "
-        f"this call took {total_time:.0f} s.\n"
+        f"Training took "
+        + ", ".join(f"{train_times[name]:.0f} s ({name})" for name in runs)
+        + f"; this call took {total_time:.0f} s.\n"
     )
     atomic_write_text(out / "results.md", md)
     buf = io.StringIO()
@@ -237,7 +266,7 @@ def run_main_job(
 def _plot_training(run_dirs: dict[str, Path], out_png: Path) -> None:
     fig = figure(11.0, 3.4)
     axes = [fig.add_subplot(1, 3, i + 1) for i in range(3)]
-    for (name, run_dir), color in zip(run_dirs.items(), ("tab:blue", "tab:orange")):
+    for (name, run_dir), color in zip(run_dirs.items(), ("tab:blue", "tab:orange", "tab:gray", "tab:green")):
         data = read_progress(run_dir)
         for ax, (key, label) in zip(
             axes,
@@ -257,4 +286,13 @@ def _plot_training(run_dirs: dict[str, Path], out_png: Path) -> None:
     fig.savefig(out_png)
 
 
-__all__ = ["DEMONSTRATOR", "MAIN_JOB_EPISODES", "RECIPE_EPISODES", "main_job_config", "recipe_config", "run_main_job"]
+__all__ = [
+    "DEMONSTRATOR",
+    "MAIN_JOB_EPISODES",
+    "MISSION_EPISODES",
+    "RECIPE_EPISODES",
+    "clone_config",
+    "main_job_config",
+    "recipe_config",
+    "run_main_job",
+]

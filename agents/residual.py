@@ -1,0 +1,90 @@
+"""A bounded residual on a frozen base policy (Policy Decorator, Yuan et al. 2025; ResFiT).
+
+``ResidualActor(base, residual, scale)`` acts ``clamp(base(x) + scale * residual(x), -1, 1)``: ``base`` is a
+frozen policy (a DAgger clone, :class:`FrozenPolicy`), ``residual`` any actor in [-1, 1] (the diffusion actor
+or an MLP), ``scale (A,)`` the residual's reach per action channel in action units.  Only the residual learns,
+so a fresh critic cannot wash the base out: the policy stays within ``scale`` of the clone wherever the critic
+is wrong, and a channel with scale 0 is the clone's exactly.  ``shift (A,)`` centres each channel's reach
+(``base + shift + scale * residual``: the reach ``[shift - scale, shift + scale]``, one-sided where
+``|shift| = scale``).  ``ramp`` (0 at the start) multiplies the residual so that a learner can bring it in
+gradually (:meth:`set_ramp`).
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+
+class FrozenPolicy(nn.Module):
+    """A DAgger network as a frozen actor: ``clamp(net((x - obs_mean) / obs_std) * label_std + label_mean, -1, 1)``.
+
+    ``net`` maps standardised ``(B, in_dim)`` inputs to standardised ``(B, act_dim)`` actions
+    (:class:`agents.dagger.DAgger`'s MLP and its standardisation)."""
+
+    def __init__(self, net: nn.Module, obs_mean, obs_std, label_mean, label_std) -> None:
+        super().__init__()
+        self.net = net.requires_grad_(False)
+        for name, value in (
+            ("obs_mean", obs_mean),
+            ("obs_std", obs_std),
+            ("label_mean", label_mean),
+            ("label_std", label_std),
+        ):
+            self.register_buffer(name, torch.as_tensor(np.asarray(value, dtype=np.float32).reshape(-1)))
+
+    @classmethod
+    def from_dagger_state(cls, state: dict[str, Any], hidden: Sequence[int]) -> "FrozenPolicy":
+        """From a :meth:`agents.dagger.DAgger.state_dict` (one shared network); ``hidden`` its layer sizes."""
+        from agents.dagger import _mlp
+
+        obs_mean, obs_std, label_mean, label_std = state["standardisation"]
+        if obs_mean is None:
+            raise ValueError("FrozenPolicy: the DAgger state has no standardisation (it never trained)")
+        nets = state["nets"]
+        if any(key.startswith("1.") for key in nets):
+            raise ValueError("FrozenPolicy: the DAgger state holds one network per UAV; a shared one is needed")
+        in_dim, act_dim = np.asarray(obs_mean).reshape(-1).size, np.asarray(label_mean).reshape(-1).size
+        net = _mlp(in_dim, act_dim, tuple(hidden))
+        net.load_state_dict({key[2:]: value for key, value in nets.items()})
+        return cls(net, obs_mean, obs_std, label_mean, label_std)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = self.net((x - self.obs_mean) / self.obs_std) * self.label_std + self.label_mean
+        return y.clamp(-1.0, 1.0)
+
+
+class ResidualActor(nn.Module):
+    """``forward(x (B, in_dim), generator=None) -> clamp(base(x) + ramp * (shift + scale * residual(x)), -1, 1)``."""
+
+    def __init__(
+        self, base: nn.Module, residual: nn.Module, scale: Sequence[float], shift: Sequence[float] | None = None
+    ) -> None:
+        super().__init__()
+        self.base = base.requires_grad_(False)
+        self.residual = residual
+        scale = np.asarray(scale, dtype=np.float32)
+        self.register_buffer("scale", torch.as_tensor(scale))
+        self.register_buffer(
+            "shift", torch.as_tensor(np.zeros_like(scale) if shift is None else np.asarray(shift, np.float32))
+        )
+        self.register_buffer("ramp", torch.ones(()))
+        self._gen_kw = "generator" in inspect.signature(residual.forward).parameters
+
+    def set_ramp(self, value: float) -> None:
+        """The residual's share in [0, 1]."""
+        self.ramp.fill_(float(value))
+
+    def forward(self, x: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+        with torch.no_grad():
+            base = self.base(x)
+        r = self.residual(x, generator=generator) if self._gen_kw else self.residual(x)
+        return (base + self.ramp * (self.shift + self.scale * r)).clamp(-1.0, 1.0)
+
+
+__all__ = ["FrozenPolicy", "ResidualActor"]

@@ -1,0 +1,146 @@
+"""Reinforcement learning past the teacher: fine-tuning levers against continued DAgger, with seeds and curves.
+
+For each ``--seeds`` seed: trains (or reuses) the recipe's DAgger clone in ``--setting`` (ctde: one network shared
+by the UAVs with a one-hot id; independent; flat) for ``--clone-episodes`` episodes, then every ``--levers``
+lever of :data:`train.finetune.LEVERS` from it for ``--episodes`` episodes (the control: the same DAgger run
+continued for as many episodes), two runs at a time (:func:`train.runner.run_all`).  Every policy is evaluated
+deterministically on ``--eval-episodes`` validation episodes (seeds :data:`VALIDATION_SEED_BASE` + i: neither
+training nor evaluation seeds) beside the demonstrator on the same episodes, and written to
+``OUT/levers.csv``; ``OUT/curves.png`` draws each lever's training curve: the env's mean team reward per slot of
+the training episodes beside the critic's (``q_policy``, the critic's Q of the policy's own action, times
+1 - gamma: its per-slot return), so a gain the model sees and the env does not shows up.
+
+Run: ``python benchmarks/offline_online.py [--seeds 0 1 2] [--episodes 30] [--levers control residual+demos]
+[--setting ctde] [--out runs/offline_online]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from agents.td3 import TD3Config
+from swarm_env.controllers.demonstrator import EndfireDemonstrator
+from train.evaluate import evaluate, evaluate_controller, summarise
+from train.finetune import LEVERS, lever_config
+from train.loop import load_trained
+from train.main_job import recipe_config
+from train.plots import figure, read_progress, smooth
+from train.runner import RunSpec, run_all
+
+VALIDATION_SEED_BASE = 2_500_000_000
+FIELDS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area")
+
+
+def _evaluate(run: Path, episodes: int) -> dict[str, float]:
+    env, agent, _ = load_trained(run)
+    s = summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes, VALIDATION_SEED_BASE))
+    return {k: s[k]["mean"] for k in FIELDS}
+
+
+def _curves(out: Path, runs: dict[str, list[Path]], gamma: float) -> None:
+    fig = figure(7.0, 4.0)
+    ax = fig.add_subplot(1, 1, 1)
+    for i, (lever, folders) in enumerate(runs.items()):
+        colour = f"C{i}"
+        for j, run in enumerate(folders):
+            progress = read_progress(run)
+            env_reward = np.asarray(progress["reward"], dtype=float) / 100.0
+            ax.plot(
+                progress["episode"], smooth(env_reward, 5), color=colour, label=f"{lever} (env)" if j == 0 else None
+            )
+            q = np.asarray(progress.get("q_policy", []), dtype=float)
+            if q.size and np.isfinite(q).any():
+                ax.plot(
+                    progress["episode"],
+                    q * (1.0 - gamma),
+                    color=colour,
+                    ls="--",
+                    lw=0.8,
+                    label=f"{lever} (critic)" if j == 0 else None,
+                )
+    ax.set_xlabel("fine-tuning episode")
+    ax.set_ylabel("team reward per slot")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "curves.png", dpi=110)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--clone-episodes", type=int, default=200)
+    p.add_argument("--episodes", type=int, default=30)
+    p.add_argument("--levers", nargs="+", default=list(LEVERS), choices=list(LEVERS))
+    p.add_argument("--setting", default="ctde", choices=("ctde", "independent", "flat"))
+    p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--out", default="runs/offline_online")
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    # DAgger has no critic: its ctde and independent clones are one learner (one shared network).
+    clone_setting = "flat" if args.setting == "flat" else "ctde"
+    clones = {s: out / f"clone_{clone_setting}_s{s}" for s in args.seeds}
+    specs = [
+        RunSpec(
+            f"clone s{s}",
+            dataclasses.replace(recipe_config(args.clone_episodes, s), setting=clone_setting).to_dict(),
+            str(folder),
+        )
+        for s, folder in clones.items()
+    ]
+    run_all(specs, jobs=args.jobs, progress=True)
+    runs: dict[str, list[Path]] = {}
+    specs = []
+    for lever in args.levers:
+        for s in args.seeds:
+            cfg = lever_config(lever, str(clones[s].resolve()), args.episodes, s)
+            if args.setting != clone_setting and LEVERS[lever][0] != "dagger":
+                cfg = dataclasses.replace(cfg, setting=args.setting)
+            folder = out / args.setting / f"{lever.replace(' ', '_')}_s{s}"
+            specs.append(RunSpec(f"{lever} s{s}", cfg.to_dict(), str(folder)))
+            runs.setdefault(lever, []).append(folder)
+    results = {r.run_dir: r for r in run_all(specs, jobs=args.jobs, progress=True)}
+    swarm = recipe_config(1).swarm_config()
+    demo = summarise(
+        evaluate_controller(swarm, EndfireDemonstrator(swarm), args.eval_episodes, VALIDATION_SEED_BASE, "formation")
+    )
+    rows = [{"lever": "demonstrator", "seed": "", "wall_time_s": "", **{k: demo[k]["mean"] for k in FIELDS}}]
+    for s, folder in clones.items():
+        rows.append({"lever": "clone", "seed": s, "wall_time_s": "", **_evaluate(folder, args.eval_episodes)})
+    for lever, folders in runs.items():
+        for s, folder in zip(args.seeds, folders):
+            result = results.get(str(folder.resolve()))
+            if result is not None and result.status == "failed":
+                print(f"{lever} s{s} failed: {result.error}")
+                continue
+            wall = float(read_progress(folder)["wall_time_s"][-1])
+            rows.append(
+                {"lever": lever, "seed": s, "wall_time_s": round(wall, 1), **_evaluate(folder, args.eval_episodes)}
+            )
+    with open(out / f"levers_{args.setting}.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, ["lever", "seed", "wall_time_s", *FIELDS])
+        writer.writeheader()
+        writer.writerows(rows)
+    print("| lever | seed | secrecy (bps/Hz) | energy (J/slot) | reward / episode | collisions | wall (s) |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['lever']} | {r['seed']} | {r['secrecy_rate']:.3f} | {r['energy_j']:.0f} | {r['reward']:.1f} | "
+            f"{r['collisions']:.2f} | {r['wall_time_s']} |"
+        )
+    for lever in ["clone", *runs]:
+        values = [r["reward"] for r in rows if r["lever"] == lever]
+        if values:
+            print(f"{lever}: reward {np.mean(values):.1f} +- {np.std(values):.1f} over {len(values)} seeds")
+    _curves(out, runs, TD3Config().gamma)
+
+
+if __name__ == "__main__":
+    main()

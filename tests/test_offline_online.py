@@ -1,0 +1,241 @@
+"""Learning past a teacher: demonstrations from any controller in any action mode, and the offline-to-online
+mechanisms of the TD3 family (critic warm-up, a decaying behaviour-cloning weight, demonstrations in every batch,
+per-channel noise, a bounded residual on a frozen clone)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from agents.buffer import ReplayBuffer
+from agents.multi_agent import make_multi_agent
+from agents.residual import FrozenPolicy, ResidualActor
+from agents.td3 import TD3Config, bc_weight_at, make_gdmtd3, make_td3, smoothed_target_action
+from swarm_env import FlatSwarmEnv, SwarmConfig
+from swarm_env.controllers.adapter import InActionMode
+from swarm_env.controllers.causal import CausalController
+from swarm_env.controllers.demonstrator import EndfireDemonstrator
+from swarm_env.slot import formation_move, move_actions, velocity_move
+from train.config import ConfigError, TrainConfig
+from train.demonstrations import demonstrations
+from train.loop import load_base_policy, load_trained, train
+
+FORMATION = SwarmConfig(num_uavs=4, action_mode="formation", observation="phase", episode_length=6)
+
+
+def _moves(rng, cfg, n=20):
+    low, high = (np.asarray(b) for b in cfg.uav_bounds)
+    old = rng.uniform(low + 2.0, high - 2.0, (n, cfg.num_uavs, 3))
+    step = rng.uniform(-1.0, 1.0, (n, cfg.num_uavs, 3)) * np.array([6.0, 6.0, 3.0])  # within the speed bounds
+    return old, np.clip(old + step, low, high), rng.uniform(0.0, 1.0, (n, cfg.num_uavs))
+
+
+@pytest.mark.parametrize("mode", ["velocity", "position", "formation"])
+def test_move_actions_fly_the_swarm_where_asked_in_every_action_mode(mode):
+    cfg = SwarmConfig(num_uavs=4, action_mode=mode)
+    rng = np.random.default_rng(3)
+    old, new, weights = _moves(rng, cfg)
+    eve = np.array([120.0, -40.0, 0.0])
+    actions = move_actions(old, new, weights, eve, cfg)
+    assert actions.shape[-1] == (11 if mode == "formation" else 4) and np.all(np.abs(actions) <= 1.0)
+    if mode == "velocity":
+        flown, _ = velocity_move(old, actions, cfg)
+    elif mode == "formation":
+        flown, _ = formation_move(old, actions, np.broadcast_to(eve, old.shape[:1] + (3,)), cfg)
+    else:  # the position mode's action is the target scaled to the area
+        low, high = (np.asarray(b) for b in cfg.uav_bounds)
+        flown = low + (actions[..., :3] + 1.0) * 0.5 * (high - low)
+    np.testing.assert_allclose(flown, new, atol=1e-9)
+    np.testing.assert_allclose((actions[..., -1] + 1.0) / 2.0, weights, atol=1e-12)
+
+
+def _trajectory(cfg, controller, seed=7):
+    env = FlatSwarmEnv(cfg)
+    env.reset(seed=seed)
+    controller.reset()
+    path, secrecy = [], []
+    for _ in range(cfg.episode_length):
+        positions, _, eve = env.joint_state()
+        _, _, _, _, info = env.step(controller.act(positions, eve).reshape(-1))
+        path.append(env.joint_state()[0])
+        secrecy.append(info["secrecy_rate"])
+    return np.array(path), np.array(secrecy)
+
+
+def test_the_causal_controller_replayed_in_the_formation_mode_flies_its_own_swarm():
+    velocity = SwarmConfig(num_uavs=4, episode_length=6)
+    formation = velocity.replace(action_mode="formation")
+    path_v, secrecy_v = _trajectory(velocity, CausalController(velocity, seed=0, draws=8, iterations=5))
+    adapted = InActionMode(CausalController(velocity, seed=0, draws=8, iterations=5), "velocity", formation)
+    path_f, secrecy_f = _trajectory(formation, adapted)
+    np.testing.assert_allclose(path_f, path_v, atol=1e-5)  # float32 actions: micrometres
+    np.testing.assert_allclose(secrecy_f, secrecy_v, atol=1e-3)
+
+
+@pytest.mark.parametrize("setting", ["flat", "ctde"])
+def test_endfire_demonstrations_are_the_demonstrators_actions_with_the_envs_team_reward(setting):
+    demos = demonstrations(FORMATION, 2, seed=1, setting=setting, source="endfire")
+    rows, k = 2 * FORMATION.episode_length, FORMATION.num_uavs
+    if setting == "flat":
+        assert demos["obs"].shape[0] == rows and demos["action"].shape == (rows, 11 * k)
+    else:
+        state, agent_obs = demos["obs"]
+        assert state.shape[0] == rows and agent_obs.shape[:2] == (rows, k) and demos["action"].shape == (rows, k, 11)
+    np.testing.assert_allclose(demos["team_reward"], demos["reward"].reshape(2, -1).sum(axis=1), rtol=1e-5)
+    # Replay the first episode by hand: the demonstrator's own action in every slot, the env's own reward.
+    env = FlatSwarmEnv(FORMATION)
+    from train.demonstrations import demonstration_seed
+
+    env.reset(seed=demonstration_seed(1, 0))
+    demonstrator = EndfireDemonstrator(FORMATION)
+    for t in range(FORMATION.episode_length):
+        positions, _, eve = env.joint_state()
+        action = demonstrator.act(positions, eve)
+        np.testing.assert_array_equal(demos["action"][t].reshape(k, 11), action)
+        _, reward, *_ = env.step(action.reshape(-1))
+        assert demos["reward"][t] == pytest.approx(reward, rel=1e-6)
+
+
+def test_bc_weight_decays_linearly_to_zero():
+    cfg = TD3Config(bc_weight=2.0, bc_decay_updates=100)
+    assert [bc_weight_at(cfg, u) for u in (0, 25, 50, 100, 400)] == [2.0, 1.5, 1.0, 0.0, 0.0]
+    assert bc_weight_at(TD3Config(bc_weight=2.0), 10**6) == 2.0
+
+
+def test_mixed_batches_draw_the_asked_share_from_the_demonstrations():
+    online, demos = ReplayBuffer(2, 1, 100, seed=0), ReplayBuffer(2, 1, 100, seed=1)
+    online.add(np.zeros((50, 2)), np.zeros((50, 1)), np.zeros(50), np.zeros((50, 2)), np.zeros(50))
+    demos.add(np.ones((20, 2)), np.ones((20, 1)), np.ones(20), np.ones((20, 2)), np.zeros(20))
+    for fraction, expected in ((0.5, 32), (0.25, 16), (0.0, 0)):
+        batch = online.sample_mixed(64, demos, fraction)
+        assert batch["reward"].shape == (64,) and int(batch["reward"].sum()) == expected
+    assert int(online.sample_mixed(64, None, 0.5)["reward"].sum()) == 0
+
+
+def test_per_channel_noise_scales_exploration_and_target_smoothing():
+    scale = (1.0, 0.0, 0.1)
+    cfg = TD3Config(exploration_noise=0.2, policy_noise=0.2, noise_clip=0.5, noise_scale=scale, learning_starts=0)
+    learner = make_td3(3, 6, cfg, seed=0)
+    obs = np.zeros((4000, 3), np.float32)
+    spread = (learner.act(obs, explore=True) - learner.act(obs, explore=False)).std(axis=0)
+    np.testing.assert_allclose(spread, 0.2 * np.tile(scale, 2), rtol=0.08, atol=1e-7)
+    zero = torch.zeros(4000, 6)
+    smoothed = smoothed_target_action(zero, cfg, torch.Generator().manual_seed(0), learner.noise_scale)
+    # eq. (25): noise N(0, 0.2^2) clipped at 0.5, then times the channel's scale
+    assert float(smoothed[:, [1, 4]].abs().max()) == 0.0
+    assert float(smoothed[:, [2, 5]].abs().max()) <= 0.05 + 1e-7
+    assert float(smoothed[:, 0].std()) == pytest.approx(0.2, rel=0.05)
+
+
+def _frozen(in_dim, act_dim, seed=0):
+    torch.manual_seed(seed)
+    net = torch.nn.Sequential(torch.nn.Linear(in_dim, 16), torch.nn.SiLU(), torch.nn.Linear(16, act_dim))
+    return FrozenPolicy(net, np.zeros(in_dim), np.ones(in_dim), np.zeros(act_dim), np.full(act_dim, 0.3))
+
+
+def test_the_residual_stays_within_its_reach_of_the_frozen_base_and_only_it_learns():
+    base = _frozen(5, 4)
+    scale = (0.0, 0.05, 0.2, 0.5)
+    cfg = TD3Config(residual_scale=scale, learning_starts=0, batch_size=32, policy_delay=1)
+    learner = make_gdmtd3(5, 4, cfg, seed=0, base=base)
+    assert isinstance(learner.actor, ResidualActor)
+    x = torch.randn(256, 5)
+    with torch.no_grad():
+        gap = (learner.actor(x, generator=torch.Generator().manual_seed(1)) - base(x)).abs()
+    assert float(gap[:, 0].max()) == 0.0  # reach 0: the base's channel exactly
+    assert np.all(gap.max(dim=0).values.numpy() <= np.array(scale) + 1e-6)
+    assert float(gap[:, 3].max()) > 0.05  # the residual does move the channels it may
+    before = {k: v.clone() for k, v in learner.actor.state_dict().items()}
+    batch = {
+        "obs": x[:32],
+        "action": torch.rand(32, 4) * 2 - 1,
+        "reward": torch.randn(32),
+        "next_obs": x[32:64],
+        "done": torch.zeros(32),
+    }
+    for _ in range(3):
+        learner.update(batch)
+    after = learner.actor.state_dict()
+    assert all(torch.equal(before[k], after[k]) for k in before if k.startswith("base."))
+    assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith("residual."))
+
+
+def test_a_ramped_residual_starts_as_its_base_exactly():
+    base = _frozen(5, 4)
+    cfg = TD3Config(residual_scale=(0.5,), residual_ramp_updates=10, learning_starts=0, batch_size=8)
+    learner = make_gdmtd3(5, 4, cfg, seed=0, base=base)
+    obs = np.random.default_rng(0).normal(size=(8, 5)).astype(np.float32)
+    with torch.no_grad():
+        np.testing.assert_array_equal(learner.act(obs, explore=False), base(torch.as_tensor(obs)).numpy())
+    assert float(learner.actor_target.ramp) == 0.0
+
+
+def test_critic_warmup_holds_the_actor_or_moves_it_by_behaviour_cloning_alone():
+    cfg = TD3Config(critic_warmup=4, policy_delay=1, learning_starts=0, batch_size=16)
+    learner = make_td3(3, 2, cfg, seed=0)
+    batch = {k: torch.randn(16, *s) for k, s in (("obs", (3,)), ("action", (2,)), ("next_obs", (3,)))}
+    batch.update(reward=torch.randn(16), done=torch.zeros(16))
+    start = [p.clone() for p in learner.actor.parameters()]
+    for _ in range(4):
+        info = learner.update(batch)
+        assert "actor_loss" not in info
+    assert all(torch.equal(a, b) for a, b in zip(start, learner.actor.parameters()))
+    assert "actor_loss" in learner.update(batch)  # the fifth update: the Q term is on
+    bc = make_td3(3, 2, dataclasses.replace(cfg, bc_weight=1.0), seed=0)
+    demo = {"obs": batch["obs"], "action": torch.full((16, 2), 0.5)}
+    losses = [bc.update(batch, demo)["bc_loss"] for _ in range(4)]
+    assert losses[-1] < losses[0]  # cloning alone while the critic warms up
+
+
+def test_multi_agent_residual_on_a_trained_clone_starts_as_the_clone(tmp_path):
+    """A DAgger clone (ctde) frozen under a ctde GDMTD3 residual: the fine-tune's first policy is the clone's."""
+    env = {"num_uavs": 4, "episode_length": 6, "action_mode": "formation", "observation": "phase"}
+    clone = TrainConfig(algo="dagger", setting="ctde", episodes=2, eval_every=0, eval_episodes=1, env=env)
+    train(clone, tmp_path / "clone", progress=False)
+    cfg = TrainConfig(
+        algo="gdmtd3",
+        setting="ctde",
+        episodes=1,
+        eval_every=0,
+        eval_episodes=1,
+        env=env,
+        residual_base=str(tmp_path / "clone"),
+        demonstrations=1,
+        demonstrations_from="endfire",
+        agent={"learning_starts": 0, "batch_size": 8, "residual_scale": [0.1], "residual_ramp_updates": 1000},
+    )
+    base = load_base_policy(cfg.residual_base, cfg)
+    _, dagger, _ = load_trained(tmp_path / "clone")
+    from swarm_env.array_env import SwarmArrayEnv
+
+    obs, _ = SwarmArrayEnv(cfg.swarm_config()).reset(seed=3)
+    rows = np.concatenate([obs.obs, np.eye(4, dtype=np.float32)], axis=1)
+    np.testing.assert_allclose(base(torch.as_tensor(rows)).numpy(), dagger.act(obs, explore=False), atol=1e-5)
+    agent = make_multi_agent(
+        "ctde", "gdmtd3", 4, obs.obs.shape[1], obs.state.shape[0], 11, overrides=cfg.agent, base=base
+    )
+    np.testing.assert_allclose(agent.act(obs, explore=False), dagger.act(obs, explore=False), atol=1e-5)
+    train(cfg, tmp_path / "fine", progress=False)  # the whole path runs, demonstrations in the formation mode
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"algo": "sac", "residual_base": "CLONE"}, "residual_base needs --algo td3 or gdmtd3"),
+        ({"algo": "td3", "residual_base": "/nowhere"}, "residual_base must be a --algo dagger run folder"),
+        ({"algo": "td3", "demonstrator": {"pattern": "binomial"}, "demonstrations": 1}, "demonstrations_from='endfire'"),
+    ],
+)
+def test_offline_online_config_errors_name_the_option(changes, message, tmp_path):
+    if changes.get("residual_base") == "CLONE":
+        (tmp_path / "checkpoint.pt").write_bytes(b"")
+        changes = {**changes, "residual_base": str(tmp_path)}
+    with pytest.raises(ConfigError, match=message):
+        TrainConfig(**changes)
+
+
+def test_td3_config_rejects_bad_offline_online_values():
+    for field, value in (("demo_fraction", 1.0), ("critic_warmup", -1), ("noise_scale", (-0.1,))):
+        with pytest.raises(ValueError, match=field):
+            TD3Config(**{field: value})

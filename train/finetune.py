@@ -1,0 +1,125 @@
+"""Reinforcement learning past a teacher: the DAgger clone fine-tuned from the paper's reward.
+
+The recipe (:func:`train.main_job.recipe_config`) imitates the end-fire demonstrator and stops below it; the
+configurations here start a TD3-family learner from that clone and the demonstrator's demonstrations and let
+the team reward of eq. (20) move it (the anchors: Policy Decorator / ResFiT's bounded residual on a frozen base,
+RLPD's 50/50 batches, TD3+BC's decaying cloning weight, WSRL / DPPO's critic warm-up).  Each lever is a
+:class:`TrainConfig`; :data:`LEVERS` names them for ``benchmarks/offline_online.py``, and
+:func:`mission_config` is the main job's "GDMTD3, centralised critic, formation mode" row.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from train.config import TrainConfig
+from train.loop import load_run_config
+
+#: One UAV's formation-mode channels (:func:`swarm_env.slot.formation_targets`): the reach of the residual and
+#: the scale of its exploration and target-smoothing noise, in action units.  Translation x, y: 0.5 (10 m/s,
+#: the rotor's least-power speed is 10.1); z: 0.1 (1 m/s: climbing costs W v_z); the coarse offsets: 0 (they
+#: are the clone's exactly; the fine channel moves the formation); fine offsets 0.02 (1 cm, a sixth of the
+#: null's tolerance scale lambda / |u_E - u_B|); phase 0.02 (0.063 rad); weight 0.1.
+FORMATION_CHANNEL_SCALE = (0.5, 0.5, 0.1, 0.0, 0.0, 0.0, 0.02, 0.02, 0.02, 0.02, 0.1)
+
+#: The fine-tune's TD3 hyper-parameters shared by every lever (the paper's otherwise): a narrower noise predictor
+#: (128 units: the per-UAV actor runs on K = 8 rows per state, and CPU time is the budget), batches of 64.
+BASE_AGENT: dict[str, Any] = {
+    "learning_starts": 0,
+    "batch_size": 64,
+    "updates_per_step": 1.0,
+    "diffusion_hidden": 128,
+    "noise_scale": list(FORMATION_CHANNEL_SCALE),
+}
+
+#: The residual reach pointed away from the corner its base parks at: the translation residual in x and y lies in
+#: [-0.5, 0] (up to 10 m/s towards -x, -y; the base flies it back), so no residual command pushes the formation
+#: past the two walls the clone hovers 1 m from (the out-of-area penalty the critic otherwise extrapolates into).
+AWAY_FROM_CORNER_SHIFT = (-0.25, -0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+AWAY_FROM_CORNER_SCALE = (0.25, 0.25) + FORMATION_CHANNEL_SCALE[2:]
+#: What every residual lever shares: a LayerNorm critic, 2000 updates of critic warm-up, the residual ramped in
+#: over as many.
+_RESIDUAL = {
+    "residual_scale": list(FORMATION_CHANNEL_SCALE),
+    "critic_layer_norm": True,
+    "critic_warmup": 2000,
+    "residual_ramp_updates": 2000,
+}
+_DEMOS = {"demonstrations": 20, "demonstrations_from": "endfire"}
+_BC = {"demo_fraction": 0.5, "bc_weight": 1.0, "bc_decay_updates": 4000}
+_AWAY = {"residual_scale": list(AWAY_FROM_CORNER_SCALE), "residual_shift": list(AWAY_FROM_CORNER_SHIFT)}
+_NO_TRANSLATION = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.02, 0.02, 0.02, 0.02, 0.1]
+
+#: lever name -> (algo, TrainConfig changes, agent overrides).  ``control`` is continued DAgger.
+LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
+    "control": ("dagger", {}, {}),
+    "residual": ("gdmtd3", {"residual_base": True}, dict(_RESIDUAL)),
+    "residual+demos": ("gdmtd3", {"residual_base": True, **_DEMOS}, {**_RESIDUAL, **_BC}),
+    "residual+demos, away from corner": ("gdmtd3", {"residual_base": True, **_DEMOS}, {**_RESIDUAL, **_BC, **_AWAY}),
+    "residual+demos, no translation": (
+        "gdmtd3",
+        {"residual_base": True, **_DEMOS},
+        {**_RESIDUAL, **_BC, "residual_scale": _NO_TRANSLATION, "noise_scale": _NO_TRANSLATION},
+    ),
+    "td3 residual+demos, away from corner": ("td3", {"residual_base": True, **_DEMOS}, {**_RESIDUAL, **_BC, **_AWAY}),
+    "bc-start, no residual": (
+        "gdmtd3",
+        _DEMOS,
+        {
+            "critic_layer_norm": True,
+            "critic_warmup": 2000,
+            "demo_fraction": 0.5,
+            "bc_weight": 2.5,
+            "bc_decay_updates": 4000,
+        },
+    ),
+}
+
+
+def lever_config(
+    lever: str,
+    clone_dir: str,
+    episodes: int,
+    seed: int = 0,
+    torch_threads: int | None = None,
+    agent: dict[str, Any] | None = None,
+) -> TrainConfig:
+    """The fine-tune ``lever`` (:data:`LEVERS`) of the ``--algo dagger`` clone in ``clone_dir`` for ``episodes``
+    episodes, in the clone's setting, env and observation; ``agent`` overrides merge over the lever's."""
+    if lever not in LEVERS:
+        raise ValueError(f"unknown lever {lever!r}; valid: {', '.join(LEVERS)}")
+    algo, changes, overrides = LEVERS[lever]
+    clone = load_run_config(clone_dir)
+    setting = clone.setting
+    threads = {} if torch_threads is None else {"torch_threads": torch_threads}
+    if algo == "dagger":  # the control: the clone's own learner, its data and optimiser, for more episodes
+        return dataclasses.replace(clone, episodes=episodes, seed=seed, init_from=clone_dir, eval_every=0, **threads)
+    changes = {k: (clone_dir if k == "residual_base" else v) for k, v in changes.items()}
+    return TrainConfig(
+        algo=algo,
+        setting=setting,
+        episodes=episodes,
+        seed=seed,
+        eval_every=0,
+        eval_episodes=5,
+        checkpoint_every=10,
+        save_buffer=True,
+        env=dict(clone.env),
+        agent={**BASE_AGENT, **overrides, **(agent or {})},
+        **changes,
+        **threads,
+    )
+
+
+#: The lever the main job's mission row trains (:func:`mission_config`).
+MISSION_LEVER = "residual+demos"
+
+
+def mission_config(clone_dir: str, episodes: int, seed: int = 0) -> TrainConfig:
+    """The main job's "GDMTD3, centralised critic, formation mode": :data:`MISSION_LEVER` on the ctde clone in
+    ``clone_dir`` (:func:`train.main_job.clone_config`), ``episodes`` episodes."""
+    return lever_config(MISSION_LEVER, clone_dir, episodes, seed)
+
+
+__all__ = ["BASE_AGENT", "FORMATION_CHANNEL_SCALE", "LEVERS", "MISSION_LEVER", "lever_config", "mission_config"]
