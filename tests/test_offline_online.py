@@ -224,7 +224,10 @@ def test_multi_agent_residual_on_a_trained_clone_starts_as_the_clone(tmp_path):
     [
         ({"algo": "sac", "residual_base": "CLONE"}, "residual_base needs --algo td3 or gdmtd3"),
         ({"algo": "td3", "residual_base": "/nowhere"}, "residual_base must be a --algo dagger run folder"),
-        ({"algo": "td3", "demonstrator": {"pattern": "binomial"}, "demonstrations": 1}, "demonstrations_from='endfire'"),
+        (
+            {"algo": "td3", "demonstrator": {"pattern": "binomial"}, "demonstrations": 1},
+            "demonstrations_from='endfire'",
+        ),
     ],
 )
 def test_offline_online_config_errors_name_the_option(changes, message, tmp_path):
