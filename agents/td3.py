@@ -85,8 +85,9 @@ class TD3Config:
     """A LayerNorm before every hidden activation of the critics (RLPD's cure for a fresh critic's
     extrapolation to actions no transition shows)."""
     residual_ramp_updates: int = 0
-    """> 0: the residual's share rises linearly from 0 to 1 over this many updates (the policy starts as its
-    base exactly, whatever the fresh residual network outputs); 0: the full residual from the start."""
+    """> 0: the residual's share is 0 through the critic's warm-up (the policy is its base exactly, whatever the
+    fresh residual network outputs, while the critic fits the base's returns), then rises linearly to 1 over this
+    many updates; 0: the full residual from the start."""
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> ValueError:
@@ -255,7 +256,7 @@ def set_residual_ramp(modules: tuple[nn.Module, ...], cfg: TD3Config, updates: i
     """Bring every :class:`agents.residual.ResidualActor` in ``modules`` to its share after ``updates``."""
     if cfg.residual_ramp_updates <= 0:
         return
-    share = min(1.0, updates / cfg.residual_ramp_updates)
+    share = min(1.0, max(0.0, updates - cfg.critic_warmup) / cfg.residual_ramp_updates)
     for module in modules:
         for sub in module.modules():
             if hasattr(sub, "set_ramp"):

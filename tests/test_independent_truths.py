@@ -718,3 +718,51 @@ def test_gauss_markov_ending_exactly_on_a_wall_is_inside_and_a_long_step_is_clip
         EveState(start, np.array([1000.0]), np.array([back]), np.array([back])), np.zeros((1, 2)), cfg
     )
     assert low.position_xy[0, axis] == pytest.approx(240.0)
+
+
+# ----------------------------------------------------- physics: edges of the inputs and of the batch
+def test_negative_or_too_large_weights_are_refused():
+    for bad in ([0.5, -0.1], [1.2, 0.5]):
+        with pytest.raises(ValueError, match=r"\[0, 1\]"):
+            P.secrecy_metrics(_pair(), bad, EVE, CFG)
+
+
+def test_a_silent_array_has_zero_gain_everywhere():
+    """All weights 0: nothing radiates, G = 0 in every direction (eqs. (10)-(11) would be 0/0)."""
+    assert P.antenna_gain(_pair(), [0.0, 0.0], BS - CENTRE, EVE - CENTRE, CFG) == 0.0
+    assert P.antenna_gain(_pair(), [0.0, 0.0], BS - CENTRE, BS - CENTRE, CFG) == 0.0
+
+
+def test_radiation_integral_of_a_large_four_dimensional_batch_is_each_swarms_closed_form():
+    """A (4, 300, 2, 3) batch of two-element arrays (large enough for the triangle-only sinc kernel): each integral
+    is 4 pi (w1^2 + w2^2 + 2 w1 w2 cos(c_p D u_x) sin(c_p D) / (c_p D)) for its own spacing D and steering u."""
+    rng = np.random.default_rng(6)
+    spacing = rng.uniform(0.05, 1.0, (4, 300))
+    pos = np.zeros((4, 300, 2, 3))
+    pos[..., 1, 0] = spacing
+    steer = P.unit_vector(rng.normal(size=(4, 300, 3)))
+    w = np.array([W1, W2])
+    got = P.radiation_integral(pos, np.broadcast_to(w, (4, 300, 2)), steer, CFG)
+    x = C_P * spacing
+    want = 4 * np.pi * (W1**2 + W2**2 + 2 * W1 * W2 * np.cos(x * steer[..., 0]) * np.sin(x) / x)
+    np.testing.assert_allclose(got, want, rtol=1e-10)
+
+
+def test_quadrature_reference_of_one_swarm_matches_the_two_element_closed_form():
+    _, integral, _, _ = _pair_by_hand()
+    assert P.radiation_integral_quadrature(_pair(), [W1, W2], BS - CENTRE, CFG) == pytest.approx(integral, rel=1e-6)
+
+
+def test_far_field_figures_broadcast_swarms_weights_and_eavesdroppers():
+    """Far field without errors: B swarms with one weight vector, one swarm with B weight vectors, each (B,)."""
+    rng = np.random.default_rng(8)
+    swarms = np.array([20.0, 20.0, 110.0]) + rng.uniform(-2, 2, (3, 4, 3))
+    weights = rng.uniform(0.1, 1.0, (3, 4))
+    by_swarm = P.secrecy_metrics(swarms, weights[0], EVE, CFG)
+    by_weight = P.secrecy_metrics(swarms[0], weights, EVE, CFG)
+    assert by_swarm.gain_eve.shape == by_weight.gain_eve.shape == (3,)
+    for b in range(3):
+        assert by_swarm.gain_eve[b] == pytest.approx(float(P.secrecy_metrics(swarms[b], weights[0], EVE, CFG).gain_eve))
+        assert by_weight.gain_eve[b] == pytest.approx(
+            float(P.secrecy_metrics(swarms[0], weights[b], EVE, CFG).gain_eve)
+        )

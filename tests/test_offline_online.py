@@ -11,7 +11,7 @@ import torch
 from agents.buffer import ReplayBuffer
 from agents.multi_agent import make_multi_agent
 from agents.residual import FrozenPolicy, ResidualActor
-from agents.td3 import TD3Config, bc_weight_at, make_gdmtd3, make_td3, smoothed_target_action
+from agents.td3 import TD3Config, bc_weight_at, make_gdmtd3, make_td3, set_residual_ramp, smoothed_target_action
 from swarm_env import FlatSwarmEnv, SwarmConfig
 from swarm_env.controllers.adapter import InActionMode
 from swarm_env.controllers.causal import CausalController
@@ -169,6 +169,9 @@ def test_a_ramped_residual_starts_as_its_base_exactly():
     with torch.no_grad():
         np.testing.assert_array_equal(learner.act(obs, explore=False), base(torch.as_tensor(obs)).numpy())
     assert float(learner.actor_target.ramp) == 0.0
+    for updates, share in ((0, 0.0), (5, 0.0), (10, 0.5), (20, 1.0)):
+        set_residual_ramp((learner.actor,), dataclasses.replace(cfg, critic_warmup=5), updates)
+        assert float(learner.actor.ramp) == share
 
 
 def test_critic_warmup_holds_the_actor_or_moves_it_by_behaviour_cloning_alone():

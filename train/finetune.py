@@ -24,12 +24,15 @@ from train.loop import load_run_config
 FORMATION_CHANNEL_SCALE = (0.5, 0.5, 0.1, 0.0, 0.0, 0.0, 0.02, 0.02, 0.02, 0.02, 0.1)
 
 #: The fine-tune's TD3 hyper-parameters shared by every lever (the paper's otherwise): a narrower noise predictor
-#: (128 units: the per-UAV actor runs on K = 8 rows per state, and CPU time is the budget), batches of 64.
+#: (128 units: the per-UAV actor runs on K = 8 rows per state, and CPU time is the budget), batches of 64, and
+#: target networks 4x faster (tau 0.02: with the paper's 0.005 the critic's Q of the clone was still climbing,
+#: 6 -> 45 against a return of about 55, after 3,600 updates, so the actor ascended an unfitted critic).
 BASE_AGENT: dict[str, Any] = {
     "learning_starts": 0,
     "batch_size": 64,
     "updates_per_step": 1.0,
     "diffusion_hidden": 128,
+    "tau": 0.02,
     "noise_scale": list(FORMATION_CHANNEL_SCALE),
 }
 
@@ -38,8 +41,8 @@ BASE_AGENT: dict[str, Any] = {
 #: past the two walls the clone hovers 1 m from (the out-of-area penalty the critic otherwise extrapolates into).
 AWAY_FROM_CORNER_SHIFT = (-0.25, -0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 AWAY_FROM_CORNER_SCALE = (0.25, 0.25) + FORMATION_CHANNEL_SCALE[2:]
-#: What every residual lever shares: a LayerNorm critic, 2000 updates of critic warm-up, the residual ramped in
-#: over as many.
+#: What every residual lever shares: a LayerNorm critic, 2000 updates of critic warm-up on the clone's own
+#: policy, then the residual ramped in over as many.
 _RESIDUAL = {
     "residual_scale": list(FORMATION_CHANNEL_SCALE),
     "critic_layer_norm": True,
