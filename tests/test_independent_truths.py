@@ -36,7 +36,7 @@ from agents.td3 import smoothed_target_action
 from swarm_env import SwarmConfig, links, propagation
 from swarm_env import physics as P
 from swarm_env.eavesdropper import EveState, gauss_markov_step
-from swarm_env.slot import formation_actions, formation_move, limit_speed, slot_outcome, team_reward
+from swarm_env.slot import formation_actions, formation_move, limit_speed, slot_metrics, slot_outcome, team_reward
 
 CFG = SwarmConfig()
 
@@ -766,3 +766,48 @@ def test_far_field_figures_broadcast_swarms_weights_and_eavesdroppers():
         assert by_weight.gain_eve[b] == pytest.approx(
             float(P.secrecy_metrics(swarms[0], weights[b], EVE, CFG).gain_eve)
         )
+
+
+@pytest.mark.parametrize("combining", ["strongest", "colluding"])
+def test_several_eavesdroppers_combine_each_ones_own_figures_under_the_slots_errors(combining):
+    """E = 2 eavesdroppers, a batch of two swarms, with a position and a phase error: each eavesdropper's rate is the
+    single-eavesdropper rate under the same errors; 'strongest' leaks max_e R_e, 'colluding' log2(1 + sum_e (2^R_e - 1));
+    the channels are eqs. (3)-(6) by hand (the BS's, and the loudest eavesdropper's)."""
+    cfg = CFG.replace(num_uavs=3, num_eavesdroppers=2, eavesdropper_combining=combining)
+    rng = np.random.default_rng(9)
+    swarms = np.array([20.0, 20.0, 110.0]) + rng.uniform(-1, 1, (2, 3, 3))
+    w = rng.uniform(0.3, 1.0, (2, 3))
+    eves = np.array([[-150.0, 100.0, 0.0], [60.0, 30.0, 0.0]])
+    position_error = rng.normal(0, 0.02, (2, 3, 3))
+    phase_error = rng.normal(0, 0.2, (2, 3))
+    m = slot_metrics(swarms, w, np.broadcast_to(eves, (2, 2, 3)), cfg, None, position_error, phase_error)
+    single = CFG.replace(num_uavs=3)
+    for b in range(2):
+        each = [
+            links.secrecy_metrics(swarms[b], w[b], e, single, None, position_error[b], phase_error[b]) for e in eves
+        ]
+        rates = np.array([float(x.rate_eve) for x in each])
+        leak = rates.max() if combining == "strongest" else math.log2(1 + np.sum(2.0**rates - 1))
+        assert m.rate_eve[b] == pytest.approx(leak, rel=1e-10)
+        np.testing.assert_allclose(m.rate_eve_each[b], rates, rtol=1e-10)
+        assert m.rate_bs[b] == pytest.approx(float(each[0].rate_bs), rel=1e-12)
+        assert m.secrecy_rate[b] == pytest.approx(max(float(each[0].rate_bs) - leak, 0.0), rel=1e-10, abs=1e-12)
+        centre = swarms[b].mean(axis=0)
+        loudest = int(np.argmax(rates))
+        assert m.channel_bs[b] == pytest.approx(channel_by_hand(centre, BS), rel=1e-12)
+        assert m.channel_eve[b] == pytest.approx(channel_by_hand(centre, eves[loudest]), rel=1e-12)
+        assert m.gain_eve[b] == pytest.approx(float(each[loudest].gain_eve), rel=1e-10)
+        assert m.transmit_power[b] == pytest.approx(P_MAX * w[b].sum())
+
+
+@pytest.mark.parametrize("model", ["far_field", "spherical"])
+def test_one_swarm_with_a_batch_of_weights_under_errors(model):
+    cfg = CFG.replace(propagation=model)
+    rng = np.random.default_rng(10)
+    swarm = np.array([20.0, 20.0, 110.0]) + rng.uniform(-2, 2, (4, 3))
+    weights = rng.uniform(0.1, 1.0, (3, 4))
+    m = links.secrecy_metrics(swarm, weights, EVE, cfg, phase_error=np.zeros(4))
+    assert m.gain_eve.shape == (3,)
+    for b in range(3):
+        one = links.secrecy_metrics(swarm, weights[b], EVE, cfg, phase_error=np.zeros(4))
+        assert m.gain_eve[b] == pytest.approx(float(one.gain_eve), rel=1e-12)
