@@ -811,3 +811,31 @@ def test_one_swarm_with_a_batch_of_weights_under_errors(model):
     for b in range(3):
         one = links.secrecy_metrics(swarm, weights[b], EVE, cfg, phase_error=np.zeros(4))
         assert m.gain_eve[b] == pytest.approx(float(one.gain_eve), rel=1e-12)
+
+
+def test_difference_rewards_silence_each_uav_under_the_same_errors_and_eavesdroppers():
+    """w1 (R_SE - R_SE^{-k}) + r_k with E = 2 eavesdroppers and a position and phase error: silencing a UAV that was
+    silent already changes nothing (so its difference reward is its own r_k: the counterfactual keeps the slot's
+    errors); silencing one of the two radiating UAVs leaves one isotropic element (G = 1 whatever the errors), whose
+    R_SE^{-k} = [R_bs - max_e R_e]^+ is worked by hand."""
+    cfg = TEAM.replace(num_eavesdroppers=2)
+    positions, actions, _ = _reward_scene()
+    actions = actions.copy()
+    actions[1, 3] = 0.0  # UAV 1 radiates too, weight 0.5
+    eves = np.array([[-600.0, -600.0, 0.0], [-500.0, 100.0, 0.0]])
+    rng = np.random.default_rng(11)
+    position_error, phase_error = rng.normal(0, 0.02, (4, 3)), rng.normal(0, 0.3, 4)
+    new, weights, out = slot_outcome(
+        positions, actions, eves, cfg, True, position_error=position_error, phase_error=phase_error
+    )
+    np.testing.assert_array_equal(weights, [1.0, 0.5, 0.0, 0.0])
+    centre = new.mean(axis=0)
+
+    def alone(weight):
+        r_bs = rate_by_hand(P_MAX * weight, channel_by_hand(centre, BS), 1.0)
+        r_eve = max(rate_by_hand(P_MAX * weight, channel_by_hand(centre, e), 1.0) for e in eves)
+        return max(r_bs - r_eve, 0.0)
+
+    secrecy = float(out.metrics.secrecy_rate)
+    want = out.rewards + 0.7 * np.array([secrecy - alone(0.5), secrecy - alone(1.0), 0.0, 0.0])
+    np.testing.assert_allclose(out.difference_rewards, want, rtol=1e-9, atol=1e-12)
