@@ -42,6 +42,8 @@ from agents.td3 import (
     TD3Config,
     _adam,
     _takes_generator,
+    bc_error,
+    bc_reach,
     bc_weight_at,
     channel_scale,
     critic_step,
@@ -214,6 +216,7 @@ class CTDETD3(_MultiAgentBase):
         self._seed = seed
         self.num_updates = 0
         self.noise_scale = channel_scale(cfg.noise_scale, act_dim, self.device)  # one agent's channels
+        self.bc_reach = bc_reach(cfg, act_dim, self.device)
         set_residual_ramp((self.actors, self.actors_target), cfg, 0)
 
     # ----------------------------------------------------------------- acting
@@ -383,7 +386,7 @@ class CTDETD3(_MultiAgentBase):
             _, d_obs = self._unpack(demo["obs"].to(self.device))
             d_act = demo["action"].to(self.device).reshape(-1, k, a_dim)
             pi_d = self.actors(d_obs, generator=self.generator)
-            bc = ((pi_d[:, agents] - d_act[:, agents]) ** 2).mean()
+            bc = bc_error(pi_d[:, agents], d_act[:, agents], self.bc_reach)
             loss = loss + bc_weight * bc
             if info is not None:
                 info["bc_loss"] = bc.item()

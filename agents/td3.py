@@ -81,6 +81,10 @@ class TD3Config:
     residual_shift: tuple[float, ...] = ()
     """The centre of the residual's reach per channel (``base + shift + scale * r``), tiled like
     ``residual_scale``; () is 0 (a reach symmetric about the base).  ``|shift| = scale`` makes it one-sided."""
+    bc_in_reach: bool = False
+    """Measure the behaviour-cloning error of each channel in units of its residual reach (``residual_scale``;
+    1 where that is 0 or empty): a channel the residual may move by a centimetre is then held as firmly as one it
+    may move by 10 m/s (in action units the first one's error is 2,500 times smaller and the Q term overrides it)."""
     critic_layer_norm: bool = False
     """A LayerNorm before every hidden activation of the critics (RLPD's cure for a fresh critic's
     extrapolation to actions no transition shows)."""
@@ -245,6 +249,18 @@ def channel_scale(values: tuple[float, ...], act_dim: int, device: torch.device)
     return torch.as_tensor(values * (act_dim // len(values)), dtype=torch.float32, device=device)
 
 
+def bc_error(pi: torch.Tensor, target: torch.Tensor, reach: torch.Tensor | None) -> torch.Tensor:
+    """Mean squared behaviour-cloning error of ``pi`` to ``target`` (broadcast), each channel divided by its
+    ``reach`` where given (:func:`bc_reach`)."""
+    return ((pi - target) ** 2).mean() if reach is None else (((pi - target) / reach) ** 2).mean()
+
+
+def bc_reach(cfg: TD3Config, act_dim: int, device: torch.device) -> torch.Tensor | None:
+    """``(act_dim,)``: the channels' residual reach where ``cfg.bc_in_reach`` (1 where it is 0), else None."""
+    reach = channel_scale(cfg.residual_scale, act_dim, device) if cfg.bc_in_reach else None
+    return None if reach is None else torch.where(reach > 0, reach, torch.ones_like(reach))
+
+
 def bc_weight_at(cfg: TD3Config, updates: int) -> float:
     """The behaviour-cloning weight after ``updates`` updates (``bc_decay_updates``: linear to 0)."""
     if cfg.bc_decay_updates <= 0:
@@ -342,6 +358,7 @@ class TD3:
         self.eval_generator = torch.Generator(device=self.device).manual_seed(self._eval_seed)
         self.num_updates = 0
         self.noise_scale = channel_scale(self.cfg.noise_scale, act_dim, self.device)
+        self.bc_reach = bc_reach(self.cfg, act_dim, self.device)
         set_residual_ramp((self.actor, self.actor_target), self.cfg, 0)
 
     # ------------------------------------------------------------------ acting
@@ -403,7 +420,7 @@ class TD3:
                     info["q_policy"] = q.mean().item()
                 if bc_weight > 0:
                     d_obs, d_act = demo["obs"].to(self.device), demo["action"].to(self.device)
-                    bc_loss = F.mse_loss(self._pi(self.actor, d_obs), d_act)
+                    bc_loss = bc_error(self._pi(self.actor, d_obs), d_act, self.bc_reach)
                     actor_loss = bc_weight * bc_loss if q is None else normalised_q_loss(q) + bc_weight * bc_loss
                     info["bc_loss"] = bc_loss.item()
                 else:

@@ -76,6 +76,12 @@ def main() -> None:
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--clone-episodes", type=int, default=200)
     p.add_argument("--episodes", type=int, default=30)
+    p.add_argument(
+        "--control-episodes",
+        type=int,
+        default=None,
+        help="episodes of the control (continued DAgger), default --episodes; about 2.5x matches the levers' wall time",
+    )
     p.add_argument("--levers", nargs="+", default=list(LEVERS), choices=list(LEVERS))
     p.add_argument("--setting", default="ctde", choices=("ctde", "independent", "flat"))
     p.add_argument("--eval-episodes", type=int, default=10)
@@ -100,12 +106,15 @@ def main() -> None:
     specs = []
     for lever in args.levers:
         for s in args.seeds:
-            cfg = lever_config(lever, str(clones[s].resolve()), args.episodes, s)
-            if args.setting != clone_setting and LEVERS[lever][0] != "dagger":
+            control = LEVERS[lever][0] == "dagger"
+            episodes = args.control_episodes if control and args.control_episodes else args.episodes
+            cfg = lever_config(lever, str(clones[s].resolve()), episodes, s)
+            if args.setting != clone_setting and not control:
                 cfg = dataclasses.replace(cfg, setting=args.setting)
-            folder = out / args.setting / f"{lever.replace(' ', '_')}_s{s}"
-            specs.append(RunSpec(f"{lever} s{s}", cfg.to_dict(), str(folder)))
-            runs.setdefault(lever, []).append(folder)
+            name = f"{lever} ({episodes} episodes)" if control and args.control_episodes else lever
+            folder = out / args.setting / f"{name.replace(' ', '_').replace('(', '').replace(')', '')}_s{s}"
+            specs.append(RunSpec(f"{name} s{s}", cfg.to_dict(), str(folder)))
+            runs.setdefault(name, []).append(folder)
     results = {r.run_dir: r for r in run_all(specs, jobs=args.jobs, progress=True)}
     swarm = recipe_config(1).swarm_config()
     demo = summarise(

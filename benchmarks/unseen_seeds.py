@@ -24,7 +24,9 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     rows = {}
-    for name in ("gdmtd3", "recipe"):
+    for name in ("gdmtd3", "recipe", "clone_ctde", "mission"):
+        if not (Path(args.run) / name).exists():  # a main job from before the mission's row
+            continue
         cfg = load_run_config(Path(args.run) / name)
         env, agent, _ = load_trained(Path(args.run) / name, cfg)
         if hasattr(agent, "seed_evaluation"):
@@ -38,12 +40,13 @@ def main() -> None:
     laa = rows["LAA"]["secrecy_rate"]["mean"]
     print(
         f"| policy ({args.episodes} episodes, seeds {UNSEEN_SEED_BASE}+) | secrecy | x LAA | energy (J) | "
-        f"collisions / ep |\n|---|---|---|---|---|"
+        f"team reward / ep | collisions / ep |\n|---|---|---|---|---|---|"
     )
     for name, s in rows.items():
         print(
             f"| {name} | {s['secrecy_rate']['mean']:.3f} ± {s['secrecy_rate']['std']:.3f} | "
-            f"{s['secrecy_rate']['mean'] / laa:.2f} | {s['energy_j']['mean']:.1f} | {s['collisions']['mean']:.2f} |"
+            f"{s['secrecy_rate']['mean'] / laa:.2f} | {s['energy_j']['mean']:.1f} | {s['reward']['mean']:.1f} | "
+            f"{s['collisions']['mean']:.2f} |"
         )
 
 

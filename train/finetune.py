@@ -65,6 +65,11 @@ LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
         {"residual_base": True, **_DEMOS},
         {**_RESIDUAL, **_BC, "residual_scale": _NO_TRANSLATION, "noise_scale": _NO_TRANSLATION},
     ),
+    "residual+demos, cloning in reach units": (
+        "gdmtd3",
+        {"residual_base": True, **_DEMOS},
+        {**_RESIDUAL, **_AWAY, "demo_fraction": 0.5, "bc_weight": 1.0, "bc_in_reach": True},
+    ),
     "td3 residual+demos, away from corner": ("td3", {"residual_base": True, **_DEMOS}, {**_RESIDUAL, **_BC, **_AWAY}),
     "bc-start, no residual": (
         "gdmtd3",
