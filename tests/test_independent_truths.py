@@ -36,7 +36,15 @@ from agents.td3 import smoothed_target_action
 from swarm_env import SwarmConfig, links, propagation
 from swarm_env import physics as P
 from swarm_env.eavesdropper import EveState, gauss_markov_step
-from swarm_env.slot import formation_actions, formation_move, limit_speed, slot_metrics, slot_outcome, team_reward
+from swarm_env.slot import (
+    formation_actions,
+    formation_move,
+    limit_speed,
+    slot_metrics,
+    slot_outcome,
+    team_reward,
+    velocity_move,
+)
 
 CFG = SwarmConfig()
 
@@ -128,20 +136,46 @@ def test_team_reward_is_eq_20_by_hand_with_distinct_weights_and_two_close_neighb
     assert team_reward(np.array(2.0), np.array([-0.5, -0.25, 1.0]), TEAM) == pytest.approx(0.7 * 2.0 + 0.25)
 
 
-def test_position_mode_speed_penalty_is_the_relative_excess_by_hand():
-    """The position mode's r_P: speed_penalty per unit of relative excess over V_max = 20 m/s and V_z = 10 m/s."""
-    cfg = SwarmConfig(num_uavs=3, action_mode="position", speed_penalty=0.9, energy_weight=0.4, secrecy_weight=2.0)
-    old = np.array([[10.0, 10.0, 110.0], [30.0, 30.0, 110.0], [10.0, 30.0, 100.0]])
-    new = np.array([[40.0, 10.0, 110.0], [30.0, 30.0, 110.0], [10.0, 40.0, 115.0]])  # 30 m/s; hold; 10 + 15 m/s
+@pytest.mark.parametrize("dt", [1.0, 2.0])
+def test_position_mode_speed_penalty_is_the_relative_excess_by_hand(dt):
+    """The position mode's r_P: speed_penalty per unit of relative excess of the flown speed (the move over delta_t)
+    over V_max = 20 m/s horizontally and V_z = 10 m/s vertically; a batch of two slots (the second all holding)."""
+    cfg = SwarmConfig(
+        num_uavs=3, action_mode="position", speed_penalty=0.9, energy_weight=0.4, secrecy_weight=2.0, slot_duration=dt
+    )
+    old = np.array([[10.0, 10.0, 110.0], [30.0, 30.0, 110.0], [10.0, 25.0, 100.0]])
+    new = np.array([[40.0, 10.0, 110.0], [30.0, 30.0, 110.0], [10.0, 40.0, 115.0]])  # 30 m; hold; 15 + 15 m
     low, high = np.array([0.0, 0.0, 100.0]), np.array([40.0, 40.0, 120.0])
     actions = np.concatenate([2.0 * (new - low) / (high - low) - 1.0, -np.ones((3, 1))], axis=-1)
-    _, _, out = slot_outcome(old, actions, np.array([0.0, 0.0, 0.0]), cfg)
-    excess = np.array([30.0 / 20.0 - 1.0, 0.0, 15.0 / 10.0 - 1.0])
-    np.testing.assert_allclose(out.speed_excess, excess, atol=1e-12)
-    energy = np.array([level_power_by_hand(30.0), P_I + P_0, level_power_by_hand(10.0) + W_N * 15.0])
-    own = -0.4 * energy / (3 * (P_I + P_0)) - 0.9 * excess
-    np.testing.assert_allclose(out.rewards, own, rtol=1e-10)
-    assert out.team_reward == pytest.approx(own.sum(), rel=1e-10)  # nothing radiates: R_SE = 0
+    hold = np.concatenate([2.0 * (old - low) / (high - low) - 1.0, -np.ones((3, 1))], axis=-1)
+    _, _, out = slot_outcome(np.stack([old, old]), np.stack([actions, hold]), np.zeros((2, 3)), cfg)
+    v = np.array([[30.0, 0.0], [0.0, 0.0], [15.0, 15.0]]) / dt  # (horizontal, vertical) m/s
+    excess = np.maximum(v[:, 0] / 20.0 - 1.0, 0.0) + np.maximum(v[:, 1] / 10.0 - 1.0, 0.0)
+    np.testing.assert_allclose(out.speed_excess, [excess, np.zeros(3)], atol=1e-12)
+    assert out.out_of_area.shape == (2, 3) and not out.out_of_area.any()
+    energy = dt * np.array([level_power_by_hand(h) + W_N * z for h, z in v])
+    hover = dt * (P_I + P_0)
+    own = -0.4 * energy / (3 * hover) - 0.9 * excess
+    np.testing.assert_allclose(out.rewards[0], own, rtol=1e-10)
+    np.testing.assert_allclose(out.rewards[1], np.full(3, -0.4 / 3), rtol=1e-10)
+    assert out.team_reward[0] == pytest.approx(own.sum(), rel=1e-10)  # nothing radiates: R_SE = 0
+    assert out.difference_rewards is None  # only on request
+
+
+@pytest.mark.parametrize("dt", [1.0, 2.0])
+def test_velocity_mode_moves_clip_the_horizontal_speed_only_and_flag_each_clipped_axis(dt):
+    """Velocity channels times (V_max, V_max, V_z) = (20, 20, 10) m/s, the horizontal norm clipped to V_max (not the
+    3-D one), the move velocity x delta_t clipped to the area: any axis clipped, by any amount, flags the UAV."""
+    cfg = SwarmConfig(num_uavs=4, slot_duration=dt)
+    old = np.array([[10.0, 10.0, 100.0], [5.0, 5.0, 105.0], [40.0 - 0.5 * dt, 30.0, 105.0], [30.0, 10.0, 105.0]])
+    channels = np.array([[0.6, 0.8, 1.0], [1.0, 1.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    actions = np.concatenate([channels, np.ones((4, 1))], axis=-1)
+    new, clipped = velocity_move(old, actions, cfg)
+    r = math.sqrt(0.5) * 20.0
+    velocity = np.array([[12.0, 16.0, 10.0], [r, r, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    want = np.minimum(old + velocity * dt, [40.0, 40.0, 120.0])
+    np.testing.assert_allclose(new, want, atol=1e-12)
+    np.testing.assert_array_equal(clipped, [False, False, True, False])  # UAV 2: 0.5 dt m beyond x = 40
 
 
 # -------------------------------------------------- eqs. (1)-(2), (10)-(11), (13): two elements
@@ -506,19 +540,24 @@ def test_received_field_is_the_documented_sum_as_a_complex_number_for_a_batch(al
             assert abs(got[b] - want) < 1e-9 * abs(want) + 1e-12, (model, b)
 
 
-def test_a_position_error_moves_where_each_uav_radiates_from_in_closed_form():
-    """Two UAVs at -+D/2 along x, UAV 2 radiating from D/2 + e (sync from its nominal place): at the BS
-    F = w1 + w2 exp(j c_p e u_Bx), at the eavesdropper w1 e^{-jx} + w2 e^{jx} exp(j c_p e u_Ex)."""
-    e = 0.03
+@pytest.mark.parametrize("route", ["links", "slot"])
+def test_a_position_and_phase_error_in_closed_form(route):
+    """Two UAVs at -+D/2 along x, UAV 2 radiating from D/2 + e (its sync from its nominal place) with a sync phase
+    error eps: at the BS F = w1 + w2 exp(j (c_p e u_Bx + eps)), at the eavesdropper w1 e^{-jx} + w2 e^{j(x + c_p e u_Ex
+    + eps)}; P_rad from the radiating distance D + e and the sync phases' difference c_p D u_Bx - eps."""
+    e, eps = 0.03, 0.4
     error = np.array([[0.0, 0.0, 0.0], [e, 0.0, 0.0]])
     u_b, u_e = unit(BS - CENTRE), unit(EVE - CENTRE)
     x = C_P * D_PAIR / 2.0 * (u_e[0] - u_b[0])
-    f_bs = W1 + W2 * np.exp(1j * C_P * e * u_b[0])
-    f_eve = W1 * np.exp(-1j * x) + W2 * np.exp(1j * (x + C_P * e * u_e[0]))
-    # P_rad from the radiating distance D + e, the sync phases' difference c_p D u_Bx
+    f_bs = W1 + W2 * np.exp(1j * (C_P * e * u_b[0] + eps))
+    f_eve = W1 * np.exp(-1j * x) + W2 * np.exp(1j * (x + C_P * e * u_e[0] + eps))
     s = math.sin(C_P * (D_PAIR + e)) / (C_P * (D_PAIR + e))
-    p_rad = 4 * math.pi * (W1**2 + W2**2 + 2 * W1 * W2 * math.cos(C_P * D_PAIR * u_b[0]) * s)
-    m = links.secrecy_metrics(_pair(), [W1, W2], EVE, CFG, position_error=error)
+    p_rad = 4 * math.pi * (W1**2 + W2**2 + 2 * W1 * W2 * math.cos(C_P * D_PAIR * u_b[0] - eps) * s)
+    w, phase_error = np.array([W1, W2]), np.array([0.0, eps])
+    if route == "links":
+        m = links.secrecy_metrics(_pair(), w, EVE, CFG, position_error=error, phase_error=phase_error)
+    else:
+        m = slot_metrics(_pair(), w, EVE, CFG.replace(num_uavs=2), None, error, phase_error)
     assert m.gain_bs == pytest.approx(4 * math.pi * abs(f_bs) ** 2 / p_rad, rel=1e-9)
     assert m.gain_eve == pytest.approx(4 * math.pi * abs(f_eve) ** 2 / p_rad, rel=1e-9)
 
@@ -640,6 +679,32 @@ def test_formation_edge_flags_exactly_the_uavs_commanded_outside_for_each_swarm_
     actions[1, :, 2] = -0.05  # vote -0.5 m/s down for one second: the lowest UAV's target is z = 99.5 m
     _, outside = formation_move(batch, actions, np.broadcast_to(FORM_EVE, (2, 3)), cfg)
     np.testing.assert_array_equal(outside, [[False, False, False], [True, False, False]])
+    # the same at the ceiling z = 120 m: exactly on it is inside, 0.5 m above it is outside
+    top = base + [0.0, 0.0, 18.8]  # the highest UAV at 120 m
+    batch = np.stack([top, top])
+    actions = formation_actions(batch, batch, np.ones((2, 3)), np.broadcast_to(FORM_EVE, (2, 3)), cfg)
+    actions[1, :, 2] = 0.05
+    _, outside = formation_move(batch, actions, np.broadcast_to(FORM_EVE, (2, 3)), cfg)
+    np.testing.assert_array_equal(outside, [[False, False, False], [False, False, True]])
+
+
+def test_formation_slot_refers_its_phase_channel_to_the_first_observed_eavesdropper():
+    """With E = 2 eavesdroppers the formation mode's phase channel is the first one's (where the policy saw her):
+    the slot flies exactly formation_move with her; with one eavesdropper, with her."""
+    for e in (1, 2):
+        cfg = FORM.replace(num_uavs=3, num_eavesdroppers=e)
+        old = np.array([[20.0, 20.0, 110.0], [20.7, 20.2, 110.0], [19.4, 19.6, 110.3]])
+        observed = np.array([[60.0, -120.0, 0.0], [-150.0, 100.0, 0.0]])[:e]
+        first = observed[0]
+        actions = formation_actions(old, old, np.ones(3), first, cfg)
+        actions[:, 9] = [0.3, -0.6, 0.9]
+        want, _ = formation_move(old, actions, first, cfg)
+        new, _, _ = slot_outcome(
+            old, actions, observed if e > 1 else first, cfg, observed_eve=observed if e > 1 else first
+        )
+        np.testing.assert_allclose(new, want, atol=1e-12)
+        other = formation_move(old, actions, np.array([-150.0, 100.0, 0.0]), cfg)[0]
+        assert np.abs(other - want).max() > 1e-3  # the channel does depend on which eavesdropper
 
 
 # ---------------------------------------------------------------- acting: exploration and seeds
