@@ -167,7 +167,7 @@ def test_velocity_mode_moves_clip_the_horizontal_speed_only_and_flag_each_clippe
     """Velocity channels times (V_max, V_max, V_z) = (20, 20, 10) m/s, the horizontal norm clipped to V_max (not the
     3-D one), the move velocity x delta_t clipped to the area: any axis clipped, by any amount, flags the UAV."""
     cfg = SwarmConfig(num_uavs=4, slot_duration=dt)
-    old = np.array([[10.0, 10.0, 100.0], [5.0, 5.0, 105.0], [40.0 - 0.5 * dt, 30.0, 105.0], [30.0, 10.0, 105.0]])
+    old = np.array([[5.0, 2.0, 100.0], [5.0, 5.0, 105.0], [40.0 - 0.5 * dt, 30.0, 105.0], [30.0, 10.0, 105.0]])
     channels = np.array([[0.6, 0.8, 1.0], [1.0, 1.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.0, 0.0]])
     actions = np.concatenate([channels, np.ones((4, 1))], axis=-1)
     new, clipped = velocity_move(old, actions, cfg)
