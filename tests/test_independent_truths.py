@@ -32,7 +32,7 @@ from truths import (
 
 from agents import TD3Config, make_ddpg, make_gdmtd3, make_td3
 from agents.multi_agent import make_multi_agent
-from agents.td3 import smoothed_target_action
+from agents.td3 import normalised_q_loss, smoothed_target_action
 from swarm_env import SwarmConfig, links, propagation
 from swarm_env import physics as P
 from swarm_env.eavesdropper import EveState, gauss_markov_step
@@ -904,3 +904,49 @@ def test_difference_rewards_silence_each_uav_under_the_same_errors_and_eavesdrop
     secrecy = float(out.metrics.secrecy_rate)
     want = out.rewards + 0.7 * np.array([secrecy - alone(0.5), secrecy - alone(1.0), 0.0, 0.0])
     np.testing.assert_allclose(out.difference_rewards, want, rtol=1e-9, atol=1e-12)
+
+
+def test_smoothed_target_action_stays_in_the_box_at_both_edges_and_zero_noise_draws_nothing():
+    """sa = clip(mu' + eps, -1, 1) at mu' = -0.9 too (P(sa = -1) = P(eps <= -0.1)); sigma = 0 returns mu' itself
+    without drawing from the generator (the training stream is not shifted)."""
+    cfg = TD3Config(policy_noise=0.4, noise_clip=0.5)
+    gen = torch.Generator().manual_seed(1)
+    low = smoothed_target_action(torch.full((100_000,), -0.9), cfg, gen).numpy()
+    assert low.min() >= -1.0 and low.max() <= -0.4 + 1e-6
+    p_edge = 0.5 * (1.0 + math.erf(-0.1 / 0.4 / math.sqrt(2.0)))
+    assert np.mean(low <= -1.0 + 1e-7) == pytest.approx(p_edge, abs=0.005)
+    state = gen.get_state()
+    x = torch.linspace(-1, 1, 5)
+    assert torch.equal(smoothed_target_action(x, TD3Config(policy_noise=0.0), gen), x)
+    assert torch.equal(gen.get_state(), state)
+
+
+def test_ddpg_critic_loss_is_the_single_critics_td_error_by_hand():
+    """One critic (DDPG): loss = mean (Q(s, a) - y)^2, y = r + gamma (1 - done) Q'(s', mu'(s')) (eq. 24), nothing
+    added for the absent second critic."""
+    agent = make_ddpg(4, 2, TD3Config(gamma=0.5), seed=0)
+    batch = _batch(4, 2, n=64)
+    batch["done"] = (torch.arange(64) % 3 == 0).float()
+    with torch.no_grad():
+        q_next, _ = agent.critic_target(batch["next_obs"], agent.actor_target(batch["next_obs"]))
+        y = batch["reward"] + 0.5 * (1 - batch["done"]) * q_next
+        q, _ = agent.critic(batch["obs"], batch["action"])
+        expected = ((q - y) ** 2).mean().item()
+    assert agent.update(batch)["critic_loss"] == pytest.approx(expected, rel=1e-5)
+
+
+def test_critics_take_the_configs_hidden_sizes():
+    agent = make_td3(5, 3, TD3Config(critic_hidden=(24, 12)), seed=0)
+    for net in (agent.critic.q1_net, agent.critic.q2_net, agent.critic_target.q1_net):
+        widths = [m.out_features for m in net.modules() if isinstance(m, nn.Linear)]
+        assert widths == [24, 12, 1]
+
+
+def test_normalised_q_loss_is_minus_mean_q_over_mean_abs_q_with_the_scale_detached():
+    """TD3+BC's Q term: -mean Q / mean |Q|, its gradient -1 / (n mean |Q|) per entry (the scale is a constant)."""
+    q = torch.tensor([1.0, -3.0, 2.0, 4.0], requires_grad=True)
+    loss = normalised_q_loss(q)
+    assert loss.item() == pytest.approx(-1.0 / 2.5)
+    loss.backward()
+    np.testing.assert_allclose(q.grad.numpy(), np.full(4, -1.0 / (4 * 2.5)), rtol=1e-6)
+    assert normalised_q_loss(torch.zeros(3)).item() == 0.0  # the scale is floored, no 0 / 0
