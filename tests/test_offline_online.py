@@ -245,3 +245,18 @@ def test_td3_config_rejects_bad_offline_online_values():
     for field, value in (("demo_fraction", 1.0), ("critic_warmup", -1), ("noise_scale", (-0.1,))):
         with pytest.raises(ValueError, match=field):
             TD3Config(**{field: value})
+
+
+def test_cloning_in_reach_units_weighs_each_channel_by_its_reach():
+    from agents.td3 import bc_error, bc_reach
+
+    cfg = TD3Config(residual_scale=(1.0, 0.01, 0.0), bc_in_reach=True)
+    reach = bc_reach(cfg, 6, torch.device("cpu"))
+    np.testing.assert_allclose(
+        reach.numpy(), [1.0, 0.01, 1.0] * 2, rtol=1e-6
+    )  # a channel with no reach counts in action units
+    pi = torch.tensor([[0.5, 0.01, 0.2, 0.0, 0.0, 0.0]])
+    # by hand: ((0.5 / 1)^2 + (0.01 / 0.01)^2 + (0.2 / 1)^2) / 6 = (0.25 + 1 + 0.04) / 6
+    assert float(bc_error(pi, torch.zeros(1, 6), reach)) == pytest.approx(1.29 / 6, rel=1e-6)
+    assert float(bc_error(pi, torch.zeros(1, 6), None)) == pytest.approx((0.25 + 1e-4 + 0.04) / 6, rel=1e-5)
+    assert bc_reach(TD3Config(residual_scale=(1.0,)), 6, torch.device("cpu")) is None

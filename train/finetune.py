@@ -121,7 +121,7 @@ def lever_config(
 
 
 #: The lever the main job's mission row trains (:func:`mission_config`).
-MISSION_LEVER = "residual+demos"
+MISSION_LEVER = "residual+demos, cloning in reach units"
 
 
 def mission_config(clone_dir: str, episodes: int, seed: int = 0) -> TrainConfig:
