@@ -31,6 +31,13 @@ from truths import (
 )
 
 from agents import TD3Config, make_ddpg, make_gdmtd3, make_td3
+from agents.diffusion import (
+    DiffusionActor,
+    NoisePredictor,
+    SinusoidalTimeEmbedding,
+    diffusion_coefficients,
+    make_beta_schedule,
+)
 from agents.multi_agent import make_multi_agent
 from agents.td3 import normalised_q_loss, smoothed_target_action
 from swarm_env import SwarmConfig, links, propagation
@@ -950,3 +957,59 @@ def test_normalised_q_loss_is_minus_mean_q_over_mean_abs_q_with_the_scale_detach
     loss.backward()
     np.testing.assert_allclose(q.grad.numpy(), np.full(4, -1.0 / (4 * 2.5)), rtol=1e-6)
     assert normalised_q_loss(torch.zeros(3)).item() == 0.0  # the scale is floored, no 0 / 0
+
+
+# ------------------------------------------------------------------ the diffusion actor's pieces
+def test_noise_schedules_by_hand():
+    """'vp' (eq. (32)): beta_t = 1 - exp(-b_min / T - (2t - 1) / (2 T^2) (b_max - b_min)); 'cosine' (Nichol &
+    Dhariwal, s = 0.008): abar_t = f(t) / f(0), f(t) = cos^2((t / T + s) / (1 + s) pi / 2), beta_t = 1 - abar_t /
+    abar_{t-1} (at most 0.999); 'linear' at T = 4: linspace(1e-4, 2e-2) x min(1000 / T, 0.999 / 2e-2)."""
+    T = 4
+    vp = [1 - math.exp(-0.1 / T - (2 * t - 1) / (2 * T**2) * 9.9) for t in range(1, T + 1)]
+    np.testing.assert_allclose(make_beta_schedule("vp", T), vp, rtol=1e-12)
+    np.testing.assert_allclose(make_beta_schedule("vp", T, 0.0, 0.0), np.zeros(T), atol=0)  # b_min = b_max = 0 allowed
+    f = [math.cos((t / T + 0.008) / 1.008 * math.pi / 2) ** 2 for t in range(T + 1)]
+    abar = [x / f[0] for x in f]
+    cosine = [min(1 - abar[t] / abar[t - 1], 0.999) for t in range(1, T + 1)]
+    np.testing.assert_allclose(make_beta_schedule("cosine", T), cosine, rtol=1e-12)
+    scale = min(1000.0 / T, 0.999 / 2e-2)
+    np.testing.assert_allclose(make_beta_schedule("linear", T), np.linspace(scale * 1e-4, scale * 2e-2, T), rtol=1e-12)
+    for bad in (0, True, 2.0):
+        with pytest.raises(ValueError, match="denoising_steps"):
+            make_beta_schedule("vp", bad)
+    with pytest.raises(ValueError, match="beta_min"):
+        make_beta_schedule("vp", T, 2.0, 1.0)
+    for betas in ([0.1, 1.0], [0.0, 0.5], [[0.1, 0.2]]):
+        with pytest.raises(ValueError, match="betas"):
+            diffusion_coefficients(np.array(betas))
+
+
+def test_sinusoidal_time_embedding_by_hand():
+    """emb(t) = [sin(t f_i), cos(t f_i)], f_i = 10000^(-i / (half - 1)), i < half = dim / 2 (default dim 16)."""
+    emb = SinusoidalTimeEmbedding()
+    t = torch.tensor([0, 1, 3])
+    freqs = [10000.0 ** (-i / 7) for i in range(8)]
+    want = [[math.sin(s * f) for f in freqs] + [math.cos(s * f) for f in freqs] for s in (0, 1, 3)]
+    np.testing.assert_allclose(emb(t).numpy(), want, atol=1e-6)
+    assert "freqs" not in emb.state_dict()  # derived, not saved
+    with pytest.raises(ValueError, match="even"):
+        SinusoidalTimeEmbedding(15)
+
+
+def test_noise_predictor_layers_are_the_papers_fig_3():
+    """time: 16 -> 32 -> Mish -> 16; state: 256 -> Mish -> 256 -> Mish (Fig. 3)."""
+    net = NoisePredictor(5, 3)
+    assert [type(m).__name__ for m in net.time_mlp] == ["Linear", "Mish", "Linear"]
+    assert [m.out_features for m in net.time_mlp if isinstance(m, nn.Linear)] == [32, 16]
+    assert [type(m).__name__ for m in net.state_mlp] == ["Linear", "Mish", "Linear", "Mish"]
+    assert [m.out_features for m in net.state_mlp if isinstance(m, nn.Linear)] == [256, 256]
+
+
+def test_the_reverse_chain_adds_no_noise_at_its_last_step():
+    """T = 1: the chain draws x_T and no z (the reverse step adds sigma_t z only for t > 1), so it advances the generator by
+    exactly one (B, A) normal draw."""
+    actor = DiffusionActor(5, 3, 1)
+    gen, ref = torch.Generator().manual_seed(3), torch.Generator().manual_seed(3)
+    actor(torch.zeros(4, 5), generator=gen)
+    torch.randn(4, 3, generator=ref)
+    assert torch.equal(gen.get_state(), ref.get_state())
