@@ -31,7 +31,7 @@ from train.finetune import LEVERS, lever_config
 from train.loop import load_trained
 from train.main_job import recipe_config
 from train.plots import figure, read_progress, smooth
-from train.runner import RunSpec, run_all
+from train.runner import RunSpec, is_finished, run_all
 
 VALIDATION_SEED_BASE = 2_500_000_000
 FIELDS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area")
@@ -87,6 +87,9 @@ def main() -> None:
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", default="runs/offline_online")
+    p.add_argument(
+        "--report-only", action="store_true", help="train nothing: evaluate and plot the runs already finished"
+    )
     args = p.parse_args()
     torch.set_num_threads(1)
     out = Path(args.out)
@@ -101,7 +104,8 @@ def main() -> None:
         )
         for s, folder in clones.items()
     ]
-    run_all(specs, jobs=args.jobs, progress=True)
+    if not args.report_only:
+        run_all(specs, jobs=args.jobs, progress=True)
     runs: dict[str, list[Path]] = {}
     specs = []
     for lever in args.levers:
@@ -115,7 +119,12 @@ def main() -> None:
             folder = out / args.setting / f"{name.replace(' ', '_').replace('(', '').replace(')', '')}_s{s}"
             specs.append(RunSpec(f"{name} s{s}", cfg.to_dict(), str(folder)))
             runs.setdefault(name, []).append(folder)
-    results = {r.run_dir: r for r in run_all(specs, jobs=args.jobs, progress=True)}
+    if args.report_only:
+        finished = {str(Path(spec.run_dir).resolve()) for spec in specs if is_finished(spec)}
+        runs = {lever: [f for f in folders if str(f.resolve()) in finished] for lever, folders in runs.items()}
+        results = {}
+    else:
+        results = {r.run_dir: r for r in run_all(specs, jobs=args.jobs, progress=True)}
     swarm = recipe_config(1).swarm_config()
     demo = summarise(
         evaluate_controller(swarm, EndfireDemonstrator(swarm), args.eval_episodes, VALIDATION_SEED_BASE, "formation")
@@ -124,7 +133,8 @@ def main() -> None:
     for s, folder in clones.items():
         rows.append({"lever": "clone", "seed": s, "wall_time_s": "", **_evaluate(folder, args.eval_episodes)})
     for lever, folders in runs.items():
-        for s, folder in zip(args.seeds, folders):
+        for folder in folders:
+            s = int(folder.name.rsplit("_s", 1)[1])
             result = results.get(str(folder.resolve()))
             if result is not None and result.status == "failed":
                 print(f"{lever} s{s} failed: {result.error}")

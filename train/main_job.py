@@ -24,7 +24,10 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import astuple
 from pathlib import Path
 
 import torch
@@ -44,7 +47,7 @@ from train.evaluate import (
 from train.logs import atomic_write_text, provenance, write_json
 from train.loop import load_trained
 from train.plots import figure, plot_comparison, read_progress, smooth
-from train.runner import RunSpec, run_all
+from train.runner import RunSpec, is_finished, run_all, run_one
 
 MAIN_JOB_EPISODES = 100
 """Training episodes of the paper's GDMTD3 in the main job (90 of them learning, after 1,000 warm-up steps): what
@@ -167,18 +170,28 @@ def run_main_job(
     if torch_threads is not None:
         mission = dataclasses.replace(mission, torch_threads=torch_threads)
     runs[MISSION] = (mission, out / "mission")
-    _train({MISSION: runs[MISSION]}, 1, progress)
-    train_times = {name: _train_time(run_dir) for name, (_, run_dir) in runs.items()}
+    spec = RunSpec(MISSION, mission.to_dict(), str((out / "mission").resolve()))
+    # With two jobs the fine-tune trains in a worker while this process evaluates everything else (the same
+    # numbers as one after the other: the run is seeded and shares nothing but the cores).
+    pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) if jobs > 1 else None
+    pending = None if is_finished(spec) else (pool.submit(run_one, *astuple(spec), 1) if pool else None)
+    if pending is None and not is_finished(spec):
+        _train({MISSION: runs[MISSION]}, 1, progress)
 
     swarm = runs[PAPER][0].swarm_config()
     summaries: dict[str, dict] = {}
     per_episode: dict[str, list[dict]] = {}
-    for name, (cfg, run_dir) in runs.items():
-        torch.set_num_threads(cfg.torch_threads)
+
+    def evaluate_run(name: str) -> None:
+        cfg, run_dir = runs[name]
+        torch.set_num_threads(cfg.torch_threads if pool is None else 1)
         env, agent, _ = load_trained(run_dir)
         agent.seed_evaluation()
         per_episode[name] = evaluate(env, lambda o: agent.act(o, explore=False), eval_episodes)
         summaries[name] = summarise(per_episode[name])
+
+    for name in (PAPER, RECIPE, CLONE):
+        evaluate_run(name)
     torch.set_num_threads(1)  # one swarm per call: one thread is fastest
     baselines = evaluate_baselines(swarm, eval_episodes, seed=seed, weight_iterations=weight_iterations)
     summaries.update({POLICY_LABELS[name]: s for name, s in baselines.items()})
@@ -188,6 +201,18 @@ def run_main_job(
     )
     causal = evaluate_causal(swarm, eval_episodes)
     summaries[CAUSAL] = summarise(causal)
+    if pending is not None:
+        result = pending.result()
+        if result.status == "failed":
+            raise RuntimeError(f"training {result.name} into {result.run_dir} failed: {result.error}")
+    if pool is not None:
+        pool.shutdown()
+    evaluate_run(MISSION)
+    torch.set_num_threads(1)
+    summaries = {name: summaries[name] for name in (PAPER, RECIPE, CLONE, MISSION)} | {
+        name: v for name, v in summaries.items() if name not in runs
+    }
+    train_times = {name: _train_time(run_dir) for name, (_, run_dir) in runs.items()}
     ceiling = summaries[CAUSAL]["secrecy_rate"]["mean"]
     ceilings = {name: ceiling for name in summaries}
     fractions = ""
