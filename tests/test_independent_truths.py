@@ -44,6 +44,7 @@ from swarm_env import SwarmConfig, links, propagation
 from swarm_env import physics as P
 from swarm_env.eavesdropper import EveState, gauss_markov_step
 from swarm_env.slot import (
+    commanded_velocity,
     formation_actions,
     formation_move,
     limit_speed,
@@ -1013,3 +1014,27 @@ def test_the_reverse_chain_adds_no_noise_at_its_last_step():
     actor(torch.zeros(4, 5), generator=gen)
     torch.randn(4, 3, generator=ref)
     assert torch.equal(gen.get_state(), ref.get_state())
+
+
+def test_diffusion_actor_defaults_validation_and_action_box():
+    """Table III's T = 4 and Fig. 3's 256 hidden units by default; T must be an integer >= 1 (not a bool) and the box
+    non-empty; every sample lies in the box [low, high], reached at both ends when the box is narrow."""
+    actor = DiffusionActor(5, 3)
+    assert actor.T == 4 and actor.eps_net.mid_in.out_features == 256
+    for bad in (True, 0):
+        with pytest.raises(ValueError, match="denoising_steps"):
+            DiffusionActor(5, 3, bad)
+    with pytest.raises(ValueError, match="action_low < action_high"):
+        DiffusionActor(5, 3, action_low=0.5, action_high=0.5)
+    narrow = DiffusionActor(5, 3, action_low=-0.05, action_high=0.05)
+    with torch.no_grad():
+        a = narrow(torch.randn(2000, 5, generator=torch.Generator().manual_seed(0)), generator=torch.Generator())
+    assert a.min().item() == pytest.approx(-0.05) and a.max().item() == pytest.approx(0.05)
+
+
+def test_commanded_velocity_clips_the_horizontal_part_and_keeps_the_vertical():
+    """(1, 1, 0.5): horizontal (20, 20) m/s clipped to norm 20 along the diagonal, vertical 0.5 x 10 = 5 m/s kept."""
+    cfg = SwarmConfig(num_uavs=1)
+    got = commanded_velocity(np.array([1.0, 1.0, 0.5]), cfg)
+    r = 20.0 / math.sqrt(2.0)
+    np.testing.assert_allclose(got, [r, r, 5.0], atol=1e-12)
