@@ -37,19 +37,14 @@ from torch import nn
 from agents.base import UpdateSchedule, evaluation_seed, mean_metrics
 from agents.buffer import ReplayBuffer
 from agents.networks import TwinCritic
+from agents.residual import bc_error, bc_reach, bc_weight_at, channel_scale, on_base, set_residual_ramp
 from agents.td3 import (
     TD3,
     TD3Config,
     _adam,
     _takes_generator,
-    bc_error,
-    bc_reach,
-    bc_weight_at,
-    channel_scale,
     critic_step,
     normalised_q_loss,
-    on_base,
-    set_residual_ramp,
     smoothed_target_action,
     td_target,
 )

@@ -1,4 +1,6 @@
-"""A bounded residual on a frozen base policy (Policy Decorator, Yuan et al. 2025; ResFiT).
+"""Learning from a clone: a bounded residual on a frozen base policy (Policy Decorator, Yuan et al. 2025; ResFiT),
+and the offline-to-online terms of the TD3 family that go with it (:class:`agents.td3.TD3Config`'s
+``noise_scale``, ``bc_decay_updates``, ``bc_in_reach``, ``residual_ramp_updates``).
 
 ``ResidualActor(base, residual, scale)`` acts ``clamp(base(x) + scale * residual(x), -1, 1)``: ``base`` is a
 frozen policy (a DAgger clone, :class:`FrozenPolicy`), ``residual`` any actor in [-1, 1] (the diffusion actor
@@ -14,11 +16,14 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 from torch import nn
+
+if TYPE_CHECKING:
+    from agents.td3 import TD3Config
 
 
 class FrozenPolicy(nn.Module):
@@ -87,4 +92,63 @@ class ResidualActor(nn.Module):
         return (base + self.ramp * (self.shift + self.scale * r)).clamp(-1.0, 1.0)
 
 
-__all__ = ["FrozenPolicy", "ResidualActor"]
+def channel_scale(values: tuple[float, ...], act_dim: int, device: torch.device) -> torch.Tensor | None:
+    """``(act_dim,)`` float32: ``values`` tiled to the action's length (None where ``values`` is empty);
+    ValueError where their number does not divide ``act_dim``."""
+    if not values:
+        return None
+    if act_dim % len(values):
+        raise ValueError(f"{len(values)} per-channel values do not divide the action's {act_dim} channels")
+    return torch.as_tensor(values * (act_dim // len(values)), dtype=torch.float32, device=device)
+
+
+def bc_error(pi: torch.Tensor, target: torch.Tensor, reach: torch.Tensor | None) -> torch.Tensor:
+    """Mean squared behaviour-cloning error of ``pi`` to ``target`` (broadcast), each channel divided by its
+    ``reach`` where given (:func:`bc_reach`)."""
+    return ((pi - target) ** 2).mean() if reach is None else (((pi - target) / reach) ** 2).mean()
+
+
+def bc_reach(cfg: "TD3Config", act_dim: int, device: torch.device) -> torch.Tensor | None:
+    """``(act_dim,)``: the channels' residual reach where ``cfg.bc_in_reach`` (1 where it is 0), else None."""
+    reach = channel_scale(cfg.residual_scale, act_dim, device) if cfg.bc_in_reach else None
+    return None if reach is None else torch.where(reach > 0, reach, torch.ones_like(reach))
+
+
+def bc_weight_at(cfg: "TD3Config", updates: int) -> float:
+    """The behaviour-cloning weight after ``updates`` updates (``bc_decay_updates``: linear to 0)."""
+    if cfg.bc_decay_updates <= 0:
+        return cfg.bc_weight
+    return cfg.bc_weight * max(0.0, 1.0 - updates / cfg.bc_decay_updates)
+
+
+def set_residual_ramp(modules: tuple[nn.Module, ...], cfg: "TD3Config", updates: int) -> None:
+    """Bring every :class:`agents.residual.ResidualActor` in ``modules`` to its share after ``updates``."""
+    if cfg.residual_ramp_updates <= 0:
+        return
+    share = min(1.0, max(0.0, updates - cfg.critic_warmup) / cfg.residual_ramp_updates)
+    for module in modules:
+        for sub in module.modules():
+            if hasattr(sub, "set_ramp"):
+                sub.set_ramp(share)
+
+
+def on_base(actor: nn.Module, base: nn.Module | None, cfg: "TD3Config", act_dim: int) -> nn.Module:
+    """``actor`` itself, or with a frozen ``base`` policy the bounded residual on it
+    (:class:`agents.residual.ResidualActor`, reach ``cfg.residual_scale`` per channel)."""
+    if base is None:
+        return actor
+    scale = channel_scale(cfg.residual_scale, act_dim, torch.device("cpu"))
+    shift = channel_scale(cfg.residual_shift, act_dim, torch.device("cpu"))
+    return ResidualActor(base, actor, torch.ones(act_dim) if scale is None else scale, shift)
+
+
+__all__ = [
+    "FrozenPolicy",
+    "ResidualActor",
+    "bc_error",
+    "bc_reach",
+    "bc_weight_at",
+    "channel_scale",
+    "on_base",
+    "set_residual_ramp",
+]

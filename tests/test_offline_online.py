@@ -10,8 +10,8 @@ import torch
 
 from agents.buffer import ReplayBuffer
 from agents.multi_agent import make_multi_agent
-from agents.residual import FrozenPolicy, ResidualActor
-from agents.td3 import TD3Config, bc_weight_at, make_gdmtd3, make_td3, set_residual_ramp, smoothed_target_action
+from agents.residual import FrozenPolicy, ResidualActor, bc_weight_at, set_residual_ramp
+from agents.td3 import TD3Config, make_gdmtd3, make_td3, smoothed_target_action
 from swarm_env import FlatSwarmEnv, SwarmConfig
 from swarm_env.controllers.adapter import InActionMode
 from swarm_env.controllers.causal import CausalController
@@ -248,7 +248,7 @@ def test_td3_config_rejects_bad_offline_online_values():
 
 
 def test_cloning_in_reach_units_weighs_each_channel_by_its_reach():
-    from agents.td3 import bc_error, bc_reach
+    from agents.residual import bc_error, bc_reach
 
     cfg = TD3Config(residual_scale=(1.0, 0.01, 0.0), bc_in_reach=True)
     reach = bc_reach(cfg, 6, torch.device("cpu"))
