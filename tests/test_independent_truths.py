@@ -1038,3 +1038,17 @@ def test_commanded_velocity_clips_the_horizontal_part_and_keeps_the_vertical():
     got = commanded_velocity(np.array([1.0, 1.0, 0.5]), cfg)
     r = 20.0 / math.sqrt(2.0)
     np.testing.assert_allclose(got, [r, r, 5.0], atol=1e-12)
+
+
+def test_factories_pass_the_config_the_schedule_and_the_default_seed_through():
+    """make_gdmtd3 keeps the given config and eq. (32)'s schedule with b_min = 0.1, b_max = 10 by default; a factory's
+    default seed is 0 (the same networks as seed=0)."""
+    cfg = TD3Config(gamma=0.5, tau=0.01)
+    agent = make_gdmtd3(5, 3, cfg)
+    assert agent.cfg.gamma == 0.5 and agent.cfg.tau == 0.01
+    vp = [1 - math.exp(-0.1 / 4 - (2 * t - 1) / (2 * 4**2) * 9.9) for t in range(1, 5)]
+    np.testing.assert_allclose(agent.actor.betas.numpy(), vp, rtol=1e-6)
+    for factory in (make_td3, make_gdmtd3, make_ddpg):
+        default, zero = factory(5, 3), factory(5, 3, seed=0)
+        for p, q in zip(default.actor.parameters(), zero.actor.parameters()):
+            assert torch.equal(p, q)
