@@ -163,7 +163,9 @@ def run_main_job(
         + (f", {jobs} processes" if jobs > 1 else ", one after the other")
         + f"; then {MISSION} from the clone"
     )
-    _train(runs, jobs, progress)
+    # The clone (the longest: its labels come from every UAV's own observation) trains first, beside the paper's
+    # GDMTD3; the recipe takes the worker GDMTD3 frees.
+    _train({name: runs[name] for name in (CLONE, PAPER, RECIPE)}, jobs, progress)
     from train.finetune import mission_config
 
     mission = mission_config(str((out / "clone_ctde").resolve()), mission_episodes or MISSION_EPISODES, seed)
