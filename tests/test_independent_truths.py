@@ -1052,3 +1052,13 @@ def test_factories_pass_the_config_the_schedule_and_the_default_seed_through():
         default, zero = factory(5, 3), factory(5, 3, seed=0)
         for p, q in zip(default.actor.parameters(), zero.actor.parameters()):
             assert torch.equal(p, q)
+
+
+def test_a_pair_exactly_at_the_minimum_separation_is_no_collision():
+    """Constraint (18g) allows d = D_min: two UAVs 0.5 m apart do not collide, 0.45 m apart they do (one each)."""
+    cfg = SwarmConfig(num_uavs=2)
+    hover = np.array([[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 1.0]])
+    for gap, want in ((0.5, [0.0, 0.0]), (0.45, [1.0, 1.0])):
+        pos = np.array([[20.0, 20.0, 110.0], [20.0 + gap, 20.0, 110.0]])
+        _, _, out = slot_outcome(pos, hover, np.array([-150.0, 100.0, 0.0]), cfg)
+        np.testing.assert_array_equal(out.collisions, want)
