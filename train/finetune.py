@@ -20,7 +20,7 @@ from train.loop import load_run_config
 #: the scale of its exploration and target-smoothing noise, in action units.  Translation x, y: 0.5 (10 m/s,
 #: the rotor's least-power speed is 10.1); z: 0.1 (1 m/s: climbing costs W v_z); the coarse offsets: 0 (they
 #: are the clone's exactly; the fine channel moves the formation); fine offsets 0.02 (1 cm, a sixth of the
-#: null's tolerance scale lambda / |u_E - u_B|); phase 0.02 (0.063 rad); weight 0.1.
+#: null's tolerance scale ``lambda / |u_E - u_B|``); phase 0.02 (0.063 rad); weight 0.1.
 FORMATION_CHANNEL_SCALE = (0.5, 0.5, 0.1, 0.0, 0.0, 0.0, 0.02, 0.02, 0.02, 0.02, 0.1)
 
 #: The fine-tune's TD3 hyper-parameters shared by every lever (the paper's otherwise): a narrower noise predictor
