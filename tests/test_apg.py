@@ -82,7 +82,8 @@ def test_apg_fine_tunes_a_dagger_run(tmp_path):
     assert agent.episodes == 3 + 2  # the DAgger run's counter, carried over: its checkpoint was loaded
     assert not agent.expert_flies
     rows = (out / "progress.csv").read_text().splitlines()
-    assert len(rows) == 3 and rows[-1].split(",")[-1] != ""  # q_mean, the window return, logged
+    q_mean = rows[0].split(",").index("q_mean")
+    assert len(rows) == 3 and rows[-1].split(",")[q_mean] != ""  # q_mean, the window return, logged
 
 
 def test_bad_configurations_name_what_is_wrong(tmp_path):

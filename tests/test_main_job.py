@@ -88,7 +88,9 @@ def test_an_interrupted_main_job_resumed_gives_the_uninterrupted_numbers(tmp_pat
     # stopped with updates behind both learners (GDMTD3 learns from episode 11, the recipe from episode 2) and
     # run again one episode further equals one that trained that far at once.  One job (in this process).
     stop = {"gdmtd3": 11, "recipe": 2}
-    kwargs = dict(eval_episodes=1, progress=False, optimizer_episodes=0, weight_iterations=2, jobs=1)
+    kwargs = dict(
+        eval_episodes=1, progress=False, optimizer_episodes=0, weight_iterations=2, jobs=1, mission_episodes=1
+    )
     run_main_job(tmp_path / "resumed", episodes=stop["gdmtd3"], recipe_episodes=stop["recipe"], **kwargs)
     further = dict(episodes=stop["gdmtd3"] + 1, recipe_episodes=stop["recipe"] + 1, **kwargs)
     resumed = run_main_job(tmp_path / "resumed", **further)
@@ -102,4 +104,4 @@ def test_an_interrupted_main_job_resumed_gives_the_uninterrupted_numbers(tmp_pat
         cut = lambda row: [v for i, v in enumerate(row.split(",")) if i not in (9, 10)]  # noqa: E731
         assert [cut(r) for r in a] == [cut(r) for r in b]
     rows = lambda out: [r for r in (out / "results.csv").read_text().splitlines() if "secrecy_rate" in r]  # noqa: E731
-    assert rows(resumed) == rows(straight)
+    assert rows(resumed) == rows(straight)  # the mission's fine-tune too: retrained from the clone that trained on

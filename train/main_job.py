@@ -25,6 +25,7 @@ import csv
 import dataclasses
 import io
 import multiprocessing
+import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import astuple
@@ -44,7 +45,7 @@ from train.evaluate import (
     format_table,
     summarise,
 )
-from train.logs import atomic_write_text, provenance, write_json
+from train.logs import atomic_write_text, provenance, read_json, write_json
 from train.loop import load_trained
 from train.plots import figure, plot_comparison, read_progress, smooth
 from train.runner import RunSpec, is_finished, run_all, run_one
@@ -172,6 +173,14 @@ def run_main_job(
     if torch_threads is not None:
         mission = dataclasses.replace(mission, torch_threads=torch_threads)
     runs[MISSION] = (mission, out / "mission")
+    # The fine-tune is stale when its clone has trained further since (a longer --recipe-episodes): it is
+    # derived data, trained again from the clone as it is now.
+    base = {"clone": str((out / "clone_ctde").resolve()), "clone_episodes": runs[CLONE][0].episodes}
+    marker = out / "mission" / "base.json"
+    if (out / "mission").exists() and (not marker.exists() or read_json(marker) != base):
+        shutil.rmtree(out / "mission")
+    (out / "mission").mkdir(parents=True, exist_ok=True)
+    write_json(marker, base)
     spec = RunSpec(MISSION, mission.to_dict(), str((out / "mission").resolve()))
     # With two jobs the fine-tune trains in a worker while this process evaluates everything else (the same
     # numbers as one after the other: the run is seeded and shares nothing but the cores).
