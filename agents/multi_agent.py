@@ -554,11 +554,15 @@ class IndependentTD3(_MultiAgentBase):
         self.env_steps += n
         infos = []
         bs = self.cfg.batch_size
+        stored = self._demos or [None] * len(self.learners)
         demos = self._demos if self._bc() else [None] * len(self.learners)
-        for learner, buffer, schedule, demo in zip(self.learners, self.buffers, self.schedules, demos):
+        fraction = self.cfg.demo_fraction
+        for learner, buffer, schedule, demo, mixed in zip(self.learners, self.buffers, self.schedules, demos, stored):
             if len(buffer) >= max(bs, self.cfg.learning_starts * (k if self.share else 1)):
                 infos += [
-                    learner.update(buffer.sample(bs), demo.sample(bs) if demo is not None else None)
+                    learner.update(
+                        buffer.sample_mixed(bs, mixed, fraction), demo.sample(bs) if demo is not None else None
+                    )
                     for _ in range(schedule.due(n))
                 ]
         return mean_metrics(infos) if infos else {}

@@ -260,3 +260,34 @@ def test_cloning_in_reach_units_weighs_each_channel_by_its_reach():
     assert float(bc_error(pi, torch.zeros(1, 6), reach)) == pytest.approx(1.29 / 6, rel=1e-6)
     assert float(bc_error(pi, torch.zeros(1, 6), None)) == pytest.approx((0.25 + 1e-4 + 0.04) / 6, rel=1e-5)
     assert bc_reach(TD3Config(residual_scale=(1.0,)), 6, torch.device("cpu")) is None
+
+
+@pytest.mark.parametrize("setting", ["ctde", "independent"])
+def test_multi_agent_batches_draw_their_share_from_the_demonstrations(setting, monkeypatch):
+    """demo_fraction reaches every multi-agent learner's batches (RLPD's 50/50), not only the flat one's."""
+    k, d, s_dim = 2, 3, 4
+    agent = make_multi_agent(
+        setting, "td3", k, d, s_dim, 2, overrides={"learning_starts": 0, "batch_size": 8, "demo_fraction": 0.5}
+    )
+    rows = lambda n, r: (  # noqa: E731
+        (np.zeros((n, s_dim), np.float32), np.zeros((n, k, d), np.float32)),
+        np.zeros((n, k, 2), np.float32),
+        np.full(n, r, np.float32),
+        (np.zeros((n, s_dim), np.float32), np.zeros((n, k, d), np.float32)),
+        np.zeros(n, np.float32),
+    )
+    agent.add_demonstrations(*rows(4, 1.0))
+    seen = []
+    from agents.td3 import TD3
+
+    original = TD3.update if setting == "independent" else type(agent).update
+    monkeypatch.setattr(
+        TD3 if setting == "independent" else type(agent),
+        "update",
+        lambda self, batch, demo=None: seen.append(batch["reward"].clone()) or original(self, batch, demo),
+    )
+    obs, action, _, next_obs, done = rows(20, 0.0)
+    agent.observe(obs, action, np.zeros(20, np.float32), next_obs, done, done)
+    # the last 4 of every 8 rows come from the demonstrations (reward 1); the replay half may hold some too (DDPGfD)
+    assert seen and all(bool((r[4:] == 1.0).all()) for r in seen)
+    assert any(bool((r[:4] == 0.0).any()) for r in seen)
