@@ -26,6 +26,11 @@ if TYPE_CHECKING:
     from agents.td3 import TD3Config
 
 
+def _takes_generator(module: nn.Module) -> bool:
+    """Whether ``module.forward`` draws its noise from a ``generator`` keyword (the diffusion actor)."""
+    return "generator" in inspect.signature(module.forward).parameters
+
+
 class FrozenPolicy(nn.Module):
     """A DAgger network as a frozen actor: ``clamp(net((x - obs_mean) / obs_std) * label_std + label_mean, -1, 1)``.
 
@@ -79,7 +84,7 @@ class ResidualActor(nn.Module):
             "shift", torch.as_tensor(np.zeros_like(scale) if shift is None else np.asarray(shift, np.float32))
         )
         self.register_buffer("ramp", torch.ones(()))
-        self._gen_kw = "generator" in inspect.signature(residual.forward).parameters
+        self._gen_kw = _takes_generator(residual)
 
     def set_ramp(self, value: float) -> None:
         """The residual's share in [0, 1]."""

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import inspect
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -30,7 +29,15 @@ from agents.base import evaluation_seed
 from agents.checkpoint import atomic_save, load_checkpoint
 from agents.diffusion import DiffusionActor
 from agents.networks import MLPActor, TransformerActor, TwinCritic
-from agents.residual import bc_error, bc_reach, bc_weight_at, channel_scale, on_base, set_residual_ramp
+from agents.residual import (
+    _takes_generator,
+    bc_error,
+    bc_reach,
+    bc_weight_at,
+    channel_scale,
+    on_base,
+    set_residual_ramp,
+)
 
 __all__ = ["TD3Config", "TD3", "make_gdmtd3", "make_td3", "make_ddpg", "make_transformer_td3"]
 
@@ -270,10 +277,6 @@ def normalised_q_loss(q: torch.Tensor) -> torch.Tensor:
     """TD3+BC's Q term ``-mean Q / mean|Q|`` (the scale detached), so a behaviour-cloning weight does not
     depend on the reward's scale."""
     return -q.mean() / q.abs().mean().detach().clamp(min=1e-6)
-
-
-def _takes_generator(module: nn.Module) -> bool:
-    return "generator" in inspect.signature(module.forward).parameters
 
 
 class TD3:
