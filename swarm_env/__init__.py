@@ -2,7 +2,7 @@
 
 ``parallel_env`` / ``env`` (PettingZoo, one agent per UAV), ``SharedRewardWrapper``
 (the paper's team reward), ``FlatSwarmEnv`` (the paper's single agent, also
-registered as ``SwarmCB-Flat-v0``), and the pure physics in ``swarm_env.physics``.
+registered as ``SwarmCB-Flat-v0``; its vector-reward twin ``SwarmCB-MO-Flat-v0``, :mod:`swarm_env.mo`), and the pure physics in ``swarm_env.physics``.
 """
 
 import gymnasium
@@ -19,6 +19,15 @@ if "SwarmCB-Flat-v0" not in gymnasium.registry:
         id="SwarmCB-Flat-v0",
         entry_point="swarm_env.flat:FlatSwarmEnv",
         vector_entry_point="swarm_env.vector:SwarmVectorEnv",
+    )
+if "SwarmCB-MO-Flat-v0" not in gymnasium.registry:
+    # MO-Gymnasium's form: the vector reward of swarm_env.objectives (reward_space, reward_dim).  Gymnasium's
+    # passive checker wants a scalar reward, so it is off by default, as mo_gymnasium.make turns it off.
+    gymnasium.register(
+        id="SwarmCB-MO-Flat-v0",
+        disable_env_checker=True,
+        entry_point="swarm_env.mo:MOFlatSwarmEnv",
+        vector_entry_point="swarm_env.mo:MOSwarmVectorEnv",
     )
 
 __all__ = [

@@ -179,6 +179,15 @@ class UavSwarmParallelEnv(ParallelEnv):
         self._episode.close()
 
 
+def factory_config(config: SwarmConfig | None, max_cycles: int | None, overrides: dict[str, Any]) -> SwarmConfig:
+    """The config an env factory builds: ``config`` (default :class:`SwarmConfig`) with ``max_cycles`` as its
+    ``episode_length`` and ``overrides`` applied (unknown or bad fields raise ``ValueError``)."""
+    config = config if config is not None else SwarmConfig()
+    if max_cycles is not None:
+        overrides = {**overrides, "episode_length": max_cycles}
+    return SwarmConfig.from_dict({**config.to_dict(), **overrides}) if overrides else config
+
+
 def parallel_env(
     config: SwarmConfig | None = None,
     render_mode: str | None = None,
@@ -194,12 +203,7 @@ def parallel_env(
     the UAV): the latter two are the raw env inside :class:`swarm_env.wrappers.SharedRewardWrapper`."""
     if reward != "own" and reward not in REWARD_MODES:
         raise ValueError(f"reward must be 'own' or one of {REWARD_MODES}, got {reward!r}")
-    config = config if config is not None else SwarmConfig()
-    if max_cycles is not None:
-        overrides["episode_length"] = max_cycles
-    if overrides:
-        config = SwarmConfig.from_dict({**config.to_dict(), **overrides})
-    raw = UavSwarmParallelEnv(config=config, render_mode=render_mode)
+    raw = UavSwarmParallelEnv(config=factory_config(config, max_cycles, overrides), render_mode=render_mode)
     return raw if reward == "own" else SharedRewardWrapper(raw, mode=reward)
 
 

@@ -263,7 +263,9 @@ class StepOutcome:
     - metrics: physics.SecrecyMetrics with fields shaped (B,);
     - uav_energy (B, K) J; collisions (B, K) neighbours closer than D_min;
       out_of_area (B, K) 0/1; speed_excess (B, K) relative excess speed;
-      penalty (B, K) r_P per UAV.
+      penalty (B, K) r_P per UAV;
+    - secrecy_gain (B, K) or None: R_SE - R_SE^{-k}, bps/Hz, the secrecy rate UAV k adds (computed with the
+      difference rewards; :func:`swarm_env.objectives.difference_objectives`).
     """
 
     rewards: np.ndarray
@@ -275,6 +277,7 @@ class StepOutcome:
     out_of_area: np.ndarray
     speed_excess: np.ndarray
     penalty: np.ndarray
+    secrecy_gain: np.ndarray | None = None
 
 
 def slot_outcome(
@@ -337,22 +340,24 @@ def slot_outcome(
     )
     rewards = -cfg.energy_weight * uav_energy / cfg.energy_scale - penalty
     team = team_reward(metrics.secrecy_rate, rewards, cfg)
-    difference = (
-        _difference_rewards(new, weights, eve_position, metrics.secrecy_rate, rewards, cfg, position_error, phase_error)
+    gain = (
+        _secrecy_gains(new, weights, eve_position, metrics.secrecy_rate, cfg, position_error, phase_error)
         if difference_rewards
         else None
     )
+    difference = None if gain is None else cfg.secrecy_weight * gain + rewards
     outcome = StepOutcome(
-        rewards, team, difference, metrics, uav_energy, collisions, out_of_area, speed_excess, penalty
+        rewards, team, difference, metrics, uav_energy, collisions, out_of_area, speed_excess, penalty, gain
     )
     return new, weights, outcome
 
 
-def _difference_rewards(
-    positions, weights, eve_position, secrecy, rewards, cfg: SwarmConfig, position_error=None, phase_error=None
+def _secrecy_gains(
+    positions, weights, eve_position, secrecy, cfg: SwarmConfig, position_error=None, phase_error=None
 ) -> np.ndarray:
-    """``(..., K)``: ``w1 (R_SE - R_SE^{-k}) + r_k``, R_SE^{-k} the secrecy rate with UAV k silenced
-    (weight 0), all K counterfactual arrays of every batch entry in one physics call."""
+    """``(..., K)`` bps/Hz: ``R_SE - R_SE^{-k}``, R_SE^{-k} the secrecy rate with UAV k silenced (weight 0), all K
+    counterfactual arrays of every batch entry in one physics call.  The difference reward is
+    ``w1 * gain + r_k``."""
     k = positions.shape[-2]
     silenced = np.repeat(weights[..., None, :], k, axis=-2)  # (..., K removed, K)
     silenced[..., np.arange(k), np.arange(k)] = 0.0
@@ -370,7 +375,7 @@ def _difference_rewards(
         position_error,
         phase_error,
     ).secrecy_rate
-    return cfg.secrecy_weight * (secrecy[..., None] - without) + rewards
+    return secrecy[..., None] - without
 
 
 __all__ = [

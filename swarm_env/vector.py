@@ -37,6 +37,9 @@ class _BatchedSwarm:
     """Shared core: validation, infos and autoreset over a :class:`SwarmSimulator` (which computes
     the team reward)."""
 
+    #: The infos entry paid as the reward: the team reward ``(B,)``; the multi-objective env pays its vector.
+    reward_key = "team_reward"
+
     def __init__(self, config: SwarmConfig, num_envs: int) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
@@ -93,7 +96,7 @@ class _BatchedSwarm:
         resetting = self._needs_reset.copy()
         outcome = self.sim.step(joint)
         infos = self._infos(outcome)
-        rewards = infos["team_reward"].copy()
+        rewards = infos[self.reward_key].copy()
         truncated = self.sim.slot >= self.config.episode_length
         if np.any(resetting):
             idx = np.flatnonzero(resetting)
@@ -179,7 +182,7 @@ class SwarmVectorEnv(_BatchedSwarm, VectorEnv):
         joint = self._validated(arr)
         outcome = self.sim.step(joint)
         infos = self._infos(outcome)
-        rewards = infos["team_reward"].copy()
+        rewards = infos[self.reward_key].copy()
         truncated = self.sim.slot >= self.config.episode_length
         terminated = np.zeros(self.num_envs, dtype=bool)
         if self.autoreset_mode == AutoresetMode.DISABLED:
