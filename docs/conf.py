@@ -28,7 +28,7 @@ nitpick_ignore_regex = [
     (
         r"py:.*",
         r"(np|numpy|torch|gymnasium|pettingzoo|supersuit|matplotlib|tensordict|torchrl|ray|benchmarl|"
-        r"stable_baselines3|collections|typing|dataclasses|pathlib|concurrent|argparse|nn|os)(\..*)?",
+        r"stable_baselines3|momaland|mo_gymnasium|morl_baselines|collections|typing|dataclasses|pathlib|concurrent|argparse|nn|os)(\..*)?",
     ),
     (
         r"py:.*",

@@ -72,3 +72,43 @@ def test_sb3_ppo_multiagent():
 
 def test_cleanrl_td3_vector():
     run_example("cleanrl_td3_vector.py", "--total-steps", "400", "--learning-starts", "200", "--batch-size", "32")
+
+
+def test_morl_baselines_capql_on_the_mo_env():
+    """MORL-Baselines' CAPQL trains unmodified on SwarmCB-MO-Flat-v0; the hovering swarm's scores printed beside
+    it are the closed forms: it spends exactly one hover unit per slot, so against the reference (0, -1.5) its
+    hypervolume is 0.5 s and its expected utility over symmetric weights (w, 1 - w) is 0.5 s - 0.5."""
+    pytest.importorskip("morl_baselines")
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(EXAMPLES / "morl_capql.py"),
+            "--total-steps",
+            "300",
+            "--learning-starts",
+            "200",
+            "--eval-episodes",
+            "1",
+            "--weights",
+            "3",
+            "--seed",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=EXAMPLES.parent,
+    )
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
+    lines = out.stdout.strip().splitlines()
+    score = re.compile(r"hypervolume (-?\d+\.\d{3}), expected utility (-?\d+\.\d{3})$")
+    hover = score.search(next(line for line in lines if "hovering swarm" in line))
+    front = score.search(lines[-1])
+    assert lines[-1].startswith("CAPQL front (3 weights, 1 episodes each)") and front
+    assert float(front.group(1)) >= 0.0 and math.isfinite(float(front.group(2)))
+    from swarm_env import SwarmConfig
+    from swarm_env.evaluation import baseline_secrecy
+
+    s = baseline_secrecy(SwarmConfig(num_uavs=4), [4_000_000_000])["zero"]
+    assert float(hover.group(1)) == pytest.approx(0.5 * s, abs=1e-3)
+    assert float(hover.group(2)) == pytest.approx(0.5 * s - 0.5, abs=1e-3)

@@ -20,6 +20,11 @@ def test_readme_is_short_and_starts_with_the_two_commands():
 @pytest.mark.parametrize("index", range(len(BLOCKS)))
 def test_readme_example_runs(index, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    exec(compile(BLOCKS[index], f"README.md example {index + 1}", "exec"), {"__name__": "__readme__"})
-    out = capsys.readouterr().out
-    assert "nan" not in out.lower()
+    code = compile(BLOCKS[index], f"README.md example {index + 1}", "exec")
+    exec(code, {"__name__": "__readme__"})
+    first = capsys.readouterr().out
+    assert "nan" not in first.lower()
+    if "train(" in BLOCKS[index]:
+        # A user runs it again in the same folder: it reuses the finished run, and prints the same figures.
+        exec(code, {"__name__": "__readme__"})
+        assert capsys.readouterr().out == first

@@ -305,7 +305,10 @@ def prepare_run(cfg: TrainConfig, run_dir: str | Path, resume: bool) -> TrainCon
             saved = from_mapping({**saved.to_dict(), "episodes": cfg.episodes, "torch_threads": cfg.torch_threads})
         return saved
     if (run_dir / "config.json").exists():
-        raise ConfigError(f"{run_dir} already holds a run; pass --resume {run_dir} or choose another --out")
+        raise ConfigError(
+            f"{run_dir} already holds a run; resume it (--resume {run_dir} on the command line, "
+            f"train(cfg, {str(run_dir)!r}, resume=True) in Python) or choose another folder (--out)"
+        )
     return cfg
 
 
