@@ -291,3 +291,25 @@ def test_multi_agent_batches_draw_their_share_from_the_demonstrations(setting, m
     # the last 4 of every 8 rows come from the demonstrations (reward 1); the replay half may hold some too (DDPGfD)
     assert seen and all(bool((r[4:] == 1.0).all()) for r in seen)
     assert any(bool((r[:4] == 0.0).any()) for r in seen)
+
+
+def test_residual_ppo_policy_starts_as_its_clone_and_has_the_gaussian_log_density():
+    """benchmarks/residual_ppo.py's policy: at the start its mean is the frozen clone's action exactly (the last
+    layer is zero), and its log-probability is the closed-form Gaussian density over the channels with reach > 0."""
+    from torch import nn
+
+    from benchmarks.residual_ppo import ResidualGaussian
+
+    torch.manual_seed(0)
+    net = nn.Sequential(nn.Linear(5, 8), nn.Tanh(), nn.Linear(8, 3))
+    base = FrozenPolicy(net, np.zeros(5), np.full(5, 2.0), np.full(3, 0.1), np.full(3, 0.5))
+    scale = np.array([0.2, 0.0, 0.05], np.float32)
+    policy = ResidualGaussian(base, scale, hidden=16, sigma0=0.3)
+    s = torch.randn(7, 5)
+    np.testing.assert_array_equal(policy.mean(s).detach().numpy(), base(s).numpy())
+    a = torch.randn(7, 3) * 0.1
+    mu, std = base(s).numpy(), scale * 0.3
+    by_hand = sum(
+        -0.5 * ((a.numpy()[:, c] - mu[:, c]) / std[c]) ** 2 - np.log(std[c]) - 0.5 * np.log(2 * np.pi) for c in (0, 2)
+    )
+    np.testing.assert_allclose(policy.log_prob(s, a).detach().numpy(), by_hand, rtol=1e-5)
