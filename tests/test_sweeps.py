@@ -2,13 +2,14 @@
 end to end on tiny budgets (files, finite figures, the expected loss under a 5 cm position error)."""
 
 import csv
+import importlib.util
 import json
 
 import numpy as np
 import pytest
 
 from train.config import ConfigError
-from train.sweeps import QUICK_SWEEPS, hypervolume, pareto_front, run_sweep
+from train.sweeps import QUICK_SWEEPS, expected_utility, hypervolume, pareto_front, run_sweep
 
 
 def test_pareto_front_keeps_exactly_the_non_dominated_points():
@@ -83,15 +84,42 @@ def test_pareto_sweep_end_to_end(tmp_path):
         tmp_path,
         jobs=1,
         echo=lambda _: None,
-        overrides=TINY + ["experiment.energy_weights=[1]", "experiment.cruise_speeds=[null, 16]"],
+        overrides=TINY
+        + ["experiment.energy_weights=[1]", "experiment.cruise_speeds=[null, 16]", "experiment.capql_steps=150"],
     )
     report = json.loads((tmp_path / "experiment.json").read_text())
     families = {r["family"] for r in report["rows"]}
-    assert families == {"learned (recipe)", "causal controller", "deployments"}
+    expected = {"learned (recipe)", "causal controller", "deployments"}
+    if importlib.util.find_spec("morl_baselines") is not None:
+        expected.add("MORL-Baselines CAPQL")
+    assert families == expected
+    assert set(report["expected_utility"]) == set(report["hypervolume"]) == families | {"all"}
+    assert "expected utility" in (tmp_path / "summary.md").read_text()
     on_front = [(r["energy_j"], r["secrecy_rate"]) for r in report["rows"] if r["on_front"]]
     assert sorted(on_front) == sorted(tuple(p) for p in report["front"])
     assert report["hypervolume"]["all"] >= max(v for k, v in report["hypervolume"].items() if k != "all")
     assert (tmp_path / "pareto.png").stat().st_size > 0
+
+
+def test_hypervolume_equals_pymoos_indicator():
+    """Against an independent implementation: pymoo's HV (MORL-Baselines' hypervolume) on the same points,
+    energy negated so that both objectives are maximised."""
+    mo = pytest.importorskip("morl_baselines.common.performance_indicators")
+    rng = np.random.default_rng(3)
+    points = [(float(e), float(s)) for e, s in zip(rng.uniform(900, 2100, 25), rng.uniform(0, 9, 25))]
+    reference = (1990.0, 0.0)
+    theirs = mo.hypervolume(np.array([0.0, -reference[0]]), [np.array([s, -e]) for e, s in points])
+    assert hypervolume(points, reference) == pytest.approx(theirs, rel=1e-9)
+
+
+def test_expected_utility_worked_by_hand():
+    """Two points in hover units, (0.5, 1 bps/Hz) and (1.0, 3 bps/Hz): for w < 0.2 the thrifty one is best
+    (1.5 w - 0.5), above it the other (4 w - 1); over w = 0, 0.1, ..., 1 the mean of the best is 11.75 / 11."""
+    e = 1000.0
+    assert expected_utility([(0.5 * e, 1.0), (1.0 * e, 3.0)], e) == pytest.approx(11.75 / 11)
+    assert expected_utility([(e, 2.0)], e) == pytest.approx(0.5)  # 2 w - (1 - w), averaged over symmetric w
+    with pytest.raises(ValueError, match="no points"):
+        expected_utility([], e)
 
 
 def test_sweep_overrides_are_checked_by_name():

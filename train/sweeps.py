@@ -50,13 +50,16 @@ from train.runner import RunSpec, run_all
 SWEEPS = ("pareto", "robustness")
 REFERENCE_ENERGY_FACTOR = 1.5
 """The hypervolume's reference point: this many times the hovering swarm's energy per slot, 0 bps/Hz."""
+UTILITY_WEIGHTS = 11
+"""Expected utility's weights: ``(w, 1 - w)`` for w equally spaced in [0, 1] (MORL-Baselines' 2-objective set)."""
 
 
 @dataclass(frozen=True)
 class SweepPlan:
     """The budget of a sweep: evaluation episodes per point, the learned policy's training episodes and
-    demonstration episodes, the swept values (m for position errors, degrees for phase errors), and the Adam
-    steps per slot of the deployments' per-slot optimal weights (as the main job's ``weight_iterations``)."""
+    demonstration episodes, the swept values (m for position errors, degrees for phase errors), the Adam
+    steps per slot of the deployments' per-slot optimal weights (as the main job's ``weight_iterations``) and
+    the slots MORL-Baselines' CAPQL trains on in the Pareto sweep (0: not run; it needs the ``mo`` extra)."""
 
     eval_episodes: int
     train_episodes: int
@@ -67,10 +70,11 @@ class SweepPlan:
     phase_errors_deg: tuple[float, ...] = ()
     eavesdroppers: tuple[int, ...] = ()
     weight_iterations: int = 200
+    capql_steps: int = 0
 
 
 QUICK_SWEEPS = {
-    "pareto": SweepPlan(5, 200, 50, energy_weights=(0.25, 1.0, 4.0), cruise_speeds=(4.0, None, 16.0)),
+    "pareto": SweepPlan(5, 200, 50, energy_weights=(0.25, 1.0, 4.0), cruise_speeds=(4.0, None, 16.0), capql_steps=5000),
     "robustness": SweepPlan(
         5,
         300,
@@ -88,6 +92,7 @@ PAPER_SWEEPS = {
         100,
         energy_weights=(0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0),
         cruise_speeds=(2.0, 4.0, 8.0, None, 14.0, 18.0),
+        capql_steps=50_000,
     ),
     "robustness": SweepPlan(
         20,
@@ -120,6 +125,19 @@ def hypervolume(points: Sequence[tuple[float, float]], reference: tuple[float, f
         area += (e_ref - energy) * (secrecy - below)
         below = secrecy
     return area
+
+
+def expected_utility(points: Sequence[tuple[float, float]], energy_scale: float, n: int = UTILITY_WEIGHTS) -> float:
+    """The expected utility of a front (Zintgraf et al. 2015): the mean over the weights ``(w, 1 - w)``, w equally
+    spaced in [0, 1], of the best point's ``w * secrecy - (1 - w) * energy / energy_scale``; points
+    ``(energy J, secrecy bps/Hz)``, ``energy_scale`` J (the hovering swarm's energy per slot, eq. (20)'s unit),
+    so the utility is eq. (20)'s per-slot reward without the penalty at weights (w, 1 - w)."""
+    if not points:
+        raise ValueError("expected_utility: no points")
+    if n < 2:
+        raise ValueError(f"expected_utility: n must be >= 2, got {n}")
+    weights = [i / (n - 1) for i in range(n)]
+    return sum(max(w * s - (1 - w) * e / energy_scale for e, s in points) for w in weights) / n
 
 
 # --------------------------------------------------------------------------- the policies
@@ -221,6 +239,7 @@ def run_pareto(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Call
             **_figures(enull),
         )
     )
+    rows += _capql_rows(plan, swarm, echo)
     reference = (REFERENCE_ENERGY_FACTOR * swarm.energy_scale, 0.0)
     points = {
         family: [(r["energy_j"], r["secrecy_rate"]) for r in rows if r["family"] == family]
@@ -228,6 +247,8 @@ def run_pareto(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Call
     }
     volumes = {family: hypervolume(p, reference) for family, p in points.items()}
     volumes["all"] = hypervolume([p for ps in points.values() for p in ps], reference)
+    utilities = {family: expected_utility(p, swarm.energy_scale) for family, p in points.items()}
+    utilities["all"] = expected_utility([p for ps in points.values() for p in ps], swarm.energy_scale)
     front = pareto_front([(r["energy_j"], r["secrecy_rate"]) for r in rows])
     for r in rows:
         r["on_front"] = (r["energy_j"], r["secrecy_rate"]) in front
@@ -238,15 +259,42 @@ def run_pareto(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Call
         f"{REFERENCE_ENERGY_FACTOR} x the hovering swarm's energy per slot:",
         "",
     ]
-    lines += [f"- {family}: {v:.1f} J·bps/Hz" for family, v in volumes.items()]
+    lines += [
+        f"- {family}: {v:.1f} J·bps/Hz, expected utility {utilities[family]:.3f}" for family, v in volumes.items()
+    ]
     return dict(
         rows=rows,
         hypervolume=volumes,
+        expected_utility=utilities,
         reference_point=list(reference),
         front=front,
         figure=str(figure),
         text="\n".join(lines),
     )
+
+
+def _capql_rows(plan: SweepPlan, swarm: SwarmConfig, echo: Callable[[str], None]) -> list[dict]:
+    """MORL-Baselines' CAPQL (one policy conditioned on the weights) at 5 weight vectors over the three objectives."""
+    from train.mo_learners import capql_available, capql_weights, evaluate_capql, train_capql
+
+    if plan.capql_steps < 1:
+        return []
+    if not capql_available():
+        echo("pareto: MORL-Baselines is not installed (pip install 'swarmcb[mo]'): no CAPQL points")
+        return []
+    echo(f"pareto: training MORL-Baselines' CAPQL for {plan.capql_steps} slots")
+    agent = train_capql(swarm, plan.capql_steps)
+    weights = capql_weights(5)
+    return [
+        dict(
+            family="MORL-Baselines CAPQL",
+            policy="CAPQL, w = (" + ", ".join(f"{x:.2f}" for x in w) + ")",
+            energy_weight=None,
+            cruise_speed=None,
+            **_figures(summary),
+        )
+        for w, summary in zip(weights, evaluate_capql(agent, swarm, weights, plan.eval_episodes))
+    ]
 
 
 def _figures(summary: dict) -> dict[str, float]:
@@ -263,7 +311,7 @@ def _plot_pareto(rows: list[dict], front: list[tuple[float, float]], path: Path)
 
     fig = figure(7, 4.5)
     ax = fig.add_subplot()
-    markers = {"causal controller": "o", "deployments": "s", "learned (recipe)": "^"}
+    markers = {"causal controller": "o", "deployments": "s", "learned (recipe)": "^", "MORL-Baselines CAPQL": "v"}
     for family, marker in markers.items():
         mine = [r for r in rows if r["family"] == family]
         ax.scatter([r["energy_j"] for r in mine], [r["secrecy_rate"] for r in mine], marker=marker, label=family)
@@ -447,6 +495,18 @@ def sweep_markdown(report: dict) -> str:
     lines = [f"# {report['experiment']} ({report['preset']} preset)", "", report["text"], ""]
     if report["experiment"] == "pareto":
         lines += [
+            "| family | points | secrecy rate (bps/Hz) | energy (J/slot) | hypervolume (J·bps/Hz) | expected utility |"
+        ]
+        lines += ["|---|---|---|---|---|---|"]
+        for family in report["hypervolume"]:
+            mine = rows if family == "all" else [r for r in rows if r["family"] == family]
+            sec, en = [r["secrecy_rate"] for r in mine], [r["energy_j"] for r in mine]
+            lines.append(
+                f"| {family} | {len(mine)} | {min(sec):.3f}-{max(sec):.3f} | {min(en):.0f}-{max(en):.0f} | "
+                f"{report['hypervolume'][family]:.1f} | {report['expected_utility'][family]:.3f} |"
+            )
+        lines += [
+            "",
             "| family | policy | energy (J/slot) | secrecy rate (bps/Hz) | on the front |",
             "|---|---|---|---|---|",
         ]
@@ -480,6 +540,7 @@ __all__ = [
     "REFERENCE_ENERGY_FACTOR",
     "SWEEPS",
     "SweepPlan",
+    "expected_utility",
     "hypervolume",
     "pareto_front",
     "robustness_conditions",
