@@ -287,7 +287,7 @@ def run_main_job(
         },
     )
     _plot_training({name: run_dir for name, (_, run_dir) in runs.items()}, out / "curves.png")
-    plot_comparison(summaries, out / "comparison.png")
+    plot_comparison(summaries, out / "comparison.png", highlight=list(runs))
     print(table)
     if fractions:
         print("\n" + fractions.strip())

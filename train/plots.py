@@ -133,26 +133,49 @@ def plot_seed_bands(
     return out_png
 
 
-def plot_comparison(summaries: Mapping[str, Mapping[str, Mapping[str, float]]], out_png: str | Path) -> Path:
-    """Bars of secrecy rate and energy per step (mean +- std) for each policy."""
-    fig = figure(9.0, 3.8)
+def plot_comparison(
+    summaries: Mapping[str, Mapping[str, Mapping[str, float]]],
+    out_png: str | Path,
+    highlight: Sequence[str] = (),
+) -> Path:
+    """The policies in the plane of the paper's two objectives, and as bars.
+
+    Left: horizontal bars of the secrecy rate and the energy per slot (mean +- std over episodes), each row
+    named ``number. policy``, the ``highlight`` ones (the learned policies) in colour.  Right: secrecy rate
+    against energy, one numbered point per policy with its spread in both."""
     names = list(summaries)
-    x = np.arange(len(names))
-    for j, (metric, label) in enumerate(
-        [("secrecy_rate", "secrecy rate per step (bps/Hz)"), ("energy_j", "energy per step (J)")]
-    ):
-        ax = fig.add_subplot(1, 2, j + 1)
+    marked = set(highlight)
+    colour = ["tab:orange" if n in marked else "tab:gray" for n in names]
+    fig = figure(12.0, 0.9 + 0.3 * max(len(names), 10))
+    fig.set_layout_engine("constrained")
+    grid = fig.add_gridspec(1, 3, width_ratios=(1.0, 0.7, 1.3))
+    y = np.arange(len(names))[::-1]
+    labels = [f"{i + 1}. {n}" for i, n in enumerate(names)]
+    first = None
+    for k, (metric, label) in enumerate([("secrecy_rate", "secrecy rate (bps/Hz)"), ("energy_j", "energy (J)")]):
+        bars = fig.add_subplot(grid[0, k], sharey=first)
+        first = first or bars
         means = [summaries[n][metric]["mean"] for n in names]
         stds = [summaries[n][metric]["std"] for n in names]
-        ax.bar(x, means, yerr=stds, color=["tab:blue"] + ["tab:gray"] * (len(names) - 1), capsize=3)
-        ax.set_xticks(x)
-        ax.set_xticklabels(names, rotation=20, fontsize=8)
-        ax.set_ylabel(label)
-        ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
+        bars.barh(y, means, xerr=stds, color=colour, capsize=2)
+        bars.set_xlabel(label)
+        bars.grid(axis="x", alpha=0.3)
+        if k:
+            bars.tick_params(labelleft=False)
+    first.set_yticks(y)
+    first.set_yticklabels(labels, fontsize=8)
+    ax = fig.add_subplot(grid[0, 2])
+    for i, n in enumerate(names):
+        s, e = summaries[n]["secrecy_rate"], summaries[n]["energy_j"]
+        ax.errorbar(e["mean"], s["mean"], xerr=e["std"], yerr=s["std"], fmt="o", color=colour[i], ms=5, capsize=2)
+        ax.annotate(str(i + 1), (e["mean"], s["mean"]), fontsize=8, xytext=(4, 3), textcoords="offset points")
+    ax.set_xlabel("energy per slot (J)")
+    ax.set_ylabel("secrecy rate per slot (bps/Hz)")
+    ax.grid(alpha=0.3)
+    ax.set_title("numbers as in the bars; learned in orange", fontsize=9)
     out_png = Path(out_png)
     out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png)
+    fig.savefig(out_png, dpi=110)
     return out_png
 
 
