@@ -1,5 +1,5 @@
 """The formation action mode: its decode against its own definition, its inverse, every view, and the
-precision it keeps where the velocity mode loses the null (benchmarks/action_precision.py, small)."""
+precision it keeps where the velocity mode loses the null (studies/action_precision.py, small)."""
 
 import numpy as np
 import pytest
@@ -149,7 +149,7 @@ def test_torch_twin_matches_numpy():
 def test_formation_mode_keeps_the_precision_the_velocity_mode_loses():
     """The causal controller's own moves through 1/4096 rounding + 0.1 % noise (the benchmark, 2 episodes of 40
     slots at K = 4): the velocity mode keeps under half of the unperturbed secrecy, the formation mode over 90 %."""
-    from benchmarks.action_precision import fly
+    from studies.action_precision import fly
 
     cfg = SwarmConfig(num_uavs=4, episode_length=40)
     seeds = [5_200_000, 5_200_001]

@@ -294,11 +294,11 @@ def test_multi_agent_batches_draw_their_share_from_the_demonstrations(setting, m
 
 
 def test_residual_ppo_policy_starts_as_its_clone_and_has_the_gaussian_log_density():
-    """benchmarks/residual_ppo.py's policy: at the start its mean is the frozen clone's action exactly (the last
+    """studies/residual_ppo.py's policy: at the start its mean is the frozen clone's action exactly (the last
     layer is zero), and its log-probability is the closed-form Gaussian density over the channels with reach > 0."""
     from torch import nn
 
-    from benchmarks.residual_ppo import ResidualGaussian
+    from studies.residual_ppo import ResidualGaussian
 
     torch.manual_seed(0)
     net = nn.Sequential(nn.Linear(5, 8), nn.Tanh(), nn.Linear(8, 3))

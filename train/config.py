@@ -48,7 +48,7 @@ class TrainConfig:
     - torch_threads: intra-op threads for torch.  1 by default: on a 2-core machine with anything
       else running, 2 threads collapse GDMTD3 from ~115 to 1-30 updates/s (thread contention), while
       idle they are only ~13 % faster.  Results are bit-identical at 1 and 2 threads where MKL runs its
-      AVX-512 kernels (measured: ``benchmarks/reproducibility.py``), not with its AVX2 kernels.
+      AVX-512 kernels (measured: ``studies/reproducibility.py``), not with its AVX2 kernels.
     - num_envs: collect from this many envs at once (one batched vector env); one
       update per collected transition (env step) unless ``agent.updates_per_step`` says
       otherwise (a fraction such as 0.25 trades updates for env steps: one update per 4).

@@ -4,7 +4,7 @@ The recipe (:func:`train.main_job.recipe_config`) imitates the end-fire demonstr
 configurations here start a TD3-family learner from that clone and the demonstrator's demonstrations and let
 the team reward of eq. (20) move it (the anchors: Policy Decorator / ResFiT's bounded residual on a frozen base,
 RLPD's 50/50 batches, TD3+BC's decaying cloning weight, WSRL / DPPO's critic warm-up).  Each lever is a
-:class:`TrainConfig`; :data:`LEVERS` names them for ``benchmarks/offline_online.py``, and
+:class:`TrainConfig`; :data:`LEVERS` names them for ``studies/offline_online.py``, and
 :func:`mission_config` is the main job's "GDMTD3, centralised critic, formation mode" row.
 """
 

@@ -8,7 +8,7 @@ episodes), then appends one JSON line to ``OUT/results.jsonl``.  Levers: the pha
 (``demonstrations=100``, DDPGfD), the behaviour-cloning term (``agent.bc_weight``), the actor (diffusion /
 MLP) and the setting (flat / ctde / independent).
 
-Run: ``python benchmarks/ablation.py ARM [ARM ...] [--episodes 200] [--out runs/ablation]``; ``--list`` names
+Run: ``python studies/ablation.py ARM [ARM ...] [--episodes 200] [--out runs/ablation]``; ``--list`` names
 the arms.  About 5 min per TD3 arm and 5-10 min per GDMTD3 arm on one core.
 """
 

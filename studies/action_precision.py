@@ -9,7 +9,7 @@ Gaussian noise of ``noise`` times the range added, then clipped -- and the env o
 (closed loop: the controller re-plans from the perturbed swarm).  The figure is the mean secrecy rate per slot
 as a fraction of the unperturbed controller's on the same episodes, per channel group and for all channels.
 
-Run: ``python benchmarks/action_precision.py [--uavs 4 8 16] [--episodes 2] [--levels 4096 256]
+Run: ``python studies/action_precision.py [--uavs 4 8 16] [--episodes 2] [--levels 4096 256]
 [--noise 0.001 0.005]`` (each level paired with one noise).  Seeds ``--seed-base + i`` (default 5_100_000,
 not evaluation seeds).  About 2 s per episode and run at K = 8 (12 runs per K and level pair).
 """

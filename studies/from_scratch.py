@@ -5,7 +5,7 @@ the formation mode and the phase observation, ``--episodes`` episodes after 1,00
 runs at a time, and evaluates each deterministically on ``--eval-episodes`` validation episodes (seeds
 :data:`VALIDATION_SEED_BASE` + i: neither training nor evaluation episodes) beside LAA on the same episodes.
 
-Run: ``python benchmarks/from_scratch.py [--seeds 0] [--episodes 200] [--variants plain "per-channel noise"]
+Run: ``python studies/from_scratch.py [--seeds 0] [--episodes 200] [--variants plain "per-channel noise"]
 [--out runs/from_scratch]``
 """
 

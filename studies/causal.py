@@ -11,7 +11,7 @@ milliseconds per slot.  Then, on the first ``--oracle-episodes`` of the same epi
 :class:`swarm_env.controllers.optimizer.PerStepOptimizer` (it reads ``next_eve_position()``) and the causal
 controller on those same episodes.
 
-Run: ``python benchmarks/causal.py [--ks 4 8 16] [--episodes 10] [--slots 100] [--oracle-episodes 2]``
+Run: ``python studies/causal.py [--ks 4 8 16] [--episodes 10] [--slots 100] [--oracle-episodes 2]``
 (about 1-3 s per causal episode at K = 16, 0.1-0.2 s per oracle slot).
 """
 

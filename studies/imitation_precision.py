@@ -4,10 +4,10 @@ Fits an MLP actor (the TD3 actor, :class:`agents.networks.MLPActor`) by mean squ
 controller's demonstrations (:func:`train.demonstrations.causal_demonstrations`, the env's velocity-mode
 actions) on ``--train-episodes`` episodes, then reports on ``--test-episodes`` held-out episodes the RMS
 error of the UAV moves it would fly (action error times the speed limit times the slot), per axis, over
-the slots after the first three (the gathering).  Compare it with ``benchmarks/precision.py``: the move
+the slots after the first three (the gathering).  Compare it with ``studies/precision.py``: the move
 error a swarm can afford.
 
-Run: ``python benchmarks/imitation_precision.py [--observation paper|phase] [--train-episodes 100]
+Run: ``python studies/imitation_precision.py [--observation paper|phase] [--train-episodes 100]
 [--steps 20000]`` (a few minutes on one core).
 """
 

@@ -1,7 +1,7 @@
 """Calibration of the default scenario: random swarm, 0.5 m linear arrays, and the upper bound.
 
 Averages the secrecy rate over eavesdropper positions uniform in its region.
-Run: ``python benchmarks/calibration.py`` (prints a table; takes a few seconds).
+Run: ``python studies/calibration.py`` (prints a table; takes a few seconds).
 """
 
 from __future__ import annotations

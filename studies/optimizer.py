@@ -5,7 +5,7 @@ default optimiser arguments, one torch thread.  Prints per K: the mean secrecy r
 slot, the mean analytic bound log2(1 + P_U g_bs K / sigma^2) at the positions flown, the
 lowest per-slot ratio of the two, seconds per slot, and the secrecy rate when the
 optimiser plans against the eavesdropper's position at decision time (no oracle).
-Run: ``python benchmarks/optimizer.py [K ...]`` (default K = 4 8 16; ~10-30 s per K).
+Run: ``python studies/optimizer.py [K ...]`` (default K = 4 8 16; ~10-30 s per K).
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ Every slot, each UAV's planned move gets an independent Gaussian error of ``sigm
 re-plans from where the swarm actually is, and the secrecy rate per slot is averaged.  This is the
 precision a policy's actions need: an error of ``sigma`` per slot is what an imprecise actor adds.
 
-Run: ``python benchmarks/precision.py [--uavs 8] [--episodes 2] [--sigmas 0 1e-4 3e-4 1e-3 3e-3 1e-2]``
+Run: ``python studies/precision.py [--uavs 8] [--episodes 2] [--sigmas 0 1e-4 3e-4 1e-3 3e-3 1e-2]``
 (about 2 s per episode at K = 8).  Seeds ``--seed-base + i`` (default 12345, not evaluation seeds).
 """
 

@@ -1,6 +1,6 @@
 """The main job's trained policies and LAA on episodes the project never evaluates on (seeds 4_000_000_000 + i).
 
-Run after ``make run``: ``python benchmarks/unseen_seeds.py [--run results/main] [--episodes 20]``.
+Run after ``make run``: ``python studies/unseen_seeds.py [--run results/main] [--episodes 20]``.
 """
 
 from __future__ import annotations

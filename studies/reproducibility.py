@@ -2,8 +2,8 @@
 
 Run (from the repository root; the children inherit the niceness)::
 
-    nice -n 10 .venv/bin/python benchmarks/reproducibility.py            # td3 + gdmtd3, every condition
-    nice -n 10 .venv/bin/python benchmarks/reproducibility.py --algos td3 --conditions baseline,threads2
+    nice -n 10 .venv/bin/python studies/reproducibility.py            # td3 + gdmtd3, every condition
+    nice -n 10 .venv/bin/python studies/reproducibility.py --algos td3 --conditions baseline,threads2
     # a commit, while the working tree changes:   git archive HEAD | tar -x -C /tmp/head, then --tree /tmp/head
     # another numpy:   pip install --no-deps --target /tmp/np23 numpy==2.3.5, then --numpy-dir /tmp/np23
 
@@ -278,7 +278,7 @@ def main() -> None:
 
     if args.child:
         if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
-            sys.path.pop(0)  # benchmarks/ itself must not shadow top-level modules
+            sys.path.pop(0)  # studies/ itself must not shadow top-level modules
     if args.child == "physics":
         print(json.dumps(child_physics(args.physics_steps, args.out)))
         return

@@ -8,7 +8,7 @@ continued for as many episodes.  Every policy is evaluated deterministically on 
 validation episodes (seeds :data:`VALIDATION_SEED_BASE` + i: neither training nor evaluation seeds) beside
 LAA on the same episodes.
 
-Run: ``python benchmarks/apg_finetune.py [--dagger-run DIR] [--episodes 60] [--eval-episodes 10]
+Run: ``python studies/apg_finetune.py [--dagger-run DIR] [--episodes 60] [--eval-episodes 10]
 [--out runs/apg] [--arms NAME ...]`` (about 5 min per arm and for the control at 60 episodes; a
 window update costs ~2 orders of magnitude more than an imitation update, so APG updates once per 3.3 env steps).
 """

@@ -11,8 +11,8 @@ the slot index (the episode has a fixed length).  Rollouts are whole episodes of
 Evaluates the deterministic policy (``eps = 0``) on validation episodes (seeds 2.5e9 + i) before, during and
 after, and rewrites ``OUT/residual_ppo.csv`` (one row per evaluation, atomically) after each evaluation.
 
-Run: ``python benchmarks/residual_ppo.py --clone runs/offline_online/clone_flat_s0 [--iterations 60]``;
-``python benchmarks/residual_ppo.py --plot RUN_DIR... --out FIG.png`` draws the runs' validation reward
+Run: ``python studies/residual_ppo.py --clone runs/offline_online/clone_flat_s0 [--iterations 60]``;
+``python studies/residual_ppo.py --plot RUN_DIR... --out FIG.png`` draws the runs' validation reward
 against the iteration.
 """
 

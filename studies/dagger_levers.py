@@ -5,7 +5,7 @@ lever changed in turn, evaluates the deterministic policy on ``--eval-episodes``
 :data:`VALIDATION_SEED_BASE` + i: neither training nor evaluation seeds) beside its own demonstrator and LAA on
 the same episodes, and prints one row per lever.
 
-Run: ``python benchmarks/dagger_levers.py [--episodes 200] [--eval-episodes 10] [--out runs/levers]
+Run: ``python studies/dagger_levers.py [--episodes 200] [--eval-episodes 10] [--out runs/levers]
 [--only NAME ...]`` (about 5 min per lever on the 2-core machine; ``model_weight`` about 2.3x that).
 """
 

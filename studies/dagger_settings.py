@@ -7,7 +7,7 @@ own network on its own observation: ``--setting independent --no-share``)} for `
 episodes (deterministic policy) and prints the mean secrecy rate per slot, energy and collisions per seed,
 and the mean and spread over seeds, beside LAA on the same episodes.
 
-Run: ``python benchmarks/dagger_settings.py [--episodes 100] [--seeds 0 1] [--eval-episodes 10] [--out runs/settings]``
+Run: ``python studies/dagger_settings.py [--episodes 100] [--seeds 0 1] [--eval-episodes 10] [--out runs/settings]``
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ training nor evaluation seeds) beside the demonstrator on the same episodes, and
 the training episodes beside the critic's (``q_policy``, the critic's Q of the policy's own action, times
 1 - gamma: its per-slot return), so a gain the model sees and the env does not shows up.
 
-Run: ``python benchmarks/offline_online.py [--seeds 0 1 2] [--episodes 30] [--levers control residual+demos]
+Run: ``python studies/offline_online.py [--seeds 0 1 2] [--episodes 30] [--levers control residual+demos]
 [--setting ctde] [--out runs/offline_online]``
 """
 

@@ -6,7 +6,7 @@ off where it believes it is by that std per axis: RTK grade is 1-2 cm), then eva
 ``--eval-episodes`` evaluation episodes under the same error: the learned policy, the demonstrator, the
 causal controller (error-blind) and the end-fire line.
 
-Run: ``python benchmarks/imperfect_swarm.py [--error 0.01] [--episodes 200] [--eval-episodes 20] [--out runs/imperfect]``
+Run: ``python studies/imperfect_swarm.py [--error 0.01] [--episodes 200] [--eval-episodes 20] [--out runs/imperfect]``
 """
 
 from __future__ import annotations

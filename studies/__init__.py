@@ -1,0 +1,26 @@
+"""The research log: one script per question, each run by the one command in its docstring (``python
+studies/NAME.py --help`` lists its options), each result on the docs page named beside it.  The performance suite
+(timings, with their comparisons) is ``python -m benchmarks``; these are the studies that measured what the project
+knows about its physics, its controllers and its learners.
+
+=======================  =================================================================  ======================
+study                    question                                                           result in
+=======================  =================================================================  ======================
+calibration              the default scenario: random swarm, 0.5 m lines, the upper bound   docs/parameters.md
+optimizer                the oracle per-step optimiser against the analytic bound           docs/training.md
+causal                   the causal controller against the bound                            docs/training.md
+precision                how precisely must a swarm place its UAVs                          docs/velocity-mode.md
+imitation_precision      how precisely can a network imitate the causal controller          docs/velocity-mode.md
+action_precision         what precision each action mode keeps                              docs/results.md
+ablation                 what each lever of the velocity-mode learner is worth              docs/velocity-mode.md
+dagger_levers            the DAgger recipe's levers: demonstrator patterns, spacings        docs/results.md
+dagger_settings          flat, centralised-actor and decentralised DAgger                   docs/results.md
+apg_finetune             analytic-gradient fine-tuning of the DAgger clone                  docs/results.md
+imperfect_swarm          the recipe trained and evaluated under 1 cm of position error      docs/results.md
+offline_online           fine-tuning levers from the clone against continued DAgger         docs/results.md
+residual_ppo             on-policy PPO on a residual of the clone                           docs/results.md
+from_scratch             GDMTD3 with no demonstrator: what each change is worth             docs/results.md
+unseen_seeds             the main job's policies on seeds the project never evaluates on    docs/results.md
+reproducibility          what makes a seeded run differ bit for bit                         docs/reproducibility.md
+=======================  =================================================================  ======================
+"""
