@@ -112,3 +112,9 @@ def test_morl_baselines_capql_on_the_mo_env():
     s = baseline_secrecy(SwarmConfig(num_uavs=4), [4_000_000_000])["zero"]
     assert float(hover.group(1)) == pytest.approx(0.5 * s, abs=1e-3)
     assert float(hover.group(2)) == pytest.approx(0.5 * s - 0.5, abs=1e-3)
+
+
+@pytest.mark.parametrize("algo", ["mappo", "ippo"])
+def test_skrl_mappo_and_ippo(algo):
+    pytest.importorskip("skrl")
+    run_example("skrl_mappo.py", "--timesteps", "400", "--algo", algo)
