@@ -17,6 +17,7 @@ dagger_levers            the DAgger recipe's levers: demonstrator patterns, spac
 dagger_settings          flat, centralised-actor and decentralised DAgger                   docs/results.md
 apg_finetune             analytic-gradient fine-tuning of the DAgger clone                  docs/results.md
 imperfect_swarm          the recipe trained and evaluated under 1 cm of position error      docs/results.md
+imperfect_paired         5 mm, 1 cm, 10 degrees: paired episodes and standard errors        docs/experiments.md
 offline_online           fine-tuning levers from the clone against continued DAgger         docs/results.md
 residual_ppo             on-policy PPO on a residual of the clone                           docs/results.md
 from_scratch             GDMTD3 with no demonstrator: what each change is worth             docs/results.md
