@@ -25,7 +25,7 @@ CORE_TESTS := tests/test_env_api.py tests/test_env_behaviour.py tests/test_vecto
 $(STAMP): pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --no-compile torch==2.13.0 uv
-	$(VENV)/bin/uv pip install --quiet --compile-bytecode --python $(PY) -e '.[dev,ray,docs,mo]'
+	$(VENV)/bin/uv pip install --quiet --compile-bytecode --python $(PY) -e '.[dev,ray,docs,mo,fast]'
 	$(PY) -c "import compileall, importlib.util, os; compileall.compile_dir(os.path.dirname(importlib.util.find_spec('torch').origin), quiet=2, workers=0)"
 	touch $(STAMP)
 

@@ -18,6 +18,7 @@ Bounds = tuple[float, float]
 ACTION_MODES = ("velocity", "position", "formation")
 OBSERVATIONS = ("paper", "phase")
 PROPAGATIONS = ("far_field", "spherical")
+PAIR_KERNELS = ("numpy", "numba")
 EAVESDROPPER_COMBININGS = ("strongest", "colluding")
 
 
@@ -89,6 +90,10 @@ class SwarmConfig:
     energy, penalties, its sync phase) and where it radiates from (GPS/RTK and hover jitter). 0: exact."""
     phase_error_std_rad: float = 0.0
     """rad, std of a per-slot, per-UAV Gaussian error on the synchronisation phase. 0: perfect sync."""
+    pair_kernel: str = "numpy"
+    """How the O(K^2) pair terms (the radiation integral's double sum, the collision distances) are computed:
+    'numpy' (the reference, default) or 'numba' (fused compiled loops, :mod:`swarm_env.pair_kernels`; the same
+    figures to 1e-12 relative, faster at large K; needs ``pip install 'swarmcb[fast]'``)."""
 
     # --- eavesdropper (Gauss-Markov mobility, VI-A) -------------------------------
     eve_area_x: Bounds = (-200.0, 240.0)
@@ -304,6 +309,13 @@ def _validate(cfg: SwarmConfig) -> None:
         raise ValueError(f"SwarmConfig.action_mode must be one of {ACTION_MODES}, got {cfg.action_mode!r}")
     if cfg.propagation not in PROPAGATIONS:
         raise ValueError(f"SwarmConfig.propagation must be one of {PROPAGATIONS}, got {cfg.propagation!r}")
+    if cfg.pair_kernel not in PAIR_KERNELS:
+        raise ValueError(f"SwarmConfig.pair_kernel must be one of {PAIR_KERNELS}, got {cfg.pair_kernel!r}")
+    if cfg.pair_kernel == "numba":
+        from swarm_env import pair_kernels
+
+        if not pair_kernels.available():
+            raise ValueError("SwarmConfig.pair_kernel='numba' needs numba: pip install 'swarmcb[fast]' (numba==0.68.1)")
     if cfg.eavesdropper_combining not in EAVESDROPPER_COMBININGS:
         raise ValueError(
             f"SwarmConfig.eavesdropper_combining must be one of {EAVESDROPPER_COMBININGS}, "
@@ -360,6 +372,7 @@ __all__ = [
     "ACTION_MODES",
     "EAVESDROPPER_COMBININGS",
     "OBSERVATIONS",
+    "PAIR_KERNELS",
     "PROPAGATIONS",
     "config_field_names",
 ]

@@ -149,6 +149,11 @@ def _sinc_kernel(x: np.ndarray) -> np.ndarray:
 
 def _radiation_integral(pos, offsets, w, steer, config: SwarmConfig, distances=None) -> np.ndarray:
     psi = -config.phase_constant * np.einsum("...kd,...d->...k", offsets, steer)
+    if distances is None and config.pair_kernel == "numba":
+        from swarm_env import pair_kernels
+
+        quad = pair_kernels.radiation_quad(pos, w * np.cos(psi), w * np.sin(psi), config.phase_constant)
+        return 4.0 * np.pi * np.maximum(quad, 0.0)
     distances = pairwise_distances(pos) if distances is None else distances
     return _radiation_integral_of_phases(psi, w, distances, config)
 

@@ -327,14 +327,21 @@ def slot_outcome(
     flown = (new - old) / cfg.slot_duration
     weights = (actions[..., -1] + 1.0) * 0.5
 
-    dist = physics.pairwise_distances(new)
     # The actions were validated by the env; its state needs no second check.
     eve_position = np.asarray(eve_position, dtype=np.float64)
-    metrics = slot_metrics(new, weights, eve_position, cfg, dist, position_error, phase_error)
-    uav_energy = cfg.slot_duration * physics._flight_power(flown, cfg)
     # 0.1 mm slack: float32 actions put a formation at exactly D_min a few um short of it.
-    close = (dist < cfg.min_separation - COLLISION_SLACK_M) & ~np.eye(cfg.num_uavs, dtype=bool)
-    collisions = close.sum(axis=-1).astype(np.float64)
+    threshold = cfg.min_separation - COLLISION_SLACK_M
+    if cfg.pair_kernel == "numba":  # the pair terms in fused loops, no (..., K, K) distance matrix
+        from swarm_env import pair_kernels
+
+        metrics = slot_metrics(new, weights, eve_position, cfg, None, position_error, phase_error)
+        collisions = pair_kernels.close_neighbours(new, threshold)
+    else:
+        dist = physics.pairwise_distances(new)
+        metrics = slot_metrics(new, weights, eve_position, cfg, dist, position_error, phase_error)
+        close = (dist < threshold) & ~np.eye(cfg.num_uavs, dtype=bool)
+        collisions = close.sum(axis=-1).astype(np.float64)
+    uav_energy = cfg.slot_duration * physics._flight_power(flown, cfg)
     penalty = (
         cfg.collision_penalty * collisions + cfg.out_of_area_penalty * out_of_area + cfg.speed_penalty * speed_excess
     )
