@@ -8,6 +8,8 @@
 - the per-slot cost of the causal controller, the E-null controller (K a power of 2) and the end-fire
   demonstrator;
 - one TD3 and one GDMTD3 update (batch 128) on the flat setting's sizes (obs 3K + 2, action 4K);
+- the vector env at B = 256 with the numpy pair terms and with ``SwarmConfig(pair_kernel="numba")`` (where numba is
+  installed);
 - the pair terms alone: the radiation integral's double sum and the pairwise distances at K = 64, B = 256
   (numpy, the env's code) against a fused loop compiled to machine code (``benchmarks/pair_kernel.c``, built
   with the system's C compiler), the machine's rate for a distance, a sine and a product per pair on one core;
@@ -204,6 +206,7 @@ def main() -> None:
         print(f"{kind:<12} {setting:<28} K={k:<3} {value:12.4g} {unit}", flush=True)
 
     from agents import make_gdmtd3, make_td3
+    from swarm_env import pair_kernels
     from swarm_env.controllers.causal import CausalController
     from swarm_env.controllers.demonstrator import EndfireDemonstrator
     from swarm_env.controllers.multinull import MultiNullController
@@ -215,6 +218,11 @@ def main() -> None:
             for b in args.batches:
                 steps = max(3, (12 if q else 120) // max(1, int(np.log2(b)) + 1))
                 add("env", f"{mode}, vector B={b}", k, _vector_rate(cfg, b, steps), "env steps/s")
+            if pair_kernels.available() and mode != "position":
+                steps = 4 if q else 24
+                for kernel in ("numpy", "numba"):
+                    rate = _vector_rate(cfg.replace(pair_kernel=kernel), 256, steps)
+                    add("env", f"{mode}, vector B=256, {kernel}", k, rate, "env steps/s")
         slots = 2 if q else (6 if k <= 16 else 3)
         cfg = SwarmConfig(num_uavs=k)
         add("controller", "causal", k, _controller_cost(cfg, CausalController, slots), "s/slot")
