@@ -27,6 +27,26 @@ def test_radiation_integral_matches_numpy(k):
     np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=0)
 
 
+def test_a_swarm_kilometres_wide_takes_libms_sine_and_still_matches():
+    """Pairs 5 km apart have c_p d above FAST_SIN_LIMIT: the kernel's fallback path."""
+    rng = np.random.default_rng(2)
+    pos = rng.uniform([0, 0, 100], [5000, 5000, 120], (3, 6, 3))
+    w = rng.uniform(0, 1, (3, 6))
+    cfg = SwarmConfig(num_uavs=6)
+    assert cfg.phase_constant * P.pairwise_distances(pos).max() > kernels.FAST_SIN_LIMIT
+    steer = P.unit_vector(np.array([250.0, 250.0, 10.0]) - P.array_centre(pos))
+    ref = P.radiation_integral(pos, w, steer, cfg)
+    fast = P.radiation_integral(pos, w, steer, cfg.replace(pair_kernel="numba"))
+    np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=0)
+
+
+def test_the_kernels_sine_is_within_an_ulp_of_numpys():
+    x = np.concatenate([np.random.default_rng(0).uniform(-1e5, 1e5, 200_000), np.arange(-50, 50) * np.pi / 2])
+    x = np.concatenate([x, [0.0, 1e-300, 5e-9, 2e5, -3e6]])  # tiny arguments and the libm fallback
+    error = np.abs(kernels.sines(x) - np.sin(x))
+    assert error.max() <= 4.5e-16, (x[np.argmax(error)], error.max())  # two ulps of 1
+
+
 def test_close_neighbours_is_the_brute_force_count():
     rng = np.random.default_rng(0)
     pos = rng.uniform(0, 2.0, (4, 7, 3))
