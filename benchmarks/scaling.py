@@ -10,9 +10,9 @@
 - one TD3 and one GDMTD3 update (batch 128) on the flat setting's sizes (obs 3K + 2, action 4K);
 - the vector env at B = 256 with the numpy pair terms and with ``SwarmConfig(pair_kernel="numba")`` (where numba is
   installed);
-- the pair terms alone: the radiation integral's double sum and the pairwise distances at K = 64, B = 256
-  (numpy, the env's code) against a fused loop compiled to machine code (``benchmarks/pair_kernel.c``, built
-  with the system's C compiler), the machine's rate for a distance, a sine and a product per pair on one core;
+- the pair terms alone: the radiation integral at the largest K, B = 256, in numpy (the env's default), with the
+  numba kernel (:mod:`swarm_env.pair_kernels`: its own sine) and as a fused C loop with libm's sine and cosine
+  (:data:`PAIR_KERNEL_C`, built with the system's C compiler): pair evaluations per second on one core;
 - a profile of the vector env's step at K = 64, B = 256 (cProfile, the functions' own time).
 
 Writes ``OUT/scaling.csv``, ``OUT/scaling.md`` (the tables) and ``OUT/scaling.png`` (log-log, with the fitted
@@ -153,6 +153,13 @@ def pair_terms(k: int, b: int, repeats: int) -> dict[str, float]:
     pairs = b * k * (k - 1) / 2
     numpy_s = best_time(lambda: P.radiation_integral(pos, w, steer, cfg), repeats)
     out = {"numpy_pairs_per_s": pairs / numpy_s}
+    from swarm_env import pair_kernels
+
+    if pair_kernels.available():
+        fast = cfg.replace(pair_kernel="numba")
+        P.radiation_integral(pos, w, steer, fast)  # compiled before it is timed
+        numba_s = best_time(lambda: P.radiation_integral(pos, w, steer, fast), repeats)
+        out["numba_pairs_per_s"] = pairs / numba_s
     fn = _compiled_pair_kernel()
     if fn is not None:
         psi = -cfg.phase_constant * np.einsum("bkd,bd->bk", pos - pos.mean(axis=1, keepdims=True), steer)
@@ -223,18 +230,19 @@ def main() -> None:
                 for kernel in ("numpy", "numba"):
                     rate = _vector_rate(cfg.replace(pair_kernel=kernel), 256, steps)
                     add("env", f"{mode}, vector B=256, {kernel}", k, rate, "env steps/s")
-        slots = 2 if q else (6 if k <= 16 else 3)
+        slots = 2 if q else (6 if k <= 16 else 3 if k <= 32 else 1)
         cfg = SwarmConfig(num_uavs=k)
-        add("controller", "causal", k, _controller_cost(cfg, CausalController, slots), "s/slot")
+        controllers = [
+            ("causal", CausalController, "velocity"),
+            ("end-fire demonstrator", EndfireDemonstrator, "formation"),
+        ]
         if k & (k - 1) == 0:
-            add("controller", "E-null", k, _controller_cost(cfg, MultiNullController, slots), "s/slot")
-        add(
-            "controller",
-            "end-fire demonstrator",
-            k,
-            _controller_cost(cfg, EndfireDemonstrator, slots, action_mode="formation"),
-            "s/slot",
-        )
+            controllers.insert(1, ("E-null", MultiNullController, "velocity"))
+        for name, make, mode in controllers:
+            try:
+                add("controller", name, k, _controller_cost(cfg, make, slots, action_mode=mode), "s/slot")
+            except ValueError as exc:  # a design that does not fit the area at this K: reported, not timed
+                print(f"controller   {name:<28} K={k:<3} not measured: {exc}", flush=True)
         for name, make in (("TD3", make_td3), ("GDMTD3", make_gdmtd3)):
             add("update", name, k, _update_cost(k, make, 10 if q else 60), "s/update")
     kmax = max(args.ks)

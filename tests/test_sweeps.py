@@ -85,11 +85,16 @@ def test_pareto_sweep_end_to_end(tmp_path):
         jobs=1,
         echo=lambda _: None,
         overrides=TINY
-        + ["experiment.energy_weights=[1]", "experiment.cruise_speeds=[null, 16]", "experiment.capql_steps=150"],
+        + [
+            "experiment.energy_weights=[1]",
+            "experiment.cruise_speeds=[null, 16]",
+            "experiment.capql_steps=150",
+            "experiment.mission_episodes=1",
+        ],
     )
     report = json.loads((tmp_path / "experiment.json").read_text())
     families = {r["family"] for r in report["rows"]}
-    expected = {"learned (recipe)", "causal controller", "deployments"}
+    expected = {"learned (recipe)", "learned (GDMTD3, centralised critic)", "causal controller", "deployments"}
     if importlib.util.find_spec("morl_baselines") is not None:
         expected.add("MORL-Baselines CAPQL")
     assert families == expected

@@ -133,16 +133,23 @@ def collect_episodes(env, agent, seeds: list[int]) -> tuple[dict[str, np.ndarray
     return totals, steps, metrics.means()
 
 
+#: SwarmConfig fields that only weigh the reward of eq. (20) (a residual's base may differ in them).
+REWARD_WEIGHT_FIELDS = ("secrecy_weight", "energy_weight", "collision_penalty", "out_of_area_penalty", "speed_penalty")
+
+
 def load_base_policy(run_dir: str | Path, cfg: TrainConfig):
     """The clone of the ``--algo dagger`` run in ``run_dir``, frozen (:class:`agents.residual.FrozenPolicy`): the
     base of ``cfg``'s residual actor.  ConfigError where that run is not a DAgger run of ``cfg``'s setting,
-    env and observation, or holds one network per UAV."""
+    env and observation (the reward's weights, :data:`REWARD_WEIGHT_FIELDS`, may differ), or holds one network
+    per UAV."""
     from agents.residual import FrozenPolicy
 
     base_cfg = load_run_config(run_dir)
     if base_cfg.algo != "dagger":
         raise ConfigError(f"residual_base {run_dir}: a --algo dagger run is needed, it is {base_cfg.algo!r}")
-    mine, theirs = cfg.swarm_config(), base_cfg.swarm_config()
+    # The reward's weights change what the fine-tune is paid, not what the base reads: they may differ.
+    weights = {name: 0.0 for name in REWARD_WEIGHT_FIELDS}
+    mine, theirs = cfg.swarm_config().replace(**weights), base_cfg.swarm_config().replace(**weights)
     if (base_cfg.setting == "flat") != (cfg.setting == "flat") or mine != theirs:
         raise ConfigError(
             f"residual_base {run_dir}: its setting {base_cfg.setting!r} and env {theirs.to_dict()} must match "

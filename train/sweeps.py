@@ -59,7 +59,9 @@ class SweepPlan:
     """The budget of a sweep: evaluation episodes per point, the learned policy's training episodes and
     demonstration episodes, the swept values (m for position errors, degrees for phase errors), the Adam
     steps per slot of the deployments' per-slot optimal weights (as the main job's ``weight_iterations``) and
-    the slots MORL-Baselines' CAPQL trains on in the Pareto sweep (0: not run; it needs the ``mo`` extra)."""
+    the slots MORL-Baselines' CAPQL trains on in the Pareto sweep (0: not run; it needs the ``mo`` extra) and the
+    episodes of the main job's mission learner (GDMTD3, centralised critic, a residual on a ctde clone of the
+    recipe) per energy weight in the Pareto sweep (0: not run)."""
 
     eval_episodes: int
     train_episodes: int
@@ -71,6 +73,7 @@ class SweepPlan:
     eavesdroppers: tuple[int, ...] = ()
     weight_iterations: int = 200
     capql_steps: int = 0
+    mission_episodes: int = 0
 
 
 QUICK_SWEEPS = {
@@ -93,6 +96,7 @@ PAPER_SWEEPS = {
         energy_weights=(0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0),
         cruise_speeds=(2.0, 4.0, 8.0, None, 14.0, 18.0),
         capql_steps=50_000,
+        mission_episodes=40,
     ),
     "robustness": SweepPlan(
         20,
@@ -171,6 +175,18 @@ def _evaluate_learned(run_dir: str, changes: dict[str, Any], episodes: int) -> d
     return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes))
 
 
+def _evaluate_run(run_dir: str, episodes: int) -> dict:
+    """A trained run's deterministic policy in its own evaluation env (any setting: ctde runs observe per UAV)."""
+    import torch
+
+    from train.loop import load_trained
+
+    torch.set_num_threads(1)
+    env, agent, _ = load_trained(run_dir)
+    agent.seed_evaluation()
+    return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes))
+
+
 def _evaluate_causal(swarm: SwarmConfig, episodes: int, **controller_args: Any) -> dict:
     from swarm_env.evaluation import evaluate_causal
 
@@ -182,14 +198,44 @@ def _mean(summary: dict, metric: str) -> float:
 
 
 # --------------------------------------------------------------------------------- pareto
+def _clone_spec(plan: SweepPlan, out: Path) -> RunSpec | None:
+    """The ctde clone of the recipe the mission's fine-tunes start from (DAgger reads no reward: one clone serves
+    every weight); None where the plan runs no mission."""
+    if plan.mission_episodes < 1:
+        return None
+    from train.main_job import clone_config
+
+    clone = replace(clone_config(plan.train_episodes), eval_every=max(1, plan.train_episodes // 4))
+    return RunSpec("ctde clone", clone.to_dict(), str(out / "runs" / "ctde_clone"))
+
+
+def _mission_specs(plan: SweepPlan, clone: RunSpec | None, out: Path) -> list[RunSpec]:
+    """The mission's fine-tune from the trained ``clone`` at each energy weight."""
+    if clone is None:
+        return []
+    from train.finetune import mission_config
+
+    specs = []
+    for w in plan.energy_weights:
+        cfg = mission_config(clone.run_dir, plan.mission_episodes)
+        cfg = replace(cfg, env={**cfg.env, "energy_weight": w})
+        specs.append(RunSpec(f"mission_w{w:g}", cfg.to_dict(), str(out / "runs" / f"mission_w{w:g}")))
+    return specs
+
+
 def run_pareto(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Callable[[str], None]) -> dict:
     swarm = SwarmConfig()
     specs = [_learned_spec(f"recipe_w{w:g}", plan, {"energy_weight": w}, out) for w in plan.energy_weights]
+    clone_spec = _clone_spec(plan, out)
     echo(
         f"pareto: training the recipe at energy weights {list(plan.energy_weights)} ({plan.train_episodes} "
-        f"episodes each), then evaluating {plan.eval_episodes} episodes per point"
+        f"episodes each)"
+        + (f", a ctde clone and the mission's fine-tune ({plan.mission_episodes} episodes each)" if clone_spec else "")
+        + f", then evaluating {plan.eval_episodes} episodes per point"
     )
-    _train(specs, jobs, progress)
+    _train(specs + ([clone_spec] if clone_spec else []), jobs, progress)
+    mission_specs = _mission_specs(plan, clone_spec, out)
+    _train(mission_specs, jobs, progress)
     from swarm_env.controllers.causal import min_power_speed
 
     rows = []
@@ -201,6 +247,16 @@ def run_pareto(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Call
                 energy_weight=w,
                 cruise_speed=None,
                 **_figures(_evaluate_learned(spec.run_dir, {}, plan.eval_episodes)),
+            )
+        )
+    for w, spec in zip(plan.energy_weights, mission_specs):
+        rows.append(
+            dict(
+                family="learned (GDMTD3, centralised critic)",
+                policy=f"mission, w2 = {w:g}",
+                energy_weight=w,
+                cruise_speed=None,
+                **_figures(_evaluate_run(spec.run_dir, plan.eval_episodes)),
             )
         )
     for w in plan.energy_weights:
@@ -311,7 +367,13 @@ def _plot_pareto(rows: list[dict], front: list[tuple[float, float]], path: Path)
 
     fig = figure(7, 4.5)
     ax = fig.add_subplot()
-    markers = {"causal controller": "o", "deployments": "s", "learned (recipe)": "^", "MORL-Baselines CAPQL": "v"}
+    markers = {
+        "causal controller": "o",
+        "deployments": "s",
+        "learned (recipe)": "^",
+        "learned (GDMTD3, centralised critic)": "D",
+        "MORL-Baselines CAPQL": "v",
+    }
     for family, marker in markers.items():
         mine = [r for r in rows if r["family"] == family]
         ax.scatter([r["energy_j"] for r in mine], [r["secrecy_rate"] for r in mine], marker=marker, label=family)
