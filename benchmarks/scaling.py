@@ -199,7 +199,12 @@ def main() -> None:
     p.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024])
     p.add_argument("--quick", action="store_true", help="a smoke run: few steps, small K")
     p.add_argument("--out", default="docs/results/scaling")
+    p.add_argument("--plot-only", action="store_true", help="redraw OUT/scaling.png from OUT/scaling.csv")
     args = p.parse_args()
+    if args.plot_only:
+        with open(Path(args.out) / "scaling.csv") as f:
+            _plot(list(csv.DictReader(f)), args.ks, Path(args.out) / "scaling.png")
+        return
     if any(k < 2 for k in args.ks):
         p.error(f"every --ks value must be >= 2 UAVs, got {args.ks}")
     torch.set_num_threads(1)
@@ -273,18 +278,34 @@ def _fit(ks: list[int], costs: list[float]) -> float:
 def _plot(rows: list[dict], ks: list[int], path: Path) -> dict[str, float]:
     from train.plots import figure
 
-    fig = figure(7.0, 4.2)
+    fig = figure(7.5, 5.6)
     ax = fig.add_subplot(1, 1, 1)
     exponents = {}
-    for setting in sorted({r["setting"] for r in rows if r["kind"] == "env" and "vector" in r["setting"]}):
-        rates = [next(r["value"] for r in rows if r["setting"] == setting and r["K"] == k) for k in ks]
+    styles = {"velocity": "-", "position": ":", "formation": "--"}
+    settings = sorted({r["setting"] for r in rows if r["kind"] == "env" and "vector" in r["setting"]})
+    colours = {tail: f"C{i}" for i, tail in enumerate(dict.fromkeys(s.split(", ", 1)[1] for s in settings))}
+    for setting in settings:
+        mode, tail = setting.split(", ", 1)
+        rates = [next(float(r["value"]) for r in rows if r["setting"] == setting and int(r["K"]) == k) for k in ks]
         cost = [1.0 / v for v in rates]
         exponents[setting] = _fit(ks, cost)
-        ax.loglog(ks, cost, "o-", label=f"{setting} (K^{exponents[setting]:.2f})", ms=3)
+        ax.loglog(
+            ks,
+            cost,
+            styles[mode],
+            color=colours[tail],
+            marker="o",
+            ms=3,
+            label=f"{setting} (K^{exponents[setting]:.2f})",
+        )
+    from matplotlib.ticker import NullFormatter
+
+    ax.set_xticks(ks, [str(k) for k in ks])
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("K (UAVs)")
     ax.set_ylabel("seconds per env step (one env, one slot)")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=6)
+    ax.legend(fontsize=6, ncol=2, loc="upper left", bbox_to_anchor=(0.0, -0.14))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     return exponents
