@@ -1,6 +1,7 @@
 """How the cost grows with the swarm: env steps, controllers and learner updates for K in 4 .. 64.
 
-``python benchmarks/scaling.py [--ks 4 8 16 32 64] [--quick] [--out docs/results/scaling]`` measures, in one run
+``python benchmarks/scaling.py [--ks 4 8 16 32 64] [--quick] [--out docs/results/scaling]`` (or ``python -m
+benchmarks.scaling``) measures, in one run
 (one torch thread, one process: read the figures as ratios, with what ran beside them):
 
 - env steps per second of ``FlatSwarmEnv`` (one env) and of ``SwarmVectorEnv`` at B = 1, 64 and 1024, in each
@@ -28,6 +29,7 @@ import ctypes
 import io
 import pstats
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -35,7 +37,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from benchmarks.timing import best_time
+if __package__ in (None, ""):  # run as ``python benchmarks/scaling.py``: the repository root holds ``benchmarks``
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from benchmarks.timing import best_time  # noqa: E402
 from swarm_env import FlatSwarmEnv, SwarmConfig
 from swarm_env import physics as P
 from swarm_env.vector import SwarmVectorEnv

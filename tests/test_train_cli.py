@@ -4,6 +4,7 @@ import csv
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -226,6 +227,34 @@ def test_benchmarks_quick_writes_valid_json(tmp_path):
     assert {"gain", "env", "vec", "scale", "update", "memory"} <= set(data)
     assert data["vec"]["B=1024_env_steps_per_s"] > 0 and data["update"]["gdmtd3_updates_per_s"] > 0
     assert "| benchmark | measured | target |" in res.stdout
+
+
+def test_scaling_benchmark_runs_as_a_script_and_its_kernels_agree(tmp_path):
+    res = subprocess.run(
+        [
+            sys.executable,
+            "benchmarks/scaling.py",
+            "--quick",
+            "--ks",
+            "2",
+            "4",
+            "--batches",
+            "1",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=Path(__file__).resolve().parent.parent,
+    )
+    assert res.returncode == 0, res.stderr[-3000:]
+    with open(tmp_path / "scaling.csv") as f:
+        table = {(r["kind"], r["setting"], r["K"]): float(r["value"]) for r in csv.DictReader(f)}
+    assert table[("env", "velocity, vector B=1", "4")] > 0 and table[("update", "GDMTD3", "4")] > 0
+    if ("pair terms", "fused_max_rel_diff", "4") in table:  # a C compiler was found
+        assert table[("pair terms", "fused_max_rel_diff", "4")] < 1e-12
+    assert (tmp_path / "scaling.png").stat().st_size > 0 and "exponent" in (tmp_path / "scaling.md").read_text()
 
 
 def test_new_user_errors_are_one_line_and_name_what_differs(tmp_path, capsys):
