@@ -77,7 +77,15 @@ class SweepPlan:
 
 
 QUICK_SWEEPS = {
-    "pareto": SweepPlan(5, 200, 50, energy_weights=(0.25, 1.0, 4.0), cruise_speeds=(4.0, None, 16.0), capql_steps=5000),
+    "pareto": SweepPlan(
+        5,
+        200,
+        50,
+        energy_weights=(0.25, 1.0, 4.0),
+        cruise_speeds=(4.0, None, 16.0),
+        capql_steps=5000,
+        mission_episodes=40,
+    ),
     "robustness": SweepPlan(
         5,
         300,
