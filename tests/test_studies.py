@@ -20,3 +20,19 @@ def test_conditions_name_the_errors_in_their_units():
         ("5 mm", {"position_error_std_m": 0.005}),
         ("10 deg", {"phase_error_std_rad": math.radians(10.0)}),
     ]
+
+
+def test_the_index_lists_every_study_and_each_names_its_command():
+    from pathlib import Path
+
+    import studies
+
+    folder = Path(studies.__file__).parent
+    files = {p.stem for p in folder.glob("*.py") if p.stem != "__init__"}
+    lines = studies.__doc__.splitlines()  # the table's rows lie between its second and third rule
+    rules = [i for i, line in enumerate(lines) if line.startswith("====")]
+    listed = {line.split()[0] for line in lines[rules[1] + 1 : rules[2]]}
+    assert listed == files
+    for name in files:
+        text = (folder / f"{name}.py").read_text()
+        assert f"studies/{name}.py" in text.split('"""')[1], f"{name}: its docstring gives no run command"
