@@ -22,6 +22,7 @@ import time
 import gymnasium
 import numpy as np
 import torch
+from morl_baselines.common.evaluation import seed_everything
 from morl_baselines.common.performance_indicators import expected_utility, hypervolume
 from morl_baselines.common.weights import equally_spaced_weights
 from morl_baselines.multi_policy.capql.capql import CAPQL
@@ -50,7 +51,12 @@ REFERENCE = np.array([0.0, -1.5])  # (secrecy bps/Hz, -energy / E_scale)
 SEEDS = [4_000_000_000 + i for i in range(args.eval_episodes)]
 assert OBJECTIVES[:2] == ("secrecy_rate", "neg_energy")
 
+# CAPQL's seed reaches only its numpy generator: seed torch, random and numpy (MORL-Baselines' seed_everything), the
+# action space (its warm-up samples it) and the env's first reset (its later unseeded resets follow from it).
+seed_everything(args.seed)
 env = gymnasium.make("SwarmCB-MO-Flat-v0", num_uavs=args.num_uavs)
+env.action_space.seed(args.seed)
+env.reset(seed=args.seed)
 agent = CAPQL(env, learning_starts=args.learning_starts, log=False, seed=args.seed, device="cpu")
 start = time.time()
 agent.train(total_timesteps=args.total_steps, eval_env=gymnasium.make("SwarmCB-MO-Flat-v0"), ref_point=np.zeros(3))

@@ -135,3 +135,17 @@ def test_sweep_overrides_are_checked_by_name():
     with pytest.raises(ConfigError, match="KEY one of"):
         run_sweep("robustness", "quick", __import__("pathlib").Path("/nonexistent"), overrides=["experiment.nope=1"])
     assert QUICK_SWEEPS["robustness"].position_errors_m[-1] == 0.05
+
+
+def test_capql_runs_repeat_with_their_seed():
+    """train_capql seeds what CAPQL's own seed does not reach (torch, random, the action space, the resets)."""
+    pytest.importorskip("morl_baselines")
+    from swarm_env import SwarmConfig
+    from train.mo_learners import capql_weights, evaluate_capql, train_capql
+
+    swarm = SwarmConfig(num_uavs=2, episode_length=20)
+    weights = capql_weights(3)
+    runs = [evaluate_capql(train_capql(swarm, 170, seed=3, learning_starts=128), swarm, weights, 1) for _ in range(2)]
+    assert runs[0] == runs[1]
+    with pytest.raises(ValueError, match="learning_starts must be >= 128"):
+        train_capql(swarm, 10, learning_starts=64)

@@ -30,6 +30,7 @@ def capql_available() -> bool:
 def train_capql(swarm: SwarmConfig, steps: int, seed: int = 0, learning_starts: int = 1000) -> Any:
     """CAPQL trained for ``steps`` slots on the vector-reward env of ``swarm``; returns the agent."""
     import torch
+    from morl_baselines.common.evaluation import seed_everything
     from morl_baselines.multi_policy.capql.capql import CAPQL
 
     if learning_starts < CAPQL_BATCH:
@@ -39,7 +40,14 @@ def train_capql(swarm: SwarmConfig, steps: int, seed: int = 0, learning_starts: 
     if steps < 1:
         raise ValueError(f"train_capql: steps must be >= 1, got {steps}")
     torch.set_num_threads(1)
+    # CAPQL's seed reaches only its numpy generator: its networks (torch), its replay sampling (random) and the
+    # warm-up's action_space.sample() draw from the process's generators, and its resets carry no seed.
+    # MORL-Baselines' own seed_everything, the action space's seed and one seeded reset (the env's later unseeded
+    # resets follow from it) make a run repeat.
+    seed_everything(seed)
     env = MOFlatSwarmEnv(swarm)
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
     agent = CAPQL(env, learning_starts=learning_starts, log=False, seed=seed, device="cpu")
     agent.train(total_timesteps=steps, eval_env=MOFlatSwarmEnv(swarm), ref_point=np.zeros(3))
     return agent
