@@ -628,6 +628,8 @@ def make_multi_agent(
     if algo not in MULTI_AGENT_ALGORITHMS:
         raise ValueError(f"{setting} supports the algorithms {', '.join(MULTI_AGENT_ALGORITHMS)}, not {algo!r}")
     cfg, values = parse_overrides(algo, overrides)
+    if cfg.q_gated_base:
+        raise ValueError(f"q_gated_base (IBRL's gate) is built for the flat setting only, not {setting!r}")
     updates_per_step = values.get("updates_per_step", 1)
     if algo == "gdmtd3":
         diffusion = {

@@ -100,6 +100,10 @@ class TD3Config:
     """> 0: the residual's share is 0 through the critic's warm-up (the policy is its base exactly, whatever the
     fresh residual network outputs, while the critic fits the base's returns), then rises linearly to 1 over this
     many updates; 0: the full residual from the start."""
+    q_gated_base: bool = False
+    """IBRL's Q-gated proposal (Hu et al. 2023; needs a frozen base, ``residual_base``): act with whichever of the
+    base's action and the actor's (its exploration noise on) has the higher Q1, and bootstrap the TD target from
+    the larger of the two proposals' twin-minimum target Q; the actor itself trains as without it."""
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> ValueError:
@@ -301,6 +305,8 @@ class TD3:
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.device = torch.device(device)
         self.actor = actor.to(self.device)
+        if self.cfg.q_gated_base and not hasattr(self.actor, "base"):
+            raise ValueError("TD3Config.q_gated_base needs a frozen base policy to gate against (residual_base)")
         with torch.random.fork_rng(devices=[]):  # seeded init without touching global RNG
             torch.manual_seed(seed)
             self.critic = TwinCritic(
@@ -350,8 +356,31 @@ class TD3:
             if explore and self.cfg.exploration_noise > 0:
                 noise = self.cfg.exploration_noise * torch.randn(a.shape, generator=self.generator, device=self.device)
                 a = a + (noise if self.noise_scale is None else noise * self.noise_scale)
-            a = a.clamp(-1.0, 1.0).cpu().numpy()
+            a = a.clamp(-1.0, 1.0)
+            if self.cfg.q_gated_base:
+                a = self._gate(self.critic.q1, o, self.actor.base(o), a)
+            a = a.cpu().numpy()
         return a[0] if single else a
+
+    def td_target(self, next_obs: torch.Tensor, reward: torch.Tensor, done: torch.Tensor) -> torch.Tensor:
+        """``(B,)`` the TD target of eq. (24) from the target actor's smoothed action; with ``q_gated_base`` the
+        larger of that and the same target from the frozen base's smoothed action (IBRL's bootstrap)."""
+        cfg = self.cfg
+        with torch.no_grad():
+            next_act = smoothed_target_action(
+                self._pi(self.actor_target, next_obs), cfg, self.generator, self.noise_scale
+            )
+            y = td_target(self.critic_target, next_obs, next_act, reward, done, cfg.gamma)
+            if cfg.q_gated_base:
+                base_act = smoothed_target_action(self.actor.base(next_obs), cfg, self.generator, self.noise_scale)
+                y = torch.maximum(y, td_target(self.critic_target, next_obs, base_act, reward, done, cfg.gamma))
+        return y
+
+    @staticmethod
+    def _gate(q, obs: torch.Tensor, base_act: torch.Tensor, actor_act: torch.Tensor) -> torch.Tensor:
+        """Row by row, whichever of the two actions ``q(obs, a)`` values higher (the base's on a tie)."""
+        take_actor = (q(obs, actor_act) > q(obs, base_act)).reshape(-1, 1)
+        return torch.where(take_actor, actor_act, base_act)
 
     # ---------------------------------------------------------------- learning
     def update(
@@ -366,11 +395,7 @@ class TD3:
         obs, act, rew, next_obs, done = (
             batch[k].to(self.device) for k in ("obs", "action", "reward", "next_obs", "done")
         )
-        with torch.no_grad():
-            next_act = smoothed_target_action(
-                self._pi(self.actor_target, next_obs), cfg, self.generator, self.noise_scale
-            )
-            y = td_target(self.critic_target, next_obs, next_act, rew, done, cfg.gamma)
+        y = self.td_target(next_obs, rew, done)
         info = critic_step(self.critic, self.critic_opt, obs, act, y)
         self.num_updates += 1
         set_residual_ramp((self.actor, self.actor_target), cfg, self.num_updates)

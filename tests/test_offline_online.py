@@ -313,3 +313,44 @@ def test_residual_ppo_policy_starts_as_its_clone_and_has_the_gaussian_log_densit
         -0.5 * ((a.numpy()[:, c] - mu[:, c]) / std[c]) ** 2 - np.log(std[c]) - 0.5 * np.log(2 * np.pi) for c in (0, 2)
     )
     np.testing.assert_allclose(policy.log_prob(s, a).detach().numpy(), by_hand, rtol=1e-5)
+
+
+def test_q_gated_base_acts_with_the_higher_valued_proposal_and_bootstraps_from_the_better_one():
+    """IBRL's gate against hand-set critics: a critic that prefers actions near +1 picks the actor's action where it
+    lies above the base's, the base's elsewhere; the TD target is the larger of the two proposals' targets."""
+    from agents.td3 import td_target
+
+    base = _frozen(5, 4)
+    cfg = TD3Config(residual_scale=(0.5,), q_gated_base=True, learning_starts=0, batch_size=8, exploration_noise=0.0)
+    cfg = dataclasses.replace(cfg, target_smoothing=False)
+    learner = make_td3(5, 4, cfg, seed=0, base=base)
+    obs = torch.as_tensor(np.random.default_rng(1).normal(size=(64, 5)).astype(np.float32))
+    with torch.no_grad():
+        actor_act, base_act = learner.actor(obs).clamp(-1, 1), base(obs)
+        q_sum = lambda o, a: a.sum(dim=-1, keepdim=True)  # noqa: E731 - the hand-set critic
+        gated = learner._gate(q_sum, obs, base_act, actor_act)
+    pick_actor = actor_act.sum(-1) > base_act.sum(-1)
+    assert 0 < int(pick_actor.sum()) < 64  # both proposals win somewhere
+    np.testing.assert_array_equal(gated[pick_actor].numpy(), actor_act[pick_actor].numpy())
+    np.testing.assert_array_equal(gated[~pick_actor].numpy(), base_act[~pick_actor].numpy())
+    # act() goes through the same gate with the learner's own critic 1
+    with torch.no_grad():
+        expected = learner._gate(learner.critic.q1, obs, base_act, actor_act).numpy()
+    np.testing.assert_array_equal(learner.act(obs.numpy(), explore=False), expected)
+    # the bootstrap: the larger of the actor's and the base's targets (smoothing off: no noise to match)
+    reward, done, nxt = torch.ones(16), torch.zeros(16), obs[:16]
+    with torch.no_grad():
+        y_actor = td_target(learner.critic_target, nxt, learner.actor_target(nxt), reward, done, cfg.gamma)
+        y_base = td_target(learner.critic_target, nxt, base(nxt), reward, done, cfg.gamma)
+    y = learner.td_target(nxt, reward, done)
+    np.testing.assert_allclose(y.numpy(), torch.maximum(y_actor, y_base).numpy(), rtol=1e-6)
+    assert bool((y_base > y_actor).any()) and bool((y_actor > y_base).any())  # both proposals bootstrap somewhere
+    plain = make_td3(5, 4, dataclasses.replace(cfg, q_gated_base=False), seed=0, base=base)
+    np.testing.assert_allclose(plain.td_target(nxt, reward, done).numpy(), y_actor.numpy(), rtol=1e-6)
+
+
+def test_q_gated_base_needs_a_base_and_the_flat_setting():
+    with pytest.raises(ValueError, match="q_gated_base needs a frozen base"):
+        make_td3(5, 4, TD3Config(q_gated_base=True), seed=0)
+    with pytest.raises(ValueError, match="flat setting only"):
+        make_multi_agent("ctde", "td3", 3, 6, 8, 4, overrides={"q_gated_base": True})

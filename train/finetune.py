@@ -71,6 +71,13 @@ LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
         {**_RESIDUAL, **_AWAY, "demo_fraction": 0.5, "bc_weight": 1.0, "bc_in_reach": True},
     ),
     "td3 residual+demos, away from corner": ("td3", {"residual_base": True, **_DEMOS}, {**_RESIDUAL, **_BC, **_AWAY}),
+    # IBRL's Q-gated proposal on the reach lever (the flat setting only): act and bootstrap with the better of the
+    # clone's action and the residual actor's by the critic.
+    "ibrl: q-gated, cloning in reach units": (
+        "gdmtd3",
+        {"residual_base": True, **_DEMOS},
+        {**_RESIDUAL, **_AWAY, "demo_fraction": 0.5, "bc_weight": 1.0, "bc_in_reach": True, "q_gated_base": True},
+    ),
     "bc-start, no residual": (
         "gdmtd3",
         _DEMOS,
