@@ -163,3 +163,33 @@ def test_bad_reward_mode_and_unknown_agent_are_named():
         mo_swarmcb_v0.parallel_env(reward="team")
     with pytest.raises(ValueError, match="uav_9"):
         mo_swarmcb_v0.parallel_env(num_uavs=3).reward_space("uav_9")
+
+
+@pytest.mark.parametrize("reward", ["shared", "difference"])
+def test_reward_spaces_bound_what_the_objectives_can_be_and_hold_every_reward(reward):
+    """Secrecy >= 0 for the swarm (a UAV's secrecy gain may be negative), energy and penalty never positive."""
+    env = mo_swarmcb_v0.parallel_env(num_uavs=4, reward=reward, max_cycles=30)
+    space = env.reward_space("uav_0")
+    low_secrecy = 0.0 if reward == "shared" else -np.inf
+    np.testing.assert_array_equal(space.low, [low_secrecy, -np.inf, -np.inf])
+    np.testing.assert_array_equal(space.high, [np.inf, 0.0, 0.0])
+    env.reset(seed=4)
+    for a in _actions(30, (4, 4), seed=8):
+        _, rewards, _, _, _ = env.step({f"uav_{k}": a[k] for k in range(4)})
+        assert all(space.contains(r) for r in rewards.values())
+    flat = gym.make("SwarmCB-MO-Flat-v0").unwrapped.reward_space
+    np.testing.assert_array_equal(flat.low, [0.0, -np.inf, -np.inf])
+    np.testing.assert_array_equal(flat.high, [np.inf, 0.0, 0.0])
+
+
+def test_objective_helpers_name_what_is_missing():
+    from swarm_env.objectives import difference_objectives, reward_bounds
+    from swarm_env.simulator import SwarmSimulator
+
+    with pytest.raises(ValueError, match="mode must be 'shared' or 'difference', got 'team'"):
+        reward_bounds("team")
+    sim = SwarmSimulator(SwarmConfig(num_uavs=3), 1)
+    sim.reset(0, 1)
+    outcome = sim.step(np.zeros((1, 3, 4)))
+    with pytest.raises(ValueError, match="difference_rewards=True"):
+        difference_objectives(outcome, sim.config)
