@@ -193,3 +193,30 @@ def test_objective_helpers_name_what_is_missing():
     outcome = sim.step(np.zeros((1, 3, 4)))
     with pytest.raises(ValueError, match="difference_rewards=True"):
         difference_objectives(outcome, sim.config)
+
+
+def test_mo_envs_pass_their_options_on_and_declare_float32_vector_spaces():
+    """What the MO envs hand to the scalar envs they extend (mutation testing found these unchecked)."""
+    from gymnasium.vector import AutoresetMode
+
+    flat = MOFlatSwarmEnv(num_uavs=3, render_mode="rgb_array")
+    assert flat.config.num_uavs == 3 and flat.render_mode == "rgb_array"
+    vec = MOSwarmVectorEnv(num_uavs=3, autoreset_mode="SameStep")
+    assert vec.num_envs == 1 and MOSwarmVectorEnv(num_envs=2).num_envs == 2
+    assert vec.config.num_uavs == 3 and vec.autoreset_mode == AutoresetMode.SAME_STEP
+    assert vec.reward_dim == flat.reward_dim == 3
+    par = mo_swarmcb_v0.parallel_env(num_uavs=3, render_mode="rgb_array")
+    assert par.render_mode == par.swarm.render_mode == "rgb_array" and par.objectives == OBJECTIVES
+    assert par.observation_spaces == par.swarm.observation_spaces and par.action_spaces == par.swarm.action_spaces
+    assert par.state_space is par.swarm.state_space
+    for space in (flat.reward_space, vec.reward_space, par.reward_space("uav_1")):
+        assert space.shape == (3,) and space.dtype == np.float32
+    vec.reset(seed=2)
+    flat.reset(seed=2)
+    a = _actions(1, flat.action_space.shape, seed=9)[0]
+    _, r, _, _, infos = vec.step(a[None])
+    _, r_flat, _, _, info = flat.step(a)
+    assert infos["team_reward"][0] == info["team_reward"] and infos["secrecy_rate"][0] == info["secrecy_rate"]
+    assert infos["objectives"].dtype == np.float32
+    vec.reset(seed=3)
+    assert vec._infos(None)["objectives"].dtype == np.float32
