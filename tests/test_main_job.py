@@ -105,3 +105,29 @@ def test_an_interrupted_main_job_resumed_gives_the_uninterrupted_numbers(tmp_pat
         assert [cut(r) for r in a] == [cut(r) for r in b]
     rows = lambda out: [r for r in (out / "results.csv").read_text().splitlines() if "secrecy_rate" in r]  # noqa: E731
     assert rows(resumed) == rows(straight)  # the mission's fine-tune too: retrained from the clone that trained on
+
+
+def test_main_job_runs_at_another_swarm_size(tmp_path):
+    """``swarmcb run --uavs K``: every policy at K (here 4, the demonstrator's Thue-Morse pattern at its smallest)."""
+    out = run_main_job(
+        tmp_path,
+        episodes=1,
+        recipe_episodes=1,
+        mission_episodes=1,
+        eval_episodes=1,
+        progress=False,
+        optimizer_episodes=0,
+        weight_iterations=2,
+        jobs=1,
+        num_uavs=4,
+    )
+    report = json.loads((out / "results.json").read_text())
+    assert {name: cfg["env"].get("num_uavs") for name, cfg in report["configs"].items()} == {
+        PAPER: 4,
+        RECIPE: 4,
+        CLONE: 4,
+        MISSION: 4,
+    }
+    assert "K = 4" in (out / "results.md").read_text()
+    with pytest.raises(ValueError, match="num_uavs must be an integer >= 2"):
+        run_main_job(tmp_path / "bad", num_uavs=1)

@@ -136,6 +136,7 @@ def run_main_job(
     weight_iterations: int = 200,
     jobs: int = 2,
     mission_episodes: int | None = None,
+    num_uavs: int | None = None,
 ) -> Path:
     """Train (or resume) both learners, evaluate, write the files listed in the module docstring; returns ``out``.
 
@@ -145,15 +146,24 @@ def run_main_job(
     per-step optimiser (about 10 s each at K = 8).  weight_iterations: the strong deployments' per-slot
     weight optimisation steps.  jobs: with 2 (the default) the two learners train at once, one process and one
     torch thread each (the numbers of a run do not depend on it); 1 trains them one after the other here.
+    num_uavs: the swarm's size K for every policy (default the scenario's 8); the recipe's end-fire demonstrator
+    takes the Thue-Morse pattern where K is a power of 2, binomial weights otherwise.
     """
     if not 0 <= optimizer_episodes <= eval_episodes:
         raise ValueError(f"optimizer_episodes must be in [0, eval_episodes={eval_episodes}], got {optimizer_episodes}")
     start = time.perf_counter()
     recipe_episodes = recipe_episodes or RECIPE_EPISODES
+    if num_uavs is not None and (isinstance(num_uavs, bool) or not isinstance(num_uavs, int) or num_uavs < 2):
+        raise ValueError(f"num_uavs must be an integer >= 2 (an array), got {num_uavs!r}")
+    sized = {} if num_uavs is None else {"num_uavs": num_uavs}
+
+    def at_size(cfg: TrainConfig) -> TrainConfig:
+        return dataclasses.replace(cfg, env={**cfg.env, **sized}) if sized else cfg
+
     runs = {
-        PAPER: (main_job_config(episodes or MAIN_JOB_EPISODES, seed, torch_threads), out / "gdmtd3"),
-        RECIPE: (recipe_config(recipe_episodes, seed, torch_threads), out / "recipe"),
-        CLONE: (clone_config(recipe_episodes, seed, torch_threads), out / "clone_ctde"),
+        PAPER: (at_size(main_job_config(episodes or MAIN_JOB_EPISODES, seed, torch_threads)), out / "gdmtd3"),
+        RECIPE: (at_size(recipe_config(recipe_episodes, seed, torch_threads)), out / "recipe"),
+        CLONE: (at_size(clone_config(recipe_episodes, seed, torch_threads)), out / "clone_ctde"),
     }
     # jobs=2: one process per learner, one torch thread each; the runs share nothing but the cores, and each
     # gives the numbers it gives alone (seeded; tests/test_main_job.py checks resume against straight).  The
