@@ -14,18 +14,12 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 
 from swarm_env.flat import FlatSwarmEnv
-from swarm_env.objectives import OBJECTIVES, REWARD_DIM, reward_bounds, team_objectives
+from swarm_env.objectives import OBJECTIVES, REWARD_DIM, reward_space, team_objectives
 from swarm_env.slot import StepOutcome
 from swarm_env.vector import SwarmVectorEnv
-
-
-def _reward_space() -> spaces.Box:
-    low, high = reward_bounds("shared")
-    return spaces.Box(low.astype(np.float32), high.astype(np.float32), (REWARD_DIM,), np.float32)
 
 
 class MOFlatSwarmEnv(FlatSwarmEnv):
@@ -36,7 +30,7 @@ class MOFlatSwarmEnv(FlatSwarmEnv):
 
     def __init__(self, config=None, render_mode: str | None = None, **overrides: Any) -> None:
         super().__init__(config, render_mode, **overrides)
-        self.reward_space = _reward_space()
+        self.reward_space = reward_space()
         self.reward_dim = REWARD_DIM
 
     def step(self, action):
@@ -61,7 +55,7 @@ class MOSwarmVectorEnv(SwarmVectorEnv):
         **overrides: Any,
     ) -> None:
         super().__init__(config, num_envs, autoreset_mode, **overrides)
-        self.reward_space = _reward_space()
+        self.reward_space = reward_space()
         self.reward_dim = REWARD_DIM
 
     def _infos(self, outcome: StepOutcome | None) -> dict[str, np.ndarray]:

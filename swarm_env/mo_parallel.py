@@ -20,8 +20,9 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from swarm_env import objectives
 from swarm_env.config import SwarmConfig
-from swarm_env.objectives import OBJECTIVES, REWARD_DIM, difference_objectives, reward_bounds, team_objectives
+from swarm_env.objectives import OBJECTIVES, difference_objectives, team_objectives
 from swarm_env.parallel_env import UavSwarmParallelEnv
 from swarm_env.wrappers import REWARD_MODES
 
@@ -52,9 +53,9 @@ class MOSwarmParallelEnv(MOParallelEnv):
         self.observation_spaces = self.swarm.observation_spaces
         self.action_spaces = self.swarm.action_spaces
         self.state_space = self.swarm.state_space
-        low, high = reward_bounds(reward)
-        space = spaces.Box(low.astype(np.float32), high.astype(np.float32), (REWARD_DIM,), np.float32)
+        space = objectives.reward_space(reward)  # the method reward_space(agent) below hands it out
         self.reward_spaces = {a: space for a in self.possible_agents}
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
 
     @property
     def agents(self) -> list[str]:
@@ -77,13 +78,12 @@ class MOSwarmParallelEnv(MOParallelEnv):
     def step(self, actions: dict[str, Any]):
         obs, own, terms, truncs, infos = self.swarm.step(actions)
         outcome = self.swarm.last_outcome
-        index = {a: i for i, a in enumerate(self.possible_agents)}
         if self.reward_mode == "shared":
             team = team_objectives(outcome, self.config)[0].astype(np.float32)
             rewards = {a: team.copy() for a in own}
         else:
             per_uav = difference_objectives(outcome, self.config)[0].astype(np.float32)
-            rewards = {a: per_uav[index[a]] for a in own}
+            rewards = {a: per_uav[self._index[a]] for a in own}
         return obs, rewards, terms, truncs, infos
 
     def state(self) -> np.ndarray:

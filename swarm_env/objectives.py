@@ -20,9 +20,11 @@ scalarisation by the same weights is the scalar difference reward.
 from __future__ import annotations
 
 import numpy as np
+from gymnasium import spaces
 
 from swarm_env.config import SwarmConfig
 from swarm_env.slot import StepOutcome, sum_over_uavs
+from swarm_env.wrappers import REWARD_MODES
 
 OBJECTIVES = ("secrecy_rate", "neg_energy", "neg_penalty")
 """The vector reward's entries, in order (module docstring)."""
@@ -56,10 +58,16 @@ def reward_bounds(mode: str = "shared") -> tuple[np.ndarray, np.ndarray]:
     """``(low (3,), high (3,))`` of one slot's vector: the swarm's (``mode="shared"``: secrecy >= 0, energy and
     penalty <= 0, none bounded in magnitude: the penalty grows with the excess speed) or a UAV's difference
     vector (``"difference"``: its secrecy gain may be negative)."""
-    if mode not in ("shared", "difference"):
+    if mode not in REWARD_MODES:
         raise ValueError(f"reward_bounds: mode must be 'shared' or 'difference', got {mode!r}")
     low_secrecy = 0.0 if mode == "shared" else -np.inf
     return np.array([low_secrecy, -np.inf, -np.inf]), np.array([np.inf, 0.0, 0.0])
+
+
+def reward_space(mode: str = "shared") -> spaces.Box:
+    """``Box((3,), float32)`` of :func:`reward_bounds`: the ``reward_space`` every MO env declares."""
+    low, high = reward_bounds(mode)
+    return spaces.Box(low.astype(np.float32), high.astype(np.float32), (REWARD_DIM,), np.float32)
 
 
 __all__ = [
@@ -68,5 +76,6 @@ __all__ = [
     "difference_objectives",
     "linear_weights",
     "reward_bounds",
+    "reward_space",
     "team_objectives",
 ]
