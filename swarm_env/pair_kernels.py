@@ -43,18 +43,22 @@ if numba is not None:
     C1, C2, C3, C4, C5, C6 = _C
 
     @numba.njit(inline="always", cache=True)
-    def sine(x):  # pragma: no cover - compiled
-        """sin(x), the comment above."""
-        if abs(x) > FAST_SIN_LIMIT:
-            return np.sin(x)
+    def reduced_sine(x):  # pragma: no cover - compiled
+        """sin(x) for |x| <= FAST_SIN_LIMIT (the comment above), branch-free (the quadrant's cosine or sine and its
+        sign chosen arithmetically) so that a loop calling it vectorises."""
         n = np.floor(x * _INVPIO2 + 0.5)
         r = (x - n * _PIO2_1) - n * _PIO2_1T
         z = r * r
         s = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))))
         c = 1.0 - 0.5 * z + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6)))))
-        q = int(n) & 3
-        v = c if q & 1 else s
-        return -v if q & 2 else v
+        quarter = n - 4.0 * np.floor(n * 0.25)
+        odd = quarter - 2.0 * np.floor(quarter * 0.5)
+        return (1.0 - 2.0 * np.floor(quarter * 0.5)) * (odd * c + (1.0 - odd) * s)
+
+    @numba.njit(inline="always", cache=True)
+    def sine(x):  # pragma: no cover - compiled
+        """sin(x) at any x: :func:`reduced_sine` up to FAST_SIN_LIMIT, libm's beyond."""
+        return np.sin(x) if abs(x) > FAST_SIN_LIMIT else reduced_sine(x)
 
     @numba.njit(cache=True)
     def _sines(x, out):  # pragma: no cover - compiled
@@ -63,9 +67,9 @@ if numba is not None:
 
     @numba.njit(cache=True)
     def _quad(pos, cw, sw, c):  # pragma: no cover - compiled
-        # The inner loop over the pairs (k, m > k) is branch-free and writes its terms to a buffer (so the compiler
-        # vectorises it: the sine's quadrant is chosen arithmetically); the terms are then added in order, and an
-        # argument past FAST_SIN_LIMIT is recomputed with libm's sine there.
+        # The inner loop over the pairs (k, m > k) is branch-free (reduced_sine) and writes its terms to a buffer, so
+        # the compiler vectorises it; the terms are then added in order, and an argument past FAST_SIN_LIMIT is
+        # recomputed there with libm's sine.
         b_count, k_count = cw.shape
         out = np.empty(b_count)
         terms, args = np.empty(k_count), np.empty(k_count)
@@ -83,15 +87,7 @@ if numba is not None:
                     m = k + 1 + j
                     dx, dy, dz = xk - xs[m], yk - ys[m], zk - zs[m]
                     x = c * np.sqrt(dx * dx + dy * dy + dz * dz)
-                    n = np.floor(x * _INVPIO2 + 0.5)
-                    r = (x - n * _PIO2_1) - n * _PIO2_1T
-                    z = r * r
-                    sn = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))))
-                    cs = 1.0 - 0.5 * z + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6)))))
-                    quarter = n - 4.0 * np.floor(n * 0.25)
-                    odd = quarter - 2.0 * np.floor(quarter * 0.5)
-                    value = (1.0 - 2.0 * np.floor(quarter * 0.5)) * (odd * cs + (1.0 - odd) * sn)
-                    sinc = value / max(x, 1e-300) if x > 0.0 else 1.0
+                    sinc = reduced_sine(x) / max(x, 1e-300) if x > 0.0 else 1.0
                     args[j] = x
                     terms[j] = 2.0 * sinc * (ck * cw[b, m] + sk * sw[b, m])
                 for j in range(count):
