@@ -167,9 +167,10 @@ def _train(specs: Sequence[RunSpec], jobs: int, progress: bool) -> None:
         raise RuntimeError(f"training {failed[0].name} failed: {failed[0].error}")
 
 
-def _evaluate_learned(run_dir: str, changes: dict[str, Any], episodes: int) -> dict:
-    """The trained run's deterministic policy in its own scenario with the SwarmConfig ``changes``; trained
-    in the one-eavesdropper model, with E > 1 it sees the strongest eavesdropper."""
+def _evaluate_learned(run_dir: str, changes: dict[str, Any] | None, episodes: int) -> dict:
+    """The trained run's deterministic policy: in its own evaluation env (``changes`` None: any setting, ctde runs
+    observe per UAV), or, for a flat run, in its scenario with the SwarmConfig ``changes`` (trained in the
+    one-eavesdropper model, with E > 1 it sees the strongest eavesdropper)."""
     import torch
 
     from swarm_env.flat import TargetEavesdropperView
@@ -177,21 +178,10 @@ def _evaluate_learned(run_dir: str, changes: dict[str, Any], episodes: int) -> d
 
     torch.set_num_threads(1)
     cfg = load_run_config(run_dir)
-    _, agent, _ = load_trained(run_dir, cfg)
+    env, agent, _ = load_trained(run_dir, cfg)
     agent.seed_evaluation()
-    env = TargetEavesdropperView(FlatSwarmEnv(cfg.swarm_config().replace(**changes)))
-    return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes))
-
-
-def _evaluate_run(run_dir: str, episodes: int) -> dict:
-    """A trained run's deterministic policy in its own evaluation env (any setting: ctde runs observe per UAV)."""
-    import torch
-
-    from train.loop import load_trained
-
-    torch.set_num_threads(1)
-    env, agent, _ = load_trained(run_dir)
-    agent.seed_evaluation()
+    if changes is not None:
+        env = TargetEavesdropperView(FlatSwarmEnv(cfg.swarm_config().replace(**changes)))
     return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes))
 
 
@@ -264,7 +254,7 @@ def run_pareto(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Call
                 policy=f"mission, w2 = {w:g}",
                 energy_weight=w,
                 cruise_speed=None,
-                **_figures(_evaluate_run(spec.run_dir, plan.eval_episodes)),
+                **_figures(_evaluate_learned(spec.run_dir, None, plan.eval_episodes)),
             )
         )
     for w in plan.energy_weights:
