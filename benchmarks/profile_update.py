@@ -19,6 +19,21 @@ import torch.nn.functional as F
 from agents import ReplayBuffer, make_gdmtd3, make_td3, mish
 
 
+def random_buffer(obs_dim: int, act_dim: int, n: int, capacity: int, seed: int = 0) -> ReplayBuffer:
+    """A replay buffer holding ``n`` random transitions (normal observations and rewards, uniform actions in
+    [-1, 1], none terminal): what an update's cost is timed on."""
+    buf = ReplayBuffer(obs_dim, act_dim, capacity, seed=seed)
+    rng = np.random.default_rng(seed)
+    buf.add(
+        rng.standard_normal((n, obs_dim)),
+        rng.uniform(-1, 1, (n, act_dim)),
+        rng.standard_normal(n),
+        rng.standard_normal((n, obs_dim)),
+        np.zeros(n),
+    )
+    return buf
+
+
 def time_fn(fn, n: int, warmup: int = 20, repeats: int = 5) -> float:  # type: ignore[no-untyped-def]
     """Seconds per call: best of ``repeats`` blocks of ``n // repeats`` calls
     (timeit's convention: the minimum is the least contended estimate on a shared box)."""
@@ -48,16 +63,7 @@ def main() -> None:
         dt = time_fn(lambda: f(x).backward(g), 500)
         print(f"mish {name:22s} fwd+bwd 128x256: {dt * 1e6:7.1f} us")
 
-    buf = ReplayBuffer(obs_dim, act_dim, 10_000, seed=0)
-    rng = np.random.default_rng(0)
-    n = 5_000
-    buf.add(
-        rng.standard_normal((n, obs_dim)),
-        rng.uniform(-1, 1, (n, act_dim)),
-        rng.standard_normal(n),
-        rng.standard_normal((n, obs_dim)),
-        np.zeros(n),
-    )
+    buf = random_buffer(obs_dim, act_dim, 5_000, 10_000)
     batches = [buf.sample(batch) for _ in range(64)]
     for name, agent in [
         ("GDMTD3 (T=4)", make_gdmtd3(obs_dim, act_dim, denoising_steps=4)),

@@ -87,19 +87,10 @@ def _controller_cost(cfg: SwarmConfig, make, slots: int, action_mode: str = "vel
 
 
 def _update_cost(k: int, make, updates: int) -> float:
-    from agents import ReplayBuffer
+    from benchmarks.profile_update import random_buffer
 
     obs_dim, act_dim, batch = 3 * k + 2, 4 * k, 128
-    buf = ReplayBuffer(obs_dim, act_dim, 4096, seed=0)
-    rng = np.random.default_rng(0)
-    n = 2048
-    buf.add(
-        rng.standard_normal((n, obs_dim)),
-        rng.uniform(-1, 1, (n, act_dim)),
-        rng.standard_normal(n),
-        rng.standard_normal((n, obs_dim)),
-        np.zeros(n),
-    )
+    buf = random_buffer(obs_dim, act_dim, 2048, 4096)
     agent = make(obs_dim, act_dim)
     batches = [buf.sample(batch) for _ in range(16)]
     it = iter(range(10**9))
