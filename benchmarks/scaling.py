@@ -61,14 +61,11 @@ def _vector_rate(cfg: SwarmConfig, b: int, steps: int) -> float:
 
 
 def _flat_rate(cfg: SwarmConfig, steps: int) -> float:
+    from benchmarks.env_steps import steps_per_second
+
     env = FlatSwarmEnv(cfg)
-    env.reset(seed=0)
     acts = np.random.default_rng(0).uniform(-1, 1, (steps,) + env.action_space.shape).astype(np.float32)
-    start = time.perf_counter()
-    for a in acts:
-        if env.step(a)[3]:
-            env.reset()
-    return steps / (time.perf_counter() - start)
+    return steps_per_second(env, acts, flat=True)
 
 
 def _controller_cost(cfg: SwarmConfig, make, slots: int, action_mode: str = "velocity") -> float:
