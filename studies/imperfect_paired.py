@@ -35,7 +35,7 @@ from train.evaluate import evaluate
 from train.logs import atomic_write_text
 from train.loop import load_trained
 from train.main_job import recipe_config
-from train.runner import RunSpec, run_all
+from train.runner import RunSpec, train_all
 
 POLICIES = ("learned", "E-null, error-aware", "E-null, error-blind", "causal, error-blind")
 PAIRS = (
@@ -84,9 +84,7 @@ def main() -> None:
         )
         for label, changes in todo
     ]
-    failed = [r for r in run_all(specs, jobs=args.jobs, progress=False) if r.status == "failed"]
-    if failed:
-        raise SystemExit(f"training {failed[0].name} failed: {failed[0].error}")
+    train_all(specs, jobs=args.jobs)
     rows, lines = [], []
     for (label, _), spec in zip(todo, specs):
         env, agent, _ = load_trained(spec.run_dir)

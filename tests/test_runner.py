@@ -118,3 +118,12 @@ def test_ray_backend_on_a_local_ray(tmp_path):
         assert [r.status for r in run_all(specs[:2], backend="ray")] == ["skipped", "skipped"]
     finally:
         ray.shutdown()
+
+
+def test_train_all_raises_naming_the_failed_run_and_its_folder(tmp_path):
+    from train.runner import RunResult, check_trained, train_all
+
+    with pytest.raises(RuntimeError, match=r"training bad into .*bad failed: .*no-such-algo"):
+        train_all([RunSpec("bad", tiny(algo="no-such-algo"), str(tmp_path / "bad"))], jobs=1)
+    done = RunResult("good", str(tmp_path), "done", 1.0)
+    assert check_trained(done) is done

@@ -48,7 +48,7 @@ from train.evaluate import (
 from train.logs import atomic_write_text, provenance, read_json, write_json
 from train.loop import load_trained
 from train.plots import figure, plot_comparison, read_progress, smooth
-from train.runner import RunSpec, is_finished, run_all, run_one
+from train.runner import RunSpec, check_trained, is_finished, run_one, train_all
 
 MAIN_JOB_EPISODES = 100
 """Training episodes of the paper's GDMTD3 in the main job (90 of them learning, after 1,000 warm-up steps): what
@@ -112,10 +112,7 @@ def clone_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads: 
 
 
 def _train(runs: dict[str, tuple[TrainConfig, Path]], jobs: int, progress: bool) -> None:
-    specs = [RunSpec(name, cfg.to_dict(), str(run_dir)) for name, (cfg, run_dir) in runs.items()]
-    for result in run_all(specs, jobs=jobs, progress=progress):
-        if result.status == "failed":
-            raise RuntimeError(f"training {result.name} into {result.run_dir} failed: {result.error}")
+    train_all([RunSpec(name, cfg.to_dict(), str(run_dir)) for name, (cfg, run_dir) in runs.items()], jobs, progress)
 
 
 def _train_time(run_dir: Path) -> float:
@@ -223,9 +220,7 @@ def run_main_job(
     causal = evaluate_causal(swarm, eval_episodes)
     summaries[CAUSAL] = summarise(causal)
     if pending is not None:
-        result = pending.result()
-        if result.status == "failed":
-            raise RuntimeError(f"training {result.name} into {result.run_dir} failed: {result.error}")
+        check_trained(pending.result())
     if pool is not None:
         pool.shutdown()
     evaluate_run(MISSION)

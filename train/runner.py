@@ -181,6 +181,19 @@ def run_all(
     return [results[i] for i in range(len(specs))]
 
 
+def check_trained(result: RunResult) -> RunResult:
+    """``result`` itself, or RuntimeError naming the run, its folder and its error where it failed."""
+    if result.status == "failed":
+        raise RuntimeError(f"training {result.name} into {result.run_dir} failed: {result.error}")
+    return result
+
+
+def train_all(specs: Sequence[RunSpec], jobs: int = 2, progress: bool = False) -> list[RunResult]:
+    """:func:`run_all` on the local backend for callers that need every run trained: the first failed run (in the
+    order of ``specs``) raises :func:`check_trained`'s RuntimeError."""
+    return [check_trained(result) for result in run_all(specs, jobs=jobs, progress=progress)]
+
+
 def _check_unique(specs: Sequence[RunSpec]) -> None:
     """Two specs writing one folder would corrupt it; refuse before starting anything."""
     seen: dict[str, str] = {}
@@ -257,4 +270,14 @@ def _run_ray(specs: Sequence[RunSpec], index: Sequence[int], jobs: int, address:
             ray.shutdown()
 
 
-__all__ = ["BACKENDS", "RunResult", "RunSpec", "complete_rows", "is_finished", "run_all", "run_one"]
+__all__ = [
+    "BACKENDS",
+    "RunResult",
+    "RunSpec",
+    "check_trained",
+    "complete_rows",
+    "is_finished",
+    "run_all",
+    "run_one",
+    "train_all",
+]

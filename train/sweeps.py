@@ -44,7 +44,7 @@ from swarm_env.links import secrecy_bound_in_area
 from train.config import ConfigError
 from train.evaluate import POLICY_LABELS, evaluate, evaluate_deployment, summarise
 from train.logs import atomic_write_text, write_json
-from train.runner import RunSpec, run_all
+from train.runner import RunSpec, train_all
 
 #: The sweeps ``swarmcb experiment`` runs beside the paper's experiments.
 SWEEPS = ("pareto", "robustness")
@@ -161,12 +161,6 @@ def _learned_spec(name: str, plan: SweepPlan, env: dict[str, Any], out: Path) ->
     return RunSpec(name, cfg.to_dict(), str(out / "runs" / name))
 
 
-def _train(specs: Sequence[RunSpec], jobs: int, progress: bool) -> None:
-    failed = [r for r in run_all(specs, jobs=jobs, progress=progress) if r.status == "failed"]
-    if failed:
-        raise RuntimeError(f"training {failed[0].name} failed: {failed[0].error}")
-
-
 def _evaluate_learned(run_dir: str, changes: dict[str, Any] | None, episodes: int) -> dict:
     """The trained run's deterministic policy: in its own evaluation env (``changes`` None: any setting, ctde runs
     observe per UAV), or, for a flat run, in its scenario with the SwarmConfig ``changes`` (trained in the
@@ -231,9 +225,9 @@ def run_pareto(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Call
         + (f", a ctde clone and the mission's fine-tune ({plan.mission_episodes} episodes each)" if clone_spec else "")
         + f", then evaluating {plan.eval_episodes} episodes per point"
     )
-    _train(specs + ([clone_spec] if clone_spec else []), jobs, progress)
+    train_all(specs + ([clone_spec] if clone_spec else []), jobs, progress)
     mission_specs = _mission_specs(plan, clone_spec, out)
-    _train(mission_specs, jobs, progress)
+    train_all(mission_specs, jobs, progress)
     from swarm_env.controllers.causal import min_power_speed
 
     rows = []
@@ -420,7 +414,7 @@ def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: 
         f"robustness: training the recipe ({plan.train_episodes} episodes), then {len(robustness_conditions(plan))} "
         f"conditions x {len(ROBUSTNESS_POLICIES)} policies x {plan.eval_episodes} episodes"
     )
-    _train([spec], jobs, progress)
+    train_all([spec], jobs, progress)
     rows, bounds = [], {}
     for axis, label, changes in robustness_conditions(plan):
         cfg = swarm.replace(**changes)
