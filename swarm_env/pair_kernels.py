@@ -44,7 +44,7 @@ if numba is not None:
 
     @numba.njit(inline="always", cache=True)
     def reduced_sine(x):  # pragma: no cover - compiled
-        """sin(x) for |x| <= FAST_SIN_LIMIT (the comment above), branch-free (the quadrant's cosine or sine and its
+        """sin(x) for ``abs(x) <= FAST_SIN_LIMIT`` (the comment above), branch-free (the quadrant's cosine or sine and its
         sign chosen arithmetically) so that a loop calling it vectorises."""
         n = np.floor(x * _INVPIO2 + 0.5)
         r = (x - n * _PIO2_1) - n * _PIO2_1T
