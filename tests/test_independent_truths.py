@@ -791,6 +791,13 @@ def test_gauss_markov_ending_exactly_on_a_wall_is_inside_and_a_long_step_is_clip
         EveState(start, np.array([1000.0]), np.array([back]), np.array([back])), np.zeros((1, 2)), cfg
     )
     assert low.position_xy[0, axis] == pytest.approx(240.0)
+    # ... and the low wall likewise: a 5 m step from -195 m towards it ends on -200 m, inside, heading kept.
+    start[0, axis] = -195.0
+    on_low = gauss_markov_step(
+        EveState(start, np.array([5.0]), np.array([back]), np.array([back])), np.zeros((1, 2)), cfg
+    )
+    assert on_low.position_xy[0, axis] == -200.0
+    assert on_low.heading[0] == back and on_low.mean_heading[0] == back
 
 
 # ----------------------------------------------------- physics: edges of the inputs and of the batch
@@ -958,6 +965,20 @@ def test_normalised_q_loss_is_minus_mean_q_over_mean_abs_q_with_the_scale_detach
     loss.backward()
     np.testing.assert_allclose(q.grad.numpy(), np.full(4, -1.0 / (4 * 2.5)), rtol=1e-6)
     assert normalised_q_loss(torch.zeros(3)).item() == 0.0  # the scale is floored, no 0 / 0
+    # The floor is 1e-6 and no more: a batch with mean |Q| < 1 keeps its own scale.
+    assert normalised_q_loss(torch.tensor([0.5, -0.1])).item() == pytest.approx(-0.2 / 0.3)
+    assert normalised_q_loss(torch.full((3,), 1e-8)).item() == pytest.approx(-1e-8 / 1e-6)
+
+
+def test_td3_checkpoint_without_an_evaluation_seed_keeps_the_learners_own():
+    """Checkpoints written before the evaluation seed was saved load, and evaluate with this learner's seed."""
+    from agents.base import evaluation_seed
+
+    old = make_td3(5, 3, TD3Config(), seed=7).state_dict()
+    del old["eval_seed"]
+    agent = make_td3(5, 3, TD3Config(), seed=3)
+    agent.load_state_dict(old)
+    assert agent.eval_generator.initial_seed() == evaluation_seed(3) != evaluation_seed(7)
 
 
 # ------------------------------------------------------------------ the diffusion actor's pieces
