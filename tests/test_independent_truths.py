@@ -48,6 +48,7 @@ from swarm_env.slot import (
     formation_actions,
     formation_move,
     limit_speed,
+    move_actions,
     slot_metrics,
     slot_outcome,
     team_reward,
@@ -1014,6 +1015,9 @@ def test_sinusoidal_time_embedding_by_hand():
     want = [[math.sin(s * f) for f in freqs] + [math.cos(s * f) for f in freqs] for s in (0, 1, 3)]
     np.testing.assert_allclose(emb(t).numpy(), want, atol=1e-6)
     assert "freqs" not in emb.state_dict()  # derived, not saved
+    small = SinusoidalTimeEmbedding(4)  # half = 2: f = (1, 10000^-1)
+    want = [[math.sin(s), math.sin(s * 1e-4), math.cos(s), math.cos(s * 1e-4)] for s in (0, 1, 3)]
+    np.testing.assert_allclose(small(t).numpy(), want, atol=1e-6)
     with pytest.raises(ValueError, match="even"):
         SinusoidalTimeEmbedding(15)
 
@@ -1059,6 +1063,19 @@ def test_commanded_velocity_clips_the_horizontal_part_and_keeps_the_vertical():
     got = commanded_velocity(np.array([1.0, 1.0, 0.5]), cfg)
     r = 20.0 / math.sqrt(2.0)
     np.testing.assert_allclose(got, [r, r, 5.0], atol=1e-12)
+    slow = SwarmConfig(num_uavs=1, max_speed_horizontal=0.5)  # a V_max below 1 m/s: 0.3 m/s asked, 0.3 m/s flown
+    np.testing.assert_allclose(commanded_velocity(np.array([0.6, 0.0, 0.0]), slow), [0.3, 0.0, 0.0], atol=1e-12)
+
+
+def test_velocity_mode_action_of_a_move_is_the_move_over_the_slot_in_speed_units_clipped():
+    """move_actions in the velocity mode: ((new - old) / T) / (V_max, V_max, V_z) clipped to [-1, 1], weight 2 I - 1.
+    T = 2 s, V_max = 10 m/s, V_z = 2 m/s: a (10, -50, 2) m move is (0.5, -2.5 -> -1, 0.5); (-3, 60, -10) m is
+    (-0.15, 3 -> 1, -2.5 -> -1)."""
+    cfg = SwarmConfig(num_uavs=2, slot_duration=2.0, max_speed_horizontal=10.0, max_speed_vertical=2.0)
+    old = np.array([[0.0, 0.0, 100.0], [5.0, 5.0, 100.0]])
+    new = old + np.array([[10.0, -50.0, 2.0], [-3.0, 60.0, -10.0]])
+    got = move_actions(old, new, np.array([0.25, 1.0]), np.zeros(3), cfg)
+    np.testing.assert_allclose(got, [[0.5, -1.0, 0.5, -0.5], [-0.15, 1.0, -1.0, 1.0]], atol=1e-12)
 
 
 def test_factories_pass_the_config_the_schedule_and_the_default_seed_through():

@@ -349,6 +349,28 @@ def test_q_gated_base_acts_with_the_higher_valued_proposal_and_bootstraps_from_t
     np.testing.assert_allclose(plain.td_target(nxt, reward, done).numpy(), y_actor.numpy(), rtol=1e-6)
 
 
+def test_q_gated_bootstrap_smooths_both_proposals_with_the_learners_own_noise_eq_25():
+    """With target smoothing each proposal gets its own clipped noise, per channel, from the training stream: the
+    actor's draw first, then the base's; y = max(y(actor'), y(base))."""
+    from agents.td3 import td_target
+
+    base = _frozen(5, 4)
+    cfg = TD3Config(residual_scale=(0.5,), q_gated_base=True, policy_noise=0.4, noise_clip=0.5, noise_scale=(0.5, 2.0))
+    learner = make_td3(5, 4, cfg, seed=0, base=base)
+    nxt = torch.as_tensor(np.random.default_rng(2).normal(size=(32, 5)).astype(np.float32))
+    reward, done = torch.ones(32), torch.zeros(32)
+    g = torch.Generator()
+    g.set_state(learner.generator.get_state())
+    scale = torch.tensor([0.5, 2.0, 0.5, 2.0])
+    with torch.no_grad():
+        proposals = []
+        for act in (learner.actor_target(nxt), base(nxt)):
+            noise = (torch.randn(act.shape, generator=g) * 0.4).clamp(-0.5, 0.5)
+            proposals.append((act + noise * scale).clamp(-1, 1))
+        want = torch.maximum(*(td_target(learner.critic_target, nxt, a, reward, done, cfg.gamma) for a in proposals))
+    np.testing.assert_allclose(learner.td_target(nxt, reward, done).numpy(), want.numpy(), rtol=1e-6)
+
+
 def test_q_gated_base_needs_a_base_and_the_flat_setting():
     with pytest.raises(ValueError, match="q_gated_base needs a frozen base"):
         make_td3(5, 4, TD3Config(q_gated_base=True), seed=0)
