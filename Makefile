@@ -60,12 +60,14 @@ docs: $(STAMP)
 # Mutation testing of the cores ([tool.mutmut] in pyproject.toml lists the modules and the fast tests; not part of
 # make test, which it would outgrow on 2 cores): one mutant at a time, niced, then the score (docs/development.md).
 # mutmut keeps its results in mutants/ and runs again only the mutants whose code or tests changed.
-# MUTANTS='swarm_env.physics*' (fnmatch patterns of mutant names) runs part of them.
+# MUTANTS='swarm_env.physics*' (fnmatch patterns of mutant names) runs part of them; MUTATION_JOBS=2 runs two at a
+# time (nothing else heavy beside it). Then benchmarks/mutation_report.py writes the score and every survivor, each
+# classed equivalent or killable, to docs/results/mutation/.
 MUTANTS ?=
+MUTATION_JOBS ?= 1
 mutation: $(STAMP)
-	MPLBACKEND=Agg nice -n 19 $(VENV)/bin/mutmut run --max-children 1 $(MUTANTS)
-	$(VENV)/bin/mutmut export-cicd-stats
-	cat mutants/mutmut-cicd-stats.json
+	MPLBACKEND=Agg nice -n 19 $(VENV)/bin/mutmut run --max-children $(MUTATION_JOBS) $(MUTANTS)
+	$(VENV)/bin/python -m benchmarks.mutation_report --equivalent docs/results/mutation/equivalent.csv
 
 clean:
 	rm -rf $(VENV) $(GYM122) results .pytest_cache .hypothesis site mutants

@@ -1090,6 +1090,115 @@ def test_factories_pass_the_config_the_schedule_and_the_default_seed_through():
         default, zero = factory(5, 3), factory(5, 3, seed=0)
         for p, q in zip(default.actor.parameters(), zero.actor.parameters()):
             assert torch.equal(p, q)
+    assert agent.actor.eps_net.state_mlp[0].out_features == 256  # Fig. 3's width by default
+    narrow = make_gdmtd3(5, 3, beta_max=5.0, diffusion_hidden=24)
+    vp5 = [1 - math.exp(-0.1 / 4 - (2 * t - 1) / (2 * 4**2) * 4.9) for t in range(1, 5)]
+    np.testing.assert_allclose(narrow.actor.betas.numpy(), vp5, rtol=1e-6)
+    assert narrow.actor.eps_net.state_mlp[0].out_features == 24
+    mlp = make_td3(5, 3, TD3Config(actor_hidden=(12,)))
+    assert [m.out_features for m in mlp.actor.modules() if isinstance(m, nn.Linear)] == [12, 3]
+
+
+def _pre_update(agent):
+    """The actor as it is before an update (its step comes after the critic's, on the stepped critic)."""
+    import copy
+
+    return copy.deepcopy(agent.actor)
+
+
+def test_td3_update_is_eqs_24_27_30_and_td3_bc_worked_by_hand():
+    """critic loss = sum_i mean (Q_i(s, a) - y)^2 with y = r + gamma (1 - d) min_i Q'_i(s', clip(pi'(s') + clip(sigma
+    eps, -c, c) scale, -1, 1)) (eqs. (24), (25), (27)); actor loss -mean Q1(s, pi(s)) (eq. (30)), with demonstrations
+    -mean Q1 / mean |Q1| + w(t) mean(((pi(s_d) - a_d) / reach)^2), w(t) = bc_weight (1 - t / bc_decay_updates), and
+    within critic_warmup updates the cloning term alone."""
+    cfg = TD3Config(
+        policy_delay=1,
+        policy_noise=0.4,
+        noise_clip=0.5,
+        noise_scale=(0.5, 2.0),
+        gamma=0.9,
+        critic_hidden=(8,),
+        actor_hidden=(8,),
+        bc_weight=0.5,
+        bc_decay_updates=10,
+        critic_warmup=2,
+        bc_in_reach=True,
+        residual_scale=(0.5, 0.25),
+    )
+    agent = make_td3(5, 2, cfg, seed=0)
+    rng = np.random.default_rng(11)
+    f = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float32))  # noqa: E731
+    batch = {
+        "obs": f(rng.normal(size=(6, 5))),
+        "action": f(rng.uniform(-1, 1, (6, 2))),
+        "reward": f(rng.normal(size=6)),
+        "next_obs": f(rng.normal(size=(6, 5))),
+        "done": f([0, 1, 0, 0, 1, 0]),
+    }
+    demo = {"obs": f(rng.normal(size=(6, 5))), "action": f(rng.uniform(-1, 1, (6, 2)))}
+    reach = torch.tensor([0.5, 0.25])
+    for t, with_demo in ((1, True), (2, True), (3, True), (4, False)):
+        g = torch.Generator()
+        g.set_state(agent.generator.get_state())
+        with torch.no_grad():
+            nxt = agent.actor_target(batch["next_obs"])
+            nxt = (nxt + (torch.randn(nxt.shape, generator=g) * 0.4).clamp(-0.5, 0.5) * torch.tensor([0.5, 2.0])).clamp(
+                -1, 1
+            )
+            y = batch["reward"] + 0.9 * (1 - batch["done"]) * torch.minimum(
+                *agent.critic_target(batch["next_obs"], nxt)
+            )
+            q1, q2 = agent.critic(batch["obs"], batch["action"])
+            critic_loss = ((q1 - y) ** 2).mean() + ((q2 - y) ** 2).mean()
+        actor = _pre_update(agent)
+        info = agent.update(batch, demo if with_demo else None)
+        assert agent.num_updates == t and info["critic_loss"] == pytest.approx(critic_loss.item(), rel=1e-5)
+        with torch.no_grad():
+            q = agent.critic.q1(batch["obs"], actor(batch["obs"]))
+            bc = (((actor(demo["obs"]) - demo["action"]) / reach) ** 2).mean().item()
+        w = 0.5 * (1 - t / 10)
+        want = {1: w * bc, 2: w * bc, 3: (-q.mean() / q.abs().mean()).item() + w * bc, 4: -q.mean().item()}[t]
+        assert info["actor_loss"] == pytest.approx(want, rel=1e-5), t
+        assert ("bc_loss" in info) == with_demo
+
+
+def test_td3_exploring_draws_the_chain_and_its_noise_from_the_training_stream_only():
+    """A diffusion actor's chain when exploring comes from the training generator (the evaluation stream is left
+    alone); with no exploration noise nothing more is drawn than the chain."""
+    agent = make_gdmtd3(5, 2, TD3Config(exploration_noise=0.0, learning_starts=0), diffusion_hidden=8)
+    obs = np.random.default_rng(12).normal(size=(3, 5))
+    train, evaluation = agent.generator.get_state().clone(), agent.eval_generator.get_state().clone()
+    agent.act(obs, explore=True)
+    assert not torch.equal(agent.generator.get_state(), train)
+    assert torch.equal(agent.eval_generator.get_state(), evaluation)
+    mlp = make_td3(5, 2, TD3Config(exploration_noise=0.0))
+    before = mlp.generator.get_state().clone()
+    np.testing.assert_array_equal(mlp.act(obs, explore=True), mlp.act(obs, explore=False))
+    assert torch.equal(mlp.generator.get_state(), before)
+
+
+def test_td3_residual_ramps_in_over_its_updates_and_resumes_at_its_share():
+    from agents.residual import ResidualActor
+
+    base = nn.Linear(5, 2)
+    cfg = TD3Config(residual_scale=(0.1,), residual_ramp_updates=10, policy_delay=1, batch_size=4)
+    agent = make_td3(5, 2, cfg, seed=0, base=base)
+    assert isinstance(agent.actor, ResidualActor) and agent.actor.ramp.item() == 0.0
+    rng = np.random.default_rng(13)
+    f = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float32))  # noqa: E731
+    batch = {
+        "obs": f(rng.normal(size=(4, 5))),
+        "action": f(rng.uniform(-1, 1, (4, 2))),
+        "reward": f(np.ones(4)),
+        "next_obs": f(rng.normal(size=(4, 5))),
+        "done": f(np.zeros(4)),
+    }
+    for _ in range(3):
+        agent.update(batch)
+    assert agent.actor.ramp.item() == pytest.approx(0.3) and agent.actor_target.ramp.item() == pytest.approx(0.3)
+    resumed = make_td3(5, 2, cfg, seed=1, base=base)
+    resumed.load_state_dict(agent.state_dict())
+    assert resumed.actor.ramp.item() == pytest.approx(0.3) and resumed.actor_target.ramp.item() == pytest.approx(0.3)
 
 
 def test_a_pair_exactly_at_the_minimum_separation_is_no_collision():
