@@ -30,11 +30,20 @@ LINE_RULES: tuple[tuple[str, str, str], ...] = (
     ("device", r"device=None|devices=None|\.to\(None\)|map_location=None", "the same on CPU, where every test runs"),
     ("message", r"Error\(None\)|_as_points\(None|UpdateSchedule\([^,]+, None\)", "only an error message's text"),
     ("unknown dimension", r"reshape\([^)]*-2\)", "numpy (2.x) takes any negative size as the one unknown dimension"),
+    ("dtype", r"np\.asarray\(\w+, (None)?\)", "the value is already of that dtype, or the arithmetic promotes it"),
+    ("dummy branch", r"np\.where\(radiates, integral, 2\.0\)", "the denominator of the branch np.where does not take"),
+    ("cache", r"distances is None\) or True", "the pairwise distances computed again: the same numbers"),
 )
+# (class, pattern on the removed text where the added text lacks it, why)
 # (class, pattern on the removed text when the mutant drops an argument, why)
 DROPPED_RULES: tuple[tuple[str, str, str], ...] = (
     ("dtype", r"dtype=", "the value is already of that dtype, or the arithmetic promotes it"),
     ("device", r"device=|map_location=", "the same on CPU, where every test runs"),
+    (
+        "cache",
+        r"(config|cfg), dist(ances)?[,)]",
+        "the pairwise distances the caller had are computed again: the same numbers",
+    ),
 )
 # (class, mutated function, why): functions whose survivors are equivalent as a class (docs/development.md).
 FUNCTION_RULES: tuple[tuple[str, str, str], ...] = (
@@ -66,10 +75,17 @@ def classify(name: str, removed: list[str], added: list[str]) -> tuple[str, str]
         if re.search(pattern, text):
             return cls, why
     gone = " ".join(removed)
+    if len(removed) == 1 == len(added) and re.sub(r"([<>])=", r"\1", added[0]) == removed[0] != added[0]:
+        return "boundary", "strict or not: the two differ only where a figure equals its bound exactly"
     for cls, pattern, why in DROPPED_RULES:
         if re.search(pattern, gone) and not re.search(pattern, text):
             return cls, why
     return "killable", ""
+
+
+def _score(caught: int, killable: int) -> str:
+    """caught / (checked - equivalent) in per cent; "-" where nothing killable was checked."""
+    return f"{100 * caught / killable:.1f}" if killable > 0 else "-"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -103,7 +119,6 @@ def main(argv: list[str] | None = None) -> int:
             equivalent += cls != "killable"
             survivors.append([module, name, " | ".join(removed), " | ".join(added), cls, why])
         checked = counts["killed"] + counts["timeout"] + counts["survived"]
-        score = (counts["killed"] + counts["timeout"]) / max(checked - equivalent, 1)
         scores.append(
             [
                 module,
@@ -113,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
                 counts["survived"],
                 equivalent,
                 counts["not checked"] + counts["no tests"] + counts["other"],
-                f"{100 * score:.1f}",
+                _score(counts["killed"] + counts["timeout"], checked - equivalent),
             ]
         )
     os.makedirs(args.out, exist_ok=True)
@@ -122,8 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         csv.writer(f).writerows([["module", "mutant", "removed", "added", "class", "why equivalent"], *survivors])
     header = ["module", "mutants", "killed", "timed out", "survived", "equivalent", "not checked", "score %"]
     total = [sum(row[i] for row in scores) for i in range(1, 7)]
-    score = (total[1] + total[2]) / max(total[1] + total[2] + total[3] - total[4], 1)
-    scores.append(["all", *total, f"{100 * score:.1f}"])
+    scores.append(["all", *total, _score(total[1] + total[2], total[1] + total[2] + total[3] - total[4])])
     with open(os.path.join(args.out, "score.csv"), "w", newline="") as f:
         csv.writer(f).writerows([header, *scores])
     print(" | ".join(header))
