@@ -21,8 +21,7 @@ import re
 import subprocess
 import sys
 
-STATUS = {1: "killed", 3: "killed", 0: "survived", 5: "no tests", 33: "no tests", 34: "skipped", None: "not checked"}
-STATUS.update({36: "timeout", -24: "timeout", 24: "timeout", 152: "timeout", 255: "timeout", 37: "type check"})
+from mutmut.stats import status_by_exit_code  # mutmut's own reading of its exit codes
 
 # (class, pattern on the mutated line, why it is equivalent); the first match wins.
 LINE_RULES: tuple[tuple[str, str, str], ...] = (
@@ -34,7 +33,6 @@ LINE_RULES: tuple[tuple[str, str, str], ...] = (
     ("dummy branch", r"np\.where\(radiates, integral, 2\.0\)", "the denominator of the branch np.where does not take"),
     ("cache", r"distances is None\) or True", "the pairwise distances computed again: the same numbers"),
 )
-# (class, pattern on the removed text where the added text lacks it, why)
 # (class, pattern on the removed text when the mutant drops an argument, why)
 DROPPED_RULES: tuple[tuple[str, str, str], ...] = (
     ("dtype", r"dtype=", "the value is already of that dtype, or the arithmetic promotes it"),
@@ -110,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         counts = {s: 0 for s in ("killed", "timeout", "survived", "not checked", "no tests", "other")}
         equivalent = 0
         for name, code in sorted(codes.items()):
-            status = STATUS.get(code, "other")
+            status = status_by_exit_code[code]
             counts[status if status in counts else "other"] += 1
             if status != "survived":
                 continue
