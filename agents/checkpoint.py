@@ -20,7 +20,7 @@ from typing import IO, Any, Callable
 
 import numpy as np
 
-__all__ = ["atomic_save", "atomic_write", "load_checkpoint", "SAFE_NUMPY_GLOBALS"]
+__all__ = ["atomic_save", "atomic_write", "load_checkpoint", "load_optimizer_state", "SAFE_NUMPY_GLOBALS"]
 
 
 def _numpy_globals() -> list[Any]:
@@ -91,6 +91,19 @@ def atomic_save(obj: Any, path: str | os.PathLike[str]) -> None:
     import torch  # here, not at the top: atomic_write alone (the CLI's logs) needs no torch
 
     atomic_write(path, lambda f: torch.save(obj, f))
+
+
+def load_optimizer_state(optimizer: Any, state: Any) -> None:
+    """``optimizer.load_state_dict`` on a deep copy of ``state``.
+
+    torch keeps the moment tensors of a state dict it is given wherever their dtype and device already fit, so a
+    learner loaded from another live learner's ``state_dict()`` would step the same Adam moments as its source
+    (both drift; measured: actions 1e-4 apart a few updates after such a resume).  A checkpoint read from a file
+    is unaffected; the copy makes the in-memory round trip resume exactly too.
+    """
+    import copy
+
+    optimizer.load_state_dict(copy.deepcopy(state))
 
 
 def load_checkpoint(path: str | os.PathLike[str], map_location: Any = "cpu") -> Any:

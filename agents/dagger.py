@@ -31,6 +31,7 @@ import torch
 from torch import nn
 
 from agents.base import mean_metrics
+from agents.checkpoint import load_optimizer_state
 
 __all__ = ["DAgger", "DAggerConfig"]
 
@@ -272,7 +273,7 @@ class DAgger:
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
         self.nets.load_state_dict(sd["nets"])
-        self.optimiser.load_state_dict(sd["optimiser"])
+        load_optimizer_state(self.optimiser, sd["optimiser"])
         self.obs_mean, self.obs_std, self.label_mean, self.label_std = sd["standardisation"]
         self.num_updates, self.episodes = int(sd["num_updates"]), int(sd["episodes"])
         self.expert_flies, self._update_credit = bool(sd["expert_flies"]), float(sd["update_credit"])

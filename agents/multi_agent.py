@@ -36,6 +36,7 @@ from torch import nn
 
 from agents.base import UpdateSchedule, evaluation_seed, mean_metrics
 from agents.buffer import ReplayBuffer
+from agents.checkpoint import load_optimizer_state
 from agents.networks import TwinCritic
 from agents.residual import bc_error, bc_reach, bc_weight_at, channel_scale, on_base, set_residual_ramp
 from agents.td3 import (
@@ -420,8 +421,8 @@ class CTDETD3(_MultiAgentBase):
         for name in ("actors", "actors_target", "critic", "critic_target"):
             getattr(self, name).load_state_dict(sd[name])
         for opt, osd in zip(self.actor_opts, sd["actor_opts"]):
-            opt.load_state_dict(osd)
-        self.critic_opt.load_state_dict(sd["critic_opt"])
+            load_optimizer_state(opt, osd)
+        load_optimizer_state(self.critic_opt, sd["critic_opt"])
         self.generator.set_state(sd["generator"])
         self.rng.bit_generator.state = sd["rng"]
         self.num_updates, self.env_steps = int(sd["num_updates"]), int(sd["env_steps"])

@@ -29,7 +29,7 @@ import torch
 from torch import nn
 
 from agents.base import MeanMetrics
-from agents.checkpoint import atomic_save, load_checkpoint
+from agents.checkpoint import atomic_save, load_checkpoint, load_optimizer_state
 from agents.networks import mlp
 
 __all__ = ["PPOConfig", "PPO", "RunningMeanStd", "compute_gae"]
@@ -389,7 +389,7 @@ class PPO:
         self.critic.load_state_dict(sd["critic"])
         with torch.no_grad():  # in place: the optimiser holds a reference to this parameter
             self.actor_logstd.copy_(sd["actor_logstd"])
-        self.opt.load_state_dict(sd["opt"])
+        load_optimizer_state(self.opt, sd["opt"])
         self.obs_rms.load_state_dict(sd["normalisers"]["obs"])
         self.num_updates, self.num_iterations = int(sd["num_updates"]), int(sd["num_iterations"])
         self.env_steps = int(sd["env_steps"])

@@ -21,7 +21,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from agents.checkpoint import atomic_save, load_checkpoint
+from agents.checkpoint import atomic_save, load_checkpoint, load_optimizer_state
 from agents.networks import TwinCritic, mlp
 from agents.td3 import _adam
 
@@ -225,7 +225,7 @@ class SAC:
         with torch.no_grad():  # in place: alpha_opt holds a reference to this tensor
             self.log_alpha.copy_(sd["log_alpha"])
         for k in ("actor_opt", "critic_opt", "alpha_opt"):
-            getattr(self, k).load_state_dict(sd[k])
+            load_optimizer_state(getattr(self, k), sd[k])
         self.num_updates = int(sd["num_updates"])
         self.generator.set_state(sd["generator"].cpu())
 

@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from agents.base import evaluation_seed
-from agents.checkpoint import atomic_save, load_checkpoint
+from agents.checkpoint import atomic_save, load_checkpoint, load_optimizer_state
 from agents.diffusion import DiffusionActor
 from agents.networks import MLPActor, TransformerActor, TwinCritic
 from agents.residual import (
@@ -444,8 +444,8 @@ class TD3:
         (its position is not saved: evaluations start it afresh anyway)."""
         for k in ("actor", "critic", "actor_target", "critic_target"):
             getattr(self, k).load_state_dict(sd[k])
-        self.actor_opt.load_state_dict(sd["actor_opt"])
-        self.critic_opt.load_state_dict(sd["critic_opt"])
+        load_optimizer_state(self.actor_opt, sd["actor_opt"])
+        load_optimizer_state(self.critic_opt, sd["critic_opt"])
         self.num_updates = int(sd["num_updates"])
         set_residual_ramp((self.actor, self.actor_target), self.cfg, self.num_updates)
         self.generator.set_state(
