@@ -45,7 +45,11 @@ DROPPED_RULES: tuple[tuple[str, str, str], ...] = (
 )
 # (class, mutated function, why): functions whose survivors are equivalent as a class (docs/development.md).
 FUNCTION_RULES: tuple[tuple[str, str, str], ...] = (
-    ("fast path", "_FusedAdam", "either path takes the same Adam step"),
+    (
+        "fast path",
+        "_FusedAdam",
+        "either path takes the same Adam step, or the gate is for an option _adam never sets or another torch's kernel",
+    ),
     ("fast path", "_refresh_bounds", "a scalar clamp or the buffers' clamp: the same numbers"),
     ("fast path", "_sinc_kernel", "the small-batch path computes the same numbers"),
     ("test reference", "radiation_integral_quadrature", "the test-only reference's grid defaults"),

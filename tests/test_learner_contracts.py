@@ -330,22 +330,22 @@ def _step(agent, obs, t):
 @pytest.mark.parametrize("setting", ["ctde", "independent"])
 @pytest.mark.parametrize("through_file", [False, True], ids=["in_memory", "file"])
 def test_a_resumed_learner_takes_the_same_actions_step_for_step(setting, through_file, tmp_path):
-    """A third of an update per env step, saved while a part of an update is owed, then six more steps: the
+    """A third of an update per env step, saved while a part of an update is owed, then five more steps: the
     schedule's credit, the optimiser's moments (not shared with the source: torch would keep its tensors) and the
     streams all come back."""
     rng = np.random.default_rng(9)
     obs = [observation(1, rng) for _ in range(14)]
     agent = multi(setting, updates_per_step=1 / 3, policy_delay=1, exploration_noise=0.2)
-    for t in range(7):
+    for t in range(8):  # ctde schedules from its second row, independent from its first: 7 and 8 rows, both owing
         _step(agent, obs, t)
-    assert agent.num_updates > 0
+    assert agent.num_updates > 0 and 0 < (agent.schedule if setting == "ctde" else agent.schedules[0]).credit
     sd = agent.state_dict(include_buffer=True)
     if through_file:
         torch.save(sd, tmp_path / "ckpt.pt")
         sd = torch.load(tmp_path / "ckpt.pt", weights_only=False)
     resumed = multi(setting, updates_per_step=1 / 3, policy_delay=1, exploration_noise=0.2)
     resumed.load_state_dict(sd)
-    for t in range(7, 13):
+    for t in range(8, 13):
         np.testing.assert_array_equal(_step(agent, obs, t), _step(resumed, obs, t))
         assert resumed.num_updates == agent.num_updates
 
