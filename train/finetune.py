@@ -53,6 +53,8 @@ _DEMOS = {"demonstrations": 20, "demonstrations_from": "endfire"}
 _BC = {"demo_fraction": 0.5, "bc_weight": 1.0, "bc_decay_updates": 4000}
 _AWAY = {"residual_scale": list(AWAY_FROM_CORNER_SCALE), "residual_shift": list(AWAY_FROM_CORNER_SHIFT)}
 _NO_TRANSLATION = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.02, 0.02, 0.02, 0.02, 0.1]
+_TRANSLATION_ONLY_SCALE = AWAY_FROM_CORNER_SCALE[:2] + (0.0,) * 9
+_TRANSLATION_ONLY_SHIFT = AWAY_FROM_CORNER_SHIFT[:2] + (0.0,) * 9
 
 #: lever name -> (algo, TrainConfig changes, agent overrides).  ``control`` is continued DAgger.
 LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
@@ -71,6 +73,26 @@ LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
         {**_RESIDUAL, **_AWAY, "demo_fraction": 0.5, "bc_weight": 1.0, "bc_in_reach": True},
     ),
     "td3 residual+demos, away from corner": ("td3", {"residual_base": True, **_DEMOS}, {**_RESIDUAL, **_BC, **_AWAY}),
+    # The comparison row the issue asks for: the reach lever with an MLP actor in place of the diffusion actor.
+    "td3: cloning in reach units": (
+        "td3",
+        {"residual_base": True, **_DEMOS},
+        {**_RESIDUAL, **_AWAY, "demo_fraction": 0.5, "bc_weight": 1.0, "bc_in_reach": True},
+    ),
+    # The second objective alone: the residual moves only the swarm's x-y translation (away from the corner, up
+    # to 10 m/s), the clone places every offset, phase and weight; no cloning term (the demonstrator hovers, so
+    # cloning it would hold the translation at zero), its transitions still half of every batch for the critic.
+    "translation only": (
+        "gdmtd3",
+        {"residual_base": True, **_DEMOS},
+        {
+            **_RESIDUAL,
+            "residual_scale": list(_TRANSLATION_ONLY_SCALE),
+            "residual_shift": list(_TRANSLATION_ONLY_SHIFT),
+            "noise_scale": list(_TRANSLATION_ONLY_SCALE),
+            "demo_fraction": 0.5,
+        },
+    ),
     # IBRL's Q-gated proposal on the reach lever (the flat setting only): act and bootstrap with the better of the
     # clone's action and the residual actor's by the critic.
     "ibrl: q-gated, cloning in reach units": (
@@ -90,6 +112,14 @@ LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
         },
     ),
 }
+
+
+def _base_agent(algo: str) -> dict[str, Any]:
+    """:data:`BASE_AGENT` for ``algo``: an MLP actor (``td3``) takes the noise predictor's width as its own."""
+    if algo != "td3":
+        return dict(BASE_AGENT)
+    base = {k: v for k, v in BASE_AGENT.items() if k != "diffusion_hidden"}
+    return {**base, "actor_hidden": [BASE_AGENT["diffusion_hidden"]] * 2}
 
 
 def lever_config(
@@ -121,7 +151,7 @@ def lever_config(
         checkpoint_every=10,
         save_buffer=True,
         env=dict(clone.env),
-        agent={**BASE_AGENT, **overrides, **(agent or {})},
+        agent={**_base_agent(algo), **overrides, **(agent or {})},
         **changes,
         **threads,
     )
