@@ -36,3 +36,49 @@ def test_the_index_lists_every_study_and_each_names_its_command():
     for name in files:
         text = (folder / f"{name}.py").read_text()
         assert f"studies/{name}.py" in text.split('"""')[1], f"{name}: its docstring gives no run command"
+
+
+# --------------------------------------------------------------------------- paired evolution strategies
+def _head_corrected(k=2, obs_dim=8):
+    import numpy as np
+    import torch
+
+    from agents.dagger import _mlp
+    from agents.residual import FrozenPolicy
+    from studies.paired_es import HeadCorrected
+    from train.finetune import FORMATION_CHANNEL_SCALE
+
+    torch.manual_seed(0)
+    act_dim = 11 * k
+    base = FrozenPolicy(
+        _mlp(obs_dim, act_dim, (16,)), np.zeros(obs_dim), np.ones(obs_dim), np.zeros(act_dim), 0.1 * np.ones(act_dim)
+    )
+    return HeadCorrected(base, np.tile(np.asarray(FORMATION_CHANNEL_SCALE, dtype=np.float32), k)), base
+
+
+def test_paired_es_head_correction_is_the_clone_at_zero_and_moves_one_row_by_its_reach():
+    import torch
+
+    policy, base = _head_corrected()
+    s = torch.randn(3, 8)
+    dw, db = torch.zeros(3, 22, 16), torch.zeros(3, 22)
+    torch.testing.assert_close(policy(s, dw, db), base(s))
+    db[1, 6] = 0.5  # row 1, UAV 0's first fine offset (reach 0.02 action units): +0.01
+    moved = policy(s, dw, db) - base(s)
+    expected = torch.zeros(3, 22)
+    expected[1, 6] = 0.01
+    torch.testing.assert_close(moved, expected)
+
+
+def test_paired_es_pairs_fly_common_random_numbers():
+    """One seed and one policy give one return (the pair's difference is the direction's alone); two seeds do not."""
+    import numpy as np
+    import torch
+
+    from studies.paired_es import fly
+    from swarm_env import SwarmConfig
+
+    policy, _ = _head_corrected()
+    cfg = SwarmConfig(num_uavs=2, episode_length=4, action_mode="formation")
+    f = fly(policy, cfg, torch.zeros(3, 22, 16), torch.zeros(3, 22), [7, 7, 8])["reward"]
+    assert f[0] == f[1] and f[0] != f[2] and np.isfinite(f).all()
