@@ -79,6 +79,17 @@ LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
         {"residual_base": True, **_DEMOS},
         {**_RESIDUAL, **_AWAY, "demo_fraction": 0.5, "bc_weight": 1.0, "bc_in_reach": True},
     ),
+    # Shorter horizons (the smoothness probe of studies/paired_es.py: one slot's reward is a smooth function of the
+    # policy, the return over gamma 0.9's ten slots is not): the same row with gamma 0.5 (two slots) and 0 (the
+    # critic fits the next slot's reward alone).
+    **{
+        f"td3: cloning in reach units, gamma {gamma:g}": (
+            "td3",
+            {"residual_base": True, **_DEMOS},
+            {**_RESIDUAL, **_AWAY, "demo_fraction": 0.5, "bc_weight": 1.0, "bc_in_reach": True, "gamma": gamma},
+        )
+        for gamma in (0.5, 0.0)
+    },
     # The second objective alone: the residual moves only the swarm's x-y translation (away from the corner, up
     # to 10 m/s), the clone places every offset, phase and weight; no cloning term (the demonstrator hovers, so
     # cloning it would hold the translation at zero), its transitions still half of every batch for the critic.
