@@ -37,9 +37,9 @@ VALIDATION_SEED_BASE = 2_500_000_000
 FIELDS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area")
 
 
-def _evaluate(run: Path, episodes: int) -> dict[str, float]:
+def _evaluate(run: Path, episodes: int, seed_base: int = VALIDATION_SEED_BASE) -> dict[str, float]:
     env, agent, _ = load_trained(run)
-    s = summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes, VALIDATION_SEED_BASE))
+    s = summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes, seed_base))
     return {k: s[k]["mean"] for k in FIELDS}
 
 
@@ -85,6 +85,12 @@ def main() -> None:
     p.add_argument("--levers", nargs="+", default=list(LEVERS), choices=list(LEVERS))
     p.add_argument("--setting", default="ctde", choices=("ctde", "independent", "flat"))
     p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument(
+        "--eval-seed-base",
+        type=int,
+        default=VALIDATION_SEED_BASE,
+        help="first evaluation episode's seed (default the validation seeds; 4e9 for a check on unseen ones)",
+    )
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", default="runs/offline_online")
     p.add_argument(
@@ -127,11 +133,18 @@ def main() -> None:
         results = {r.run_dir: r for r in run_all(specs, jobs=args.jobs, progress=True)}
     swarm = recipe_config(1).swarm_config()
     demo = summarise(
-        evaluate_controller(swarm, EndfireDemonstrator(swarm), args.eval_episodes, VALIDATION_SEED_BASE, "formation")
+        evaluate_controller(swarm, EndfireDemonstrator(swarm), args.eval_episodes, args.eval_seed_base, "formation")
     )
     rows = [{"lever": "demonstrator", "seed": "", "wall_time_s": "", **{k: demo[k]["mean"] for k in FIELDS}}]
     for s, folder in clones.items():
-        rows.append({"lever": "clone", "seed": s, "wall_time_s": "", **_evaluate(folder, args.eval_episodes)})
+        rows.append(
+            {
+                "lever": "clone",
+                "seed": s,
+                "wall_time_s": "",
+                **_evaluate(folder, args.eval_episodes, args.eval_seed_base),
+            }
+        )
     for lever, folders in runs.items():
         for folder in folders:
             s = int(folder.name.rsplit("_s", 1)[1])
@@ -141,7 +154,12 @@ def main() -> None:
                 continue
             wall = float(read_progress(folder)["wall_time_s"][-1])
             rows.append(
-                {"lever": lever, "seed": s, "wall_time_s": round(wall, 1), **_evaluate(folder, args.eval_episodes)}
+                {
+                    "lever": lever,
+                    "seed": s,
+                    "wall_time_s": round(wall, 1),
+                    **_evaluate(folder, args.eval_episodes, args.eval_seed_base),
+                }
             )
     with open(out / f"levers_{args.setting}.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, ["lever", "seed", "wall_time_s", *FIELDS])
