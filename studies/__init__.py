@@ -20,6 +20,7 @@ imperfect_swarm          the recipe trained and evaluated under 1 cm of position
 imperfect_paired         5 mm, 1 cm, 10 degrees: paired episodes and standard errors        docs/experiments.md
 offline_online           fine-tuning levers from the clone against continued DAgger         docs/results.md
 residual_ppo             on-policy PPO on a residual of the clone                           docs/results.md
+paired_es                paired evolution strategies on the clone; the return's smoothness  docs/results.md
 from_scratch             GDMTD3 with no demonstrator: what each change is worth             docs/results.md
 unseen_seeds             the main job's policies on seeds the project never evaluates on    docs/results.md
 reproducibility          what makes a seeded run differ bit for bit                         docs/reproducibility.md

@@ -21,11 +21,11 @@ from pathlib import Path
 
 import torch
 
+from swarm_env.evaluation import VALIDATION_SEED_BASE
 from train.config import TrainConfig
 from train.evaluate import evaluate, summarise
 from train.loop import load_trained, train
 
-VALIDATION_SEED_BASE = 2_500_000_000
 PHASE = {"observation": "phase"}
 ARMS = {
     "gdmtd3_paper": dict(algo="gdmtd3"),

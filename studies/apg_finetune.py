@@ -22,11 +22,11 @@ from pathlib import Path
 
 import torch
 
+from swarm_env.evaluation import VALIDATION_SEED_BASE
 from train.evaluate import evaluate, evaluate_deployment, summarise
 from train.loop import load_run_config, load_trained, train
 from train.main_job import recipe_config
 
-VALIDATION_SEED_BASE = 2_500_000_000
 ARMS: dict[str, dict] = {  # name -> APG overrides
     "APG, lr 1e-5, bc 1": {"apg_lr": 1e-5, "bc_weight": 1.0},
     "APG, lr 1e-4, bc 1": {"apg_lr": 1e-4, "bc_weight": 1.0},

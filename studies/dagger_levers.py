@@ -17,11 +17,11 @@ from pathlib import Path
 
 import torch
 
+from swarm_env.evaluation import VALIDATION_SEED_BASE
 from train.evaluate import evaluate, evaluate_controller, evaluate_deployment, summarise
 from train.loop import load_trained, train
 from train.main_job import recipe_config
 
-VALIDATION_SEED_BASE = 2_500_000_000
 LEVERS: dict[str, tuple[dict, dict]] = {  # name -> (demonstrator options, agent overrides)
     "binomial, 1 m": ({"pattern": "binomial", "spacing_margin": 0.5}, {}),
     "binomial, 1 m, + analytic gradient (model_weight 0.01)": (

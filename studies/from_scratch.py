@@ -16,12 +16,12 @@ from pathlib import Path
 
 import torch
 
+from swarm_env.evaluation import VALIDATION_SEED_BASE
 from train.config import TrainConfig
 from train.evaluate import evaluate, evaluate_deployment, summarise
 from train.loop import load_trained
 from train.runner import RunSpec, run_all
 
-VALIDATION_SEED_BASE = 2_500_000_000
 #: One UAV's formation-mode channels: translation x, y, z; coarse offsets (x 40 m); fine offsets (x 0.5 m); phase
 #: (x pi); weight.  Exploration of 0.1 x these: 1 m/s of translation, 10 cm of coarse offset, 5 mm of fine offset,
 #: 0.3 rad of phase, 0.1 of weight (the plain noise, 0.1 on every channel, moves a coarse offset by 4 m).

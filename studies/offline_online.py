@@ -26,6 +26,7 @@ import torch
 
 from agents.td3 import TD3Config
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
+from swarm_env.evaluation import VALIDATION_SEED_BASE
 from train.evaluate import evaluate, evaluate_controller, summarise
 from train.finetune import LEVERS, lever_config
 from train.loop import load_trained
@@ -33,7 +34,6 @@ from train.main_job import recipe_config
 from train.plots import figure, read_progress, smooth
 from train.runner import RunSpec, is_finished, run_all
 
-VALIDATION_SEED_BASE = 2_500_000_000
 FIELDS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area")
 
 

@@ -31,12 +31,12 @@ import torch
 
 from agents.checkpoint import atomic_save
 from agents.residual import FrozenPolicy
+from swarm_env.evaluation import VALIDATION_SEED_BASE
 from swarm_env.vector import SwarmVectorEnv
 from train.finetune import FORMATION_CHANNEL_SCALE
 from train.logs import atomic_write_text
 from train.loop import load_run_config, load_trained
 
-VALIDATION_SEED_BASE = 2_500_000_000
 TRAIN_SEED_BASE = 800_000_000  # neither the loop's training seeds, nor residual PPO's, evaluation or validation ones
 
 

@@ -20,6 +20,9 @@ from swarm_env.flat import FlatSwarmEnv
 #: Evaluation episodes use their own seeds, disjoint from any training episode's
 #: (see train.loop.episode_seed), and the same ones for every policy compared.
 EVAL_SEED_BASE = 3_000_000_000
+#: Validation episodes: neither training nor evaluation seeds, for choosing settings and levers in the studies
+#: (so no choice is ever tuned on the evaluation episodes).
+VALIDATION_SEED_BASE = 2_500_000_000
 
 #: The per-episode figures every evaluation reports (:func:`run_episode`).
 METRICS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area", "penalty")
