@@ -14,6 +14,7 @@ need no allowlisting.
 
 from __future__ import annotations
 
+import copy
 import os
 import tempfile
 from typing import IO, Any, Callable
@@ -101,8 +102,6 @@ def load_optimizer_state(optimizer: Any, state: Any) -> None:
     (both drift; measured: actions 1e-4 apart a few updates after such a resume).  A checkpoint read from a file
     is unaffected; the copy makes the in-memory round trip resume exactly too.
     """
-    import copy
-
     optimizer.load_state_dict(copy.deepcopy(state))
 
 
