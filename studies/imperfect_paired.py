@@ -20,8 +20,6 @@ Run: ``python studies/imperfect_paired.py [--position-errors 0.005 0.01] [--phas
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -32,7 +30,7 @@ import torch
 from swarm_env.controllers.multinull import MultiNullController
 from swarm_env.evaluation import METRICS, evaluate_causal, evaluate_controller
 from train.evaluate import evaluate
-from train.logs import atomic_write_text
+from train.logs import atomic_write_rows, atomic_write_text
 from train.loop import load_trained
 from train.main_job import recipe_config
 from train.runner import RunSpec, train_all
@@ -108,11 +106,7 @@ def main() -> None:
             diffs.append(f"{m:+.3f} ± {se:.3f}{' (> 2 SE)' if abs(m) > 2 * se else ''}")
         lines.append(f"| {label} | {means} | " + " | ".join(diffs) + " |")
         print(lines[-1], flush=True)
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    atomic_write_text(out / "paired.csv", buf.getvalue())
+    atomic_write_rows(out / "paired.csv", rows, lineterminator="\n")
     header = (
         "| condition | " + " | ".join(POLICIES) + " | " + " | ".join(f"{a} - {b}" for a, b in PAIRS) + " |\n"
         "|---|" + "---|" * (len(POLICIES) + len(PAIRS))

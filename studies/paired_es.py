@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
 import time
 from pathlib import Path
 
@@ -34,7 +33,7 @@ from agents.residual import FrozenPolicy
 from swarm_env.evaluation import VALIDATION_SEED_BASE
 from swarm_env.vector import SwarmVectorEnv
 from train.finetune import FORMATION_CHANNEL_SCALE
-from train.logs import atomic_write_text
+from train.logs import atomic_write_rows
 from train.loop import load_run_config, load_trained
 
 TRAIN_SEED_BASE = 800_000_000  # neither the loop's training seeds, nor residual PPO's, evaluation or validation ones
@@ -102,11 +101,7 @@ def probe_smoothness(policy, cfg, n, live, hidden, bias_only, gen, out: Path) ->
             row[f"mean_abs_diff_{horizon}_slots"] = float(d.mean())
         rows.append(row)
         print(rows[-1], flush=True)
-    text = io.StringIO()
-    w = csv.DictWriter(text, fieldnames=list(rows[0]))
-    w.writeheader()
-    w.writerows(rows)
-    atomic_write_text(out / "smoothness.csv", text.getvalue())
+    atomic_write_rows(out / "smoothness.csv", rows)
 
 
 def plot(runs: list[str], out: Path) -> None:
@@ -182,11 +177,7 @@ def main() -> None:
         row = {key: float(np.mean(v)) for key, v in e.items()}
         row.update(iteration=it, wall_s=time.perf_counter() - start, train_pair_gain=train_gain)
         rows.append(row)
-        text = io.StringIO()
-        w = csv.DictWriter(text, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-        atomic_write_text(out / "paired_es.csv", text.getvalue())
+        atomic_write_rows(out / "paired_es.csv", rows)
         atomic_save(
             {"dW": dw.detach().clone(), "db": db.detach().clone(), "iteration": it, "args": vars(args)}, out / "head.pt"
         )

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
 import time
 from pathlib import Path
 
@@ -33,7 +32,7 @@ from agents.residual import FrozenPolicy
 from swarm_env.evaluation import VALIDATION_SEED_BASE
 from swarm_env.vector import SwarmVectorEnv
 from train.finetune import FORMATION_CHANNEL_SCALE
-from train.logs import atomic_write_text
+from train.logs import atomic_write_rows
 from train.loop import load_run_config, load_trained
 
 TRAIN_SEED_BASE = 700_000_000  # neither the loop's training seeds nor evaluation or validation ones
@@ -150,11 +149,7 @@ def main() -> None:
         e = evaluate(policy, cfg, args.eval_episodes)
         e.update(iteration=it, wall_s=time.perf_counter() - start, sigma=float(policy.log_sigma.detach().exp().mean()))
         rows.append(e)
-        text = io.StringIO()
-        w = csv.DictWriter(text, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-        atomic_write_text(out / "residual_ppo.csv", text.getvalue())
+        atomic_write_rows(out / "residual_ppo.csv", rows)
         print({k2: round(v, 3) for k2, v in e.items()}, flush=True)
 
     log(0)

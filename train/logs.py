@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 from pathlib import Path
@@ -14,6 +15,17 @@ from agents.checkpoint import atomic_write
 def atomic_write_text(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` via a temp file and ``os.replace``: never a torn file."""
     atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
+
+
+def atomic_write_rows(path: str | Path, rows: Iterable[Mapping[str, Any]], lineterminator: str = "\r\n") -> None:
+    """``rows`` (dicts with the first one's keys) as a CSV with a header line, written atomically (a study's
+    table rewritten after every evaluation is never torn)."""
+    rows = list(rows)
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]) if rows else [], lineterminator=lineterminator)
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
 
 
 def write_json(path: str | Path, data: Any) -> None:
