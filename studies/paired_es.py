@@ -21,7 +21,6 @@ Run: ``python studies/paired_es.py --clone runs/offline_online/clone_flat_s0 --s
 from __future__ import annotations
 
 import argparse
-import csv
 import time
 from pathlib import Path
 
@@ -35,6 +34,7 @@ from swarm_env.vector import SwarmVectorEnv
 from train.finetune import FORMATION_CHANNEL_SCALE
 from train.logs import atomic_write_rows
 from train.loop import load_run_config, load_trained
+from train.plots import plot_validation_runs
 
 TRAIN_SEED_BASE = 800_000_000  # neither the loop's training seeds, nor residual PPO's, evaluation or validation ones
 
@@ -104,24 +104,6 @@ def probe_smoothness(policy, cfg, n, live, hidden, bias_only, gen, out: Path) ->
     atomic_write_rows(out / "smoothness.csv", rows)
 
 
-def plot(runs: list[str], out: Path) -> None:
-    from train.plots import figure
-
-    fig = figure(6.5, 3.6)
-    ax = fig.add_subplot(1, 1, 1)
-    for run in runs:
-        with open(Path(run) / "paired_es.csv") as f:
-            rows = list(csv.DictReader(f))
-        ax.plot(
-            [int(r["iteration"]) for r in rows], [float(r["reward"]) for r in rows], marker="o", label=Path(run).name
-        )
-    ax.set_xlabel("iteration (pairs of episodes on common seeds)")
-    ax.set_ylabel("team reward / episode (validation)")
-    ax.legend(fontsize=7)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110, bbox_inches="tight")
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--plot", nargs="+", help="draw these finished runs' curves into --out (a .png) and stop")
@@ -146,7 +128,7 @@ def main() -> None:
     p.add_argument("--out", default="runs/paired_es")
     args = p.parse_args()
     if args.plot:
-        plot(args.plot, Path(args.out))
+        plot_validation_runs(args.plot, "paired_es.csv", "iteration (pairs of episodes on common seeds)", args.out)
         return
     if args.clone is None:
         p.error("--clone RUN_DIR is required unless --plot is given")

@@ -19,7 +19,6 @@ against the iteration.
 from __future__ import annotations
 
 import argparse
-import csv
 import time
 from pathlib import Path
 
@@ -34,6 +33,7 @@ from swarm_env.vector import SwarmVectorEnv
 from train.finetune import FORMATION_CHANNEL_SCALE
 from train.logs import atomic_write_rows
 from train.loop import load_run_config, load_trained
+from train.plots import plot_validation_runs
 
 TRAIN_SEED_BASE = 700_000_000  # neither the loop's training seeds nor evaluation or validation ones
 
@@ -83,24 +83,6 @@ def evaluate(policy: ResidualGaussian, cfg, episodes: int) -> dict[str, float]:
     return total
 
 
-def plot(runs: list[str], out: Path) -> None:
-    from train.plots import figure
-
-    fig = figure(6.5, 3.6)
-    ax = fig.add_subplot(1, 1, 1)
-    for run in runs:
-        with open(Path(run) / "residual_ppo.csv") as f:
-            rows = list(csv.DictReader(f))
-        ax.plot(
-            [int(r["iteration"]) for r in rows], [float(r["reward"]) for r in rows], marker="o", label=Path(run).name
-        )
-    ax.set_xlabel("PPO iteration (64 episodes of 100 slots each)")
-    ax.set_ylabel("team reward / episode (validation)")
-    ax.legend(fontsize=7)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110, bbox_inches="tight")
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--plot", nargs="+", help="draw these finished runs' curves into --out (a .png) and stop")
@@ -123,7 +105,7 @@ def main() -> None:
     p.add_argument("--out", default="runs/residual_ppo")
     args = p.parse_args()
     if args.plot:
-        plot(args.plot, Path(args.out))
+        plot_validation_runs(args.plot, "residual_ppo.csv", "PPO iteration (64 episodes of 100 slots each)", args.out)
         return
     if args.clone is None:
         p.error("--clone RUN_DIR (a flat --algo dagger run) is required unless --plot is given")

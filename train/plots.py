@@ -96,6 +96,26 @@ def plot_curves(
     return out_png
 
 
+def plot_validation_runs(runs: Sequence[str | Path], table: str, xlabel: str, out_png: str | Path) -> Path:
+    """One line per run of the ``reward`` column of its ``table`` (a study's CSV, one row per validation
+    evaluation, ``iteration`` its x) against the iteration."""
+    fig = figure(6.5, 3.6)
+    ax = fig.add_subplot(1, 1, 1)
+    for run in runs:
+        with open(Path(run) / table) as f:
+            rows = list(csv.DictReader(f))
+        ax.plot(
+            [int(r["iteration"]) for r in rows], [float(r["reward"]) for r in rows], marker="o", label=Path(run).name
+        )
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("team reward / episode (validation)")
+    ax.legend(fontsize=7)
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=110, bbox_inches="tight")
+    return out_png
+
+
 def plot_seed_bands(
     groups: Sequence[tuple[str, Sequence[str | Path]]], metric: str, window: int, out_png: str | Path
 ) -> Path:
