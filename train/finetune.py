@@ -90,6 +90,20 @@ LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
         )
         for gamma in (0.5, 0.0)
     },
+    # No exploration or target-smoothing noise on the null's channels (fine offsets, phase): the warm-up's training
+    # returns show that their millimetres of noise, not the exploration itself, cost the null.
+    "td3: cloning in reach units, quiet null": (
+        "td3",
+        {"residual_base": True, **_DEMOS},
+        {
+            **_RESIDUAL,
+            **_AWAY,
+            "demo_fraction": 0.5,
+            "bc_weight": 1.0,
+            "bc_in_reach": True,
+            "noise_scale": [*FORMATION_CHANNEL_SCALE[:6], 0.0, 0.0, 0.0, 0.0, FORMATION_CHANNEL_SCALE[10]],
+        },
+    ),
     # The second objective alone: the residual moves only the swarm's x-y translation (away from the corner, up
     # to 10 m/s), the clone places every offset, phase and weight; no cloning term (the demonstrator hovers, so
     # cloning it would hold the translation at zero), its transitions still half of every batch for the critic.
