@@ -79,6 +79,16 @@ def fly(policy: HeadCorrected, cfg, dw: torch.Tensor, db: torch.Tensor, seeds: l
     return total
 
 
+def _pairs(dw, db, eps_w, eps_b, h: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The ``2 n`` parameter sets of ``n`` directions: set ``2i`` is ``theta + h eps_i``, set ``2i + 1``
+    ``theta - h eps_i`` (``theta = (dw, db)``)."""
+    sign = torch.tensor([1.0, -1.0]).repeat(eps_b.shape[0])
+    return (
+        dw[None] + h * sign[:, None, None] * eps_w.repeat_interleave(2, 0),
+        db[None] + h * sign[:, None] * eps_b.repeat_interleave(2, 0),
+    )
+
+
 def probe_smoothness(policy, cfg, n, live, hidden, bias_only, gen, out: Path) -> None:
     """Is an episode's return a smooth function of the policy?  For ``n`` random directions, each flown at ``+h``
     and ``-h`` on one seed: a smooth return gives ``|F+ - F-|`` proportional to ``h`` (down to float noise), a
@@ -87,12 +97,11 @@ def probe_smoothness(policy, cfg, n, live, hidden, bias_only, gen, out: Path) ->
     eps_w = torch.randn(n, act_dim, hidden, generator=gen) * live[None, :, None] * (not bias_only)
     eps_b = torch.randn(n, act_dim, generator=gen) * live[None, :]
     seeds = [TRAIN_SEED_BASE - 1 - i for i in range(n) for _ in (0, 1)]
-    sign = torch.tensor([1.0, -1.0]).repeat(n)
     rows = []
     for h in (1e-6, 1e-5, 1e-4, 1e-3, 1e-2):
-        pw = h * sign[:, None, None] * eps_w.repeat_interleave(2, 0)
-        pb = h * sign[:, None] * eps_b.repeat_interleave(2, 0)
-        flown = fly(policy, cfg, pw, pb, seeds)
+        flown = fly(
+            policy, cfg, *_pairs(torch.zeros_like(eps_w[0]), torch.zeros_like(eps_b[0]), eps_w, eps_b, h), seeds
+        )
         row = {"h": h}
         for horizon, key in ((1, "reward_first_1"), (10, "reward_first_10"), (cfg.episode_length, "reward")):
             f = flown[key].reshape(n, 2)
@@ -173,11 +182,8 @@ def main() -> None:
     for it in range(1, args.iterations + 1):
         eps_w = torch.randn(n, act_dim, hidden, generator=gen) * live[None, :, None] * (not args.bias_only)
         eps_b = torch.randn(n, act_dim, generator=gen) * live[None, :]
-        sign = torch.tensor([1.0, -1.0]).repeat(n)  # env 2i flies +eps_i, env 2i + 1 flies -eps_i
-        pw = dw.detach()[None] + sigma * sign[:, None, None] * eps_w.repeat_interleave(2, 0)
-        pb = db.detach()[None] + sigma * sign[:, None] * eps_b.repeat_interleave(2, 0)
         seeds = [TRAIN_SEED_BASE + (args.seed * 100_000 + it) * n + i for i in range(n) for _ in (0, 1)]
-        f = fly(policy, cfg, pw, pb, seeds)["reward"].reshape(n, 2)
+        f = fly(policy, cfg, *_pairs(dw.detach(), db.detach(), eps_w, eps_b, sigma), seeds)["reward"].reshape(n, 2)
         diff = torch.as_tensor(f[:, 0] - f[:, 1], dtype=torch.float32)
         opt.zero_grad()
         dw.grad = -(diff[:, None, None] * eps_w).sum(0) / (2 * n * sigma)
