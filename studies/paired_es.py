@@ -33,7 +33,7 @@ from swarm_env.evaluation import VALIDATION_SEED_BASE
 from swarm_env.vector import SwarmVectorEnv
 from train.finetune import FORMATION_CHANNEL_SCALE
 from train.logs import atomic_write_rows
-from train.loop import load_run_config, load_trained
+from train.loop import load_base_policy, load_run_config
 from train.plots import plot_validation_runs
 
 TRAIN_SEED_BASE = 800_000_000  # neither the loop's training seeds, nor residual PPO's, evaluation or validation ones
@@ -148,9 +148,9 @@ def main() -> None:
     gen = torch.Generator().manual_seed(args.seed)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    cfg = load_run_config(args.clone).swarm_config()
-    _, clone, _ = load_trained(args.clone)
-    base = FrozenPolicy.from_dagger_state(clone.state_dict(), clone.cfg.hidden)
+    clone_cfg = load_run_config(args.clone)
+    cfg = clone_cfg.swarm_config()
+    base = load_base_policy(args.clone, clone_cfg)
     reach = np.tile(np.asarray(FORMATION_CHANNEL_SCALE, dtype=np.float32), cfg.num_uavs)
     policy = HeadCorrected(base, reach)
     act_dim, hidden = reach.size, policy.hidden
