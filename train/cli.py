@@ -36,7 +36,7 @@ from train.config import (
 from train.experiments import add_experiment_parser
 from train.logs import write_json
 
-_FLAG_FIELDS = [name for name in TRAIN_FIELDS if name not in ("env", "agent")]
+_FLAG_FIELDS = [name for name in TRAIN_FIELDS if name not in ("env", "agent", "demonstrator")]
 
 
 def _count(minimum: int):

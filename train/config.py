@@ -24,6 +24,7 @@ else:  # pragma: no cover - exercised on 3.10 only
 
 SETTINGS = ("flat", "ctde", "independent")
 REWARD_MODES = ("shared", "difference")
+TEACHERS = ("endfire", "multinull")
 
 
 class ConfigError(ValueError):
@@ -63,8 +64,13 @@ class TrainConfig:
       frozen as the base policy: the ``td3`` / ``gdmtd3`` actor is a bounded residual on it
       (:class:`agents.residual.ResidualActor`; its reach per channel ``agent.residual_scale``).
     - env: overrides of SwarmConfig fields.  agent: overrides of hyper-parameters.
-    - demonstrator: keyword arguments of :class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`, what
-      ``--algo dagger`` imitates (``pattern``, ``spacing``, ``spacing_margin``, ``margin``, ``altitude``).
+    - teacher: what ``--algo dagger`` and ``--algo apg`` imitate: ``endfire`` (the end-fire demonstrator,
+      :class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`, default) or ``multinull`` (the E-null
+      controller made a demonstrator, :class:`swarm_env.controllers.multinull.ENullDemonstrator`: a zero on
+      every eavesdropper).
+    - demonstrator: keyword arguments of the teacher (``endfire``: ``pattern``, ``spacing``,
+      ``spacing_margin``, ``margin``, ``altitude``; ``multinull``: ``assignment``, ``margin``,
+      ``spacing_margin``, ``multiples``).
     - init_from: a run folder whose agent checkpoint initialises this run's agent before its first episode
       (networks, optimiser, counters and, where saved, the stored data): fine-tuning, for example
       ``--algo apg`` from a ``--algo dagger`` run.  The two agents must have the same state layout.
@@ -85,6 +91,7 @@ class TrainConfig:
     demonstrations: int = 0
     env: dict[str, Any] = field(default_factory=dict)
     agent: dict[str, Any] = field(default_factory=dict)
+    teacher: str = "endfire"
     demonstrator: dict[str, Any] = field(default_factory=dict)
     init_from: str | None = None
     demonstrations_from: str = "causal"
@@ -140,9 +147,13 @@ class TrainConfig:
                 f"--algo apg flies its windows from the flat phase state: it needs --setting flat and "
                 f"env.observation='phase' (got {self.setting!r}, {swarm.observation!r})"
             )
+        if self.teacher not in TEACHERS:
+            raise ConfigError(f"unknown teacher {self.teacher!r}; choose from {', '.join(TEACHERS)}")
+        if self.teacher != "endfire" and self.algo == "apg":
+            raise ConfigError(f"--algo apg imitates the end-fire demonstrator only, got teacher={self.teacher!r}")
         if self.algo in ("dagger", "apg") and swarm.action_mode != "formation":
             raise ConfigError(
-                f"--algo {self.algo} imitates the end-fire demonstrator, whose actions are the formation "
+                f"--algo {self.algo} imitates the {self.teacher} teacher, whose actions are the formation "
                 f"mode's: set env.action_mode='formation' (got {swarm.action_mode!r})"
             )
         if self.init_from is not None:
@@ -163,7 +174,7 @@ class TrainConfig:
             if self.algo not in ("td3", "gdmtd3"):
                 raise ConfigError(f"residual_base needs --algo td3 or gdmtd3 (a residual actor), not {self.algo!r}")
         if self.demonstrator:
-            endfire_demos = self.demonstrations and self.demonstrations_from == "endfire"
+            endfire_demos = self.demonstrations and self.demonstrations_from == "endfire" == self.teacher
             if self.algo not in ("dagger", "apg") and not endfire_demos:
                 raise ConfigError(
                     f"demonstrator options {sorted(self.demonstrator)} are for --algo dagger or "
@@ -180,12 +191,14 @@ class TrainConfig:
                 raise ConfigError("demonstrations need an off-policy algorithm (a replay buffer), not 'ppo'")
 
     def make_demonstrator(self):
-        """The :class:`~swarm_env.controllers.demonstrator.EndfireDemonstrator` of ``demonstrator`` (errors are
-        ConfigErrors naming the option)."""
+        """The ``teacher`` (:data:`TEACHERS`) built with the ``demonstrator`` options (errors are ConfigErrors
+        naming the option)."""
         from swarm_env.controllers.demonstrator import EndfireDemonstrator
+        from swarm_env.controllers.multinull import ENullDemonstrator
 
+        teacher = EndfireDemonstrator if self.teacher == "endfire" else ENullDemonstrator
         try:
-            return EndfireDemonstrator(self.swarm_config(), **self.demonstrator)
+            return teacher(self.swarm_config(), **self.demonstrator)
         except TypeError as exc:
             raise ConfigError(f"demonstrator: {exc}") from None
         except ValueError as exc:
@@ -316,6 +329,7 @@ __all__ = [
     "ConfigError",
     "REWARD_MODES",
     "SETTINGS",
+    "TEACHERS",
     "TrainConfig",
     "apply_overrides",
     "from_mapping",

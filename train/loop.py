@@ -201,7 +201,7 @@ def build_agent(cfg: TrainConfig, env):
 
 
 def _dagger(cfg: TrainConfig, env):
-    """DAgger on the end-fire demonstrator (:class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`),
+    """DAgger on the run's teacher (``cfg.teacher``: the end-fire demonstrator or the E-null one),
     labelled from the flat state or, in the multi-agent settings, from each UAV's own observation; with no
     critic, ``ctde`` and ``independent`` are the same learner (shared or separate networks)."""
     from agents.dagger import DAgger

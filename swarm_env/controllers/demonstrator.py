@@ -44,7 +44,32 @@ PATTERNS = ("binomial", "thue_morse")
 ALTITUDES = ("hold", "ceiling")
 
 
-class EndfireDemonstrator:
+class ObservedDemonstrator:
+    """A memoryless demonstrator's labels for the states a learner visits: its ``act(positions (K, 3) m,
+    eve_positions (3,) | (E, 3) m) -> (K, A)`` applied to what the flat state or each UAV's own observation
+    carries (:func:`positions_from_state`, :func:`positions_from_observation`).  ``cfg``: the scenario."""
+
+    cfg: SwarmConfig
+
+    def act(self, positions: np.ndarray, eve_position: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def act_on_states(self, states: np.ndarray) -> np.ndarray:
+        """``(N, A K)``: the action for each flat state ``(N, S)`` (:meth:`SwarmSimulator.states`)."""
+        positions, eves = positions_from_state(states, self.cfg)
+        return np.stack([self.act(p, e).reshape(-1) for p, e in zip(positions, eves)])
+
+    def act_on_observations(self, observations: np.ndarray) -> np.ndarray:
+        """``(N, K, A)``: every UAV's action from the UAVs' own observations ``(N, K, obs_dim)``
+        (UAV k's row decoded from its own observation alone)."""
+        obs = np.asarray(observations)
+        rows = []
+        for n in range(obs.shape[0]):
+            rows.append([self.act(*positions_from_observation(obs[n, k], k, self.cfg))[k] for k in range(obs.shape[1])])
+        return np.asarray(rows, dtype=np.float32)
+
+
+class EndfireDemonstrator(ObservedDemonstrator):
     """``act(positions (K, 3) m, eve_position (3,) m) -> (K, 11)`` formation-mode action, memoryless.
 
     config: the scenario (any action mode; the action is the formation mode's).  spacing: 'constant'
@@ -160,41 +185,29 @@ class EndfireDemonstrator:
         )
         return action.astype(np.float32)
 
-    def act_on_states(self, states: np.ndarray) -> np.ndarray:
-        """``(N, 11K)``: the action for each flat state ``(N, S)`` (:meth:`SwarmSimulator.states`)."""
-        positions, eves = positions_from_state(states, self.cfg)
-        return np.stack([self.act(p, e).reshape(-1) for p, e in zip(positions, eves)])
-
-    def act_on_observations(self, observations: np.ndarray) -> np.ndarray:
-        """``(N, K, 11)``: every UAV's action from the UAVs' own observations ``(N, K, obs_dim)``
-        (UAV k's row decoded from its own observation alone)."""
-        obs = np.asarray(observations)
-        out = np.empty(obs.shape[:2] + (11,), dtype=np.float32)
-        for n in range(obs.shape[0]):
-            for k in range(obs.shape[1]):
-                positions, eve = positions_from_observation(obs[n, k], k, self.cfg)
-                out[n, k] = self.act(positions, eve)[k]
-        return out
-
 
 def positions_from_state(states: np.ndarray, config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
-    """``(positions (N, K, 3) m, eavesdropper (N, 3) m)`` from flat states ``(N, S)`` (their first ``3K + 2``
-    entries: the paper's state, scaled to [-1, 1]; the first eavesdropper)."""
+    """``(positions (N, K, 3) m, eavesdroppers (N, 3) m)`` from flat states ``(N, S)`` (their first ``3K + 2E``
+    entries: the paper's state, scaled to [-1, 1]); with ``config.num_eavesdroppers = E > 1`` the
+    eavesdroppers are ``(N, E, 3)``, in the env's order."""
     s = np.atleast_2d(np.asarray(states, dtype=np.float64))
     k = config.num_uavs
     low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
     positions = low + (s[:, : 3 * k].reshape(-1, k, 3) + 1.0) * 0.5 * (high - low)
     eve_low = np.array([config.eve_area_x[0], config.eve_area_y[0]])
     eve_high = np.array([config.eve_area_x[1], config.eve_area_y[1]])
-    eve_xy = eve_low + (s[:, 3 * k : 3 * k + 2] + 1.0) * 0.5 * (eve_high - eve_low)
-    return positions, eve_position_3d(eve_xy)
+    e = config.num_eavesdroppers
+    eve_xy = eve_low + (s[:, 3 * k : 3 * k + 2 * e].reshape(-1, e, 2) + 1.0) * 0.5 * (eve_high - eve_low)
+    eves = eve_position_3d(eve_xy)
+    return positions, eves[:, 0] if e == 1 else eves
 
 
 def positions_from_observation(
     observation: np.ndarray, agent: int, config: SwarmConfig
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(positions (K, 3) m, eavesdropper (3,) m)`` from UAV ``agent``'s own observation (its position, the
-    others' offsets, the first eavesdropper's x-y offset: :meth:`SwarmSimulator.observations`)."""
+    others' offsets, the eavesdroppers' x-y offsets: :meth:`SwarmSimulator.observations`); with
+    ``config.num_eavesdroppers = E > 1`` the eavesdroppers are ``(E, 3)``, in the env's order."""
     o = np.asarray(observation, dtype=np.float64)
     k = config.num_uavs
     low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
@@ -206,13 +219,15 @@ def positions_from_observation(
     eve_high = np.array([config.eve_area_x[1], config.eve_area_y[1]])
     rel_scale = np.maximum(eve_high - low[:2], high[:2] - eve_low)
     start = 4 + 3 * (k - 1) + (k - 1)
-    eve_xy = own[:2] + o[start : start + 2] * rel_scale
-    return positions, eve_position_3d(eve_xy)
+    e = config.num_eavesdroppers
+    eves = eve_position_3d(own[:2] + o[start : start + 2 * e].reshape(e, 2) * rel_scale)
+    return positions, eves[0] if e == 1 else eves
 
 
 __all__ = [
     "ALTITUDES",
     "EndfireDemonstrator",
+    "ObservedDemonstrator",
     "PATTERNS",
     "SPACINGS",
     "positions_from_observation",

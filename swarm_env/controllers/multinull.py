@@ -13,10 +13,15 @@ multiples are chosen, among the first few above ``(D_min + spacing_margin) 2^j``
 at least ``spacing_margin / 2`` more than D_min apart and the formation fits the area with the shortest extent; a factor whose eavesdropper is too close to
 the BS direction for any spacing to fit keeps the shortest one (no zero there).  Every weight is 1 (full
 power and directivity).  The formation hovers at the anchor nearest the corner ``(x_max, y_max)`` at the
-swarm's altitude, as the end-fire demonstrator's does.
+swarm's altitude, as the end-fire demonstrator's does, or (``cruise_speed``) shuttles from there at the rotor's
+cheapest speed, as the causal controller flies: on 5 validation episodes (seeds 2_500_000_000 + i, K = 8)
+hovering gave 8.675 / 8.295 / 6.814 bps/Hz at 1341 / 1335 / 1333 J per slot for E = 1 / 2 / 3, cruising at
+10.1 m/s 8.631 / 8.251 / 6.802 at 1036 / 1021 / 1016 J (the causal controller on the same episodes: 1028 /
+1032 / 1035 J).
 
 It reads only the UAV positions and the eavesdroppers' current positions (never ``next_eve_position()``);
-memoryless and deterministic.  Velocity mode.
+memoryless and deterministic.  Velocity mode; :class:`ENullDemonstrator` is its formation-mode
+demonstrator for imitation learners.
 """
 
 from __future__ import annotations
@@ -28,8 +33,13 @@ import numpy as np
 
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
+from swarm_env.controllers.adapter import InActionMode
+from swarm_env.controllers.demonstrator import ObservedDemonstrator
+from swarm_env.controllers.flight import min_power_speed
 from swarm_env.controllers.strong import endfire_spacing
 from swarm_env.links import expected_directivity, phase_error_variance
+
+ASSIGNMENTS = ("strongest", "fixed")
 
 
 class MultiNullController:
@@ -40,7 +50,22 @@ class MultiNullController:
     error_aware: with ``config``'s position or phase errors, choose where the formation hovers by the expected
     secrecy rate the errors leave (:meth:`expected_secrecy`) on a ``grid``-point grid of the area per axis,
     instead of the corner with the best BS channel.  multiples: how many odd multiples of each factor's zeroing spacing are tried
-    above each of ``(D_min + spacing_margin) 2^j``, j < log2 K.
+    above each of ``(D_min + spacing_margin) 2^j``, j < log2 K.  assignment: which eavesdropper each factor
+    zeros, ``"strongest"`` (round robin from the strongest channel: the strongest gets the spare factors) or
+    ``"fixed"`` (factor i zeros eavesdropper ``i mod E`` in the env's order: the formation never rearranges when
+    their channels swap order, so the action is a smoother function of what a policy observes).
+    cruise_speed: m/s of the formation's centre while it holds its zeros (0: it hovers at the anchor; None:
+    :func:`swarm_env.controllers.flight.min_power_speed`, the rotor's cheapest speed): it flies back and forth
+    between the anchor and the point ``cruise_speed * delta_t`` back along x from it (towards the area's
+    inside), memoryless: from wherever the centre is nearer the anchor it flies to the far point, otherwise to
+    the anchor (level flight costs less than hovering up to about twice that speed).
+    phase_lock: the pair vectors of the factors that zero the other eavesdroppers are nudged (by at most half a
+    turn along ``u_E0 - u_B``, :meth:`_locked`) so that every UAV's phase at the first eavesdropper is the
+    pattern of her own factors, ``pi`` times the parity of those bits: the formation mode's phase channel then
+    carries a constant label (:class:`ENullDemonstrator`) and the env's phase snap holds her zeros.
+    hold: keep the current formation's odd multiples while they fit (:meth:`formation`): the
+    formation then changes continuously with the eavesdroppers' angles, stepping only where a spacing leaves
+    its range, instead of at every change of the shortest multiple.
     """
 
     def __init__(
@@ -51,6 +76,10 @@ class MultiNullController:
         multiples: int = 2,
         error_aware: bool = False,
         grid: int = 9,
+        assignment: str = "strongest",
+        cruise_speed: float | None = 0.0,
+        phase_lock: bool = False,
+        hold: bool = False,
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
@@ -66,7 +95,26 @@ class MultiNullController:
             raise ValueError(f"MultiNullController.error_aware must be true or false, got {error_aware!r}")
         if isinstance(grid, bool) or not isinstance(grid, int) or grid < 2:
             raise ValueError(f"MultiNullController.grid must be an integer >= 2, got {grid!r}")
-        self.error_aware, self.grid = error_aware, grid
+        if assignment not in ASSIGNMENTS:
+            raise ValueError(f"MultiNullController.assignment must be one of {ASSIGNMENTS}, got {assignment!r}")
+        self.error_aware, self.grid, self.assignment_rule = error_aware, grid, assignment
+        speed = min_power_speed(config) if cruise_speed is None else cruise_speed
+        if (
+            isinstance(speed, bool)
+            or not isinstance(speed, (int, float))
+            or not 0.0 <= speed <= config.max_speed_horizontal
+        ):
+            raise ValueError(
+                f"MultiNullController.cruise_speed must be None or a number in [0, {config.max_speed_horizontal}] "
+                f"m/s, got {cruise_speed!r}"
+            )
+        self.cruise_speed = float(speed)
+        if not isinstance(phase_lock, bool):
+            raise ValueError(f"MultiNullController.phase_lock must be true or false, got {phase_lock!r}")
+        self.phase_lock = phase_lock
+        if not isinstance(hold, bool):
+            raise ValueError(f"MultiNullController.hold must be true or false, got {hold!r}")
+        self.hold = hold
         self.cfg = config.replace(action_mode="velocity")
         self.margin, self.spacing_margin, self.multiples = float(margin), float(spacing_margin), multiples
         self.factors = k.bit_length() - 1
@@ -86,14 +134,20 @@ class MultiNullController:
 
     def assignment(self, centre: np.ndarray, eves: np.ndarray) -> list[int]:
         """Which eavesdropper of ``eves (E, 3)`` each factor zeros: round robin over them, strongest channel
-        from ``centre (3,)`` m first."""
+        from ``centre (3,)`` m first; with ``assignment="fixed"``, factor i zeros eavesdropper ``i mod E``."""
+        if self.assignment_rule == "fixed":
+            return [i % len(eves) for i in range(self.factors)]
         gains = physics.channel_gain(np.broadcast_to(centre, eves.shape), eves, self.cfg)
         order = [int(e) for e in np.argsort(-gains)]
         return [order[i % len(order)] for i in range(self.factors)]
 
-    def formation(self, centre: np.ndarray, eves: np.ndarray) -> tuple[np.ndarray, int]:
+    def formation(
+        self, centre: np.ndarray, eves: np.ndarray, current: np.ndarray | None = None
+    ) -> tuple[np.ndarray, int]:
         """``(offsets (K, 3) m from the array centre, factors without a zero)`` for the eavesdroppers at ``eves
-        (E, 3)`` m seen from ``centre (3,)`` m."""
+        (E, 3)`` m seen from ``centre (3,)`` m.  ``current (K, 3)`` m: the UAVs' offsets from their centroid now;
+        with ``hold`` and a current formation that is one of these lattices (to 25 cm rms), the choice keeps its
+        odd multiples where they still fit (the nearest formation, not the shortest)."""
         cfg = self.cfg
         floor = cfg.min_separation + self.spacing_margin
         # The spacings start at floor * 2^j; their odd-multiple roundings may bring two UAVs closer than floor
@@ -101,8 +155,17 @@ class MultiNullController:
         apart = cfg.min_separation + 0.5 * self.spacing_margin
         room = float(np.min(self.high - self.low - 2.0 * self.margin))
         u_b = physics.unit_vector(self.bs - centre)
+        g0 = eves[0] - centre
+        g0 = physics.unit_vector(g0) - u_b  # the formation mode's phase channel refers to the first eavesdropper
+        held = None
+        if self.hold and current is not None:
+            basis = self.bits - self.bits.mean(axis=0)
+            now = current - current.mean(axis=0)
+            fit = np.linalg.lstsq(basis, now, rcond=None)[0]  # (p, 3): the current pair vectors
+            if np.sqrt(np.mean((basis @ fit - now) ** 2)) < 0.25:
+                held = fit
         directions, options, unzeroed = [], [], 0
-        for e in self.assignment(centre, eves):
+        for i, e in enumerate(self.assignment(centre, eves)):
             u_e = physics.unit_vector(eves[e] - centre)
             alpha = cfg.phase_constant * (1.0 - float(np.dot(u_e, u_b)))
             # the zeroing spacings near floor * 2^j (a binary line, as the Thue-Morse one, when every factor
@@ -116,21 +179,51 @@ class MultiNullController:
             if not spacings:
                 spacings = [floor * 2**j for j in range(self.factors)]
             unzeroed += not endfire_spacing(alpha, floor, room)[1]
+            if held is not None:  # the odd multiple nearest the current pair's spacing, where it still fits
+                near = (2 * max(round((float(np.dot(held[i], u_e)) / unit - 1.0) / 2.0), 0) + 1) * unit
+                if floor <= near <= room and all(abs(near - d) > 1e-9 for d in spacings):
+                    spacings.append(near)
             directions.append(u_e)
-            options.append(spacings)
-        choices = np.array(list(itertools.product(*options)))  # (M, p): every combination of the spacings
-        vectors = choices[:, :, None] * np.array(directions)[None]  # (M, p, 3)
+            vectors_e = [d * u_e for d in spacings]
+            if self.phase_lock and e != 0:
+                vectors_e = [self._locked(d, u_e, u_b, g0) for d in spacings]
+            options.append(vectors_e)
+        vectors = np.array(list(itertools.product(*options)))  # (M, p, 3): every combination of the spacings
         gaps = np.linalg.norm(np.einsum("dp,mpx->mdx", self.differences, vectors), axis=-1).min(axis=-1)
         offsets = np.einsum("kp,mpx->mkx", self.bits, vectors)
         offsets -= offsets.mean(axis=1, keepdims=True)
         extent = (offsets.max(axis=1) - offsets.min(axis=1)).max(axis=-1)
         ok = (gaps >= apart) & (extent <= room)
-        best = offsets[int(np.argmin(np.where(ok, extent, np.inf)))] if ok.any() else None
+        cost = extent if held is None else np.sum((offsets - (current - current.mean(axis=0))) ** 2, axis=(1, 2))
+        best = offsets[int(np.argmin(np.where(ok, cost, np.inf)))] if ok.any() else None
         if best is None:  # no combination keeps them apart inside the area: a line along the first factor
             line = (np.arange(len(self.bits)) - (len(self.bits) - 1) / 2.0) * floor
             best = line[:, None] * directions[0][None, :]
             unzeroed = self.factors
         return best, unzeroed
+
+    def _locked(self, spacing: float, u_e: np.ndarray, u_b: np.ndarray, g0: np.ndarray) -> np.ndarray:
+        """``(3,)`` m: the pair vector ``d u_e + eps g0 / |g0|`` nearest the end-fire one ``spacing u_e`` that keeps
+        its zero on eavesdropper e (``c_p v . (u_e - u_B)`` the same odd multiple of pi) and adds a whole number
+        of turns at the first eavesdropper (``c_p v . g0`` a multiple of 2 pi), so the formation's phases there
+        are the pattern of the first eavesdropper's own factors alone: ``|eps|`` is at most half a turn
+        (``lambda / (2 |g0|)``, 3-6 cm), which leaves the zero stationary to first order but for it.  The whole
+        number of turns is the nearest one: it cannot be held from slot to slot (a pair of 2 m turns by about a
+        radian at her as she moves 5 m), so eps steps by a turn where it passes half of one."""
+        cp = self.cfg.phase_constant
+        g_norm = float(np.linalg.norm(g0))
+        if g_norm < 1e-9:
+            return spacing * u_e
+        g_hat = g0 / g_norm
+        g_e = u_e - u_b
+        along = 1.0 - float(np.dot(u_e, u_b))
+        denom = g_norm - float(np.dot(g_hat, g_e)) * float(np.dot(u_e, g0)) / along
+        if abs(denom) < 1e-9:
+            return spacing * u_e
+        turns = round(cp * spacing * float(np.dot(u_e, g0)) / (2.0 * math.pi))
+        eps = (2.0 * math.pi * turns / cp - spacing * float(np.dot(u_e, g0))) / denom
+        d = spacing - eps * float(np.dot(g_hat, g_e)) / along
+        return d * u_e + eps * g_hat
 
     def expected_secrecy(self, centres: np.ndarray, eves: np.ndarray) -> np.ndarray:
         """``(N,)`` bps/Hz: the secrecy rate expected of the formation hovering at ``centres (N, 3)`` m under the
@@ -163,6 +256,19 @@ class MultiNullController:
         centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
         return centres[int(np.argmax(self.expected_secrecy(centres, eves)))]
 
+    def place(
+        self, anchor: np.ndarray, eves: np.ndarray, current: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, int]:
+        """``(centre (3,) m, offsets (K, 3) m, factors without a zero)``: the formation for ``eves (E, 3)`` m
+        around the point nearest ``anchor (3,)`` m where it keeps ``margin`` from the area's faces."""
+        centre = np.clip(anchor, self.low + self.margin, self.high - self.margin)
+        for _ in range(3):  # the directions depend on the centre, the centre on the formation's extent
+            offsets, unzeroed = self.formation(centre, eves, current)
+            centre = np.clip(
+                anchor, self.low + self.margin - offsets.min(axis=0), self.high - self.margin - offsets.max(axis=0)
+            )
+        return centre, offsets, unzeroed
+
     def act(self, positions: np.ndarray, eve_positions: np.ndarray) -> np.ndarray:
         """The slot's velocity-mode action ``(K, 4)`` float32: every UAV flies to its place of the formation
         around the anchor (at most the speed limit this slot), every weight 1."""
@@ -177,12 +283,14 @@ class MultiNullController:
             raise ValueError(f"MultiNullController.act: eve_positions must be finite (E, 3) m, got {eve_positions!r}")
         now = positions.mean(axis=0)
         anchor = self.anchor(now, eves)
-        centre = np.clip(anchor, self.low + self.margin, self.high - self.margin)
-        for _ in range(3):  # the directions depend on the centre, the centre on the formation's extent
-            offsets, unzeroed = self.formation(centre, eves)
-            centre = np.clip(
-                anchor, self.low + self.margin - offsets.min(axis=0), self.high - self.margin - offsets.max(axis=0)
-            )
+        current = positions - now
+        centre, offsets, unzeroed = self.place(anchor, eves, current)
+        stride = self.cruise_speed * self.cfg.slot_duration
+        if stride > 0.0:  # the far end of the track: one stride from the anchor's centre towards the inside
+            inward = math.copysign(stride, centre[0] - 0.5 * (self.low[0] + self.high[0]))
+            far = self.place(centre - np.array([inward, 0.0, 0.0]), eves, current)
+            if np.linalg.norm(now[:2] - centre[:2]) < np.linalg.norm(now[:2] - far[0][:2]):
+                centre, offsets, unzeroed = far
         self.stats["slots"] += 1
         self.stats["unzeroed_factors"] += unzeroed
         velocity = (centre + offsets - positions) / self.cfg.slot_duration
@@ -190,4 +298,60 @@ class MultiNullController:
         return action.astype(np.float32)
 
 
-__all__ = ["MultiNullController"]
+class ENullDemonstrator(ObservedDemonstrator):
+    """The E-null controller made a demonstrator for imitation learners: ``act(positions (K, 3) m,
+    eve_positions (E, 3) | (3,) m) -> (K, 11)`` formation-mode action.
+
+    :class:`MultiNullController`'s move re-encoded in the formation mode
+    (:class:`swarm_env.controllers.adapter.InActionMode`: the coarse offsets carry the places, the fine channel
+    their change), with three defaults that make it a smooth function of what a policy observes:
+    ``assignment="fixed"`` (factor i always zeros eavesdropper ``i mod E`` in the env's order, so the formation
+    never rearranges when two channels swap order), ``multiples=1`` (the shortest zeroing spacing of each factor,
+    not the shortest formation among several: that choice flips) and ``phase_lock=True`` (the other
+    eavesdroppers' pair vectors nudged so that the phases at the first one are her factors' pattern alone): the
+    phase channel is then the constant label ``+-1/2`` (pi times the parity of UAV k's bits of her factors), as the
+    end-fire demonstrator's Thue-Morse pattern, and the env's phase snap keeps her zeros where a learner's
+    offsets are a little off.  Memoryless, with a fixed UAV-to-place order (UAV k takes the bit pattern of k), so
+    a label exists for any state a learner visits (:meth:`act_on_states`, :meth:`act_on_observations` read
+    every eavesdropper).  What is left unsmooth cannot be avoided while every zero holds: a factor's spacing
+    steps to the next odd multiple of its zeroing spacing where the eavesdropper's angle asks for it.
+
+    config: the scenario (any action mode; the action is the formation mode's).  The other keywords go to
+    :class:`MultiNullController` (margin, spacing_margin, multiples, assignment).
+    """
+
+    def __init__(
+        self,
+        config: SwarmConfig,
+        assignment: str = "fixed",
+        multiples: int = 1,
+        phase_lock: bool = True,
+        hold: bool = True,
+        **controller_args,
+    ) -> None:
+        if not isinstance(config, SwarmConfig):
+            raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
+        self.cfg = config.replace(action_mode="formation")
+        self.controller = MultiNullController(
+            config, assignment=assignment, multiples=multiples, phase_lock=phase_lock, hold=hold, **controller_args
+        )
+        self._move = InActionMode(self.controller, "velocity", self.cfg)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Memoryless: only the controller's counters restart."""
+        self.controller.reset()
+
+    def act(self, positions: np.ndarray, eve_positions: np.ndarray) -> np.ndarray:
+        """The slot's formation-mode action ``(K, 11)`` float32 (the class docstring)."""
+        eves = np.atleast_2d(np.asarray(eve_positions, dtype=np.float64))
+        action = self._move.act(positions, eves)
+        if self.controller.phase_lock:
+            # The first eavesdropper's own factors set each UAV's phase there, pi times the parity of its bits
+            # (a common phase is free: +-1/2, away from the wrap at +-1), whatever the geometry.
+            mine = [i for i, e in enumerate(self.controller.assignment(np.mean(positions, axis=0), eves)) if e == 0]
+            parity = self.controller.bits[:, mine].sum(axis=1) % 2
+            action[:, 9] = np.where(parity > 0, -0.5, 0.5)
+        return action
+
+
+__all__ = ["ASSIGNMENTS", "ENullDemonstrator", "MultiNullController"]

@@ -1,0 +1,164 @@
+"""The E-null controller's cruise and its formation-mode demonstrator: the zeros held while the swarm flies at the
+rotor's cheapest speed, the phase-locked design, the held multiples, labels read from any observation, and the
+``teacher`` option of the DAgger recipe."""
+
+import math
+
+import numpy as np
+import pytest
+
+from swarm_env import FlatSwarmEnv, SwarmArrayEnv, SwarmConfig, physics
+from swarm_env.controllers.demonstrator import positions_from_observation, positions_from_state
+from swarm_env.controllers.flight import min_power_speed
+from swarm_env.controllers.multinull import ENullDemonstrator, MultiNullController
+from swarm_env.evaluation import evaluate_controller, summarise
+from swarm_env.slot import formation_move, velocity_move
+from train.config import ConfigError, TrainConfig
+
+CFG = SwarmConfig(num_uavs=8, num_eavesdroppers=2)
+SEEDS = 7_400  # test episodes, far from the evaluation and validation seeds
+
+
+def _af(positions, eve, cfg):
+    """|AF| / K at ``eve``, the beam steered at the BS from the array's centre, every weight 1."""
+    centre = positions.mean(axis=0)
+    to_bs, to_eve = np.asarray(cfg.bs_position) - centre, eve - centre
+    return float(np.abs(physics.array_factor(positions, np.ones(len(positions)), to_bs, to_eve, cfg)) / len(positions))
+
+
+def test_cruising_flies_the_least_power_speed_and_keeps_the_zeros():
+    """Once formed, the centre shuttles one stride of ``min_power_speed * delta_t`` along x, so every UAV's
+    energy per slot is within 5 % of the level-flight power at that speed (the rotor model's minimum), below
+    hovering's, and each eavesdropper stays on a zero of the formation flown."""
+    cfg = CFG.replace(episode_length=40)
+    controller = MultiNullController(cfg, cruise_speed=None)
+    v = min_power_speed(cfg)
+    p_cruise = float(physics.flight_power(np.array([[v, 0.0, 0.0]]), cfg)[0]) * cfg.slot_duration
+    p_hover = float(physics.flight_power(np.zeros((1, 3)), cfg)[0]) * cfg.slot_duration
+    assert p_cruise < 0.8 * p_hover
+    env = FlatSwarmEnv(cfg)
+    env.reset(seed=SEEDS)
+    centres = []
+    for t in range(40):
+        positions, _, eves = env.joint_state()
+        action = controller.act(positions, eves)
+        _, _, _, _, info = env.step(action.reshape(-1))
+        new, _, _ = env.joint_state()
+        centres.append(new.mean(axis=0))
+        if t >= 10:
+            assert info["energy_j"] == pytest.approx(cfg.num_uavs * p_cruise, rel=0.05)
+            for eve in eves:  # the zeros were planned for where she was: still deep where she is seen
+                assert _af(new, eve, cfg) < 1e-4  # float32 actions: micrometres
+    strides = np.linalg.norm(np.diff(np.array(centres[10:]), axis=0)[:, :2], axis=-1)
+    np.testing.assert_allclose(strides, v * cfg.slot_duration, rtol=0.02)
+
+
+def test_cruising_costs_less_than_hovering_and_little_secrecy():
+    """On the same two episodes: cruising saves at least 15 % of the energy and keeps 97 % of the secrecy."""
+    cfg = CFG.replace(episode_length=40)
+    hover = summarise(evaluate_controller(cfg, MultiNullController(cfg), 2, seed_base=SEEDS))
+    cruise = summarise(evaluate_controller(cfg, MultiNullController(cfg, cruise_speed=None), 2, seed_base=SEEDS))
+    assert cruise["energy_j"]["mean"] < 0.85 * hover["energy_j"]["mean"]
+    assert cruise["secrecy_rate"]["mean"] > 0.97 * hover["secrecy_rate"]["mean"]
+
+
+@pytest.mark.parametrize("eves", [2, 3])
+def test_the_phase_locked_formation_zeros_every_eavesdropper_with_the_first_ones_pattern(eves):
+    """With ``phase_lock`` each UAV's phase at the first eavesdropper, ``c_p d_k . (u_E0 - u_B)``, is pi times
+    the parity of its bits of her factors (up to one common phase), and every eavesdropper still sits on a
+    zero (worked from the array factor's definition, eq. (4))."""
+    cfg = CFG.replace(num_eavesdroppers=eves)
+    controller = MultiNullController(cfg, phase_lock=True, assignment="fixed")
+    rng = np.random.default_rng(eves)
+    centre = np.array([38.0, 38.0, 100.0])
+    bs = np.asarray(cfg.bs_position, dtype=float)
+    for _ in range(5):
+        positions = rng.uniform([-200, -200, 0], [240, 240, 0], (eves, 3))
+        offsets, unzeroed = controller.formation(centre, positions)
+        assert unzeroed == 0
+        g0 = physics.unit_vector(positions[0] - centre) - physics.unit_vector(bs - centre)
+        mine = [i for i in range(3) if i % eves == 0]
+        parity = controller.bits[:, mine].sum(axis=1) % 2
+        residue = cfg.phase_constant * offsets @ g0 - math.pi * parity
+        spread = np.angle(np.exp(1j * (residue - residue[0])))
+        assert np.abs(spread).max() < 1e-6
+        for eve in positions:
+            assert _af(centre + offsets, eve, cfg) < 1e-6
+
+
+def test_the_demonstrator_flies_the_controllers_swarm_with_a_constant_phase_label():
+    """In the formation mode the demonstrator's action moves the swarm where the (velocity-mode) controller
+    would, to a micrometre: the env's phase snap adds nothing to a locked formation; its phase channel is
+    the +-1/2 pattern in every slot."""
+    cfg = CFG.replace(action_mode="formation", observation="phase", episode_length=30)
+    demo = ENullDemonstrator(cfg)
+    controller = demo.controller
+    env = FlatSwarmEnv(cfg)
+    env.reset(seed=SEEDS + 1)
+    velocity_cfg = cfg.replace(action_mode="velocity")
+    for t in range(20):
+        positions, _, eves = env.joint_state()
+        action = demo.act(positions, eves)
+        assert set(np.round(action[:, 9], 6)) <= {-0.5, 0.5}
+        flown, _ = formation_move(positions, action.astype(np.float64), eves[0], cfg)
+        planned, _ = velocity_move(positions, controller.act(positions, eves).astype(np.float64), velocity_cfg)
+        if t >= 5:  # formed: the snap is (numerically) nothing
+            assert np.abs(flown - planned).max() < 1e-3
+        env.step(action.reshape(-1))
+
+
+def test_holding_the_multiples_removes_the_formations_jumps():
+    """Along one episode after the assembly, the shortest-multiple design steps some UAV's place by more than
+    30 cm in over 10 % of the slots at E = 1 (the odd multiple follows her angle); the held one in at most 2."""
+    cfg = SwarmConfig(num_uavs=8, action_mode="formation", observation="phase", episode_length=60)
+    jumps = {}
+    for hold in (False, True):
+        demo = ENullDemonstrator(cfg, hold=hold)
+        env = FlatSwarmEnv(cfg)
+        env.reset(seed=SEEDS + 2)
+        prev, count = None, 0
+        for t in range(60):
+            positions, _, eves = env.joint_state()
+            action = demo.act(positions, eves)
+            if prev is not None and t > 10:
+                count += int(np.any(np.abs(action[:, 3:6] - prev[:, 3:6]) * 40.0 > 0.3))
+            prev = action
+            env.step(action.reshape(-1))
+        jumps[hold] = count
+    assert jumps[False] > 5
+    assert jumps[True] <= 2
+
+
+def test_labels_read_every_eavesdropper_from_the_state_and_each_observation():
+    cfg = CFG.replace(num_eavesdroppers=3, action_mode="formation", observation="phase", episode_length=10)
+    demo = ENullDemonstrator(cfg)
+    flat, arr = FlatSwarmEnv(cfg), SwarmArrayEnv(cfg)
+    state, _ = flat.reset(seed=SEEDS + 3)
+    obs, _ = arr.reset(seed=SEEDS + 3)
+    positions, _, eves = flat.joint_state()
+    assert eves.shape == (3, 3)
+    decoded, decoded_eves = positions_from_state(state[None], cfg)
+    assert decoded_eves.shape == (1, 3, 3)
+    assert np.abs(decoded_eves[0] - eves).max() < 1e-3 and np.abs(decoded[0] - positions).max() < 1e-4
+    own, own_eves = positions_from_observation(obs.obs[5], 5, cfg)
+    assert np.abs(own_eves - eves).max() < 1e-3 and np.abs(own - positions).max() < 1e-4
+    truth = demo.act(positions, eves)
+    np.testing.assert_allclose(demo.act_on_states(state[None])[0], truth.reshape(-1), atol=2e-3)
+    np.testing.assert_allclose(demo.act_on_observations(obs.obs[None])[0], truth, atol=2e-3)
+
+
+def test_the_recipe_takes_the_enull_teacher_and_bad_options_are_named():
+    env = {"observation": "phase", "action_mode": "formation", "num_eavesdroppers": 2}
+    cfg = TrainConfig(algo="dagger", teacher="multinull", env=env, demonstrator={"assignment": "strongest"})
+    teacher = cfg.make_demonstrator()
+    assert isinstance(teacher, ENullDemonstrator) and teacher.controller.assignment_rule == "strongest"
+    with pytest.raises(ConfigError, match="teacher 'oracle'"):
+        TrainConfig(algo="dagger", teacher="oracle", env=env)
+    with pytest.raises(ConfigError, match="demonstrator: .*pattern"):
+        TrainConfig(algo="dagger", teacher="multinull", env=env, demonstrator={"pattern": "thue_morse"})
+    with pytest.raises(ConfigError, match="apg"):
+        TrainConfig(algo="apg", teacher="multinull", env=env)
+    with pytest.raises(ValueError, match="cruise_speed"):
+        MultiNullController(CFG, cruise_speed=25.0)
+    with pytest.raises(ValueError, match="assignment"):
+        MultiNullController(CFG, assignment="nearest")
