@@ -16,6 +16,7 @@ from typing import Any, Mapping
 Bounds = tuple[float, float]
 
 ACTION_MODES = ("velocity", "position", "formation")
+FORMATION_PHASES = ("first", "every")
 OBSERVATIONS = ("paper", "phase")
 PROPAGATIONS = ("far_field", "spherical")
 PAIR_KERNELS = ("numpy", "numba")
@@ -113,6 +114,11 @@ class SwarmConfig:
     eavesdropper_combining: str = "strongest"
     """How E > 1 eavesdroppers leak: 'strongest' (each decodes alone, R_eve = max_e R_e, default) or
     'colluding' (they combine their signals, maximal-ratio: R_eve = log2(1 + sum_e SNR_e))."""
+    formation_phases: str = "first"
+    """The formation mode's phase channels with E > 1 eavesdroppers: 'first' (one, each UAV's phase at the first
+    eavesdropper, default) or 'every' (E of them, its phase at each: the env moves each UAV by the least
+    distance that gives it all E, so a policy's zeros on every eavesdropper are set to a fraction of a
+    millimetre; :func:`swarm_env.slot.formation_targets`)."""
 
     # --- rotary-wing energy model (eqs. 14-17, Table II) -------------------------
     uav_weight: float = 19.6
@@ -316,6 +322,10 @@ def _validate(cfg: SwarmConfig) -> None:
 
         if not pair_kernels.available():
             raise ValueError("SwarmConfig.pair_kernel='numba' needs numba: pip install 'swarmcb[fast]' (numba==0.68.1)")
+    if cfg.formation_phases not in FORMATION_PHASES:
+        raise ValueError(
+            f"SwarmConfig.formation_phases must be one of {FORMATION_PHASES}, got {cfg.formation_phases!r}"
+        )
     if cfg.eavesdropper_combining not in EAVESDROPPER_COMBININGS:
         raise ValueError(
             f"SwarmConfig.eavesdropper_combining must be one of {EAVESDROPPER_COMBININGS}, "
@@ -371,6 +381,7 @@ __all__ = [
     "SwarmConfig",
     "ACTION_MODES",
     "EAVESDROPPER_COMBININGS",
+    "FORMATION_PHASES",
     "OBSERVATIONS",
     "PAIR_KERNELS",
     "PROPAGATIONS",

@@ -28,12 +28,22 @@ FINE_OFFSET_M = 0.5
 #: ``|u_E - u_B|`` below this (the eavesdropper within ~3 degrees of the BS direction) caps the phase channel's
 #: along-gradient displacement at pi / (c_p * 0.05) = 1.25 m: no null is worth flying further for there.
 MIN_PHASE_GRADIENT = 0.05
+#: Iterated-Tikhonov steps of the every-eavesdropper phase snap (``formation_phases='every'``).
+PHASE_SOLVE_STEPS = 3
 
 
 def action_dim(config: SwarmConfig) -> int:
     """Length of one UAV's action in ``config.action_mode``: 4 (velocity, position) or
-    :data:`FORMATION_ACTION_DIM` (formation)."""
-    return FORMATION_ACTION_DIM if config.action_mode == "formation" else 4
+    :data:`FORMATION_ACTION_DIM` (formation; ``E - 1`` more with ``formation_phases='every'``: a phase channel
+    per eavesdropper, before the weight)."""
+    if config.action_mode != "formation":
+        return 4
+    return FORMATION_ACTION_DIM + (phase_channels(config) - 1)
+
+
+def phase_channels(config: SwarmConfig) -> int:
+    """How many phase channels one UAV's formation-mode action has: E with ``formation_phases='every'``, else 1."""
+    return config.num_eavesdroppers if config.formation_phases == "every" else 1
 
 
 def offset_range(config: SwarmConfig) -> np.ndarray:
@@ -101,6 +111,10 @@ def formation_targets(
       offset and ``theta`` the circular mean of ``phi - psi`` (then the mean shift is removed).  One turn is
       ``lambda / |g|``, 6-12 cm, so the null is set to a fraction of a millimetre;
     - ``a[10]``: its excitation weight (handled by :func:`slot_outcome`).
+
+    With ``formation_phases='every'`` and E > 1 eavesdroppers (``observed_eve (..., E, 3)``), ``a[9 : 9 + E]`` are
+    its phases at each of them and ``a[9 + E]`` its weight: each UAV moves by the least distance that gives it
+    every one (:func:`_every_phase_shift`), so the policy sets a zero on each eavesdropper the same way.
     """
     cfg = config
     a = np.asarray(actions, dtype=np.float64)
@@ -112,6 +126,8 @@ def formation_targets(
     coarse = a[..., 3:6] * offset_range(cfg)
     offsets = np.where(np.abs(coarse - current) < FINE_OFFSET_M, current + a[..., 6:9] * FINE_OFFSET_M, coarse)
     offsets = offsets - offsets.mean(axis=-2, keepdims=True)
+    if phase_channels(cfg) > 1:
+        return centre[..., None, :] + offsets + _every_phase_shift(offsets, a, centre, observed_eve, cfg)
     g = phase_gradient(centre, np.asarray(observed_eve, dtype=np.float64), cfg)
     g_norm = np.sqrt(physics._squared_norm(g))
     cp = cfg.phase_constant
@@ -122,6 +138,34 @@ def formation_targets(
     shift = shift - shift.mean(axis=-1, keepdims=True)
     g_unit = g / np.maximum(g_norm, 1e-12)[..., None]
     return centre[..., None, :] + offsets + shift[..., None] * g_unit[..., None, :]
+
+
+def _every_phase_shift(
+    offsets: np.ndarray, actions: np.ndarray, centre: np.ndarray, observed_eves: np.ndarray, config: SwarmConfig
+) -> np.ndarray:
+    """``(..., K, 3)`` m: with ``formation_phases='every'``, each UAV's least move that gives it the phases
+    ``pi a[9 + e]`` at every eavesdropper e (``observed_eves (..., E, 3)`` m), each relative to the others (a
+    common phase per eavesdropper is free): the wrapped errors ``r_ke`` against the gradients ``g_e = u_Ee -
+    u_B`` (the columns of G), ``delta_k = G c_k`` with ``(G^T G + mu I) c_k = r_k / c_p`` solved by
+    :data:`PHASE_SOLVE_STEPS` steps of iterated Tikhonov, ``mu = MIN_PHASE_GRADIENT^2`` (the one-channel rule's
+    floor on ``|g|``: near-parallel gradients never fling a UAV, and where an eigenvalue of ``G^T G`` is mu the
+    phase error left is 1/8 of the wrapped one), the mean move removed."""
+    cfg = config
+    eves = np.asarray(observed_eves, dtype=np.float64)
+    e = cfg.num_eavesdroppers
+    g = phase_gradient(centre[..., None, :], eves, cfg)  # (..., E, 3)
+    cp = cfg.phase_constant
+    psi = cp * np.einsum("...kd,...ed->...ke", offsets, g)
+    error = np.pi * actions[..., 9 : 9 + e] - psi
+    theta = np.arctan2(np.sin(error).sum(-2), np.cos(error).sum(-2))[..., None, :]
+    residual = _wrap(error - theta) / cp  # (..., K, E)
+    gram = np.einsum("...ed,...fd->...ef", g, g)[..., None, :, :]
+    damped = gram + MIN_PHASE_GRADIENT**2 * np.eye(e)
+    coeffs = np.zeros_like(residual)
+    for _ in range(PHASE_SOLVE_STEPS):  # iterated Tikhonov: the damping's residual shrinks geometrically
+        coeffs = coeffs + np.linalg.solve(damped, (residual - (gram @ coeffs[..., None])[..., 0])[..., None])[..., 0]
+    shift = np.einsum("...ke,...ed->...kd", coeffs, g)
+    return shift - shift.mean(axis=-2, keepdims=True)
 
 
 def formation_move(
@@ -165,15 +209,20 @@ def formation_actions(
     translation = (centre - old.mean(axis=-2)) / cfg.slot_duration / scale
     offsets = new - centre[..., None, :]
     fine = fine_offsets(offsets, old - old.mean(axis=-2)[..., None, :])
-    g = phase_gradient(centre, np.asarray(observed_eve, dtype=np.float64), cfg)
-    psi = cfg.phase_constant * np.einsum("...kd,...d->...k", offsets, g)
+    eve = np.asarray(observed_eve, dtype=np.float64)
+    if phase_channels(cfg) > 1:  # one phase per eavesdropper (..., K, E)
+        g = phase_gradient(centre[..., None, :], eve, cfg)
+        phases = _wrap(cfg.phase_constant * np.einsum("...kd,...ed->...ke", offsets, g)) / np.pi
+    else:
+        g = phase_gradient(centre, eve, cfg)
+        phases = (_wrap(cfg.phase_constant * np.einsum("...kd,...d->...k", offsets, g)) / np.pi)[..., None]
     weights = np.broadcast_to(np.asarray(weights, dtype=np.float64), old.shape[:-1])
     return np.concatenate(
         [
             np.broadcast_to(translation[..., None, :], old.shape),
             offsets / offset_range(cfg),
             fine,
-            (_wrap(psi) / np.pi)[..., None],
+            phases,
             (2.0 * weights - 1.0)[..., None],
         ],
         axis=-1,
@@ -186,7 +235,7 @@ def move_actions(
     """``(..., K, A)`` in [-1, 1]: the action in ``config.action_mode`` that flies ``positions (..., K, 3)`` m to
     ``new_positions (..., K, 3)`` m (inside the area, the move within the speed bounds) with ``weights (..., K)``
     in [0, 1]; ``observed_eve (..., 3)`` m is where the policy sees the eavesdropper (the formation mode's phase
-    channel refers to it).  The inverse of each mode's move (:func:`velocity_move`, :func:`formation_move`, the
+    channel refers to it; ``(..., E, 3)``, all of them, with ``formation_phases='every'``).  The inverse of each mode's move (:func:`velocity_move`, :func:`formation_move`, the
     position mode's target) up to float64 rounding, so any controller's move can be replayed in any mode."""
     cfg = config
     if cfg.action_mode == "formation":
@@ -312,7 +361,7 @@ def slot_outcome(
         if observed_eve is None:
             raise ValueError("slot_outcome: action_mode='formation' needs observed_eve (where the policy saw her)")
         seen = np.asarray(observed_eve, dtype=np.float64)
-        seen = seen[..., 0, :] if cfg.num_eavesdroppers > 1 else seen
+        seen = seen[..., 0, :] if cfg.num_eavesdroppers > 1 and phase_channels(cfg) == 1 else seen
         new, outside = formation_move(old, actions, seen, cfg)
         out_of_area = outside.astype(np.float64)
         speed_excess = np.zeros(new.shape[:-1])  # enforced by construction
@@ -389,6 +438,7 @@ __all__ = [
     "COLLISION_SLACK_M",
     "FINE_OFFSET_M",
     "FORMATION_ACTION_DIM",
+    "phase_channels",
     "MIN_PHASE_GRADIENT",
     "StepOutcome",
     "action_dim",

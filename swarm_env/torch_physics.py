@@ -45,6 +45,11 @@ def formation_move(
     Away from the phase wrap (``|phi - psi - theta| < pi``) and the limits it is smooth in every channel.
     ``excursion=True`` also returns ``(..., K)`` m by which each commanded position lay outside the area (what
     the env flags as out-of-area, :func:`swarm_env.slot.formation_move`), the hinge a model penalises."""
+    if cfg.formation_phases != "first" and cfg.num_eavesdroppers > 1:
+        raise ValueError(
+            "torch_physics.formation_move mirrors formation_phases='first' only, got "
+            f"formation_phases={cfg.formation_phases!r} with {cfg.num_eavesdroppers} eavesdroppers"
+        )
     dt = actions.dtype
     scale = torch.tensor([cfg.max_speed_horizontal, cfg.max_speed_horizontal, cfg.max_speed_vertical], dtype=dt)
     velocity = actions[..., :3].mean(dim=-2) * scale

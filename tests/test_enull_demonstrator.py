@@ -162,3 +162,86 @@ def test_the_recipe_takes_the_enull_teacher_and_bad_options_are_named():
         MultiNullController(CFG, cruise_speed=25.0)
     with pytest.raises(ValueError, match="assignment"):
         MultiNullController(CFG, assignment="nearest")
+
+
+# ------------------------------------------------------------------ formation_phases="every"
+EVERY = SwarmConfig(num_uavs=8, num_eavesdroppers=3, action_mode="formation", formation_phases="every")
+
+
+def test_every_mode_gives_each_uav_its_phase_at_every_eavesdropper():
+    """The defining property: after the move each UAV's phase at eavesdropper e, ``c_p (q_k - c) . (u_Ee - u_B)``,
+    is ``pi a[9 + e]`` up to one common phase per eavesdropper (to the regularised solve's 0.02 rad)."""
+    rng = np.random.default_rng(11)
+    positions = np.array([30.0, 30.0, 110.0]) + rng.normal(0.0, 2.0, (8, 3))
+    eves = rng.uniform([-150, -150, 0], [200, 200, 0], (3, 3))
+    actions = rng.uniform(-1, 1, (8, 13)) * np.array([0.1] * 3 + [0.0] * 3 + [0.3] * 3 + [1.0] * 4)
+    from swarm_env.slot import formation_targets, phase_gradient
+
+    targets = formation_targets(positions, actions, eves, EVERY)
+    centre = targets.mean(axis=0)
+    for e in range(3):
+        g = phase_gradient(centre, eves[e], EVERY)
+        residue = EVERY.phase_constant * (targets - centre) @ g - np.pi * actions[:, 9 + e]
+        spread = np.angle(np.exp(1j * (residue - residue[0])))
+        assert np.abs(spread).max() < 0.02
+
+
+def test_every_mode_has_a_channel_per_eavesdropper_and_its_inverse():
+    from swarm_env.slot import action_dim, formation_actions
+
+    assert action_dim(EVERY) == 13 and action_dim(EVERY.replace(formation_phases="first")) == 11
+    assert action_dim(EVERY.replace(num_eavesdroppers=1)) == 11
+    assert FlatSwarmEnv(EVERY).action_space.shape == (8 * 13,)
+    rng = np.random.default_rng(12)
+    positions = np.array([30.0, 30.0, 110.0]) + rng.normal(0.0, 2.0, (8, 3))
+    new = positions + rng.normal(0.0, 0.5, (8, 3))
+    eves = rng.uniform([-150, -150, 0], [200, 200, 0], (3, 3))
+    actions = formation_actions(positions, new, np.ones(8), eves, EVERY)
+    flown, _ = formation_move(positions, actions, eves, EVERY)
+    assert np.abs(flown - new).max() < 1e-9
+    with pytest.raises(ValueError, match="formation_phases"):
+        SwarmConfig(formation_phases="all")
+
+
+def test_every_mode_passes_the_api_conformance_tests():
+    from gymnasium.utils.env_checker import check_env
+    from pettingzoo.test import parallel_api_test
+
+    from swarm_env import parallel_env
+
+    small = dict(num_uavs=4, num_eavesdroppers=2, action_mode="formation", formation_phases="every", episode_length=8)
+    parallel_api_test(parallel_env(**small), num_cycles=20)
+    check_env(FlatSwarmEnv(SwarmConfig(**small)), skip_render_check=True)
+
+
+def test_every_mode_makes_the_demonstrators_zeros_tolerate_a_learners_imprecision():
+    """Gaussian noise of 5 mm on the fine channel (an imitation learner's error) costs the one-channel mode's
+    demonstrator over 15 % of its secrecy at E = 2 (the second zero has no snap), the every-channel one under 5 %."""
+    loss = {}
+    for phases in ("first", "every"):
+        cfg = SwarmConfig(num_eavesdroppers=2, action_mode="formation", formation_phases=phases, episode_length=40)
+        env, demo = FlatSwarmEnv(cfg), ENullDemonstrator(cfg)
+        secrecy = {}
+        for sigma in (0.0, 0.01):
+            rng, total = np.random.default_rng(0), 0.0
+            for episode in range(2):
+                env.reset(seed=SEEDS + 20 + episode)
+                for _ in range(40):
+                    positions, _, eves = env.joint_state()
+                    action = demo.act(positions, eves).astype(np.float64)
+                    assert set(np.round(action[:, 9 : 9 + demo.channels].ravel(), 6)) <= {-0.5, 0.5}
+                    action[:, 6:9] = np.clip(action[:, 6:9] + rng.normal(0.0, sigma, (8, 3)), -1, 1)
+                    total += env.step(action.reshape(-1))[4]["secrecy_rate"]
+            secrecy[sigma] = total
+        loss[phases] = 1.0 - secrecy[0.01] / secrecy[0.0]
+    assert loss["first"] > 0.15
+    assert loss["every"] < 0.05
+
+
+def test_the_torch_twin_refuses_the_every_mode():
+    import torch
+
+    from swarm_env import torch_physics
+
+    with pytest.raises(ValueError, match="formation_phases"):
+        torch_physics.formation_move(torch.zeros(8, 3), torch.zeros(8, 13), torch.zeros(3, 3), EVERY)

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from swarm_env.config import ACTION_MODES, SwarmConfig
-from swarm_env.slot import formation_move, move_actions, velocity_move
+from swarm_env.slot import formation_move, move_actions, phase_channels, velocity_move
 
 
 class InActionMode:
@@ -44,7 +44,8 @@ class InActionMode:
             return native.astype(np.float32)
         positions = np.asarray(positions, dtype=np.float64)
         eve = np.asarray(eve_position, dtype=np.float64)
-        observed = eve[0] if eve.ndim == 2 else eve  # the phase channel refers to the first eavesdropper
+        # The phase channel refers to the first eavesdropper (to each, with formation_phases='every').
+        observed = eve[0] if eve.ndim == 2 and phase_channels(self.cfg) == 1 else eve
         if self.native_mode == "velocity":
             new, _ = velocity_move(positions, native, self.native_cfg)
         else:

@@ -38,8 +38,10 @@ from swarm_env.controllers.demonstrator import ObservedDemonstrator
 from swarm_env.controllers.flight import min_power_speed
 from swarm_env.controllers.strong import endfire_spacing
 from swarm_env.links import expected_directivity, phase_error_variance
+from swarm_env.slot import phase_channels
 
 ASSIGNMENTS = ("strongest", "fixed")
+SPACING_RULES = ("zeroing", "constant")
 
 
 class MultiNullController:
@@ -59,10 +61,11 @@ class MultiNullController:
     between the anchor and the point ``cruise_speed * delta_t`` back along x from it (towards the area's
     inside), memoryless: from wherever the centre is nearer the anchor it flies to the far point, otherwise to
     the anchor (level flight costs less than hovering up to about twice that speed).
-    phase_lock: the pair vectors of the factors that zero the other eavesdroppers are nudged (by at most half a
-    turn along ``u_E0 - u_B``, :meth:`_locked`) so that every UAV's phase at the first eavesdropper is the
-    pattern of her own factors, ``pi`` times the parity of those bits: the formation mode's phase channel then
-    carries a constant label (:class:`ENullDemonstrator`) and the env's phase snap holds her zeros.
+    phase_lock: each pair vector is nudged (by about half a turn at most along the other eavesdroppers'
+    ``u_E - u_B``, :meth:`_locked`) so that every UAV's phase at each eavesdropper a formation-mode phase channel
+    refers to (the first, or each with ``formation_phases='every'``) is the pattern of her own factors, ``pi``
+    times the parity of those bits: the phase channels then carry constant labels (:class:`ENullDemonstrator`)
+    and the env's phase snap holds those zeros.
     hold: keep the current formation's odd multiples while they fit (:meth:`formation`): the
     formation then changes continuously with the eavesdroppers' angles, stepping only where a spacing leaves
     its range, instead of at every change of the shortest multiple.
@@ -80,6 +83,8 @@ class MultiNullController:
         cruise_speed: float | None = 0.0,
         phase_lock: bool = False,
         hold: bool = False,
+        nudge_cost: float = 0.0,
+        spacing: str = "zeroing",
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
@@ -115,6 +120,12 @@ class MultiNullController:
         if not isinstance(hold, bool):
             raise ValueError(f"MultiNullController.hold must be true or false, got {hold!r}")
         self.hold = hold
+        if isinstance(nudge_cost, bool) or not isinstance(nudge_cost, (int, float)) or not nudge_cost >= 0:
+            raise ValueError(f"MultiNullController.nudge_cost must be a number >= 0, got {nudge_cost!r}")
+        self.nudge_cost = float(nudge_cost)
+        if spacing not in SPACING_RULES:
+            raise ValueError(f"MultiNullController.spacing must be one of {SPACING_RULES}, got {spacing!r}")
+        self.spacing_rule = spacing
         self.cfg = config.replace(action_mode="velocity")
         self.margin, self.spacing_margin, self.multiples = float(margin), float(spacing_margin), multiples
         self.factors = k.bit_length() - 1
@@ -155,8 +166,10 @@ class MultiNullController:
         apart = cfg.min_separation + 0.5 * self.spacing_margin
         room = float(np.min(self.high - self.low - 2.0 * self.margin))
         u_b = physics.unit_vector(self.bs - centre)
-        g0 = eves[0] - centre
-        g0 = physics.unit_vector(g0) - u_b  # the formation mode's phase channel refers to the first eavesdropper
+        # The gradients u_E - u_B of the eavesdroppers the formation mode's phase channels refer to: the first one,
+        # or each of them with formation_phases='every'.
+        gradients = physics.unit_vector(eves - centre) - u_b
+        referred = range(len(eves)) if phase_channels(cfg) > 1 else range(1)
         held = None
         if self.hold and current is not None:
             basis = self.bits - self.bits.mean(axis=0)
@@ -164,13 +177,18 @@ class MultiNullController:
             fit = np.linalg.lstsq(basis, now, rcond=None)[0]  # (p, 3): the current pair vectors
             if np.sqrt(np.mean((basis @ fit - now) ** 2)) < 0.25:
                 held = fit
-        directions, options, unzeroed = [], [], 0
+        directions, options, nudges, unzeroed = [], [], [], 0
         for i, e in enumerate(self.assignment(centre, eves)):
             u_e = physics.unit_vector(eves[e] - centre)
             alpha = cfg.phase_constant * (1.0 - float(np.dot(u_e, u_b)))
             # the zeroing spacings near floor * 2^j (a binary line, as the Thue-Morse one, when every factor
             # has the same eavesdropper), the next ones above each
             unit = math.pi / max(alpha, 1e-12)
+            if self.spacing_rule == "constant":  # factor i at floor 2^i: super-increasing, so any two UAVs stay
+                directions.append(u_e)  # floor apart; the env's phase snap makes the zeros
+                options.append([floor * 2**i * u_e])
+                nudges.append([0.0])
+                continue
             spacings = []
             for j in range(self.factors):
                 first, zeros = endfire_spacing(alpha, floor * 2**j, room)
@@ -185,16 +203,20 @@ class MultiNullController:
                     spacings.append(near)
             directions.append(u_e)
             vectors_e = [d * u_e for d in spacings]
-            if self.phase_lock and e != 0:
-                vectors_e = [self._locked(d, u_e, u_b, g0) for d in spacings]
+            if self.phase_lock:
+                others = gradients[[f for f in referred if f != e]]
+                vectors_e = [self._locked(d, u_e, gradients[e], others) for d in spacings]
             options.append(vectors_e)
+            nudges.append([float(np.linalg.norm(v - d * u_e)) for v, d in zip(vectors_e, spacings)])
         vectors = np.array(list(itertools.product(*options)))  # (M, p, 3): every combination of the spacings
+        nudge = np.array(list(itertools.product(*nudges))).sum(axis=-1)  # (M,) m: the locks' corrections
         gaps = np.linalg.norm(np.einsum("dp,mpx->mdx", self.differences, vectors), axis=-1).min(axis=-1)
         offsets = np.einsum("kp,mpx->mkx", self.bits, vectors)
         offsets -= offsets.mean(axis=1, keepdims=True)
         extent = (offsets.max(axis=1) - offsets.min(axis=1)).max(axis=-1)
         ok = (gaps >= apart) & (extent <= room)
         cost = extent if held is None else np.sum((offsets - (current - current.mean(axis=0))) ** 2, axis=(1, 2))
+        cost = cost + self.nudge_cost * nudge
         best = offsets[int(np.argmin(np.where(ok, cost, np.inf)))] if ok.any() else None
         if best is None:  # no combination keeps them apart inside the area: a line along the first factor
             line = (np.arange(len(self.bits)) - (len(self.bits) - 1) / 2.0) * floor
@@ -202,28 +224,27 @@ class MultiNullController:
             unzeroed = self.factors
         return best, unzeroed
 
-    def _locked(self, spacing: float, u_e: np.ndarray, u_b: np.ndarray, g0: np.ndarray) -> np.ndarray:
-        """``(3,)`` m: the pair vector ``d u_e + eps g0 / |g0|`` nearest the end-fire one ``spacing u_e`` that keeps
-        its zero on eavesdropper e (``c_p v . (u_e - u_B)`` the same odd multiple of pi) and adds a whole number
-        of turns at the first eavesdropper (``c_p v . g0`` a multiple of 2 pi), so the formation's phases there
-        are the pattern of the first eavesdropper's own factors alone: ``|eps|`` is at most half a turn
-        (``lambda / (2 |g0|)``, 3-6 cm), which leaves the zero stationary to first order but for it.  The whole
-        number of turns is the nearest one: it cannot be held from slot to slot (a pair of 2 m turns by about a
-        radian at her as she moves 5 m), so eps steps by a turn where it passes half of one."""
+    def _locked(self, spacing: float, u_e: np.ndarray, g_e: np.ndarray, others: np.ndarray) -> np.ndarray:
+        """``(3,)`` m: the pair vector ``d u_e + sum_f eps_f g_f`` nearest the end-fire one ``spacing u_e`` that
+        keeps its zero on its eavesdropper (``c_p v . g_e``, ``g_e = u_e - u_B``, the same odd multiple of pi) and
+        adds a whole number of turns (the nearest) at each of the ``others (F, 3)`` (their ``g_f``), so the
+        formation's phases there are the patterns of their own factors alone: each correction is at most about
+        half a turn (``lambda / (2 |g_f|)``, 3-6 cm), which leaves the zero stationary to first order but for it.
+        The whole numbers cannot be held from slot to slot (a pair of 2 m turns by about a radian at her as she
+        moves 5 m), so a correction steps by a turn where it passes half of one.  A degenerate geometry (the
+        gradients dependent) keeps the end-fire vector."""
+        if len(others) == 0:
+            return spacing * u_e
         cp = self.cfg.phase_constant
-        g_norm = float(np.linalg.norm(g0))
-        if g_norm < 1e-9:
+        basis = np.vstack([u_e, others])  # (1 + F, 3): the directions v is built from
+        rows = np.vstack([g_e, others])  # the gradients whose phases are fixed
+        system = rows @ basis.T
+        if abs(np.linalg.det(system)) < 1e-9:
             return spacing * u_e
-        g_hat = g0 / g_norm
-        g_e = u_e - u_b
-        along = 1.0 - float(np.dot(u_e, u_b))
-        denom = g_norm - float(np.dot(g_hat, g_e)) * float(np.dot(u_e, g0)) / along
-        if abs(denom) < 1e-9:
-            return spacing * u_e
-        turns = round(cp * spacing * float(np.dot(u_e, g0)) / (2.0 * math.pi))
-        eps = (2.0 * math.pi * turns / cp - spacing * float(np.dot(u_e, g0))) / denom
-        d = spacing - eps * float(np.dot(g_hat, g_e)) / along
-        return d * u_e + eps * g_hat
+        end_fire = spacing * u_e
+        turns = np.round(cp * (others @ end_fire) / (2.0 * math.pi))
+        target = np.concatenate([[float(g_e @ end_fire)], 2.0 * math.pi * turns / cp])
+        return np.linalg.solve(system, target) @ basis
 
     def expected_secrecy(self, centres: np.ndarray, eves: np.ndarray) -> np.ndarray:
         """``(N,)`` bps/Hz: the secrecy rate expected of the formation hovering at ``centres (N, 3)`` m under the
@@ -267,6 +288,8 @@ class MultiNullController:
             centre = np.clip(
                 anchor, self.low + self.margin - offsets.min(axis=0), self.high - self.margin - offsets.max(axis=0)
             )
+        if self.phase_lock:  # the locks hold at the centre flown to, not at the last iterate's
+            offsets, unzeroed = self.formation(centre, eves, current)
         return centre, offsets, unzeroed
 
     def act(self, positions: np.ndarray, eve_positions: np.ndarray) -> np.ndarray:
@@ -324,16 +347,24 @@ class ENullDemonstrator(ObservedDemonstrator):
         self,
         config: SwarmConfig,
         assignment: str = "fixed",
-        multiples: int = 1,
+        multiples: int = 4,
         phase_lock: bool = True,
         hold: bool = True,
+        nudge_cost: float = 100.0,
         **controller_args,
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
         self.cfg = config.replace(action_mode="formation")
+        self.channels = phase_channels(self.cfg)
         self.controller = MultiNullController(
-            config, assignment=assignment, multiples=multiples, phase_lock=phase_lock, hold=hold, **controller_args
+            config,
+            assignment=assignment,
+            multiples=multiples,
+            phase_lock=phase_lock,
+            hold=hold,
+            nudge_cost=nudge_cost,
+            **controller_args,
         )
         self._move = InActionMode(self.controller, "velocity", self.cfg)
 
@@ -345,13 +376,16 @@ class ENullDemonstrator(ObservedDemonstrator):
         """The slot's formation-mode action ``(K, 11)`` float32 (the class docstring)."""
         eves = np.atleast_2d(np.asarray(eve_positions, dtype=np.float64))
         action = self._move.act(positions, eves)
-        if self.controller.phase_lock:
-            # The first eavesdropper's own factors set each UAV's phase there, pi times the parity of its bits
-            # (a common phase is free: +-1/2, away from the wrap at +-1), whatever the geometry.
-            mine = [i for i, e in enumerate(self.controller.assignment(np.mean(positions, axis=0), eves)) if e == 0]
+        # Each phase channel's eavesdropper's own factors set each UAV's phase there, pi times the parity of its
+        # bits of them (a common phase is free: +-1/2, away from the wrap at +-1), whatever the geometry.
+        assigned = self.controller.assignment(np.mean(positions, axis=0), eves)
+        for channel in range(self.channels):
+            if channel == 0 and not self.controller.phase_lock and self.channels == 1:
+                break  # unlocked, one channel: the geometry's own phases (InActionMode's)
+            mine = [i for i, e in enumerate(assigned) if e == channel]
             parity = self.controller.bits[:, mine].sum(axis=1) % 2
-            action[:, 9] = np.where(parity > 0, -0.5, 0.5)
+            action[:, 9 + channel] = np.where(parity > 0, -0.5, 0.5)
         return action
 
 
-__all__ = ["ASSIGNMENTS", "ENullDemonstrator", "MultiNullController"]
+__all__ = ["ASSIGNMENTS", "ENullDemonstrator", "MultiNullController", "SPACING_RULES"]

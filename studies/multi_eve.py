@@ -1,0 +1,125 @@
+"""Learned swarms against several eavesdroppers: the recipe imitating the E-null demonstrator, one run per E.
+
+For each E in ``--eavesdroppers``: the main job's recipe (:func:`train.main_job.recipe_config`: DAgger, a 3 x 256
+MLP, the formation mode, the phase observation) with ``teacher="multinull"``
+(:class:`swarm_env.controllers.multinull.ENullDemonstrator`) and, for E > 1, ``formation_phases="every"`` (a phase
+channel per eavesdropper, so the env sets every zero as the one-channel mode sets the first); ``--episodes``
+episodes, two runs at a time.  Then, on ``--eval-episodes`` episodes (seeds ``--seed-base`` + i; default the
+validation seeds :data:`swarm_env.evaluation.VALIDATION_SEED_BASE`): the learned policy, its teacher, the E-null
+controller (:class:`swarm_env.controllers.multinull.MultiNullController`, strongest-first assignment) hovering
+and cruising at the least-power speed, the causal controller, and the end-fire recipe's own demonstrator.
+
+Writes ``OUT/multi_eve.csv`` (one row per E, policy and episode) and ``OUT/summary.md`` (means, and the learned
+policy as a fraction of the hovering E-null controller).
+
+Run: ``python studies/multi_eve.py [--eavesdroppers 1 2 3] [--episodes 200] [--spacing constant]
+[--eval-episodes 10] [--out runs/multi_eve]``
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from swarm_env.controllers.demonstrator import EndfireDemonstrator
+from swarm_env.controllers.multinull import SPACING_RULES, ENullDemonstrator, MultiNullController
+from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evaluate_causal, evaluate_controller
+from train.logs import atomic_write_rows, atomic_write_text
+from train.loop import load_trained
+from train.main_job import recipe_config
+from train.runner import RunSpec, train_all
+
+POLICIES = (
+    "learned (E-null teacher)",
+    "its teacher",
+    "E-null controller, hovering",
+    "E-null controller, cruising",
+    "causal controller",
+    "end-fire demonstrator",
+)
+
+
+def run_config(eavesdroppers: int, episodes: int, spacing: str = "constant", seed: int = 0):
+    """The recipe with the E-null teacher (its ``spacing`` rule) for ``eavesdroppers`` eavesdroppers."""
+    base = recipe_config(episodes, seed)
+    env = {**base.env, "num_eavesdroppers": eavesdroppers}
+    if eavesdroppers > 1:
+        env["formation_phases"] = "every"
+    return replace(base, teacher="multinull", eval_every=0, env=env, demonstrator={"spacing": spacing})
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--eavesdroppers", type=int, nargs="+", default=[1, 2, 3])
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument(
+        "--spacing",
+        choices=SPACING_RULES,
+        default="constant",
+        help="the teacher's pair spacings: 'constant' (floor 2^i, the env's snap makes the zeros) or 'zeroing'",
+    )
+    p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--out", default="runs/multi_eve")
+    args = p.parse_args()
+    if any(e < 1 for e in args.eavesdroppers):
+        p.error(f"--eavesdroppers must be integers >= 1, got {args.eavesdroppers}")
+    if args.eval_episodes < 1:
+        p.error(f"--eval-episodes must be >= 1, got {args.eval_episodes}")
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    specs = [
+        RunSpec(f"E = {e}", run_config(e, args.episodes, args.spacing).to_dict(), str(out / "runs" / f"e{e}"))
+        for e in args.eavesdroppers
+    ]
+    train_all(specs, jobs=args.jobs)
+    rows, lines = [], []
+    n, base = args.eval_episodes, args.seed_base
+    for e, spec in zip(args.eavesdroppers, specs):
+        env, agent, _ = load_trained(spec.run_dir)
+        swarm = env.unwrapped.config
+        runs = {
+            POLICIES[0]: evaluate(env, lambda o: agent.act(o, explore=False), n, seed_base=base),
+            POLICIES[1]: evaluate_controller(
+                swarm, ENullDemonstrator(swarm, spacing=args.spacing), n, base, action_mode="formation"
+            ),
+            POLICIES[2]: evaluate_controller(swarm, MultiNullController(swarm), n, base),
+            POLICIES[3]: evaluate_controller(swarm, MultiNullController(swarm, cruise_speed=None), n, base),
+            POLICIES[4]: evaluate_causal(swarm, n, seed_base=base),
+            POLICIES[5]: evaluate_controller(
+                swarm.replace(formation_phases="first"),
+                EndfireDemonstrator(swarm),
+                n,
+                base,
+                action_mode="formation",
+            ),
+        }
+        for name in POLICIES:
+            for i, r in enumerate(runs[name]):
+                rows.append(dict(eavesdroppers=e, policy=name, episode=i, **{m: r[m] for m in METRICS}))
+        mean = {name: {m: float(np.mean([r[m] for r in runs[name]])) for m in METRICS} for name in POLICIES}
+        ratio = mean[POLICIES[0]]["secrecy_rate"] / max(mean[POLICIES[2]]["secrecy_rate"], 1e-12)
+        cells = " | ".join(
+            f"{mean[name]['secrecy_rate']:.3f} / {mean[name]['energy_j']:.0f} / {mean[name]['collisions']:.2f}"
+            for name in POLICIES
+        )
+        lines.append(f"| {e} | {cells} | {100 * ratio:.1f} % |")
+        print(lines[-1], flush=True)
+    atomic_write_rows(out / "multi_eve.csv", rows, lineterminator="\n")
+    header = "| E | " + " | ".join(POLICIES) + " | learned / E-null hovering |\n|---|" + "---|" * (len(POLICIES) + 1)
+    text = (
+        f"Secrecy rate (bps/Hz per slot) / energy (J per slot) / collisions per episode on {n} episodes "
+        f"(seeds {base} + i), K = 8; the learned policy trained {args.episodes} episodes on the teacher with "
+        f"spacing={args.spacing!r}.\n\n{header}\n" + "\n".join(lines) + "\n"
+    )
+    atomic_write_text(out / "summary.md", text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
