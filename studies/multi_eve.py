@@ -9,8 +9,9 @@ validation seeds :data:`swarm_env.evaluation.VALIDATION_SEED_BASE`): the learned
 controller (:class:`swarm_env.controllers.multinull.MultiNullController`, strongest-first assignment) hovering
 and cruising at the least-power speed, the causal controller, and the end-fire recipe's own demonstrator.
 
-Writes ``OUT/multi_eve.csv`` (one row per E, policy and episode) and ``OUT/summary.md`` (means, and the learned
-policy as a fraction of the hovering E-null controller).
+Writes ``OUT/multi_eve.csv`` (one row per E, policy and episode), ``OUT/summary.md`` (means, and the learned
+policy as a fraction of the hovering E-null controller) and ``OUT/curves.png`` (each run's training-episode secrecy
+rate, a 10-episode running mean).
 
 Run: ``python studies/multi_eve.py [--eavesdroppers 1 2 3] [--episodes 200] [--spacing constant]
 [--eval-episodes 10] [--out runs/multi_eve]``
@@ -31,6 +32,7 @@ from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evalua
 from train.logs import atomic_write_rows, atomic_write_text
 from train.loop import load_trained
 from train.main_job import recipe_config
+from train.plots import plot_seed_bands
 from train.runner import RunSpec, train_all
 
 POLICIES = (
@@ -111,6 +113,12 @@ def main() -> None:
         lines.append(f"| {e} | {cells} | {100 * ratio:.1f} % |")
         print(lines[-1], flush=True)
     atomic_write_rows(out / "multi_eve.csv", rows, lineterminator="\n")
+    plot_seed_bands(
+        [(f"E = {e}, {args.spacing} teacher", [spec.run_dir]) for e, spec in zip(args.eavesdroppers, specs)],
+        "secrecy_rate",
+        10,
+        out / "curves.png",
+    )
     header = "| E | " + " | ".join(POLICIES) + " | learned / E-null hovering |\n|---|" + "---|" * (len(POLICIES) + 1)
     text = (
         f"Secrecy rate (bps/Hz per slot) / energy (J per slot) / collisions per episode on {n} episodes "
