@@ -114,7 +114,7 @@ def formation_targets(
 
     With ``formation_phases='every'`` and E > 1 eavesdroppers (``observed_eve (..., E, 3)``), ``a[9 : 9 + E]`` are
     its phases at each of them and ``a[9 + E]`` its weight: each UAV moves by the least distance that gives it
-    every one (:func:`_every_phase_shift`), so the policy sets a zero on each eavesdropper the same way.
+    every one (``_every_phase_shift``), so the policy sets a zero on each eavesdropper the same way.
     """
     cfg = config
     a = np.asarray(actions, dtype=np.float64)

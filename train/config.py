@@ -191,7 +191,7 @@ class TrainConfig:
                 raise ConfigError("demonstrations need an off-policy algorithm (a replay buffer), not 'ppo'")
 
     def make_demonstrator(self):
-        """The ``teacher`` (:data:`TEACHERS`) built with the ``demonstrator`` options (errors are ConfigErrors
+        """The ``teacher`` (``TEACHERS``) built with the ``demonstrator`` options (errors are ConfigErrors
         naming the option)."""
         from swarm_env.controllers.demonstrator import EndfireDemonstrator
         from swarm_env.controllers.multinull import ENullDemonstrator

@@ -62,7 +62,7 @@ class MultiNullController:
     inside), memoryless: from wherever the centre is nearer the anchor it flies to the far point, otherwise to
     the anchor (level flight costs less than hovering up to about twice that speed).
     phase_lock: each pair vector is nudged (by about half a turn at most along the other eavesdroppers'
-    ``u_E - u_B``, :meth:`_locked`) so that every UAV's phase at each eavesdropper a formation-mode phase channel
+    ``u_E - u_B``, ``_locked``) so that every UAV's phase at each eavesdropper a formation-mode phase channel
     refers to (the first, or each with ``formation_phases='every'``) is the pattern of her own factors, ``pi``
     times the parity of those bits: the phase channels then carry constant labels (:class:`ENullDemonstrator`)
     and the env's phase snap holds those zeros.
