@@ -245,3 +245,47 @@ def test_the_torch_twin_refuses_the_every_mode():
 
     with pytest.raises(ValueError, match="formation_phases"):
         torch_physics.formation_move(torch.zeros(8, 3), torch.zeros(8, 13), torch.zeros(3, 3), EVERY)
+
+
+# ------------------------------------------------------------------ spherical waves, collision-free flight
+def _exact_field(positions, eve, cfg):
+    """F / K at ``eve`` under spherical waves, worked from the propagation model's definition: each UAV's sync
+    phase compensates its exact path to the BS, its contribution its exact path and amplitude to her."""
+    bs = np.asarray(cfg.bs_position, dtype=float)
+    centre = positions.mean(axis=0)
+    psi = cfg.phase_constant * (np.linalg.norm(positions - bs, axis=1) - np.linalg.norm(centre - bs))
+    d, r = np.linalg.norm(centre - eve), np.linalg.norm(positions - eve, axis=1)
+    amplitude = (d / r) ** (0.5 * cfg.path_loss_exponent)
+    return np.sum(amplitude * np.exp(1j * (psi - cfg.phase_constant * (r - d)))) / len(positions)
+
+
+@pytest.mark.parametrize("eves", [1, 2, 3])
+def test_near_field_refinement_zeros_the_exact_field_at_every_eavesdropper(eves):
+    cfg = SwarmConfig(num_uavs=8, num_eavesdroppers=eves, propagation="spherical")
+    controller = MultiNullController(cfg)
+    assert controller.near_field and controller.spacing_margin == 0.2
+    assert not MultiNullController(cfg.replace(propagation="far_field")).near_field
+    rng = np.random.default_rng(20 + eves)
+    centre = np.array([36.0, 36.0, 110.0])
+    positions = rng.uniform([-150, -150, 0], [200, 200, 0], (eves, 3))
+    offsets, _ = controller.formation(centre, positions)
+    far_field = centre + offsets
+    refined = controller.refine_near_field(far_field, positions)
+    before = max(abs(_exact_field(far_field, eve, cfg)) for eve in positions)
+    after = max(abs(_exact_field(refined, eve, cfg)) for eve in positions)
+    assert before > 1e-3  # spherical waves fill the far-field design's zeros
+    assert after < 1e-7
+    assert np.abs(refined - far_field).max() < 0.1  # centimetres, not a new formation
+
+
+def test_a_move_that_would_end_in_a_collision_is_scaled_back():
+    """Two UAVs 2 m apart on x flying 0.9 m towards each other would end 0.2 m apart (D_min 0.5 m): the largest
+    of 3/4, 1/2, 1/4 that keeps them D_min + 1 cm apart is 3/4 (0.65 m); a harmless move is left as it is."""
+    cfg = SwarmConfig(num_uavs=2, num_eavesdroppers=1)
+    controller = MultiNullController(cfg)
+    positions = np.array([[10.0, 10.0, 110.0], [12.0, 10.0, 110.0]])
+    toward = np.array([[0.9 / 20.0, 0.0, 0.0, 1.0], [-0.9 / 20.0, 0.0, 0.0, 1.0]])
+    scaled = controller._without_collision(positions, toward)
+    np.testing.assert_allclose(scaled[:, 0], 0.75 * toward[:, 0])
+    assert controller.stats["collision_holds"] == 1
+    np.testing.assert_array_equal(controller._without_collision(positions, -toward), -toward)

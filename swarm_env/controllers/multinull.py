@@ -21,7 +21,9 @@ hovering gave 8.675 / 8.295 / 6.814 bps/Hz at 1341 / 1335 / 1333 J per slot for 
 
 It reads only the UAV positions and the eavesdroppers' current positions (never ``next_eve_position()``);
 memoryless and deterministic.  Velocity mode; :class:`ENullDemonstrator` is its formation-mode
-demonstrator for imitation learners.
+demonstrator for imitation learners.  Under ``propagation="spherical"`` it refines every plan to zero the exact
+field at each eavesdropper (:meth:`MultiNullController.refine_near_field`) from a compact formation; its move is
+scaled back where it would end a slot with two UAVs closer than D_min + 1 cm.
 """
 
 from __future__ import annotations
@@ -38,10 +40,13 @@ from swarm_env.controllers.demonstrator import ObservedDemonstrator
 from swarm_env.controllers.flight import min_power_speed
 from swarm_env.controllers.strong import endfire_spacing
 from swarm_env.links import expected_directivity, phase_error_variance
-from swarm_env.slot import phase_channels
+from swarm_env.propagation import received_field, sync_phases
+from swarm_env.slot import phase_channels, velocity_move
 
 ASSIGNMENTS = ("strongest", "fixed")
 SPACING_RULES = ("zeroing", "constant")
+#: Gauss-Newton steps of the near-field refinement (:meth:`MultiNullController.refine_near_field`).
+NEAR_FIELD_STEPS = 3
 
 
 class MultiNullController:
@@ -75,7 +80,7 @@ class MultiNullController:
         self,
         config: SwarmConfig,
         margin: float = 1.0,
-        spacing_margin: float = 1.0,
+        spacing_margin: float | None = None,
         multiples: int = 2,
         error_aware: bool = False,
         grid: int = 9,
@@ -85,12 +90,15 @@ class MultiNullController:
         hold: bool = False,
         nudge_cost: float = 0.0,
         spacing: str = "zeroing",
+        near_field: bool | None = None,
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
         k = config.num_uavs
         if k < 2 or k & (k - 1):
             raise ValueError(f"MultiNullController needs K a power of 2 (pattern multiplication), got num_uavs={k}")
+        if spacing_margin is None:  # spherical waves favour compact formations (their zeros move less with her)
+            spacing_margin = 0.2 if config.propagation == "spherical" else 1.0
         for name, value in (("margin", margin), ("spacing_margin", spacing_margin)):
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ValueError(f"MultiNullController.{name} must be a finite number >= 0, got {value!r}")
@@ -126,6 +134,11 @@ class MultiNullController:
         if spacing not in SPACING_RULES:
             raise ValueError(f"MultiNullController.spacing must be one of {SPACING_RULES}, got {spacing!r}")
         self.spacing_rule = spacing
+        if near_field is None:
+            near_field = config.propagation == "spherical"
+        if not isinstance(near_field, bool):
+            raise ValueError(f"MultiNullController.near_field must be None, true or false, got {near_field!r}")
+        self.near_field = near_field
         self.cfg = config.replace(action_mode="velocity")
         self.margin, self.spacing_margin, self.multiples = float(margin), float(spacing_margin), multiples
         self.factors = k.bit_length() - 1
@@ -137,11 +150,11 @@ class MultiNullController:
         self.low, self.high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
         self.bs = np.asarray(config.bs_position, dtype=np.float64)
         self.scale = np.array([config.max_speed_horizontal] * 2 + [config.max_speed_vertical])
-        self.stats = {"slots": 0, "unzeroed_factors": 0}
+        self.stats = {"slots": 0, "unzeroed_factors": 0, "collision_holds": 0}
 
     def reset(self, seed: int | None = None) -> None:
         """Memoryless: only the counters restart."""
-        self.stats = {"slots": 0, "unzeroed_factors": 0}
+        self.stats = {"slots": 0, "unzeroed_factors": 0, "collision_holds": 0}
 
     def assignment(self, centre: np.ndarray, eves: np.ndarray) -> list[int]:
         """Which eavesdropper of ``eves (E, 3)`` each factor zeros: round robin over them, strongest channel
@@ -246,6 +259,35 @@ class MultiNullController:
         target = np.concatenate([[float(g_e @ end_fire)], 2.0 * math.pi * turns / cp])
         return np.linalg.solve(system, target) @ basis
 
+    def near_field_fields(self, positions: np.ndarray, eves: np.ndarray) -> np.ndarray:
+        """``(..., E)`` complex: the field ``F / K`` at ``eves (E, 3)`` m of the swarm at ``positions (..., K, 3)`` m,
+        every weight 1, in the config's propagation model (spherical: each UAV's exact path and amplitude,
+        :func:`swarm_env.propagation.received_field`, the sync phases compensating the exact paths to the BS)."""
+        pos = np.asarray(positions, dtype=np.float64)[..., None, :, :]  # (..., 1, K, 3)
+        k = pos.shape[-2]
+        psi = sync_phases(pos, self.cfg)
+        centre = pos.mean(axis=-2)
+        return received_field(centre, pos, np.ones(k), psi, eves, self.cfg) / k
+
+    def refine_near_field(self, targets: np.ndarray, eves: np.ndarray) -> np.ndarray:
+        """``(K, 3)`` m: ``targets`` moved by the least distance (Gauss-Newton, :data:`NEAR_FIELD_STEPS` steps of a
+        minimum-norm solve on a finite-difference Jacobian) that zeros the exact field at every eavesdropper of
+        ``eves (E, 3)`` m: the far-field design's zeros, where the formation's metres matter at her 100-300 m, put
+        back where spherical waves have them."""
+        k = targets.shape[0]
+        step = 1e-6
+        basis = np.eye(3 * k).reshape(3 * k, k, 3) * step
+        out = np.array(targets, dtype=np.float64)
+        for _ in range(NEAR_FIELD_STEPS):
+            field = self.near_field_fields(out, eves)  # (E,)
+            moved = self.near_field_fields(out[None] + basis, eves)  # (3K, E)
+            jac = (moved - field[None]) / step  # (3K, E)
+            a = np.concatenate([jac.real, jac.imag], axis=1).T  # (2E, 3K)
+            b = np.concatenate([field.real, field.imag])
+            delta = -a.T @ np.linalg.solve(a @ a.T + 1e-12 * np.eye(len(b)), b)
+            out = out + delta.reshape(k, 3)
+        return out
+
     def expected_secrecy(self, centres: np.ndarray, eves: np.ndarray) -> np.ndarray:
         """``(N,)`` bps/Hz: the secrecy rate expected of the formation hovering at ``centres (N, 3)`` m under the
         config's errors, every weight 1 and a nominal zero on every eavesdropper of ``eves (E, 3)`` m.
@@ -316,9 +358,28 @@ class MultiNullController:
                 centre, offsets, unzeroed = far
         self.stats["slots"] += 1
         self.stats["unzeroed_factors"] += unzeroed
-        velocity = (centre + offsets - positions) / self.cfg.slot_duration
+        targets = centre + offsets
+        if self.near_field:
+            targets = self.refine_near_field(targets, eves)
+        velocity = (targets - positions) / self.cfg.slot_duration
         action = np.concatenate([np.clip(velocity / self.scale, -1.0, 1.0), np.ones((k, 1))], axis=-1)
-        return action.astype(np.float32)
+        return self._without_collision(positions, action).astype(np.float32)
+
+    def _without_collision(self, positions: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """``action`` or, where its move would end a slot with two UAVs closer than ``D_min`` + 1 cm (straight
+        flights of the assembly, each clipped to the speed limit, can meet), the same move scaled by the largest of
+        3/4, 1/2, 1/4, 0 that keeps them apart (0: hover, where they are apart): the env counts collisions at
+        slot ends."""
+        floor = self.cfg.min_separation + 0.01
+        for fraction in (1.0, 0.75, 0.5, 0.25, 0.0):
+            scaled = np.concatenate([action[:, :3] * fraction, action[:, 3:]], axis=-1)
+            new, _ = velocity_move(positions, scaled, self.cfg)
+            gaps = np.linalg.norm(new[:, None] - new[None], axis=-1) + np.eye(len(new)) * 1e9
+            if gaps.min() >= floor:
+                if fraction < 1.0:
+                    self.stats["collision_holds"] += 1
+                return scaled
+        return scaled
 
 
 class ENullDemonstrator(ObservedDemonstrator):
