@@ -289,3 +289,24 @@ def test_a_move_that_would_end_in_a_collision_is_scaled_back():
     np.testing.assert_allclose(scaled[:, 0], 0.75 * toward[:, 0])
     assert controller.stats["collision_holds"] == 1
     np.testing.assert_array_equal(controller._without_collision(positions, -toward), -toward)
+
+
+@pytest.mark.parametrize("num_uavs, eves", [(6, 1), (6, 2), (12, 2), (12, 3)])
+def test_any_swarm_size_puts_a_zero_on_every_eavesdropper(num_uavs, eves):
+    """K with an odd factor (the mixed-radix chain 3 x 2 (x 2)): each factor of f UAVs along its eavesdropper at
+    an admissible multiple of ``2 pi / (f alpha)`` zeros the array factor there (worked from its definition), and
+    any two UAVs stay ``D_min + spacing_margin / 2`` apart."""
+    cfg = SwarmConfig(num_uavs=num_uavs, num_eavesdroppers=eves)
+    controller = MultiNullController(cfg)
+    rng = np.random.default_rng(num_uavs + eves)
+    centre = np.array([36.0, 36.0, 110.0])
+    for _ in range(4):
+        positions = rng.uniform([-200, -200, 0], [240, 240, 0], (eves, 3))
+        offsets, unzeroed = controller.formation(centre, positions)
+        assert unzeroed == 0
+        gaps = np.linalg.norm(offsets[:, None] - offsets[None], axis=-1) + np.eye(num_uavs) * 1e9
+        assert gaps.min() >= cfg.min_separation + 0.5 - 1e-9
+        for eve in positions:
+            assert _af(centre + offsets, eve, cfg) < 1e-6
+    with pytest.raises(ValueError, match="power of 2"):
+        ENullDemonstrator(cfg.replace(action_mode="formation"))

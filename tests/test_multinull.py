@@ -50,8 +50,8 @@ def test_it_never_reads_the_next_eavesdropper_position(monkeypatch):
 
 
 def test_bad_input_names_what_is_wrong():
-    with pytest.raises(ValueError, match="power of 2"):
-        MultiNullController(SwarmConfig(num_uavs=6))
+    with pytest.raises(ValueError, match="K >= 2"):
+        MultiNullController(SwarmConfig(num_uavs=1))
     with pytest.raises(ValueError, match="positions"):
         MultiNullController(CFG).act(np.zeros((3, 3)), np.zeros((3, 3)))
 

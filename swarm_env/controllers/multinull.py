@@ -38,6 +38,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.controllers.adapter import InActionMode
 from swarm_env.controllers.demonstrator import ObservedDemonstrator
 from swarm_env.controllers.flight import min_power_speed
+from swarm_env.controllers.formations import line_factors
 from swarm_env.controllers.strong import endfire_spacing
 from swarm_env.links import expected_directivity, phase_error_variance
 from swarm_env.propagation import received_field, sync_phases
@@ -95,8 +96,8 @@ class MultiNullController:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
         k = config.num_uavs
-        if k < 2 or k & (k - 1):
-            raise ValueError(f"MultiNullController needs K a power of 2 (pattern multiplication), got num_uavs={k}")
+        if k < 2:
+            raise ValueError(f"MultiNullController needs K >= 2 UAVs (pattern multiplication), got num_uavs={k}")
         if spacing_margin is None:  # spherical waves favour compact formations (their zeros move less with her)
             spacing_margin = 0.2 if config.propagation == "spherical" else 1.0
         for name, value in (("margin", margin), ("spacing_margin", spacing_margin)):
@@ -141,7 +142,16 @@ class MultiNullController:
         self.near_field = near_field
         self.cfg = config.replace(action_mode="velocity")
         self.margin, self.spacing_margin, self.multiples = float(margin), float(spacing_margin), multiples
-        self.factors = k.bit_length() - 1
+        # K = 2^p: p pairs (the bits of k); otherwise the mixed-radix chain of line_factors (odd factors first),
+        # each an f-element uniform factor with a simple zero, UAV k at the digits of k in that radix.
+        self.radices = line_factors(k)
+        self.binary = not k & (k - 1)
+        digits, rest = [], np.arange(k)
+        for f in self.radices:
+            digits.append(rest % f)
+            rest = rest // f
+        self.digits = np.stack(digits, axis=-1)  # (K, n)
+        self.factors = k.bit_length() - 1 if self.binary else len(self.radices)
         self.bits = np.array([[(j >> i) & 1 for i in range(self.factors)] for j in range(k)], dtype=np.float64)
         # Every nonzero difference of two UAVs' bit vectors, up to sign: the pair distances are |c . V|.
         combos = np.array(list(itertools.product((-1, 0, 1), repeat=self.factors)), dtype=np.float64)
@@ -172,6 +182,55 @@ class MultiNullController:
         (E, 3)`` m seen from ``centre (3,)`` m.  ``current (K, 3)`` m: the UAVs' offsets from their centroid now;
         with ``hold`` and a current formation that is one of these lattices (to 25 cm rms), the choice keeps its
         odd multiples where they still fit (the nearest formation, not the shortest)."""
+        if not self.binary:
+            return self._mixed_radix_formation(centre, eves)
+        return self._binary_formation(centre, eves, current)
+
+    def _mixed_radix_formation(self, centre: np.ndarray, eves: np.ndarray) -> tuple[np.ndarray, int]:
+        """:meth:`formation` for K with odd factors: factor i (of f_i elements, chain order of
+        :func:`~swarm_env.controllers.formations.line_factors`) along its eavesdropper's direction at a spacing
+        ``m 2 pi / (f_i alpha)``, m not a multiple of f_i (a simple zero), the smallest of ``multiples`` such m
+        above the chain's floor (``sum_{j<i} (f_j - 1) g_j + D_min + spacing_margin``, super-increasing); the
+        shortest combination that keeps every two UAVs ``D_min + spacing_margin / 2`` apart and fits the area."""
+        cfg = self.cfg
+        floor = cfg.min_separation + self.spacing_margin
+        apart = cfg.min_separation + 0.5 * self.spacing_margin
+        room = float(np.min(self.high - self.low - 2.0 * self.margin))
+        u_b = physics.unit_vector(self.bs - centre)
+        options, unzeroed, span, directions = [], 0, 0.0, []
+        for i, e in enumerate(self.assignment(centre, eves)):
+            f = self.radices[i]
+            gap = span + floor
+            u_e = physics.unit_vector(eves[e] - centre)
+            alpha = cfg.phase_constant * (1.0 - float(np.dot(u_e, u_b)))
+            unit = 2.0 * math.pi / (f * max(alpha, 1e-12))
+            m, spacings = max(1, math.ceil(gap / unit - 1e-12)), []
+            while len(spacings) < self.multiples and m * unit * (f - 1) <= room:
+                if m % f:
+                    spacings.append(m * unit)
+                m += 1
+            if not spacings:
+                spacings, unzeroed = [gap], unzeroed + 1
+            directions.append(u_e)
+            options.append([np.arange(f)[:, None] * d * u_e[None, :] for d in spacings])
+            span += (f - 1) * gap
+        best, best_extent = None, np.inf
+        for combo in itertools.product(*options):
+            offsets = sum(option[self.digits[:, i]] for i, option in enumerate(combo))
+            offsets = offsets - offsets.mean(axis=0)
+            extent = float((offsets.max(axis=0) - offsets.min(axis=0)).max())
+            gaps = np.linalg.norm(offsets[:, None] - offsets[None], axis=-1) + np.eye(len(offsets)) * 1e9
+            if gaps.min() >= apart and extent <= room and extent < best_extent:
+                best, best_extent = offsets, extent
+        if best is None:  # no combination keeps them apart inside the area: a line along the first factor
+            line = (np.arange(len(self.digits)) - (len(self.digits) - 1) / 2.0) * floor
+            best, unzeroed = line[:, None] * directions[0][None, :], self.factors
+        return best, unzeroed
+
+    def _binary_formation(
+        self, centre: np.ndarray, eves: np.ndarray, current: np.ndarray | None = None
+    ) -> tuple[np.ndarray, int]:
+        """:meth:`formation` for K = 2^p: the pair lattice of the module docstring."""
         cfg = self.cfg
         floor = cfg.min_separation + self.spacing_margin
         # The spacings start at floor * 2^j; their odd-multiple roundings may bring two UAVs closer than floor
@@ -416,6 +475,9 @@ class ENullDemonstrator(ObservedDemonstrator):
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
+        k = config.num_uavs
+        if k < 2 or k & (k - 1):
+            raise ValueError(f"ENullDemonstrator needs K a power of 2 (its +-1/2 phase labels), got num_uavs={k}")
         self.cfg = config.replace(action_mode="formation")
         self.channels = phase_channels(self.cfg)
         self.controller = MultiNullController(
