@@ -2,7 +2,7 @@
 
 For each E in ``--eavesdroppers``: the main job's recipe (:func:`train.main_job.recipe_config`: DAgger, a 3 x 256
 MLP, the formation mode, the phase observation) with ``teacher="multinull"``
-(:class:`swarm_env.controllers.multinull.ENullDemonstrator`) and, for E > 1, ``formation_phases="every"`` (a phase
+(:class:`swarm_env.controllers.multinull_demonstrator.ENullDemonstrator`) and, for E > 1, ``formation_phases="every"`` (a phase
 channel per eavesdropper, so the env sets every zero as the one-channel mode sets the first); ``--episodes``
 episodes, two runs at a time.  Then, on ``--eval-episodes`` episodes (seeds ``--seed-base`` + i; default the
 validation seeds :data:`swarm_env.evaluation.VALIDATION_SEED_BASE`): the learned policy, its teacher, the E-null
@@ -27,7 +27,8 @@ import numpy as np
 import torch
 
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
-from swarm_env.controllers.multinull import SPACING_RULES, ENullDemonstrator, MultiNullController
+from swarm_env.controllers.multinull import SPACING_RULES, MultiNullController
+from swarm_env.controllers.multinull_demonstrator import ENullDemonstrator
 from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evaluate_causal, evaluate_controller
 from train.logs import atomic_write_rows, atomic_write_text
 from train.loop import load_trained

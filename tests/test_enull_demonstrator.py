@@ -10,7 +10,8 @@ import pytest
 from swarm_env import FlatSwarmEnv, SwarmArrayEnv, SwarmConfig, physics
 from swarm_env.controllers.demonstrator import positions_from_observation, positions_from_state
 from swarm_env.controllers.flight import min_power_speed
-from swarm_env.controllers.multinull import ENullDemonstrator, MultiNullController
+from swarm_env.controllers.multinull import MultiNullController
+from swarm_env.controllers.multinull_demonstrator import ENullDemonstrator
 from swarm_env.evaluation import evaluate_controller, summarise
 from swarm_env.slot import formation_move, velocity_move
 from train.config import ConfigError, TrainConfig

@@ -66,7 +66,7 @@ class TrainConfig:
     - env: overrides of SwarmConfig fields.  agent: overrides of hyper-parameters.
     - teacher: what ``--algo dagger`` and ``--algo apg`` imitate: ``endfire`` (the end-fire demonstrator,
       :class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`, default) or ``multinull`` (the E-null
-      controller made a demonstrator, :class:`swarm_env.controllers.multinull.ENullDemonstrator`: a zero on
+      controller made a demonstrator, :class:`swarm_env.controllers.multinull_demonstrator.ENullDemonstrator`: a zero on
       every eavesdropper).
     - demonstrator: keyword arguments of the teacher (``endfire``: ``pattern``, ``spacing``,
       ``spacing_margin``, ``margin``, ``altitude``; ``multinull``: ``assignment``, ``margin``,
@@ -194,7 +194,7 @@ class TrainConfig:
         """The ``teacher`` (``TEACHERS``) built with the ``demonstrator`` options (errors are ConfigErrors
         naming the option)."""
         from swarm_env.controllers.demonstrator import EndfireDemonstrator
-        from swarm_env.controllers.multinull import ENullDemonstrator
+        from swarm_env.controllers.multinull_demonstrator import ENullDemonstrator
 
         teacher = EndfireDemonstrator if self.teacher == "endfire" else ENullDemonstrator
         try:
