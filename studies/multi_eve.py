@@ -13,7 +13,7 @@ Writes ``OUT/multi_eve.csv`` (one row per E, policy and episode), ``OUT/summary.
 policy as a fraction of the hovering E-null controller) and ``OUT/curves.png`` (each run's training-episode secrecy
 rate, a 10-episode running mean).
 
-Run: ``python studies/multi_eve.py [--eavesdroppers 1 2 3] [--episodes 200] [--spacing constant]
+Run: ``python studies/multi_eve.py [--eavesdroppers 1 2 3] [--episodes 200] [--spacing constant] [--seed 0]
 [--eval-episodes 10] [--out runs/multi_eve]``
 """
 
@@ -65,6 +65,7 @@ def main() -> None:
         default="constant",
         help="the teacher's pair spacings: 'constant' (floor 2^i, the env's snap makes the zeros) or 'zeroing'",
     )
+    p.add_argument("--seed", type=int, default=0, help="the training runs' seed")
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
     p.add_argument("--jobs", type=int, default=2)
@@ -77,7 +78,9 @@ def main() -> None:
     torch.set_num_threads(1)
     out = Path(args.out)
     specs = [
-        RunSpec(f"E = {e}", run_config(e, args.episodes, args.spacing).to_dict(), str(out / "runs" / f"e{e}"))
+        RunSpec(
+            f"E = {e}", run_config(e, args.episodes, args.spacing, args.seed).to_dict(), str(out / "runs" / f"e{e}")
+        )
         for e in args.eavesdroppers
     ]
     train_all(specs, jobs=args.jobs)
