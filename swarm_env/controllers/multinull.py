@@ -149,8 +149,8 @@ class MultiNullController:
             digits.append(rest % f)
             rest = rest // f
         self.digits = np.stack(digits, axis=-1)  # (K, n)
-        self.factors = k.bit_length() - 1 if self.binary else len(self.radices)
-        self.bits = np.array([[(j >> i) & 1 for i in range(self.factors)] for j in range(k)], dtype=np.float64)
+        self.factors = len(self.radices)
+        self.bits = self.digits.astype(np.float64)  # K = 2^p: the bits of k
         # Every nonzero difference of two UAVs' bit vectors, up to sign: the pair distances are |c . V|.
         combos = np.array(list(itertools.product((-1, 0, 1), repeat=self.factors)), dtype=np.float64)
         self.differences = combos[[tuple(c) > tuple(-c) for c in combos]]
@@ -158,7 +158,7 @@ class MultiNullController:
         self.low, self.high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
         self.bs = np.asarray(config.bs_position, dtype=np.float64)
         self.scale = np.array([config.max_speed_horizontal] * 2 + [config.max_speed_vertical])
-        self.stats = {"slots": 0, "unzeroed_factors": 0, "collision_holds": 0}
+        self.reset()
 
     def reset(self, seed: int | None = None) -> None:
         """Memoryless: only the counters restart."""
@@ -217,7 +217,7 @@ class MultiNullController:
             offsets = sum(option[self.digits[:, i]] for i, option in enumerate(combo))
             offsets = offsets - offsets.mean(axis=0)
             extent = float((offsets.max(axis=0) - offsets.min(axis=0)).max())
-            gaps = np.linalg.norm(offsets[:, None] - offsets[None], axis=-1) + np.eye(len(offsets)) * 1e9
+            gaps = physics.pairwise_distances(offsets) + np.eye(len(offsets)) * 1e9
             if gaps.min() >= apart and extent <= room and extent < best_extent:
                 best, best_extent = offsets, extent
         if best is None:  # no combination keeps them apart inside the area: a line along the first factor
@@ -250,15 +250,15 @@ class MultiNullController:
         directions, options, nudges, unzeroed = [], [], [], 0
         for i, e in enumerate(self.assignment(centre, eves)):
             u_e = physics.unit_vector(eves[e] - centre)
-            alpha = cfg.phase_constant * (1.0 - float(np.dot(u_e, u_b)))
-            # the zeroing spacings near floor * 2^j (a binary line, as the Thue-Morse one, when every factor
-            # has the same eavesdropper), the next ones above each
-            unit = math.pi / max(alpha, 1e-12)
             if self.spacing_rule == "constant":  # factor i at floor 2^i: super-increasing, so any two UAVs stay
                 directions.append(u_e)  # floor apart; the env's phase snap makes the zeros
                 options.append([floor * 2**i * u_e])
                 nudges.append([0.0])
                 continue
+            alpha = cfg.phase_constant * (1.0 - float(np.dot(u_e, u_b)))
+            # the zeroing spacings near floor * 2^j (a binary line, as the Thue-Morse one, when every factor
+            # has the same eavesdropper), the next ones above each
+            unit = math.pi / max(alpha, 1e-12)
             spacings = []
             for j in range(self.factors):
                 first, zeros = endfire_spacing(alpha, floor * 2**j, room)
@@ -431,7 +431,7 @@ class MultiNullController:
         for fraction in (1.0, 0.75, 0.5, 0.25, 0.0):
             scaled = np.concatenate([action[:, :3] * fraction, action[:, 3:]], axis=-1)
             new, _ = velocity_move(positions, scaled, self.cfg)
-            gaps = np.linalg.norm(new[:, None] - new[None], axis=-1) + np.eye(len(new)) * 1e9
+            gaps = physics.pairwise_distances(new) + np.eye(len(new)) * 1e9
             if gaps.min() >= floor:
                 if fraction < 1.0:
                     self.stats["collision_holds"] += 1
