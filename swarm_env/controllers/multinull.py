@@ -51,7 +51,7 @@ NEAR_FIELD_STEPS = 3
 class MultiNullController:
     """``act(positions (K, 3) m, eve_positions (E, 3) | (3,) m) -> (K, 4)`` velocity-mode action (module docstring).
 
-    config: the scenario (K a power of 2).  margin: m kept from the area's faces.  spacing_margin: m above
+    config: the scenario (any K >= 2: K = 2^p as pairs, otherwise the mixed-radix chain).  margin: m kept from the area's faces.  spacing_margin: m above
     D_min of the shortest spacing (any two UAVs stay at least half of it above D_min).
     error_aware: with ``config``'s position or phase errors, choose where the formation hovers by the expected
     secrecy rate the errors leave (:meth:`expected_secrecy`) on a ``grid``-point grid of the area per axis,

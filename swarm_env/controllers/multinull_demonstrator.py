@@ -14,24 +14,27 @@ from swarm_env.slot import phase_channels
 
 class ENullDemonstrator(ObservedDemonstrator):
     """The E-null controller made a demonstrator for imitation learners: ``act(positions (K, 3) m,
-    eve_positions (E, 3) | (3,) m) -> (K, 11)`` formation-mode action.
+    eve_positions (E, 3) | (3,) m) -> (K, 10 + C)`` formation-mode action, C its phase channels (1, or E with
+    ``formation_phases='every'``).
 
     :class:`MultiNullController`'s move re-encoded in the formation mode
     (:class:`swarm_env.controllers.adapter.InActionMode`: the coarse offsets carry the places, the fine channel
-    their change), with three defaults that make it a smooth function of what a policy observes:
+    their change), with defaults that make it a smoother function of what a policy observes:
     ``assignment="fixed"`` (factor i always zeros eavesdropper ``i mod E`` in the env's order, so the formation
-    never rearranges when two channels swap order), ``multiples=1`` (the shortest zeroing spacing of each factor,
-    not the shortest formation among several: that choice flips) and ``phase_lock=True`` (the other
-    eavesdroppers' pair vectors nudged so that the phases at the first one are her factors' pattern alone): the
-    phase channel is then the constant label ``+-1/2`` (pi times the parity of UAV k's bits of her factors), as the
-    end-fire demonstrator's Thue-Morse pattern, and the env's phase snap keeps her zeros where a learner's
-    offsets are a little off.  Memoryless, with a fixed UAV-to-place order (UAV k takes the bit pattern of k), so
-    a label exists for any state a learner visits (:meth:`act_on_states`, :meth:`act_on_observations` read
-    every eavesdropper).  What is left unsmooth cannot be avoided while every zero holds: a factor's spacing
-    steps to the next odd multiple of its zeroing spacing where the eavesdropper's angle asks for it.
+    never rearranges when two channels swap order), ``hold=True`` (a factor keeps its current odd multiple while
+    it fits), ``phase_lock=True`` with ``multiples=4`` and ``nudge_cost=100`` (the pair vectors nudged, the least
+    nudged combination preferred, so that the phases at each eavesdropper a phase channel refers to are her
+    factors' pattern alone).  Each phase channel is then the constant label ``+-1/2`` (pi times the parity of UAV
+    k's bits of that eavesdropper's factors), as the end-fire demonstrator's Thue-Morse pattern, and the env's
+    phase snap keeps those zeros where a learner's offsets are a little off; unlocked, the labels stay the pattern
+    with several channels (the snap then makes the zeros) and are the geometry's own phases with one.  Memoryless,
+    with a fixed UAV-to-place order (UAV k takes the bit pattern of k), so a label exists for any state a learner
+    visits (:meth:`act_on_states`, :meth:`act_on_observations` read every eavesdropper).  ``spacing="constant"``
+    (pairs at ``(D_min + spacing_margin) 2^i``) is the smooth alternative to the zeroing multiples, whose
+    staircase a clone copies badly (``studies/multi_eve.py``).
 
     config: the scenario (any action mode; the action is the formation mode's).  The other keywords go to
-    :class:`MultiNullController` (margin, spacing_margin, multiples, assignment).
+    :class:`MultiNullController` (margin, spacing_margin, spacing, cruise_speed, near_field, ...).
     """
 
     def __init__(
@@ -67,7 +70,7 @@ class ENullDemonstrator(ObservedDemonstrator):
         self.controller.reset()
 
     def act(self, positions: np.ndarray, eve_positions: np.ndarray) -> np.ndarray:
-        """The slot's formation-mode action ``(K, 11)`` float32 (the class docstring)."""
+        """The slot's formation-mode action ``(K, 10 + C)`` float32 (the class docstring)."""
         eves = np.atleast_2d(np.asarray(eve_positions, dtype=np.float64))
         action = self._move.act(positions, eves)
         # Each phase channel's eavesdropper's own factors set each UAV's phase there, pi times the parity of its
