@@ -174,7 +174,7 @@ class TrainConfig:
             if self.algo not in ("td3", "gdmtd3"):
                 raise ConfigError(f"residual_base needs --algo td3 or gdmtd3 (a residual actor), not {self.algo!r}")
         if self.demonstrator:
-            endfire_demos = self.demonstrations and self.demonstrations_from == "endfire" == self.teacher
+            endfire_demos = self.demonstrations and self.demonstrations_from == "endfire" and self.teacher == "endfire"
             if self.algo not in ("dagger", "apg") and not endfire_demos:
                 raise ConfigError(
                     f"demonstrator options {sorted(self.demonstrator)} are for --algo dagger or "
