@@ -33,7 +33,9 @@ from torch import nn
 from agents.base import mean_metrics
 from agents.checkpoint import load_optimizer_state
 
-__all__ = ["DAgger", "DAggerConfig"]
+__all__ = ["DAgger", "DAggerConfig", "NETWORKS"]
+
+NETWORKS = ("mlp", "set")
 
 
 @dataclass
@@ -50,6 +52,11 @@ class DAggerConfig:
     the loss becomes ``MSE - model_weight * mean model(obs, pi(obs))`` on ``model_batch`` of the rows, the
     imitation term keeping the policy where the model's gradient is informative (BC-regularised, as
     Diffusion-QL regularises its Q loss).
+    network: the multi-agent policy, 'mlp' (an MLP of the UAV's observation and its one-hot id) or 'set' (a
+    permutation-invariant deep-sets actor over the other UAVs, no id: :class:`agents.set_policy.SetDAgger`, one
+    network for any swarm size up to ``max_agents``); set_width: its per-UAV encoder's units; set_place: the
+    'set' policy also reads the UAV's place in the agent order as a fraction, ``k / (K - 1)`` in [0, 1] (a scalar
+    of any K, not a one-hot id: for a teacher that assigns the places by name).
     """
 
     hidden: tuple[int, ...] = (512, 512, 512)
@@ -63,8 +70,14 @@ class DAggerConfig:
     lr_decay_updates: int = 20_000
     model_weight: float = 0.0
     model_batch: int = 64
+    network: str = "mlp"
+    set_width: int = 128
+    max_agents: int = 32
+    set_place: bool = False
 
     def __post_init__(self) -> None:
+        if self.network not in NETWORKS:
+            raise ValueError(f"DAggerConfig.network must be one of {NETWORKS}, got {self.network!r}")
         if not self.hidden or any(h < 1 for h in self.hidden):
             raise ValueError(f"DAggerConfig.hidden must be positive layer sizes, got {self.hidden!r}")
         for name in ("lr", "lr_final", "updates_per_step"):
@@ -76,7 +89,9 @@ class DAggerConfig:
             raise ValueError(f"DAggerConfig.exploration_noise must be >= 0, got {self.exploration_noise!r}")
         if self.model_weight < 0:
             raise ValueError(f"DAggerConfig.model_weight must be >= 0, got {self.model_weight!r}")
-        for name in ("batch_size", "capacity", "lr_decay_updates", "model_batch"):
+        if isinstance(self.max_agents, bool) or not isinstance(self.max_agents, int) or self.max_agents < 2:
+            raise ValueError(f"DAggerConfig.max_agents must be an integer >= 2, got {self.max_agents!r}")
+        for name in ("batch_size", "capacity", "lr_decay_updates", "model_batch", "set_width"):
             if getattr(self, name) < 1:
                 raise ValueError(f"DAggerConfig.{name} must be >= 1, got {getattr(self, name)!r}")
 
@@ -119,7 +134,7 @@ class DAgger:
         self.rng = np.random.default_rng(seed)
         in_dim = obs_dim + (num_agents if (num_agents and share) else 0)
         count = num_agents if (num_agents and not share) else 1
-        self.nets = nn.ModuleList([_mlp(in_dim, act_dim, cfg.hidden) for _ in range(count)])
+        self.nets = self._networks(in_dim, count)
         self.optimiser = torch.optim.Adam(self.nets.parameters(), lr=cfg.lr)
         self.in_dim = in_dim
         # Standardisation of inputs and labels, fixed from the first episode's rows.
@@ -132,6 +147,10 @@ class DAgger:
         self.episodes = 0
         self._update_credit = 0.0
         self.expert_flies = True  # episode 0
+
+    def _networks(self, in_dim: int, count: int) -> nn.ModuleList:
+        """The policy networks: ``count`` MLPs of rows ``in_dim`` long."""
+        return nn.ModuleList([_mlp(in_dim, self.act_dim, self.cfg.hidden) for _ in range(count)])
 
     # --------------------------------------------------------------------- inputs
     def _rows(self, observation: Any) -> tuple[np.ndarray, tuple[int, ...]]:

@@ -71,6 +71,10 @@ class TrainConfig:
     - demonstrator: keyword arguments of the teacher (``endfire``: ``pattern``, ``spacing``,
       ``spacing_margin``, ``margin``, ``altitude``; ``multinull``: ``assignment``, ``margin``,
       ``spacing_margin``, ``multiples``).
+    - sizes: swarm sizes to train on in turn (training episode i flies ``sizes[i % len(sizes)]`` UAVs; empty,
+      the default: ``env.num_uavs`` only), for a policy that takes any K (``--algo dagger`` in a multi-agent
+      setting with ``agent.network='set'``: :class:`agents.set_policy.SetDAgger`); its teacher is built at every
+      size, and its evaluations fly ``env.num_uavs``.
     - init_from: a run folder whose agent checkpoint initialises this run's agent before its first episode
       (networks, optimiser, counters and, where saved, the stored data): fine-tuning, for example
       ``--algo apg`` from a ``--algo dagger`` run.  The two agents must have the same state layout.
@@ -96,6 +100,7 @@ class TrainConfig:
     init_from: str | None = None
     demonstrations_from: str = "causal"
     residual_base: str | None = None
+    sizes: list[int] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         from agents.registry import ALGORITHMS
@@ -181,6 +186,8 @@ class TrainConfig:
                     f"demonstrations_from='endfire', not {self.algo!r}"
                 )
             self.make_demonstrator()
+        if self.sizes:
+            self._check_sizes()
         if self.demonstrations:
             if self.reward != "shared":
                 raise ConfigError(
@@ -190,15 +197,35 @@ class TrainConfig:
             if self.algo == "ppo":
                 raise ConfigError("demonstrations need an off-policy algorithm (a replay buffer), not 'ppo'")
 
-    def make_demonstrator(self):
+    def _check_sizes(self) -> None:
+        sizes = self.sizes
+        if not isinstance(sizes, (list, tuple)) or not all(
+            isinstance(k, int) and not isinstance(k, bool) and k >= 2 for k in sizes
+        ):
+            raise ConfigError(f"sizes must be a list of swarm sizes (integers >= 2), got {sizes!r}")
+        if self.algo != "dagger" or self.setting == "flat" or self.agent.get("network") != "set":
+            raise ConfigError(
+                f"sizes={list(sizes)} needs a policy that takes any swarm size: --algo dagger in a multi-agent "
+                f"setting with agent.network='set' (got --algo {self.algo}, setting {self.setting}, "
+                f"agent.network={self.agent.get('network', 'mlp')!r})"
+            )
+        for k in sizes:
+            self.make_demonstrator(k)
+
+    def at_size(self, num_uavs: int) -> TrainConfig:
+        """This run with ``env.num_uavs = num_uavs`` (its other fields as they are)."""
+        return dataclasses.replace(self, env={**self.env, "num_uavs": num_uavs})
+
+    def make_demonstrator(self, num_uavs: int | None = None):
         """The ``teacher`` (``TEACHERS``) built with the ``demonstrator`` options (errors are ConfigErrors
-        naming the option)."""
+        naming the option), for ``num_uavs`` UAVs (None: ``env.num_uavs``)."""
         from swarm_env.controllers.demonstrator import EndfireDemonstrator
         from swarm_env.controllers.multinull_demonstrator import ENullDemonstrator
 
         teacher = EndfireDemonstrator if self.teacher == "endfire" else ENullDemonstrator
+        swarm = self.swarm_config() if num_uavs is None else self.swarm_config().replace(num_uavs=num_uavs)
         try:
-            return teacher(self.swarm_config(), **self.demonstrator)
+            return teacher(swarm, **self.demonstrator)
         except TypeError as exc:
             raise ConfigError(f"demonstrator: {exc}") from None
         except ValueError as exc:

@@ -234,6 +234,8 @@ def _dagger(cfg: TrainConfig, env):
         return DAgger(
             obs_space.shape[0], act_space.shape[0], demonstrator.act_on_states, agent_cfg, seed=cfg.seed, model=model
         )
+    if agent_cfg.network == "set":
+        return _set_dagger(cfg, env, agent_cfg)
     return DAgger(
         env.obs_dim,
         env.act_dim,
@@ -243,6 +245,29 @@ def _dagger(cfg: TrainConfig, env):
         num_agents=env.num_agents,
         share=cfg.share,
     )
+
+
+def _set_dagger(cfg: TrainConfig, env, agent_cfg):
+    """DAgger with the any-K deep-sets policy (:class:`agents.set_policy.SetDAgger`): the observation cut into
+    own features and other-UAV tokens by :func:`swarm_env.entities.split_observation`, labelled by the teacher
+    built at the size of each observation (``env.num_uavs`` and every one of ``cfg.sizes``)."""
+    from agents.set_policy import SetDAgger
+    from swarm_env.entities import TOKEN_DIM, own_dim, split_observation
+
+    swarm = cfg.swarm_config()
+    e, kind = swarm.num_eavesdroppers, swarm.observation
+    teachers = {k: cfg.make_demonstrator(k) for k in {swarm.num_uavs, *cfg.sizes}}
+
+    def expert(observations: np.ndarray) -> np.ndarray:
+        k = observations.shape[-2]
+        if k not in teachers:
+            raise ValueError(f"no teacher for a swarm of {k} UAVs (this run's sizes: {sorted(teachers)})")
+        return teachers[k].act_on_observations(observations)
+
+    def split(observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return split_observation(observations, e, kind)
+
+    return SetDAgger(own_dim(e, kind), TOKEN_DIM, env.act_dim, expert, split, agent_cfg, seed=cfg.seed)
 
 
 def load_run_config(run_dir: str | Path) -> TrainConfig:
@@ -257,13 +282,14 @@ def load_run_config(run_dir: str | Path) -> TrainConfig:
 
 
 def load_agent_checkpoint(agent, path: str | Path, num_uavs: int) -> dict[str, Any]:
-    """Load a checkpoint into ``agent`` after checking it was trained on ``num_uavs`` UAVs."""
+    """Load a checkpoint into ``agent`` after checking it was trained on ``num_uavs`` UAVs (any number for an
+    agent whose ``takes_any_size`` is true: :class:`agents.set_policy.SetDAgger`)."""
     try:
         ck = load_checkpoint(path)
     except ValueError as exc:
         raise ConfigError(str(exc)) from exc
     trained = ck.get("num_uavs")
-    if trained != num_uavs:
+    if trained != num_uavs and not getattr(agent, "takes_any_size", False):
         raise ConfigError(f"checkpoint {path} was trained with num_uavs={trained}, this config has num_uavs={num_uavs}")
     agent.load_state_dict(ck["agent"])
     return ck
@@ -326,6 +352,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     torch.set_num_threads(cfg.torch_threads)
     swarm = cfg.swarm_config()
     env = make_env(cfg)
+    # training episode i flies sizes[i % len(sizes)] UAVs (a batch of num_envs episodes one size)
+    envs = [make_env(cfg.at_size(k)) for k in cfg.sizes] or [env]
     eval_env = make_env(cfg, evaluation=True)
     agent = build_agent(cfg, env)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -394,7 +422,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
         batch = min(cfg.num_envs, cfg.episodes - episode)  # a short last batch still uses B envs, logs `batch`
         seeds = [episode_seed(cfg.seed, episode + i) for i in range(cfg.num_envs)]
         updates_before, batch_start = agent.num_updates, time.perf_counter()
-        totals, steps, metrics = collect_episodes(env, agent, seeds)
+        totals, steps, metrics = collect_episodes(envs[(episode // cfg.num_envs) % len(envs)], agent, seeds)
         batch_time = time.perf_counter() - batch_start
         for i in range(batch):
             episode += 1
@@ -463,8 +491,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
             )
     bar.close()
     scalars.close()
-    env.close()
-    eval_env.close()
+    for each in {id(e): e for e in (env, *envs, eval_env)}.values():
+        each.close()
     return run_dir
 
 

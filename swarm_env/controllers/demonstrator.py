@@ -13,7 +13,8 @@ her) re-derived so that its action is a smooth function of what a policy observe
 - no memory: the action depends only on the UAV positions and the eavesdropper's current position, both in
   the flat state and in every UAV's own observation (:func:`positions_from_state`,
   ``positions_from_observations``), so a label can be recomputed for any state a learner visits (DAgger);
-- a fixed UAV-to-slot order (UAV k always takes place k of the line) and, by default, a constant spacing
+- by default a fixed UAV-to-slot order (UAV k always takes place k of the line; ``order="projection"`` ranks the
+  UAVs along the line instead) and a constant spacing
   (``spacing="constant"``): the line turns continuously with her direction.  The zero comes from the
   formation mode's phase channel, the same for every slot: neighbours ``pi`` apart at her observed
   position (:func:`swarm_env.slot.formation_targets` moves each UAV along ``u_E - u_B`` by under one turn).
@@ -40,6 +41,7 @@ from swarm_env.eavesdropper import eve_position_3d
 from swarm_env.slot import fine_offsets, offset_range
 
 SPACINGS = ("constant", "endfire")
+ORDERS = ("index", "projection")
 PATTERNS = ("binomial", "thue_morse")
 ALTITUDES = ("hold", "ceiling")
 
@@ -77,6 +79,10 @@ class EndfireDemonstrator(ObservedDemonstrator):
     area's faces.  altitude: 'hold' (the swarm's current altitude) or 'ceiling' (``z_max``).  pattern: the
     weights and phases along the line, 'binomial' (a (K-1)-fold zero) or 'thue_morse' (K a power of 2: equal
     weights, phases ``pi popcount(k)``, a log2(K)-fold zero); None: 'thue_morse' where K allows it.
+    order: which UAV takes which place of the line: 'index' (UAV k place k) or 'projection' (the UAVs ranked by
+    their offsets from the swarm's centre along the line's direction: the action is then permutation-equivariant,
+    a function of the geometry and not of the agents' names, which is what a policy blind to the agent ids (any
+    K, :class:`agents.set_policy.SetDAgger`) can imitate; once the line stands the ranks are its places).
     """
 
     def __init__(
@@ -87,6 +93,7 @@ class EndfireDemonstrator(ObservedDemonstrator):
         spacing_margin: float = 1.0,
         altitude: str = "hold",
         pattern: str | None = None,
+        order: str = "index",
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
@@ -94,7 +101,9 @@ class EndfireDemonstrator(ObservedDemonstrator):
             raise ValueError(f"EndfireDemonstrator.spacing must be one of {SPACINGS}, got {spacing!r}")
         if altitude not in ALTITUDES:
             raise ValueError(f"EndfireDemonstrator.altitude must be one of {ALTITUDES}, got {altitude!r}")
-        self.altitude = altitude
+        if order not in ORDERS:
+            raise ValueError(f"EndfireDemonstrator.order must be one of {ORDERS}, got {order!r}")
+        self.altitude, self.order = altitude, order
         if pattern is None:  # the stronger pattern where it exists
             pattern = "binomial" if config.num_uavs & (config.num_uavs - 1) else "thue_morse"
         if pattern not in PATTERNS:
@@ -168,6 +177,11 @@ class EndfireDemonstrator(ObservedDemonstrator):
             raise ValueError(f"EndfireDemonstrator.act: eve_position must be finite with shape (3,), got {eve!r}")
         now = positions.mean(axis=0)
         centre, offsets = self.formation(eve, float(now[2]) if self.altitude == "hold" else None)
+        place = np.arange(k)
+        if self.order == "projection" and k > 1:
+            # the places are in line order along offsets[-1] - offsets[0]: the UAV ranked r takes place r
+            place[np.argsort((positions - now) @ (offsets[-1] - offsets[0]), kind="stable")] = np.arange(k)
+        offsets = offsets[place]
         if self.altitude == "hold":  # lower the line until no UAV climbs to its place (descending is free)
             floor = self.low[2] + self.margin - offsets[:, 2].min()
             centre[2] = max(min(centre[2], float(np.min(positions[:, 2] - offsets[:, 2]))), floor)
@@ -178,8 +192,8 @@ class EndfireDemonstrator(ObservedDemonstrator):
                 np.broadcast_to(translation, (k, 3)),
                 offsets / offset_range(self.cfg),
                 fine,
-                self.phases[:, None],
-                2.0 * self.weights[:, None] - 1.0,
+                self.phases[place, None],
+                2.0 * self.weights[place, None] - 1.0,
             ],
             axis=-1,
         )
@@ -227,6 +241,7 @@ def positions_from_observation(
 __all__ = [
     "ALTITUDES",
     "EndfireDemonstrator",
+    "ORDERS",
     "ObservedDemonstrator",
     "PATTERNS",
     "SPACINGS",

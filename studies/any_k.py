@@ -1,0 +1,146 @@
+"""One policy for any swarm size against a policy per size: the deep-sets DAgger clone trained on a mix of K.
+
+Every run imitates the same teacher, the end-fire demonstrator with ``spacing_margin=0.2`` m (0.7 m between
+neighbours: the 32-UAV line fits the 40 m area) and ``--order``: 'index' (default: UAV k takes place k, so the
+any-K policy reads its place ``k / (K - 1)`` as one scalar, ``agent.set_place``) or 'projection' (the UAVs ranked
+along the line: a teacher blind to the UAVs' names, which a policy without any id could copy, if it can learn
+it).  The runs, each the ctde clone of the main job's recipe (:func:`train.main_job.clone_config`: DAgger, the
+formation mode, the phase observation, each UAV's own observation), ``--seed``:
+
+- per K in ``--sizes``: the recipe's per-UAV MLP with a one-hot id, ``--episodes`` episodes at that K;
+- any K: :class:`agents.set_policy.SetDAgger` (``agent.network='set'``), ``--any-episodes`` (default
+  ``--episodes``) episodes per size with the sizes in turn (``TrainConfig.sizes``), the largest first (its first
+  episode fixes the label scales).
+
+Then each policy and the teacher on ``--eval-episodes`` episodes at every size (seeds ``--seed-base`` + i; default
+the validation seeds).  Writes ``OUT/any_k.csv`` (one row per size, policy and episode), ``OUT/summary.md`` (means
+and the any-K policy as a fraction of the per-K one) and ``OUT/curves.png`` (training secrecy per run).
+
+Run: ``python studies/any_k.py [--sizes 4 8 16 32] [--episodes 75] [--order index] [--seed 0] [--eval-episodes 10]
+[--out runs/any_k]``
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from swarm_env.controllers.demonstrator import ORDERS
+from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evaluate_controller
+from train.config import TrainConfig
+from train.logs import atomic_write_rows, atomic_write_text
+from train.loop import load_trained
+from train.main_job import clone_config
+from train.plots import plot_seed_bands
+from train.runner import RunSpec, train_all
+
+#: The teacher of every run, with ``order`` (the module docstring).
+TEACHER = {"spacing_margin": 0.2}
+POLICIES = ("any K (deep sets, one policy)", "per K (MLP, one-hot id)", "their teacher")
+
+
+def per_size_config(num_uavs: int, episodes: int, seed: int = 0, order: str = "index") -> TrainConfig:
+    """The recipe's ctde clone at ``num_uavs`` UAVs on the teacher with ``order``."""
+    base = clone_config(episodes, seed)
+    agent = {**base.agent, "lr_decay_updates": 100 * episodes}
+    return replace(base.at_size(num_uavs), eval_every=0, demonstrator={**TEACHER, "order": order}, agent=agent)
+
+
+def any_size_config(sizes: list[int], episodes: int, seed: int = 0, order: str = "index") -> TrainConfig:
+    """The deep-sets clone on ``sizes`` in turn, largest first, ``episodes`` episodes per size (reading its place
+    where the teacher assigns places by name); its own evaluations fly the largest size."""
+    largest_first = sorted(sizes, reverse=True)
+    total = episodes * len(largest_first)
+    rows = episodes * 100 * sum(largest_first)  # every UAV-slot of the run is kept
+    base = per_size_config(largest_first[0], total, seed, order)
+    agent = {
+        **base.agent,
+        "network": "set",
+        "set_place": order == "index",
+        "capacity": rows,
+        "lr_decay_updates": 100 * total,
+    }
+    return replace(base, sizes=largest_first, agent=agent)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sizes", type=int, nargs="+", default=[4, 8, 16, 32])
+    p.add_argument("--episodes", type=int, default=75, help="training episodes per size (each run)")
+    p.add_argument("--order", choices=ORDERS, default="index", help="the teacher's places: by name or ranked")
+    p.add_argument(
+        "--any-episodes", type=int, default=None, help="the any-K run's episodes per size (default --episodes)"
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--out", default="runs/any_k")
+    args = p.parse_args()
+    if any(k < 2 for k in args.sizes):
+        p.error(f"--sizes must be integers >= 2, got {args.sizes}")
+    if args.eval_episodes < 1 or args.episodes < 1:
+        p.error("--episodes and --eval-episodes must be >= 1")
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    sizes = sorted(args.sizes)
+    any_spec = RunSpec(
+        "any K",
+        any_size_config(sizes, args.any_episodes or args.episodes, args.seed, args.order).to_dict(),
+        str(out / "runs" / "any_k"),
+    )
+    per_specs = {
+        k: RunSpec(
+            f"K = {k}", per_size_config(k, args.episodes, args.seed, args.order).to_dict(), str(out / "runs" / f"k{k}")
+        )
+        for k in sizes
+    }
+    train_all([any_spec] + [per_specs[k] for k in reversed(sizes)], jobs=args.jobs)
+    rows, lines = [], []
+    n, base = args.eval_episodes, args.seed_base
+    any_cfg = any_size_config(sizes, args.any_episodes or args.episodes, args.seed, args.order)
+    for k in sizes:
+        env, any_agent, _ = load_trained(any_spec.run_dir, any_cfg.at_size(k))
+        per_env, per_agent, _ = load_trained(per_specs[k].run_dir)
+        swarm = env.unwrapped.config if hasattr(env, "unwrapped") else env.config
+        runs = {
+            POLICIES[0]: evaluate(env, lambda o: any_agent.act(o, explore=False), n, seed_base=base),
+            POLICIES[1]: evaluate(per_env, lambda o: per_agent.act(o, explore=False), n, seed_base=base),
+            POLICIES[2]: evaluate_controller(swarm, any_cfg.make_demonstrator(k), n, base, action_mode="formation"),
+        }
+        for name in POLICIES:
+            for i, r in enumerate(runs[name]):
+                rows.append(dict(num_uavs=k, policy=name, episode=i, **{m: r[m] for m in METRICS}))
+        mean = {name: {m: float(np.mean([r[m] for r in runs[name]])) for m in METRICS} for name in POLICIES}
+        ratio = mean[POLICIES[0]]["secrecy_rate"] / max(mean[POLICIES[1]]["secrecy_rate"], 1e-12)
+        cells = " | ".join(
+            f"{mean[name]['secrecy_rate']:.3f} / {mean[name]['energy_j']:.0f} / {mean[name]['collisions']:.2f}"
+            for name in POLICIES
+        )
+        lines.append(f"| {k} | {cells} | {100 * ratio:.1f} % |")
+        print(lines[-1], flush=True)
+    atomic_write_rows(out / "any_k.csv", rows, lineterminator="\n")
+    plot_seed_bands(
+        [(spec.name, [spec.run_dir]) for spec in [any_spec] + [per_specs[k] for k in sizes]],
+        "secrecy_rate",
+        10,
+        out / "curves.png",
+    )
+    header = "| K | " + " | ".join(POLICIES) + " | any K / per K |\n|---|" + "---|" * (len(POLICIES) + 1)
+    text = (
+        f"Secrecy rate (bps/Hz per slot) / energy (J per slot) / collisions per episode on {n} episodes "
+        f"(seeds {base} + i); per-K runs {args.episodes} episodes each, the any-K run "
+        f"{args.any_episodes or args.episodes} per size ({sizes}), seed {args.seed}, teacher order {args.order!r}.\n\n{header}\n"
+        + "\n".join(lines)
+        + "\n"
+    )
+    atomic_write_text(out / "summary.md", text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
