@@ -33,9 +33,10 @@ from torch import nn
 from agents.base import mean_metrics
 from agents.checkpoint import load_optimizer_state
 
-__all__ = ["DAgger", "DAggerConfig", "NETWORKS"]
+__all__ = ["DAgger", "DAggerConfig", "NETWORKS", "PLACE_CODES"]
 
 NETWORKS = ("mlp", "set")
+PLACE_CODES = ("none", "fraction", "binary")
 
 
 @dataclass
@@ -54,9 +55,10 @@ class DAggerConfig:
     Diffusion-QL regularises its Q loss).
     network: the multi-agent policy, 'mlp' (an MLP of the UAV's observation and its one-hot id) or 'set' (a
     permutation-invariant deep-sets actor over the other UAVs, no id: :class:`agents.set_policy.SetDAgger`, one
-    network for any swarm size up to ``max_agents``); set_width: its per-UAV encoder's units; set_place: the
-    'set' policy also reads the UAV's place in the agent order as a fraction, ``k / (K - 1)`` in [0, 1] (a scalar
-    of any K, not a one-hot id: for a teacher that assigns the places by name).
+    network for any swarm size up to ``max_agents``); set_width: its per-UAV encoder's units; set_place: what the
+    'set' policy reads of the UAV's place k in the agent order, for a teacher that assigns the places by name:
+    'none', 'fraction' (``k / (K - 1)`` in [0, 1]) or 'binary' (k's ``ceil(log2(max_agents))`` binary digits);
+    either is the same width at any K, unlike a one-hot id.
     """
 
     hidden: tuple[int, ...] = (512, 512, 512)
@@ -73,9 +75,11 @@ class DAggerConfig:
     network: str = "mlp"
     set_width: int = 128
     max_agents: int = 32
-    set_place: bool = False
+    set_place: str = "none"
 
     def __post_init__(self) -> None:
+        if self.set_place not in PLACE_CODES:
+            raise ValueError(f"DAggerConfig.set_place must be one of {PLACE_CODES}, got {self.set_place!r}")
         if self.network not in NETWORKS:
             raise ValueError(f"DAggerConfig.network must be one of {NETWORKS}, got {self.network!r}")
         if not self.hidden or any(h < 1 for h in self.hidden):

@@ -20,6 +20,7 @@ imitation to be possible (for SwarmCB the end-fire demonstrator with ``order='pr
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -97,9 +98,11 @@ class SetDAgger(DAgger):
             raise ValueError("SetDAgger: model_weight > 0 (the flat reward model's gradient) is the flat DAgger's")
         if not callable(split):
             raise ValueError(f"SetDAgger needs split, a callable observations -> (own, others), got {split!r}")
-        # with set_place, one more own feature: the UAV's place k / (K - 1) in the agent order
-        self.split, self.own_dim, self.token_dim = split, int(own_dim) + int(cfg.set_place), int(token_dim)
         self.max_tokens = cfg.max_agents - 1
+        # the place code's width (DAggerConfig.set_place), appended to the own features
+        self.place_bits = max(1, math.ceil(math.log2(cfg.max_agents)))
+        width = {"none": 0, "fraction": 1, "binary": self.place_bits}[cfg.set_place]
+        self.split, self.own_dim, self.token_dim = split, int(own_dim) + width, int(token_dim)
         super().__init__(self.own_dim + self.max_tokens * (self.token_dim + 1), act_dim, expert, cfg, seed)
 
     def _networks(self, in_dim: int, count: int) -> nn.ModuleList:
@@ -120,14 +123,13 @@ class SetDAgger(DAgger):
         lead = obs.shape[:-1]
         own, others = self.split(obs.reshape(-1, obs.shape[-1]))
         n, count = own.shape[0], others.shape[-2]
-        if self.cfg.set_place:
+        if self.cfg.set_place != "none":
             if obs.ndim < 2 or obs.shape[-2] != count + 1:
                 raise ValueError(
-                    f"SetDAgger with set_place reads each UAV's place from its row: observations (..., K, obs_dim) "
-                    f"with every UAV's row are needed, got shape {obs.shape}"
+                    f"SetDAgger with set_place={self.cfg.set_place!r} reads each UAV's place from its row: "
+                    f"observations (..., K, obs_dim) with every UAV's row are needed, got shape {obs.shape}"
                 )
-            place = np.broadcast_to(np.arange(count + 1, dtype=np.float32) / count, obs.shape[:-1]).reshape(n, 1)
-            own = np.concatenate([own, place], axis=-1)
+            own = np.concatenate([own, self._place_code(count + 1, obs.shape[:-2])], axis=-1)
         if own.shape[-1] != self.own_dim or others.shape[-1] != self.token_dim:
             raise ValueError(
                 f"SetDAgger: split gave own features {own.shape[-1]} and tokens {others.shape[-1]} long, "
@@ -143,6 +145,16 @@ class SetDAgger(DAgger):
         mask[:, :count] = 1.0
         rows = np.concatenate([own, tokens.reshape(n, -1), mask], axis=-1)
         return rows[:, None, :], lead
+
+    def _place_code(self, k: int, lead: tuple[int, ...]) -> np.ndarray:
+        """``(prod(lead) K, width)``: each UAV's place code (``DAggerConfig.set_place``) in row order."""
+        places = np.arange(k)
+        if self.cfg.set_place == "fraction":
+            code = (places / (k - 1))[:, None]
+        else:
+            code = (places[:, None] >> np.arange(self.place_bits)) & 1
+        code = np.broadcast_to(code.astype(np.float32), lead + code.shape)
+        return code.reshape(-1, code.shape[-1])
 
     def _labels(self, observation: Any) -> np.ndarray:
         obs = self._uav_obs(observation)

@@ -2,7 +2,7 @@
 
 Every run imitates the same teacher, the end-fire demonstrator with ``spacing_margin=0.2`` m (0.7 m between
 neighbours: the 32-UAV line fits the 40 m area) and ``--order``: 'index' (default: UAV k takes place k, so the
-any-K policy reads its place ``k / (K - 1)`` as one scalar, ``agent.set_place``) or 'projection' (the UAVs ranked
+any-K policy reads its place, ``--place``: k's binary digits (default) or ``k / (K - 1)``, ``agent.set_place``) or 'projection' (the UAVs ranked
 along the line: a teacher blind to the UAVs' names, which a policy without any id could copy, if it can learn
 it).  The runs, each the ctde clone of the main job's recipe (:func:`train.main_job.clone_config`: DAgger, the
 formation mode, the phase observation, each UAV's own observation), ``--seed``:
@@ -16,8 +16,8 @@ Then each policy and the teacher on ``--eval-episodes`` episodes at every size (
 the validation seeds).  Writes ``OUT/any_k.csv`` (one row per size, policy and episode), ``OUT/summary.md`` (means
 and the any-K policy as a fraction of the per-K one) and ``OUT/curves.png`` (training secrecy per run).
 
-Run: ``python studies/any_k.py [--sizes 4 8 16 32] [--episodes 75] [--order index] [--seed 0] [--eval-episodes 10]
-[--out runs/any_k]``
+Run: ``python studies/any_k.py [--sizes 4 8 16 32] [--episodes 75] [--order index] [--place binary] [--seed 0]
+[--eval-episodes 10] [--out runs/any_k]``
 """
 
 from __future__ import annotations
@@ -29,13 +29,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from agents.dagger import PLACE_CODES
 from swarm_env.controllers.demonstrator import ORDERS
 from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evaluate_controller
 from train.config import TrainConfig
 from train.logs import atomic_write_rows, atomic_write_text
 from train.loop import load_trained
 from train.main_job import clone_config
-from train.plots import plot_seed_bands
+from train.plots import figure, read_progress, smooth
 from train.runner import RunSpec, train_all
 
 #: The teacher of every run, with ``order`` (the module docstring).
@@ -50,7 +51,9 @@ def per_size_config(num_uavs: int, episodes: int, seed: int = 0, order: str = "i
     return replace(base.at_size(num_uavs), eval_every=0, demonstrator={**TEACHER, "order": order}, agent=agent)
 
 
-def any_size_config(sizes: list[int], episodes: int, seed: int = 0, order: str = "index") -> TrainConfig:
+def any_size_config(
+    sizes: list[int], episodes: int, seed: int = 0, order: str = "index", place: str = "binary"
+) -> TrainConfig:
     """The deep-sets clone on ``sizes`` in turn, largest first, ``episodes`` episodes per size (reading its place
     where the teacher assigns places by name); its own evaluations fly the largest size."""
     largest_first = sorted(sizes, reverse=True)
@@ -60,11 +63,31 @@ def any_size_config(sizes: list[int], episodes: int, seed: int = 0, order: str =
     agent = {
         **base.agent,
         "network": "set",
-        "set_place": order == "index",
+        "set_place": place if order == "index" else "none",
         "capacity": rows,
         "lr_decay_updates": 100 * total,
     }
     return replace(base, sizes=largest_first, agent=agent)
+
+
+def plot_by_size(any_run: str, per_runs: dict[int, str], out_png: Path) -> None:
+    """One panel per K: the training-episode secrecy of the per-K run and of the any-K run's episodes at that K
+    (every ``len(sizes)``-th of its episodes, largest size first), each against the episodes flown at that size,
+    a 10-episode running mean."""
+    sizes = sorted(per_runs)
+    any_secrecy = read_progress(any_run)["secrecy_rate"]
+    fig = figure(4.0 * len(sizes), 3.4)
+    for i, k in enumerate(sizes):
+        ax = fig.add_subplot(1, len(sizes), i + 1)
+        ax.plot(smooth(read_progress(per_runs[k])["secrecy_rate"], 10), label="per K (MLP, one-hot id)")
+        ax.plot(smooth(any_secrecy[sizes[::-1].index(k) :: len(sizes)], 10), label="any K (deep sets)")
+        ax.set_title(f"K = {k}")
+        ax.set_xlabel(f"training episodes at K = {k}")
+        ax.grid(alpha=0.3)
+    fig.axes[0].set_ylabel("secrecy rate per slot (bps/Hz)")
+    fig.axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out_png)
 
 
 def main() -> None:
@@ -72,6 +95,12 @@ def main() -> None:
     p.add_argument("--sizes", type=int, nargs="+", default=[4, 8, 16, 32])
     p.add_argument("--episodes", type=int, default=75, help="training episodes per size (each run)")
     p.add_argument("--order", choices=ORDERS, default="index", help="the teacher's places: by name or ranked")
+    p.add_argument(
+        "--place",
+        choices=[c for c in PLACE_CODES if c != "none"],
+        default="binary",
+        help="how the any-K policy reads its place (with --order index)",
+    )
     p.add_argument(
         "--any-episodes", type=int, default=None, help="the any-K run's episodes per size (default --episodes)"
     )
@@ -90,19 +119,21 @@ def main() -> None:
     sizes = sorted(args.sizes)
     any_spec = RunSpec(
         "any K",
-        any_size_config(sizes, args.any_episodes or args.episodes, args.seed, args.order).to_dict(),
+        any_size_config(sizes, args.any_episodes or args.episodes, args.seed, args.order, args.place).to_dict(),
         str(out / "runs" / "any_k"),
     )
     per_specs = {
         k: RunSpec(
-            f"K = {k}", per_size_config(k, args.episodes, args.seed, args.order).to_dict(), str(out / "runs" / f"k{k}")
+            f"K = {k}",
+            per_size_config(k, args.episodes, args.seed, args.order).to_dict(),
+            str(out / "runs" / f"k{k}"),
         )
         for k in sizes
     }
     train_all([any_spec] + [per_specs[k] for k in reversed(sizes)], jobs=args.jobs)
     rows, lines = [], []
     n, base = args.eval_episodes, args.seed_base
-    any_cfg = any_size_config(sizes, args.any_episodes or args.episodes, args.seed, args.order)
+    any_cfg = any_size_config(sizes, args.any_episodes or args.episodes, args.seed, args.order, args.place)
     for k in sizes:
         env, any_agent, _ = load_trained(any_spec.run_dir, any_cfg.at_size(k))
         per_env, per_agent, _ = load_trained(per_specs[k].run_dir)
@@ -124,17 +155,12 @@ def main() -> None:
         lines.append(f"| {k} | {cells} | {100 * ratio:.1f} % |")
         print(lines[-1], flush=True)
     atomic_write_rows(out / "any_k.csv", rows, lineterminator="\n")
-    plot_seed_bands(
-        [(spec.name, [spec.run_dir]) for spec in [any_spec] + [per_specs[k] for k in sizes]],
-        "secrecy_rate",
-        10,
-        out / "curves.png",
-    )
+    plot_by_size(any_spec.run_dir, {k: spec.run_dir for k, spec in per_specs.items()}, out / "curves.png")
     header = "| K | " + " | ".join(POLICIES) + " | any K / per K |\n|---|" + "---|" * (len(POLICIES) + 1)
     text = (
         f"Secrecy rate (bps/Hz per slot) / energy (J per slot) / collisions per episode on {n} episodes "
         f"(seeds {base} + i); per-K runs {args.episodes} episodes each, the any-K run "
-        f"{args.any_episodes or args.episodes} per size ({sizes}), seed {args.seed}, teacher order {args.order!r}.\n\n{header}\n"
+        f"{args.any_episodes or args.episodes} per size ({sizes}), seed {args.seed}, teacher order {args.order!r}, the any-K policy's place code {args.place if args.order == 'index' else 'none'!r}.\n\n{header}\n"
         + "\n".join(lines)
         + "\n"
     )

@@ -213,3 +213,23 @@ def test_sizes_need_a_policy_that_takes_any_size(tmp_path):
     train(cfg, tmp_path / "mlp", progress=False)
     with pytest.raises(ConfigError, match="trained with num_uavs=4, this config has num_uavs=6"):
         load_trained(tmp_path / "mlp", cfg.at_size(6))
+
+
+def test_the_place_codes_are_the_uavs_places_in_agent_order():
+    """set_place='binary': k's binary digits, least significant first, ceil(log2(max_agents)) of them; 'fraction':
+    k / (K - 1).  Each is appended to the own features of UAV k's row, the same width at every K."""
+    obs = SwarmArrayEnv(_config(6)).reset(seed=SEEDS)[0].obs
+    d = own_dim(1, "phase")
+    for code, width, expected in (
+        ("binary", 4, [[0, 0, 0, 0], [1, 0, 0, 0], [0, 1, 0, 0], [1, 1, 0, 0], [0, 0, 1, 0], [1, 0, 1, 0]]),
+        ("fraction", 1, [[0.0], [0.2], [0.4], [0.6], [0.8], [1.0]]),
+    ):
+        cfg = DAggerConfig(network="set", hidden=(8,), set_width=4, max_agents=16, set_place=code)
+        agent = SetDAgger(d, TOKEN_DIM, 11, lambda o: o, _split, cfg)
+        assert agent.own_dim == d + width
+        rows, _ = agent._rows(np.stack([obs, obs]))  # two envs: the code repeats per env
+        np.testing.assert_allclose(rows[:, 0, d : d + width], np.concatenate([expected, expected]), atol=1e-7)
+        with pytest.raises(ValueError, match="every UAV's row"):
+            agent._rows(obs[0])
+    with pytest.raises(ValueError, match="set_place must be one of"):
+        DAggerConfig(set_place="onehot")

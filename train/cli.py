@@ -273,7 +273,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("eval", help="evaluate a trained run; writes eval.json into it")
     p.add_argument("run", help="run folder")
     p.add_argument("--episodes", type=_count(1), default=50, help="seeded evaluation episodes (default 50)")
-    p.add_argument("--uavs", type=_count(1), help="evaluate on another swarm size (must match the checkpoint)")
+    p.add_argument(
+        "--uavs",
+        type=_count(1),
+        help="evaluate on another swarm size (the checkpoint's, unless its policy takes any size: agent.network=set)",
+    )
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser(
