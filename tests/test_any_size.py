@@ -233,3 +233,11 @@ def test_the_place_codes_are_the_uavs_places_in_agent_order():
             agent._rows(obs[0])
     with pytest.raises(ValueError, match="set_place must be one of"):
         DAggerConfig(set_place="onehot")
+
+
+def test_sizes_are_set_from_the_command_line():
+    from train.config import apply_overrides
+
+    assert apply_overrides({}, ["sizes=[32,16]"]) == {"sizes": [32, 16]}
+    with pytest.raises(ConfigError, match="sizes expects a list, got '4'"):
+        apply_overrides({}, ["sizes=4"])

@@ -264,9 +264,14 @@ def _coerce(name: str, raw: str, current: Any) -> Any:
         value = tuple(value)
     if current is not None and not isinstance(current, (dict,)) and type(value) is not type(current):
         if not (isinstance(current, float) and isinstance(value, float)):
-            kind = {bool: "true or false", int: "an integer", float: "a number", str: "a string", tuple: "a list"}.get(
-                type(current), type(current).__name__
-            )
+            kind = {
+                bool: "true or false",
+                int: "an integer",
+                float: "a number",
+                str: "a string",
+                tuple: "a list",
+                list: "a list",
+            }.get(type(current), type(current).__name__)
             raise ConfigError(f"{name} expects {kind}, got {raw!r}")
     return value
 
@@ -301,8 +306,9 @@ def apply_overrides(base: Mapping[str, Any], assignments: list[str]) -> dict[str
         elif key.startswith("demonstrator."):
             out.setdefault("demonstrator", {})[key[len("demonstrator.") :]] = _coerce(key, raw, None)
         elif key in TRAIN_FIELDS and key not in ("env", "agent", "demonstrator"):
-            current = out.get(key, TRAIN_FIELDS[key].default)
-            out[key] = _coerce(key, raw, current)
+            spec = TRAIN_FIELDS[key]
+            default = spec.default_factory() if spec.default is dataclasses.MISSING else spec.default  # sizes: []
+            out[key] = _coerce(key, raw, out.get(key, default))
         else:
             raise ConfigError(
                 f"unknown config key {key!r}; top-level keys: "
