@@ -12,12 +12,13 @@ formation mode, the phase observation, each UAV's own observation), ``--seed``:
   ``--episodes``) episodes per size with the sizes in turn (``TrainConfig.sizes``), the largest first (its first
   episode fixes the label scales).
 
-Then each policy and the teacher on ``--eval-episodes`` episodes at every size (seeds ``--seed-base`` + i; default
-the validation seeds).  Writes ``OUT/any_k.csv`` (one row per size, policy and episode), ``OUT/summary.md`` (means
+Then each policy and the teacher on ``--eval-episodes`` episodes (seeds ``--seed-base`` + i; default the validation
+seeds) at every size, the any-K policy also at ``--unseen-sizes``, sizes it never trained at (the teacher there takes
+binomial weights where K is no power of 2).  Writes ``OUT/any_k.csv`` (one row per size, policy and episode), ``OUT/summary.md`` (means
 and the any-K policy as a fraction of the per-K one) and ``OUT/curves.png`` (training secrecy per run).
 
 Run: ``python studies/any_k.py [--sizes 4 8 16 32] [--episodes 75] [--order index] [--place binary] [--seed 0]
-[--eval-episodes 10] [--out runs/any_k]``
+[--eval-episodes 10] [--unseen-sizes 6 12 24] [--out runs/any_k]``
 """
 
 from __future__ import annotations
@@ -104,6 +105,13 @@ def main() -> None:
     p.add_argument(
         "--any-episodes", type=int, default=None, help="the any-K run's episodes per size (default --episodes)"
     )
+    p.add_argument(
+        "--unseen-sizes",
+        type=int,
+        nargs="*",
+        default=[],
+        help="sizes the any-K policy never trained at, evaluated beside its teacher there (at most agent.max_agents)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
@@ -134,25 +142,30 @@ def main() -> None:
     rows, lines = [], []
     n, base = args.eval_episodes, args.seed_base
     any_cfg = any_size_config(sizes, args.any_episodes or args.episodes, args.seed, args.order, args.place)
-    for k in sizes:
+    for k in sizes + sorted(set(args.unseen_sizes) - set(sizes)):
         env, any_agent, _ = load_trained(any_spec.run_dir, any_cfg.at_size(k))
-        per_env, per_agent, _ = load_trained(per_specs[k].run_dir)
-        swarm = env.unwrapped.config if hasattr(env, "unwrapped") else env.config
-        runs = {
-            POLICIES[0]: evaluate(env, lambda o: any_agent.act(o, explore=False), n, seed_base=base),
-            POLICIES[1]: evaluate(per_env, lambda o: per_agent.act(o, explore=False), n, seed_base=base),
-            POLICIES[2]: evaluate_controller(swarm, any_cfg.make_demonstrator(k), n, base, action_mode="formation"),
-        }
-        for name in POLICIES:
+        runs = {POLICIES[0]: evaluate(env, lambda o: any_agent.act(o, explore=False), n, seed_base=base)}
+        if k in per_specs:
+            per_env, per_agent, _ = load_trained(per_specs[k].run_dir)
+            runs[POLICIES[1]] = evaluate(per_env, lambda o: per_agent.act(o, explore=False), n, seed_base=base)
+        runs[POLICIES[2]] = evaluate_controller(
+            env.config, any_cfg.make_demonstrator(k), n, base, action_mode="formation"
+        )
+        for name in runs:
             for i, r in enumerate(runs[name]):
                 rows.append(dict(num_uavs=k, policy=name, episode=i, **{m: r[m] for m in METRICS}))
-        mean = {name: {m: float(np.mean([r[m] for r in runs[name]])) for m in METRICS} for name in POLICIES}
-        ratio = mean[POLICIES[0]]["secrecy_rate"] / max(mean[POLICIES[1]]["secrecy_rate"], 1e-12)
+        mean = {name: {m: float(np.mean([r[m] for r in runs[name]])) for m in METRICS} for name in runs}
         cells = " | ".join(
             f"{mean[name]['secrecy_rate']:.3f} / {mean[name]['energy_j']:.0f} / {mean[name]['collisions']:.2f}"
+            if name in mean
+            else "not trained"
             for name in POLICIES
         )
-        lines.append(f"| {k} | {cells} | {100 * ratio:.1f} % |")
+        if k in per_specs:
+            ratio = f"{100 * mean[POLICIES[0]]['secrecy_rate'] / max(mean[POLICIES[1]]['secrecy_rate'], 1e-12):.1f} %"
+        else:
+            ratio = f"{100 * mean[POLICIES[0]]['secrecy_rate'] / max(mean[POLICIES[2]]['secrecy_rate'], 1e-12):.1f} % of the teacher"
+        lines.append(f"| {k} | {cells} | {ratio} |")
         print(lines[-1], flush=True)
     atomic_write_rows(out / "any_k.csv", rows, lineterminator="\n")
     plot_by_size(any_spec.run_dir, {k: spec.run_dir for k, spec in per_specs.items()}, out / "curves.png")
