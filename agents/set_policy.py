@@ -36,8 +36,6 @@ __all__ = ["DeepSetActor", "SUM_SCALE", "SetDAgger"]
 #: of the mean pool's order at K = 8 and grow linearly with K, as a count should.
 SUM_SCALE = 8.0
 
-Split = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
-
 
 class DeepSetActor(nn.Module):
     """``rows (N, 1, own_dim + T token_dim + T) -> actions (N, 1, act_dim)``: the rows laid out as
@@ -87,7 +85,7 @@ class SetDAgger(DAgger):
         token_dim: int,
         act_dim: int,
         expert: Callable[[np.ndarray], np.ndarray],
-        split: Split,
+        split: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
         cfg: DAggerConfig | None = None,
         seed: int = 0,
     ) -> None:

@@ -14,11 +14,12 @@ formation mode, the phase observation, each UAV's own observation), ``--seed``:
 
 Then each policy and the teacher on ``--eval-episodes`` episodes (seeds ``--seed-base`` + i; default the validation
 seeds) at every size, the any-K policy also at ``--unseen-sizes``, sizes it never trained at (the teacher there takes
-binomial weights where K is no power of 2).  Writes ``OUT/any_k.csv`` (one row per size, policy and episode), ``OUT/summary.md`` (means
-and the any-K policy as a fraction of the per-K one) and ``OUT/curves.png`` (training secrecy per run).
+binomial weights where K is no power of 2) and, with ``--causal``, the causal controller (the ceiling).  Writes
+``OUT/any_k.csv`` (one row per size, policy and episode), ``OUT/summary.md`` (means, the any-K policy as a
+fraction of the per-K one and both of the ceiling) and ``OUT/curves.png`` (training secrecy per run and size).
 
 Run: ``python studies/any_k.py [--sizes 4 8 16 32] [--episodes 75] [--order index] [--place binary] [--seed 0]
-[--eval-episodes 10] [--unseen-sizes 6 12 24] [--out runs/any_k]``
+[--eval-episodes 10] [--unseen-sizes 6 12 24] [--causal] [--out runs/any_k]``
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ import torch
 
 from agents.dagger import PLACE_CODES
 from swarm_env.controllers.demonstrator import ORDERS
-from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evaluate_controller
+from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evaluate_causal, evaluate_controller
 from train.config import TrainConfig
 from train.logs import atomic_write_rows, atomic_write_text
 from train.loop import load_trained
@@ -42,7 +43,7 @@ from train.runner import RunSpec, train_all
 
 #: The teacher of every run, with ``order`` (the module docstring).
 TEACHER = {"spacing_margin": 0.2}
-POLICIES = ("any K (deep sets, one policy)", "per K (MLP, one-hot id)", "their teacher")
+POLICIES = ("any K (deep sets, one policy)", "per K (MLP, one-hot id)", "their teacher", "causal controller")
 
 
 def per_size_config(num_uavs: int, episodes: int, seed: int = 0, order: str = "index") -> TrainConfig:
@@ -112,6 +113,11 @@ def main() -> None:
         default=[],
         help="sizes the any-K policy never trained at, evaluated beside its teacher there (at most agent.max_agents)",
     )
+    p.add_argument(
+        "--causal",
+        action="store_true",
+        help="also the causal controller, the ceiling (slow: ~1.5 min per episode at K = 32)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
@@ -151,6 +157,8 @@ def main() -> None:
         runs[POLICIES[2]] = evaluate_controller(
             env.config, any_cfg.make_demonstrator(k), n, base, action_mode="formation"
         )
+        if args.causal:
+            runs[POLICIES[3]] = evaluate_causal(env.config, n, seed_base=base)
         for name in runs:
             for i, r in enumerate(runs[name]):
                 rows.append(dict(num_uavs=k, policy=name, episode=i, **{m: r[m] for m in METRICS}))
@@ -158,18 +166,29 @@ def main() -> None:
         cells = " | ".join(
             f"{mean[name]['secrecy_rate']:.3f} / {mean[name]['energy_j']:.0f} / {mean[name]['collisions']:.2f}"
             if name in mean
-            else "not trained"
+            else ("not run" if name == POLICIES[3] else "not trained")
             for name in POLICIES
         )
         if k in per_specs:
             ratio = f"{100 * mean[POLICIES[0]]['secrecy_rate'] / max(mean[POLICIES[1]]['secrecy_rate'], 1e-12):.1f} %"
         else:
             ratio = f"{100 * mean[POLICIES[0]]['secrecy_rate'] / max(mean[POLICIES[2]]['secrecy_rate'], 1e-12):.1f} % of the teacher"
-        lines.append(f"| {k} | {cells} | {ratio} |")
+        ceiling = (
+            f"{100 * mean[POLICIES[0]]['secrecy_rate'] / max(mean[POLICIES[3]]['secrecy_rate'], 1e-12):.1f} % / "
+            f"{100 * mean[POLICIES[1]]['secrecy_rate'] / max(mean[POLICIES[3]]['secrecy_rate'], 1e-12):.1f} %"
+            if POLICIES[3] in mean and POLICIES[1] in mean
+            else "-"
+        )
+        lines.append(f"| {k} | {cells} | {ratio} | {ceiling} |")
         print(lines[-1], flush=True)
     atomic_write_rows(out / "any_k.csv", rows, lineterminator="\n")
     plot_by_size(any_spec.run_dir, {k: spec.run_dir for k, spec in per_specs.items()}, out / "curves.png")
-    header = "| K | " + " | ".join(POLICIES) + " | any K / per K |\n|---|" + "---|" * (len(POLICIES) + 1)
+    header = (
+        "| K | "
+        + " | ".join(POLICIES)
+        + " | any K / per K | any K, per K / causal |\n|---|"
+        + "---|" * (len(POLICIES) + 2)
+    )
     text = (
         f"Secrecy rate (bps/Hz per slot) / energy (J per slot) / collisions per episode on {n} episodes "
         f"(seeds {base} + i); per-K runs {args.episodes} episodes each, the any-K run "
