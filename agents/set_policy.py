@@ -14,8 +14,11 @@ actions, and the same weights act at any K up to ``max_agents``.
 
 Rows are padded to ``max_agents - 1`` tokens with a validity mask (``[own, tokens, mask]``), so the aggregated
 data of several swarm sizes share one buffer and one batch.  The expert is a callable ``(N, K, obs_dim) ->
-(N, K, act_dim)`` as for :class:`~agents.dagger.DAgger`; it must itself be blind to the UAVs' names for the
-imitation to be possible (for SwarmCB the end-fire demonstrator with ``order='projection'``).
+(N, K, act_dim)`` as for :class:`~agents.dagger.DAgger`.  With ``set_place='none'`` the policy is blind to the UAVs'
+names, so only a teacher blind to them too can be copied (for SwarmCB the end-fire demonstrator with
+``order='projection'``, which DAgger nevertheless does not learn: docs "performance"); a teacher that gives the
+places by name needs the place code (``set_place='binary'``, k's binary digits: within 10 % of a per-K policy at
+K = 4-32 there).
 """
 
 from __future__ import annotations

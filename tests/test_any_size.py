@@ -241,3 +241,10 @@ def test_sizes_are_set_from_the_command_line():
     assert apply_overrides({}, ["sizes=[32,16]"]) == {"sizes": [32, 16]}
     with pytest.raises(ConfigError, match="sizes expects a list, got '4'"):
         apply_overrides({}, ["sizes=4"])
+
+
+def test_a_set_run_refuses_sizes_beyond_its_reach(tmp_path):
+    with pytest.raises(ConfigError, match="a swarm of 9 UAVs exceeds agent.max_agents=8"):
+        train(dataclasses.replace(_sizes_run(tmp_path), sizes=[9, 4]), tmp_path / "big", progress=False)
+    with pytest.raises(ConfigError, match="it takes share=True"):
+        train(dataclasses.replace(_sizes_run(tmp_path), share=False), tmp_path / "unshared", progress=False)

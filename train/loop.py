@@ -256,7 +256,14 @@ def _set_dagger(cfg: TrainConfig, env, agent_cfg):
 
     swarm = cfg.swarm_config()
     e, kind = swarm.num_eavesdroppers, swarm.observation
-    teachers = {k: cfg.make_demonstrator(k) for k in {swarm.num_uavs, *cfg.sizes}}
+    sizes = {swarm.num_uavs, *cfg.sizes}
+    if not cfg.share:
+        raise ConfigError("agent.network='set' is one policy shared by every UAV: it takes share=True")
+    if max(sizes) > agent_cfg.max_agents:
+        raise ConfigError(
+            f"a swarm of {max(sizes)} UAVs exceeds agent.max_agents={agent_cfg.max_agents} of agent.network='set'"
+        )
+    teachers = {k: cfg.make_demonstrator(k) for k in sizes}
 
     def expert(observations: np.ndarray) -> np.ndarray:
         k = observations.shape[-2]

@@ -81,8 +81,9 @@ class EndfireDemonstrator(ObservedDemonstrator):
     weights, phases ``pi popcount(k)``, a log2(K)-fold zero); None: 'thue_morse' where K allows it.
     order: which UAV takes which place of the line: 'index' (UAV k place k) or 'projection' (the UAVs ranked by
     their offsets from the swarm's centre along the line's direction: the action is then permutation-equivariant,
-    a function of the geometry and not of the agents' names, which is what a policy blind to the agent ids (any
-    K, :class:`agents.set_policy.SetDAgger`) can imitate; once the line stands the ranks are its places).
+    a function of the geometry and not of the agents' names; once the line stands the ranks are its places).  A
+    policy blind to the ids could copy it in principle; measured, DAgger does not learn it: its labels jump where
+    two ranks cross, and UAVs an early policy flies together cannot be told apart again (docs "performance").
     """
 
     def __init__(
