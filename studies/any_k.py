@@ -16,10 +16,11 @@ Then each policy and the teacher on ``--eval-episodes`` episodes (seeds ``--seed
 seeds) at every size, the any-K policy also at ``--unseen-sizes``, sizes it never trained at (the teacher there takes
 binomial weights where K is no power of 2) and, with ``--causal``, the causal controller (the ceiling).  Writes
 ``OUT/any_k.csv`` (one row per size, policy and episode), ``OUT/summary.md`` (means, the any-K policy as a
-fraction of the per-K one and both of the ceiling) and ``OUT/curves.png`` (training secrecy per run and size).
+fraction of the per-K one and both of the ceiling; with ``--forming-slots N`` the learned policies' collisions in
+the first N slots and after) and ``OUT/curves.png`` (training secrecy per run and size).
 
 Run: ``python studies/any_k.py [--sizes 4 8 16 32] [--episodes 75] [--order index] [--place binary] [--seed 0]
-[--eval-episodes 10] [--unseen-sizes 6 12 24] [--causal] [--out runs/any_k]``
+[--eval-episodes 10] [--unseen-sizes 6 12 24] [--causal] [--forming-slots 5] [--out runs/any_k]``
 """
 
 from __future__ import annotations
@@ -72,6 +73,20 @@ def any_size_config(
     return replace(base, sizes=largest_first, agent=agent)
 
 
+def collisions_while_forming(env, policy, episodes: int, seed_base: int, slots: int) -> tuple[float, float]:
+    """Collisions per episode in the first ``slots`` slots (while the line forms) and in the rest, over
+    ``episodes`` episodes with seeds ``seed_base + i`` (the evaluation episodes, flown again)."""
+    first = rest = 0.0
+    for i in range(episodes):
+        obs, _ = env.reset(seed=seed_base + i)
+        done, t = False, 0
+        while not done:
+            obs, _r, terminated, truncated, info = env.step(policy(obs))
+            first, rest = (first + info["collisions"], rest) if t < slots else (first, rest + info["collisions"])
+            done, t = terminated or truncated, t + 1
+    return first / episodes, rest / episodes
+
+
 def plot_by_size(any_run: str, per_runs: dict[int, str], out_png: Path) -> None:
     """One panel per K: the training-episode secrecy of the per-K run and of the any-K run's episodes at that K
     (every ``len(sizes)``-th of its episodes, largest size first), each against the episodes flown at that size,
@@ -118,6 +133,12 @@ def main() -> None:
         action="store_true",
         help="also the causal controller, the ceiling (slow: ~1.5 min per episode at K = 32)",
     )
+    p.add_argument(
+        "--forming-slots",
+        type=int,
+        default=0,
+        help="also split the learned policies' collisions into the first N slots (forming) and the rest",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
@@ -145,7 +166,7 @@ def main() -> None:
         for k in sizes
     }
     train_all([any_spec] + [per_specs[k] for k in reversed(sizes)], jobs=args.jobs)
-    rows, lines = [], []
+    rows, lines, forming = [], [], []
     n, base = args.eval_episodes, args.seed_base
     any_cfg = any_size_config(sizes, args.any_episodes or args.episodes, args.seed, args.order, args.place)
     for k in sizes + sorted(set(args.unseen_sizes) - set(sizes)):
@@ -159,6 +180,13 @@ def main() -> None:
         )
         if args.causal:
             runs[POLICIES[3]] = evaluate_causal(env.config, n, seed_base=base)
+        if args.forming_slots:
+            learned = [(POLICIES[0], env, any_agent)] + ([(POLICIES[1], per_env, per_agent)] if k in per_specs else [])
+            for name, each_env, each_agent in learned:
+                first, rest = collisions_while_forming(
+                    each_env, lambda o: each_agent.act(o, explore=False), n, base, args.forming_slots
+                )
+                forming.append(f"| {k} | {name} | {first:.2f} | {rest:.2f} |")
         for name in runs:
             for i, r in enumerate(runs[name]):
                 rows.append(dict(num_uavs=k, policy=name, episode=i, **{m: r[m] for m in METRICS}))
@@ -196,6 +224,13 @@ def main() -> None:
         + "\n".join(lines)
         + "\n"
     )
+    if forming:
+        text += (
+            f"\nCollisions per episode of the learned policies, in the first {args.forming_slots} slots (the line "
+            "forming) and in the rest:\n\n| K | policy | forming | after |\n|---|---|---|---|\n"
+            + "\n".join(forming)
+            + "\n"
+        )
     atomic_write_text(out / "summary.md", text)
     print(text)
 

@@ -248,3 +248,30 @@ def test_a_set_run_refuses_sizes_beyond_its_reach(tmp_path):
         train(dataclasses.replace(_sizes_run(tmp_path), sizes=[9, 4]), tmp_path / "big", progress=False)
     with pytest.raises(ConfigError, match="it takes share=True"):
         train(dataclasses.replace(_sizes_run(tmp_path), share=False), tmp_path / "unshared", progress=False)
+
+
+def test_the_any_k_study_runs_end_to_end(tmp_path, monkeypatch):
+    """studies/any_k.py at toy sizes: both kinds of run train, every policy is evaluated at every size (and the any-K
+    one at a size it never trained at), and the forming split adds up to the collisions the evaluation counted."""
+    import csv
+    import sys
+
+    from studies import any_k
+
+    out = tmp_path / "any_k"
+    argv = ["any_k.py", "--sizes", "2", "3", "--episodes", "1", "--eval-episodes", "1", "--jobs", "1"]
+    argv += ["--unseen-sizes", "4", "--forming-slots", "3", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    any_k.main()
+    with open(out / "any_k.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    seen = {(int(r["num_uavs"]), r["policy"]) for r in rows}
+    assert seen == {(k, p) for k in (2, 3) for p in any_k.POLICIES[:3]} | {(4, p) for p in any_k.POLICIES[:3:2]}
+    text = (out / "summary.md").read_text()
+    for k in (2, 3):
+        for name in any_k.POLICIES[:2]:
+            line = next(x for x in text.splitlines() if x.startswith(f"| {k} | {name} |"))
+            first, rest = (float(v) for v in line.strip("| ").split(" | ")[2:4])
+            counted = next(float(r["collisions"]) for r in rows if int(r["num_uavs"]) == k and r["policy"] == name)
+            assert first + rest == pytest.approx(counted)
+    assert (out / "curves.png").stat().st_size > 0
