@@ -17,10 +17,11 @@ seeds) at every size, the any-K policy also at ``--unseen-sizes``, sizes it neve
 binomial weights where K is no power of 2) and, with ``--causal``, the causal controller (the ceiling).  Writes
 ``OUT/any_k.csv`` (one row per size, policy and episode), ``OUT/summary.md`` (means, the any-K policy as a
 fraction of the per-K one and both of the ceiling; with ``--forming-slots N`` the learned policies' collisions in
-the first N slots and after) and ``OUT/curves.png`` (training secrecy per run and size).
+the first N slots and after; with ``--teacher-margins`` the teacher alone at other spacings) and ``OUT/curves.png`` (training secrecy per run and size).
 
 Run: ``python studies/any_k.py [--sizes 4 8 16 32] [--episodes 75] [--order index] [--place binary] [--seed 0]
-[--eval-episodes 10] [--unseen-sizes 6 12 24] [--causal] [--forming-slots 5] [--out runs/any_k]``
+[--eval-episodes 10] [--unseen-sizes 6 12 24] [--causal] [--forming-slots 5] [--teacher-margins 0.2 0.5 1]
+[--out runs/any_k]``
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ import numpy as np
 import torch
 
 from agents.dagger import PLACE_CODES
-from swarm_env.controllers.demonstrator import ORDERS
+from swarm_env.controllers.demonstrator import ORDERS, EndfireDemonstrator
 from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evaluate_causal, evaluate_controller
 from train.config import TrainConfig
 from train.logs import atomic_write_rows, atomic_write_text
@@ -139,6 +140,13 @@ def main() -> None:
         default=0,
         help="also split the learned policies' collisions into the first N slots (forming) and the rest",
     )
+    p.add_argument(
+        "--teacher-margins",
+        type=float,
+        nargs="*",
+        default=[],
+        help="also the teacher alone at these spacing_margin values (m), at every size",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
@@ -166,7 +174,7 @@ def main() -> None:
         for k in sizes
     }
     train_all([any_spec] + [per_specs[k] for k in reversed(sizes)], jobs=args.jobs)
-    rows, lines, forming = [], [], []
+    rows, lines, forming, margins = [], [], [], []
     n, base = args.eval_episodes, args.seed_base
     any_cfg = any_size_config(sizes, args.any_episodes or args.episodes, args.seed, args.order, args.place)
     for k in sizes + sorted(set(args.unseen_sizes) - set(sizes)):
@@ -180,6 +188,14 @@ def main() -> None:
         )
         if args.causal:
             runs[POLICIES[3]] = evaluate_causal(env.config, n, seed_base=base)
+        for margin in args.teacher_margins:
+            swarm = env.config
+            teacher = EndfireDemonstrator(swarm, **{**any_cfg.demonstrator, "spacing_margin": margin})
+            done = evaluate_controller(swarm, teacher, n, base, action_mode="formation")
+            margins.append(
+                f"| {k} | {margin:g} | {np.mean([r['secrecy_rate'] for r in done]):.3f} | "
+                f"{np.mean([r['collisions'] for r in done]):.2f} |"
+            )
         if args.forming_slots:
             learned = [(POLICIES[0], env, any_agent)] + ([(POLICIES[1], per_env, per_agent)] if k in per_specs else [])
             for name, each_env, each_agent in learned:
@@ -224,6 +240,13 @@ def main() -> None:
         + "\n".join(lines)
         + "\n"
     )
+    if margins:
+        text += (
+            "\nThe teacher alone at other neighbour spacings (D_min + spacing_margin):\n\n"
+            "| K | spacing_margin (m) | secrecy | collisions / episode |\n|---|---|---|---|\n"
+            + "\n".join(margins)
+            + "\n"
+        )
     if forming:
         text += (
             f"\nCollisions per episode of the learned policies, in the first {args.forming_slots} slots (the line "

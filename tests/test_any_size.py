@@ -260,7 +260,7 @@ def test_the_any_k_study_runs_end_to_end(tmp_path, monkeypatch):
 
     out = tmp_path / "any_k"
     argv = ["any_k.py", "--sizes", "2", "3", "--episodes", "1", "--eval-episodes", "1", "--jobs", "1"]
-    argv += ["--unseen-sizes", "4", "--forming-slots", "3", "--out", str(out)]
+    argv += ["--unseen-sizes", "4", "--forming-slots", "3", "--teacher-margins", "0.2", "--out", str(out)]
     monkeypatch.setattr(sys, "argv", argv)
     any_k.main()
     with open(out / "any_k.csv") as fh:
@@ -274,4 +274,9 @@ def test_the_any_k_study_runs_end_to_end(tmp_path, monkeypatch):
             first, rest = (float(v) for v in line.strip("| ").split(" | ")[2:4])
             counted = next(float(r["collisions"]) for r in rows if int(r["num_uavs"]) == k and r["policy"] == name)
             assert first + rest == pytest.approx(counted)
+    # the teacher alone at margin 0.2 is the run's own teacher: the same secrecy as its rows
+    for k in (2, 3):
+        line = next(x for x in text.splitlines() if x.startswith(f"| {k} | 0.2 |"))
+        mine = [float(r["secrecy_rate"]) for r in rows if int(r["num_uavs"]) == k and r["policy"] == any_k.POLICIES[2]]
+        assert float(line.split(" | ")[2]) == pytest.approx(np.mean(mine), abs=1e-3)
     assert (out / "curves.png").stat().st_size > 0
