@@ -20,26 +20,22 @@ from swarm_env.simulator import obs_dim
 TOKEN_DIM = 4
 
 
-def _k_free_dim(num_eavesdroppers: int, observation: str) -> int:
-    """Length of the observation's part that does not depend on K (own position and weight included)."""
+def own_dim(num_eavesdroppers: int = 1, observation: str = "paper") -> int:
+    """Length of the own-feature part :func:`split_observation` returns, the observation's part that does not
+    depend on K (own position and weight included): a one-UAV swarm's observation."""
     return obs_dim(1, observation, num_eavesdroppers)
 
 
 def uavs_in_observation(length: int, num_eavesdroppers: int = 1, observation: str = "paper") -> int:
     """The swarm size K whose UAV observation is ``length`` long (the inverse of :func:`obs_dim`); ValueError
     naming the length where no K >= 2 gives it."""
-    rest = int(length) - _k_free_dim(num_eavesdroppers, observation)
+    rest = int(length) - own_dim(num_eavesdroppers, observation)
     if rest < TOKEN_DIM or rest % TOKEN_DIM:
         raise ValueError(
             f"an observation of length {length} is no UAV's observation with {num_eavesdroppers} eavesdropper(s) "
-            f"and observation={observation!r} (length {_k_free_dim(num_eavesdroppers, observation)} + 4 (K - 1), K >= 2)"
+            f"and observation={observation!r} (length {own_dim(num_eavesdroppers, observation)} + 4 (K - 1), K >= 2)"
         )
     return rest // TOKEN_DIM + 1
-
-
-def own_dim(num_eavesdroppers: int = 1, observation: str = "paper") -> int:
-    """Length of the own-feature part :func:`split_observation` returns (the same for every K)."""
-    return _k_free_dim(num_eavesdroppers, observation)
 
 
 def split_observation(

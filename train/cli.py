@@ -181,7 +181,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     run = Path(args.run)
     cfg = load_run_config(run)
     if args.uavs is not None:
-        cfg = from_mapping({**cfg.to_dict(), "env": {**cfg.env, "num_uavs": args.uavs}})
+        cfg = cfg.at_size(args.uavs)
     torch.set_num_threads(cfg.torch_threads)
     env, agent, ck = load_trained(run, cfg)
     summary = summarise(evaluate(env, lambda o: agent.act(o, explore=False), args.episodes))

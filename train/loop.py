@@ -360,7 +360,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     swarm = cfg.swarm_config()
     env = make_env(cfg)
     # training episode i flies sizes[i % len(sizes)] UAVs (a batch of num_envs episodes one size)
-    envs = [make_env(cfg.at_size(k)) for k in cfg.sizes] or [env]
+    envs = [env if k == swarm.num_uavs else make_env(cfg.at_size(k)) for k in cfg.sizes] or [env]
     eval_env = make_env(cfg, evaluation=True)
     agent = build_agent(cfg, env)
     run_dir.mkdir(parents=True, exist_ok=True)

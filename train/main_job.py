@@ -152,10 +152,9 @@ def run_main_job(
     recipe_episodes = recipe_episodes or RECIPE_EPISODES
     if num_uavs is not None and (isinstance(num_uavs, bool) or not isinstance(num_uavs, int) or num_uavs < 2):
         raise ValueError(f"num_uavs must be an integer >= 2 (an array), got {num_uavs!r}")
-    sized = {} if num_uavs is None else {"num_uavs": num_uavs}
 
     def at_size(cfg: TrainConfig) -> TrainConfig:
-        return dataclasses.replace(cfg, env={**cfg.env, **sized}) if sized else cfg
+        return cfg if num_uavs is None else cfg.at_size(num_uavs)
 
     runs = {
         PAPER: (at_size(main_job_config(episodes or MAIN_JOB_EPISODES, seed, torch_threads)), out / "gdmtd3"),
