@@ -39,7 +39,7 @@ from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evalua
 from train.config import TrainConfig
 from train.logs import atomic_write_rows, atomic_write_text
 from train.loop import load_trained
-from train.main_job import clone_config
+from train.main_job import clone_at_size
 from train.plots import figure, read_progress, smooth
 from train.runner import RunSpec, train_all
 
@@ -50,9 +50,7 @@ POLICIES = ("any K (deep sets, one policy)", "per K (MLP, one-hot id)", "their t
 
 def per_size_config(num_uavs: int, episodes: int, seed: int = 0, order: str = "index") -> TrainConfig:
     """The recipe's ctde clone at ``num_uavs`` UAVs on the teacher with ``order``."""
-    base = clone_config(episodes, seed)
-    agent = {**base.agent, "lr_decay_updates": 100 * episodes}
-    return replace(base.at_size(num_uavs), eval_every=0, demonstrator={**TEACHER, "order": order}, agent=agent)
+    return clone_at_size(num_uavs, episodes, seed, {**TEACHER, "order": order})
 
 
 def any_size_config(

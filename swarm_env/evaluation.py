@@ -26,14 +26,19 @@ VALIDATION_SEED_BASE = 2_500_000_000
 
 #: The per-episode figures every evaluation reports (:func:`run_episode`).
 METRICS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area", "penalty")
+#: Slots counted as the formation forming (:func:`run_episode`'s ``forming_collisions``): a swarm reset at random
+#: stands in its formation within 2-3 slots at the speed bounds (20 m/s over a 40 m area).
+FORMING_SLOTS = 5
 
 
 def run_episode(env, policy: Callable[[Any], np.ndarray], seed: int) -> dict[str, float]:
     """One episode on a :class:`FlatSwarmEnv` or a :class:`SwarmArrayEnv` (its team reward);
     returns per-step means of secrecy rate (bps/Hz) and energy (J), and per-episode
-    sums of reward, collisions, out-of-area events and penalty."""
+    sums of reward, collisions, out-of-area events and penalty, and ``forming_collisions``: the collisions of the
+    first :data:`FORMING_SLOTS` slots."""
     obs, _ = env.reset(seed=seed)
     secrecy, energy, reward, collisions, out_of_area, penalty, steps = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0
+    forming = 0.0
     done = False
     while not done:
         obs, r, terminated, truncated, info = env.step(policy(obs))
@@ -42,6 +47,7 @@ def run_episode(env, policy: Callable[[Any], np.ndarray], seed: int) -> dict[str
         energy += info["energy_j"]
         reward += info.get("team_reward", r)
         collisions += info["collisions"]
+        forming += info["collisions"] if steps < FORMING_SLOTS else 0.0
         out_of_area += info["out_of_area"]
         penalty += info["penalty"]
         steps += 1
@@ -52,6 +58,7 @@ def run_episode(env, policy: Callable[[Any], np.ndarray], seed: int) -> dict[str
         "collisions": collisions,
         "out_of_area": out_of_area,
         "penalty": penalty,
+        "forming_collisions": forming,
     }
 
 
@@ -167,6 +174,7 @@ def baseline_secrecy(config: SwarmConfig, seeds: Sequence[int], seed: int = 0) -
 
 __all__ = [
     "EVAL_SEED_BASE",
+    "FORMING_SLOTS",
     "METRICS",
     "baseline_secrecy",
     "evaluate",

@@ -30,6 +30,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import astuple
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -109,6 +110,16 @@ def clone_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads: 
     """The recipe in the ctde setting (one network shared by the UAVs with a one-hot id, each UAV's own
     observation): the frozen base of the mission's row (:func:`train.finetune.mission_config`)."""
     return dataclasses.replace(recipe_config(episodes, seed, torch_threads), setting="ctde")
+
+
+def clone_at_size(
+    num_uavs: int, episodes: int, seed: int = 0, demonstrator: dict[str, Any] | None = None
+) -> TrainConfig:
+    """:func:`clone_config` at ``num_uavs`` UAVs for a study: its learning rate decays over its own ``episodes``, no
+    periodic evaluation, the teacher built with ``demonstrator`` (EndfireDemonstrator keyword arguments)."""
+    base = clone_config(episodes, seed)
+    agent = {**base.agent, "lr_decay_updates": 100 * episodes}
+    return dataclasses.replace(base.at_size(num_uavs), eval_every=0, demonstrator=dict(demonstrator or {}), agent=agent)
 
 
 def _train(runs: dict[str, tuple[TrainConfig, Path]], jobs: int, progress: bool) -> None:

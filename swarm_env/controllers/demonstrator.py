@@ -44,6 +44,11 @@ SPACINGS = ("constant", "endfire")
 ORDERS = ("index", "projection")
 PATTERNS = ("binomial", "thue_morse")
 ALTITUDES = ("hold", "ceiling")
+#: m: a UAV this close to its place on every axis closes onto it (``stagger``): inside the fine window
+#: (:data:`swarm_env.slot.FINE_OFFSET_M`, 0.5 m) with room for a learner's arrival error.
+ARRIVED_M = 0.45
+#: m: the largest ``stagger``, so that a staggered place lies within :data:`ARRIVED_M` of its place.
+MAX_STAGGER_M = 0.4
 
 
 class ObservedDemonstrator:
@@ -84,6 +89,12 @@ class EndfireDemonstrator(ObservedDemonstrator):
     a function of the geometry and not of the agents' names; once the line stands the ranks are its places).  A
     policy blind to the ids could copy it in principle; measured, DAgger does not learn it: its labels jump where
     two ranks cross, and UAVs an early policy flies together cannot be told apart again (docs "performance").
+    stagger: m, 0 (default) or up to :data:`MAX_STAGGER_M`: a UAV not yet within :data:`ARRIVED_M` (every axis) of
+    its place flies to the place moved ``stagger`` m sideways, horizontally across the line, to alternate sides
+    (place k to the side ``(-1)^k``); once there it is within the fine channel's window and closes onto the line
+    in one fine move.  Why: neighbours arrive ``sqrt(s^2 + 4 stagger^2)`` apart instead of ``s``, so the coarse
+    channel's arrival error (a learner's 0.3 m at 0.7 m spacing: its neighbours landed 0.14-0.49 m apart, the
+    collisions of a clone's forming) meets no neighbour; the millimetre-precise fine channel sets the spacing.
     """
 
     def __init__(
@@ -95,6 +106,7 @@ class EndfireDemonstrator(ObservedDemonstrator):
         altitude: str = "hold",
         pattern: str | None = None,
         order: str = "index",
+        stagger: float = 0.0,
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
@@ -115,6 +127,9 @@ class EndfireDemonstrator(ObservedDemonstrator):
         for name, value in (("margin", margin), ("spacing_margin", spacing_margin)):
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ValueError(f"EndfireDemonstrator.{name} must be a finite number >= 0, got {value!r}")
+        if not isinstance(stagger, (int, float)) or not 0.0 <= stagger <= MAX_STAGGER_M:
+            raise ValueError(f"EndfireDemonstrator.stagger must be a number in [0, {MAX_STAGGER_M}] m, got {stagger!r}")
+        self.stagger = float(stagger)
         self.cfg = planning_config(config)
         self.spacing_rule, self.margin = spacing, float(margin)
         self.spacing = config.min_separation + float(spacing_margin)
@@ -182,11 +197,14 @@ class EndfireDemonstrator(ObservedDemonstrator):
         if self.order == "projection" and k > 1:
             # the places are in line order along offsets[-1] - offsets[0]: the UAV ranked r takes place r
             place[np.argsort((positions - now) @ (offsets[-1] - offsets[0]), kind="stable")] = np.arange(k)
+        direction = offsets[-1] - offsets[0]  # along the line, before the places are dealt
         offsets = offsets[place]
         if self.altitude == "hold":  # lower the line until no UAV climbs to its place (descending is free)
             floor = self.low[2] + self.margin - offsets[:, 2].min()
             centre[2] = max(min(centre[2], float(np.min(positions[:, 2] - offsets[:, 2]))), floor)
         translation = np.clip((centre - now) / self.cfg.slot_duration / self.scale, -1.0, 1.0)
+        if self.stagger > 0.0:
+            offsets = self._staggered(offsets, positions - now, place, direction)
         fine = fine_offsets(offsets, positions - now)
         action = np.concatenate(
             [
@@ -199,6 +217,19 @@ class EndfireDemonstrator(ObservedDemonstrator):
             axis=-1,
         )
         return action.astype(np.float32)
+
+    def _staggered(
+        self, offsets: np.ndarray, current: np.ndarray, place: np.ndarray, direction: np.ndarray
+    ) -> np.ndarray:
+        """``offsets (K, 3)`` m with those of the UAVs not yet within :data:`ARRIVED_M` of them (``current (K, 3)``
+        m from the centre) moved ``stagger`` m sideways (horizontal, across ``direction (3,)``, the line's), to
+        the side of their place's parity."""
+        side = np.array([-direction[1], direction[0], 0.0])
+        norm = float(np.linalg.norm(side))
+        side = side / norm if norm > 1e-12 else np.array([0.0, 1.0, 0.0])  # a vertical line: any horizontal side
+        arriving = np.any(np.abs(offsets - current) >= ARRIVED_M, axis=-1)
+        sign = np.where(place % 2 == 0, 1.0, -1.0)
+        return offsets + (arriving * sign * self.stagger)[:, None] * side[None, :]
 
 
 def positions_from_state(states: np.ndarray, config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,177 @@
+"""Forming without collisions: the recipe's ctde clone at K UAVs on teachers that arrive staggered, against one that
+does not.
+
+A clone of the end-fire demonstrator collides while its line forms (issue 28; ``studies/any_k.py --forming-slots``):
+the formation mode's coarse offset channel spans the area (40 m per unit), so a learner's arrival lands within
+about 0.3 m of its place, and neighbours 0.7 m apart meet.  ``EndfireDemonstrator(stagger=s)`` sends each arriving
+UAV to its place moved ``s`` m sideways, alternate sides, and closes the line with the fine channel, which is
+precise to millimetres.  Per K in ``--sizes`` and per teacher in ``--margins`` x ``--staggers`` this trains the
+recipe's ctde clone (:func:`studies.any_k.per_size_config`: DAgger, the formation mode, one-hot id), ``--episodes``
+episodes, seed ``--seed``, and evaluates the clone and its teacher on ``--eval-episodes`` episodes (seeds
+``--seed-base`` + i, default the validation seeds), with the collisions in the first
+:data:`swarm_env.evaluation.FORMING_SLOTS` slots and after; ``--causal`` adds the causal controller, the ceiling.  Writes ``OUT/forming.csv`` (one row per K,
+teacher, policy and episode), ``OUT/summary.md`` and ``OUT/curves.png`` (each run's training secrecy and
+collisions).
+
+Run: ``python studies/forming.py [--sizes 16] [--margins 0.5] [--staggers 0 0.3] [--episodes 75] [--seed 0]
+[--eval-episodes 10] [--causal] [--out runs/forming]``
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from swarm_env.controllers.shield import CollisionShield
+from swarm_env.evaluation import (
+    FORMING_SLOTS,
+    METRICS,
+    VALIDATION_SEED_BASE,
+    evaluate,
+    evaluate_causal,
+    evaluate_controller,
+)
+from train.config import TrainConfig
+from train.logs import atomic_write_rows, atomic_write_text
+from train.loop import load_trained
+from train.main_job import clone_at_size
+from train.plots import figure, read_progress, smooth
+from train.runner import RunSpec, train_all
+
+
+def forming_config(
+    num_uavs: int,
+    episodes: int,
+    seed: int,
+    margin: float,
+    stagger: float,
+    train_slots: int = 100,
+    network: str = "mlp",
+) -> TrainConfig:
+    """The recipe's ctde clone at ``num_uavs`` on the end-fire teacher with ``spacing_margin=margin`` m and
+    ``stagger`` m; trained on episodes of ``train_slots`` slots, ``episodes * 100 // train_slots`` of them (the
+    same UAV-slots as ``episodes`` episodes of 100); ``network`` 'mlp' (the recipe's, a one-hot id) or 'set' (the
+    deep-sets actor reading its place's binary digits, every row kept)."""
+    teacher = {"spacing_margin": float(margin), "stagger": float(stagger)}
+    cfg = clone_at_size(num_uavs, episodes * 100 // train_slots, seed, teacher)
+    agent = {**cfg.agent, "lr_decay_updates": 100 * episodes}
+    if network == "set":
+        agent.update(network="set", set_place="binary", capacity=episodes * 100 * num_uavs)
+    return replace(cfg, env={**cfg.env, "episode_length": train_slots}, agent=agent)
+
+
+def evaluation_config(cfg: TrainConfig) -> TrainConfig:
+    """``cfg`` flying the scenario's episodes (100 slots), whatever it trained on."""
+    return replace(cfg, env={key: value for key, value in cfg.env.items() if key != "episode_length"})
+
+
+def plot_runs(runs: dict[str, str], out_png: Path) -> None:
+    """Training secrecy and collisions per episode of every run (10-episode running means)."""
+    fig = figure(9.0, 3.4)
+    axes = [fig.add_subplot(1, 2, i + 1) for i in range(2)]
+    for label, run_dir in runs.items():
+        progress = read_progress(run_dir)
+        axes[0].plot(smooth(progress["secrecy_rate"], 10), label=label)
+        axes[1].plot(smooth(progress["collisions"], 10), label=label)
+    axes[0].set_ylabel("secrecy rate per slot (bps/Hz)")
+    axes[1].set_ylabel("collisions per episode")
+    for ax in axes:
+        ax.set_xlabel("training episode")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out_png)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sizes", type=int, nargs="+", default=[16])
+    p.add_argument("--margins", type=float, nargs="+", default=[0.5], help="m: the teacher's spacing_margin")
+    p.add_argument("--staggers", type=float, nargs="+", default=[0.0, 0.3], help="m: the teacher's stagger")
+    p.add_argument("--episodes", type=int, default=75, help="training budget, in episodes of 100 slots")
+    p.add_argument(
+        "--train-slots", type=int, default=100, help="slots per training episode (more episodes, the same slots)"
+    )
+    p.add_argument("--networks", nargs="+", choices=("mlp", "set"), default=["mlp"], help="the clone's actor")
+    p.add_argument("--clearance", type=float, default=0.05, help="m: the shield's clearance beyond D_min")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
+    p.add_argument("--causal", action="store_true", help="also the causal controller (the ceiling)")
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--out", default="runs/forming")
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    variants = [(m, s, net) for m in args.margins for s in args.staggers for net in args.networks]
+    configs = {
+        (k, m, s, net): forming_config(k, args.episodes, args.seed, m, s, args.train_slots, net)
+        for k in sorted(args.sizes, reverse=True)
+        for m, s, net in variants
+    }
+    specs = {
+        key: RunSpec(
+            f"K = {key[0]}, margin {key[1]:g} m, stagger {key[2]:g} m, {key[3]}",
+            cfg.to_dict(),
+            str(out / "runs" / f"k{key[0]}_m{key[1]:g}_s{key[2]:g}_{key[3]}"),
+        )
+        for key, cfg in configs.items()
+    }
+    train_all(list(specs.values()), jobs=args.jobs)
+    n, base = args.eval_episodes, args.seed_base
+    rows, lines = [], []
+
+    def report(k, m, s, net, name, done, ceiling):
+        rows.extend(
+            dict(
+                num_uavs=k, margin=m, stagger=s, network=net, policy=name, episode=i, **{key: r[key] for key in METRICS}
+            )
+            for i, r in enumerate(done)
+        )
+        mean = {key: float(np.mean([r[key] for r in done])) for key in (*METRICS, "forming_collisions")}
+        share = f"{100 * mean['secrecy_rate'] / ceiling:.1f} %" if ceiling else "-"
+        lines.append(
+            f"| {k} | {m} | {s} | {net} | {name} | {mean['secrecy_rate']:.3f} | {mean['energy_j']:.0f} | "
+            f"{mean['collisions']:.2f} | {mean['forming_collisions']:.2f} | "
+            f"{mean['collisions'] - mean['forming_collisions']:.2f} | {share} |"
+        )
+        print(lines[-1], flush=True)
+
+    for k in sorted(args.sizes):
+        ceiling = None
+        if args.causal:
+            causal = evaluate_causal(configs[(k, *variants[0])].swarm_config(), n, seed_base=base)
+            ceiling = float(np.mean([r["secrecy_rate"] for r in causal]))
+            report(k, "-", "-", "-", "causal controller", causal, ceiling)
+        for m, s, net in variants:
+            cfg = evaluation_config(configs[(k, m, s, net)])
+            env, agent, _ = load_trained(specs[(k, m, s, net)].run_dir, cfg)
+            clone = lambda o: agent.act(o, explore=False)  # noqa: E731
+            report(k, m, s, net, "clone", evaluate(env, clone, n, seed_base=base), ceiling)
+            shielded = CollisionShield(env.config, args.clearance).wrap(clone)
+            report(k, m, s, net, "clone + shield", evaluate(env, shielded, n, seed_base=base), ceiling)
+            if net == variants[0][2]:
+                teacher = evaluate_controller(env.config, cfg.make_demonstrator(), n, base, action_mode="formation")
+                report(k, m, s, "-", "teacher", teacher, ceiling)
+    atomic_write_rows(out / "forming.csv", rows, lineterminator="\n")
+    plot_runs({spec.name: spec.run_dir for spec in specs.values()}, out / "curves.png")
+    header = (
+        "| K | spacing margin (m) | stagger (m) | network | policy | secrecy (bps/Hz per slot) | energy (J per slot) | "
+        f"collisions per episode | of them in the first {FORMING_SLOTS} slots | after | of the causal ceiling |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|"
+    )
+    text = (
+        f"The recipe's ctde clone, {args.episodes * 100 // args.train_slots} training episodes of {args.train_slots} "
+        f"slots, seed {args.seed}, and its teacher, on {n} "
+        f"episodes (seeds {base} + i).\n\n{header}\n" + "\n".join(lines) + "\n"
+    )
+    atomic_write_text(out / "summary.md", text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,108 @@
+"""Forming the line: the end-fire teacher's staggered arrival, worked by hand, and the collisions counted while the
+formation forms."""
+
+import numpy as np
+import pytest
+
+from swarm_env import SwarmConfig
+from swarm_env.controllers.demonstrator import ARRIVED_M, MAX_STAGGER_M, EndfireDemonstrator
+from swarm_env.evaluation import FORMING_SLOTS, evaluate_controller, run_episode
+from swarm_env.flat import FlatSwarmEnv
+from swarm_env.simulator import SwarmSimulator
+from swarm_env.slot import formation_move, offset_range
+
+SEEDS = 8_300  # test episodes, far from the evaluation seeds
+
+
+def _config(k: int = 8) -> SwarmConfig:
+    return SwarmConfig(num_uavs=k, action_mode="formation", observation="phase", episode_length=8)
+
+
+def _start(cfg: SwarmConfig, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    sim = SwarmSimulator(cfg)
+    sim.reset(0, seed)
+    return sim.positions[0], sim.eve_positions()[0]
+
+
+@pytest.mark.parametrize("k", [8, 5])
+def test_arriving_uavs_aim_sideways_to_alternate_sides(k):
+    """Far from the line, place k's coarse offset is the direct teacher's moved by (-1)^k stagger along the
+    horizontal unit vector across the line; neighbours' aims are then sqrt(s^2 + 4 stagger^2) apart."""
+    cfg = _config(k)
+    positions, eve = _start(cfg, SEEDS + k)
+    direct = EndfireDemonstrator(cfg, spacing_margin=0.2)
+    staggered = EndfireDemonstrator(cfg, spacing_margin=0.2, stagger=0.3)
+    scale = offset_range(cfg)
+    aim_direct = direct.act(positions, eve)[:, 3:6].astype(np.float64) * scale
+    aim = staggered.act(positions, eve)[:, 3:6].astype(np.float64) * scale
+    line = aim_direct[-1] - aim_direct[0]
+    across = np.array([-line[1], line[0], 0.0]) / np.hypot(line[0], line[1])
+    sign = np.where(np.arange(k) % 2 == 0, 1.0, -1.0)
+    np.testing.assert_allclose(aim - aim_direct, 0.3 * sign[:, None] * across[None, :], atol=1e-4)
+    spacing = cfg.min_separation + 0.2
+    np.testing.assert_allclose(np.linalg.norm(np.diff(aim, axis=0), axis=-1), np.hypot(spacing, 0.6), atol=1e-4)
+    # the rest of the action is the direct teacher's: the swarm's velocity, the phases and the weights
+    np.testing.assert_array_equal(
+        staggered.act(positions, eve)[:, [0, 1, 2, 9, 10]], direct.act(positions, eve)[:, [0, 1, 2, 9, 10]]
+    )
+
+
+def test_a_staggered_line_closes_onto_the_line_in_one_slot():
+    """UAVs standing at their staggered aims are within ARRIVED_M of their places: the teacher's next move puts
+    every UAV on the direct teacher's line, D_min + margin apart, to the millimetre."""
+    cfg = _config(8)
+    positions, eve = _start(cfg, SEEDS)
+    staggered = EndfireDemonstrator(cfg, spacing_margin=0.2, stagger=0.3)
+    centre, offsets = staggered.formation(eve, float(positions[:, 2].mean()))
+    line = offsets[-1] - offsets[0]
+    across = np.array([-line[1], line[0], 0.0]) / np.hypot(line[0], line[1])
+    sign = np.where(np.arange(8) % 2 == 0, 1.0, -1.0)
+    standing = centre + offsets + 0.3 * sign[:, None] * across[None, :]
+    assert np.all(np.abs(standing - standing.mean(0) - offsets) < ARRIVED_M)
+    new, _ = formation_move(standing, staggered.act(standing, eve).astype(np.float64), eve, cfg)
+    gaps = np.linalg.norm(np.diff(new, axis=0), axis=-1)
+    # the phase channel moves each UAV along u_E - u_B by under a turn (6-12 cm): the gaps stay within it
+    np.testing.assert_allclose(gaps, cfg.min_separation + 0.2, atol=0.13)
+    rel = new - new.mean(0)
+    sideways = rel @ across
+    np.testing.assert_allclose(sideways, sideways.mean(), atol=0.13)
+
+
+def test_stagger_is_checked():
+    cfg = _config(4)
+    for bad in (-0.1, MAX_STAGGER_M + 0.01, float("nan"), "0.3"):
+        with pytest.raises(ValueError, match="stagger must be a number in"):
+            EndfireDemonstrator(cfg, stagger=bad)
+
+
+class _Counting:
+    """A FlatSwarmEnv that keeps each slot's collisions, an independent tally for run_episode's split."""
+
+    def __init__(self, cfg: SwarmConfig) -> None:
+        self.env, self.per_slot = FlatSwarmEnv(cfg), []
+
+    def reset(self, **kwargs):
+        self.per_slot = []
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.per_slot.append(out[-1]["collisions"])
+        return out
+
+
+def test_forming_collisions_are_those_of_the_first_slots():
+    """A swarm told to hold still from a packed reset collides every slot: run_episode's forming_collisions is the
+    sum over the first FORMING_SLOTS slots of the env's own per-slot count, the total over all of them."""
+    cfg = SwarmConfig(num_uavs=8, action_mode="formation", episode_length=FORMING_SLOTS + 3, min_separation=6.0)
+    env = _Counting(cfg)
+    hold = EndfireDemonstrator(cfg.replace(min_separation=0.5), spacing_margin=0.0)
+    result = run_episode(
+        env, lambda _obs: hold.act(*env.env.joint_state()[::2]).reshape(-1), SEEDS
+    )
+    assert len(env.per_slot) == FORMING_SLOTS + 3 and sum(env.per_slot[FORMING_SLOTS:]) > 0
+    assert result["forming_collisions"] == pytest.approx(sum(env.per_slot[:FORMING_SLOTS]))
+    assert result["collisions"] == pytest.approx(sum(env.per_slot))
+    assert evaluate_controller(cfg, hold, 1, SEEDS, "formation")[0]["forming_collisions"] == pytest.approx(
+        result["forming_collisions"]
+    )
