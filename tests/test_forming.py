@@ -4,8 +4,9 @@ formation forms."""
 import numpy as np
 import pytest
 
-from swarm_env import SwarmConfig
+from swarm_env import SwarmConfig, physics
 from swarm_env.controllers.demonstrator import ARRIVED_M, MAX_STAGGER_M, EndfireDemonstrator
+from swarm_env.controllers.shield import CollisionShield, hold_conflicts
 from swarm_env.evaluation import FORMING_SLOTS, evaluate_controller, run_episode
 from swarm_env.flat import FlatSwarmEnv
 from swarm_env.simulator import SwarmSimulator
@@ -97,12 +98,64 @@ def test_forming_collisions_are_those_of_the_first_slots():
     cfg = SwarmConfig(num_uavs=8, action_mode="formation", episode_length=FORMING_SLOTS + 3, min_separation=6.0)
     env = _Counting(cfg)
     hold = EndfireDemonstrator(cfg.replace(min_separation=0.5), spacing_margin=0.0)
-    result = run_episode(
-        env, lambda _obs: hold.act(*env.env.joint_state()[::2]).reshape(-1), SEEDS
-    )
+    result = run_episode(env, lambda _obs: hold.act(*env.env.joint_state()[::2]).reshape(-1), SEEDS)
     assert len(env.per_slot) == FORMING_SLOTS + 3 and sum(env.per_slot[FORMING_SLOTS:]) > 0
     assert result["forming_collisions"] == pytest.approx(sum(env.per_slot[:FORMING_SLOTS]))
     assert result["collisions"] == pytest.approx(sum(env.per_slot))
     assert evaluate_controller(cfg, hold, 1, SEEDS, "formation")[0]["forming_collisions"] == pytest.approx(
         result["forming_collisions"]
     )
+
+
+def test_hold_conflicts_worked_by_hand():
+    """Three UAVs, D = 0.5 m: 0 and 1 would end 0.2 m apart, so 1 (the later) holds; 2 would end 0.3 m from where
+    1 now stays, so 2 holds too; 3 is far from all and flies on."""
+    old = np.array([[0.0, 0, 10], [4.0, 0, 10], [4.0, 3, 10], [20.0, 20, 10]])
+    new = np.array([[2.0, 0, 10], [2.2, 0, 10], [4.0, 0.3, 10], [21.0, 20, 10]])
+    safe, held = hold_conflicts(old, new, 0.5)
+    np.testing.assert_array_equal(held, [False, True, True, False])
+    np.testing.assert_array_equal(safe, [new[0], old[1], old[2], new[3]])
+    # already too close at the start: both hold, and nothing else changes
+    safe, held = hold_conflicts(old[:2] * 0.01, old[:2] * 0.01, 0.5)
+    np.testing.assert_array_equal(held, [True, True])
+
+
+def _pile_up(cfg: SwarmConfig, positions: np.ndarray, eve: np.ndarray) -> np.ndarray:
+    """A formation-mode action that flies UAV 1 onto UAV 0's place of the teacher's line."""
+    action = EndfireDemonstrator(cfg, spacing_margin=0.2).act(positions, eve).astype(np.float64)
+    action[1, 3:9] = action[0, 3:9]
+    return action
+
+
+def test_the_shield_holds_the_uav_that_would_collide_and_passes_the_rest():
+    cfg = _config(6)
+    positions, eve = _start(cfg, SEEDS + 1)
+    action = _pile_up(cfg, positions, eve)
+    unshielded, _ = formation_move(positions, action, eve, cfg)
+    shield = CollisionShield(cfg)
+    safe_action = shield.filter(positions, action, eve)
+    flown, _ = formation_move(positions, safe_action.astype(np.float64), eve, cfg)
+    assert np.linalg.norm(unshielded[0] - unshielded[1]) < cfg.min_separation
+    np.testing.assert_array_equal(shield.last_held, [False, True, False, False, False, False])
+    np.testing.assert_allclose(flown[1], positions[1], atol=1e-4)  # held (float32 actions: 0.1 mm)
+    others = [0, 2, 3, 4, 5]
+    np.testing.assert_allclose(flown[others], unshielded[others], atol=1e-4)
+    assert physics.pairwise_distances(flown)[np.triu_indices(6, 1)].min() >= cfg.min_separation
+    # no conflict: the action passes as it came
+    fine = EndfireDemonstrator(cfg, spacing_margin=0.2).act(positions, eve)
+    np.testing.assert_array_equal(shield.filter(positions, fine, eve), fine)
+
+
+def test_a_shielded_policy_flies_the_env_without_collisions():
+    """In the flat env, a policy that piles two UAVs together collides every slot; shielded (it reads the state
+    the env returns) it never does."""
+    cfg = _config(6)
+    env = FlatSwarmEnv(cfg)
+    pile = lambda _obs: _pile_up(cfg, *env.joint_state()[::2]).reshape(-1)  # noqa: E731
+    assert run_episode(env, pile, SEEDS)["collisions"] > 0
+    shielded = run_episode(env, CollisionShield(cfg).wrap(pile), SEEDS)
+    assert shielded["collisions"] == 0
+    with pytest.raises(ValueError, match="action_mode must be one of"):
+        CollisionShield(cfg.replace(action_mode="position"))
+    with pytest.raises(ValueError, match="clearance must be a finite number"):
+        CollisionShield(cfg, clearance=-0.1)

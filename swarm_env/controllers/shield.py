@@ -1,0 +1,107 @@
+"""A collision shield: a safety layer between any policy and the swarm, for the line's forming.
+
+A clone of the end-fire demonstrator collides while its line forms, not once it stands (issue 28): the formation
+mode's coarse offset channel spans the area (40 m per unit), and in the few, diverse states of a swarm flying in
+from a random start the clone's offsets are metres off (measured at K = 16: median 1.2 m in the first slot, 0.06 m
+once the line stands), so neighbours meet.  The shield predicts the slot's move with the env's own pure function
+(:func:`swarm_env.slot.formation_move`, or :func:`swarm_env.slot.velocity_move`), holds every UAV whose move would
+end within ``D_min + clearance`` of another (in agent order, the later UAV of a pair holds, the earlier flies on,
+until no moving UAV is in conflict), and re-expresses the moves as the same mode's action
+(:func:`swarm_env.slot.move_actions`, the exact inverse).  A slot without conflict passes unchanged.
+
+It reads the UAV positions and the eavesdropper from what the policy sees (the flat state: the first entries of
+every observation of the flat env and ``MultiAgentObs.state``), never the env.  It is central: it needs the whole
+joint action.  The collisions it cannot prevent are those already there (two UAVs closer than ``D_min`` at the
+start of the slot, which both hold).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+from swarm_env import physics
+from swarm_env.config import SwarmConfig
+from swarm_env.controllers.demonstrator import positions_from_state
+from swarm_env.slot import formation_move, move_actions, velocity_move
+
+MODES = ("formation", "velocity")
+
+
+def hold_conflicts(old: np.ndarray, new: np.ndarray, separation: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(positions (K, 3) m, held (K,) bool)``: ``new (K, 3)`` m with every UAV that would end within
+    ``separation`` m of another put back at ``old (K, 3)`` m: of a conflicting pair that both move the later in
+    agent order holds, a mover in conflict with a holder holds, until no moving UAV is in conflict (at most K
+    rounds)."""
+    new = np.array(new, dtype=np.float64)
+    old = np.asarray(old, dtype=np.float64)
+    k = len(new)
+    held = np.zeros(k, dtype=bool)
+    for _ in range(k):
+        close = physics.pairwise_distances(new) < separation
+        np.fill_diagonal(close, False)
+        moving = ~held
+        # pair (i, j), i < j, both moving: j holds; a mover next to a holder holds
+        later = np.triu(close & moving[:, None] & moving[None, :], 1).any(axis=0)
+        beside_holder = (close & held[None, :]).any(axis=1) & moving
+        hold = later | beside_holder
+        if not hold.any():
+            break
+        new[hold] = old[hold]
+        held |= hold
+    return new, held
+
+
+class CollisionShield:
+    """``filter(positions (K, 3) m, actions (K, A), observed_eve (3,) m) -> (K, A)`` float32: the actions with the
+    UAVs that would end a slot within ``D_min + clearance`` m of another held where they are.
+
+    config: the scenario (``action_mode`` 'formation' or 'velocity').  clearance: m kept beyond ``D_min``
+    (finite, >= 0), covering the positions' float32 rounding in the observation (about 1e-6 of the area's span)."""
+
+    def __init__(self, config: SwarmConfig, clearance: float = 0.05) -> None:
+        if not isinstance(config, SwarmConfig):
+            raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
+        if config.action_mode not in MODES:
+            raise ValueError(f"CollisionShield: action_mode must be one of {MODES}, got {config.action_mode!r}")
+        if not isinstance(clearance, (int, float)) or not math.isfinite(clearance) or clearance < 0:
+            raise ValueError(f"CollisionShield.clearance must be a finite number >= 0, got {clearance!r}")
+        self.cfg, self.separation = config, config.min_separation + float(clearance)
+        self.last_held = np.zeros(config.num_uavs, dtype=bool)
+
+    def filter(self, positions: np.ndarray, actions: np.ndarray, observed_eve: np.ndarray) -> np.ndarray:
+        cfg = self.cfg
+        a = np.asarray(actions, dtype=np.float64).reshape(cfg.num_uavs, -1)
+        old = np.asarray(positions, dtype=np.float64)
+        if cfg.action_mode == "formation":
+            new, _ = formation_move(old, a, observed_eve, cfg)
+        else:
+            new, _ = velocity_move(old, a, cfg)
+        safe, self.last_held = hold_conflicts(old, new, self.separation)
+        if not self.last_held.any():
+            return np.asarray(actions, dtype=np.float32).reshape(a.shape)
+        weights = (a[:, -1] + 1.0) * 0.5
+        return move_actions(old, safe, weights, observed_eve, cfg).astype(np.float32)
+
+    def filter_state(self, state: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """:meth:`filter` with the positions and the eavesdropper decoded from the flat ``state`` (its first
+        ``3K + 2E`` entries, :func:`swarm_env.controllers.demonstrator.positions_from_state`)."""
+        positions, eve = positions_from_state(np.asarray(state)[None, ...], self.cfg)
+        return self.filter(positions[0], actions, eve[0])
+
+    def wrap(self, policy: Callable[[Any], np.ndarray]) -> Callable[[Any], np.ndarray]:
+        """``policy`` (observation -> joint action) with the shield after it, for the flat env (the observation
+        is the state) and the multi-agent array env (``MultiAgentObs``, its ``state``); the action keeps its
+        shape."""
+
+        def shielded(observation: Any) -> np.ndarray:
+            action = np.asarray(policy(observation))
+            state = getattr(observation, "state", observation)
+            return self.filter_state(state, action).reshape(action.shape)
+
+        return shielded
+
+
+__all__ = ["CollisionShield", "MODES", "hold_conflicts"]
