@@ -1,16 +1,21 @@
 """Forming the line: the end-fire teacher's staggered arrival, worked by hand, and the collisions counted while the
 formation forms."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from swarm_env import SwarmConfig, physics
 from swarm_env.controllers.demonstrator import ARRIVED_M, MAX_STAGGER_M, EndfireDemonstrator
 from swarm_env.controllers.shield import CollisionShield, hold_conflicts
-from swarm_env.evaluation import FORMING_SLOTS, evaluate_controller, run_episode
+from swarm_env.evaluation import FORMING_SLOTS, evaluate, evaluate_controller, run_episode
 from swarm_env.flat import FlatSwarmEnv
 from swarm_env.simulator import SwarmSimulator
 from swarm_env.slot import formation_move, offset_range
+from train.config import ConfigError, TrainConfig
+from train.loop import evaluation_policy, load_trained, train
+from train.plots import read_progress
 
 SEEDS = 8_300  # test episodes, far from the evaluation seeds
 
@@ -159,3 +164,63 @@ def test_a_shielded_policy_flies_the_env_without_collisions():
         CollisionShield(cfg.replace(action_mode="position"))
     with pytest.raises(ValueError, match="clearance must be a finite number"):
         CollisionShield(cfg, clearance=-0.1)
+
+
+@pytest.mark.parametrize("mode", ["formation", "velocity"])
+def test_random_actions_never_collide_behind_the_shield(mode):
+    """From a reset (every pair at least D_min apart), every move the shield passes ends D_min + clearance from
+    every other UAV or holds: random actions that pile the swarm up (formation offsets within 2 m of the centre)
+    then never collide (float32 positions and actions cost micrometres, the clearance is 5 cm)."""
+    cfg = SwarmConfig(num_uavs=8, action_mode=mode, episode_length=30, min_separation=2.0)
+    env = FlatSwarmEnv(cfg)
+    rng = np.random.default_rng(0)
+
+    def wild(_obs):
+        action = rng.uniform(-1, 1, (8, env.action_space.shape[0] // 8))
+        if mode == "formation":
+            action[:, 3:6] *= 0.05
+        return action.reshape(-1).astype(np.float32)
+
+    assert run_episode(env, wild, SEEDS)["collisions"] > 0
+    assert run_episode(env, CollisionShield(cfg).wrap(wild), SEEDS)["collisions"] == 0
+
+
+def _shielded_run(**changes) -> TrainConfig:
+    return TrainConfig(
+        algo="dagger",
+        setting="ctde",
+        episodes=2,
+        eval_every=0,
+        eval_episodes=2,
+        env={
+            "action_mode": "formation",
+            "observation": "phase",
+            "episode_length": 10,
+            "num_uavs": 6,
+            "min_separation": 3.0,
+        },
+        agent={"hidden": [16], "batch_size": 16, "capacity": 1000, "beta_decay": 0.0},
+        shield=0.05,
+        **changes,
+    )
+
+
+def test_a_shielded_run_trains_and_evaluates_behind_its_shield(tmp_path):
+    """TrainConfig.shield: the learner's own training episodes (beta_decay 0: no teacher flies) and the run's
+    evaluations (eval.csv, and evaluation_policy as swarmcb eval flies it) are shielded; the same untrained-ish
+    agent without the shield collides, so the zeros are the shield's."""
+    cfg = _shielded_run()
+    train(cfg, tmp_path / "run", progress=False)
+    progress = read_progress(tmp_path / "run")
+    assert np.all(np.asarray(progress["collisions"]) == 0)
+    env, agent, _ = load_trained(tmp_path / "run")
+    shielded = evaluate(env, evaluation_policy(agent, cfg), 3, seed_base=SEEDS)
+    plain = evaluate(env, evaluation_policy(agent, dataclasses.replace(cfg, shield=None)), 3, seed_base=SEEDS)
+    assert sum(r["collisions"] for r in shielded) == 0 < sum(r["collisions"] for r in plain)
+
+
+def test_the_shield_option_is_checked():
+    with pytest.raises(ConfigError, match="shield must be a clearance in m"):
+        dataclasses.replace(_shielded_run(), shield=-0.1)
+    with pytest.raises(ConfigError, match="shield needs env.action_mode"):
+        TrainConfig(env={"action_mode": "position"}, shield=0.05)

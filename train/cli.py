@@ -176,7 +176,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     import torch
 
     from train.evaluate import evaluate, format_table, summarise
-    from train.loop import load_run_config, load_trained
+    from train.loop import evaluation_policy, load_run_config, load_trained
 
     run = Path(args.run)
     cfg = load_run_config(run)
@@ -184,7 +184,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         cfg = cfg.at_size(args.uavs)
     torch.set_num_threads(cfg.torch_threads)
     env, agent, ck = load_trained(run, cfg)
-    summary = summarise(evaluate(env, lambda o: agent.act(o, explore=False), args.episodes))
+    summary = summarise(evaluate(env, evaluation_policy(agent, cfg), args.episodes))
     name = f"{cfg.setting}/{cfg.algo} (episode {ck['episode']})"
     print(format_table({name: summary}))
     write_json(

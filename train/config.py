@@ -75,6 +75,10 @@ class TrainConfig:
       the default: ``env.num_uavs`` only), for a policy that takes any K (``--algo dagger`` in a multi-agent
       setting with ``agent.network='set'``: :class:`agents.set_policy.SetDAgger`); its teacher is built at every
       size, and its evaluations fly ``env.num_uavs``.
+    - shield: m of clearance of the collision shield between the policy and the env
+      (:class:`swarm_env.controllers.shield.CollisionShield`: a UAV whose move would end within ``D_min + shield`` of
+      another holds), in the training episodes and every evaluation, the main job's and ``swarmcb eval``'s
+      included; None (default): no shield.  Formation or velocity mode, one swarm size.
     - init_from: a run folder whose agent checkpoint initialises this run's agent before its first episode
       (networks, optimiser, counters and, where saved, the stored data): fine-tuning, for example
       ``--algo apg`` from a ``--algo dagger`` run.  The two agents must have the same state layout.
@@ -101,6 +105,7 @@ class TrainConfig:
     demonstrations_from: str = "causal"
     residual_base: str | None = None
     sizes: list[int] = field(default_factory=list)
+    shield: float | None = None
 
     def __post_init__(self) -> None:
         from agents.registry import ALGORITHMS
@@ -188,6 +193,8 @@ class TrainConfig:
             self.make_demonstrator()
         if self.sizes:
             self._check_sizes()
+        if self.shield is not None:
+            self._check_shield(swarm)
         if self.demonstrations:
             if self.reward != "shared":
                 raise ConfigError(
@@ -196,6 +203,16 @@ class TrainConfig:
                 )
             if self.algo == "ppo":
                 raise ConfigError("demonstrations need an off-policy algorithm (a replay buffer), not 'ppo'")
+
+    def _check_shield(self, swarm) -> None:
+        from swarm_env.controllers.shield import MODES
+
+        if isinstance(self.shield, bool) or not isinstance(self.shield, (int, float)) or not self.shield >= 0:
+            raise ConfigError(f"shield must be a clearance in m (a number >= 0) or None, got {self.shield!r}")
+        if swarm.action_mode not in MODES:
+            raise ConfigError(f"shield needs env.action_mode in {MODES}, got {swarm.action_mode!r}")
+        if self.sizes:
+            raise ConfigError("shield flies one swarm size: it cannot be combined with sizes")
 
     def _check_sizes(self) -> None:
         sizes = self.sizes

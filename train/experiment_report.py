@@ -76,11 +76,12 @@ def trained_secrecy(run_dir: str, episodes: int) -> float:
     """Mean secrecy rate of a finished run's final checkpoint on the first ``episodes``
     evaluation episodes (deterministic policy, as in its eval.csv)."""
     from train.evaluate import evaluate, summarise
-    from train.loop import load_trained
+    from train.loop import evaluation_policy, load_run_config, load_trained
 
     with _one_torch_thread():
-        env, agent, _ = load_trained(run_dir)
-        results = evaluate(env, lambda obs: agent.act(obs, explore=False), episodes)
+        cfg = load_run_config(run_dir)
+        env, agent, _ = load_trained(run_dir, cfg)
+        results = evaluate(env, evaluation_policy(agent, cfg), episodes)
     return summarise(results)["secrecy_rate"]["mean"]
 
 

@@ -107,9 +107,27 @@ class UpdateMetrics:
         return {k: self.sums[k] / self.counts[k] for k in self.sums if self.counts[k] > 0}
 
 
-def collect_episodes(env, agent, seeds: list[int]) -> tuple[dict[str, np.ndarray], int, dict[str, float]]:
+def make_shield(cfg: TrainConfig):
+    """The run's :class:`swarm_env.controllers.shield.CollisionShield` (``cfg.shield`` m of clearance), or None."""
+    if cfg.shield is None:
+        return None
+    from swarm_env.controllers.shield import CollisionShield
+
+    return CollisionShield(cfg.swarm_config(), cfg.shield)
+
+
+def evaluation_policy(agent, cfg: TrainConfig):
+    """The policy every evaluation of a ``cfg`` run flies: the agent's deterministic action, with the run's
+    collision shield after it where ``cfg.shield`` asks for one."""
+    policy = lambda obs: agent.act(obs, explore=False)  # noqa: E731
+    shield = make_shield(cfg)
+    return policy if shield is None else shield.wrap(policy)
+
+
+def collect_episodes(env, agent, seeds: list[int], shield=None) -> tuple[dict[str, np.ndarray], int, dict[str, float]]:
     """Run one episode in every env of ``env`` (a vector env with ``len(seeds)`` envs, or a
-    single multi-agent env and one seed), exploring and feeding the agent.
+    single multi-agent env and one seed), exploring and feeding the agent; with ``shield`` (a
+    :class:`swarm_env.controllers.shield.CollisionShield`) the action flown and stored is the shielded one.
 
     Returns per-env sums ``(B,)`` of the team reward and the info figures, the slot count,
     and the mean of each update metric over the updates run meanwhile (``{}`` if none ran).
@@ -120,6 +138,8 @@ def collect_episodes(env, agent, seeds: list[int]) -> tuple[dict[str, np.ndarray
     steps, done = 0, False
     while not done:
         action = agent.act(obs, explore=True)
+        if shield is not None:
+            action = shield.filter_observation(obs, action)
         next_obs, reward, terminated, truncated, info = env.step(action)
         updates_before = agent.num_updates
         update_info = agent.observe(obs, action, reward, next_obs, terminated, truncated)
@@ -406,7 +426,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
             f"agent.learning_starts or train more episodes)"
         )
     scalars = Scalars(run_dir / "tensorboard")
-    policy = lambda obs: agent.act(obs, explore=False)  # noqa: E731 - evaluation policy
+    policy = evaluation_policy(agent, cfg)
+    shield = make_shield(cfg)
     # Every evaluation restarts the evaluation noise (diffusion chains) at its seed: its figures
     # then depend only on the parameters, and the training streams are never touched.
     seed_evaluation = getattr(agent, "seed_evaluation", lambda: None)
@@ -429,7 +450,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
         batch = min(cfg.num_envs, cfg.episodes - episode)  # a short last batch still uses B envs, logs `batch`
         seeds = [episode_seed(cfg.seed, episode + i) for i in range(cfg.num_envs)]
         updates_before, batch_start = agent.num_updates, time.perf_counter()
-        totals, steps, metrics = collect_episodes(envs[(episode // cfg.num_envs) % len(envs)], agent, seeds)
+        totals, steps, metrics = collect_episodes(envs[(episode // cfg.num_envs) % len(envs)], agent, seeds, shield)
         batch_time = time.perf_counter() - batch_start
         for i in range(batch):
             episode += 1

@@ -47,7 +47,7 @@ from train.evaluate import (
     summarise,
 )
 from train.logs import atomic_write_text, provenance, read_json, write_json
-from train.loop import load_trained
+from train.loop import evaluation_policy, load_run_config, load_trained
 from train.plots import figure, plot_comparison, read_progress, smooth
 from train.runner import RunSpec, check_trained, is_finished, run_one, train_all
 
@@ -213,9 +213,10 @@ def run_main_job(
     def evaluate_run(name: str) -> None:
         cfg, run_dir = runs[name]
         torch.set_num_threads(cfg.torch_threads if pool is None else 1)
-        env, agent, _ = load_trained(run_dir)
+        saved = load_run_config(run_dir)
+        env, agent, _ = load_trained(run_dir, saved)
         agent.seed_evaluation()
-        per_episode[name] = evaluate(env, lambda o: agent.act(o, explore=False), eval_episodes)
+        per_episode[name] = evaluate(env, evaluation_policy(agent, saved), eval_episodes)
         summaries[name] = summarise(per_episode[name])
 
     for name in (PAPER, RECIPE, CLONE):

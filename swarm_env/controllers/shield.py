@@ -91,17 +91,22 @@ class CollisionShield:
         positions, eve = positions_from_state(np.asarray(state)[None, ...], self.cfg)
         return self.filter(positions[0], actions, eve[0])
 
+    def filter_observation(self, observation: Any, action: np.ndarray) -> np.ndarray:
+        """The joint ``action`` a policy chose on ``observation``, shielded: for the flat env (the observation is
+        the state) and the multi-agent array env (``MultiAgentObs``, its ``state``), one swarm or a batch of them
+        (their vector envs: a leading batch axis on the state and the action); the action keeps its shape and
+        dtype."""
+        action = np.asarray(action)
+        state = np.asarray(getattr(observation, "state", observation))
+        if state.ndim == 1:
+            return self.filter_state(state, action).reshape(action.shape).astype(action.dtype)
+        rows = action.reshape(len(state), -1)
+        safe = [self.filter_state(s, a).reshape(-1) for s, a in zip(state, rows)]
+        return np.stack(safe).reshape(action.shape).astype(action.dtype)
+
     def wrap(self, policy: Callable[[Any], np.ndarray]) -> Callable[[Any], np.ndarray]:
-        """``policy`` (observation -> joint action) with the shield after it, for the flat env (the observation
-        is the state) and the multi-agent array env (``MultiAgentObs``, its ``state``); the action keeps its
-        shape."""
-
-        def shielded(observation: Any) -> np.ndarray:
-            action = np.asarray(policy(observation))
-            state = getattr(observation, "state", observation)
-            return self.filter_state(state, action).reshape(action.shape)
-
-        return shielded
+        """``policy`` (observation -> joint action) with the shield after it (:meth:`filter_observation`)."""
+        return lambda observation: self.filter_observation(observation, policy(observation))
 
 
 __all__ = ["CollisionShield", "MODES", "hold_conflicts"]
