@@ -22,6 +22,7 @@ SwarmCB :class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`'s ``act_
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -59,6 +60,10 @@ class DAggerConfig:
     'set' policy reads of the UAV's place k in the agent order, for a teacher that assigns the places by name:
     'none', 'fraction' (``k / (K - 1)`` in [0, 1]) or 'binary' (k's ``ceil(log2(max_agents))`` binary digits);
     either is the same width at any K, unlike a one-hot id.
+    label_weights: the squared error's weight per action channel of one UAV (in the formation mode: 3 translation,
+    3 coarse offset, 3 fine offset, the phase, the weight), repeated over the UAVs of a flat row and normalised to a
+    mean of 1; empty (default): equal.  For channels whose precision the reward needs more than the standardised
+    error says (a clone's phase error of 0.013, 1.3 % of its label spread, costs 1.4 bps/Hz at K = 16).
     """
 
     hidden: tuple[int, ...] = (512, 512, 512)
@@ -76,8 +81,11 @@ class DAggerConfig:
     set_width: int = 128
     max_agents: int = 32
     set_place: str = "none"
+    label_weights: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
+        if any(not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0) for w in self.label_weights):
+            raise ValueError(f"DAggerConfig.label_weights must be finite numbers > 0, got {list(self.label_weights)}")
         if self.set_place not in PLACE_CODES:
             raise ValueError(f"DAggerConfig.set_place must be one of {PLACE_CODES}, got {self.set_place!r}")
         if self.network not in NETWORKS:
@@ -141,6 +149,14 @@ class DAgger:
         self.nets = self._networks(in_dim, count)
         self.optimiser = torch.optim.Adam(self.nets.parameters(), lr=cfg.lr)
         self.in_dim = in_dim
+        weights = np.asarray(cfg.label_weights, dtype=np.float32)
+        if len(weights) and act_dim % len(weights):
+            raise ValueError(
+                f"DAggerConfig.label_weights has {len(weights)} entries, which does not divide the action's "
+                f"{act_dim} channels (give one per channel of a UAV's action)"
+            )
+        weights = np.tile(weights, act_dim // len(weights)) if len(weights) else np.ones(act_dim, dtype=np.float32)
+        self.label_weights = torch.as_tensor(weights / weights.mean())
         # Standardisation of inputs and labels, fixed from the first episode's rows.
         self.obs_mean = self.obs_std = self.label_mean = self.label_std = None
         self.data_obs = np.zeros((cfg.capacity, count, in_dim), dtype=np.float32)
@@ -258,7 +274,7 @@ class DAgger:
         idx = self.rng.integers(0, self.size, min(cfg.batch_size, self.size))
         x = torch.as_tensor((self.data_obs[idx] - self.obs_mean) / self.obs_std)
         y = torch.as_tensor((self.data_label[idx] - self.label_mean) / self.label_std)
-        loss = ((self._forward(x) - y) ** 2).mean()
+        loss = (((self._forward(x) - y) ** 2) * self.label_weights).mean()
         model_reward = None
         if cfg.model_weight > 0:
             rows = x[: cfg.model_batch]

@@ -51,14 +51,24 @@ def forming_config(
     stagger: float,
     train_slots: int = 100,
     network: str = "mlp",
+    updates_per_step: float = 1.0,
+    label_weights: tuple[float, ...] = (),
 ) -> TrainConfig:
     """The recipe's ctde clone at ``num_uavs`` on the end-fire teacher with ``spacing_margin=margin`` m and
     ``stagger`` m; trained on episodes of ``train_slots`` slots, ``episodes * 100 // train_slots`` of them (the
     same UAV-slots as ``episodes`` episodes of 100); ``network`` 'mlp' (the recipe's, a one-hot id) or 'set' (the
-    deep-sets actor reading its place's binary digits, every row kept)."""
+    deep-sets actor reading its place's binary digits, every row kept); ``updates_per_step`` its DAgger updates per
+    env step (the recipe's 1: each of the K rows of a step is then seen K/8 times less often than at K = 8);
+    ``label_weights`` its squared error's weight per action channel (``agent.label_weights``)."""
     teacher = {"spacing_margin": float(margin), "stagger": float(stagger)}
     cfg = clone_at_size(num_uavs, episodes * 100 // train_slots, seed, teacher)
-    agent = {**cfg.agent, "lr_decay_updates": 100 * episodes}
+    agent = {
+        **cfg.agent,
+        "lr_decay_updates": int(100 * episodes * updates_per_step),
+        "updates_per_step": updates_per_step,
+    }
+    if label_weights:
+        agent["label_weights"] = list(label_weights)
     if network == "set":
         agent.update(network="set", set_place="binary", capacity=episodes * 100 * num_uavs)
     return replace(cfg, env={**cfg.env, "episode_length": train_slots}, agent=agent)
@@ -97,6 +107,10 @@ def main() -> None:
         "--train-slots", type=int, default=100, help="slots per training episode (more episodes, the same slots)"
     )
     p.add_argument("--networks", nargs="+", choices=("mlp", "set"), default=["mlp"], help="the clone's actor")
+    p.add_argument("--updates-per-step", type=float, default=1.0, help="DAgger updates per env step")
+    p.add_argument(
+        "--label-weights", type=float, nargs="*", default=[], help="the clone's loss weight per action channel"
+    )
     p.add_argument("--clearance", type=float, default=0.05, help="m: the shield's clearance beyond D_min")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-episodes", type=int, default=10)
@@ -109,7 +123,9 @@ def main() -> None:
     out = Path(args.out)
     variants = [(m, s, net) for m in args.margins for s in args.staggers for net in args.networks]
     configs = {
-        (k, m, s, net): forming_config(k, args.episodes, args.seed, m, s, args.train_slots, net)
+        (k, m, s, net): forming_config(
+            k, args.episodes, args.seed, m, s, args.train_slots, net, args.updates_per_step, tuple(args.label_weights)
+        )
         for k in sorted(args.sizes, reverse=True)
         for m, s, net in variants
     }
@@ -166,7 +182,7 @@ def main() -> None:
     )
     text = (
         f"The recipe's ctde clone, {args.episodes * 100 // args.train_slots} training episodes of {args.train_slots} "
-        f"slots, seed {args.seed}, and its teacher, on {n} "
+        f"slots, {args.updates_per_step:g} updates per env step, label weights {args.label_weights or 'equal'}, seed {args.seed}, and its teacher, on {n} "
         f"episodes (seeds {base} + i).\n\n{header}\n" + "\n".join(lines) + "\n"
     )
     atomic_write_text(out / "summary.md", text)

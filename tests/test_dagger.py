@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch
 
 from agents.dagger import DAgger, DAggerConfig
 from agents.registry import make_agent
@@ -157,3 +158,33 @@ def test_dagger_checkpoint_round_trip_and_config_errors():
         TrainConfig(algo="dagger", env=formation, demonstrator={"foo": 1})
     with pytest.raises(ConfigError, match="dagger"):
         TrainConfig(algo="td3", demonstrator={"pattern": "binomial"})
+
+
+def test_label_weights_weight_each_channel_of_the_squared_error():
+    """With the network's output held at zero (its last layer zeroed, lr 0), one update's loss is the batch's
+    standardised labels squared, weighted per channel and the weights normalised to a mean of 1, worked here
+    from the stored rows; the weights repeat over the UAVs of a flat row."""
+    weights = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 8.0, 1.0)
+    agent = DAgger(
+        6,
+        22,
+        lambda o: o,
+        DAggerConfig(hidden=(8,), batch_size=4, lr=1e-12, lr_final=1e-12, label_weights=weights),
+        seed=0,
+    )
+    rng = np.random.default_rng(0)
+    agent.data_obs[:4, 0] = rng.normal(size=(4, 6))
+    agent.data_label[:4, 0] = rng.uniform(-1, 1, size=(4, 22))
+    agent.size = 4
+    agent._fix_standardisation()
+    last = agent.nets[0][-1]
+    torch.nn.init.zeros_(last.weight)
+    torch.nn.init.zeros_(last.bias)
+    idx = np.random.default_rng(0).integers(0, 4, 4)  # the batch the agent's own rng draws first
+    y = (agent.data_label[idx, 0] - agent.label_mean) / agent.label_std
+    w = np.tile(weights, 2) / np.mean(weights)
+    assert agent.update() == pytest.approx(float(np.mean(y**2 * w)), rel=1e-5)
+    with pytest.raises(ValueError, match="label_weights has 4 entries, which does not divide the action's 22"):
+        DAgger(6, 22, lambda o: o, DAggerConfig(label_weights=(1, 1, 1, 1)))
+    with pytest.raises(ValueError, match="label_weights must be finite numbers > 0"):
+        DAggerConfig(label_weights=(1.0, -1.0))
