@@ -8,7 +8,7 @@ import pytest
 
 from swarm_env import SwarmConfig, physics
 from swarm_env.controllers.demonstrator import ARRIVED_M, MAX_STAGGER_M, EndfireDemonstrator
-from swarm_env.controllers.shield import CollisionShield, hold_conflicts
+from swarm_env.controllers.shield import CollisionShield, hold_conflicts, push_apart
 from swarm_env.evaluation import FORMING_SLOTS, evaluate, evaluate_controller, run_episode
 from swarm_env.flat import FlatSwarmEnv
 from swarm_env.simulator import SwarmSimulator
@@ -137,7 +137,7 @@ def test_the_shield_holds_the_uav_that_would_collide_and_passes_the_rest():
     positions, eve = _start(cfg, SEEDS + 1)
     action = _pile_up(cfg, positions, eve)
     unshielded, _ = formation_move(positions, action, eve, cfg)
-    shield = CollisionShield(cfg)
+    shield = CollisionShield(cfg, rule="hold")
     safe_action = shield.filter(positions, action, eve)
     flown, _ = formation_move(positions, safe_action.astype(np.float64), eve, cfg)
     assert np.linalg.norm(unshielded[0] - unshielded[1]) < cfg.min_separation
@@ -149,6 +149,34 @@ def test_the_shield_holds_the_uav_that_would_collide_and_passes_the_rest():
     # no conflict: the action passes as it came
     fine = EndfireDemonstrator(cfg, spacing_margin=0.2).act(positions, eve)
     np.testing.assert_array_equal(shield.filter(positions, fine, eve), fine)
+
+
+def test_push_apart_worked_by_hand():
+    """D = 0.5 m: 0 and 1 would end 0.2 m apart on the x axis, both moving; 1 (the later) is pushed on along
+    +x to 0.501 m from 0; 2 stays put and 3 would end 0.1 m beside it: 3 is pushed away from 2 (along -y)."""
+    cfg = _config(4)
+    old = np.array([[10.0, 10, 110], [14.0, 10, 110], [20.0, 20, 110], [20.0, 25, 110]])
+    new = np.array([[12.0, 10, 110], [12.2, 10, 110], [20.0, 20, 110], [20.0, 20.1, 110]])
+    safe, moved = push_apart(old, new, 0.5, cfg)
+    np.testing.assert_array_equal(moved, [False, True, False, True])
+    np.testing.assert_allclose(safe[1], [12.501, 10, 110])
+    np.testing.assert_allclose(safe[3], [20.0, 20.501, 110])
+    np.testing.assert_array_equal(safe[[0, 2]], new[[0, 2]])
+
+
+def test_the_pushing_shield_flies_the_policy_on_beside_the_other_uav():
+    """The default rule: the UAV flown onto another's place arrives D_min + clearance from it instead of
+    staying behind, and nothing else moves differently."""
+    cfg = _config(6)
+    positions, eve = _start(cfg, SEEDS + 1)
+    action = _pile_up(cfg, positions, eve)
+    unshielded, _ = formation_move(positions, action, eve, cfg)
+    shield = CollisionShield(cfg)
+    flown, _ = formation_move(positions, shield.filter(positions, action, eve).astype(np.float64), eve, cfg)
+    np.testing.assert_array_equal(shield.last_pushed, [False, True, False, False, False, False])
+    assert not shield.last_held.any()
+    assert np.linalg.norm(flown[1] - flown[0]) == pytest.approx(cfg.min_separation + 0.05 + 1e-3, abs=1e-4)
+    np.testing.assert_allclose(flown[[0, 2, 3, 4, 5]], unshielded[[0, 2, 3, 4, 5]], atol=1e-4)
 
 
 def test_a_shielded_policy_flies_the_env_without_collisions():
@@ -164,10 +192,13 @@ def test_a_shielded_policy_flies_the_env_without_collisions():
         CollisionShield(cfg.replace(action_mode="position"))
     with pytest.raises(ValueError, match="clearance must be a finite number"):
         CollisionShield(cfg, clearance=-0.1)
+    with pytest.raises(ValueError, match="rule must be one of"):
+        CollisionShield(cfg, rule="swerve")
 
 
+@pytest.mark.parametrize("rule", ["push", "hold"])
 @pytest.mark.parametrize("mode", ["formation", "velocity"])
-def test_random_actions_never_collide_behind_the_shield(mode):
+def test_random_actions_never_collide_behind_the_shield(mode, rule):
     """From a reset (every pair at least D_min apart), every move the shield passes ends D_min + clearance from
     every other UAV or holds: random actions that pile the swarm up (formation offsets within 2 m of the centre)
     then never collide (float32 positions and actions cost micrometres, the clearance is 5 cm)."""
@@ -182,7 +213,7 @@ def test_random_actions_never_collide_behind_the_shield(mode):
         return action.reshape(-1).astype(np.float32)
 
     assert run_episode(env, wild, SEEDS)["collisions"] > 0
-    assert run_episode(env, CollisionShield(cfg).wrap(wild), SEEDS)["collisions"] == 0
+    assert run_episode(env, CollisionShield(cfg, rule=rule).wrap(wild), SEEDS)["collisions"] == 0
 
 
 def _shielded_run(**changes) -> TrainConfig:

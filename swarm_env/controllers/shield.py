@@ -25,9 +25,11 @@ import numpy as np
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
 from swarm_env.controllers.demonstrator import positions_from_state
-from swarm_env.slot import formation_move, move_actions, velocity_move
+from swarm_env.slot import formation_move, limit_speed, move_actions, velocity_move
 
 MODES = ("formation", "velocity")
+#: What the shield does to a UAV in conflict: 'push' it out to the separation (then hold what is left), or 'hold'.
+RULES = ("push", "hold")
 
 
 def hold_conflicts(old: np.ndarray, new: np.ndarray, separation: float) -> tuple[np.ndarray, np.ndarray]:
@@ -54,6 +56,41 @@ def hold_conflicts(old: np.ndarray, new: np.ndarray, separation: float) -> tuple
     return new, held
 
 
+def push_apart(
+    old: np.ndarray, new: np.ndarray, separation: float, config: SwarmConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(positions (K, 3) m, moved (K,) bool)``: ``new (K, 3)`` m with each UAV that would end within
+    ``separation`` m of another pushed straight away from it to ``separation`` m (+1 mm), the later of a pair
+    that both move (a mover beside a UAV that stays put), then kept inside the area and the speed bounds from
+    ``old (K, 3)`` m; up to K rounds, as a push can make a new conflict.  Conflicts it leaves are
+    :func:`hold_conflicts`' to settle.  Why not hold at once: a policy shown the same state again acts the same,
+    so a UAV held where its policy's aim conflicts stays held (measured: a clone's UAV held for 60-70 of 100
+    slots in 2 of 10 episodes at K = 16); pushed, it arrives beside the other and its policy sees a new state."""
+    new = np.array(new, dtype=np.float64)
+    old = np.asarray(old, dtype=np.float64)
+    low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
+    still = np.all(np.abs(new - old) < 1e-9, axis=-1)
+    moved = np.zeros(len(new), dtype=bool)
+    for _ in range(len(new)):
+        d = physics.pairwise_distances(new)
+        np.fill_diagonal(d, np.inf)
+        pairs = np.argwhere(np.triu(d < separation, 1))
+        if not len(pairs):
+            break
+        for i, j in pairs:
+            mover, other = (i, j) if still[j] and not still[i] else (j, i)
+            if still[mover]:
+                continue  # both stay put: nothing to push
+            away = new[mover] - new[other]
+            norm = float(np.linalg.norm(away))
+            if norm < 1e-9:  # on top of each other: sideways, horizontally
+                away, norm = np.array([1.0, 0.0, 0.0]), 1.0
+            new[mover] = new[other] + away * ((separation + 1e-3) / norm)
+            moved[mover] = True
+        new = limit_speed(old, np.clip(new, low, high), config)
+    return new, moved
+
+
 class CollisionShield:
     """``filter(positions (K, 3) m, actions (K, A), observed_eve (3,) m) -> (K, A)`` float32: the actions with the
     UAVs that would end a slot within ``D_min + clearance`` m of another held where they are.
@@ -61,15 +98,18 @@ class CollisionShield:
     config: the scenario (``action_mode`` 'formation' or 'velocity').  clearance: m kept beyond ``D_min``
     (finite, >= 0), covering the positions' float32 rounding in the observation (about 1e-6 of the area's span)."""
 
-    def __init__(self, config: SwarmConfig, clearance: float = 0.05) -> None:
+    def __init__(self, config: SwarmConfig, clearance: float = 0.05, rule: str = "push") -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
         if config.action_mode not in MODES:
             raise ValueError(f"CollisionShield: action_mode must be one of {MODES}, got {config.action_mode!r}")
         if not isinstance(clearance, (int, float)) or not math.isfinite(clearance) or clearance < 0:
             raise ValueError(f"CollisionShield.clearance must be a finite number >= 0, got {clearance!r}")
-        self.cfg, self.separation = config, config.min_separation + float(clearance)
+        if rule not in RULES:
+            raise ValueError(f"CollisionShield.rule must be one of {RULES}, got {rule!r}")
+        self.cfg, self.separation, self.rule = config, config.min_separation + float(clearance), rule
         self.last_held = np.zeros(config.num_uavs, dtype=bool)
+        self.last_pushed = np.zeros(config.num_uavs, dtype=bool)
 
     def filter(self, positions: np.ndarray, actions: np.ndarray, observed_eve: np.ndarray) -> np.ndarray:
         cfg = self.cfg
@@ -79,8 +119,10 @@ class CollisionShield:
             new, _ = formation_move(old, a, observed_eve, cfg)
         else:
             new, _ = velocity_move(old, a, cfg)
+        if self.rule == "push":
+            new, self.last_pushed = push_apart(old, new, self.separation, cfg)
         safe, self.last_held = hold_conflicts(old, new, self.separation)
-        if not self.last_held.any():
+        if not (self.last_held.any() or self.last_pushed.any()):
             return np.asarray(actions, dtype=np.float32).reshape(a.shape)
         weights = (a[:, -1] + 1.0) * 0.5
         return move_actions(old, safe, weights, observed_eve, cfg).astype(np.float32)
@@ -109,4 +151,4 @@ class CollisionShield:
         return lambda observation: self.filter_observation(observation, policy(observation))
 
 
-__all__ = ["CollisionShield", "MODES", "hold_conflicts"]
+__all__ = ["CollisionShield", "MODES", "RULES", "hold_conflicts", "push_apart"]
