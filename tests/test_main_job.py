@@ -7,7 +7,20 @@ import re
 import numpy as np
 import pytest
 
-from train.main_job import CAUSAL, CLONE, DEMONSTRATOR, MISSION, ORACLE, PAPER, RECIPE, run_main_job
+from train.main_job import (
+    CAUSAL,
+    CLONE,
+    DEMONSTRATOR,
+    MISSION,
+    ORACLE,
+    PAPER,
+    RECIPE,
+    SHIELD_CLEARANCE_M,
+    clone_config,
+    recipe_at_size,
+    recipe_config,
+    run_main_job,
+)
 
 
 def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
@@ -131,3 +144,19 @@ def test_main_job_runs_at_another_swarm_size(tmp_path):
     assert "K = 4" in (out / "results.md").read_text()
     with pytest.raises(ValueError, match="num_uavs must be an integer >= 2"):
         run_main_job(tmp_path / "bad", num_uavs=1)
+
+
+def test_beyond_eight_uavs_the_recipe_takes_the_shield_a_closer_line_and_more_updates():
+    """recipe_at_size: at K <= 8 the recipe as it is; beyond, the shield, the teacher's spacing margin 0.5 m up to
+    16 UAVs and 0.2 m beyond (the 32-UAV line at 1 m, 46.5 m long, would not fit the 40 m area), and 3 updates
+    per env step with the learning rate decaying over all of them."""
+    for make in (recipe_config, clone_config):
+        base = make(10)
+        assert recipe_at_size(base, 8) == base.at_size(8)
+        k16, k32 = recipe_at_size(base, 16), recipe_at_size(base, 32)
+        assert k16.shield == k32.shield == SHIELD_CLEARANCE_M
+        assert (k16.demonstrator["spacing_margin"], k32.demonstrator["spacing_margin"]) == (0.5, 0.2)
+        assert k16.agent["updates_per_step"] == 3.0
+        assert k16.agent["lr_decay_updates"] == 3 * base.agent["lr_decay_updates"]
+        assert k32.swarm_config().num_uavs == 32
+        assert (32 - 1) * (k32.swarm_config().min_separation + 1.0) > 40.0

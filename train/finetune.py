@@ -177,6 +177,9 @@ def lever_config(
         save_buffer=True,
         env=dict(clone.env),
         agent={**_base_agent(algo), **overrides, **(agent or {})},
+        # the clone's teacher gives the demonstrations, and its shield flies the fine-tune too
+        demonstrator=dict(clone.demonstrator) if changes.get("demonstrations_from") == "endfire" else {},
+        shield=clone.shield,
         **changes,
         **threads,
     )

@@ -34,7 +34,6 @@ from typing import Any
 
 import torch
 
-from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from swarm_env.evaluation import evaluate_causal
 from train.config import TrainConfig
 from train.evaluate import (
@@ -122,6 +121,33 @@ def clone_at_size(
     return dataclasses.replace(base.at_size(num_uavs), eval_every=0, demonstrator=dict(demonstrator or {}), agent=agent)
 
 
+#: m of clearance of the recipe's collision shield beyond 8 UAVs (:class:`swarm_env.controllers.shield.CollisionShield`).
+SHIELD_CLEARANCE_M = 0.05
+#: DAgger updates per env step of the recipe beyond 8 UAVs: a step holds K rows, so at 1 each row is fitted K/8 times
+#: less often than at K = 8 (at K = 16, 200 episodes: 9.830 bps/Hz at 3 against 9.388 at 1, 10 validation episodes).
+LARGE_SWARM_UPDATES_PER_STEP = 3.0
+
+
+def recipe_at_size(cfg: TrainConfig, num_uavs: int) -> TrainConfig:
+    """The recipe or its ctde clone (:func:`recipe_config`, :func:`clone_config`) at ``num_uavs`` UAVs, with what a
+    swarm of more than 8 needs (docs/performance.md, "Learned swarms at K = 16 and 32"; ``studies/forming.py``):
+
+    - a closer line: the teacher's ``spacing_margin`` 0.5 m up to 16 UAVs and 0.2 m beyond (the teacher alone at
+      K = 16: 10.533 bps/Hz at 0.5 m, 10.126 at the default 1 m; at K = 32 the 1 m line no longer fits the area);
+    - the collision shield (:data:`SHIELD_CLEARANCE_M`): the clone's UAVs meet while the line forms, where its
+      offsets are metres off, and nowhere else;
+    - :data:`LARGE_SWARM_UPDATES_PER_STEP` updates per env step, the learning rate decaying over all of them.
+
+    At 8 UAVs or fewer it is ``cfg.at_size(num_uavs)``, the recipe as it is."""
+    cfg = cfg.at_size(num_uavs)
+    if num_uavs <= 8:
+        return cfg
+    ups = LARGE_SWARM_UPDATES_PER_STEP
+    agent = {**cfg.agent, "updates_per_step": ups, "lr_decay_updates": int(cfg.agent["lr_decay_updates"] * ups)}
+    teacher = {**cfg.demonstrator, "spacing_margin": 0.5 if num_uavs <= 16 else 0.2}
+    return dataclasses.replace(cfg, demonstrator=teacher, shield=SHIELD_CLEARANCE_M, agent=agent)
+
+
 def _train(runs: dict[str, tuple[TrainConfig, Path]], jobs: int, progress: bool) -> None:
     train_all([RunSpec(name, cfg.to_dict(), str(run_dir)) for name, (cfg, run_dir) in runs.items()], jobs, progress)
 
@@ -155,7 +181,8 @@ def run_main_job(
     weight optimisation steps.  jobs: with 2 (the default) the two learners train at once, one process and one
     torch thread each (the numbers of a run do not depend on it); 1 trains them one after the other here.
     num_uavs: the swarm's size K for every policy (default the scenario's 8); the recipe's end-fire demonstrator
-    takes the Thue-Morse pattern where K is a power of 2, binomial weights otherwise.
+    takes the Thue-Morse pattern where K is a power of 2, binomial weights otherwise, and beyond 8 UAVs the recipe
+    takes what larger swarms need (:func:`recipe_at_size`: its demonstrator row is that teacher).
     """
     if not 0 <= optimizer_episodes <= eval_episodes:
         raise ValueError(f"optimizer_episodes must be in [0, eval_episodes={eval_episodes}], got {optimizer_episodes}")
@@ -167,10 +194,13 @@ def run_main_job(
     def at_size(cfg: TrainConfig) -> TrainConfig:
         return cfg if num_uavs is None else cfg.at_size(num_uavs)
 
+    def recipe_sized(cfg: TrainConfig) -> TrainConfig:
+        return cfg if num_uavs is None else recipe_at_size(cfg, num_uavs)
+
     runs = {
         PAPER: (at_size(main_job_config(episodes or MAIN_JOB_EPISODES, seed, torch_threads)), out / "gdmtd3"),
-        RECIPE: (at_size(recipe_config(recipe_episodes, seed, torch_threads)), out / "recipe"),
-        CLONE: (at_size(clone_config(recipe_episodes, seed, torch_threads)), out / "clone_ctde"),
+        RECIPE: (recipe_sized(recipe_config(recipe_episodes, seed, torch_threads)), out / "recipe"),
+        CLONE: (recipe_sized(clone_config(recipe_episodes, seed, torch_threads)), out / "clone_ctde"),
     }
     # jobs=2: one process per learner, one torch thread each; the runs share nothing but the cores, and each
     # gives the numbers it gives alone (seeded; tests/test_main_job.py checks resume against straight).  The
@@ -224,7 +254,7 @@ def run_main_job(
     torch.set_num_threads(1)  # one swarm per call: one thread is fastest
     baselines = evaluate_baselines(swarm, eval_episodes, seed=seed, weight_iterations=weight_iterations)
     summaries.update({POLICY_LABELS[name]: s for name, s in baselines.items()})
-    demonstrator = EndfireDemonstrator(swarm)
+    demonstrator = runs[CLONE][0].make_demonstrator()
     summaries[DEMONSTRATOR.format(pattern=demonstrator.pattern.replace("_", "-"))] = summarise(
         evaluate_controller(swarm, demonstrator, eval_episodes, action_mode="formation")
     )
