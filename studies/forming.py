@@ -1,20 +1,30 @@
-"""Forming without collisions: the recipe's ctde clone at K UAVs on teachers that arrive staggered, against one that
-does not.
+"""Learned swarms that form without collisions: the recipe's ctde clone at K UAVs, per teacher, network, budget and
+collision shield.
 
-A clone of the end-fire demonstrator collides while its line forms (issue 28; ``studies/any_k.py --forming-slots``):
-the formation mode's coarse offset channel spans the area (40 m per unit), so a learner's arrival lands within
-about 0.3 m of its place, and neighbours 0.7 m apart meet.  ``EndfireDemonstrator(stagger=s)`` sends each arriving
-UAV to its place moved ``s`` m sideways, alternate sides, and closes the line with the fine channel, which is
-precise to millimetres.  Per K in ``--sizes`` and per teacher in ``--margins`` x ``--staggers`` this trains the
-recipe's ctde clone (:func:`studies.any_k.per_size_config`: DAgger, the formation mode, one-hot id), ``--episodes``
-episodes, seed ``--seed``, and evaluates the clone and its teacher on ``--eval-episodes`` episodes (seeds
-``--seed-base`` + i, default the validation seeds), with the collisions in the first
-:data:`swarm_env.evaluation.FORMING_SLOTS` slots and after; ``--causal`` adds the causal controller, the ceiling.  Writes ``OUT/forming.csv`` (one row per K,
-teacher, policy and episode), ``OUT/summary.md`` and ``OUT/curves.png`` (each run's training secrecy and
-collisions).
+A clone of the end-fire demonstrator collides while its line forms, and only then (issue 28; ``studies/any_k.py
+--forming-slots``): in the few, diverse states of a swarm flying in from a random start its coarse offsets are
+metres off (K = 16, 75 episodes: median 1.2 m in the first slot, 0.06 m once the line stands; the coarse channel
+spans the 40 m area), so UAVs meet on their way in.  Levers measured here:
 
-Run: ``python studies/forming.py [--sizes 16] [--margins 0.5] [--staggers 0 0.3] [--episodes 75] [--seed 0]
-[--eval-episodes 10] [--causal] [--out runs/forming]``
+- the teacher: ``--margins`` (its ``spacing_margin``, m) and ``--staggers`` (``EndfireDemonstrator(stagger=s)``:
+  arriving UAVs aim ``s`` m sideways, alternate sides, and close the line with the millimetre-precise fine channel);
+- the budget: ``--episodes`` (in episodes of 100 slots), ``--train-slots`` (shorter training episodes, more of them:
+  more forming states for the same slots), ``--updates-per-step`` and ``--label-weights`` (DAgger's);
+- the network: ``--networks mlp set`` (the recipe's MLP with a one-hot id, or the deep-sets actor with its place's
+  binary digits);
+- the collision shield (:class:`swarm_env.controllers.shield.CollisionShield`, ``--shield-rules push hold``,
+  ``--clearance``), flown after the trained clone.
+
+Per K in ``--sizes`` and per variant it trains the recipe's ctde clone (:func:`train.main_job.clone_at_size`),
+seed ``--seed``, and evaluates the clone, the clone behind each shield rule and the teacher on ``--eval-episodes``
+episodes (seeds ``--seed-base`` + i, default the validation seeds), with the collisions of the first
+:data:`swarm_env.evaluation.FORMING_SLOTS` slots and after; ``--causal`` adds the causal controller, the ceiling.
+Finished runs are evaluated again, not retrained.  Writes ``OUT/forming.csv`` (one row per K, variant, policy and
+episode), ``OUT/summary.md`` and ``OUT/curves.png`` (each run's training secrecy and collisions).
+
+Run: ``python studies/forming.py [--sizes 16] [--margins 0.5] [--staggers 0 0.3] [--networks mlp] [--episodes 75]
+[--train-slots 100] [--updates-per-step 1] [--shield-rules push] [--seed 0] [--eval-episodes 10] [--causal]
+[--out runs/forming]``
 """
 
 from __future__ import annotations
@@ -26,7 +36,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from swarm_env.controllers.shield import CollisionShield
+from swarm_env.controllers.shield import RULES, CollisionShield
 from swarm_env.evaluation import (
     FORMING_SLOTS,
     METRICS,
@@ -111,6 +121,7 @@ def main() -> None:
     p.add_argument(
         "--label-weights", type=float, nargs="*", default=[], help="the clone's loss weight per action channel"
     )
+    p.add_argument("--shield-rules", nargs="+", choices=RULES, default=["push"], help="the shield's rules to fly")
     p.add_argument("--clearance", type=float, default=0.05, help="m: the shield's clearance beyond D_min")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-episodes", type=int, default=10)
@@ -168,8 +179,9 @@ def main() -> None:
             env, agent, _ = load_trained(specs[(k, m, s, net)].run_dir, cfg)
             clone = lambda o: agent.act(o, explore=False)  # noqa: E731
             report(k, m, s, net, "clone", evaluate(env, clone, n, seed_base=base), ceiling)
-            shielded = CollisionShield(env.config, args.clearance).wrap(clone)
-            report(k, m, s, net, "clone + shield", evaluate(env, shielded, n, seed_base=base), ceiling)
+            for rule in args.shield_rules:
+                shielded = CollisionShield(env.config, args.clearance, rule).wrap(clone)
+                report(k, m, s, net, f"clone + shield ({rule})", evaluate(env, shielded, n, seed_base=base), ceiling)
             if net == variants[0][2]:
                 teacher = evaluate_controller(env.config, cfg.make_demonstrator(), n, base, action_mode="formation")
                 report(k, m, s, "-", "teacher", teacher, ceiling)
