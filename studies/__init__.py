@@ -20,6 +20,7 @@ imperfect_swarm          the recipe trained and evaluated under 1 cm of position
 imperfect_paired         5 mm, 1 cm, 10 degrees: paired episodes and standard errors        docs/experiments.md
 multi_eve                the recipe on the E-null teacher against E = 1-3 eavesdroppers     docs/experiments.md
 any_k                    one deep-sets policy for K = 4-32 against a policy per K           docs/performance.md
+forming                  learned swarms at K = 16, 32 that form without collisions          docs/performance.md
 offline_online           fine-tuning levers from the clone against continued DAgger         docs/results.md
 residual_ppo             on-policy PPO on a residual of the clone                           docs/results.md
 paired_es                paired evolution strategies on the clone; the return's smoothness  docs/results.md
