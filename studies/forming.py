@@ -13,7 +13,9 @@ spans the 40 m area), so UAVs meet on their way in.  Levers measured here:
 - the network: ``--networks mlp set`` (the recipe's MLP with a one-hot id, or the deep-sets actor with its place's
   binary digits);
 - the collision shield (:class:`swarm_env.controllers.shield.CollisionShield`, ``--shield-rules push hold``,
-  ``--clearance``), flown after the trained clone.
+  ``--clearance``), flown after the trained clone;
+- and a diagnosis, ``--swap-channels``: the clone flying some of its action channels from the teacher, to see
+  which channels' precision its secrecy lacks.
 
 Per K in ``--sizes`` and per variant it trains the recipe's ctde clone (:func:`train.main_job.clone_at_size`),
 seed ``--seed``, and evaluates the clone, the clone behind each shield rule and the teacher on ``--eval-episodes``
@@ -89,6 +91,23 @@ def evaluation_config(cfg: TrainConfig) -> TrainConfig:
     return replace(cfg, env={key: value for key, value in cfg.env.items() if key != "episode_length"})
 
 
+#: Action channels of the formation mode a clone may fly from its teacher instead (``--swap-channels``).
+CHANNELS = {"translation": [0, 1, 2], "coarse": [3, 4, 5], "fine": [6, 7, 8], "phase": [9], "phase+fine": [6, 7, 8, 9]}
+
+
+def with_teacher_channels(policy, teacher, channels: list[int]):
+    """``policy`` (a multi-agent clone: observation -> (K, 11)) flying ``channels`` of each action from ``teacher``
+    (its label for the state the observation carries): which channels' precision the clone's secrecy lacks."""
+
+    def swapped(observation):
+        action = np.array(policy(observation), dtype=np.float32)
+        label = teacher.act_on_states(np.asarray(observation.state)[None])[0].reshape(action.shape)
+        action[:, channels] = label[:, channels]
+        return action
+
+    return swapped
+
+
 def plot_runs(runs: dict[str, str], out_png: Path) -> None:
     """Training secrecy and collisions per episode of every run (10-episode running means)."""
     fig = figure(9.0, 3.4)
@@ -122,6 +141,9 @@ def main() -> None:
         "--label-weights", type=float, nargs="*", default=[], help="the clone's loss weight per action channel"
     )
     p.add_argument("--shield-rules", nargs="+", choices=RULES, default=["push"], help="the shield's rules to fly")
+    p.add_argument(
+        "--swap-channels", nargs="*", choices=list(CHANNELS), default=[], help="fly these channels from the teacher"
+    )
     p.add_argument("--clearance", type=float, default=0.05, help="m: the shield's clearance beyond D_min")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-episodes", type=int, default=10)
@@ -182,6 +204,11 @@ def main() -> None:
             for rule in args.shield_rules:
                 shielded = CollisionShield(env.config, args.clearance, rule).wrap(clone)
                 report(k, m, s, net, f"clone + shield ({rule})", evaluate(env, shielded, n, seed_base=base), ceiling)
+            for group in args.swap_channels:
+                swapped = with_teacher_channels(clone, cfg.make_demonstrator(), CHANNELS[group])
+                report(
+                    k, m, s, net, f"clone, {group} from the teacher", evaluate(env, swapped, n, seed_base=base), ceiling
+                )
             if net == variants[0][2]:
                 teacher = evaluate_controller(env.config, cfg.make_demonstrator(), n, base, action_mode="formation")
                 report(k, m, s, "-", "teacher", teacher, ceiling)

@@ -255,3 +255,31 @@ def test_the_shield_option_is_checked():
         dataclasses.replace(_shielded_run(), shield=-0.1)
     with pytest.raises(ConfigError, match="shield needs env.action_mode"):
         TrainConfig(env={"action_mode": "position"}, shield=0.05)
+
+
+def test_the_forming_study_runs_end_to_end(tmp_path, monkeypatch):
+    """studies/forming.py at a toy size: both networks train, each clone flies plain, behind both shield rules and
+    with its phase from the teacher; the shielded rows never collide, and the teacher with a stagger is the teacher
+    whose rows the table gives."""
+    import csv
+    import sys
+
+    from studies import forming
+
+    out = tmp_path / "forming"
+    argv = ["forming.py", "--sizes", "3", "--episodes", "1", "--eval-episodes", "1", "--jobs", "1", "--staggers"]
+    argv += ["0.3", "--networks", "mlp", "set", "--shield-rules", "push", "hold", "--swap-channels", "phase"]
+    monkeypatch.setattr(sys, "argv", argv + ["--out", str(out)])
+    forming.main()
+    with open(out / "forming.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    policies = {(r["network"], r["policy"]) for r in rows}
+    clone_rows = {"clone", "clone + shield (push)", "clone + shield (hold)", "clone, phase from the teacher"}
+    assert policies == {(net, p) for net in ("mlp", "set") for p in clone_rows} | {("-", "teacher")}
+    assert all(float(r["collisions"]) == 0 for r in rows if "shield" in r["policy"])
+    cfg = forming.forming_config(3, 1, 0, 0.5, 0.3).swarm_config()
+    teacher = EndfireDemonstrator(cfg, spacing_margin=0.5, stagger=0.3)
+    mine = next(float(r["secrecy_rate"]) for r in rows if r["policy"] == "teacher")
+    base = forming.VALIDATION_SEED_BASE
+    assert mine == pytest.approx(evaluate_controller(cfg, teacher, 1, base, "formation")[0]["secrecy_rate"])
+    assert "| 3 | 0.5 | 0.3 | set | clone + shield (push) |" in (out / "summary.md").read_text()
