@@ -305,7 +305,7 @@ def run_main_job(
         f"evaluated on the same {eval_episodes} seeded episodes (the oracle on the first {optimizer_episodes}). "
         f'Mean ± std over episodes; "of causal ceiling" is the mean secrecy rate over the causal controller\'s on '
         f"the same episodes.\n\n{table}\n\n{fractions}"
-        f"Goals of the project (K = 8, deterministic policies):\n{goals}\n"
+        f"Goals of the project (K = {swarm.num_uavs}, deterministic policies):\n{goals}\n"
         f"Training took "
         + ", ".join(f"{train_times[name]:.0f} s ({name})" for name in runs)
         + f"; this call took {total_time:.0f} s.\n"
