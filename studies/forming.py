@@ -47,6 +47,7 @@ from swarm_env.evaluation import (
     evaluate_causal,
     evaluate_controller,
 )
+from swarm_env.slot import offset_range
 from train.config import TrainConfig
 from train.logs import atomic_write_rows, atomic_write_text
 from train.loop import load_trained
@@ -108,6 +109,24 @@ def with_teacher_channels(policy, teacher, channels: list[int]):
     return swapped
 
 
+def offset_errors(env, policy, teacher, episodes: int, seed_base: int, slots: int = 6) -> list[tuple[float, float]]:
+    """Per slot ``t < slots`` and then over the rest: the (median, max) over UAVs and episodes of the clone's coarse
+    offset error, m (``|a[3:6] - label[3:6]|`` times the area's span per axis, the largest axis), against its
+    teacher's label for the state the clone flies."""
+    scale = offset_range(env.config)
+    errors: list[list[float]] = [[] for _ in range(slots + 1)]
+    for i in range(episodes):
+        obs, _ = env.reset(seed=seed_base + i)
+        done, t = False, 0
+        while not done:
+            action = np.asarray(policy(obs), dtype=np.float64)
+            label = teacher.act_on_states(np.asarray(obs.state)[None])[0].reshape(action.shape)
+            errors[min(t, slots)].extend(np.max(np.abs(action[:, 3:6] - label[:, 3:6]) * scale, axis=-1))
+            obs, _r, terminated, truncated, _info = env.step(action)
+            done, t = terminated or truncated, t + 1
+    return [(float(np.median(e)), float(np.max(e))) for e in errors]
+
+
 def plot_runs(runs: dict[str, str], out_png: Path) -> None:
     """Training secrecy and collisions per episode of every run (10-episode running means)."""
     fig = figure(9.0, 3.4)
@@ -144,6 +163,7 @@ def main() -> None:
     p.add_argument(
         "--swap-channels", nargs="*", choices=list(CHANNELS), default=[], help="fly these channels from the teacher"
     )
+    p.add_argument("--offset-errors", action="store_true", help="the clone's coarse offset error per slot")
     p.add_argument("--clearance", type=float, default=0.05, help="m: the shield's clearance beyond D_min")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-episodes", type=int, default=10)
@@ -172,7 +192,7 @@ def main() -> None:
     }
     train_all(list(specs.values()), jobs=args.jobs)
     n, base = args.eval_episodes, args.seed_base
-    rows, lines = [], []
+    rows, lines, offsets = [], [], []
 
     def report(k, m, s, net, name, done, ceiling):
         rows.extend(
@@ -204,6 +224,10 @@ def main() -> None:
             for rule in args.shield_rules:
                 shielded = CollisionShield(env.config, args.clearance, rule).wrap(clone)
                 report(k, m, s, net, f"clone + shield ({rule})", evaluate(env, shielded, n, seed_base=base), ceiling)
+            if args.offset_errors:
+                errs = offset_errors(env, clone, cfg.make_demonstrator(), n, base)
+                cells = " | ".join(f"{med:.2f} / {top:.2f}" for med, top in errs)
+                offsets.append(f"| {k} | {m} | {s} | {net} | {cells} |")
             for group in args.swap_channels:
                 swapped = with_teacher_channels(clone, cfg.make_demonstrator(), CHANNELS[group])
                 report(
@@ -224,6 +248,12 @@ def main() -> None:
         f"slots, {args.updates_per_step:g} updates per env step, label weights {args.label_weights or 'equal'}, seed {args.seed}, and its teacher, on {n} "
         f"episodes (seeds {base} + i).\n\n{header}\n" + "\n".join(lines) + "\n"
     )
+    if offsets:
+        text += (
+            "\nThe clone's coarse offset error against its teacher's label, m (median / max over UAVs and episodes), "
+            "by slot:\n\n| K | spacing margin (m) | stagger (m) | network | slot 0 | 1 | 2 | 3 | 4 | 5 | after |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(offsets) + "\n"
+        )
     atomic_write_text(out / "summary.md", text)
     print(text)
 

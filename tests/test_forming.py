@@ -269,6 +269,7 @@ def test_the_forming_study_runs_end_to_end(tmp_path, monkeypatch):
     out = tmp_path / "forming"
     argv = ["forming.py", "--sizes", "3", "--episodes", "1", "--eval-episodes", "1", "--jobs", "1", "--staggers"]
     argv += ["0.3", "--networks", "mlp", "set", "--shield-rules", "push", "hold", "--swap-channels", "phase"]
+    argv += ["--offset-errors"]
     monkeypatch.setattr(sys, "argv", argv + ["--out", str(out)])
     forming.main()
     with open(out / "forming.csv") as fh:
@@ -282,4 +283,8 @@ def test_the_forming_study_runs_end_to_end(tmp_path, monkeypatch):
     mine = next(float(r["secrecy_rate"]) for r in rows if r["policy"] == "teacher")
     base = forming.VALIDATION_SEED_BASE
     assert mine == pytest.approx(evaluate_controller(cfg, teacher, 1, base, "formation")[0]["secrecy_rate"])
-    assert "| 3 | 0.5 | 0.3 | set | clone + shield (push) |" in (out / "summary.md").read_text()
+    text = (out / "summary.md").read_text()
+    assert "| 3 | 0.5 | 0.3 | set | clone + shield (push) |" in text
+    errors = next(line for line in text.splitlines() if line.startswith("| 3 | 0.5 | 0.3 | mlp | ") and "/" in line)
+    medians_maxima = [tuple(float(v) for v in cell.split(" / ")) for cell in errors.strip("| ").split(" | ")[4:]]
+    assert len(medians_maxima) == 7 and all(0 <= med <= top for med, top in medians_maxima)
