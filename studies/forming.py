@@ -3,7 +3,7 @@ collision shield.
 
 A clone of the end-fire demonstrator collides while its line forms, and only then (issue 28; ``studies/any_k.py
 --forming-slots``): in the few, diverse states of a swarm flying in from a random start its coarse offsets are
-metres off (K = 16, 75 episodes: median 1.2 m in the first slot, 0.06 m once the line stands; the coarse channel
+metres off (the K = 16 recipe's clone: median 1.13 m in the first slot, 0.03 m once the line stands; the coarse channel
 spans the 40 m area), so UAVs meet on their way in.  Levers measured here:
 
 - the teacher: ``--margins`` (its ``spacing_margin``, m) and ``--staggers`` (``EndfireDemonstrator(stagger=s)``:

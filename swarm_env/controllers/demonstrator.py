@@ -92,9 +92,10 @@ class EndfireDemonstrator(ObservedDemonstrator):
     stagger: m, 0 (default) or up to :data:`MAX_STAGGER_M`: a UAV not yet within :data:`ARRIVED_M` (every axis) of
     its place flies to the place moved ``stagger`` m sideways, horizontally across the line, to alternate sides
     (place k to the side ``(-1)^k``); once there it is within the fine channel's window and closes onto the line
-    in one fine move.  Why: neighbours arrive ``sqrt(s^2 + 4 stagger^2)`` apart instead of ``s``, so the coarse
-    channel's arrival error (a learner's 0.3 m at 0.7 m spacing: its neighbours landed 0.14-0.49 m apart, the
-    collisions of a clone's forming) meets no neighbour; the millimetre-precise fine channel sets the spacing.
+    in one fine move: neighbours arrive ``sqrt(s^2 + 4 stagger^2)`` apart instead of ``s``.  Measured
+    (``studies/forming.py``, K = 16, 75 episodes): it does not keep a clone from colliding (1.20 collisions per
+    episode against 1.40), whose first-slot offsets are a metre off; the collision shield does
+    (:mod:`swarm_env.controllers.shield`).
     """
 
     def __init__(

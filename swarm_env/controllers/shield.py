@@ -2,12 +2,16 @@
 
 A clone of the end-fire demonstrator collides while its line forms, not once it stands (issue 28): the formation
 mode's coarse offset channel spans the area (40 m per unit), and in the few, diverse states of a swarm flying in
-from a random start the clone's offsets are metres off (measured at K = 16: median 1.2 m in the first slot, 0.06 m
-once the line stands), so neighbours meet.  The shield predicts the slot's move with the env's own pure function
-(:func:`swarm_env.slot.formation_move`, or :func:`swarm_env.slot.velocity_move`), holds every UAV whose move would
-end within ``D_min + clearance`` of another (in agent order, the later UAV of a pair holds, the earlier flies on,
-until no moving UAV is in conflict), and re-expresses the moves as the same mode's action
-(:func:`swarm_env.slot.move_actions`, the exact inverse).  A slot without conflict passes unchanged.
+from a random start the clone's offsets are metres off (the K = 16 recipe's clone, ``studies/forming.py
+--offset-errors``: median 1.13 m in the first slot, 0.03 m once the line stands), so neighbours meet.
+
+The shield predicts the slot's move with the env's own pure function (:func:`swarm_env.slot.formation_move`, or
+:func:`swarm_env.slot.velocity_move`).  With ``rule='push'`` (default) a UAV whose move would end within ``D_min +
+clearance`` of another is pushed straight away from it to that distance, then kept inside the area and the speed
+bounds (:func:`push_apart`); what conflict is left, and every conflict with ``rule='hold'``, holds
+(:func:`hold_conflicts`: of a pair the later UAV in agent order holds, the earlier flies on).  The moves are then
+re-expressed as the same mode's action (:func:`swarm_env.slot.move_actions`, the exact inverse).  A slot without
+conflict passes unchanged.
 
 It reads the UAV positions and the eavesdropper from what the policy sees (the flat state: the first entries of
 every observation of the flat env and ``MultiAgentObs.state``), never the env.  It is central: it needs the whole
