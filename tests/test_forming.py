@@ -288,3 +288,21 @@ def test_the_forming_study_runs_end_to_end(tmp_path, monkeypatch):
     errors = next(line for line in text.splitlines() if line.startswith("| 3 | 0.5 | 0.3 | mlp | ") and "/" in line)
     medians_maxima = [tuple(float(v) for v in cell.split(" / ")) for cell in errors.strip("| ").split(" | ")[4:]]
     assert len(medians_maxima) == 7 and all(0 <= med <= top for med, top in medians_maxima)
+
+
+def test_a_line_that_would_not_fit_the_area_shrinks_to_fit():
+    """K = 32 at 0.7 m pointed down at an eavesdropper below the swarm: 31 x 0.7 |e_z| m of line, more than the 18 m
+    the 20 m high area leaves with 1 m kept from each face.  The line shrinks until its height is exactly 18 m, its
+    gaps equal, and it lies inside the area; a line pointed along the ground keeps its 0.7 m."""
+    cfg = SwarmConfig(num_uavs=32, action_mode="formation")
+    demo = EndfireDemonstrator(cfg, spacing_margin=0.2)
+    low, high = (np.asarray(b) for b in cfg.uav_bounds)
+    centre, offsets = demo.formation(np.array([20.0, 20.0, 0.0]), None)
+    direction = (offsets[-1] - offsets[0]) / np.linalg.norm(offsets[-1] - offsets[0])
+    assert 31 * 0.7 * abs(direction[2]) > 18.0  # the unshrunk line would not fit
+    assert np.ptp(offsets[:, 2]) == pytest.approx(high[2] - low[2] - 2.0, rel=1e-9)
+    gaps = np.linalg.norm(np.diff(offsets, axis=0), axis=-1)
+    np.testing.assert_allclose(gaps, 18.0 / (31 * abs(direction[2])), rtol=1e-9)
+    assert np.all(centre + offsets >= low + 1.0 - 1e-9) and np.all(centre + offsets <= high - 1.0 + 1e-9)
+    _, level = demo.formation(np.array([3040.0, 20.0, 0.0]), None)  # nearly level: 21.7 m fits along x
+    np.testing.assert_allclose(np.linalg.norm(np.diff(level, axis=0), axis=-1), 0.7, rtol=1e-9)

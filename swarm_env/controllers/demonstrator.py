@@ -47,6 +47,8 @@ ALTITUDES = ("hold", "ceiling")
 #: m: a UAV this close to its place on every axis closes onto it (``stagger``): inside the fine window
 #: (:data:`swarm_env.slot.FINE_OFFSET_M`, 0.5 m) with room for a learner's arrival error.
 ARRIVED_M = 0.45
+#: m beyond D_min: the closest spacing a constant-spacing line shrinks to where it would not fit the area.
+FIT_FLOOR_M = 0.05
 #: m: the largest ``stagger``, so that a staggered place lies within :data:`ARRIVED_M` of its place.
 MAX_STAGGER_M = 0.4
 
@@ -80,7 +82,10 @@ class EndfireDemonstrator(ObservedDemonstrator):
     """``act(positions (K, 3) m, eve_position (3,) m) -> (K, 11)`` formation-mode action, memoryless.
 
     config: the scenario (any action mode; the action is the formation mode's).  spacing: 'constant'
-    (``D_min + spacing_margin`` between neighbours) or 'endfire' (module docstring).  margin: m kept from the
+    (``D_min + spacing_margin`` between neighbours, closer where that line would not fit the area ``margin`` m inside
+    its faces, down to ``D_min +`` :data:`FIT_FLOOR_M`: at K = 32 and 0.7 m a line pointed down at an eavesdropper
+    below the swarm is 21.7 m tall in a 20 m high area, and clipped there its UAVs piled up, 25 and 69 collisions in
+    2 of 10 evaluation episodes) or 'endfire' (module docstring).  margin: m kept from the
     area's faces.  altitude: 'hold' (the swarm's current altitude) or 'ceiling' (``z_max``).  pattern: the
     weights and phases along the line, 'binomial' (a (K-1)-fold zero) or 'thue_morse' (K a power of 2: equal
     weights, phases ``pi popcount(k)``, a log2(K)-fold zero); None: 'thue_morse' where K allows it.
@@ -167,18 +172,22 @@ class EndfireDemonstrator(ObservedDemonstrator):
             spacing = self.spacing
             if self.spacing_rule == "endfire":
                 cos_gamma = float(np.dot(e, physics.unit_vector(self.bs - centre)))
-                extent = np.abs(e) * (k - 1)
-                room = np.min(
-                    np.where(
-                        extent > 1e-12, (self.high - self.low - 2 * self.margin) / np.maximum(extent, 1e-12), np.inf
-                    )
-                )
-                spacing, _ = endfire_spacing(self.cfg.phase_constant * (1.0 - cos_gamma), self.spacing, float(room))
+                room = self._fitting_spacing(e)
+                spacing, _ = endfire_spacing(self.cfg.phase_constant * (1.0 - cos_gamma), self.spacing, room)
+            else:  # the line shrinks to fit the area: clipped at a face, its UAVs would pile up there
+                spacing = min(spacing, max(self._fitting_spacing(e), self.cfg.min_separation + FIT_FLOOR_M))
             offsets = self.slots[:, None] * spacing * e[None, :]
             centre = np.clip(
                 anchor, self.low + self.margin - offsets.min(axis=0), self.high - self.margin - offsets.max(axis=0)
             )
         return centre, offsets
+
+    def _fitting_spacing(self, direction: np.ndarray) -> float:
+        """m: the largest spacing at which the line along the unit ``direction (3,)`` fits the area ``margin`` m
+        inside its faces on every axis (inf for a single UAV)."""
+        extent = np.abs(direction) * (self.cfg.num_uavs - 1)
+        room = self.high - self.low - 2 * self.margin
+        return float(np.min(np.where(extent > 1e-12, room / np.maximum(extent, 1e-12), np.inf)))
 
     def act(self, positions: np.ndarray, eve_position: np.ndarray) -> np.ndarray:
         """The slot's formation-mode action ``(K, 11)`` float32 from the UAV positions ``(K, 3)`` m and the
