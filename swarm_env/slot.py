@@ -329,6 +329,42 @@ class StepOutcome:
     secrecy_gain: np.ndarray | None = None
 
 
+def phase_reference(observed_eve: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """m: the eavesdropper position(s) the formation mode's phase channel refers to, from where the policy saw
+    them (``(..., 3)``, or ``(..., E, 3)`` with E > 1): the first one's with one phase channel, all of them with
+    ``formation_phases='every'``."""
+    seen = np.asarray(observed_eve, dtype=np.float64)
+    return seen[..., 0, :] if config.num_eavesdroppers > 1 and phase_channels(config) == 1 else seen
+
+
+def slot_move(
+    old: np.ndarray, actions: np.ndarray, observed_eve: np.ndarray | None, config: SwarmConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The move of one slot in ``config.action_mode``, pure and batched: ``(new positions (..., K, 3) m,
+    out_of_area (..., K), speed_excess (..., K))`` from ``old (..., K, 3)`` m and validated ``actions (..., K, A)``
+    (float64); ``observed_eve`` as in :func:`slot_outcome`."""
+    cfg = config
+    if cfg.action_mode == "velocity":
+        new, clipped = velocity_move(old, actions, cfg)
+        out_of_area = clipped.astype(np.float64)
+        speed_excess = np.zeros(new.shape[:-1])  # enforced by construction
+    elif cfg.action_mode == "formation":
+        if observed_eve is None:
+            raise ValueError("slot_outcome: action_mode='formation' needs observed_eve (where the policy saw her)")
+        new, outside = formation_move(old, actions, phase_reference(observed_eve, cfg), cfg)
+        out_of_area = outside.astype(np.float64)
+        speed_excess = np.zeros(new.shape[:-1])  # enforced by construction
+    else:
+        low, high = (np.asarray(b, dtype=np.float64) for b in cfg.uav_bounds)
+        new = low + (actions[..., :3] + 1.0) * 0.5 * (high - low)
+        out_of_area = np.zeros(old.shape[:-1])
+        flown_xy_z = (new - old) / cfg.slot_duration
+        speed_excess = np.maximum(
+            np.linalg.norm(flown_xy_z[..., :2], axis=-1) / cfg.max_speed_horizontal - 1.0, 0.0
+        ) + np.maximum(np.abs(flown_xy_z[..., 2]) / cfg.max_speed_vertical - 1.0, 0.0)
+    return new, out_of_area, speed_excess
+
+
 def slot_outcome(
     positions: np.ndarray,
     actions: np.ndarray,
@@ -353,26 +389,7 @@ def slot_outcome(
     cfg = config
     actions = np.asarray(actions, dtype=np.float64)
     old = np.asarray(positions, dtype=np.float64)
-    if cfg.action_mode == "velocity":
-        new, clipped = velocity_move(old, actions, cfg)
-        out_of_area = clipped.astype(np.float64)
-        speed_excess = np.zeros(new.shape[:-1])  # enforced by construction
-    elif cfg.action_mode == "formation":
-        if observed_eve is None:
-            raise ValueError("slot_outcome: action_mode='formation' needs observed_eve (where the policy saw her)")
-        seen = np.asarray(observed_eve, dtype=np.float64)
-        seen = seen[..., 0, :] if cfg.num_eavesdroppers > 1 and phase_channels(cfg) == 1 else seen
-        new, outside = formation_move(old, actions, seen, cfg)
-        out_of_area = outside.astype(np.float64)
-        speed_excess = np.zeros(new.shape[:-1])  # enforced by construction
-    else:
-        low, high = (np.asarray(b, dtype=np.float64) for b in cfg.uav_bounds)
-        new = low + (actions[..., :3] + 1.0) * 0.5 * (high - low)
-        out_of_area = np.zeros(old.shape[:-1])
-        flown_xy_z = (new - old) / cfg.slot_duration
-        speed_excess = np.maximum(
-            np.linalg.norm(flown_xy_z[..., :2], axis=-1) / cfg.max_speed_horizontal - 1.0, 0.0
-        ) + np.maximum(np.abs(flown_xy_z[..., 2]) / cfg.max_speed_vertical - 1.0, 0.0)
+    new, out_of_area, speed_excess = slot_move(old, actions, observed_eve, cfg)
     flown = (new - old) / cfg.slot_duration
     weights = (actions[..., -1] + 1.0) * 0.5
 
@@ -445,6 +462,8 @@ __all__ = [
     "commanded_velocity",
     "fine_offsets",
     "formation_actions",
+    "phase_reference",
+    "slot_move",
     "formation_move",
     "formation_targets",
     "limit_speed",

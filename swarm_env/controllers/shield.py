@@ -5,8 +5,8 @@ mode's coarse offset channel spans the area (40 m per unit), and in the few, div
 from a random start the clone's offsets are metres off (the K = 16 recipe's clone, ``studies/forming.py
 --offset-errors``: median 1.13 m in the first slot, 0.03 m once the line stands), so neighbours meet.
 
-The shield predicts the slot's move with the env's own pure function (:func:`swarm_env.slot.formation_move`, or
-:func:`swarm_env.slot.velocity_move`).  With ``rule='push'`` (default) a UAV whose move would end within ``D_min +
+The shield predicts the slot's move with the env's own pure function (:func:`swarm_env.slot.slot_move`, the
+one :func:`swarm_env.slot.slot_outcome` moves with).  With ``rule='push'`` (default) a UAV whose move would end within ``D_min +
 clearance`` of another is pushed straight away from it to that distance, then kept inside the area and the speed
 bounds (:func:`push_apart`); what conflict is left, and every conflict with ``rule='hold'``, holds
 (:func:`hold_conflicts`: of a pair the later UAV in agent order holds, the earlier flies on).  The moves are then
@@ -29,7 +29,7 @@ import numpy as np
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
 from swarm_env.controllers.demonstrator import positions_from_state
-from swarm_env.slot import formation_move, limit_speed, move_actions, velocity_move
+from swarm_env.slot import limit_speed, move_actions, phase_reference, slot_move
 
 MODES = ("formation", "velocity")
 #: What the shield does to a UAV in conflict: 'push' it out to the separation (then hold what is left), or 'hold'.
@@ -97,7 +97,8 @@ def push_apart(
 
 class CollisionShield:
     """``filter(positions (K, 3) m, actions (K, A), observed_eve (3,) m) -> (K, A)`` float32: the actions with the
-    UAVs that would end a slot within ``D_min + clearance`` m of another held where they are.
+    UAVs that would end a slot within ``D_min + clearance`` m of another pushed out to that distance
+    (``rule='push'``, then held where a conflict is left) or held where they are (``rule='hold'``).
 
     config: the scenario (``action_mode`` 'formation' or 'velocity').  clearance: m kept beyond ``D_min``
     (finite, >= 0), covering the positions' float32 rounding in the observation (about 1e-6 of the area's span)."""
@@ -119,17 +120,14 @@ class CollisionShield:
         cfg = self.cfg
         a = np.asarray(actions, dtype=np.float64).reshape(cfg.num_uavs, -1)
         old = np.asarray(positions, dtype=np.float64)
-        if cfg.action_mode == "formation":
-            new, _ = formation_move(old, a, observed_eve, cfg)
-        else:
-            new, _ = velocity_move(old, a, cfg)
+        new, _, _ = slot_move(old, a, observed_eve, cfg)
         if self.rule == "push":
             new, self.last_pushed = push_apart(old, new, self.separation, cfg)
         safe, self.last_held = hold_conflicts(old, new, self.separation)
         if not (self.last_held.any() or self.last_pushed.any()):
             return np.asarray(actions, dtype=np.float32).reshape(a.shape)
         weights = (a[:, -1] + 1.0) * 0.5
-        return move_actions(old, safe, weights, observed_eve, cfg).astype(np.float32)
+        return move_actions(old, safe, weights, phase_reference(observed_eve, cfg), cfg).astype(np.float32)
 
     def filter_state(self, state: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """:meth:`filter` with the positions and the eavesdropper decoded from the flat ``state`` (its first
