@@ -1,5 +1,6 @@
 """train.main_job: the `make run` job end to end on a tiny budget, with the optimiser's ceiling."""
 
+import dataclasses
 import csv
 import json
 import re
@@ -160,3 +161,31 @@ def test_beyond_eight_uavs_the_recipe_takes_the_shield_a_closer_line_and_more_up
         assert k16.agent["lr_decay_updates"] == 3 * base.agent["lr_decay_updates"]
         assert k32.swarm_config().num_uavs == 32
         assert (32 - 1) * (k32.swarm_config().min_separation + 1.0) > 40.0
+
+
+def test_beyond_sixteen_uavs_the_recipe_trains_on_short_episodes_and_is_judged_on_the_scenarios():
+    """recipe_at_size beyond 16 UAVs: episodes of 25 slots, four times as many (the same 100 x episodes slots,
+    checkpoints and evaluations at the same slots), while every evaluation env flies the scenario's 100; at 16 the
+    episodes are the scenario's.  The evaluation env of a run folder (load_trained) flies 100 slots to the end."""
+    base = clone_config(10)
+    k16, k32 = recipe_at_size(base, 16), recipe_at_size(base, 32)
+    assert (k16.episodes, k16.swarm_config().episode_length, k16.eval_episode_length) == (10, 100, None)
+    assert (k32.episodes, k32.swarm_config().episode_length, k32.eval_episode_length) == (40, 25, 100)
+    assert (k32.checkpoint_every, k32.eval_every) == (4 * base.checkpoint_every, 4 * base.eval_every)
+    assert k32.episodes * k32.swarm_config().episode_length == 100 * base.episodes
+    assert k32.evaluation_swarm_config().episode_length == 100
+    from train.loop import make_env
+
+    env = make_env(k32, evaluation=True)
+    env.reset(seed=0)
+    hold = np.zeros((env.num_agents, env.act_dim))
+    steps, done = 0, False
+    while not done:
+        _obs, _r, terminated, truncated, _info = env.step(hold)
+        done, steps = terminated or truncated, steps + 1
+    assert steps == 100
+    assert make_env(k32).config.episode_length == 25
+    from train.config import ConfigError
+
+    with pytest.raises(ConfigError, match="eval_episode_length must be an integer >= 1"):
+        dataclasses.replace(base, eval_episode_length=0)

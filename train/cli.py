@@ -207,13 +207,14 @@ def cmd_baselines(args: argparse.Namespace) -> int:
 
     cfg = config_from_args(args)
     out = Path(args.out)
-    results = evaluate_baselines(cfg.swarm_config(), args.episodes, seed=cfg.seed)
-    results["causal"] = summarise(evaluate_causal(cfg.swarm_config(), args.episodes))
+    swarm = cfg.evaluation_swarm_config()
+    results = evaluate_baselines(swarm, args.episodes, seed=cfg.seed)
+    results["causal"] = summarise(evaluate_causal(swarm, args.episodes))
     labels = {**POLICY_LABELS, "causal": "causal controller (ceiling)"}
     print(format_table({labels[k]: v for k, v in results.items()}, ceiling=results["causal"]["secrecy_rate"]["mean"]))
     write_json(
         out / "baselines.json",
-        {"eval_episodes": args.episodes, "env": cfg.swarm_config().to_dict(), "metrics": results},
+        {"eval_episodes": args.episodes, "env": swarm.to_dict(), "metrics": results},
     )
     print(f"wrote {out / 'baselines.json'}")
     return 0

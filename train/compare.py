@@ -247,7 +247,7 @@ def _add_causal_ceiling(groups: list[dict[str, Any]], runs: list[dict[str, Any]]
         if not done:
             continue
         cfg = load_run_config(done[0]["run_dir"])
-        ceiling = causal_reference(cfg.swarm_config(), cfg.eval_episodes, out)["secrecy_rate"]["mean"]
+        ceiling = causal_reference(cfg.evaluation_swarm_config(), cfg.eval_episodes, out)["secrecy_rate"]["mean"]
         g["causal_secrecy"] = ceiling
         g["fraction_of_causal"] = g["secrecy_rate"]["mean"] / ceiling if ceiling > 0 else None
 

@@ -79,6 +79,10 @@ class TrainConfig:
       (:class:`swarm_env.controllers.shield.CollisionShield`: a UAV whose move would end within ``D_min + shield`` of
       another holds), in the training episodes and every evaluation, the main job's and ``swarmcb eval``'s
       included; None (default): no shield.  Formation or velocity mode, one swarm size.
+    - eval_episode_length: slots per episode of every evaluation (the loop's, the main job's, ``swarmcb eval``'s);
+      None (default): ``env.episode_length``, the training episodes'.  It lets a run train on short episodes (more
+      of the forming states a swarm passes once per episode) and be judged on the scenario's.  The observation's
+      time feature is the slot over the episode's length, so such a policy sees it run 4x slower at 25 and 100.
     - init_from: a run folder whose agent checkpoint initialises this run's agent before its first episode
       (networks, optimiser, counters and, where saved, the stored data): fine-tuning, for example
       ``--algo apg`` from a ``--algo dagger`` run.  The two agents must have the same state layout.
@@ -106,6 +110,7 @@ class TrainConfig:
     residual_base: str | None = None
     sizes: list[int] = field(default_factory=list)
     shield: float | None = None
+    eval_episode_length: int | None = None
 
     def __post_init__(self) -> None:
         from agents.registry import ALGORITHMS
@@ -195,6 +200,9 @@ class TrainConfig:
             self._check_sizes()
         if self.shield is not None:
             self._check_shield(swarm)
+        length = self.eval_episode_length
+        if length is not None and (isinstance(length, bool) or not isinstance(length, int) or length < 1):
+            raise ConfigError(f"eval_episode_length must be an integer >= 1 (slots) or None, got {length!r}")
         if self.demonstrations:
             if self.reward != "shared":
                 raise ConfigError(
@@ -254,6 +262,11 @@ class TrainConfig:
             return SwarmConfig.from_dict({**SwarmConfig().to_dict(), **self.env})
         except ValueError as exc:
             raise ConfigError(f"env: {exc}") from exc
+
+    def evaluation_swarm_config(self) -> SwarmConfig:
+        """The :class:`SwarmConfig` evaluations fly: :meth:`swarm_config` with ``eval_episode_length`` slots."""
+        swarm = self.swarm_config()
+        return swarm if self.eval_episode_length is None else swarm.replace(episode_length=self.eval_episode_length)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

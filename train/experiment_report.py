@@ -65,7 +65,7 @@ def add_causal_fractions(
         if not finished or summary["secrecy_rate"] is None:
             continue
         cfg = load_run_config(finished[0].run_dir)
-        ceiling = causal_reference(cfg.swarm_config(), cfg.eval_episodes, out)["secrecy_rate"]["mean"]
+        ceiling = causal_reference(cfg.evaluation_swarm_config(), cfg.eval_episodes, out)["secrecy_rate"]["mean"]
         summary.update(
             causal_secrecy=ceiling,
             fraction_of_causal=summary["secrecy_rate"]["mean"] / ceiling if ceiling > 0 else None,
@@ -102,7 +102,7 @@ def add_optimizer_fractions(
         summary.update(optimizer_secrecy=None, secrecy_on_optimizer_episodes=None, fraction_of_optimizer=None)
         if not finished or episodes < 1:
             continue
-        swarm = load_run_config(finished[0].run_dir).swarm_config()
+        swarm = load_run_config(finished[0].run_dir).evaluation_swarm_config()
         reference = optimizer_reference(swarm, episodes, optimizer_args, out)["secrecy_rate"]["mean"]
         learned = float(np.mean([trained_secrecy(s.run_dir, episodes) for s in finished]))
         summary.update(
@@ -130,7 +130,7 @@ def deployments_report(
     if not trained:
         raise ConfigError("deployments: no GDMTD3 run finished; run the experiment again to retry")
     cfg = load_run_config(trained[0].run_dir)
-    swarm, episodes = cfg.swarm_config(), cfg.eval_episodes
+    swarm, episodes = cfg.evaluation_swarm_config(), cfg.eval_episodes
     n_opt = min(optimizer_episodes, episodes)
 
     gdm = group_summary(group, runs)

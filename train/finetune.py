@@ -180,6 +180,7 @@ def lever_config(
         # the clone's teacher gives the demonstrations, and its shield flies the fine-tune too
         demonstrator=dict(clone.demonstrator) if changes.get("demonstrations_from") == "endfire" else {},
         shield=clone.shield,
+        eval_episode_length=clone.eval_episode_length,
         **changes,
         **threads,
     )

@@ -70,9 +70,9 @@ def make_env(cfg: TrainConfig, evaluation: bool = False):
     envs (equal, step for step, to that many :class:`FlatSwarmEnv` s), evaluation
     uses one :class:`FlatSwarmEnv`.  Multi-agent settings: the per-UAV
     :class:`SwarmArrayEnv`, or :class:`SwarmArrayVectorEnv` for ``num_envs > 1``.  Evaluation envs always pay the team reward, so every
-    setting reports the same figure.
+    setting reports the same figure, and fly ``cfg.eval_episode_length`` slots.
     """
-    swarm = cfg.swarm_config()
+    swarm = cfg.evaluation_swarm_config() if evaluation else cfg.swarm_config()
     if cfg.setting == "flat":
         return FlatSwarmEnv(swarm) if evaluation else SwarmVectorEnv(swarm, num_envs=cfg.num_envs)
     if not evaluation and cfg.num_envs > 1:

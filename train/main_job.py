@@ -126,6 +126,11 @@ SHIELD_CLEARANCE_M = 0.05
 #: DAgger updates per env step of the recipe beyond 8 UAVs: a step holds K rows, so at 1 each row is fitted K/8 times
 #: less often than at K = 8 (at K = 16, 200 episodes: 9.830 bps/Hz at 3 against 9.388 at 1, 10 validation episodes).
 LARGE_SWARM_UPDATES_PER_STEP = 3.0
+#: Slots per training episode of the recipe beyond 16 UAVs, its episodes as many more (the same slots): a swarm flies
+#: in from a random start once per episode, and at K = 32 the clone's offsets are metres off in those forming states
+#: (200 episodes of 100 slots: 11.018 and 11.118 bps/Hz on 10 validation episodes, seeds 0 and 1; 800 of 25: 11.357,
+#: seed 0).  Evaluations still fly the scenario's episodes (``TrainConfig.eval_episode_length``).
+LARGE_SWARM_TRAIN_SLOTS = 25
 
 
 def recipe_at_size(cfg: TrainConfig, num_uavs: int) -> TrainConfig:
@@ -136,7 +141,9 @@ def recipe_at_size(cfg: TrainConfig, num_uavs: int) -> TrainConfig:
       K = 16: 10.533 bps/Hz at 0.5 m, 10.126 at the default 1 m; at K = 32 the 1 m line no longer fits the area);
     - the collision shield (:data:`SHIELD_CLEARANCE_M`): the clone's UAVs meet while the line forms, where its
       offsets are metres off, and nowhere else;
-    - :data:`LARGE_SWARM_UPDATES_PER_STEP` updates per env step, the learning rate decaying over all of them.
+    - :data:`LARGE_SWARM_UPDATES_PER_STEP` updates per env step, the learning rate decaying over all of them;
+    - beyond 16 UAVs, training episodes of :data:`LARGE_SWARM_TRAIN_SLOTS` slots, as many more of them as give the
+      same slots (``checkpoint_every`` and ``eval_every`` scaled alike), evaluated on the scenario's episodes.
 
     At 8 UAVs or fewer it is ``cfg.at_size(num_uavs)``, the recipe as it is."""
     cfg = cfg.at_size(num_uavs)
@@ -145,7 +152,19 @@ def recipe_at_size(cfg: TrainConfig, num_uavs: int) -> TrainConfig:
     ups = LARGE_SWARM_UPDATES_PER_STEP
     agent = {**cfg.agent, "updates_per_step": ups, "lr_decay_updates": int(cfg.agent["lr_decay_updates"] * ups)}
     teacher = {**cfg.demonstrator, "spacing_margin": 0.5 if num_uavs <= 16 else 0.2}
-    return dataclasses.replace(cfg, demonstrator=teacher, shield=SHIELD_CLEARANCE_M, agent=agent)
+    cfg = dataclasses.replace(cfg, demonstrator=teacher, shield=SHIELD_CLEARANCE_M, agent=agent)
+    if num_uavs <= 16:
+        return cfg
+    length = cfg.swarm_config().episode_length
+    more = max(1, length // LARGE_SWARM_TRAIN_SLOTS)
+    return dataclasses.replace(
+        cfg,
+        episodes=cfg.episodes * more,
+        eval_every=cfg.eval_every * more,
+        checkpoint_every=cfg.checkpoint_every * more,
+        env={**cfg.env, "episode_length": min(LARGE_SWARM_TRAIN_SLOTS, length)},
+        eval_episode_length=length,
+    )
 
 
 def _train(runs: dict[str, tuple[TrainConfig, Path]], jobs: int, progress: bool) -> None:
