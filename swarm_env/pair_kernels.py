@@ -100,15 +100,26 @@ if numba is not None:
 
     @numba.njit(cache=True)
     def _close(pos, threshold):  # pragma: no cover - compiled
+        # As in _quad, the distances of a row of pairs go to a buffer in a loop the compiler vectorises; the
+        # counting pass after it is branch-free.
         b_count, k_count = pos.shape[0], pos.shape[1]
         out = np.zeros((b_count, k_count))
+        xs, ys, zs, close = np.empty(k_count), np.empty(k_count), np.empty(k_count), np.empty(k_count)
         for b in range(b_count):
             for k in range(k_count):
-                for m in range(k + 1, k_count):
-                    dx, dy, dz = pos[b, k, 0] - pos[b, m, 0], pos[b, k, 1] - pos[b, m, 1], pos[b, k, 2] - pos[b, m, 2]
-                    if np.sqrt(dx * dx + dy * dy + dz * dz) < threshold:
-                        out[b, k] += 1.0
-                        out[b, m] += 1.0
+                xs[k], ys[k], zs[k] = pos[b, k, 0], pos[b, k, 1], pos[b, k, 2]
+            for k in range(k_count - 1):
+                xk, yk, zk = xs[k], ys[k], zs[k]
+                count = k_count - k - 1
+                for j in range(count):
+                    m = k + 1 + j
+                    dx, dy, dz = xk - xs[m], yk - ys[m], zk - zs[m]
+                    close[j] = 1.0 if np.sqrt(dx * dx + dy * dy + dz * dz) < threshold else 0.0
+                total = 0.0
+                for j in range(count):
+                    total += close[j]
+                    out[b, k + 1 + j] += close[j]
+                out[b, k] += total
         return out
 
 

@@ -176,7 +176,12 @@ def formation_move(
 
     The commanded formation (:func:`formation_targets`) is shifted back inside the area as a whole (rigid:
     the edge never bends it; only a formation wider than the area on some axis is clipped there), then each
-    UAV's move is limited to the speed bounds (:func:`limit_speed`)."""
+    UAV's move is limited to the speed bounds (:func:`limit_speed`).  With ``config.pair_kernel='numba'`` and one
+    phase channel the same arithmetic runs as one compiled loop (:mod:`swarm_env.move_kernels`)."""
+    if config.pair_kernel == "numba" and phase_channels(config) == 1:
+        from swarm_env import move_kernels
+
+        return move_kernels.formation_move(positions, actions, observed_eve, config)
     target = formation_targets(positions, actions, observed_eve, config)
     low, high = (np.asarray(b, dtype=np.float64) for b in config.uav_bounds)
     lo, hi = target.min(axis=-2, keepdims=True), target.max(axis=-2, keepdims=True)

@@ -88,3 +88,34 @@ def test_episodes_match_numpy(world):
 def test_the_config_names_the_field_and_its_choices():
     with pytest.raises(ValueError, match="pair_kernel must be one of"):
         SwarmConfig(pair_kernel="cuda")
+
+
+@pytest.mark.parametrize("k", [1, 2, 7, 9, 64, 300])
+def test_the_fused_formation_move_matches_numpys(k):
+    """swarm_env.move_kernels against slot.formation_move's numpy arithmetic: snapped and unsnapped offsets, a
+    formation wider than the area (clipped), one shifted back inside it, and moves past the speed bounds."""
+    from swarm_env.slot import formation_move
+
+    rng = np.random.default_rng(k)
+    cfg = SwarmConfig(num_uavs=k, action_mode="formation")
+    low, high = (np.asarray(b) for b in cfg.uav_bounds)
+    pos = rng.uniform(low, high, (3, 4, k, 3))
+    actions = rng.uniform(-1, 1, (3, 4, k, 11))
+    actions[0, :, :, 3:6] = (pos[0] - pos[0].mean(axis=-2, keepdims=True)) / (high - low)  # every axis snaps
+    actions[1, :, :, 3:6] *= 0.05  # a small formation near the centre, shifted back inside as a whole
+    eve = rng.uniform([-60, -60, 0], [60, 60, 0], (3, 4, 3))
+    ref_new, ref_out = formation_move(pos, actions, eve, cfg)
+    new, out = formation_move(pos, actions, eve, cfg.replace(pair_kernel="numba"))
+    assert new.shape == ref_new.shape and out.shape == ref_out.shape == (3, 4, k)
+    np.testing.assert_allclose(new, ref_new, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(out, ref_out)
+    assert ref_out.any() and not ref_out.all()  # both branches of the area's edge were taken
+
+
+@pytest.mark.parametrize("n", [1, 7, 8, 9, 16, 127, 128, 129, 300, 1000, 4099])
+def test_the_move_kernels_sum_is_numpys_pairwise_sum(n):
+    """The phase channel's circular mean adds its K sines as numpy's sum(-1) does: bit for bit."""
+    from swarm_env import move_kernels
+
+    x = np.random.default_rng(n).normal(size=n) * 10.0 ** np.random.default_rng(n + 1).integers(-8, 8, n)
+    assert move_kernels._pairwise_sum(x, 0, n) == np.sum(x)
