@@ -58,29 +58,40 @@ def bench_gain(quick: bool) -> dict:
 
 
 def bench_env(quick: bool) -> dict:
-    """Single envs, K = 8, random actions drawn beforehand: the parallel env with the team reward,
-    and the flat env; resets inside the timed loop (every 100 slots)."""
+    """Single envs, K = 8, random actions drawn beforehand: the parallel env with the team reward (with the
+    numpy physics and, where numba is installed, ``pair_kernel='numba'``: the slot after the move in one compiled
+    loop, :mod:`swarm_env.fused_slot`), and the flat env; resets inside the timed loop (every 100 slots)."""
     from swarm_env import FlatSwarmEnv, SharedRewardWrapper, SwarmConfig, parallel_env
+    from swarm_env.pair_kernels import available
 
     cfg = SwarmConfig(num_uavs=8)
     n = 500 if quick else 5000
     actions = np.random.default_rng(0).uniform(-1, 1, (n, 8, 4)).astype(np.float32)
-    env = SharedRewardWrapper(parallel_env(config=cfg))
-    names = env.possible_agents
-    env.reset(seed=0)
-    t0 = time.perf_counter()
-    for a in actions:
-        env.step(dict(zip(names, a)))
-        if not env.agents:
-            env.reset()
-    parallel = n / (time.perf_counter() - t0)
+
+    def parallel_rate(config: SwarmConfig) -> float:
+        env = SharedRewardWrapper(parallel_env(config=config))
+        names = env.possible_agents
+        env.reset(seed=0)
+        env.step(dict(zip(names, actions[0])))  # compiles the numba loops outside the clock
+        env.reset(seed=0)
+        t0 = time.perf_counter()
+        for a in actions:
+            env.step(dict(zip(names, a)))
+            if not env.agents:
+                env.reset()
+        return n / (time.perf_counter() - t0)
+
+    out = {"steps_per_s": parallel_rate(cfg)}
+    if available():
+        out["numba_steps_per_s"] = parallel_rate(cfg.replace(pair_kernel="numba"))
     flat = FlatSwarmEnv(cfg)
     flat.reset(seed=0)
     t0 = time.perf_counter()
     for a in actions.reshape(n, 32):
         if flat.step(a)[3]:
             flat.reset()
-    return {"steps_per_s": parallel, "flat_steps_per_s": n / (time.perf_counter() - t0)}
+    out["flat_steps_per_s"] = n / (time.perf_counter() - t0)
+    return out
 
 
 def bench_vec(quick: bool) -> dict:
@@ -219,6 +230,7 @@ def table(results: dict) -> str:
     vmas = v["vmas"]
     vmas_1024 = None if "skipped" in vmas else vmas["B=1024_env_steps_per_s"]
     ours_1024 = v["B=1024_env_steps_per_s"]
+    mpe2 = None if "skipped" in v["mpe2"] else v["mpe2"]["steps_per_s"]
     collection = "; ".join(
         f"B={n}: {lp[f'num_envs={n}_utd=1_env_steps_per_s']:,.0f} env-steps/s & "
         f"{lp[f'num_envs={n}_utd=1_updates_per_s']:,.0f} upd/s (UTD 1), "
@@ -234,7 +246,18 @@ def table(results: dict) -> str:
             f"grid error {g['grid_rel_error_40m_swarm']:.1e} (40 m swarm), {g['grid_rel_error_2m_swarm']:.0e} (2 m)",
             ">= 1000x faster than the grid; batched <= 10 us/swarm",
         ),
-        ("env: parallel + SharedRewardWrapper, K = 8", f"{e['steps_per_s']:,.0f} steps/s", ">= 5,000 steps/s"),
+        (
+            "env: parallel + SharedRewardWrapper, K = 8",
+            f"{e['steps_per_s']:,.0f} steps/s"
+            + ("" if mpe2 is None else f" ({e['steps_per_s'] / mpe2:.2f}x MPE2)")
+            + (
+                ""
+                if "numba_steps_per_s" not in e
+                else f"; `pair_kernel='numba'` {e['numba_steps_per_s']:,.0f}"
+                + ("" if mpe2 is None else f" ({e['numba_steps_per_s'] / mpe2:.2f}x MPE2)")
+            ),
+            ">= 5,000 steps/s; 6x MPE2",
+        ),
         ("env: FlatSwarmEnv, K = 8", f"{e['flat_steps_per_s']:,.0f} steps/s", ">= 8,000 steps/s"),
         (
             "vec: SwarmVectorEnv, K = 8",

@@ -92,9 +92,11 @@ class SwarmConfig:
     phase_error_std_rad: float = 0.0
     """rad, std of a per-slot, per-UAV Gaussian error on the synchronisation phase. 0: perfect sync."""
     pair_kernel: str = "numpy"
-    """How the O(K^2) pair terms (the radiation integral's double sum, the collision distances) are computed:
-    'numpy' (the reference, default) or 'numba' (fused compiled loops, :mod:`swarm_env.pair_kernels`; the same
-    figures to 1e-12 relative, faster at large K; needs ``pip install 'swarmcb[fast]'``)."""
+    """How the slot's arithmetic runs: 'numpy' (the reference, default) or 'numba' (compiled loops; needs ``pip
+    install 'swarmcb[fast]'``): the O(K^2) pair terms (:mod:`swarm_env.pair_kernels`: the radiation integral's
+    double sum, the collision distances), the velocity and formation moves (:mod:`swarm_env.move_kernels`) and, in
+    the paper's world, the rest of the slot and the 'paper' observations (:mod:`swarm_env.fused_slot`).  The same
+    figures to 1e-12 relative; faster at large K, and at K = 8 and one env by its dispatch saved."""
 
     # --- eavesdropper (Gauss-Markov mobility, VI-A) -------------------------------
     eve_area_x: Bounds = (-200.0, 240.0)

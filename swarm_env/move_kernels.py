@@ -12,6 +12,8 @@ secrecy rate near a null magnifies a 1e-14 m difference to 1e-11 (tests/test_pai
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from swarm_env.pair_kernels import numba
@@ -68,7 +70,11 @@ if numba is not None:
             else:
                 half = m // 2
                 half -= half % 8
-                for frame_start, frame_size, frame_seen in ((s, m, True), (s + half, m - half, False), (s, half, False)):
+                for frame_start, frame_size, frame_seen in (
+                    (s, m, True),
+                    (s + half, m - half, False),
+                    (s, half, False),
+                ):
                     top += 1
                     starts[top], sizes[top], visited[top] = frame_start, frame_size, frame_seen
         return values[0]
@@ -150,6 +156,48 @@ if numba is not None:
                 new[b, k, 2] = old[b, k, 2] + min(max(offsets[k, 2], -vertical), vertical)
         return new, outside
 
+    @numba.njit(cache=True)
+    def _velocity_move(old, a, scale, dt, low, high):  # pragma: no cover - compiled
+        b_count, k_count = old.shape[0], old.shape[1]
+        new = np.empty_like(old)
+        off = np.zeros((b_count, k_count), dtype=np.bool_)
+        for b in range(b_count):
+            for k in range(k_count):
+                v0, v1, v2 = a[b, k, 0] * scale[0], a[b, k, 1] * scale[1], a[b, k, 2] * scale[2]
+                factor = min(1.0, scale[0] / max(np.sqrt(v0 * v0 + v1 * v1), 1e-12))
+                v0 *= factor
+                v1 *= factor
+                for d, v in ((0, v0), (1, v1), (2, v2)):
+                    desired = old[b, k, d] + v * dt
+                    new[b, k, d] = min(max(desired, low[d]), high[d])
+                    off[b, k] |= abs(desired - new[b, k, d]) > 1e-9
+        return new, off
+
+
+def velocity_move(positions: np.ndarray, actions: np.ndarray, config):
+    """:func:`swarm_env.slot.velocity_move` compiled: ``positions (..., K, 3)`` m, ``actions (..., K, 4)`` in
+    [-1, 1] -> (new positions ``(..., K, 3)`` m, ``(..., K)`` bool)."""
+    if numba is None:
+        raise ImportError("swarm_env.move_kernels needs numba: pip install 'swarmcb[fast]' (numba==0.68.1)")
+    cfg = config
+    old = np.asarray(positions, dtype=np.float64)
+    lead, k = old.shape[:-2], old.shape[-2]
+    a = np.ascontiguousarray(np.broadcast_to(actions, lead + np.shape(actions)[-2:]), dtype=np.float64)
+    new, off = _velocity_move(
+        np.ascontiguousarray(old).reshape(-1, k, 3),
+        a.reshape((-1,) + a.shape[-2:]),
+        *_bounds(cfg),
+    )
+    return new.reshape(old.shape), off.reshape(lead + (k,))
+
+
+@functools.lru_cache(maxsize=64)
+def _bounds(cfg) -> tuple:
+    """``(scale (3,) m/s, delta_t s, low (3,) m, high (3,) m)`` of a (frozen) config."""
+    low, high = (np.asarray(bound, dtype=np.float64) for bound in cfg.uav_bounds)
+    scale = np.array([cfg.max_speed_horizontal, cfg.max_speed_horizontal, cfg.max_speed_vertical])
+    return scale, float(cfg.slot_duration), low, high
+
 
 def formation_move(positions: np.ndarray, actions: np.ndarray, observed_eve: np.ndarray, config):
     """:func:`swarm_env.slot.formation_move` with one phase channel, fused: ``positions (..., K, 3)`` m, ``actions
@@ -182,4 +230,4 @@ def formation_move(positions: np.ndarray, actions: np.ndarray, observed_eve: np.
     return new.reshape(old.shape), outside.reshape(lead + (k,))
 
 
-__all__ = ["available", "formation_move"]
+__all__ = ["available", "formation_move", "velocity_move"]

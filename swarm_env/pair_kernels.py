@@ -65,11 +65,34 @@ if numba is not None:
         for i in range(x.size):
             out[i] = sine(x[i])
 
-    @numba.njit(cache=True)
-    def _quad(pos, cw, sw, c):  # pragma: no cover - compiled
+    @numba.njit(inline="always", cache=True)
+    def _quad_row(xs, ys, zs, cw, sw, c, terms, args):  # pragma: no cover - compiled
         # The inner loop over the pairs (k, m > k) is branch-free (reduced_sine) and writes its terms to a buffer, so
         # the compiler vectorises it; the terms are then added in order, and an argument past FAST_SIN_LIMIT is
         # recomputed there with libm's sine.
+        k_count = cw.size
+        total = 0.0
+        for k in range(k_count):
+            total += cw[k] * cw[k] + sw[k] * sw[k]
+        for k in range(k_count - 1):
+            xk, yk, zk, ck, sk = xs[k], ys[k], zs[k], cw[k], sw[k]
+            count = k_count - k - 1
+            for j in range(count):
+                m = k + 1 + j
+                dx, dy, dz = xk - xs[m], yk - ys[m], zk - zs[m]
+                x = c * np.sqrt(dx * dx + dy * dy + dz * dz)
+                sinc = reduced_sine(x) / max(x, 1e-300) if x > 0.0 else 1.0
+                args[j] = x
+                terms[j] = 2.0 * sinc * (ck * cw[m] + sk * sw[m])
+            for j in range(count):
+                if args[j] > FAST_SIN_LIMIT:
+                    m = k + 1 + j
+                    terms[j] = 2.0 * (np.sin(args[j]) / args[j]) * (ck * cw[m] + sk * sw[m])
+                total += terms[j]
+        return total
+
+    @numba.njit(cache=True)
+    def _quad(pos, cw, sw, c):  # pragma: no cover - compiled
         b_count, k_count = cw.shape
         out = np.empty(b_count)
         terms, args = np.empty(k_count), np.empty(k_count)
@@ -77,26 +100,38 @@ if numba is not None:
         for b in range(b_count):
             for k in range(k_count):
                 xs[k], ys[k], zs[k] = pos[b, k, 0], pos[b, k, 1], pos[b, k, 2]
-            total = 0.0
-            for k in range(k_count):
-                total += cw[b, k] * cw[b, k] + sw[b, k] * sw[b, k]
-            for k in range(k_count - 1):
-                xk, yk, zk, ck, sk = xs[k], ys[k], zs[k], cw[b, k], sw[b, k]
-                count = k_count - k - 1
-                for j in range(count):
-                    m = k + 1 + j
-                    dx, dy, dz = xk - xs[m], yk - ys[m], zk - zs[m]
-                    x = c * np.sqrt(dx * dx + dy * dy + dz * dz)
-                    sinc = reduced_sine(x) / max(x, 1e-300) if x > 0.0 else 1.0
-                    args[j] = x
-                    terms[j] = 2.0 * sinc * (ck * cw[b, m] + sk * sw[b, m])
-                for j in range(count):
-                    if args[j] > FAST_SIN_LIMIT:
-                        m = k + 1 + j
-                        terms[j] = 2.0 * (np.sin(args[j]) / args[j]) * (ck * cw[b, m] + sk * sw[b, m])
-                    total += terms[j]
-            out[b] = total
+            out[b] = _quad_row(xs, ys, zs, cw[b], sw[b], c, terms, args)
         return out
+
+    @numba.njit(cache=True)
+    def _beam(pos, w, steer, look, c):  # pragma: no cover - compiled
+        # The steering phases and the array factor towards `look` (the physics' einsum dot products, their three
+        # terms added as numpy adds them on an AVX2 machine: x + z, then y), then the pair sum as in _quad.
+        b_count, k_count = w.shape
+        quad, power = np.empty(b_count), np.empty(b_count)
+        terms, args, cw, sw = np.empty(k_count), np.empty(k_count), np.empty(k_count), np.empty(k_count)
+        xs, ys, zs = np.empty(k_count), np.empty(k_count), np.empty(k_count)
+        for b in range(b_count):
+            cx, cy, cz = 0.0, 0.0, 0.0
+            for k in range(k_count):
+                xs[k], ys[k], zs[k] = pos[b, k, 0], pos[b, k, 1], pos[b, k, 2]
+                cx += xs[k]
+                cy += ys[k]
+                cz += zs[k]
+            cx, cy, cz = cx / k_count, cy / k_count, cz / k_count
+            s0, s1, s2 = steer[b, 0], steer[b, 1], steer[b, 2]
+            u0, u1, u2 = look[b, 0] - s0, look[b, 1] - s1, look[b, 2] - s2
+            re, im = 0.0, 0.0
+            for k in range(k_count):
+                o0, o1, o2 = xs[k] - cx, ys[k] - cy, zs[k] - cz
+                psi = -c * ((o0 * s0 + o2 * s2) + o1 * s1)
+                cw[k], sw[k] = w[b, k] * np.cos(psi), w[b, k] * np.sin(psi)
+                phase = c * ((o0 * u0 + o2 * u2) + o1 * u1)
+                re += w[b, k] * np.cos(phase)
+                im += w[b, k] * np.sin(phase)
+            power[b] = re * re + im * im
+            quad[b] = _quad_row(xs, ys, zs, cw, sw, c, terms, args)
+        return quad, power
 
     @numba.njit(cache=True)
     def _close(pos, threshold):  # pragma: no cover - compiled
@@ -138,6 +173,20 @@ def radiation_quad(positions: np.ndarray, cos_part: np.ndarray, sin_part: np.nda
     return _quad(pos.reshape(-1, k, 3), cw, sw, float(phase_constant)).reshape(lead)
 
 
+def beam_terms(positions: np.ndarray, weights: np.ndarray, steer: np.ndarray, look: np.ndarray, phase_constant: float):
+    """``(quad (...), power (...))`` of an array steered along unit ``steer (..., 3)``: :func:`radiation_quad` with
+    the steering phases ``a_k = I_k e^{-j c_p d_k . steer}`` (``d_k`` the offset from the array centre) and
+    ``|AF(look)|^2`` towards unit ``look (..., 3)`` (:func:`swarm_env.physics.array_factor`), in one pass;
+    positions ``(..., K, 3)`` m, weights ``(..., K)``."""
+    _need()
+    pos = np.ascontiguousarray(positions, dtype=np.float64)
+    lead, k = pos.shape[:-2], pos.shape[-2]
+    w = np.ascontiguousarray(np.broadcast_to(weights, lead + (k,)), dtype=np.float64).reshape(-1, k)
+    steer, look = (np.ascontiguousarray(np.broadcast_to(v, lead + (3,)), dtype=np.float64) for v in (steer, look))
+    quad, power = _beam(pos.reshape(-1, k, 3), w, steer.reshape(-1, 3), look.reshape(-1, 3), float(phase_constant))
+    return quad.reshape(lead), power.reshape(lead)
+
+
 def sines(x: np.ndarray) -> np.ndarray:
     """``sin(x)`` elementwise with the kernels' own sine (for testing it against numpy's)."""
     _need()
@@ -155,4 +204,4 @@ def close_neighbours(positions: np.ndarray, threshold: float) -> np.ndarray:
     return _close(pos.reshape(-1, k, 3), float(threshold)).reshape(lead + (k,))
 
 
-__all__ = ["FAST_SIN_LIMIT", "available", "close_neighbours", "radiation_quad", "sines"]
+__all__ = ["FAST_SIN_LIMIT", "available", "beam_terms", "close_neighbours", "radiation_quad", "sines"]

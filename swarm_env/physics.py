@@ -326,12 +326,21 @@ def far_field_metrics(
     offsets = pos - centre[..., None, :]
     to_bs = unit_vector(bs - centre)
     to_eve = unit_vector(eve - centre)
-    integral = _radiation_integral(pos, offsets, w, to_bs, config, distances)
+    if distances is None and config.pair_kernel == "numba" and to_eve.shape == centre.shape:
+        # the integral and |AF|^2 at Eve in one compiled pass (an array seen by several eavesdroppers at once,
+        # to_eve (..., E, 3), takes the path below: its pair terms once, not E times)
+        from swarm_env import pair_kernels
+
+        quad, power_eve = pair_kernels.beam_terms(pos, w, to_bs, to_eve, config.phase_constant)
+        integral = 4.0 * np.pi * np.maximum(quad, 0.0)
+    else:
+        integral = _radiation_integral(pos, offsets, w, to_bs, config, distances)
+        power_eve = np.abs(_array_factor(offsets, w, to_bs, to_eve, config)) ** 2
     # Towards the steering direction every phase cancels: AF = sum_k I_k exactly.
     total_weight = np.add.reduce(w, axis=-1)
     return link_figures(
         total_weight**2,
-        np.abs(_array_factor(offsets, w, to_bs, to_eve, config)) ** 2,
+        power_eve,
         integral,
         centre,
         eve,

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm_env import physics
+from swarm_env import fused_slot, physics
 from swarm_env.config import SwarmConfig
 from swarm_env.counter_rng import counter_normal, episode_key, next_key
 from swarm_env.eavesdropper import EveState, eve_position_3d, gauss_markov_step
@@ -236,6 +236,10 @@ class SwarmSimulator:
         """
         k = self.config.num_uavs
         pos, w = self.positions, self.weights
+        if self.config.pair_kernel == "numba" and self.config.observation == "paper":  # one compiled loop
+            time = self.slot / self.config.episode_length
+            args = (pos, w, self.eve.position_xy, time, self.low, self.span, self.eve_rel_scale, self.bs)
+            return fused_slot.observations(*(np.ascontiguousarray(a, dtype=np.float64) for a in args))
         own = 2.0 * (pos - self.low) / self.span - 1.0
         # Row k of `others` lists the other UAVs in agent order: [b, k, i] = q_{others[k, i]} - q_k.
         others = self._others

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarm_env import links, physics
+from swarm_env import fused_slot, links, physics
 from swarm_env.config import SwarmConfig
 
 #: m: slack under D_min before two UAVs count as colliding (float32 actions put a formation at D_min a few um short of it).
@@ -276,7 +276,12 @@ def slot_metrics(
 def velocity_move(positions: np.ndarray, actions: np.ndarray, config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
     """The velocity-mode move of one slot, pure and batched: ``positions (..., K, 3)`` m and
     ``actions (..., K, 4)`` in [-1, 1] -> (new positions clipped to the area ``(..., K, 3)`` m,
-    ``(..., K)`` bool: the unclipped move would have left the area)."""
+    ``(..., K)`` bool: the unclipped move would have left the area).  With ``config.pair_kernel='numba'`` the
+    same arithmetic runs compiled (:mod:`swarm_env.move_kernels`)."""
+    if config.pair_kernel == "numba":
+        from swarm_env import move_kernels
+
+        return move_kernels.velocity_move(positions, actions, config)
     velocity = commanded_velocity(np.asarray(actions, dtype=np.float64)[..., :3], config)
     desired = positions + velocity * config.slot_duration
     low, high = config.uav_bounds
@@ -395,11 +400,19 @@ def slot_outcome(
     actions = np.asarray(actions, dtype=np.float64)
     old = np.asarray(positions, dtype=np.float64)
     new, out_of_area, speed_excess = slot_move(old, actions, observed_eve, cfg)
-    flown = (new - old) / cfg.slot_duration
     weights = (actions[..., -1] + 1.0) * 0.5
 
     # The actions were validated by the env; its state needs no second check.
     eve_position = np.asarray(eve_position, dtype=np.float64)
+    if fused_slot.applies(cfg, difference_rewards, position_error, phase_error):  # the rest in one compiled loop
+        fields, uav_energy, collisions, penalty, rewards, team = fused_slot.after_move(
+            old, new, weights, eve_position, out_of_area, speed_excess, cfg
+        )
+        metrics = physics.SecrecyMetrics(*fields)
+        outcome = StepOutcome(
+            rewards, team, None, metrics, uav_energy, collisions, out_of_area, speed_excess, penalty, None
+        )
+        return new, weights, outcome
     # 0.1 mm slack: float32 actions put a formation at exactly D_min a few um short of it.
     threshold = cfg.min_separation - COLLISION_SLACK_M
     if cfg.pair_kernel == "numba":  # the pair terms in fused loops, no (..., K, K) distance matrix
@@ -412,7 +425,7 @@ def slot_outcome(
         metrics = slot_metrics(new, weights, eve_position, cfg, dist, position_error, phase_error)
         close = (dist < threshold) & ~np.eye(cfg.num_uavs, dtype=bool)
         collisions = close.sum(axis=-1).astype(np.float64)
-    uav_energy = cfg.slot_duration * physics._flight_power(flown, cfg)
+    uav_energy = cfg.slot_duration * physics._flight_power((new - old) / cfg.slot_duration, cfg)
     penalty = (
         cfg.collision_penalty * collisions + cfg.out_of_area_penalty * out_of_area + cfg.speed_penalty * speed_excess
     )

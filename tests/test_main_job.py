@@ -1,7 +1,7 @@
 """train.main_job: the `make run` job end to end on a tiny budget, with the optimiser's ceiling."""
 
-import dataclasses
 import csv
+import dataclasses
 import json
 import re
 

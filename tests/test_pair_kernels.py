@@ -119,3 +119,74 @@ def test_the_move_kernels_sum_is_numpys_pairwise_sum(n):
 
     x = np.random.default_rng(n).normal(size=n) * 10.0 ** np.random.default_rng(n + 1).integers(-8, 8, n)
     assert move_kernels._pairwise_sum(x, 0, n) == np.sum(x)
+
+
+@pytest.mark.parametrize(
+    "k, mode", [(2, "velocity"), (8, "velocity"), (8, "formation"), (64, "position"), (129, "velocity")]
+)
+def test_the_fused_slot_gives_every_figure_of_numpys(k, mode):
+    """swarm_env.fused_slot against slot_outcome's numpy path, field by field: the link figures of eqs. (3)-(13),
+    the energy of eqs. (14)-(17), collisions (some UAVs placed closer than D_min), penalties and eq. (20)."""
+    from swarm_env.slot import slot_outcome
+
+    rng = np.random.default_rng(k)
+    cfg = SwarmConfig(num_uavs=k, action_mode=mode, min_separation=3.0)
+    low, high = (np.asarray(b) for b in cfg.uav_bounds)
+    pos = rng.uniform(low, high, (5, k, 3))
+    pos[:, 1] = pos[:, 0] + [1.0, 0.5, 0.0]  # neighbours closer than D_min
+    actions = rng.uniform(-1, 1, (5, k, 11 if mode == "formation" else 4))
+    actions[0, :, :3] = 0.0  # a swarm that hovers (the formation one holds its centre)
+    actions[1, :, -1] = -1.0  # nothing radiates: the gains are 0
+    eve = rng.uniform([-60, -60, 0], [60, 60, 0], (5, 3))
+    eve[2:] = [[-500.0, -500.0, 0.0]]  # far from the BS's side: a positive secrecy rate
+    ref = slot_outcome(pos, actions, eve, cfg, observed_eve=eve)
+    fast = slot_outcome(pos, actions, eve, cfg.replace(pair_kernel="numba"), observed_eve=eve)
+    np.testing.assert_array_equal(fast[0], ref[0])
+    one, other = ref[2], fast[2]
+    for name in ("rewards", "team_reward", "uav_energy", "collisions", "out_of_area", "speed_excess", "penalty"):
+        np.testing.assert_allclose(getattr(other, name), getattr(one, name), rtol=1e-12, atol=1e-12, err_msg=name)
+    for name in ("gain_bs", "gain_eve", "channel_bs", "channel_eve", "rate_bs", "rate_eve", "secrecy_rate"):
+        a, b = getattr(other.metrics, name), getattr(one.metrics, name)
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-300, err_msg=name)
+    np.testing.assert_allclose(other.metrics.transmit_power, one.metrics.transmit_power, rtol=1e-15)
+    assert one.collisions.sum() >= 2 and one.metrics.gain_bs[1] == 0.0 and one.metrics.secrecy_rate.max() > 0
+
+
+def test_the_compiled_velocity_move_is_numpys_bit_for_bit():
+    """swarm_env.move_kernels.velocity_move against slot.velocity_move's numpy arithmetic: diagonal commands
+    clipped to V_max, moves clipped at the area's faces (and flagged), and moves inside it."""
+    from swarm_env import move_kernels
+    from swarm_env.slot import velocity_move
+
+    rng = np.random.default_rng(3)
+    cfg = SwarmConfig(num_uavs=9)
+    low, high = (np.asarray(b) for b in cfg.uav_bounds)
+    pos = rng.uniform(low, high, (2, 6, 9, 3))
+    pos[0, 0, :, 0] = low[0]  # at the face, flying out of it
+    actions = rng.uniform(-1, 1, (2, 6, 9, 4))
+    actions[0, 0, :, 0] = -1.0
+    ref_new, ref_off = velocity_move(pos, actions, cfg)
+    new, off = move_kernels.velocity_move(pos, actions, cfg)
+    np.testing.assert_array_equal(new, ref_new)
+    np.testing.assert_array_equal(off, ref_off)
+    assert ref_off[0, 0].all() and not ref_off.all()
+
+
+@pytest.mark.parametrize("world", [dict(num_uavs=2), dict(num_uavs=8), dict(num_uavs=5, num_eavesdroppers=3)])
+def test_the_compiled_observations_are_numpys_bit_for_bit(world):
+    """SwarmSimulator.observations ('paper' layout) compiled against numpy, over an episode's slots and resets
+    (UAVs pressed against the area's faces, so the clip to [-1, 1] acts)."""
+    from swarm_env.simulator import SwarmSimulator
+
+    cfg = SwarmConfig(episode_length=6, **world)
+    ref, fast = SwarmSimulator(cfg, num_envs=3), SwarmSimulator(cfg.replace(pair_kernel="numba"), num_envs=3)
+    for sim in (ref, fast):
+        for i in range(3):
+            sim.reset(i, 7 + i)
+    acts = np.random.default_rng(0).uniform(-1, 1, (6, 3, cfg.num_uavs, 4))
+    acts[:, 0, :, :3] = 1.0
+    for a in acts:
+        np.testing.assert_array_equal(fast.observations(), ref.observations())
+        ref.step(a)
+        fast.step(a)
+    assert np.abs(ref.observations()).max() == 1.0
