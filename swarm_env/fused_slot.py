@@ -20,7 +20,7 @@ from swarm_env.pair_kernels import numba
 
 if numba is not None:
     from swarm_env.move_kernels import _pairwise_sum
-    from swarm_env.pair_kernels import _quad_row
+    from swarm_env.pair_kernels import _count_close, _quad_row, _steered_parts
 
     @numba.njit(cache=True)
     def _after_move(old, new, w, eve, out_of_area, speed_excess, bs, p):  # pragma: no cover - compiled
@@ -47,17 +47,7 @@ if numba is not None:
             for k in range(k_count):
                 xs[k], ys[k], zs[k] = new[b, k, 0], new[b, k, 1], new[b, k, 2]
                 collisions[b, k] = 0.0
-            for k in range(k_count - 1):  # pair_kernels._close
-                count = k_count - k - 1
-                for j in range(count):
-                    m = k + 1 + j
-                    dx, dy, dz = xs[k] - xs[m], ys[k] - ys[m], zs[k] - zs[m]
-                    close[j] = 1.0 if np.sqrt(dx * dx + dy * dy + dz * dz) < threshold else 0.0
-                total = 0.0
-                for j in range(count):
-                    total += close[j]
-                    collisions[b, k + 1 + j] += close[j]
-                collisions[b, k] += total
+            _count_close(xs, ys, zs, threshold, close, collisions[b])
             for d in range(3):  # physics.far_field_metrics
                 centre[d] = new[b, 0, d]
                 for k in range(1, k_count):
@@ -67,16 +57,9 @@ if numba is not None:
                 to_bs[d], to_eve[d] = bs[d] - centre[d], eve[b, d] - centre[d]
             n_bs = max(np.sqrt(to_bs[0] * to_bs[0] + to_bs[1] * to_bs[1] + to_bs[2] * to_bs[2]), tiny)
             n_eve = max(np.sqrt(to_eve[0] * to_eve[0] + to_eve[1] * to_eve[1] + to_eve[2] * to_eve[2]), tiny)
-            s0, s1, s2 = to_bs[0] / n_bs, to_bs[1] / n_bs, to_bs[2] / n_bs
-            u0, u1, u2 = to_eve[0] / n_eve - s0, to_eve[1] / n_eve - s1, to_eve[2] / n_eve - s2
-            re, im = 0.0, 0.0
-            for k in range(k_count):  # pair_kernels._beam
-                o0, o1, o2 = xs[k] - centre[0], ys[k] - centre[1], zs[k] - centre[2]
-                psi = -cp * ((o0 * s0 + o2 * s2) + o1 * s1)
-                cw[k], sw[k] = w[b, k] * np.cos(psi), w[b, k] * np.sin(psi)
-                phase = cp * ((o0 * u0 + o2 * u2) + o1 * u1)
-                re += w[b, k] * np.cos(phase)
-                im += w[b, k] * np.sin(phase)
+            for d in range(3):
+                to_bs[d], to_eve[d] = to_bs[d] / n_bs, to_eve[d] / n_eve
+            re, im = _steered_parts(xs, ys, zs, centre, w[b], to_bs, to_eve, cp, cw, sw)
             integral = 4.0 * np.pi * max(_quad_row(xs, ys, zs, cw, sw, cp, terms, args), 0.0)
             total_weight = _pairwise_sum(w[b], 0, k_count)
             scale = 4.0 * np.pi / integral if integral > tiny else 0.0  # physics.link_figures

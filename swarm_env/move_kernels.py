@@ -179,16 +179,17 @@ def velocity_move(positions: np.ndarray, actions: np.ndarray, config):
     [-1, 1] -> (new positions ``(..., K, 3)`` m, ``(..., K)`` bool)."""
     if numba is None:
         raise ImportError("swarm_env.move_kernels needs numba: pip install 'swarmcb[fast]' (numba==0.68.1)")
-    cfg = config
-    old = np.asarray(positions, dtype=np.float64)
+    old, a, lead, k = _swarm_rows(positions, actions)
+    new, off = _velocity_move(old, a, *_bounds(config))
+    return new.reshape(lead + (k, 3)), off.reshape(lead + (k,))
+
+
+def _swarm_rows(positions: np.ndarray, actions: np.ndarray) -> tuple:
+    """``(positions (B, K, 3), actions (B, K, A), lead, K)``: float64, C-ordered, the leading dimensions flattened."""
+    old = np.ascontiguousarray(positions, dtype=np.float64)
     lead, k = old.shape[:-2], old.shape[-2]
     a = np.ascontiguousarray(np.broadcast_to(actions, lead + np.shape(actions)[-2:]), dtype=np.float64)
-    new, off = _velocity_move(
-        np.ascontiguousarray(old).reshape(-1, k, 3),
-        a.reshape((-1,) + a.shape[-2:]),
-        *_bounds(cfg),
-    )
-    return new.reshape(old.shape), off.reshape(lead + (k,))
+    return old.reshape(-1, k, 3), a.reshape((-1,) + a.shape[-2:]), lead, k
 
 
 @functools.lru_cache(maxsize=64)
@@ -207,27 +208,12 @@ def formation_move(positions: np.ndarray, actions: np.ndarray, observed_eve: np.
     from swarm_env.slot import FINE_OFFSET_M, MIN_PHASE_GRADIENT, offset_range
 
     cfg = config
-    old = np.ascontiguousarray(positions, dtype=np.float64)
-    lead, k = old.shape[:-2], old.shape[-2]
-    a = np.ascontiguousarray(np.broadcast_to(actions, lead + np.shape(actions)[-2:]), dtype=np.float64)
-    eve = np.ascontiguousarray(np.broadcast_to(observed_eve, lead + (3,)), dtype=np.float64)
-    low, high = (np.asarray(bound, dtype=np.float64) for bound in cfg.uav_bounds)
-    scale = np.array([cfg.max_speed_horizontal, cfg.max_speed_horizontal, cfg.max_speed_vertical])
-    new, outside = _formation_move(
-        old.reshape(-1, k, 3),
-        a.reshape((-1,) + a.shape[-2:]),
-        eve.reshape(-1, 3),
-        scale,
-        float(cfg.slot_duration),
-        offset_range(cfg),
-        float(cfg.phase_constant),
-        np.asarray(cfg.bs_position, dtype=np.float64),
-        low,
-        high,
-        FINE_OFFSET_M,
-        MIN_PHASE_GRADIENT,
-    )
-    return new.reshape(old.shape), outside.reshape(lead + (k,))
+    old, a, lead, k = _swarm_rows(positions, actions)
+    eve = np.ascontiguousarray(np.broadcast_to(observed_eve, lead + (3,)), dtype=np.float64).reshape(-1, 3)
+    scale, dt, low, high = _bounds(cfg)
+    span, cp, bs = offset_range(cfg), float(cfg.phase_constant), np.asarray(cfg.bs_position, dtype=np.float64)
+    new, outside = _formation_move(old, a, eve, scale, dt, span, cp, bs, low, high, FINE_OFFSET_M, MIN_PHASE_GRADIENT)
+    return new.reshape(lead + (k, 3)), outside.reshape(lead + (k,))
 
 
 __all__ = ["available", "formation_move", "velocity_move"]

@@ -103,58 +103,70 @@ if numba is not None:
             out[b] = _quad_row(xs, ys, zs, cw[b], sw[b], c, terms, args)
         return out
 
+    @numba.njit(inline="always", cache=True)
+    def _steered_parts(xs, ys, zs, centre, w, steer, look, c, cw, sw):  # pragma: no cover - compiled
+        """Into ``cw``, ``sw``: the cosine and sine parts of ``a_k = I_k e^{-j c_p d_k . steer}``; returns the array
+        factor towards unit ``look`` as ``(Re, Im)``.  The dot products are the physics' einsums, their three terms
+        added as numpy adds them on an AVX2 machine (x + z, then y)."""
+        s0, s1, s2 = steer[0], steer[1], steer[2]
+        u0, u1, u2 = look[0] - s0, look[1] - s1, look[2] - s2
+        re, im = 0.0, 0.0
+        for k in range(w.size):
+            o0, o1, o2 = xs[k] - centre[0], ys[k] - centre[1], zs[k] - centre[2]
+            psi = -c * ((o0 * s0 + o2 * s2) + o1 * s1)
+            cw[k], sw[k] = w[k] * np.cos(psi), w[k] * np.sin(psi)
+            phase = c * ((o0 * u0 + o2 * u2) + o1 * u1)
+            re += w[k] * np.cos(phase)
+            im += w[k] * np.sin(phase)
+        return re, im
+
+    @numba.njit(inline="always", cache=True)
+    def _count_close(xs, ys, zs, threshold, close, counts):  # pragma: no cover - compiled
+        """Adds to ``counts (K,)`` how many other UAVs lie closer than ``threshold`` m.  As in _quad_row, the distances
+        of a row of pairs go to a buffer in a loop the compiler vectorises; the counting pass after it is
+        branch-free."""
+        k_count = xs.size
+        for k in range(k_count - 1):
+            xk, yk, zk = xs[k], ys[k], zs[k]
+            count = k_count - k - 1
+            for j in range(count):
+                m = k + 1 + j
+                dx, dy, dz = xk - xs[m], yk - ys[m], zk - zs[m]
+                close[j] = 1.0 if np.sqrt(dx * dx + dy * dy + dz * dz) < threshold else 0.0
+            total = 0.0
+            for j in range(count):
+                total += close[j]
+                counts[k + 1 + j] += close[j]
+            counts[k] += total
+
     @numba.njit(cache=True)
     def _beam(pos, w, steer, look, c):  # pragma: no cover - compiled
-        # The steering phases and the array factor towards `look` (the physics' einsum dot products, their three
-        # terms added as numpy adds them on an AVX2 machine: x + z, then y), then the pair sum as in _quad.
         b_count, k_count = w.shape
         quad, power = np.empty(b_count), np.empty(b_count)
         terms, args, cw, sw = np.empty(k_count), np.empty(k_count), np.empty(k_count), np.empty(k_count)
-        xs, ys, zs = np.empty(k_count), np.empty(k_count), np.empty(k_count)
+        xs, ys, zs, centre = np.empty(k_count), np.empty(k_count), np.empty(k_count), np.zeros(3)
         for b in range(b_count):
-            cx, cy, cz = 0.0, 0.0, 0.0
-            for k in range(k_count):
+            centre[:] = 0.0
+            for k in range(k_count):  # the mean along the UAV axis, added in order as numpy's
                 xs[k], ys[k], zs[k] = pos[b, k, 0], pos[b, k, 1], pos[b, k, 2]
-                cx += xs[k]
-                cy += ys[k]
-                cz += zs[k]
-            cx, cy, cz = cx / k_count, cy / k_count, cz / k_count
-            s0, s1, s2 = steer[b, 0], steer[b, 1], steer[b, 2]
-            u0, u1, u2 = look[b, 0] - s0, look[b, 1] - s1, look[b, 2] - s2
-            re, im = 0.0, 0.0
-            for k in range(k_count):
-                o0, o1, o2 = xs[k] - cx, ys[k] - cy, zs[k] - cz
-                psi = -c * ((o0 * s0 + o2 * s2) + o1 * s1)
-                cw[k], sw[k] = w[b, k] * np.cos(psi), w[b, k] * np.sin(psi)
-                phase = c * ((o0 * u0 + o2 * u2) + o1 * u1)
-                re += w[b, k] * np.cos(phase)
-                im += w[b, k] * np.sin(phase)
+                centre[0] += xs[k]
+                centre[1] += ys[k]
+                centre[2] += zs[k]
+            centre /= k_count
+            re, im = _steered_parts(xs, ys, zs, centre, w[b], steer[b], look[b], c, cw, sw)
             power[b] = re * re + im * im
             quad[b] = _quad_row(xs, ys, zs, cw, sw, c, terms, args)
         return quad, power
 
     @numba.njit(cache=True)
     def _close(pos, threshold):  # pragma: no cover - compiled
-        # As in _quad, the distances of a row of pairs go to a buffer in a loop the compiler vectorises; the
-        # counting pass after it is branch-free.
         b_count, k_count = pos.shape[0], pos.shape[1]
         out = np.zeros((b_count, k_count))
         xs, ys, zs, close = np.empty(k_count), np.empty(k_count), np.empty(k_count), np.empty(k_count)
         for b in range(b_count):
             for k in range(k_count):
                 xs[k], ys[k], zs[k] = pos[b, k, 0], pos[b, k, 1], pos[b, k, 2]
-            for k in range(k_count - 1):
-                xk, yk, zk = xs[k], ys[k], zs[k]
-                count = k_count - k - 1
-                for j in range(count):
-                    m = k + 1 + j
-                    dx, dy, dz = xk - xs[m], yk - ys[m], zk - zs[m]
-                    close[j] = 1.0 if np.sqrt(dx * dx + dy * dy + dz * dz) < threshold else 0.0
-                total = 0.0
-                for j in range(count):
-                    total += close[j]
-                    out[b, k + 1 + j] += close[j]
-                out[b, k] += total
+            _count_close(xs, ys, zs, threshold, close, out[b])
         return out
 
 
