@@ -164,6 +164,17 @@ def test_push_apart_worked_by_hand():
     np.testing.assert_array_equal(safe[[0, 2]], new[[0, 2]])
 
 
+def test_push_apart_leaves_a_pair_that_both_stay_put():
+    """Two UAVs already 0.3 m apart that both hold (D = 0.5 m): nothing flies them, so nothing is pushed (the
+    conflict is hold_conflicts' to report); a mover beside them still is."""
+    cfg = _config(3)
+    old = np.array([[10.0, 10, 110], [10.3, 10, 110], [20.0, 20, 110]])
+    new = np.array([[10.0, 10, 110], [10.3, 10, 110], [10.0, 10.2, 110]])
+    safe, moved = push_apart(old, new, 0.5, cfg)
+    np.testing.assert_array_equal(safe[:2], old[:2])
+    np.testing.assert_array_equal(moved, [False, False, True])
+
+
 def test_the_pushing_shield_flies_the_policy_on_beside_the_other_uav():
     """The default rule: the UAV flown onto another's place arrives D_min + clearance from it instead of
     staying behind, and nothing else moves differently."""

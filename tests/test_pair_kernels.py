@@ -121,16 +121,27 @@ def test_the_move_kernels_sum_is_numpys_pairwise_sum(n):
     assert move_kernels._pairwise_sum(x, 0, n) == np.sum(x)
 
 
+#: A world with none of the paper's constants (Table I's path-loss exponent 2 made 2.7, the LoS model, the rotor).
+OTHER_CONSTANTS = dict(path_loss_exponent=2.7, los_c0=9.6, los_c1=0.28, tip_speed=110.0, uav_weight=25.0)
+
+
 @pytest.mark.parametrize(
-    "k, mode", [(2, "velocity"), (8, "velocity"), (8, "formation"), (64, "position"), (129, "velocity")]
+    "k, mode, world",
+    [
+        (2, "velocity", {}),
+        (8, "velocity", OTHER_CONSTANTS),
+        (8, "formation", {}),
+        (64, "position", {}),
+        (129, "velocity", {}),
+    ],
 )
-def test_the_fused_slot_gives_every_figure_of_numpys(k, mode):
+def test_the_fused_slot_gives_every_figure_of_numpys(k, mode, world):
     """swarm_env.fused_slot against slot_outcome's numpy path, field by field: the link figures of eqs. (3)-(13),
     the energy of eqs. (14)-(17), collisions (some UAVs placed closer than D_min), penalties and eq. (20)."""
     from swarm_env.slot import slot_outcome
 
     rng = np.random.default_rng(k)
-    cfg = SwarmConfig(num_uavs=k, action_mode=mode, min_separation=3.0)
+    cfg = SwarmConfig(num_uavs=k, action_mode=mode, min_separation=3.0, **world)
     low, high = (np.asarray(b) for b in cfg.uav_bounds)
     pos = rng.uniform(low, high, (5, k, 3))
     pos[:, 1] = pos[:, 0] + [1.0, 0.5, 0.0]  # neighbours closer than D_min
@@ -163,13 +174,15 @@ def test_the_compiled_velocity_move_is_numpys_bit_for_bit():
     low, high = (np.asarray(b) for b in cfg.uav_bounds)
     pos = rng.uniform(low, high, (2, 6, 9, 3))
     pos[0, 0, :, 0] = low[0]  # at the face, flying out of it
+    pos[1, 0, :, 0] = low[0] + 1e-4  # 0.1 mm inside it, flying 0.2 mm out: flagged
     actions = rng.uniform(-1, 1, (2, 6, 9, 4))
     actions[0, 0, :, 0] = -1.0
+    actions[1, 0, :, :3] = [-2e-4 / (cfg.max_speed_horizontal * cfg.slot_duration), 0.0, 0.0]
     ref_new, ref_off = velocity_move(pos, actions, cfg)
     new, off = move_kernels.velocity_move(pos, actions, cfg)
     np.testing.assert_array_equal(new, ref_new)
     np.testing.assert_array_equal(off, ref_off)
-    assert ref_off[0, 0].all() and not ref_off.all()
+    assert ref_off[0, 0].all() and ref_off[1, 0].all() and not ref_off.all()
 
 
 @pytest.mark.parametrize("world", [dict(num_uavs=2), dict(num_uavs=8), dict(num_uavs=5, num_eavesdroppers=3)])
