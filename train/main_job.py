@@ -167,6 +167,12 @@ def recipe_at_size(cfg: TrainConfig, num_uavs: int) -> TrainConfig:
     )
 
 
+def _slots(cfg: TrainConfig, scenario) -> str:
+    """`` (episodes of 25 slots)`` where a run trains on episodes shorter or longer than the scenario's, else ``''``."""
+    length = cfg.swarm_config().episode_length
+    return "" if length == scenario.episode_length else f" (episodes of {length} slots)"
+
+
 def _train(runs: dict[str, tuple[TrainConfig, Path]], jobs: int, progress: bool) -> None:
     train_all([RunSpec(name, cfg.to_dict(), str(run_dir)) for name, (cfg, run_dir) in runs.items()], jobs, progress)
 
@@ -319,8 +325,9 @@ def run_main_job(
     md = (
         f"# Main job: learned swarms against the deployments and the ceilings\n\n"
         f"Default scenario (K = {swarm.num_uavs}, N = {swarm.episode_length} slots). {PAPER} trained for "
-        f"{runs[PAPER][0].episodes} episodes, {RECIPE} and {CLONE} for {runs[RECIPE][0].episodes}, {MISSION} "
-        f"{runs[MISSION][0].episodes} more from that clone (seed {seed}); every policy "
+        f"{runs[PAPER][0].episodes} episodes, {RECIPE} and {CLONE} for {runs[RECIPE][0].episodes}"
+        f"{_slots(runs[RECIPE][0], swarm)}, {MISSION} {runs[MISSION][0].episodes} more from that clone"
+        f"{_slots(runs[MISSION][0], swarm)} (seed {seed}); every policy "
         f"evaluated on the same {eval_episodes} seeded episodes (the oracle on the first {optimizer_episodes}). "
         f'Mean ± std over episodes; "of causal ceiling" is the mean secrecy rate over the causal controller\'s on '
         f"the same episodes.\n\n{table}\n\n{fractions}"
