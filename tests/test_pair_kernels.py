@@ -203,3 +203,43 @@ def test_the_compiled_observations_are_numpys_bit_for_bit(world):
         ref.step(a)
         fast.step(a)
     assert np.abs(ref.observations()).max() == 1.0
+
+
+@pytest.mark.parametrize(
+    "world, kwargs",
+    [
+        (dict(), dict(position_error=True)),
+        (dict(), dict(phase_error=True)),
+        (dict(), dict(difference_rewards=True)),
+        (dict(action_mode="formation", num_eavesdroppers=2, formation_phases="every"), dict()),
+        (dict(propagation="spherical"), dict()),
+    ],
+)
+def test_the_worlds_the_compiled_slot_leaves_to_numpy_give_numpys_figures(world, kwargs):
+    """With pair_kernel='numba', a slot with position or phase errors, difference rewards, a phase channel per
+    eavesdropper or spherical waves takes the numpy path after the move (fused_slot.applies): every figure, the
+    difference rewards and secrecy gains included, is numpy's."""
+    from swarm_env.slot import action_dim, slot_outcome
+
+    cfg = SwarmConfig(num_uavs=6, min_separation=3.0, **world)
+    rng = np.random.default_rng(11)
+    low, high = (np.asarray(b) for b in cfg.uav_bounds)
+    pos = rng.uniform(low, high, (4, 6, 3))
+    actions = rng.uniform(-1, 1, (4, 6, action_dim(cfg)))
+    e = cfg.num_eavesdroppers
+    eve = rng.uniform([-300, -300, 0], [300, 300, 0], (4, 3) if e == 1 else (4, e, 3))
+    args = dict(difference_rewards=kwargs.get("difference_rewards", False), observed_eve=eve)
+    if kwargs.get("position_error"):
+        args["position_error"] = rng.normal(0.0, 0.01, (4, 6, 3))
+    if kwargs.get("phase_error"):
+        args["phase_error"] = rng.normal(0.0, 0.2, (4, 6))
+    ref = slot_outcome(pos, actions, eve, cfg, **args)
+    fast = slot_outcome(pos, actions, eve, cfg.replace(pair_kernel="numba"), **args)
+    np.testing.assert_allclose(fast[0], ref[0], rtol=0, atol=1e-12)
+    for name in ("rewards", "team_reward", "uav_energy", "collisions", "penalty", "difference_rewards", "secrecy_gain"):
+        a, b = getattr(fast[2], name), getattr(ref[2], name)
+        assert (a is None) == (b is None), name
+        if a is not None:
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, err_msg=name)
+    np.testing.assert_allclose(fast[2].metrics.secrecy_rate, ref[2].metrics.secrecy_rate, rtol=1e-12, atol=1e-12)
+    assert (ref[2].difference_rewards is not None) == bool(kwargs.get("difference_rewards"))
