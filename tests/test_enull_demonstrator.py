@@ -311,3 +311,71 @@ def test_any_swarm_size_puts_a_zero_on_every_eavesdropper(num_uavs, eves):
             assert _af(centre + offsets, eve, cfg) < 1e-6
     with pytest.raises(ValueError, match="power of 2"):
         ENullDemonstrator(cfg.replace(action_mode="formation"))
+
+
+def _every_world(seed: int, eves: np.ndarray):
+    """A formed swarm of 8 near the area's centre, the every-mode config at E = len(eves), its phase gradients."""
+    from swarm_env.slot import phase_gradient
+
+    cfg = EVERY.replace(num_eavesdroppers=len(eves))
+    positions = np.array([20.0, 20.0, 110.0]) + np.random.default_rng(seed).normal(0.0, 2.0, (8, 3))
+    centre = positions.mean(axis=0)
+    grads = np.stack([phase_gradient(centre, eve, cfg) for eve in eves])
+    return cfg, positions, centre, grads
+
+
+def _holding_actions(cfg, positions, centre, grads, phases):
+    """Actions that hold the formation (no translation, the coarse offsets snapped, no fine change) and ask each UAV
+    for ``phases (K, E)`` rad at the eavesdroppers."""
+    from swarm_env.slot import offset_range
+
+    k, e = positions.shape[0], grads.shape[0]
+    actions = np.zeros((k, 10 + e))
+    actions[:, 3:6] = (positions - centre) / offset_range(cfg)
+    actions[:, 9 : 9 + e] = np.angle(np.exp(1j * phases)) / np.pi
+    return actions
+
+
+def test_every_mode_moves_each_uav_by_its_phase_errors_least_move_and_keeps_the_centre():
+    """Asked for its current phases plus one common phase per eavesdropper (free) plus a small per-UAV error of at
+    most 0.3 rad, every UAV moves by millimetres (the least move: the common phases are taken by the circular mean,
+    wherever they sit on the circle) and the formation's centre stays where it is (the mean move is removed)."""
+    from swarm_env.slot import formation_targets
+
+    eves = np.array([[-150.0, 120.0, 0.0], [180.0, -160.0, 0.0]])
+    cfg, positions, centre, grads = _every_world(3, eves)
+    assert np.linalg.norm(grads, axis=-1).min() > 0.8 and abs(np.linalg.det(grads[:, :2] @ grads[:, :2].T)) > 0.1
+    psi = cfg.phase_constant * (positions - centre) @ grads.T  # (K, E)
+    small = np.random.default_rng(4).uniform(-0.3, 0.3, psi.shape)
+    for common in (0.0, 1.5, -2.9, np.pi / 2):
+        targets = formation_targets(
+            positions, _holding_actions(cfg, positions, centre, grads, psi + common + small), eves, cfg
+        )
+        np.testing.assert_allclose(targets.mean(axis=0), centre, atol=1e-9)
+        assert np.linalg.norm(targets - positions, axis=-1).max() < 0.02, common
+
+
+def test_every_mode_never_flings_a_uav_when_two_eavesdroppers_lie_nearly_in_one_direction():
+    """Two eavesdroppers 1 m apart, 250 m away: their gradients are near-parallel, and the damped solve (mu =
+    MIN_PHASE_GRADIENT^2) caps a UAV's move at about pi / (c_p MIN_PHASE_GRADIENT) = 1.26 m whatever it is asked."""
+    from swarm_env.slot import MIN_PHASE_GRADIENT, formation_targets
+
+    eves = np.array([[-200.0, 150.0, 0.0], [-200.0, 151.0, 0.0]])
+    cfg, positions, centre, grads = _every_world(5, eves)
+    phases = np.random.default_rng(6).uniform(-np.pi, np.pi, (8, 2))
+    targets = formation_targets(positions, _holding_actions(cfg, positions, centre, grads, phases), eves, cfg)
+    cap = np.pi / (cfg.phase_constant * MIN_PHASE_GRADIENT)
+    assert np.linalg.norm(targets - positions, axis=-1).max() < 1.05 * cap
+
+
+def test_every_mode_at_two_eavesdroppers_inverts_its_move():
+    from swarm_env.slot import action_dim, formation_actions
+
+    cfg = EVERY.replace(num_eavesdroppers=2)
+    assert action_dim(cfg) == 12
+    rng = np.random.default_rng(13)
+    positions = np.array([30.0, 30.0, 110.0]) + rng.normal(0.0, 2.0, (8, 3))
+    new = positions + rng.normal(0.0, 0.5, (8, 3))
+    eves = rng.uniform([-150, -150, 0], [200, 200, 0], (2, 3))
+    flown, _ = formation_move(positions, formation_actions(positions, new, np.ones(8), eves, cfg), eves, cfg)
+    assert np.abs(flown - new).max() < 1e-9
