@@ -35,3 +35,20 @@ def test_translation_only_moves_the_swarms_x_y_alone_away_from_the_corner(clone_
     agent = lever_config("translation only", clone_dir, episodes=3).agent
     assert agent["residual_scale"][:2] == [0.25, 0.25] and not any(agent["residual_scale"][2:])
     assert agent["residual_shift"][:2] == [-0.25, -0.25] and agent.get("bc_weight", 0.0) == 0.0
+
+
+def test_a_fine_tunes_buffer_holds_every_transition_it_makes_and_no_more(tmp_path):
+    """(3 episodes + 20 demonstration episodes + 1) x 100 slots; at K = 32 in the ctde setting the default 2e6 rows
+    of 4,646 floats were more address space than the machine maps (the main job at K = 32 failed so), and the
+    agent now builds."""
+    from train.loop import build_agent, make_env
+    from train.main_job import clone_at_size
+
+    clone = clone_at_size(32, 2)
+    (tmp_path / "config.json").write_text(json.dumps(clone.to_dict()))
+    (tmp_path / "checkpoint.pt").write_bytes(b"")
+    cfg = lever_config("residual+demos, cloning in reach units", str(tmp_path), episodes=3)
+    assert cfg.agent["buffer_capacity"] == (3 + 20 + 1) * 100
+    env = make_env(cfg)
+    agent = build_agent(cfg.__class__(**{**cfg.to_dict(), "residual_base": None}), env)
+    assert agent.buffer.capacity == 2400 and agent.buffer.obs.shape[1] > 4000

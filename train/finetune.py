@@ -166,6 +166,11 @@ def lever_config(
     if algo == "dagger":  # the control: the clone's own learner, its data and optimiser, for more episodes
         return dataclasses.replace(clone, episodes=episodes, seed=seed, init_from=clone_dir, eval_every=0, **threads)
     changes = {k: (clone_dir if k == "residual_base" else v) for k, v in changes.items()}
+    # The replay buffer holds every transition the run makes (its episodes and its demonstrations), so it never
+    # evicts one; numpy maps its pages lazily, but the default 2e6 rows of a ctde swarm's joint transition (4,646
+    # floats each at K = 32) are more address space than the machine lets a process map.
+    held = (episodes + changes.get("demonstrations", 0) + 1) * clone.swarm_config().episode_length
+    agent = {"buffer_capacity": held, **_base_agent(algo), **overrides, **(agent or {})}
     return TrainConfig(
         algo=algo,
         setting=setting,
@@ -176,7 +181,7 @@ def lever_config(
         checkpoint_every=10,
         save_buffer=True,
         env=dict(clone.env),
-        agent={**_base_agent(algo), **overrides, **(agent or {})},
+        agent=agent,
         # the clone's teacher gives the demonstrations, and its shield flies the fine-tune too
         demonstrator=dict(clone.demonstrator) if changes.get("demonstrations_from") == "endfire" else {},
         shield=clone.shield,
