@@ -145,15 +145,18 @@ def applies(config, difference_rewards: bool, position_error, phase_error) -> bo
 
 
 @functools.lru_cache(maxsize=64)
-def _constants(cfg) -> np.ndarray:
-    """The config's numbers the loop reads, each computed as the numpy path computes it (once per config: it
-    is frozen)."""
+def _constants(cfg) -> tuple[np.ndarray, np.ndarray]:
+    """``(bs_position (3,) m, the config's numbers the loop reads)``, each computed as the numpy path computes it
+    (once per config: it is frozen)."""
+    from swarm_env.physics import _TINY
+    from swarm_env.slot import COLLISION_SLACK_M
+
     values = np.array(
         [
             cfg.slot_duration,
             cfg.phase_constant,
-            cfg.min_separation - 1e-4,  # slot.COLLISION_SLACK_M
-            1e-12,  # physics._TINY
+            cfg.min_separation - COLLISION_SLACK_M,
+            _TINY,
             cfg.los_c0,
             cfg.los_c1,
             cfg.excess_loss_los,
@@ -180,9 +183,11 @@ def _constants(cfg) -> np.ndarray:
 
 
 def _rows(x: np.ndarray, lead: tuple[int, ...], tail: tuple[int, ...]) -> np.ndarray:
-    if not (isinstance(x, np.ndarray) and x.shape == lead + tail and x.dtype == np.float64):  # the env's own arrays
-        x = np.ascontiguousarray(np.broadcast_to(x, lead + tail), dtype=np.float64)  # pass as they are (one env:
-    return x.reshape((-1,) + tail)  # the dispatch of a broadcast and a copy is most of this wrapper's cost)
+    """``x`` as float64 ``(B, *tail)``.  The env's own arrays already are and pass untouched: for one env the
+    dispatch of a broadcast and a copy was most of this wrapper's cost."""
+    if not (isinstance(x, np.ndarray) and x.shape == lead + tail and x.dtype == np.float64):
+        x = np.ascontiguousarray(np.broadcast_to(x, lead + tail), dtype=np.float64)
+    return x.reshape((-1,) + tail)
 
 
 def after_move(old, new, weights, eve_position, out_of_area, speed_excess, config):

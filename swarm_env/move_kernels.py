@@ -1,7 +1,9 @@
-"""The formation mode's move of one slot as one fused loop compiled by numba (``SwarmConfig(pair_kernel="numba")``,
-one phase channel).  :func:`swarm_env.slot.formation_move` is the reference and what every other config flies: this
-loop does the same arithmetic per batch entry, in the same order, without the ~40 ``(B, K, 3)`` numpy temporaries
-that made the move half of the vector env's step at K = 64 (docs/performance.md, "The physics at scale").
+"""The moves of one slot as loops compiled by numba (``SwarmConfig(pair_kernel="numba")``): the formation mode's
+(one phase channel) and the velocity mode's.  :func:`swarm_env.slot.formation_move` and
+:func:`swarm_env.slot.velocity_move` are the references and what every other config flies: these loops do the
+same arithmetic per batch entry, in the same order, without the ~40 ``(B, K, 3)`` numpy temporaries that made the
+formation move 40 % of the vector env's step at K = 64 (cProfile, B = 256; docs/performance.md, "Scaling with the
+swarm").
 
 The sums over the K UAVs are added as numpy adds them: in order along the UAV axis of a ``(..., K, 3)`` array
 (``mean(axis=-2)``) and pairwise, numpy's 8-way blocked summation, along a last axis of K (``sum(-1)``), and the
