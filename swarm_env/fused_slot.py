@@ -16,7 +16,7 @@ import functools
 
 import numpy as np
 
-from swarm_env.pair_kernels import numba
+from swarm_env.pair_kernels import _need, numba
 
 if numba is not None:
     from swarm_env.move_kernels import _pairwise_sum
@@ -127,11 +127,6 @@ if numba is not None:
         return out
 
 
-def available() -> bool:
-    """Whether numba is installed."""
-    return numba is not None
-
-
 def applies(config, difference_rewards: bool, position_error, phase_error) -> bool:
     """Whether :func:`after_move` computes this slot: ``pair_kernel='numba'`` in the paper's world."""
     return (
@@ -195,8 +190,7 @@ def after_move(old, new, weights, eve_position, out_of_area, speed_excess, confi
     flown from ``old`` to ``new (..., K, 3)`` m with ``weights (..., K)``, the eavesdropper at ``eve_position
     (..., 3)`` m and the move's ``out_of_area`` and ``speed_excess (..., K)``; ``metrics`` holds gain_bs, gain_eve,
     channel_bs, channel_eve, rate_bs, rate_eve, secrecy_rate and transmit_power (:class:`physics.SecrecyMetrics`)."""
-    if numba is None:
-        raise ImportError("swarm_env.fused_slot needs numba: pip install 'swarmcb[fast]' (numba==0.68.1)")
+    _need("swarm_env.fused_slot")
     lead, k = new.shape[:-2], new.shape[-2]
     metrics, energy, collisions, penalty, rewards, team = _after_move(
         _rows(old, lead, (k, 3)),
@@ -215,7 +209,8 @@ def observations(positions, weights, eve_xy, time, low, span, eve_scale, bs) -> 
     """``(B, K, 4K + 4 + 2E)`` float32: :meth:`swarm_env.simulator.SwarmSimulator.observations` in the 'paper'
     layout (its docstring) from ``positions (B, K, 3)`` m, ``weights (B, K)``, ``eve_xy (B, E, 2)`` m and the
     elapsed fractions ``time (B,)``; ``low``, ``span`` and ``bs`` ``(3,)`` m, ``eve_scale (2,)`` m."""
+    _need("swarm_env.fused_slot")
     return _observations(positions, weights, eve_xy, time, low, span, eve_scale, bs)
 
 
-__all__ = ["after_move", "applies", "available", "observations"]
+__all__ = ["after_move", "applies", "observations"]

@@ -18,13 +18,7 @@ import functools
 
 import numpy as np
 
-from swarm_env.pair_kernels import numba
-
-
-def available() -> bool:
-    """Whether numba is installed."""
-    return numba is not None
-
+from swarm_env.pair_kernels import _need, numba
 
 if numba is not None:
 
@@ -179,8 +173,7 @@ if numba is not None:
 def velocity_move(positions: np.ndarray, actions: np.ndarray, config):
     """:func:`swarm_env.slot.velocity_move` compiled: ``positions (..., K, 3)`` m, ``actions (..., K, 4)`` in
     [-1, 1] -> (new positions ``(..., K, 3)`` m, ``(..., K)`` bool)."""
-    if numba is None:
-        raise ImportError("swarm_env.move_kernels needs numba: pip install 'swarmcb[fast]' (numba==0.68.1)")
+    _need("swarm_env.move_kernels")
     old, a, lead, k = _swarm_rows(positions, actions)
     new, off = _velocity_move(old, a, *_bounds(config))
     return new.reshape(lead + (k, 3)), off.reshape(lead + (k,))
@@ -205,8 +198,7 @@ def _bounds(cfg) -> tuple:
 def formation_move(positions: np.ndarray, actions: np.ndarray, observed_eve: np.ndarray, config):
     """:func:`swarm_env.slot.formation_move` with one phase channel, fused: ``positions (..., K, 3)`` m, ``actions
     (..., K, A)`` in [-1, 1], ``observed_eve (..., 3)`` m -> (new positions ``(..., K, 3)`` m, ``(..., K)`` bool)."""
-    if numba is None:
-        raise ImportError("swarm_env.move_kernels needs numba: pip install 'swarmcb[fast]' (numba==0.68.1)")
+    _need("swarm_env.move_kernels")
     from swarm_env.slot import FINE_OFFSET_M, MIN_PHASE_GRADIENT, offset_range
 
     cfg = config
@@ -218,4 +210,4 @@ def formation_move(positions: np.ndarray, actions: np.ndarray, observed_eve: np.
     return new.reshape(lead + (k, 3)), outside.reshape(lead + (k,))
 
 
-__all__ = ["available", "formation_move", "velocity_move"]
+__all__ = ["formation_move", "velocity_move"]

@@ -170,9 +170,10 @@ if numba is not None:
         return out
 
 
-def _need() -> None:
+def _need(module: str = "swarm_env.pair_kernels") -> None:
+    """ImportError naming ``module`` and the install line where numba is missing (every compiled module's check)."""
     if numba is None:
-        raise ImportError("swarm_env.pair_kernels needs numba: pip install 'swarmcb[fast]' (numba==0.68.1)")
+        raise ImportError(f"{module} needs numba: pip install 'swarmcb[fast]' (numba==0.68.1)")
 
 
 def radiation_quad(positions: np.ndarray, cos_part: np.ndarray, sin_part: np.ndarray, phase_constant: float):

@@ -323,7 +323,6 @@ def far_field_metrics(
     actions once; checking every slot's own state again costs a third of a small step)."""
     bs = np.asarray(config.bs_position, dtype=np.float64)
     centre = np.mean(pos, axis=-2)
-    offsets = pos - centre[..., None, :]
     to_bs = unit_vector(bs - centre)
     to_eve = unit_vector(eve - centre)
     if distances is None and config.pair_kernel == "numba" and to_eve.shape == centre.shape:
@@ -334,6 +333,7 @@ def far_field_metrics(
         quad, power_eve = pair_kernels.beam_terms(pos, w, to_bs, to_eve, config.phase_constant)
         integral = 4.0 * np.pi * np.maximum(quad, 0.0)
     else:
+        offsets = pos - centre[..., None, :]
         integral = _radiation_integral(pos, offsets, w, to_bs, config, distances)
         power_eve = np.abs(_array_factor(offsets, w, to_bs, to_eve, config)) ** 2
     # Towards the steering direction every phase cancels: AF = sum_k I_k exactly.
