@@ -26,15 +26,28 @@ from train.runner import RunSpec, run_all
 #: (x pi); weight.  Exploration of 0.1 x these: 1 m/s of translation, 10 cm of coarse offset, 5 mm of fine offset,
 #: 0.3 rad of phase, 0.1 of weight (the plain noise, 0.1 on every channel, moves a coarse offset by 4 m).
 SCRATCH_NOISE = (0.5, 0.5, 0.1, 0.025, 0.025, 0.025, 0.1, 0.1, 0.1, 1.0, 1.0)
-VARIANTS: dict[str, dict] = {
-    "plain": {},
-    "per-channel noise": {"noise_scale": list(SCRATCH_NOISE)},
-    "per-channel noise, LayerNorm critic": {"noise_scale": list(SCRATCH_NOISE), "critic_layer_norm": True},
+#: The same exploration in the relative offset channels (x 2 m per slot): 10 cm of offset change per slot.
+RELATIVE_NOISE = (0.5, 0.5, 0.1, 0.5, 0.5, 0.5, 0.1, 0.1, 0.1, 1.0, 1.0)
+#: The env of the formation mode whose zero action holds the formation (``formation_offsets='relative'``).
+HOLD = {"formation_offsets": "relative"}
+#: Training pays the out-of-area penalty in proportion to the excursion (evaluation pays the paper's count).
+SHAPED = {"out_of_area_shape": "excursion"}
+#: variant -> (agent overrides, env overrides).
+VARIANTS: dict[str, tuple[dict, dict]] = {
+    "plain": ({}, {}),
+    "per-channel noise": ({"noise_scale": list(SCRATCH_NOISE)}, {}),
+    "per-channel noise, LayerNorm critic": ({"noise_scale": list(SCRATCH_NOISE), "critic_layer_norm": True}, {}),
+    "hold: relative offsets": ({}, HOLD),
+    "hold: relative offsets, per-channel noise": ({"noise_scale": list(RELATIVE_NOISE)}, HOLD),
+    "excursion penalty": ({}, SHAPED),
+    "hold, excursion penalty": ({}, {**HOLD, **SHAPED}),
+    "hold, excursion penalty, per-channel noise": ({"noise_scale": list(RELATIVE_NOISE)}, {**HOLD, **SHAPED}),
 }
 
 
 def config(variant: str, episodes: int, seed: int) -> TrainConfig:
     """The variant's run: GDMTD3, flat, formation mode, phase observation, no demonstrations."""
+    agent, env = VARIANTS[variant]
     return TrainConfig(
         algo="gdmtd3",
         episodes=episodes,
@@ -42,8 +55,8 @@ def config(variant: str, episodes: int, seed: int) -> TrainConfig:
         eval_every=0,
         eval_episodes=5,
         checkpoint_every=25,
-        env={"action_mode": "formation", "observation": "phase"},
-        agent={"learning_starts": 1000, **VARIANTS[variant]},
+        env={"action_mode": "formation", "observation": "phase", **env},
+        agent={"learning_starts": 1000, **agent},
     )
 
 
@@ -58,7 +71,7 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     folders = {
-        (v, s): Path(args.out) / f"{v.replace(' ', '_').replace(',', '')}_s{s}"
+        (v, s): Path(args.out) / f"{v.replace(' ', '_').replace(',', '').replace(':', '')}_s{s}"
         for v in args.variants
         for s in args.seeds
     }

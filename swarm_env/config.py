@@ -17,6 +17,8 @@ Bounds = tuple[float, float]
 
 ACTION_MODES = ("velocity", "position", "formation")
 FORMATION_PHASES = ("first", "every")
+FORMATION_OFFSETS = ("absolute", "relative")
+OUT_OF_AREA_SHAPES = ("count", "excursion")
 OBSERVATIONS = ("paper", "phase")
 PROPAGATIONS = ("far_field", "spherical")
 PAIR_KERNELS = ("numpy", "numba")
@@ -121,6 +123,13 @@ class SwarmConfig:
     eavesdropper, default) or 'every' (E of them, its phase at each: the env moves each UAV by the least
     distance that gives it all E, so a policy's zeros on every eavesdropper are set to a fraction of a
     millimetre; :func:`swarm_env.slot.formation_targets`)."""
+    formation_offsets: str = "absolute"
+    """The formation mode's offset channels: 'absolute' (``a[3:6]``, the UAV's offset from the centre times the
+    area's span, snapping to the current one within 0.5 m, default) or 'relative' (``a[3:6]``, the offset's
+    change this slot times :attr:`formation_offset_step`, plus the fine change ``a[6:9]``: the zero action holds
+    the formation, so a policy that starts near zero starts by holding the one it finds)."""
+    formation_offset_step: float = 2.0
+    """m per axis per slot: the reach of the relative offset channel (``formation_offsets='relative'``)."""
 
     # --- rotary-wing energy model (eqs. 14-17, Table II) -------------------------
     uav_weight: float = 19.6
@@ -156,6 +165,11 @@ class SwarmConfig:
     """r_P per UAV per neighbour closer than D_min."""
     out_of_area_penalty: float = 1.0
     """r_P per UAV whose move was clipped at the area boundary."""
+    out_of_area_shape: str = "count"
+    """How that penalty grows: 'count' (the paper: ``out_of_area_penalty`` per UAV whose commanded position lay
+    outside the area, default) or 'excursion' (``out_of_area_penalty`` times the distance it lay outside, m summed
+    over the axes, over one slot's horizontal reach ``V_max delta_t``: zero at the edge and growing, a shaped
+    reward for training; ``info['out_of_area']`` still counts the UAVs)."""
     speed_penalty: float = 1.0
     """r_P per UAV per unit of relative speed excess (position mode)."""
 
@@ -264,6 +278,7 @@ class SwarmConfig:
 
 _POSITIVE = (
     "slot_duration",
+    "formation_offset_step",
     "max_speed_horizontal",
     "max_speed_vertical",
     "carrier_frequency",
@@ -328,6 +343,14 @@ def _validate(cfg: SwarmConfig) -> None:
         raise ValueError(
             f"SwarmConfig.formation_phases must be one of {FORMATION_PHASES}, got {cfg.formation_phases!r}"
         )
+    if cfg.formation_offsets not in FORMATION_OFFSETS:
+        raise ValueError(
+            f"SwarmConfig.formation_offsets must be one of {FORMATION_OFFSETS}, got {cfg.formation_offsets!r}"
+        )
+    if cfg.out_of_area_shape not in OUT_OF_AREA_SHAPES:
+        raise ValueError(
+            f"SwarmConfig.out_of_area_shape must be one of {OUT_OF_AREA_SHAPES}, got {cfg.out_of_area_shape!r}"
+        )
     if cfg.eavesdropper_combining not in EAVESDROPPER_COMBININGS:
         raise ValueError(
             f"SwarmConfig.eavesdropper_combining must be one of {EAVESDROPPER_COMBININGS}, "
@@ -383,7 +406,9 @@ __all__ = [
     "SwarmConfig",
     "ACTION_MODES",
     "EAVESDROPPER_COMBININGS",
+    "FORMATION_OFFSETS",
     "FORMATION_PHASES",
+    "OUT_OF_AREA_SHAPES",
     "OBSERVATIONS",
     "PAIR_KERNELS",
     "PROPAGATIONS",

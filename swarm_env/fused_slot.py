@@ -128,9 +128,11 @@ if numba is not None:
 
 
 def applies(config, difference_rewards: bool, position_error, phase_error) -> bool:
-    """Whether :func:`after_move` computes this slot: ``pair_kernel='numba'`` in the paper's world."""
+    """Whether :func:`after_move` computes this slot: ``pair_kernel='numba'`` in the paper's world (its
+    out-of-area penalty a count)."""
     return (
         config.pair_kernel == "numba"
+        and config.out_of_area_shape == "count"
         and config.propagation == "far_field"
         and config.num_eavesdroppers == 1
         and not difference_rewards

@@ -104,7 +104,9 @@ def formation_targets(
     - ``a[6:9]``: on each snapped axis, its fine correction of the current offset, times :data:`FINE_OFFSET_M`
       (zero holds the formation; ignored on an axis where the coarse offset did not snap, so the position is
       continuous where the snap switches: the correction saturates at the window's edge);  the K offsets are
-      then re-centred (their mean subtracted), so the centre does not creep;
+      then re-centred (their mean subtracted), so the centre does not creep.  With
+      ``formation_offsets='relative'`` the two are changes of the current offset instead, ``a[3:6]`` times
+      ``formation_offset_step`` plus ``a[6:9]`` times :data:`FINE_OFFSET_M` (no snap; zero holds the formation);
     - ``a[9]``: its phase at the eavesdropper, ``pi a[9]`` rad relative to the others (a common phase is free):
       the UAV is then moved along ``g = u_E - u_B`` (:func:`phase_gradient`) by the least distance that gives
       it that phase, ``wrap(phi_k - psi_k - theta) / (c_p |g|)``, ``psi_k = c_p d_k . g`` its phase at its
@@ -123,8 +125,11 @@ def formation_targets(
     now = old.mean(axis=-2)
     centre = now + velocity * cfg.slot_duration
     current = old - now[..., None, :]
-    coarse = a[..., 3:6] * offset_range(cfg)
-    offsets = np.where(np.abs(coarse - current) < FINE_OFFSET_M, current + a[..., 6:9] * FINE_OFFSET_M, coarse)
+    if cfg.formation_offsets == "relative":
+        offsets = current + a[..., 3:6] * cfg.formation_offset_step + a[..., 6:9] * FINE_OFFSET_M
+    else:
+        coarse = a[..., 3:6] * offset_range(cfg)
+        offsets = np.where(np.abs(coarse - current) < FINE_OFFSET_M, current + a[..., 6:9] * FINE_OFFSET_M, coarse)
     offsets = offsets - offsets.mean(axis=-2, keepdims=True)
     if phase_channels(cfg) > 1:
         return centre[..., None, :] + offsets + _every_phase_shift(offsets, a, centre, observed_eve, cfg)
@@ -178,7 +183,7 @@ def formation_move(
     the edge never bends it; only a formation wider than the area on some axis is clipped there), then each
     UAV's move is limited to the speed bounds (:func:`limit_speed`).  With ``config.pair_kernel='numba'`` and one
     phase channel the same arithmetic runs as one compiled loop (:mod:`swarm_env.move_kernels`)."""
-    if config.pair_kernel == "numba" and phase_channels(config) == 1:
+    if config.pair_kernel == "numba" and phase_channels(config) == 1 and config.formation_offsets == "absolute":
         from swarm_env import move_kernels
 
         return move_kernels.formation_move(positions, actions, observed_eve, config)
@@ -198,6 +203,18 @@ def fine_offsets(target: np.ndarray, current: np.ndarray) -> np.ndarray:
     return np.clip((target - current) / FINE_OFFSET_M, -0.999, 0.999)
 
 
+def offset_channels(target: np.ndarray, current: np.ndarray, config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The formation mode's coarse and fine offset channels ``(..., K, 3)`` each that move offsets ``current`` to
+    ``target (..., K, 3)`` m (both from the centre): with ``formation_offsets='absolute'`` the target over the
+    area's span and :func:`fine_offsets`; with 'relative' the change, up to ``formation_offset_step`` in the coarse
+    channel and the rest, saturated, in the fine one (exact while each axis's change is within the two reaches)."""
+    if config.formation_offsets == "relative":
+        step = config.formation_offset_step
+        coarse = np.clip((target - current) / step, -1.0, 1.0)
+        return coarse, np.clip((target - current - coarse * step) / FINE_OFFSET_M, -1.0, 1.0)
+    return target / offset_range(config), fine_offsets(target, current)
+
+
 def formation_actions(
     positions: np.ndarray, new_positions: np.ndarray, weights: np.ndarray, observed_eve: np.ndarray, config: SwarmConfig
 ) -> np.ndarray:
@@ -205,7 +222,9 @@ def formation_actions(
     (both inside the area, the move within the speed bounds) with ``weights (..., K)`` in [0, 1]; the exact
     inverse of :func:`formation_move` up to float64 rounding.  It expresses any controller's move in this
     mode: the coarse channel carries the target offset (on each axis within :data:`FINE_OFFSET_M` of the current
-    offset it snaps) and the fine channel the change, saturated (:func:`fine_offsets`)."""
+    offset it snaps) and the fine channel the change, saturated (:func:`fine_offsets`); with
+    ``formation_offsets='relative'`` the coarse channel carries the change up to its reach and the fine one the rest
+    (exact while each axis's change is within ``formation_offset_step`` + :data:`FINE_OFFSET_M`)."""
     cfg = config
     old = np.asarray(positions, dtype=np.float64)
     new = np.asarray(new_positions, dtype=np.float64)
@@ -213,7 +232,7 @@ def formation_actions(
     centre = new.mean(axis=-2)
     translation = (centre - old.mean(axis=-2)) / cfg.slot_duration / scale
     offsets = new - centre[..., None, :]
-    fine = fine_offsets(offsets, old - old.mean(axis=-2)[..., None, :])
+    coarse, fine = offset_channels(offsets, old - old.mean(axis=-2)[..., None, :], cfg)
     eve = np.asarray(observed_eve, dtype=np.float64)
     if phase_channels(cfg) > 1:  # one phase per eavesdropper (..., K, E)
         g = phase_gradient(centre[..., None, :], eve, cfg)
@@ -225,7 +244,7 @@ def formation_actions(
     return np.concatenate(
         [
             np.broadcast_to(translation[..., None, :], old.shape),
-            offsets / offset_range(cfg),
+            coarse,
             fine,
             phases,
             (2.0 * weights - 1.0)[..., None],
@@ -375,6 +394,23 @@ def slot_move(
     return new, out_of_area, speed_excess
 
 
+def commanded_excursion(
+    old: np.ndarray, actions: np.ndarray, observed_eve: np.ndarray | None, config: SwarmConfig
+) -> np.ndarray:
+    """``(..., K)`` m: how far each UAV's commanded position of this slot lay outside the area, summed over the
+    axes (0 inside; the position mode commands inside by construction), from ``old (..., K, 3)`` m and
+    validated ``actions``; what ``out_of_area_shape='excursion'`` penalises."""
+    cfg = config
+    if cfg.action_mode == "velocity":
+        target = old + commanded_velocity(actions[..., :3], cfg) * cfg.slot_duration
+    elif cfg.action_mode == "formation":
+        target = formation_targets(old, actions, phase_reference(observed_eve, cfg), cfg)
+    else:
+        return np.zeros(old.shape[:-1])
+    low, high = (np.asarray(b, dtype=np.float64) for b in cfg.uav_bounds)
+    return (np.maximum(low - target, 0.0) + np.maximum(target - high, 0.0)).sum(axis=-1)
+
+
 def slot_outcome(
     positions: np.ndarray,
     actions: np.ndarray,
@@ -426,9 +462,11 @@ def slot_outcome(
         close = (dist < threshold) & ~np.eye(cfg.num_uavs, dtype=bool)
         collisions = close.sum(axis=-1).astype(np.float64)
     uav_energy = cfg.slot_duration * physics._flight_power((new - old) / cfg.slot_duration, cfg)
-    penalty = (
-        cfg.collision_penalty * collisions + cfg.out_of_area_penalty * out_of_area + cfg.speed_penalty * speed_excess
-    )
+    if cfg.out_of_area_shape == "excursion":
+        outside = commanded_excursion(old, actions, observed_eve, cfg) / (cfg.max_speed_horizontal * cfg.slot_duration)
+    else:
+        outside = out_of_area
+    penalty = cfg.collision_penalty * collisions + cfg.out_of_area_penalty * outside + cfg.speed_penalty * speed_excess
     rewards = -cfg.energy_weight * uav_energy / cfg.energy_scale - penalty
     team = team_reward(metrics.secrecy_rate, rewards, cfg)
     gain = (
@@ -484,6 +522,8 @@ __all__ = [
     "slot_move",
     "formation_move",
     "formation_targets",
+    "commanded_excursion",
+    "offset_channels",
     "limit_speed",
     "move_actions",
     "offset_range",

@@ -61,10 +61,13 @@ def formation_move(
     centre = now + velocity * cfg.slot_duration
     low, high = (torch.tensor(b, dtype=dt) for b in cfg.uav_bounds)
     current = positions - now.unsqueeze(-2)
-    coarse = actions[..., 3:6] * (high - low)
-    offsets = torch.where(
-        torch.abs(coarse - current) < FINE_OFFSET_M, current + actions[..., 6:9] * FINE_OFFSET_M, coarse
-    )
+    if cfg.formation_offsets == "relative":
+        offsets = current + actions[..., 3:6] * cfg.formation_offset_step + actions[..., 6:9] * FINE_OFFSET_M
+    else:
+        coarse = actions[..., 3:6] * (high - low)
+        offsets = torch.where(
+            torch.abs(coarse - current) < FINE_OFFSET_M, current + actions[..., 6:9] * FINE_OFFSET_M, coarse
+        )
     offsets = offsets - offsets.mean(dim=-2, keepdim=True)
     bs = torch.tensor(cfg.bs_position, dtype=dt)
     g = _unit(observed_eve - centre) - _unit(bs - centre)

@@ -264,8 +264,9 @@ class TrainConfig:
             raise ConfigError(f"env: {exc}") from exc
 
     def evaluation_swarm_config(self) -> SwarmConfig:
-        """The :class:`SwarmConfig` evaluations fly: :meth:`swarm_config` with ``eval_episode_length`` slots."""
-        swarm = self.swarm_config()
+        """The :class:`SwarmConfig` evaluations fly: :meth:`swarm_config` with ``eval_episode_length`` slots, paying
+        the paper's out-of-area penalty (a count: ``out_of_area_shape='excursion'`` shapes training only)."""
+        swarm = self.swarm_config().replace(out_of_area_shape="count")
         return swarm if self.eval_episode_length is None else swarm.replace(episode_length=self.eval_episode_length)
 
     def to_dict(self) -> dict[str, Any]:

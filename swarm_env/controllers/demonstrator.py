@@ -38,7 +38,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.controllers.strong import binomial_weights, endfire_spacing
 from swarm_env.controllers.targeting import planning_config, target_eavesdropper
 from swarm_env.eavesdropper import eve_position_3d
-from swarm_env.slot import fine_offsets, offset_range
+from swarm_env.slot import offset_channels
 
 SPACINGS = ("constant", "endfire")
 ORDERS = ("index", "projection")
@@ -215,11 +215,11 @@ class EndfireDemonstrator(ObservedDemonstrator):
         translation = np.clip((centre - now) / self.cfg.slot_duration / self.scale, -1.0, 1.0)
         if self.stagger > 0.0:
             offsets = self._staggered(offsets, positions - now, place, direction)
-        fine = fine_offsets(offsets, positions - now)
+        coarse, fine = offset_channels(offsets, positions - now, self.cfg)
         action = np.concatenate(
             [
                 np.broadcast_to(translation, (k, 3)),
-                offsets / offset_range(self.cfg),
+                coarse,
                 fine,
                 self.phases[place, None],
                 2.0 * self.weights[place, None] - 1.0,

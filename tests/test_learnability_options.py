@@ -1,0 +1,148 @@
+"""The options that make the formation mode learnable from scratch, checked against moves and penalties worked
+by hand: ``formation_offsets='relative'`` (the offset channels as changes of the current offsets: its inverse,
+the torch twin and every view's conformance) and ``out_of_area_shape='excursion'``."""
+
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+from pettingzoo.test import parallel_api_test
+
+from swarm_env import FlatSwarmEnv, SwarmConfig, parallel_env, torch_physics
+from swarm_env.controllers.demonstrator import EndfireDemonstrator
+from swarm_env.slot import formation_actions, formation_move, formation_targets, phase_gradient, slot_outcome
+
+REL = SwarmConfig(num_uavs=4, action_mode="formation", formation_offsets="relative", episode_length=10)
+EVE = np.array([60.0, -120.0, 0.0])
+SQUARE = np.array([[18.0, 18.0, 110.0], [22.0, 18.0, 110.0], [18.0, 22.0, 110.0], [22.0, 22.0, 110.0]])
+
+
+def _no_phase_shift(cfg=REL):
+    """Actions whose phase channel asks for each UAV's current phase (so the phase move is zero)."""
+    centre = SQUARE.mean(0)
+    psi = cfg.phase_constant * (SQUARE - centre) @ phase_gradient(centre, EVE, cfg)
+    a = np.zeros((4, 11))
+    a[:, 9] = np.angle(np.exp(1j * psi)) / np.pi
+    return a
+
+
+def test_zero_offset_channels_hold_the_formation():
+    a = _no_phase_shift()
+    np.testing.assert_allclose(formation_targets(SQUARE, a, EVE, REL), SQUARE, atol=1e-9)
+
+
+def test_offset_change_is_the_step_times_the_channel_then_recentred():
+    a = _no_phase_shift()
+    a[0, 3] = 0.5  # UAV 0 asks for +1 m in x (step 2 m); the mean change, 0.25 m, is removed from all four
+    a[1, 7] = -1.0  # UAV 1 asks for -0.5 m in y by its fine channel
+    target = formation_targets(SQUARE, a, EVE, REL)
+    expected = SQUARE.copy()
+    expected[0, 0] += 1.0
+    expected[1, 1] -= 0.5
+    expected[:, 0] -= 0.25
+    expected[:, 1] += 0.125
+    # the phase channel still asks for the phases of the square, so the two moved UAVs slide along g to keep them
+    g = phase_gradient(SQUARE.mean(0), EVE, REL)
+    g_unit = g / np.linalg.norm(g)
+    off_line = (target - expected) - np.outer((target - expected) @ g_unit, g_unit)
+    np.testing.assert_allclose(off_line, 0.0, atol=1e-9)
+    assert np.abs((target - expected) @ g_unit).max() < REL.wavelength / np.linalg.norm(g)  # under one turn
+
+
+def test_absolute_channels_mean_something_else():
+    """The same action under the default absolute channels puts every UAV near the centre (offset 0): the option
+    changes the decode, not only a constant."""
+    a = _no_phase_shift()
+    absolute = SwarmConfig(num_uavs=4, action_mode="formation", episode_length=10)
+    target = formation_targets(SQUARE, a, EVE, absolute)
+    assert np.abs(target - SQUARE.mean(0))[:, :2].max() < 0.2
+
+
+def test_inverse_flies_any_move_within_reach():
+    rng = np.random.default_rng(0)
+    low, high = (np.asarray(b) for b in REL.uav_bounds)
+    old = rng.uniform(low + 5, high - 5, (40, 4, 3))
+    new = old + rng.uniform(-1.2, 1.2, old.shape)  # offset changes within 2.4 m: inside the 2.5 m reach
+    weights = rng.uniform(0, 1, (40, 4))
+    eve = rng.uniform([-200, -200, 0], [240, 240, 0], (40, 3))
+    actions = formation_actions(old, new, weights, eve, REL)
+    assert np.abs(actions).max() <= 1.0
+    flown, outside = formation_move(old, actions, eve, REL)
+    np.testing.assert_allclose(flown, new, atol=1e-9)
+    assert not outside.any()
+
+
+def test_torch_twin_and_numba_fall_back_agree_with_numpy():
+    rng = np.random.default_rng(3)
+    low, high = (np.asarray(b) for b in REL.uav_bounds)
+    old = rng.uniform(low, high, (20, 4, 3))
+    actions = rng.uniform(-1, 1, (20, 4, 11))
+    eve = rng.uniform([-200, -200, 0], [240, 240, 0], (20, 3))
+    flown, _ = formation_move(old, actions, eve, REL)
+    twin = torch_physics.formation_move(torch.tensor(old), torch.tensor(actions), torch.tensor(eve), REL)
+    np.testing.assert_allclose(twin.numpy(), flown, atol=1e-9)
+    pytest.importorskip("numba")
+    compiled = SwarmConfig(**{**REL.__dict__, "pair_kernel": "numba"})
+    np.testing.assert_array_equal(formation_move(old, actions, eve, compiled)[0], flown)
+
+
+def test_demonstrator_flies_the_same_moves_in_either_decode():
+    """Once its line is formed (40 slots), each slot's move is within the relative channel's reach, so the
+    demonstrator's action in either decode flies the same move."""
+    absolute = SwarmConfig(num_uavs=4, action_mode="formation", episode_length=10)
+    p = SQUARE.copy()
+    for _ in range(40):
+        p, _ = formation_move(p, EndfireDemonstrator(absolute).act(p, EVE), EVE, absolute)
+    eve = EVE + np.array([3.0, -2.0, 0.0])  # she moved: the line turns a little
+    flown = [formation_move(p, EndfireDemonstrator(cfg).act(p, eve), eve, cfg)[0] for cfg in (absolute, REL)]
+    assert np.abs(flown[0] - p).max() > 1e-3  # a real move
+    np.testing.assert_allclose(flown[1], flown[0], atol=1e-5)
+
+
+def test_conformance_and_bad_value():
+    parallel_api_test(parallel_env(REL), num_cycles=5)
+    check_env(FlatSwarmEnv(REL), skip_render_check=True)
+    with pytest.raises(ValueError, match="formation_offsets"):
+        SwarmConfig(action_mode="formation", formation_offsets="delta")
+    with pytest.raises(ValueError, match="formation_offset_step"):
+        SwarmConfig(action_mode="formation", formation_offsets="relative", formation_offset_step=0.0)
+
+
+def test_excursion_penalty_is_the_distance_outside_over_one_slots_reach():
+    """Velocity mode, UAV 0 at x = 39 m told +20 m/s: commanded to x = 59 m, 19 m outside, so it pays 19 / 20 of
+    the penalty (the count pays 1); UAV 1, inside, pays nothing.  The paper's count is the default."""
+    positions = np.array([[39.0, 20.0, 110.0], [10.0, 10.0, 110.0]])
+    actions = np.array([[1.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 1.0]])
+    eve = np.array([60.0, -120.0, 0.0])
+    base = SwarmConfig(num_uavs=2, out_of_area_penalty=2.0)
+    shaped = base.replace(out_of_area_shape="excursion")
+    _, _, count = slot_outcome(positions, actions, eve, base)
+    _, _, excursion = slot_outcome(positions, actions, eve, shaped)
+    np.testing.assert_allclose(count.penalty, [2.0, 0.0])
+    np.testing.assert_allclose(excursion.penalty, [2.0 * 19.0 / 20.0, 0.0])
+    np.testing.assert_array_equal(excursion.out_of_area, count.out_of_area)  # the info still counts UAVs
+    assert excursion.team_reward - count.team_reward == pytest.approx(2.0 - 1.9)
+
+
+def test_excursion_penalty_in_the_formation_mode():
+    """The square voted +x at full speed: each commanded x is its own + 20 m, so the two at x = 22 m lie 2 m out
+    and the two at 18 m none (the env shifts the square back rigidly; the count flags two UAVs)."""
+    cfg = REL.replace(out_of_area_shape="excursion")
+    a = _no_phase_shift(cfg)
+    a[:, 0] = 1.0
+    _, _, outcome = slot_outcome(SQUARE, a, EVE, cfg, observed_eve=EVE)
+    target = formation_targets(SQUARE, a, EVE, cfg)
+    np.testing.assert_allclose(target[:, 0], SQUARE[:, 0] + 20.0, atol=0.2)  # the phase move is centimetres
+    expected = np.maximum(target[:, 0] - 40.0, 0.0) / 20.0
+    np.testing.assert_allclose(outcome.penalty, expected, atol=1e-12)
+    assert outcome.out_of_area.tolist() == [0.0, 1.0, 0.0, 1.0]
+    with pytest.raises(ValueError, match="out_of_area_shape"):
+        SwarmConfig(out_of_area_shape="hinge")
+
+
+def test_evaluation_pays_the_papers_count():
+    from train.config import TrainConfig
+
+    cfg = TrainConfig(env={"action_mode": "formation", "out_of_area_shape": "excursion"})
+    assert cfg.swarm_config().out_of_area_shape == "excursion"
+    assert cfg.evaluation_swarm_config().out_of_area_shape == "count"
