@@ -69,6 +69,17 @@ class FrozenPolicy(nn.Module):
         return y.clamp(-1.0, 1.0)
 
 
+class ZeroPolicy(nn.Module):
+    """The zero action ``(B, act_dim)`` whatever the observation: the base of ``TD3Config.zero_base``."""
+
+    def __init__(self, act_dim: int) -> None:
+        super().__init__()
+        self.act_dim = act_dim
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x.new_zeros((*x.shape[:-1], self.act_dim))
+
+
 class ResidualActor(nn.Module):
     """``forward(x (B, in_dim), generator=None) -> clamp(base(x) + ramp * (shift + scale * residual(x)), -1, 1)``."""
 
@@ -138,8 +149,12 @@ def set_residual_ramp(modules: tuple[nn.Module, ...], cfg: "TD3Config", updates:
 
 
 def on_base(actor: nn.Module, base: nn.Module | None, cfg: "TD3Config", act_dim: int) -> nn.Module:
-    """``actor`` itself, or with a frozen ``base`` policy the bounded residual on it
-    (:class:`agents.residual.ResidualActor`, reach ``cfg.residual_scale`` per channel)."""
+    """``actor`` itself, or with a frozen ``base`` policy (or ``cfg.zero_base``: the zero action) the bounded
+    residual on it (:class:`agents.residual.ResidualActor`, reach ``cfg.residual_scale`` per channel)."""
+    if cfg.zero_base:
+        if base is not None:
+            raise ValueError("TD3Config.zero_base=True excludes a frozen base policy (residual_base): choose one")
+        base = ZeroPolicy(act_dim)
     if base is None:
         return actor
     scale = channel_scale(cfg.residual_scale, act_dim, torch.device("cpu"))
@@ -150,6 +165,7 @@ def on_base(actor: nn.Module, base: nn.Module | None, cfg: "TD3Config", act_dim:
 __all__ = [
     "FrozenPolicy",
     "ResidualActor",
+    "ZeroPolicy",
     "bc_error",
     "bc_reach",
     "bc_weight_at",

@@ -104,6 +104,12 @@ class TD3Config:
     """IBRL's Q-gated proposal (Hu et al. 2023; needs a frozen base, ``residual_base``): act with whichever of the
     base's action and the actor's (its exploration noise on) has the higher Q1, and bootstrap the TD target from
     the larger of the two proposals' twin-minimum target Q; the actor itself trains as without it."""
+    zero_base: bool = False
+    """With no clone to start from: the actor is the bounded residual (reach ``residual_scale``, centre
+    ``residual_shift``) on the zero action (:class:`agents.residual.ZeroPolicy`).  In the formation mode with
+    ``formation_offsets='relative'`` the zero action hovers and holds every offset, so a fresh actor, whatever it
+    outputs, moves the formation at most its reach per slot: a policy that starts by holding the formation it
+    finds.  Excludes a frozen base (``residual_base``)."""
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> ValueError:

@@ -19,7 +19,8 @@ import torch
 from swarm_env.evaluation import VALIDATION_SEED_BASE
 from train.config import TrainConfig
 from train.evaluate import evaluate, evaluate_deployment, summarise
-from train.loop import load_trained
+from train.logs import atomic_write_rows
+from train.loop import evaluation_policy, load_run_config, load_trained
 from train.runner import RunSpec, run_all
 
 #: One UAV's formation-mode channels: translation x, y, z; coarse offsets (x 40 m); fine offsets (x 0.5 m); phase
@@ -30,10 +31,16 @@ SCRATCH_NOISE = (0.5, 0.5, 0.1, 0.025, 0.025, 0.025, 0.1, 0.1, 0.1, 1.0, 1.0)
 RELATIVE_NOISE = (0.5, 0.5, 0.1, 0.5, 0.5, 0.5, 0.1, 0.1, 0.1, 1.0, 1.0)
 #: The env of the formation mode whose zero action holds the formation (``formation_offsets='relative'``).
 HOLD = {"formation_offsets": "relative"}
-#: Training pays the out-of-area penalty in proportion to the excursion (evaluation pays the paper's count).
+#: Training pays the out-of-area count plus a slope in the excursion (evaluation pays the paper's count alone).
 SHAPED = {"out_of_area_shape": "excursion"}
-#: variant -> (agent overrides, env overrides).
-VARIANTS: dict[str, tuple[dict, dict]] = {
+#: The reach of an actor on the zero action (``zero_base``) in the relative channels: 2 m/s of translation
+#: (1 m/s vertical), 0.5 m of offset change per slot, no fine channel, the phase and the weight free.
+HOLD_REACH = (0.1, 0.1, 0.1, 0.25, 0.25, 0.25, 0.0, 0.0, 0.0, 1.0, 1.0)
+#: The curriculum over the eavesdropper's mean speed (m/s; the scenario's is 5): a quarter of the run each.
+EVE_CURRICULUM = [0.1, 1.0, 2.5, 5.0]
+_ZERO_BASE = {"zero_base": True, "residual_scale": list(HOLD_REACH), "noise_scale": list(RELATIVE_NOISE)}
+#: variant -> (agent overrides, env overrides[, TrainConfig overrides]).
+VARIANTS: dict[str, tuple] = {
     "plain": ({}, {}),
     "per-channel noise": ({"noise_scale": list(SCRATCH_NOISE)}, {}),
     "per-channel noise, LayerNorm critic": ({"noise_scale": list(SCRATCH_NOISE), "critic_layer_norm": True}, {}),
@@ -42,19 +49,35 @@ VARIANTS: dict[str, tuple[dict, dict]] = {
     "excursion penalty": ({}, SHAPED),
     "hold, excursion penalty": ({}, {**HOLD, **SHAPED}),
     "hold, excursion penalty, per-channel noise": ({"noise_scale": list(RELATIVE_NOISE)}, {**HOLD, **SHAPED}),
+    "hold, excursion penalty, zero base": (_ZERO_BASE, {**HOLD, **SHAPED}),
+    "hold, excursion penalty, zero base, eve curriculum": (
+        _ZERO_BASE,
+        {**HOLD, **SHAPED},
+        {"eve_speed_schedule": EVE_CURRICULUM},
+    ),
+    "hold, excursion penalty, zero base, shield": (_ZERO_BASE, {**HOLD, **SHAPED}, {"shield": 0.05}),
+    "td3 (MLP actor): hold, excursion penalty, zero base, eve curriculum": (
+        _ZERO_BASE,
+        {**HOLD, **SHAPED},
+        {"algo": "td3", "eve_speed_schedule": EVE_CURRICULUM},
+    ),
+    "hold, excursion penalty, zero base, eve curriculum, shield": (
+        _ZERO_BASE,
+        {**HOLD, **SHAPED},
+        {"eve_speed_schedule": EVE_CURRICULUM, "shield": 0.05},
+    ),
 }
 
 
 def config(variant: str, episodes: int, seed: int) -> TrainConfig:
-    """The variant's run: GDMTD3, flat, formation mode, phase observation, no demonstrations."""
-    agent, env = VARIANTS[variant]
+    """The variant's run: GDMTD3 (or the variant's algo), flat, formation mode, phase observation, no
+    demonstrations."""
+    agent, env, *rest = VARIANTS[variant]
+    run = {"algo": "gdmtd3", "eval_every": 0, "eval_episodes": 5, "checkpoint_every": 25, **(rest[0] if rest else {})}
     return TrainConfig(
-        algo="gdmtd3",
+        **run,
         episodes=episodes,
         seed=seed,
-        eval_every=0,
-        eval_episodes=5,
-        checkpoint_every=25,
         env={"action_mode": "formation", "observation": "phase", **env},
         agent={"learning_starts": 1000, **agent},
     )
@@ -68,6 +91,8 @@ def main() -> None:
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", default="runs/from_scratch")
+    p.add_argument("--eval-seed-base", type=int, default=VALIDATION_SEED_BASE, help="first evaluation episode's seed")
+    p.add_argument("--csv", default=None, help="also write the table here")
     args = p.parse_args()
     torch.set_num_threads(1)
     folders = {
@@ -78,26 +103,34 @@ def main() -> None:
     specs = [RunSpec(f"{v} s{s}", config(v, args.episodes, s).to_dict(), str(f)) for (v, s), f in folders.items()]
     run_all(specs, jobs=args.jobs, progress=True)
     swarm = config("plain", 1, 0).swarm_config()
-    laa = evaluate_deployment("laa", swarm, args.eval_episodes, seed_base=VALIDATION_SEED_BASE)
+    laa = evaluate_deployment("laa", swarm, args.eval_episodes, seed_base=args.eval_seed_base)
     laa_secrecy = laa["secrecy_rate"]["mean"]
+    header = "variant,seed,secrecy_rate,x_laa,energy_j,reward,collisions,out_of_area,wall_s"
+    rows = [
+        ("LAA", "", laa_secrecy, 1.0, laa["energy_j"]["mean"], laa["reward"]["mean"], laa["collisions"]["mean"])
+        + (laa["out_of_area"]["mean"], float("nan"))
+    ]
+    for (v, s), folder in folders.items():
+        env, agent, _ = load_trained(folder)
+        agent.seed_evaluation()
+        policy = evaluation_policy(agent, load_run_config(folder))  # with the run's shield where it has one
+        r = summarise(evaluate(env, policy, args.eval_episodes, args.eval_seed_base))
+        wall = float((folder / "progress.csv").read_text().splitlines()[-1].split(",")[9])
+        secrecy = r["secrecy_rate"]["mean"]
+        rows.append(
+            (v, s, secrecy, secrecy / laa_secrecy, r["energy_j"]["mean"], r["reward"]["mean"])
+            + (r["collisions"]["mean"], r["out_of_area"]["mean"], wall)
+        )
     print(
         "| variant | seed | secrecy (bps/Hz) | x LAA | energy (J) | reward / episode | collisions | out of area | wall (s) |"
     )
     print("|---|---|---|---|---|---|---|---|---|")
-    print(
-        f"| LAA | | {laa_secrecy:.3f} | 1.00 | {laa['energy_j']['mean']:.0f} | {laa['reward']['mean']:.1f} | "
-        f"{laa['collisions']['mean']:.2f} | {laa['out_of_area']['mean']:.1f} | |"
-    )
-    for (v, s), folder in folders.items():
-        env, agent, _ = load_trained(folder)
-        agent.seed_evaluation()
-        r = summarise(evaluate(env, lambda o: agent.act(o, explore=False), args.eval_episodes, VALIDATION_SEED_BASE))
-        wall = (folder / "progress.csv").read_text().splitlines()[-1].split(",")[9]
-        print(
-            f"| {v} | {s} | {r['secrecy_rate']['mean']:.3f} | {r['secrecy_rate']['mean'] / laa_secrecy:.2f} | "
-            f"{r['energy_j']['mean']:.0f} | {r['reward']['mean']:.1f} | {r['collisions']['mean']:.2f} | "
-            f"{r['out_of_area']['mean']:.1f} | {float(wall):.0f} |"
-        )
+    for v, s, sec, x, e, rew, col, out, wall in rows:
+        print(f"| {v} | {s} | {sec:.3f} | {x:.2f} | {e:.0f} | {rew:.1f} | {col:.2f} | {out:.1f} | {wall:.0f} |")
+    if args.csv:
+        keys = header.split(",")
+        Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_rows(args.csv, [dict(zip(keys, row)) for row in rows], lineterminator="\n")
 
 
 if __name__ == "__main__":

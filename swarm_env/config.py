@@ -167,9 +167,9 @@ class SwarmConfig:
     """r_P per UAV whose move was clipped at the area boundary."""
     out_of_area_shape: str = "count"
     """How that penalty grows: 'count' (the paper: ``out_of_area_penalty`` per UAV whose commanded position lay
-    outside the area, default) or 'excursion' (``out_of_area_penalty`` times the distance it lay outside, m summed
-    over the axes, over one slot's horizontal reach ``V_max delta_t``: zero at the edge and growing, a shaped
-    reward for training; ``info['out_of_area']`` still counts the UAVs)."""
+    outside the area, default) or 'excursion' (the count plus ``out_of_area_penalty`` times the distance it lay
+    outside, m summed over the axes, over one slot's horizontal reach ``V_max delta_t``: the paper's penalty with a
+    slope that says how far out, a shaped reward for training; ``info['out_of_area']`` still counts the UAVs)."""
     speed_penalty: float = 1.0
     """r_P per UAV per unit of relative speed excess (position mode)."""
 

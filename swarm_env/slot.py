@@ -463,7 +463,8 @@ def slot_outcome(
         collisions = close.sum(axis=-1).astype(np.float64)
     uav_energy = cfg.slot_duration * physics._flight_power((new - old) / cfg.slot_duration, cfg)
     if cfg.out_of_area_shape == "excursion":
-        outside = commanded_excursion(old, actions, observed_eve, cfg) / (cfg.max_speed_horizontal * cfg.slot_duration)
+        reach = cfg.max_speed_horizontal * cfg.slot_duration
+        outside = out_of_area + commanded_excursion(old, actions, observed_eve, cfg) / reach
     else:
         outside = out_of_area
     penalty = cfg.collision_penalty * collisions + cfg.out_of_area_penalty * outside + cfg.speed_penalty * speed_excess

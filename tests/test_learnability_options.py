@@ -109,8 +109,8 @@ def test_conformance_and_bad_value():
 
 
 def test_excursion_penalty_is_the_distance_outside_over_one_slots_reach():
-    """Velocity mode, UAV 0 at x = 39 m told +20 m/s: commanded to x = 59 m, 19 m outside, so it pays 19 / 20 of
-    the penalty (the count pays 1); UAV 1, inside, pays nothing.  The paper's count is the default."""
+    """Velocity mode, UAV 0 at x = 39 m told +20 m/s: commanded to x = 59 m, 19 m outside, so it pays the count's
+    1 and 19 / 20 more; UAV 1, inside, pays nothing.  The paper's count is the default."""
     positions = np.array([[39.0, 20.0, 110.0], [10.0, 10.0, 110.0]])
     actions = np.array([[1.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 1.0]])
     eve = np.array([60.0, -120.0, 0.0])
@@ -119,21 +119,21 @@ def test_excursion_penalty_is_the_distance_outside_over_one_slots_reach():
     _, _, count = slot_outcome(positions, actions, eve, base)
     _, _, excursion = slot_outcome(positions, actions, eve, shaped)
     np.testing.assert_allclose(count.penalty, [2.0, 0.0])
-    np.testing.assert_allclose(excursion.penalty, [2.0 * 19.0 / 20.0, 0.0])
+    np.testing.assert_allclose(excursion.penalty, [2.0 * (1.0 + 19.0 / 20.0), 0.0])
     np.testing.assert_array_equal(excursion.out_of_area, count.out_of_area)  # the info still counts UAVs
-    assert excursion.team_reward - count.team_reward == pytest.approx(2.0 - 1.9)
+    assert count.team_reward - excursion.team_reward == pytest.approx(1.9)
 
 
 def test_excursion_penalty_in_the_formation_mode():
     """The square voted +x at full speed: each commanded x is its own + 20 m, so the two at x = 22 m lie 2 m out
-    and the two at 18 m none (the env shifts the square back rigidly; the count flags two UAVs)."""
+    (each pays 1 + 2 / 20) and the two at 18 m none (the env shifts the square back rigidly; the count flags two)."""
     cfg = REL.replace(out_of_area_shape="excursion")
     a = _no_phase_shift(cfg)
     a[:, 0] = 1.0
     _, _, outcome = slot_outcome(SQUARE, a, EVE, cfg, observed_eve=EVE)
     target = formation_targets(SQUARE, a, EVE, cfg)
     np.testing.assert_allclose(target[:, 0], SQUARE[:, 0] + 20.0, atol=0.2)  # the phase move is centimetres
-    expected = np.maximum(target[:, 0] - 40.0, 0.0) / 20.0
+    expected = (target[:, 0] > 40.0) + np.maximum(target[:, 0] - 40.0, 0.0) / 20.0
     np.testing.assert_allclose(outcome.penalty, expected, atol=1e-12)
     assert outcome.out_of_area.tolist() == [0.0, 1.0, 0.0, 1.0]
     with pytest.raises(ValueError, match="out_of_area_shape"):
@@ -146,3 +146,51 @@ def test_evaluation_pays_the_papers_count():
     cfg = TrainConfig(env={"action_mode": "formation", "out_of_area_shape": "excursion"})
     assert cfg.swarm_config().out_of_area_shape == "excursion"
     assert cfg.evaluation_swarm_config().out_of_area_shape == "count"
+
+
+def test_zero_base_bounds_a_fresh_diffusion_actor_by_its_reach():
+    """TD3Config.zero_base: whatever the fresh diffusion actor outputs (its raw output spans [-1, 1]), the policy's
+    deterministic action lies within ``shift +- scale`` of zero, channel by channel."""
+    from agents.residual import ResidualActor, ZeroPolicy
+    from agents.td3 import TD3Config, make_gdmtd3
+
+    scale, shift = (0.1, 0.0, 1.0), (0.0, 0.0, 0.0)
+    agent = make_gdmtd3(5, 6, TD3Config(zero_base=True, residual_scale=scale, residual_shift=shift), seed=0)
+    assert isinstance(agent.actor, ResidualActor) and isinstance(agent.actor.base, ZeroPolicy)
+    obs = np.random.default_rng(0).uniform(-1, 1, (256, 5)).astype(np.float32)
+    acted = np.stack([agent.act(o, explore=False) for o in obs[:32]])
+    raw = agent.actor.residual(torch.as_tensor(obs)).detach().numpy()
+    assert np.abs(raw).max() > 0.5  # the network itself is not small
+    bound = np.tile(scale, 2)
+    assert np.all(np.abs(acted) <= bound + 1e-6)
+    assert np.abs(acted[:, 2]).max() > 0.3  # a channel of reach 1 stays free
+    with pytest.raises(ValueError, match="zero_base"):
+        make_gdmtd3(5, 6, TD3Config(zero_base=True), base=ZeroPolicy(6))
+
+
+def test_eve_speed_schedule_flies_its_stages_in_order(tmp_path, monkeypatch):
+    """Six episodes over the stages [0.5, 2, 5] m/s: two each, in order; the evaluations fly env's 5 m/s."""
+    import train.loop as loop
+    from train.config import ConfigError, TrainConfig
+
+    flown = []
+    original = loop.collect_episodes
+
+    def recording(env, agent, seeds, shield=None):
+        flown.append(env.config.eve_mean_speed)
+        return original(env, agent, seeds, shield)
+
+    monkeypatch.setattr(loop, "collect_episodes", recording)
+    cfg = TrainConfig(
+        algo="td3",
+        episodes=6,
+        eval_every=0,
+        eve_speed_schedule=[0.5, 2.0, 5.0],
+        env={"num_uavs": 2, "episode_length": 3},
+        agent={"learning_starts": 1000},
+    )
+    loop.train(cfg, tmp_path / "run", progress=False)
+    assert flown == [0.5, 0.5, 2.0, 2.0, 5.0, 5.0]
+    assert cfg.evaluation_swarm_config().eve_mean_speed == 5.0
+    with pytest.raises(ConfigError, match="eve_speed_schedule"):
+        TrainConfig(eve_speed_schedule=[0.0, 5.0])

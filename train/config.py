@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import sys
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -75,6 +76,9 @@ class TrainConfig:
       the default: ``env.num_uavs`` only), for a policy that takes any K (``--algo dagger`` in a multi-agent
       setting with ``agent.network='set'``: :class:`agents.set_policy.SetDAgger`); its teacher is built at every
       size, and its evaluations fly ``env.num_uavs``.
+    - eve_speed_schedule: a curriculum over the eavesdropper's mean speed, m/s: training episode i of ``episodes``
+      flies ``eve_speed_schedule[i * n // episodes]`` (n stages, equal shares of the run, in order); empty (the
+      default): ``env.eve_mean_speed`` throughout.  Evaluations fly ``env.eve_mean_speed``.
     - shield: m of clearance of the collision shield between the policy and the env
       (:class:`swarm_env.controllers.shield.CollisionShield`: a UAV whose move would end within ``D_min + shield`` of
       another holds), in the training episodes and every evaluation, the main job's and ``swarmcb eval``'s
@@ -109,6 +113,7 @@ class TrainConfig:
     demonstrations_from: str = "causal"
     residual_base: str | None = None
     sizes: list[int] = field(default_factory=list)
+    eve_speed_schedule: list[float] = field(default_factory=list)
     shield: float | None = None
     eval_episode_length: int | None = None
 
@@ -198,6 +203,8 @@ class TrainConfig:
             self.make_demonstrator()
         if self.sizes:
             self._check_sizes()
+        if self.eve_speed_schedule:
+            self._check_eve_speed_schedule()
         if self.shield is not None:
             self._check_shield(swarm)
         length = self.eval_episode_length
@@ -221,6 +228,19 @@ class TrainConfig:
             raise ConfigError(f"shield needs env.action_mode in {MODES}, got {swarm.action_mode!r}")
         if self.sizes:
             raise ConfigError("shield flies one swarm size: it cannot be combined with sizes")
+
+    def _check_eve_speed_schedule(self) -> None:
+        schedule = self.eve_speed_schedule
+        if not isinstance(schedule, (list, tuple)) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0 for v in schedule
+        ):
+            raise ConfigError(f"eve_speed_schedule must be a list of speeds in m/s (numbers > 0), got {schedule!r}")
+        if self.sizes:
+            raise ConfigError("eve_speed_schedule and sizes both choose each episode's env: use one of them")
+
+    def stage_configs(self) -> list[TrainConfig]:
+        """One config per stage of ``eve_speed_schedule`` (its eavesdropper's mean speed set), in order."""
+        return [dataclasses.replace(self, env={**self.env, "eve_mean_speed": float(v)}) for v in self.eve_speed_schedule]
 
     def _check_sizes(self) -> None:
         sizes = self.sizes

@@ -381,6 +381,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     env = make_env(cfg)
     # training episode i flies sizes[i % len(sizes)] UAVs (a batch of num_envs episodes one size)
     envs = [env if k == swarm.num_uavs else make_env(cfg.at_size(k)) for k in cfg.sizes] or [env]
+    # or, with eve_speed_schedule, training episode i flies stage i * n // episodes of its n
+    stages = [make_env(stage) for stage in cfg.stage_configs()]
     eval_env = make_env(cfg, evaluation=True)
     agent = build_agent(cfg, env)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -450,7 +452,11 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
         batch = min(cfg.num_envs, cfg.episodes - episode)  # a short last batch still uses B envs, logs `batch`
         seeds = [episode_seed(cfg.seed, episode + i) for i in range(cfg.num_envs)]
         updates_before, batch_start = agent.num_updates, time.perf_counter()
-        totals, steps, metrics = collect_episodes(envs[(episode // cfg.num_envs) % len(envs)], agent, seeds, shield)
+        if stages:
+            episode_env = stages[min(len(stages) - 1, episode * len(stages) // cfg.episodes)]
+        else:
+            episode_env = envs[(episode // cfg.num_envs) % len(envs)]
+        totals, steps, metrics = collect_episodes(episode_env, agent, seeds, shield)
         batch_time = time.perf_counter() - batch_start
         for i in range(batch):
             episode += 1
