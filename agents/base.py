@@ -172,7 +172,8 @@ class UpdateSchedule:
 class OffPolicyAgent:
     """Replay-buffer driver around a TD3/SAC learner.
 
-    * ``act(explore=True)`` returns uniform random actions in [-1, 1] from its
+    * ``act(explore=True)`` returns uniform random actions in [-1, 1] (a learner with ``warm_up_action``, a
+      residual one, maps them into its own reach) from its
       own seeded generator until ``learning_starts`` env transitions have been
       observed, then the learner's (exploring) action. ``explore=False``
       always uses the learner.
@@ -213,7 +214,9 @@ class OffPolicyAgent:
     def act(self, obs: np.ndarray, explore: bool) -> np.ndarray:
         if explore and self.warming_up:
             shape = (self.learner.act_dim,) if np.ndim(obs) == 1 else (np.shape(obs)[0], self.learner.act_dim)
-            return self.rng.uniform(-1.0, 1.0, shape).astype(np.float32)
+            uniform = self.rng.uniform(-1.0, 1.0, shape).astype(np.float32)
+            within = getattr(self.learner, "warm_up_action", None)  # a residual learner's: within its reach
+            return uniform if within is None else within(obs, uniform)
         return self.learner.act(obs, explore)
 
     def seed_evaluation(self) -> None:

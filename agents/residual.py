@@ -70,7 +70,7 @@ class FrozenPolicy(nn.Module):
 
 
 class ZeroPolicy(nn.Module):
-    """The zero action ``(B, act_dim)`` whatever the observation: the base of ``TD3Config.zero_base``."""
+    """The zero action ``(B, act_dim)`` whatever the observation: a base for a learner with no clone."""
 
     def __init__(self, act_dim: int) -> None:
         super().__init__()
@@ -78,6 +78,18 @@ class ZeroPolicy(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return x.new_zeros((*x.shape[:-1], self.act_dim))
+
+
+class FixedPolicy(nn.Module):
+    """A fixed policy given as a function ``fn(x (B, obs_dim)) -> (B, act_dim)`` of the observation tensor (the
+    env's hold action, :func:`swarm_env.flat.hold_action`): a base for a learner with no clone."""
+
+    def __init__(self, fn) -> None:
+        super().__init__()
+        self.fn = fn
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.fn(x).clamp(-1.0, 1.0)
 
 
 class ResidualActor(nn.Module):
@@ -149,12 +161,8 @@ def set_residual_ramp(modules: tuple[nn.Module, ...], cfg: "TD3Config", updates:
 
 
 def on_base(actor: nn.Module, base: nn.Module | None, cfg: "TD3Config", act_dim: int) -> nn.Module:
-    """``actor`` itself, or with a frozen ``base`` policy (or ``cfg.zero_base``: the zero action) the bounded
-    residual on it (:class:`agents.residual.ResidualActor`, reach ``cfg.residual_scale`` per channel)."""
-    if cfg.zero_base:
-        if base is not None:
-            raise ValueError("TD3Config.zero_base=True excludes a frozen base policy (residual_base): choose one")
-        base = ZeroPolicy(act_dim)
+    """``actor`` itself, or with a frozen ``base`` policy the bounded residual on it
+    (:class:`agents.residual.ResidualActor`, reach ``cfg.residual_scale`` per channel)."""
     if base is None:
         return actor
     scale = channel_scale(cfg.residual_scale, act_dim, torch.device("cpu"))
@@ -163,6 +171,7 @@ def on_base(actor: nn.Module, base: nn.Module | None, cfg: "TD3Config", act_dim:
 
 
 __all__ = [
+    "FixedPolicy",
     "FrozenPolicy",
     "ResidualActor",
     "ZeroPolicy",

@@ -104,12 +104,6 @@ class TD3Config:
     """IBRL's Q-gated proposal (Hu et al. 2023; needs a frozen base, ``residual_base``): act with whichever of the
     base's action and the actor's (its exploration noise on) has the higher Q1, and bootstrap the TD target from
     the larger of the two proposals' twin-minimum target Q; the actor itself trains as without it."""
-    zero_base: bool = False
-    """With no clone to start from: the actor is the bounded residual (reach ``residual_scale``, centre
-    ``residual_shift``) on the zero action (:class:`agents.residual.ZeroPolicy`).  In the formation mode with
-    ``formation_offsets='relative'`` the zero action hovers and holds every offset, so a fresh actor, whatever it
-    outputs, moves the formation at most its reach per slot: a policy that starts by holding the formation it
-    finds.  Excludes a frozen base (``residual_base``)."""
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> ValueError:
@@ -367,6 +361,20 @@ class TD3:
                 a = self._gate(self.critic.q1, o, self.actor.base(o), a)
             a = a.cpu().numpy()
         return a[0] if single else a
+
+    def warm_up_action(self, obs: np.ndarray, uniform: np.ndarray) -> np.ndarray:
+        """The random warm-up's action for ``obs`` from ``uniform`` draws in [-1, 1] (same shape as the action):
+        those draws themselves, or with a residual actor (:class:`agents.residual.ResidualActor`) the same draws
+        within its reach, ``clamp(base(obs) + shift + scale * uniform, -1, 1)``, so the warm-up explores the
+        actions the policy can take."""
+        actor = self.actor
+        if not hasattr(actor, "base"):
+            return uniform
+        with torch.inference_mode():
+            o = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(-1, self.obs_dim)
+            u = torch.as_tensor(uniform, dtype=torch.float32, device=self.device).reshape(o.shape[0], -1)
+            a = (actor.base(o) + actor.shift + actor.scale * u).clamp(-1.0, 1.0).cpu().numpy()
+        return a.reshape(np.shape(uniform))
 
     def td_target(self, next_obs: torch.Tensor, reward: torch.Tensor, done: torch.Tensor) -> torch.Tensor:
         """``(B,)`` the TD target of eq. (24) from the target actor's smoothed action; with ``q_gated_base`` the

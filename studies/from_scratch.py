@@ -33,12 +33,12 @@ RELATIVE_NOISE = (0.5, 0.5, 0.1, 0.5, 0.5, 0.5, 0.1, 0.1, 0.1, 1.0, 1.0)
 HOLD = {"formation_offsets": "relative"}
 #: Training pays the out-of-area count plus a slope in the excursion (evaluation pays the paper's count alone).
 SHAPED = {"out_of_area_shape": "excursion"}
-#: The reach of an actor on the zero action (``zero_base``) in the relative channels: 2 m/s of translation
+#: The reach of an actor on a fixed base (``residual_base='zero'`` or ``'hold'``) in the relative channels: 2 m/s of translation
 #: (1 m/s vertical), 0.5 m of offset change per slot, no fine channel, the phase and the weight free.
 HOLD_REACH = (0.1, 0.1, 0.1, 0.25, 0.25, 0.25, 0.0, 0.0, 0.0, 1.0, 1.0)
 #: The curriculum over the eavesdropper's mean speed (m/s; the scenario's is 5): a quarter of the run each.
 EVE_CURRICULUM = [0.1, 1.0, 2.5, 5.0]
-_ZERO_BASE = {"zero_base": True, "residual_scale": list(HOLD_REACH), "noise_scale": list(RELATIVE_NOISE)}
+_REACH = {"residual_scale": list(HOLD_REACH), "noise_scale": list(RELATIVE_NOISE)}
 #: variant -> (agent overrides, env overrides[, TrainConfig overrides]).
 VARIANTS: dict[str, tuple] = {
     "plain": ({}, {}),
@@ -49,22 +49,27 @@ VARIANTS: dict[str, tuple] = {
     "excursion penalty": ({}, SHAPED),
     "hold, excursion penalty": ({}, {**HOLD, **SHAPED}),
     "hold, excursion penalty, per-channel noise": ({"noise_scale": list(RELATIVE_NOISE)}, {**HOLD, **SHAPED}),
-    "hold, excursion penalty, zero base": (_ZERO_BASE, {**HOLD, **SHAPED}),
+    "hold, excursion penalty, zero base": (_REACH, {**HOLD, **SHAPED}, {"residual_base": "zero"}),
     "hold, excursion penalty, zero base, eve curriculum": (
-        _ZERO_BASE,
+        _REACH,
         {**HOLD, **SHAPED},
-        {"eve_speed_schedule": EVE_CURRICULUM},
+        {"residual_base": "zero", "eve_speed_schedule": EVE_CURRICULUM},
     ),
-    "hold, excursion penalty, zero base, shield": (_ZERO_BASE, {**HOLD, **SHAPED}, {"shield": 0.05}),
-    "td3 (MLP actor): hold, excursion penalty, zero base, eve curriculum": (
-        _ZERO_BASE,
+    "hold, excursion penalty, zero base, shield": (
+        _REACH,
         {**HOLD, **SHAPED},
-        {"algo": "td3", "eve_speed_schedule": EVE_CURRICULUM},
+        {"residual_base": "zero", "shield": 0.05},
     ),
-    "hold, excursion penalty, zero base, eve curriculum, shield": (
-        _ZERO_BASE,
+    "hold base, excursion penalty": (_REACH, {**HOLD, **SHAPED}, {"residual_base": "hold"}),
+    "hold base, excursion penalty, eve curriculum": (
+        _REACH,
         {**HOLD, **SHAPED},
-        {"eve_speed_schedule": EVE_CURRICULUM, "shield": 0.05},
+        {"residual_base": "hold", "eve_speed_schedule": EVE_CURRICULUM},
+    ),
+    "td3 (MLP actor): hold base, excursion penalty, eve curriculum": (
+        _REACH,
+        {**HOLD, **SHAPED},
+        {"algo": "td3", "residual_base": "hold", "eve_speed_schedule": EVE_CURRICULUM},
     ),
 }
 

@@ -15,6 +15,40 @@ from swarm_env.links import target_index
 from swarm_env.simulator import SwarmSimulator, action_dim, state_dim
 
 
+def check_hold_config(config: SwarmConfig) -> None:
+    """ValueError naming the field unless :func:`hold_action` can read ``config``'s flat state: the formation mode
+    with relative offsets, the phase observation, one eavesdropper."""
+    wanted = {"action_mode": "formation", "formation_offsets": "relative", "observation": "phase"}
+    for name, value in wanted.items():
+        if getattr(config, name) != value:
+            raise ValueError(f"hold_action needs SwarmConfig.{name}={value!r}, got {getattr(config, name)!r}")
+    if config.num_eavesdroppers != 1:
+        raise ValueError(f"hold_action needs SwarmConfig.num_eavesdroppers=1, got {config.num_eavesdroppers}")
+
+
+def hold_action(state, config: SwarmConfig):
+    """The flat action ``(..., 11 K)`` that holds the formation, from the flat state ``(..., 5K + 6)`` (numpy
+    array or torch tensor; :func:`check_hold_config`): no translation, no offset change, each UAV's phase at the
+    eavesdropper the one it has (``atan2(sin psi_k, cos psi_k) / pi`` from the state, so the phase channel moves
+    nobody) and the full excitation weight.  The base of a from-scratch learner that starts by holding the
+    formation it finds (``TrainConfig(residual_base='hold')``)."""
+    k = config.num_uavs
+    cos_psi, sin_psi = state[..., 3 * k + 2 : 4 * k + 2], state[..., 4 * k + 2 : 5 * k + 2]
+    if isinstance(state, np.ndarray):
+        phase, zeros, ones, stack = np.arctan2(sin_psi, cos_psi) / np.pi, np.zeros_like, np.ones_like, np.stack
+    else:
+        import torch
+
+        phase, zeros, ones, stack = (
+            torch.atan2(sin_psi, cos_psi) / torch.pi,
+            torch.zeros_like,
+            torch.ones_like,
+            torch.stack,
+        )
+    channels = [zeros(phase)] * 9 + [phase, ones(phase)]
+    return stack(channels, -1).reshape(*state.shape[:-1], k * len(channels))
+
+
 class FlatSwarmEnv(gymnasium.Env):
     """A ``gymnasium.Env``: one episode of the batched core (B = 1) with the team reward.
 

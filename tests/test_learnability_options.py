@@ -148,24 +148,53 @@ def test_evaluation_pays_the_papers_count():
     assert cfg.evaluation_swarm_config().out_of_area_shape == "count"
 
 
-def test_zero_base_bounds_a_fresh_diffusion_actor_by_its_reach():
-    """TD3Config.zero_base: whatever the fresh diffusion actor outputs (its raw output spans [-1, 1]), the policy's
-    deterministic action lies within ``shift +- scale`` of zero, channel by channel."""
+def test_a_fixed_base_bounds_a_fresh_diffusion_actor_by_its_reach():
+    """residual_base='zero': whatever the fresh diffusion actor outputs (its raw output spans [-1, 1]), the
+    policy's deterministic action lies within ``scale`` of zero, channel by channel."""
     from agents.residual import ResidualActor, ZeroPolicy
     from agents.td3 import TD3Config, make_gdmtd3
 
-    scale, shift = (0.1, 0.0, 1.0), (0.0, 0.0, 0.0)
-    agent = make_gdmtd3(5, 6, TD3Config(zero_base=True, residual_scale=scale, residual_shift=shift), seed=0)
-    assert isinstance(agent.actor, ResidualActor) and isinstance(agent.actor.base, ZeroPolicy)
-    obs = np.random.default_rng(0).uniform(-1, 1, (256, 5)).astype(np.float32)
-    acted = np.stack([agent.act(o, explore=False) for o in obs[:32]])
+    scale = (0.1, 0.0, 1.0)
+    agent = make_gdmtd3(5, 6, TD3Config(residual_scale=scale), seed=0, base=ZeroPolicy(6))
+    assert isinstance(agent.actor, ResidualActor)
+    obs = np.random.default_rng(0).uniform(-1, 1, (32, 5)).astype(np.float32)
+    acted = np.stack([agent.act(o, explore=False) for o in obs])
     raw = agent.actor.residual(torch.as_tensor(obs)).detach().numpy()
     assert np.abs(raw).max() > 0.5  # the network itself is not small
-    bound = np.tile(scale, 2)
-    assert np.all(np.abs(acted) <= bound + 1e-6)
+    assert np.all(np.abs(acted) <= np.tile(scale, 2) + 1e-6)
     assert np.abs(acted[:, 2]).max() > 0.3  # a channel of reach 1 stays free
-    with pytest.raises(ValueError, match="zero_base"):
-        make_gdmtd3(5, 6, TD3Config(zero_base=True), base=ZeroPolicy(6))
+
+
+def test_hold_action_flies_no_move_from_the_envs_own_state():
+    """swarm_env.flat.hold_action from the observation alone: five slots of it leave every UAV where it started
+    (to float32 rounding of the action), at the full weight; in torch it is the same action."""
+    from swarm_env.flat import hold_action
+
+    cfg = SwarmConfig(num_uavs=4, action_mode="formation", observation="phase", formation_offsets="relative")
+    env = FlatSwarmEnv(cfg)
+    obs, _ = env.reset(seed=3)
+    start = env.unwrapped._episode.sim.positions.copy()
+    for _ in range(5):
+        action = hold_action(obs, cfg)
+        np.testing.assert_allclose(hold_action(torch.as_tensor(obs), cfg).numpy(), action, atol=1e-6)
+        assert np.all(action.reshape(4, 11)[:, 10] == 1.0)
+        obs, *_ = env.step(action.astype(np.float32))
+    np.testing.assert_allclose(env.unwrapped._episode.sim.positions, start, atol=1e-4)
+    with pytest.raises(ValueError, match="formation_offsets='relative'"):
+        from swarm_env.flat import check_hold_config
+
+        check_hold_config(cfg.replace(formation_offsets="absolute"))
+
+
+def test_hold_base_needs_the_flat_relative_phase_setting():
+    from train.config import ConfigError, TrainConfig
+
+    env = {"action_mode": "formation", "observation": "phase", "formation_offsets": "relative"}
+    TrainConfig(algo="td3", residual_base="hold", env=env)
+    with pytest.raises(ConfigError, match="residual_base='hold'.*observation='phase'"):
+        TrainConfig(algo="td3", residual_base="hold", env={**env, "observation": "paper"})
+    with pytest.raises(ConfigError, match="setting 'flat'"):
+        TrainConfig(algo="td3", residual_base="hold", setting="ctde", env=env)
 
 
 def test_eve_speed_schedule_flies_its_stages_in_order(tmp_path, monkeypatch):
@@ -194,3 +223,17 @@ def test_eve_speed_schedule_flies_its_stages_in_order(tmp_path, monkeypatch):
     assert cfg.evaluation_swarm_config().eve_mean_speed == 5.0
     with pytest.raises(ConfigError, match="eve_speed_schedule"):
         TrainConfig(eve_speed_schedule=[0.0, 5.0])
+
+
+def test_a_residual_learners_warm_up_explores_within_its_reach():
+    """The random warm-up of a learner on a fixed base draws inside base +- reach (here 0 +- 0.1 on the first of
+    every two channels, 0 +- 1 on the second); a learner with no base draws over the whole box."""
+    from agents.registry import make_agent
+    from agents.residual import ZeroPolicy
+
+    obs = np.zeros((400, 5), dtype=np.float32)
+    on_base = make_agent("td3", 5, 4, overrides={"residual_scale": (0.1, 1.0)}, base=ZeroPolicy(4))
+    free = make_agent("td3", 5, 4)
+    drawn, wide = on_base.act(obs, explore=True), free.act(obs, explore=True)
+    assert np.abs(drawn[:, 0::2]).max() <= 0.1 + 1e-6 and np.abs(drawn[:, 0::2]).max() > 0.09
+    assert np.abs(drawn[:, 1::2]).max() > 0.9 and np.abs(wide).max() > 0.9

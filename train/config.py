@@ -32,6 +32,10 @@ class ConfigError(ValueError):
     """A user-facing configuration problem (the CLI prints it on one line, exit 2)."""
 
 
+#: ``residual_base`` values that name a fixed policy rather than a DAgger run folder.
+FIXED_BASES = ("zero", "hold")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run.
@@ -63,7 +67,10 @@ class TrainConfig:
       end-fire demonstrator, with the ``demonstrator`` options) or ``multinull`` (the E-null controller).
     - residual_base: a ``--algo dagger`` run folder of the same setting, env and observation whose clone is
       frozen as the base policy: the ``td3`` / ``gdmtd3`` actor is a bounded residual on it
-      (:class:`agents.residual.ResidualActor`; its reach per channel ``agent.residual_scale``).
+      (:class:`agents.residual.ResidualActor`; its reach per channel ``agent.residual_scale``).  With no clone
+      to start from: ``'zero'``, the zero action (:class:`agents.residual.ZeroPolicy`), or ``'hold'``, the action
+      that holds the formation (:func:`swarm_env.flat.hold_action`: the flat setting, the formation mode with
+      ``formation_offsets='relative'``, the phase observation), so a fresh actor moves it at most its reach.
     - env: overrides of SwarmConfig fields.  agent: overrides of hyper-parameters.
     - teacher: what ``--algo dagger`` and ``--algo apg`` imitate: ``endfire`` (the end-fire demonstrator,
       :class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`, default) or ``multinull`` (the E-null
@@ -187,10 +194,25 @@ class TrainConfig:
                 f"{', '.join(DEMONSTRATION_SOURCES)}"
             )
         if self.residual_base is not None:
-            if not isinstance(self.residual_base, str) or not (Path(self.residual_base) / "checkpoint.pt").exists():
+            fixed = self.residual_base in FIXED_BASES
+            if not isinstance(self.residual_base, str) or not (
+                fixed or (Path(self.residual_base) / "checkpoint.pt").exists()
+            ):
                 raise ConfigError(
-                    f"residual_base must be a --algo dagger run folder holding checkpoint.pt, got {self.residual_base!r}"
+                    f"residual_base must be a --algo dagger run folder holding checkpoint.pt or one of "
+                    f"{FIXED_BASES}, got {self.residual_base!r}"
                 )
+            if self.residual_base == "hold":
+                if self.setting != "flat":
+                    raise ConfigError(
+                        f"residual_base='hold' acts on the flat state: setting 'flat', not {self.setting!r}"
+                    )
+                from swarm_env.flat import check_hold_config
+
+                try:
+                    check_hold_config(swarm)
+                except ValueError as exc:
+                    raise ConfigError(f"residual_base='hold': {exc}") from exc
             if self.algo not in ("td3", "gdmtd3"):
                 raise ConfigError(f"residual_base needs --algo td3 or gdmtd3 (a residual actor), not {self.algo!r}")
         if self.demonstrator:
@@ -240,7 +262,9 @@ class TrainConfig:
 
     def stage_configs(self) -> list[TrainConfig]:
         """One config per stage of ``eve_speed_schedule`` (its eavesdropper's mean speed set), in order."""
-        return [dataclasses.replace(self, env={**self.env, "eve_mean_speed": float(v)}) for v in self.eve_speed_schedule]
+        return [
+            dataclasses.replace(self, env={**self.env, "eve_mean_speed": float(v)}) for v in self.eve_speed_schedule
+        ]
 
     def _check_sizes(self) -> None:
         sizes = self.sizes

@@ -12,6 +12,7 @@ most the episodes since its last checkpoint and never a log row before it.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -185,9 +186,23 @@ def load_base_policy(run_dir: str | Path, cfg: TrainConfig):
         raise ConfigError(f"residual_base {run_dir}: {exc}") from exc
 
 
+def base_policy(cfg: TrainConfig, env):
+    """The frozen base of ``cfg``'s residual actor: the zero action, the env's hold action
+    (:func:`swarm_env.flat.hold_action`) or the clone of a DAgger run folder (:func:`load_base_policy`)."""
+    from agents.residual import FixedPolicy, ZeroPolicy
+
+    if cfg.residual_base == "zero":
+        return ZeroPolicy(getattr(env, "single_action_space", env.action_space).shape[-1])
+    if cfg.residual_base == "hold":
+        from swarm_env.flat import hold_action
+
+        return FixedPolicy(functools.partial(hold_action, config=cfg.swarm_config()))
+    return load_base_policy(cfg.residual_base, cfg)
+
+
 def build_agent(cfg: TrainConfig, env):
     """The agent for ``cfg`` on ``env``'s spaces (errors are ConfigErrors)."""
-    base = None if cfg.residual_base is None else load_base_policy(cfg.residual_base, cfg)
+    base = None if cfg.residual_base is None else base_policy(cfg, env)
     try:
         if cfg.algo in ("dagger", "apg"):
             return _dagger(cfg, env)
