@@ -93,10 +93,16 @@ class FixedPolicy(nn.Module):
 
 
 class ResidualActor(nn.Module):
-    """``forward(x (B, in_dim), generator=None) -> clamp(base(x) + ramp * (shift + scale * residual(x)), -1, 1)``."""
+    """``forward(x (B, in_dim), generator=None) -> clamp(base(x) + ramp * (shift + scale * residual(x)), -1, 1)``
+    (wrapped instead of clamped on the channels of ``wrap``, :func:`bound`)."""
 
     def __init__(
-        self, base: nn.Module, residual: nn.Module, scale: Sequence[float], shift: Sequence[float] | None = None
+        self,
+        base: nn.Module,
+        residual: nn.Module,
+        scale: Sequence[float],
+        shift: Sequence[float] | None = None,
+        wrap: torch.Tensor | None = None,
     ) -> None:
         super().__init__()
         self.base = base.requires_grad_(False)
@@ -107,6 +113,7 @@ class ResidualActor(nn.Module):
             "shift", torch.as_tensor(np.zeros_like(scale) if shift is None else np.asarray(shift, np.float32))
         )
         self.register_buffer("ramp", torch.ones(()))
+        self.wrap = wrap  # bool (A,): the channels that wrap (:func:`bound`); not state, the config sets it
         self._gen_kw = _takes_generator(residual)
 
     def set_ramp(self, value: float) -> None:
@@ -117,7 +124,23 @@ class ResidualActor(nn.Module):
         with torch.no_grad():
             base = self.base(x)
         r = self.residual(x, generator=generator) if self._gen_kw else self.residual(x)
-        return (base + self.ramp * (self.shift + self.scale * r)).clamp(-1.0, 1.0)
+        return bound(base + self.ramp * (self.shift + self.scale * r), self.wrap)
+
+
+def bound(action: torch.Tensor, wrap: torch.Tensor | None) -> torch.Tensor:
+    """``action`` into the Box [-1, 1]: clamped, except on the channels where the bool mask ``wrap`` (broadcast over
+    the last dimension) is set, which wrap around (``(a + 1) mod 2 - 1``): an angle's channel, where -1 and 1 are
+    one phase, so a clamp would pile every saturated UAV onto that one phase."""
+    clamped = action.clamp(-1.0, 1.0)
+    if wrap is None:
+        return clamped
+    return torch.where(wrap, torch.remainder(action + 1.0, 2.0) - 1.0, clamped)
+
+
+def channel_mask(values: tuple[float, ...], act_dim: int, device: torch.device) -> torch.Tensor | None:
+    """``(act_dim,)`` bool: where ``values`` (tiled like :func:`channel_scale`) are non-zero; None where empty."""
+    tiled = channel_scale(values, act_dim, device)
+    return None if tiled is None else tiled != 0
 
 
 def channel_scale(values: tuple[float, ...], act_dim: int, device: torch.device) -> torch.Tensor | None:
@@ -167,7 +190,8 @@ def on_base(actor: nn.Module, base: nn.Module | None, cfg: "TD3Config", act_dim:
         return actor
     scale = channel_scale(cfg.residual_scale, act_dim, torch.device("cpu"))
     shift = channel_scale(cfg.residual_shift, act_dim, torch.device("cpu"))
-    return ResidualActor(base, actor, torch.ones(act_dim) if scale is None else scale, shift)
+    wrap = channel_mask(cfg.wrap_channels, act_dim, torch.device("cpu"))
+    return ResidualActor(base, actor, torch.ones(act_dim) if scale is None else scale, shift, wrap)
 
 
 __all__ = [
@@ -176,6 +200,8 @@ __all__ = [
     "ResidualActor",
     "ZeroPolicy",
     "bc_error",
+    "bound",
+    "channel_mask",
     "bc_reach",
     "bc_weight_at",
     "channel_scale",

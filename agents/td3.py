@@ -34,6 +34,8 @@ from agents.residual import (
     bc_error,
     bc_reach,
     bc_weight_at,
+    bound,
+    channel_mask,
     channel_scale,
     on_base,
     set_residual_ramp,
@@ -93,6 +95,12 @@ class TD3Config:
     """Measure the behaviour-cloning error of each channel in units of its residual reach (``residual_scale``;
     1 where that is 0 or empty): a channel the residual may move by a centimetre is then held as firmly as one it
     may move by 10 m/s (in action units the first one's error is 2,500 times smaller and the Q term overrides it)."""
+    wrap_channels: tuple[float, ...] = ()
+    """Per action channel, 1 where it is an angle (the formation mode's phase, ``pi a``; tiled like
+    ``noise_scale``): there a residual actor's action, the exploration noise and the target smoothing wrap around
+    the Box (``(a + 1) mod 2 - 1``, :func:`agents.residual.bound`) instead of saturating at its bounds, where -1
+    and 1 are one phase and a saturated swarm puts its UAVs in phase at the eavesdropper.  () wraps nothing.  An
+    actor with no base bounds its own output (the diffusion chain's clamp), which no option here changes."""
     critic_layer_norm: bool = False
     """A LayerNorm before every hidden activation of the critics (RLPD's cure for a fresh critic's
     extrapolation to actions no transition shows)."""
@@ -126,7 +134,7 @@ class TD3Config:
                 raise bad(name, "must be an integer >= 0")
         if not 0.0 <= self.demo_fraction < 1.0:
             raise bad("demo_fraction", "must be in [0, 1)")
-        for name in ("noise_scale", "residual_scale", "residual_shift"):
+        for name in ("noise_scale", "residual_scale", "residual_shift", "wrap_channels"):
             v = tuple(getattr(self, name))
             floor = -1.0 if name == "residual_shift" else 0.0
             if any(not isinstance(x, (int, float)) or isinstance(x, bool) or not x >= floor for x in v):
@@ -240,15 +248,20 @@ def _adam(params: Any, lr: float) -> torch.optim.Adam:
 
 
 def smoothed_target_action(
-    next_act: torch.Tensor, cfg: TD3Config, generator: torch.Generator, channel_scale: torch.Tensor | None = None
+    next_act: torch.Tensor,
+    cfg: TD3Config,
+    generator: torch.Generator,
+    channel_scale: torch.Tensor | None = None,
+    wrap: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Target policy smoothing (eq. 25): clipped Gaussian noise per action dimension, times ``channel_scale``
-    (broadcast over the last dimension; :func:`channel_scale`) where given."""
+    (broadcast over the last dimension; :func:`channel_scale`) where given, wrapped on the ``wrap`` channels
+    (:func:`agents.residual.bound`)."""
     if not (cfg.target_smoothing and cfg.policy_noise > 0):
         return next_act
     noise = torch.randn(next_act.shape, generator=generator, device=next_act.device)
     noise = (noise * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
-    return (next_act + (noise if channel_scale is None else noise * channel_scale)).clamp(-1.0, 1.0)
+    return bound(next_act + (noise if channel_scale is None else noise * channel_scale), wrap)
 
 
 def td_target(
@@ -328,6 +341,7 @@ class TD3:
         self.eval_generator = torch.Generator(device=self.device).manual_seed(self._eval_seed)
         self.num_updates = 0
         self.noise_scale = channel_scale(self.cfg.noise_scale, act_dim, self.device)
+        self.wrap = channel_mask(self.cfg.wrap_channels, act_dim, self.device)
         self.bc_reach = bc_reach(self.cfg, act_dim, self.device)
         set_residual_ramp((self.actor, self.actor_target), self.cfg, 0)
 
@@ -356,7 +370,7 @@ class TD3:
             if explore and self.cfg.exploration_noise > 0:
                 noise = self.cfg.exploration_noise * torch.randn(a.shape, generator=self.generator, device=self.device)
                 a = a + (noise if self.noise_scale is None else noise * self.noise_scale)
-            a = a.clamp(-1.0, 1.0)
+            a = bound(a, self.wrap)
             if self.cfg.q_gated_base:
                 a = self._gate(self.critic.q1, o, self.actor.base(o), a)
             a = a.cpu().numpy()
@@ -373,7 +387,7 @@ class TD3:
         with torch.inference_mode():
             o = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(-1, self.obs_dim)
             u = torch.as_tensor(uniform, dtype=torch.float32, device=self.device).reshape(o.shape[0], -1)
-            a = (actor.base(o) + actor.shift + actor.scale * u).clamp(-1.0, 1.0).cpu().numpy()
+            a = bound(actor.base(o) + actor.shift + actor.scale * u, self.wrap).cpu().numpy()
         return a.reshape(np.shape(uniform))
 
     def td_target(self, next_obs: torch.Tensor, reward: torch.Tensor, done: torch.Tensor) -> torch.Tensor:
@@ -382,11 +396,13 @@ class TD3:
         cfg = self.cfg
         with torch.no_grad():
             next_act = smoothed_target_action(
-                self._pi(self.actor_target, next_obs), cfg, self.generator, self.noise_scale
+                self._pi(self.actor_target, next_obs), cfg, self.generator, self.noise_scale, self.wrap
             )
             y = td_target(self.critic_target, next_obs, next_act, reward, done, cfg.gamma)
             if cfg.q_gated_base:
-                base_act = smoothed_target_action(self.actor.base(next_obs), cfg, self.generator, self.noise_scale)
+                base_act = smoothed_target_action(
+                    self.actor.base(next_obs), cfg, self.generator, self.noise_scale, self.wrap
+                )
                 y = torch.maximum(y, td_target(self.critic_target, next_obs, base_act, reward, done, cfg.gamma))
         return y
 

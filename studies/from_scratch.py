@@ -6,7 +6,8 @@ runs at a time, and evaluates each deterministically on ``--eval-episodes`` vali
 :data:`VALIDATION_SEED_BASE` + i: neither training nor evaluation episodes) beside LAA on the same episodes.
 
 Run: ``python studies/from_scratch.py [--seeds 0] [--episodes 200] [--variants plain "per-channel noise"]
-[--out runs/from_scratch]``
+[--out runs/from_scratch] [--eval-seed-base N] [--csv FILE]``; ``--probe`` evaluates only the fixed policies that
+hold the random start (:func:`probe`), per eavesdropper speed.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from swarm_env.evaluation import VALIDATION_SEED_BASE
@@ -39,6 +41,11 @@ HOLD_REACH = (0.1, 0.1, 0.1, 0.25, 0.25, 0.25, 0.0, 0.0, 0.0, 1.0, 1.0)
 #: The curriculum over the eavesdropper's mean speed (m/s; the scenario's is 5): a quarter of the run each.
 EVE_CURRICULUM = [0.1, 1.0, 2.5, 5.0]
 _REACH = {"residual_scale": list(HOLD_REACH), "noise_scale": list(RELATIVE_NOISE)}
+#: The phase channel is an angle: a residual's phase wraps around the Box instead of saturating (``wrap_channels``).
+PHASE_WRAPS = (0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0)
+#: The same with no translation channel (reach 0): the formation hovers where it starts, so only its offsets can
+#: take a UAV out of the area (a still swarm needs the K votes' mean to be exactly zero otherwise).
+_STILL = {"residual_scale": [0.0, 0.0, 0.0, *HOLD_REACH[3:]], "noise_scale": [0.0, 0.0, 0.0, *RELATIVE_NOISE[3:]]}
 #: variant -> (agent overrides, env overrides[, TrainConfig overrides]).
 VARIANTS: dict[str, tuple] = {
     "plain": ({}, {}),
@@ -71,6 +78,26 @@ VARIANTS: dict[str, tuple] = {
         {**HOLD, **SHAPED},
         {"algo": "td3", "residual_base": "hold", "eve_speed_schedule": EVE_CURRICULUM},
     ),
+    "hold base, no translation, eve curriculum": (
+        _STILL,
+        {**HOLD, **SHAPED},
+        {"residual_base": "hold", "eve_speed_schedule": EVE_CURRICULUM},
+    ),
+    "td3 (MLP actor): hold base, no translation, eve curriculum": (
+        _STILL,
+        {**HOLD, **SHAPED},
+        {"algo": "td3", "residual_base": "hold", "eve_speed_schedule": EVE_CURRICULUM},
+    ),
+    "hold base, no translation, phase wraps, eve curriculum": (
+        {**_STILL, "wrap_channels": list(PHASE_WRAPS)},
+        {**HOLD, **SHAPED},
+        {"residual_base": "hold", "eve_speed_schedule": EVE_CURRICULUM},
+    ),
+    "td3 (MLP actor): hold base, no translation, phase wraps, eve curriculum": (
+        {**_STILL, "wrap_channels": list(PHASE_WRAPS)},
+        {**HOLD, **SHAPED},
+        {"algo": "td3", "residual_base": "hold", "eve_speed_schedule": EVE_CURRICULUM},
+    ),
 }
 
 
@@ -88,6 +115,31 @@ def config(variant: str, episodes: int, seed: int) -> TrainConfig:
     )
 
 
+def probe(episodes: int, seed_base: int) -> list[tuple]:
+    """What a policy that holds the random start can reach, per eavesdropper speed (m/s): the hold action
+    (:func:`swarm_env.flat.hold_action`: each UAV keeps its phase) and the same with the phases alternating 0 and
+    pi (a null at her observed position, equal weights), deterministic, on ``episodes`` episodes from
+    ``seed_base``.  Rows ``(policy, speed, secrecy, reward, collisions, out_of_area)``."""
+    from swarm_env import FlatSwarmEnv
+    from swarm_env.flat import hold_action
+
+    rows = []
+    for speed in EVE_CURRICULUM:
+        swarm = config("hold base, excursion penalty", 1, 0).evaluation_swarm_config().replace(eve_mean_speed=speed)
+        k = swarm.num_uavs
+        for name in ("hold", "hold, phases alternating"):
+
+            def policy(obs, name=name):
+                action = hold_action(obs, swarm).reshape(k, -1)
+                if name != "hold":
+                    action[:, 9] = np.arange(k) % 2
+                return action.reshape(-1).astype(np.float32)
+
+            r = summarise(evaluate(FlatSwarmEnv(swarm), policy, episodes, seed_base))
+            rows.append((name, speed) + tuple(r[key]["mean"] for key in ("secrecy_rate", "reward", "collisions")))
+    return rows
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -98,8 +150,15 @@ def main() -> None:
     p.add_argument("--out", default="runs/from_scratch")
     p.add_argument("--eval-seed-base", type=int, default=VALIDATION_SEED_BASE, help="first evaluation episode's seed")
     p.add_argument("--csv", default=None, help="also write the table here")
+    p.add_argument("--probe", action="store_true", help="only the fixed hold policies per eavesdropper speed")
     args = p.parse_args()
     torch.set_num_threads(1)
+    if args.probe:
+        print("| policy | eavesdropper speed (m/s) | secrecy (bps/Hz) | reward / episode | collisions |")
+        print("|---|---|---|---|---|")
+        for name, speed, secrecy, reward, collisions in probe(args.eval_episodes, args.eval_seed_base):
+            print(f"| {name} | {speed} | {secrecy:.3f} | {reward:.1f} | {collisions:.2f} |")
+        return
     folders = {
         (v, s): Path(args.out) / f"{v.replace(' ', '_').replace(',', '').replace(':', '')}_s{s}"
         for v in args.variants

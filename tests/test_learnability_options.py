@@ -237,3 +237,24 @@ def test_a_residual_learners_warm_up_explores_within_its_reach():
     drawn, wide = on_base.act(obs, explore=True), free.act(obs, explore=True)
     assert np.abs(drawn[:, 0::2]).max() <= 0.1 + 1e-6 and np.abs(drawn[:, 0::2]).max() > 0.09
     assert np.abs(drawn[:, 1::2]).max() > 0.9 and np.abs(wide).max() > 0.9
+
+
+def test_an_angle_channel_wraps_where_the_others_clamp():
+    """wrap_channels: 1.2 on a wrapped channel is the phase of -0.8 (pi a: the same angle), -1.3 that of 0.7; an
+    unwrapped channel clamps.  A residual of 0.5 on a base at 0.9 then acts -0.6 there, not the bound 1."""
+    from agents.residual import ResidualActor, bound
+
+    wrap = torch.tensor([True, False])
+    out = bound(torch.tensor([[1.2, 1.2], [-1.3, -1.3], [0.5, 0.5]]), wrap)
+    np.testing.assert_allclose(out.numpy(), [[-0.8, 1.0], [0.7, -1.0], [0.5, 0.5]], atol=1e-6)
+
+    class Const(torch.nn.Module):
+        def __init__(self, value):
+            super().__init__()
+            self.value = value
+
+        def forward(self, x):
+            return torch.full((x.shape[0], 2), self.value)
+
+    actor = ResidualActor(Const(0.9), Const(0.5), [1.0, 1.0], wrap=wrap)
+    np.testing.assert_allclose(actor(torch.zeros(1, 3)).numpy(), [[-0.6, 1.0]], atol=1e-6)
