@@ -7,12 +7,14 @@ runs at a time, and evaluates each deterministically on ``--eval-episodes`` vali
 
 Run: ``python studies/from_scratch.py [--seeds 0] [--episodes 200] [--variants plain "per-channel noise"]
 [--out runs/from_scratch] [--eval-seed-base N] [--csv FILE]``; ``--probe`` evaluates only the fixed policies that
-hold the random start (:func:`probe`), per eavesdropper speed.
+hold the random start (:func:`probe`), per eavesdropper speed; ``--critic-probe RUN...`` ranks the null by finished
+runs' critics (:func:`critic_probe`).
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +45,9 @@ EVE_CURRICULUM = [0.1, 1.0, 2.5, 5.0]
 _REACH = {"residual_scale": list(HOLD_REACH), "noise_scale": list(RELATIVE_NOISE)}
 #: The phase channel is an angle: a residual's phase wraps around the Box instead of saturating (``wrap_channels``).
 PHASE_WRAPS = (0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0)
+#: Only the phase and the weight move (the stage a curriculum starts with: at 0.1 m/s the alternating phases on the
+#: held start reach 4.9 bps/Hz, ``--probe``).
+_PHASES_ONLY = {"residual_scale": [0.0] * 9 + [1.0, 1.0], "noise_scale": [0.0] * 9 + [1.0, 1.0]}
 #: The same with no translation channel (reach 0): the formation hovers where it starts, so only its offsets can
 #: take a UAV out of the area (a still swarm needs the K votes' mean to be exactly zero otherwise).
 _STILL = {"residual_scale": [0.0, 0.0, 0.0, *HOLD_REACH[3:]], "noise_scale": [0.0, 0.0, 0.0, *RELATIVE_NOISE[3:]]}
@@ -98,7 +103,22 @@ VARIANTS: dict[str, tuple] = {
         {**HOLD, **SHAPED},
         {"algo": "td3", "residual_base": "hold", "eve_speed_schedule": EVE_CURRICULUM},
     ),
+    "td3 (MLP actor): hold base, phases and weights only, phase wraps, eve at 0.1 m/s": (
+        {**_PHASES_ONLY, "wrap_channels": list(PHASE_WRAPS)},
+        {**HOLD, **SHAPED},
+        {"algo": "td3", "residual_base": "hold", "eve_speed_schedule": [0.1]},
+    ),
+    "hold base, phases and weights only, phase wraps, eve at 0.1 m/s": (
+        {**_PHASES_ONLY, "wrap_channels": list(PHASE_WRAPS)},
+        {**HOLD, **SHAPED},
+        {"residual_base": "hold", "eve_speed_schedule": [0.1]},
+    ),
 }
+
+
+def folder_name(variant: str) -> str:
+    """The variant's run folder name: its words joined by ``_``, every other character dropped."""
+    return "_".join(re.sub(r"[^A-Za-z0-9.]+", " ", variant).split())
 
 
 def config(variant: str, episodes: int, seed: int) -> TrainConfig:
@@ -140,6 +160,42 @@ def probe(episodes: int, seed_base: int) -> list[tuple]:
     return rows
 
 
+def critic_probe(folder: Path, speed: float, episodes: int, slots: int = 30) -> dict[str, float]:
+    """Whether a finished run's critic knows the null: on ``episodes`` validation episodes at eavesdropper speed
+    ``speed`` m/s, flying the hold action for ``slots`` slots, its twin-minimum Q of the hold action, of the same
+    with the phases alternating 0 and pi (the null, :func:`probe`'s better row) and of the policy's own action;
+    ``alternating_above_hold`` the share of states where it ranks the null above holding.  The flat setting."""
+    from swarm_env import FlatSwarmEnv
+    from swarm_env.flat import hold_action
+
+    cfg = load_run_config(folder)
+    _, agent, _ = load_trained(folder)
+    swarm = cfg.evaluation_swarm_config().replace(eve_mean_speed=speed)
+    env, k = FlatSwarmEnv(swarm), swarm.num_uavs
+    agent.seed_evaluation()
+    values = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=VALIDATION_SEED_BASE + episode)
+        for _ in range(slots):
+            hold = hold_action(obs, swarm).reshape(k, -1)
+            alternating = hold.copy()
+            alternating[:, 9] = np.arange(k) % 2
+            actions = np.stack([hold.reshape(-1), alternating.reshape(-1), agent.act(obs, explore=False)])
+            with torch.no_grad():
+                q1, q2 = agent.learner.critic(
+                    torch.as_tensor(np.repeat(obs[None], 3, 0)), torch.as_tensor(actions.astype(np.float32))
+                )
+            values.append(torch.minimum(q1, q2).numpy().ravel())
+            obs, *_ = env.step(hold.reshape(-1).astype(np.float32))
+    q = np.array(values)
+    return {
+        "q_hold": float(q[:, 0].mean()),
+        "q_alternating": float(q[:, 1].mean()),
+        "q_policy": float(q[:, 2].mean()),
+        "alternating_above_hold": float((q[:, 1] > q[:, 0]).mean()),
+    }
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -151,19 +207,30 @@ def main() -> None:
     p.add_argument("--eval-seed-base", type=int, default=VALIDATION_SEED_BASE, help="first evaluation episode's seed")
     p.add_argument("--csv", default=None, help="also write the table here")
     p.add_argument("--probe", action="store_true", help="only the fixed hold policies per eavesdropper speed")
+    p.add_argument(
+        "--critic-probe", nargs="+", default=None, metavar="RUN", help="only rank the null by these runs' critics"
+    )
+    p.add_argument("--probe-speed", type=float, default=0.1, help="the eavesdropper's speed of --critic-probe, m/s")
+    p.add_argument("--plot", default=None, help="also draw PREFIX_secrecy_rate.png and PREFIX_out_of_area.png")
     args = p.parse_args()
     torch.set_num_threads(1)
+    if args.critic_probe:
+        print("| run | Q of holding | Q of the null (alternating phases) | Q of its policy | null above holding |")
+        print("|---|---|---|---|---|")
+        for folder in args.critic_probe:
+            c = critic_probe(Path(folder), args.probe_speed, args.eval_episodes)
+            print(
+                f"| {Path(folder).name} | {c['q_hold']:.2f} | {c['q_alternating']:.2f} | {c['q_policy']:.2f} | "
+                f"{100 * c['alternating_above_hold']:.0f} % |"
+            )
+        return
     if args.probe:
         print("| policy | eavesdropper speed (m/s) | secrecy (bps/Hz) | reward / episode | collisions |")
         print("|---|---|---|---|---|")
         for name, speed, secrecy, reward, collisions in probe(args.eval_episodes, args.eval_seed_base):
             print(f"| {name} | {speed} | {secrecy:.3f} | {reward:.1f} | {collisions:.2f} |")
         return
-    folders = {
-        (v, s): Path(args.out) / f"{v.replace(' ', '_').replace(',', '').replace(':', '')}_s{s}"
-        for v in args.variants
-        for s in args.seeds
-    }
+    folders = {(v, s): Path(args.out) / f"{folder_name(v)}_s{s}" for v in args.variants for s in args.seeds}
     specs = [RunSpec(f"{v} s{s}", config(v, args.episodes, s).to_dict(), str(f)) for (v, s), f in folders.items()]
     run_all(specs, jobs=args.jobs, progress=True)
     swarm = config("plain", 1, 0).swarm_config()
@@ -191,6 +258,12 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     for v, s, sec, x, e, rew, col, out, wall in rows:
         print(f"| {v} | {s} | {sec:.3f} | {x:.2f} | {e:.0f} | {rew:.1f} | {col:.2f} | {out:.1f} | {wall:.0f} |")
+    if args.plot:
+        from train.plots import plot_curves
+
+        labels = [f"{v} s{s}" for v, s in folders]
+        for metric in ("secrecy_rate", "out_of_area"):
+            plot_curves(list(folders.values()), metric, f"{args.plot}_{metric}.png", labels=labels, window=10)
     if args.csv:
         keys = header.split(",")
         Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
