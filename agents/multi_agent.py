@@ -38,7 +38,16 @@ from agents.base import UpdateSchedule, evaluation_seed, mean_metrics
 from agents.buffer import ReplayBuffer
 from agents.checkpoint import load_optimizer_state
 from agents.networks import TwinCritic
-from agents.residual import bc_error, bc_reach, bc_weight_at, channel_scale, on_base, set_residual_ramp
+from agents.residual import (
+    bc_error,
+    bc_reach,
+    bc_weight_at,
+    bound,
+    channel_mask,
+    channel_scale,
+    on_base,
+    set_residual_ramp,
+)
 from agents.td3 import (
     TD3,
     TD3Config,
@@ -212,6 +221,7 @@ class CTDETD3(_MultiAgentBase):
         self._seed = seed
         self.num_updates = 0
         self.noise_scale = channel_scale(cfg.noise_scale, act_dim, self.device)  # one agent's channels
+        self.wrap = channel_mask(cfg.wrap_channels, act_dim, self.device)
         self.bc_reach = bc_reach(cfg, act_dim, self.device)
         set_residual_ramp((self.actors, self.actors_target), cfg, 0)
 
@@ -232,7 +242,7 @@ class CTDETD3(_MultiAgentBase):
                         t.shape, generator=self.generator, device=self.device
                     )
                     t = t + (noise if self.noise_scale is None else noise * self.noise_scale)
-                a = t.clamp(-1.0, 1.0).cpu().numpy()
+                a = bound(t, self.wrap).cpu().numpy()
         return a if batched else a[0]
 
     def seed_evaluation(self) -> None:
@@ -320,7 +330,7 @@ class CTDETD3(_MultiAgentBase):
         with torch.no_grad():
             # Smoothing noise on every agent's target action.
             next_act = smoothed_target_action(
-                self.actors_target(next_obs, generator=self.generator), cfg, self.generator, self.noise_scale
+                self.actors_target(next_obs, generator=self.generator), cfg, self.generator, self.noise_scale, self.wrap
             )
             next_joint = next_act.reshape(b, k * self.act_dim).repeat(reps, 1)
             r = reward.T.reshape(-1) if self.per_agent_reward else reward

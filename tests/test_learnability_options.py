@@ -258,3 +258,24 @@ def test_an_angle_channel_wraps_where_the_others_clamp():
 
     actor = ResidualActor(Const(0.9), Const(0.5), [1.0, 1.0], wrap=wrap)
     np.testing.assert_allclose(actor(torch.zeros(1, 3)).numpy(), [[-0.6, 1.0]], atol=1e-6)
+
+
+def test_the_ctde_learners_exploration_wraps_an_angle_channel():
+    """In the ctde setting too: an action held at 0.99 (a zero base shifted there, no residual reach) explored with
+    noise of std 0.2 crosses the bound about half the time; on the wrapped channel it comes round near -1, on the
+    clamped one it stops at 1 (reaching -0.5 there would take a 7-sigma draw)."""
+    from agents.multi_agent import make_multi_agent
+    from agents.residual import ZeroPolicy
+
+    overrides = {
+        "learning_starts": 0,
+        "exploration_noise": 0.2,
+        "residual_scale": (0.0, 0.0),
+        "residual_shift": (0.99, 0.99),
+        "wrap_channels": (1, 0),
+    }
+    agent = make_multi_agent("ctde", "td3", 3, 4, 6, 2, seed=0, overrides=overrides, base=ZeroPolicy(2))
+    obs = np.zeros((200, 3, 4), dtype=np.float32)
+    acted = agent.act((np.zeros((200, 6), dtype=np.float32), obs), explore=True)
+    assert (acted[..., 0] < -0.5).mean() > 0.3  # 0.99 + N(0, 0.2) in (1, 1.5): P = 0.47
+    assert acted[..., 1].min() > -0.5 and acted[..., 1].max() == 1.0
