@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from swarm_env import FlatSwarmEnv
 from swarm_env.evaluation import VALIDATION_SEED_BASE
 from train.config import TrainConfig
 from train.evaluate import evaluate, evaluate_deployment, summarise
@@ -140,7 +141,6 @@ def probe(episodes: int, seed_base: int) -> list[tuple]:
     (:func:`swarm_env.flat.hold_action`: each UAV keeps its phase) and the same with the phases alternating 0 and
     pi (a null at her observed position, equal weights), deterministic, on ``episodes`` episodes from
     ``seed_base``.  Rows ``(policy, speed, secrecy, reward, collisions, out_of_area)``."""
-    from swarm_env import FlatSwarmEnv
     from swarm_env.flat import hold_action
 
     rows = []
@@ -165,7 +165,6 @@ def critic_probe(folder: Path, speed: float, episodes: int, slots: int = 30) -> 
     ``speed`` m/s, flying the hold action for ``slots`` slots, its twin-minimum Q of the hold action, of the same
     with the phases alternating 0 and pi (the null, :func:`probe`'s better row) and of the policy's own action;
     ``alternating_above_hold`` the share of states where it ranks the null above holding.  The flat setting."""
-    from swarm_env import FlatSwarmEnv
     from swarm_env.flat import hold_action
 
     cfg = load_run_config(folder)
@@ -211,6 +210,7 @@ def main() -> None:
         "--critic-probe", nargs="+", default=None, metavar="RUN", help="only rank the null by these runs' critics"
     )
     p.add_argument("--probe-speed", type=float, default=0.1, help="the eavesdropper's speed of --critic-probe, m/s")
+    p.add_argument("--eve-speed", type=float, default=None, help="evaluate at this eavesdropper speed, m/s")
     p.add_argument("--plot", default=None, help="also draw PREFIX_secrecy_rate.png and PREFIX_out_of_area.png")
     args = p.parse_args()
     torch.set_num_threads(1)
@@ -227,13 +227,19 @@ def main() -> None:
     if args.probe:
         print("| policy | eavesdropper speed (m/s) | secrecy (bps/Hz) | reward / episode | collisions |")
         print("|---|---|---|---|---|")
-        for name, speed, secrecy, reward, collisions in probe(args.eval_episodes, args.eval_seed_base):
+        rows = probe(args.eval_episodes, args.eval_seed_base)
+        for name, speed, secrecy, reward, collisions in rows:
             print(f"| {name} | {speed} | {secrecy:.3f} | {reward:.1f} | {collisions:.2f} |")
+        if args.csv:
+            keys = ("policy", "eve_speed_m_s", "secrecy_rate", "reward", "collisions")
+            Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_rows(args.csv, [dict(zip(keys, row)) for row in rows], lineterminator="\n")
         return
     folders = {(v, s): Path(args.out) / f"{folder_name(v)}_s{s}" for v in args.variants for s in args.seeds}
     specs = [RunSpec(f"{v} s{s}", config(v, args.episodes, s).to_dict(), str(f)) for (v, s), f in folders.items()]
     run_all(specs, jobs=args.jobs, progress=True)
-    swarm = config("plain", 1, 0).swarm_config()
+    speed = {} if args.eve_speed is None else {"eve_mean_speed": args.eve_speed}
+    swarm = config("plain", 1, 0).swarm_config().replace(**speed)
     laa = evaluate_deployment("laa", swarm, args.eval_episodes, seed_base=args.eval_seed_base)
     laa_secrecy = laa["secrecy_rate"]["mean"]
     header = "variant,seed,secrecy_rate,x_laa,energy_j,reward,collisions,out_of_area,wall_s"
@@ -242,9 +248,11 @@ def main() -> None:
         + (laa["out_of_area"]["mean"], float("nan"))
     ]
     for (v, s), folder in folders.items():
-        env, agent, _ = load_trained(folder)
+        run = load_run_config(folder)
+        _, agent, _ = load_trained(folder)
+        env = FlatSwarmEnv(run.evaluation_swarm_config().replace(**speed))
         agent.seed_evaluation()
-        policy = evaluation_policy(agent, load_run_config(folder))  # with the run's shield where it has one
+        policy = evaluation_policy(agent, run)  # with the run's shield where it has one
         r = summarise(evaluate(env, policy, args.eval_episodes, args.eval_seed_base))
         wall = float((folder / "progress.csv").read_text().splitlines()[-1].split(",")[9])
         secrecy = r["secrecy_rate"]["mean"]
