@@ -379,8 +379,8 @@ class TD3:
     def warm_up_action(self, obs: np.ndarray, uniform: np.ndarray) -> np.ndarray:
         """The random warm-up's action for ``obs`` from ``uniform`` draws in [-1, 1] (same shape as the action):
         those draws themselves, or with a residual actor (:class:`agents.residual.ResidualActor`) the same draws
-        within its reach, ``clamp(base(obs) + shift + scale * uniform, -1, 1)``, so the warm-up explores the
-        actions the policy can take."""
+        within its reach, ``base(obs) + shift + scale * uniform`` bounded as its actions are
+        (:func:`agents.residual.bound`), so the warm-up explores the actions the policy can take."""
         actor = self.actor
         if not hasattr(actor, "base"):
             return uniform
