@@ -217,12 +217,17 @@ def main() -> None:
     if args.critic_probe:
         print("| run | Q of holding | Q of the null (alternating phases) | Q of its policy | null above holding |")
         print("|---|---|---|---|---|")
+        probes = []
         for folder in args.critic_probe:
             c = critic_probe(Path(folder), args.probe_speed, args.eval_episodes)
+            probes.append({"run": Path(folder).name, **c})
             print(
                 f"| {Path(folder).name} | {c['q_hold']:.2f} | {c['q_alternating']:.2f} | {c['q_policy']:.2f} | "
                 f"{100 * c['alternating_above_hold']:.0f} % |"
             )
+        if args.csv:
+            Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_rows(args.csv, probes, lineterminator="\n")
         return
     if args.probe:
         print("| policy | eavesdropper speed (m/s) | secrecy (bps/Hz) | reward / episode | collisions |")
