@@ -26,6 +26,7 @@ from train.config import TrainConfig
 from train.evaluate import evaluate, evaluate_deployment, summarise
 from train.logs import atomic_write_rows
 from train.loop import evaluation_policy, load_run_config, load_trained
+from train.plots import read_progress
 from train.runner import RunSpec, run_all
 
 #: One UAV's formation-mode channels: translation x, y, z; coarse offsets (x 40 m); fine offsets (x 0.5 m); phase
@@ -136,6 +137,18 @@ def config(variant: str, episodes: int, seed: int) -> TrainConfig:
     )
 
 
+def _with_null(hold: np.ndarray) -> np.ndarray:
+    """``hold (K, 11)`` with the phases alternating 0 and pi: a null at her observed position (equal weights)."""
+    null = hold.copy()
+    null[:, 9] = np.arange(len(hold)) % 2
+    return null
+
+
+def _write_csv(path: str, rows: list[dict]) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_rows(path, rows, lineterminator="\n")
+
+
 def probe(episodes: int, seed_base: int) -> list[tuple]:
     """What a policy that holds the random start can reach, per eavesdropper speed (m/s): the hold action
     (:func:`swarm_env.flat.hold_action`: each UAV keeps its phase) and the same with the phases alternating 0 and
@@ -151,9 +164,7 @@ def probe(episodes: int, seed_base: int) -> list[tuple]:
 
             def policy(obs, name=name):
                 action = hold_action(obs, swarm).reshape(k, -1)
-                if name != "hold":
-                    action[:, 9] = np.arange(k) % 2
-                return action.reshape(-1).astype(np.float32)
+                return (action if name == "hold" else _with_null(action)).reshape(-1).astype(np.float32)
 
             r = summarise(evaluate(FlatSwarmEnv(swarm), policy, episodes, seed_base))
             rows.append((name, speed) + tuple(r[key]["mean"] for key in ("secrecy_rate", "reward", "collisions")))
@@ -177,9 +188,7 @@ def critic_probe(folder: Path, speed: float, episodes: int, slots: int = 30) -> 
         obs, _ = env.reset(seed=VALIDATION_SEED_BASE + episode)
         for _ in range(slots):
             hold = hold_action(obs, swarm).reshape(k, -1)
-            alternating = hold.copy()
-            alternating[:, 9] = np.arange(k) % 2
-            actions = np.stack([hold.reshape(-1), alternating.reshape(-1), agent.act(obs, explore=False)])
+            actions = np.stack([hold.reshape(-1), _with_null(hold).reshape(-1), agent.act(obs, explore=False)])
             with torch.no_grad():
                 q1, q2 = agent.learner.critic(
                     torch.as_tensor(np.repeat(obs[None], 3, 0)), torch.as_tensor(actions.astype(np.float32))
@@ -226,8 +235,7 @@ def main() -> None:
                 f"{100 * c['alternating_above_hold']:.0f} % |"
             )
         if args.csv:
-            Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
-            atomic_write_rows(args.csv, probes, lineterminator="\n")
+            _write_csv(args.csv, probes)
         return
     if args.probe:
         print("| policy | eavesdropper speed (m/s) | secrecy (bps/Hz) | reward / episode | collisions |")
@@ -237,8 +245,7 @@ def main() -> None:
             print(f"| {name} | {speed} | {secrecy:.3f} | {reward:.1f} | {collisions:.2f} |")
         if args.csv:
             keys = ("policy", "eve_speed_m_s", "secrecy_rate", "reward", "collisions")
-            Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
-            atomic_write_rows(args.csv, [dict(zip(keys, row)) for row in rows], lineterminator="\n")
+            _write_csv(args.csv, [dict(zip(keys, row)) for row in rows])
         return
     folders = {(v, s): Path(args.out) / f"{folder_name(v)}_s{s}" for v in args.variants for s in args.seeds}
     specs = [RunSpec(f"{v} s{s}", config(v, args.episodes, s).to_dict(), str(f)) for (v, s), f in folders.items()]
@@ -259,7 +266,7 @@ def main() -> None:
         agent.seed_evaluation()
         policy = evaluation_policy(agent, run)  # with the run's shield where it has one
         r = summarise(evaluate(env, policy, args.eval_episodes, args.eval_seed_base))
-        wall = float((folder / "progress.csv").read_text().splitlines()[-1].split(",")[9])
+        wall = float(read_progress(folder)["wall_time_s"][-1])
         secrecy = r["secrecy_rate"]["mean"]
         rows.append(
             (v, s, secrecy, secrecy / laa_secrecy, r["energy_j"]["mean"], r["reward"]["mean"])
@@ -279,8 +286,7 @@ def main() -> None:
             plot_curves(list(folders.values()), metric, f"{args.plot}_{metric}.png", labels=labels, window=10)
     if args.csv:
         keys = header.split(",")
-        Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_rows(args.csv, [dict(zip(keys, row)) for row in rows], lineterminator="\n")
+        _write_csv(args.csv, [dict(zip(keys, row)) for row in rows])
 
 
 if __name__ == "__main__":
