@@ -37,7 +37,7 @@ from torch import nn
 from agents.base import UpdateSchedule, evaluation_seed, mean_metrics
 from agents.buffer import ReplayBuffer
 from agents.checkpoint import load_optimizer_state
-from agents.networks import TwinCritic
+from agents.networks import twin_critic
 from agents.residual import (
     bc_error,
     bc_reach,
@@ -181,6 +181,7 @@ class CTDETD3(_MultiAgentBase):
         updates_per_step: float = 1,
         seed: int = 0,
         device: str | torch.device = "cpu",
+        critic_layout: tuple | None = None,
     ) -> None:
         cfg = cfg or TD3Config()
         super().__init__(num_agents, obs_dim, state_dim, act_dim, cfg, updates_per_step, seed)
@@ -192,8 +193,19 @@ class CTDETD3(_MultiAgentBase):
             self.actors = SwarmActors(make_actor, k, obs_dim, act_dim, share).to(self.device)
             torch.manual_seed(seed)
             critic_in = state_dim + (k if per_agent_reward else 0)
-            self.critic = TwinCritic(
-                critic_in, k * act_dim, cfg.critic_hidden, twin=cfg.twin, layer_norm=cfg.critic_layer_norm
+            if critic_layout is not None and per_agent_reward:  # the agent's one-hot id follows the state
+                uav_index, global_index = critic_layout
+                ids = np.arange(state_dim, critic_in)
+                critic_layout = (uav_index, np.concatenate([np.asarray(global_index), ids]))
+            self.critic = twin_critic(
+                cfg.critic_arch,
+                critic_in,
+                k * act_dim,
+                cfg.critic_hidden,
+                cfg.twin,
+                cfg.critic_layer_norm,
+                critic_layout,
+                cfg.wrap_channels,
             ).to(self.device)
         self.actors_target = copy.deepcopy(self.actors).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
@@ -623,12 +635,14 @@ def make_multi_agent(
     share: bool = True,
     per_agent_reward: bool = False,
     base: nn.Module | None = None,
+    critic_layout: tuple | None = None,
 ) -> CTDETD3 | IndependentTD3:
     """Build the ``setting`` learner with diffusion (``gdmtd3``) or MLP (``td3``) actors.
 
     ``overrides`` take the same keys as :func:`agents.registry.make_agent` for ``algo``.  ``base``: a frozen
     policy of the actor's input (the UAV's observation and, shared, its one-hot id), on which every actor is a
-    bounded residual (:func:`agents.td3.on_base`).
+    bounded residual (:func:`agents.td3.on_base`).  ``critic_layout``: the global state's UAV layout
+    (:func:`swarm_env.simulator.state_layout`) a ``critic_arch='set'`` centralised critic pools over (ctde only).
     """
     from agents.diffusion import DiffusionActor
     from agents.networks import MLPActor
@@ -641,6 +655,8 @@ def make_multi_agent(
     cfg, values = parse_overrides(algo, overrides)
     if cfg.q_gated_base:
         raise ValueError(f"q_gated_base (IBRL's gate) is built for the flat setting only, not {setting!r}")
+    if cfg.critic_arch == "set" and setting != "ctde":
+        raise ValueError(f"critic_arch='set' pools the global state over the UAVs: ctde or flat, not {setting!r}")
     updates_per_step = values.get("updates_per_step", 1)
     if algo == "gdmtd3":
         diffusion = {
@@ -668,6 +684,7 @@ def make_multi_agent(
             per_agent_reward=per_agent_reward,
             updates_per_step=updates_per_step,
             seed=seed,
+            critic_layout=critic_layout,
         )
 
     def make_learner(in_dim: int, out_dim: int, learner_seed: int) -> TD3:

@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["mish", "Mish", "mlp", "MLPActor", "TwinCritic", "TransformerActor"]
+__all__ = ["mish", "Mish", "mlp", "MLPActor", "SetCritic", "TwinCritic", "TransformerActor", "twin_critic"]
 
 
 # Below this many elements the three-op form wins: per-op dispatch, not arithmetic, is the cost.
@@ -132,6 +132,111 @@ class TwinCritic(nn.Module):
         q1 = self.q1_net(sa).squeeze(-1)
         q2 = self.q2_net(sa).squeeze(-1) if self.q2_net is not None else None
         return q1, q2
+
+
+class SetCritic(nn.Module):
+    """Twin Q-networks that pool over the UAVs (deep sets, Zaheer et al. 2017; the mean-field critics of
+    multi-agent RL): ``Q(s, a) = rho(mean_k phi(s_k, a_k), s_g)``.
+
+    ``uav_index (K, d) int`` picks UAV k's features ``s_k`` out of the flat state and ``global_index (G,) int`` the
+    rest (``swarm_env.simulator.state_layout``); the action is K blocks of ``act_dim // K`` channels, UAV k's
+    ``a_k``.  ``angle_channels`` (one UAV's channels, 1 where the channel is an angle ``pi a``) enter ``phi`` as
+    ``cos, sin``: the array factor at a receiver is a sum over the UAVs of such phasors, which one pooled ``phi``
+    carries exactly, where an MLP on the concatenated ``(s, a)`` must find every pair's interaction itself.
+    Renaming the UAVs (their features and actions together) leaves Q unchanged.  The interface is
+    :class:`TwinCritic`'s: ``forward(obs (B, obs_dim), act (B, act_dim)) -> (q1 (B,), q2 (B,) or None)``, ``q1``.
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        uav_index,
+        global_index,
+        angle_channels: Sequence[float] = (),
+        hidden: Sequence[int] = (256, 256),
+        width: int = 128,
+        twin: bool = True,
+        layer_norm: bool = False,
+    ) -> None:
+        super().__init__()
+        uav = torch.as_tensor(uav_index, dtype=torch.long)
+        glob = torch.as_tensor(global_index, dtype=torch.long).reshape(-1)
+        if uav.ndim != 2 or uav.shape[0] < 1:
+            raise ValueError(f"SetCritic: uav_index must be (K, d) with K >= 1, got shape {tuple(uav.shape)}")
+        used = torch.cat((uav.reshape(-1), glob))
+        if used.numel() and (used.min() < 0 or used.max() >= obs_dim):
+            raise ValueError(f"SetCritic: uav_index and global_index must lie in [0, obs_dim={obs_dim})")
+        k = uav.shape[0]
+        if act_dim % k:
+            raise ValueError(f"SetCritic: act_dim={act_dim} must be K={k} blocks of one UAV's channels")
+        channels = act_dim // k
+        angles = torch.zeros(channels, dtype=torch.bool)
+        if len(angle_channels):
+            tiled = [bool(angle_channels[i % len(angle_channels)]) for i in range(channels)]
+            angles = torch.as_tensor(tiled, dtype=torch.bool)
+        self.register_buffer("uav_index", uav, persistent=False)
+        self.register_buffer("global_index", glob, persistent=False)
+        self.register_buffer("angles", angles, persistent=False)
+        self.num_uavs, self.channels, self.twin = k, channels, twin
+        token = uav.shape[1] + channels + int(angles.sum())  # an angle channel enters as cos and sin
+        self.towers = nn.ModuleList(
+            nn.ModuleDict(
+                {
+                    "phi": mlp(token, (width,), width, layer_norm=layer_norm),
+                    "rho": mlp(width + glob.numel(), hidden, 1, layer_norm=layer_norm),
+                }
+            )
+            for _ in range(2 if twin else 1)
+        )
+
+    def _inputs(self, obs: torch.Tensor, act: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        a = act.reshape(act.shape[0], self.num_uavs, self.channels)
+        turn = torch.pi * a[..., self.angles]
+        plain = a[..., ~self.angles]
+        tokens = torch.cat((obs[:, self.uav_index], plain, torch.cos(turn), torch.sin(turn)), dim=-1)
+        return tokens, obs[:, self.global_index]
+
+    @staticmethod
+    def _q(tower: nn.ModuleDict, tokens: torch.Tensor, glob: torch.Tensor) -> torch.Tensor:
+        pooled = F.relu(tower["phi"](tokens)).mean(dim=1)
+        return tower["rho"](torch.cat((pooled, glob), dim=-1)).squeeze(-1)
+
+    def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """First critic only, shape (B,)."""
+        return self._q(self.towers[0], *self._inputs(obs, act))
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        tokens, glob = self._inputs(obs, act)
+        q1 = self._q(self.towers[0], tokens, glob)
+        return q1, (self._q(self.towers[1], tokens, glob) if self.twin else None)
+
+
+def twin_critic(
+    arch: str,
+    obs_dim: int,
+    act_dim: int,
+    hidden: Sequence[int],
+    twin: bool,
+    layer_norm: bool,
+    layout=None,
+    angle_channels: Sequence[float] = (),
+) -> nn.Module:
+    """The TD3-family critic ``arch`` names: ``'mlp'`` (:class:`TwinCritic`) or ``'set'`` (:class:`SetCritic`,
+    which needs ``layout = (uav_index, global_index)`` of the flat state)."""
+    if arch == "mlp":
+        return TwinCritic(obs_dim, act_dim, hidden, twin=twin, layer_norm=layer_norm)
+    if arch == "set":
+        if layout is None:
+            raise ValueError(
+                "critic_arch='set' needs the state's UAV layout (uav_index, global_index): "
+                "swarm_env.simulator.state_layout, passed as critic_layout"
+            )
+        uav_index, global_index = layout
+        return SetCritic(
+            obs_dim, act_dim, uav_index, global_index, angle_channels, hidden, twin=twin, layer_norm=layer_norm
+        )
+    raise ValueError(f"critic_arch must be 'mlp' or 'set', got {arch!r}")
 
 
 class TransformerActor(nn.Module):

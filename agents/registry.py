@@ -157,9 +157,14 @@ def make_agent(
     expert: Any = None,
     model: Any = None,
     base: Any = None,
+    critic_layout: tuple | None = None,
 ) -> Agent:
     """Construct ``algo`` as an :class:`Agent` for flat ``(obs_dim,)`` observations
     and ``(act_dim,)`` actions in [-1, 1].
+
+    ``critic_layout = (uav_index, global_index)``: where each UAV's features lie in the observation (SwarmCB's
+    flat state: :func:`swarm_env.simulator.state_layout`), which a ``critic_arch='set'`` critic of ``td3`` /
+    ``gdmtd3`` pools over.
 
     ``base``: a frozen policy ``(B, obs_dim) -> (B, act_dim)`` on which the ``td3`` / ``gdmtd3`` actor is a
     bounded residual (:class:`agents.residual.ResidualActor`, reach ``residual_scale``).
@@ -196,11 +201,11 @@ def make_agent(
     if algo == "sac":
         learner: Any = SAC(obs_dim, act_dim, cfg, seed=seed)
     elif algo == "td3":
-        learner = make_td3(obs_dim, act_dim, cfg, seed=seed, base=base)
+        learner = make_td3(obs_dim, act_dim, cfg, seed=seed, base=base, critic_layout=critic_layout)
     elif algo == "ddpg":
         learner = make_ddpg(obs_dim, act_dim, cfg, seed=seed)
     elif algo == "gdmtd3":
-        learner = make_gdmtd3(obs_dim, act_dim, cfg, seed=seed, base=base, **extras)
+        learner = make_gdmtd3(obs_dim, act_dim, cfg, seed=seed, base=base, critic_layout=critic_layout, **extras)
     else:
         assert token_layout is not None
         num_tokens, token_dim, global_dim = token_layout

@@ -28,7 +28,7 @@ from torch import nn
 from agents.base import evaluation_seed
 from agents.checkpoint import atomic_save, load_checkpoint, load_optimizer_state
 from agents.diffusion import DiffusionActor
-from agents.networks import MLPActor, TransformerActor, TwinCritic
+from agents.networks import MLPActor, TransformerActor, TwinCritic, twin_critic
 from agents.residual import (
     _takes_generator,
     bc_error,
@@ -104,6 +104,12 @@ class TD3Config:
     critic_layer_norm: bool = False
     """A LayerNorm before every hidden activation of the critics (RLPD's cure for a fresh critic's
     extrapolation to actions no transition shows)."""
+    critic_arch: str = "mlp"
+    """The critics' shape: 'mlp' (one MLP on the concatenated state and action, the paper's, default) or 'set'
+    (:class:`agents.networks.SetCritic`: one network applied to every UAV's features and action, mean-pooled, then
+    one on the pool and the rest of the state; the angle channels of ``wrap_channels`` enter as cos and sin).  'set'
+    needs the state's UAV layout (``critic_layout``, which ``train`` passes from
+    :func:`swarm_env.simulator.state_layout`)."""
     residual_ramp_updates: int = 0
     """> 0: the residual's share is 0 through the critic's warm-up (the policy is its base exactly, whatever the
     fresh residual network outputs, while the critic fits the base's returns), then rises linearly to 1 over this
@@ -134,6 +140,8 @@ class TD3Config:
                 raise bad(name, "must be an integer >= 0")
         if not 0.0 <= self.demo_fraction < 1.0:
             raise bad("demo_fraction", "must be in [0, 1)")
+        if self.critic_arch not in ("mlp", "set"):
+            raise bad("critic_arch", "must be 'mlp' or 'set'")
         for name in ("noise_scale", "residual_scale", "residual_shift", "wrap_channels"):
             v = tuple(getattr(self, name))
             floor = -1.0 if name == "residual_shift" else 0.0
@@ -302,7 +310,9 @@ class TD3:
     ``update`` expects a batch dict as produced by
     :meth:`agents.buffer.ReplayBuffer.sample`: ``obs``/``next_obs``
     ``(B, obs_dim)``, ``action`` ``(B, act_dim)``, ``reward``/``done`` ``(B,)``,
-    with ``done`` = terminated (truncation must bootstrap).
+    with ``done`` = terminated (truncation must bootstrap).  ``critic_layout = (uav_index, global_index)``: where
+    each UAV's features lie in the observation, for ``config.critic_arch='set'``
+    (:func:`agents.networks.twin_critic`); ignored by the MLP critic.
     """
 
     def __init__(
@@ -313,6 +323,7 @@ class TD3:
         config: TD3Config | None = None,
         seed: int = 0,
         device: str | torch.device = "cpu",
+        critic_layout: tuple | None = None,
     ) -> None:
         self.cfg = config if config is not None else TD3Config()
         self.obs_dim, self.act_dim = obs_dim, act_dim
@@ -322,8 +333,15 @@ class TD3:
             raise ValueError("TD3Config.q_gated_base needs a frozen base policy to gate against (residual_base)")
         with torch.random.fork_rng(devices=[]):  # seeded init without touching global RNG
             torch.manual_seed(seed)
-            self.critic = TwinCritic(
-                obs_dim, act_dim, self.cfg.critic_hidden, twin=self.cfg.twin, layer_norm=self.cfg.critic_layer_norm
+            self.critic = twin_critic(
+                self.cfg.critic_arch,
+                obs_dim,
+                act_dim,
+                self.cfg.critic_hidden,
+                self.cfg.twin,
+                self.cfg.critic_layer_norm,
+                critic_layout,
+                self.cfg.wrap_channels,
             ).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
@@ -507,12 +525,14 @@ def make_td3(
     seed: int = 0,
     device: str | torch.device = "cpu",
     base: nn.Module | None = None,
+    critic_layout: tuple | None = None,
 ) -> TD3:
     """TD3 with an MLP actor (hidden sizes ``config.actor_hidden``); with ``base`` (a frozen policy of the same
-    observation) the actor is a bounded residual on it (:func:`on_base`)."""
+    observation) the actor is a bounded residual on it (:func:`on_base`).  ``critic_layout``: the state's UAV
+    layout a ``critic_arch='set'`` critic pools over (:class:`TD3`)."""
     cfg = config or TD3Config()
     actor = _build(lambda: on_base(MLPActor(obs_dim, act_dim, cfg.actor_hidden), base, cfg, act_dim), seed)
-    return TD3(obs_dim, act_dim, actor, cfg, seed, device)
+    return TD3(obs_dim, act_dim, actor, cfg, seed, device, critic_layout)
 
 
 def make_gdmtd3(
@@ -527,9 +547,10 @@ def make_gdmtd3(
     beta_max: float = 10.0,
     base: nn.Module | None = None,
     diffusion_hidden: int = 256,
+    critic_layout: tuple | None = None,
 ) -> TD3:
     """GDMTD3: TD3 whose actor is a :class:`DiffusionActor` (paper Section V); with ``base`` a bounded
-    residual on that frozen policy (:func:`on_base`)."""
+    residual on that frozen policy (:func:`on_base`); ``critic_layout`` as for :func:`make_td3`."""
     cfg = config or TD3Config()
     actor = _build(
         lambda: on_base(
@@ -540,7 +561,7 @@ def make_gdmtd3(
         ),
         seed,
     )
-    return TD3(obs_dim, act_dim, actor, cfg, seed, device)
+    return TD3(obs_dim, act_dim, actor, cfg, seed, device, critic_layout)
 
 
 def make_ddpg(

@@ -72,6 +72,24 @@ def state_dim(config: SwarmConfig | int, observation: str = "paper", num_eavesdr
     return 3 * num_uavs + 2 * e + ((2 * num_uavs + 4) * e if observation == "phase" else 0)
 
 
+def state_layout(config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Where each UAV's features lie in the global state :meth:`SwarmSimulator.states` lays out:
+    ``(uav_index (K, 3 + 2E) int, global_index (G,) int)``, ``state[..., uav_index]`` being ``(..., K, 3 + 2E)``
+    (UAV k's scaled position, then with ``observation='phase'`` its ``cos psi_k, sin psi_k`` at each eavesdropper)
+    and ``state[..., global_index]`` the rest (each eavesdropper's x-y, then its array factor and last step), so a
+    network that pools over the UAVs reads the same flat state.  ``G + K (3 + 2E) = state_dim(config)``."""
+    k, e = config.num_uavs, config.num_eavesdroppers
+    uav = [list(range(3 * i, 3 * i + 3)) for i in range(k)]
+    glob = list(range(3 * k, 3 * k + 2 * e))
+    if config.observation == "phase":
+        for j in range(e):
+            block = 3 * k + 2 * e + j * (2 * k + 4)  # cos psi (K), sin psi (K), AF_E (2), her last step (2)
+            for i in range(k):
+                uav[i] += [block + i, block + k + i]
+            glob += list(range(block + 2 * k, block + 2 * k + 4))
+    return np.array(uav, dtype=np.int64), np.array(glob, dtype=np.int64)
+
+
 class SwarmSimulator:
     """State and transition of ``num_envs`` swarm episodes."""
 
@@ -364,5 +382,6 @@ __all__ = [
     "info_keys",
     "obs_dim",
     "state_dim",
+    "state_layout",
     "swarm_info_keys",
 ]

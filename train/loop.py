@@ -28,6 +28,7 @@ from agents.multi_agent import make_multi_agent
 from agents.registry import make_agent
 from swarm_env import FlatSwarmEnv
 from swarm_env.array_env import SwarmArrayEnv
+from swarm_env.simulator import state_layout
 from swarm_env.vector import SwarmArrayVectorEnv, SwarmVectorEnv
 from train.config import ConfigError, TrainConfig, from_mapping, resolved
 from train.evaluate import evaluate, summarise
@@ -219,6 +220,7 @@ def build_agent(cfg: TrainConfig, env):
                 share=cfg.share,
                 per_agent_reward=cfg.reward == "difference",
                 base=base,
+                critic_layout=state_layout(env.config) if cfg.setting == "ctde" else None,
             )
         obs_space = getattr(env, "single_observation_space", env.observation_space)
         act_space = getattr(env, "single_action_space", env.action_space)
@@ -230,6 +232,7 @@ def build_agent(cfg: TrainConfig, env):
             overrides=cfg.agent,
             token_layout=token_layout(env.config.num_uavs),
             base=base,
+            critic_layout=state_layout(env.config),
         )
     except ValueError as exc:
         raise ConfigError(f"agent: {exc}") from exc
