@@ -135,6 +135,16 @@ VARIANTS: dict[str, tuple] = {
         {**HOLD, **SHAPED},
         {"algo": "td3", "residual_base": "hold", "eve_speed_schedule": [0.1]},
     ),
+    "td3 (MLP actor): set critic, zero base, no translation, phase wraps, eve curriculum": (
+        {**_STILL, "wrap_channels": list(PHASE_WRAPS), "critic_arch": "set"},
+        {**HOLD, **SHAPED},
+        {"algo": "td3", "residual_base": "zero", "eve_speed_schedule": EVE_CURRICULUM},
+    ),
+    "set critic, zero base, no translation, phase wraps, eve curriculum": (
+        {**_STILL, "wrap_channels": list(PHASE_WRAPS), "critic_arch": "set"},
+        {**HOLD, **SHAPED},
+        {"residual_base": "zero", "eve_speed_schedule": EVE_CURRICULUM},
+    ),
     "td3 (MLP actor): set critic, hold base, no translation, phase wraps, eve curriculum": (
         {**_STILL, "wrap_channels": list(PHASE_WRAPS), "critic_arch": "set"},
         {**HOLD, **SHAPED},
@@ -177,14 +187,14 @@ def config(variant: str, episodes: int, seed: int) -> TrainConfig:
     )
 
 
-def _with_null(hold: np.ndarray) -> np.ndarray:
+def with_null(hold: np.ndarray) -> np.ndarray:
     """``hold (K, 11)`` with the phases alternating 0 and pi: a null at her observed position (equal weights)."""
     null = hold.copy()
     null[:, 9] = np.arange(len(hold)) % 2
     return null
 
 
-def _write_csv(path: str, rows: list[dict]) -> None:
+def write_csv(path: str, rows: list[dict]) -> None:
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     atomic_write_rows(path, rows, lineterminator="\n")
 
@@ -204,7 +214,7 @@ def probe(episodes: int, seed_base: int) -> list[tuple]:
 
             def policy(obs, name=name):
                 action = hold_action(obs, swarm).reshape(k, -1)
-                return (action if name == "hold" else _with_null(action)).reshape(-1).astype(np.float32)
+                return (action if name == "hold" else with_null(action)).reshape(-1).astype(np.float32)
 
             r = summarise(evaluate(FlatSwarmEnv(swarm), policy, episodes, seed_base))
             rows.append((name, speed) + tuple(r[key]["mean"] for key in ("secrecy_rate", "reward", "collisions")))
@@ -228,7 +238,7 @@ def critic_probe(folder: Path, speed: float, episodes: int, slots: int = 30) -> 
         obs, _ = env.reset(seed=VALIDATION_SEED_BASE + episode)
         for _ in range(slots):
             hold = hold_action(obs, swarm).reshape(k, -1)
-            actions = np.stack([hold.reshape(-1), _with_null(hold).reshape(-1), agent.act(obs, explore=False)])
+            actions = np.stack([hold.reshape(-1), with_null(hold).reshape(-1), agent.act(obs, explore=False)])
             with torch.no_grad():
                 q1, q2 = agent.learner.critic(
                     torch.as_tensor(np.repeat(obs[None], 3, 0)), torch.as_tensor(actions.astype(np.float32))
@@ -275,7 +285,7 @@ def main() -> None:
                 f"{100 * c['alternating_above_hold']:.0f} % |"
             )
         if args.csv:
-            _write_csv(args.csv, probes)
+            write_csv(args.csv, probes)
         return
     if args.probe:
         print("| policy | eavesdropper speed (m/s) | secrecy (bps/Hz) | reward / episode | collisions |")
@@ -285,7 +295,7 @@ def main() -> None:
             print(f"| {name} | {speed} | {secrecy:.3f} | {reward:.1f} | {collisions:.2f} |")
         if args.csv:
             keys = ("policy", "eve_speed_m_s", "secrecy_rate", "reward", "collisions")
-            _write_csv(args.csv, [dict(zip(keys, row)) for row in rows])
+            write_csv(args.csv, [dict(zip(keys, row)) for row in rows])
         return
     folders = {(v, s): Path(args.out) / f"{folder_name(v)}_s{s}" for v in args.variants for s in args.seeds}
     specs = [RunSpec(f"{v} s{s}", config(v, args.episodes, s).to_dict(), str(f)) for (v, s), f in folders.items()]
@@ -326,7 +336,7 @@ def main() -> None:
             plot_curves(list(folders.values()), metric, f"{args.plot}_{metric}.png", labels=labels, window=10)
     if args.csv:
         keys = header.split(",")
-        _write_csv(args.csv, [dict(zip(keys, row)) for row in rows])
+        write_csv(args.csv, [dict(zip(keys, row)) for row in rows])
 
 
 if __name__ == "__main__":

@@ -20,7 +20,6 @@ Run: ``python studies/multi_eve.py [--eavesdroppers 1 2 3] [--episodes 200] [--s
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +31,7 @@ from swarm_env.controllers.multinull_demonstrator import ENullDemonstrator
 from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evaluate_causal, evaluate_controller
 from train.logs import atomic_write_rows, atomic_write_text
 from train.loop import load_trained
-from train.main_job import recipe_config
+from train.main_job import enull_recipe_config
 from train.plots import plot_seed_bands
 from train.runner import RunSpec, train_all
 
@@ -44,15 +43,6 @@ POLICIES = (
     "causal controller",
     "end-fire demonstrator",
 )
-
-
-def run_config(eavesdroppers: int, episodes: int, spacing: str = "constant", seed: int = 0):
-    """The recipe with the E-null teacher (its ``spacing`` rule) for ``eavesdroppers`` eavesdroppers."""
-    base = recipe_config(episodes, seed)
-    env = {**base.env, "num_eavesdroppers": eavesdroppers}
-    if eavesdroppers > 1:
-        env["formation_phases"] = "every"
-    return replace(base, teacher="multinull", eval_every=0, env=env, demonstrator={"spacing": spacing})
 
 
 def main() -> None:
@@ -79,7 +69,9 @@ def main() -> None:
     out = Path(args.out)
     specs = [
         RunSpec(
-            f"E = {e}", run_config(e, args.episodes, args.spacing, args.seed).to_dict(), str(out / "runs" / f"e{e}")
+            f"E = {e}",
+            enull_recipe_config(e, args.episodes, args.spacing, args.seed).to_dict(),
+            str(out / "runs" / f"e{e}"),
         )
         for e in args.eavesdroppers
     ]

@@ -28,7 +28,7 @@ import multiprocessing
 import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import astuple
+from dataclasses import astuple, replace
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +103,17 @@ def recipe_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads:
         },
         **threads,
     )
+
+
+def enull_recipe_config(eavesdroppers: int, episodes: int, spacing: str = "constant", seed: int = 0) -> TrainConfig:
+    """The recipe on the E-null teacher (``teacher="multinull"``, its pair ``spacing`` rule) for ``eavesdroppers``
+    eavesdroppers, with a phase channel for each where there are several (``formation_phases="every"``):
+    ``studies/multi_eve.py``'s learned swarms."""
+    base = recipe_config(episodes, seed)
+    env = {**base.env, "num_eavesdroppers": eavesdroppers}
+    if eavesdroppers > 1:
+        env["formation_phases"] = "every"
+    return replace(base, teacher="multinull", eval_every=0, env=env, demonstrator={"spacing": spacing})
 
 
 def clone_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads: int | None = None) -> TrainConfig:
@@ -400,6 +411,7 @@ __all__ = [
     "MISSION_EPISODES",
     "RECIPE_EPISODES",
     "clone_config",
+    "enull_recipe_config",
     "main_job_config",
     "recipe_config",
     "run_main_job",

@@ -385,7 +385,20 @@ def _plot_pareto(rows: list[dict], front: list[tuple[float, float]], path: Path)
 
 
 # ------------------------------------------------------------------------------ robustness
-ROBUSTNESS_POLICIES = ("laa", "endfire_binomial", "line_opt", "causal", "multinull", "multinull_aware", "learned")
+ROBUSTNESS_POLICIES = (
+    "laa",
+    "endfire_binomial",
+    "line_opt",
+    "causal",
+    "multinull",
+    "multinull_aware",
+    "learned",
+    "learned_in_world",
+)
+#: The world each condition's "learned in its world" policy trains in: one run per axis (the position errors at
+#: 1 cm, the phase errors at 10 degrees, spherical waves, each E with the E-null teacher; the colluding
+#: eavesdroppers fly the policy of their E), the paper model's being the recipe itself.
+WORLD_POSITION_ERROR_M, WORLD_PHASE_ERROR_DEG = 0.01, 10.0
 
 
 def robustness_conditions(plan: SweepPlan) -> list[tuple[str, str, dict[str, Any]]]:
@@ -407,14 +420,61 @@ def robustness_conditions(plan: SweepPlan) -> list[tuple[str, str, dict[str, Any
     return conditions
 
 
+def world_specs(plan: SweepPlan, out: Path) -> dict[str, RunSpec]:
+    """The runs of the "learned in its world" column, by world (:data:`WORLD_POSITION_ERROR_M`): the recipe under
+    each imperfection and propagation the plan sweeps, and the recipe on the E-null teacher for each E > 1
+    (:func:`train.main_job.enull_recipe_config`)."""
+    from train.main_job import enull_recipe_config
+
+    specs = {}
+    if any(s > 0 for s in plan.position_errors_m):
+        specs["position error"] = _learned_spec(
+            "recipe_position_error", plan, {"position_error_std_m": WORLD_POSITION_ERROR_M}, out
+        )
+    if any(d > 0 for d in plan.phase_errors_deg):
+        specs["phase error"] = _learned_spec(
+            "recipe_phase_error", plan, {"phase_error_std_rad": math.radians(WORLD_PHASE_ERROR_DEG)}, out
+        )
+    specs["propagation"] = _learned_spec("recipe_spherical", plan, {"propagation": "spherical"}, out)
+    for e in sorted({e for e in plan.eavesdroppers if e > 1}):
+        cfg = replace(enull_recipe_config(e, plan.train_episodes), eval_every=max(1, plan.train_episodes // 4))
+        specs[f"E = {e}"] = RunSpec(f"enull_e{e}", cfg.to_dict(), str(out / "runs" / f"enull_e{e}"))
+    return specs
+
+
+def _world_run(specs: dict[str, RunSpec], axis: str, changes: dict[str, Any], recipe: RunSpec) -> RunSpec:
+    """The run trained in this condition's world: its axis's, its E's for the eavesdroppers, the recipe's in the
+    paper model."""
+    if axis == "eavesdroppers":
+        return specs[f"E = {changes['num_eavesdroppers']}"]
+    return specs.get(axis, recipe)
+
+
+def _evaluate_in_world(run_dir: str, changes: dict[str, Any], episodes: int) -> dict:
+    """A flat run's deterministic policy in its own evaluation env with the SwarmConfig ``changes`` (the condition
+    replaces the error it trained under; it observes what it was trained to observe)."""
+    import torch
+
+    from train.loop import load_run_config, load_trained
+
+    torch.set_num_threads(1)
+    cfg = load_run_config(run_dir)
+    _, agent, _ = load_trained(run_dir, cfg)
+    agent.seed_evaluation()
+    env = FlatSwarmEnv(cfg.evaluation_swarm_config().replace(**changes))
+    return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes))
+
+
 def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Callable[[str], None]) -> dict:
     swarm = SwarmConfig()
     spec = _learned_spec("recipe", plan, {}, out)
+    worlds = world_specs(plan, out)
     echo(
-        f"robustness: training the recipe ({plan.train_episodes} episodes), then {len(robustness_conditions(plan))} "
-        f"conditions x {len(ROBUSTNESS_POLICIES)} policies x {plan.eval_episodes} episodes"
+        f"robustness: training the recipe and {len(worlds)} recipes in their worlds ({plan.train_episodes} episodes "
+        f"each), then {len(robustness_conditions(plan))} conditions x {len(ROBUSTNESS_POLICIES)} policies x "
+        f"{plan.eval_episodes} episodes"
     )
-    train_all([spec], jobs, progress)
+    train_all([spec, *worlds.values()], jobs, progress)
     rows, bounds = [], {}
     for axis, label, changes in robustness_conditions(plan):
         cfg = swarm.replace(**changes)
@@ -427,6 +487,9 @@ def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: 
                 summary = summarise(evaluate_controller(cfg, controller, plan.eval_episodes))
             elif policy == "learned":
                 summary = _evaluate_learned(spec.run_dir, changes, plan.eval_episodes)
+            elif policy == "learned_in_world":
+                run = _world_run(worlds, axis, changes, spec)
+                summary = _evaluate_in_world(run.run_dir, changes, plan.eval_episodes)
             else:
                 summary = evaluate_deployment(policy, cfg, plan.eval_episodes, weight_iterations=plan.weight_iterations)
             rows.append(dict(axis=axis, condition=label, policy=_ROBUST_LABELS[policy], **_figures(summary)))
@@ -454,6 +517,7 @@ _ROBUST_LABELS = {
     "multinull": "E-null controller (a zero on every eavesdropper)",
     "multinull_aware": "E-null controller, error-aware (places itself by the expected secrecy)",
     "learned": "learned (recipe)",
+    "learned_in_world": "learned in its world (1 cm, 10 deg, spherical, E-null teacher per E)",
 }
 
 
