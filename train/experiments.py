@@ -18,7 +18,8 @@ pareto         secrecy against energy per slot over the energy weight      (:mod
                (and the causal controller's cruise speed): the front and
                its hypervolume
 robustness     LAA, end-fire line, causal controller, the recipe under     (:mod:`train.sweeps`)
-               position / phase errors, spherical propagation, E > 1
+               position / phase errors, spherical propagation, E > 1,
+               and a policy trained in each condition's world
 =============  ==========================================================  =======================
 
 Presets: ``paper`` is Table III as it stands (8000 episodes, K = 8, 3 seeds, 5 for

@@ -20,9 +20,12 @@ the same controller error-aware (it places the formation by the secrecy rate the
 the learned policy (the
 recipe, trained once in the paper's model and run unchanged in every condition: it never sees the
 imperfections; with E > 1 it observes the eavesdropper with the strongest channel,
-:class:`swarm_env.flat.TargetEavesdropperView`, and the other controllers null her).
+:class:`swarm_env.flat.TargetEavesdropperView`, and the other controllers null her), and the learned policy of
+each condition's world (:func:`world_specs`: the recipe trained under 1 cm, under 10 degrees, under spherical
+waves, and on the E-null teacher for each E).
 
-Both evaluate on the project's evaluation episodes (:data:`swarm_env.evaluation.EVAL_SEED_BASE` + i) and write
+Both evaluate on the project's evaluation episodes (:data:`swarm_env.evaluation.EVAL_SEED_BASE` + i; the
+robustness sweep from ``--set experiment.eval_seed_base=N``) and write
 ``OUT/results.csv``, ``OUT/summary.md``, ``OUT/experiment.json`` and a figure; the learned policies train
 into ``OUT/runs/`` through :func:`train.runner.run_all`, so a second call reuses them.
 """
@@ -39,7 +42,7 @@ from typing import Any, Callable, Sequence
 
 from swarm_env import FlatSwarmEnv, SwarmConfig
 from swarm_env.controllers.multinull import MultiNullController
-from swarm_env.evaluation import evaluate_controller
+from swarm_env.evaluation import EVAL_SEED_BASE, evaluate_controller
 from swarm_env.links import secrecy_bound_in_area
 from train.config import ConfigError
 from train.evaluate import POLICY_LABELS, evaluate, evaluate_deployment, summarise
@@ -74,6 +77,9 @@ class SweepPlan:
     weight_iterations: int = 200
     capql_steps: int = 0
     mission_episodes: int = 0
+    eval_seed_base: int = EVAL_SEED_BASE
+    """The robustness sweep's first evaluation episode's seed (episodes ``eval_seed_base + i``; the evaluation
+    range by default, ``4_000_000_000`` the range the project keeps for checks on seeds it never uses)."""
 
 
 QUICK_SWEEPS = {
@@ -161,7 +167,9 @@ def _learned_spec(name: str, plan: SweepPlan, env: dict[str, Any], out: Path) ->
     return RunSpec(name, cfg.to_dict(), str(out / "runs" / name))
 
 
-def _evaluate_learned(run_dir: str, changes: dict[str, Any] | None, episodes: int) -> dict:
+def _evaluate_learned(
+    run_dir: str, changes: dict[str, Any] | None, episodes: int, seed_base: int = EVAL_SEED_BASE
+) -> dict:
     """The trained run's deterministic policy: in its own evaluation env (``changes`` None: any setting, ctde runs
     observe per UAV), or, for a flat run, in its scenario with the SwarmConfig ``changes`` (trained in the
     one-eavesdropper model, with E > 1 it sees the strongest eavesdropper)."""
@@ -176,13 +184,13 @@ def _evaluate_learned(run_dir: str, changes: dict[str, Any] | None, episodes: in
     agent.seed_evaluation()
     if changes is not None:
         env = TargetEavesdropperView(FlatSwarmEnv(cfg.swarm_config().replace(**changes)))
-    return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes))
+    return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes, seed_base))
 
 
-def _evaluate_causal(swarm: SwarmConfig, episodes: int, **controller_args: Any) -> dict:
+def _evaluate_causal(swarm: SwarmConfig, episodes: int, seed_base: int | None = None, **controller_args: Any) -> dict:
     from swarm_env.evaluation import evaluate_causal
 
-    return summarise(evaluate_causal(swarm, episodes, **controller_args))
+    return summarise(evaluate_causal(swarm, episodes, seed_base, **controller_args))
 
 
 def _mean(summary: dict, metric: str) -> float:
@@ -450,7 +458,7 @@ def _world_run(specs: dict[str, RunSpec], axis: str, changes: dict[str, Any], re
     return specs.get(axis, recipe)
 
 
-def _evaluate_in_world(run_dir: str, changes: dict[str, Any], episodes: int) -> dict:
+def _evaluate_in_world(run_dir: str, changes: dict[str, Any], episodes: int, seed_base: int = EVAL_SEED_BASE) -> dict:
     """A flat run's deterministic policy in its own evaluation env with the SwarmConfig ``changes`` (the condition
     replaces the error it trained under; it observes what it was trained to observe)."""
     import torch
@@ -462,7 +470,7 @@ def _evaluate_in_world(run_dir: str, changes: dict[str, Any], episodes: int) -> 
     _, agent, _ = load_trained(run_dir, cfg)
     agent.seed_evaluation()
     env = FlatSwarmEnv(cfg.evaluation_swarm_config().replace(**changes))
-    return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes))
+    return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes, seed_base))
 
 
 def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Callable[[str], None]) -> dict:
@@ -476,22 +484,22 @@ def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: 
     )
     train_all([spec, *worlds.values()], jobs, progress)
     rows, bounds = [], {}
+    n, base = plan.eval_episodes, plan.eval_seed_base
     for axis, label, changes in robustness_conditions(plan):
         cfg = swarm.replace(**changes)
         bounds[label] = secrecy_bound_in_area(cfg)  # what the physics allows under this condition, any policy
         for policy in ROBUSTNESS_POLICIES:
             if policy == "causal":
-                summary = _evaluate_causal(cfg, plan.eval_episodes)
+                summary = _evaluate_causal(cfg, n, base)
             elif policy in ("multinull", "multinull_aware"):
                 controller = MultiNullController(cfg, error_aware=policy == "multinull_aware")
-                summary = summarise(evaluate_controller(cfg, controller, plan.eval_episodes))
+                summary = summarise(evaluate_controller(cfg, controller, n, base))
             elif policy == "learned":
-                summary = _evaluate_learned(spec.run_dir, changes, plan.eval_episodes)
+                summary = _evaluate_learned(spec.run_dir, changes, n, base)
             elif policy == "learned_in_world":
-                run = _world_run(worlds, axis, changes, spec)
-                summary = _evaluate_in_world(run.run_dir, changes, plan.eval_episodes)
+                summary = _evaluate_in_world(_world_run(worlds, axis, changes, spec).run_dir, changes, n, base)
             else:
-                summary = evaluate_deployment(policy, cfg, plan.eval_episodes, weight_iterations=plan.weight_iterations)
+                summary = evaluate_deployment(policy, cfg, n, weight_iterations=plan.weight_iterations, seed_base=base)
             rows.append(dict(axis=axis, condition=label, policy=_ROBUST_LABELS[policy], **_figures(summary)))
     ideal = {r["policy"]: r["secrecy_rate"] for r in rows if r["axis"] == "ideal"}
     for r in rows:
@@ -502,7 +510,7 @@ def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: 
     return dict(
         rows=rows,
         figure=str(figure),
-        text=f"secrecy rate over {plan.eval_episodes} evaluation episodes per "
+        text=f"secrecy rate over {plan.eval_episodes} evaluation episodes (seeds {base} + i) per "
         f"cell (K = {swarm.num_uavs}); each cell's fraction of the policy's own paper-model figure, then of the "
         f"condition's bound (swarm_env.links.secrecy_bound_in_area: the expected-secrecy bound under the "
         f"condition's errors at the best place of the area; it does not depend on E or the propagation model)",
