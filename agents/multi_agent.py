@@ -53,6 +53,7 @@ from agents.td3 import (
     TD3Config,
     _adam,
     _takes_generator,
+    actor_value,
     critic_step,
     normalised_q_loss,
     smoothed_target_action,
@@ -392,9 +393,10 @@ class CTDETD3(_MultiAgentBase):
                 joint = torch.cat([batch_joint[:, :i], pi[:, i : i + 1], batch_joint[:, i + 1 :]], dim=1)
                 if self.per_agent_reward:
                     ids = self.actors.agent_ids[i].expand(b, k)
-                    q = self.critic.q1(torch.cat([state, ids], -1), joint.reshape(b, k * a_dim))
+                    critic_in = torch.cat([state, ids], -1)
                 else:
-                    q = self.critic.q1(state, joint.reshape(b, k * a_dim))
+                    critic_in = state
+                q = actor_value(self.critic, critic_in, joint.reshape(b, k * a_dim), self.cfg.actor_objective)
                 losses.append(normalised_q_loss(q) if bc_weight > 0 else -q.mean())
                 q_policy.append(q.mean().item())
             loss = torch.stack(losses).mean()

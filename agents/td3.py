@@ -104,6 +104,10 @@ class TD3Config:
     critic_layer_norm: bool = False
     """A LayerNorm before every hidden activation of the critics (RLPD's cure for a fresh critic's
     extrapolation to actions no transition shows)."""
+    actor_objective: str = "q1"
+    """What the actor ascends: 'q1' (TD3's first critic, default) or 'min' (the twins' minimum, the pessimistic
+    objective SAC's actor takes: an action the two critics disagree on is valued at the lower, so the actor climbs
+    less into what one critic overrates; ``studies/critic_fit.py`` measures both on one fitted critic)."""
     critic_arch: str = "mlp"
     """The critics' shape: 'mlp' (one MLP on the concatenated state and action, the paper's, default) or 'set'
     (:class:`agents.networks.SetCritic`: one network applied to every UAV's features and action, mean-pooled, then
@@ -142,6 +146,8 @@ class TD3Config:
             raise bad("demo_fraction", "must be in [0, 1)")
         if self.critic_arch not in ("mlp", "set"):
             raise bad("critic_arch", "must be 'mlp' or 'set'")
+        if self.actor_objective not in ("q1", "min"):
+            raise bad("actor_objective", "must be 'q1' or 'min'")
         for name in ("noise_scale", "residual_scale", "residual_shift", "wrap_channels"):
             v = tuple(getattr(self, name))
             floor = -1.0 if name == "residual_shift" else 0.0
@@ -298,6 +304,15 @@ def critic_step(
     return {"critic_loss": critic_loss.item(), "q_mean": q1.mean().item()}
 
 
+def actor_value(critic: nn.Module, obs: torch.Tensor, act: torch.Tensor, objective: str = "q1") -> torch.Tensor:
+    """``(B,)``: the Q the actor ascends, Q1 (``objective='q1'``) or the twins' minimum (``'min'``; Q1 where the
+    critic has no twin)."""
+    if objective == "q1":
+        return critic.q1(obs, act)
+    q1, q2 = critic(obs, act)
+    return q1 if q2 is None else torch.minimum(q1, q2)
+
+
 def normalised_q_loss(q: torch.Tensor) -> torch.Tensor:
     """TD3+BC's Q term ``-mean Q / mean|Q|`` (the scale detached), so a behaviour-cloning weight does not
     depend on the reward's scale."""
@@ -452,7 +467,7 @@ class TD3:
             use_q = self.num_updates > cfg.critic_warmup
             bc_weight = bc_weight_at(cfg, self.num_updates) if demo is not None else 0.0
             if use_q or bc_weight > 0:
-                q = self.critic.q1(obs, self._pi(self.actor, obs)) if use_q else None
+                q = actor_value(self.critic, obs, self._pi(self.actor, obs), cfg.actor_objective) if use_q else None
                 if q is not None:
                     info["q_policy"] = q.mean().item()
                 if bc_weight > 0:

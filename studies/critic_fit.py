@@ -12,8 +12,9 @@ free, the formation held, the eavesdropper at 0.1 m/s, where the null scores 4.9
    phase as cos and sin), twin towers, ``--steps`` Adam steps of batch 256;
 3. judge, on the first slot of every tenth slot of ``--eval-episodes`` validation episodes (the hold policy
    flying): how often it ranks the null above holding, and what an actor's step makes of it: ``--ascent-steps``
-   Adam steps on the phases and weights from the hold action up the critic's Q1, the result scored by the env's
-   own slot (:func:`swarm_env.slot.slot_outcome` on the true state).
+   Adam steps on the phases and weights from the hold action up the critic's Q1 (TD3's actor) and, apart, up its
+   twin minimum (the pessimistic objective), each result scored by the env's own slot
+   (:func:`swarm_env.slot.slot_outcome` on the true state).
 
 Run (`studies/critic_fit.py` imports `studies/from_scratch.py`, so as a module, from the repository root):
 ``python -m studies.critic_fit [--archs mlp set] [--csv FILE]``.
@@ -101,8 +102,9 @@ def slot_reward(swarm, positions, eve_next, eve_observed, action) -> float:
     return float(outcome.team_reward[0])
 
 
-def ascend(critic, obs, hold, steps: int, lr: float = 0.02) -> np.ndarray:
-    """An actor's step: Adam on the phases and weights from ``hold`` up Q1, the phase wrapped, the weight clamped."""
+def ascend(critic, obs, hold, steps: int, lr: float = 0.02, on: str = "q1") -> np.ndarray:
+    """An actor's step: Adam on the phases and weights from ``hold`` up Q1 (TD3's actor, ``on='q1'``) or up the twin
+    minimum (``on='min'``: the pessimistic objective SAC's actor takes), the phase wrapped, the weight clamped."""
     k = hold.shape[0]
     a = torch.as_tensor(hold.reshape(1, -1).copy()).requires_grad_(True)
     free = torch.zeros(a.shape[1], dtype=torch.bool)
@@ -110,7 +112,7 @@ def ascend(critic, obs, hold, steps: int, lr: float = 0.02) -> np.ndarray:
     opt = torch.optim.Adam([a], lr)
     o = torch.as_tensor(obs[None])
     for _ in range(steps):
-        loss = -critic.q1(o, a).sum()
+        loss = -(critic.q1(o, a) if on == "q1" else torch.minimum(*critic(o, a))).sum()
         opt.zero_grad()
         loss.backward()
         a.grad[:, ~free] = 0.0
@@ -133,9 +135,11 @@ def probe(arch: str, swarm, data, states, steps: int, ascent_steps: int) -> dict
             null = with_null(hold)
             with torch.enable_grad():
                 ascended = ascend(critic, obs, hold, ascent_steps)
+                pessimistic = ascend(critic, obs, hold, ascent_steps, on="min")
+            actions = (hold, null, ascended, pessimistic)
             rows.append(
-                (q(obs, hold), q(obs, null), q(obs, ascended))
-                + tuple(slot_reward(swarm, positions, eve_next, eve_observed, a) for a in (hold, null, ascended))
+                tuple(q(obs, a) for a in actions)
+                + tuple(slot_reward(swarm, positions, eve_next, eve_observed, a) for a in actions)
             )
     r = np.array(rows)
     return {
@@ -144,9 +148,11 @@ def probe(arch: str, swarm, data, states, steps: int, ascent_steps: int) -> dict
         "q_hold": float(r[:, 0].mean()),
         "q_null": float(r[:, 1].mean()),
         "q_ascended": float(r[:, 2].mean()),
-        "reward_hold": float(r[:, 3].mean()),
-        "reward_null": float(r[:, 4].mean()),
-        "reward_ascended": float(r[:, 5].mean()),
+        "q_ascended_min": float(r[:, 3].mean()),
+        "reward_hold": float(r[:, 4].mean()),
+        "reward_null": float(r[:, 5].mean()),
+        "reward_ascended": float(r[:, 6].mean()),
+        "reward_ascended_min": float(r[:, 7].mean()),
         "fit_wall_s": wall,
     }
 
@@ -166,8 +172,8 @@ def main() -> None:
     *data, _ = collect(swarm, args.train_episodes, TRAIN_SEED_BASE, rng)
     *_, states = collect(swarm, args.eval_episodes, VALIDATION_SEED_BASE, rng, every=10)
     print(
-        "| critic | null ranked above holding | Q of holding / null / ascended | "
-        "env reward per slot of holding / null / ascended | fit (s) |"
+        "| critic | null ranked above holding | Q1 of holding / null / ascended on Q1 / on the twin minimum | "
+        "env reward per slot of holding / null / ascended on Q1 / on the twin minimum | fit (s) |"
     )
     print("|---|---|---|---|---|")
     rows = []
@@ -176,8 +182,8 @@ def main() -> None:
         rows.append(r)
         print(
             f"| {arch} | {100 * r['null_above_hold']:.0f} % | {r['q_hold']:.2f} / {r['q_null']:.2f} / "
-            f"{r['q_ascended']:.2f} | {r['reward_hold']:.2f} / {r['reward_null']:.2f} / {r['reward_ascended']:.2f} | "
-            f"{r['fit_wall_s']:.0f} |",
+            f"{r['q_ascended']:.2f} / {r['q_ascended_min']:.2f} | {r['reward_hold']:.2f} / {r['reward_null']:.2f} / "
+            f"{r['reward_ascended']:.2f} / {r['reward_ascended_min']:.2f} | {r['fit_wall_s']:.0f} |",
             flush=True,
         )
     if args.csv:

@@ -130,6 +130,11 @@ VARIANTS: dict[str, tuple] = {
         {**HOLD, **SHAPED},
         {"algo": "td3", "residual_base": "zero", "eve_speed_schedule": [0.1]},
     ),
+    "td3 (MLP actor): set critic, pessimistic actor, zero base, phases and weights only, phase wraps, eve at 0.1 m/s": (
+        {**_PHASES_ONLY, "wrap_channels": list(PHASE_WRAPS), "critic_arch": "set", "actor_objective": "min"},
+        {**HOLD, **SHAPED},
+        {"algo": "td3", "residual_base": "zero", "eve_speed_schedule": [0.1]},
+    ),
     "td3 (MLP actor): set critic, gamma 0, hold base, phases and weights only, phase wraps, eve at 0.1 m/s": (
         {**_PHASES_ONLY, "wrap_channels": list(PHASE_WRAPS), "critic_arch": "set", "gamma": 0.0},
         {**HOLD, **SHAPED},

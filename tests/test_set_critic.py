@@ -1,5 +1,6 @@
 """The pooled critic (``critic_arch='set'``): the flat state's UAV layout against the geometry, the critic's
-invariances (renaming the UAVs, a full turn of a phase), its wiring into the learners and its errors."""
+invariances (renaming the UAVs, a full turn of a phase), its wiring into the learners and its errors; and the
+pessimistic actor objective (``actor_objective='min'``)."""
 
 import numpy as np
 import pytest
@@ -8,6 +9,7 @@ import torch
 from agents.multi_agent import make_multi_agent
 from agents.networks import SetCritic, TwinCritic
 from agents.registry import make_agent
+from agents.td3 import TD3Config, actor_value
 from swarm_env import SwarmConfig
 from swarm_env.eavesdropper import eve_position_3d
 from swarm_env.simulator import SwarmSimulator, state_dim, state_layout
@@ -114,3 +116,45 @@ def test_bad_critic_settings_are_named():
         SetCritic(14, 10, np.arange(12).reshape(4, 3), np.arange(12, 14))
     with pytest.raises(ValueError, match="obs_dim=12"):
         SetCritic(12, 12, np.arange(12).reshape(4, 3), np.arange(12, 14))
+
+
+class _FixedTwins(torch.nn.Module):
+    """Q1 = sum of the action, Q2 = 1 - Q1: the two disagree everywhere but at sum 0.5."""
+
+    def q1(self, obs, act):
+        return act.sum(-1)
+
+    def forward(self, obs, act):
+        return act.sum(-1), 1.0 - act.sum(-1)
+
+
+def test_the_pessimistic_actor_ascends_the_lower_twin():
+    critic, obs = _FixedTwins(), torch.zeros(3, 2)
+    act = torch.tensor([[0.0, 0.1], [0.4, 0.5], [1.0, 0.0]])  # sums 0.1, 0.9, 1.0: Q2 = 0.9, 0.1, 0.0
+    torch.testing.assert_close(actor_value(critic, obs, act, "q1"), torch.tensor([0.1, 0.9, 1.0]))
+    torch.testing.assert_close(actor_value(critic, obs, act, "min"), torch.tensor([0.1, 0.1, 0.0]))
+    one = _critic(twin=False)
+    o, a = torch.randn(2, 14), torch.rand(2, 12)
+    torch.testing.assert_close(actor_value(one, o, a, "min"), one.q1(o, a))  # no twin: Q1
+    with pytest.raises(ValueError, match="actor_objective"):
+        TD3Config(actor_objective="max")
+
+
+def test_the_learner_steps_its_actor_on_the_objective_it_is_given():
+    """One update from the same seed and batch: the twin-minimum actor reports Q of the policy at most Q1's, and its
+    actor moves differently (the objective reaches the actor's gradient)."""
+    g = torch.Generator().manual_seed(0)
+    batch = {
+        "obs": torch.randn(32, 6, generator=g),
+        "action": torch.rand(32, 2, generator=g) * 2 - 1,
+        "reward": torch.randn(32, generator=g),
+        "next_obs": torch.randn(32, 6, generator=g),
+        "done": torch.zeros(32),
+    }
+    runs = {}
+    for objective in ("q1", "min"):
+        learner = make_agent("td3", 6, 2, overrides={"actor_objective": objective, "policy_delay": 1}).learner
+        info = learner.update(batch)
+        runs[objective] = (info["q_policy"], torch.cat([p.flatten() for p in learner.actor.parameters()]))
+    assert runs["min"][0] <= runs["q1"][0] + 1e-9
+    assert (runs["min"][1] - runs["q1"][1]).abs().max() > 1e-6
