@@ -150,6 +150,16 @@ VARIANTS: dict[str, tuple] = {
         {**HOLD, **SHAPED},
         {"residual_base": "zero", "eve_speed_schedule": EVE_CURRICULUM},
     ),
+    "td3 (MLP actor): set critic, pessimistic actor, zero base, no translation, phase wraps, eve curriculum": (
+        {**_STILL, "wrap_channels": list(PHASE_WRAPS), "critic_arch": "set", "actor_objective": "min"},
+        {**HOLD, **SHAPED},
+        {"algo": "td3", "residual_base": "zero", "eve_speed_schedule": EVE_CURRICULUM},
+    ),
+    "set critic, pessimistic actor, zero base, no translation, phase wraps, eve curriculum": (
+        {**_STILL, "wrap_channels": list(PHASE_WRAPS), "critic_arch": "set", "actor_objective": "min"},
+        {**HOLD, **SHAPED},
+        {"residual_base": "zero", "eve_speed_schedule": EVE_CURRICULUM},
+    ),
     "td3 (MLP actor): set critic, hold base, no translation, phase wraps, eve curriculum": (
         {**_STILL, "wrap_channels": list(PHASE_WRAPS), "critic_arch": "set"},
         {**HOLD, **SHAPED},
