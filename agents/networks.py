@@ -3,7 +3,8 @@
 All modules take float32 observations of shape ``(B, obs_dim)`` and, where
 relevant, actions of shape ``(B, act_dim)`` in the normalised box ``[-1, 1]``.
 Rescaling to physical units is the environment wrapper's job, so nothing here
-knows about UAVs beyond the token split of :class:`TransformerActor`.
+knows about UAVs beyond the token split of :class:`TransformerActor` and the index
+arrays a :class:`SetCritic` is given.
 """
 
 from __future__ import annotations
