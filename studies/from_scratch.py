@@ -160,16 +160,6 @@ VARIANTS: dict[str, tuple] = {
         {**HOLD, **SHAPED},
         {"residual_base": "zero", "eve_speed_schedule": EVE_CURRICULUM},
     ),
-    "td3 (MLP actor): set critic, hold base, no translation, phase wraps, eve curriculum": (
-        {**_STILL, "wrap_channels": list(PHASE_WRAPS), "critic_arch": "set"},
-        {**HOLD, **SHAPED},
-        {"algo": "td3", "residual_base": "hold", "eve_speed_schedule": EVE_CURRICULUM},
-    ),
-    "set critic, hold base, no translation, phase wraps, eve curriculum": (
-        {**_STILL, "wrap_channels": list(PHASE_WRAPS), "critic_arch": "set"},
-        {**HOLD, **SHAPED},
-        {"residual_base": "hold", "eve_speed_schedule": EVE_CURRICULUM},
-    ),
     "td3 (MLP actor): zero base, phases and weights only, phase wraps, eve at 0.1 m/s": (
         {**_PHASES_ONLY, "wrap_channels": list(PHASE_WRAPS)},
         {**HOLD, **SHAPED},
