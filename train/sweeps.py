@@ -168,11 +168,17 @@ def _learned_spec(name: str, plan: SweepPlan, env: dict[str, Any], out: Path) ->
 
 
 def _evaluate_learned(
-    run_dir: str, changes: dict[str, Any] | None, episodes: int, seed_base: int = EVAL_SEED_BASE
+    run_dir: str,
+    changes: dict[str, Any] | None,
+    episodes: int,
+    seed_base: int = EVAL_SEED_BASE,
+    strongest_only: bool = True,
 ) -> dict:
     """The trained run's deterministic policy: in its own evaluation env (``changes`` None: any setting, ctde runs
-    observe per UAV), or, for a flat run, in its scenario with the SwarmConfig ``changes`` (trained in the
-    one-eavesdropper model, with E > 1 it sees the strongest eavesdropper)."""
+    observe per UAV), or, for a flat run, in its evaluation env with the SwarmConfig ``changes`` (a condition's
+    error replaces the one it trained under).  ``strongest_only``: it observes only the eavesdropper with the
+    strongest channel (:class:`swarm_env.flat.TargetEavesdropperView`, for a policy trained with one against E > 1;
+    nothing changes at E = 1); False: it observes every eavesdropper, as it was trained to."""
     import torch
 
     from swarm_env.flat import TargetEavesdropperView
@@ -183,7 +189,8 @@ def _evaluate_learned(
     env, agent, _ = load_trained(run_dir, cfg)
     agent.seed_evaluation()
     if changes is not None:
-        env = TargetEavesdropperView(FlatSwarmEnv(cfg.swarm_config().replace(**changes)))
+        env = FlatSwarmEnv(cfg.evaluation_swarm_config().replace(**changes))
+        env = TargetEavesdropperView(env) if strongest_only else env
     return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes, seed_base))
 
 
@@ -458,21 +465,6 @@ def _world_run(specs: dict[str, RunSpec], axis: str, changes: dict[str, Any], re
     return specs.get(axis, recipe)
 
 
-def _evaluate_in_world(run_dir: str, changes: dict[str, Any], episodes: int, seed_base: int = EVAL_SEED_BASE) -> dict:
-    """A flat run's deterministic policy in its own evaluation env with the SwarmConfig ``changes`` (the condition
-    replaces the error it trained under; it observes what it was trained to observe)."""
-    import torch
-
-    from train.loop import load_run_config, load_trained
-
-    torch.set_num_threads(1)
-    cfg = load_run_config(run_dir)
-    _, agent, _ = load_trained(run_dir, cfg)
-    agent.seed_evaluation()
-    env = FlatSwarmEnv(cfg.evaluation_swarm_config().replace(**changes))
-    return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes, seed_base))
-
-
 def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: Callable[[str], None]) -> dict:
     swarm = SwarmConfig()
     spec = _learned_spec("recipe", plan, {}, out)
@@ -497,7 +489,8 @@ def run_robustness(plan: SweepPlan, out: Path, jobs: int, progress: bool, echo: 
             elif policy == "learned":
                 summary = _evaluate_learned(spec.run_dir, changes, n, base)
             elif policy == "learned_in_world":
-                summary = _evaluate_in_world(_world_run(worlds, axis, changes, spec).run_dir, changes, n, base)
+                run = _world_run(worlds, axis, changes, spec).run_dir
+                summary = _evaluate_learned(run, changes, n, base, strongest_only=False)
             else:
                 summary = evaluate_deployment(policy, cfg, n, weight_iterations=plan.weight_iterations, seed_base=base)
             rows.append(dict(axis=axis, condition=label, policy=_ROBUST_LABELS[policy], **_figures(summary)))
