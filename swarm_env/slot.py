@@ -30,6 +30,10 @@ FINE_OFFSET_M = 0.5
 MIN_PHASE_GRADIENT = 0.05
 #: Iterated-Tikhonov steps of the every-eavesdropper phase snap (``formation_phases='every'``).
 PHASE_SOLVE_STEPS = 3
+#: Fixed-point steps of the phase snap under ``propagation='spherical'``: each step moves along the far-field
+#: gradient by the exact phase's remaining error, which shrinks by about the array's extent over her distance
+#: (1-10 %) per step.
+SPHERICAL_SNAP_STEPS = 4
 
 
 def action_dim(config: SwarmConfig) -> int:
@@ -64,6 +68,30 @@ def phase_gradient(centre: np.ndarray, eve_position: np.ndarray, config: SwarmCo
     ``d`` its offset from the centre (the terms of :func:`swarm_env.physics.array_factor`)."""
     bs = np.asarray(config.bs_position, dtype=np.float64)
     return physics.unit_vector(eve_position - centre) - physics.unit_vector(bs - centre)
+
+
+def relative_phases(
+    offsets: np.ndarray, centre: np.ndarray, observed_eves: np.ndarray, config: SwarmConfig
+) -> np.ndarray:
+    """``(..., K, E)`` rad, unwrapped: each UAV's phase at each eavesdropper relative to the BS-synchronised beam,
+    the quantity the formation mode's phase channel sets.  ``offsets (..., K, 3)`` m from ``centre (..., 3)`` m,
+    ``observed_eves (..., E, 3)`` m.  In the far field ``c_p d . (u_E - u_B)`` (:func:`phase_gradient`, the terms
+    of eq. (1)); under ``propagation='spherical'`` the exact path lengths of :mod:`swarm_env.propagation`,
+    ``c_p ((|q - w_B| - |c - w_B|) - (|q - x_E| - |c - x_E|))`` with ``q = c + d``, whose far-field limit that is."""
+    cfg = config
+    eves = np.asarray(observed_eves, dtype=np.float64)
+    centre = np.asarray(centre, dtype=np.float64)
+    if cfg.propagation != "spherical":
+        g = phase_gradient(centre[..., None, :], eves, cfg)
+        return cfg.phase_constant * np.einsum("...kd,...ed->...ke", offsets, g)
+    bs = np.asarray(cfg.bs_position, dtype=np.float64)
+    q = centre[..., None, :] + offsets
+    to_bs = physics._norm(q - bs) - physics._norm(centre - bs)[..., None]
+    to_eve = (
+        physics._norm(q[..., :, None, :] - eves[..., None, :, :])
+        - physics._norm(centre[..., None, :] - eves)[..., None, :]
+    )
+    return cfg.phase_constant * (to_bs[..., None] - to_eve)
 
 
 def commanded_velocity(channels: np.ndarray, config: SwarmConfig) -> np.ndarray:
@@ -111,12 +139,15 @@ def formation_targets(
       the UAV is then moved along ``g = u_E - u_B`` (:func:`phase_gradient`) by the least distance that gives
       it that phase, ``wrap(phi_k - psi_k - theta) / (c_p |g|)``, ``psi_k = c_p d_k . g`` its phase at its
       offset and ``theta`` the circular mean of ``phi - psi`` (then the mean shift is removed).  One turn is
-      ``lambda / |g|``, 6-12 cm, so the null is set to a fraction of a millimetre;
+      ``lambda / |g|``, 6-12 cm, so the null is set to a fraction of a millimetre.  Under
+      ``propagation='spherical'`` the phase is the exact one (:func:`relative_phases`), reached by
+      :data:`SPHERICAL_SNAP_STEPS` more steps along ``g``, so the channel means the same in that world;
     - ``a[10]``: its excitation weight (handled by :func:`slot_outcome`).
 
     With ``formation_phases='every'`` and E > 1 eavesdroppers (``observed_eve (..., E, 3)``), ``a[9 : 9 + E]`` are
     its phases at each of them and ``a[9 + E]`` its weight: each UAV moves by the least distance that gives it
-    every one (``_every_phase_shift``), so the policy sets a zero on each eavesdropper the same way.
+    every one (``_every_phase_shift``), so the policy sets a zero on each eavesdropper the same way; the channel
+    of an eavesdropper that stands exactly where an earlier one does (:func:`eavesdropper_copies`) is ignored.
     """
     cfg = config
     a = np.asarray(actions, dtype=np.float64)
@@ -133,16 +164,33 @@ def formation_targets(
     offsets = offsets - offsets.mean(axis=-2, keepdims=True)
     if phase_channels(cfg) > 1:
         return centre[..., None, :] + offsets + _every_phase_shift(offsets, a, centre, observed_eve, cfg)
-    g = phase_gradient(centre, np.asarray(observed_eve, dtype=np.float64), cfg)
+    eve = np.asarray(observed_eve, dtype=np.float64)
+    g = phase_gradient(centre, eve, cfg)
     g_norm = np.sqrt(physics._squared_norm(g))
-    cp = cfg.phase_constant
-    psi = cp * np.einsum("...kd,...d->...k", offsets, g)
-    error = np.pi * a[..., 9] - psi
-    theta = np.arctan2(np.sin(error).sum(-1), np.cos(error).sum(-1))[..., None]
-    shift = _wrap(error - theta) / (cp * np.maximum(g_norm, MIN_PHASE_GRADIENT)[..., None])
-    shift = shift - shift.mean(axis=-1, keepdims=True)
     g_unit = g / np.maximum(g_norm, 1e-12)[..., None]
+    cp = cfg.phase_constant
+    slope = cp * np.maximum(g_norm, MIN_PHASE_GRADIENT)[..., None]
+    spherical = cfg.propagation == "spherical"
+    if spherical:
+        psi = relative_phases(offsets, centre, eve[..., None, :], cfg)[..., 0]
+    else:
+        psi = cp * np.einsum("...kd,...d->...k", offsets, g)
+    shift = _phase_step(np.pi * a[..., 9] - psi, slope)
+    # The far-field phase is linear along g, so one step is exact there; the spherical one needs a few.
+    for _ in range(SPHERICAL_SNAP_STEPS if spherical else 0):
+        moved = offsets + shift[..., None] * g_unit[..., None, :]
+        shift = shift + _phase_step(
+            np.pi * a[..., 9] - relative_phases(moved, centre, eve[..., None, :], cfg)[..., 0], slope
+        )
     return centre[..., None, :] + offsets + shift[..., None] * g_unit[..., None, :]
+
+
+def _phase_step(error: np.ndarray, slope: np.ndarray) -> np.ndarray:
+    """``(..., K)`` m: the along-gradient moves that remove the phase errors ``error (..., K)`` rad relative to
+    their circular mean (a common phase is free), at ``slope (..., 1)`` rad per m, their mean removed."""
+    theta = np.arctan2(np.sin(error).sum(-1), np.cos(error).sum(-1))[..., None]
+    shift = _wrap(error - theta) / slope
+    return shift - shift.mean(axis=-1, keepdims=True)
 
 
 def _every_phase_shift(
@@ -159,18 +207,39 @@ def _every_phase_shift(
     eves = np.asarray(observed_eves, dtype=np.float64)
     e = cfg.num_eavesdroppers
     g = phase_gradient(centre[..., None, :], eves, cfg)  # (..., E, 3)
+    copies = eavesdropper_copies(eves)
+    g = np.where(copies[..., None], 0.0, g)  # a copy's channel is ignored: one point has one phase
     cp = cfg.phase_constant
-    psi = cp * np.einsum("...kd,...ed->...ke", offsets, g)
-    error = np.pi * actions[..., 9 : 9 + e] - psi
-    theta = np.arctan2(np.sin(error).sum(-2), np.cos(error).sum(-2))[..., None, :]
-    residual = _wrap(error - theta) / cp  # (..., K, E)
     gram = np.einsum("...ed,...fd->...ef", g, g)[..., None, :, :]
     damped = gram + MIN_PHASE_GRADIENT**2 * np.eye(e)
-    coeffs = np.zeros_like(residual)
-    for _ in range(PHASE_SOLVE_STEPS):  # iterated Tikhonov: the damping's residual shrinks geometrically
-        coeffs = coeffs + np.linalg.solve(damped, (residual - (gram @ coeffs[..., None])[..., 0])[..., None])[..., 0]
-    shift = np.einsum("...ke,...ed->...kd", coeffs, g)
-    return shift - shift.mean(axis=-2, keepdims=True)
+    target = np.pi * actions[..., 9 : 9 + e]
+    spherical = cfg.propagation == "spherical"
+    shift = np.zeros_like(offsets)
+    for _ in range(1 + (SPHERICAL_SNAP_STEPS if spherical else 0)):  # far field: linear, one solve is exact
+        if spherical:
+            psi = relative_phases(offsets + shift, centre, eves, cfg)
+        else:
+            psi = cp * np.einsum("...kd,...ed->...ke", offsets, g)
+        error = target - psi
+        theta = np.arctan2(np.sin(error).sum(-2), np.cos(error).sum(-2))[..., None, :]
+        residual = np.where(copies[..., None, :], 0.0, _wrap(error - theta) / cp)  # (..., K, E)
+        coeffs = np.zeros_like(residual)
+        for _ in range(PHASE_SOLVE_STEPS):  # iterated Tikhonov: the damping's residual shrinks geometrically
+            coeffs = (
+                coeffs + np.linalg.solve(damped, (residual - (gram @ coeffs[..., None])[..., 0])[..., None])[..., 0]
+            )
+        step = np.einsum("...ke,...ed->...kd", coeffs, g)
+        shift = shift + step - step.mean(axis=-2, keepdims=True)
+    return shift
+
+
+def eavesdropper_copies(eves: np.ndarray) -> np.ndarray:
+    """``(..., E)`` bool: eavesdropper e of ``eves (..., E, 3)`` m stands exactly where an earlier one does (a copy
+    of an absent slot, ``SwarmConfig.eavesdropper_counts``); the phase snap ignores a copy's channel."""
+    eves = np.asarray(eves)
+    same = np.all(eves[..., :, None, :] == eves[..., None, :, :], axis=-1)
+    earlier = np.tril(np.ones((eves.shape[-2],) * 2, dtype=bool), -1)
+    return np.any(same & earlier, axis=-1)
 
 
 def formation_move(
@@ -183,7 +252,12 @@ def formation_move(
     the edge never bends it; only a formation wider than the area on some axis is clipped there), then each
     UAV's move is limited to the speed bounds (:func:`limit_speed`).  With ``config.pair_kernel='numba'`` and one
     phase channel the same arithmetic runs as one compiled loop (:mod:`swarm_env.move_kernels`)."""
-    if config.pair_kernel == "numba" and phase_channels(config) == 1 and config.formation_offsets == "absolute":
+    if (
+        config.pair_kernel == "numba"
+        and phase_channels(config) == 1
+        and config.formation_offsets == "absolute"
+        and config.propagation == "far_field"
+    ):
         from swarm_env import move_kernels
 
         return move_kernels.formation_move(positions, actions, observed_eve, config)
@@ -234,7 +308,10 @@ def formation_actions(
     offsets = new - centre[..., None, :]
     coarse, fine = offset_channels(offsets, old - old.mean(axis=-2)[..., None, :], cfg)
     eve = np.asarray(observed_eve, dtype=np.float64)
-    if phase_channels(cfg) > 1:  # one phase per eavesdropper (..., K, E)
+    if cfg.propagation == "spherical":
+        eves = eve if phase_channels(cfg) > 1 else eve[..., None, :]
+        phases = _wrap(relative_phases(offsets, centre, eves, cfg)) / np.pi
+    elif phase_channels(cfg) > 1:  # one phase per eavesdropper (..., K, E)
         g = phase_gradient(centre[..., None, :], eve, cfg)
         phases = _wrap(cfg.phase_constant * np.einsum("...kd,...ed->...ke", offsets, g)) / np.pi
     else:
@@ -520,6 +597,8 @@ __all__ = [
     "fine_offsets",
     "formation_actions",
     "phase_reference",
+    "relative_phases",
+    "eavesdropper_copies",
     "slot_move",
     "formation_move",
     "formation_targets",

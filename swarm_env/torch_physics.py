@@ -45,6 +45,11 @@ def formation_move(
     Away from the phase wrap (``|phi - psi - theta| < pi``) and the limits it is smooth in every channel.
     ``excursion=True`` also returns ``(..., K)`` m by which each commanded position lay outside the area (what
     the env flags as out-of-area, :func:`swarm_env.slot.formation_move`), the hinge a model penalises."""
+    if cfg.propagation != "far_field":
+        raise ValueError(
+            "torch_physics.formation_move mirrors the far-field phase channel only, got "
+            f"propagation={cfg.propagation!r}"
+        )
     if cfg.formation_phases != "first" and cfg.num_eavesdroppers > 1:
         raise ValueError(
             "torch_physics.formation_move mirrors formation_phases='first' only, got "

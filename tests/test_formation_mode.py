@@ -13,6 +13,7 @@ from swarm_env import (
     SwarmArrayEnv,
     SwarmConfig,
     parallel_env,
+    propagation,
     swarmcb_v0,
     torch_physics,
 )
@@ -109,6 +110,48 @@ def test_phase_channel_sets_every_relative_phase_at_the_eavesdropper():
     # and the array factor at the observed eavesdropper vanishes (equal weights, phases alternating)
     assert abs(np.exp(1j * psi).sum()) < 1e-6
     assert np.abs(flown - old).max() < CFG.wavelength / np.linalg.norm(g)  # the least move: under one turn
+
+
+def _field_phases(flown, eve, cfg):
+    """Each UAV's phase in the exact field at ``eve``, from swarm_env.propagation's sync and per-UAV field."""
+    centre, psi = flown.mean(axis=0), propagation.sync_phases(flown, cfg)
+    k = flown.shape[0]
+    return np.array([np.angle(propagation.received_field(centre, flown, np.eye(k)[i], psi, eve, cfg)) for i in range(k)])
+
+
+@pytest.mark.parametrize("phases", ["first", "every"])
+def test_phase_channel_sets_the_exact_phase_under_spherical_waves(phases):
+    """Under propagation='spherical' the channel sets each UAV's phase in the exact field (path lengths, not the
+    far-field u_E - u_B): a 4 m line 100 m above her, where the far-field rule is off by about a radian."""
+    cfg = CFG.replace(propagation="spherical", num_eavesdroppers=2 if phases == "every" else 1, formation_phases=phases)
+    eves = np.array([EVE, [-20.0, 90.0, 0.0]])
+    seen = eves if phases == "every" else EVE
+    old = _line(spacing=0.57)
+    action = formation_actions(old, old, np.ones(8), seen, cfg)
+    assert abs(action[:, 9:-1]).max() <= 1.0
+    flown_hold, _ = formation_move(old, action, seen, cfg)
+    np.testing.assert_allclose(flown_hold, old, atol=1e-9)  # its inverse holds the formation
+    rng = np.random.default_rng(4)
+    action[:, 9:-1] = rng.uniform(-1, 1, action[:, 9:-1].shape)
+    flown, _ = formation_move(old, action, seen, cfg)
+    far, _ = formation_move(old, action, seen, cfg.replace(propagation="far_field"))
+    for e in range(action.shape[1] - 10):
+        wanted = np.pi * action[:, 9 + e]
+        exact = np.angle(np.exp(1j * (_field_phases(flown, eves[e], cfg) - wanted)))
+        assert np.ptp(np.unwrap(exact)) < 1e-5  # one common phase at her: every relative phase as asked
+        stale = np.angle(np.exp(1j * (_field_phases(far, eves[e], cfg) - wanted)))
+        assert np.ptp(np.unwrap(stale)) > 0.3  # the far-field rule misses by far more in this world
+    assert np.abs(flown - old).max() < 0.2
+
+
+def test_torch_twin_refuses_the_spherical_phase_channel():
+    with pytest.raises(ValueError, match="propagation='spherical'"):
+        torch_physics.formation_move(
+            torch.zeros(8, 3, dtype=torch.float64),
+            torch.zeros(8, 11, dtype=torch.float64),
+            torch.tensor(EVE),
+            CFG.replace(propagation="spherical"),
+        )
 
 
 def test_edge_shifts_the_formation_rigidly_and_flags_the_uavs():
