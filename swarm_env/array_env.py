@@ -43,12 +43,11 @@ class SwarmArrayEnv:
         self._episode = SingleEpisode(config, difference_rewards=reward_mode == "difference")
         k = config.num_uavs
         self.agents = [f"uav_{i}" for i in range(k)]
-        observation = self.config.observation
         self.num_agents, self.obs_dim, self.state_dim, self.act_dim = (
             k,
-            obs_dim(k, observation, config.num_eavesdroppers),
-            state_dim(k, observation, config.num_eavesdroppers),
-            action_dim(config),
+            obs_dim(self.config),
+            state_dim(self.config),
+            action_dim(self.config),
         )
 
     def _observe(self) -> MultiAgentObs:

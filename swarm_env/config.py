@@ -115,6 +115,13 @@ class SwarmConfig:
     """rad, std of the heading's random component (variance 1.0)."""
     num_eavesdroppers: int = 1
     """E, ground eavesdroppers, each on its own Gauss-Markov path (the paper: 1)."""
+    eavesdropper_counts: tuple[int, ...] = ()
+    """How many of the E eavesdropper slots are present, drawn per episode from these counts (each in 1..E);
+    empty: all E, always (default).  An episode with E' present is the E'-eavesdropper world's episode draw for
+    draw (the same start and walks); each absent slot e is a copy of present eavesdropper ``e mod E'`` (where she
+    is, as she moves), so the swarm's secrecy is unchanged by it, and the observation and state end with a mask
+    of the present slots (1) and the copies (0).  One policy can then train on a mix of E and fly at each
+    (the 'strongest' combining only: a copy would count twice in a colluding sum)."""
     eavesdropper_combining: str = "strongest"
     """How E > 1 eavesdroppers leak: 'strongest' (each decodes alone, R_eve = max_e R_e, default) or
     'colluding' (they combine their signals, maximal-ratio: R_eve = log2(1 + sum_e SNR_e))."""
@@ -362,6 +369,19 @@ def _validate(cfg: SwarmConfig) -> None:
         or cfg.num_eavesdroppers < 1
     ):
         raise ValueError(f"SwarmConfig.num_eavesdroppers must be an integer >= 1, got {cfg.num_eavesdroppers!r}")
+    counts = cfg.eavesdropper_counts
+    if not isinstance(counts, tuple) or any(
+        isinstance(c, bool) or not isinstance(c, int) or not 1 <= c <= cfg.num_eavesdroppers for c in counts
+    ):
+        raise ValueError(
+            "SwarmConfig.eavesdropper_counts must be a tuple of integers in 1..num_eavesdroppers "
+            f"({cfg.num_eavesdroppers}), got {counts!r}"
+        )
+    if counts and cfg.eavesdropper_combining != "strongest":
+        raise ValueError(
+            "SwarmConfig.eavesdropper_counts needs eavesdropper_combining='strongest' (a copy of an eavesdropper "
+            f"would count twice in a colluding sum), got {cfg.eavesdropper_combining!r}"
+        )
     if cfg.observation not in OBSERVATIONS:
         raise ValueError(f"SwarmConfig.observation must be one of {OBSERVATIONS}, got {cfg.observation!r}")
     for name in _POSITIVE:

@@ -124,7 +124,7 @@ class TargetEavesdropperView(gymnasium.ObservationWrapper):
     def __init__(self, env: FlatSwarmEnv) -> None:
         super().__init__(env)
         cfg = env.unwrapped.config
-        self._single = SwarmSimulator(cfg.replace(num_eavesdroppers=1), 1)
+        self._single = SwarmSimulator(cfg.replace(num_eavesdroppers=1, eavesdropper_counts=()), 1)
         k = cfg.num_uavs
         self.observation_space = spaces.Box(-1.0, 1.0, (state_dim(k, cfg.observation),), np.float32)
 

@@ -47,7 +47,13 @@ def obs_dim(config: SwarmConfig | int, observation: str = "paper", num_eavesdrop
     """Length of one UAV's observation of ``config`` (:meth:`SwarmSimulator.observations`); the older form
     ``obs_dim(num_uavs, observation, num_eavesdroppers)`` gives the same."""
     num_uavs, observation, e = _sizes(config, observation, num_eavesdroppers)
-    return 4 * num_uavs + 4 + 2 * e + (6 * e if observation == "phase" else 0)
+    return 4 * num_uavs + 4 + 2 * e + (6 * e if observation == "phase" else 0) + _mask_dim(config)
+
+
+def _mask_dim(config: SwarmConfig | int) -> int:
+    """The present-eavesdropper mask's length at the end of each observation and state: E with
+    ``eavesdropper_counts``, else 0."""
+    return config.num_eavesdroppers if isinstance(config, SwarmConfig) and config.eavesdropper_counts else 0
 
 
 def swarm_info_keys(config: SwarmConfig) -> tuple[str, ...]:
@@ -69,7 +75,7 @@ def state_dim(config: SwarmConfig | int, observation: str = "paper", num_eavesdr
     """Length of the global state s = (q, q_E^xy) of ``config`` (``observation='phase'``: plus 2K + 4 phase
     features), the eavesdropper's part once per eavesdropper; ``state_dim(num_uavs, observation, E)`` too."""
     num_uavs, observation, e = _sizes(config, observation, num_eavesdroppers)
-    return 3 * num_uavs + 2 * e + ((2 * num_uavs + 4) * e if observation == "phase" else 0)
+    return 3 * num_uavs + 2 * e + ((2 * num_uavs + 4) * e if observation == "phase" else 0) + _mask_dim(config)
 
 
 def state_layout(config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -87,6 +93,8 @@ def state_layout(config: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
             for i in range(k):
                 uav[i] += [block + i, block + k + i]
             glob += list(range(block + 2 * k, block + 2 * k + 4))
+    end = 3 * k + 2 * e + ((2 * k + 4) * e if config.observation == "phase" else 0)
+    glob += list(range(end, end + _mask_dim(config)))  # the present-eavesdropper mask
     return np.array(uav, dtype=np.int64), np.array(glob, dtype=np.int64)
 
 
@@ -118,6 +126,8 @@ class SwarmSimulator:
         # Every eavesdropper figure carries an axis E (1 for the paper's single eavesdropper).
         self.eve = EveState(np.zeros((num_envs, e, 2)), zeros.copy(), zeros.copy(), zeros.copy())
         self.prev_eve_xy = np.zeros((num_envs, e, 2))  # a slot ago (her last displacement is observable)
+        # How many eavesdroppers each episode has (SwarmConfig.eavesdropper_counts); slot j >= present[b] is a copy.
+        self.present = np.full(num_envs, e, dtype=np.int64)
         self.slot = np.zeros(num_envs, dtype=np.int64)
         # Episode keys of the counter-based noise (see swarm_env.counter_rng); unseeded envs draw
         # fresh entropy at their first reset.
@@ -149,8 +159,26 @@ class SwarmSimulator:
         eve.speed[env_index] = cfg.eve_mean_speed
         eve.heading[env_index] = heading
         eve.mean_heading[env_index] = heading
-        self.prev_eve_xy[env_index] = xy
+        if cfg.eavesdropper_counts:  # drawn last: the present ones are the E'-eavesdropper world's draws
+            self.present[env_index] = cfg.eavesdropper_counts[rng.integers(len(cfg.eavesdropper_counts))]
+            self.eve = self._copy_absent(self.eve)
+        self.prev_eve_xy[env_index] = self.eve.position_xy[env_index]
         self.slot[env_index] = 0
+
+    def _copy_absent(self, eve: EveState) -> EveState:
+        """``eve`` with every absent slot j (``j >= present``) set to present eavesdropper ``j mod present``."""
+        if not self.config.eavesdropper_counts:
+            return eve
+        slots = np.arange(self.config.num_eavesdroppers)[None, :]
+        source = np.where(slots < self.present[:, None], slots, slots % self.present[:, None])
+        return EveState(
+            np.take_along_axis(eve.position_xy, source[..., None], axis=1),
+            *(np.take_along_axis(field, source, axis=1) for field in eve[1:]),
+        )
+
+    def eavesdropper_mask(self) -> np.ndarray:
+        """``(B, E)`` float: 1 for each present eavesdropper, 0 for a copy (``SwarmConfig.eavesdropper_counts``)."""
+        return (np.arange(self.config.num_eavesdroppers)[None, :] < self.present[:, None]).astype(np.float64)
 
     def _sample_positions(self, rng: np.random.Generator) -> np.ndarray:
         """K positions uniform in the area, pairwise at least D_min apart (rejection: each candidate
@@ -187,7 +215,7 @@ class SwarmSimulator:
         position_error, phase_error = self.imperfections()
         observed = self.eve_positions()  # where the policy saw her: the formation mode's phase reference
         self.prev_eve_xy = self.eve.position_xy
-        self.eve = gauss_markov_step(self.eve, self._eve_noise(), cfg)
+        self.eve = self._copy_absent(gauss_markov_step(self.eve, self._eve_noise(), cfg))
         self.slot = self.slot + 1
         self.positions, self.weights, outcome = slot_outcome(
             self.positions,
@@ -216,8 +244,17 @@ class SwarmSimulator:
         return position_error, phase_error
 
     def _eve_noise(self) -> np.ndarray:
-        """``(B, E, 2)``: the Gauss-Markov noise of the current slot (counter-based: drawing it changes nothing)."""
-        return counter_normal(self.keys, self.slot, 2 * self.config.num_eavesdroppers).reshape(self.num_envs, -1, 2)
+        """``(B, E, 2)``: the Gauss-Markov noise of the current slot (counter-based: drawing it changes nothing);
+        with ``eavesdropper_counts`` each episode's present ones draw as in their own world (the copies' rows are
+        overwritten after the step)."""
+        e = self.config.num_eavesdroppers
+        if not self.config.eavesdropper_counts:
+            return counter_normal(self.keys, self.slot, 2 * e).reshape(self.num_envs, -1, 2)
+        noise = np.zeros((self.num_envs, e, 2))
+        for count in np.unique(self.present):
+            rows = self.present == count
+            noise[rows, :count] = counter_normal(self.keys[rows], self.slot[rows], 2 * count).reshape(-1, count, 2)
+        return noise
 
     def eve_positions(self, eve: EveState | None = None) -> np.ndarray:
         """The eavesdroppers' positions (of ``eve``, default the current state) as the physics takes them:
@@ -233,7 +270,7 @@ class SwarmSimulator:
         observation: the per-slot noise is counter-based, so this peeks at the next
         Gauss-Markov step without drawing anything or changing the state.
         """
-        return self.eve_positions(gauss_markov_step(self.eve, self._eve_noise(), self.config))
+        return self.eve_positions(self._copy_absent(gauss_markov_step(self.eve, self._eve_noise(), self.config)))
 
     def initial_metrics(self) -> physics.SecrecyMetrics:
         """Link figures of the current configuration (used for the reset infos)."""
@@ -250,11 +287,13 @@ class SwarmSimulator:
         the base station (3), and the elapsed fraction of the episode n/N (1); with
         ``observation='phase'`` then its own ``cos psi_k, sin psi_k`` (2), the array factor at the
         eavesdropper (2) and her last step (2) (:meth:`phase_features`), ``4K + 12`` in all (with E
-        eavesdroppers the cos/sin pair for each, then each one's array factor and step: ``4K + 4 + 8E``).
+        eavesdroppers the cos/sin pair for each, then each one's array factor and step: ``4K + 4 + 8E``); with
+        ``eavesdropper_counts`` then the present-eavesdropper mask (E, :meth:`eavesdropper_mask`).
         """
         k = self.config.num_uavs
         pos, w = self.positions, self.weights
-        if self.config.pair_kernel == "numba" and self.config.observation == "paper":  # one compiled loop
+        fused = self.config.pair_kernel == "numba" and self.config.observation == "paper"
+        if fused and not self.config.eavesdropper_counts:  # one compiled loop
             time = self.slot / self.config.episode_length
             args = (pos, w, self.eve.position_xy, time, self.low, self.span, self.eve_rel_scale, self.bs)
             return fused_slot.observations(*(np.ascontiguousarray(a, dtype=np.float64) for a in args))
@@ -275,6 +314,8 @@ class SwarmSimulator:
             own_phase = np.stack([cos_psi, sin_psi], axis=-1).transpose(0, 2, 1, 3).reshape(self.num_envs, k, 2 * e)
             shared = np.concatenate([af, step], axis=-1).reshape(self.num_envs, 1, 4 * e)
             parts += [own_phase, np.broadcast_to(shared, (self.num_envs, k, 4 * e))]
+        if self.config.eavesdropper_counts:
+            parts.append(np.broadcast_to(self.eavesdropper_mask()[:, None, :], (self.num_envs, k, e)))
         return np.clip(np.concatenate(parts, axis=-1), -1.0, 1.0).astype(np.float32)
 
     def phase_features(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -302,14 +343,16 @@ class SwarmSimulator:
     def states(self) -> np.ndarray:
         """``(B, 3K + 2)`` float32: the paper's s = (q, q_E^xy), each scaled to [-1, 1]; with
         ``observation='phase'`` then ``cos psi (K), sin psi (K), AF_E (2), her last step (2)``
-        (:meth:`phase_features`), ``(B, 5K + 6)``; with E eavesdroppers each one's part in turn
-        (:func:`state_dim`)."""
+        (:meth:`phase_features`), ``(B, 5K + 6)``; with E eavesdroppers each one's part in turn, and with
+        ``eavesdropper_counts`` the present-eavesdropper mask (E) last (:func:`state_dim`)."""
         q = 2.0 * (self.positions - self.low) / self.span - 1.0
         eve = 2.0 * (self.eve.position_xy - self.eve_low) / (self.eve_high - self.eve_low) - 1.0
         parts = [q.reshape(self.num_envs, -1), eve.reshape(self.num_envs, -1)]
         if self.config.observation == "phase":
             cos_psi, sin_psi, af, step = self.phase_features()
             parts += [np.concatenate([cos_psi, sin_psi, af, step], axis=-1).reshape(self.num_envs, -1)]
+        if self.config.eavesdropper_counts:
+            parts.append(self.eavesdropper_mask())
         return np.clip(np.concatenate(parts, axis=-1), -1.0, 1.0).astype(np.float32)
 
     def swarm_figures(self, outcome: StepOutcome | None) -> dict[str, np.ndarray]:

@@ -220,12 +220,11 @@ class SwarmArrayVectorEnv(_BatchedSwarm):
     def __init__(self, config: SwarmConfig | None = None, num_envs: int = 1) -> None:
         super().__init__(config if config is not None else SwarmConfig(), num_envs)
         k = self.config.num_uavs
-        observation = self.config.observation
         self.num_agents, self.obs_dim, self.state_dim, self.act_dim = (
             k,
-            obs_dim(k, observation, config.num_eavesdroppers),
-            state_dim(k, observation, config.num_eavesdroppers),
-            action_dim(config),
+            obs_dim(self.config),
+            state_dim(self.config),
+            action_dim(self.config),
         )
 
     def _observe(self) -> MultiAgentObs:

@@ -105,14 +105,19 @@ def recipe_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads:
     )
 
 
-def enull_recipe_config(eavesdroppers: int, episodes: int, spacing: str = "constant", seed: int = 0) -> TrainConfig:
+def enull_recipe_config(
+    eavesdroppers: int, episodes: int, spacing: str = "constant", seed: int = 0, counts: tuple[int, ...] = ()
+) -> TrainConfig:
     """The recipe on the E-null teacher (``teacher="multinull"``, its pair ``spacing`` rule) for ``eavesdroppers``
     eavesdroppers, with a phase channel for each where there are several (``formation_phases="every"``):
-    ``studies/multi_eve.py``'s learned swarms."""
+    ``studies/multi_eve.py``'s learned swarms.  ``counts``: how many of them each episode has
+    (``SwarmConfig.eavesdropper_counts``; ``studies/mixed_eve.py``'s one policy for several E)."""
     base = recipe_config(episodes, seed)
     env = {**base.env, "num_eavesdroppers": eavesdroppers}
     if eavesdroppers > 1:
         env["formation_phases"] = "every"
+    if counts:
+        env["eavesdropper_counts"] = list(counts)
     return replace(base, teacher="multinull", eval_every=0, env=env, demonstrator={"spacing": spacing})
 
 

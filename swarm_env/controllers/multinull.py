@@ -40,7 +40,7 @@ from swarm_env.controllers.formations import line_factors
 from swarm_env.controllers.strong import endfire_spacing
 from swarm_env.links import expected_directivity, phase_error_variance
 from swarm_env.propagation import received_field, sync_phases
-from swarm_env.slot import phase_channels, velocity_move
+from swarm_env.slot import eavesdropper_copies, phase_channels, velocity_move
 
 ASSIGNMENTS = ("strongest", "fixed")
 SPACING_RULES = ("zeroing", "constant")
@@ -403,6 +403,7 @@ class MultiNullController:
             )
         if eves.shape[-1] != 3 or not np.all(np.isfinite(eves)):
             raise ValueError(f"MultiNullController.act: eve_positions must be finite (E, 3) m, got {eve_positions!r}")
+        eves = eves[~eavesdropper_copies(eves)]  # an absent slot's copy is the same eavesdropper: one zero
         now = positions.mean(axis=0)
         anchor = self.anchor(now, eves)
         current = positions - now

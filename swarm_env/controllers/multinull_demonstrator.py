@@ -9,7 +9,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.controllers.adapter import InActionMode
 from swarm_env.controllers.demonstrator import ObservedDemonstrator
 from swarm_env.controllers.multinull import MultiNullController
-from swarm_env.slot import phase_channels
+from swarm_env.slot import eavesdropper_copies, phase_channels
 
 
 class ENullDemonstrator(ObservedDemonstrator):
@@ -74,12 +74,18 @@ class ENullDemonstrator(ObservedDemonstrator):
         eves = np.atleast_2d(np.asarray(eve_positions, dtype=np.float64))
         action = self._move.act(positions, eves)
         # Each phase channel's eavesdropper's own factors set each UAV's phase there, pi times the parity of its
-        # bits of them (a common phase is free: +-1/2, away from the wrap at +-1), whatever the geometry.
-        assigned = self.controller.assignment(np.mean(positions, axis=0), eves)
+        # bits of them (a common phase is free: +-1/2, away from the wrap at +-1), whatever the geometry.  The
+        # controller plans for the distinct eavesdroppers (an absent slot's copy is its source): a copy's channel
+        # takes its source's label.
+        copies = eavesdropper_copies(eves)
+        distinct = np.cumsum(~copies) - 1  # each present eavesdropper's index among the distinct ones
+        same = np.all(eves[:, None, :] == eves[None, :, :], axis=-1)
+        source = distinct[np.argmax(same, axis=1)]  # the first eavesdropper where each one stands
+        assigned = self.controller.assignment(np.mean(positions, axis=0), eves[~copies])
         for channel in range(self.channels):
             if channel == 0 and not self.controller.phase_lock and self.channels == 1:
                 break  # unlocked, one channel: the geometry's own phases (InActionMode's)
-            mine = [i for i, e in enumerate(assigned) if e == channel]
+            mine = [i for i, e in enumerate(assigned) if e == source[channel]]
             parity = self.controller.bits[:, mine].sum(axis=1) % 2
             action[:, 9 + channel] = np.where(parity > 0, -0.5, 0.5)
         return action

@@ -18,7 +18,9 @@ from swarm_env.links import target_index  # the env's own rule too (TargetEavesd
 
 def planning_config(config: SwarmConfig) -> SwarmConfig:
     """``config`` with one eavesdropper and no imperfections: the model a controller scores its plans in."""
-    return config.replace(num_eavesdroppers=1, position_error_std_m=0.0, phase_error_std_rad=0.0)
+    return config.replace(
+        num_eavesdroppers=1, eavesdropper_counts=(), position_error_std_m=0.0, phase_error_std_rad=0.0
+    )
 
 
 def target_eavesdropper(positions: np.ndarray, eve_positions: np.ndarray, config: SwarmConfig) -> np.ndarray:
