@@ -125,6 +125,27 @@ LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
         {"residual_base": True, **_DEMOS},
         {**_RESIDUAL, **_AWAY, "demo_fraction": 0.5, "bc_weight": 1.0, "bc_in_reach": True, "q_gated_base": True},
     ),
+    # The pooled critic (issue 25, item 4: it ranks the null above holding in 99 % of states where the MLP ranks
+    # it in 31 %) with SAC's pessimistic actor objective, on the reach lever: the mission row's critic replaced.
+    **{
+        name: (
+            algo,
+            {"residual_base": True, **_DEMOS},
+            {
+                **_RESIDUAL,
+                **_AWAY,
+                "demo_fraction": 0.5,
+                "bc_weight": 1.0,
+                "bc_in_reach": True,
+                "critic_arch": "set",
+                "actor_objective": "min",
+            },
+        )
+        for name, algo in (
+            ("set critic, pessimistic, cloning in reach units", "gdmtd3"),
+            ("td3: set critic, pessimistic, cloning in reach units", "td3"),
+        )
+    },
     "bc-start, no residual": (
         "gdmtd3",
         _DEMOS,
