@@ -28,6 +28,7 @@ from swarm_env.slot import (
     phase_gradient,
     slot_outcome,
 )
+from swarm_env.simulator import SwarmSimulator
 from swarm_env.vector import SwarmArrayVectorEnv, SwarmVectorEnv
 
 CFG = SwarmConfig(num_uavs=8, action_mode="formation", episode_length=20)
@@ -116,7 +117,9 @@ def _field_phases(flown, eve, cfg):
     """Each UAV's phase in the exact field at ``eve``, from swarm_env.propagation's sync and per-UAV field."""
     centre, psi = flown.mean(axis=0), propagation.sync_phases(flown, cfg)
     k = flown.shape[0]
-    return np.array([np.angle(propagation.received_field(centre, flown, np.eye(k)[i], psi, eve, cfg)) for i in range(k)])
+    return np.array(
+        [np.angle(propagation.received_field(centre, flown, np.eye(k)[i], psi, eve, cfg)) for i in range(k)]
+    )
 
 
 @pytest.mark.parametrize("phases", ["first", "every"])
@@ -142,6 +145,25 @@ def test_phase_channel_sets_the_exact_phase_under_spherical_waves(phases):
         stale = np.angle(np.exp(1j * (_field_phases(far, eves[e], cfg) - wanted)))
         assert np.ptp(np.unwrap(stale)) > 0.3  # the far-field rule misses by far more in this world
     assert np.abs(flown - old).max() < 0.2
+
+
+def test_phase_observation_reads_the_exact_phase_under_spherical_waves():
+    """The phase observation's psi_k is the exact field's phase at her (up to a common one), and its array factor
+    vanishes on the null the channel set."""
+    cfg = CFG.replace(propagation="spherical", observation="phase")
+    old = _line(spacing=0.57)
+    action = formation_actions(old, old, np.ones(8), EVE, cfg)
+    action[:, 9] = np.where(np.arange(8) % 2 == 0, -0.5, 0.5)
+    flown, _ = formation_move(old, action, EVE, cfg)
+    sim = SwarmSimulator(cfg, 1)
+    sim.reset(0, 0)
+    sim.positions[0], sim.weights[0] = flown, 1.0
+    sim.eve = sim.eve._replace(position_xy=np.array([[EVE[:2]]]))
+    cos_psi, sin_psi, af, _ = sim.phase_features()
+    psi = np.arctan2(sin_psi[0, 0], cos_psi[0, 0])
+    exact = np.angle(np.exp(1j * (psi - _field_phases(flown, EVE, cfg))))
+    assert np.ptp(np.unwrap(exact)) < 1e-6
+    assert np.abs(af).max() < 1e-6
 
 
 def test_torch_twin_refuses_the_spherical_phase_channel():
