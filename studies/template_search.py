@@ -1,0 +1,188 @@
+"""From scratch without a critic: the cross-entropy method over formation templates, from the team reward alone.
+
+Issue 25's from-scratch learners (``studies/from_scratch.py``) end at a third of LAA, the level of holding the
+random start; their stage that fails is the critic and the actor's step on it.  This study asks what a search
+that reads only the env's returns finds in two small policy classes of the formation mode, with no demonstrator:
+
+- ``constant``: one action for every slot, ``clip(theta)`` (K x 11 numbers: a vote for the swarm's velocity, the
+  coarse offsets from the centre, the phases at the eavesdropper, the weights; the fine channel zero);
+- ``her frame``: the swarm flies to an anchor (3 numbers, inside the area) and holds a template of K offsets
+  (3K numbers, m) in the eavesdropper's frame: along the unit direction from the centre to her, across it
+  horizontally, and the third axis, so the template turns with her; each UAV's phase at her (K numbers) and its
+  weight (K numbers) are constants.  The action is the formation mode's encoding of that move
+  (:func:`swarm_env.slot.formation_actions`), then the constant phases and weights;
+- ``her_frame_shuttle``: the same with a stride (3 numbers, m): the centre flies to whichever end of the track
+  from the anchor to the anchor plus the stride is farther from it (a shuttle: the rotor's level-flight power is
+  least near 10 m/s, 125 W against 166 W hovering, so cruising can pay on both objectives).
+
+The method (Rubinstein; Szita and Lorincz 2006): a Gaussian over the parameters, ``--population`` samples per
+iteration, each flown on the same ``--episodes-per-sample`` training episodes (common random numbers, fresh seeds
+every iteration from ``TRAIN_SEED_BASE``), the best ``--elite`` fraction refits the mean and the standard deviation
+(plus ``--extra-std`` decaying to 0, against early collapse).  The mean is evaluated on ``--eval-episodes``
+validation episodes every ``--eval-every`` iterations, atomically rewritten to ``OUT/template_search.csv``;
+``OUT/theta.json`` holds the last mean.
+
+Run: ``python studies/template_search.py --policy her_frame --iterations 60 --seed 0 --out runs/template_search``
+(with ``--iterations 0`` it evaluates the finished run's mean: ``--eval-seed-base 4000000000`` for unseen episodes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from swarm_env import physics
+from swarm_env.config import SwarmConfig
+from swarm_env.evaluation import VALIDATION_SEED_BASE, evaluate_controller
+from swarm_env.slot import formation_actions, limit_speed
+from swarm_env.vector import SwarmVectorEnv
+from train.logs import atomic_write_rows, atomic_write_text
+from train.main_job import recipe_config
+
+TRAIN_SEED_BASE = 900_000_000  # none of the loop's, the other studies', the evaluation or the validation seeds
+POLICIES = ("constant", "her_frame", "her_frame_shuttle")
+#: m: the template's offsets are ``TEMPLATE_SCALE_M * theta`` (its sampling std of 1 spans a few metres).
+TEMPLATE_SCALE_M = 3.0
+#: m: the shuttle's stride is ``STRIDE_SCALE_M * theta`` (one slot at the least-power speed is 10.1 m).
+STRIDE_SCALE_M = 10.0
+EVAL_KEYS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area")
+
+
+def parameter_count(policy: str, k: int) -> int:
+    return {"constant": 11 * k, "her_frame": 3 + 5 * k, "her_frame_shuttle": 6 + 5 * k}[policy]
+
+
+def actions(policy: str, theta: np.ndarray, positions: np.ndarray, eves: np.ndarray, cfg: SwarmConfig) -> np.ndarray:
+    """``(B, K, 11)`` formation-mode actions of parameter sets ``theta (B, P)`` for swarms ``positions (B, K, 3)`` m
+    and the eavesdroppers where they are seen, ``eves (B, 3)`` m."""
+    b, k = positions.shape[:2]
+    if policy == "constant":
+        a = np.clip(theta.reshape(b, k, 11), -1.0, 1.0).copy()
+        a[..., 6:9] = 0.0
+        return a
+    low, high = (np.asarray(x, dtype=np.float64) for x in cfg.uav_bounds)
+    anchor = low + 0.5 * (np.tanh(theta[:, :3]) + 1.0) * (high - low)
+    template = TEMPLATE_SCALE_M * theta[:, 3 : 3 + 3 * k].reshape(b, k, 3)
+    phases = np.tanh(theta[:, 3 + 3 * k : 3 + 4 * k])
+    weights = 0.5 * (np.tanh(theta[:, 3 + 4 * k : 3 + 5 * k]) + 1.0)
+    centre = positions.mean(axis=1)
+    along = physics.unit_vector(eves - centre)
+    across = np.cross(np.array([0.0, 0.0, 1.0]), along)
+    across /= np.maximum(np.linalg.norm(across, axis=-1, keepdims=True), 1e-9)
+    third = np.cross(along, across)
+    frame = np.stack([along, across, third], axis=-2)  # (B, 3, 3): rows are the frame's axes
+    offsets = np.einsum("bki,bid->bkd", template, frame)
+    offsets -= offsets.mean(axis=1, keepdims=True)
+    if policy == "her_frame_shuttle":
+        far = anchor + STRIDE_SCALE_M * theta[:, 3 + 5 * k : 6 + 5 * k]
+        nearer = np.linalg.norm(centre - anchor, axis=-1) < np.linalg.norm(centre - far, axis=-1)
+        anchor = np.where(nearer[:, None], far, anchor)
+    new_centre = limit_speed(centre[:, None, :], anchor[:, None, :], cfg)[:, 0]
+    targets = new_centre[:, None, :] + offsets
+    # back inside as a whole, as the env shifts a formation (an edge never bends it)
+    targets += np.maximum(low - targets.min(axis=1, keepdims=True), 0.0) + np.minimum(
+        high - targets.max(axis=1, keepdims=True), 0.0
+    )
+    targets = np.clip(targets, low, high)
+    targets = limit_speed(positions, targets, cfg)
+    a = formation_actions(positions, targets, weights, eves, cfg)
+    a[..., 9] = phases
+    return np.clip(a, -1.0, 1.0)
+
+
+def fly(policy: str, thetas: np.ndarray, seeds: list[int], cfg: SwarmConfig) -> np.ndarray:
+    """The team reward of every parameter set (rows of ``thetas (N, P)``) summed over one episode each on
+    ``seeds`` (one per row)."""
+    env = SwarmVectorEnv(cfg, num_envs=len(seeds))
+    env.reset(seed=seeds)
+    total = np.zeros(len(seeds))
+    for _ in range(cfg.episode_length):
+        sim = env.sim
+        a = actions(policy, thetas, sim.positions, sim.eve_positions(), cfg)
+        _, r, _, _, _ = env.step(a.reshape(len(seeds), -1).astype(np.float32))
+        total += r
+    return total
+
+
+class TemplatePolicy:
+    """A parameter set as a controller ``act(positions (K, 3) m, eve_position (3,) m) -> (K, 11)`` (for
+    :func:`swarm_env.evaluation.evaluate_controller`)."""
+
+    def __init__(self, policy: str, theta: np.ndarray, cfg: SwarmConfig) -> None:
+        self.policy, self.theta, self.cfg = policy, np.asarray(theta, dtype=np.float64), cfg
+
+    def act(self, positions: np.ndarray, eve_position: np.ndarray) -> np.ndarray:
+        pos = np.asarray(positions, dtype=np.float64)[None]
+        eve = np.asarray(eve_position, dtype=np.float64).reshape(1, 3)
+        return actions(self.policy, self.theta[None], pos, eve, self.cfg)[0].astype(np.float32)
+
+
+def evaluate_theta(policy: str, theta: np.ndarray, cfg: SwarmConfig, episodes: int, seed_base: int) -> dict:
+    results = evaluate_controller(cfg, TemplatePolicy(policy, theta, cfg), episodes, seed_base, "formation")
+    return {key: float(np.mean([r[key] for r in results])) for key in EVAL_KEYS}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--policy", choices=POLICIES, default="her_frame")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--iterations", type=int, default=60)
+    p.add_argument("--population", type=int, default=32)
+    p.add_argument("--episodes-per-sample", type=int, default=2)
+    p.add_argument("--elite", type=float, default=0.25)
+    p.add_argument("--init-std", type=float, default=0.5)
+    p.add_argument("--extra-std", type=float, default=0.1, help="added to the std, decaying linearly to 0")
+    p.add_argument("--eval-every", type=int, default=10)
+    p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--eval-seed-base", type=int, default=VALIDATION_SEED_BASE)
+    p.add_argument("--out", default="runs/template_search")
+    args = p.parse_args()
+    if args.population < 4 or not 0.0 < args.elite < 1.0:
+        p.error(f"--population must be >= 4 and --elite in (0, 1), got {args.population}, {args.elite}")
+    cfg = recipe_config(1).swarm_config()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    k = cfg.num_uavs
+    rng = np.random.default_rng(args.seed)
+    dim = parameter_count(args.policy, k)
+    mean, std = np.zeros(dim), np.full(dim, args.init_std)
+    if args.iterations == 0:
+        mean = np.asarray(json.loads((out / "theta.json").read_text()), dtype=np.float64)
+    rows, start, n_elite = [], time.time(), max(2, int(round(args.elite * args.population)))
+    m = args.episodes_per_sample
+    for it in range(1, args.iterations + 1):
+        samples = mean + (std + args.extra_std * (1.0 - it / args.iterations)) * rng.standard_normal(
+            (args.population, dim)
+        )
+        seeds = [TRAIN_SEED_BASE + args.seed * 1_000_000 + it * m + j for j in range(m)]
+        returns = fly(args.policy, np.repeat(samples, m, axis=0), seeds * args.population, cfg)
+        score = returns.reshape(args.population, m).mean(axis=1)
+        elite = samples[np.argsort(-score)[:n_elite]]
+        mean, std = elite.mean(axis=0), elite.std(axis=0)
+        row = {
+            "iteration": it,
+            "wall_time_s": round(time.time() - start, 1),
+            "train_return_mean": score.mean(),
+            "train_return_elite": np.sort(score)[-n_elite:].mean(),
+            "std_mean": std.mean(),
+        }
+        evaluated = it % args.eval_every == 0 or it == args.iterations
+        row.update(
+            evaluate_theta(args.policy, mean, cfg, args.eval_episodes, args.eval_seed_base)
+            if evaluated
+            else dict.fromkeys(EVAL_KEYS, "")
+        )
+        rows.append(row)
+        print({key: round(float(v), 3) for key, v in row.items() if v != ""}, flush=True)
+        atomic_write_rows(out / "template_search.csv", rows)
+        atomic_write_text(out / "theta.json", json.dumps(mean.tolist()))
+    if args.iterations == 0:
+        print(evaluate_theta(args.policy, mean, cfg, args.eval_episodes, args.eval_seed_base))
+
+
+if __name__ == "__main__":
+    main()
