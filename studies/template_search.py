@@ -2,18 +2,23 @@
 
 Issue 25's from-scratch learners (``studies/from_scratch.py``) end at a third of LAA, the level of holding the
 random start; their stage that fails is the critic and the actor's step on it.  This study asks what a search
-that reads only the env's returns finds in two small policy classes of the formation mode, with no demonstrator:
+that reads only the env's returns finds in three small policy classes of the formation mode, with no demonstrator:
 
 - ``constant``: one action for every slot, ``clip(theta)`` (K x 11 numbers: a vote for the swarm's velocity, the
   coarse offsets from the centre, the phases at the eavesdropper, the weights; the fine channel zero);
-- ``her frame``: the swarm flies to an anchor (3 numbers, inside the area) and holds a template of K offsets
+- ``her_frame``: the swarm flies to an anchor (3 numbers, inside the area) and holds a template of K offsets
   (3K numbers, m) in the eavesdropper's frame: along the unit direction from the centre to her, across it
   horizontally, and the third axis, so the template turns with her; each UAV's phase at her (K numbers) and its
   weight (K numbers) are constants.  The action is the formation mode's encoding of that move
   (:func:`swarm_env.slot.formation_actions`), then the constant phases and weights;
-- ``her_frame_shuttle``: the same with a stride (3 numbers, m): the centre flies to whichever end of the track
-  from the anchor to the anchor plus the stride is farther from it (a shuttle: the rotor's level-flight power is
-  least near 10 m/s, 125 W against 166 W hovering, so cruising can pay on both objectives).
+- ``her_line``: ``her_frame`` with the template a line along the first axis (K - 1 numbers: the gaps between
+  neighbours, each at least D_min + :data:`LINE_CLEARANCE_M`; UAV k at place k): the array theory's end-fire
+  prior, without its spacings, order, phases or weights.
+
+``--shuttle`` adds a stride (3 numbers, m): the centre flies to whichever end of the track from the anchor to the
+anchor plus the stride is farther from it (a shuttle: the rotor's level-flight power is least near 10 m/s, 125 W
+against 166 W hovering, so cruising can pay on both objectives).  Every formation is kept :data:`WALL_MARGIN_M`
+inside the area.
 
 The method (Rubinstein; Szita and Lorincz 2006): a Gaussian over the parameters, ``--population`` samples per
 iteration, each flown on the same ``--episodes-per-sample`` training episodes (common random numbers, fresh seeds
@@ -22,7 +27,8 @@ every iteration from ``TRAIN_SEED_BASE``), the best ``--elite`` fraction refits 
 validation episodes every ``--eval-every`` iterations, atomically rewritten to ``OUT/template_search.csv``;
 ``OUT/theta.json`` holds the last mean.
 
-Run: ``python studies/template_search.py --policy her_frame --iterations 60 --seed 0 --out runs/template_search``
+Run: ``python studies/template_search.py --policy her_line [--shuttle] --iterations 200 --seed 0 --out
+runs/template_search``
 (with ``--iterations 0`` it evaluates the finished run's mean: ``--eval-seed-base 4000000000`` for unseen episodes).
 """
 
@@ -44,31 +50,49 @@ from train.logs import atomic_write_rows, atomic_write_text
 from train.main_job import recipe_config
 
 TRAIN_SEED_BASE = 900_000_000  # none of the loop's, the other studies', the evaluation or the validation seeds
-POLICIES = ("constant", "her_frame", "her_frame_shuttle")
+POLICIES = ("constant", "her_frame", "her_line")
 #: m: the template's offsets are ``TEMPLATE_SCALE_M * theta`` (its sampling std of 1 spans a few metres).
 TEMPLATE_SCALE_M = 3.0
+#: m kept from the area's faces, and beyond D_min between neighbours of the line template.
+WALL_MARGIN_M = 0.25
+LINE_CLEARANCE_M = 0.1
 #: m: the shuttle's stride is ``STRIDE_SCALE_M * theta`` (one slot at the least-power speed is 10.1 m).
 STRIDE_SCALE_M = 10.0
 EVAL_KEYS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area")
 
 
-def parameter_count(policy: str, k: int) -> int:
-    return {"constant": 11 * k, "her_frame": 3 + 5 * k, "her_frame_shuttle": 6 + 5 * k}[policy]
+def parameter_count(policy: str, k: int, shuttle: bool = False) -> int:
+    """How many numbers a parameter set of ``policy`` has at K = ``k`` UAVs (``shuttle``: 3 more, the stride)."""
+    if policy == "constant":
+        return 11 * k
+    template = 3 * k if policy == "her_frame" else k - 1
+    return 3 + template + 2 * k + (3 if shuttle else 0)
 
 
-def actions(policy: str, theta: np.ndarray, positions: np.ndarray, eves: np.ndarray, cfg: SwarmConfig) -> np.ndarray:
+def actions(
+    policy: str, theta: np.ndarray, positions: np.ndarray, eves: np.ndarray, cfg: SwarmConfig, shuttle: bool = False
+) -> np.ndarray:
     """``(B, K, 11)`` formation-mode actions of parameter sets ``theta (B, P)`` for swarms ``positions (B, K, 3)`` m
     and the eavesdroppers where they are seen, ``eves (B, 3)`` m."""
     b, k = positions.shape[:2]
+    if policy not in POLICIES:
+        raise ValueError(f"template_search: unknown policy {policy!r}; valid: {', '.join(POLICIES)}")
     if policy == "constant":
         a = np.clip(theta.reshape(b, k, 11), -1.0, 1.0).copy()
         a[..., 6:9] = 0.0
         return a
     low, high = (np.asarray(x, dtype=np.float64) for x in cfg.uav_bounds)
     anchor = low + 0.5 * (np.tanh(theta[:, :3]) + 1.0) * (high - low)
-    template = TEMPLATE_SCALE_M * theta[:, 3 : 3 + 3 * k].reshape(b, k, 3)
-    phases = np.tanh(theta[:, 3 + 3 * k : 3 + 4 * k])
-    weights = 0.5 * (np.tanh(theta[:, 3 + 4 * k : 3 + 5 * k]) + 1.0)
+    if policy == "her_frame":
+        n = 3 * k
+        template = TEMPLATE_SCALE_M * theta[:, 3 : 3 + n].reshape(b, k, 3)
+    else:  # her_line: UAV k at place k of a line along the first axis, every gap at least D_min + LINE_CLEARANCE_M
+        n = k - 1
+        gaps = cfg.min_separation + LINE_CLEARANCE_M + TEMPLATE_SCALE_M * np.logaddexp(0.0, theta[:, 3 : 3 + n])
+        along = np.concatenate([np.zeros((b, 1)), np.cumsum(gaps, axis=-1)], axis=-1)
+        template = np.stack([along, np.zeros_like(along), np.zeros_like(along)], axis=-1)
+    phases = np.tanh(theta[:, 3 + n : 3 + n + k])
+    weights = 0.5 * (np.tanh(theta[:, 3 + n + k : 3 + n + 2 * k]) + 1.0)
     centre = positions.mean(axis=1)
     along = physics.unit_vector(eves - centre)
     across = np.cross(np.array([0.0, 0.0, 1.0]), along)
@@ -77,24 +101,25 @@ def actions(policy: str, theta: np.ndarray, positions: np.ndarray, eves: np.ndar
     frame = np.stack([along, across, third], axis=-2)  # (B, 3, 3): rows are the frame's axes
     offsets = np.einsum("bki,bid->bkd", template, frame)
     offsets -= offsets.mean(axis=1, keepdims=True)
-    if policy == "her_frame_shuttle":
-        far = anchor + STRIDE_SCALE_M * theta[:, 3 + 5 * k : 6 + 5 * k]
+    if shuttle:  # fly to the end of the track farther from the centre
+        far = anchor + STRIDE_SCALE_M * theta[:, 3 + n + 2 * k : 6 + n + 2 * k]
         nearer = np.linalg.norm(centre - anchor, axis=-1) < np.linalg.norm(centre - far, axis=-1)
         anchor = np.where(nearer[:, None], far, anchor)
     new_centre = limit_speed(centre[:, None, :], anchor[:, None, :], cfg)[:, 0]
     targets = new_centre[:, None, :] + offsets
-    # back inside as a whole, as the env shifts a formation (an edge never bends it)
-    targets += np.maximum(low - targets.min(axis=1, keepdims=True), 0.0) + np.minimum(
-        high - targets.max(axis=1, keepdims=True), 0.0
+    # back inside as a whole, WALL_MARGIN_M from the faces (an edge never bends it; the phase snap's move of under
+    # a turn never takes a UAV out)
+    inner_low, inner_high = low + WALL_MARGIN_M, high - WALL_MARGIN_M
+    targets += np.maximum(inner_low - targets.min(axis=1, keepdims=True), 0.0) + np.minimum(
+        inner_high - targets.max(axis=1, keepdims=True), 0.0
     )
-    targets = np.clip(targets, low, high)
-    targets = limit_speed(positions, targets, cfg)
+    targets = limit_speed(positions, np.clip(targets, low, high), cfg)
     a = formation_actions(positions, targets, weights, eves, cfg)
     a[..., 9] = phases
     return np.clip(a, -1.0, 1.0)
 
 
-def fly(policy: str, thetas: np.ndarray, seeds: list[int], cfg: SwarmConfig) -> np.ndarray:
+def fly(policy: str, thetas: np.ndarray, seeds: list[int], cfg: SwarmConfig, shuttle: bool = False) -> np.ndarray:
     """The team reward of every parameter set (rows of ``thetas (N, P)``) summed over one episode each on
     ``seeds`` (one per row)."""
     env = SwarmVectorEnv(cfg, num_envs=len(seeds))
@@ -102,7 +127,7 @@ def fly(policy: str, thetas: np.ndarray, seeds: list[int], cfg: SwarmConfig) -> 
     total = np.zeros(len(seeds))
     for _ in range(cfg.episode_length):
         sim = env.sim
-        a = actions(policy, thetas, sim.positions, sim.eve_positions(), cfg)
+        a = actions(policy, thetas, sim.positions, sim.eve_positions(), cfg, shuttle)
         _, r, _, _, _ = env.step(a.reshape(len(seeds), -1).astype(np.float32))
         total += r
     return total
@@ -112,23 +137,26 @@ class TemplatePolicy:
     """A parameter set as a controller ``act(positions (K, 3) m, eve_position (3,) m) -> (K, 11)`` (for
     :func:`swarm_env.evaluation.evaluate_controller`)."""
 
-    def __init__(self, policy: str, theta: np.ndarray, cfg: SwarmConfig) -> None:
-        self.policy, self.theta, self.cfg = policy, np.asarray(theta, dtype=np.float64), cfg
+    def __init__(self, policy: str, theta: np.ndarray, cfg: SwarmConfig, shuttle: bool = False) -> None:
+        self.policy, self.theta, self.cfg, self.shuttle = policy, np.asarray(theta, dtype=np.float64), cfg, shuttle
 
     def act(self, positions: np.ndarray, eve_position: np.ndarray) -> np.ndarray:
         pos = np.asarray(positions, dtype=np.float64)[None]
         eve = np.asarray(eve_position, dtype=np.float64).reshape(1, 3)
-        return actions(self.policy, self.theta[None], pos, eve, self.cfg)[0].astype(np.float32)
+        return actions(self.policy, self.theta[None], pos, eve, self.cfg, self.shuttle)[0].astype(np.float32)
 
 
-def evaluate_theta(policy: str, theta: np.ndarray, cfg: SwarmConfig, episodes: int, seed_base: int) -> dict:
-    results = evaluate_controller(cfg, TemplatePolicy(policy, theta, cfg), episodes, seed_base, "formation")
+def evaluate_theta(
+    policy: str, theta: np.ndarray, cfg: SwarmConfig, episodes: int, seed_base: int, shuttle: bool = False
+) -> dict:
+    results = evaluate_controller(cfg, TemplatePolicy(policy, theta, cfg, shuttle), episodes, seed_base, "formation")
     return {key: float(np.mean([r[key] for r in results])) for key in EVAL_KEYS}
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--policy", choices=POLICIES, default="her_frame")
+    p.add_argument("--policy", choices=POLICIES, default="her_line")
+    p.add_argument("--shuttle", action="store_true", help="a her-frame policy also learns a stride to shuttle along")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--iterations", type=int, default=60)
     p.add_argument("--population", type=int, default=32)
@@ -148,7 +176,9 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     k = cfg.num_uavs
     rng = np.random.default_rng(args.seed)
-    dim = parameter_count(args.policy, k)
+    if args.shuttle and args.policy == "constant":
+        p.error("--shuttle needs a her-frame policy (her_frame or her_line)")
+    dim = parameter_count(args.policy, k, args.shuttle)
     mean, std = np.zeros(dim), np.full(dim, args.init_std)
     if args.iterations == 0:
         mean = np.asarray(json.loads((out / "theta.json").read_text()), dtype=np.float64)
@@ -159,7 +189,7 @@ def main() -> None:
             (args.population, dim)
         )
         seeds = [TRAIN_SEED_BASE + args.seed * 1_000_000 + it * m + j for j in range(m)]
-        returns = fly(args.policy, np.repeat(samples, m, axis=0), seeds * args.population, cfg)
+        returns = fly(args.policy, np.repeat(samples, m, axis=0), seeds * args.population, cfg, args.shuttle)
         score = returns.reshape(args.population, m).mean(axis=1)
         elite = samples[np.argsort(-score)[:n_elite]]
         mean, std = elite.mean(axis=0), elite.std(axis=0)
@@ -172,7 +202,7 @@ def main() -> None:
         }
         evaluated = it % args.eval_every == 0 or it == args.iterations
         row.update(
-            evaluate_theta(args.policy, mean, cfg, args.eval_episodes, args.eval_seed_base)
+            evaluate_theta(args.policy, mean, cfg, args.eval_episodes, args.eval_seed_base, args.shuttle)
             if evaluated
             else dict.fromkeys(EVAL_KEYS, "")
         )
@@ -181,7 +211,7 @@ def main() -> None:
         atomic_write_rows(out / "template_search.csv", rows)
         atomic_write_text(out / "theta.json", json.dumps(mean.tolist()))
     if args.iterations == 0:
-        print(evaluate_theta(args.policy, mean, cfg, args.eval_episodes, args.eval_seed_base))
+        print(evaluate_theta(args.policy, mean, cfg, args.eval_episodes, args.eval_seed_base, args.shuttle))
 
 
 if __name__ == "__main__":

@@ -125,14 +125,14 @@ def test_the_shuttle_flies_to_the_far_end_of_its_track():
     from swarm_env.slot import formation_move
 
     cfg = SwarmConfig(num_uavs=2, action_mode="formation")
-    theta = np.zeros(parameter_count("her_frame_shuttle", 2))  # anchor at the area's centre (20, 20, 110)
+    theta = np.zeros(parameter_count("her_frame", 2, shuttle=True))  # anchor at the area's centre (20, 20, 110)
     theta[3:9] = [0.0, -0.3, 0.0, 0.0, 0.3, 0.0]  # two UAVs 1.8 m apart across her
     theta[-3:] = np.array([8.0, 0.0, 0.0]) / STRIDE_SCALE_M  # the far end 8 m along +x
     eve = np.array([100.0, 20.0, 0.0])
     at_anchor = np.array([[20.0, 19.1, 110.0], [20.0, 20.9, 110.0]])
     moved, _ = formation_move(
-        at_anchor, actions("her_frame_shuttle", theta[None], at_anchor[None], eve[None], cfg)[0], eve, cfg
+        at_anchor, actions("her_frame", theta[None], at_anchor[None], eve[None], cfg, True)[0], eve, cfg
     )
     np.testing.assert_allclose(moved.mean(axis=0), [28.0, 20.0, 110.0], atol=1e-6)
-    back, _ = formation_move(moved, actions("her_frame_shuttle", theta[None], moved[None], eve[None], cfg)[0], eve, cfg)
+    back, _ = formation_move(moved, actions("her_frame", theta[None], moved[None], eve[None], cfg, True)[0], eve, cfg)
     np.testing.assert_allclose(back.mean(axis=0), [20.0, 20.0, 110.0], atol=1e-6)
