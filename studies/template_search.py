@@ -46,6 +46,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.evaluation import VALIDATION_SEED_BASE, evaluate_controller
 from swarm_env.slot import formation_actions, limit_speed
 from swarm_env.vector import SwarmVectorEnv
+from train.evaluate import evaluate_deployment
 from train.logs import atomic_write_rows, atomic_write_text
 from train.main_job import recipe_config
 
@@ -153,8 +154,36 @@ def evaluate_theta(
     return {key: float(np.mean([r[key] for r in results])) for key in EVAL_KEYS}
 
 
+def plot(runs: list[str], out_png: str) -> None:
+    """Each run's validation secrecy rate (the mean parameters, every ``--eval-every`` iterations) against the
+    iteration, beside LAA's on the same validation episodes."""
+    import csv
+
+    from train.plots import figure
+
+    fig = figure(6.5, 3.6)
+    ax = fig.add_subplot(1, 1, 1)
+    for run in runs:
+        with open(Path(run) / "template_search.csv") as f:
+            rows = [r for r in csv.DictReader(f) if r["secrecy_rate"] != ""]
+        ax.plot(
+            [int(r["iteration"]) for r in rows],
+            [float(r["secrecy_rate"]) for r in rows],
+            marker=".",
+            label=Path(run).name,
+        )
+    laa = evaluate_deployment("laa", recipe_config(1).swarm_config(), 10, seed_base=VALIDATION_SEED_BASE)
+    laa = laa["secrecy_rate"]["mean"]
+    ax.axhline(laa, color="k", ls="--", lw=0.8, label=f"LAA ({laa:.3f})")
+    ax.set_xlabel("CEM iteration (64 training episodes each)")
+    ax.set_ylabel("secrecy rate, bps/Hz (validation)")
+    ax.legend(fontsize=7)
+    fig.savefig(out_png, dpi=110, bbox_inches="tight")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--plot", nargs="+", help="draw these finished runs' validation curves into --out (a .png) and stop")
     p.add_argument("--policy", choices=POLICIES, default="her_line")
     p.add_argument("--shuttle", action="store_true", help="a her-frame policy also learns a stride to shuttle along")
     p.add_argument("--seed", type=int, default=0)
@@ -169,6 +198,9 @@ def main() -> None:
     p.add_argument("--eval-seed-base", type=int, default=VALIDATION_SEED_BASE)
     p.add_argument("--out", default="runs/template_search")
     args = p.parse_args()
+    if args.plot:
+        plot(args.plot, args.out)
+        return
     if args.population < 4 or not 0.0 < args.elite < 1.0:
         p.error(f"--population must be >= 4 and --elite in (0, 1), got {args.population}, {args.elite}")
     cfg = recipe_config(1).swarm_config()
@@ -211,7 +243,9 @@ def main() -> None:
         atomic_write_rows(out / "template_search.csv", rows)
         atomic_write_text(out / "theta.json", json.dumps(mean.tolist()))
     if args.iterations == 0:
-        print(evaluate_theta(args.policy, mean, cfg, args.eval_episodes, args.eval_seed_base, args.shuttle))
+        laa = evaluate_deployment("laa", cfg, args.eval_episodes, seed_base=args.eval_seed_base)["secrecy_rate"]["mean"]
+        result = evaluate_theta(args.policy, mean, cfg, args.eval_episodes, args.eval_seed_base, args.shuttle)
+        print({**result, "laa_secrecy_rate": laa, "x_laa": result["secrecy_rate"] / laa})
 
 
 if __name__ == "__main__":
