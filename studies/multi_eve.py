@@ -14,7 +14,9 @@ policy as a fraction of the hovering E-null controller) and ``OUT/curves.png`` (
 rate, a 10-episode running mean).
 
 Run: ``python studies/multi_eve.py [--eavesdroppers 1 2 3] [--episodes 200] [--spacing constant] [--seed 0]
-[--eval-episodes 10] [--out runs/multi_eve]``
+[--eval-episodes 10] [--out runs/multi_eve]``; ``--controllers-only`` trains nothing and flies the hand-made
+policies alone (``--seed-base 4000000000 --eval-episodes 20``: the E-null controller's collisions and energy on
+unseen episodes).
 """
 
 from __future__ import annotations
@@ -58,6 +60,11 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0, help="the training runs' seed")
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
+    p.add_argument(
+        "--controllers-only",
+        action="store_true",
+        help="train nothing: the hand-made policies alone (the E-null controller's collisions and energy on any seeds)",
+    )
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", default="runs/multi_eve")
     args = p.parse_args()
@@ -75,14 +82,20 @@ def main() -> None:
         )
         for e in args.eavesdroppers
     ]
-    train_all(specs, jobs=args.jobs)
+    policies = POLICIES[1:] if args.controllers_only else POLICIES
+    if not args.controllers_only:
+        train_all(specs, jobs=args.jobs)
     rows, lines = [], []
     n, base = args.eval_episodes, args.seed_base
     for e, spec in zip(args.eavesdroppers, specs):
-        env, agent, _ = load_trained(spec.run_dir)
-        swarm = env.unwrapped.config
-        runs = {
-            POLICIES[0]: evaluate(env, lambda o: agent.act(o, explore=False), n, seed_base=base),
+        runs = {}
+        if args.controllers_only:
+            swarm = enull_recipe_config(e, args.episodes, args.spacing, args.seed).evaluation_swarm_config()
+        else:
+            env, agent, _ = load_trained(spec.run_dir)
+            swarm = env.unwrapped.config
+            runs[POLICIES[0]] = evaluate(env, lambda o: agent.act(o, explore=False), n, seed_base=base)
+        runs |= {
             POLICIES[1]: evaluate_controller(
                 swarm, ENullDemonstrator(swarm, spacing=args.spacing), n, base, action_mode="formation"
             ),
@@ -97,29 +110,40 @@ def main() -> None:
                 action_mode="formation",
             ),
         }
-        for name in POLICIES:
+        for name in policies:
             for i, r in enumerate(runs[name]):
                 rows.append(dict(eavesdroppers=e, policy=name, episode=i, **{m: r[m] for m in METRICS}))
-        mean = {name: {m: float(np.mean([r[m] for r in runs[name]])) for m in METRICS} for name in POLICIES}
-        ratio = mean[POLICIES[0]]["secrecy_rate"] / max(mean[POLICIES[2]]["secrecy_rate"], 1e-12)
+        mean = {name: {m: float(np.mean([r[m] for r in runs[name]])) for m in METRICS} for name in policies}
         cells = " | ".join(
             f"{mean[name]['secrecy_rate']:.3f} / {mean[name]['energy_j']:.0f} / {mean[name]['collisions']:.2f}"
-            for name in POLICIES
+            for name in policies
         )
-        lines.append(f"| {e} | {cells} | {100 * ratio:.1f} % |")
+        if args.controllers_only:
+            peak = max(max(r["collisions"] for r in runs[name]) for name in policies)
+            lines.append(f"| {e} | {cells} | {peak:.0f} |")
+        else:
+            ratio = mean[POLICIES[0]]["secrecy_rate"] / max(mean[POLICIES[2]]["secrecy_rate"], 1e-12)
+            lines.append(f"| {e} | {cells} | {100 * ratio:.1f} % |")
         print(lines[-1], flush=True)
+    out.mkdir(parents=True, exist_ok=True)
     atomic_write_rows(out / "multi_eve.csv", rows, lineterminator="\n")
-    plot_seed_bands(
-        [(f"E = {e}, {args.spacing} teacher", [spec.run_dir]) for e, spec in zip(args.eavesdroppers, specs)],
-        "secrecy_rate",
-        10,
-        out / "curves.png",
+    if not args.controllers_only:
+        plot_seed_bands(
+            [(f"E = {e}, {args.spacing} teacher", [spec.run_dir]) for e, spec in zip(args.eavesdroppers, specs)],
+            "secrecy_rate",
+            10,
+            out / "curves.png",
+        )
+    last = "most collisions in an episode" if args.controllers_only else "learned / E-null hovering"
+    header = "| E | " + " | ".join(policies) + f" | {last} |\n|---|" + "---|" * (len(policies) + 1)
+    trained = (
+        f"the teacher with spacing={args.spacing!r}, nothing trained"
+        if args.controllers_only
+        else f"the learned policy trained {args.episodes} episodes on the teacher with spacing={args.spacing!r}"
     )
-    header = "| E | " + " | ".join(POLICIES) + " | learned / E-null hovering |\n|---|" + "---|" * (len(POLICIES) + 1)
     text = (
         f"Secrecy rate (bps/Hz per slot) / energy (J per slot) / collisions per episode on {n} episodes "
-        f"(seeds {base} + i), K = 8; the learned policy trained {args.episodes} episodes on the teacher with "
-        f"spacing={args.spacing!r}.\n\n{header}\n" + "\n".join(lines) + "\n"
+        f"(seeds {base} + i), K = 8; {trained}.\n\n{header}\n" + "\n".join(lines) + "\n"
     )
     atomic_write_text(out / "summary.md", text)
     print(text)
