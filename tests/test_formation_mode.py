@@ -17,6 +17,7 @@ from swarm_env import (
     swarmcb_v0,
     torch_physics,
 )
+from swarm_env.simulator import SwarmSimulator
 from swarm_env.slot import (
     FINE_OFFSET_M,
     FORMATION_ACTION_DIM,
@@ -28,7 +29,6 @@ from swarm_env.slot import (
     phase_gradient,
     slot_outcome,
 )
-from swarm_env.simulator import SwarmSimulator
 from swarm_env.vector import SwarmArrayVectorEnv, SwarmVectorEnv
 
 CFG = SwarmConfig(num_uavs=8, action_mode="formation", episode_length=20)
