@@ -56,6 +56,11 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=300, help="each per-E policy's training episodes")
     p.add_argument("--mixed-episodes", type=int, nargs="+", default=[300, 900])
     p.add_argument("--seed", type=int, default=0, help="the training runs' seed")
+    p.add_argument(
+        "--scale-lr-decay",
+        action="store_true",
+        help="the mixed runs' step size decays over their own length (100 updates per episode), not the recipe's 200",
+    )
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
     p.add_argument("--jobs", type=int, default=2)
@@ -72,23 +77,27 @@ def main() -> None:
         e: RunSpec(f"E = {e}", enull_recipe_config(e, args.episodes, seed=args.seed).to_dict(), str(out / f"e{e}"))
         for e in counts
     }
+
+    def mixed_config(n: int) -> dict:
+        cfg = enull_recipe_config(counts[-1], n, seed=args.seed, counts=tuple(counts))
+        if args.scale_lr_decay:
+            cfg = dataclasses.replace(cfg, agent={**cfg.agent, "lr_decay_updates": 100 * n})
+        return cfg.to_dict()
+
+    tag = "_decay" if args.scale_lr_decay else ""
     mixed = {
-        n: RunSpec(
-            f"mixed, {n} episodes",
-            enull_recipe_config(counts[-1], n, seed=args.seed, counts=tuple(counts)).to_dict(),
-            str(out / f"mixed_{n}"),
-        )
+        n: RunSpec(f"mixed, {n} episodes{tag}", mixed_config(n), str(out / f"mixed_{n}{tag}"))
         for n in args.mixed_episodes
     }
     train_all([*per_e.values(), *mixed.values()], jobs=args.jobs)
     n, base = args.eval_episodes, args.seed_base
     rows, lines = [], []
-    names = ["per-E policy", *(f"mixed, {m} episodes" for m in mixed), "its teacher", "E-null controller, hovering"]
+    names = ["per-E policy", *(spec.name for spec in mixed.values()), "its teacher", "E-null controller, hovering"]
     for e in counts:
         world = load_run_config(per_e[e].run_dir).swarm_config()
         runs = {names[0]: _learned(per_e[e].run_dir, n, base)}
-        for m, spec in mixed.items():
-            runs[f"mixed, {m} episodes"] = _learned(spec.run_dir, n, base, present=e)
+        for spec in mixed.values():
+            runs[spec.name] = _learned(spec.run_dir, n, base, present=e)
         runs["its teacher"] = evaluate_controller(
             world, ENullDemonstrator(world, spacing="constant"), n, base, action_mode="formation"
         )
@@ -104,9 +113,9 @@ def main() -> None:
             for name in names
         )
         paired = []
-        for m in mixed:
-            d, se = _paired(runs[f"mixed, {m} episodes"], runs[names[0]])
-            ratio = mean[f"mixed, {m} episodes"]["secrecy_rate"] / max(mean[names[0]]["secrecy_rate"], 1e-12)
+        for spec in mixed.values():
+            d, se = _paired(runs[spec.name], runs[names[0]])
+            ratio = mean[spec.name]["secrecy_rate"] / max(mean[names[0]]["secrecy_rate"], 1e-12)
             paired.append(f"{100 * ratio:.1f} %, {d:+.3f} ± {se:.3f}")
         lines.append(f"| {e} | {cells} | {' | '.join(paired)} |")
         print(lines[-1], flush=True)
@@ -115,7 +124,7 @@ def main() -> None:
         "| E | "
         + " | ".join(names)
         + " | "
-        + " | ".join(f"mixed ({m}) / per-E, paired difference ± s.e." for m in mixed)
+        + " | ".join(f"{spec.name} / per-E, paired difference ± s.e." for spec in mixed.values())
         + " |\n|---|"
         + "---|" * (len(names) + len(mixed))
     )

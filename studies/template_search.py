@@ -20,6 +20,12 @@ anchor plus the stride is farther from it (a shuttle: the rotor's level-flight p
 against 166 W hovering, so cruising can pay on both objectives).  Every formation is kept :data:`WALL_MARGIN_M`
 inside the area.
 
+``--learner gdmtd3`` searches the same class with the paper's learner instead: a one-step problem whose action is
+the parameter set (``THETA_SCALE`` times a GDMTD3 action in [-1, 1], the state a constant), whose reward is the
+episode's team reward per slot, with the same number of episodes per iteration and iterations as the CEM
+(``--population`` actions of ``--episodes-per-sample`` episodes each, every action an exploring one; uniform random
+actions for the first ``--warm-up`` rows; one update per row); the deterministic action is evaluated.
+
 The method (Rubinstein; Szita and Lorincz 2006): a Gaussian over the parameters, ``--population`` samples per
 iteration, each flown on the same ``--episodes-per-sample`` training episodes (common random numbers, fresh seeds
 every iteration from ``TRAIN_SEED_BASE``), the best ``--elite`` fraction refits the mean and the standard deviation
@@ -59,6 +65,8 @@ WALL_MARGIN_M = 0.25
 LINE_CLEARANCE_M = 0.1
 #: m: the shuttle's stride is ``STRIDE_SCALE_M * theta`` (one slot at the least-power speed is 10.1 m).
 STRIDE_SCALE_M = 10.0
+#: a GDMTD3 action in [-1, 1] maps to the parameters ``THETA_SCALE * a`` (tanh and softplus saturate beyond 3).
+THETA_SCALE = 3.0
 EVAL_KEYS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area")
 
 
@@ -181,11 +189,52 @@ def plot(runs: list[str], out_png: str) -> None:
     fig.savefig(out_png, dpi=110, bbox_inches="tight")
 
 
+def search_gdmtd3(args, cfg: SwarmConfig, dim: int, out: Path) -> None:
+    """``--learner gdmtd3``: the paper's learner on the one-step problem of the module docstring."""
+    import torch
+
+    from agents.registry import make_agent
+
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(1)
+    overrides = {"learning_starts": args.warm_up, "batch_size": 128, "gamma": 0.0}
+    agent = make_agent("gdmtd3", 1, dim, seed=args.seed, overrides=overrides)
+    state = np.zeros((args.population, 1), dtype=np.float32)
+    rows, start, m = [], time.time(), args.episodes_per_sample
+    for it in range(1, args.iterations + 1):
+        a = np.asarray(agent.act(state, explore=True), dtype=np.float64)
+        seeds = [TRAIN_SEED_BASE + args.seed * 1_000_000 + it * m + j for j in range(m)]
+        returns = fly(args.policy, np.repeat(THETA_SCALE * a, m, axis=0), seeds * args.population, cfg, args.shuttle)
+        per_slot = returns.reshape(args.population, m).mean(axis=1) / cfg.episode_length
+        metrics = agent.observe(
+            state, a, per_slot, state, np.ones(args.population, bool), np.zeros(args.population, bool)
+        )
+        theta = THETA_SCALE * np.asarray(agent.act(state[:1], explore=False), dtype=np.float64)[0]
+        row = {
+            "iteration": it,
+            "wall_time_s": round(time.time() - start, 1),
+            "train_return_mean": per_slot.mean() * cfg.episode_length,
+            "q_policy": float(metrics.get("q_policy", float("nan"))) if metrics else float("nan"),
+        }
+        evaluated = it % args.eval_every == 0 or it == args.iterations
+        row.update(
+            evaluate_theta(args.policy, theta, cfg, args.eval_episodes, args.eval_seed_base, args.shuttle)
+            if evaluated
+            else dict.fromkeys(EVAL_KEYS, "")
+        )
+        rows.append(row)
+        print({key: round(float(v), 3) for key, v in row.items() if v != ""}, flush=True)
+        atomic_write_rows(out / "template_search.csv", rows)
+        atomic_write_text(out / "theta.json", json.dumps(theta.tolist()))
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--plot", nargs="+", help="draw these finished runs' validation curves into --out (a .png) and stop")
     p.add_argument("--policy", choices=POLICIES, default="her_line")
     p.add_argument("--shuttle", action="store_true", help="a her-frame policy also learns a stride to shuttle along")
+    p.add_argument("--learner", choices=("cem", "gdmtd3"), default="cem")
+    p.add_argument("--warm-up", type=int, default=1000, help="gdmtd3: rows of uniform random actions first")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--iterations", type=int, default=60)
     p.add_argument("--population", type=int, default=32)
@@ -211,6 +260,9 @@ def main() -> None:
     if args.shuttle and args.policy == "constant":
         p.error("--shuttle needs a her-frame policy (her_frame or her_line)")
     dim = parameter_count(args.policy, k, args.shuttle)
+    if args.learner == "gdmtd3" and args.iterations > 0:
+        search_gdmtd3(args, cfg, dim, out)
+        return
     mean, std = np.zeros(dim), np.full(dim, args.init_std)
     if args.iterations == 0:
         mean = np.asarray(json.loads((out / "theta.json").read_text()), dtype=np.float64)
