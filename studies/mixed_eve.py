@@ -84,9 +84,9 @@ def main() -> None:
             cfg = dataclasses.replace(cfg, agent={**cfg.agent, "lr_decay_updates": 100 * n})
         return cfg.to_dict()
 
-    tag = "_decay" if args.scale_lr_decay else ""
+    tag, label = ("_decay", ", step size over the run") if args.scale_lr_decay else ("", "")
     mixed = {
-        n: RunSpec(f"mixed, {n} episodes{tag}", mixed_config(n), str(out / f"mixed_{n}{tag}"))
+        n: RunSpec(f"mixed, {n} episodes{label}", mixed_config(n), str(out / f"mixed_{n}{tag}"))
         for n in args.mixed_episodes
     }
     train_all([*per_e.values(), *mixed.values()], jobs=args.jobs)
