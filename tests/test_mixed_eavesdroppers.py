@@ -101,3 +101,21 @@ def test_the_enull_teacher_flies_each_world_as_its_own():
         got = evaluate_controller(mixed, ENullDemonstrator(mixed, spacing="constant"), 1, 7, "formation")
         want = evaluate_controller(world, ENullDemonstrator(world, spacing="constant"), 1, 7, "formation")
         np.testing.assert_allclose(got[0]["secrecy_rate"], want[0]["secrecy_rate"], rtol=1e-9)
+
+
+def test_the_set_policy_refuses_the_mask_it_cannot_cut_out(tmp_path):
+    """At E = 4 the mask's length is a multiple of a token's, so split_observation would take it for a fifth UAV."""
+    from train.config import ConfigError, TrainConfig
+    from train.loop import train
+
+    cfg = TrainConfig(
+        algo="dagger",
+        setting="ctde",
+        episodes=1,
+        eval_every=0,
+        env={"action_mode": "formation", "num_uavs": 4, "num_eavesdroppers": 4, "eavesdropper_counts": [1, 4]},
+        agent={"network": "set", "hidden": [16], "set_width": 8, "max_agents": 8, "batch_size": 16, "capacity": 1000},
+        demonstrator={"order": "projection"},
+    )
+    with pytest.raises(ConfigError, match="eavesdropper_counts"):
+        train(cfg, tmp_path / "run", progress=False)

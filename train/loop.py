@@ -297,6 +297,11 @@ def _set_dagger(cfg: TrainConfig, env, agent_cfg):
     sizes = {swarm.num_uavs, *cfg.sizes}
     if not cfg.share:
         raise ConfigError("agent.network='set' is one policy shared by every UAV: it takes share=True")
+    if swarm.eavesdropper_counts:  # the mask ends the observation, which split_observation does not cut out
+        raise ConfigError(
+            "agent.network='set' does not read the present-eavesdropper mask: env.eavesdropper_counts must be "
+            f"empty, got {swarm.eavesdropper_counts!r}"
+        )
     if max(sizes) > agent_cfg.max_agents:
         raise ConfigError(
             f"a swarm of {max(sizes)} UAVs exceeds agent.max_agents={agent_cfg.max_agents} of agent.network='set'"
