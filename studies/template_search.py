@@ -189,6 +189,27 @@ def plot(runs: list[str], out_png: str) -> None:
     fig.savefig(out_png, dpi=110, bbox_inches="tight")
 
 
+def _training_seeds(args, it: int) -> list[int]:
+    """Iteration ``it``'s common training episodes (fresh each iteration, none the project evaluates on)."""
+    m = args.episodes_per_sample
+    return [TRAIN_SEED_BASE + args.seed * 1_000_000 + it * m + j for j in range(m)]
+
+
+def _log_iteration(args, cfg: SwarmConfig, out: Path, rows: list[dict], row: dict, theta: np.ndarray) -> None:
+    """Evaluate ``theta`` on the validation episodes when due, then rewrite the CSV and ``theta.json`` atomically."""
+    it = row["iteration"]
+    evaluated = it % args.eval_every == 0 or it == args.iterations
+    row.update(
+        evaluate_theta(args.policy, theta, cfg, args.eval_episodes, args.eval_seed_base, args.shuttle)
+        if evaluated
+        else dict.fromkeys(EVAL_KEYS, "")
+    )
+    rows.append(row)
+    print({key: round(float(v), 3) for key, v in row.items() if v != ""}, flush=True)
+    atomic_write_rows(out / "template_search.csv", rows)
+    atomic_write_text(out / "theta.json", json.dumps(theta.tolist()))
+
+
 def search_gdmtd3(args, cfg: SwarmConfig, dim: int, out: Path) -> None:
     """``--learner gdmtd3``: the paper's learner on the one-step problem of the module docstring."""
     import torch
@@ -203,8 +224,13 @@ def search_gdmtd3(args, cfg: SwarmConfig, dim: int, out: Path) -> None:
     rows, start, m = [], time.time(), args.episodes_per_sample
     for it in range(1, args.iterations + 1):
         a = np.asarray(agent.act(state, explore=True), dtype=np.float64)
-        seeds = [TRAIN_SEED_BASE + args.seed * 1_000_000 + it * m + j for j in range(m)]
-        returns = fly(args.policy, np.repeat(THETA_SCALE * a, m, axis=0), seeds * args.population, cfg, args.shuttle)
+        returns = fly(
+            args.policy,
+            np.repeat(THETA_SCALE * a, m, axis=0),
+            _training_seeds(args, it) * args.population,
+            cfg,
+            args.shuttle,
+        )
         per_slot = returns.reshape(args.population, m).mean(axis=1) / cfg.episode_length
         metrics = agent.observe(
             state, a, per_slot, state, np.ones(args.population, bool), np.zeros(args.population, bool)
@@ -216,16 +242,7 @@ def search_gdmtd3(args, cfg: SwarmConfig, dim: int, out: Path) -> None:
             "train_return_mean": per_slot.mean() * cfg.episode_length,
             "q_policy": float(metrics.get("q_policy", float("nan"))) if metrics else float("nan"),
         }
-        evaluated = it % args.eval_every == 0 or it == args.iterations
-        row.update(
-            evaluate_theta(args.policy, theta, cfg, args.eval_episodes, args.eval_seed_base, args.shuttle)
-            if evaluated
-            else dict.fromkeys(EVAL_KEYS, "")
-        )
-        rows.append(row)
-        print({key: round(float(v), 3) for key, v in row.items() if v != ""}, flush=True)
-        atomic_write_rows(out / "template_search.csv", rows)
-        atomic_write_text(out / "theta.json", json.dumps(theta.tolist()))
+        _log_iteration(args, cfg, out, rows, row, theta)
 
 
 def main() -> None:
@@ -272,8 +289,9 @@ def main() -> None:
         samples = mean + (std + args.extra_std * (1.0 - it / args.iterations)) * rng.standard_normal(
             (args.population, dim)
         )
-        seeds = [TRAIN_SEED_BASE + args.seed * 1_000_000 + it * m + j for j in range(m)]
-        returns = fly(args.policy, np.repeat(samples, m, axis=0), seeds * args.population, cfg, args.shuttle)
+        returns = fly(
+            args.policy, np.repeat(samples, m, axis=0), _training_seeds(args, it) * args.population, cfg, args.shuttle
+        )
         score = returns.reshape(args.population, m).mean(axis=1)
         elite = samples[np.argsort(-score)[:n_elite]]
         mean, std = elite.mean(axis=0), elite.std(axis=0)
@@ -284,16 +302,7 @@ def main() -> None:
             "train_return_elite": np.sort(score)[-n_elite:].mean(),
             "std_mean": std.mean(),
         }
-        evaluated = it % args.eval_every == 0 or it == args.iterations
-        row.update(
-            evaluate_theta(args.policy, mean, cfg, args.eval_episodes, args.eval_seed_base, args.shuttle)
-            if evaluated
-            else dict.fromkeys(EVAL_KEYS, "")
-        )
-        rows.append(row)
-        print({key: round(float(v), 3) for key, v in row.items() if v != ""}, flush=True)
-        atomic_write_rows(out / "template_search.csv", rows)
-        atomic_write_text(out / "theta.json", json.dumps(mean.tolist()))
+        _log_iteration(args, cfg, out, rows, row, mean)
     if args.iterations == 0:
         laa = evaluate_deployment("laa", cfg, args.eval_episodes, seed_base=args.eval_seed_base)["secrecy_rate"]["mean"]
         result = evaluate_theta(args.policy, mean, cfg, args.eval_episodes, args.eval_seed_base, args.shuttle)
