@@ -13,7 +13,8 @@ taken episode by episode.  The E-null controller (hovering) and the teacher fly 
 Writes ``OUT/mixed_eve.csv`` (one row per E, policy and episode) and ``OUT/summary.md``: per E the means, the
 mixed policy as a fraction of the per-E one and their paired difference with its standard error.
 
-Run: ``python studies/mixed_eve.py [--eavesdroppers 1 2 3] [--episodes 300] [--mixed-episodes 300 900]
+Run (this is ``studies/mixed_eve.py``; from the repository's root, as it imports the paired difference of
+``studies/imperfect_paired.py``): ``python -m studies.mixed_eve [--eavesdroppers 1 2 3] [--episodes 300] [--mixed-episodes 300 900]
 [--eval-episodes 10] [--seed-base 2500000000] [--out runs/mixed_eve]``
 """
 
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from studies.imperfect_paired import paired
 from swarm_env.controllers.multinull import MultiNullController
 from swarm_env.controllers.multinull_demonstrator import ENullDemonstrator
 from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evaluate_controller
@@ -42,12 +44,6 @@ def _learned(run_dir: str, episodes: int, seed_base: int, present: int | None = 
         cfg = dataclasses.replace(cfg, env={**cfg.env, "eavesdropper_counts": [present]})
     env, agent, _ = load_trained(run_dir, cfg)
     return evaluate(env, lambda o: agent.act(o, explore=False), episodes, seed_base=seed_base)
-
-
-def _paired(a: list[dict], b: list[dict]) -> tuple[float, float]:
-    """Mean and standard error of the episode-by-episode secrecy difference a - b."""
-    d = np.array([x["secrecy_rate"] - y["secrecy_rate"] for x, y in zip(a, b)])
-    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else float("nan")
 
 
 def main() -> None:
@@ -112,12 +108,12 @@ def main() -> None:
             f"{mean[name]['secrecy_rate']:.3f} / {mean[name]['energy_j']:.0f} / {mean[name]['collisions']:.2f}"
             for name in names
         )
-        paired = []
+        against = []
         for spec in mixed.values():
-            d, se = _paired(runs[spec.name], runs[names[0]])
+            d, se = paired(*([r["secrecy_rate"] for r in runs[name]] for name in (spec.name, names[0])))
             ratio = mean[spec.name]["secrecy_rate"] / max(mean[names[0]]["secrecy_rate"], 1e-12)
-            paired.append(f"{100 * ratio:.1f} %, {d:+.3f} ± {se:.3f}")
-        lines.append(f"| {e} | {cells} | {' | '.join(paired)} |")
+            against.append(f"{100 * ratio:.1f} %, {d:+.3f} ± {se:.3f}")
+        lines.append(f"| {e} | {cells} | {' | '.join(against)} |")
         print(lines[-1], flush=True)
     atomic_write_rows(out / "mixed_eve.csv", rows, lineterminator="\n")
     header = (
