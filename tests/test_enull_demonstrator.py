@@ -279,6 +279,64 @@ def test_near_field_refinement_zeros_the_exact_field_at_every_eavesdropper(eves)
     assert np.abs(refined - far_field).max() < 0.1  # centimetres, not a new formation
 
 
+def test_the_end_fire_line_under_spherical_waves_keeps_its_zero_exact_and_stationary_on_her():
+    """One eavesdropper: every factor's pair lies on the line through her, so sliding each UAV along it to the
+    place where its exact phase at her is the far-field design's (:meth:`MultiNullController.exact_line`)
+    zeros the exact field there and keeps the design's triple zero: 3 m from her (her move within a slot) the
+    exact field stays two orders below the far-field plan's and the least-norm refinement's (a simple zero)."""
+    cfg = SwarmConfig(num_uavs=8, num_eavesdroppers=1, propagation="spherical")
+    controller = MultiNullController(cfg)
+    eve = np.array([10.0, 5.0, 0.0])
+    centre, offsets, _ = controller.place(controller.anchor(np.array([30.0, 30.0, 110.0]), eve[None]), eve[None])
+    far_field = centre + offsets
+    line = controller.exact_line(far_field, eve)
+    least_norm = controller.refine_near_field(far_field, eve[None])
+    u = physics.unit_vector(eve - line.mean(axis=0))
+    along = (line - line.mean(axis=0)) @ u
+    np.testing.assert_allclose(line - line.mean(axis=0), along[:, None] * u[None, :], atol=1e-9)  # still a line
+    assert abs(_exact_field(line, eve, cfg)) < 1e-5 < 1e-3 < abs(_exact_field(far_field, eve, cfg))
+    for step in ([3.0, 0.0, 0.0], [0.0, 3.0, 0.0], [-2.0, 2.0, 0.0]):
+        moved = eve + np.array(step)
+        assert 100 * abs(_exact_field(line, moved, cfg)) < abs(_exact_field(least_norm, moved, cfg))
+        assert 100 * abs(_exact_field(line, moved, cfg)) < abs(_exact_field(far_field, moved, cfg))
+    assert np.abs(line - far_field).max() < 0.05  # millimetres: the BS path's curvature
+
+
+def test_the_assembly_stands_in_the_formation_after_one_slot_when_a_centre_is_in_reach():
+    """From a start 30 m across (every UAV within one slot's reach, 20 m across, 10 m up, of a common centre but
+    not of the corner), ``assembly="reachable"`` flies to the formation around the nearest centre in reach: after
+    one slot the eavesdropper sits on its zero (the array factor worked from its definition) and no UAV moved
+    faster than the speed limits; ``"direct"`` flies towards the corner and has no zero yet."""
+    cfg = SwarmConfig(num_uavs=8, num_eavesdroppers=1)
+    rng = np.random.default_rng(3)
+    start = rng.uniform([2.0, 2.0, 101.0], [14.0, 14.0, 108.0], (8, 3))
+    eve = np.array([60.0, -40.0, 0.0])
+    leaks = {}
+    for assembly in ("reachable", "direct"):
+        controller = MultiNullController(cfg, assembly=assembly)
+        action = controller.act(start, eve).astype(np.float64)
+        moved, _ = velocity_move(start, action, cfg)
+        leaks[assembly] = _af(moved, eve, cfg)
+        if assembly == "reachable":  # the places were in reach: nothing of the move was clipped
+            np.testing.assert_allclose(moved, start + action[:, :3] * np.array([20.0, 20.0, 10.0]), atol=1e-9)
+            assert np.linalg.norm(action[:, :2], axis=-1).max() <= 1.0 and np.abs(action[:, 2]).max() <= 1.0
+    assert leaks["reachable"] < 1e-3 < 0.03 < leaks["direct"]
+
+
+def test_the_formation_hovers_under_the_ceiling_unless_told_to_keep_its_altitude():
+    cfg = SwarmConfig(num_uavs=8, num_eavesdroppers=2)
+    now, eves = np.array([20.0, 20.0, 104.0]), np.array([[60.0, -40.0, 0.0], [-50.0, 80.0, 0.0]])
+    high = cfg.uav_bounds[1][2]
+    assert MultiNullController(cfg).anchor(now, eves)[2] == high
+    assert MultiNullController(cfg, altitude="current").anchor(now, eves)[2] == 104.0
+    centre, offsets, _ = MultiNullController(cfg).place(np.array([40.0, 40.0, high]), eves)
+    assert (centre + offsets)[:, 2].max() == pytest.approx(high - 1.0)  # the margin from the ceiling
+    with pytest.raises(ValueError, match="altitude"):
+        MultiNullController(cfg, altitude="top")
+    with pytest.raises(ValueError, match="assembly"):
+        MultiNullController(cfg, assembly="teleport")
+
+
 def test_a_move_that_would_end_in_a_collision_is_scaled_back():
     """Two UAVs 2 m apart on x flying 0.9 m towards each other would end 0.2 m apart (D_min 0.5 m): the largest
     of 3/4, 1/2, 1/4 that keeps them D_min + 1 cm apart is 3/4 (0.65 m); a harmless move is left as it is."""

@@ -12,17 +12,21 @@ multiple of ``pi / (c_p (1 - cos gamma_i))`` (:func:`swarm_env.controllers.stron
 multiples are chosen, among the first few above ``(D_min + spacing_margin) 2^j``, so that every two UAVs stay
 at least ``spacing_margin / 2`` more than D_min apart and the formation fits the area with the shortest extent; a factor whose eavesdropper is too close to
 the BS direction for any spacing to fit keeps the shortest one (no zero there).  Every weight is 1 (full
-power and directivity).  The formation hovers at the anchor nearest the corner ``(x_max, y_max)`` at the
-swarm's altitude, as the end-fire demonstrator's does, or (``cruise_speed``) shuttles from there at the rotor's
-cheapest speed, as the causal controller flies: on 5 validation episodes (seeds 2_500_000_000 + i, K = 8)
-hovering gave 8.675 / 8.295 / 6.814 bps/Hz at 1341 / 1335 / 1333 J per slot for E = 1 / 2 / 3, cruising at
-10.1 m/s 8.631 / 8.251 / 6.802 at 1036 / 1021 / 1016 J (the causal controller on the same episodes: 1028 /
-1032 / 1035 J).
+power and directivity).  The formation hovers at the anchor nearest the corner ``(x_max, y_max)`` under the
+ceiling, where the BS channel is best, or (``cruise_speed``) shuttles from there at the rotor's cheapest speed,
+as the causal controller flies; from the random start it assembles, as the causal controller does, around the
+centre nearest that anchor from which every UAV reaches its place in one slot.  On 5 validation episodes (seeds
+2_500_000_000 + i, K = 8) hovering gave 8.808 / 8.443 / 7.104 bps/Hz at 1350 / 1346 / 1342 J per slot for
+E = 1 / 2 / 3, cruising at 10.1 m/s 8.762 / 8.393 / 6.974 at 1047 / 1030 / 1027 J; before the ceiling, the
+reachable assembly and four multiples (``altitude="current"``, ``assembly="direct"``, ``multiples=2``, the
+settings :class:`~swarm_env.controllers.multinull_demonstrator.ENullDemonstrator` keeps) hovering gave 8.675 /
+8.295 / 6.814.
 
 It reads only the UAV positions and the eavesdroppers' current positions (never ``next_eve_position()``);
 memoryless and deterministic.  Velocity mode; :class:`swarm_env.controllers.multinull_demonstrator.ENullDemonstrator`
 is its formation-mode demonstrator for imitation learners.  Under ``propagation="spherical"`` it refines every plan to zero the exact
-field at each eavesdropper (:meth:`MultiNullController.refine_near_field`) from a compact formation; its move is
+field at each eavesdropper from a compact formation (one eavesdropper: each UAV slid along the end-fire line,
+:meth:`MultiNullController.exact_line`; several: :meth:`MultiNullController.refine_near_field`); its move is
 scaled back where it would end a slot with two UAVs closer than D_min + 1 cm.
 """
 
@@ -35,7 +39,7 @@ import numpy as np
 
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
-from swarm_env.controllers.flight import min_power_speed
+from swarm_env.controllers.flight import _project_discs_box, min_power_speed
 from swarm_env.controllers.formations import line_factors
 from swarm_env.controllers.strong import endfire_spacing
 from swarm_env.links import expected_directivity, phase_error_variance
@@ -43,6 +47,8 @@ from swarm_env.propagation import received_field, sync_phases
 from swarm_env.slot import eavesdropper_copies, phase_channels, velocity_move
 
 ASSIGNMENTS = ("strongest", "fixed")
+ALTITUDES = ("ceiling", "current")
+ASSEMBLIES = ("reachable", "direct")
 SPACING_RULES = ("zeroing", "constant")
 #: Gauss-Newton steps of the near-field refinement (:meth:`MultiNullController.refine_near_field`).
 NEAR_FIELD_STEPS = 3
@@ -70,6 +76,9 @@ class MultiNullController:
     refers to (the first, or each with ``formation_phases='every'``) is the pattern of her own factors, ``pi``
     times the parity of those bits: the phase channels then carry constant labels (:class:`~swarm_env.controllers.multinull_demonstrator.ENullDemonstrator`)
     and the env's phase snap holds those zeros.
+    altitude: ``"ceiling"`` (the anchor under the area's ceiling) or ``"current"`` (at the swarm's altitude).
+    assembly: ``"reachable"`` (:meth:`reachable`: where the planned formation is out of one slot's reach, the
+    nearest centre in reach) or ``"direct"`` (every UAV flies towards its place at the speed limits).
     hold: keep the current formation's odd multiples while they fit (:meth:`formation`): the
     formation then changes continuously with the eavesdroppers' angles, stepping only where a spacing leaves
     its range, instead of at every change of the shortest multiple.
@@ -80,7 +89,7 @@ class MultiNullController:
         config: SwarmConfig,
         margin: float = 1.0,
         spacing_margin: float | None = None,
-        multiples: int = 2,
+        multiples: int = 4,
         error_aware: bool = False,
         grid: int = 9,
         assignment: str = "strongest",
@@ -90,9 +99,16 @@ class MultiNullController:
         nudge_cost: float = 0.0,
         spacing: str = "zeroing",
         near_field: bool | None = None,
+        altitude: str = "ceiling",
+        assembly: str = "reachable",
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
+        if altitude not in ALTITUDES:
+            raise ValueError(f"MultiNullController.altitude must be one of {ALTITUDES}, got {altitude!r}")
+        if assembly not in ASSEMBLIES:
+            raise ValueError(f"MultiNullController.assembly must be one of {ASSEMBLIES}, got {assembly!r}")
+        self.altitude, self.assembly = altitude, assembly
         k = config.num_uavs
         if k < 2:
             raise ValueError(f"MultiNullController needs K >= 2 UAVs (pattern multiplication), got num_uavs={k}")
@@ -326,6 +342,63 @@ class MultiNullController:
         centre = pos.mean(axis=-2)
         return received_field(centre, pos, np.ones(k), psi, eves, self.cfg) / k
 
+    def reachable(
+        self,
+        positions: np.ndarray,
+        centre: np.ndarray,
+        offsets: np.ndarray,
+        unzeroed: int,
+        eves: np.ndarray,
+        current: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, int]:
+        """``(centre, offsets, unzeroed)``: the plan, or where its formation is out of one slot's reach of
+        ``positions (K, 3)`` m (after the random start), the same formation around the centre nearest ``centre``
+        from which every UAV reaches its place this slot (the intersection of the discs of the horizontal reach
+        around ``positions - offsets``, the vertical interval and the area, as the causal controller assembles),
+        replanned there; the plan unchanged where no such centre exists (the swarm flies towards it and the
+        next slots finish the assembly)."""
+        cfg = self.cfg
+        reach_h = cfg.max_speed_horizontal * cfg.slot_duration * (1.0 - 1e-3)
+        reach_v = cfg.max_speed_vertical * cfg.slot_duration * (1.0 - 1e-3)
+        for _ in range(2):  # the formation's directions depend on its centre
+            q = positions - offsets  # the centres from which each UAV's place is
+            move = centre - q
+            if np.all(np.hypot(move[:, 0], move[:, 1]) <= reach_h) and np.all(np.abs(move[:, 2]) <= reach_v):
+                break
+            lo = self.low + self.margin - offsets.min(axis=0)
+            hi = self.high - self.margin - offsets.max(axis=0)
+            z_lo, z_hi = max(lo[2], float(q[:, 2].max()) - reach_v), min(hi[2], float(q[:, 2].min()) + reach_v)
+            xy, ok = _project_discs_box(centre[:2], q[:, :2], reach_h, lo[:2], hi[:2])
+            if not ok or z_lo > z_hi:
+                break
+            centre, offsets, unzeroed = self.place(
+                np.array([xy[0], xy[1], float(np.clip(centre[2], z_lo, z_hi))]), eves, current
+            )
+        return centre, offsets, unzeroed
+
+    def exact_line(self, targets: np.ndarray, eve: np.ndarray, steps: int = 4) -> np.ndarray:
+        """``(K, 3)`` m: the end-fire line ``targets`` (every factor zeroing the one eavesdropper at ``eve (3,)`` m)
+        with each UAV slid along the line through her to the place where its exact phase at her,
+        ``c_p ((d_B - d_B(c)) - (d_E - d_E(c)))``, is the far-field design's ``c_p s (1 - u_E . u_B)`` (``s`` its
+        offset along ``u_E`` from the centre ``c``).  On that line ``d_E = d_E(c) - s`` exactly, so only the BS
+        path's curvature (about ``s^2 sin^2 gamma / (2 d_B)``, two thirds of a radian at 4 m) is solved out, by
+        Newton's method on the monotone ``s -> d_B(s) + s``: the pattern, and with it the factors' p-fold zero that
+        stays on her as she moves, is the far-field design's, where the least-norm solve of
+        :meth:`refine_near_field` would keep one simple zero."""
+        centre = targets.mean(axis=0)
+        u_e = physics.unit_vector(eve - centre)
+        to_bs = self.bs - centre
+        u_b = physics.unit_vector(to_bs)
+        along = (targets - centre) @ u_e
+        goal = along * (1.0 - float(u_e @ u_b))  # m: the far-field path difference each UAV must keep
+        base = float(np.linalg.norm(to_bs))
+        s = along.copy()
+        for _ in range(steps):
+            to = centre + s[:, None] * u_e - self.bs  # (K, 3)
+            dist = np.linalg.norm(to, axis=-1)
+            s = s - ((dist - base) + s - goal) / (1.0 + (to @ u_e) / dist)
+        return centre + s[:, None] * u_e
+
     def refine_near_field(self, targets: np.ndarray, eves: np.ndarray) -> np.ndarray:
         """``(K, 3)`` m: ``targets`` moved by the least distance (Gauss-Newton, :data:`NEAR_FIELD_STEPS` steps of a
         minimum-norm solve on a finite-difference Jacobian) that zeros the exact field at every eavesdropper of
@@ -368,10 +441,10 @@ class MultiNullController:
         return np.maximum(r_bs - r_eve, 0.0)
 
     def anchor(self, now: np.ndarray, eves: np.ndarray) -> np.ndarray:
-        """``(3,)`` m: where the formation hovers: the corner ``(x_max, y_max)`` at the swarm's altitude ``now[2]``
-        or, error-aware under errors, the best place of the area by :meth:`expected_secrecy`."""
+        """``(3,)`` m: where the formation hovers: the corner ``(x_max, y_max)`` under the ceiling (``altitude=
+        "ceiling"``, the BS's best channel) or at the swarm's altitude ``now[2]`` (``"current"``), or, error-aware under errors, the best place of the area by :meth:`expected_secrecy`."""
         if not self.error_aware or phase_error_variance(self.cfg) == 0.0:
-            return np.array([self.high[0], self.high[1], now[2]])
+            return np.array([self.high[0], self.high[1], self.high[2] if self.altitude == "ceiling" else now[2]])
         axes = [np.linspace(lo + self.margin, hi - self.margin, self.grid) for lo, hi in zip(self.low, self.high)]
         centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
         return centres[int(np.argmax(self.expected_secrecy(centres, eves)))]
@@ -414,11 +487,13 @@ class MultiNullController:
             far = self.place(centre - np.array([inward, 0.0, 0.0]), eves, current)
             if np.linalg.norm(now[:2] - centre[:2]) < np.linalg.norm(now[:2] - far[0][:2]):
                 centre, offsets, unzeroed = far
+        if self.assembly == "reachable":
+            centre, offsets, unzeroed = self.reachable(positions, centre, offsets, unzeroed, eves, current)
         self.stats["slots"] += 1
         self.stats["unzeroed_factors"] += unzeroed
         targets = centre + offsets
         if self.near_field:
-            targets = self.refine_near_field(targets, eves)
+            targets = self.exact_line(targets, eves[0]) if len(eves) == 1 else self.refine_near_field(targets, eves)
         velocity = (targets - positions) / self.cfg.slot_duration
         action = np.concatenate([np.clip(velocity / self.scale, -1.0, 1.0), np.ones((k, 1))], axis=-1)
         return self._without_collision(positions, action).astype(np.float32)
@@ -440,4 +515,4 @@ class MultiNullController:
         return scaled
 
 
-__all__ = ["ASSIGNMENTS", "MultiNullController", "SPACING_RULES"]
+__all__ = ["ALTITUDES", "ASSEMBLIES", "ASSIGNMENTS", "MultiNullController", "SPACING_RULES"]
