@@ -4,7 +4,8 @@ The per-E policies are ``studies/multi_eve.py``'s: the recipe on the E-null teac
 (:func:`train.main_job.enull_recipe_config`) trained in the world of E eavesdroppers, ``--episodes`` episodes each.
 The mixed policies are the same recipe in the world of ``max(E)`` eavesdropper slots where each episode draws how
 many are present (``SwarmConfig.eavesdropper_counts``: the absent slots copies of present ones, a mask of the
-present ones in the observation), one run per ``--mixed-episodes`` budget: as many episodes as one per-E run (a
+present ones in the observation; ``--mixed-draw`` the counts drawn from, uniformly, so a repeat weighs an E more),
+one run per ``--mixed-episodes`` budget: as many episodes as one per-E run (a
 third of them at each E) and as many as all of them together.  Each policy is evaluated deterministically on
 ``--eval-episodes`` episodes from ``--seed-base``; an episode of the mixed world with E present is the E world's
 episode draw for draw (the same start and walks: ``tests/test_mixed_eavesdroppers.py``), so every difference is
@@ -15,7 +16,7 @@ mixed policy as a fraction of the per-E one and their paired difference with its
 
 Run (this is ``studies/mixed_eve.py``; from the repository's root, as it imports the paired difference of
 ``studies/imperfect_paired.py``): ``python -m studies.mixed_eve [--eavesdroppers 1 2 3] [--episodes 300] [--mixed-episodes 300 900]
-[--eval-episodes 10] [--seed-base 2500000000] [--out runs/mixed_eve]``
+[--mixed-draw 1 2 3 3] [--eval-episodes 10] [--seed-base 2500000000] [--out runs/mixed_eve]``
 """
 
 from __future__ import annotations
@@ -57,6 +58,14 @@ def main() -> None:
         action="store_true",
         help="the mixed runs' step size decays over their own length (100 updates per episode), not the recipe's 200",
     )
+    p.add_argument(
+        "--mixed-draw",
+        type=int,
+        nargs="+",
+        default=None,
+        help="the counts each mixed episode draws from, uniformly (a repeat weighs that E more; default: "
+        "--eavesdroppers once each)",
+    )
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
     p.add_argument("--jobs", type=int, default=2)
@@ -67,6 +76,9 @@ def main() -> None:
         p.error(f"--eavesdroppers must be two or more integers >= 1, got {args.eavesdroppers}")
     if args.eval_episodes < 2:
         p.error(f"--eval-episodes must be >= 2 (a paired standard error), got {args.eval_episodes}")
+    draw = tuple(args.mixed_draw) if args.mixed_draw else tuple(counts)
+    if sorted(set(draw)) != counts:
+        p.error(f"--mixed-draw must hold every one of --eavesdroppers {counts} and no other, got {args.mixed_draw}")
     torch.set_num_threads(1)
     out = Path(args.out)
     per_e = {
@@ -75,12 +87,15 @@ def main() -> None:
     }
 
     def mixed_config(n: int) -> dict:
-        cfg = enull_recipe_config(counts[-1], n, seed=args.seed, counts=tuple(counts))
+        cfg = enull_recipe_config(counts[-1], n, seed=args.seed, counts=draw)
         if args.scale_lr_decay:
             cfg = dataclasses.replace(cfg, agent={**cfg.agent, "lr_decay_updates": 100 * n})
         return cfg.to_dict()
 
     tag, label = ("_decay", ", step size over the run") if args.scale_lr_decay else ("", "")
+    if draw != tuple(counts):
+        tag += "_draw" + "".join(map(str, draw))
+        label += f", drawn from {draw}"
     mixed = {
         n: RunSpec(f"mixed, {n} episodes{label}", mixed_config(n), str(out / f"mixed_{n}{tag}"))
         for n in args.mixed_episodes
