@@ -14,7 +14,7 @@ policy as a fraction of the hovering E-null controller) and ``OUT/curves.png`` (
 rate, a 10-episode running mean).
 
 Run: ``python studies/multi_eve.py [--eavesdroppers 1 2 3] [--episodes 200] [--spacing constant] [--seed 0]
-[--eval-episodes 10] [--out runs/multi_eve]``; ``--controllers-only`` trains nothing and flies the hand-made
+[--eval-episodes 10] [--propagation far_field] [--out runs/multi_eve]``; ``--controllers-only`` trains nothing and flies the hand-made
 policies alone (``--seed-base 4000000000 --eval-episodes 20``: the E-null controller's collisions and energy on
 unseen episodes).
 """
@@ -22,11 +22,13 @@ unseen episodes).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from swarm_env.config import PROPAGATIONS
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from swarm_env.controllers.multinull import SPACING_RULES, MultiNullController
 from swarm_env.controllers.multinull_demonstrator import ENullDemonstrator
@@ -65,6 +67,7 @@ def main() -> None:
         action="store_true",
         help="train nothing: the hand-made policies alone (the E-null controller's collisions and energy on any seeds)",
     )
+    p.add_argument("--propagation", choices=PROPAGATIONS, default="far_field", help="the worlds' wave model")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", default="runs/multi_eve")
     args = p.parse_args()
@@ -74,14 +77,12 @@ def main() -> None:
         p.error(f"--eval-episodes must be >= 1, got {args.eval_episodes}")
     torch.set_num_threads(1)
     out = Path(args.out)
-    specs = [
-        RunSpec(
-            f"E = {e}",
-            enull_recipe_config(e, args.episodes, args.spacing, args.seed).to_dict(),
-            str(out / "runs" / f"e{e}"),
-        )
-        for e in args.eavesdroppers
-    ]
+
+    def config(e: int):
+        cfg = enull_recipe_config(e, args.episodes, args.spacing, args.seed)
+        return dataclasses.replace(cfg, env={**cfg.env, "propagation": args.propagation})
+
+    specs = [RunSpec(f"E = {e}", config(e).to_dict(), str(out / "runs" / f"e{e}")) for e in args.eavesdroppers]
     policies = POLICIES[1:] if args.controllers_only else POLICIES
     if not args.controllers_only:
         train_all(specs, jobs=args.jobs)
@@ -90,7 +91,7 @@ def main() -> None:
     for e, spec in zip(args.eavesdroppers, specs):
         runs = {}
         if args.controllers_only:
-            swarm = enull_recipe_config(e, args.episodes, args.spacing, args.seed).evaluation_swarm_config()
+            swarm = config(e).evaluation_swarm_config()
         else:
             env, agent, _ = load_trained(spec.run_dir)
             swarm = env.unwrapped.config
@@ -143,7 +144,9 @@ def main() -> None:
     )
     text = (
         f"Secrecy rate (bps/Hz per slot) / energy (J per slot) / collisions per episode on {n} episodes "
-        f"(seeds {base} + i), K = 8; {trained}.\n\n{header}\n" + "\n".join(lines) + "\n"
+        f"(seeds {base} + i), K = 8, propagation {args.propagation!r}; {trained}.\n\n{header}\n"
+        + "\n".join(lines)
+        + "\n"
     )
     atomic_write_text(out / "summary.md", text)
     print(text)

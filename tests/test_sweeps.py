@@ -62,14 +62,17 @@ def test_robustness_sweep_end_to_end(tmp_path):
         "line + optimal weights (nulls every eavesdropper)",
         "E-null controller (a zero on every eavesdropper)",
         "E-null controller, error-aware (places itself by the expected secrecy)",
-        "learned in its world (1 cm, 10 deg, spherical, E-null teacher per E)",
+        "learned in its world (1 cm, 10 deg; E-null teacher under spherical and per E)",
     }
     assert all(np.isfinite(float(r["secrecy_rate"])) for r in rows)
-    # The world column's runs: the recipe under 1 cm and spherical waves, the E-null teacher's clone at E = 3.
+    # The world column's runs: the recipe under 1 cm, the E-null teacher's clones under spherical waves (flying
+    # under the ceiling, assembling in reach) and at E = 3.
     trained = {p.name: json.loads((p / "config.json").read_text()) for p in (tmp_path / "runs").iterdir()}
-    assert set(trained) == {"recipe", "recipe_position_error", "recipe_spherical", "enull_e3"}
+    assert set(trained) == {"recipe", "recipe_position_error", "enull_spherical", "enull_e3"}
     assert trained["recipe_position_error"]["env"]["position_error_std_m"] == 0.01
-    assert trained["recipe_spherical"]["env"]["propagation"] == "spherical"
+    spherical = trained["enull_spherical"]
+    assert spherical["env"]["propagation"] == "spherical" and spherical["teacher"] == "multinull"
+    assert spherical["demonstrator"] == {"spacing": "constant", "altitude": "ceiling", "assembly": "reachable"}
     assert trained["enull_e3"]["teacher"] == "multinull" and trained["enull_e3"]["env"]["num_eavesdroppers"] == 3
     causal = {r["condition"]: float(r["secrecy_rate"]) for r in rows if r["policy"] == "causal controller"}
     # A 5 cm error is 0.4 lambda: the null at the eavesdropper and the BS coherence are gone.

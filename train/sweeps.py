@@ -21,8 +21,8 @@ the learned policy (the
 recipe, trained once in the paper's model and run unchanged in every condition: it never sees the
 imperfections; with E > 1 it observes the eavesdropper with the strongest channel,
 :class:`swarm_env.flat.TargetEavesdropperView`, and the other controllers null her), and the learned policy of
-each condition's world (:func:`world_specs`: the recipe trained under 1 cm, under 10 degrees, under spherical
-waves, and on the E-null teacher for each E).
+each condition's world (:func:`world_specs`: the recipe trained under 1 cm and under 10 degrees, and on the
+E-null teacher under spherical waves and for each E).
 
 Both evaluate on the project's evaluation episodes (:data:`swarm_env.evaluation.EVAL_SEED_BASE` + i; the
 robustness sweep from ``--set experiment.eval_seed_base=N``) and write
@@ -414,6 +414,10 @@ ROBUSTNESS_POLICIES = (
 #: 1 cm, the phase errors at 10 degrees, spherical waves, each E with the E-null teacher; the colluding
 #: eavesdroppers fly the policy of their E), the paper model's being the recipe itself.
 WORLD_POSITION_ERROR_M, WORLD_PHASE_ERROR_DEG = 0.01, 10.0
+#: The spherical world's teacher: the E-null one flying as the E-null controller does (under the ceiling,
+#: assembling where every UAV reaches its place), whose end-fire line the env's exact phase snap keeps zeroed; on 5
+#: validation episodes it flies 8.799 bps/Hz there against the end-fire demonstrator's 8.520.
+SPHERICAL_TEACHER_FLIGHT = {"altitude": "ceiling", "assembly": "reachable"}
 
 
 def robustness_conditions(plan: SweepPlan) -> list[tuple[str, str, dict[str, Any]]]:
@@ -437,8 +441,8 @@ def robustness_conditions(plan: SweepPlan) -> list[tuple[str, str, dict[str, Any
 
 def world_specs(plan: SweepPlan, out: Path) -> dict[str, RunSpec]:
     """The runs of the "learned in its world" column, by world (:data:`WORLD_POSITION_ERROR_M`): the recipe under
-    each imperfection and propagation the plan sweeps, and the recipe on the E-null teacher for each E > 1
-    (:func:`train.main_job.enull_recipe_config`)."""
+    each imperfection the plan sweeps, and the recipe on the E-null teacher (:func:`train.main_job.enull_recipe_config`)
+    under spherical waves (flying :data:`SPHERICAL_TEACHER_FLIGHT`) and for each E > 1."""
     from train.main_job import enull_recipe_config
 
     specs = {}
@@ -450,7 +454,14 @@ def world_specs(plan: SweepPlan, out: Path) -> dict[str, RunSpec]:
         specs["phase error"] = _learned_spec(
             "recipe_phase_error", plan, {"phase_error_std_rad": math.radians(WORLD_PHASE_ERROR_DEG)}, out
         )
-    specs["propagation"] = _learned_spec("recipe_spherical", plan, {"propagation": "spherical"}, out)
+    cfg = enull_recipe_config(1, plan.train_episodes)
+    cfg = replace(
+        cfg,
+        env={**cfg.env, "propagation": "spherical"},
+        demonstrator={**cfg.demonstrator, **SPHERICAL_TEACHER_FLIGHT},
+        eval_every=max(1, plan.train_episodes // 4),
+    )
+    specs["propagation"] = RunSpec("enull_spherical", cfg.to_dict(), str(out / "runs" / "enull_spherical"))
     for e in sorted({e for e in plan.eavesdroppers if e > 1}):
         cfg = replace(enull_recipe_config(e, plan.train_episodes), eval_every=max(1, plan.train_episodes // 4))
         specs[f"E = {e}"] = RunSpec(f"enull_e{e}", cfg.to_dict(), str(out / "runs" / f"enull_e{e}"))
@@ -518,7 +529,7 @@ _ROBUST_LABELS = {
     "multinull": "E-null controller (a zero on every eavesdropper)",
     "multinull_aware": "E-null controller, error-aware (places itself by the expected secrecy)",
     "learned": "learned (recipe)",
-    "learned_in_world": "learned in its world (1 cm, 10 deg, spherical, E-null teacher per E)",
+    "learned_in_world": "learned in its world (1 cm, 10 deg; E-null teacher under spherical and per E)",
 }
 
 
