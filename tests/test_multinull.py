@@ -68,3 +68,23 @@ def test_error_aware_placement_is_the_blind_one_without_errors_and_moves_away_fr
     chosen = controller.anchor(positions.mean(axis=0), eves)
     assert controller.expected_secrecy(chosen[None], eves)[0] > controller.expected_secrecy(corner[None], eves)[0]
     assert np.linalg.norm(chosen[:2] - eves[0, :2]) > np.linalg.norm(corner[:2] - eves[0, :2])
+
+
+@pytest.mark.parametrize("beyond", [1.04, 1.08, 1.2, 1.3])
+def test_near_the_bs_direction_it_gives_up_the_fewest_zeros_instead_of_all(beyond):
+    """Her direction 0.3-2.7 degrees from the BS's: an end-fire zero needs ``pi / (c_p (1 - cos gamma))`` of
+    spacing, and the three together no longer fit the area.  ``unzeroable="fewest"`` keeps what fits (a zero
+    on her: the array factor, worked from its definition, vanishes); ``"shortest"`` flies a uniform line that
+    zeros nothing (|AF| / K near 1: she hears what the BS does)."""
+    cfg = SwarmConfig(num_uavs=8, num_eavesdroppers=1)
+    centre, bs = np.array([36.0, 36.0, 110.0]), np.asarray(cfg.bs_position, dtype=float)
+    eve = centre + (bs - centre) * beyond
+    eve[2] = 0.0  # on the ground, beyond the BS along its bearing
+    offsets, unzeroed = MultiNullController(cfg).formation(centre, eve[None])
+    assert unzeroed < 3 and _af_at(offsets, centre, eve, cfg) < 1e-6
+    gaps = np.linalg.norm(offsets[:, None] - offsets[None], axis=-1) + np.eye(8) * 1e9
+    assert gaps.min() >= cfg.min_separation + 0.5 - 1e-9
+    offsets, unzeroed = MultiNullController(cfg, unzeroable="shortest").formation(centre, eve[None])
+    assert unzeroed == 3 and _af_at(offsets, centre, eve, cfg) > 0.9
+    with pytest.raises(ValueError, match="unzeroable"):
+        MultiNullController(cfg, unzeroable="all")

@@ -39,7 +39,7 @@ import numpy as np
 
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
-from swarm_env.controllers.flight import _project_discs_box, min_power_speed
+from swarm_env.controllers.flight import _minimax_centre, _project_discs_box, min_power_speed
 from swarm_env.controllers.formations import line_factors
 from swarm_env.controllers.strong import endfire_spacing
 from swarm_env.links import expected_directivity, phase_error_variance
@@ -49,6 +49,7 @@ from swarm_env.slot import eavesdropper_copies, phase_channels, velocity_move
 ASSIGNMENTS = ("strongest", "fixed")
 ALTITUDES = ("ceiling", "current")
 ASSEMBLIES = ("reachable", "direct")
+UNZEROABLE = ("fewest", "shortest")
 SPACING_RULES = ("zeroing", "constant")
 #: Gauss-Newton steps of the near-field refinement (:meth:`MultiNullController.refine_near_field`).
 NEAR_FIELD_STEPS = 3
@@ -79,6 +80,12 @@ class MultiNullController:
     altitude: ``"ceiling"`` (the anchor under the area's ceiling) or ``"current"`` (at the swarm's altitude).
     assembly: ``"reachable"`` (:meth:`reachable`: where the planned formation is out of one slot's reach, the
     nearest centre in reach) or ``"direct"`` (every UAV flies towards its place at the speed limits).
+    unzeroable: where not every factor's end-fire zero fits (her direction near the BS's; K = 2^p), ``"fewest"``
+    gives up the fewest zeros (the combinations of the spacings include each factor's shortest one, which zeros
+    nothing, at a cost above any length), and a factor with no end-fire zero that fits the area points its pair
+    along ``u_E - u_B`` at an odd multiple of ``pi / (c_p |u_E - u_B|)`` (a zero, not stationary in her
+    direction); ``"shortest"`` keeps the shortest spacings of such a factor and, where no combination fits, a
+    uniform line with no zero.
     hold: keep the current formation's odd multiples while they fit (:meth:`formation`): the
     formation then changes continuously with the eavesdroppers' angles, stepping only where a spacing leaves
     its range, instead of at every change of the shortest multiple.
@@ -101,6 +108,7 @@ class MultiNullController:
         near_field: bool | None = None,
         altitude: str = "ceiling",
         assembly: str = "reachable",
+        unzeroable: str = "fewest",
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
@@ -108,7 +116,9 @@ class MultiNullController:
             raise ValueError(f"MultiNullController.altitude must be one of {ALTITUDES}, got {altitude!r}")
         if assembly not in ASSEMBLIES:
             raise ValueError(f"MultiNullController.assembly must be one of {ASSEMBLIES}, got {assembly!r}")
-        self.altitude, self.assembly = altitude, assembly
+        if unzeroable not in UNZEROABLE:
+            raise ValueError(f"MultiNullController.unzeroable must be one of {UNZEROABLE}, got {unzeroable!r}")
+        self.altitude, self.assembly, self.unzeroable = altitude, assembly, unzeroable
         k = config.num_uavs
         if k < 2:
             raise ValueError(f"MultiNullController needs K >= 2 UAVs (pattern multiplication), got num_uavs={k}")
@@ -263,7 +273,7 @@ class MultiNullController:
             fit = np.linalg.lstsq(basis, now, rcond=None)[0]  # (p, 3): the current pair vectors
             if np.sqrt(np.mean((basis @ fit - now) ** 2)) < 0.25:
                 held = fit
-        directions, options, nudges, unzeroed = [], [], [], 0
+        directions, options, nudges, lost, unzeroed = [], [], [], [], 0
         for i, e in enumerate(self.assignment(centre, eves)):
             u_e = physics.unit_vector(eves[e] - centre)
             if self.spacing_rule == "constant":  # factor i at floor 2^i: super-increasing, so any two UAVs stay
@@ -280,13 +290,23 @@ class MultiNullController:
                 first, zeros = endfire_spacing(alpha, floor * 2**j, room)
                 if zeros:
                     spacings += [first + 2 * n * unit for n in range(self.multiples) if first + 2 * n * unit <= room]
+            if not spacings and self.unzeroable == "fewest":  # no end-fire zero fits: a zero along u_E - u_B
+                g = gradients[e]
+                unit = math.pi / max(cfg.phase_constant * float(np.linalg.norm(g)), 1e-12)
+                u_e = g / max(float(np.linalg.norm(g)), 1e-12)
+                for j in range(self.factors):
+                    first = (2 * math.ceil((floor * 2**j / unit - 1.0) / 2.0 - 1e-12) + 1) * unit
+                    spacings += [first + 2 * n * unit for n in range(self.multiples) if first + 2 * n * unit <= room]
+            flags = [0] * len(spacings)  # 1: a spacing that gives up this factor's zero
             if not spacings:
-                spacings = [floor * 2**j for j in range(self.factors)]
-            unzeroed += not endfire_spacing(alpha, floor, room)[1]
+                spacings, flags = [floor * 2**j for j in range(self.factors)], [0] * self.factors
+                unzeroed += 1
+            elif self.unzeroable == "fewest":  # a factor may give up its zero where no combination fits
+                spacings, flags = spacings + [floor * 2**j for j in range(self.factors)], flags + [1] * self.factors
             if held is not None:  # the odd multiple nearest the current pair's spacing, where it still fits
                 near = (2 * max(round((float(np.dot(held[i], u_e)) / unit - 1.0) / 2.0), 0) + 1) * unit
                 if floor <= near <= room and all(abs(near - d) > 1e-9 for d in spacings):
-                    spacings.append(near)
+                    spacings, flags = spacings + [near], flags + [0]
             directions.append(u_e)
             vectors_e = [d * u_e for d in spacings]
             if self.phase_lock:
@@ -294,16 +314,20 @@ class MultiNullController:
                 vectors_e = [self._locked(d, u_e, gradients[e], others) for d in spacings]
             options.append(vectors_e)
             nudges.append([float(np.linalg.norm(v - d * u_e)) for v, d in zip(vectors_e, spacings)])
+            lost.append(flags)
         vectors = np.array(list(itertools.product(*options)))  # (M, p, 3): every combination of the spacings
         nudge = np.array(list(itertools.product(*nudges))).sum(axis=-1)  # (M,) m: the locks' corrections
+        given_up = np.array(list(itertools.product(*lost))).sum(axis=-1)  # (M,) zeros given up to fit
         gaps = np.linalg.norm(np.einsum("dp,mpx->mdx", self.differences, vectors), axis=-1).min(axis=-1)
         offsets = np.einsum("kp,mpx->mkx", self.bits, vectors)
         offsets -= offsets.mean(axis=1, keepdims=True)
         extent = (offsets.max(axis=1) - offsets.min(axis=1)).max(axis=-1)
         ok = (gaps >= apart) & (extent <= room)
         cost = extent if held is None else np.sum((offsets - (current - current.mean(axis=0))) ** 2, axis=(1, 2))
-        cost = cost + self.nudge_cost * nudge
-        best = offsets[int(np.argmin(np.where(ok, cost, np.inf)))] if ok.any() else None
+        cost = cost + self.nudge_cost * nudge + 1e9 * given_up  # every zero that fits before any length
+        chosen = int(np.argmin(np.where(ok, cost, np.inf)))
+        best = offsets[chosen] if ok.any() else None
+        unzeroed += int(given_up[chosen]) if ok.any() else 0
         if best is None:  # no combination keeps them apart inside the area: a line along the first factor
             line = (np.arange(len(self.bits)) - (len(self.bits) - 1) / 2.0) * floor
             best = line[:, None] * directions[0][None, :]
@@ -369,8 +393,9 @@ class MultiNullController:
             hi = self.high - self.margin - offsets.max(axis=0)
             z_lo, z_hi = max(lo[2], float(q[:, 2].max()) - reach_v), min(hi[2], float(q[:, 2].min()) + reach_v)
             xy, ok = _project_discs_box(centre[:2], q[:, :2], reach_h, lo[:2], hi[:2])
-            if not ok or z_lo > z_hi:
-                break
+            if not ok or z_lo > z_hi:  # out of reach: gather round the minimax centre, in reach next slot
+                gather = np.append(_minimax_centre(q[:, :2]), 0.5 * (q[:, 2].min() + q[:, 2].max()))
+                return self.place(np.clip(gather, lo, hi), eves, current)
             centre, offsets, unzeroed = self.place(
                 np.array([xy[0], xy[1], float(np.clip(centre[2], z_lo, z_hi))]), eves, current
             )
@@ -493,7 +518,11 @@ class MultiNullController:
         self.stats["unzeroed_factors"] += unzeroed
         targets = centre + offsets
         if self.near_field:
-            targets = self.exact_line(targets, eves[0]) if len(eves) == 1 else self.refine_near_field(targets, eves)
+            # an end-fire line (every factor on her, its direction the centre's to her up to the last re-centring)
+            axis = np.linalg.svd(targets - targets.mean(axis=0))[2][0]
+            u_e = physics.unit_vector(eves[0] - targets.mean(axis=0))
+            on_line = len(eves) == 1 and abs(float(axis @ u_e)) > 0.99
+            targets = self.exact_line(targets, eves[0]) if on_line else self.refine_near_field(targets, eves)
         velocity = (targets - positions) / self.cfg.slot_duration
         action = np.concatenate([np.clip(velocity / self.scale, -1.0, 1.0), np.ones((k, 1))], axis=-1)
         return self._without_collision(positions, action).astype(np.float32)
@@ -515,4 +544,4 @@ class MultiNullController:
         return scaled
 
 
-__all__ = ["ALTITUDES", "ASSEMBLIES", "ASSIGNMENTS", "MultiNullController", "SPACING_RULES"]
+__all__ = ["ALTITUDES", "ASSEMBLIES", "ASSIGNMENTS", "MultiNullController", "SPACING_RULES", "UNZEROABLE"]

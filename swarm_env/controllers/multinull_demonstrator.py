@@ -33,9 +33,9 @@ class ENullDemonstrator(ObservedDemonstrator):
     (pairs at ``(D_min + spacing_margin) 2^i``) is the smooth alternative to the zeroing multiples, whose
     staircase a clone copies badly (``studies/multi_eve.py``).
 
-    It keeps the controller's earlier flight (``altitude="current"``, ``assembly="direct"``: at the swarm's
-    altitude, every UAV straight to its place), the teacher every learned E-null run was trained on; they can be
-    given like any other keyword.
+    It keeps the controller's earlier flight (``altitude="current"``, ``assembly="direct"``,
+    ``unzeroable="shortest"``: at the swarm's altitude, every UAV straight to its place), the teacher every learned
+    E-null run was trained on; they can be given like any other keyword.
 
     config: the scenario (any action mode; the action is the formation mode's).  The other keywords go to
     :class:`MultiNullController` (margin, spacing_margin, spacing, cruise_speed, near_field, ...).
@@ -65,7 +65,7 @@ class ENullDemonstrator(ObservedDemonstrator):
             phase_lock=phase_lock,
             hold=hold,
             nudge_cost=nudge_cost,
-            **{"altitude": "current", "assembly": "direct", **controller_args},
+            **{"altitude": "current", "assembly": "direct", "unzeroable": "shortest", **controller_args},
         )
         self._move = InActionMode(self.controller, "velocity", self.cfg)
 
