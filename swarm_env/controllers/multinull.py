@@ -15,12 +15,12 @@ the BS direction for any spacing to fit keeps the shortest one (no zero there). 
 power and directivity).  The formation hovers at the anchor nearest the corner ``(x_max, y_max)`` under the
 ceiling, where the BS channel is best, or (``cruise_speed``) shuttles from there at the rotor's cheapest speed,
 as the causal controller flies; from the random start it assembles, as the causal controller does, around the
-centre nearest that anchor from which every UAV reaches its place in one slot.  On 5 validation episodes (seeds
-2_500_000_000 + i, K = 8) hovering gave 8.808 / 8.443 / 7.104 bps/Hz at 1350 / 1346 / 1342 J per slot for
-E = 1 / 2 / 3, cruising at 10.1 m/s 8.762 / 8.393 / 6.974 at 1047 / 1030 / 1027 J; before the ceiling, the
-reachable assembly and four multiples (``altitude="current"``, ``assembly="direct"``, ``multiples=2``, the
-settings :class:`~swarm_env.controllers.multinull_demonstrator.ENullDemonstrator` keeps) hovering gave 8.675 /
-8.295 / 6.814.
+centre nearest that anchor from which every UAV reaches its place in one slot (round the minimax centre where
+none does).  On 5 validation episodes (seeds 2_500_000_000 + i, K = 8) hovering gave 8.807 / 8.452 / 7.130
+bps/Hz at 1351 / 1346 / 1343 J per slot for E = 1 / 2 / 3, cruising at 10.1 m/s 8.761 / 8.405 / 7.002 at 1048 /
+1032 / 1030 J; before the ceiling and the reachable assembly (``altitude="current"``, ``assembly="direct"``,
+``unzeroable="shortest"``, the settings :class:`~swarm_env.controllers.multinull_demonstrator.ENullDemonstrator`
+keeps) hovering gave 8.675 / 8.295 / 6.814.
 
 It reads only the UAV positions and the eavesdroppers' current positions (never ``next_eve_position()``);
 memoryless and deterministic.  Velocity mode; :class:`swarm_env.controllers.multinull_demonstrator.ENullDemonstrator`
@@ -96,7 +96,7 @@ class MultiNullController:
         config: SwarmConfig,
         margin: float = 1.0,
         spacing_margin: float | None = None,
-        multiples: int = 4,
+        multiples: int = 2,
         error_aware: bool = False,
         grid: int = 9,
         assignment: str = "strongest",
@@ -280,6 +280,7 @@ class MultiNullController:
                 directions.append(u_e)  # floor apart; the env's phase snap makes the zeros
                 options.append([floor * 2**i * u_e])
                 nudges.append([0.0])
+                lost.append([0])
                 continue
             alpha = cfg.phase_constant * (1.0 - float(np.dot(u_e, u_b)))
             # the zeroing spacings near floor * 2^j (a binary line, as the Thue-Morse one, when every factor
@@ -315,24 +316,43 @@ class MultiNullController:
             options.append(vectors_e)
             nudges.append([float(np.linalg.norm(v - d * u_e)) for v, d in zip(vectors_e, spacings)])
             lost.append(flags)
-        vectors = np.array(list(itertools.product(*options)))  # (M, p, 3): every combination of the spacings
-        nudge = np.array(list(itertools.product(*nudges))).sum(axis=-1)  # (M,) m: the locks' corrections
-        given_up = np.array(list(itertools.product(*lost))).sum(axis=-1)  # (M,) zeros given up to fit
-        gaps = np.linalg.norm(np.einsum("dp,mpx->mdx", self.differences, vectors), axis=-1).min(axis=-1)
-        offsets = np.einsum("kp,mpx->mkx", self.bits, vectors)
-        offsets -= offsets.mean(axis=1, keepdims=True)
-        extent = (offsets.max(axis=1) - offsets.min(axis=1)).max(axis=-1)
-        ok = (gaps >= apart) & (extent <= room)
-        cost = extent if held is None else np.sum((offsets - (current - current.mean(axis=0))) ** 2, axis=(1, 2))
-        cost = cost + self.nudge_cost * nudge + 1e9 * given_up  # every zero that fits before any length
-        chosen = int(np.argmin(np.where(ok, cost, np.inf)))
-        best = offsets[chosen] if ok.any() else None
-        unzeroed += int(given_up[chosen]) if ok.any() else 0
+        best = self._shortest(options, nudges, lost, apart, room, held, current, give_up=False)
+        if best is None and self.unzeroable == "fewest":  # every zero that fits before any length
+            best = self._shortest(options, nudges, lost, apart, room, held, current, give_up=True)
+        if best is not None:
+            best, given_up = best
+            unzeroed += given_up
         if best is None:  # no combination keeps them apart inside the area: a line along the first factor
             line = (np.arange(len(self.bits)) - (len(self.bits) - 1) / 2.0) * floor
             best = line[:, None] * directions[0][None, :]
             unzeroed = self.factors
         return best, unzeroed
+
+    def _shortest(self, options, nudges, lost, apart, room, held, current, give_up: bool):
+        """``(offsets (K, 3) m, zeros given up)`` of the best combination of the factors' pair vectors
+        ``options`` (the shortest extent, or the nearest to ``current`` where ``held``, plus the locks' ``nudges``;
+        without ``give_up`` only the spacings that keep their factor's zero, ``lost`` 0), or None where none keeps
+        every two UAVs ``apart`` inside ``room``."""
+        keep = [[n for n, flag in enumerate(flags) if give_up or not flag] for flags in lost]
+        if any(not k for k in keep):
+            return None
+
+        def pick(rows):
+            return [[row[n] for n in k] for row, k in zip(rows, keep)]
+
+        vectors = np.array(list(itertools.product(*pick(options))))  # (M, p, 3): every combination of the spacings
+        nudge = np.array(list(itertools.product(*pick(nudges)))).sum(axis=-1)  # (M,) m: the locks' corrections
+        given_up = np.array(list(itertools.product(*pick(lost)))).sum(axis=-1)  # (M,) zeros given up to fit
+        gaps = np.linalg.norm(np.einsum("dp,mpx->mdx", self.differences, vectors), axis=-1).min(axis=-1)
+        offsets = np.einsum("kp,mpx->mkx", self.bits, vectors)
+        offsets -= offsets.mean(axis=1, keepdims=True)
+        extent = (offsets.max(axis=1) - offsets.min(axis=1)).max(axis=-1)
+        ok = (gaps >= apart) & (extent <= room)
+        if not ok.any():
+            return None
+        cost = extent if held is None else np.sum((offsets - (current - current.mean(axis=0))) ** 2, axis=(1, 2))
+        chosen = int(np.argmin(np.where(ok, cost + self.nudge_cost * nudge + 1e9 * given_up, np.inf)))
+        return offsets[chosen], int(given_up[chosen])
 
     def _locked(self, spacing: float, u_e: np.ndarray, g_e: np.ndarray, others: np.ndarray) -> np.ndarray:
         """``(3,)`` m: the pair vector ``d u_e + sum_f eps_f g_f`` nearest the end-fire one ``spacing u_e`` that
