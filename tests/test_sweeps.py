@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from train.config import ConfigError
+from train.main_job import SHIELD_CLEARANCE_M
 from train.sweeps import QUICK_SWEEPS, expected_utility, hypervolume, pareto_front, run_sweep
 
 
@@ -73,6 +74,7 @@ def test_robustness_sweep_end_to_end(tmp_path):
     spherical = trained["enull_spherical"]
     assert spherical["env"]["propagation"] == "spherical" and spherical["teacher"] == "multinull"
     assert spherical["demonstrator"] == {"spacing": "constant", "altitude": "ceiling", "assembly": "reachable"}
+    assert spherical["shield"] == SHIELD_CLEARANCE_M  # its clone assembles in one slot: behind the shield
     assert trained["enull_e3"]["teacher"] == "multinull" and trained["enull_e3"]["env"]["num_eavesdroppers"] == 3
     causal = {r["condition"]: float(r["secrecy_rate"]) for r in rows if r["policy"] == "causal controller"}
     # A 5 cm error is 0.4 lambda: the null at the eavesdropper and the BS coherence are gone.

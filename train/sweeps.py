@@ -182,7 +182,7 @@ def _evaluate_learned(
     import torch
 
     from swarm_env.flat import TargetEavesdropperView
-    from train.loop import load_run_config, load_trained
+    from train.loop import evaluation_policy, load_run_config, load_trained
 
     torch.set_num_threads(1)
     cfg = load_run_config(run_dir)
@@ -191,7 +191,7 @@ def _evaluate_learned(
     if changes is not None:
         env = FlatSwarmEnv(cfg.evaluation_swarm_config().replace(**changes))
         env = TargetEavesdropperView(env) if strongest_only else env
-    return summarise(evaluate(env, lambda o: agent.act(o, explore=False), episodes, seed_base))
+    return summarise(evaluate(env, evaluation_policy(agent, cfg), episodes, seed_base))
 
 
 def _evaluate_causal(swarm: SwarmConfig, episodes: int, seed_base: int | None = None, **controller_args: Any) -> dict:
@@ -416,7 +416,9 @@ ROBUSTNESS_POLICIES = (
 WORLD_POSITION_ERROR_M, WORLD_PHASE_ERROR_DEG = 0.01, 10.0
 #: The spherical world's teacher: the E-null one flying as the E-null controller does (under the ceiling,
 #: assembling where every UAV reaches its place), whose end-fire line the env's exact phase snap keeps zeroed; on 5
-#: validation episodes it flies 8.799 bps/Hz there against the end-fire demonstrator's 8.520.
+#: validation episodes it flies 8.799 bps/Hz there against the end-fire demonstrator's 8.520.  Its clone assembles
+#: in one slot as it does, close enough to meet (1.0 collisions per episode in the first slots on 10 validation
+#: episodes), so that run flies behind the collision shield of the larger swarms (``SHIELD_CLEARANCE_M``).
 SPHERICAL_TEACHER_FLIGHT = {"altitude": "ceiling", "assembly": "reachable"}
 
 
@@ -443,7 +445,7 @@ def world_specs(plan: SweepPlan, out: Path) -> dict[str, RunSpec]:
     """The runs of the "learned in its world" column, by world (:data:`WORLD_POSITION_ERROR_M`): the recipe under
     each imperfection the plan sweeps, and the recipe on the E-null teacher (:func:`train.main_job.enull_recipe_config`)
     under spherical waves (flying :data:`SPHERICAL_TEACHER_FLIGHT`) and for each E > 1."""
-    from train.main_job import enull_recipe_config
+    from train.main_job import SHIELD_CLEARANCE_M, enull_recipe_config
 
     specs = {}
     if any(s > 0 for s in plan.position_errors_m):
@@ -459,6 +461,7 @@ def world_specs(plan: SweepPlan, out: Path) -> dict[str, RunSpec]:
         cfg,
         env={**cfg.env, "propagation": "spherical"},
         demonstrator={**cfg.demonstrator, **SPHERICAL_TEACHER_FLIGHT},
+        shield=SHIELD_CLEARANCE_M,
         eval_every=max(1, plan.train_episodes // 4),
     )
     specs["propagation"] = RunSpec("enull_spherical", cfg.to_dict(), str(out / "runs" / "enull_spherical"))
