@@ -11,7 +11,7 @@ is stationary in her direction and survives her move within the slot to first or
 multiple of ``pi / (c_p (1 - cos gamma_i))`` (:func:`swarm_env.controllers.strong.endfire_spacing`). The
 multiples are chosen, among the first few above ``(D_min + spacing_margin) 2^j``, so that every two UAVs stay
 at least ``spacing_margin / 2`` more than D_min apart and the formation fits the area with the shortest extent; a factor whose eavesdropper is too close to
-the BS direction for any spacing to fit keeps the shortest one (no zero there).  Every weight is 1 (full
+the BS direction for any spacing to fit gives up the fewest zeros (``unzeroable``).  Every weight is 1 (full
 power and directivity).  The formation hovers at the anchor nearest the corner ``(x_max, y_max)`` under the
 ceiling, where the BS channel is best, or (``cruise_speed``) shuttles from there at the rotor's cheapest speed,
 as the causal controller flies; from the random start it assembles, as the causal controller does, around the
