@@ -418,7 +418,8 @@ WORLD_POSITION_ERROR_M, WORLD_PHASE_ERROR_DEG = 0.01, 10.0
 #: assembling where every UAV reaches its place), whose end-fire line the env's exact phase snap keeps zeroed; on 5
 #: validation episodes it flies 8.799 bps/Hz there against the end-fire demonstrator's 8.520.  Its clone assembles
 #: in one slot as it does, close enough to meet (1.0 collisions per episode in the first slots on 10 validation
-#: episodes), so that run flies behind the collision shield of the larger swarms (``SHIELD_CLEARANCE_M``).
+#: episodes), so that run flies behind the collision shield of the larger swarms (``SHIELD_CLEARANCE_M``): 0
+#: collisions and 8.408 against 8.286 on 20 validation episodes.
 SPHERICAL_TEACHER_FLIGHT = {"altitude": "ceiling", "assembly": "reachable"}
 
 
