@@ -159,10 +159,12 @@ def expected_utility(points: Sequence[tuple[float, float]], energy_scale: float,
 
 
 # --------------------------------------------------------------------------- the policies
-def _learned_spec(name: str, plan: SweepPlan, env: dict[str, Any], out: Path) -> RunSpec:
+def _learned_spec(name: str, plan: SweepPlan, env: dict[str, Any], out: Path, cfg=None) -> RunSpec:
+    """The run ``name`` in ``OUT/runs/``: ``cfg`` (default the recipe; the DAgger recipe needs no prior
+    demonstrations) in its world changed by ``env``, evaluated four times while it trains."""
     from train.main_job import recipe_config
 
-    cfg = recipe_config(plan.train_episodes)  # the DAgger recipe needs no prior demonstrations
+    cfg = recipe_config(plan.train_episodes) if cfg is None else cfg
     cfg = replace(cfg, env={**cfg.env, **env}, eval_every=max(1, plan.train_episodes // 4))
     return RunSpec(name, cfg.to_dict(), str(out / "runs" / name))
 
@@ -457,18 +459,13 @@ def world_specs(plan: SweepPlan, out: Path) -> dict[str, RunSpec]:
         specs["phase error"] = _learned_spec(
             "recipe_phase_error", plan, {"phase_error_std_rad": math.radians(WORLD_PHASE_ERROR_DEG)}, out
         )
-    cfg = enull_recipe_config(1, plan.train_episodes)
-    cfg = replace(
-        cfg,
-        env={**cfg.env, "propagation": "spherical"},
-        demonstrator={**cfg.demonstrator, **SPHERICAL_TEACHER_FLIGHT},
-        shield=SHIELD_CLEARANCE_M,
-        eval_every=max(1, plan.train_episodes // 4),
+    teacher = enull_recipe_config(1, plan.train_episodes)
+    teacher = replace(
+        teacher, demonstrator={**teacher.demonstrator, **SPHERICAL_TEACHER_FLIGHT}, shield=SHIELD_CLEARANCE_M
     )
-    specs["propagation"] = RunSpec("enull_spherical", cfg.to_dict(), str(out / "runs" / "enull_spherical"))
+    specs["propagation"] = _learned_spec("enull_spherical", plan, {"propagation": "spherical"}, out, teacher)
     for e in sorted({e for e in plan.eavesdroppers if e > 1}):
-        cfg = replace(enull_recipe_config(e, plan.train_episodes), eval_every=max(1, plan.train_episodes // 4))
-        specs[f"E = {e}"] = RunSpec(f"enull_e{e}", cfg.to_dict(), str(out / "runs" / f"enull_e{e}"))
+        specs[f"E = {e}"] = _learned_spec(f"enull_e{e}", plan, {}, out, enull_recipe_config(e, plan.train_episodes))
     return specs
 
 
