@@ -421,6 +421,15 @@ class MultiNullController:
             )
         return centre, offsets, unzeroed
 
+    @staticmethod
+    def _on_line(targets: np.ndarray, eves: np.ndarray) -> bool:
+        """Whether ``targets (K, 3)`` m are an end-fire line on the one eavesdropper of ``eves (E, 3)`` m (every
+        factor on her, its direction the centre's to her up to the last re-centring)."""
+        if len(eves) != 1:
+            return False
+        axis = np.linalg.svd(targets - targets.mean(axis=0))[2][0]
+        return abs(float(axis @ physics.unit_vector(eves[0] - targets.mean(axis=0)))) > 0.99
+
     def exact_line(self, targets: np.ndarray, eve: np.ndarray, steps: int = 4) -> np.ndarray:
         """``(K, 3)`` m: the end-fire line ``targets`` (every factor zeroing the one eavesdropper at ``eve (3,)`` m)
         with each UAV slid along the line through her to the place where its exact phase at her,
@@ -538,11 +547,11 @@ class MultiNullController:
         self.stats["unzeroed_factors"] += unzeroed
         targets = centre + offsets
         if self.near_field:
-            # an end-fire line (every factor on her, its direction the centre's to her up to the last re-centring)
-            axis = np.linalg.svd(targets - targets.mean(axis=0))[2][0]
-            u_e = physics.unit_vector(eves[0] - targets.mean(axis=0))
-            on_line = len(eves) == 1 and abs(float(axis @ u_e)) > 0.99
-            targets = self.exact_line(targets, eves[0]) if on_line else self.refine_near_field(targets, eves)
+            targets = (
+                self.exact_line(targets, eves[0])
+                if self._on_line(targets, eves)
+                else self.refine_near_field(targets, eves)
+            )
         velocity = (targets - positions) / self.cfg.slot_duration
         action = np.concatenate([np.clip(velocity / self.scale, -1.0, 1.0), np.ones((k, 1))], axis=-1)
         return self._without_collision(positions, action).astype(np.float32)
