@@ -68,6 +68,12 @@ def main() -> None:
         help="train nothing: the hand-made policies alone (the E-null controller's collisions and energy on any seeds)",
     )
     p.add_argument("--propagation", choices=PROPAGATIONS, default="far_field", help="the worlds' wave model")
+    p.add_argument(
+        "--factored",
+        action="store_true",
+        help="the product-array phase channels (formation_phases='factored') and their teacher "
+        "(train.main_job.FACTORED_TEACHER; --spacing ignored)",
+    )
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", default="runs/multi_eve")
     args = p.parse_args()
@@ -79,7 +85,7 @@ def main() -> None:
     out = Path(args.out)
 
     def config(e: int):
-        cfg = enull_recipe_config(e, args.episodes, args.spacing, args.seed)
+        cfg = enull_recipe_config(e, args.episodes, args.spacing, args.seed, factored=args.factored)
         return dataclasses.replace(cfg, env={**cfg.env, "propagation": args.propagation})
 
     specs = [RunSpec(f"E = {e}", config(e).to_dict(), str(out / "runs" / f"e{e}")) for e in args.eavesdroppers]
@@ -98,7 +104,7 @@ def main() -> None:
             runs[POLICIES[0]] = evaluate(env, lambda o: agent.act(o, explore=False), n, seed_base=base)
         runs |= {
             POLICIES[1]: evaluate_controller(
-                swarm, ENullDemonstrator(swarm, spacing=args.spacing), n, base, action_mode="formation"
+                swarm, ENullDemonstrator(swarm, **config(e).demonstrator), n, base, action_mode="formation"
             ),
             POLICIES[2]: evaluate_controller(swarm, MultiNullController(swarm), n, base),
             POLICIES[3]: evaluate_controller(swarm, MultiNullController(swarm, cruise_speed=None), n, base),
@@ -126,11 +132,12 @@ def main() -> None:
             ratio = mean[POLICIES[0]]["secrecy_rate"] / max(mean[POLICIES[2]]["secrecy_rate"], 1e-12)
             lines.append(f"| {e} | {cells} | {100 * ratio:.1f} % |")
         print(lines[-1], flush=True)
+    phases = "factored phase channels" if args.factored else "per-UAV phase snap"
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_rows(out / "multi_eve.csv", rows, lineterminator="\n")
     if not args.controllers_only:
         plot_seed_bands(
-            [(f"E = {e}, {args.spacing} teacher", [spec.run_dir]) for e, spec in zip(args.eavesdroppers, specs)],
+            [(f"E = {e}, {phases}", [spec.run_dir]) for e, spec in zip(args.eavesdroppers, specs)],
             "secrecy_rate",
             10,
             out / "curves.png",
@@ -138,9 +145,9 @@ def main() -> None:
     last = "most collisions in an episode" if args.controllers_only else "learned / E-null hovering"
     header = "| E | " + " | ".join(policies) + f" | {last} |\n|---|" + "---|" * (len(policies) + 1)
     trained = (
-        f"the teacher with spacing={args.spacing!r}, nothing trained"
+        f"the teacher {config(args.eavesdroppers[0]).demonstrator} ({phases}), nothing trained"
         if args.controllers_only
-        else f"the learned policy trained {args.episodes} episodes on the teacher with spacing={args.spacing!r}"
+        else f"the learned policy trained {args.episodes} episodes on the teacher {config(args.eavesdroppers[0]).demonstrator} ({phases})"
     )
     text = (
         f"Secrecy rate (bps/Hz per slot) / energy (J per slot) / collisions per episode on {n} episodes "

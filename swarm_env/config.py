@@ -16,7 +16,7 @@ from typing import Any, Mapping
 Bounds = tuple[float, float]
 
 ACTION_MODES = ("velocity", "position", "formation")
-FORMATION_PHASES = ("first", "every")
+FORMATION_PHASES = ("first", "every", "factored")
 FORMATION_OFFSETS = ("absolute", "relative")
 OUT_OF_AREA_SHAPES = ("count", "excursion")
 OBSERVATIONS = ("paper", "phase")
@@ -129,7 +129,10 @@ class SwarmConfig:
     """The formation mode's phase channels with E > 1 eavesdroppers: 'first' (one, each UAV's phase at the first
     eavesdropper, default) or 'every' (E of them, its phase at each: the env moves each UAV by the least
     distance that gives it all E, so a policy's zeros on every eavesdropper are set to a fraction of a
-    millimetre; :func:`swarm_env.slot.formation_targets`)."""
+    millimetre; :func:`swarm_env.slot.formation_targets`) or 'factored' (E of them, as 'every', with K a power
+    of 2 and far-field waves: the offsets are made the nearest product array, and each of its log2 K factors
+    whose phase step between the UAVs that differ in its bit is nearer pi than 0 at an eavesdropper moves the
+    least distance that zeros her, so every zero is the product's own, :func:`swarm_env.slot.factored_offsets`)."""
     formation_offsets: str = "absolute"
     """The formation mode's offset channels: 'absolute' (``a[3:6]``, the UAV's offset from the centre times the
     area's span, snapping to the current one within 0.5 m, default) or 'relative' (``a[3:6]``, the offset's
@@ -350,6 +353,15 @@ def _validate(cfg: SwarmConfig) -> None:
         raise ValueError(
             f"SwarmConfig.formation_phases must be one of {FORMATION_PHASES}, got {cfg.formation_phases!r}"
         )
+    if cfg.formation_phases == "factored":
+        k = cfg.num_uavs
+        if k < 2 or k & (k - 1):
+            raise ValueError(f"SwarmConfig.formation_phases='factored' needs num_uavs a power of 2, got {k}")
+        if cfg.propagation != "far_field":
+            raise ValueError(
+                "SwarmConfig.formation_phases='factored' plans its factors' phases in the far field, got "
+                f"propagation={cfg.propagation!r}"
+            )
     if cfg.formation_offsets not in FORMATION_OFFSETS:
         raise ValueError(
             f"SwarmConfig.formation_offsets must be one of {FORMATION_OFFSETS}, got {cfg.formation_offsets!r}"

@@ -46,8 +46,9 @@ def action_dim(config: SwarmConfig) -> int:
 
 
 def phase_channels(config: SwarmConfig) -> int:
-    """How many phase channels one UAV's formation-mode action has: E with ``formation_phases='every'``, else 1."""
-    return config.num_eavesdroppers if config.formation_phases == "every" else 1
+    """How many phase channels one UAV's formation-mode action has: E with ``formation_phases='every'`` or
+    ``'factored'``, else 1."""
+    return config.num_eavesdroppers if config.formation_phases in ("every", "factored") else 1
 
 
 def offset_range(config: SwarmConfig) -> np.ndarray:
@@ -162,6 +163,10 @@ def formation_targets(
         coarse = a[..., 3:6] * offset_range(cfg)
         offsets = np.where(np.abs(coarse - current) < FINE_OFFSET_M, current + a[..., 6:9] * FINE_OFFSET_M, coarse)
     offsets = offsets - offsets.mean(axis=-2, keepdims=True)
+    if cfg.formation_phases == "factored":
+        eves = np.asarray(observed_eve, dtype=np.float64)
+        eves = eves if cfg.num_eavesdroppers > 1 else eves[..., None, :]  # (..., E, 3)
+        return centre[..., None, :] + factored_offsets(offsets, a, centre, eves, cfg)
     if phase_channels(cfg) > 1:
         return centre[..., None, :] + offsets + _every_phase_shift(offsets, a, centre, observed_eve, cfg)
     eve = np.asarray(observed_eve, dtype=np.float64)
@@ -206,12 +211,9 @@ def _every_phase_shift(
     cfg = config
     eves = np.asarray(observed_eves, dtype=np.float64)
     e = cfg.num_eavesdroppers
-    g = phase_gradient(centre[..., None, :], eves, cfg)  # (..., E, 3)
-    copies = eavesdropper_copies(eves)
-    g = np.where(copies[..., None], 0.0, g)  # a copy's channel is ignored: one point has one phase
+    g = _channel_gradients(centre, eves, cfg)
     cp = cfg.phase_constant
-    gram = np.einsum("...ed,...fd->...ef", g, g)[..., None, :, :]
-    damped = gram + MIN_PHASE_GRADIENT**2 * np.eye(e)
+    copies = eavesdropper_copies(eves)
     target = np.pi * actions[..., 9 : 9 + e]
     spherical = cfg.propagation == "spherical"
     shift = np.zeros_like(offsets)
@@ -223,14 +225,70 @@ def _every_phase_shift(
         error = target - psi
         theta = np.arctan2(np.sin(error).sum(-2), np.cos(error).sum(-2))[..., None, :]
         residual = np.where(copies[..., None, :], 0.0, _wrap(error - theta) / cp)  # (..., K, E)
-        coeffs = np.zeros_like(residual)
-        for _ in range(PHASE_SOLVE_STEPS):  # iterated Tikhonov: the damping's residual shrinks geometrically
-            coeffs = (
-                coeffs + np.linalg.solve(damped, (residual - (gram @ coeffs[..., None])[..., 0])[..., None])[..., 0]
-            )
-        step = np.einsum("...ke,...ed->...kd", coeffs, g)
+        step = _least_moves(residual, g)
         shift = shift + step - step.mean(axis=-2, keepdims=True)
     return shift
+
+
+def _channel_gradients(centre: np.ndarray, eves: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """``(..., E, 3)``: :func:`phase_gradient` at each eavesdropper of ``eves (..., E, 3)`` m, zero for a copy
+    (:func:`eavesdropper_copies`: one point has one phase, so its channel is ignored)."""
+    g = phase_gradient(centre[..., None, :], eves, config)
+    return np.where(eavesdropper_copies(eves)[..., None], 0.0, g)
+
+
+def _least_moves(residual: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """``(..., N, 3)`` m: for each of N vectors, the least move whose dot products with the gradients ``g (..., E,
+    3)`` (the columns of G) are ``residual (..., N, E)`` m: ``delta = G c`` with ``(G^T G + mu I) c = r`` solved
+    by :data:`PHASE_SOLVE_STEPS` steps of iterated Tikhonov, ``mu = MIN_PHASE_GRADIENT^2`` (the one-channel
+    rule's floor on ``|g|``: near-parallel gradients never fling a UAV, and where an eigenvalue of ``G^T G`` is
+    mu the error left is 1/8 of the asked one)."""
+    gram = np.einsum("...ed,...fd->...ef", g, g)[..., None, :, :]
+    damped = gram + MIN_PHASE_GRADIENT**2 * np.eye(g.shape[-2])
+    coeffs = np.zeros_like(residual)
+    for _ in range(PHASE_SOLVE_STEPS):  # iterated Tikhonov: the damping's residual shrinks geometrically
+        coeffs = coeffs + np.linalg.solve(damped, (residual - (gram @ coeffs[..., None])[..., 0])[..., None])[..., 0]
+    return np.einsum("...ne,...ed->...nd", coeffs, g)
+
+
+def factor_signs(num_uavs: int) -> np.ndarray:
+    """``(K, n)``, K = 2^n: ``+-1/2``, bit i of UAV k's index less one half: the columns of a product array
+    ``d_k = sum_i s_ki v_i``, whose array factor is ``prod_i 2 cos(c_p v_i . g / 2)`` (up to a phase) with equal
+    weights, so each factor ``v_i`` zeros every direction where its phase ``c_p v_i . g`` is an odd multiple of pi."""
+    n = num_uavs.bit_length() - 1
+    return ((np.arange(num_uavs)[:, None] >> np.arange(n)) & 1) - 0.5
+
+
+def factored_offsets(
+    offsets: np.ndarray, actions: np.ndarray, centre: np.ndarray, observed_eves: np.ndarray, config: SwarmConfig
+) -> np.ndarray:
+    """``(..., K, 3)`` m: with ``formation_phases='factored'``, offsets ``(..., K, 3)`` m (centred) made the
+    nearest product array, each of whose factors zeros exactly the eavesdroppers the phase channels give it.
+
+    The least-squares factors ``v_i = (4 / K) sum_k s_ki d_k`` (:func:`factor_signs`, orthogonal columns) drop
+    what is not a product array.  The phase channels ``pi a[9 + e]`` give factor i a phase step at
+    eavesdropper e, the circular mean of the steps between the K/2 pairs of UAVs that differ in bit i only; a
+    step nearer pi than 0 means "factor i zeros her", and the factor moves by the least distance that makes its
+    phase ``c_p v_i . g_e`` an odd multiple of pi at each such eavesdropper (wrapped errors, Tikhonov as
+    :func:`_every_phase_shift`), its phase elsewhere left free.  Each zero is then a zero of the array's
+    product structure, as the E-null controller designs it, where the per-UAV snap of ``'every'`` sets the
+    phases at the point seen but breaks the product (each UAV takes its own nearest turn) and must also pin
+    every factor's phase at the eavesdroppers it does not zero."""
+    cfg = config
+    signs = factor_signs(cfg.num_uavs)
+    factors = (4.0 / cfg.num_uavs) * np.einsum("ki,...kd->...id", signs, offsets)  # (..., n, 3)
+    g = _channel_gradients(centre, observed_eves, cfg)  # (..., E, 3)
+    labels = np.pi * actions[..., 9 : 9 + g.shape[-2]]  # (..., K, E)
+    steps = []
+    for i in range(signs.shape[1]):
+        low = np.flatnonzero(signs[:, i] < 0)
+        steps.append(np.exp(1j * (labels[..., low + (1 << i), :] - labels[..., low, :])).sum(axis=-2).real)
+    zeroing = (np.stack(steps, axis=-2) < 0.0) & np.any(g != 0.0, axis=-1)[..., None, :]  # (..., n, E)
+    psi = cfg.phase_constant * np.einsum("...id,...ed->...ie", factors, g)
+    residual = np.where(zeroing, _wrap(np.pi - psi) / cfg.phase_constant, 0.0)
+    own = np.where(zeroing[..., None], g[..., None, :, :], 0.0)  # (..., n, E, 3): each factor's own constraints
+    factors = factors + _least_moves(residual[..., None, :], own)[..., 0, :]
+    return np.einsum("ki,...id->...kd", signs, factors)
 
 
 def eavesdropper_copies(eves: np.ndarray) -> np.ndarray:
@@ -255,6 +313,7 @@ def formation_move(
     if (
         config.pair_kernel == "numba"
         and phase_channels(config) == 1
+        and config.formation_phases != "factored"
         and config.formation_offsets == "absolute"
         and config.propagation == "far_field"
     ):

@@ -50,7 +50,7 @@ def formation_move(
             "torch_physics.formation_move mirrors the far-field phase channel only, got "
             f"propagation={cfg.propagation!r}"
         )
-    if cfg.formation_phases != "first" and cfg.num_eavesdroppers > 1:
+    if cfg.formation_phases == "factored" or (cfg.formation_phases != "first" and cfg.num_eavesdroppers > 1):
         raise ValueError(
             "torch_physics.formation_move mirrors formation_phases='first' only, got "
             f"formation_phases={cfg.formation_phases!r} with {cfg.num_eavesdroppers} eavesdroppers"

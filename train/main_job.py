@@ -105,20 +105,38 @@ def recipe_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads:
     )
 
 
+#: The E-null teacher of the factored formation mode (``enull_recipe_config(factored=True)``): constant pair
+#: spacings ``(D_min + 0.2 m) 2^i`` (compact: the zeros move less with her), each eavesdropper's factors
+#: assigned from the strongest channel, the anchor under the ceiling.  Chosen on 5 validation episodes
+#: (``studies/multi_eve.py``, docs "experiments"): 8.510 / 7.345 bps/Hz at E = 2 / 3 against the every-UAV
+#: snap's constant teacher's 7.001 / 3.838 (3 episodes) and the hovering E-null controller's 8.452 / 7.130.
+FACTORED_TEACHER = {"spacing": "constant", "spacing_margin": 0.2, "assignment": "strongest", "altitude": "ceiling"}
+
+
 def enull_recipe_config(
-    eavesdroppers: int, episodes: int, spacing: str = "constant", seed: int = 0, counts: tuple[int, ...] = ()
+    eavesdroppers: int,
+    episodes: int,
+    spacing: str = "constant",
+    seed: int = 0,
+    counts: tuple[int, ...] = (),
+    factored: bool = False,
 ) -> TrainConfig:
     """The recipe on the E-null teacher (``teacher="multinull"``, its pair ``spacing`` rule) for ``eavesdroppers``
     eavesdroppers, with a phase channel for each where there are several (``formation_phases="every"``):
     ``studies/multi_eve.py``'s learned swarms.  ``counts``: how many of them each episode has
-    (``SwarmConfig.eavesdropper_counts``; ``studies/mixed_eve.py``'s one policy for several E)."""
+    (``SwarmConfig.eavesdropper_counts``; ``studies/mixed_eve.py``'s one policy for several E).  ``factored``:
+    the product-array phase channels instead (``formation_phases="factored"``, at every E) and the teacher
+    :data:`FACTORED_TEACHER` (``spacing`` ignored)."""
     base = recipe_config(episodes, seed)
     env = {**base.env, "num_eavesdroppers": eavesdroppers}
-    if eavesdroppers > 1:
+    if factored:
+        env["formation_phases"] = "factored"
+    elif eavesdroppers > 1:
         env["formation_phases"] = "every"
     if counts:
         env["eavesdropper_counts"] = list(counts)
-    return replace(base, teacher="multinull", eval_every=0, env=env, demonstrator={"spacing": spacing})
+    teacher = dict(FACTORED_TEACHER) if factored else {"spacing": spacing}
+    return replace(base, teacher="multinull", eval_every=0, env=env, demonstrator=teacher)
 
 
 def clone_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads: int | None = None) -> TrainConfig:
@@ -417,6 +435,7 @@ __all__ = [
     "RECIPE_EPISODES",
     "clone_config",
     "enull_recipe_config",
+    "FACTORED_TEACHER",
     "main_job_config",
     "recipe_config",
     "run_main_job",
