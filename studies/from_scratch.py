@@ -37,6 +37,10 @@ SCRATCH_NOISE = (0.5, 0.5, 0.1, 0.025, 0.025, 0.025, 0.1, 0.1, 0.1, 1.0, 1.0)
 RELATIVE_NOISE = (0.5, 0.5, 0.1, 0.5, 0.5, 0.5, 0.1, 0.1, 0.1, 1.0, 1.0)
 #: The env of the formation mode whose zero action holds the formation (``formation_offsets='relative'``).
 HOLD = {"formation_offsets": "relative"}
+#: The product-array phase channels (``formation_phases='factored'``): any pair step nearer pi than 0 zeros her
+#: exactly, so a random formation already holds a zero (random actions x 0.2: 2.40 bps/Hz on 3 validation
+#: episodes against 1.27 with the per-UAV snap).
+FACTORED = {"formation_phases": "factored"}
 #: Training pays the out-of-area count plus a slope in the excursion (evaluation pays the paper's count alone).
 SHAPED = {"out_of_area_shape": "excursion"}
 #: The reach of an actor on a fixed base (``residual_base='zero'`` or ``'hold'``) in the relative channels: 2 m/s of translation
@@ -58,6 +62,8 @@ VARIANTS: dict[str, tuple] = {
     "plain": ({}, {}),
     "per-channel noise": ({"noise_scale": list(SCRATCH_NOISE)}, {}),
     "per-channel noise, LayerNorm critic": ({"noise_scale": list(SCRATCH_NOISE), "critic_layer_norm": True}, {}),
+    "factored phases": ({}, FACTORED),
+    "factored phases, per-channel noise": ({"noise_scale": list(SCRATCH_NOISE)}, FACTORED),
     "hold: relative offsets": ({}, HOLD),
     "hold: relative offsets, per-channel noise": ({"noise_scale": list(RELATIVE_NOISE)}, HOLD),
     "excursion penalty": ({}, SHAPED),

@@ -74,6 +74,18 @@ def main() -> None:
         help="the product-array phase channels (formation_phases='factored') and their teacher "
         "(train.main_job.FACTORED_TEACHER; --spacing ignored)",
     )
+    p.add_argument(
+        "--assignment",
+        choices=("strongest", "fixed"),
+        default=None,
+        help="with --factored: the teacher's factor assignment (default FACTORED_TEACHER's, 'strongest')",
+    )
+    p.add_argument(
+        "--spacing-margin",
+        type=float,
+        default=None,
+        help="with --factored: m above D_min of the teacher's shortest pair (default FACTORED_TEACHER's)",
+    )
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", default="runs/multi_eve")
     args = p.parse_args()
@@ -86,6 +98,10 @@ def main() -> None:
 
     def config(e: int):
         cfg = enull_recipe_config(e, args.episodes, args.spacing, args.seed, factored=args.factored)
+        if args.factored and args.assignment:
+            cfg = dataclasses.replace(cfg, demonstrator={**cfg.demonstrator, "assignment": args.assignment})
+        if args.factored and args.spacing_margin is not None:
+            cfg = dataclasses.replace(cfg, demonstrator={**cfg.demonstrator, "spacing_margin": args.spacing_margin})
         return dataclasses.replace(cfg, env={**cfg.env, "propagation": args.propagation})
 
     specs = [RunSpec(f"E = {e}", config(e).to_dict(), str(out / "runs" / f"e{e}")) for e in args.eavesdroppers]
