@@ -34,7 +34,7 @@ from swarm_env.controllers.multinull import SPACING_RULES, MultiNullController
 from swarm_env.controllers.multinull_demonstrator import ENullDemonstrator
 from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evaluate_causal, evaluate_controller
 from train.logs import atomic_write_rows, atomic_write_text
-from train.loop import load_trained
+from train.loop import evaluation_policy, load_run_config, load_trained
 from train.main_job import enull_recipe_config
 from train.plots import plot_seed_bands
 from train.runner import RunSpec, train_all
@@ -117,7 +117,8 @@ def main() -> None:
         else:
             env, agent, _ = load_trained(spec.run_dir)
             swarm = env.unwrapped.config
-            runs[POLICIES[0]] = evaluate(env, lambda o: agent.act(o, explore=False), n, seed_base=base)
+            policy = evaluation_policy(agent, load_run_config(spec.run_dir))  # behind the run's shield, if any
+            runs[POLICIES[0]] = evaluate(env, policy, n, seed_base=base)
         runs |= {
             POLICIES[1]: evaluate_controller(
                 swarm, ENullDemonstrator(swarm, **config(e).demonstrator), n, base, action_mode="formation"

@@ -67,15 +67,17 @@ def test_robustness_sweep_end_to_end(tmp_path):
     }
     assert all(np.isfinite(float(r["secrecy_rate"])) for r in rows)
     # The world column's runs: the recipe under 1 cm, the E-null teacher's clones under spherical waves (flying
-    # under the ceiling, assembling in reach) and at E = 3.
+    # under the ceiling, assembling in reach) and, in the factored mode, at E = 3.
     trained = {p.name: json.loads((p / "config.json").read_text()) for p in (tmp_path / "runs").iterdir()}
-    assert set(trained) == {"recipe", "recipe_position_error", "enull_spherical", "enull_e3"}
+    assert set(trained) == {"recipe", "recipe_position_error", "enull_spherical", "enull_factored_e3"}
     assert trained["recipe_position_error"]["env"]["position_error_std_m"] == 0.01
     spherical = trained["enull_spherical"]
     assert spherical["env"]["propagation"] == "spherical" and spherical["teacher"] == "multinull"
     assert spherical["demonstrator"] == {"spacing": "constant", "altitude": "ceiling", "assembly": "reachable"}
     assert spherical["shield"] == SHIELD_CLEARANCE_M  # its clone assembles in one slot: behind the shield
-    assert trained["enull_e3"]["teacher"] == "multinull" and trained["enull_e3"]["env"]["num_eavesdroppers"] == 3
+    several = trained["enull_factored_e3"]  # the factored mode's clone, behind the shield
+    assert several["teacher"] == "multinull" and several["env"]["num_eavesdroppers"] == 3
+    assert several["env"]["formation_phases"] == "factored" and several["shield"] == SHIELD_CLEARANCE_M
     causal = {r["condition"]: float(r["secrecy_rate"]) for r in rows if r["policy"] == "causal controller"}
     # A 5 cm error is 0.4 lambda: the null at the eavesdropper and the BS coherence are gone.
     assert causal["50 mm"] < 0.5 * causal["paper model"]

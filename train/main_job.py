@@ -106,11 +106,13 @@ def recipe_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads:
 
 
 #: The E-null teacher of the factored formation mode (``enull_recipe_config(factored=True)``): constant pair
-#: spacings ``(D_min + 0.2 m) 2^i`` (compact: the zeros move less with her), each eavesdropper's factors
-#: assigned from the strongest channel, the anchor under the ceiling.  Chosen on 5 validation episodes
-#: (``studies/multi_eve.py``, docs "experiments"): 8.510 / 7.345 bps/Hz at E = 2 / 3 against the every-UAV
-#: snap's constant teacher's 7.001 / 3.838 (3 episodes) and the hovering E-null controller's 8.452 / 7.130.
-FACTORED_TEACHER = {"spacing": "constant", "spacing_margin": 0.2, "assignment": "strongest", "altitude": "ceiling"}
+#: spacings ``(D_min + 0.2 m) 2^i`` (compact: the zeros move less with her), factor i on eavesdropper ``i mod E``
+#: (``assignment="fixed"``), the anchor under the ceiling.  Chosen on 5 validation episodes (``studies/multi_eve.py``,
+#: docs "experiments"): 8.258 / 6.755 bps/Hz at E = 2 / 3, against the per-UAV snap's constant teacher's 7.001 /
+#: 3.838 (3 episodes) and the hovering E-null controller's 8.452 / 7.130.  Assigning from the strongest channel
+#: flies 8.510 / 7.345, but its formation jumps where two channels cross, and a clone averaging the two collides
+#: there (7.1 collisions per episode at E = 2, 10 validation episodes).
+FACTORED_TEACHER = {"spacing": "constant", "spacing_margin": 0.2, "assignment": "fixed", "altitude": "ceiling"}
 
 
 def enull_recipe_config(
@@ -125,8 +127,9 @@ def enull_recipe_config(
     eavesdroppers, with a phase channel for each where there are several (``formation_phases="every"``):
     ``studies/multi_eve.py``'s learned swarms.  ``counts``: how many of them each episode has
     (``SwarmConfig.eavesdropper_counts``; ``studies/mixed_eve.py``'s one policy for several E).  ``factored``:
-    the product-array phase channels instead (``formation_phases="factored"``, at every E) and the teacher
-    :data:`FACTORED_TEACHER` (``spacing`` ignored)."""
+    the product-array phase channels instead (``formation_phases="factored"``, at every E), the teacher
+    :data:`FACTORED_TEACHER` (``spacing`` ignored) and the collision shield (:data:`SHIELD_CLEARANCE_M`: its clone's
+    UAVs meet only while the formation forms, 0.5 collisions per episode at E = 3 without it, none behind it)."""
     base = recipe_config(episodes, seed)
     env = {**base.env, "num_eavesdroppers": eavesdroppers}
     if factored:
@@ -135,8 +138,16 @@ def enull_recipe_config(
         env["formation_phases"] = "every"
     if counts:
         env["eavesdropper_counts"] = list(counts)
-    teacher = dict(FACTORED_TEACHER) if factored else {"spacing": spacing}
-    return replace(base, teacher="multinull", eval_every=0, env=env, demonstrator=teacher)
+    if factored:
+        return replace(
+            base,
+            teacher="multinull",
+            eval_every=0,
+            env=env,
+            demonstrator=dict(FACTORED_TEACHER),
+            shield=SHIELD_CLEARANCE_M,
+        )
+    return replace(base, teacher="multinull", eval_every=0, env=env, demonstrator={"spacing": spacing})
 
 
 def clone_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads: int | None = None) -> TrainConfig:

@@ -447,7 +447,8 @@ def robustness_conditions(plan: SweepPlan) -> list[tuple[str, str, dict[str, Any
 def world_specs(plan: SweepPlan, out: Path) -> dict[str, RunSpec]:
     """The runs of the "learned in its world" column, by world (:data:`WORLD_POSITION_ERROR_M`): the recipe under
     each imperfection the plan sweeps, and the recipe on the E-null teacher (:func:`train.main_job.enull_recipe_config`)
-    under spherical waves (flying :data:`SPHERICAL_TEACHER_FLIGHT`) and for each E > 1."""
+    under spherical waves (flying :data:`SPHERICAL_TEACHER_FLIGHT`) and, in the factored formation mode
+    (``factored=True``: the product-array phase channels, behind the collision shield), for each E > 1."""
     from train.main_job import SHIELD_CLEARANCE_M, enull_recipe_config
 
     specs = {}
@@ -465,7 +466,8 @@ def world_specs(plan: SweepPlan, out: Path) -> dict[str, RunSpec]:
     )
     specs["propagation"] = _learned_spec("enull_spherical", plan, {"propagation": "spherical"}, out, teacher)
     for e in sorted({e for e in plan.eavesdroppers if e > 1}):
-        specs[f"E = {e}"] = _learned_spec(f"enull_e{e}", plan, {}, out, enull_recipe_config(e, plan.train_episodes))
+        factored = enull_recipe_config(e, plan.train_episodes, factored=True)
+        specs[f"E = {e}"] = _learned_spec(f"enull_factored_e{e}", plan, {}, out, factored)
     return specs
 
 
