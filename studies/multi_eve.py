@@ -14,7 +14,9 @@ policy as a fraction of the hovering E-null controller) and ``OUT/curves.png`` (
 rate, a 10-episode running mean).
 
 Run: ``python studies/multi_eve.py [--eavesdroppers 1 2 3] [--episodes 200] [--spacing constant] [--seed 0]
-[--eval-episodes 10] [--propagation far_field] [--out runs/multi_eve]``; ``--controllers-only`` trains nothing and flies the hand-made
+[--eval-episodes 10] [--propagation far_field] [--out runs/multi_eve]``; ``--factored`` trains in the factored
+formation mode on its teacher behind the collision shield (``enull_recipe_config(factored=True)``;
+``--assignment``, ``--spacing-margin`` change the teacher); ``--controllers-only`` trains nothing and flies the hand-made
 policies alone (``--seed-base 4000000000 --eval-episodes 20``: the E-null controller's collisions and energy on
 unseen episodes).
 """

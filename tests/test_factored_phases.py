@@ -144,3 +144,42 @@ def test_the_factored_teacher_leaks_less_than_the_every_uav_snap():
         rates[phases] = np.mean([r["secrecy_rate"] for r in runs])
         assert all(r["collisions"] == 0 for r in runs)
     assert rates["factored"] > rates["every"] + 1.0
+
+
+def test_the_shield_keeps_the_factored_mode_apart(monkeypatch):
+    """The collision shield in the factored mode: the env flies the nearest product array of what the shield
+    re-expresses, which can bring pushed UAVs back into conflict; pushing again what the model's flight still
+    puts within D_min (``FACTORED_ROUNDS``) leaves 1 of 40 random swarms in conflict, against 5 after one push
+    (each commanding a product formation of short random factors, harder than a clone's: behind it the E = 2 / 3
+    clones fly 40 / 40 validation episodes without a collision).  Not a guarantee: no factored action can place
+    UAVs off a product array."""
+    from swarm_env.controllers import shield as shield_module
+    from swarm_env.controllers.shield import CollisionShield
+    from swarm_env.slot import slot_move
+
+    cfg = FACTORED
+    rng = np.random.default_rng(21)
+    cases = []
+    for _ in range(40):
+        positions = np.array([20.0, 20.0, 100.0]) + rng.uniform(-6.0, 6.0, (8, 3))
+        if (physics.pairwise_distances(positions) + 9 * np.eye(8)).min() < cfg.min_separation + 0.1:
+            continue
+        factors = rng.normal(0.0, 0.6, (3, 3))
+        actions = np.zeros((8, 12))
+        actions[:, 3:6] = factor_signs(8) @ factors / offset_range(cfg)
+        actions[:, 9:11] = rng.choice([-0.5, 0.5], (8, 2))
+        actions[:, 11] = 1.0
+        cases.append((positions, actions, np.array([[120.0, -60.0, 0.0], [-90.0, 140.0, 0.0]])))
+
+    def closest(rounds: int) -> list[float]:
+        monkeypatch.setattr(shield_module, "FACTORED_ROUNDS", rounds)
+        guard, gaps = CollisionShield(cfg), []
+        for positions, actions, eves in cases:
+            safe = guard.filter(positions, actions, eves).astype(np.float64)
+            flown, _, _ = slot_move(positions, safe, eves, cfg)
+            gaps.append(float((physics.pairwise_distances(flown) + 9 * np.eye(8)).min()))
+        return gaps
+
+    rounds = shield_module.FACTORED_ROUNDS
+    conflicts = {n: sum(g < cfg.min_separation for g in closest(n)) for n in (0, rounds)}
+    assert len(cases) == 40 and conflicts[0] >= 4 and conflicts[rounds] <= 1  # measured: 5 and 1 of 40

@@ -34,6 +34,8 @@ from swarm_env.slot import limit_speed, move_actions, phase_reference, slot_move
 MODES = ("formation", "velocity")
 #: What the shield does to a UAV in conflict: 'push' it out to the separation (then hold what is left), or 'hold'.
 RULES = ("push", "hold")
+#: Rounds of pushing again what the factored formation mode's product projection brought back into conflict.
+FACTORED_ROUNDS = 4
 
 
 def hold_conflicts(old: np.ndarray, new: np.ndarray, separation: float) -> tuple[np.ndarray, np.ndarray]:
@@ -127,7 +129,21 @@ class CollisionShield:
         if not (self.last_held.any() or self.last_pushed.any()):
             return np.asarray(actions, dtype=np.float32).reshape(a.shape)
         weights = (a[:, -1] + 1.0) * 0.5
-        return move_actions(old, safe, weights, phase_reference(observed_eve, cfg), cfg).astype(np.float32)
+        seen = phase_reference(observed_eve, cfg)
+        shielded = move_actions(old, safe, weights, seen, cfg)
+        # The factored mode flies the nearest product array of what it is told, so the inverse is exact only for
+        # product arrays: fly the shielded action in the model and push again what still conflicts.
+        for _ in range(FACTORED_ROUNDS if cfg.formation_phases == "factored" else 0):
+            flown, _, _ = slot_move(old, shielded, observed_eve, cfg)
+            d = physics.pairwise_distances(flown)
+            np.fill_diagonal(d, np.inf)
+            if d.min() >= cfg.min_separation:
+                break
+            pushed, _ = push_apart(old, flown, self.separation, cfg)
+            safe, held = hold_conflicts(old, pushed, self.separation)
+            self.last_held |= held
+            shielded = move_actions(old, safe, weights, seen, cfg)
+        return shielded.astype(np.float32)
 
     def filter_state(self, state: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """:meth:`filter` with the positions and the eavesdropper decoded from the flat ``state`` (its first
