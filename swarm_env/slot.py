@@ -270,7 +270,7 @@ def factored_offsets(
     eavesdropper e, the circular mean of the steps between the K/2 pairs of UAVs that differ in bit i only; a
     step nearer pi than 0 means "factor i zeros her", and the factor moves by the least distance that makes its
     phase ``c_p v_i . g_e`` an odd multiple of pi at each such eavesdropper (wrapped errors, Tikhonov as
-    :func:`_every_phase_shift`), its phase elsewhere left free.  Each zero is then a zero of the array's
+    the per-UAV snap's), its phase elsewhere left free.  Each zero is then a zero of the array's
     product structure, as the E-null controller designs it, where the per-UAV snap of ``'every'`` sets the
     phases at the point seen but breaks the product (each UAV takes its own nearest turn) and must also pin
     every factor's phase at the eavesdroppers it does not zero."""
