@@ -16,7 +16,8 @@ mixed policy as a fraction of the per-E one and their paired difference with its
 
 Run (this is ``studies/mixed_eve.py``; from the repository's root, as it imports the paired difference of
 ``studies/imperfect_paired.py``): ``python -m studies.mixed_eve [--eavesdroppers 1 2 3] [--episodes 300] [--mixed-episodes 300 900]
-[--mixed-draw 1 2 3 3] [--eval-episodes 10] [--seed-base 2500000000] [--out runs/mixed_eve]``
+[--mixed-draw 1 2 3 3] [--eval-episodes 10] [--seed-base 2500000000] [--out runs/mixed_eve]``; ``--factored``: every
+run in the factored formation mode on its teacher, behind the collision shield.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from swarm_env.controllers.multinull import MultiNullController
 from swarm_env.controllers.multinull_demonstrator import ENullDemonstrator
 from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evaluate_controller
 from train.logs import atomic_write_rows, atomic_write_text
-from train.loop import load_run_config, load_trained
+from train.loop import evaluation_policy, load_run_config, load_trained
 from train.main_job import enull_recipe_config
 from train.runner import RunSpec, train_all
 
@@ -44,7 +45,7 @@ def _learned(run_dir: str, episodes: int, seed_base: int, present: int | None = 
     if present is not None:
         cfg = dataclasses.replace(cfg, env={**cfg.env, "eavesdropper_counts": [present]})
     env, agent, _ = load_trained(run_dir, cfg)
-    return evaluate(env, lambda o: agent.act(o, explore=False), episodes, seed_base=seed_base)
+    return evaluate(env, evaluation_policy(agent, cfg), episodes, seed_base=seed_base)  # behind its shield, if any
 
 
 def main() -> None:
@@ -66,6 +67,12 @@ def main() -> None:
         help="the counts each mixed episode draws from, uniformly (a repeat weighs that E more; default: "
         "--eavesdroppers once each)",
     )
+    p.add_argument(
+        "--factored",
+        action="store_true",
+        help="every run in the factored formation mode on its teacher, behind the shield "
+        "(enull_recipe_config(factored=True))",
+    )
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
     p.add_argument("--jobs", type=int, default=2)
@@ -82,12 +89,16 @@ def main() -> None:
     torch.set_num_threads(1)
     out = Path(args.out)
     per_e = {
-        e: RunSpec(f"E = {e}", enull_recipe_config(e, args.episodes, seed=args.seed).to_dict(), str(out / f"e{e}"))
+        e: RunSpec(
+            f"E = {e}",
+            enull_recipe_config(e, args.episodes, seed=args.seed, factored=args.factored).to_dict(),
+            str(out / f"e{e}"),
+        )
         for e in counts
     }
 
     def mixed_config(n: int) -> dict:
-        cfg = enull_recipe_config(counts[-1], n, seed=args.seed, counts=draw)
+        cfg = enull_recipe_config(counts[-1], n, seed=args.seed, counts=draw, factored=args.factored)
         if args.scale_lr_decay:
             cfg = dataclasses.replace(cfg, agent={**cfg.agent, "lr_decay_updates": 100 * n})
         return cfg.to_dict()
@@ -109,9 +120,8 @@ def main() -> None:
         runs = {names[0]: _learned(per_e[e].run_dir, n, base)}
         for spec in mixed.values():
             runs[spec.name] = _learned(spec.run_dir, n, base, present=e)
-        runs["its teacher"] = evaluate_controller(
-            world, ENullDemonstrator(world, spacing="constant"), n, base, action_mode="formation"
-        )
+        teacher = ENullDemonstrator(world, **load_run_config(per_e[e].run_dir).demonstrator)
+        runs["its teacher"] = evaluate_controller(world, teacher, n, base, action_mode="formation")
         runs["E-null controller, hovering"] = evaluate_controller(world, MultiNullController(world), n, base)
         for name, results in runs.items():
             rows += [
