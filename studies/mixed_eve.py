@@ -111,7 +111,7 @@ def main() -> None:
         n: RunSpec(f"mixed, {n} episodes{label}", mixed_config(n), str(out / f"mixed_{n}{tag}"))
         for n in args.mixed_episodes
     }
-    train_all([*per_e.values(), *mixed.values()], jobs=args.jobs)
+    train_all([*mixed.values(), *per_e.values()], jobs=args.jobs)  # the longest first: it sets the wall time
     n, base = args.eval_episodes, args.seed_base
     rows, lines = [], []
     names = ["per-E policy", *(spec.name for spec in mixed.values()), "its teacher", "E-null controller, hovering"]
