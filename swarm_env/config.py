@@ -132,7 +132,7 @@ class SwarmConfig:
     millimetre; :func:`swarm_env.slot.formation_targets`) or 'factored' (E of them, as 'every', with K a power
     of 2 and far-field waves: the offsets are made the nearest product array, and each of its log2 K factors
     whose phase step between the UAVs that differ in its bit is nearer pi than 0 at an eavesdropper moves the
-    least distance that zeros her, so every zero is the product's own, :func:`swarm_env.slot.factored_offsets`)."""
+    least distance that zeros her, so every zero is the product's own, :func:`swarm_env.phase_snap.factored_offsets`)."""
     formation_offsets: str = "absolute"
     """The formation mode's offset channels: 'absolute' (``a[3:6]``, the UAV's offset from the centre times the
     area's span, snapping to the current one within 0.5 m, default) or 'relative' (``a[3:6]``, the offset's

@@ -199,7 +199,8 @@ def formation_move(positions: np.ndarray, actions: np.ndarray, observed_eve: np.
     """:func:`swarm_env.slot.formation_move` with one phase channel, fused: ``positions (..., K, 3)`` m, ``actions
     (..., K, A)`` in [-1, 1], ``observed_eve (..., 3)`` m -> (new positions ``(..., K, 3)`` m, ``(..., K)`` bool)."""
     _need("swarm_env.move_kernels")
-    from swarm_env.slot import FINE_OFFSET_M, MIN_PHASE_GRADIENT, offset_range
+    from swarm_env.phase_snap import MIN_PHASE_GRADIENT
+    from swarm_env.slot import FINE_OFFSET_M, offset_range
 
     cfg = config
     old, a, lead, k = _swarm_rows(positions, actions)

@@ -17,7 +17,8 @@ from swarm_env import fused_slot, physics
 from swarm_env.config import SwarmConfig
 from swarm_env.counter_rng import counter_normal, episode_key, next_key
 from swarm_env.eavesdropper import EveState, eve_position_3d, gauss_markov_step
-from swarm_env.slot import StepOutcome, action_dim, relative_phases, slot_metrics, slot_outcome, sum_over_uavs
+from swarm_env.phase_snap import relative_phases
+from swarm_env.slot import StepOutcome, action_dim, slot_metrics, slot_outcome, sum_over_uavs
 
 ACTION_DIM = 4  # the paper's modes: (v_x or x, v_y or y, v_z or z, weight); the formation mode: action_dim(config)
 
@@ -324,7 +325,7 @@ class SwarmSimulator:
         ``psi_k = c_p d_k . (u_E - u_B)`` rad (UAV k's phase at the eavesdropper relative to the BS-steered
         beam, ``d_k`` its offset from the array centre, the unit directions from the centre: the terms of
         :func:`swarm_env.physics.array_factor`; under ``propagation='spherical'`` the exact phase,
-        :func:`swarm_env.slot.relative_phases`), the array factor there over ``sum_k I_k`` as
+        :func:`swarm_env.phase_snap.relative_phases`), the array factor there over ``sum_k I_k`` as
         ``(Re, Im) (B, E, 2)`` (``|.| = 0``: a null on her, 1: the full beam), and her last displacement
         ``(B, E, 2)`` m over the largest Gauss-Markov step ``(eve_mean_speed + 3 eve_speed_std) delta_t``."""
         cfg = self.config

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import torch
 
-from swarm_env.slot import FINE_OFFSET_M, MIN_PHASE_GRADIENT
+from swarm_env.phase_snap import MIN_PHASE_GRADIENT
+from swarm_env.slot import FINE_OFFSET_M
 
 _TINY = 1e-12
 

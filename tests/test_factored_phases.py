@@ -12,7 +12,8 @@ from swarm_env.config import SwarmConfig
 from swarm_env.controllers.multinull_demonstrator import ENullDemonstrator
 from swarm_env.evaluation import VALIDATION_SEED_BASE, evaluate_controller
 from swarm_env.flat import FlatSwarmEnv
-from swarm_env.slot import action_dim, factor_signs, formation_move, formation_targets, offset_range
+from swarm_env.phase_snap import factor_signs
+from swarm_env.slot import action_dim, formation_move, formation_targets, offset_range
 
 FACTORED = SwarmConfig(num_uavs=8, num_eavesdroppers=2, action_mode="formation", formation_phases="factored")
 

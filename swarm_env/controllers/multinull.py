@@ -43,8 +43,9 @@ from swarm_env.controllers.flight import _minimax_centre, _project_discs_box, mi
 from swarm_env.controllers.formations import line_factors
 from swarm_env.controllers.strong import endfire_spacing
 from swarm_env.links import expected_directivity, phase_error_variance
+from swarm_env.phase_snap import eavesdropper_copies
 from swarm_env.propagation import received_field, sync_phases
-from swarm_env.slot import eavesdropper_copies, phase_channels, velocity_move
+from swarm_env.slot import phase_channels, velocity_move
 
 ASSIGNMENTS = ("strongest", "fixed")
 ALTITUDES = ("ceiling", "current")

@@ -9,7 +9,8 @@ from swarm_env.config import SwarmConfig
 from swarm_env.controllers.adapter import InActionMode
 from swarm_env.controllers.demonstrator import ObservedDemonstrator
 from swarm_env.controllers.multinull import MultiNullController
-from swarm_env.slot import eavesdropper_copies, phase_channels
+from swarm_env.phase_snap import eavesdropper_copies
+from swarm_env.slot import phase_channels
 
 
 class ENullDemonstrator(ObservedDemonstrator):
