@@ -80,7 +80,7 @@ def main() -> None:
         "--assignment",
         choices=("strongest", "fixed"),
         default=None,
-        help="with --factored: the teacher's factor assignment (default FACTORED_TEACHER's, 'strongest')",
+        help="with --factored: the teacher's factor assignment (default FACTORED_TEACHER's, 'fixed')",
     )
     p.add_argument(
         "--spacing-margin",
@@ -93,6 +93,8 @@ def main() -> None:
     args = p.parse_args()
     if any(e < 1 for e in args.eavesdroppers):
         p.error(f"--eavesdroppers must be integers >= 1, got {args.eavesdroppers}")
+    if not args.factored and (args.assignment or args.spacing_margin is not None):
+        p.error("--assignment and --spacing-margin change the factored teacher: give --factored with them")
     if args.eval_episodes < 1:
         p.error(f"--eval-episodes must be >= 1, got {args.eval_episodes}")
     torch.set_num_threads(1)
