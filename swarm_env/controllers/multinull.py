@@ -283,22 +283,11 @@ class MultiNullController:
                 nudges.append([0.0])
                 lost.append([0])
                 continue
-            alpha = cfg.phase_constant * (1.0 - float(np.dot(u_e, u_b)))
-            # the zeroing spacings near floor * 2^j (a binary line, as the Thue-Morse one, when every factor
-            # has the same eavesdropper), the next ones above each
-            unit = math.pi / max(alpha, 1e-12)
-            spacings = []
-            for j in range(self.factors):
-                first, zeros = endfire_spacing(alpha, floor * 2**j, room)
-                if zeros:
-                    spacings += [first + 2 * n * unit for n in range(self.multiples) if first + 2 * n * unit <= room]
+            spacings, unit = self._zeroing_spacings(cfg.phase_constant * (1.0 - float(np.dot(u_e, u_b))), floor, room)
             if not spacings and self.unzeroable == "fewest":  # no end-fire zero fits: a zero along u_E - u_B
-                g = gradients[e]
-                unit = math.pi / max(cfg.phase_constant * float(np.linalg.norm(g)), 1e-12)
-                u_e = g / max(float(np.linalg.norm(g)), 1e-12)
-                for j in range(self.factors):
-                    first = (2 * math.ceil((floor * 2**j / unit - 1.0) / 2.0 - 1e-12) + 1) * unit
-                    spacings += [first + 2 * n * unit for n in range(self.multiples) if first + 2 * n * unit <= room]
+                g_norm = float(np.linalg.norm(gradients[e]))
+                spacings, unit = self._zeroing_spacings(cfg.phase_constant * g_norm, floor, room)
+                u_e = gradients[e] / max(g_norm, 1e-12)
             flags = [0] * len(spacings)  # 1: a spacing that gives up this factor's zero
             if not spacings:
                 spacings, flags = [floor * 2**j for j in range(self.factors)], [0] * self.factors
@@ -328,6 +317,19 @@ class MultiNullController:
             best = line[:, None] * directions[0][None, :]
             unzeroed = self.factors
         return best, unzeroed
+
+    def _zeroing_spacings(self, alpha: float, floor: float, room: float) -> tuple[list[float], float]:
+        """``(spacings m, pi / alpha m)``: for a pair whose phase grows ``alpha`` rad per m along its direction, the
+        zeroing spacings (odd multiples of ``pi / alpha``, :func:`~swarm_env.controllers.strong.endfire_spacing`)
+        from the first above each ``floor 2^j`` (a binary line, as the Thue-Morse one, when every factor has the
+        same eavesdropper), :attr:`multiples` of them, those within ``room`` m."""
+        unit = math.pi / max(alpha, 1e-12)
+        spacings = []
+        for j in range(self.factors):
+            first, zeros = endfire_spacing(alpha, floor * 2**j, room)
+            if zeros:
+                spacings += [first + 2 * n * unit for n in range(self.multiples) if first + 2 * n * unit <= room]
+        return spacings, unit
 
     def _shortest(self, options, nudges, lost, apart, room, held, current, give_up: bool):
         """``(offsets (K, 3) m, zeros given up)`` of the best combination of the factors' pair vectors
