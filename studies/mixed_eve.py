@@ -31,7 +31,6 @@ import torch
 
 from studies.imperfect_paired import paired
 from swarm_env.controllers.multinull import MultiNullController
-from swarm_env.controllers.multinull_demonstrator import ENullDemonstrator
 from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evaluate_controller
 from train.logs import atomic_write_rows, atomic_write_text
 from train.loop import evaluation_policy, load_run_config, load_trained
@@ -116,12 +115,12 @@ def main() -> None:
     rows, lines = [], []
     names = ["per-E policy", *(spec.name for spec in mixed.values()), "its teacher", "E-null controller, hovering"]
     for e in counts:
-        world = load_run_config(per_e[e].run_dir).swarm_config()
+        run = load_run_config(per_e[e].run_dir)
+        world = run.swarm_config()
         runs = {names[0]: _learned(per_e[e].run_dir, n, base)}
         for spec in mixed.values():
             runs[spec.name] = _learned(spec.run_dir, n, base, present=e)
-        teacher = ENullDemonstrator(world, **load_run_config(per_e[e].run_dir).demonstrator)
-        runs["its teacher"] = evaluate_controller(world, teacher, n, base, action_mode="formation")
+        runs["its teacher"] = evaluate_controller(world, run.make_demonstrator(), n, base, action_mode="formation")
         runs["E-null controller, hovering"] = evaluate_controller(world, MultiNullController(world), n, base)
         for name, results in runs.items():
             rows += [

@@ -33,7 +33,6 @@ import torch
 from swarm_env.config import PROPAGATIONS
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from swarm_env.controllers.multinull import SPACING_RULES, MultiNullController
-from swarm_env.controllers.multinull_demonstrator import ENullDemonstrator
 from swarm_env.evaluation import METRICS, VALIDATION_SEED_BASE, evaluate, evaluate_causal, evaluate_controller
 from train.logs import atomic_write_rows, atomic_write_text
 from train.loop import evaluation_policy, load_run_config, load_trained
@@ -124,9 +123,7 @@ def main() -> None:
             policy = evaluation_policy(agent, load_run_config(spec.run_dir))  # behind the run's shield, if any
             runs[POLICIES[0]] = evaluate(env, policy, n, seed_base=base)
         runs |= {
-            POLICIES[1]: evaluate_controller(
-                swarm, ENullDemonstrator(swarm, **config(e).demonstrator), n, base, action_mode="formation"
-            ),
+            POLICIES[1]: evaluate_controller(swarm, config(e).make_demonstrator(), n, base, action_mode="formation"),
             POLICIES[2]: evaluate_controller(swarm, MultiNullController(swarm), n, base),
             POLICIES[3]: evaluate_controller(swarm, MultiNullController(swarm, cruise_speed=None), n, base),
             POLICIES[4]: evaluate_causal(swarm, n, seed_base=base),
@@ -165,10 +162,11 @@ def main() -> None:
         )
     last = "most collisions in an episode" if args.controllers_only else "learned / E-null hovering"
     header = "| E | " + " | ".join(policies) + f" | {last} |\n|---|" + "---|" * (len(policies) + 1)
+    teacher = f"the teacher {config(args.eavesdroppers[0]).demonstrator} ({phases})"
     trained = (
-        f"the teacher {config(args.eavesdroppers[0]).demonstrator} ({phases}), nothing trained"
+        f"{teacher}, nothing trained"
         if args.controllers_only
-        else f"the learned policy trained {args.episodes} episodes on the teacher {config(args.eavesdroppers[0]).demonstrator} ({phases})"
+        else f"the learned policy trained {args.episodes} episodes on {teacher}"
     )
     text = (
         f"Secrecy rate (bps/Hz per slot) / energy (J per slot) / collisions per episode on {n} episodes "
