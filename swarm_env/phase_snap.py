@@ -79,9 +79,9 @@ def _every_phase_shift(
     cfg = config
     eves = np.asarray(observed_eves, dtype=np.float64)
     e = cfg.num_eavesdroppers
-    g = _channel_gradients(centre, eves, cfg)
-    cp = cfg.phase_constant
     copies = eavesdropper_copies(eves)
+    g = _channel_gradients(centre, eves, copies, cfg)
+    cp = cfg.phase_constant
     target = np.pi * actions[..., 9 : 9 + e]
     spherical = cfg.propagation == "spherical"
     shift = np.zeros_like(offsets)
@@ -98,11 +98,10 @@ def _every_phase_shift(
     return shift
 
 
-def _channel_gradients(centre: np.ndarray, eves: np.ndarray, config: SwarmConfig) -> np.ndarray:
+def _channel_gradients(centre: np.ndarray, eves: np.ndarray, copies: np.ndarray, config: SwarmConfig) -> np.ndarray:
     """``(..., E, 3)``: :func:`phase_gradient` at each eavesdropper of ``eves (..., E, 3)`` m, zero for a copy
-    (:func:`eavesdropper_copies`: one point has one phase, so its channel is ignored)."""
-    g = phase_gradient(centre[..., None, :], eves, config)
-    return np.where(eavesdropper_copies(eves)[..., None], 0.0, g)
+    (``copies (..., E)``, :func:`eavesdropper_copies`: one point has one phase, so its channel is ignored)."""
+    return np.where(copies[..., None], 0.0, phase_gradient(centre[..., None, :], eves, config))
 
 
 def _least_moves(residual: np.ndarray, g: np.ndarray) -> np.ndarray:
@@ -145,7 +144,7 @@ def factored_offsets(
     cfg = config
     signs = factor_signs(cfg.num_uavs)
     factors = (4.0 / cfg.num_uavs) * np.einsum("ki,...kd->...id", signs, offsets)  # (..., n, 3)
-    g = _channel_gradients(centre, observed_eves, cfg)  # (..., E, 3)
+    g = _channel_gradients(centre, observed_eves, eavesdropper_copies(observed_eves), cfg)  # (..., E, 3)
     labels = np.pi * actions[..., 9 : 9 + g.shape[-2]]  # (..., K, E)
     steps = []
     for i in range(signs.shape[1]):
