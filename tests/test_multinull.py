@@ -70,6 +70,24 @@ def test_error_aware_placement_is_the_blind_one_without_errors_and_moves_away_fr
     assert np.linalg.norm(chosen[:2] - eves[0, :2]) > np.linalg.norm(corner[:2] - eves[0, :2])
 
 
+def test_the_travel_cost_of_the_error_aware_placement_trades_secrecy_for_distance():
+    """The placement maximises ``expected_secrecy(c) - travel_cost |c - now|`` over the grid: at 0 it is the best
+    grid point wherever the swarm is, and with a cost far above any secrecy gain it is the grid point nearest the
+    swarm, worked from the grid's definition (``grid`` points per axis, ``margin`` m inside the faces)."""
+    noisy = CFG.replace(position_error_std_m=0.01)
+    eves = np.array([[150.0, 150.0, 0.0], [-150.0, 200.0, 0.0], [200.0, -150.0, 0.0]])
+    free, costly = (MultiNullController(noisy, error_aware=True, travel_cost=c) for c in (0.0, 1e6))
+    low, high = np.asarray(noisy.uav_bounds[0], float) + 1.0, np.asarray(noisy.uav_bounds[1], float) - 1.0
+    step = (high - low) / 8
+    for now in (np.array([3.0, 31.0, 104.0]), np.array([22.0, 9.0, 117.0])):
+        best = free.anchor(now, eves)
+        np.testing.assert_allclose(free.anchor(now + 5.0, eves), best)  # the same wherever the swarm is
+        nearest = low + np.round((now - low) / step) * step
+        np.testing.assert_allclose(costly.anchor(now, eves), nearest)
+    with pytest.raises(ValueError, match="travel_cost"):
+        MultiNullController(noisy, error_aware=True, travel_cost=-0.1)
+
+
 @pytest.mark.parametrize("beyond", [1.04, 1.08, 1.2, 1.3])
 def test_near_the_bs_direction_it_gives_up_the_fewest_zeros_instead_of_all(beyond):
     """Her direction 0.3-2.7 degrees from the BS's: an end-fire zero needs ``pi / (c_p (1 - cos gamma))`` of

@@ -63,7 +63,10 @@ class MultiNullController:
     D_min of the shortest spacing (any two UAVs stay at least half of it above D_min).
     error_aware: with ``config``'s position or phase errors, choose where the formation hovers by the expected
     secrecy rate the errors leave (:meth:`expected_secrecy`) on a ``grid``-point grid of the area per axis,
-    instead of the corner with the best BS channel.  multiples: how many odd multiples of each factor's zeroing spacing are tried
+    instead of the corner with the best BS channel.  travel_cost: bps/Hz per m of the error-aware placement: the
+    place maximises the expected secrecy less ``travel_cost`` times its distance from the swarm's centre, so it
+    moves to another grid point only for a gain worth the flight (0: the best place wherever the swarm is; at 1 cm
+    the best corner flips 38 m and back as she walks, which a clone cannot follow).  multiples: how many odd multiples of each factor's zeroing spacing are tried
     above each of ``(D_min + spacing_margin) 2^j``, j < log2 K.  assignment: which eavesdropper each factor
     zeros, ``"strongest"`` (round robin from the strongest channel: the strongest gets the spare factors) or
     ``"fixed"`` (factor i zeros eavesdropper ``i mod E`` in the env's order: the formation never rearranges when
@@ -100,6 +103,7 @@ class MultiNullController:
         multiples: int = 2,
         error_aware: bool = False,
         grid: int = 9,
+        travel_cost: float = 0.0,
         assignment: str = "strongest",
         cruise_speed: float | None = 0.0,
         phase_lock: bool = False,
@@ -125,7 +129,7 @@ class MultiNullController:
             raise ValueError(f"MultiNullController needs K >= 2 UAVs (pattern multiplication), got num_uavs={k}")
         if spacing_margin is None:  # spherical waves favour compact formations (their zeros move less with her)
             spacing_margin = 0.2 if config.propagation == "spherical" else 1.0
-        for name, value in (("margin", margin), ("spacing_margin", spacing_margin)):
+        for name, value in (("margin", margin), ("spacing_margin", spacing_margin), ("travel_cost", travel_cost)):
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ValueError(f"MultiNullController.{name} must be a finite number >= 0, got {value!r}")
         if isinstance(multiples, bool) or not isinstance(multiples, int) or multiples < 1:
@@ -137,6 +141,7 @@ class MultiNullController:
         if assignment not in ASSIGNMENTS:
             raise ValueError(f"MultiNullController.assignment must be one of {ASSIGNMENTS}, got {assignment!r}")
         self.error_aware, self.grid, self.assignment_rule = error_aware, grid, assignment
+        self.travel_cost = float(travel_cost)
         speed = min_power_speed(config) if cruise_speed is None else cruise_speed
         if (
             isinstance(speed, bool)
@@ -499,12 +504,14 @@ class MultiNullController:
 
     def anchor(self, now: np.ndarray, eves: np.ndarray) -> np.ndarray:
         """``(3,)`` m: where the formation hovers: the corner ``(x_max, y_max)`` under the ceiling (``altitude=
-        "ceiling"``, the BS's best channel) or at the swarm's altitude ``now[2]`` (``"current"``), or, error-aware under errors, the best place of the area by :meth:`expected_secrecy`."""
+        "ceiling"``, the BS's best channel) or at the swarm's altitude ``now[2]`` (``"current"``), or, error-aware under errors, the best place of the area by :meth:`expected_secrecy` less
+        ``travel_cost`` per m from ``now`` (the swarm's centre, m)."""
         if not self.error_aware or phase_error_variance(self.cfg) == 0.0:
             return np.array([self.high[0], self.high[1], self.high[2] if self.altitude == "ceiling" else now[2]])
         axes = [np.linspace(lo + self.margin, hi - self.margin, self.grid) for lo, hi in zip(self.low, self.high)]
         centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        return centres[int(np.argmax(self.expected_secrecy(centres, eves)))]
+        score = self.expected_secrecy(centres, eves) - self.travel_cost * np.linalg.norm(centres - now, axis=-1)
+        return centres[int(np.argmax(score))]
 
     def place(
         self, anchor: np.ndarray, eves: np.ndarray, current: np.ndarray | None = None
