@@ -19,6 +19,7 @@ apg_finetune             analytic-gradient fine-tuning of the DAgger clone      
 imperfect_swarm          the recipe trained and evaluated under 1 cm of position error      docs/results.md
 imperfect_paired         5 mm, 1 cm, 10 degrees: paired episodes and standard errors        docs/experiments.md
 placement_headroom       what placement leaves to learn under position errors               docs/experiments.md
+imperfect_learner        the error-aware teacher's clone and paired ES under the error      docs/experiments.md
 against_causal           trained runs against the causal controller in their own worlds     docs/experiments.md
 multi_eve                the recipe on the E-null teacher against E = 1-3 eavesdroppers     docs/experiments.md
 mixed_eve                one policy for E = 1-3 eavesdroppers against a policy per E        docs/experiments.md

@@ -33,7 +33,7 @@ from swarm_env.evaluation import VALIDATION_SEED_BASE
 from swarm_env.vector import SwarmVectorEnv
 from train.finetune import FORMATION_CHANNEL_SCALE
 from train.logs import atomic_write_rows
-from train.loop import load_base_policy, load_run_config
+from train.loop import load_base_policy, load_run_config, make_shield
 from train.plots import plot_validation_runs
 
 TRAIN_SEED_BASE = 800_000_000  # neither the loop's training seeds, nor residual PPO's, evaluation or validation ones
@@ -58,16 +58,21 @@ class HeadCorrected(torch.nn.Module):
             return (y + self.reach * correction).clamp(-1.0, 1.0)
 
 
-def fly(policy: HeadCorrected, cfg, dw: torch.Tensor, db: torch.Tensor, seeds: list[int]) -> dict[str, np.ndarray]:
+def fly(
+    policy: HeadCorrected, cfg, dw: torch.Tensor, db: torch.Tensor, seeds: list[int], shield=None
+) -> dict[str, np.ndarray]:
     """One episode per parameter set (row p of ``dw``/``db`` on ``seeds[p]``): per-env totals of the team reward
     (also over the first 1 and 10 slots), collisions and out-of-area events and per-slot means of the secrecy rate
-    and the energy."""
+    and the energy.  ``shield``: the clone's run's collision shield (:func:`train.loop.make_shield`) after the
+    policy, as the run's own evaluations fly it."""
     env = SwarmVectorEnv(cfg, num_envs=len(seeds))
     s, _ = env.reset(seed=seeds)
     n, T = len(seeds), cfg.episode_length
     total = {key: np.zeros(n) for key in ("reward", "secrecy_rate", "energy_j", "collisions", "out_of_area")}
     for t in range(T):
         a = policy(torch.as_tensor(s, dtype=torch.float32), dw, db).numpy()
+        if shield is not None:
+            a = shield.filter_observation(s, a)
         s, r, _, _, info = env.step(a)
         total["reward"] += r
         if t + 1 in (1, 10):  # the return over the first slot(s): how the difference grows with the horizon
@@ -153,6 +158,7 @@ def main() -> None:
     base = load_base_policy(args.clone, clone_cfg)
     reach = np.tile(np.asarray(FORMATION_CHANNEL_SCALE, dtype=np.float32), cfg.num_uavs)
     policy = HeadCorrected(base, reach)
+    shield = make_shield(clone_cfg)  # None unless the clone's run flies behind one
     act_dim, hidden = reach.size, policy.hidden
     dw = torch.zeros(act_dim, hidden, requires_grad=True)
     db = torch.zeros(act_dim, requires_grad=True)
@@ -164,7 +170,7 @@ def main() -> None:
     def log(it: int, train_gain: float) -> None:
         n = args.eval_episodes
         seeds = [VALIDATION_SEED_BASE + i for i in range(n)]
-        e = fly(policy, cfg, dw.detach().expand(n, -1, -1), db.detach().expand(n, -1), seeds)
+        e = fly(policy, cfg, dw.detach().expand(n, -1, -1), db.detach().expand(n, -1), seeds, shield)
         row = {key: float(np.mean(v)) for key, v in e.items()}
         row.update(iteration=it, wall_s=time.perf_counter() - start, train_pair_gain=train_gain)
         rows.append(row)
@@ -183,7 +189,8 @@ def main() -> None:
         eps_w = torch.randn(n, act_dim, hidden, generator=gen) * live[None, :, None] * (not args.bias_only)
         eps_b = torch.randn(n, act_dim, generator=gen) * live[None, :]
         seeds = [TRAIN_SEED_BASE + (args.seed * 100_000 + it) * n + i for i in range(n) for _ in (0, 1)]
-        f = fly(policy, cfg, *_pairs(dw.detach(), db.detach(), eps_w, eps_b, sigma), seeds)["reward"].reshape(n, 2)
+        f = fly(policy, cfg, *_pairs(dw.detach(), db.detach(), eps_w, eps_b, sigma), seeds, shield)["reward"]
+        f = f.reshape(n, 2)
         diff = torch.as_tensor(f[:, 0] - f[:, 1], dtype=torch.float32)
         opt.zero_grad()
         dw.grad = -(diff[:, None, None] * eps_w).sum(0) / (2 * n * sigma)
