@@ -1,4 +1,4 @@
-"""Learned swarms under position errors that read the error: DAgger on the error-aware E-null teacher, then paired
+"""Learned swarms under position (or phase) errors that read the error: DAgger on the error-aware E-null teacher, then paired
 evolution strategies from the env's own reward, against the error-aware E-null controller on paired episodes.
 
 Under ``position_error_std_m`` the end-fire recipe trained "under the error" is the recipe's weights bit for bit
@@ -14,7 +14,7 @@ noise being counter-based), so each difference is taken episode by episode: mean
 paired difference.  Writes ``OUT/paired.csv`` (one row per policy and episode) and ``OUT/summary.md``.
 
 Run (from the repository's root, as it imports ``studies/imperfect_paired.py`` and ``studies/paired_es.py``; this
-is ``studies/imperfect_learner.py``): ``python -m studies.imperfect_learner [--seeds 0 1] [--episodes 200]
+is ``studies/imperfect_learner.py``): ``python -m studies.imperfect_learner [--position-error 0.01] [--phase-error 0] [--seeds 0 1] [--episodes 400]
 [--es RUN_DIR ...] [--seed-base 3000000000] [--out runs/imperfect_learner]``; ``--es`` names finished
 ``studies/paired_es.py`` folders (their ``head.pt``) whose clone is one of this study's runs.
 """
@@ -22,7 +22,7 @@ is ``studies/imperfect_learner.py``): ``python -m studies.imperfect_learner [--s
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
+import math
 from pathlib import Path
 
 import numpy as np
@@ -32,41 +32,13 @@ from studies.imperfect_paired import paired
 from studies.paired_es import HeadCorrected, fly
 from swarm_env.controllers.multinull import MultiNullController
 from swarm_env.evaluation import EVAL_SEED_BASE, evaluate_controller
-from train.config import TrainConfig
 from train.finetune import FORMATION_CHANNEL_SCALE
 from train.logs import atomic_write_rows, atomic_write_text
 from train.loop import load_base_policy, load_run_config, make_shield
-from train.main_job import enull_recipe_config
+from train.main_job import error_aware_recipe_config
 from train.runner import RunSpec, train_all
 
 REFERENCE = "E-null controller, error-aware"
-
-
-#: bps/Hz per m of the teacher's placement (``MultiNullController.travel_cost``), chosen on 20 validation episodes
-#: at 1 cm: 0 / 0.002 / 0.005 / 0.01 / 0.02 fly +0.053 / +0.082 / +0.083 / +0.066 / +0.029 bps/Hz over the error-aware
-#: controller (standard errors 0.012-0.025); at 0 the best corner flips 38 m as she walks and DAgger's loss stays
-#: near 1 (collisions and out-of-area events every slot), where the same teacher without the placement fits.
-TRAVEL_COST = 0.005
-
-
-def learner_config(
-    position_error_m: float, episodes: int, seed: int, spacing_margin: float = 0.2, travel_cost: float = TRAVEL_COST
-) -> TrainConfig:
-    """The factored E-null recipe (:func:`train.main_job.enull_recipe_config` at E = 1: DAgger in the formation
-    mode with product-array phases, behind the collision shield) under ``position_error_m`` m of position error per
-    axis, its teacher error-aware with constant pair spacings ``(D_min + spacing_margin) 2^i`` m, placed with
-    ``travel_cost`` bps/Hz per m."""
-    base = enull_recipe_config(1, episodes, seed=seed, factored=True)
-    return replace(
-        base,
-        env={**base.env, "position_error_std_m": position_error_m},
-        demonstrator={
-            **base.demonstrator,
-            "error_aware": True,
-            "spacing_margin": spacing_margin,
-            "travel_cost": travel_cost,
-        },
-    )
 
 
 def fly_clone(run_dir: str | Path, seeds: list[int], head: Path | None = None) -> dict[str, np.ndarray]:
@@ -88,6 +60,7 @@ def fly_clone(run_dir: str | Path, seeds: list[int], head: Path | None = None) -
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--position-error", type=float, default=0.01, help="m, per axis")
+    p.add_argument("--phase-error", type=float, default=0.0, help="degrees")
     p.add_argument("--spacing-margin", type=float, default=0.2, help="m beyond D_min of the teacher's pairs")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     p.add_argument("--episodes", type=int, default=400)
@@ -97,8 +70,13 @@ def main() -> None:
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", default="runs/imperfect_learner")
     args = p.parse_args()
-    if not args.position_error > 0:
-        p.error(f"--position-error must be > 0 m, got {args.position_error}")
+    if args.position_error < 0 or args.phase_error < 0 or not (args.position_error > 0 or args.phase_error > 0):
+        p.error(
+            f"--position-error (m) and --phase-error (degrees) must be >= 0, one > 0, got {args.position_error}, "
+            f"{args.phase_error}"
+        )
+    errors = {"position_error_std_m": args.position_error, "phase_error_std_rad": math.radians(args.phase_error)}
+    errors = {name: value for name, value in errors.items() if value > 0}
     if args.eval_episodes < 2:
         p.error(f"--eval-episodes must be >= 2 (a paired standard error), got {args.eval_episodes}")
     torch.set_num_threads(1)
@@ -106,7 +84,7 @@ def main() -> None:
     specs = [
         RunSpec(
             f"clone s{seed}",
-            learner_config(args.position_error, args.episodes, seed, args.spacing_margin).to_dict(),
+            error_aware_recipe_config(args.episodes, errors, seed, args.spacing_margin).to_dict(),
             str(out / "runs" / f"clone_s{seed}"),
         )
         for seed in args.seeds
@@ -152,7 +130,8 @@ def main() -> None:
         print(lines[-1], flush=True)
     atomic_write_rows(out / "paired.csv", rows, lineterminator="\n")
     text = (
-        f"Secrecy rate (bps/Hz per slot) under {1000 * args.position_error:g} mm of position error, K = 8, E = 1, on "
+        f"Secrecy rate (bps/Hz per slot) under {1000 * args.position_error:g} mm of position error and "
+        f"{args.phase_error:g} degrees of phase error, K = 8, E = 1, on "
         f"{args.eval_episodes} paired episodes (seeds {args.seed_base} + i); difference from the {REFERENCE}: mean ± "
         "standard error of the episode-by-episode difference; energy J per slot; collisions per episode.\n\n"
         f"| policy | secrecy | minus {REFERENCE} | energy (J) | collisions |\n|---|---|---|---|---|\n"

@@ -18,6 +18,7 @@ from train.main_job import (
     RECIPE,
     SHIELD_CLEARANCE_M,
     clone_config,
+    error_aware_recipe_config,
     recipe_at_size,
     recipe_config,
     run_main_job,
@@ -161,6 +162,20 @@ def test_beyond_eight_uavs_the_recipe_takes_the_shield_a_closer_line_and_more_up
         assert k16.agent["lr_decay_updates"] == 3 * base.agent["lr_decay_updates"]
         assert k32.swarm_config().num_uavs == 32
         assert (32 - 1) * (k32.swarm_config().min_separation + 1.0) > 40.0
+
+
+def test_the_error_aware_recipe_plans_for_the_world_it_trains_in_and_names_a_bad_error():
+    """error_aware_recipe_config: the world carries the error, the teacher (its clone's labels) places the swarm by
+    the expected secrecy under that error with the travel cost, in the factored mode behind the shield."""
+    cfg = error_aware_recipe_config(10, {"position_error_std_m": 0.01}, seed=3)
+    swarm, teacher = cfg.swarm_config(), cfg.make_demonstrator()
+    assert swarm.position_error_std_m == 0.01 and swarm.formation_phases == "factored" and cfg.seed == 3
+    assert teacher.controller.error_aware and teacher.controller.travel_cost == 0.005
+    assert cfg.shield == SHIELD_CLEARANCE_M
+    with pytest.raises(ValueError, match="position_error_m"):
+        error_aware_recipe_config(10, {"position_error_m": 0.01})
+    with pytest.raises(ValueError, match="above 0"):
+        error_aware_recipe_config(10, {"phase_error_std_rad": 0.0})
 
 
 def test_beyond_sixteen_uavs_the_recipe_trains_on_short_episodes_and_is_judged_on_the_scenarios():

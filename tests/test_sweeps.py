@@ -63,14 +63,16 @@ def test_robustness_sweep_end_to_end(tmp_path):
         "line + optimal weights (nulls every eavesdropper)",
         "E-null controller (a zero on every eavesdropper)",
         "E-null controller, error-aware (places itself by the expected secrecy)",
-        "learned in its world (1 cm, 10 deg; E-null teacher under spherical and per E)",
+        "learned in its world (E-null teachers: error-aware under 1 cm and 10 deg, spherical, per E)",
     }
     assert all(np.isfinite(float(r["secrecy_rate"])) for r in rows)
-    # The world column's runs: the recipe under 1 cm, the E-null teacher's clones under spherical waves (flying
-    # under the ceiling, assembling in reach) and, in the factored mode, at E = 3.
+    # The world column's runs: the error-aware E-null teacher's clone under 1 cm, the E-null teacher's clones under
+    # spherical waves (flying under the ceiling, assembling in reach) and, in the factored mode, at E = 3.
     trained = {p.name: json.loads((p / "config.json").read_text()) for p in (tmp_path / "runs").iterdir()}
-    assert set(trained) == {"recipe", "recipe_position_error", "enull_spherical", "enull_factored_e3"}
-    assert trained["recipe_position_error"]["env"]["position_error_std_m"] == 0.01
+    assert set(trained) == {"recipe", "enull_position_error", "enull_spherical", "enull_factored_e3"}
+    erring = trained["enull_position_error"]
+    assert erring["env"]["position_error_std_m"] == 0.01 and erring["teacher"] == "multinull"
+    assert erring["demonstrator"]["error_aware"] and erring["env"]["formation_phases"] == "factored"
     spherical = trained["enull_spherical"]
     assert spherical["env"]["propagation"] == "spherical" and spherical["teacher"] == "multinull"
     assert spherical["demonstrator"] == {"spacing": "constant", "altitude": "ceiling", "assembly": "reachable"}

@@ -150,6 +150,34 @@ def enull_recipe_config(
     return replace(base, teacher="multinull", eval_every=0, env=env, demonstrator={"spacing": spacing})
 
 
+#: bps/Hz per m of the error-aware teacher's placement (``MultiNullController.travel_cost``), chosen on 20
+#: validation episodes at 1 cm: 0 / 0.002 / 0.005 / 0.01 / 0.02 fly +0.053 / +0.082 / +0.083 / +0.066 / +0.029 bps/Hz
+#: over the error-aware controller (standard errors 0.012-0.025).  At 0 the best corner flips 38 m as she walks, and
+#: DAgger's loss stays near 1 with out-of-area events every episode, where the same teacher placed blind fits to 0.05.
+ERROR_AWARE_TRAVEL_COST = 0.005
+#: The SwarmConfig fields of the errors an error-aware teacher plans for.
+ERROR_FIELDS = ("position_error_std_m", "phase_error_std_rad")
+
+
+def error_aware_recipe_config(
+    episodes: int,
+    errors: dict[str, float],
+    seed: int = 0,
+    spacing_margin: float = 0.2,
+    travel_cost: float = ERROR_AWARE_TRAVEL_COST,
+) -> TrainConfig:
+    """The factored E-null recipe at E = 1 (:func:`enull_recipe_config`, behind the collision shield) in a world with
+    ``errors`` (``position_error_std_m`` m per axis, ``phase_error_std_rad`` rad), its teacher error-aware: the
+    formation placed by the expected secrecy those errors leave, ``travel_cost`` bps/Hz per m from the swarm, with
+    constant pair spacings ``(D_min + spacing_margin) 2^i`` m (``studies/imperfect_learner.py``)."""
+    unknown = sorted(set(errors) - set(ERROR_FIELDS))
+    if unknown or not any(v > 0 for v in errors.values()):
+        raise ValueError(f"errors must set some of {ERROR_FIELDS} above 0, got {errors!r}")
+    base = enull_recipe_config(1, episodes, seed=seed, factored=True)
+    demonstrator = {"error_aware": True, "spacing_margin": spacing_margin, "travel_cost": travel_cost}
+    return replace(base, env={**base.env, **errors}, demonstrator={**base.demonstrator, **demonstrator})
+
+
 def clone_config(episodes: int = RECIPE_EPISODES, seed: int = 0, torch_threads: int | None = None) -> TrainConfig:
     """The recipe in the ctde setting (one network shared by the UAVs with a one-hot id, each UAV's own
     observation): the frozen base of the mission's row (:func:`train.finetune.mission_config`)."""

@@ -413,7 +413,8 @@ ROBUSTNESS_POLICIES = (
     "learned_in_world",
 )
 #: The world each condition's "learned in its world" policy trains in: one run per axis (the position errors at
-#: 1 cm, the phase errors at 10 degrees, spherical waves, each E with the E-null teacher; the colluding
+#: 1 cm and the phase errors at 10 degrees with the error-aware E-null teacher, spherical waves and each E with
+#: the E-null teacher; the colluding
 #: eavesdroppers fly the policy of their E), the paper model's being the recipe itself.
 WORLD_POSITION_ERROR_M, WORLD_PHASE_ERROR_DEG = 0.01, 10.0
 #: The spherical world's teacher: the E-null one flying as the E-null controller does (under the ceiling,
@@ -445,21 +446,32 @@ def robustness_conditions(plan: SweepPlan) -> list[tuple[str, str, dict[str, Any
 
 
 def world_specs(plan: SweepPlan, out: Path) -> dict[str, RunSpec]:
-    """The runs of the "learned in its world" column, by world (:data:`WORLD_POSITION_ERROR_M`): the recipe under
-    each imperfection the plan sweeps, and the recipe on the E-null teacher (:func:`train.main_job.enull_recipe_config`)
-    under spherical waves (flying :data:`SPHERICAL_TEACHER_FLIGHT`) and, in the factored formation mode
-    (``factored=True``: the product-array phase channels, behind the collision shield), for each E > 1."""
-    from train.main_job import SHIELD_CLEARANCE_M, enull_recipe_config
+    """The runs of the "learned in its world" column, by world (:data:`WORLD_POSITION_ERROR_M`): under each
+    imperfection the plan sweeps the recipe on the error-aware E-null teacher
+    (:func:`train.main_job.error_aware_recipe_config`: the end-fire recipe trained there is the recipe bit for bit,
+    its teacher planning for exact positions), and the recipe on the E-null teacher
+    (:func:`train.main_job.enull_recipe_config`) under spherical waves (flying :data:`SPHERICAL_TEACHER_FLIGHT`) and,
+    in the factored formation mode (``factored=True``: the product-array phase channels, behind the collision
+    shield), for each E > 1."""
+    from train.main_job import SHIELD_CLEARANCE_M, enull_recipe_config, error_aware_recipe_config
 
     specs = {}
-    if any(s > 0 for s in plan.position_errors_m):
-        specs["position error"] = _learned_spec(
-            "recipe_position_error", plan, {"position_error_std_m": WORLD_POSITION_ERROR_M}, out
-        )
-    if any(d > 0 for d in plan.phase_errors_deg):
-        specs["phase error"] = _learned_spec(
-            "recipe_phase_error", plan, {"phase_error_std_rad": math.radians(WORLD_PHASE_ERROR_DEG)}, out
-        )
+    for axis, name, errors, sweeps in (
+        (
+            "position error",
+            "enull_position_error",
+            {"position_error_std_m": WORLD_POSITION_ERROR_M},
+            plan.position_errors_m,
+        ),
+        (
+            "phase error",
+            "enull_phase_error",
+            {"phase_error_std_rad": math.radians(WORLD_PHASE_ERROR_DEG)},
+            plan.phase_errors_deg,
+        ),
+    ):
+        if any(v > 0 for v in sweeps):
+            specs[axis] = _learned_spec(name, plan, {}, out, error_aware_recipe_config(plan.train_episodes, errors))
     teacher = enull_recipe_config(1, plan.train_episodes)
     teacher = replace(
         teacher, demonstrator={**teacher.demonstrator, **SPHERICAL_TEACHER_FLIGHT}, shield=SHIELD_CLEARANCE_M
@@ -532,7 +544,7 @@ _ROBUST_LABELS = {
     "multinull": "E-null controller (a zero on every eavesdropper)",
     "multinull_aware": "E-null controller, error-aware (places itself by the expected secrecy)",
     "learned": "learned (recipe)",
-    "learned_in_world": "learned in its world (1 cm, 10 deg; E-null teacher under spherical and per E)",
+    "learned_in_world": "learned in its world (E-null teachers: error-aware under 1 cm and 10 deg, spherical, per E)",
 }
 
 
