@@ -1,5 +1,6 @@
-"""Learned swarms under position (or phase) errors that read the error: DAgger on the error-aware E-null teacher, then paired
-evolution strategies from the env's own reward, against the error-aware E-null controller on paired episodes.
+"""Learned swarms under position (or phase) errors that read the error: DAgger on the error-aware E-null teacher,
+then paired evolution strategies from the env's own reward, against the error-aware E-null controller on paired
+episodes.
 
 Under ``position_error_std_m`` the end-fire recipe trained "under the error" is the recipe's weights bit for bit
 (its teacher plans for exact positions), and it loses to the error-aware controller
@@ -14,9 +15,10 @@ noise being counter-based), so each difference is taken episode by episode: mean
 paired difference.  Writes ``OUT/paired.csv`` (one row per policy and episode) and ``OUT/summary.md``.
 
 Run (from the repository's root, as it imports ``studies/imperfect_paired.py`` and ``studies/paired_es.py``; this
-is ``studies/imperfect_learner.py``): ``python -m studies.imperfect_learner [--position-error 0.01] [--phase-error 0] [--seeds 0 1] [--episodes 400]
-[--es RUN_DIR ...] [--seed-base 3000000000] [--out runs/imperfect_learner]``; ``--es`` names finished
-``studies/paired_es.py`` folders (their ``head.pt``) whose clone is one of this study's runs.
+is ``studies/imperfect_learner.py``): ``python -m studies.imperfect_learner [--position-error 0.01]
+[--phase-error 0] [--seeds 0 1] [--episodes 400] [--es RUN_DIR ...] [--seed-base 3000000000] [--out
+runs/imperfect_learner]``; ``--es`` names finished ``studies/paired_es.py`` folders (their ``head.pt``) whose clone
+is one of this study's runs.
 """
 
 from __future__ import annotations

@@ -66,8 +66,8 @@ class MultiNullController:
     instead of the corner with the best BS channel.  travel_cost: bps/Hz per m of the error-aware placement: the
     place maximises the expected secrecy less ``travel_cost`` times its distance from the swarm's centre, so it
     moves to another grid point only for a gain worth the flight (0: the best place wherever the swarm is; at 1 cm
-    the best corner flips 38 m and back as she walks, which a clone cannot follow).  multiples: how many odd multiples of each factor's zeroing spacing are tried
-    above each of ``(D_min + spacing_margin) 2^j``, j < log2 K.  assignment: which eavesdropper each factor
+    the best corner flips 38 m and back as she walks, which a clone cannot follow).  multiples: how many odd
+    multiples of each factor's zeroing spacing are tried above each of ``(D_min + spacing_margin) 2^j``, j < log2 K.  assignment: which eavesdropper each factor
     zeros, ``"strongest"`` (round robin from the strongest channel: the strongest gets the spare factors) or
     ``"fixed"`` (factor i zeros eavesdropper ``i mod E`` in the env's order: the formation never rearranges when
     their channels swap order, so the action is a smoother function of what a policy observes).
@@ -504,8 +504,9 @@ class MultiNullController:
 
     def anchor(self, now: np.ndarray, eves: np.ndarray) -> np.ndarray:
         """``(3,)`` m: where the formation hovers: the corner ``(x_max, y_max)`` under the ceiling (``altitude=
-        "ceiling"``, the BS's best channel) or at the swarm's altitude ``now[2]`` (``"current"``), or, error-aware under errors, the best place of the area by :meth:`expected_secrecy` less
-        ``travel_cost`` per m from ``now`` (the swarm's centre, m)."""
+        "ceiling"``, the BS's best channel) or at the swarm's altitude ``now[2]`` (``"current"``), or, error-aware
+        under errors, the best place of the area by :meth:`expected_secrecy` less ``travel_cost`` per m from
+        ``now`` (the swarm's centre, m)."""
         if not self.error_aware or phase_error_variance(self.cfg) == 0.0:
             return np.array([self.high[0], self.high[1], self.high[2] if self.altitude == "ceiling" else now[2]])
         axes = [np.linspace(lo + self.margin, hi - self.margin, self.grid) for lo, hi in zip(self.low, self.high)]
