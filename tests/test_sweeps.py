@@ -8,6 +8,9 @@ import json
 import numpy as np
 import pytest
 
+from swarm_env.config import SwarmConfig
+from swarm_env.controllers.multinull import MultiNullController
+from swarm_env.evaluation import EVAL_SEED_BASE, evaluate_controller
 from train.config import ConfigError
 from train.main_job import SHIELD_CLEARANCE_M
 from train.sweeps import QUICK_SWEEPS, expected_utility, hypervolume, pareto_front, run_sweep
@@ -41,6 +44,9 @@ TINY = [
 ]
 
 
+UNSEEN = 4_000_000_000
+
+
 def test_robustness_sweep_end_to_end(tmp_path):
     report = run_sweep(
         "robustness",
@@ -49,9 +55,27 @@ def test_robustness_sweep_end_to_end(tmp_path):
         jobs=1,
         echo=lambda _: None,
         overrides=TINY
-        + ["experiment.position_errors_m=[0.05]", "experiment.phase_errors_deg=[]", "experiment.eavesdroppers=[3]"],
+        + [
+            "experiment.position_errors_m=[0.05]",
+            "experiment.phase_errors_deg=[]",
+            "experiment.eavesdroppers=[3]",
+            f"experiment.eval_seed_base={UNSEEN}",
+        ],
     )
     rows = list(csv.DictReader((tmp_path / "results.csv").open()))
+    # eval_seed_base moves every cell onto episodes UNSEEN + i: the E-null controller flown directly on episode
+    # UNSEEN gives the paper-model cell, and on the default first evaluation episode a different figure.
+    enull = next(
+        float(r["secrecy_rate"])
+        for r in rows
+        if r["condition"] == "paper model" and r["policy"] == "E-null controller (a zero on every eavesdropper)"
+    )
+    direct = {
+        base: evaluate_controller(SwarmConfig(), MultiNullController(SwarmConfig()), 1, base)[0]["secrecy_rate"]
+        for base in (UNSEEN, EVAL_SEED_BASE)
+    }
+    assert enull == pytest.approx(direct[UNSEEN], rel=1e-6)
+    assert abs(direct[EVAL_SEED_BASE] - enull) > 1e-3
     assert {r["condition"] for r in rows} == {"paper model", "50 mm", "spherical", "E = 3", "E = 3 colluding"}
     rate = {(r["condition"], r["policy"]): float(r["secrecy_rate"]) for r in rows}
     assert all(rate[("E = 3 colluding", p)] <= rate[("E = 3", p)] + 1e-12 for p in {p for _, p in rate})
