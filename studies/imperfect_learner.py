@@ -43,9 +43,9 @@ from train.runner import RunSpec, train_all
 REFERENCE = "E-null controller, error-aware"
 
 
-def fly_clone(run_dir: str | Path, seeds: list[int], head: Path | None = None) -> dict[str, np.ndarray]:
-    """The clone of ``run_dir`` (with the output-layer correction saved in ``head``, if given) on ``seeds``, behind
-    the run's collision shield as its own evaluations fly it."""
+def fly_clone(run_dir: str | Path, seeds: list[int], head: dict | None = None) -> dict[str, np.ndarray]:
+    """The clone of ``run_dir`` (with the output-layer correction ``head``, a loaded ``studies/paired_es.py``
+    ``head.pt``, if given) on ``seeds``, behind the run's collision shield as its own evaluations fly it."""
     cfg = load_run_config(run_dir)
     swarm = cfg.evaluation_swarm_config()
     reach = np.tile(np.asarray(FORMATION_CHANNEL_SCALE, dtype=np.float32), swarm.num_uavs)
@@ -54,8 +54,7 @@ def fly_clone(run_dir: str | Path, seeds: list[int], head: Path | None = None) -
     if head is None:
         dw, db = torch.zeros(n, reach.size, policy.hidden), torch.zeros(n, reach.size)
     else:
-        saved = torch.load(head, weights_only=True)
-        dw, db = saved["dW"].expand(n, -1, -1), saved["db"].expand(n, -1)
+        dw, db = head["dW"].expand(n, -1, -1), head["db"].expand(n, -1)
     return fly(policy, swarm, dw, db, seeds, make_shield(cfg))
 
 
@@ -83,17 +82,14 @@ def main() -> None:
         p.error(f"--eval-episodes must be >= 2 (a paired standard error), got {args.eval_episodes}")
     torch.set_num_threads(1)
     out = Path(args.out)
+    configs = [error_aware_recipe_config(args.episodes, errors, seed, args.spacing_margin) for seed in args.seeds]
     specs = [
-        RunSpec(
-            f"clone s{seed}",
-            error_aware_recipe_config(args.episodes, errors, seed, args.spacing_margin).to_dict(),
-            str(out / "runs" / f"clone_s{seed}"),
-        )
-        for seed in args.seeds
+        RunSpec(f"clone s{seed}", cfg.to_dict(), str(out / "runs" / f"clone_s{seed}"))
+        for seed, cfg in zip(args.seeds, configs)
     ]
     train_all(specs, jobs=args.jobs)
     seeds = [args.seed_base + i for i in range(args.eval_episodes)]
-    teacher_cfg = load_run_config(specs[0].run_dir)
+    teacher_cfg = configs[0]  # every seed's teacher is the same
     swarm = teacher_cfg.evaluation_swarm_config()
     flown: dict[str, dict[str, np.ndarray]] = {}
 
@@ -107,10 +103,9 @@ def main() -> None:
     for spec in specs:
         flown[spec.name] = fly_clone(spec.run_dir, seeds)
     for es_dir in args.es:
-        es_args = torch.load(Path(es_dir) / "head.pt", weights_only=False)["args"]
-        flown[f"paired ES on {Path(es_args['clone']).name}"] = fly_clone(
-            es_args["clone"], seeds, Path(es_dir) / "head.pt"
-        )
+        head = torch.load(Path(es_dir) / "head.pt", weights_only=False)
+        clone = head["args"]["clone"]
+        flown[f"paired ES on {Path(clone).name}"] = fly_clone(clone, seeds, head)
     rows, lines = [], []
     reference = flown[REFERENCE]["secrecy_rate"]
     for name, f in flown.items():
