@@ -64,6 +64,10 @@ class DAggerConfig:
     3 coarse offset, 3 fine offset, the phase, the weight), repeated over the UAVs of a flat row and normalised to a
     mean of 1; empty (default): equal.  For channels whose precision the reward needs more than the standardised
     error says (a clone's phase error of 0.013, 1.3 % of its label spread, costs 1.4 bps/Hz at K = 16).
+    plan_candidates, plan_refine_steps: > 0 candidates (flat only) put :class:`agents.planner.SlotPlanner`
+    between the network and the env: every action the network flies, in training and in evaluation, is the best
+    of its proposal and that many translations of it on the slot's reward model (``planner=``); the expert's
+    labels are unchanged, so the network learns the teacher's formation in the states the planned swarm visits.
     """
 
     hidden: tuple[int, ...] = (512, 512, 512)
@@ -82,8 +86,14 @@ class DAggerConfig:
     max_agents: int = 32
     set_place: str = "none"
     label_weights: tuple[float, ...] = ()
+    plan_candidates: int = 0
+    plan_refine_steps: int = 0
 
     def __post_init__(self) -> None:
+        for name in ("plan_candidates", "plan_refine_steps"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"DAggerConfig.{name} must be an integer >= 0, got {value!r}")
         if any(not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0) for w in self.label_weights):
             raise ValueError(f"DAggerConfig.label_weights must be finite numbers > 0, got {list(self.label_weights)}")
         if self.set_place not in PLACE_CODES:
@@ -130,6 +140,7 @@ class DAgger:
         num_agents: int | None = None,
         share: bool = True,
         model: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
+        planner: Any = None,
     ) -> None:
         if not callable(expert):
             raise ValueError(f"DAgger needs an expert callable observations -> actions, got {expert!r}")
@@ -140,6 +151,12 @@ class DAgger:
                 "observation and action (the flat setting)"
             )
         self.model = model
+        if cfg.plan_candidates > 0 and (planner is None or num_agents is not None):
+            raise ValueError(
+                "DAgger: plan_candidates > 0 needs planner=, an agents.planner.SlotPlanner of the flat state "
+                "(the flat setting)"
+            )
+        self.planner = planner if cfg.plan_candidates > 0 else None
         self.obs_dim, self.act_dim, self.expert = obs_dim, act_dim, expert
         self.num_agents, self.share = num_agents, share
         torch.manual_seed(seed)
@@ -217,6 +234,9 @@ class DAgger:
                 # per channel, in units of each channel's label spread: 0.1 moves a formation offset by
                 # millimetres and the swarm translation by metres, each by a tenth of what it varies by
                 actions = actions + self.rng.normal(0.0, self.cfg.exploration_noise, actions.shape) * self.label_std
+            if self.planner is not None:
+                flat = np.clip(actions, -1.0, 1.0).reshape(len(actions), self.act_dim)
+                actions = self.planner.plan(rows.reshape(len(rows), -1), flat).reshape(actions.shape)
         return np.clip(actions, -1.0, 1.0).astype(np.float32).reshape(lead + (self.act_dim,))
 
     def policy(self, rows: np.ndarray) -> np.ndarray:

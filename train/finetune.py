@@ -56,9 +56,12 @@ _NO_TRANSLATION = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.02, 0.02, 0.02, 0.02, 0.1]
 _TRANSLATION_ONLY_SCALE = AWAY_FROM_CORNER_SCALE[:2] + (0.0,) * 9
 _TRANSLATION_ONLY_SHIFT = AWAY_FROM_CORNER_SHIFT[:2] + (0.0,) * 9
 
-#: lever name -> (algo, TrainConfig changes, agent overrides).  ``control`` is continued DAgger.
+#: lever name -> (algo, TrainConfig changes, agent overrides).  ``control`` is continued DAgger; ``dagger: slot
+#: planner`` is the control with :class:`agents.planner.SlotPlanner` choosing the swarm's translation on the reward
+#: model every slot, in training and in evaluation (flat setting).
 LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
     "control": ("dagger", {}, {}),
+    "dagger: slot planner": ("dagger", {}, {"plan_candidates": 32}),
     "residual": ("gdmtd3", {"residual_base": True}, dict(_RESIDUAL)),
     "residual+demos": ("gdmtd3", {"residual_base": True, **_DEMOS}, {**_RESIDUAL, **_BC}),
     "residual+demos, away from corner": ("gdmtd3", {"residual_base": True, **_DEMOS}, {**_RESIDUAL, **_BC, **_AWAY}),
@@ -185,7 +188,10 @@ def lever_config(
     setting = clone.setting
     threads = {} if torch_threads is None else {"torch_threads": torch_threads}
     if algo == "dagger":  # the control: the clone's own learner, its data and optimiser, for more episodes
-        return dataclasses.replace(clone, episodes=episodes, seed=seed, init_from=clone_dir, eval_every=0, **threads)
+        learner = {**clone.agent, **overrides, **(agent or {})}
+        return dataclasses.replace(
+            clone, episodes=episodes, seed=seed, init_from=clone_dir, eval_every=0, agent=learner, **threads
+        )
     changes = {k: (clone_dir if k == "residual_base" else v) for k, v in changes.items()}
     # The replay buffer holds every transition the run makes (its episodes and its demonstrations), so it never
     # evicts one; numpy maps its pages lazily, but the default 2e6 rows of a ctde swarm's joint transition (4,646

@@ -269,9 +269,23 @@ def _dagger(cfg: TrainConfig, env):
             from swarm_env.reward_model import FormationRewardModel
 
             model = FormationRewardModel(cfg.swarm_config(), seed=cfg.seed)
+        planner = None
+        if agent_cfg.plan_candidates > 0:
+            from agents.planner import SlotPlanner, SlotPlannerConfig
+
+            options = SlotPlannerConfig(agent_cfg.plan_candidates, agent_cfg.plan_refine_steps, seed=cfg.seed)
+            planner = SlotPlanner(cfg.swarm_config(), options)
         return DAgger(
-            obs_space.shape[0], act_space.shape[0], demonstrator.act_on_states, agent_cfg, seed=cfg.seed, model=model
+            obs_space.shape[0],
+            act_space.shape[0],
+            demonstrator.act_on_states,
+            agent_cfg,
+            seed=cfg.seed,
+            model=model,
+            planner=planner,
         )
+    if agent_cfg.plan_candidates > 0:
+        raise ConfigError("agent.plan_candidates > 0 plans on the flat state: it takes setting='flat'")
     if agent_cfg.network == "set":
         return _set_dagger(cfg, env, agent_cfg)
     return DAgger(

@@ -1,0 +1,147 @@
+"""Decision-time planning on the slot's reward model around any policy's formation-mode action.
+
+A policy (a learned actor, a clone, a controller) proposes an action; :class:`SlotPlanner` scores the proposal
+and ``candidates`` variants of it on :class:`swarm_env.reward_model.FormationRewardModel` (the team reward of
+eq. (20) through the torch twin, averaged over where the eavesdropper may be when the slot is paid) and acts
+with the best, optionally after ``refine_steps`` of Adam on every channel.  Sampling-based planning with a
+policy prior, as in TD-MPC's MPPI or PETS' CEM, here on the known model instead of a learned one: the score is
+the paper's reward, so whatever the planner adds over its proposal is read from the reward.
+
+The variants change only the swarm's horizontal translation (the first two channels of every UAV, whose mean
+the formation mode flies): uniform in the disc of the horizontal speed limit.  The formation mode re-points
+the formation around the new centre, so the proposal's offsets, phases and weights carry over; one slot's
+reward is smooth in the action (docs "results", the smoothness probe), where a return over many slots is not.
+
+Planning is myopic (one slot): the translation that pays this slot.  Flight power is even in the speed with a
+maximum at hover, so a gradient from a hovering proposal is zero; sampled translations find the cruise.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from swarm_env.config import SwarmConfig
+from swarm_env.reward_model import FormationRewardModel
+from swarm_env.slot import FORMATION_ACTION_DIM
+
+__all__ = ["PlannedPolicy", "SlotPlanner", "SlotPlannerConfig"]
+
+
+@dataclass(frozen=True)
+class SlotPlannerConfig:
+    """candidates: translations tried beside the proposal (0: the proposal alone).  refine_steps: Adam steps
+    on every channel of the best candidate, each kept only if the model pays it more; refine_lr: their step
+    size in action units (the fine offset channel: 1e-2 is 0.1 mm).  draws: the eavesdropper's steps the
+    model averages over; seed: the planner's own random stream (candidates and the draws' rotation)."""
+
+    candidates: int = 32
+    refine_steps: int = 0
+    refine_lr: float = 1e-2
+    draws: int = 16
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("candidates", "refine_steps", "draws", "seed"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < (1 if name == "draws" else 0):
+                raise ValueError(
+                    f"SlotPlannerConfig.{name} must be an integer >= {int(name == 'draws')}, got {value!r}"
+                )
+        if not (isinstance(self.refine_lr, (int, float)) and math.isfinite(self.refine_lr) and self.refine_lr > 0):
+            raise ValueError(f"SlotPlannerConfig.refine_lr must be a finite number > 0, got {self.refine_lr!r}")
+
+
+class SlotPlanner:
+    """``plan(states (N, 5K + 6), proposals (N, 11K)) -> (N, 11K)`` float32 formation-mode actions in [-1, 1].
+
+    config: the scenario (``action_mode='formation'``, far field, one eavesdropper: the reward model's domain);
+    states: flat states of :meth:`swarm_env.simulator.SwarmSimulator.states` (the flat env's observation).
+    ``last_gain`` holds the model's expected reward of the plan less the proposal's, per state (reward units).
+    """
+
+    def __init__(self, config: SwarmConfig, planner: SlotPlannerConfig | None = None) -> None:
+        self.cfg, self.opts = config, planner or SlotPlannerConfig()
+        self.model = FormationRewardModel(config, draws=self.opts.draws, seed=self.opts.seed)
+        self.rng = np.random.default_rng(self.opts.seed)
+        self.width = config.num_uavs * FORMATION_ACTION_DIM
+        self.last_gain = np.zeros(0)
+
+    def _check(self, states: np.ndarray, proposals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        states, proposals = (
+            np.atleast_2d(np.asarray(states, np.float64)),
+            np.atleast_2d(np.asarray(proposals, np.float64)),
+        )
+        if proposals.shape[-1] != self.width or len(proposals) != len(states):
+            raise ValueError(
+                f"SlotPlanner.plan: proposals must be (N, {self.width}) for {len(states)} states, got {proposals.shape}"
+            )
+        for name, value in (("states", states), ("proposals", proposals)):
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"SlotPlanner.plan: {name} hold non-finite values")
+        return states, np.clip(proposals, -1.0, 1.0)
+
+    def candidates(self, proposals: np.ndarray) -> np.ndarray:
+        """``(N, 1 + candidates, 11K)``: the proposal first, then its variants with the translation drawn
+        uniformly in the disc of the horizontal speed limit (every UAV's translation channels set alike)."""
+        n, k, c = len(proposals), self.cfg.num_uavs, self.opts.candidates
+        radius = np.sqrt(self.rng.uniform(size=(n, c)))
+        angle = self.rng.uniform(0.0, 2.0 * np.pi, size=(n, c))
+        out = np.repeat(proposals.reshape(n, 1, k, FORMATION_ACTION_DIM), 1 + c, axis=1)
+        out[:, 1:, :, 0] = (radius * np.cos(angle))[..., None]
+        out[:, 1:, :, 1] = (radius * np.sin(angle))[..., None]
+        return out.reshape(n, 1 + c, self.width)
+
+    def plan(self, states: np.ndarray, proposals: np.ndarray) -> np.ndarray:
+        states, proposals = self._check(states, proposals)
+        n, m = len(states), 1 + self.opts.candidates
+        positions, eve = self.model.decode(torch.as_tensor(states))
+        eves = self.model.eve_draws(eve)  # one set of draws per state, shared by its candidates
+        cands = torch.as_tensor(self.candidates(proposals))
+
+        def score(actions: torch.Tensor, reps: int) -> torch.Tensor:
+            flat = actions.reshape(n * reps, self.width)
+            return self.model.expected_reward(
+                positions.repeat_interleave(reps, 0),
+                eve.repeat_interleave(reps, 0),
+                flat,
+                eves.repeat_interleave(reps, 0),
+            ).reshape(n, reps)
+
+        with torch.no_grad():
+            scores = score(cands, m)
+        best_i = scores.argmax(dim=1)
+        best = cands[torch.arange(n), best_i].clone()
+        best_score, start = scores[torch.arange(n), best_i].clone(), scores[:, 0]
+        if self.opts.refine_steps:
+            x = best.clone().requires_grad_(True)
+            opt = torch.optim.Adam([x], lr=self.opts.refine_lr)
+            for _ in range(self.opts.refine_steps):
+                s = score(torch.clamp(x, -1.0, 1.0).unsqueeze(1), 1)[:, 0]
+                better = s.detach() > best_score
+                best = torch.where(better.unsqueeze(-1), torch.clamp(x, -1.0, 1.0).detach(), best)
+                best_score = torch.maximum(best_score, s.detach())
+                opt.zero_grad()
+                (-s.sum()).backward()
+                opt.step()
+        self.last_gain = (best_score - start).numpy()
+        return best.numpy().astype(np.float32)
+
+
+class PlannedPolicy:
+    """``policy(obs (N, 5K + 6) | (5K + 6,)) -> action``: ``base``'s action planned by ``planner`` (flat setting,
+    where the observation is the flat state)."""
+
+    def __init__(self, base: Callable[[np.ndarray], np.ndarray], planner: SlotPlanner) -> None:
+        self.base, self.planner = base, planner
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs)
+        single = obs.ndim == 1
+        states = np.atleast_2d(obs)
+        planned = self.planner.plan(states, np.atleast_2d(self.base(states)))
+        return planned[0] if single else planned
