@@ -14,7 +14,7 @@ study flies, on the same ``--eval-episodes`` episodes (seeds ``--seed-base`` + i
 and writes ``OUT/rows.csv`` (means per policy and seed) and ``OUT/paired.csv`` (the lever minus the control,
 episode by episode: mean and standard error).
 
-Run: ``python -m studies.slot_planner --runs runs/oo_plan --seeds 0 1 2 [--eval-episodes 10] [--seed-base S]
+Run: ``python studies/slot_planner.py --runs runs/oo_plan --seeds 0 1 2 [--eval-episodes 10] [--seed-base S]
 [--refine 0] [--out runs/slot_planner]``
 """
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import torch
 
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
+from swarm_env.evaluation import evaluate_causal
 from train.evaluate import evaluate, evaluate_controller, evaluate_deployment, summarise
 from train.loop import load_run_config, load_trained
 
@@ -24,8 +25,8 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     rows = {}
-    for name in ("gdmtd3", "recipe", "clone_ctde", "mission"):
-        if not (Path(args.run) / name).exists():  # a main job from before the mission's row
+    for name in ("gdmtd3", "recipe", "clone_ctde", "mission", "planned"):
+        if not (Path(args.run) / name).exists():  # a main job from before the mission's or the planner's row
             continue
         cfg = load_run_config(Path(args.run) / name)
         env, agent, _ = load_trained(Path(args.run) / name, cfg)
@@ -34,6 +35,7 @@ def main() -> None:
         rows[name] = summarise(evaluate(env, lambda o: agent.act(o, explore=False), args.episodes, UNSEEN_SEED_BASE))
     swarm = cfg.swarm_config()
     rows["LAA"] = evaluate_deployment("laa", swarm, args.episodes, seed_base=UNSEEN_SEED_BASE)
+    rows["causal controller"] = summarise(evaluate_causal(swarm, args.episodes, UNSEEN_SEED_BASE))
     rows["demonstrator"] = summarise(
         evaluate_controller(swarm, EndfireDemonstrator(swarm), args.episodes, UNSEEN_SEED_BASE, "formation")
     )

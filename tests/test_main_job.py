@@ -15,6 +15,7 @@ from train.main_job import (
     MISSION,
     ORACLE,
     PAPER,
+    PLANNED,
     RECIPE,
     SHIELD_CLEARANCE_M,
     clone_config,
@@ -30,6 +31,7 @@ def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
         episodes=2,
         recipe_episodes=2,
         mission_episodes=2,
+        planner_episodes=2,
         eval_episodes=2,
         progress=False,
         optimizer_episodes=1,
@@ -49,6 +51,7 @@ def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
         RECIPE,
         CLONE,
         MISSION,
+        PLANNED,
         "random",
         "LAA",
         "PAA",
@@ -104,7 +107,13 @@ def test_an_interrupted_main_job_resumed_gives_the_uninterrupted_numbers(tmp_pat
     # run again one episode further equals one that trained that far at once.  One job (in this process).
     stop = {"gdmtd3": 11, "recipe": 2}
     kwargs = dict(
-        eval_episodes=1, progress=False, optimizer_episodes=0, weight_iterations=2, jobs=1, mission_episodes=1
+        eval_episodes=1,
+        progress=False,
+        optimizer_episodes=0,
+        weight_iterations=2,
+        jobs=1,
+        mission_episodes=1,
+        planner_episodes=1,
     )
     run_main_job(tmp_path / "resumed", episodes=stop["gdmtd3"], recipe_episodes=stop["recipe"], **kwargs)
     further = dict(episodes=stop["gdmtd3"] + 1, recipe_episodes=stop["recipe"] + 1, **kwargs)
@@ -129,6 +138,7 @@ def test_main_job_runs_at_another_swarm_size(tmp_path):
         episodes=1,
         recipe_episodes=1,
         mission_episodes=1,
+        planner_episodes=1,
         eval_episodes=1,
         progress=False,
         optimizer_episodes=0,
@@ -142,6 +152,7 @@ def test_main_job_runs_at_another_swarm_size(tmp_path):
         RECIPE: 4,
         CLONE: 4,
         MISSION: 4,
+        PLANNED: 4,
     }
     assert "K = 4" in (out / "results.md").read_text()
     with pytest.raises(ValueError, match="num_uavs must be an integer >= 2"):

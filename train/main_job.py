@@ -8,7 +8,10 @@ Trains, on the default :class:`SwarmConfig` (K = 8):
   (:class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`) in the formation action mode, with the
   phase-structure observation;
 
-then evaluates on the same seeded episodes both learned policies, every deployment (the paper's random,
+then, from the recipe's clones, the mission's GDMTD3 fine-tune (:func:`train.finetune.mission_config`) and the
+recipe continued through :class:`agents.planner.SlotPlanner` (:data:`PLANNED`: every slot the swarm flies the
+best translation of the network's action on the slot's reward model); evaluates on the same seeded episodes the
+learned policies, every deployment (the paper's random,
 LAA, PAA, CAA, the null-steering ones of :mod:`swarm_env.controllers.strong` and the recipe's
 demonstrator), the causal controller
 (:mod:`swarm_env.controllers.causal`: the ceiling without an oracle, every row's "of causal ceiling") and,
@@ -60,6 +63,10 @@ MISSION_EPISODES = 40
 """Fine-tuning episodes of the mission's row (GDMTD3, centralised critic, formation mode) from its DAgger clone."""
 PAPER, RECIPE = "GDMTD3 (paper)", "DAgger, formation mode"
 CLONE, MISSION = "DAgger clone, ctde (the mission's base)", "GDMTD3, centralised critic, formation mode"
+PLANNED = "DAgger through the slot planner, formation mode"
+PLANNED_EPISODES = 400
+"""Episodes of the recipe continued with :class:`agents.planner.SlotPlanner` choosing the swarm's translation on
+the slot's reward model (the lever ``dagger: slot planner`` of :data:`train.finetune.LEVERS`); docs "results"."""
 CAUSAL, ORACLE = "causal controller (ceiling)", "optimiser (oracle)"
 DEMONSTRATOR = "end-fire {pattern} line (the recipe's demonstrator)"
 
@@ -269,12 +276,14 @@ def run_main_job(
     jobs: int = 2,
     mission_episodes: int | None = None,
     num_uavs: int | None = None,
+    planner_episodes: int | None = None,
 ) -> Path:
     """Train (or resume) both learners, evaluate, write the files listed in the module docstring; returns ``out``.
 
     episodes / recipe_episodes / mission_episodes: training episodes of the paper's GDMTD3 / the recipe and the
     mission's ctde clone / the mission's fine-tune from that clone (defaults :data:`MAIN_JOB_EPISODES`,
-    :data:`RECIPE_EPISODES`, :data:`MISSION_EPISODES`).  optimizer_episodes: evaluation episodes of the
+    :data:`RECIPE_EPISODES`, :data:`MISSION_EPISODES`); planner_episodes: the recipe continued through the slot
+    planner (default :data:`PLANNED_EPISODES`).  optimizer_episodes: evaluation episodes of the
     per-step optimiser (about 10 s each at K = 8).  weight_iterations: the strong deployments' per-slot
     weight optimisation steps.  jobs: with 2 (the default) the two learners train at once, one process and one
     torch thread each (the numbers of a run do not depend on it); 1 trains them one after the other here.
@@ -307,32 +316,45 @@ def run_main_job(
         "training "
         + ", ".join(f"{name} for {cfg.episodes} episodes into {run_dir}" for name, (cfg, run_dir) in runs.items())
         + (f", {jobs} processes" if jobs > 1 else ", one after the other")
-        + f"; then {MISSION} from the clone"
+        + f"; then {MISSION} from the clone and {PLANNED} from the recipe"
     )
     # The clone (the longest: its labels come from every UAV's own observation) trains first, beside the paper's
     # GDMTD3; the recipe takes the worker GDMTD3 frees.
     _train({name: runs[name] for name in (CLONE, PAPER, RECIPE)}, jobs, progress)
-    from train.finetune import mission_config
+    from train.finetune import lever_config, mission_config
 
-    mission = mission_config(str((out / "clone_ctde").resolve()), mission_episodes or MISSION_EPISODES, seed)
-    if torch_threads is not None:
-        mission = dataclasses.replace(mission, torch_threads=torch_threads)
-    runs[MISSION] = (mission, out / "mission")
-    # The fine-tune is stale when its clone has trained further since (a longer --recipe-episodes): it is
-    # derived data, trained again from the clone as it is now.
-    base = {"clone": str((out / "clone_ctde").resolve()), "clone_episodes": runs[CLONE][0].episodes}
-    marker = out / "mission" / "base.json"
-    if (out / "mission").exists() and (not marker.exists() or read_json(marker) != base):
-        shutil.rmtree(out / "mission")
-    (out / "mission").mkdir(parents=True, exist_ok=True)
-    write_json(marker, base)
-    spec = RunSpec(MISSION, mission.to_dict(), str((out / "mission").resolve()))
-    # With two jobs the fine-tune trains in a worker while this process evaluates everything else (the same
-    # numbers as one after the other: the run is seeded and shares nothing but the cores).
+    follow_ups = {
+        MISSION: (mission_config, CLONE, "clone_ctde", "mission", mission_episodes or MISSION_EPISODES),
+        PLANNED: (
+            lambda base, n, s: lever_config("dagger: slot planner", base, n, s),
+            RECIPE,
+            "recipe",
+            "planned",
+            planner_episodes or PLANNED_EPISODES,
+        ),
+    }
+    specs = []
+    for name, (make, base_name, base_folder, folder, follow_episodes) in follow_ups.items():
+        follow = make(str((out / base_folder).resolve()), follow_episodes, seed)
+        if torch_threads is not None:
+            follow = dataclasses.replace(follow, torch_threads=torch_threads)
+        runs[name] = (follow, out / folder)
+        # A follow-up is stale when its base has trained further since (a longer --recipe-episodes): it is
+        # derived data, trained again from the base as it is now.
+        base = {"clone": str((out / base_folder).resolve()), "clone_episodes": runs[base_name][0].episodes}
+        marker = out / folder / "base.json"
+        if (out / folder).exists() and (not marker.exists() or read_json(marker) != base):
+            shutil.rmtree(out / folder)
+        (out / folder).mkdir(parents=True, exist_ok=True)
+        write_json(marker, base)
+        specs.append(RunSpec(name, follow.to_dict(), str((out / folder).resolve())))
+    # With two jobs the follow-ups train in a worker, one after the other, while this process evaluates
+    # everything else (the same numbers as one after the other: the runs are seeded and share nothing but the
+    # cores).
     pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) if jobs > 1 else None
-    pending = None if is_finished(spec) else (pool.submit(run_one, *astuple(spec), 1) if pool else None)
-    if pending is None and not is_finished(spec):
-        _train({MISSION: runs[MISSION]}, 1, progress)
+    pending = [pool.submit(run_one, *astuple(spec), 1) for spec in specs if not is_finished(spec)] if pool else []
+    if pool is None:
+        _train({spec.name: runs[spec.name] for spec in specs if not is_finished(spec)}, 1, progress)
 
     swarm = runs[PAPER][0].swarm_config()
     summaries: dict[str, dict] = {}
@@ -358,13 +380,14 @@ def run_main_job(
     )
     causal = evaluate_causal(swarm, eval_episodes)
     summaries[CAUSAL] = summarise(causal)
-    if pending is not None:
-        check_trained(pending.result())
+    for job in pending:
+        check_trained(job.result())
     if pool is not None:
         pool.shutdown()
     evaluate_run(MISSION)
+    evaluate_run(PLANNED)
     torch.set_num_threads(1)
-    summaries = {name: summaries[name] for name in (PAPER, RECIPE, CLONE, MISSION)} | {
+    summaries = {name: summaries[name] for name in (PAPER, RECIPE, CLONE, MISSION, PLANNED)} | {
         name: v for name, v in summaries.items() if name not in runs
     }
     train_times = {name: _train_time(run_dir) for name, (_, run_dir) in runs.items()}
@@ -400,7 +423,8 @@ def run_main_job(
         f"Default scenario (K = {swarm.num_uavs}, N = {swarm.episode_length} slots). {PAPER} trained for "
         f"{runs[PAPER][0].episodes} episodes, {RECIPE} and {CLONE} for {runs[RECIPE][0].episodes}"
         f"{_slots(runs[RECIPE][0], swarm)}, {MISSION} {runs[MISSION][0].episodes} more from that clone"
-        f"{_slots(runs[MISSION][0], swarm)} (seed {seed}); every policy "
+        f"{_slots(runs[MISSION][0], swarm)}, {PLANNED} {runs[PLANNED][0].episodes} more from the recipe"
+        f"{_slots(runs[PLANNED][0], swarm)} (seed {seed}); every policy "
         f"evaluated on the same {eval_episodes} seeded episodes (the oracle on the first {optimizer_episodes}). "
         f'Mean ± std over episodes; "of causal ceiling" is the mean secrecy rate over the causal controller\'s on '
         f"the same episodes.\n\n{table}\n\n{fractions}"
