@@ -52,3 +52,11 @@ def test_a_fine_tunes_buffer_holds_every_transition_it_makes_and_no_more(tmp_pat
     env = make_env(cfg)
     agent = build_agent(cfg.__class__(**{**cfg.to_dict(), "residual_base": None}), env)
     assert agent.buffer.capacity == 2400 and agent.buffer.obs.shape[1] > 4000
+
+
+def test_the_slot_planner_lever_is_the_control_with_the_planner_and_nothing_else(clone_dir):
+    control = lever_config("control", clone_dir, episodes=3).to_dict()
+    planned = lever_config("dagger: slot planner", clone_dir, episodes=3).to_dict()
+    assert planned["agent"].pop("plan_candidates") == 32
+    assert planned == control
+    assert control["agent"] == recipe_config(2, 0).agent  # the control keeps the clone's learner as it was

@@ -9,7 +9,7 @@ Trains, on the default :class:`SwarmConfig` (K = 8):
   phase-structure observation;
 
 then, from the recipe's clones, the mission's GDMTD3 fine-tune (:func:`train.finetune.mission_config`) and the
-recipe continued through :class:`agents.planner.SlotPlanner` (:data:`PLANNED`: every slot the swarm flies the
+recipe continued through :class:`agents.planner.SlotPlanner` (``PLANNED``: every slot the swarm flies the
 best translation of the network's action on the slot's reward model); evaluates on the same seeded episodes the
 learned policies, every deployment (the paper's random,
 LAA, PAA, CAA, the null-steering ones of :mod:`swarm_env.controllers.strong` and the recipe's
