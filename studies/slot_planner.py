@@ -14,8 +14,11 @@ study flies, on the same ``--eval-episodes`` episodes (seeds ``--seed-base`` + i
 and writes ``OUT/rows.csv`` (means per policy and seed) and ``OUT/paired.csv`` (the lever minus the control,
 episode by episode: mean and standard error).
 
+``--run DIR ...`` adds other planned runs (the main job's ``results/main/planned``), as trained and, with
+``--refine N``, refined.
+
 Run: ``python studies/slot_planner.py --runs runs/oo_plan --seeds 0 1 2 [--eval-episodes 10] [--seed-base S]
-[--refine 0] [--out runs/slot_planner]``
+[--refine 0] [--run DIR ...] [--out runs/slot_planner]``
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from agents.planner import PlannedPolicy, SlotPlanner, SlotPlannerConfig
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from swarm_env.evaluation import VALIDATION_SEED_BASE, evaluate, evaluate_causal
 from swarm_env.flat import FlatSwarmEnv
-from train.loop import load_trained
+from train.loop import load_run_config, load_trained
 from train.main_job import recipe_config
 
 FIELDS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area")
@@ -47,12 +50,15 @@ def main() -> None:
     p.add_argument(
         "--runs", default="runs/offline_online_plan", help="a studies/offline_online.py --setting flat folder"
     )
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--seeds", type=int, nargs="*", default=[0, 1, 2])
     p.add_argument("--candidates", type=int, default=32)
     p.add_argument("--refine", type=int, default=0, help="Adam steps of refinement on the lever's plan (0: none)")
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
     p.add_argument("--no-controllers", action="store_true", help="skip the demonstrator and causal rows")
+    p.add_argument(
+        "--run", nargs="*", default=[], help="other planned runs (e.g. results/main/planned): as trained, and refined"
+    )
     p.add_argument("--out", default="runs/slot_planner")
     args = p.parse_args()
     out, runs = Path(args.out), Path(args.runs)
@@ -66,6 +72,14 @@ def main() -> None:
         planned = PlannedPolicy(demo.act_on_states, SlotPlanner(swarm, SlotPlannerConfig(args.candidates)))
         per_episode[("demonstrator, planned", "")] = evaluate(env, planned, n, base)
         per_episode[("causal controller", "")] = evaluate_causal(swarm, n, base)
+    for folder in map(Path, args.run):
+        seed = load_run_config(folder).seed
+        per_episode[(str(folder), seed)] = evaluate(*_flat_policy(folder, None, swarm), n, base)
+        if args.refine:
+            refined = SlotPlannerConfig(args.candidates, args.refine, seed=seed)
+            per_episode[(f"{folder}, {args.refine} refinement steps", seed)] = evaluate(
+                *_flat_policy(folder, refined, swarm), n, base
+            )
     for s in args.seeds:
         plan = SlotPlannerConfig(args.candidates, seed=s)
         for name, folder, planner in (
