@@ -25,6 +25,17 @@ from train.main_job import (
     run_main_job,
 )
 
+#: The smallest job that still trains and evaluates every row: one episode of each follow-up, one evaluation.
+TINY_JOB = dict(
+    eval_episodes=1,
+    progress=False,
+    optimizer_episodes=0,
+    weight_iterations=2,
+    jobs=1,
+    mission_episodes=1,
+    planner_episodes=1,
+)
+
 
 def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
     kwargs = dict(
@@ -106,17 +117,8 @@ def test_an_interrupted_main_job_resumed_gives_the_uninterrupted_numbers(tmp_pat
     # stopped with updates behind both learners (GDMTD3 learns from episode 11, the recipe from episode 2) and
     # run again one episode further equals one that trained that far at once.  One job (in this process).
     stop = {"gdmtd3": 11, "recipe": 2}
-    kwargs = dict(
-        eval_episodes=1,
-        progress=False,
-        optimizer_episodes=0,
-        weight_iterations=2,
-        jobs=1,
-        mission_episodes=1,
-        planner_episodes=1,
-    )
-    run_main_job(tmp_path / "resumed", episodes=stop["gdmtd3"], recipe_episodes=stop["recipe"], **kwargs)
-    further = dict(episodes=stop["gdmtd3"] + 1, recipe_episodes=stop["recipe"] + 1, **kwargs)
+    run_main_job(tmp_path / "resumed", episodes=stop["gdmtd3"], recipe_episodes=stop["recipe"], **TINY_JOB)
+    further = dict(episodes=stop["gdmtd3"] + 1, recipe_episodes=stop["recipe"] + 1, **TINY_JOB)
     resumed = run_main_job(tmp_path / "resumed", **further)
     straight = run_main_job(tmp_path / "straight", **further)
     for name in ("gdmtd3", "recipe"):
@@ -133,19 +135,7 @@ def test_an_interrupted_main_job_resumed_gives_the_uninterrupted_numbers(tmp_pat
 
 def test_main_job_runs_at_another_swarm_size(tmp_path):
     """``swarmcb run --uavs K``: every policy at K (here 4, the demonstrator's Thue-Morse pattern at its smallest)."""
-    out = run_main_job(
-        tmp_path,
-        episodes=1,
-        recipe_episodes=1,
-        mission_episodes=1,
-        planner_episodes=1,
-        eval_episodes=1,
-        progress=False,
-        optimizer_episodes=0,
-        weight_iterations=2,
-        jobs=1,
-        num_uavs=4,
-    )
+    out = run_main_job(tmp_path, episodes=1, recipe_episodes=1, num_uavs=4, **TINY_JOB)
     report = json.loads((out / "results.json").read_text())
     assert {name: cfg["env"].get("num_uavs") for name, cfg in report["configs"].items()} == {
         PAPER: 4,
