@@ -234,8 +234,8 @@ class DAgger:
                 # per channel, in units of each channel's label spread: 0.1 moves a formation offset by
                 # millimetres and the swarm translation by metres, each by a tenth of what it varies by
                 actions = actions + self.rng.normal(0.0, self.cfg.exploration_noise, actions.shape) * self.label_std
-            if self.planner is not None:
-                flat = np.clip(actions, -1.0, 1.0).reshape(len(actions), self.act_dim)
+            if self.planner is not None:  # the planner clips its proposals itself
+                flat = actions.reshape(len(actions), self.act_dim)
                 actions = self.planner.plan(rows.reshape(len(rows), -1), flat).reshape(actions.shape)
         return np.clip(actions, -1.0, 1.0).astype(np.float32).reshape(lead + (self.act_dim,))
 
