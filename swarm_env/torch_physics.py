@@ -126,11 +126,13 @@ def rates(positions: torch.Tensor, weights: torch.Tensor, eve: torch.Tensor, cfg
     cp = cfg.phase_constant
     psi = -cp * torch.einsum("...kd,...d->...k", offsets, to_bs)
     diff = positions.unsqueeze(-2) - positions.unsqueeze(-3)
-    # sqrt has an infinite derivative at 0 (k = l); the diagonal is exactly 1 anyway.
+    # sqrt has an infinite derivative at 0 and sin(x) / x is 0 / 0 there: the diagonal (k = l) and two UAVs at one
+    # point (a collision) both take the limit 1 without computing either.
     d2 = (diff * diff).sum(-1)
     eye = torch.eye(positions.shape[-2], dtype=torch.bool, device=positions.device)
-    x = cp * torch.sqrt(torch.where(eye, torch.ones_like(d2), d2))
-    kernel = torch.where(eye, torch.ones_like(x), torch.sin(x) / x)
+    at_one_point = eye | (d2 == 0.0)
+    x = cp * torch.sqrt(torch.where(at_one_point, torch.ones_like(d2), d2))
+    kernel = torch.where(at_one_point, torch.ones_like(x), torch.sin(x) / x)
     a_cos, a_sin = weights * torch.cos(psi), weights * torch.sin(psi)
     integral = torch.einsum("...k,...kl,...l->...", a_cos, kernel, a_cos) + torch.einsum(
         "...k,...kl,...l->...", a_sin, kernel, a_sin

@@ -240,6 +240,22 @@ def test_two_element_gain_and_rates_at_the_eavesdropper_are_eqs_10_11_13_in_clos
     assert m.transmit_power == pytest.approx(power)
 
 
+def test_two_uavs_at_one_point_radiate_as_one_element_in_the_torch_twin():
+    """Two UAVs at one point are one isotropic element of weight w1 + w2: AF = w1 + w2 in every direction and
+    the integral 4 pi (w1 + w2)^2 (sinc 0 = 1), so both gains are 1 (eq. (10)) and the rates those of eq. (13)
+    with G = 1; the torch twin's rates and their gradient stay finite (the sinc kernel's 0 / 0)."""
+    from swarm_env import torch_physics
+
+    pos = torch.tensor(np.stack([CENTRE, CENTRE]), dtype=torch.float64, requires_grad=True)
+    weights = torch.tensor([W1, W2], dtype=torch.float64)
+    r_bs, r_eve = torch_physics.rates(pos, weights, torch.tensor(EVE, dtype=torch.float64), CFG)
+    power = P_MAX * (W1 + W2)
+    assert r_bs.item() == pytest.approx(rate_by_hand(power, channel_by_hand(CENTRE, BS), 1.0), rel=1e-10)
+    assert r_eve.item() == pytest.approx(rate_by_hand(power, channel_by_hand(CENTRE, EVE), 1.0), rel=1e-10)
+    (r_bs - r_eve).backward()
+    assert torch.isfinite(pos.grad).all()
+
+
 def test_two_element_spherical_field_is_the_exact_path_sum_by_hand():
     """Spherical propagation (swarm_env.propagation): each UAV syncs on its exact path to the BS, psi_k = c_p (r_kB -
     d_B), so at the BS F = sum_k w_k d_B / r_kB (alpha = 2) and at the eavesdropper F = sum_k w_k (d_E / r_kE)
