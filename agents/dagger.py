@@ -64,10 +64,12 @@ class DAggerConfig:
     3 coarse offset, 3 fine offset, the phase, the weight), repeated over the UAVs of a flat row and normalised to a
     mean of 1; empty (default): equal.  For channels whose precision the reward needs more than the standardised
     error says (a clone's phase error of 0.013, 1.3 % of its label spread, costs 1.4 bps/Hz at K = 16).
-    plan_candidates, plan_refine_steps: > 0 candidates (flat only) put :class:`agents.planner.SlotPlanner`
-    between the network and the env: every action the network flies, in training and in evaluation, is the best
-    of its proposal and that many translations of it on the slot's reward model (``planner=``); the expert's
-    labels are unchanged, so the network learns the teacher's formation in the states the planned swarm visits.
+    plan_candidates, plan_refine_steps: > 0 candidates put :class:`agents.planner.SlotPlanner` between the
+    network and the env: every action the network flies, in training and in evaluation, is the best of its
+    proposal and that many translations of it on the slot's reward model (``planner=``); the expert's labels are
+    unchanged, so the network learns the teacher's formation in the states the planned swarm visits.  In the
+    multi-agent settings the planner reads the global state and plans the swarm's joint action (centralised
+    planning over decentralised proposals).
     """
 
     hidden: tuple[int, ...] = (512, 512, 512)
@@ -151,11 +153,8 @@ class DAgger:
                 "observation and action (the flat setting)"
             )
         self.model = model
-        if cfg.plan_candidates > 0 and (planner is None or num_agents is not None):
-            raise ValueError(
-                "DAgger: plan_candidates > 0 needs planner=, an agents.planner.SlotPlanner of the flat state "
-                "(the flat setting)"
-            )
+        if cfg.plan_candidates > 0 and planner is None:
+            raise ValueError("DAgger: plan_candidates > 0 needs planner=, an agents.planner.SlotPlanner")
         self.planner = planner if cfg.plan_candidates > 0 else None
         self.obs_dim, self.act_dim, self.expert = obs_dim, act_dim, expert
         self.num_agents, self.share = num_agents, share
@@ -235,9 +234,18 @@ class DAgger:
                 # millimetres and the swarm translation by metres, each by a tenth of what it varies by
                 actions = actions + self.rng.normal(0.0, self.cfg.exploration_noise, actions.shape) * self.label_std
             if self.planner is not None:  # the planner clips its proposals itself
-                flat = actions.reshape(len(actions), self.act_dim)
-                actions = self.planner.plan(rows.reshape(len(rows), -1), flat).reshape(actions.shape)
+                actions = self._plan(observation, rows, actions)
         return np.clip(actions, -1.0, 1.0).astype(np.float32).reshape(lead + (self.act_dim,))
+
+    def _plan(self, observation: Any, rows: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """``actions`` (shaped like :meth:`policy`'s) planned on the flat state: the observation in the flat
+        setting, the global state of a multi-agent one (the joint action, UAV by UAV)."""
+        if self.num_agents is None:
+            states = rows.reshape(len(rows), -1)
+        else:
+            states = np.asarray(observation.state, dtype=np.float64).reshape(-1, np.shape(observation.state)[-1])
+        joint = actions.reshape(len(states), -1)
+        return self.planner.plan(states, joint).reshape(actions.shape)
 
     def policy(self, rows: np.ndarray) -> np.ndarray:
         """The network's actions ``(N, count, act_dim)`` for rows ``(N, count, in_dim)`` (no noise)."""

@@ -183,9 +183,17 @@ class CTDETD3(_MultiAgentBase):
         seed: int = 0,
         device: str | torch.device = "cpu",
         critic_layout: tuple | None = None,
+        planner: Any = None,
+        model: Any = None,
     ) -> None:
         cfg = cfg or TD3Config()
         super().__init__(num_agents, obs_dim, state_dim, act_dim, cfg, updates_per_step, seed)
+        if cfg.plan_candidates > 0 and planner is None:
+            raise ValueError("CTDETD3: plan_candidates > 0 needs planner=, an agents.planner.SlotPlanner")
+        if cfg.model_weight > 0 and model is None:
+            raise ValueError("CTDETD3: model_weight > 0 needs model=, a swarm_env.reward_model.FormationRewardModel")
+        self.planner = planner if cfg.plan_candidates > 0 else None
+        self.model = model if cfg.model_weight > 0 else None
         self.device = torch.device(device)
         self.per_agent_reward = per_agent_reward
         k = num_agents
@@ -241,7 +249,7 @@ class CTDETD3(_MultiAgentBase):
     # ----------------------------------------------------------------- acting
     def act(self, observation: Any, explore: bool) -> np.ndarray:
         """``(K, A)`` actions in [-1, 1] (``(B, K, A)`` for B envs); row k from UAV k's own observation."""
-        _, obs, batched = self._split(observation)
+        state, obs, batched = self._split(observation)
         if explore and self._warming_up():
             a = self._random_actions(obs.shape[0])
         else:
@@ -256,6 +264,8 @@ class CTDETD3(_MultiAgentBase):
                     )
                     t = t + (noise if self.noise_scale is None else noise * self.noise_scale)
                 a = bound(t, self.wrap).cpu().numpy()
+        if self.planner is not None:
+            a = self.planner.plan(state, a.reshape(len(a), -1)).reshape(a.shape)
         return a if batched else a[0]
 
     def seed_evaluation(self) -> None:
@@ -402,6 +412,11 @@ class CTDETD3(_MultiAgentBase):
             loss = torch.stack(losses).mean()
             if info is not None:
                 info["q_policy"] = float(np.mean(q_policy))
+            if self.model is not None:
+                model_reward = self._model_reward(state, pi, batch_joint)
+                loss = loss - self.cfg.model_weight * model_reward.to(loss.dtype)
+                if info is not None:
+                    info["model_reward"] = model_reward.item()
         if bc_weight > 0:
             _, d_obs = self._unpack(demo["obs"].to(self.device))
             d_act = demo["action"].to(self.device).reshape(-1, k, a_dim)
@@ -418,6 +433,16 @@ class CTDETD3(_MultiAgentBase):
             self.actor_opts[g].step()
             self.actor_opts[g].zero_grad(set_to_none=True)
         return loss.item()
+
+    def _model_reward(self, state: torch.Tensor, pi: torch.Tensor, flown: torch.Tensor) -> torch.Tensor:
+        """The reward model's mean expected team reward per slot of the actors' joint action ``pi (B, K, A)``
+        in the batch's states; with a planner, the swarm's horizontal translation is the one it flew (``flown``),
+        since the planner, not the actors, chose it."""
+        if self.planner is not None:
+            pi = torch.cat([flown[..., :2], pi[..., 2:]], dim=-1)
+        positions, eve = self.model.decode(state)
+        reward = self.model.expected_reward(positions, eve, pi.reshape(len(pi), -1), self.model.eve_draws(eve))
+        return reward.mean()
 
     # ------------------------------------------------------------ checkpoints
     def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
@@ -638,6 +663,8 @@ def make_multi_agent(
     per_agent_reward: bool = False,
     base: nn.Module | None = None,
     critic_layout: tuple | None = None,
+    planner: Any = None,
+    model: Any = None,
 ) -> CTDETD3 | IndependentTD3:
     """Build the ``setting`` learner with diffusion (``gdmtd3``) or MLP (``td3``) actors.
 
@@ -645,6 +672,8 @@ def make_multi_agent(
     policy of the actor's input (the UAV's observation and, shared, its one-hot id), on which every actor is a
     bounded residual (:func:`agents.td3.on_base`).  ``critic_layout``: the global state's UAV layout
     (:func:`swarm_env.simulator.state_layout`) a ``critic_arch='set'`` centralised critic pools over (ctde only).
+    ``planner`` / ``model``: the :class:`agents.planner.SlotPlanner` and reward model of the options
+    ``plan_candidates`` / ``model_weight`` (ctde only: both read the global state).
     """
     from agents.diffusion import DiffusionActor
     from agents.networks import MLPActor
@@ -657,6 +686,9 @@ def make_multi_agent(
     cfg, values = parse_overrides(algo, overrides)
     if cfg.q_gated_base:
         raise ValueError(f"q_gated_base (IBRL's gate) is built for the flat setting only, not {setting!r}")
+    for name in ("plan_candidates", "model_weight"):
+        if getattr(cfg, name) > 0 and setting != "ctde":
+            raise ValueError(f"{name} reads the global state: it is built for the ctde setting, not {setting!r}")
     if cfg.critic_arch == "set" and setting != "ctde":
         raise ValueError(f"critic_arch='set' pools the global state over the UAVs: ctde or flat, not {setting!r}")
     updates_per_step = values.get("updates_per_step", 1)
@@ -687,6 +719,8 @@ def make_multi_agent(
             updates_per_step=updates_per_step,
             seed=seed,
             critic_layout=critic_layout,
+            planner=planner,
+            model=model,
         )
 
     def make_learner(in_dim: int, out_dim: int, learner_seed: int) -> TD3:

@@ -122,6 +122,19 @@ class TD3Config:
     """IBRL's Q-gated proposal (Hu et al. 2023; needs a frozen base, ``residual_base``): act with whichever of the
     base's action and the actor's (its exploration noise on) has the higher Q1, and bootstrap the TD target from
     the larger of the two proposals' twin-minimum target Q; the actor itself trains as without it."""
+    plan_candidates: int = 0
+    """> 0 (the ctde setting, formation mode): :class:`agents.planner.SlotPlanner` between the actors and the env,
+    in training and in evaluation: the swarm flies the best of the actors' joint action and this many translations
+    of it on the slot's reward model, read from the global state.  The replay buffer holds the planned action, so
+    the centralised critic learns the returns of what was flown."""
+    plan_refine_steps: int = 0
+    """The planner's Adam steps on every channel after its candidates (``SlotPlannerConfig.refine_steps``)."""
+    model_weight: float = 0.0
+    """> 0 (the ctde setting, formation mode): the actor step also ascends the slot's reward model
+    (:class:`swarm_env.reward_model.FormationRewardModel`, eq. (20) averaged over the eavesdropper's next step) of
+    the actors' joint action, ``- model_weight * mean r(s, pi(o))`` in reward units per slot, with the swarm's
+    horizontal translation the batch's where a planner chose it: the critic's first slot, read from the paper's
+    reward instead of fitted."""
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> ValueError:
@@ -138,7 +151,14 @@ class TD3Config:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise bad(name, "must be an integer >= 1")
-        for name in ("learning_starts", "bc_decay_updates", "critic_warmup", "residual_ramp_updates"):
+        for name in (
+            "learning_starts",
+            "bc_decay_updates",
+            "critic_warmup",
+            "residual_ramp_updates",
+            "plan_candidates",
+            "plan_refine_steps",
+        ):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
                 raise bad(name, "must be an integer >= 0")
@@ -154,7 +174,7 @@ class TD3Config:
             if any(not isinstance(x, (int, float)) or isinstance(x, bool) or not x >= floor for x in v):
                 raise bad(name, f"must be a tuple of numbers >= {floor:g}")
             object.__setattr__(self, name, tuple(float(x) for x in v))
-        for name in ("policy_noise", "noise_clip", "exploration_noise", "bc_weight"):
+        for name in ("policy_noise", "noise_clip", "exploration_noise", "bc_weight", "model_weight"):
             if not getattr(self, name) >= 0.0:
                 raise bad(name, "must be >= 0")
         for name in ("actor_hidden", "critic_hidden"):
@@ -346,6 +366,12 @@ class TD3:
         self.actor = actor.to(self.device)
         if self.cfg.q_gated_base and not hasattr(self.actor, "base"):
             raise ValueError("TD3Config.q_gated_base needs a frozen base policy to gate against (residual_base)")
+        for name in ("plan_candidates", "model_weight"):
+            if getattr(self.cfg, name) > 0:
+                raise ValueError(
+                    f"TD3Config.{name}={getattr(self.cfg, name)!r} reads the global state: it is built for the ctde "
+                    "setting's centralised learner (agents.multi_agent.CTDETD3), not this single-agent one"
+                )
         with torch.random.fork_rng(devices=[]):  # seeded init without touching global RNG
             torch.manual_seed(seed)
             self.critic = twin_critic(

@@ -10,8 +10,12 @@ training nor evaluation seeds) beside the demonstrator on the same episodes, and
 the training episodes beside the critic's (``q_policy``, the critic's Q of the policy's own action, times
 1 - gamma: its per-slot return), so a gain the model sees and the env does not shows up.
 
+``--base-lever L --base-episodes N`` first trains the DAgger lever ``L`` (``dagger: slot planner``) for ``N``
+episodes from every clone and starts the ``--levers`` from those runs instead (their control: ``L`` continued);
+the base's own row is ``base: L``.
+
 Run: ``python studies/offline_online.py [--seeds 0 1 2] [--episodes 30] [--levers control residual+demos]
-[--setting ctde] [--out runs/offline_online]``
+[--setting ctde] [--base-lever 'dagger: slot planner' --base-episodes 400] [--out runs/offline_online]``
 """
 
 from __future__ import annotations
@@ -71,6 +75,10 @@ def _curves(out: Path, runs: dict[str, list[Path]], gamma: float) -> None:
     fig.savefig(out / "curves.png", dpi=110)
 
 
+def _folder_name(name: str) -> str:
+    return name.replace(" ", "_").replace("(", "").replace(")", "")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -91,6 +99,13 @@ def main() -> None:
         default=VALIDATION_SEED_BASE,
         help="first evaluation episode's seed (default the validation seeds; 4e9 for a check on unseen ones)",
     )
+    p.add_argument(
+        "--base-lever",
+        default=None,
+        choices=[name for name, (algo, _, _) in LEVERS.items() if algo == "dagger"],
+        help="a DAgger lever trained from each clone first; the --levers start from its runs",
+    )
+    p.add_argument("--base-episodes", type=int, default=400)
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", default="runs/offline_online")
     p.add_argument(
@@ -112,17 +127,32 @@ def main() -> None:
     ]
     if not args.report_only:
         run_all(specs, jobs=args.jobs, progress=True)
+    bases: dict[int, Path] = {}
+    if args.base_lever:
+        name = f"base: {args.base_lever}"
+        bases = {s: out / args.setting / f"base_{_folder_name(args.base_lever)}_s{s}" for s in args.seeds}
+        specs = [
+            RunSpec(
+                f"{name} s{s}",
+                lever_config(args.base_lever, str(clones[s].resolve()), args.base_episodes, s).to_dict(),
+                str(folder),
+            )
+            for s, folder in bases.items()
+        ]
+        if not args.report_only:
+            run_all(specs, jobs=args.jobs, progress=True)
+    starts = bases or clones
     runs: dict[str, list[Path]] = {}
     specs = []
     for lever in args.levers:
         for s in args.seeds:
             control = LEVERS[lever][0] == "dagger"
             episodes = args.control_episodes if control and args.control_episodes else args.episodes
-            cfg = lever_config(lever, str(clones[s].resolve()), episodes, s)
+            cfg = lever_config(lever, str(starts[s].resolve()), episodes, s)
             if args.setting != clone_setting and not control:
                 cfg = dataclasses.replace(cfg, setting=args.setting)
             name = f"{lever} ({episodes} episodes)" if control and args.control_episodes else lever
-            folder = out / args.setting / f"{name.replace(' ', '_').replace('(', '').replace(')', '')}_s{s}"
+            folder = out / args.setting / f"{_folder_name(name)}_s{s}"
             specs.append(RunSpec(f"{name} s{s}", cfg.to_dict(), str(folder)))
             runs.setdefault(name, []).append(folder)
     if args.report_only:
@@ -136,10 +166,10 @@ def main() -> None:
         evaluate_controller(swarm, EndfireDemonstrator(swarm), args.eval_episodes, args.eval_seed_base, "formation")
     )
     rows = [{"lever": "demonstrator", "seed": "", "wall_time_s": "", **{k: demo[k]["mean"] for k in FIELDS}}]
-    for s, folder in clones.items():
+    for s, folder in [*clones.items(), *bases.items()]:
         rows.append(
             {
-                "lever": "clone",
+                "lever": "clone" if folder == clones[s] else f"base: {args.base_lever}",
                 "seed": s,
                 "wall_time_s": "",
                 **_evaluate(folder, args.eval_episodes, args.eval_seed_base),
@@ -172,7 +202,7 @@ def main() -> None:
             f"| {r['lever']} | {r['seed']} | {r['secrecy_rate']:.3f} | {r['energy_j']:.0f} | {r['reward']:.1f} | "
             f"{r['collisions']:.2f} | {r['wall_time_s']} |"
         )
-    for lever in ["clone", *runs]:
+    for lever in ["clone", *([f"base: {args.base_lever}"] if bases else []), *runs]:
         values = [r["reward"] for r in rows if r["lever"] == lever]
         if values:
             print(f"{lever}: reward {np.mean(values):.1f} +- {np.std(values):.1f} over {len(values)} seeds")

@@ -116,15 +116,106 @@ def test_dagger_flies_the_planned_action_and_refuses_a_missing_planner():
     assert paid[0] > paid[1]
 
 
-def test_the_planner_option_is_refused_outside_the_flat_setting():
+#: The ctde setting on CFG's scenario with the energy term weighted 1000x (the least-power cruise is the best plan).
+CTDE_ENV = {"observation": "phase", "action_mode": "formation", "num_uavs": 4, "formation_offsets": "relative"}
+
+
+def _least_power_speed(cfg: SwarmConfig) -> float:
+    grid = np.linspace(0.0, cfg.max_speed_horizontal, 20_001)
+    power = physics.flight_power(np.stack([grid, 0 * grid, 0 * grid], -1)[:, None, :], cfg)[:, 0]
+    return float(grid[np.argmin(power)])
+
+
+@pytest.mark.parametrize("algo", ["dagger", "gdmtd3"])
+def test_ctde_learners_fly_the_joint_action_planned_on_the_global_state(algo):
+    """In the ctde setting the planner reads the global state and plans the UAVs' joint action: with energy
+    weighted 1000x the swarm cruises at the paper's least-power speed (every UAV's translation channels alike),
+    where the same learner without the planner does not."""
+    from train.config import TrainConfig
+    from train.loop import build_agent, make_env
+
+    env_options = {**CTDE_ENV, "energy_weight": 1000.0}
+    # the proposals are the zero action, which holds the relative formation (an untrained DAgger net's; GDMTD3 as a
+    # zero-reach residual on the zero base), so the swarm's translation is every UAV's velocity
+    small = (
+        {"hidden": [8]} if algo == "dagger" else {"diffusion_hidden": 8, "learning_starts": 0, "residual_scale": [0.0]}
+    )
+    base = {} if algo == "dagger" else {"residual_base": "zero"}
+    speeds = []
+    for candidates in (512, 0):
+        cfg = TrainConfig(
+            algo=algo, setting="ctde", seed=3, env=env_options, agent={**small, "plan_candidates": candidates}, **base
+        )
+        env = make_env(cfg)
+        obs, _ = env.reset(seed=5)
+        action = build_agent(cfg, env).act(obs, explore=False)
+        assert action.shape == (4, 11)
+        assert np.ptp(action[:, :2], axis=0) == pytest.approx([0.0, 0.0], abs=1e-6) or candidates == 0
+        speeds.append(np.hypot(*action[:, :2].mean(0)) * cfg.swarm_config().max_speed_horizontal)
+    assert speeds[0] == pytest.approx(_least_power_speed(cfg.swarm_config()), abs=1.0)
+    assert abs(speeds[1] - speeds[0]) > 1.0
+
+
+def test_the_ctde_actor_ascends_the_slot_reward_model():
+    """``model_weight``: the actors' step climbs the paper's reward of their joint action, measured on a separate
+    model with other draws; without it (the critic alone, unfitted) the same steps do not."""
+    from train.config import TrainConfig
+    from train.loop import build_agent, make_env
+
+    cfg_swarm = SwarmConfig(**CTDE_ENV)
+    judge = FormationRewardModel(cfg_swarm, draws=64, seed=11)
+    gains = {}
+    for weight in (100.0, 0.0):
+        cfg = TrainConfig(
+            algo="td3",
+            setting="ctde",
+            seed=2,
+            env=CTDE_ENV,
+            agent={
+                "learning_starts": 0,
+                "batch_size": 32,
+                "actor_hidden": [32],
+                "model_weight": weight,
+                "exploration_noise": 0.0,
+                "actor_lr": 3e-3,
+            },
+        )
+        env = make_env(cfg)
+        agent = build_agent(cfg, env)
+        obs, _ = env.reset(seed=1)
+        states, observations = [], []
+        for _ in range(40):
+            action = agent.act(obs, explore=True)
+            nxt, reward, term, trunc, _ = env.step(action)
+            agent.observe(obs, action, reward, nxt, term, trunc)
+            states.append(obs.state)
+            observations.append(obs.obs)
+            obs = nxt
+
+        def paid() -> float:
+            joint = agent.act(type(obs)(np.stack(states), np.stack(observations)), explore=False)
+            return (
+                judge(torch.as_tensor(np.stack(states)), torch.as_tensor(joint).reshape(len(states), -1)).mean().item()
+            )
+
+        before = paid()
+        for _ in range(150):
+            agent.update(agent.buffer.sample(32))
+        gains[weight] = paid() - before
+    assert gains[100.0] > 0.5 and gains[100.0] > gains[0.0] + 0.5
+
+
+def test_the_planner_and_model_options_are_refused_where_no_global_state_reaches_them():
     from train.config import ConfigError, TrainConfig
     from train.loop import build_agent, make_env
 
-    cfg = TrainConfig(
-        algo="dagger",
-        setting="ctde",
-        env={"observation": "phase", "action_mode": "formation"},
-        agent={"plan_candidates": 4, "hidden": [8]},
-    )
-    with pytest.raises(ConfigError, match="plan_candidates"):
-        build_agent(cfg, make_env(cfg))
+    cases = [
+        ("gdmtd3", "flat", {"plan_candidates": 4}, "plan_candidates"),
+        ("td3", "flat", {"model_weight": 1.0}, "model_weight"),
+        ("gdmtd3", "independent", {"plan_candidates": 4}, "plan_candidates"),
+        ("dagger", "ctde", {"plan_candidates": 4, "network": "set"}, "plan_candidates"),
+    ]
+    for algo, setting, agent, field in cases:
+        cfg = TrainConfig(algo=algo, setting=setting, env=CTDE_ENV, agent=agent)
+        with pytest.raises(ConfigError, match=field):
+            build_agent(cfg, make_env(cfg))

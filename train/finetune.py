@@ -54,6 +54,7 @@ _BC = {"demo_fraction": 0.5, "bc_weight": 1.0, "bc_decay_updates": 4000}
 _AWAY = {"residual_scale": list(AWAY_FROM_CORNER_SCALE), "residual_shift": list(AWAY_FROM_CORNER_SHIFT)}
 _NO_TRANSLATION = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.02, 0.02, 0.02, 0.02, 0.1]
 _TRANSLATION_ONLY_SCALE = AWAY_FROM_CORNER_SCALE[:2] + (0.0,) * 9
+_PLANNED_SCALE = (0.0, 0.0) + FORMATION_CHANNEL_SCALE[2:]
 _TRANSLATION_ONLY_SHIFT = AWAY_FROM_CORNER_SHIFT[:2] + (0.0,) * 9
 
 #: lever name -> (algo, TrainConfig changes, agent overrides).  ``control`` is continued DAgger; ``dagger: slot
@@ -147,6 +148,30 @@ LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
         for name, algo in (
             ("set critic, pessimistic, cloning in reach units", "gdmtd3"),
             ("td3: set critic, pessimistic, cloning in reach units", "td3"),
+        )
+    },
+    # Through the slot planner (agents.planner.SlotPlanner, plan_candidates): the mission's reach lever on a base
+    # that was itself trained through the planner (``dagger: slot planner`` continued from the clone), flown and
+    # trained through it in the ctde setting; the planner owns the swarm's horizontal translation, so the residual
+    # has none.  ``+ reward model`` adds the slot's reward model to the actor's objective (model_weight).
+    **{
+        name: (
+            "gdmtd3",
+            {"residual_base": True, **_DEMOS},
+            {
+                **_RESIDUAL,
+                "demo_fraction": 0.5,
+                "bc_weight": 1.0,
+                "bc_in_reach": True,
+                "residual_scale": list(_PLANNED_SCALE),
+                "noise_scale": list(_PLANNED_SCALE),
+                "plan_candidates": 32,
+                **extra,
+            },
+        )
+        for name, extra in (
+            ("gdmtd3 through the slot planner", {}),
+            ("gdmtd3 through the slot planner + reward model", {"model_weight": 1.0}),
         )
     },
     "bc-start, no residual": (

@@ -193,6 +193,8 @@ def base_policy(cfg: TrainConfig, env):
     from agents.residual import FixedPolicy, ZeroPolicy
 
     if cfg.residual_base == "zero":
+        if cfg.setting != "flat":  # the multi-agent env's actors act UAV by UAV
+            return ZeroPolicy(env.act_dim)
         return ZeroPolicy(getattr(env, "single_action_space", env.action_space).shape[-1])
     if cfg.residual_base == "hold":
         from swarm_env.flat import hold_action
@@ -208,6 +210,14 @@ def build_agent(cfg: TrainConfig, env):
         if cfg.algo in ("dagger", "apg"):
             return _dagger(cfg, env)
         if cfg.setting != "flat":
+            from agents.registry import parse_overrides
+
+            agent_cfg = parse_overrides(cfg.algo, cfg.agent)[0]
+            model = None
+            if getattr(agent_cfg, "model_weight", 0.0) > 0:
+                from swarm_env.reward_model import FormationRewardModel
+
+                model = FormationRewardModel(cfg.swarm_config(), seed=cfg.seed)
             return make_multi_agent(
                 cfg.setting,
                 cfg.algo,
@@ -221,6 +231,8 @@ def build_agent(cfg: TrainConfig, env):
                 per_agent_reward=cfg.reward == "difference",
                 base=base,
                 critic_layout=state_layout(env.config) if cfg.setting == "ctde" else None,
+                planner=slot_planner(cfg, agent_cfg),
+                model=model,
             )
         obs_space = getattr(env, "single_observation_space", env.observation_space)
         act_space = getattr(env, "single_action_space", env.action_space)
@@ -269,12 +281,6 @@ def _dagger(cfg: TrainConfig, env):
             from swarm_env.reward_model import FormationRewardModel
 
             model = FormationRewardModel(cfg.swarm_config(), seed=cfg.seed)
-        planner = None
-        if agent_cfg.plan_candidates > 0:
-            from agents.planner import SlotPlanner, SlotPlannerConfig
-
-            options = SlotPlannerConfig(agent_cfg.plan_candidates, agent_cfg.plan_refine_steps, seed=cfg.seed)
-            planner = SlotPlanner(cfg.swarm_config(), options)
         return DAgger(
             obs_space.shape[0],
             act_space.shape[0],
@@ -282,11 +288,11 @@ def _dagger(cfg: TrainConfig, env):
             agent_cfg,
             seed=cfg.seed,
             model=model,
-            planner=planner,
+            planner=slot_planner(cfg, agent_cfg),
         )
-    if agent_cfg.plan_candidates > 0:
-        raise ConfigError("agent.plan_candidates > 0 plans on the flat state: it takes setting='flat'")
     if agent_cfg.network == "set":
+        if agent_cfg.plan_candidates > 0:
+            raise ConfigError("agent.plan_candidates > 0 is built for DAgger's MLP networks, not network='set'")
         return _set_dagger(cfg, env, agent_cfg)
     return DAgger(
         env.obs_dim,
@@ -296,7 +302,22 @@ def _dagger(cfg: TrainConfig, env):
         seed=cfg.seed,
         num_agents=env.num_agents,
         share=cfg.share,
+        planner=slot_planner(cfg, agent_cfg),
     )
+
+
+def slot_planner(cfg: TrainConfig, agent_cfg):
+    """The :class:`agents.planner.SlotPlanner` of the agent options ``plan_candidates`` / ``plan_refine_steps``
+    (seeded from the run), or None where ``plan_candidates`` is 0."""
+    if getattr(agent_cfg, "plan_candidates", 0) <= 0:
+        return None
+    from agents.planner import SlotPlanner, SlotPlannerConfig
+
+    options = SlotPlannerConfig(agent_cfg.plan_candidates, agent_cfg.plan_refine_steps, seed=cfg.seed)
+    try:
+        return SlotPlanner(cfg.swarm_config(), options)
+    except ValueError as exc:
+        raise ConfigError(f"agent.plan_candidates: {exc}") from exc
 
 
 def _set_dagger(cfg: TrainConfig, env, agent_cfg):
