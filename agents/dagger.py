@@ -336,6 +336,10 @@ class DAgger:
         }
         if include_buffer:
             sd["data"] = (self.data_obs[: self.size], self.data_label[: self.size], self.pointer)
+        if self.planner is not None:
+            sd["planner"] = self.planner.state_dict()
+        if self.model is not None:
+            sd["model_generator"] = self.model.generator.get_state()
         return sd
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
@@ -346,6 +350,11 @@ class DAgger:
         self.expert_flies, self._update_credit = bool(sd["expert_flies"]), float(sd["update_credit"])
         self.rng.bit_generator.state = sd["rng"]
         torch.set_rng_state(sd["torch_rng"])
+        # a run started from a clone (init_from) that had no planner or model starts their streams at its seed
+        if self.planner is not None and "planner" in sd:
+            self.planner.load_state_dict(sd["planner"])
+        if self.model is not None and "model_generator" in sd:
+            self.model.generator.set_state(sd["model_generator"])
         if "data" in sd:
             obs, labels, pointer = sd["data"]
             self.size, self.pointer = len(obs), int(pointer)

@@ -464,9 +464,17 @@ class CTDETD3(_MultiAgentBase):
             sd["buffer"] = self.buffer.state_dict()
         if self._demos is not None:
             sd["demos"] = self._demos.state_dict()
+        if self.planner is not None:
+            sd["planner"] = self.planner.state_dict()
+        if self.model is not None:
+            sd["model_generator"] = self.model.generator.get_state()
         return sd
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
+        if self.planner is not None and "planner" in sd:
+            self.planner.load_state_dict(sd["planner"])
+        if self.model is not None and "model_generator" in sd:
+            self.model.generator.set_state(sd["model_generator"])
         for name in ("actors", "actors_target", "critic", "critic_target"):
             getattr(self, name).load_state_dict(sd[name])
         for opt, osd in zip(self.actor_opts, sd["actor_opts"]):

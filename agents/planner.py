@@ -131,6 +131,15 @@ class SlotPlanner:
         self.last_gain = (best_score - start).numpy()
         return best.numpy().astype(np.float32)
 
+    def state_dict(self) -> dict:
+        """The planner's random streams (its candidates' and the model's draws'): a checkpoint holding them
+        resumes the plans an uninterrupted run would have made."""
+        return {"rng": self.rng.bit_generator.state, "model_generator": self.model.generator.get_state()}
+
+    def load_state_dict(self, sd: dict) -> None:
+        self.rng.bit_generator.state = sd["rng"]
+        self.model.generator.set_state(sd["model_generator"])
+
 
 class PlannedPolicy:
     """``policy(obs (N, 5K + 6) | (5K + 6,)) -> action``: ``base``'s action planned by ``planner`` (flat setting,

@@ -219,3 +219,24 @@ def test_the_planner_and_model_options_are_refused_where_no_global_state_reaches
         cfg = TrainConfig(algo=algo, setting=setting, env=CTDE_ENV, agent=agent)
         with pytest.raises(ConfigError, match=field):
             build_agent(cfg, make_env(cfg))
+
+
+@pytest.mark.parametrize("algo", ["dagger", "gdmtd3"])
+def test_a_checkpoint_resumes_the_planners_streams(algo):
+    """An agent loaded from another's state dict plans what the original plans next (the candidates' and the
+    reward model's random streams travel in the checkpoint)."""
+    from train.config import TrainConfig
+    from train.loop import build_agent, make_env
+
+    small = {"hidden": [8]} if algo == "dagger" else {"diffusion_hidden": 8, "learning_starts": 0, "model_weight": 1.0}
+    cfg = TrainConfig(algo=algo, setting="ctde", seed=4, env=CTDE_ENV, agent={**small, "plan_candidates": 8})
+    env = make_env(cfg)
+    first, second = build_agent(cfg, env), build_agent(cfg, env)
+    obs, _ = env.reset(seed=2)
+    first.act(obs, explore=False)
+    second.load_state_dict(first.state_dict())
+    for agent in (first, second):  # the diffusion actor's evaluation noise restarts as before every evaluation
+        agent.seed_evaluation()
+    np.testing.assert_array_equal(first.act(obs, explore=False), second.act(obs, explore=False))
+    if algo == "gdmtd3":
+        assert torch.equal(first.model.generator.get_state(), second.model.generator.get_state())
