@@ -13,6 +13,7 @@ from train.main_job import (
     CLONE,
     DEMONSTRATOR,
     MISSION,
+    MISSION_BASE,
     ORACLE,
     PAPER,
     PLANNED,
@@ -34,6 +35,7 @@ TINY_JOB = dict(
     jobs=1,
     mission_episodes=1,
     planner_episodes=1,
+    mission_base_episodes=1,
 )
 
 
@@ -43,6 +45,7 @@ def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
         recipe_episodes=2,
         mission_episodes=2,
         planner_episodes=2,
+        mission_base_episodes=2,
         eval_episodes=2,
         progress=False,
         optimizer_episodes=1,
@@ -61,6 +64,7 @@ def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
         PAPER,
         RECIPE,
         CLONE,
+        MISSION_BASE,
         MISSION,
         PLANNED,
         "random",
@@ -141,6 +145,7 @@ def test_main_job_runs_at_another_swarm_size(tmp_path):
         PAPER: 4,
         RECIPE: 4,
         CLONE: 4,
+        MISSION_BASE: 4,
         MISSION: 4,
         PLANNED: 4,
     }

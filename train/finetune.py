@@ -203,13 +203,16 @@ def lever_config(
     seed: int = 0,
     torch_threads: int | None = None,
     agent: dict[str, Any] | None = None,
+    clone_config: TrainConfig | None = None,
 ) -> TrainConfig:
     """The fine-tune ``lever`` (:data:`LEVERS`) of the ``--algo dagger`` clone in ``clone_dir`` for ``episodes``
-    episodes, in the clone's setting, env and observation; ``agent`` overrides merge over the lever's."""
+    episodes, in the clone's setting, env and observation; ``agent`` overrides merge over the lever's.
+    ``clone_config``: the clone's configuration, where ``clone_dir`` holds none yet (a clone trained later in
+    the same job); by default read from ``clone_dir``."""
     if lever not in LEVERS:
         raise ValueError(f"unknown lever {lever!r}; valid: {', '.join(LEVERS)}")
     algo, changes, overrides = LEVERS[lever]
-    clone = load_run_config(clone_dir)
+    clone = clone_config if clone_config is not None else load_run_config(clone_dir)
     setting = clone.setting
     threads = {} if torch_threads is None else {"torch_threads": torch_threads}
     if algo == "dagger":  # the control: the clone's own learner, its data and optimiser, for more episodes
@@ -244,13 +247,16 @@ def lever_config(
 
 
 #: The lever the main job's mission row trains (:func:`mission_config`).
-MISSION_LEVER = "residual+demos, cloning in reach units"
+MISSION_LEVER = "gdmtd3 through the slot planner"
 
 
-def mission_config(clone_dir: str, episodes: int, seed: int = 0) -> TrainConfig:
-    """The main job's "GDMTD3, centralised critic, formation mode": :data:`MISSION_LEVER` on the ctde clone in
-    ``clone_dir`` (:func:`train.main_job.clone_config`), ``episodes`` episodes."""
-    return lever_config(MISSION_LEVER, clone_dir, episodes, seed)
+def mission_config(
+    clone_dir: str, episodes: int, seed: int = 0, clone_config: TrainConfig | None = None
+) -> TrainConfig:
+    """The main job's "GDMTD3, centralised critic, formation mode": :data:`MISSION_LEVER` on the ctde DAgger run in
+    ``clone_dir`` (the clone of :func:`train.main_job.clone_config` continued through the slot planner),
+    ``episodes`` episodes; ``clone_config`` as :func:`lever_config`'s."""
+    return lever_config(MISSION_LEVER, clone_dir, episodes, seed, clone_config=clone_config)
 
 
 __all__ = ["BASE_AGENT", "FORMATION_CHANNEL_SCALE", "LEVERS", "MISSION_LEVER", "lever_config", "mission_config"]

@@ -8,9 +8,10 @@ Trains, on the default :class:`SwarmConfig` (K = 8):
   (:class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`) in the formation action mode, with the
   phase-structure observation;
 
-then, from the recipe's clones, the mission's GDMTD3 fine-tune (:func:`train.finetune.mission_config`) and the
-recipe continued through :class:`agents.planner.SlotPlanner` (``PLANNED``: every slot the swarm flies the
-best translation of the network's action on the slot's reward model); evaluates on the same seeded episodes the
+then, from the recipe's clones, the recipe continued through :class:`agents.planner.SlotPlanner` (``PLANNED``:
+every slot the swarm flies the best translation of the network's action on the slot's reward model), the ctde
+clone continued through it alike (``MISSION_BASE``) and, from that, the mission's GDMTD3 fine-tune through the
+planner (:func:`train.finetune.mission_config`); evaluates on the same seeded episodes the
 learned policies, every deployment (the paper's random,
 LAA, PAA, CAA, the null-steering ones of :mod:`swarm_env.controllers.strong` and the recipe's
 demonstrator), the causal controller
@@ -51,7 +52,7 @@ from train.evaluate import (
 from train.logs import atomic_write_text, provenance, read_json, write_json
 from train.loop import evaluation_policy, load_run_config, load_trained
 from train.plots import figure, plot_comparison, read_progress, smooth
-from train.runner import RunSpec, check_trained, is_finished, run_one, train_all
+from train.runner import RunResult, RunSpec, check_trained, is_finished, run_one, train_all
 
 MAIN_JOB_EPISODES = 100
 """Training episodes of the paper's GDMTD3 in the main job (90 of them learning, after 1,000 warm-up steps): what
@@ -60,9 +61,12 @@ more (400 episodes: 0.921 bps/Hz; 1500: within the episode noise, README "Result
 RECIPE_EPISODES = 200
 """Training episodes of the recipe in the main job (100 updates each, ~3 min)."""
 MISSION_EPISODES = 40
-"""Fine-tuning episodes of the mission's row (GDMTD3, centralised critic, formation mode) from its DAgger clone."""
+"""Fine-tuning episodes of the mission's row (GDMTD3, centralised critic, formation mode) from its DAgger base."""
+MISSION_BASE_EPISODES = 400
+"""Episodes of the ctde clone continued through the slot planner (``dagger: slot planner``): the mission's base."""
 PAPER, RECIPE = "GDMTD3 (paper)", "DAgger, formation mode"
-CLONE, MISSION = "DAgger clone, ctde (the mission's base)", "GDMTD3, centralised critic, formation mode"
+CLONE, MISSION = "DAgger clone, ctde", "GDMTD3, centralised critic, formation mode"
+MISSION_BASE = "DAgger clone through the slot planner, ctde (the mission's base)"
 PLANNED = "DAgger through the slot planner, formation mode"
 PLANNED_EPISODES = 400
 """Episodes of the recipe continued with :class:`agents.planner.SlotPlanner` choosing the swarm's translation on
@@ -257,6 +261,35 @@ def _train(runs: dict[str, tuple[TrainConfig, Path]], jobs: int, progress: bool)
     train_all([RunSpec(name, cfg.to_dict(), str(run_dir)) for name, (cfg, run_dir) in runs.items()], jobs, progress)
 
 
+def _follow_up_config(name: str, base_dir: str, episodes: int, seed: int, torch_threads: int | None) -> TrainConfig:
+    """The follow-up ``name`` of the trained run in ``base_dir``: :data:`MISSION` is
+    :func:`train.finetune.mission_config`, the others the base continued through the slot planner."""
+    from train.finetune import lever_config, mission_config
+
+    if name == MISSION:
+        cfg = mission_config(base_dir, episodes, seed)
+    else:
+        cfg = lever_config("dagger: slot planner", base_dir, episodes, seed)
+    return cfg if torch_threads is None else dataclasses.replace(cfg, torch_threads=torch_threads)
+
+
+def _train_chain(chain: list[tuple]) -> list:
+    """Train the follow-ups ``chain`` (``(name, run_dir, base_dir, episodes, seed, torch_threads)``) one after the
+    other in this process, one torch thread each, skipping a finished one; each configuration is built once its
+    base has trained.  Stops at the first that fails (the next starts from it).  Returns their results."""
+    results = []
+    for name, run_dir, *args in chain:
+        try:
+            spec = RunSpec(name, _follow_up_config(name, *args).to_dict(), run_dir)
+        except ValueError as exc:  # a ConfigError: reported like a failed run
+            results.append(RunResult(name, run_dir, "failed", 0.0, f"{type(exc).__name__}: {exc}"))
+            break
+        results.append(RunResult(name, run_dir, "done", 0.0) if is_finished(spec) else run_one(*astuple(spec), 1))
+        if results[-1].status == "failed":
+            break
+    return results
+
+
 def _train_time(run_dir: Path) -> float:
     """s: the run's own training wall time (its last progress row), right on a resumed or finished run too."""
     return float(read_progress(run_dir)["wall_time_s"][-1])
@@ -277,13 +310,14 @@ def run_main_job(
     mission_episodes: int | None = None,
     num_uavs: int | None = None,
     planner_episodes: int | None = None,
+    mission_base_episodes: int | None = None,
 ) -> Path:
     """Train (or resume) both learners, evaluate, write the files listed in the module docstring; returns ``out``.
 
     episodes / recipe_episodes / mission_episodes: training episodes of the paper's GDMTD3 / the recipe and the
     mission's ctde clone / the mission's fine-tune from that clone (defaults :data:`MAIN_JOB_EPISODES`,
-    :data:`RECIPE_EPISODES`, :data:`MISSION_EPISODES`); planner_episodes: the recipe continued through the slot
-    planner (default :data:`PLANNED_EPISODES`).  optimizer_episodes: evaluation episodes of the
+    :data:`RECIPE_EPISODES`, :data:`MISSION_EPISODES`); planner_episodes / mission_base_episodes: the recipe / the
+    ctde clone continued through the slot planner (defaults :data:`PLANNED_EPISODES`, :data:`MISSION_BASE_EPISODES`).  optimizer_episodes: evaluation episodes of the
     per-step optimiser (about 10 s each at K = 8).  weight_iterations: the strong deployments' per-slot
     weight optimisation steps.  jobs: with 2 (the default) the two learners train at once, one process and one
     torch thread each (the numbers of a run do not depend on it); 1 trains them one after the other here.
@@ -316,45 +350,50 @@ def run_main_job(
         "training "
         + ", ".join(f"{name} for {cfg.episodes} episodes into {run_dir}" for name, (cfg, run_dir) in runs.items())
         + (f", {jobs} processes" if jobs > 1 else ", one after the other")
-        + f"; then {MISSION} from the clone and {PLANNED} from the recipe"
+        + f"; then {PLANNED} from the recipe, {MISSION_BASE} from the clone and {MISSION} from that"
     )
     # The clone (the longest: its labels come from every UAV's own observation) trains first, beside the paper's
     # GDMTD3; the recipe takes the worker GDMTD3 frees.
     _train({name: runs[name] for name in (CLONE, PAPER, RECIPE)}, jobs, progress)
-    from train.finetune import lever_config, mission_config
-
+    # name -> (base's name, folder, episodes); each chain trains in one worker, a run after its base
     follow_ups = {
-        MISSION: (mission_config, CLONE, "clone_ctde", "mission", mission_episodes or MISSION_EPISODES),
-        PLANNED: (
-            lambda base, n, s: lever_config("dagger: slot planner", base, n, s),
-            RECIPE,
-            "recipe",
-            "planned",
-            planner_episodes or PLANNED_EPISODES,
-        ),
+        PLANNED: (RECIPE, "planned", planner_episodes or PLANNED_EPISODES),
+        MISSION_BASE: (CLONE, "clone_ctde_planned", mission_base_episodes or MISSION_BASE_EPISODES),
+        MISSION: (MISSION_BASE, "mission", mission_episodes or MISSION_EPISODES),
     }
-    specs = []
-    for name, (make, base_name, base_folder, folder, follow_episodes) in follow_ups.items():
-        follow = make(str((out / base_folder).resolve()), follow_episodes, seed)
-        if torch_threads is not None:
-            follow = dataclasses.replace(follow, torch_threads=torch_threads)
-        runs[name] = (follow, out / folder)
-        # A follow-up is stale when its base has trained further since (a longer --recipe-episodes): it is
-        # derived data, trained again from the base as it is now.
-        base = {"clone": str((out / base_folder).resolve()), "clone_episodes": runs[base_name][0].episodes}
+    chains = [[PLANNED], [MISSION_BASE, MISSION]]
+    items: dict[str, tuple] = {}
+    retrained: set[str] = set()
+    for name, (base_name, folder, follow_episodes) in follow_ups.items():
+        base_dir = runs[base_name][1] if base_name in runs else out / follow_ups[base_name][1]
+        base_episodes = runs[base_name][0].episodes if base_name in runs else follow_ups[base_name][2]
+        # A follow-up is stale when its base has trained further since (a longer --recipe-episodes) or was itself
+        # trained again: it is derived data, trained again from the base as it is now.
+        base = {"clone": str(base_dir.resolve()), "clone_episodes": base_episodes}
         marker = out / folder / "base.json"
-        if (out / folder).exists() and (not marker.exists() or read_json(marker) != base):
+        stale = not marker.exists() or read_json(marker) != base or base_name in retrained
+        if (out / folder).exists() and stale:
             shutil.rmtree(out / folder)
+            retrained.add(name)
         (out / folder).mkdir(parents=True, exist_ok=True)
         write_json(marker, base)
-        specs.append(RunSpec(name, follow.to_dict(), str((out / folder).resolve())))
-    # With two jobs the follow-ups train in a worker, one after the other, while this process evaluates
-    # everything else (the same numbers as one after the other: the runs are seeded and share nothing but the
-    # cores).
-    pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) if jobs > 1 else None
-    pending = [pool.submit(run_one, *astuple(spec), 1) for spec in specs if not is_finished(spec)] if pool else []
+        items[name] = (
+            name,
+            str((out / folder).resolve()),
+            str(base_dir.resolve()),
+            follow_episodes,
+            seed,
+            torch_threads,
+        )
+    # With two jobs each chain trains in a worker while this process evaluates everything else (the same numbers
+    # as one after the other: the runs are seeded and share nothing but the cores).  A follow-up's configuration
+    # is built once its base has trained (a residual's base must exist).
+    pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) if jobs > 1 else None
+    pending = [pool.submit(_train_chain, [items[name] for name in chain]) for chain in chains] if pool else []
     if pool is None:
-        _train({spec.name: runs[spec.name] for spec in specs if not is_finished(spec)}, 1, progress)
+        for chain in chains:
+            for result in _train_chain([items[name] for name in chain]):
+                check_trained(result)
 
     swarm = runs[PAPER][0].swarm_config()
     summaries: dict[str, dict] = {}
@@ -381,13 +420,15 @@ def run_main_job(
     causal = evaluate_causal(swarm, eval_episodes)
     summaries[CAUSAL] = summarise(causal)
     for job in pending:
-        check_trained(job.result())
+        for result in job.result():
+            check_trained(result)
     if pool is not None:
         pool.shutdown()
-    evaluate_run(MISSION)
-    evaluate_run(PLANNED)
+    for name, (_, run_dir, *args) in items.items():
+        runs[name] = (_follow_up_config(name, *args), Path(run_dir))
+        evaluate_run(name)
     torch.set_num_threads(1)
-    summaries = {name: summaries[name] for name in (PAPER, RECIPE, CLONE, MISSION, PLANNED)} | {
+    summaries = {name: summaries[name] for name in (PAPER, RECIPE, CLONE, MISSION_BASE, MISSION, PLANNED)} | {
         name: v for name, v in summaries.items() if name not in runs
     }
     train_times = {name: _train_time(run_dir) for name, (_, run_dir) in runs.items()}
@@ -422,7 +463,8 @@ def run_main_job(
         f"# Main job: learned swarms against the deployments and the ceilings\n\n"
         f"Default scenario (K = {swarm.num_uavs}, N = {swarm.episode_length} slots). {PAPER} trained for "
         f"{runs[PAPER][0].episodes} episodes, {RECIPE} and {CLONE} for {runs[RECIPE][0].episodes}"
-        f"{_slots(runs[RECIPE][0], swarm)}, {MISSION} {runs[MISSION][0].episodes} more from that clone"
+        f"{_slots(runs[RECIPE][0], swarm)}, {MISSION_BASE} {runs[MISSION_BASE][0].episodes} more from that clone"
+        f"{_slots(runs[MISSION_BASE][0], swarm)}, {MISSION} {runs[MISSION][0].episodes} more from that base"
         f"{_slots(runs[MISSION][0], swarm)}, {PLANNED} {runs[PLANNED][0].episodes} more from the recipe"
         f"{_slots(runs[PLANNED][0], swarm)} (seed {seed}); every policy "
         f"evaluated on the same {eval_episodes} seeded episodes (the oracle on the first {optimizer_episodes}). "
@@ -471,7 +513,8 @@ def run_main_job(
 def _plot_training(run_dirs: dict[str, Path], out_png: Path) -> None:
     fig = figure(11.0, 3.4)
     axes = [fig.add_subplot(1, 3, i + 1) for i in range(3)]
-    for (name, run_dir), color in zip(run_dirs.items(), ("tab:blue", "tab:orange", "tab:gray", "tab:green")):
+    for i, (name, run_dir) in enumerate(run_dirs.items()):
+        color = f"C{i}"
         data = read_progress(run_dir)
         for ax, (key, label) in zip(
             axes,
@@ -494,6 +537,7 @@ def _plot_training(run_dirs: dict[str, Path], out_png: Path) -> None:
 __all__ = [
     "DEMONSTRATOR",
     "MAIN_JOB_EPISODES",
+    "MISSION_BASE_EPISODES",
     "MISSION_EPISODES",
     "RECIPE_EPISODES",
     "clone_config",
