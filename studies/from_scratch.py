@@ -176,6 +176,19 @@ VARIANTS: dict[str, tuple] = {
         {**HOLD, **SHAPED},
         {"residual_base": "zero", "eve_speed_schedule": [0.1]},
     ),
+    # The paper's reward read, not fitted (ctde: the centralised learner reads the global state): the actor step
+    # also ascends the slot's reward model of the joint action (model_weight), and with the slot planner the swarm
+    # flies the best translation of it on that model.
+    "ctde, hold: relative offsets, reward model in the actor step": (
+        {"noise_scale": list(RELATIVE_NOISE), "model_weight": 1.0},
+        HOLD,
+        {"setting": "ctde"},
+    ),
+    "ctde, hold: relative offsets, reward model in the actor step, slot planner": (
+        {"noise_scale": list(RELATIVE_NOISE), "model_weight": 1.0, "plan_candidates": 32},
+        HOLD,
+        {"setting": "ctde"},
+    ),
 }
 
 
@@ -322,8 +335,10 @@ def main() -> None:
     ]
     for (v, s), folder in folders.items():
         run = load_run_config(folder)
-        _, agent, _ = load_trained(folder)
-        env = FlatSwarmEnv(run.evaluation_swarm_config().replace(**speed))
+        trained_env, agent, _ = load_trained(folder)
+        if run.setting != "flat" and speed:
+            raise SystemExit(f"--eve-speed evaluates the flat variants only; {v!r} is {run.setting}")
+        env = trained_env if run.setting != "flat" else FlatSwarmEnv(run.evaluation_swarm_config().replace(**speed))
         agent.seed_evaluation()
         policy = evaluation_policy(agent, run)  # with the run's shield where it has one
         r = summarise(evaluate(env, policy, args.eval_episodes, args.eval_seed_base))

@@ -60,3 +60,17 @@ def test_the_slot_planner_lever_is_the_control_with_the_planner_and_nothing_else
     assert planned["agent"].pop("plan_candidates") == 32
     assert planned == control
     assert control["agent"] == recipe_config(2, 0).agent  # the control keeps the clone's learner as it was
+
+
+def test_the_mission_flies_through_the_planner_with_no_translation_or_climb_of_its_own(tmp_path):
+    """The planner owns the swarm's horizontal translation and the base its altitude (docs "results": with 1 m/s of
+    vertical reach a reward-model actor climbed out of the area, 95.9 events an episode on one seed)."""
+    from train.finetune import MISSION_LEVER, mission_config
+    from train.main_job import clone_config
+
+    (tmp_path / "config.json").write_text(json.dumps(clone_config(2, 0).to_dict()))
+    (tmp_path / "checkpoint.pt").write_bytes(b"")
+    cfg = mission_config(str(tmp_path), episodes=3)
+    assert LEVERS[MISSION_LEVER][0] == "gdmtd3" and cfg.setting == "ctde"
+    assert cfg.agent["plan_candidates"] == 32
+    assert cfg.agent["residual_scale"][:3] == [0.0, 0.0, 0.0] and all(cfg.agent["residual_scale"][6:])

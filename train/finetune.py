@@ -55,6 +55,8 @@ _AWAY = {"residual_scale": list(AWAY_FROM_CORNER_SCALE), "residual_shift": list(
 _NO_TRANSLATION = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.02, 0.02, 0.02, 0.02, 0.1]
 _TRANSLATION_ONLY_SCALE = AWAY_FROM_CORNER_SCALE[:2] + (0.0,) * 9
 _PLANNED_SCALE = (0.0, 0.0) + FORMATION_CHANNEL_SCALE[2:]
+_NO_CLIMB = {"residual_scale": [0.0] * 3 + list(FORMATION_CHANNEL_SCALE[3:])}
+_NO_CLIMB["noise_scale"] = _NO_CLIMB["residual_scale"]
 _TRANSLATION_ONLY_SHIFT = AWAY_FROM_CORNER_SHIFT[:2] + (0.0,) * 9
 
 #: lever name -> (algo, TrainConfig changes, agent overrides).  ``control`` is continued DAgger; ``dagger: slot
@@ -172,8 +174,20 @@ LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
         for name, extra in (
             ("gdmtd3 through the slot planner", {}),
             ("gdmtd3 through the slot planner + reward model", {"model_weight": 1.0}),
+            # the base's altitude: no vertical reach (the reward model's out-of-area ramp is flat past 5 cm, so
+            # nothing in it stops a climb through the ceiling: 95.9 out-of-area events an episode on one seed)
+            ("gdmtd3 through the slot planner, no climb", _NO_CLIMB),
+            ("gdmtd3 through the slot planner + reward model, no climb", {**_NO_CLIMB, "model_weight": 1.0}),
+            ("gdmtd3 through the slot planner + reward model x0.1, no climb", {**_NO_CLIMB, "model_weight": 0.1}),
         )
     },
+    # The same with no demonstrations and no cloning term: the critic and the residual learn from the planned
+    # base's own flights alone (Policy Decorator's bounded residual).
+    "gdmtd3 through the slot planner, no climb, no cloning": (
+        "gdmtd3",
+        {"residual_base": True},
+        {**_RESIDUAL, **_NO_CLIMB, "plan_candidates": 32},
+    ),
     "bc-start, no residual": (
         "gdmtd3",
         _DEMOS,
@@ -247,7 +261,7 @@ def lever_config(
 
 
 #: The lever the main job's mission row trains (:func:`mission_config`).
-MISSION_LEVER = "gdmtd3 through the slot planner"
+MISSION_LEVER = "gdmtd3 through the slot planner, no climb"
 
 
 def mission_config(
