@@ -25,8 +25,8 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     rows = {}
-    for name in ("gdmtd3", "recipe", "clone_ctde", "mission", "planned"):
-        if not (Path(args.run) / name).exists():  # a main job from before the mission's or the planner's row
+    for name in ("gdmtd3", "recipe", "clone_ctde", "clone_ctde_planned", "mission", "planned"):
+        if not (Path(args.run) / name).exists():  # a main job from before one of the later rows
             continue
         cfg = load_run_config(Path(args.run) / name)
         env, agent, _ = load_trained(Path(args.run) / name, cfg)
