@@ -156,6 +156,7 @@ class DAgger:
         if cfg.plan_candidates > 0 and planner is None:
             raise ValueError("DAgger: plan_candidates > 0 needs planner=, an agents.planner.SlotPlanner")
         self.planner = planner if cfg.plan_candidates > 0 else None
+        self.eval_planner = None if self.planner is None else self.planner.evaluation_copy()
         self.obs_dim, self.act_dim, self.expert = obs_dim, act_dim, expert
         self.num_agents, self.share = num_agents, share
         torch.manual_seed(seed)
@@ -219,7 +220,10 @@ class DAgger:
         return torch.stack([net(rows[:, i]) for i, net in enumerate(self.nets)], dim=1)
 
     def seed_evaluation(self) -> None:
-        """The deterministic policy draws no noise: nothing to restart (the Agent protocol's optional hook)."""
+        """Restart the evaluation planner's streams (the deterministic network draws no noise; the Agent
+        protocol's optional hook)."""
+        if self.eval_planner is not None:
+            self.eval_planner.restart()
 
     # ------------------------------------------------------------------------ act
     def act(self, observation: Any, explore: bool) -> np.ndarray:
@@ -234,10 +238,10 @@ class DAgger:
                 # millimetres and the swarm translation by metres, each by a tenth of what it varies by
                 actions = actions + self.rng.normal(0.0, self.cfg.exploration_noise, actions.shape) * self.label_std
             if self.planner is not None:  # the planner clips its proposals itself
-                actions = self._plan(observation, rows, actions)
+                actions = self._plan(self.planner if explore else self.eval_planner, observation, rows, actions)
         return np.clip(actions, -1.0, 1.0).astype(np.float32).reshape(lead + (self.act_dim,))
 
-    def _plan(self, observation: Any, rows: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    def _plan(self, planner: Any, observation: Any, rows: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """``actions`` (shaped like :meth:`policy`'s) planned on the flat state: the observation in the flat
         setting, the global state of a multi-agent one (the joint action, UAV by UAV)."""
         if self.num_agents is None:
@@ -245,7 +249,7 @@ class DAgger:
         else:
             states = np.asarray(observation.state, dtype=np.float64).reshape(-1, np.shape(observation.state)[-1])
         joint = actions.reshape(len(states), -1)
-        return self.planner.plan(states, joint).reshape(actions.shape)
+        return planner.plan(states, joint).reshape(actions.shape)
 
     def policy(self, rows: np.ndarray) -> np.ndarray:
         """The network's actions ``(N, count, act_dim)`` for rows ``(N, count, in_dim)`` (no noise)."""

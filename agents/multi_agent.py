@@ -193,6 +193,7 @@ class CTDETD3(_MultiAgentBase):
         if cfg.model_weight > 0 and model is None:
             raise ValueError("CTDETD3: model_weight > 0 needs model=, a swarm_env.reward_model.FormationRewardModel")
         self.planner = planner if cfg.plan_candidates > 0 else None
+        self.eval_planner = None if self.planner is None else self.planner.evaluation_copy()
         self.model = model if cfg.model_weight > 0 else None
         self.device = torch.device(device)
         self.per_agent_reward = per_agent_reward
@@ -265,12 +266,16 @@ class CTDETD3(_MultiAgentBase):
                     t = t + (noise if self.noise_scale is None else noise * self.noise_scale)
                 a = bound(t, self.wrap).cpu().numpy()
         if self.planner is not None:
-            a = self.planner.plan(state, a.reshape(len(a), -1)).reshape(a.shape)
+            planner = self.planner if explore else self.eval_planner
+            a = planner.plan(state, a.reshape(len(a), -1)).reshape(a.shape)
         return a if batched else a[0]
 
     def seed_evaluation(self) -> None:
-        """Restart the evaluation noise stream (see :meth:`agents.td3.TD3.seed_evaluation`)."""
+        """Restart the evaluation noise stream (see :meth:`agents.td3.TD3.seed_evaluation`) and the evaluation
+        planner's."""
         self.eval_generator.manual_seed(self._eval_seed)
+        if self.eval_planner is not None:
+            self.eval_planner.restart()
 
     def observe(
         self, observation: Any, action: Any, reward: Any, next_observation: Any, terminated: Any, truncated: Any

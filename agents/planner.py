@@ -131,6 +131,17 @@ class SlotPlanner:
         self.last_gain = (best_score - start).numpy()
         return best.numpy().astype(np.float32)
 
+    def evaluation_copy(self) -> SlotPlanner:
+        """A planner of the same scenario and options whose streams start at the seed: the one a learner
+        evaluates with, restarted before every evaluation (:meth:`restart`), so an evaluation's plans depend on
+        the policy alone and never draw from the training planner's streams."""
+        return SlotPlanner(self.cfg, self.opts)
+
+    def restart(self) -> None:
+        """Both random streams back to the seed."""
+        self.rng = np.random.default_rng(self.opts.seed)
+        self.model.generator.manual_seed(self.opts.seed)
+
     def state_dict(self) -> dict:
         """The planner's random streams (its candidates' and the model's draws'): a checkpoint holding them
         resumes the plans an uninterrupted run would have made."""

@@ -133,6 +133,7 @@ def _flat_policy(run: Path, planner: SlotPlannerConfig | None, swarm):
             agent.cfg, plan_candidates=planner.candidates, plan_refine_steps=planner.refine_steps
         )
         agent.planner = SlotPlanner(swarm, planner)
+        agent.eval_planner = agent.planner.evaluation_copy()
     return env, lambda o: agent.act(o, explore=False)
 
 

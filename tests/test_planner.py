@@ -240,3 +240,26 @@ def test_a_checkpoint_resumes_the_planners_streams(algo):
     np.testing.assert_array_equal(first.act(obs, explore=False), second.act(obs, explore=False))
     if algo == "gdmtd3":
         assert torch.equal(first.model.generator.get_state(), second.model.generator.get_state())
+
+
+@pytest.mark.parametrize("algo", ["dagger", "gdmtd3"])
+def test_an_evaluation_plans_the_same_whatever_the_training_planner_drew(algo):
+    """Evaluation plans with its own planner, restarted at the seed before every evaluation (``seed_evaluation``),
+    as the diffusion actor's evaluation noise is: a fresh agent and one whose training planner has drawn for a
+    while fly the same deterministic action."""
+    from train.config import TrainConfig
+    from train.loop import build_agent, make_env
+
+    small = {"hidden": [8]} if algo == "dagger" else {"diffusion_hidden": 8, "learning_starts": 0}
+    cfg = TrainConfig(algo=algo, setting="ctde", seed=6, env=CTDE_ENV, agent={**small, "plan_candidates": 8})
+    env = make_env(cfg)
+    fresh, used = build_agent(cfg, env), build_agent(cfg, env)
+    obs, _ = env.reset(seed=3)
+    if algo == "dagger":
+        used.expert_flies = False  # the network (untrained) flies, through the training planner
+    for _ in range(5):
+        used.act(obs, explore=True)
+    used.act(obs, explore=False)  # an evaluation that was not restarted draws too
+    for agent in (fresh, used):
+        agent.seed_evaluation()
+    np.testing.assert_array_equal(fresh.act(obs, explore=False), used.act(obs, explore=False))
