@@ -317,7 +317,8 @@ def run_main_job(
     episodes / recipe_episodes / mission_episodes: training episodes of the paper's GDMTD3 / the recipe and the
     mission's ctde clone / the mission's fine-tune from that clone (defaults :data:`MAIN_JOB_EPISODES`,
     :data:`RECIPE_EPISODES`, :data:`MISSION_EPISODES`); planner_episodes / mission_base_episodes: the recipe / the
-    ctde clone continued through the slot planner (defaults :data:`PLANNED_EPISODES`, :data:`MISSION_BASE_EPISODES`).  optimizer_episodes: evaluation episodes of the
+    ctde clone continued through the slot planner (defaults :data:`PLANNED_EPISODES`,
+    :data:`MISSION_BASE_EPISODES`).  optimizer_episodes: evaluation episodes of the
     per-step optimiser (about 10 s each at K = 8).  weight_iterations: the strong deployments' per-slot
     weight optimisation steps.  jobs: with 2 (the default) the two learners train at once, one process and one
     torch thread each (the numbers of a run do not depend on it); 1 trains them one after the other here.
