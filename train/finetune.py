@@ -217,16 +217,13 @@ def lever_config(
     seed: int = 0,
     torch_threads: int | None = None,
     agent: dict[str, Any] | None = None,
-    clone_config: TrainConfig | None = None,
 ) -> TrainConfig:
     """The fine-tune ``lever`` (:data:`LEVERS`) of the ``--algo dagger`` clone in ``clone_dir`` for ``episodes``
-    episodes, in the clone's setting, env and observation; ``agent`` overrides merge over the lever's.
-    ``clone_config``: the clone's configuration, where ``clone_dir`` holds none yet (a clone trained later in
-    the same job); by default read from ``clone_dir``."""
+    episodes, in the clone's setting, env and observation; ``agent`` overrides merge over the lever's."""
     if lever not in LEVERS:
         raise ValueError(f"unknown lever {lever!r}; valid: {', '.join(LEVERS)}")
     algo, changes, overrides = LEVERS[lever]
-    clone = clone_config if clone_config is not None else load_run_config(clone_dir)
+    clone = load_run_config(clone_dir)
     setting = clone.setting
     threads = {} if torch_threads is None else {"torch_threads": torch_threads}
     if algo == "dagger":  # the control: the clone's own learner, its data and optimiser, for more episodes
@@ -264,13 +261,11 @@ def lever_config(
 MISSION_LEVER = "gdmtd3 through the slot planner, no climb"
 
 
-def mission_config(
-    clone_dir: str, episodes: int, seed: int = 0, clone_config: TrainConfig | None = None
-) -> TrainConfig:
+def mission_config(clone_dir: str, episodes: int, seed: int = 0) -> TrainConfig:
     """The main job's "GDMTD3, centralised critic, formation mode": :data:`MISSION_LEVER` on the ctde DAgger run in
     ``clone_dir`` (the clone of :func:`train.main_job.clone_config` continued through the slot planner),
-    ``episodes`` episodes; ``clone_config`` as :func:`lever_config`'s."""
-    return lever_config(MISSION_LEVER, clone_dir, episodes, seed, clone_config=clone_config)
+    ``episodes`` episodes."""
+    return lever_config(MISSION_LEVER, clone_dir, episodes, seed)
 
 
 __all__ = ["BASE_AGENT", "FORMATION_CHANNEL_SCALE", "LEVERS", "MISSION_LEVER", "lever_config", "mission_config"]
