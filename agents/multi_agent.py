@@ -445,9 +445,7 @@ class CTDETD3(_MultiAgentBase):
         since the planner, not the actors, chose it."""
         if self.planner is not None:
             pi = torch.cat([flown[..., :2], pi[..., 2:]], dim=-1)
-        positions, eve = self.model.decode(state)
-        reward = self.model.expected_reward(positions, eve, pi.reshape(len(pi), -1), self.model.eve_draws(eve))
-        return reward.mean()
+        return self.model(state, pi.reshape(len(pi), -1)).mean()
 
     # ------------------------------------------------------------ checkpoints
     def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
