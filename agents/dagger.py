@@ -70,6 +70,8 @@ class DAggerConfig:
     unchanged, so the network learns the teacher's formation in the states the planned swarm visits.  In the
     multi-agent settings the planner reads the global state and plans the swarm's joint action (centralised
     planning over decentralised proposals).
+    plan_eval_refine_steps: the planner's refinement steps when the policy is evaluated (deployed); -1: as in
+    training (``plan_refine_steps``).
     """
 
     hidden: tuple[int, ...] = (512, 512, 512)
@@ -90,12 +92,18 @@ class DAggerConfig:
     label_weights: tuple[float, ...] = ()
     plan_candidates: int = 0
     plan_refine_steps: int = 0
+    plan_eval_refine_steps: int = -1
 
     def __post_init__(self) -> None:
-        for name in ("plan_candidates", "plan_refine_steps"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f"DAggerConfig.{name} must be an integer >= 0, got {value!r}")
+        for name in ("plan_candidates", "plan_refine_steps", "plan_eval_refine_steps"):
+            value, floor = getattr(self, name), -1 if name == "plan_eval_refine_steps" else 0
+            if isinstance(value, bool) or not isinstance(value, int) or value < floor:
+                raise ValueError(f"DAggerConfig.{name} must be an integer >= {floor}, got {value!r}")
+        if self.plan_candidates == 0 and (self.plan_refine_steps > 0 or self.plan_eval_refine_steps >= 0):
+            raise ValueError(
+                "DAggerConfig.plan_refine_steps / plan_eval_refine_steps refine the slot planner's plan: they need "
+                f"plan_candidates > 0, got plan_candidates=0 with {self.plan_refine_steps} / {self.plan_eval_refine_steps}"
+            )
         if any(not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0) for w in self.label_weights):
             raise ValueError(f"DAggerConfig.label_weights must be finite numbers > 0, got {list(self.label_weights)}")
         if self.set_place not in PLACE_CODES:

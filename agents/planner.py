@@ -18,6 +18,7 @@ maximum at hover, so a gradient from a hovering proposal is zero; sampled transl
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -37,17 +38,23 @@ class SlotPlannerConfig:
     """candidates: translations tried beside the proposal (0: the proposal alone).  refine_steps: Adam steps
     on every channel of the best candidate, each kept only if the model pays it more; refine_lr: their step
     size in action units (the fine offset channel: 1e-2 is 0.1 mm).  draws: the eavesdropper's steps the
-    model averages over; seed: the planner's own random stream (candidates and the draws' rotation)."""
+    model averages over; seed: the planner's own random stream (candidates and the draws' rotation).
+    eval_refine_steps: the refinement of the evaluation copy (:meth:`SlotPlanner.evaluation_copy`), the policy
+    deployed; None: ``refine_steps``.  Refinement costs about 6 ms a step a call on 2 cores at K = 8, so a
+    deployment can afford steps a training run cannot."""
 
     candidates: int = 32
     refine_steps: int = 0
     refine_lr: float = 1e-2
     draws: int = 16
     seed: int = 0
+    eval_refine_steps: int | None = None
 
     def __post_init__(self) -> None:
-        for name in ("candidates", "refine_steps", "draws", "seed"):
+        for name in ("candidates", "refine_steps", "draws", "seed", "eval_refine_steps"):
             value = getattr(self, name)
+            if name == "eval_refine_steps" and value is None:
+                continue
             if isinstance(value, bool) or not isinstance(value, int) or value < (1 if name == "draws" else 0):
                 raise ValueError(
                     f"SlotPlannerConfig.{name} must be an integer >= {int(name == 'draws')}, got {value!r}"
@@ -134,8 +141,10 @@ class SlotPlanner:
     def evaluation_copy(self) -> SlotPlanner:
         """A planner of the same scenario and options whose streams start at the seed: the one a learner
         evaluates with, restarted before every evaluation (:meth:`restart`), so an evaluation's plans depend on
-        the policy alone and never draw from the training planner's streams."""
-        return SlotPlanner(self.cfg, self.opts)
+        the policy alone and never draw from the training planner's streams.  It refines
+        ``eval_refine_steps`` where that is set."""
+        steps = self.opts.refine_steps if self.opts.eval_refine_steps is None else self.opts.eval_refine_steps
+        return SlotPlanner(self.cfg, dataclasses.replace(self.opts, refine_steps=steps, eval_refine_steps=None))
 
     def restart(self) -> None:
         """Both random streams back to the seed."""

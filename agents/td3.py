@@ -129,6 +129,8 @@ class TD3Config:
     the centralised critic learns the returns of what was flown."""
     plan_refine_steps: int = 0
     """The planner's Adam steps on every channel after its candidates (``SlotPlannerConfig.refine_steps``)."""
+    plan_eval_refine_steps: int = -1
+    """The planner's refinement steps when the policy is evaluated (deployed); -1: ``plan_refine_steps``."""
     model_weight: float = 0.0
     """> 0 (the ctde setting, formation mode): the actor step also ascends the slot's reward model
     (:class:`swarm_env.reward_model.FormationRewardModel`, eq. (20) averaged over the eavesdropper's next step) of
@@ -162,6 +164,12 @@ class TD3Config:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
                 raise bad(name, "must be an integer >= 0")
+        v = self.plan_eval_refine_steps
+        if not isinstance(v, int) or isinstance(v, bool) or v < -1:
+            raise bad("plan_eval_refine_steps", "must be an integer >= -1 (-1: plan_refine_steps)")
+        for name in ("plan_refine_steps", "plan_eval_refine_steps"):
+            if self.plan_candidates == 0 and getattr(self, name) >= (1 if name == "plan_refine_steps" else 0):
+                raise bad(name, "refines the slot planner's plan: it needs plan_candidates > 0")
         if not 0.0 <= self.demo_fraction < 1.0:
             raise bad("demo_fraction", "must be in [0, 1)")
         if self.critic_arch not in ("mlp", "set"):

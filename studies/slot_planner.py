@@ -14,8 +14,9 @@ study flies, on the same ``--eval-episodes`` episodes (seeds ``--seed-base`` + i
 and writes ``OUT/rows.csv`` (means per policy and seed) and ``OUT/paired.csv`` (the lever minus the control,
 episode by episode: mean and standard error).
 
-``--run DIR ...`` adds other planned runs (the main job's ``results/main/planned``), as trained and, with
-``--refine N``, refined.
+``--run DIR ...`` adds other planned runs, flat or ctde (the main job's ``results/main/planned`` and
+``results/main/mission``), as trained and, with ``--refine N``, refined; their episodes fly in lockstep in one
+vector env (:func:`swarm_env.evaluation.evaluate_batched`), so the planner plans them all in one call a slot.
 
 Run: ``python studies/slot_planner.py --runs runs/oo_plan --seeds 0 1 2 [--eval-episodes 10] [--seed-base S]
 [--refine 0] [--run DIR ...] [--out runs/slot_planner]``
@@ -34,7 +35,7 @@ from agents.planner import PlannedPolicy, SlotPlanner, SlotPlannerConfig
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from swarm_env.evaluation import VALIDATION_SEED_BASE, evaluate, evaluate_causal
 from swarm_env.flat import FlatSwarmEnv
-from train.loop import load_run_config, load_trained
+from train.loop import evaluate_trained, load_run_config, load_trained
 from train.main_job import recipe_config
 
 FIELDS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area")
@@ -73,12 +74,12 @@ def main() -> None:
         per_episode[("demonstrator, planned", "")] = evaluate(env, planned, n, base)
         per_episode[("causal controller", "")] = evaluate_causal(swarm, n, base)
     for folder in map(Path, args.run):
-        seed = load_run_config(folder).seed
-        per_episode[(str(folder), seed)] = evaluate(*_flat_policy(folder, None, swarm), n, base)
+        cfg = load_run_config(folder)
+        per_episode[(str(folder), cfg.seed)] = evaluate_trained(folder, n, base, cfg)
         if args.refine:
-            refined = SlotPlannerConfig(args.candidates, args.refine, seed=seed)
-            per_episode[(f"{folder}, {args.refine} refinement steps", seed)] = evaluate(
-                *_flat_policy(folder, refined, swarm), n, base
+            refined = dataclasses.replace(cfg, agent={**cfg.agent, "plan_eval_refine_steps": args.refine})
+            per_episode[(f"{folder}, {args.refine} refinement steps", cfg.seed)] = evaluate_trained(
+                folder, n, base, refined
             )
     for s in args.seeds:
         plan = SlotPlannerConfig(args.candidates, seed=s)

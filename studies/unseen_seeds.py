@@ -12,8 +12,8 @@ import torch
 
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from swarm_env.evaluation import evaluate_causal
-from train.evaluate import evaluate, evaluate_controller, evaluate_deployment, summarise
-from train.loop import load_run_config, load_trained
+from train.evaluate import evaluate_controller, evaluate_deployment, summarise
+from train.loop import evaluate_trained, load_run_config
 
 UNSEEN_SEED_BASE = 4_000_000_000
 
@@ -29,10 +29,7 @@ def main() -> None:
         if not (Path(args.run) / name).exists():  # a main job from before one of the later rows
             continue
         cfg = load_run_config(Path(args.run) / name)
-        env, agent, _ = load_trained(Path(args.run) / name, cfg)
-        if hasattr(agent, "seed_evaluation"):
-            agent.seed_evaluation()
-        rows[name] = summarise(evaluate(env, lambda o: agent.act(o, explore=False), args.episodes, UNSEEN_SEED_BASE))
+        rows[name] = summarise(evaluate_trained(Path(args.run) / name, args.episodes, UNSEEN_SEED_BASE, cfg))
     swarm = cfg.swarm_config()
     rows["LAA"] = evaluate_deployment("laa", swarm, args.episodes, seed_base=UNSEEN_SEED_BASE)
     rows["causal controller"] = summarise(evaluate_causal(swarm, args.episodes, UNSEEN_SEED_BASE))

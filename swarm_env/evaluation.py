@@ -69,6 +69,40 @@ def evaluate(
     return [run_episode(env, policy, seed_base + i) for i in range(episodes)]
 
 
+def evaluate_batched(
+    env, policy: Callable[[Any], np.ndarray], seed_base: int = EVAL_SEED_BASE
+) -> list[dict[str, float]]:
+    """``env.num_envs`` evaluation episodes at once, seeds ``seed_base + i``, on a
+    :class:`swarm_env.vector.SwarmVectorEnv` or :class:`swarm_env.vector.SwarmArrayVectorEnv`: the per-episode
+    dicts of :func:`run_episode`.  ``policy`` maps the batch of observations to the batch of actions; one whose
+    rows depend on their own observation alone gets :func:`evaluate`'s figures (the vector envs equal that many
+    single envs step for step).  For a policy whose cost is per call rather than per row (decision-time
+    planning on the reward model), B episodes cost about what one does."""
+    b = env.num_envs
+    obs, _ = env.reset(seed=[seed_base + i for i in range(b)])
+    sums = {k: np.zeros(b) for k in (*METRICS, "forming_collisions")}
+    steps = 0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        for key in ("secrecy_rate", "energy_j", "collisions", "out_of_area", "penalty"):
+            sums[key] += info[key]
+        sums["reward"] += info.get("team_reward", reward)
+        if steps < FORMING_SLOTS:
+            sums["forming_collisions"] += info["collisions"]
+        steps += 1
+        ended = np.logical_or(terminated, truncated)
+        if ended.all():
+            break
+        if ended.any():
+            raise ValueError(
+                f"evaluate_batched: envs {np.flatnonzero(ended).tolist()} ended at slot {steps}, the "
+                "others did not; batched episodes must all last config.episode_length slots"
+            )
+    sums["secrecy_rate"] /= steps
+    sums["energy_j"] /= steps
+    return [{k: float(v[i]) for k, v in sums.items()} for i in range(b)]
+
+
 def summarise(results: list[dict[str, float]]) -> dict[str, dict[str, float]]:
     """Mean and std over episodes of every metric."""
     return {
@@ -178,6 +212,7 @@ __all__ = [
     "METRICS",
     "baseline_secrecy",
     "evaluate",
+    "evaluate_batched",
     "evaluate_causal",
     "evaluate_controller",
     "run_episode",

@@ -36,6 +36,7 @@ TINY_JOB = dict(
     mission_episodes=1,
     planner_episodes=1,
     mission_base_episodes=1,
+    mission_refine_steps=2,  # the deployment refinement's path, at a test's cost
 )
 
 
@@ -46,6 +47,7 @@ def test_main_job_writes_its_files_and_the_ceilings_top_every_policy(tmp_path):
         mission_episodes=2,
         planner_episodes=2,
         mission_base_episodes=2,
+        mission_refine_steps=2,
         eval_episodes=2,
         progress=False,
         optimizer_episodes=1,

@@ -263,3 +263,40 @@ def test_an_evaluation_plans_the_same_whatever_the_training_planner_drew(algo):
     for agent in (fresh, used):
         agent.seed_evaluation()
     np.testing.assert_array_equal(fresh.act(obs, explore=False), used.act(obs, explore=False))
+
+
+@pytest.mark.parametrize("algo", ["dagger", "gdmtd3"])
+def test_plan_eval_refine_steps_refines_the_deployed_policy_only(algo):
+    """``agent.plan_eval_refine_steps`` refines the evaluation planner's plan on the model and leaves training's
+    alone: the deployed action is paid at least what the unrefined plan is, on a separate model of many draws, and
+    the option without a planner, or below -1, is refused by name."""
+    from train.config import ConfigError, TrainConfig
+    from train.loop import build_agent, make_env
+
+    small = {"hidden": [8]} if algo == "dagger" else {"diffusion_hidden": 8, "learning_starts": 0}
+    plain = {**small, "plan_candidates": 8}
+    refined = {**plain, "plan_eval_refine_steps": 30}
+    agents = []
+    for agent_opts in (plain, refined):
+        cfg = TrainConfig(algo=algo, setting="ctde", seed=5, env=CTDE_ENV, agent=agent_opts)
+        env = make_env(cfg)
+        agents.append(build_agent(cfg, env))
+        agents[-1].seed_evaluation()
+    assert agents[1].planner.opts.refine_steps == 0 and agents[1].eval_planner.opts.refine_steps == 30
+    obs, _ = env.reset(seed=1)
+    swarm = cfg.swarm_config()
+    model = FormationRewardModel(swarm, draws=256, seed=11)
+    state = torch.as_tensor(np.asarray(obs.state, np.float64)[None])
+    paid = [
+        model(state, torch.as_tensor(a.act(obs, explore=False), dtype=torch.float64).reshape(1, -1)).item()
+        for a in agents
+    ]
+    assert paid[1] > paid[0] + 0.01
+    for bad, field in (
+        ({**small, "plan_eval_refine_steps": 5}, "plan_eval_refine_steps"),
+        ({**small, "plan_refine_steps": 5}, "plan_refine_steps"),
+        ({**plain, "plan_eval_refine_steps": -2}, "plan_eval_refine_steps"),
+    ):
+        cfg = TrainConfig(algo=algo, setting="ctde", env=CTDE_ENV, agent=bad)
+        with pytest.raises((ConfigError, ValueError), match=field):
+            build_agent(cfg, make_env(cfg))

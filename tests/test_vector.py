@@ -99,3 +99,28 @@ def test_vector_env_spaces_and_gymnasium_infos():
     assert venv.observation_space.contains(obs)
     assert venv.single_action_space.shape == (12,)
     assert infos["_secrecy_rate"].all() and infos["secrecy_rate"].shape == (2,)
+
+
+def _hand_policy(obs: np.ndarray) -> np.ndarray:
+    """A deterministic policy of the observation row alone (velocity mode): a fixed mix of its first features."""
+    obs = np.atleast_2d(obs)
+    a = CFG.num_uavs * 4
+    return np.tanh(obs[:, np.arange(a) % obs.shape[1]] * 3.0 - 0.2)
+
+
+def test_evaluate_batched_equals_episode_by_episode():
+    """B lockstep episodes give evaluate()'s per-episode figures, episode by episode, flat and per-UAV."""
+    from swarm_env.evaluation import evaluate, evaluate_batched
+
+    seed_base = 1234
+    one = evaluate(FlatSwarmEnv(CFG), lambda o: _hand_policy(o)[0], B, seed_base)
+    flat = evaluate_batched(SwarmVectorEnv(CFG, num_envs=B), _hand_policy, seed_base)
+    per_uav = evaluate_batched(
+        SwarmArrayVectorEnv(CFG, num_envs=B), lambda o: _hand_policy(o.state).reshape(B, CFG.num_uavs, 4), seed_base
+    )
+    assert len(flat) == len(per_uav) == B
+    for a, b, c in zip(one, flat, per_uav):
+        for key in ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area", "penalty", "forming_collisions"):
+            assert b[key] == pytest.approx(a[key], rel=1e-12, abs=1e-12), key
+            assert c[key] == pytest.approx(a[key], rel=1e-12, abs=1e-12), key
+    assert len({round(r["reward"], 9) for r in flat}) == B  # the seeds differ, so the episodes do

@@ -9,7 +9,15 @@ from swarm_env import FlatSwarmEnv, SwarmConfig
 from swarm_env.controllers.deployments import DEPLOYMENTS, DeploymentPolicy
 
 # The episode helpers live on the env's side (the controllers use them); re-exported here, the training layer's API.
-from swarm_env.evaluation import EVAL_SEED_BASE, METRICS, evaluate, evaluate_controller, run_episode, summarise
+from swarm_env.evaluation import (
+    EVAL_SEED_BASE,
+    METRICS,
+    evaluate,
+    evaluate_batched,
+    evaluate_controller,
+    run_episode,
+    summarise,
+)
 
 POLICY_LABELS = {
     "random": "random",
@@ -109,6 +117,7 @@ __all__ = [
     "METRICS",
     "POLICY_LABELS",
     "evaluate",
+    "evaluate_batched",
     "evaluate_baselines",
     "evaluate_controller",
     "evaluate_optimizer",

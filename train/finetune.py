@@ -259,13 +259,26 @@ def lever_config(
 
 #: The lever the main job's mission row trains (:func:`mission_config`).
 MISSION_LEVER = "gdmtd3 through the slot planner, no climb"
+#: Adam steps on the reward model with which the mission's planner refines every deployed plan
+#: (``agent.plan_eval_refine_steps``; training plans with candidates only): docs "results", deployment refinement.
+MISSION_REFINE_STEPS = 100
 
 
-def mission_config(clone_dir: str, episodes: int, seed: int = 0) -> TrainConfig:
+def mission_config(
+    clone_dir: str, episodes: int, seed: int = 0, refine_steps: int = MISSION_REFINE_STEPS
+) -> TrainConfig:
     """The main job's "GDMTD3, centralised critic, formation mode": :data:`MISSION_LEVER` on the ctde DAgger run in
     ``clone_dir`` (the clone of :func:`train.main_job.clone_config` continued through the slot planner),
-    ``episodes`` episodes."""
-    return lever_config(MISSION_LEVER, clone_dir, episodes, seed)
+    ``episodes`` episodes, deployed with ``refine_steps`` of refinement on the reward model."""
+    return lever_config(MISSION_LEVER, clone_dir, episodes, seed, agent={"plan_eval_refine_steps": refine_steps})
 
 
-__all__ = ["BASE_AGENT", "FORMATION_CHANNEL_SCALE", "LEVERS", "MISSION_LEVER", "lever_config", "mission_config"]
+__all__ = [
+    "BASE_AGENT",
+    "FORMATION_CHANNEL_SCALE",
+    "LEVERS",
+    "MISSION_LEVER",
+    "MISSION_REFINE_STEPS",
+    "lever_config",
+    "mission_config",
+]

@@ -31,7 +31,7 @@ from swarm_env.array_env import SwarmArrayEnv
 from swarm_env.simulator import state_layout
 from swarm_env.vector import SwarmArrayVectorEnv, SwarmVectorEnv
 from train.config import ConfigError, TrainConfig, from_mapping, resolved
-from train.evaluate import evaluate, summarise
+from train.evaluate import EVAL_SEED_BASE, evaluate, evaluate_batched, summarise
 from train.logs import CsvLog, Scalars, read_json, write_json
 
 EPISODE_COLUMNS = (
@@ -124,6 +124,26 @@ def evaluation_policy(agent, cfg: TrainConfig):
     policy = lambda obs: agent.act(obs, explore=False)  # noqa: E731
     shield = make_shield(cfg)
     return policy if shield is None else shield.wrap(policy)
+
+
+def evaluate_trained(
+    run_dir: str | Path, episodes: int, seed_base: int = EVAL_SEED_BASE, cfg: TrainConfig | None = None
+) -> list[dict[str, float]]:
+    """The per-episode figures (:func:`swarm_env.evaluation.run_episode`) of the run in ``run_dir`` flying
+    :func:`evaluation_policy` on ``episodes`` episodes seeded ``seed_base + i``, its evaluation noise and planner
+    restarted first; ``cfg`` defaults to the run's saved config (agent options that only shape the deployment,
+    such as ``plan_eval_refine_steps``, may differ).  A policy that plans on the reward model flies its episodes
+    in lockstep in one vector env (:func:`swarm_env.evaluation.evaluate_batched`), so its planner plans them all
+    in one call a slot: 20 episodes refined 100 steps take about 50 s on one core, one at a time about 18 min."""
+    cfg = cfg if cfg is not None else load_run_config(run_dir)
+    env, agent, _ = load_trained(run_dir, cfg)
+    agent.seed_evaluation()
+    policy = evaluation_policy(agent, cfg)
+    if getattr(agent, "eval_planner", None) is None or cfg.shield is not None or episodes < 1:
+        return evaluate(env, policy, episodes, seed_base)
+    swarm = cfg.evaluation_swarm_config()
+    vector = SwarmVectorEnv(swarm, episodes) if cfg.setting == "flat" else SwarmArrayVectorEnv(swarm, episodes)
+    return evaluate_batched(vector, policy, seed_base)
 
 
 def collect_episodes(env, agent, seeds: list[int], shield=None) -> tuple[dict[str, np.ndarray], int, dict[str, float]]:
@@ -307,13 +327,19 @@ def _dagger(cfg: TrainConfig, env):
 
 
 def slot_planner(cfg: TrainConfig, agent_cfg):
-    """The :class:`agents.planner.SlotPlanner` of the agent options ``plan_candidates`` / ``plan_refine_steps``
-    (seeded from the run), or None where ``plan_candidates`` is 0."""
+    """The :class:`agents.planner.SlotPlanner` of the agent options ``plan_candidates`` / ``plan_refine_steps`` /
+    ``plan_eval_refine_steps`` (seeded from the run), or None where ``plan_candidates`` is 0."""
     if getattr(agent_cfg, "plan_candidates", 0) <= 0:
         return None
     from agents.planner import SlotPlanner, SlotPlannerConfig
 
-    options = SlotPlannerConfig(agent_cfg.plan_candidates, agent_cfg.plan_refine_steps, seed=cfg.seed)
+    deployed = agent_cfg.plan_eval_refine_steps
+    options = SlotPlannerConfig(
+        agent_cfg.plan_candidates,
+        agent_cfg.plan_refine_steps,
+        seed=cfg.seed,
+        eval_refine_steps=None if deployed < 0 else deployed,
+    )
     try:
         return SlotPlanner(cfg.swarm_config(), options)
     except ValueError as exc:

@@ -42,15 +42,15 @@ from swarm_env.evaluation import evaluate_causal
 from train.config import TrainConfig
 from train.evaluate import (
     POLICY_LABELS,
-    evaluate,
     evaluate_baselines,
     evaluate_controller,
     evaluate_optimizer,
     format_table,
     summarise,
 )
+from train.finetune import MISSION_REFINE_STEPS, lever_config, mission_config
 from train.logs import atomic_write_text, provenance, read_json, write_json
-from train.loop import evaluation_policy, load_run_config, load_trained
+from train.loop import evaluate_trained
 from train.plots import figure, plot_comparison, read_progress, smooth
 from train.runner import RunResult, RunSpec, check_trained, is_finished, run_one, train_all
 
@@ -261,13 +261,14 @@ def _train(runs: dict[str, tuple[TrainConfig, Path]], jobs: int, progress: bool)
     train_all([RunSpec(name, cfg.to_dict(), str(run_dir)) for name, (cfg, run_dir) in runs.items()], jobs, progress)
 
 
-def _follow_up_config(name: str, base_dir: str, episodes: int, seed: int, torch_threads: int | None) -> TrainConfig:
+def _follow_up_config(
+    name: str, base_dir: str, episodes: int, seed: int, torch_threads: int | None, refine_steps: int
+) -> TrainConfig:
     """The follow-up ``name`` of the trained run in ``base_dir``: :data:`MISSION` is
-    :func:`train.finetune.mission_config`, the others the base continued through the slot planner."""
-    from train.finetune import lever_config, mission_config
-
+    :func:`train.finetune.mission_config` (deployed with ``refine_steps`` of refinement), the others the base
+    continued through the slot planner."""
     if name == MISSION:
-        cfg = mission_config(base_dir, episodes, seed)
+        cfg = mission_config(base_dir, episodes, seed, refine_steps)
     else:
         cfg = lever_config("dagger: slot planner", base_dir, episodes, seed)
     return cfg if torch_threads is None else dataclasses.replace(cfg, torch_threads=torch_threads)
@@ -311,6 +312,7 @@ def run_main_job(
     num_uavs: int | None = None,
     planner_episodes: int | None = None,
     mission_base_episodes: int | None = None,
+    mission_refine_steps: int | None = None,
 ) -> Path:
     """Train (or resume) both learners, evaluate, write the files listed in the module docstring; returns ``out``.
 
@@ -318,7 +320,8 @@ def run_main_job(
     mission's ctde clone / the mission's fine-tune from that clone (defaults :data:`MAIN_JOB_EPISODES`,
     :data:`RECIPE_EPISODES`, :data:`MISSION_EPISODES`); planner_episodes / mission_base_episodes: the recipe / the
     ctde clone continued through the slot planner (defaults :data:`PLANNED_EPISODES`,
-    :data:`MISSION_BASE_EPISODES`).  optimizer_episodes: evaluation episodes of the
+    :data:`MISSION_BASE_EPISODES`).  mission_refine_steps: the refinement the mission's planner deploys with
+    (default :data:`train.finetune.MISSION_REFINE_STEPS`).  optimizer_episodes: evaluation episodes of the
     per-step optimiser (about 10 s each at K = 8).  weight_iterations: the strong deployments' per-slot
     weight optimisation steps.  jobs: with 2 (the default) the two learners train at once, one process and one
     torch thread each (the numbers of a run do not depend on it); 1 trains them one after the other here.
@@ -363,6 +366,7 @@ def run_main_job(
         MISSION: (MISSION_BASE, "mission", mission_episodes or MISSION_EPISODES),
     }
     chains = [[PLANNED], [MISSION_BASE, MISSION]]
+    refine_steps = MISSION_REFINE_STEPS if mission_refine_steps is None else mission_refine_steps
     items: dict[str, tuple] = {}
     retrained: set[str] = set()
     for name, (base_name, folder, follow_episodes) in follow_ups.items():
@@ -371,6 +375,8 @@ def run_main_job(
         # A follow-up is stale when its base has trained further since (a longer --recipe-episodes) or was itself
         # trained again: it is derived data, trained again from the base as it is now.
         base = {"clone": str(base_dir.resolve()), "clone_episodes": base_episodes}
+        if name == MISSION:  # a deployment option, but part of the run's config: another one is another run
+            base["deploy_refine_steps"] = refine_steps
         marker = out / folder / "base.json"
         stale = not marker.exists() or read_json(marker) != base or base_name in retrained
         if (out / folder).exists() and stale:
@@ -385,6 +391,7 @@ def run_main_job(
             follow_episodes,
             seed,
             torch_threads,
+            refine_steps,
         )
     # With two jobs each chain trains in a worker while this process evaluates everything else (the same numbers
     # as one after the other: the runs are seeded and share nothing but the cores).  A follow-up's configuration
@@ -403,10 +410,7 @@ def run_main_job(
     def evaluate_run(name: str) -> None:
         cfg, run_dir = runs[name]
         torch.set_num_threads(cfg.torch_threads if pool is None else 1)
-        saved = load_run_config(run_dir)
-        env, agent, _ = load_trained(run_dir, saved)
-        agent.seed_evaluation()
-        per_episode[name] = evaluate(env, evaluation_policy(agent, saved), eval_episodes)
+        per_episode[name] = evaluate_trained(run_dir, eval_episodes)
         summaries[name] = summarise(per_episode[name])
 
     for name in (PAPER, RECIPE, CLONE):
