@@ -86,6 +86,14 @@ class FormationRewardModel:
         new, outside = torch_physics.formation_move(positions, a, eve, self.cfg, excursion=True)
         return self.slot_reward(positions, new, (a[..., -1] + 1.0) * 0.5, eves, outside)
 
+    def commanded_outside(self, positions: torch.Tensor, eve: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """``(N,)``: how many UAVs ``actions (N, 11K)`` command outside the area from ``positions (N, K, 3)`` m with
+        the eavesdropper seen at ``eve (N, 3)`` m: the env's out-of-area count, a step where the model has a
+        ramp (a plan the model prices at 2 % of the penalty for 1 mm of excursion the env charges in full)."""
+        a = actions.to(torch.float64).reshape(-1, self.cfg.num_uavs, FORMATION_ACTION_DIM)
+        _, outside = torch_physics.formation_move(positions, a, eve, self.cfg, excursion=True)
+        return (outside > 0).sum(-1)
+
     def slot_reward(
         self,
         positions: torch.Tensor,

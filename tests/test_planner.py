@@ -300,3 +300,29 @@ def test_plan_eval_refine_steps_refines_the_deployed_policy_only(algo):
         cfg = TrainConfig(algo=algo, setting="ctde", env=CTDE_ENV, agent=bad)
         with pytest.raises((ConfigError, ValueError), match=field):
             build_agent(cfg, make_env(cfg))
+
+
+def test_refinement_never_commands_a_uav_out_of_the_area_the_env_would_flag():
+    """The env flags any commanded position outside the area (numpy :func:`swarm_env.slot.slot_move`, the truth
+    here); refinement keeps a step only if it commands no more UAVs outside than its start.  With the model's
+    out-of-area ramp switched off (penalty 0) nothing else holds the refinement inside: from a square hovering on
+    each edge, the hover plan flags none, and neither may any refined one, while the refinement still gains."""
+    from swarm_env.slot import slot_move
+
+    cfg = CFG.replace(out_of_area_penalty=0.0)
+    low, high = (np.asarray(b) for b in cfg.uav_bounds)
+    edge = (high - low)[:2] / 2 - 1.0  # the square's outer UAVs on the area's edge
+    gains = []
+    for centre in ((edge[0], 0.0), (edge[0], edge[1]), (0.0, edge[1]), (-edge[0], 0.0)):
+        state = _state(cfg, (*centre, 0.0))
+        hover = hold_action(state, cfg)
+        model = FormationRewardModel(cfg)
+        positions, eve = (t.numpy() for t in model.decode(torch.as_tensor(state)))
+        for seed in range(4):
+            planner = SlotPlanner(cfg, SlotPlannerConfig(candidates=0, refine_steps=100, seed=seed))
+            plan = planner.plan(state, hover)
+            for action in (hover, plan):
+                _, flagged, _ = slot_move(positions, action.reshape(1, 4, 11).astype(np.float64), eve, cfg)
+                assert flagged.sum() == 0, (centre, seed)
+            gains.append(planner.last_gain[0])
+    assert max(gains) > 0.1
