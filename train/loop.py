@@ -134,13 +134,24 @@ def evaluate_trained(
     restarted first; ``cfg`` defaults to the run's saved config (agent options that only shape the deployment,
     such as ``plan_eval_refine_steps``, may differ).  A policy that plans on the reward model flies its episodes
     in lockstep in one vector env (:func:`swarm_env.evaluation.evaluate_batched`), so its planner plans them all
-    in one call a slot: 20 episodes refined 100 steps take about 50 s on one core, one at a time about 18 min."""
+    in one call a slot: the main job's mission, 20 episodes refined 100 steps, took 75 s on one core alone, where
+    one episode at a time takes about 53 s an episode."""
     cfg = cfg if cfg is not None else load_run_config(run_dir)
     env, agent, _ = load_trained(run_dir, cfg)
-    agent.seed_evaluation()
+    return evaluate_agent(agent, cfg, episodes, seed_base, env)
+
+
+def evaluate_agent(
+    agent, cfg: TrainConfig, episodes: int, seed_base: int = EVAL_SEED_BASE, env=None
+) -> list[dict[str, float]]:
+    """:func:`evaluate_trained` for an agent in hand (``cfg``'s, evaluated on ``env``, default a fresh evaluation
+    env of ``cfg``): its evaluation noise and planner restarted first (every evaluation: its figures then depend
+    only on the parameters, and the training streams are never touched), then its episodes, in lockstep where it
+    plans."""
+    getattr(agent, "seed_evaluation", lambda: None)()
     policy = evaluation_policy(agent, cfg)
     if getattr(agent, "eval_planner", None) is None or cfg.shield is not None or episodes < 1:
-        return evaluate(env, policy, episodes, seed_base)
+        return evaluate(env if env is not None else make_env(cfg, evaluation=True), policy, episodes, seed_base)
     swarm = cfg.evaluation_swarm_config()
     vector = SwarmVectorEnv(swarm, episodes) if cfg.setting == "flat" else SwarmArrayVectorEnv(swarm, episodes)
     return evaluate_batched(vector, policy, seed_base)
@@ -512,11 +523,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
             f"agent.learning_starts or train more episodes)"
         )
     scalars = Scalars(run_dir / "tensorboard")
-    policy = evaluation_policy(agent, cfg)
     shield = make_shield(cfg)
-    # Every evaluation restarts the evaluation noise (diffusion chains) at its seed: its figures
-    # then depend only on the parameters, and the training streams are never touched.
-    seed_evaluation = getattr(agent, "seed_evaluation", lambda: None)
 
     t0 = time.perf_counter() - wall_offset
     # Warm-up episodes (random actions, no updates) run many times faster than learning ones, so an
@@ -581,8 +588,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
         last = episode == cfg.episodes
         crossed = lambda period: period and (episode // period) > ((episode - batch) // period)  # noqa: E731
         if crossed(cfg.eval_every) or last:
-            seed_evaluation()
-            s = summarise(evaluate(eval_env, policy, cfg.eval_episodes))
+            s = summarise(evaluate_agent(agent, cfg, cfg.eval_episodes, env=eval_env))
             eval_log.append(
                 {
                     "episode": episode,

@@ -30,6 +30,7 @@ import dataclasses
 import io
 import multiprocessing
 import shutil
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import astuple, replace
@@ -52,7 +53,7 @@ from train.finetune import MISSION_REFINE_STEPS, lever_config, mission_config
 from train.logs import atomic_write_text, provenance, read_json, write_json
 from train.loop import evaluate_trained
 from train.plots import figure, plot_comparison, read_progress, smooth
-from train.runner import RunResult, RunSpec, check_trained, is_finished, run_one, train_all
+from train.runner import RunResult, RunSpec, check_trained, is_finished, run_one
 
 MAIN_JOB_EPISODES = 100
 """Training episodes of the paper's GDMTD3 in the main job (90 of them learning, after 1,000 warm-up steps): what
@@ -257,10 +258,6 @@ def _slots(cfg: TrainConfig, scenario) -> str:
     return "" if length == scenario.episode_length else f" (episodes of {length} slots)"
 
 
-def _train(runs: dict[str, tuple[TrainConfig, Path]], jobs: int, progress: bool) -> None:
-    train_all([RunSpec(name, cfg.to_dict(), str(run_dir)) for name, (cfg, run_dir) in runs.items()], jobs, progress)
-
-
 def _follow_up_config(
     name: str, base_dir: str, episodes: int, seed: int, torch_threads: int | None, refine_steps: int
 ) -> TrainConfig:
@@ -274,18 +271,22 @@ def _follow_up_config(
     return cfg if torch_threads is None else dataclasses.replace(cfg, torch_threads=torch_threads)
 
 
-def _train_chain(chain: list[tuple]) -> list:
-    """Train the follow-ups ``chain`` (``(name, run_dir, base_dir, episodes, seed, torch_threads)``) one after the
-    other in this process, one torch thread each, skipping a finished one; each configuration is built once its
-    base has trained.  Stops at the first that fails (the next starts from it).  Returns their results."""
+def _train_chain(chain: list[tuple], progress: bool = False) -> list:
+    """Train the runs ``chain`` one after the other in this process, one torch thread each, skipping a finished
+    one.  Each is ``(name, run_dir, config, follow_up)``: a ready ``config`` dict, or None and the arguments of
+    :func:`_follow_up_config` after ``name``, whose configuration is built once its base (the run before it) has
+    trained.  Stops at the first that fails (the next starts from it).  Returns their results."""
     results = []
-    for name, run_dir, *args in chain:
+    for name, run_dir, config, follow_up in chain:
         try:
-            spec = RunSpec(name, _follow_up_config(name, *args).to_dict(), run_dir)
+            config = config if config is not None else _follow_up_config(name, *follow_up).to_dict()
         except ValueError as exc:  # a ConfigError: reported like a failed run
             results.append(RunResult(name, run_dir, "failed", 0.0, f"{type(exc).__name__}: {exc}"))
             break
+        spec = RunSpec(name, config, run_dir)
         results.append(RunResult(name, run_dir, "done", 0.0) if is_finished(spec) else run_one(*astuple(spec), 1))
+        if progress:
+            print(f"{name} {results[-1].status} ({results[-1].wall_time_s:.1f} s)", file=sys.stderr, flush=True)
         if results[-1].status == "failed":
             break
     return results
@@ -323,8 +324,10 @@ def run_main_job(
     :data:`MISSION_BASE_EPISODES`).  mission_refine_steps: the refinement the mission's planner deploys with
     (default :data:`train.finetune.MISSION_REFINE_STEPS`).  optimizer_episodes: evaluation episodes of the
     per-step optimiser (about 10 s each at K = 8).  weight_iterations: the strong deployments' per-slot
-    weight optimisation steps.  jobs: with 2 (the default) the two learners train at once, one process and one
-    torch thread each (the numbers of a run do not depend on it); 1 trains them one after the other here.
+    weight optimisation steps.  jobs: with 2 (the default) two chains of runs train at once (the clone, the
+    mission's base and the mission; the paper's GDMTD3, the recipe and the planner row), one process and one torch
+    thread each, while this process evaluates what has finished (the numbers of a run do not depend on it); 1
+    trains them one after the other here.
     num_uavs: the swarm's size K for every policy (default the scenario's 8); the recipe's end-fire demonstrator
     takes the Thue-Morse pattern where K is a power of 2, binomial weights otherwise, and beyond 8 UAVs the recipe
     takes what larger swarms need (:func:`recipe_at_size`: its demonstrator row is that teacher).
@@ -347,25 +350,22 @@ def run_main_job(
         RECIPE: (recipe_sized(recipe_config(recipe_episodes, seed, torch_threads)), out / "recipe"),
         CLONE: (recipe_sized(clone_config(recipe_episodes, seed, torch_threads)), out / "clone_ctde"),
     }
-    # jobs=2: one process per learner, one torch thread each; the runs share nothing but the cores, and each
-    # gives the numbers it gives alone (seeded; tests/test_main_job.py checks resume against straight).  The
-    # mission's fine-tune starts from the clone, so it trains once the first three are done.
+    # jobs=2: two chains of runs, each in one worker process with one torch thread, a run after its base; the runs
+    # share nothing but the cores, and each gives the numbers it gives alone (seeded; tests/test_main_job.py
+    # checks resume against straight).  The mission's chain is the longest: the clone, its base and the mission.
+    chains = [[CLONE, MISSION_BASE, MISSION], [PAPER, RECIPE, PLANNED]]
     print(
         "training "
         + ", ".join(f"{name} for {cfg.episodes} episodes into {run_dir}" for name, (cfg, run_dir) in runs.items())
-        + (f", {jobs} processes" if jobs > 1 else ", one after the other")
-        + f"; then {PLANNED} from the recipe, {MISSION_BASE} from the clone and {MISSION} from that"
+        + f"; {PLANNED} from the recipe, {MISSION_BASE} from the clone and {MISSION} from that; "
+        + (f"{jobs} processes, " + " and ".join(" then ".join(chain) for chain in chains) if jobs > 1 else "in turn")
     )
-    # The clone (the longest: its labels come from every UAV's own observation) trains first, beside the paper's
-    # GDMTD3; the recipe takes the worker GDMTD3 frees.
-    _train({name: runs[name] for name in (CLONE, PAPER, RECIPE)}, jobs, progress)
-    # name -> (base's name, folder, episodes); each chain trains in one worker, a run after its base
+    # name -> (base's name, folder, episodes)
     follow_ups = {
         PLANNED: (RECIPE, "planned", planner_episodes or PLANNED_EPISODES),
         MISSION_BASE: (CLONE, "clone_ctde_planned", mission_base_episodes or MISSION_BASE_EPISODES),
         MISSION: (MISSION_BASE, "mission", mission_episodes or MISSION_EPISODES),
     }
-    chains = [[PLANNED], [MISSION_BASE, MISSION]]
     refine_steps = MISSION_REFINE_STEPS if mission_refine_steps is None else mission_refine_steps
     items: dict[str, tuple] = {}
     retrained: set[str] = set()
@@ -387,20 +387,19 @@ def run_main_job(
         items[name] = (
             name,
             str((out / folder).resolve()),
-            str(base_dir.resolve()),
-            follow_episodes,
-            seed,
-            torch_threads,
-            refine_steps,
+            None,
+            (str(base_dir.resolve()), follow_episodes, seed, torch_threads, refine_steps),
         )
+    for name in (CLONE, PAPER, RECIPE):
+        items[name] = (name, str(runs[name][1]), runs[name][0].to_dict(), None)
     # With two jobs each chain trains in a worker while this process evaluates everything else (the same numbers
     # as one after the other: the runs are seeded and share nothing but the cores).  A follow-up's configuration
     # is built once its base has trained (a residual's base must exist).
     pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) if jobs > 1 else None
-    pending = [pool.submit(_train_chain, [items[name] for name in chain]) for chain in chains] if pool else []
+    pending = [pool.submit(_train_chain, [items[n] for n in chain], progress) for chain in chains] if pool else []
     if pool is None:
         for chain in chains:
-            for result in _train_chain([items[name] for name in chain]):
+            for result in _train_chain([items[n] for n in chain], progress):
                 check_trained(result)
 
     swarm = runs[PAPER][0].swarm_config()
@@ -413,8 +412,6 @@ def run_main_job(
         per_episode[name] = evaluate_trained(run_dir, eval_episodes)
         summaries[name] = summarise(per_episode[name])
 
-    for name in (PAPER, RECIPE, CLONE):
-        evaluate_run(name)
     torch.set_num_threads(1)  # one swarm per call: one thread is fastest
     baselines = evaluate_baselines(swarm, eval_episodes, seed=seed, weight_iterations=weight_iterations)
     summaries.update({POLICY_LABELS[name]: s for name, s in baselines.items()})
@@ -424,14 +421,16 @@ def run_main_job(
     )
     causal = evaluate_causal(swarm, eval_episodes)
     summaries[CAUSAL] = summarise(causal)
-    for job in pending:
-        for result in job.result():
+    # The shorter chain first: its runs are evaluated while the mission's chain still trains.
+    for chain, job in reversed(list(zip(chains, pending or [None] * len(chains)))):
+        for result in job.result() if job is not None else []:
             check_trained(result)
+        for name in chain:
+            if name in follow_ups:
+                runs[name] = (_follow_up_config(name, *items[name][3]), Path(items[name][1]))
+            evaluate_run(name)
     if pool is not None:
         pool.shutdown()
-    for name, (_, run_dir, *args) in items.items():
-        runs[name] = (_follow_up_config(name, *args), Path(run_dir))
-        evaluate_run(name)
     torch.set_num_threads(1)
     summaries = {name: summaries[name] for name in (PAPER, RECIPE, CLONE, MISSION_BASE, MISSION, PLANNED)} | {
         name: v for name, v in summaries.items() if name not in runs
