@@ -51,6 +51,18 @@ def test_a_failing_run_does_not_affect_another(tmp_path, jobs):
     assert is_finished(specs[1]) and not is_finished(specs[0])
 
 
+def test_a_run_of_no_evaluation_episodes_never_evaluates_and_is_finished(tmp_path):
+    """eval_episodes=0: no evaluation row (never a row of NaN from zero episodes), every training episode logged,
+    and the finished run is recognised as finished (so a caller that evaluates it itself does not retrain it)."""
+    run = tmp_path / "run"
+    spec = RunSpec("r", tiny(eval_episodes=0), str(run))
+    assert [r.status for r in run_all([spec], jobs=1)] == ["done"]
+    assert episodes_logged(run) == [1, 2, 3]
+    assert complete_rows(run / "eval.csv") == []
+    assert is_finished(spec)
+    assert not is_finished(RunSpec("r", tiny(eval_episodes=0, episodes=4), str(run)))
+
+
 def test_a_partial_run_resumes_and_a_finished_one_is_skipped(tmp_path):
     run = tmp_path / "run"
     short = RunSpec("r", tiny(episodes=2), str(run))

@@ -48,7 +48,8 @@ class TrainConfig:
     - episodes: training episodes (each ``env.episode_length`` slots).
     - seed: seeds the networks, the exploration and every training episode.
     - eval_every: evaluate every this many episodes (0: only at the end).
-    - eval_episodes: episodes per evaluation, deterministic (lowest-noise) policy.
+    - eval_episodes: episodes per evaluation, deterministic (lowest-noise) policy; 0: the run never evaluates
+      (eval.csv stays empty; a caller that evaluates the finished run itself saves the time).
     - checkpoint_every: write the checkpoint every this many episodes (and at the end).
     - save_buffer: include the replay buffer in checkpoints (large; exact resume).
     - torch_threads: intra-op threads for torch.  1 by default: on a 2-core machine with anything

@@ -587,7 +587,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
 
         last = episode == cfg.episodes
         crossed = lambda period: period and (episode // period) > ((episode - batch) // period)  # noqa: E731
-        if crossed(cfg.eval_every) or last:
+        if cfg.eval_episodes and (crossed(cfg.eval_every) or last):
             s = summarise(evaluate_agent(agent, cfg, cfg.eval_episodes, env=eval_env))
             eval_log.append(
                 {

@@ -29,10 +29,11 @@ import csv
 import dataclasses
 import io
 import multiprocessing
+import os
 import shutil
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import astuple, replace
 from pathlib import Path
 from typing import Any
@@ -268,14 +269,20 @@ def _follow_up_config(
         cfg = mission_config(base_dir, episodes, seed, refine_steps)
     else:
         cfg = lever_config("dagger: slot planner", base_dir, episodes, seed)
+    # The job evaluates every follow-up itself on its 20 episodes: the run's own 5 would only repeat it (for the
+    # mission, 5 episodes refined are 50 s on the longest chain).
+    cfg = dataclasses.replace(cfg, eval_episodes=0)
     return cfg if torch_threads is None else dataclasses.replace(cfg, torch_threads=torch_threads)
 
 
-def _train_chain(chain: list[tuple], progress: bool = False) -> list:
+def _train_chain(chain: list[tuple], progress: bool = False, niceness: int = 0) -> list:
     """Train the runs ``chain`` one after the other in this process, one torch thread each, skipping a finished
     one.  Each is ``(name, run_dir, config, follow_up)``: a ready ``config`` dict, or None and the arguments of
     :func:`_follow_up_config` after ``name``, whose configuration is built once its base (the run before it) has
-    trained.  Stops at the first that fails (the next starts from it).  Returns their results."""
+    trained.  Stops at the first that fails (the next starts from it).  ``niceness`` > 0 lowers this process's
+    scheduling priority first (a worker's; the runs' numbers do not depend on it).  Returns their results."""
+    if niceness:
+        os.nice(niceness)
     results = []
     for name, run_dir, config, follow_up in chain:
         try:
@@ -396,7 +403,13 @@ def run_main_job(
     # as one after the other: the runs are seeded and share nothing but the cores).  A follow-up's configuration
     # is built once its base has trained (a residual's base must exist).
     pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) if jobs > 1 else None
-    pending = [pool.submit(_train_chain, [items[n] for n in chain], progress) for chain in chains] if pool else []
+    # The mission's chain is the longest, so the other runs at a lower priority: it trains in the second core's
+    # spare time beside this process's evaluations, and the mission's chain keeps a core.
+    pending = (
+        [pool.submit(_train_chain, [items[n] for n in chain], progress, 10 * i) for i, chain in enumerate(chains)]
+        if pool
+        else []
+    )
     if pool is None:
         for chain in chains:
             for result in _train_chain([items[n] for n in chain], progress):
@@ -421,8 +434,12 @@ def run_main_job(
     )
     causal = evaluate_causal(swarm, eval_episodes)
     summaries[CAUSAL] = summarise(causal)
-    # The shorter chain first: its runs are evaluated while the mission's chain still trains.
-    for chain, job in reversed(list(zip(chains, pending or [None] * len(chains)))):
+    if optimizer_episodes:  # before the runs' evaluations: it needs none of them, and they wait on the chains
+        oracle_summary = summarise(evaluate_optimizer(swarm, optimizer_episodes, **(optimizer_args or {})))
+    # Each chain's runs are evaluated as soon as it is done, while the other may still train.
+    chain_of = dict(zip(pending, chains))
+    order = ((chain_of[job], job) for job in as_completed(pending)) if pending else ((c, None) for c in chains)
+    for chain, job in order:
         for result in job.result() if job is not None else []:
             check_trained(result)
         for name in chain:
@@ -442,7 +459,7 @@ def run_main_job(
     if optimizer_episodes:
         # Evaluation episode i has seed EVAL_SEED_BASE + i for every policy, so the optimiser's episodes are
         # the first ones of everybody's evaluation.
-        summaries[ORACLE] = summarise(evaluate_optimizer(swarm, optimizer_episodes, **(optimizer_args or {})))
+        summaries[ORACLE] = oracle_summary
         ceilings[ORACLE] = summarise(causal[:optimizer_episodes])["secrecy_rate"]["mean"]
         oracle = summaries[ORACLE]["secrecy_rate"]["mean"]
         subset = {

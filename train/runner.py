@@ -103,7 +103,8 @@ def is_finished(spec: RunSpec) -> bool:
     progress = complete_rows(run_dir / "progress.csv")
     evals = complete_rows(run_dir / "eval.csv")
     try:
-        return len(progress) == cfg.episodes and bool(evals) and int(evals[-1]["episode"]) == cfg.episodes
+        evaluated = cfg.eval_episodes == 0 or (bool(evals) and int(evals[-1]["episode"]) == cfg.episodes)
+        return len(progress) == cfg.episodes and evaluated
     except (KeyError, ValueError):
         return False
 
