@@ -40,8 +40,9 @@ class SlotPlannerConfig:
     size in action units (the fine offset channel: 1e-2 is 0.1 mm).  draws: the eavesdropper's steps the
     model averages over; seed: the planner's own random stream (candidates and the draws' rotation).
     eval_refine_steps: the refinement of the evaluation copy (:meth:`SlotPlanner.evaluation_copy`), the policy
-    deployed; None: ``refine_steps``.  Refinement costs about 6 ms a step a call on 2 cores at K = 8, so a
-    deployment can afford steps a training run cannot."""
+    deployed; None: ``refine_steps``.  At K = 8 on the project's 2-core machine 100 steps took 0.45-0.75 s a
+    call (one thread, 20 states; 1 to 20 states cost about alike), so a deployment whose episodes are planned
+    together can afford steps a training run cannot."""
 
     candidates: int = 32
     refine_steps: int = 0
