@@ -128,13 +128,12 @@ class SlotPlanner:
         if self.opts.refine_steps:
             # A step is kept only if it commands no more UAVs outside the area than the best so far: the model's
             # out-of-area ramp prices a small excursion at a fraction of the env's full penalty.
-            best_outside = self.model.commanded_outside(positions, eve, best)
+            with torch.no_grad():
+                _, best_outside = self.model.expected_reward(positions, eve, best, eves, count_outside=True)
             x = best.clone().requires_grad_(True)
             opt = torch.optim.Adam([x], lr=self.opts.refine_lr)
             for _ in range(self.opts.refine_steps):
-                s = score(torch.clamp(x, -1.0, 1.0).unsqueeze(1), 1)[:, 0]
-                with torch.no_grad():
-                    outside = self.model.commanded_outside(positions, eve, torch.clamp(x, -1.0, 1.0))
+                s, outside = self.model.expected_reward(positions, eve, torch.clamp(x, -1.0, 1.0), eves, True)
                 better = (s.detach() > best_score) & (outside <= best_outside)
                 best = torch.where(better.unsqueeze(-1), torch.clamp(x, -1.0, 1.0).detach(), best)
                 best_score = torch.where(better, s.detach(), best_score)

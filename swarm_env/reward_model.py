@@ -78,21 +78,22 @@ class FormationRewardModel:
         return self.expected_reward(positions, eve, actions, self.eve_draws(eve))
 
     def expected_reward(
-        self, positions: torch.Tensor, eve: torch.Tensor, actions: torch.Tensor, eves: torch.Tensor
-    ) -> torch.Tensor:
+        self,
+        positions: torch.Tensor,
+        eve: torch.Tensor,
+        actions: torch.Tensor,
+        eves: torch.Tensor,
+        count_outside: bool = False,
+    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         """``(N,)``: the smooth team reward of ``actions (N, 11K)`` from ``positions (N, K, 3)`` m with the
-        eavesdropper seen at ``eve (N, 3)`` m, averaged over her positions ``eves (N, M, 3)`` m at pay time."""
+        eavesdropper seen at ``eve (N, 3)`` m, averaged over her positions ``eves (N, M, 3)`` m at pay time.
+        ``count_outside``: also ``(N,)``, how many UAVs the actions command outside the area, from the same move:
+        the env's out-of-area count, a step where the model has a ramp (a plan the model prices at 2 % of the
+        penalty for 1 mm of excursion the env charges in full)."""
         a = actions.to(torch.float64).reshape(-1, self.cfg.num_uavs, FORMATION_ACTION_DIM)
         new, outside = torch_physics.formation_move(positions, a, eve, self.cfg, excursion=True)
-        return self.slot_reward(positions, new, (a[..., -1] + 1.0) * 0.5, eves, outside)
-
-    def commanded_outside(self, positions: torch.Tensor, eve: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """``(N,)``: how many UAVs ``actions (N, 11K)`` command outside the area from ``positions (N, K, 3)`` m with
-        the eavesdropper seen at ``eve (N, 3)`` m: the env's out-of-area count, a step where the model has a
-        ramp (a plan the model prices at 2 % of the penalty for 1 mm of excursion the env charges in full)."""
-        a = actions.to(torch.float64).reshape(-1, self.cfg.num_uavs, FORMATION_ACTION_DIM)
-        _, outside = torch_physics.formation_move(positions, a, eve, self.cfg, excursion=True)
-        return (outside > 0).sum(-1)
+        reward = self.slot_reward(positions, new, (a[..., -1] + 1.0) * 0.5, eves, outside)
+        return (reward, (outside > 0).sum(-1)) if count_outside else reward
 
     def slot_reward(
         self,

@@ -134,7 +134,7 @@ def evaluate_trained(
     restarted first; ``cfg`` defaults to the run's saved config (agent options that only shape the deployment,
     such as ``plan_eval_refine_steps``, may differ).  A policy that plans on the reward model flies its episodes
     in lockstep in one vector env (:func:`swarm_env.evaluation.evaluate_batched`), so its planner plans them all
-    in one call a slot: the main job's mission, 20 episodes refined 100 steps, took 75 s on one core alone, where
+    in one call a slot: the main job's mission, 20 episodes refined 100 steps, took 45 s on one core alone, where
     one episode at a time takes about 53 s an episode."""
     cfg = cfg if cfg is not None else load_run_config(run_dir)
     env, agent, _ = load_trained(run_dir, cfg)
