@@ -33,6 +33,7 @@ from torch import nn
 
 from agents.base import mean_metrics
 from agents.checkpoint import load_optimizer_state
+from swarm_env.slot import FORMATION_ACTION_DIM
 
 __all__ = ["DAgger", "DAggerConfig", "NETWORKS", "PLACE_CODES"]
 
@@ -71,7 +72,18 @@ class DAggerConfig:
     multi-agent settings the planner reads the global state and plans the swarm's joint action (centralised
     planning over decentralised proposals).
     plan_eval_refine_steps: the planner's refinement steps when the policy is evaluated (deployed); -1: as in
-    training (``plan_refine_steps``).
+    training (``plan_refine_steps``).  plan_refine_lr: the refinement's Adam step size in action units
+    (``SlotPlannerConfig.refine_lr``).
+    plan_labels: the label of a state the network flew through the planner is the planner's plan, the action
+    flown, instead of the expert's (expert iteration, Anthony et al. 2017: the planner, which reads the team
+    reward of eq. (20) on the reward model, is the teacher, and the network learns to propose what it finds),
+    except each UAV's horizontal translation (its first two channels), which keeps the expert's label: the
+    planner draws it afresh every slot, and in units of a hovering teacher's spread its draws are noise that
+    outweighs every other channel (a standardised error of 1.2-4.6 against the teacher's 0.01 when they were
+    labels).  The states the expert flies keep the expert's labels.  It needs ``plan_candidates > 0`` and the
+    formation mode; with ``plan_refine_steps`` the labels are the refined plans.  A run started from a clone
+    keeps the clone's rows up to ``capacity`` (the newest), so a smaller ``capacity`` lets the plans' labels
+    outweigh the teacher's.
     """
 
     hidden: tuple[int, ...] = (512, 512, 512)
@@ -93,6 +105,8 @@ class DAggerConfig:
     plan_candidates: int = 0
     plan_refine_steps: int = 0
     plan_eval_refine_steps: int = -1
+    plan_labels: bool = False
+    plan_refine_lr: float = 1e-2
 
     def __post_init__(self) -> None:
         for name in ("plan_candidates", "plan_refine_steps", "plan_eval_refine_steps"):
@@ -103,6 +117,16 @@ class DAggerConfig:
             raise ValueError(
                 "DAggerConfig.plan_refine_steps / plan_eval_refine_steps refine the slot planner's plan: they need "
                 f"plan_candidates > 0, got plan_candidates=0 with {self.plan_refine_steps} / {self.plan_eval_refine_steps}"
+            )
+        if not (
+            isinstance(self.plan_refine_lr, (int, float))
+            and math.isfinite(self.plan_refine_lr)
+            and self.plan_refine_lr > 0
+        ):
+            raise ValueError(f"DAggerConfig.plan_refine_lr must be a finite number > 0, got {self.plan_refine_lr!r}")
+        if self.plan_labels and self.plan_candidates == 0:
+            raise ValueError(
+                "DAggerConfig.plan_labels labels states with the slot planner's plan: it needs plan_candidates > 0"
             )
         if any(not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0) for w in self.label_weights):
             raise ValueError(f"DAggerConfig.label_weights must be finite numbers > 0, got {list(self.label_weights)}")
@@ -276,6 +300,10 @@ class DAgger:
         run the updates due.  Returns the mean ``bc_loss`` of the updates run (``{}`` if none)."""
         rows, _ = self._rows(obs)
         labels = self._labels(obs)
+        if self.cfg.plan_labels and not self.expert_flies:  # the action flown is the planner's plan
+            plan = np.asarray(action, dtype=np.float32).reshape(labels.shape[:2] + (-1, FORMATION_ACTION_DIM))
+            plan[..., :2] = labels.reshape(plan.shape)[..., :2]
+            labels = plan.reshape(labels.shape)
         idx = (self.pointer + np.arange(len(rows))) % self.cfg.capacity  # a ring: the oldest rows go first
         self.data_obs[idx], self.data_label[idx] = rows, labels
         self.pointer = int((self.pointer + len(rows)) % self.cfg.capacity)
@@ -369,7 +397,13 @@ class DAgger:
             self.model.generator.set_state(sd["model_generator"])
         if "data" in sd:
             obs, labels, pointer = sd["data"]
-            self.size, self.pointer = len(obs), int(pointer)
+            pointer = int(pointer)
+            if len(obs) > self.cfg.capacity or (len(obs) < self.cfg.capacity and pointer != len(obs)):
+                # another ring than the saved one (a run started from a clone with its own capacity): the rows in
+                # order, oldest first, the newest that fit; the same ring resumes as it was
+                order = np.roll(np.arange(len(obs)), -pointer)[-self.cfg.capacity :]
+                obs, labels, pointer = obs[order], labels[order], len(order)
+            self.size, self.pointer = len(obs), pointer % self.cfg.capacity
             self.data_obs[: self.size], self.data_label[: self.size] = obs, labels
 
     @property

@@ -37,7 +37,8 @@ __all__ = ["PlannedPolicy", "SlotPlanner", "SlotPlannerConfig"]
 class SlotPlannerConfig:
     """candidates: translations tried beside the proposal (0: the proposal alone).  refine_steps: Adam steps
     on every channel of the best candidate, each kept only if the model pays it more; refine_lr: their step
-    size in action units (the fine offset channel: 1e-2 is 0.1 mm).  draws: the eavesdropper's steps the
+    size in action units (the fine offset channel spans :data:`swarm_env.slot.FINE_OFFSET_M`, so 1e-2 is 5 mm; the
+    main job's mission deploys at 3e-3, chosen on validation).  draws: the eavesdropper's steps the
     model averages over; seed: the planner's own random stream (candidates and the draws' rotation).
     eval_refine_steps: the refinement of the evaluation copy (:meth:`SlotPlanner.evaluation_copy`), the policy
     deployed; None: ``refine_steps``.  At K = 8 on the project's 2-core machine 100 steps took 0.45-0.75 s a

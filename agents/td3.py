@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -131,6 +132,8 @@ class TD3Config:
     """The planner's Adam steps on every channel after its candidates (``SlotPlannerConfig.refine_steps``)."""
     plan_eval_refine_steps: int = -1
     """The planner's refinement steps when the policy is evaluated (deployed); -1: ``plan_refine_steps``."""
+    plan_refine_lr: float = 1e-2
+    """The refinement's Adam step size in action units (``SlotPlannerConfig.refine_lr``)."""
     model_weight: float = 0.0
     """> 0 (the ctde setting, formation mode): the actor step also ascends the slot's reward model
     (:class:`swarm_env.reward_model.FormationRewardModel`, eq. (20) averaged over the eavesdropper's next step) of
@@ -167,6 +170,12 @@ class TD3Config:
         v = self.plan_eval_refine_steps
         if not isinstance(v, int) or isinstance(v, bool) or v < -1:
             raise bad("plan_eval_refine_steps", "must be an integer >= -1 (-1: plan_refine_steps)")
+        if not (
+            isinstance(self.plan_refine_lr, (int, float))
+            and math.isfinite(self.plan_refine_lr)
+            and self.plan_refine_lr > 0
+        ):
+            raise bad("plan_refine_lr", "must be a finite number > 0")
         for name in ("plan_refine_steps", "plan_eval_refine_steps"):
             if self.plan_candidates == 0 and getattr(self, name) >= (1 if name == "plan_refine_steps" else 0):
                 raise bad(name, "refines the slot planner's plan: it needs plan_candidates > 0")

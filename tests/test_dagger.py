@@ -160,6 +160,24 @@ def test_dagger_checkpoint_round_trip_and_config_errors():
         TrainConfig(algo="td3", demonstrator={"pattern": "binomial"})
 
 
+def test_a_run_from_a_clone_keeps_its_newest_rows_in_order_whatever_its_ring():
+    """A DAgger of another capacity than the checkpoint's (a run started from a clone) holds the clone's rows
+    oldest first, the newest that fit, and writes its next row after them; the rows are the observations fed,
+    numbered, so their order is the truth."""
+    stored = DAgger(3, 3, lambda o: o, DAggerConfig(hidden=(4,), capacity=10))
+    no = np.array([False])
+    for i in range(13):  # the ring wraps: rows 3..12 kept, row 10 at index 0
+        stored.observe(np.full((1, 3), i, np.float32), np.zeros((1, 3)), 0.0, None, no, no)
+    saved = stored.state_dict(include_buffer=True)
+    for capacity, kept in ((4, [9, 10, 11, 12]), (20, list(range(3, 13))), (10, [10, 11, 12, *range(3, 10)])):
+        agent = DAgger(3, 3, lambda o: o, DAggerConfig(hidden=(4,), capacity=capacity))
+        agent.load_state_dict(saved)
+        assert agent.data_obs[: agent.size, 0, 0].tolist() == kept, capacity
+        agent.observe(np.full((1, 3), 99, np.float32), np.zeros((1, 3)), 0.0, None, no, no)
+        newest = (len(kept) % capacity) if capacity != 10 else 3  # the same ring resumes where it stood
+        assert agent.data_obs[newest, 0, 0] == 99, capacity
+
+
 def test_label_weights_weight_each_channel_of_the_squared_error():
     """With the network's output held at zero (its last layer zeroed, lr 0), one update's loss is the batch's
     standardised labels squared, weighted per channel and the weights normalised to a mean of 1, worked here

@@ -116,6 +116,36 @@ def test_dagger_flies_the_planned_action_and_refuses_a_missing_planner():
     assert paid[0] > paid[1]
 
 
+def test_plan_labels_store_the_plan_flown_where_the_network_flies_and_the_experts_label_where_it_does_not():
+    """Expert iteration (``plan_labels``): a state the network flew is labelled with the planner's plan, which a
+    second planner of the same seed makes again from the network's proposal, but for the UAVs' horizontal
+    translation, the expert's; a state the expert flew keeps the expert's label; the option without a planner is
+    refused by name."""
+    from agents.dagger import DAgger, DAggerConfig
+
+    with pytest.raises(ValueError, match="plan_labels"):
+        DAggerConfig(plan_labels=True)
+    expert = lambda s: hold_action(s, CFG)  # noqa: E731
+    opts = SlotPlannerConfig(candidates=8, refine_steps=5)
+    agent = DAgger(
+        26, 44, expert, DAggerConfig(hidden=(8,), plan_candidates=8, plan_labels=True), planner=SlotPlanner(CFG, opts)
+    )
+    state = _state(CFG)
+    done = np.array([False])
+    agent.expert_flies = False
+    proposal = agent.policy(agent._rows(state)[0]).reshape(1, -1)
+    flown = agent.act(state, explore=True)
+    agent.observe(state, flown, 0.0, state, done, done)
+    again = SlotPlanner(CFG, opts).plan(state, proposal).reshape(4, 11)
+    label, teacher = agent.data_label[0, 0].reshape(4, 11), expert(state)[0].reshape(4, 11)
+    np.testing.assert_allclose(label[:, 2:], again[:, 2:], atol=1e-6)
+    np.testing.assert_allclose(label[:, :2], teacher[:, :2], atol=1e-6)
+    assert not np.allclose(again[:, 2:], teacher[:, 2:], atol=1e-3)
+    agent.expert_flies = True
+    agent.observe(state, agent.act(state, explore=True), 0.0, state, done, done)
+    np.testing.assert_allclose(agent.data_label[1, 0], expert(state)[0], atol=1e-6)
+
+
 #: The ctde setting on CFG's scenario with the energy term weighted 1000x (the least-power cruise is the best plan).
 CTDE_ENV = {"observation": "phase", "action_mode": "formation", "num_uavs": 4, "formation_offsets": "relative"}
 
@@ -283,6 +313,8 @@ def test_plan_eval_refine_steps_refines_the_deployed_policy_only(algo):
         agents.append(build_agent(cfg, env))
         agents[-1].seed_evaluation()
     assert agents[1].planner.opts.refine_steps == 0 and agents[1].eval_planner.opts.refine_steps == 30
+    slower = TrainConfig(algo=algo, setting="ctde", env=CTDE_ENV, agent={**refined, "plan_refine_lr": 3e-3})
+    assert build_agent(slower, make_env(slower)).eval_planner.opts.refine_lr == 3e-3
     obs, _ = env.reset(seed=1)
     swarm = cfg.swarm_config()
     model = FormationRewardModel(swarm, draws=256, seed=11)
@@ -296,6 +328,7 @@ def test_plan_eval_refine_steps_refines_the_deployed_policy_only(algo):
         ({**small, "plan_eval_refine_steps": 5}, "plan_eval_refine_steps"),
         ({**small, "plan_refine_steps": 5}, "plan_refine_steps"),
         ({**plain, "plan_eval_refine_steps": -2}, "plan_eval_refine_steps"),
+        ({**plain, "plan_refine_lr": 0.0}, "plan_refine_lr"),
     ):
         cfg = TrainConfig(algo=algo, setting="ctde", env=CTDE_ENV, agent=bad)
         with pytest.raises((ConfigError, ValueError), match=field):

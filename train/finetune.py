@@ -58,6 +58,17 @@ _PLANNED_SCALE = (0.0, 0.0) + FORMATION_CHANNEL_SCALE[2:]
 _NO_CLIMB = {"residual_scale": [0.0] * 3 + list(FORMATION_CHANNEL_SCALE[3:])}
 _NO_CLIMB["noise_scale"] = _NO_CLIMB["residual_scale"]
 _TRANSLATION_ONLY_SHIFT = AWAY_FROM_CORNER_SHIFT[:2] + (0.0,) * 9
+#: Ten training episodes in lockstep, so the planner refines their ten states in one call a slot (1 to 20 states
+#: cost about alike), and ten updates a step, the updates a run of one env at a time makes.  The ring of 40
+#: episodes' rows (K = 8, 100 slots) holds the last 40 of the base's episodes at the start, the new ones' at the end.
+_BATCHED = {"num_envs": 10}
+_REFINED_FLIGHTS = {
+    "plan_candidates": 32,
+    "plan_refine_steps": 100,
+    "plan_eval_refine_steps": 0,
+    "updates_per_step": 10.0,
+    "capacity": 32_000,
+}
 
 #: lever name -> (algo, TrainConfig changes, agent overrides).  ``control`` is continued DAgger; ``dagger: slot
 #: planner`` is the control with :class:`agents.planner.SlotPlanner` choosing the swarm's translation on the reward
@@ -65,6 +76,12 @@ _TRANSLATION_ONLY_SHIFT = AWAY_FROM_CORNER_SHIFT[:2] + (0.0,) * 9
 LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
     "control": ("dagger", {}, {}),
     "dagger: slot planner": ("dagger", {}, {"plan_candidates": 32}),
+    # Expert iteration on a planned base: DAgger continued with the planner refining every training plan
+    # (_REFINED_FLIGHTS), its plans the labels; the control flies the same refined plans and keeps the teacher's
+    # labels.  Both deploy with candidates only, the base's deployment (refinement at deployment is an
+    # evaluation option: studies/slot_planner.py --refine).
+    "expert iteration: refined plans as labels": ("dagger", _BATCHED, {**_REFINED_FLIGHTS, "plan_labels": True}),
+    "control: refined flights, teacher's labels": ("dagger", _BATCHED, dict(_REFINED_FLIGHTS)),
     "residual": ("gdmtd3", {"residual_base": True}, dict(_RESIDUAL)),
     "residual+demos": ("gdmtd3", {"residual_base": True, **_DEMOS}, {**_RESIDUAL, **_BC}),
     "residual+demos, away from corner": ("gdmtd3", {"residual_base": True, **_DEMOS}, {**_RESIDUAL, **_BC, **_AWAY}),
@@ -229,7 +246,7 @@ def lever_config(
     if algo == "dagger":  # the control: the clone's own learner, its data and optimiser, for more episodes
         learner = {**clone.agent, **overrides, **(agent or {})}
         return dataclasses.replace(
-            clone, episodes=episodes, seed=seed, init_from=clone_dir, eval_every=0, agent=learner, **threads
+            clone, episodes=episodes, seed=seed, init_from=clone_dir, eval_every=0, agent=learner, **changes, **threads
         )
     changes = {k: (clone_dir if k == "residual_base" else v) for k, v in changes.items()}
     # The replay buffer holds every transition the run makes (its episodes and its demonstrations), so it never
@@ -262,15 +279,23 @@ MISSION_LEVER = "gdmtd3 through the slot planner, no climb"
 #: Adam steps on the reward model with which the mission's planner refines every deployed plan
 #: (``agent.plan_eval_refine_steps``; training plans with candidates only): docs "results", deployment refinement.
 MISSION_REFINE_STEPS = 100
+#: Their step size in action units (``agent.plan_refine_lr``), chosen on validation episodes: 3e-3 paid the three
+#: seeds of the planned ctde base 764.7 against 745.2-757.3 at 1e-2 (docs "results", deployment refinement).
+MISSION_REFINE_LR = 3e-3
 
 
 def mission_config(
-    clone_dir: str, episodes: int, seed: int = 0, refine_steps: int = MISSION_REFINE_STEPS
+    clone_dir: str,
+    episodes: int,
+    seed: int = 0,
+    refine_steps: int = MISSION_REFINE_STEPS,
+    refine_lr: float = MISSION_REFINE_LR,
 ) -> TrainConfig:
     """The main job's "GDMTD3, centralised critic, formation mode": :data:`MISSION_LEVER` on the ctde DAgger run in
     ``clone_dir`` (the clone of :func:`train.main_job.clone_config` continued through the slot planner),
-    ``episodes`` episodes, deployed with ``refine_steps`` of refinement on the reward model."""
-    return lever_config(MISSION_LEVER, clone_dir, episodes, seed, agent={"plan_eval_refine_steps": refine_steps})
+    ``episodes`` episodes, deployed with ``refine_steps`` of refinement on the reward model at step ``refine_lr``."""
+    deployed = {"plan_eval_refine_steps": refine_steps, "plan_refine_lr": refine_lr}
+    return lever_config(MISSION_LEVER, clone_dir, episodes, seed, agent=deployed)
 
 
 __all__ = [
@@ -278,6 +303,7 @@ __all__ = [
     "FORMATION_CHANNEL_SCALE",
     "LEVERS",
     "MISSION_LEVER",
+    "MISSION_REFINE_LR",
     "MISSION_REFINE_STEPS",
     "lever_config",
     "mission_config",

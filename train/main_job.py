@@ -50,7 +50,7 @@ from train.evaluate import (
     format_table,
     summarise,
 )
-from train.finetune import MISSION_REFINE_STEPS, lever_config, mission_config
+from train.finetune import MISSION_REFINE_LR, MISSION_REFINE_STEPS, lever_config, mission_config
 from train.logs import atomic_write_text, provenance, read_json, write_json
 from train.loop import evaluate_trained
 from train.plots import figure, plot_comparison, read_progress, smooth
@@ -260,13 +260,19 @@ def _slots(cfg: TrainConfig, scenario) -> str:
 
 
 def _follow_up_config(
-    name: str, base_dir: str, episodes: int, seed: int, torch_threads: int | None, refine_steps: int
+    name: str,
+    base_dir: str,
+    episodes: int,
+    seed: int,
+    torch_threads: int | None,
+    refine_steps: int,
+    refine_lr: float = MISSION_REFINE_LR,
 ) -> TrainConfig:
     """The follow-up ``name`` of the trained run in ``base_dir``: :data:`MISSION` is
-    :func:`train.finetune.mission_config` (deployed with ``refine_steps`` of refinement), the others the base
-    continued through the slot planner."""
+    :func:`train.finetune.mission_config` (deployed with ``refine_steps`` of refinement at step ``refine_lr``), the
+    others the base continued through the slot planner."""
     if name == MISSION:
-        cfg = mission_config(base_dir, episodes, seed, refine_steps)
+        cfg = mission_config(base_dir, episodes, seed, refine_steps, refine_lr)
     else:
         cfg = lever_config("dagger: slot planner", base_dir, episodes, seed)
     # The job evaluates every follow-up itself on its 20 episodes: the run's own 5 would only repeat it (for the
@@ -321,6 +327,7 @@ def run_main_job(
     planner_episodes: int | None = None,
     mission_base_episodes: int | None = None,
     mission_refine_steps: int | None = None,
+    mission_refine_lr: float | None = None,
 ) -> Path:
     """Train (or resume) both learners, evaluate, write the files listed in the module docstring; returns ``out``.
 
@@ -329,7 +336,8 @@ def run_main_job(
     :data:`RECIPE_EPISODES`, :data:`MISSION_EPISODES`); planner_episodes / mission_base_episodes: the recipe / the
     ctde clone continued through the slot planner (defaults :data:`PLANNED_EPISODES`,
     :data:`MISSION_BASE_EPISODES`).  mission_refine_steps: the refinement the mission's planner deploys with
-    (default :data:`train.finetune.MISSION_REFINE_STEPS`).  optimizer_episodes: evaluation episodes of the
+    (default :data:`train.finetune.MISSION_REFINE_STEPS`), at step mission_refine_lr (default
+    :data:`train.finetune.MISSION_REFINE_LR`).  optimizer_episodes: evaluation episodes of the
     per-step optimiser (about 10 s each at K = 8).  weight_iterations: the strong deployments' per-slot
     weight optimisation steps.  jobs: with 2 (the default) two chains of runs train at once (the clone, the
     mission's base and the mission; the paper's GDMTD3, the recipe and the planner row), one process and one torch
@@ -374,6 +382,7 @@ def run_main_job(
         MISSION: (MISSION_BASE, "mission", mission_episodes or MISSION_EPISODES),
     }
     refine_steps = MISSION_REFINE_STEPS if mission_refine_steps is None else mission_refine_steps
+    refine_lr = MISSION_REFINE_LR if mission_refine_lr is None else mission_refine_lr
     items: dict[str, tuple] = {}
     retrained: set[str] = set()
     for name, (base_name, folder, follow_episodes) in follow_ups.items():
@@ -384,6 +393,7 @@ def run_main_job(
         base = {"clone": str(base_dir.resolve()), "clone_episodes": base_episodes}
         if name == MISSION:  # a deployment option, but part of the run's config: another one is another run
             base["deploy_refine_steps"] = refine_steps
+            base["deploy_refine_lr"] = refine_lr
         marker = out / folder / "base.json"
         stale = not marker.exists() or read_json(marker) != base or base_name in retrained
         if (out / folder).exists() and stale:
@@ -395,7 +405,7 @@ def run_main_job(
             name,
             str((out / folder).resolve()),
             None,
-            (str(base_dir.resolve()), follow_episodes, seed, torch_threads, refine_steps),
+            (str(base_dir.resolve()), follow_episodes, seed, torch_threads, refine_steps, refine_lr),
         )
     for name in (CLONE, PAPER, RECIPE):
         items[name] = (name, str(runs[name][1]), runs[name][0].to_dict(), None)
