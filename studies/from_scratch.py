@@ -6,9 +6,9 @@ runs at a time, and evaluates each deterministically on ``--eval-episodes`` vali
 :data:`VALIDATION_SEED_BASE` + i: neither training nor evaluation episodes) beside LAA on the same episodes.
 
 Run: ``python studies/from_scratch.py [--seeds 0] [--episodes 200] [--variants plain "per-channel noise"]
-[--out runs/from_scratch] [--eval-seed-base N] [--csv FILE]``; ``--probe`` evaluates only the fixed policies that
-hold the random start (:func:`probe`), per eavesdropper speed; ``--critic-probe RUN...`` ranks the null by finished
-runs' critics (:func:`critic_probe`).
+[--out runs/from_scratch] [--eval-seed-base N] [--csv FILE]``; ``--probe [--probe-refine N]`` evaluates only the
+fixed policies that hold the random start (:func:`probe`), per eavesdropper speed; ``--critic-probe RUN...`` ranks
+the null by finished runs' critics (:func:`critic_probe`).
 """
 
 from __future__ import annotations
@@ -223,14 +223,24 @@ def write_csv(path: str, rows: list[dict]) -> None:
     atomic_write_rows(path, rows, lineterminator="\n")
 
 
-def probe(episodes: int, seed_base: int) -> list[tuple]:
+def probe(episodes: int, seed_base: int, refine_steps: int = 0) -> list[tuple]:
     """What a policy that holds the random start can reach, per eavesdropper speed (m/s): the hold action
     (:func:`swarm_env.flat.hold_action`: each UAV keeps its phase) and the same with the phases alternating 0 and
     pi (a null at her observed position, equal weights), deterministic, on ``episodes`` episodes from
-    ``seed_base``.  Rows ``(policy, speed, secrecy, reward, collisions, out_of_area)``."""
+    ``seed_base``; with ``refine_steps``, also the hold action through the slot planner refining that many steps
+    every slot (no learner: what planning on the reward model finds from the start alone; the episodes fly in
+    lockstep).  Rows ``(policy, speed, secrecy, reward, collisions)``."""
+    from agents.planner import PlannedPolicy, SlotPlanner, SlotPlannerConfig
+    from swarm_env.evaluation import evaluate_batched
     from swarm_env.flat import hold_action
+    from swarm_env.vector import SwarmVectorEnv
 
     rows = []
+
+    def row(name: str, speed: float, results: list[dict[str, float]]) -> tuple:
+        r = summarise(results)
+        return (name, speed) + tuple(r[key]["mean"] for key in ("secrecy_rate", "reward", "collisions"))
+
     for speed in EVE_CURRICULUM:
         swarm = config("hold base, excursion penalty", 1, 0).evaluation_swarm_config().replace(eve_mean_speed=speed)
         k = swarm.num_uavs
@@ -240,8 +250,12 @@ def probe(episodes: int, seed_base: int) -> list[tuple]:
                 action = hold_action(obs, swarm).reshape(k, -1)
                 return (action if name == "hold" else with_null(action)).reshape(-1).astype(np.float32)
 
-            r = summarise(evaluate(FlatSwarmEnv(swarm), policy, episodes, seed_base))
-            rows.append((name, speed) + tuple(r[key]["mean"] for key in ("secrecy_rate", "reward", "collisions")))
+            rows.append(row(name, speed, evaluate(FlatSwarmEnv(swarm), policy, episodes, seed_base)))
+        if refine_steps:
+            planner = SlotPlanner(swarm, SlotPlannerConfig(refine_steps=refine_steps))
+            planned = PlannedPolicy(lambda obs: np.asarray(hold_action(obs, swarm), np.float32), planner)
+            results = evaluate_batched(SwarmVectorEnv(swarm, episodes), planned, seed_base)
+            rows.append(row(f"hold, planned and refined {refine_steps} steps", speed, results))
     return rows
 
 
@@ -290,6 +304,9 @@ def main() -> None:
     p.add_argument("--csv", default=None, help="also write the table here")
     p.add_argument("--probe", action="store_true", help="only the fixed hold policies per eavesdropper speed")
     p.add_argument(
+        "--probe-refine", type=int, default=0, help="with --probe: the hold action planned and refined N steps"
+    )
+    p.add_argument(
         "--critic-probe", nargs="+", default=None, metavar="RUN", help="only rank the null by these runs' critics"
     )
     p.add_argument("--probe-speed", type=float, default=0.1, help="the eavesdropper's speed of --critic-probe, m/s")
@@ -314,7 +331,7 @@ def main() -> None:
     if args.probe:
         print("| policy | eavesdropper speed (m/s) | secrecy (bps/Hz) | reward / episode | collisions |")
         print("|---|---|---|---|---|")
-        rows = probe(args.eval_episodes, args.eval_seed_base)
+        rows = probe(args.eval_episodes, args.eval_seed_base, args.probe_refine)
         for name, speed, secrecy, reward, collisions in rows:
             print(f"| {name} | {speed} | {secrecy:.3f} | {reward:.1f} | {collisions:.2f} |")
         if args.csv:

@@ -12,10 +12,11 @@ the training episodes beside the critic's (``q_policy``, the critic's Q of the p
 
 ``--base-lever L --base-episodes N`` first trains the DAgger lever ``L`` (``dagger: slot planner``) for ``N``
 episodes from every clone and starts the ``--levers`` from those runs instead (their control: ``L`` continued);
-the base's own row is ``base: L``.
+the base's own row is ``base: L``.  ``--starts DIR ...`` (one finished run per ``--seeds`` seed, in that order)
+starts the ``--levers`` from those runs instead and trains no clone.
 
 Run: ``python studies/offline_online.py [--seeds 0 1 2] [--episodes 30] [--levers control residual+demos]
-[--setting ctde] [--base-lever 'dagger: slot planner' --base-episodes 400] [--out runs/offline_online]``
+[--setting ctde] [--base-lever 'dagger: slot planner' --base-episodes 400 | --starts RUN ...] [--out runs/offline_online]``
 """
 
 from __future__ import annotations
@@ -106,6 +107,7 @@ def main() -> None:
         help="a DAgger lever trained from each clone first; the --levers start from its runs",
     )
     p.add_argument("--base-episodes", type=int, default=400)
+    p.add_argument("--starts", nargs="*", default=[], help="finished runs to start the levers from, one per seed")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", default="runs/offline_online")
     p.add_argument(
@@ -116,7 +118,11 @@ def main() -> None:
     out = Path(args.out)
     # DAgger has no critic: its ctde and independent clones are one learner (one shared network).
     clone_setting = "flat" if args.setting == "flat" else "ctde"
-    clones = {s: out / f"clone_{clone_setting}_s{s}" for s in args.seeds}
+    if args.starts and args.base_lever:
+        p.error("--starts and --base-lever both name where the levers start: give one")
+    if args.starts and len(args.starts) != len(args.seeds):
+        p.error(f"--starts names {len(args.starts)} runs for {len(args.seeds)} seeds: give one per seed")
+    clones = {} if args.starts else {s: out / f"clone_{clone_setting}_s{s}" for s in args.seeds}
     specs = [
         RunSpec(
             f"clone s{s}",
@@ -141,7 +147,7 @@ def main() -> None:
         ]
         if not args.report_only:
             run_all(specs, jobs=args.jobs, progress=True)
-    starts = bases or clones
+    starts = {s: Path(d) for s, d in zip(args.seeds, args.starts)} or bases or clones
     runs: dict[str, list[Path]] = {}
     specs = []
     for lever in args.levers:

@@ -19,7 +19,7 @@ episode by episode: mean and standard error).
 vector env (:func:`swarm_env.evaluation.evaluate_batched`), so the planner plans them all in one call a slot.
 
 Run: ``python studies/slot_planner.py --runs runs/oo_plan --seeds 0 1 2 [--eval-episodes 10] [--seed-base S]
-[--refine 0] [--run DIR ...] [--out runs/slot_planner]``
+[--refine 0] [--refine-lr 0.01] [--run DIR ...] [--out runs/slot_planner]``
 """
 
 from __future__ import annotations
@@ -54,6 +54,7 @@ def main() -> None:
     p.add_argument("--seeds", type=int, nargs="*", default=[0, 1, 2])
     p.add_argument("--candidates", type=int, default=32)
     p.add_argument("--refine", type=int, default=0, help="Adam steps of refinement on the lever's plan (0: none)")
+    p.add_argument("--refine-lr", type=float, default=1e-2, help="their step size in action units")
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
     p.add_argument("--no-controllers", action="store_true", help="skip the demonstrator and causal rows")
@@ -77,9 +78,10 @@ def main() -> None:
         cfg = load_run_config(folder)
         per_episode[(str(folder), cfg.seed)] = evaluate_trained(folder, n, base, cfg)
         if args.refine:
-            refined = dataclasses.replace(cfg, agent={**cfg.agent, "plan_eval_refine_steps": args.refine})
-            per_episode[(f"{folder}, {args.refine} refinement steps", cfg.seed)] = evaluate_trained(
-                folder, n, base, refined
+            steps = {"plan_eval_refine_steps": args.refine, "plan_refine_lr": args.refine_lr}
+            refined = dataclasses.replace(cfg, agent={**cfg.agent, **steps})
+            per_episode[(f"{folder}, {args.refine} refinement steps at {args.refine_lr:g}", cfg.seed)] = (
+                evaluate_trained(folder, n, base, refined)
             )
     for s in args.seeds:
         plan = SlotPlannerConfig(args.candidates, seed=s)
@@ -96,7 +98,7 @@ def main() -> None:
             per_episode[(name, s)] = evaluate(policy_env, policy, n, base)
         lever = runs / "flat" / f"{LEVER}_s{s}"
         if args.refine and (lever / "checkpoint.pt").exists():
-            refined = dataclasses.replace(plan, refine_steps=args.refine)
+            refined = dataclasses.replace(plan, refine_steps=args.refine, refine_lr=args.refine_lr)
             policy_env, policy = _flat_policy(lever, refined, swarm)
             per_episode[(f"lever, {args.refine} refinement steps", s)] = evaluate(policy_env, policy, n, base)
     rows = [_row(name, seed, results) for (name, seed), results in per_episode.items()]
