@@ -33,6 +33,7 @@ from torch import nn
 
 from agents.base import mean_metrics
 from agents.checkpoint import load_optimizer_state
+from agents.planner import is_step_size
 from swarm_env.slot import FORMATION_ACTION_DIM
 
 __all__ = ["DAgger", "DAggerConfig", "NETWORKS", "PLACE_CODES"]
@@ -73,7 +74,7 @@ class DAggerConfig:
     planning over decentralised proposals).
     plan_eval_refine_steps: the planner's refinement steps when the policy is evaluated (deployed); -1: as in
     training (``plan_refine_steps``).  plan_refine_lr: the refinement's Adam step size in action units
-    (``SlotPlannerConfig.refine_lr``).
+    (``SlotPlannerConfig.refine_lr``); plan_eval_refine_lr: the deployed policy's, None: ``plan_refine_lr``.
     plan_labels: the label of a state the network flew through the planner is the planner's plan, the action
     flown, instead of the expert's (expert iteration, Anthony et al. 2017: the planner, which reads the team
     reward of eq. (20) on the reward model, is the teacher, and the network learns to propose what it finds),
@@ -107,6 +108,7 @@ class DAggerConfig:
     plan_eval_refine_steps: int = -1
     plan_labels: bool = False
     plan_refine_lr: float = 1e-2
+    plan_eval_refine_lr: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("plan_candidates", "plan_refine_steps", "plan_eval_refine_steps"):
@@ -118,12 +120,10 @@ class DAggerConfig:
                 "DAggerConfig.plan_refine_steps / plan_eval_refine_steps refine the slot planner's plan: they need "
                 f"plan_candidates > 0, got plan_candidates=0 with {self.plan_refine_steps} / {self.plan_eval_refine_steps}"
             )
-        if not (
-            isinstance(self.plan_refine_lr, (int, float))
-            and math.isfinite(self.plan_refine_lr)
-            and self.plan_refine_lr > 0
-        ):
-            raise ValueError(f"DAggerConfig.plan_refine_lr must be a finite number > 0, got {self.plan_refine_lr!r}")
+        for name in ("plan_refine_lr", "plan_eval_refine_lr"):
+            value = getattr(self, name)
+            if not (value is None and name == "plan_eval_refine_lr") and not is_step_size(value):
+                raise ValueError(f"DAggerConfig.{name} must be a finite number > 0, got {value!r}")
         if self.plan_labels and self.plan_candidates == 0:
             raise ValueError(
                 "DAggerConfig.plan_labels labels states with the slot planner's plan: it needs plan_candidates > 0"

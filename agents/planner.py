@@ -30,7 +30,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.reward_model import FormationRewardModel
 from swarm_env.slot import FORMATION_ACTION_DIM
 
-__all__ = ["PlannedPolicy", "SlotPlanner", "SlotPlannerConfig"]
+__all__ = ["PlannedPolicy", "SlotPlanner", "SlotPlannerConfig", "is_step_size"]
 
 
 @dataclass(frozen=True)
@@ -40,8 +40,8 @@ class SlotPlannerConfig:
     size in action units (the fine offset channel spans :data:`swarm_env.slot.FINE_OFFSET_M`, so 1e-2 is 5 mm; the
     main job's mission deploys at 3e-3, chosen on validation).  draws: the eavesdropper's steps the
     model averages over; seed: the planner's own random stream (candidates and the draws' rotation).
-    eval_refine_steps: the refinement of the evaluation copy (:meth:`SlotPlanner.evaluation_copy`), the policy
-    deployed; None: ``refine_steps``.  At K = 8 on the project's 2-core machine 100 steps took 0.45-0.75 s a
+    eval_refine_steps / eval_refine_lr: the refinement of the evaluation copy (:meth:`SlotPlanner.evaluation_copy`),
+    the policy deployed; None: ``refine_steps`` / ``refine_lr``.  At K = 8 on the project's 2-core machine 100 steps took 0.45-0.75 s a
     call (one thread, 20 states; 1 to 20 states cost about alike), so a deployment whose episodes are planned
     together can afford steps a training run cannot."""
 
@@ -51,6 +51,7 @@ class SlotPlannerConfig:
     draws: int = 16
     seed: int = 0
     eval_refine_steps: int | None = None
+    eval_refine_lr: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("candidates", "refine_steps", "draws", "seed", "eval_refine_steps"):
@@ -61,8 +62,15 @@ class SlotPlannerConfig:
                 raise ValueError(
                     f"SlotPlannerConfig.{name} must be an integer >= {int(name == 'draws')}, got {value!r}"
                 )
-        if not (isinstance(self.refine_lr, (int, float)) and math.isfinite(self.refine_lr) and self.refine_lr > 0):
-            raise ValueError(f"SlotPlannerConfig.refine_lr must be a finite number > 0, got {self.refine_lr!r}")
+        for name in ("refine_lr", "eval_refine_lr"):
+            value = getattr(self, name)
+            if not (value is None and name == "eval_refine_lr") and not is_step_size(value):
+                raise ValueError(f"SlotPlannerConfig.{name} must be a finite number > 0, got {value!r}")
+
+
+def is_step_size(value: object) -> bool:
+    """Whether ``value`` can be the refinement's Adam step size: a finite real number > 0 (not a bool)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
 
 
 class SlotPlanner:
@@ -149,9 +157,11 @@ class SlotPlanner:
         """A planner of the same scenario and options whose streams start at the seed: the one a learner
         evaluates with, restarted before every evaluation (:meth:`restart`), so an evaluation's plans depend on
         the policy alone and never draw from the training planner's streams.  It refines
-        ``eval_refine_steps`` where that is set."""
+        ``eval_refine_steps`` at ``eval_refine_lr`` where those are set."""
         steps = self.opts.refine_steps if self.opts.eval_refine_steps is None else self.opts.eval_refine_steps
-        return SlotPlanner(self.cfg, dataclasses.replace(self.opts, refine_steps=steps, eval_refine_steps=None))
+        lr = self.opts.refine_lr if self.opts.eval_refine_lr is None else self.opts.eval_refine_lr
+        deployed = dataclasses.replace(self.opts, refine_steps=steps, refine_lr=lr, eval_refine_steps=None)
+        return SlotPlanner(self.cfg, dataclasses.replace(deployed, eval_refine_lr=None))
 
     def restart(self) -> None:
         """Both random streams back to the seed."""

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -30,6 +29,7 @@ from agents.base import evaluation_seed
 from agents.checkpoint import atomic_save, load_checkpoint, load_optimizer_state
 from agents.diffusion import DiffusionActor
 from agents.networks import MLPActor, TransformerActor, TwinCritic, twin_critic
+from agents.planner import is_step_size
 from agents.residual import (
     _takes_generator,
     bc_error,
@@ -134,6 +134,8 @@ class TD3Config:
     """The planner's refinement steps when the policy is evaluated (deployed); -1: ``plan_refine_steps``."""
     plan_refine_lr: float = 1e-2
     """The refinement's Adam step size in action units (``SlotPlannerConfig.refine_lr``)."""
+    plan_eval_refine_lr: float | None = None
+    """The deployed policy's refinement step size; None: ``plan_refine_lr``."""
     model_weight: float = 0.0
     """> 0 (the ctde setting, formation mode): the actor step also ascends the slot's reward model
     (:class:`swarm_env.reward_model.FormationRewardModel`, eq. (20) averaged over the eavesdropper's next step) of
@@ -170,12 +172,11 @@ class TD3Config:
         v = self.plan_eval_refine_steps
         if not isinstance(v, int) or isinstance(v, bool) or v < -1:
             raise bad("plan_eval_refine_steps", "must be an integer >= -1 (-1: plan_refine_steps)")
-        if not (
-            isinstance(self.plan_refine_lr, (int, float))
-            and math.isfinite(self.plan_refine_lr)
-            and self.plan_refine_lr > 0
-        ):
-            raise bad("plan_refine_lr", "must be a finite number > 0")
+        for name in ("plan_refine_lr", "plan_eval_refine_lr"):
+            if not (getattr(self, name) is None and name == "plan_eval_refine_lr") and not is_step_size(
+                getattr(self, name)
+            ):
+                raise bad(name, "must be a finite number > 0")
         for name in ("plan_refine_steps", "plan_eval_refine_steps"):
             if self.plan_candidates == 0 and getattr(self, name) >= (1 if name == "plan_refine_steps" else 0):
                 raise bad(name, "refines the slot planner's plan: it needs plan_candidates > 0")

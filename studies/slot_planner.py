@@ -78,7 +78,7 @@ def main() -> None:
         cfg = load_run_config(folder)
         per_episode[(str(folder), cfg.seed)] = evaluate_trained(folder, n, base, cfg)
         if args.refine:
-            steps = {"plan_eval_refine_steps": args.refine, "plan_refine_lr": args.refine_lr}
+            steps = {"plan_eval_refine_steps": args.refine, "plan_eval_refine_lr": args.refine_lr}
             refined = dataclasses.replace(cfg, agent={**cfg.agent, **steps})
             per_episode[(f"{folder}, {args.refine} refinement steps at {args.refine_lr:g}", cfg.seed)] = (
                 evaluate_trained(folder, n, base, refined)

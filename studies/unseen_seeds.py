@@ -25,7 +25,7 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     rows = {}
-    for name in ("gdmtd3", "recipe", "clone_ctde", "clone_ctde_planned", "mission", "planned"):
+    for name in ("gdmtd3", "recipe", "clone_ctde", "clone_ctde_planned", "clone_ctde_refined", "mission", "planned"):
         if not (Path(args.run) / name).exists():  # a main job from before one of the later rows
             continue
         cfg = load_run_config(Path(args.run) / name)

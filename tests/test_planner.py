@@ -41,6 +41,8 @@ def _state(cfg: SwarmConfig, centre=(0.0, 0.0, 0.0)) -> np.ndarray:
         ("seed", True),
         ("refine_lr", 0.0),
         ("refine_lr", np.nan),
+        ("eval_refine_lr", -1e-3),
+        ("eval_refine_lr", True),
     ],
 )
 def test_config_names_the_bad_field(field, value):
@@ -65,6 +67,19 @@ def test_with_nothing_to_try_it_flies_the_proposal():
     planner = SlotPlanner(CFG, SlotPlannerConfig(candidates=0))
     np.testing.assert_array_equal(planner.plan(state, proposal), proposal)
     assert planner.last_gain == pytest.approx([0.0])
+
+
+def test_the_evaluation_copy_refines_at_its_own_step_size():
+    """``eval_refine_lr`` is the deployed planner's step: its evaluation copy plans as a planner built at that step
+    (the truth: the same options, ``refine_lr`` set directly), and not as the training planner at its own."""
+    states = np.concatenate([_state(CFG, (dx, 0.0, 0.0)) for dx in (-5.0, 5.0)])
+    proposal = hold_action(states, CFG)
+    opts = SlotPlannerConfig(candidates=4, refine_steps=10, refine_lr=1e-2, seed=3, eval_refine_lr=3e-3)
+    deployed = SlotPlanner(CFG, opts).evaluation_copy().plan(states, proposal)
+    direct = SlotPlanner(CFG, SlotPlannerConfig(candidates=4, refine_steps=10, refine_lr=3e-3, seed=3))
+    np.testing.assert_array_equal(deployed, direct.plan(states, proposal))
+    trained = SlotPlanner(CFG, opts).plan(states, proposal)
+    assert not np.array_equal(trained, deployed)
 
 
 def test_the_plan_is_never_worse_than_the_proposal_on_the_model():
@@ -315,6 +330,9 @@ def test_plan_eval_refine_steps_refines_the_deployed_policy_only(algo):
     assert agents[1].planner.opts.refine_steps == 0 and agents[1].eval_planner.opts.refine_steps == 30
     slower = TrainConfig(algo=algo, setting="ctde", env=CTDE_ENV, agent={**refined, "plan_refine_lr": 3e-3})
     assert build_agent(slower, make_env(slower)).eval_planner.opts.refine_lr == 3e-3
+    deployed = TrainConfig(algo=algo, setting="ctde", env=CTDE_ENV, agent={**refined, "plan_eval_refine_lr": 3e-3})
+    both = build_agent(deployed, make_env(deployed))
+    assert (both.planner.opts.refine_lr, both.eval_planner.opts.refine_lr) == (1e-2, 3e-3)
     obs, _ = env.reset(seed=1)
     swarm = cfg.swarm_config()
     model = FormationRewardModel(swarm, draws=256, seed=11)
@@ -329,6 +347,7 @@ def test_plan_eval_refine_steps_refines_the_deployed_policy_only(algo):
         ({**small, "plan_refine_steps": 5}, "plan_refine_steps"),
         ({**plain, "plan_eval_refine_steps": -2}, "plan_eval_refine_steps"),
         ({**plain, "plan_refine_lr": 0.0}, "plan_refine_lr"),
+        ({**plain, "plan_eval_refine_lr": float("inf")}, "plan_eval_refine_lr"),
     ):
         cfg = TrainConfig(algo=algo, setting="ctde", env=CTDE_ENV, agent=bad)
         with pytest.raises((ConfigError, ValueError), match=field):

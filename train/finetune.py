@@ -279,7 +279,7 @@ MISSION_LEVER = "gdmtd3 through the slot planner, no climb"
 #: Adam steps on the reward model with which the mission's planner refines every deployed plan
 #: (``agent.plan_eval_refine_steps``; training plans with candidates only): docs "results", deployment refinement.
 MISSION_REFINE_STEPS = 100
-#: Their step size in action units (``agent.plan_refine_lr``), chosen on validation episodes: 3e-3 paid the three
+#: Their step size in action units (``agent.plan_eval_refine_lr``), chosen on validation episodes: 3e-3 paid the three
 #: seeds of the planned ctde base 764.7 against 745.2-757.3 at 1e-2 (docs "results", deployment refinement).
 MISSION_REFINE_LR = 3e-3
 
@@ -294,8 +294,31 @@ def mission_config(
     """The main job's "GDMTD3, centralised critic, formation mode": :data:`MISSION_LEVER` on the ctde DAgger run in
     ``clone_dir`` (the clone of :func:`train.main_job.clone_config` continued through the slot planner),
     ``episodes`` episodes, deployed with ``refine_steps`` of refinement on the reward model at step ``refine_lr``."""
-    deployed = {"plan_eval_refine_steps": refine_steps, "plan_refine_lr": refine_lr}
+    deployed = {"plan_eval_refine_steps": refine_steps, "plan_eval_refine_lr": refine_lr}
     return lever_config(MISSION_LEVER, clone_dir, episodes, seed, agent=deployed)
+
+
+#: The lever of the mission's base (:func:`refined_base_config`): DAgger continued on the states the refining
+#: planner flies, the teacher's labels (docs "results", expert iteration: its control).
+REFINED_FLIGHTS_LEVER = "control: refined flights, teacher's labels"
+
+
+def refined_base_config(
+    base_dir: str,
+    episodes: int,
+    seed: int = 0,
+    refine_steps: int = MISSION_REFINE_STEPS,
+    refine_lr: float = MISSION_REFINE_LR,
+) -> TrainConfig:
+    """The main job's mission base: :data:`REFINED_FLIGHTS_LEVER` on the planned ctde run in ``base_dir`` for
+    ``episodes`` episodes, every training plan refined ``refine_steps`` steps at the lever's 1e-2 (as measured), the
+    policy deployed with ``refine_steps`` at ``refine_lr``, the mission's deployment."""
+    steps = {
+        "plan_refine_steps": refine_steps,
+        "plan_eval_refine_steps": refine_steps,
+        "plan_eval_refine_lr": refine_lr,
+    }
+    return lever_config(REFINED_FLIGHTS_LEVER, base_dir, episodes, seed, agent=steps)
 
 
 __all__ = [
@@ -305,6 +328,8 @@ __all__ = [
     "MISSION_LEVER",
     "MISSION_REFINE_LR",
     "MISSION_REFINE_STEPS",
+    "REFINED_FLIGHTS_LEVER",
     "lever_config",
     "mission_config",
+    "refined_base_config",
 ]

@@ -339,7 +339,7 @@ def _dagger(cfg: TrainConfig, env):
 
 def slot_planner(cfg: TrainConfig, agent_cfg):
     """The :class:`agents.planner.SlotPlanner` of the agent options ``plan_candidates`` / ``plan_refine_steps`` /
-    ``plan_eval_refine_steps`` / ``plan_refine_lr`` (seeded from the run), or None where ``plan_candidates`` is 0."""
+    ``plan_eval_refine_steps`` / ``plan_refine_lr`` / ``plan_eval_refine_lr`` (seeded from the run), or None where ``plan_candidates`` is 0."""
     if getattr(agent_cfg, "plan_candidates", 0) <= 0:
         return None
     from agents.planner import SlotPlanner, SlotPlannerConfig
@@ -351,6 +351,7 @@ def slot_planner(cfg: TrainConfig, agent_cfg):
         agent_cfg.plan_refine_lr,
         seed=cfg.seed,
         eval_refine_steps=None if deployed < 0 else deployed,
+        eval_refine_lr=agent_cfg.plan_eval_refine_lr,
     )
     try:
         return SlotPlanner(cfg.swarm_config(), options)

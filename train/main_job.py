@@ -10,8 +10,9 @@ Trains, on the default :class:`SwarmConfig` (K = 8):
 
 then, from the recipe's clones, the recipe continued through :class:`agents.planner.SlotPlanner` (``PLANNED``:
 every slot the swarm flies the best translation of the network's action on the slot's reward model), the ctde
-clone continued through it alike (``MISSION_BASE``) and, from that, the mission's GDMTD3 fine-tune through the
-planner (:func:`train.finetune.mission_config`); evaluates on the same seeded episodes the
+clone continued through it alike (``PLANNED_CLONE``), that continued on the flights of the planner refining every
+plan on the model (``MISSION_BASE``, :func:`train.finetune.refined_base_config`) and, from that, the mission's
+GDMTD3 fine-tune through the planner (:func:`train.finetune.mission_config`); evaluates on the same seeded episodes the
 learned policies, every deployment (the paper's random,
 LAA, PAA, CAA, the null-steering ones of :mod:`swarm_env.controllers.strong` and the recipe's
 demonstrator), the causal controller
@@ -50,7 +51,13 @@ from train.evaluate import (
     format_table,
     summarise,
 )
-from train.finetune import MISSION_REFINE_LR, MISSION_REFINE_STEPS, lever_config, mission_config
+from train.finetune import (
+    MISSION_REFINE_LR,
+    MISSION_REFINE_STEPS,
+    lever_config,
+    mission_config,
+    refined_base_config,
+)
 from train.logs import atomic_write_text, provenance, read_json, write_json
 from train.loop import evaluate_trained
 from train.plots import figure, plot_comparison, read_progress, smooth
@@ -64,11 +71,17 @@ RECIPE_EPISODES = 200
 """Training episodes of the recipe in the main job (100 updates each, ~3 min)."""
 MISSION_EPISODES = 40
 """Fine-tuning episodes of the mission's row (GDMTD3, centralised critic, formation mode) from its DAgger base."""
-MISSION_BASE_EPISODES = 400
-"""Episodes of the ctde clone continued through the slot planner (``dagger: slot planner``): the mission's base."""
+PLANNED_CLONE_EPISODES = 200
+"""Episodes of the ctde clone continued through the slot planner (``dagger: slot planner``)."""
+MISSION_BASE_EPISODES = 40
+"""Episodes of that continued on refined flights (:func:`train.finetune.refined_base_config`): the mission's base.
+On validation episodes, deployed refined, this chain (200 then 40) paid 772.8 ± 1.3 reward per episode over three
+seeds against 764.7 ± 8.7 for 400 planned episodes alone, and the mission's GDMTD3 on it 773.8 ± 2.7 against 768.2
+± 7.3 on the 400 (docs "results", expert iteration), at about the same training time."""
 PAPER, RECIPE = "GDMTD3 (paper)", "DAgger, formation mode"
 CLONE, MISSION = "DAgger clone, ctde", "GDMTD3, centralised critic, formation mode"
-MISSION_BASE = "DAgger clone through the slot planner, ctde (the mission's base)"
+PLANNED_CLONE = "DAgger clone through the slot planner, ctde"
+MISSION_BASE = "DAgger clone on refined flights, ctde (the mission's base)"
 PLANNED = "DAgger through the slot planner, formation mode"
 PLANNED_EPISODES = 400
 """Episodes of the recipe continued with :class:`agents.planner.SlotPlanner` choosing the swarm's translation on
@@ -269,10 +282,13 @@ def _follow_up_config(
     refine_lr: float = MISSION_REFINE_LR,
 ) -> TrainConfig:
     """The follow-up ``name`` of the trained run in ``base_dir``: :data:`MISSION` is
-    :func:`train.finetune.mission_config` (deployed with ``refine_steps`` of refinement at step ``refine_lr``), the
-    others the base continued through the slot planner."""
+    :func:`train.finetune.mission_config` (deployed with ``refine_steps`` of refinement at step ``refine_lr``),
+    :data:`MISSION_BASE` :func:`train.finetune.refined_base_config` (its flights and its deployment refined
+    alike), the others the base continued through the slot planner."""
     if name == MISSION:
         cfg = mission_config(base_dir, episodes, seed, refine_steps, refine_lr)
+    elif name == MISSION_BASE:
+        cfg = refined_base_config(base_dir, episodes, seed, refine_steps, refine_lr)
     else:
         cfg = lever_config("dagger: slot planner", base_dir, episodes, seed)
     # The job evaluates every follow-up itself on its 20 episodes: the run's own 5 would only repeat it (for the
@@ -325,6 +341,7 @@ def run_main_job(
     mission_episodes: int | None = None,
     num_uavs: int | None = None,
     planner_episodes: int | None = None,
+    planned_clone_episodes: int | None = None,
     mission_base_episodes: int | None = None,
     mission_refine_steps: int | None = None,
     mission_refine_lr: float | None = None,
@@ -333,14 +350,15 @@ def run_main_job(
 
     episodes / recipe_episodes / mission_episodes: training episodes of the paper's GDMTD3 / the recipe and the
     mission's ctde clone / the mission's fine-tune from that clone (defaults :data:`MAIN_JOB_EPISODES`,
-    :data:`RECIPE_EPISODES`, :data:`MISSION_EPISODES`); planner_episodes / mission_base_episodes: the recipe / the
+    :data:`RECIPE_EPISODES`, :data:`MISSION_EPISODES`); planner_episodes / planned_clone_episodes: the recipe / the
     ctde clone continued through the slot planner (defaults :data:`PLANNED_EPISODES`,
-    :data:`MISSION_BASE_EPISODES`).  mission_refine_steps: the refinement the mission's planner deploys with
-    (default :data:`train.finetune.MISSION_REFINE_STEPS`), at step mission_refine_lr (default
-    :data:`train.finetune.MISSION_REFINE_LR`).  optimizer_episodes: evaluation episodes of the
+    :data:`PLANNED_CLONE_EPISODES`); mission_base_episodes: that continued on refined flights (default
+    :data:`MISSION_BASE_EPISODES`).  mission_refine_steps: the refinement of those flights and the one the mission
+    and its base deploy with (default :data:`train.finetune.MISSION_REFINE_STEPS`), deployed at step
+    mission_refine_lr (default :data:`train.finetune.MISSION_REFINE_LR`).  optimizer_episodes: evaluation episodes of the
     per-step optimiser (about 10 s each at K = 8).  weight_iterations: the strong deployments' per-slot
-    weight optimisation steps.  jobs: with 2 (the default) two chains of runs train at once (the clone, the
-    mission's base and the mission; the paper's GDMTD3, the recipe and the planner row), one process and one torch
+    weight optimisation steps.  jobs: with 2 (the default) two chains of runs train at once (the clone, it
+    planned, the mission's base and the mission; the paper's GDMTD3, the recipe and the planner row), one process and one torch
     thread each, while this process evaluates what has finished (the numbers of a run do not depend on it); 1
     trains them one after the other here.
     num_uavs: the swarm's size K for every policy (default the scenario's 8); the recipe's end-fire demonstrator
@@ -367,18 +385,21 @@ def run_main_job(
     }
     # jobs=2: two chains of runs, each in one worker process with one torch thread, a run after its base; the runs
     # share nothing but the cores, and each gives the numbers it gives alone (seeded; tests/test_main_job.py
-    # checks resume against straight).  The mission's chain is the longest: the clone, its base and the mission.
-    chains = [[CLONE, MISSION_BASE, MISSION], [PAPER, RECIPE, PLANNED]]
+    # checks resume against straight).  The mission's chain is the longest: the clone, it planned, its base and the
+    # mission.
+    chains = [[CLONE, PLANNED_CLONE, MISSION_BASE, MISSION], [PAPER, RECIPE, PLANNED]]
     print(
         "training "
         + ", ".join(f"{name} for {cfg.episodes} episodes into {run_dir}" for name, (cfg, run_dir) in runs.items())
-        + f"; {PLANNED} from the recipe, {MISSION_BASE} from the clone and {MISSION} from that; "
+        + f"; {PLANNED} from the recipe, {PLANNED_CLONE} from the clone, {MISSION_BASE} from that and {MISSION} "
+        + "from that; "
         + (f"{jobs} processes, " + " and ".join(" then ".join(chain) for chain in chains) if jobs > 1 else "in turn")
     )
     # name -> (base's name, folder, episodes)
     follow_ups = {
         PLANNED: (RECIPE, "planned", planner_episodes or PLANNED_EPISODES),
-        MISSION_BASE: (CLONE, "clone_ctde_planned", mission_base_episodes or MISSION_BASE_EPISODES),
+        PLANNED_CLONE: (CLONE, "clone_ctde_planned", planned_clone_episodes or PLANNED_CLONE_EPISODES),
+        MISSION_BASE: (PLANNED_CLONE, "clone_ctde_refined", mission_base_episodes or MISSION_BASE_EPISODES),
         MISSION: (MISSION_BASE, "mission", mission_episodes or MISSION_EPISODES),
     }
     refine_steps = MISSION_REFINE_STEPS if mission_refine_steps is None else mission_refine_steps
@@ -391,7 +412,7 @@ def run_main_job(
         # A follow-up is stale when its base has trained further since (a longer --recipe-episodes) or was itself
         # trained again: it is derived data, trained again from the base as it is now.
         base = {"clone": str(base_dir.resolve()), "clone_episodes": base_episodes}
-        if name == MISSION:  # a deployment option, but part of the run's config: another one is another run
+        if name in (MISSION, MISSION_BASE):  # deployment options, but part of the run's config: another run
             base["deploy_refine_steps"] = refine_steps
             base["deploy_refine_lr"] = refine_lr
         marker = out / folder / "base.json"
@@ -459,7 +480,8 @@ def run_main_job(
     if pool is not None:
         pool.shutdown()
     torch.set_num_threads(1)
-    summaries = {name: summaries[name] for name in (PAPER, RECIPE, CLONE, MISSION_BASE, MISSION, PLANNED)} | {
+    learned = (PAPER, RECIPE, CLONE, PLANNED_CLONE, MISSION_BASE, MISSION, PLANNED)
+    summaries = {name: summaries[name] for name in learned} | {
         name: v for name, v in summaries.items() if name not in runs
     }
     train_times = {name: _train_time(run_dir) for name, (_, run_dir) in runs.items()}
@@ -494,7 +516,8 @@ def run_main_job(
         f"# Main job: learned swarms against the deployments and the ceilings\n\n"
         f"Default scenario (K = {swarm.num_uavs}, N = {swarm.episode_length} slots). {PAPER} trained for "
         f"{runs[PAPER][0].episodes} episodes, {RECIPE} and {CLONE} for {runs[RECIPE][0].episodes}"
-        f"{_slots(runs[RECIPE][0], swarm)}, {MISSION_BASE} {runs[MISSION_BASE][0].episodes} more from that clone"
+        f"{_slots(runs[RECIPE][0], swarm)}, {PLANNED_CLONE} {runs[PLANNED_CLONE][0].episodes} more from that clone"
+        f"{_slots(runs[PLANNED_CLONE][0], swarm)}, {MISSION_BASE} {runs[MISSION_BASE][0].episodes} more from that"
         f"{_slots(runs[MISSION_BASE][0], swarm)}, {MISSION} {runs[MISSION][0].episodes} more from that base"
         f"{_slots(runs[MISSION][0], swarm)}, {PLANNED} {runs[PLANNED][0].episodes} more from the recipe"
         f"{_slots(runs[PLANNED][0], swarm)} (seed {seed}); every policy "
@@ -570,6 +593,7 @@ __all__ = [
     "MAIN_JOB_EPISODES",
     "MISSION_BASE_EPISODES",
     "MISSION_EPISODES",
+    "PLANNED_CLONE_EPISODES",
     "RECIPE_EPISODES",
     "clone_config",
     "enull_recipe_config",
