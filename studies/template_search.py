@@ -35,7 +35,10 @@ validation episodes every ``--eval-every`` iterations, atomically rewritten to `
 
 Run: ``python studies/template_search.py --policy her_line [--shuttle] --iterations 200 --seed 0 --out
 runs/template_search``
-(with ``--iterations 0`` it evaluates the finished run's mean: ``--eval-seed-base 4000000000`` for unseen episodes).
+(with ``--iterations 0`` it evaluates the finished run's mean: ``--eval-seed-base 4000000000`` for unseen episodes;
+``--plan C [--refine N --refine-lr LR]`` also flies it through :class:`agents.planner.SlotPlanner`, C translations
+on the slot's reward model and N Adam steps of refinement, the episodes in lockstep: a swarm from the reward alone
+and the paper's model, with no demonstrator).
 """
 
 from __future__ import annotations
@@ -47,9 +50,11 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.planner import PlannedPolicy, SlotPlanner, SlotPlannerConfig
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
-from swarm_env.evaluation import VALIDATION_SEED_BASE, evaluate_controller
+from swarm_env.controllers.demonstrator import positions_from_state
+from swarm_env.evaluation import VALIDATION_SEED_BASE, evaluate_batched, evaluate_controller
 from swarm_env.slot import formation_actions, limit_speed
 from swarm_env.vector import SwarmVectorEnv
 from train.evaluate import evaluate_deployment
@@ -154,11 +159,35 @@ class TemplatePolicy:
         eve = np.asarray(eve_position, dtype=np.float64).reshape(1, 3)
         return actions(self.policy, self.theta[None], pos, eve, self.cfg, self.shuttle)[0].astype(np.float32)
 
+    def act_on_states(self, states: np.ndarray) -> np.ndarray:
+        """``(N, 11K)``: the action for each flat state ``(N, S)`` (:meth:`SwarmSimulator.states`)."""
+        positions, eves = positions_from_state(states, self.cfg)
+        thetas = np.broadcast_to(self.theta, (len(positions), self.theta.size))
+        a = actions(self.policy, thetas, positions, eves, self.cfg, self.shuttle)
+        return a.reshape(len(positions), -1).astype(np.float32)
+
 
 def evaluate_theta(
     policy: str, theta: np.ndarray, cfg: SwarmConfig, episodes: int, seed_base: int, shuttle: bool = False
 ) -> dict:
     results = evaluate_controller(cfg, TemplatePolicy(policy, theta, cfg, shuttle), episodes, seed_base, "formation")
+    return {key: float(np.mean([r[key] for r in results])) for key in EVAL_KEYS}
+
+
+def evaluate_planned(
+    policy: str,
+    theta: np.ndarray,
+    cfg: SwarmConfig,
+    episodes: int,
+    seed_base: int,
+    planner: SlotPlannerConfig,
+    shuttle: bool = False,
+) -> dict:
+    """:func:`evaluate_theta` with the template's action planned by ``planner`` on the reward model (the
+    episodes in lockstep: one planner call a slot)."""
+    template = TemplatePolicy(policy, theta, cfg, shuttle)
+    planned = PlannedPolicy(template.act_on_states, SlotPlanner(cfg, planner))
+    results = evaluate_batched(SwarmVectorEnv(cfg, num_envs=episodes), planned, seed_base)
     return {key: float(np.mean([r[key] for r in results])) for key in EVAL_KEYS}
 
 
@@ -262,6 +291,9 @@ def main() -> None:
     p.add_argument("--eval-every", type=int, default=10)
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--eval-seed-base", type=int, default=VALIDATION_SEED_BASE)
+    p.add_argument("--plan", type=int, default=0, help="--iterations 0: also through the slot planner, C candidates")
+    p.add_argument("--refine", type=int, default=0, help="--plan: the planner's refinement steps")
+    p.add_argument("--refine-lr", type=float, default=1e-2, help="--plan: their step size in action units")
     p.add_argument("--out", default="runs/template_search")
     args = p.parse_args()
     if args.plot:
@@ -307,6 +339,16 @@ def main() -> None:
         laa = evaluate_deployment("laa", cfg, args.eval_episodes, seed_base=args.eval_seed_base)["secrecy_rate"]["mean"]
         result = evaluate_theta(args.policy, mean, cfg, args.eval_episodes, args.eval_seed_base, args.shuttle)
         print({**result, "laa_secrecy_rate": laa, "x_laa": result["secrecy_rate"] / laa})
+        if args.plan:
+            opts = SlotPlannerConfig(args.plan, args.refine, args.refine_lr, seed=args.seed)
+            start = time.time()
+            result = evaluate_planned(
+                args.policy, mean, cfg, args.eval_episodes, args.eval_seed_base, opts, args.shuttle
+            )
+            print(
+                {"planned": args.plan, "refine": args.refine, "refine_lr": args.refine_lr, **result}
+                | {"x_laa": result["secrecy_rate"] / laa, "wall_s": round(time.time() - start, 1)}
+            )
 
 
 if __name__ == "__main__":

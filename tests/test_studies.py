@@ -136,3 +136,23 @@ def test_the_shuttle_flies_to_the_far_end_of_its_track():
     np.testing.assert_allclose(moved.mean(axis=0), [28.0, 20.0, 110.0], atol=1e-6)
     back, _ = formation_move(moved, actions("her_frame", theta[None], moved[None], eve[None], cfg, True)[0], eve, cfg)
     np.testing.assert_allclose(back.mean(axis=0), [20.0, 20.0, 110.0], atol=1e-6)
+
+
+def test_a_template_flown_from_flat_states_through_an_empty_planner_pays_what_the_controller_pays():
+    """studies/template_search.py --plan: the template read from the flat state (float32, [-1, 1]) through a planner
+    with nothing to try, its episodes in lockstep, pays episode for episode what the same template flown as a
+    controller on the simulator's own positions pays (:func:`swarm_env.evaluation.evaluate_controller`), up to the
+    state's float32 rounding."""
+    import numpy as np
+
+    from agents.planner import SlotPlannerConfig
+    from studies.template_search import evaluate_planned, evaluate_theta, parameter_count
+    from swarm_env import SwarmConfig
+
+    cfg = SwarmConfig(num_uavs=4, action_mode="formation", episode_length=12)
+    theta = np.random.default_rng(4).standard_normal(parameter_count("her_line", 4))  # one that pays secrecy
+    controller = evaluate_theta("her_line", theta, cfg, 3, 77)
+    planned = evaluate_planned("her_line", theta, cfg, 3, 77, SlotPlannerConfig(candidates=0))
+    assert controller["secrecy_rate"] > 0.1
+    for key, value in controller.items():
+        assert abs(planned[key] - value) <= 1e-3 * max(1.0, abs(value)), key
