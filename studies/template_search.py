@@ -51,86 +51,18 @@ from pathlib import Path
 import numpy as np
 
 from agents.planner import PlannedPolicy, SlotPlanner, SlotPlannerConfig
-from swarm_env import physics
 from swarm_env.config import SwarmConfig
-from swarm_env.controllers.demonstrator import positions_from_state
+from swarm_env.controllers.template import POLICIES, TemplateController, parameter_count, template_actions
 from swarm_env.evaluation import VALIDATION_SEED_BASE, evaluate_batched, evaluate_controller
-from swarm_env.slot import formation_actions, limit_speed
 from swarm_env.vector import SwarmVectorEnv
 from train.evaluate import evaluate_deployment
 from train.logs import atomic_write_rows, atomic_write_text
 from train.main_job import recipe_config
 
 TRAIN_SEED_BASE = 900_000_000  # none of the loop's, the other studies', the evaluation or the validation seeds
-POLICIES = ("constant", "her_frame", "her_line")
-#: m: the template's offsets are ``TEMPLATE_SCALE_M * theta`` (its sampling std of 1 spans a few metres).
-TEMPLATE_SCALE_M = 3.0
-#: m kept from the area's faces, and beyond D_min between neighbours of the line template.
-WALL_MARGIN_M = 0.25
-LINE_CLEARANCE_M = 0.1
-#: m: the shuttle's stride is ``STRIDE_SCALE_M * theta`` (one slot at the least-power speed is 10.1 m).
-STRIDE_SCALE_M = 10.0
 #: a GDMTD3 action in [-1, 1] maps to the parameters ``THETA_SCALE * a`` (tanh and softplus saturate beyond 3).
 THETA_SCALE = 3.0
 EVAL_KEYS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area")
-
-
-def parameter_count(policy: str, k: int, shuttle: bool = False) -> int:
-    """How many numbers a parameter set of ``policy`` has at K = ``k`` UAVs (``shuttle``: 3 more, the stride)."""
-    if policy == "constant":
-        return 11 * k
-    template = 3 * k if policy == "her_frame" else k - 1
-    return 3 + template + 2 * k + (3 if shuttle else 0)
-
-
-def actions(
-    policy: str, theta: np.ndarray, positions: np.ndarray, eves: np.ndarray, cfg: SwarmConfig, shuttle: bool = False
-) -> np.ndarray:
-    """``(B, K, 11)`` formation-mode actions of parameter sets ``theta (B, P)`` for swarms ``positions (B, K, 3)`` m
-    and the eavesdroppers where they are seen, ``eves (B, 3)`` m."""
-    b, k = positions.shape[:2]
-    if policy not in POLICIES:
-        raise ValueError(f"template_search: unknown policy {policy!r}; valid: {', '.join(POLICIES)}")
-    if policy == "constant":
-        a = np.clip(theta.reshape(b, k, 11), -1.0, 1.0).copy()
-        a[..., 6:9] = 0.0
-        return a
-    low, high = (np.asarray(x, dtype=np.float64) for x in cfg.uav_bounds)
-    anchor = low + 0.5 * (np.tanh(theta[:, :3]) + 1.0) * (high - low)
-    if policy == "her_frame":
-        n = 3 * k
-        template = TEMPLATE_SCALE_M * theta[:, 3 : 3 + n].reshape(b, k, 3)
-    else:  # her_line: UAV k at place k of a line along the first axis, every gap at least D_min + LINE_CLEARANCE_M
-        n = k - 1
-        gaps = cfg.min_separation + LINE_CLEARANCE_M + TEMPLATE_SCALE_M * np.logaddexp(0.0, theta[:, 3 : 3 + n])
-        along = np.concatenate([np.zeros((b, 1)), np.cumsum(gaps, axis=-1)], axis=-1)
-        template = np.stack([along, np.zeros_like(along), np.zeros_like(along)], axis=-1)
-    phases = np.tanh(theta[:, 3 + n : 3 + n + k])
-    weights = 0.5 * (np.tanh(theta[:, 3 + n + k : 3 + n + 2 * k]) + 1.0)
-    centre = positions.mean(axis=1)
-    along = physics.unit_vector(eves - centre)
-    across = np.cross(np.array([0.0, 0.0, 1.0]), along)
-    across /= np.maximum(np.linalg.norm(across, axis=-1, keepdims=True), 1e-9)
-    third = np.cross(along, across)
-    frame = np.stack([along, across, third], axis=-2)  # (B, 3, 3): rows are the frame's axes
-    offsets = np.einsum("bki,bid->bkd", template, frame)
-    offsets -= offsets.mean(axis=1, keepdims=True)
-    if shuttle:  # fly to the end of the track farther from the centre
-        far = anchor + STRIDE_SCALE_M * theta[:, 3 + n + 2 * k : 6 + n + 2 * k]
-        nearer = np.linalg.norm(centre - anchor, axis=-1) < np.linalg.norm(centre - far, axis=-1)
-        anchor = np.where(nearer[:, None], far, anchor)
-    new_centre = limit_speed(centre[:, None, :], anchor[:, None, :], cfg)[:, 0]
-    targets = new_centre[:, None, :] + offsets
-    # back inside as a whole, WALL_MARGIN_M from the faces (an edge never bends it; the phase snap's move of under
-    # a turn never takes a UAV out)
-    inner_low, inner_high = low + WALL_MARGIN_M, high - WALL_MARGIN_M
-    targets += np.maximum(inner_low - targets.min(axis=1, keepdims=True), 0.0) + np.minimum(
-        inner_high - targets.max(axis=1, keepdims=True), 0.0
-    )
-    targets = limit_speed(positions, np.clip(targets, low, high), cfg)
-    a = formation_actions(positions, targets, weights, eves, cfg)
-    a[..., 9] = phases
-    return np.clip(a, -1.0, 1.0)
 
 
 def fly(policy: str, thetas: np.ndarray, seeds: list[int], cfg: SwarmConfig, shuttle: bool = False) -> np.ndarray:
@@ -141,36 +73,18 @@ def fly(policy: str, thetas: np.ndarray, seeds: list[int], cfg: SwarmConfig, shu
     total = np.zeros(len(seeds))
     for _ in range(cfg.episode_length):
         sim = env.sim
-        a = actions(policy, thetas, sim.positions, sim.eve_positions(), cfg, shuttle)
+        a = template_actions(policy, thetas, sim.positions, sim.eve_positions(), cfg, shuttle)
         _, r, _, _, _ = env.step(a.reshape(len(seeds), -1).astype(np.float32))
         total += r
     return total
 
 
-class TemplatePolicy:
-    """A parameter set as a controller ``act(positions (K, 3) m, eve_position (3,) m) -> (K, 11)`` (for
-    :func:`swarm_env.evaluation.evaluate_controller`)."""
-
-    def __init__(self, policy: str, theta: np.ndarray, cfg: SwarmConfig, shuttle: bool = False) -> None:
-        self.policy, self.theta, self.cfg, self.shuttle = policy, np.asarray(theta, dtype=np.float64), cfg, shuttle
-
-    def act(self, positions: np.ndarray, eve_position: np.ndarray) -> np.ndarray:
-        pos = np.asarray(positions, dtype=np.float64)[None]
-        eve = np.asarray(eve_position, dtype=np.float64).reshape(1, 3)
-        return actions(self.policy, self.theta[None], pos, eve, self.cfg, self.shuttle)[0].astype(np.float32)
-
-    def act_on_states(self, states: np.ndarray) -> np.ndarray:
-        """``(N, 11K)``: the action for each flat state ``(N, S)`` (:meth:`SwarmSimulator.states`)."""
-        positions, eves = positions_from_state(states, self.cfg)
-        thetas = np.broadcast_to(self.theta, (len(positions), self.theta.size))
-        a = actions(self.policy, thetas, positions, eves, self.cfg, self.shuttle)
-        return a.reshape(len(positions), -1).astype(np.float32)
-
-
 def evaluate_theta(
     policy: str, theta: np.ndarray, cfg: SwarmConfig, episodes: int, seed_base: int, shuttle: bool = False
 ) -> dict:
-    results = evaluate_controller(cfg, TemplatePolicy(policy, theta, cfg, shuttle), episodes, seed_base, "formation")
+    results = evaluate_controller(
+        cfg, TemplateController(cfg, theta, policy, shuttle), episodes, seed_base, "formation"
+    )
     return {key: float(np.mean([r[key] for r in results])) for key in EVAL_KEYS}
 
 
@@ -185,7 +99,7 @@ def evaluate_planned(
 ) -> dict:
     """:func:`evaluate_theta` with the template's action planned by ``planner`` on the reward model (the
     episodes in lockstep: one planner call a slot)."""
-    template = TemplatePolicy(policy, theta, cfg, shuttle)
+    template = TemplateController(cfg, theta, policy, shuttle)
     planned = PlannedPolicy(template.act_on_states, SlotPlanner(cfg, planner))
     results = evaluate_batched(SwarmVectorEnv(cfg, num_envs=episodes), planned, seed_base)
     return {key: float(np.mean([r[key] for r in results])) for key in EVAL_KEYS}

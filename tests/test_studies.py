@@ -85,59 +85,6 @@ def test_paired_es_pairs_fly_common_random_numbers():
 
 
 # --------------------------------------------------------------------------- template search (CEM)
-def test_her_frame_template_flies_a_line_pointed_at_her_with_the_phases_it_holds():
-    """A template along the first axis becomes a line through the centre pointed at the eavesdropper, its UAVs
-    at the template's spacing, each UAV's phase at her the constant asked (the phase snap's arithmetic by hand)."""
-    import numpy as np
-
-    from studies.template_search import TEMPLATE_SCALE_M, actions, parameter_count
-    from swarm_env import SwarmConfig
-    from swarm_env.slot import formation_move, phase_gradient
-
-    cfg = SwarmConfig(num_uavs=4, action_mode="formation")
-    k = cfg.num_uavs
-    theta = np.zeros(parameter_count("her_frame", k))  # the anchor at the area's centre, where the swarm is
-    theta[3 : 3 + 3 * k : 3] = np.array([-1.5, -0.5, 0.5, 1.5]) * 1.6 / TEMPLATE_SCALE_M  # 1.6 m apart
-    phases = np.array([0.5, -0.5, -0.5, 0.5])
-    theta[3 + 3 * k : 3 + 4 * k] = np.arctanh(phases)
-    theta[3 + 4 * k :] = 5.0  # weights ~1
-    positions = np.array([20.0, 20.0, 110.0]) + np.array([[-2.4, 0, 0], [-0.8, 0, 0], [0.8, 0, 0], [2.4, 0, 0]])
-    eve = np.array([80.0, -60.0, 0.0])
-    a = actions("her_frame", theta[None], positions[None], eve[None], cfg)[0]
-    flown, _ = formation_move(positions, a, eve, cfg)
-    centre = flown.mean(axis=0)
-    np.testing.assert_allclose(centre, positions.mean(axis=0), atol=1e-6)
-    direction = (eve - centre) / np.linalg.norm(eve - centre)
-    offsets = flown - centre
-    along = offsets @ direction
-    assert np.ptp(np.diff(along)) < 0.2 and abs(np.diff(along).mean() - 1.6) < 0.1  # the spacing, up to the snap
-    assert np.abs(offsets - along[:, None] * direction).max() < 0.15  # on the line, up to the snap's sub-turn move
-    psi = cfg.phase_constant * offsets @ phase_gradient(centre, eve, cfg)
-    residual = np.angle(np.exp(1j * (psi - np.pi * phases)))
-    assert np.ptp(np.unwrap(residual)) < 1e-6
-
-
-def test_the_shuttle_flies_to_the_far_end_of_its_track():
-    import numpy as np
-
-    from studies.template_search import STRIDE_SCALE_M, actions, parameter_count
-    from swarm_env import SwarmConfig
-    from swarm_env.slot import formation_move
-
-    cfg = SwarmConfig(num_uavs=2, action_mode="formation")
-    theta = np.zeros(parameter_count("her_frame", 2, shuttle=True))  # anchor at the area's centre (20, 20, 110)
-    theta[3:9] = [0.0, -0.3, 0.0, 0.0, 0.3, 0.0]  # two UAVs 1.8 m apart across her
-    theta[-3:] = np.array([8.0, 0.0, 0.0]) / STRIDE_SCALE_M  # the far end 8 m along +x
-    eve = np.array([100.0, 20.0, 0.0])
-    at_anchor = np.array([[20.0, 19.1, 110.0], [20.0, 20.9, 110.0]])
-    moved, _ = formation_move(
-        at_anchor, actions("her_frame", theta[None], at_anchor[None], eve[None], cfg, True)[0], eve, cfg
-    )
-    np.testing.assert_allclose(moved.mean(axis=0), [28.0, 20.0, 110.0], atol=1e-6)
-    back, _ = formation_move(moved, actions("her_frame", theta[None], moved[None], eve[None], cfg, True)[0], eve, cfg)
-    np.testing.assert_allclose(back.mean(axis=0), [20.0, 20.0, 110.0], atol=1e-6)
-
-
 def test_a_template_flown_from_flat_states_through_an_empty_planner_pays_what_the_controller_pays():
     """studies/template_search.py --plan: the template read from the flat state (float32, [-1, 1]) through a planner
     with nothing to try, its episodes in lockstep, pays episode for episode what the same template flown as a
@@ -146,8 +93,9 @@ def test_a_template_flown_from_flat_states_through_an_empty_planner_pays_what_th
     import numpy as np
 
     from agents.planner import SlotPlannerConfig
-    from studies.template_search import evaluate_planned, evaluate_theta, parameter_count
+    from studies.template_search import evaluate_planned, evaluate_theta
     from swarm_env import SwarmConfig
+    from swarm_env.controllers.template import parameter_count
 
     cfg = SwarmConfig(num_uavs=4, action_mode="formation", episode_length=12)
     theta = np.random.default_rng(4).standard_normal(parameter_count("her_line", 4))  # one that pays secrecy

@@ -25,7 +25,9 @@ else:  # pragma: no cover - exercised on 3.10 only
 
 SETTINGS = ("flat", "ctde", "independent")
 REWARD_MODES = ("shared", "difference")
-TEACHERS = ("endfire", "multinull")
+TEACHERS = ("endfire", "multinull", "template")
+#: Teachers that are also demonstration sources (``demonstrations_from``) taking the ``demonstrator`` options.
+TEACHER_SOURCES = ("endfire", "template")
 
 
 class ConfigError(ValueError):
@@ -65,7 +67,8 @@ class TrainConfig:
       what ``agent.demo_fraction`` mixes into every batch (any setting with the shared reward, off-policy
       algorithms).
     - demonstrations_from: ``causal`` (the causal controller, default), ``endfire`` (the DAgger recipe's
-      end-fire demonstrator, with the ``demonstrator`` options) or ``multinull`` (the E-null controller).
+      end-fire demonstrator, with the ``demonstrator`` options), ``multinull`` (the E-null controller) or
+      ``template`` (a searched template, ``teacher='template'`` and its ``demonstrator`` options).
     - residual_base: a ``--algo dagger`` run folder of the same setting, env and observation whose clone is
       frozen as the base policy: the ``td3`` / ``gdmtd3`` actor is a bounded residual on it
       (:class:`agents.residual.ResidualActor`; its reach per channel ``agent.residual_scale``).  With no clone
@@ -76,10 +79,11 @@ class TrainConfig:
     - teacher: what ``--algo dagger`` and ``--algo apg`` imitate: ``endfire`` (the end-fire demonstrator,
       :class:`swarm_env.controllers.demonstrator.EndfireDemonstrator`, default) or ``multinull`` (the E-null
       controller made a demonstrator, :class:`swarm_env.controllers.multinull_demonstrator.ENullDemonstrator`: a zero on
-      every eavesdropper).
+      every eavesdropper) or ``template`` (a parameter set found from the team reward alone by
+      ``studies/template_search.py``, :class:`swarm_env.controllers.template.TemplateController`: no design).
     - demonstrator: keyword arguments of the teacher (``endfire``: ``pattern``, ``spacing``,
       ``spacing_margin``, ``margin``, ``altitude``; ``multinull``: ``assignment``, ``margin``,
-      ``spacing_margin``, ``multiples``).
+      ``spacing_margin``, ``multiples``; ``template``: ``theta``, required, ``policy``, ``shuttle``).
     - sizes: swarm sizes to train on in turn (training episode i flies ``sizes[i % len(sizes)]`` UAVs; empty,
       the default: ``env.num_uavs`` only), for a policy that takes any K (``--algo dagger`` in a multi-agent
       setting with ``agent.network='set'``: :class:`agents.set_policy.SetDAgger`); its teacher is built at every
@@ -216,12 +220,19 @@ class TrainConfig:
                     raise ConfigError(f"residual_base='hold': {exc}") from exc
             if self.algo not in ("td3", "gdmtd3"):
                 raise ConfigError(f"residual_base needs --algo td3 or gdmtd3 (a residual actor), not {self.algo!r}")
+        if self.teacher == "template" and "theta" not in self.demonstrator:
+            raise ConfigError(
+                "teacher='template' needs demonstrator={'theta': [...]}: the parameter set studies/template_search.py "
+                f"found (its OUT/theta.json), got demonstrator={self.demonstrator!r}"
+            )
         if self.demonstrator:
-            endfire_demos = self.demonstrations and self.demonstrations_from == "endfire" and self.teacher == "endfire"
-            if self.algo not in ("dagger", "apg") and not endfire_demos:
+            teacher_demos = (
+                self.demonstrations and self.demonstrations_from == self.teacher and self.teacher in TEACHER_SOURCES
+            )
+            if self.algo not in ("dagger", "apg") and not teacher_demos:
                 raise ConfigError(
-                    f"demonstrator options {sorted(self.demonstrator)} are for --algo dagger or "
-                    f"demonstrations_from='endfire', not {self.algo!r}"
+                    f"demonstrator options {sorted(self.demonstrator)} are for --algo dagger or demonstrations "
+                    f"from the teacher (demonstrations_from={self.teacher!r}), not {self.algo!r}"
                 )
             self.make_demonstrator()
         if self.sizes:
@@ -291,8 +302,11 @@ class TrainConfig:
         naming the option), for ``num_uavs`` UAVs (None: ``env.num_uavs``)."""
         from swarm_env.controllers.demonstrator import EndfireDemonstrator
         from swarm_env.controllers.multinull_demonstrator import ENullDemonstrator
+        from swarm_env.controllers.template import TemplateController
 
-        teacher = EndfireDemonstrator if self.teacher == "endfire" else ENullDemonstrator
+        teacher = {"endfire": EndfireDemonstrator, "multinull": ENullDemonstrator, "template": TemplateController}[
+            self.teacher
+        ]
         swarm = self.swarm_config() if num_uavs is None else self.swarm_config().replace(num_uavs=num_uavs)
         try:
             return teacher(swarm, **self.demonstrator)
@@ -439,6 +453,7 @@ __all__ = [
     "REWARD_MODES",
     "SETTINGS",
     "TEACHERS",
+    "TEACHER_SOURCES",
     "TrainConfig",
     "apply_overrides",
     "from_mapping",

@@ -24,7 +24,7 @@ from swarm_env.controllers.adapter import InActionMode
 DEMONSTRATION_STREAM = 0xDE70
 
 #: name -> the action mode the controller plans in.
-DEMONSTRATION_SOURCES = {"causal": "velocity", "endfire": "formation", "multinull": "velocity"}
+DEMONSTRATION_SOURCES = {"causal": "velocity", "endfire": "formation", "multinull": "velocity", "template": "formation"}
 
 
 def demonstration_seed(seed: int, episode: int) -> int:
@@ -49,6 +49,10 @@ def make_controller(source: str, swarm: SwarmConfig, seed: int = 0, **controller
         from swarm_env.controllers.demonstrator import EndfireDemonstrator
 
         controller = EndfireDemonstrator(planning, **controller_args)
+    elif source == "template":
+        from swarm_env.controllers.template import TemplateController
+
+        controller = TemplateController(planning, **controller_args)
     else:
         from swarm_env.controllers.multinull import MultiNullController
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from train.config import TrainConfig
+from train.config import TEACHER_SOURCES, TrainConfig
 from train.loop import load_run_config
 
 #: One UAV's formation-mode channels (:func:`swarm_env.slot.formation_targets`): the reach of the residual and
@@ -249,6 +249,9 @@ def lever_config(
             clone, episodes=episodes, seed=seed, init_from=clone_dir, eval_every=0, agent=learner, **changes, **threads
         )
     changes = {k: (clone_dir if k == "residual_base" else v) for k, v in changes.items()}
+    if changes.get("demonstrations_from") == "endfire" and clone.teacher == "template":
+        # the levers' demonstrations are the clone's teacher's: a searched template's clone gets the template's
+        changes = {**changes, "demonstrations_from": "template", "teacher": "template"}
     # The replay buffer holds every transition the run makes (its episodes and its demonstrations), so it never
     # evicts one; numpy maps its pages lazily, but the default 2e6 rows of a ctde swarm's joint transition (4,646
     # floats each at K = 32) are more address space than the machine lets a process map.
@@ -266,7 +269,7 @@ def lever_config(
         env=dict(clone.env),
         agent=agent,
         # the clone's teacher gives the demonstrations, and its shield flies the fine-tune too
-        demonstrator=dict(clone.demonstrator) if changes.get("demonstrations_from") == "endfire" else {},
+        demonstrator=dict(clone.demonstrator) if changes.get("demonstrations_from") in TEACHER_SOURCES else {},
         shield=clone.shield,
         eval_episode_length=clone.eval_episode_length,
         **changes,

@@ -30,7 +30,7 @@ from swarm_env import FlatSwarmEnv
 from swarm_env.array_env import SwarmArrayEnv
 from swarm_env.simulator import state_layout
 from swarm_env.vector import SwarmArrayVectorEnv, SwarmVectorEnv
-from train.config import ConfigError, TrainConfig, from_mapping, resolved
+from train.config import TEACHER_SOURCES, ConfigError, TrainConfig, from_mapping, resolved
 from train.evaluate import EVAL_SEED_BASE, evaluate, evaluate_batched, summarise
 from train.logs import CsvLog, Scalars, read_json, write_json
 
@@ -506,7 +506,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, resume: bool = False, progress:
     if cfg.demonstrations and not agent.has_demonstrations:
         from train.demonstrations import demonstrations
 
-        options = cfg.demonstrator if cfg.demonstrations_from == "endfire" else {}
+        options = cfg.demonstrator if cfg.demonstrations_from in TEACHER_SOURCES else {}
         demos = demonstrations(
             swarm, cfg.demonstrations, seed=cfg.seed, setting=cfg.setting, source=cfg.demonstrations_from, **options
         )

@@ -1,0 +1,140 @@
+"""From no demonstrator to GDMTD3 with a centralised critic: the mission's chain on a teacher found by search.
+
+The main job's mission chain (:mod:`train.main_job`: a ctde DAgger clone, it continued through the slot planner,
+that on refined flights, then GDMTD3 with a centralised critic as a bounded residual on that base) starts from the
+end-fire demonstrator, a design.  This study starts the same chain, stage for stage and option for option, from a
+parameter set that ``studies/template_search.py`` found from the team reward alone (``--search DIR``: its
+``theta.json``; ``TrainConfig.teacher='template'``, :class:`swarm_env.controllers.template.TemplateController`), so
+nothing in it was designed beyond the policy class: the cross-entropy method over a line in the eavesdropper's
+frame, then imitation, planning and GDMTD3 on the paper's reward.
+
+Stages, each trained in its own run folder under ``--out`` (a finished one is reused):
+
+- ``clone``: :func:`train.main_job.clone_config` with the template as its teacher, ``--clone-episodes``;
+- ``planned``: ``dagger: slot planner`` from it, ``--planned-episodes`` (:func:`train.finetune.lever_config`);
+- ``refined``: :func:`train.finetune.refined_base_config` from that, ``--base-episodes``;
+- ``mission``: :func:`train.finetune.mission_config` from that, ``--episodes`` (its demonstrations the template's).
+
+Every stage is evaluated on ``--eval-episodes`` episodes from ``--eval-seed-base`` (validation by default) beside
+the template flown as a controller, LAA and the end-fire demonstrator (for reference only: it teaches nothing
+here), into ``OUT/searched_chain.csv`` (``--csv``; rewritten atomically after each row).
+
+Run: ``python studies/template_search.py --policy her_line --iterations 200 --seed N --out runs/ts_sN`` first, then
+``python studies/searched_chain.py --search runs/ts_sN --seed N --out runs/searched_sN``; unseen episodes of the
+trained chain: add ``--eval-episodes 12 --eval-seed-base 4000000000``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import torch
+
+from swarm_env.controllers.demonstrator import EndfireDemonstrator
+from swarm_env.controllers.template import POLICIES, TemplateController
+from swarm_env.evaluation import VALIDATION_SEED_BASE, evaluate_controller
+from train.evaluate import evaluate_deployment, summarise
+from train.finetune import lever_config, mission_config, refined_base_config
+from train.logs import atomic_write_rows
+from train.loop import evaluate_trained
+from train.main_job import clone_config
+from train.plots import read_progress
+from train.runner import RunSpec, is_finished, run_one
+
+FIELDS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area")
+STAGES = ("clone", "planned", "refined", "mission")
+
+
+def stage_config(stage: str, base_dir: Path | None, args, theta: list[float]):
+    """The ``TrainConfig`` of ``stage`` (:data:`STAGES`), built once its base (the stage before) has trained."""
+    if stage == "clone":
+        cfg = clone_config(args.clone_episodes, args.seed)
+        demonstrator = {"theta": theta, "policy": args.policy, "shuttle": args.shuttle}
+        return dataclasses.replace(cfg, teacher="template", demonstrator=demonstrator, eval_every=0, eval_episodes=0)
+    if stage == "planned":
+        cfg = lever_config("dagger: slot planner", str(base_dir), args.planned_episodes, args.seed)
+    elif stage == "refined":
+        cfg = refined_base_config(str(base_dir), args.base_episodes, args.seed)
+    else:
+        cfg = mission_config(str(base_dir), args.episodes, args.seed)
+    return dataclasses.replace(cfg, eval_episodes=0)  # this study evaluates every stage itself
+
+
+def _row(name: str, s: dict, laa: float, wall: float | str = "") -> dict:
+    """A table row from a :func:`train.evaluate.summarise` summary ``s``."""
+    row = {"policy": name, **{k: round(s[k]["mean"], 4) for k in FIELDS}}
+    row["secrecy_std"] = round(s["secrecy_rate"]["std"], 4)
+    return {**row, "x_laa": round(row["secrecy_rate"] / laa, 3), "train_s": wall}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--search", required=True, help="a finished studies/template_search.py --out folder")
+    p.add_argument("--policy", choices=POLICIES, default="her_line", help="the class it searched")
+    p.add_argument("--shuttle", action="store_true", help="it searched with --shuttle")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--clone-episodes", type=int, default=200)
+    p.add_argument("--planned-episodes", type=int, default=200)
+    p.add_argument("--base-episodes", type=int, default=40)
+    p.add_argument("--episodes", type=int, default=40, help="the mission's (GDMTD3's) episodes")
+    p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--eval-seed-base", type=int, default=VALIDATION_SEED_BASE)
+    p.add_argument("--out", default="runs/searched_chain")
+    p.add_argument("--csv", default="searched_chain.csv", help="the table's name in --out")
+    args = p.parse_args()
+    theta_path = Path(args.search) / "theta.json"
+    if not theta_path.exists():
+        p.error(f"--search {args.search}: no theta.json (run studies/template_search.py --out {args.search} first)")
+    theta = [float(x) for x in json.loads(theta_path.read_text())]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)
+
+    walls: dict[str, float] = {}
+    base = None
+    for stage in STAGES:
+        run_dir = out / stage
+        cfg = stage_config(stage, base, args, theta)
+        spec = RunSpec(stage, cfg.to_dict(), str(run_dir))
+        if not is_finished(spec):
+            result = run_one(*dataclasses.astuple(spec), 1)
+            if result.status != "done":
+                raise SystemExit(f"{stage} failed: {result.error}")
+        walls[stage] = float(read_progress(run_dir)["wall_time_s"][-1])
+        print(f"{stage}: trained ({walls[stage]:.0f} s)", flush=True)
+        base = run_dir
+
+    swarm = cfg.swarm_config()
+    n, seeds = args.eval_episodes, args.eval_seed_base
+    laa_summary = evaluate_deployment("laa", swarm, n, seed_base=seeds)
+    laa = laa_summary["secrecy_rate"]["mean"]
+    rows = [
+        _row("LAA", laa_summary, laa),
+        _row(
+            "the searched template (teacher)",
+            summarise(
+                evaluate_controller(
+                    swarm, TemplateController(swarm, theta, args.policy, args.shuttle), n, seeds, "formation"
+                )
+            ),
+            laa,
+        ),
+        _row(
+            "end-fire demonstrator (reference; teaches nothing here)",
+            summarise(evaluate_controller(swarm, EndfireDemonstrator(swarm), n, seeds, "formation")),
+            laa,
+        ),
+    ]
+    for stage in STAGES:
+        start = time.time()
+        rows.append(_row(stage, summarise(evaluate_trained(out / stage, n, seeds)), laa, round(walls[stage], 1)))
+        print({**rows[-1], "eval_s": round(time.time() - start, 1)}, flush=True)
+        atomic_write_rows(out / args.csv, rows)
+
+
+if __name__ == "__main__":
+    main()
