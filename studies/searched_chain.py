@@ -21,7 +21,8 @@ here), into ``OUT/searched_chain.csv`` (``--csv``; rewritten atomically after ea
 
 Run: ``python studies/template_search.py --policy her_line --iterations 200 --seed N --out runs/ts_sN`` first, then
 ``python studies/searched_chain.py --search runs/ts_sN --seed N --out runs/searched_sN``; unseen episodes of the
-trained chain: add ``--eval-episodes 12 --eval-seed-base 4000000000``.
+trained chain: add ``--eval-episodes 12 --eval-seed-base 4000000000 --csv searched_chain_unseen.csv``; the curves:
+``--plot runs/searched_s0 runs/searched_s1 runs/searched_s2 --out curves.png``.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
@@ -42,7 +44,7 @@ from train.finetune import lever_config, mission_config, refined_base_config
 from train.logs import atomic_write_rows
 from train.loop import evaluate_trained
 from train.main_job import clone_config
-from train.plots import read_progress
+from train.plots import figure, read_progress, smooth
 from train.runner import RunSpec, is_finished, run_one
 
 FIELDS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area")
@@ -71,9 +73,49 @@ def _row(name: str, s: dict, laa: float, wall: float | str = "") -> dict:
     return {**row, "x_laa": round(row["secrecy_rate"] / laa, 3), "train_s": wall}
 
 
+def plot(outs: list[str], png: str) -> None:
+    """Each chain's training curves, its stages end to end: the env's team reward per slot of every training
+    episode (smoothed over 10) and, in the mission, the critic's per-slot return of its own action (``q_policy``
+    times 1 - gamma), so a gain the model sees and the env does not shows up."""
+    from train.loop import load_run_config
+
+    fig = figure(8.0, 4.0)
+    ax = fig.add_subplot(1, 1, 1)
+    for i, out in enumerate(outs):
+        start = 0
+        for stage in STAGES:
+            progress = read_progress(Path(out) / stage)
+            episodes = start + np.asarray(progress["episode"], dtype=float)
+            env_reward = (
+                np.asarray(progress["reward"], dtype=float)
+                / load_run_config(Path(out) / stage).swarm_config().episode_length
+            )
+            ax.plot(
+                episodes,
+                smooth(env_reward, 10),
+                color=f"C{i}",
+                lw=1.0,
+                label=f"{out} (env)" if stage == "clone" else None,
+            )
+            q = np.asarray(progress.get("q_policy", []), dtype=float)
+            if q.size and np.isfinite(q).any():
+                gamma = load_run_config(Path(out) / stage).agent.get("gamma", 0.99)
+                ax.plot(episodes, q * (1.0 - gamma), color=f"C{i}", ls="--", lw=0.8, label=f"{out} (critic)")
+            if i == 0:
+                ax.axvline(start, color="0.7", lw=0.6)
+                ax.text(start + 2, 0.94, stage, transform=ax.get_xaxis_transform(), fontsize=7, color="0.4")
+            start = episodes[-1]
+    ax.set_xlabel("training episode (the chain's stages end to end)")
+    ax.set_ylabel("team reward per slot")
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--search", required=True, help="a finished studies/template_search.py --out folder")
+    p.add_argument("--plot", nargs="+", help="draw these finished chains' curves into --out (a .png) and stop")
+    p.add_argument("--search", help="a finished studies/template_search.py --out folder")
     p.add_argument("--policy", choices=POLICIES, default="her_line", help="the class it searched")
     p.add_argument("--shuttle", action="store_true", help="it searched with --shuttle")
     p.add_argument("--seed", type=int, default=0)
@@ -86,6 +128,11 @@ def main() -> None:
     p.add_argument("--out", default="runs/searched_chain")
     p.add_argument("--csv", default="searched_chain.csv", help="the table's name in --out")
     args = p.parse_args()
+    if args.plot:
+        plot(args.plot, args.out)
+        return
+    if args.search is None:
+        p.error("--search DIR is required (a finished studies/template_search.py --out folder)")
     theta_path = Path(args.search) / "theta.json"
     if not theta_path.exists():
         p.error(f"--search {args.search}: no theta.json (run studies/template_search.py --out {args.search} first)")
