@@ -30,7 +30,8 @@ class ENullDemonstrator(ObservedDemonstrator):
     phase snap keeps those zeros where a learner's offsets are a little off; unlocked, the labels stay the pattern
     with several channels (the snap then makes the zeros) and are the geometry's own phases with one.  Memoryless,
     with a fixed UAV-to-place order (UAV k takes the bit pattern of k), so a label exists for any state a learner
-    visits (:meth:`act_on_states`, :meth:`act_on_observations` read every eavesdropper).  ``spacing="constant"``
+    visits (:meth:`~swarm_env.controllers.demonstrator.ObservedDemonstrator.act_on_states`,
+    :meth:`~swarm_env.controllers.demonstrator.ObservedDemonstrator.act_on_observations` read every eavesdropper).  ``spacing="constant"``
     (pairs at ``(D_min + spacing_margin) 2^i``) is the smooth alternative to the zeroing multiples, whose
     staircase a clone copies badly (``studies/multi_eve.py``).
 

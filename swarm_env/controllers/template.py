@@ -1,6 +1,6 @@
 """A parameter set as a formation-mode controller: a line (or a free template) in the eavesdropper's frame.
 
-The policy classes :mod:`studies.template_search` searches from the team reward alone, with no demonstrator
+The policy classes ``studies/template_search.py`` searches from the team reward alone, with no demonstrator
 (the cross-entropy method over a few dozen numbers), as a memoryless controller a learner can imitate:
 
 - ``constant``: one action for every slot, ``clip(theta)`` (K x 11 numbers; the fine channel zero);
@@ -28,11 +28,13 @@ from swarm_env.config import SwarmConfig
 from swarm_env.controllers.demonstrator import ObservedDemonstrator, positions_from_state
 from swarm_env.slot import formation_actions, limit_speed
 
+#: The policy classes, by name (the module docstring describes each).
 POLICIES = ("constant", "her_frame", "her_line")
 #: m: the template's offsets are ``TEMPLATE_SCALE_M * theta`` (its sampling std of 1 spans a few metres).
 TEMPLATE_SCALE_M = 3.0
-#: m kept from the area's faces, and beyond D_min between neighbours of the line template.
+#: m kept from the area's faces by every formation.
 WALL_MARGIN_M = 0.25
+#: m beyond D_min: the least gap between neighbours of the ``her_line`` template.
 LINE_CLEARANCE_M = 0.1
 #: m: the shuttle's stride is ``STRIDE_SCALE_M * theta`` (one slot at the least-power speed is 10.1 m).
 STRIDE_SCALE_M = 10.0
