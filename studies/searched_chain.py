@@ -13,7 +13,8 @@ Stages, each trained in its own run folder under ``--out`` (a finished one is re
 - ``clone``: :func:`train.main_job.clone_config` with the template as its teacher, ``--clone-episodes``;
 - ``planned``: ``dagger: slot planner`` from it, ``--planned-episodes`` (:func:`train.finetune.lever_config`);
 - ``refined``: :func:`train.finetune.refined_base_config` from that, ``--base-episodes``;
-- ``mission``: :func:`train.finetune.mission_config` from that, ``--episodes`` (its demonstrations the template's).
+- ``mission``: :func:`train.finetune.mission_config` from that, ``--episodes`` (its demonstrations the template's);
+  ``--mission-set KEY=VALUE --mission-dir NAME`` trains a variant of it into its own folder instead.
 
 Every stage is evaluated on ``--eval-episodes`` episodes from ``--eval-seed-base`` (validation by default) beside
 the template flown as a controller, LAA and the end-fire demonstrator (for reference only: it teaches nothing
@@ -22,7 +23,8 @@ here), into ``OUT/searched_chain.csv`` (``--csv``; rewritten atomically after ea
 Run: ``python studies/template_search.py --policy her_line --iterations 200 --seed N --out runs/ts_sN`` first, then
 ``python studies/searched_chain.py --search runs/ts_sN --seed N --out runs/searched_sN``; unseen episodes of the
 trained chain: add ``--eval-episodes 12 --eval-seed-base 4000000000 --csv searched_chain_unseen.csv``; the curves:
-``--plot runs/searched_s0 runs/searched_s1 runs/searched_s2 --out curves.png``.
+``--plot runs/searched_s0 runs/searched_s1 runs/searched_s2 --out curves.png``; how much of a mission's residual sits
+on the diffusion chain's clamp: ``--saturation runs/searched_s0/mission ...``.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from swarm_env.evaluation import VALIDATION_SEED_BASE, evaluate_controller
 from train.evaluate import evaluate_deployment, summarise
 from train.finetune import lever_config, mission_config, refined_base_config
 from train.logs import atomic_write_rows
-from train.loop import evaluate_trained
+from train.loop import evaluate_trained, load_trained
 from train.main_job import clone_config
 from train.plots import figure, read_progress, smooth
 from train.runner import RunSpec, is_finished, run_one
@@ -62,7 +64,7 @@ def stage_config(stage: str, base_dir: Path | None, args, theta: list[float]):
     elif stage == "refined":
         cfg = refined_base_config(str(base_dir), args.base_episodes, args.seed)
     else:
-        cfg = mission_config(str(base_dir), args.episodes, args.seed)
+        cfg = mission_config(str(base_dir), args.episodes, args.seed, agent=dict(args.mission_set))
     return dataclasses.replace(cfg, eval_episodes=0)  # this study evaluates every stage itself
 
 
@@ -112,9 +114,40 @@ def plot(outs: list[str], png: str) -> None:
     fig.savefig(png, dpi=110)
 
 
+def residual_saturation(run_dir: Path, slots: int = 30, seed: int = VALIDATION_SEED_BASE) -> dict[str, float]:
+    """How much of a residual GDMTD3 actor sits on its clamp: over the UAVs' observations of ``slots`` slots of one
+    episode (seed ``seed``) flown by the run's deployed policy, the fraction of the residual's output channels with
+    reach (``scale`` > 0) at the diffusion chain's bound (|r| > 0.999), where its gradient (Q's and the cloning
+    term's alike) is zero (:class:`agents.diffusion.DiffusionActor`), and the mean |r|."""
+    env, agent, _ = load_trained(run_dir)
+    net = agent.actors.nets[0]
+    if not hasattr(net, "residual"):
+        raise SystemExit(f"{run_dir}: not a residual actor")
+    obs, _ = env.reset(seed=seed)
+    inputs = []
+    for _ in range(slots):
+        inputs.append(np.concatenate([obs.obs, np.eye(len(obs.obs))], -1))
+        obs, *_ = env.step(agent.act(obs, explore=False))
+    x = torch.as_tensor(np.concatenate(inputs), dtype=torch.float32)
+    with torch.no_grad():
+        r = net.residual(x, generator=torch.Generator().manual_seed(0))[:, net.scale > 0]
+    return {"saturated": float((r.abs() > 0.999).float().mean()), "mean_abs": float(r.abs().mean())}
+
+
+def _override(text: str) -> tuple[str, object]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"--mission-set takes KEY=VALUE, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"--mission-set {key}: {value!r} is not a JSON value ({exc})") from None
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--plot", nargs="+", help="draw these finished chains' curves into --out (a .png) and stop")
+    p.add_argument("--saturation", nargs="+", help="print these residual GDMTD3 runs' clamp saturation and stop")
     p.add_argument("--search", help="a finished studies/template_search.py --out folder")
     p.add_argument("--policy", choices=POLICIES, default="her_line", help="the class it searched")
     p.add_argument("--shuttle", action="store_true", help="it searched with --shuttle")
@@ -127,9 +160,22 @@ def main() -> None:
     p.add_argument("--eval-seed-base", type=int, default=VALIDATION_SEED_BASE)
     p.add_argument("--out", default="runs/searched_chain")
     p.add_argument("--csv", default="searched_chain.csv", help="the table's name in --out")
+    p.add_argument(
+        "--mission-set",
+        type=_override,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help='an agent option of the mission (JSON value), e.g. actor_objective="min"; repeatable',
+    )
+    p.add_argument("--mission-dir", default="mission", help="the mission's folder in --out (a variant's own)")
     args = p.parse_args()
     if args.plot:
         plot(args.plot, args.out)
+        return
+    if args.saturation:
+        for run in args.saturation:
+            print({"run": run, **residual_saturation(Path(run))}, flush=True)
         return
     if args.search is None:
         p.error("--search DIR is required (a finished studies/template_search.py --out folder)")
@@ -144,7 +190,7 @@ def main() -> None:
     walls: dict[str, float] = {}
     base = None
     for stage in STAGES:
-        run_dir = out / stage
+        run_dir = out / (args.mission_dir if stage == "mission" else stage)
         cfg = stage_config(stage, base, args, theta)
         spec = RunSpec(stage, cfg.to_dict(), str(run_dir))
         if not is_finished(spec):
@@ -178,7 +224,8 @@ def main() -> None:
     ]
     for stage in STAGES:
         start = time.time()
-        rows.append(_row(stage, summarise(evaluate_trained(out / stage, n, seeds)), laa, round(walls[stage], 1)))
+        folder = args.mission_dir if stage == "mission" else stage
+        rows.append(_row(folder, summarise(evaluate_trained(out / folder, n, seeds)), laa, round(walls[stage], 1)))
         print({**rows[-1], "eval_s": round(time.time() - start, 1)}, flush=True)
         atomic_write_rows(out / args.csv, rows)
 

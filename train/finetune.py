@@ -293,12 +293,14 @@ def mission_config(
     seed: int = 0,
     refine_steps: int = MISSION_REFINE_STEPS,
     refine_lr: float = MISSION_REFINE_LR,
+    agent: dict[str, Any] | None = None,
 ) -> TrainConfig:
     """The main job's "GDMTD3, centralised critic, formation mode": :data:`MISSION_LEVER` on the ctde DAgger run in
     ``clone_dir`` (the clone of :func:`train.main_job.clone_config` continued through the slot planner),
-    ``episodes`` episodes, deployed with ``refine_steps`` of refinement on the reward model at step ``refine_lr``."""
+    ``episodes`` episodes, deployed with ``refine_steps`` of refinement on the reward model at step ``refine_lr``;
+    ``agent`` overrides merge over the lever's (a variant of the mission, for a study)."""
     deployed = {"plan_eval_refine_steps": refine_steps, "plan_eval_refine_lr": refine_lr}
-    return lever_config(MISSION_LEVER, clone_dir, episodes, seed, agent=deployed)
+    return lever_config(MISSION_LEVER, clone_dir, episodes, seed, agent={**deployed, **(agent or {})})
 
 
 #: The lever of the mission's base (:func:`refined_base_config`): DAgger continued on the states the refining
