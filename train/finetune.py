@@ -249,9 +249,9 @@ def lever_config(
             clone, episodes=episodes, seed=seed, init_from=clone_dir, eval_every=0, agent=learner, **changes, **threads
         )
     changes = {k: (clone_dir if k == "residual_base" else v) for k, v in changes.items()}
-    if changes.get("demonstrations_from") == "endfire" and clone.teacher == "template":
-        # the levers' demonstrations are the clone's teacher's: a searched template's clone gets the template's
-        changes = {**changes, "demonstrations_from": "template", "teacher": "template"}
+    if changes.get("demonstrations_from") == "endfire" and clone.teacher in TEACHER_SOURCES:
+        # the levers' demonstrations are the clone's own teacher's (a searched template's clone gets the template's)
+        changes = {**changes, "demonstrations_from": clone.teacher, "teacher": clone.teacher}
     # The replay buffer holds every transition the run makes (its episodes and its demonstrations), so it never
     # evicts one; numpy maps its pages lazily, but the default 2e6 rows of a ctde swarm's joint transition (4,646
     # floats each at K = 32) are more address space than the machine lets a process map.
