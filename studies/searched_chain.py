@@ -86,12 +86,9 @@ def plot(outs: list[str], png: str) -> None:
     for i, out in enumerate(outs):
         start = 0
         for stage in STAGES:
-            progress = read_progress(Path(out) / stage)
+            progress, cfg = read_progress(Path(out) / stage), load_run_config(Path(out) / stage)
             episodes = start + np.asarray(progress["episode"], dtype=float)
-            env_reward = (
-                np.asarray(progress["reward"], dtype=float)
-                / load_run_config(Path(out) / stage).swarm_config().episode_length
-            )
+            env_reward = np.asarray(progress["reward"], dtype=float) / cfg.swarm_config().episode_length
             ax.plot(
                 episodes,
                 smooth(env_reward, 10),
@@ -101,7 +98,7 @@ def plot(outs: list[str], png: str) -> None:
             )
             q = np.asarray(progress.get("q_policy", []), dtype=float)
             if q.size and np.isfinite(q).any():
-                gamma = load_run_config(Path(out) / stage).agent.get("gamma", 0.99)
+                gamma = cfg.agent.get("gamma", 0.99)
                 ax.plot(episodes, q * (1.0 - gamma), color=f"C{i}", ls="--", lw=0.8, label=f"{out} (critic)")
             if i == 0:
                 ax.axvline(start, color="0.7", lw=0.6)
@@ -117,20 +114,28 @@ def plot(outs: list[str], png: str) -> None:
 def residual_saturation(run_dir: Path, slots: int = 30, seed: int = VALIDATION_SEED_BASE) -> dict[str, float]:
     """How much of a residual GDMTD3 actor sits on its clamp: over the UAVs' observations of ``slots`` slots of one
     episode (seed ``seed``) flown by the run's deployed policy, the fraction of the residual's output channels with
-    reach (``scale`` > 0) at the diffusion chain's bound (|r| > 0.999), where its gradient (Q's and the cloning
-    term's alike) is zero (:class:`agents.diffusion.DiffusionActor`), and the mean |r|."""
+    reach (``scale`` > 0), read inside that policy's own pass, at the diffusion chain's bound (|r| > 0.999), where
+    its gradient (Q's and the cloning term's alike) is zero (:class:`agents.diffusion.DiffusionActor`), and the
+    mean |r|."""
     env, agent, _ = load_trained(run_dir)
-    net = agent.actors.nets[0]
-    if not hasattr(net, "residual"):
+    nets = [net for net in agent.actors.nets if hasattr(net, "residual")]
+    if not nets:
         raise SystemExit(f"{run_dir}: not a residual actor")
+    outputs: list[torch.Tensor] = []
+    # the residual's own output, read where the actor computes it (its input layout is the actor's business)
+    hooks = [
+        net.residual.register_forward_hook(lambda _m, _i, out, net=net: outputs.append(out[:, net.scale > 0]))
+        for net in nets
+    ]
     obs, _ = env.reset(seed=seed)
-    inputs = []
-    for _ in range(slots):
-        inputs.append(np.concatenate([obs.obs, np.eye(len(obs.obs))], -1))
-        obs, *_ = env.step(agent.act(obs, explore=False))
-    x = torch.as_tensor(np.concatenate(inputs), dtype=torch.float32)
-    with torch.no_grad():
-        r = net.residual(x, generator=torch.Generator().manual_seed(0))[:, net.scale > 0]
+    try:
+        for _ in range(slots):
+            action = agent.act(obs, explore=False)  # the deployed policy's own pass (the hooks record it)
+            obs, *_ = env.step(action)
+    finally:
+        for hook in hooks:
+            hook.remove()
+    r = torch.cat(outputs)
     return {"saturated": float((r.abs() > 0.999).float().mean()), "mean_abs": float(r.abs().mean())}
 
 
