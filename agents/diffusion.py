@@ -23,7 +23,9 @@ from torch import nn
 from agents.networks import Mish, mish
 
 __all__ = [
+    "OUTPUTS",
     "SCHEDULES",
+    "TANH_X0_BOUND",
     "make_beta_schedule",
     "diffusion_coefficients",
     "SinusoidalTimeEmbedding",
@@ -32,6 +34,11 @@ __all__ = [
 ]
 
 SCHEDULES = ("vp", "linear", "cosine")
+#: How the actor's chain meets the action bounds: ``"clamp"`` (the paper's: every ``x0`` estimate and the output
+#: clamped to them, where every gradient is zero) or ``"tanh"`` (the chain in tanh's pre-image, the output squashed).
+OUTPUTS = ("clamp", "tanh")
+#: ``output="tanh"``: the bound on the chain's ``x0`` estimate in the pre-image (tanh(3) = 0.995).
+TANH_X0_BOUND = 3.0
 
 
 def make_beta_schedule(name: str, T: int, beta_min: float = 0.1, beta_max: float = 10.0) -> np.ndarray:
@@ -184,7 +191,9 @@ class DiffusionActor(nn.Module):
     ``[action_low, action_high]``. Stochastic: pass a ``torch.Generator`` (on
     obs's device) for reproducible samples. Fully differentiable w.r.t. the
     parameters via reparameterisation; gradients stop only where ``x0_hat``
-    or the output hit the action bounds (clamp).
+    or the output hit the action bounds (clamp).  ``output="tanh"`` squashes
+    the chain's output into the bounds instead (:data:`OUTPUTS`), so a
+    saturated action still has a gradient.
     """
 
     def __init__(
@@ -198,10 +207,14 @@ class DiffusionActor(nn.Module):
         action_low: float | Sequence[float] = -1.0,
         action_high: float | Sequence[float] = 1.0,
         hidden: int = 256,
+        output: str = "clamp",
     ) -> None:
         super().__init__()
         if schedule not in SCHEDULES:
             raise ValueError(f"schedule must be one of {SCHEDULES}, got {schedule!r}")
+        if output not in OUTPUTS:
+            raise ValueError(f"output must be one of {OUTPUTS}, got {output!r}")
+        self.output = output
         T = denoising_steps
         if not isinstance(T, (int, np.integer)) or isinstance(T, bool) or T < 1:
             raise ValueError(f"denoising_steps must be an integer >= 1, got {T!r}")
@@ -241,8 +254,18 @@ class DiffusionActor(nn.Module):
         self._clamp_bounds = (float(low[0]), float(high[0])) if uniform else (low, high)
 
     def forward(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
-        b = obs.shape[0]
+        if self.output == "tanh":
+            # The chain runs in the squashed action's pre-image, its x0 estimate bounded at +-TANH_X0_BOUND (the
+            # bound keeps the chain stable; tanh there is 0.995 of the way), and the bounds are reached through
+            # tanh: the gradient fades near them instead of vanishing at them.
+            u = self._chain(obs, generator, -TANH_X0_BOUND, TANH_X0_BOUND)
+            return self.action_low + (self.action_high - self.action_low) * (torch.tanh(u) + 1.0) / 2.0
         lo, hi = self._clamp_bounds
+        return torch.clamp(self._chain(obs, generator, lo, hi), lo, hi)
+
+    def _chain(self, obs: torch.Tensor, generator: torch.Generator | None, lo, hi) -> torch.Tensor:
+        """The reverse chain's ``x_0`` (B, act_dim), every step's ``x0`` estimate clamped to ``[lo, hi]``."""
+        b = obs.shape[0]
         state_part, time_part, w_x = self.eps_net.condition(obs, self.T)
         # Every step's condition in one broadcast add; unbind gives one backward node for all T.
         conds = (state_part.unsqueeze(0) + time_part.unsqueeze(1)).unbind(0)
@@ -263,4 +286,4 @@ class DiffusionActor(nn.Module):
                 x = torch.add(mean, z, alpha=self._post_std[i])
             else:
                 x = mean  # t = 1: beta_tilde_1 = 0, and mean == x0_hat exactly.
-        return torch.clamp(x, lo, hi)
+        return x

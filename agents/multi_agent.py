@@ -709,6 +709,8 @@ def make_multi_agent(
         }
         if "diffusion_hidden" in values:
             diffusion["hidden"] = values["diffusion_hidden"]
+        if "diffusion_output" in values:
+            diffusion["output"] = values["diffusion_output"]
 
         def make_actor(in_dim: int, out_dim: int) -> nn.Module:
             return on_base(DiffusionActor(in_dim, out_dim, **diffusion), base, cfg, out_dim)

@@ -9,7 +9,8 @@ algorithm's config dataclass plus a few construction arguments:
   ``target_smoothing``, which define it), plus ``updates_per_step`` (the
   update-to-data ratio, a number > 0: 2 = two updates per env transition, 0.25 = one per four);
   ``gdmtd3`` adds ``denoising_steps``, ``schedule``, ``beta_min``,
-  ``beta_max``, ``diffusion_hidden`` (the noise predictor's width; the paper's 256); ``transformer_td3`` adds ``d_model``, ``nhead``,
+  ``beta_max``, ``diffusion_hidden`` (the noise predictor's width; the paper's 256), ``diffusion_output``
+  (``clamp``, the paper's, or ``tanh``: :data:`agents.diffusion.OUTPUTS`); ``transformer_td3`` adds ``d_model``, ``nhead``,
   ``num_layers``, ``dim_feedforward``.
 * ``sac``: :class:`SACConfig` fields plus ``updates_per_step``.
 * ``ppo``: :class:`PPOConfig` fields.
@@ -61,6 +62,7 @@ _EXTRAS: dict[str, dict[str, tuple[type, Any]]] = {
         "beta_min": (float, 0.1),
         "beta_max": (float, 10.0),
         "diffusion_hidden": (int, 256),
+        "diffusion_output": (str, "clamp"),
     },
     "transformer_td3": {"d_model": (int, 64), "nhead": (int, 2), "num_layers": (int, 2), "dim_feedforward": (int, 128)},
 }

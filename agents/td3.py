@@ -607,13 +607,24 @@ def make_gdmtd3(
     base: nn.Module | None = None,
     diffusion_hidden: int = 256,
     critic_layout: tuple | None = None,
+    diffusion_output: str = "clamp",
 ) -> TD3:
     """GDMTD3: TD3 whose actor is a :class:`DiffusionActor` (paper Section V); with ``base`` a bounded
-    residual on that frozen policy (:func:`on_base`); ``critic_layout`` as for :func:`make_td3`."""
+    residual on that frozen policy (:func:`on_base`); ``critic_layout`` as for :func:`make_td3`;
+    ``diffusion_output``: how the chain meets the action bounds (:data:`agents.diffusion.OUTPUTS`)."""
     cfg = config or TD3Config()
     actor = _build(
         lambda: on_base(
-            DiffusionActor(obs_dim, act_dim, denoising_steps, schedule, beta_min, beta_max, hidden=diffusion_hidden),
+            DiffusionActor(
+                obs_dim,
+                act_dim,
+                denoising_steps,
+                schedule,
+                beta_min,
+                beta_max,
+                hidden=diffusion_hidden,
+                output=diffusion_output,
+            ),
             base,
             cfg,
             act_dim,

@@ -115,8 +115,9 @@ def residual_saturation(run_dir: Path, slots: int = 30, seed: int = VALIDATION_S
     """How much of a residual GDMTD3 actor sits on its clamp: over the UAVs' observations of ``slots`` slots of one
     episode (seed ``seed``) flown by the run's deployed policy, the fraction of the residual's output channels with
     reach (``scale`` > 0), read inside that policy's own pass, at the diffusion chain's bound (|r| > 0.999), where
-    its gradient (Q's and the cloning term's alike) is zero (:class:`agents.diffusion.DiffusionActor`), and the
-    mean |r|."""
+    its gradient (Q's and the cloning term's alike) is zero (:class:`agents.diffusion.DiffusionActor`), the fraction
+    within 1 % of it (|r| > 0.99: a tanh output, ``diffusion_output="tanh"``, at its x0 bound is 0.995) and the mean
+    |r|."""
     env, agent, _ = load_trained(run_dir)
     nets = [net for net in agent.actors.nets if hasattr(net, "residual")]
     if not nets:
@@ -136,7 +137,11 @@ def residual_saturation(run_dir: Path, slots: int = 30, seed: int = VALIDATION_S
         for hook in hooks:
             hook.remove()
     r = torch.cat(outputs)
-    return {"saturated": float((r.abs() > 0.999).float().mean()), "mean_abs": float(r.abs().mean())}
+    return {
+        "saturated": float((r.abs() > 0.999).float().mean()),
+        "near_bound": float((r.abs() > 0.99).float().mean()),
+        "mean_abs": float(r.abs().mean()),
+    }
 
 
 def _override(text: str) -> tuple[str, object]:

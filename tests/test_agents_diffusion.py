@@ -102,6 +102,59 @@ def test_chain_matches_manual_reference() -> None:
     torch.testing.assert_close(got, expected, atol=1e-5, rtol=1e-5)
 
 
+def test_tanh_output_is_the_chain_in_the_pre_image_squashed_into_the_bounds() -> None:
+    """``output="tanh"``: Algorithm 1 re-implemented with x0 clamped at +-3 and no final clamp, then the affine tanh
+    map onto [low, high]."""
+    torch.manual_seed(0)
+    T, B, low, high = 3, 7, -0.5, 2.0
+    actor = DiffusionActor(4, 2, denoising_steps=T, action_low=low, action_high=high, output="tanh")
+    obs = torch.randn(B, 4)
+    betas = make_beta_schedule("vp", T)
+    g = torch.Generator().manual_seed(5)
+    x = torch.randn(B, 2, generator=g)
+    abar = np.cumprod(1 - betas)
+    for t in range(T, 0, -1):
+        eps = actor.eps_net(x, torch.full((B,), t), obs)
+        ab, ab_prev, beta = abar[t - 1], (abar[t - 2] if t > 1 else 1.0), betas[t - 1]
+        x0 = ((x - math.sqrt(1 - ab) * eps) / math.sqrt(ab)).clamp(-3, 3)
+        mu = math.sqrt(ab_prev) * beta / (1 - ab) * x0 + math.sqrt(1 - beta) * (1 - ab_prev) / (1 - ab) * x
+        var = (1 - ab_prev) / (1 - ab) * beta
+        x = mu + math.sqrt(var) * torch.randn(B, 2, generator=g) if t > 1 else mu
+    expected = low + (high - low) * (torch.tanh(x) + 1) / 2
+    got = actor(obs, generator=torch.Generator().manual_seed(5))
+    torch.testing.assert_close(got, expected, atol=1e-5, rtol=1e-5)
+
+
+def test_a_saturated_tanh_output_keeps_its_gradient_where_the_clamp_loses_it() -> None:
+    """At T = 1 the action is the x0 estimate ``(x - sqrt(1 - abar) eps) / sqrt(abar)``.  With the noise predictor
+    made a constant (its last layer's weight 0, its bias set from the chain's own draw of x) that estimate is 2 in
+    every channel: the paper's clamp gives 1 and no gradient to the bias, tanh gives tanh(2) and the gradient
+    ``-sqrt(1 - abar) / sqrt(abar) (1 - tanh(2)^2)`` per channel, worked by hand."""
+    abar = 1.0 - make_beta_schedule("linear", 1)[0]
+    x = torch.randn(1, 3, generator=torch.Generator().manual_seed(5))
+    bias = (x[0] - math.sqrt(abar) * 2.0) / math.sqrt(1.0 - abar)
+    obs = torch.randn(1, 5)
+    grads = {}
+    for output in ("clamp", "tanh"):
+        torch.manual_seed(0)
+        actor = DiffusionActor(5, 3, denoising_steps=1, schedule="linear", output=output)
+        last = actor.eps_net.mid[3]
+        with torch.no_grad():
+            last.weight.zero_()
+            last.bias.copy_(bias)
+        out = actor(obs, generator=torch.Generator().manual_seed(5))
+        out.sum().backward()
+        grads[output] = (out.detach(), last.bias.grad.clone())
+    out, grad = grads["clamp"]
+    assert torch.all(out == 1.0) and torch.all(grad == 0.0)
+    out, grad = grads["tanh"]
+    torch.testing.assert_close(out, torch.full((1, 3), math.tanh(2.0)), atol=1e-5, rtol=0)
+    expected = -math.sqrt(1.0 - abar) / math.sqrt(abar) * (1.0 - math.tanh(2.0) ** 2)
+    torch.testing.assert_close(grad, torch.full((3,), expected), atol=1e-5, rtol=1e-4)
+    with pytest.raises(ValueError, match="output.*'sigmoid'"):
+        DiffusionActor(5, 3, output="sigmoid")
+
+
 def test_seeded_reproducibility() -> None:
     torch.manual_seed(0)
     actor = DiffusionActor(5, 3, denoising_steps=4)
