@@ -92,6 +92,18 @@ class SwarmActors(nn.Module):
             return self._run(self.nets[0], x, generator).reshape(b, k, self.act_dim)
         return torch.stack([self._run(self.nets[i], obs[:, i], generator) for i in range(k)], dim=1)
 
+    def base_actions(self, obs: torch.Tensor) -> torch.Tensor:
+        """``(B, K, A)``: the frozen base policy's actions under residual actors (:class:`agents.residual.ResidualActor`);
+        ValueError where the actors have no base."""
+        if not all(hasattr(net, "base") for net in self.nets):
+            raise ValueError("base_actions: the actors are not residuals on a base policy (no residual_base)")
+        b, k, d = obs.shape
+        with torch.no_grad():
+            if self.share:
+                x = torch.cat([obs, self.agent_ids.expand(b, k, k)], dim=-1).reshape(b * k, d + k)
+                return self.nets[0].base(x).reshape(b, k, self.act_dim)
+            return torch.stack([self.nets[i].base(obs[:, i]) for i in range(k)], dim=1)
+
     def agent_parameters(self, agent: int) -> list[nn.Parameter]:
         """The trainable parameters that produce ``agent``'s action (a frozen base policy's are left out)."""
         return [p for p in self.nets[0 if self.share else agent].parameters() if p.requires_grad]
@@ -424,7 +436,10 @@ class CTDETD3(_MultiAgentBase):
                     info["model_reward"] = model_reward.item()
         if bc_weight > 0:
             _, d_obs = self._unpack(demo["obs"].to(self.device))
-            d_act = demo["action"].to(self.device).reshape(-1, k, a_dim)
+            if self.cfg.bc_target == "base":
+                d_act = self.actors.base_actions(d_obs)
+            else:
+                d_act = demo["action"].to(self.device).reshape(-1, k, a_dim)
             pi_d = self.actors(d_obs, generator=self.generator)
             bc = bc_error(pi_d[:, agents], d_act[:, agents], self.bc_reach)
             loss = loss + bc_weight * bc
@@ -697,6 +712,8 @@ def make_multi_agent(
     cfg, values = parse_overrides(algo, overrides)
     if cfg.q_gated_base:
         raise ValueError(f"q_gated_base (IBRL's gate) is built for the flat setting only, not {setting!r}")
+    if cfg.bc_target == "base" and base is None:
+        raise ValueError("bc_target='base' clones the residual's base policy: it needs one (residual_base)")
     for name in ("plan_candidates", "model_weight"):
         if getattr(cfg, name) > 0 and setting != "ctde":
             raise ValueError(f"{name} reads the global state: it is built for the ctde setting, not {setting!r}")

@@ -200,6 +200,8 @@ def make_agent(
     updates_per_step = extras.pop("updates_per_step", 1)
     if base is not None and algo not in ("td3", "gdmtd3"):
         raise ValueError(f"a residual on a base policy is built for td3 and gdmtd3, not {algo!r}")
+    if getattr(cfg, "bc_target", "demonstrations") == "base" and base is None:
+        raise ValueError("bc_target='base' clones the residual's base policy: it needs one (residual_base)")
     if algo == "sac":
         learner: Any = SAC(obs_dim, act_dim, cfg, seed=seed)
     elif algo == "td3":

@@ -96,6 +96,12 @@ class TD3Config:
     """Measure the behaviour-cloning error of each channel in units of its residual reach (``residual_scale``;
     1 where that is 0 or empty): a channel the residual may move by a centimetre is then held as firmly as one it
     may move by 10 m/s (in action units the first one's error is 2,500 times smaller and the Q term overrides it)."""
+    bc_target: str = "demonstrations"
+    """What the behaviour-cloning term pulls a residual actor towards on the demonstrations' observations:
+    'demonstrations' (their actions, default) or 'base' (the frozen base's own action there, so the term is a
+    penalty on the residual itself, ``mean (ramp (shift + scale r) / reach)^2``: where the teacher's actions lie
+    beyond the residual's reach, cloning them drives the residual onto its bound; the base's are always inside).
+    'base' needs a residual base (``residual_base``)."""
     wrap_channels: tuple[float, ...] = ()
     """Per action channel, 1 where it is an angle (the formation mode's phase, ``pi a``; tiled like
     ``noise_scale``): there a residual actor's action, the exploration noise and the target smoothing wrap around
@@ -186,6 +192,8 @@ class TD3Config:
             raise bad("critic_arch", "must be 'mlp' or 'set'")
         if self.actor_objective not in ("q1", "min"):
             raise bad("actor_objective", "must be 'q1' or 'min'")
+        if self.bc_target not in ("demonstrations", "base"):
+            raise bad("bc_target", "must be 'demonstrations' or 'base'")
         for name in ("noise_scale", "residual_scale", "residual_shift", "wrap_channels"):
             v = tuple(getattr(self, name))
             floor = -1.0 if name == "residual_shift" else 0.0
@@ -516,6 +524,9 @@ class TD3:
                     info["q_policy"] = q.mean().item()
                 if bc_weight > 0:
                     d_obs, d_act = demo["obs"].to(self.device), demo["action"].to(self.device)
+                    if cfg.bc_target == "base":
+                        with torch.no_grad():
+                            d_act = self.actor.base(d_obs)
                     bc_loss = bc_error(self._pi(self.actor, d_obs), d_act, self.bc_reach)
                     actor_loss = bc_weight * bc_loss if q is None else normalised_q_loss(q) + bc_weight * bc_loss
                     info["bc_loss"] = bc_loss.item()

@@ -10,6 +10,7 @@ import torch
 
 from agents.buffer import ReplayBuffer
 from agents.multi_agent import make_multi_agent
+from agents.registry import make_agent
 from agents.residual import FrozenPolicy, ResidualActor, bc_weight_at, set_residual_ramp
 from agents.td3 import TD3Config, make_gdmtd3, make_td3, smoothed_target_action
 from swarm_env import FlatSwarmEnv, SwarmConfig
@@ -159,6 +160,41 @@ def test_the_residual_stays_within_its_reach_of_the_frozen_base_and_only_it_lear
     after = learner.actor.state_dict()
     assert all(torch.equal(before[k], after[k]) for k in before if k.startswith("base."))
     assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith("residual."))
+
+
+def test_cloning_the_base_penalises_the_residual_in_reach_units_whatever_the_demonstrations():
+    """``bc_target='base'``: the cloning term is ``mean (scale r / reach)^2`` = ``mean r^2`` on the channels with reach
+    (``bc_in_reach``), worked from the residual's own output (an MLP's: deterministic); the demonstrated actions do
+    not enter it."""
+    base = _frozen(5, 4)
+    scale = (0.0, 0.05, 0.2, 0.5)
+    cfg = TD3Config(
+        residual_scale=scale,
+        learning_starts=0,
+        batch_size=16,
+        policy_delay=1,
+        bc_weight=1.0,
+        bc_in_reach=True,
+        bc_target="base",
+        critic_warmup=10,
+    )
+    x = torch.randn(16, 5)
+    batch = {"obs": x, "action": torch.zeros(16, 4), "reward": torch.randn(16), "next_obs": x, "done": torch.zeros(16)}
+    losses = []
+    for demo_action in (torch.full((16, 4), 0.9), torch.full((16, 4), -0.9)):
+        learner = make_td3(5, 4, cfg, seed=0, base=base)
+        r = learner.actor.residual(x).detach()
+        losses.append(learner.update(batch, {"obs": x, "action": demo_action})["bc_loss"])
+        # channel 0 has no reach: the residual cannot move it and the base is its target, so it adds 0
+        expected = float((torch.cat([torch.zeros(16, 1), r[:, 1:]], 1) ** 2).mean())
+        assert losses[-1] == pytest.approx(expected, rel=1e-5)
+    assert losses[0] == losses[1]  # the demonstrations' actions do not enter it
+    with pytest.raises(ValueError, match="bc_target='base'.*residual_base"):
+        make_agent("gdmtd3", 5, 4, overrides={"bc_target": "base"})
+    with pytest.raises(ValueError, match="bc_target='base'.*residual_base"):
+        make_multi_agent("ctde", "gdmtd3", 4, 5, 20, 4, overrides={"bc_target": "base"})
+    with pytest.raises(ValueError, match="bc_target"):
+        TD3Config(bc_target="teacher")
 
 
 def test_a_ramped_residual_starts_as_its_base_exactly():

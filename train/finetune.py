@@ -198,6 +198,23 @@ LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
             ("gdmtd3 through the slot planner + reward model x0.1, no climb", {**_NO_CLIMB, "model_weight": 0.1}),
         )
     },
+    # The mission's lever with its residual off the bound: the diffusion chain's output through tanh
+    # (``diffusion_output``) and the cloning term aimed at the frozen base instead of the teacher's actions
+    # (``bc_target``), a penalty on the residual itself; the demonstrations stay half of every batch, for the critic.
+    "gdmtd3 through the slot planner, no climb, tanh, anchored at the base": (
+        "gdmtd3",
+        {"residual_base": True, **_DEMOS},
+        {
+            **_RESIDUAL,
+            "demo_fraction": 0.5,
+            "bc_weight": 1.0,
+            "bc_in_reach": True,
+            "plan_candidates": 32,
+            **_NO_CLIMB,
+            "diffusion_output": "tanh",
+            "bc_target": "base",
+        },
+    ),
     # The same with no demonstrations and no cloning term: the critic and the residual learn from the planned
     # base's own flights alone (Policy Decorator's bounded residual).
     "gdmtd3 through the slot planner, no climb, no cloning": (
@@ -277,8 +294,10 @@ def lever_config(
     )
 
 
-#: The lever the main job's mission row trains (:func:`mission_config`).
-MISSION_LEVER = "gdmtd3 through the slot planner, no climb"
+#: The lever the main job's mission row trains (:func:`mission_config`): on the searched chain's three seeds
+#: (validation, docs "results") 600.8 +- 2.1 reward per episode against 591.9 +- 4.6 for the same lever with the
+#: paper's clamped output and the teacher's actions as the cloning target, and 597.3 +- 2.5 for the base.
+MISSION_LEVER = "gdmtd3 through the slot planner, no climb, tanh, anchored at the base"
 #: Adam steps on the reward model with which the mission's planner refines every deployed plan
 #: (``agent.plan_eval_refine_steps``; training plans with candidates only): docs "results", deployment refinement.
 MISSION_REFINE_STEPS = 100
@@ -314,16 +333,22 @@ def refined_base_config(
     seed: int = 0,
     refine_steps: int = MISSION_REFINE_STEPS,
     refine_lr: float = MISSION_REFINE_LR,
+    lockstep: int | None = None,
 ) -> TrainConfig:
     """The main job's mission base: :data:`REFINED_FLIGHTS_LEVER` on the planned ctde run in ``base_dir`` for
     ``episodes`` episodes, every training plan refined ``refine_steps`` steps at the lever's 1e-2 (as measured), the
-    policy deployed with ``refine_steps`` at ``refine_lr``, the mission's deployment."""
+    policy deployed with ``refine_steps`` at ``refine_lr``, the mission's deployment.  ``lockstep``: training
+    episodes flown at once (None: the lever's 10), with as many updates a step, so the run makes the same updates
+    (the refinement costs about the same a call for 10 states as for 20, so 20 halve its calls)."""
     steps = {
         "plan_refine_steps": refine_steps,
         "plan_eval_refine_steps": refine_steps,
         "plan_eval_refine_lr": refine_lr,
     }
-    return lever_config(REFINED_FLIGHTS_LEVER, base_dir, episodes, seed, agent=steps)
+    if lockstep is not None:
+        steps["updates_per_step"] = float(lockstep)
+    cfg = lever_config(REFINED_FLIGHTS_LEVER, base_dir, episodes, seed, agent=steps)
+    return cfg if lockstep is None else dataclasses.replace(cfg, num_envs=lockstep)
 
 
 __all__ = [

@@ -83,9 +83,13 @@ CLONE, MISSION = "DAgger clone, ctde", "GDMTD3, centralised critic, formation mo
 PLANNED_CLONE = "DAgger clone through the slot planner, ctde"
 MISSION_BASE = "DAgger clone on refined flights, ctde (the mission's base)"
 PLANNED = "DAgger through the slot planner, formation mode"
-PLANNED_EPISODES = 400
+PLANNED_EPISODES = 200
 """Episodes of the recipe continued with :class:`agents.planner.SlotPlanner` choosing the swarm's translation on
-the slot's reward model (the lever ``dagger: slot planner`` of :data:`train.finetune.LEVERS`); docs "results"."""
+the slot's reward model (the lever ``dagger: slot planner`` of :data:`train.finetune.LEVERS`); docs "results".
+200, not the lever's measured 400, so that ``make run`` fits its 20 minutes on an AVX2 CPU (docs "reproducibility")."""
+MISSION_BASE_LOCKSTEP = 20
+"""Training episodes the mission's base flies at once (:func:`train.finetune.refined_base_config`'s ``lockstep``;
+the lever's 10 made the longest chain 1021 s on an AVX2 CPU, its refinement most of the base's 325 s)."""
 CAUSAL, ORACLE = "causal controller (ceiling)", "optimiser (oracle)"
 DEMONSTRATOR = "end-fire {pattern} line (the recipe's demonstrator)"
 
@@ -288,7 +292,7 @@ def _follow_up_config(
     if name == MISSION:
         cfg = mission_config(base_dir, episodes, seed, refine_steps, refine_lr)
     elif name == MISSION_BASE:
-        cfg = refined_base_config(base_dir, episodes, seed, refine_steps, refine_lr)
+        cfg = refined_base_config(base_dir, episodes, seed, refine_steps, refine_lr, lockstep=MISSION_BASE_LOCKSTEP)
     else:
         cfg = lever_config("dagger: slot planner", base_dir, episodes, seed)
     # The job evaluates every follow-up itself on its 20 episodes: the run's own 5 would only repeat it (for the
