@@ -24,7 +24,8 @@ Run: ``python studies/template_search.py --policy her_line --iterations 200 --se
 ``python studies/searched_chain.py --search runs/ts_sN --seed N --out runs/searched_sN``; unseen episodes of the
 trained chain: add ``--eval-episodes 12 --eval-seed-base 4000000000 --csv searched_chain_unseen.csv``; the curves:
 ``--plot runs/searched_s0 runs/searched_s1 runs/searched_s2 --out curves.png``; how much of a mission's residual sits
-on the diffusion chain's clamp: ``--saturation runs/searched_s0/mission ...``.
+on the diffusion chain's clamp: ``--saturation runs/searched_s0/mission ...``; mission variants against each other:
+``--plot runs/searched_s0 ... --plot-missions mission mission_tanh --out missions.png``.
 """
 
 from __future__ import annotations
@@ -111,6 +112,34 @@ def plot(outs: list[str], png: str) -> None:
     fig.savefig(png, dpi=110)
 
 
+def plot_missions(outs: list[str], missions: list[str], png: str) -> None:
+    """The mission's variants side by side, a panel each (its folder in every chain of ``outs``, a line per chain):
+    the env's team reward per slot of every training episode (smoothed over 5, solid) against the critic's per-slot
+    return of its own action (dashed), the figure the issue asks of a lever against its control."""
+    from train.loop import load_run_config
+
+    fig = figure(3.6 * len(missions), 3.4)
+    axes = [fig.add_subplot(1, len(missions), j + 1) for j in range(len(missions))]
+    for ax, mission in zip(axes, missions):
+        for i, out in enumerate(outs):
+            run = Path(out) / mission
+            progress, cfg = read_progress(run), load_run_config(run)
+            episodes = np.asarray(progress["episode"], dtype=float)
+            env_reward = np.asarray(progress["reward"], dtype=float) / cfg.swarm_config().episode_length
+            ax.plot(episodes, smooth(env_reward, 5), color=f"C{i}", lw=1.0, label=f"{Path(out).name} (env)")
+            q = np.asarray(progress.get("q_policy", []), dtype=float)
+            if q.size and np.isfinite(q).any():
+                ax.plot(episodes, q * (1.0 - cfg.agent.get("gamma", 0.99)), color=f"C{i}", ls="--", lw=0.8)
+        ax.set_title(mission, fontsize=8)
+        ax.set_xlabel("training episode")
+        ax.set_ylim(2.0, 8.0)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("team reward per slot (env solid, critic dashed)")
+    axes[0].legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+
+
 def residual_saturation(run_dir: Path, slots: int = 30, seed: int = VALIDATION_SEED_BASE) -> dict[str, float]:
     """How much of a residual GDMTD3 actor sits on its clamp: over the UAVs' observations of ``slots`` slots of one
     episode (seed ``seed``) flown by the run's deployed policy, the fraction of the residual's output channels with
@@ -157,6 +186,12 @@ def _override(text: str) -> tuple[str, object]:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--plot", nargs="+", help="draw these finished chains' curves into --out (a .png) and stop")
+    p.add_argument(
+        "--plot-missions",
+        nargs="+",
+        metavar="FOLDER",
+        help="with --plot: these mission folders of the chains side by side (env against critic) instead",
+    )
     p.add_argument("--saturation", nargs="+", help="print these residual GDMTD3 runs' clamp saturation and stop")
     p.add_argument("--search", help="a finished studies/template_search.py --out folder")
     p.add_argument("--policy", choices=POLICIES, default="her_line", help="the class it searched")
@@ -181,7 +216,10 @@ def main() -> None:
     p.add_argument("--mission-dir", default="mission", help="the mission's folder in --out (a variant's own)")
     args = p.parse_args()
     if args.plot:
-        plot(args.plot, args.out)
+        if args.plot_missions:
+            plot_missions(args.plot, args.plot_missions, args.out)
+        else:
+            plot(args.plot, args.out)
         return
     if args.saturation:
         for run in args.saturation:

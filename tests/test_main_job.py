@@ -113,8 +113,8 @@ def test_run_takes_torch_threads_and_passes_them_to_the_training_config(monkeypa
 
     seen = {}
     monkeypatch.setattr(main_job, "run_main_job", lambda out, **kwargs: seen.update(kwargs))
-    assert main(["run", "--out", str(tmp_path), "--torch-threads", "2"]) == 0
-    assert seen["torch_threads"] == 2
+    assert main(["run", "--out", str(tmp_path), "--torch-threads", "2", "--mission-episodes", "120"]) == 0
+    assert seen["torch_threads"] == 2 and seen["mission_episodes"] == 120
     assert main_job.main_job_config(torch_threads=2).torch_threads == 2
     assert main_job.main_job_config().torch_threads == TrainConfig().torch_threads
     with pytest.raises(SystemExit) as exc:
@@ -141,6 +141,18 @@ def test_an_interrupted_main_job_resumed_gives_the_uninterrupted_numbers(tmp_pat
         assert [cut(r) for r in a] == [cut(r) for r in b]
     rows = lambda out: [r for r in (out / "results.csv").read_text().splitlines() if "secrecy_rate" in r]  # noqa: E731
     assert rows(resumed) == rows(straight)  # the mission's fine-tune too: retrained from the clone that trained on
+
+
+def test_a_finished_job_asked_for_more_mission_episodes_trains_only_the_mission_again(tmp_path):
+    """The longer run of the mission (``swarmcb run --mission-episodes N`` on a finished job): the mission is
+    trained again for N episodes from its base, and every other run is left as it was."""
+    out = run_main_job(tmp_path, episodes=1, recipe_episodes=1, **TINY_JOB)
+    logs = {p.parent.name: p.read_text() for p in out.glob("*/progress.csv")}
+    run_main_job(tmp_path, episodes=1, recipe_episodes=1, **{**TINY_JOB, "mission_episodes": 2})
+    after = {p.parent.name: p.read_text() for p in out.glob("*/progress.csv")}
+    assert set(after) == set(logs) and "mission" in after
+    assert {name for name in logs if after[name] != logs[name]} == {"mission"}
+    assert len(after["mission"].splitlines()) == 3  # the header and two episodes
 
 
 def test_main_job_runs_at_another_swarm_size(tmp_path):

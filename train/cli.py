@@ -244,6 +244,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         torch_threads=args.torch_threads,
         jobs=args.jobs,
         num_uavs=args.uavs,
+        mission_episodes=args.mission_episodes,
     )
     return 0
 
@@ -318,6 +319,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="training episodes of the paper's GDMTD3 (default: the main-job budget, 100)",
     )
     p.add_argument("--seed", type=_count(0), default=0, help="training seed of both runs (default 0)")
+    p.add_argument(
+        "--mission-episodes",
+        type=_count(1),
+        default=None,
+        help="fine-tuning episodes of the mission's row, GDMTD3 with a centralised critic (default 40); a finished "
+        "job given another number trains that row again and evaluates",
+    )
     p.add_argument("--uavs", type=_count(2), default=None, help="the swarm's size K for every policy (default 8)")
     p.add_argument(
         "--eval-episodes", type=_count(1), default=20, help="seeded evaluation episodes of every policy (default 20)"

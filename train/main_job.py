@@ -414,8 +414,9 @@ def run_main_job(
         base_dir = runs[base_name][1] if base_name in runs else out / follow_ups[base_name][1]
         base_episodes = runs[base_name][0].episodes if base_name in runs else follow_ups[base_name][2]
         # A follow-up is stale when its base has trained further since (a longer --recipe-episodes) or was itself
-        # trained again: it is derived data, trained again from the base as it is now.
-        base = {"clone": str(base_dir.resolve()), "clone_episodes": base_episodes}
+        # trained again, or when it is asked for another number of episodes (its replay buffer is sized by them,
+        # so it cannot be continued): it is derived data, trained again from the base as it is now.
+        base = {"clone": str(base_dir.resolve()), "clone_episodes": base_episodes, "episodes": follow_episodes}
         if name in (MISSION, MISSION_BASE):  # deployment options, but part of the run's config: another run
             base["deploy_refine_steps"] = refine_steps
             base["deploy_refine_lr"] = refine_lr
