@@ -197,6 +197,40 @@ def test_cloning_the_base_penalises_the_residual_in_reach_units_whatever_the_dem
         TD3Config(bc_target="teacher")
 
 
+def test_the_centralised_learner_clones_its_base_as_the_flat_one_does():
+    """ctde (one residual actor shared by the UAVs, its input each UAV's observation and one-hot id):
+    ``bc_target='base'`` gives ``mean r^2`` over the UAVs and the channels with reach, the base's channel adding 0."""
+    k, d, state_dim, a = 3, 5, 7, 4
+    base = _frozen(d + k, a)
+    overrides = dict(
+        residual_scale=[0.0, 0.05, 0.2, 0.5],
+        learning_starts=0,
+        batch_size=16,
+        policy_delay=1,
+        bc_weight=1.0,
+        bc_in_reach=True,
+        bc_target="base",
+        critic_warmup=10,
+    )
+    learner = make_multi_agent("ctde", "td3", k, d, state_dim, a, overrides=overrides, base=base)
+    gen = torch.Generator().manual_seed(0)
+    flat = torch.randn(16, state_dim + k * d, generator=gen)
+    batch = {
+        "obs": flat,
+        "action": torch.zeros(16, k * a),
+        "reward": torch.randn(16),
+        "next_obs": flat,
+        "done": torch.zeros(16),
+    }
+    obs = flat[:, state_dim:].reshape(16, k, d)
+    x = torch.cat([obs, torch.eye(k).expand(16, k, k)], -1).reshape(16 * k, d + k)
+    torch.testing.assert_close(learner.actors.base_actions(obs).reshape(16 * k, a), base(x))
+    r = learner.actors.nets[0].residual(x).detach()
+    expected = float((torch.cat([torch.zeros(16 * k, 1), r[:, 1:]], 1) ** 2).mean())
+    info = learner.update(batch, {"obs": flat, "action": torch.full((16, k * a), 0.9)})
+    assert info["bc_loss"] == pytest.approx(expected, rel=1e-5)
+
+
 def test_a_ramped_residual_starts_as_its_base_exactly():
     base = _frozen(5, 4)
     cfg = TD3Config(residual_scale=(0.5,), residual_ramp_updates=10, learning_starts=0, batch_size=8)
