@@ -196,25 +196,15 @@ LEVERS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
             ("gdmtd3 through the slot planner, no climb", _NO_CLIMB),
             ("gdmtd3 through the slot planner + reward model, no climb", {**_NO_CLIMB, "model_weight": 1.0}),
             ("gdmtd3 through the slot planner + reward model x0.1, no climb", {**_NO_CLIMB, "model_weight": 0.1}),
+            # the residual off its bound: the diffusion chain's output through tanh, and the cloning term aimed at
+            # the frozen base instead of the teacher's actions (beyond the residual's reach), a penalty on the
+            # residual itself; the demonstrations stay half of every batch, for the critic
+            (
+                "gdmtd3 through the slot planner, no climb, tanh, anchored at the base",
+                {**_NO_CLIMB, "diffusion_output": "tanh", "bc_target": "base"},
+            ),
         )
     },
-    # The mission's lever with its residual off the bound: the diffusion chain's output through tanh
-    # (``diffusion_output``) and the cloning term aimed at the frozen base instead of the teacher's actions
-    # (``bc_target``), a penalty on the residual itself; the demonstrations stay half of every batch, for the critic.
-    "gdmtd3 through the slot planner, no climb, tanh, anchored at the base": (
-        "gdmtd3",
-        {"residual_base": True, **_DEMOS},
-        {
-            **_RESIDUAL,
-            "demo_fraction": 0.5,
-            "bc_weight": 1.0,
-            "bc_in_reach": True,
-            "plan_candidates": 32,
-            **_NO_CLIMB,
-            "diffusion_output": "tanh",
-            "bc_target": "base",
-        },
-    ),
     # The same with no demonstrations and no cloning term: the critic and the residual learn from the planned
     # base's own flights alone (Policy Decorator's bounded residual).
     "gdmtd3 through the slot planner, no climb, no cloning": (
