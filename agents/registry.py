@@ -31,6 +31,7 @@ from agents.apg import APG, APGConfig
 from agents.base import Agent, OffPolicyAgent
 from agents.buffer import ReplayBuffer
 from agents.dagger import DAgger, DAggerConfig
+from agents.diffusion import OUTPUTS
 from agents.ppo import PPO, PPOConfig
 from agents.sac import SAC, SACConfig
 from agents.td3 import TD3Config, make_ddpg, make_gdmtd3, make_td3, make_transformer_td3
@@ -143,6 +144,8 @@ def parse_overrides(algo: str, overrides: Mapping[str, Any] | None) -> tuple[Any
     if unknown:
         raise ValueError(f"unknown {algo} override key(s) {unknown}; valid: {', '.join(sorted(specs))}")
     values = {k: _coerce(algo, k, v, specs[k][0]) for k, v in overrides.items()}
+    if values.get("diffusion_output", OUTPUTS[0]) not in OUTPUTS:
+        raise ValueError(f"{algo} override diffusion_output={values['diffusion_output']!r}: must be one of {OUTPUTS}")
     cfg_cls = _CONFIG_CLS[algo]
     cfg_fields = {f.name for f in dataclasses.fields(cfg_cls)}
     cfg = cfg_cls(**{k: v for k, v in values.items() if k in cfg_fields})

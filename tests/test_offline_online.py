@@ -195,6 +195,8 @@ def test_cloning_the_base_penalises_the_residual_in_reach_units_whatever_the_dem
         make_multi_agent("ctde", "gdmtd3", 4, 5, 20, 4, overrides={"bc_target": "base"})
     with pytest.raises(ValueError, match="bc_target"):
         TD3Config(bc_target="teacher")
+    with pytest.raises(ValueError, match="diffusion_output='sigmoid'"):
+        make_agent("gdmtd3", 5, 4, overrides={"diffusion_output": "sigmoid"})
 
 
 def test_the_centralised_learner_clones_its_base_as_the_flat_one_does():
