@@ -32,6 +32,7 @@ from_scratch             GDMTD3 with no demonstrator: what each change is worth 
 critic_fit               can a critic fit the null offline: an MLP or one pooled over UAVs  docs/results.md
 template_search          from scratch with no critic: CEM over formation templates          docs/results.md
 searched_chain           the mission's chain (GDMTD3) from a searched teacher, no design    docs/results.md
+mission_variant          a variant of the main job's mission on its own base                docs/results.md
 slot_planner             planning on the reward model: DAgger through it, refinement        docs/results.md
 unseen_seeds             the main job's policies on seeds the project never evaluates on    docs/results.md
 reproducibility          what makes a seeded run differ bit for bit                         docs/reproducibility.md

@@ -173,14 +173,15 @@ def residual_saturation(run_dir: Path, slots: int = 30, seed: int = VALIDATION_S
     }
 
 
-def _override(text: str) -> tuple[str, object]:
+def agent_override(text: str) -> tuple[str, object]:
+    """``KEY=VALUE`` (a JSON value) as ``(key, value)``: an agent option of a mission variant on the command line."""
     key, sep, value = text.partition("=")
     if not sep or not key:
-        raise argparse.ArgumentTypeError(f"--mission-set takes KEY=VALUE, got {text!r}")
+        raise argparse.ArgumentTypeError(f"an agent option takes KEY=VALUE, got {text!r}")
     try:
         return key, json.loads(value)
     except json.JSONDecodeError as exc:
-        raise argparse.ArgumentTypeError(f"--mission-set {key}: {value!r} is not a JSON value ({exc})") from None
+        raise argparse.ArgumentTypeError(f"agent option {key}: {value!r} is not a JSON value ({exc})") from None
 
 
 def main() -> None:
@@ -207,7 +208,7 @@ def main() -> None:
     p.add_argument("--csv", default="searched_chain.csv", help="the table's name in --out")
     p.add_argument(
         "--mission-set",
-        type=_override,
+        type=agent_override,
         action="append",
         default=[],
         metavar="KEY=VALUE",
