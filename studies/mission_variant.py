@@ -4,11 +4,11 @@ chain.
 Trains :func:`train.finetune.mission_config` from the mission's base of a finished ``make run`` (``RUN/clone_ctde_refined``,
 the DAgger clone on refined flights) with agent options ``--set KEY=VALUE`` (JSON values) into ``--out``, then
 evaluates it, deployed as the mission is (refined 100 steps at 3e-3), beside that base and the job's own mission, on
-``--episodes`` episodes of each ``--seed-base`` (default: the evaluation episodes and the unseen ones, 4_000_000_000 +
+``--eval-episodes`` episodes of each ``--seed-base`` (default: the evaluation episodes and the unseen ones, 4_000_000_000 +
 i; never the validation ones, where levers are chosen, so a variant run here is a measurement, not a choice).
 
-Run (from the repository's root: it imports ``studies/searched_chain.py``'s option parser): ``python -m
-studies.mission_variant --run results/main --set 'diffusion_output="clamp"' --set
+Run (from the repository's root, as ``studies/mission_variant.py`` imports ``studies/searched_chain.py``'s option
+parser): ``python -m studies.mission_variant --run results/main --set 'diffusion_output="clamp"' --set
 'bc_target="demonstrations"' --out runs/mission_old_lever`` (the mission's lever before 2026-12-25: clamped output,
 the teacher's actions as its cloning target).
 """
