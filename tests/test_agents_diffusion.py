@@ -79,48 +79,42 @@ def test_gradients_reach_every_parameter(T: int) -> None:
         assert p.grad.abs().sum() > 0, name
 
 
-def test_chain_matches_manual_reference() -> None:
-    """Independent re-implementation of Algorithm 1 with the concatenating
-    reference network and the textbook eq. (39) formulas."""
-    torch.manual_seed(0)
-    T, B = 3, 7
-    actor = DiffusionActor(4, 2, denoising_steps=T, schedule="vp")
-    obs = torch.randn(B, 4)
+def _textbook_chain(actor: DiffusionActor, obs: torch.Tensor, x0_bound: float, seed: int) -> torch.Tensor:
+    """Algorithm 1 re-implemented with the concatenating reference network and the textbook eq. (39) formulas, every
+    x0 estimate clamped to +-``x0_bound``: the chain's last x, before any output map."""
+    B, A, T = obs.shape[0], actor.act_dim, actor.T
     betas = make_beta_schedule("vp", T)
-    g = torch.Generator().manual_seed(5)
-    x = torch.randn(B, 2, generator=g)
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(B, A, generator=g)
     abar = np.cumprod(1 - betas)
     for t in range(T, 0, -1):
         eps = actor.eps_net(x, torch.full((B,), t), obs)
         ab, ab_prev, beta = abar[t - 1], (abar[t - 2] if t > 1 else 1.0), betas[t - 1]
-        x0 = ((x - math.sqrt(1 - ab) * eps) / math.sqrt(ab)).clamp(-1, 1)
+        x0 = ((x - math.sqrt(1 - ab) * eps) / math.sqrt(ab)).clamp(-x0_bound, x0_bound)
         mu = math.sqrt(ab_prev) * beta / (1 - ab) * x0 + math.sqrt(1 - beta) * (1 - ab_prev) / (1 - ab) * x
         var = (1 - ab_prev) / (1 - ab) * beta
-        x = mu + math.sqrt(var) * torch.randn(B, 2, generator=g) if t > 1 else mu
-    expected = x.clamp(-1, 1)
+        x = mu + math.sqrt(var) * torch.randn(B, A, generator=g) if t > 1 else mu
+    return x
+
+
+def test_chain_matches_manual_reference() -> None:
+    """The paper's sampler: the textbook chain with x0 clamped to the bounds, the output clamped too."""
+    torch.manual_seed(0)
+    actor = DiffusionActor(4, 2, denoising_steps=3, schedule="vp")
+    obs = torch.randn(7, 4)
+    expected = _textbook_chain(actor, obs, 1.0, seed=5).clamp(-1, 1)
     got = actor(obs, generator=torch.Generator().manual_seed(5))
     torch.testing.assert_close(got, expected, atol=1e-5, rtol=1e-5)
 
 
 def test_tanh_output_is_the_chain_in_the_pre_image_squashed_into_the_bounds() -> None:
-    """``output="tanh"``: Algorithm 1 re-implemented with x0 clamped at +-3 and no final clamp, then the affine tanh
-    map onto [low, high]."""
+    """``output="tanh"``: the textbook chain with x0 clamped at +-3 and no final clamp, then the affine tanh map onto
+    [low, high]."""
     torch.manual_seed(0)
-    T, B, low, high = 3, 7, -0.5, 2.0
-    actor = DiffusionActor(4, 2, denoising_steps=T, action_low=low, action_high=high, output="tanh")
-    obs = torch.randn(B, 4)
-    betas = make_beta_schedule("vp", T)
-    g = torch.Generator().manual_seed(5)
-    x = torch.randn(B, 2, generator=g)
-    abar = np.cumprod(1 - betas)
-    for t in range(T, 0, -1):
-        eps = actor.eps_net(x, torch.full((B,), t), obs)
-        ab, ab_prev, beta = abar[t - 1], (abar[t - 2] if t > 1 else 1.0), betas[t - 1]
-        x0 = ((x - math.sqrt(1 - ab) * eps) / math.sqrt(ab)).clamp(-3, 3)
-        mu = math.sqrt(ab_prev) * beta / (1 - ab) * x0 + math.sqrt(1 - beta) * (1 - ab_prev) / (1 - ab) * x
-        var = (1 - ab_prev) / (1 - ab) * beta
-        x = mu + math.sqrt(var) * torch.randn(B, 2, generator=g) if t > 1 else mu
-    expected = low + (high - low) * (torch.tanh(x) + 1) / 2
+    low, high = -0.5, 2.0
+    actor = DiffusionActor(4, 2, denoising_steps=3, action_low=low, action_high=high, output="tanh")
+    obs = torch.randn(7, 4)
+    expected = low + (high - low) * (torch.tanh(_textbook_chain(actor, obs, 3.0, seed=5)) + 1) / 2
     got = actor(obs, generator=torch.Generator().manual_seed(5))
     torch.testing.assert_close(got, expected, atol=1e-5, rtol=1e-5)
 

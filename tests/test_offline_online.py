@@ -162,22 +162,25 @@ def test_the_residual_stays_within_its_reach_of_the_frozen_base_and_only_it_lear
     assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith("residual."))
 
 
+#: A residual anchored at its base, cloning alone (the critic still warming up): channel 0 has no reach.
+_ANCHORED = dict(
+    residual_scale=(0.0, 0.05, 0.2, 0.5),
+    learning_starts=0,
+    batch_size=16,
+    policy_delay=1,
+    bc_weight=1.0,
+    bc_in_reach=True,
+    bc_target="base",
+    critic_warmup=10,
+)
+
+
 def test_cloning_the_base_penalises_the_residual_in_reach_units_whatever_the_demonstrations():
     """``bc_target='base'``: the cloning term is ``mean (scale r / reach)^2`` = ``mean r^2`` on the channels with reach
     (``bc_in_reach``), worked from the residual's own output (an MLP's: deterministic); the demonstrated actions do
     not enter it."""
     base = _frozen(5, 4)
-    scale = (0.0, 0.05, 0.2, 0.5)
-    cfg = TD3Config(
-        residual_scale=scale,
-        learning_starts=0,
-        batch_size=16,
-        policy_delay=1,
-        bc_weight=1.0,
-        bc_in_reach=True,
-        bc_target="base",
-        critic_warmup=10,
-    )
+    cfg = TD3Config(**_ANCHORED)
     x = torch.randn(16, 5)
     batch = {"obs": x, "action": torch.zeros(16, 4), "reward": torch.randn(16), "next_obs": x, "done": torch.zeros(16)}
     losses = []
@@ -204,17 +207,7 @@ def test_the_centralised_learner_clones_its_base_as_the_flat_one_does():
     ``bc_target='base'`` gives ``mean r^2`` over the UAVs and the channels with reach, the base's channel adding 0."""
     k, d, state_dim, a = 3, 5, 7, 4
     base = _frozen(d + k, a)
-    overrides = dict(
-        residual_scale=[0.0, 0.05, 0.2, 0.5],
-        learning_starts=0,
-        batch_size=16,
-        policy_delay=1,
-        bc_weight=1.0,
-        bc_in_reach=True,
-        bc_target="base",
-        critic_warmup=10,
-    )
-    learner = make_multi_agent("ctde", "td3", k, d, state_dim, a, overrides=overrides, base=base)
+    learner = make_multi_agent("ctde", "td3", k, d, state_dim, a, overrides=_ANCHORED, base=base)
     gen = torch.Generator().manual_seed(0)
     flat = torch.randn(16, state_dim + k * d, generator=gen)
     batch = {
