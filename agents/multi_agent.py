@@ -85,11 +85,15 @@ class SwarmActors(nn.Module):
     def _run(self, net: nn.Module, x: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
         return net(x, generator=generator) if self._gen_kw else net(x)
 
-    def forward(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    def _shared_input(self, obs: torch.Tensor) -> torch.Tensor:
+        """``(B, K, D)`` -> ``(B * K, D + K)``: each UAV's observation with its one-hot id, the shared network's rows."""
         b, k, d = obs.shape
+        return torch.cat([obs, self.agent_ids.expand(b, k, k)], dim=-1).reshape(b * k, d + k)
+
+    def forward(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+        b, k, _ = obs.shape
         if self.share:
-            x = torch.cat([obs, self.agent_ids.expand(b, k, k)], dim=-1).reshape(b * k, d + k)
-            return self._run(self.nets[0], x, generator).reshape(b, k, self.act_dim)
+            return self._run(self.nets[0], self._shared_input(obs), generator).reshape(b, k, self.act_dim)
         return torch.stack([self._run(self.nets[i], obs[:, i], generator) for i in range(k)], dim=1)
 
     def base_actions(self, obs: torch.Tensor) -> torch.Tensor:
@@ -97,11 +101,10 @@ class SwarmActors(nn.Module):
         ValueError where the actors have no base."""
         if not all(hasattr(net, "base") for net in self.nets):
             raise ValueError("base_actions: the actors are not residuals on a base policy (no residual_base)")
-        b, k, d = obs.shape
+        b, k, _ = obs.shape
         with torch.no_grad():
             if self.share:
-                x = torch.cat([obs, self.agent_ids.expand(b, k, k)], dim=-1).reshape(b * k, d + k)
-                return self.nets[0].base(x).reshape(b, k, self.act_dim)
+                return self.nets[0].base(self._shared_input(obs)).reshape(b, k, self.act_dim)
             return torch.stack([self.nets[i].base(obs[:, i]) for i in range(k)], dim=1)
 
     def agent_parameters(self, agent: int) -> list[nn.Parameter]:
