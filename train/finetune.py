@@ -335,8 +335,8 @@ def refined_base_config(
         "plan_eval_refine_steps": refine_steps,
         "plan_eval_refine_lr": refine_lr,
     }
-    if lockstep is not None:
-        steps["updates_per_step"] = float(lockstep)
+    if lockstep is not None:  # the lever's updates per episode-step, kept: its updates a step over its lockstep
+        steps["updates_per_step"] = _REFINED_FLIGHTS["updates_per_step"] * lockstep / _BATCHED["num_envs"]
     cfg = lever_config(REFINED_FLIGHTS_LEVER, base_dir, episodes, seed, agent=steps)
     return cfg if lockstep is None else dataclasses.replace(cfg, num_envs=lockstep)
 
