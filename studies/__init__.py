@@ -35,6 +35,8 @@ searched_chain           the mission's chain (GDMTD3) from a searched teacher, n
 mission_variant          a variant of the main job's mission on its own base                docs/results.md
 slot_planner             planning on the reward model: DAgger through it, refinement        docs/results.md
 unseen_seeds             the main job's policies on seeds the project never evaluates on    docs/results.md
+gap_to_causal            a trained swarm's gap to the causal controller, term by term       docs/results.md
+altitude                 the climb: GDMTD3's critic against the myopic planner's height     docs/results.md
 reproducibility          what makes a seeded run differ bit for bit                         docs/reproducibility.md
 =======================  =================================================================  ======================
 """

@@ -14,7 +14,10 @@ Stages, each trained in its own run folder under ``--out`` (a finished one is re
 - ``planned``: ``dagger: slot planner`` from it, ``--planned-episodes`` (:func:`train.finetune.lever_config`);
 - ``refined``: :func:`train.finetune.refined_base_config` from that, ``--base-episodes``;
 - ``mission``: :func:`train.finetune.mission_config` from that, ``--episodes`` (its demonstrations the template's);
-  ``--mission-set KEY=VALUE --mission-dir NAME`` trains a variant of it into its own folder instead.
+  ``--mission-set KEY=VALUE --mission-dir NAME`` trains a variant of it into its own folder instead;
+- ``control`` (with ``--control-episodes N``): the issue's control for the mission, the refined base continued as
+  DAgger on refined flights (:func:`train.finetune.refined_base_config` from ``refined``) for ``N`` episodes, about
+  the mission's wall time.
 
 Every stage is evaluated on ``--eval-episodes`` episodes from ``--eval-seed-base`` (validation by default) beside
 the template flown as a controller, LAA and the end-fire demonstrator (for reference only: it teaches nothing
@@ -215,6 +218,12 @@ def main() -> None:
         help='an agent option of the mission (JSON value), e.g. actor_objective="min"; repeatable',
     )
     p.add_argument("--mission-dir", default="mission", help="the mission's folder in --out (a variant's own)")
+    p.add_argument(
+        "--control-episodes",
+        type=int,
+        default=0,
+        help="> 0: also train and evaluate the control, the refined base continued this many episodes as DAgger",
+    )
     args = p.parse_args()
     if args.plot:
         if args.plot_missions:
@@ -248,7 +257,20 @@ def main() -> None:
                 raise SystemExit(f"{stage} failed: {result.error}")
         walls[stage] = float(read_progress(run_dir)["wall_time_s"][-1])
         print(f"{stage}: trained ({walls[stage]:.0f} s)", flush=True)
+        if stage == "refined":
+            refined = run_dir
         base = run_dir
+    stages = [(stage, args.mission_dir if stage == "mission" else stage) for stage in STAGES]
+    if args.control_episodes > 0:
+        cfg = dataclasses.replace(refined_base_config(str(refined), args.control_episodes, args.seed), eval_episodes=0)
+        spec = RunSpec("control", cfg.to_dict(), str(out / "control"))
+        if not is_finished(spec):
+            result = run_one(*dataclasses.astuple(spec), 1)
+            if result.status != "done":
+                raise SystemExit(f"control failed: {result.error}")
+        walls["control"] = float(read_progress(out / "control")["wall_time_s"][-1])
+        print(f"control: trained ({walls['control']:.0f} s)", flush=True)
+        stages.append(("control", "control"))
 
     swarm = cfg.swarm_config()
     n, seeds = args.eval_episodes, args.eval_seed_base
@@ -271,9 +293,8 @@ def main() -> None:
             laa,
         ),
     ]
-    for stage in STAGES:
+    for stage, folder in stages:
         start = time.time()
-        folder = args.mission_dir if stage == "mission" else stage
         rows.append(_row(folder, summarise(evaluate_trained(out / folder, n, seeds)), laa, round(walls[stage], 1)))
         print({**rows[-1], "eval_s": round(time.time() - start, 1)}, flush=True)
         atomic_write_rows(out / args.csv, rows)

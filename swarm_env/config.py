@@ -41,6 +41,12 @@ class SwarmConfig:
     """[Y_min, Y_max] m, UAV flight area along y."""
     altitude: Bounds = (100.0, 120.0)
     """[Z_min, Z_max] m, UAV altitude bounds."""
+    start_altitude_band: float = 0.0
+    """m, where an episode's UAVs start in height: 0 (the paper, default) draws each one's altitude uniformly over
+    ``altitude``; > 0 draws one floor per episode uniformly in ``[Z_min, Z_max - band]`` and each UAV's altitude
+    uniformly within ``band`` above it.  A training start distribution: a swarm that holds its lowest UAV's height
+    (the end-fire demonstrator does, since climbing costs ``W v_z``) starts, and so stays, within a few metres of
+    ``Z_min`` under the paper's draw; evaluations fly the paper's (:meth:`train.config.TrainConfig.evaluation_swarm_config`)."""
     min_separation: float = 0.5
     """D_min^U m, minimum distance between two UAVs (constraint 18g)."""
     slot_duration: float = 1.0
@@ -365,6 +371,12 @@ def _validate(cfg: SwarmConfig) -> None:
     if cfg.formation_offsets not in FORMATION_OFFSETS:
         raise ValueError(
             f"SwarmConfig.formation_offsets must be one of {FORMATION_OFFSETS}, got {cfg.formation_offsets!r}"
+        )
+    band = _finite_number("start_altitude_band", cfg.start_altitude_band)
+    if not 0.0 <= band < cfg.altitude[1] - cfg.altitude[0]:
+        raise ValueError(
+            f"SwarmConfig.start_altitude_band must be in [0, {cfg.altitude[1] - cfg.altitude[0]:g}) m (the altitude "
+            f"span), got {cfg.start_altitude_band!r}"
         )
     if cfg.out_of_area_shape not in OUT_OF_AREA_SHAPES:
         raise ValueError(

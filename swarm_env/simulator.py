@@ -186,9 +186,14 @@ class SwarmSimulator:
         is drawn in turn and kept if it is D_min from every kept one)."""
         cfg = self.config
         k = cfg.num_uavs
+        low, high = self.low, self.high
+        if cfg.start_altitude_band > 0.0:  # drawn first; the paper's draw (band 0) consumes the stream as before
+            floor = rng.uniform(low[2], high[2] - cfg.start_altitude_band)
+            low, high = low.copy(), high.copy()
+            low[2], high[2] = floor, floor + cfg.start_altitude_band
         # The first K candidates are always drawn; drawing them as one block consumes the stream
         # exactly as K single draws do, and a rare rejection draws the rest one at a time.
-        candidates = list(rng.uniform(self.low, self.high, (k, 3)))
+        candidates = list(rng.uniform(low, high, (k, 3)))
         placed: list[np.ndarray] = []
         attempts = 0
         while len(placed) < k:
@@ -198,7 +203,7 @@ class SwarmSimulator:
                         f"could not place {k} UAVs min_separation={cfg.min_separation} m "
                         "apart by rejection sampling; enlarge the area or lower num_uavs"
                     )
-                candidates.append(rng.uniform(self.low, self.high))
+                candidates.append(rng.uniform(low, high))
             candidate = candidates.pop(0)
             attempts += 1
             if not placed or np.sqrt(((np.asarray(placed) - candidate) ** 2).sum(-1)).min() >= cfg.min_separation:

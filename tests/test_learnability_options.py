@@ -148,6 +148,37 @@ def test_evaluation_pays_the_papers_count():
     assert cfg.evaluation_swarm_config().out_of_area_shape == "count"
 
 
+def test_start_altitude_band_starts_the_swarm_together_at_every_height():
+    """band 2 m: in every episode the UAVs start within 2 m of each other in height, every height inside the
+    altitude bounds, and over 200 episodes the floors span the range (their least near 100 m, their largest near
+    118 m); the paper's draw (band 0) spreads a swarm over the range (8 draws uniform over 20 m: a spread of about
+    15.6 m on average)."""
+    from swarm_env.simulator import SwarmSimulator
+
+    def starts(band: float) -> np.ndarray:
+        sim = SwarmSimulator(SwarmConfig(start_altitude_band=band), 200)
+        for i in range(200):
+            sim.reset(i, 1000 + i)
+        return sim.positions[..., 2]
+
+    banded, paper = starts(2.0), starts(0.0)
+    spread = banded.max(axis=1) - banded.min(axis=1)
+    assert spread.max() <= 2.0 and banded.min() >= 100.0 and banded.max() <= 120.0
+    assert banded.min(axis=1).min() < 101.0 and banded.min(axis=1).max() > 117.0
+    assert (paper.max(axis=1) - paper.min(axis=1)).mean() > 12.0
+    for bad in (-1.0, 20.0, float("nan")):
+        with pytest.raises(ValueError, match="start_altitude_band"):
+            SwarmConfig(start_altitude_band=bad)
+
+
+def test_evaluation_starts_where_the_paper_does():
+    from train.config import TrainConfig
+
+    cfg = TrainConfig(env={"action_mode": "formation", "start_altitude_band": 2.0})
+    assert cfg.swarm_config().start_altitude_band == 2.0
+    assert cfg.evaluation_swarm_config().start_altitude_band == 0.0
+
+
 def test_a_fixed_base_bounds_a_fresh_diffusion_actor_by_its_reach():
     """residual_base='zero': whatever the fresh diffusion actor outputs (its raw output spans [-1, 1]), the
     policy's deterministic action lies within ``scale`` of zero, channel by channel."""

@@ -104,3 +104,17 @@ def test_a_template_flown_from_flat_states_through_an_empty_planner_pays_what_th
     assert controller["secrecy_rate"] > 0.1
     for key, value in controller.items():
         assert abs(planned[key] - value) <= 1e-3 * max(1.0, abs(value)), key
+
+
+def test_the_climb_threshold_by_hand():
+    """Table II: W = 19.6 N, P_hover = 165.84 W, so a metre of climb costs 19.6 / 165.84 = 0.11819 reward once; a
+    metre paying 0.0092 a slot is worth 0.0092 / (1 - gamma), which passes 0.11819 above gamma = 1 - 0.0092 /
+    0.11819 = 0.92216; with energy weight 2 the cost doubles."""
+    from studies.gap_to_causal import climb_cost, climb_pays_above
+    from swarm_env.config import SwarmConfig
+
+    cfg = SwarmConfig()
+    assert climb_cost(cfg) == pytest.approx(0.11819, abs=1e-5)
+    assert climb_pays_above(0.0092, cfg) == pytest.approx(0.92216, abs=1e-5)
+    assert climb_cost(cfg.replace(energy_weight=2.0)) == pytest.approx(0.23637, abs=1e-5)
+    assert climb_cost(cfg.replace(num_uavs=16)) == pytest.approx(climb_cost(cfg))

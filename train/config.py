@@ -324,8 +324,9 @@ class TrainConfig:
 
     def evaluation_swarm_config(self) -> SwarmConfig:
         """The :class:`SwarmConfig` evaluations fly: :meth:`swarm_config` with ``eval_episode_length`` slots, paying
-        the paper's out-of-area penalty (a count: ``out_of_area_shape='excursion'`` shapes training only)."""
-        swarm = self.swarm_config().replace(out_of_area_shape="count")
+        the paper's out-of-area penalty (a count: ``out_of_area_shape='excursion'`` shapes training only) from the
+        paper's start (``start_altitude_band`` 0: a training start distribution)."""
+        swarm = self.swarm_config().replace(out_of_area_shape="count", start_altitude_band=0.0)
         return swarm if self.eval_episode_length is None else swarm.replace(episode_length=self.eval_episode_length)
 
     def to_dict(self) -> dict[str, Any]:

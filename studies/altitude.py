@@ -1,0 +1,145 @@
+"""The climb: can GDMTD3's critic find the altitude that the one-slot planner and the hovering teacher never fly?
+
+``python studies/altitude.py --run results/main [--band 2] [--gamma 0.97] [--out runs/altitude]``
+
+``studies/gap_to_causal.py`` measured where the main job's mission loses to the causal controller: a third of the gap
+is altitude (the mission flies at about 103 m, the causal controller at 119 m under the 120 m ceiling).  The
+end-fire demonstrator holds its lowest UAV's height, which the paper's start draws within a few metres of the floor,
+so every clone of it hovers there; the slot planner is myopic, and one metre of climb costs ``W / P_hover`` = 0.118
+reward at once and pays about 0.009 a slot after, so no one-slot score climbs; and a learner discounting at the
+paper's gamma 0.9 values that metre at 0.09, under its cost: climbing pays only for gamma above about 0.92.  The
+mission's network also places no null at heights it never visited (flown 7 m higher, its leak rises from 0.13 to 2.3
+bps/Hz).  Stages, each its own run under ``--out`` (a finished one is reused):
+
+- ``covered``: the mission's base (``RUN/clone_ctde_refined``) continued on refined flights, the teacher labelling,
+  its episodes started at every height (``SwarmConfig.start_altitude_band``: the swarm drawn within ``--band`` m
+  above a floor uniform in the altitude range), so the network learns the null at the heights a climb reaches;
+- ``hold``: the mission's lever on ``covered`` (no vertical reach, the paper's gamma), the control for the two
+  changes below;
+- ``climb``: the same with a one-sided vertical residual (0 to 1 m/s up, exploration on that channel) and
+  ``--gamma``;
+- ``control``: ``covered`` continued as DAgger on refined flights for ``--control-episodes`` (the issue's control).
+
+Each is evaluated beside the main job's base and mission on ``--eval-episodes`` validation episodes (2_500_000_000 +
+i), deployed as the mission is (refined 100 steps at 3e-3) and, with ``--unrefined``, with candidates only too; the
+table gives the swarm centre's mean altitude after the forming slots.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from swarm_env.evaluation import FORMING_SLOTS, VALIDATION_SEED_BASE
+from swarm_env.vector import SwarmArrayVectorEnv
+from train.finetune import FORMATION_CHANNEL_SCALE, mission_config, refined_base_config
+from train.logs import atomic_write_rows
+from train.loop import evaluation_policy, load_run_config, load_trained
+from train.main_job import MISSION_BASE_LOCKSTEP
+from train.runner import RunSpec, is_finished, run_one
+
+#: One UAV's channels with vertical reach: the mission's residual (no horizontal translation: the planner's) plus
+#: a one-sided climb, ``shift = scale`` so the residual's vertical vote lies in [0, 2 scale] (1 m/s at 0.05).
+CLIMB_SCALE = [0.0, 0.0, 0.05, *FORMATION_CHANNEL_SCALE[3:]]
+CLIMB_SHIFT = [0.0, 0.0, 0.05] + [0.0] * (len(FORMATION_CHANNEL_SCALE) - 3)
+
+
+def train(name: str, cfg, out: Path) -> float:
+    """Train ``cfg`` into ``out / name`` unless finished there; the run's wall time in seconds."""
+    cfg = dataclasses.replace(cfg, eval_episodes=0)
+    spec = RunSpec(name, cfg.to_dict(), str(out / name))
+    if not is_finished(spec):
+        result = run_one(*dataclasses.astuple(spec), 1)
+        if result.status != "done":
+            raise SystemExit(f"{name} failed: {result.error}")
+    progress = (out / name / "progress.csv").read_text().splitlines()
+    wall = float(progress[-1].split(",")[progress[0].split(",").index("wall_time_s")])
+    print(f"{name}: trained ({wall:.0f} s)", flush=True)
+    return wall
+
+
+def evaluate(run: Path, episodes: int, seed_base: int, refine: bool) -> dict[str, float]:
+    """Per-episode means of the run's deployed policy (refined as trained, or with candidates only), in lockstep."""
+    cfg = load_run_config(run)
+    if not refine:
+        cfg = dataclasses.replace(cfg, agent={**cfg.agent, "plan_eval_refine_steps": 0})
+    _env, agent, _ = load_trained(run, cfg)
+    agent.seed_evaluation()
+    policy = evaluation_policy(agent, cfg)
+    vector = SwarmArrayVectorEnv(cfg.evaluation_swarm_config(), episodes)
+    obs, _ = vector.reset(seed=[seed_base + i for i in range(episodes)])
+    sums = {k: np.zeros(episodes) for k in ("team_reward", "secrecy_rate", "rate_bs", "energy_j", "collisions")}
+    altitude, slots = [], 0
+    while True:
+        obs, reward, terminated, truncated, info = vector.step(policy(obs))
+        for key in sums:
+            sums[key] += np.asarray(info.get(key, reward))
+        altitude.append(vector.sim.positions[..., 2].mean(axis=-1))
+        slots += 1
+        if np.logical_or(terminated, truncated).all():
+            break
+    row = {k: float(np.mean(v)) for k, v in sums.items()}
+    per_slot = {k: row[k] / slots for k in ("secrecy_rate", "rate_bs", "energy_j")}
+    return {
+        "reward": round(row["team_reward"], 2),
+        "reward_std": round(float(np.std(sums["team_reward"])), 2),
+        "secrecy_rate": round(per_slot["secrecy_rate"], 4),
+        "leak": round(per_slot["rate_bs"] - per_slot["secrecy_rate"], 4),
+        "energy_j": round(per_slot["energy_j"], 1),
+        "collisions": round(row["collisions"], 2),
+        "altitude_m": round(float(np.mean(altitude[FORMING_SLOTS:])), 2),
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--run", default="results/main", help="a finished make run folder (its mission and base)")
+    p.add_argument("--out", default="runs/altitude")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--band", type=float, default=2.0, help="m: the covered base's start band")
+    p.add_argument("--base-episodes", type=int, default=40)
+    p.add_argument("--episodes", type=int, default=40, help="the GDMTD3 levers' episodes")
+    p.add_argument("--control-episodes", type=int, default=20)
+    p.add_argument("--gamma", type=float, default=0.97)
+    p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
+    p.add_argument("--unrefined", action="store_true", help="also evaluate every run with candidates only")
+    p.add_argument("--csv", default="altitude.csv", help="the table's name in --out")
+    args = p.parse_args()
+    run, out = Path(args.run), Path(args.out)
+    start = run / "clone_ctde_refined"
+    if not (start / "config.json").exists():
+        p.error(f"--run {args.run}: no finished mission base (clone_ctde_refined); run make run first")
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)
+
+    covered = refined_base_config(str(start), args.base_episodes, args.seed, lockstep=MISSION_BASE_LOCKSTEP)
+    covered = dataclasses.replace(covered, env={**covered.env, "start_altitude_band": args.band})
+    walls = {"covered": train("covered", covered, out)}
+    walls["hold"] = train("hold", mission_config(str(out / "covered"), args.episodes, args.seed), out)
+    climb = {"residual_scale": CLIMB_SCALE, "residual_shift": CLIMB_SHIFT, "noise_scale": CLIMB_SCALE}
+    climb["gamma"] = args.gamma
+    walls["climb"] = train("climb", mission_config(str(out / "covered"), args.episodes, args.seed, agent=climb), out)
+    if args.control_episodes > 0:
+        control = refined_base_config(str(out / "covered"), args.control_episodes, args.seed)
+        walls["control"] = train("control", control, out)
+
+    runs = {"main job's base": start, "main job's mission": run / "mission"}
+    runs.update({name: out / name for name in walls})
+    rows = []
+    for refine in (True, False) if args.unrefined else (True,):
+        for name, folder in runs.items():
+            t0 = time.time()
+            row = {"policy": name, "refined": refine, **evaluate(folder, args.eval_episodes, args.seed_base, refine)}
+            rows.append({**row, "train_s": round(walls.get(name, float("nan")), 1)})
+            print({**rows[-1], "eval_s": round(time.time() - t0, 1)}, flush=True)
+            atomic_write_rows(out / args.csv, rows)
+
+
+if __name__ == "__main__":
+    main()
