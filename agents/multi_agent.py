@@ -35,7 +35,7 @@ import torch
 from torch import nn
 
 from agents.base import UpdateSchedule, evaluation_seed, mean_metrics
-from agents.buffer import ReplayBuffer
+from agents.buffer import EpisodeReturns, ReplayBuffer
 from agents.checkpoint import load_optimizer_state
 from agents.networks import twin_critic
 from agents.residual import (
@@ -255,6 +255,13 @@ class CTDETD3(_MultiAgentBase):
             reward_dim=k if per_agent_reward else 1,
         )
         self._demos: ReplayBuffer | None = None
+        self.n_step = cfg.n_step if cfg.n_step > 1 else 0
+        if (cfg.return_floor or self.n_step) and per_agent_reward:
+            raise ValueError(
+                "TD3Config.return_floor and n_step read a team critic's returns: not with per_agent_reward"
+            )
+        tracked = cfg.return_floor or self.n_step
+        self._returns = EpisodeReturns(self.buffer, cfg.gamma, self.n_step) if tracked else None
         self._seed = seed
         self.num_updates = 0
         self.noise_scale = channel_scale(cfg.noise_scale, act_dim, self.device)  # one agent's channels
@@ -302,13 +309,15 @@ class CTDETD3(_MultiAgentBase):
         n = obs.shape[0]
         reward = np.asarray(reward, dtype=np.float32).reshape(n, -1)
         stored = reward if self.per_agent_reward else reward.mean(axis=1)
-        self.buffer.add(
+        rows = self.buffer.add(
             np.concatenate([state, obs.reshape(n, -1)], axis=1),
             np.asarray(action).reshape(n, -1),
             stored,
             np.concatenate([next_state, next_obs.reshape(n, -1)], axis=1),
             np.asarray(terminated, dtype=np.float32).reshape(n),
         )
+        if self._returns is not None:
+            self._returns.track(rows, stored, np.logical_or(terminated, truncated))
         self.env_steps += n
         if len(self.buffer) < max(self.cfg.learning_starts, self.cfg.batch_size):
             return {}
@@ -380,6 +389,10 @@ class CTDETD3(_MultiAgentBase):
             y = td_target(
                 self.critic_target, self._critic_input(next_state), next_joint, r, done.repeat(reps), cfg.gamma
             )
+            if self.n_step:
+                y = torch.where(batch["nstep_discount"] > 0, self._n_step_target(batch), y)
+            if cfg.return_floor:
+                y = torch.maximum(y, batch["return_floor"])
         info = critic_step(self.critic, self.critic_opt, self._critic_input(state), action.repeat(reps, 1), y)
         self.num_updates += 1
         set_residual_ramp((self.actors, self.actors_target), cfg, self.num_updates)
@@ -390,6 +403,22 @@ class CTDETD3(_MultiAgentBase):
             with torch.no_grad():
                 torch._foreach_lerp_(self._target, self._online, cfg.tau)
         return info
+
+    def _n_step_target(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """``(B,)`` the n-step target of ``batch``'s rows (:attr:`TD3Config.n_step`): their measured n-step return
+        plus ``gamma^m`` times the target critics' smoothed value at the state m slots on."""
+        tail_state, tail_obs = self._unpack(batch["nstep_next_obs"])
+        tail_act = smoothed_target_action(
+            self.actors_target(tail_obs, generator=self.generator),
+            self.cfg,
+            self.generator,
+            self.noise_scale,
+            self.wrap,
+        )
+        joint = tail_act.reshape(len(tail_state), self.num_agents * self.act_dim)
+        return td_target(
+            self.critic_target, tail_state, joint, batch["nstep_return"], batch["nstep_done"], batch["nstep_discount"]
+        )
 
     def actor_step(
         self,
@@ -717,8 +746,8 @@ def make_multi_agent(
         raise ValueError(f"q_gated_base (IBRL's gate) is built for the flat setting only, not {setting!r}")
     if cfg.bc_target == "base" and base is None:
         raise ValueError("bc_target='base' clones the residual's base policy: it needs one (residual_base)")
-    for name in ("plan_candidates", "model_weight"):
-        if getattr(cfg, name) > 0 and setting != "ctde":
+    for name in ("plan_candidates", "model_weight", "return_floor", "n_step"):
+        if getattr(cfg, name) > (1 if name == "n_step" else 0) and setting != "ctde":
             raise ValueError(f"{name} reads the global state: it is built for the ctde setting, not {setting!r}")
     if cfg.critic_arch == "set" and setting != "ctde":
         raise ValueError(f"critic_arch='set' pools the global state over the UAVs: ctde or flat, not {setting!r}")

@@ -125,6 +125,20 @@ class TD3Config:
     """> 0: the residual's share is 0 through the critic's warm-up (the policy is its base exactly, whatever the
     fresh residual network outputs, while the critic fits the base's returns), then rises linearly to 1 over this
     many updates; 0: the full residual from the start."""
+    return_floor: bool = False
+    """Floor every TD target at the discounted return-to-go its transition's own episode earned
+    (:class:`agents.buffer.EpisodeReturns`; Cal-QL's calibration to the data's returns, Nakamoto et al. 2023):
+    ``y = max(r + gamma Q'(s', a'), G)``.  A fresh critic climbs to its fixed point at about ``gamma`` per
+    target sweep, so at gamma 0.97 it sits at 60 % of the returns after 4,000 updates and reads none of a
+    climb's pay-off; the floor hands it the returns the episodes measured.  The ctde setting, team reward."""
+    n_step: int = 0
+    """> 1: the critic's target reads ``n_step`` slots of the episode's measured reward before it bootstraps,
+    ``sum_{j<m} gamma^j r_{t+j} + gamma^m (1 - done) min Q'(s_{t+m}, pi'(s_{t+m}))``, ``m = min(n_step, slots
+    left)`` (the n-step returns of Rainbow and D4PG, uncorrected for the exploration: the episode's own actions
+    after the first); rows of an episode still in flight and demonstrations take the one-step target.  A
+    one-step critic at gamma 0.97 sits at 60 % of the returns after 4,000 updates; m slots of reward propagate a
+    return m times faster.  0 or 1: the one-step target of eq. (24).  The ctde setting, team reward
+    (:class:`agents.buffer.EpisodeReturns`)."""
     q_gated_base: bool = False
     """IBRL's Q-gated proposal (Hu et al. 2023; needs a frozen base, ``residual_base``): act with whichever of the
     base's action and the actor's (its exploration noise on) has the higher Q1, and bootstrap the TD target from
@@ -171,6 +185,7 @@ class TD3Config:
             "residual_ramp_updates",
             "plan_candidates",
             "plan_refine_steps",
+            "n_step",
         ):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
@@ -330,9 +345,10 @@ def td_target(
     next_act: torch.Tensor,
     reward: torch.Tensor,
     done: torch.Tensor,
-    gamma: float,
+    gamma: float | torch.Tensor,
 ) -> torch.Tensor:
-    """y = r + gamma (1 - done) min_i Q'_i(s', a') (eq. 24; one critic for DDPG)."""
+    """y = r + gamma (1 - done) min_i Q'_i(s', a') (eq. 24; one critic for DDPG); ``gamma`` a number or one
+    discount per row ``(B,)`` (an n-step target's ``gamma^m``)."""
     tq1, tq2 = critic_target(next_obs, next_act)
     target_q = torch.minimum(tq1, tq2) if tq2 is not None else tq1
     return reward + gamma * (1.0 - done) * target_q
@@ -392,8 +408,8 @@ class TD3:
         self.actor = actor.to(self.device)
         if self.cfg.q_gated_base and not hasattr(self.actor, "base"):
             raise ValueError("TD3Config.q_gated_base needs a frozen base policy to gate against (residual_base)")
-        for name in ("plan_candidates", "model_weight"):
-            if getattr(self.cfg, name) > 0:
+        for name in ("plan_candidates", "model_weight", "return_floor", "n_step"):
+            if getattr(self.cfg, name) > (1 if name == "n_step" else 0):
                 raise ValueError(
                     f"TD3Config.{name}={getattr(self.cfg, name)!r} reads the global state: it is built for the ctde "
                     "setting's centralised learner (agents.multi_agent.CTDETD3), not this single-agent one"

@@ -18,6 +18,11 @@ bps/Hz).  Stages, each its own run under ``--out`` (a finished one is reused):
   changes below;
 - ``climb``: the same with a one-sided vertical residual (0 to 1 m/s up, exploration on that channel) and
   ``--gamma``;
+- ``climb_floored``: the same with every TD target floored at the episode's own discounted return
+  (``agent.return_floor``: at gamma 0.97 the fresh critic is still far under the returns after the run's 4,000
+  updates);
+- ``climb_nstep``: the climb with ``--n-step`` targets (``agent.n_step``: that many slots of measured reward before
+  the critic bootstraps);
 - ``control``: ``covered`` continued as DAgger on refined flights for ``--control-episodes`` (the issue's control).
 
 Each is evaluated beside the main job's base and mission on ``--eval-episodes`` validation episodes (2_500_000_000 +
@@ -46,6 +51,10 @@ from train.runner import RunSpec, is_finished, run_one
 #: One UAV's channels with vertical reach: the mission's residual (no horizontal translation: the planner's) plus
 #: a one-sided climb, ``shift = scale`` so the residual's vertical vote lies in [0, 2 scale] (1 m/s at 0.05).
 CLIMB_SCALE = [0.0, 0.0, 0.05, *FORMATION_CHANNEL_SCALE[3:]]
+#: Reward a slot per metre of altitude near the ceiling: the causal controller's secrecy under the 120 m ceiling
+#: less under one at the mission's height, over the 15.3 m between (``studies/gap_to_causal.py``, 10 validation
+#: episodes of the main job's mission, 2026-12-25).
+ALTITUDE_GAIN_PER_M = 0.0092
 CLIMB_SHIFT = [0.0, 0.0, 0.05] + [0.0] * (len(FORMATION_CHANNEL_SCALE) - 3)
 
 
@@ -96,6 +105,32 @@ def evaluate(run: Path, episodes: int, seed_base: int, refine: bool) -> dict[str
     }
 
 
+def critic_climb_value(run: Path, climb_mps: float = 0.5, rows: int = 2048) -> dict[str, float]:
+    """What a ctde run's critic says a climb is worth: the mean change of Q1 when every UAV's vertical vote in its
+    policy's action rises by ``climb_mps`` m/s, over ``rows`` states of its replay buffer, and its mean Q there.
+    Measured against the value a climb has: ``climb_mps`` metres cost :func:`studies.gap_to_causal.climb_cost`
+    each once and pay :data:`ALTITUDE_GAIN_PER_M` a slot from then on, ``/ (1 - gamma)``."""
+    from studies.gap_to_causal import climb_cost
+
+    cfg = load_run_config(run)
+    _env, agent, _ = load_trained(run, cfg)
+    if not hasattr(agent, "critic") or len(agent.buffer) == 0:
+        raise SystemExit(f"{run}: no critic with a saved replay buffer")
+    swarm = cfg.swarm_config()
+    state, obs = agent._unpack(agent.buffer.sample(rows)["obs"])
+    k, a_dim = agent.num_agents, agent.act_dim
+    step = climb_mps / swarm.max_speed_vertical
+    with torch.no_grad():
+        pi = agent.actors(obs)
+        q0 = agent.critic.q1(state, pi.reshape(len(state), k * a_dim))
+        up = pi.clone()
+        up[..., 2] = (up[..., 2] + step).clamp(-1.0, 1.0)
+        q1 = agent.critic.q1(state, up.reshape(len(state), k * a_dim))
+    gamma = agent.cfg.gamma
+    worth = climb_mps * (ALTITUDE_GAIN_PER_M / (1.0 - gamma) - climb_cost(swarm))
+    return {"q_mean": float(q0.mean()), "critic_dq": float((q1 - q0).mean()), "worth": worth, "gamma": gamma}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--run", default="results/main", help="a finished make run folder (its mission and base)")
@@ -106,6 +141,8 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=40, help="the GDMTD3 levers' episodes")
     p.add_argument("--control-episodes", type=int, default=20)
     p.add_argument("--gamma", type=float, default=0.97)
+    p.add_argument("--n-step", type=int, default=20, help="the climb_nstep lever's n-step target")
+    p.add_argument("--evaluate", nargs="+", help="evaluate these runs only (names as in the table)")
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
     p.add_argument("--unrefined", action="store_true", help="also evaluate every run with candidates only")
@@ -125,12 +162,23 @@ def main() -> None:
     climb = {"residual_scale": CLIMB_SCALE, "residual_shift": CLIMB_SHIFT, "noise_scale": CLIMB_SCALE}
     climb["gamma"] = args.gamma
     walls["climb"] = train("climb", mission_config(str(out / "covered"), args.episodes, args.seed, agent=climb), out)
+    floored = {**climb, "return_floor": True}
+    walls["climb_floored"] = train(
+        "climb_floored", mission_config(str(out / "covered"), args.episodes, args.seed, agent=floored), out
+    )
+    nstep = {**climb, "n_step": args.n_step}
+    walls["climb_nstep"] = train(
+        "climb_nstep", mission_config(str(out / "covered"), args.episodes, args.seed, agent=nstep), out
+    )
     if args.control_episodes > 0:
         control = refined_base_config(str(out / "covered"), args.control_episodes, args.seed)
         walls["control"] = train("control", control, out)
 
+    for name in ("hold", "climb", "climb_floored", "climb_nstep"):
+        print({"critic": name, **critic_climb_value(out / name)}, flush=True)
     runs = {"main job's base": start, "main job's mission": run / "mission"}
     runs.update({name: out / name for name in walls})
+    runs = {name: folder for name, folder in runs.items() if args.evaluate is None or name in args.evaluate}
     rows = []
     for refine in (True, False) if args.unrefined else (True,):
         for name, folder in runs.items():

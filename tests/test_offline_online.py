@@ -441,3 +441,136 @@ def test_q_gated_base_needs_a_base_and_the_flat_setting():
         make_td3(5, 4, TD3Config(q_gated_base=True), seed=0)
     with pytest.raises(ValueError, match="flat setting only"):
         make_multi_agent("ctde", "td3", 3, 6, 8, 4, overrides={"q_gated_base": True})
+
+
+def test_episode_returns_write_each_rows_discounted_return_to_go_by_hand():
+    """gamma 0.5, two envs in lockstep.  Env 0 earns 1, 1, 1 and ends: G = 1 + 0.5 (1 + 0.5 * 1) = 1.75, then 1.5
+    and 1.  Env 1 earns 2, 0, 4 and goes on: no floor yet (-inf), then 4 more and an end: 2 + 0.5 (0 + 0.5 (4 + 0.5
+    * 4)) = 3.5, 3, 6, 4."""
+    from agents.buffer import EpisodeReturns
+
+    buf = ReplayBuffer(1, 1, 64, seed=0)
+    returns = EpisodeReturns(buf, 0.5)
+    rows = []
+    for t, (r0, r1) in enumerate([(1, 2), (1, 0), (1, 4)]):
+        idx = buf.add(np.zeros((2, 1)), np.zeros((2, 1)), [r0, r1], np.zeros((2, 1)), [0, 0])
+        returns.track(idx, [r0, r1], [t == 2, False])
+        rows.append(idx)
+    env0, env1 = [int(i[0]) for i in rows], [int(i[1]) for i in rows]
+    np.testing.assert_allclose(buf.return_floor[env0], [1.75, 1.5, 1.0])
+    assert np.isneginf(buf.return_floor[env1]).all()
+    idx = buf.add(np.zeros((2, 1)), np.zeros((2, 1)), [0, 4], np.zeros((2, 1)), [0, 0])
+    returns.track(idx, [0, 4], [False, True])
+    np.testing.assert_allclose(buf.return_floor[env1 + [int(idx[1])]], [3.5, 3.0, 6.0, 4.0])
+    assert np.isneginf(buf.return_floor[int(idx[0])])  # env 0's new episode is still open
+    batch = buf.sample(256)
+    assert "return_floor" in batch and torch.isneginf(batch["return_floor"]).any()
+
+
+def test_episode_returns_leave_rows_the_ring_overwrote_without_a_floor():
+    from agents.buffer import EpisodeReturns
+
+    buf = ReplayBuffer(1, 1, 4, seed=0)
+    returns = EpisodeReturns(buf, 0.9)
+    for t in range(5):  # an episode longer than the ring: its first row is gone
+        returns.track(buf.add([0.0], [0.0], [1.0], [0.0], [0.0]), [1.0], [t == 4])
+    assert np.isneginf(buf.return_floor).all()
+
+
+def test_return_floor_lifts_the_ctde_critics_target_to_the_episodes_return(monkeypatch):
+    """A fresh critic's TD target for the first slot of a 4-slot episode paying 1 a slot is about 1 (its Q' is
+    near 0); floored, it is the episode's 1 + 0.9 + 0.81 + 0.729 = 3.439.  The flat and independent learners refuse
+    the option."""
+    import agents.multi_agent as multi_agent
+
+    k, d, s, a = 2, 3, 5, 2
+    agent = make_multi_agent(
+        "ctde", "td3", k, d, s, a, overrides={"return_floor": True, "gamma": 0.9, "learning_starts": 100}
+    )
+    state, obs = np.zeros((1, s), np.float32), np.zeros((1, k, d), np.float32)
+    for t in range(4):
+        agent.observe((state, obs), np.zeros((1, k, a)), [1.0], (state, obs), [False], [t == 3])
+    np.testing.assert_allclose(agent.buffer.return_floor[:4], [3.439, 2.71, 1.9, 1.0], rtol=1e-6)
+    seen = []
+    original = multi_agent.critic_step
+    monkeypatch.setattr(multi_agent, "critic_step", lambda *args: seen.append(args[-1]) or original(*args))
+    agent.update(agent.buffer.sample(64))
+    first = agent.buffer.return_floor[0]
+    y = seen[0]
+    assert torch.all(y >= torch.as_tensor(agent.buffer.return_floor[:4]).min() - 1e-6)
+    assert float(y.max()) == pytest.approx(float(first), rel=1e-6)
+    with pytest.raises(ValueError, match="return_floor"):
+        make_td3(5, 4, TD3Config(return_floor=True), seed=0)
+    with pytest.raises(ValueError, match="return_floor"):
+        make_multi_agent("independent", "td3", k, d, s, a, overrides={"return_floor": True})
+
+
+def test_n_step_returns_by_hand():
+    """n_step 2, gamma 0.5, one env, rewards 1, 2, 4 then the end: row 0 reads 1 + 0.5 * 2 = 2 and bootstraps from
+    row 1's next state at 0.25; row 1 reads 2 + 0.5 * 4 = 4 from row 2's at 0.25; row 2, one slot left, reads 4 from
+    its own at 0.5.  A sample carries the tail's next observation."""
+    from agents.buffer import EpisodeReturns
+
+    buf = ReplayBuffer(1, 1, 16, seed=0)
+    returns = EpisodeReturns(buf, 0.5, n_step=2)
+    for t, r in enumerate([1.0, 2.0, 4.0]):
+        returns.track(buf.add([float(t)], [0.0], [r], [float(t + 1)], [0.0]), [r], [t == 2])
+    np.testing.assert_allclose(buf.nstep_return[:3], [2.0, 4.0, 4.0])
+    np.testing.assert_allclose(buf.nstep_discount[:3], [0.25, 0.25, 0.5])
+    np.testing.assert_array_equal(buf.nstep_tail[:3], [1, 2, 2])
+    batch = buf.sample(64)
+    np.testing.assert_allclose(batch["nstep_next_obs"][:, 0].numpy(), np.minimum(batch["obs"][:, 0].numpy() + 2, 3))
+    with pytest.raises(ValueError, match="n_step"):
+        EpisodeReturns(buf, 0.5, n_step=-1)
+
+
+def test_n_step_target_reads_the_measured_rewards_then_bootstraps(monkeypatch):
+    """ctde, gamma 0.9, n_step 3, an episode of 4 slots paying 1: row 0's target is 1 + 0.9 + 0.81 + 0.729 Q'(s_3),
+    which with the target critic's own value at s_3 is checked against the one-step target's pieces; the flat and
+    independent learners refuse the option."""
+    import agents.multi_agent as multi_agent
+    from agents.td3 import td_target
+
+    k, d, s, a = 2, 3, 5, 2
+    agent = make_multi_agent("ctde", "td3", k, d, s, a, overrides={"n_step": 3, "gamma": 0.9, "learning_starts": 100})
+    rng = np.random.default_rng(0)
+    states = rng.normal(size=(5, 1, s)).astype(np.float32)
+    obs = rng.normal(size=(5, 1, k, d)).astype(np.float32)
+    for t in range(4):
+        agent.observe((states[t], obs[t]), np.zeros((1, k, a)), [1.0], (states[t + 1], obs[t + 1]), [False], [t == 3])
+    np.testing.assert_allclose(agent.buffer.nstep_return[:4], [2.71, 2.71, 1.9, 1.0], rtol=1e-6)
+    np.testing.assert_allclose(agent.buffer.nstep_discount[:4], [0.729, 0.729, 0.81, 0.9], rtol=1e-6)
+    seen = []
+    original = multi_agent.critic_step
+    monkeypatch.setattr(
+        multi_agent, "critic_step", lambda *args: seen.append((args[2].clone(), args[-1])) or original(*args)
+    )
+    agent.update(agent.buffer.sample(32))
+    critic_in, y = seen[0]
+    row0 = torch.all(critic_in == torch.as_tensor(states[0]), dim=1)
+    assert row0.any()
+    # the target critics' value at s_3 (row 2's next state), through the target actors' action: its spread over
+    # the smoothing noise bounds the check
+    tail = torch.as_tensor(np.concatenate([states[3], obs[3].reshape(1, -1)], axis=1)).repeat(256, 1)
+    values = [
+        float(
+            agent._n_step_target(
+                {
+                    "nstep_next_obs": tail,
+                    "nstep_return": torch.zeros(256),
+                    "nstep_done": torch.zeros(256),
+                    "nstep_discount": torch.ones(256),
+                }
+            ).mean()
+        )
+        for _ in range(4)
+    ]
+    assert float(y[row0][0]) == pytest.approx(2.71 + 0.729 * np.mean(values), abs=0.729 * 0.05 + 1e-4)
+    one_step = td_target(
+        agent.critic_target, torch.as_tensor(states[1]), torch.zeros(1, k * a), torch.ones(1), torch.zeros(1), 0.9
+    )
+    assert abs(float(y[row0][0]) - float(one_step)) > 0.5  # not the one-step target
+    with pytest.raises(ValueError, match="n_step"):
+        make_td3(5, 4, TD3Config(n_step=3), seed=0)
+    with pytest.raises(ValueError, match="n_step"):
+        make_multi_agent("independent", "td3", k, d, s, a, overrides={"n_step": 3})
