@@ -1,6 +1,7 @@
 """The climb: can GDMTD3's critic find the altitude that the one-slot planner and the hovering teacher never fly?
 
-``python studies/altitude.py --run results/main [--band 2] [--gamma 0.97] [--out runs/altitude]``
+``python -m studies.altitude --run results/main [--band 2] [--gamma 0.97] [--out runs/altitude]`` (from the
+repository's root, as ``studies/altitude.py`` imports ``studies/gap_to_causal.py``'s climb cost)
 
 ``studies/gap_to_causal.py`` measured where the main job's mission loses to the causal controller: a third of the gap
 is altitude (the mission flies at about 103 m, the causal controller at 119 m under the 120 m ceiling).  The
@@ -27,7 +28,8 @@ bps/Hz).  Stages, each its own run under ``--out`` (a finished one is reused):
 
 Each is evaluated beside the main job's base and mission on ``--eval-episodes`` validation episodes (2_500_000_000 +
 i), deployed as the mission is (refined 100 steps at 3e-3) and, with ``--unrefined``, with candidates only too; the
-table gives the swarm centre's mean altitude after the forming slots.
+table gives the swarm centre's mean altitude after the forming slots.  ``--forced-climb RUN ...`` flies runs with
+their centre made to climb to ``--target`` m (:func:`forced_climb`): does a network's null hold up there?
 """
 
 from __future__ import annotations
@@ -40,7 +42,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from swarm_env.evaluation import FORMING_SLOTS, VALIDATION_SEED_BASE
+from swarm_env.controllers.demonstrator import EndfireDemonstrator
+from swarm_env.evaluation import FORMING_SLOTS, VALIDATION_SEED_BASE, evaluate_controller, summarise
 from swarm_env.vector import SwarmArrayVectorEnv
 from train.finetune import FORMATION_CHANNEL_SCALE, mission_config, refined_base_config
 from train.logs import atomic_write_rows
@@ -105,6 +108,51 @@ def evaluate(run: Path, episodes: int, seed_base: int, refine: bool) -> dict[str
     }
 
 
+def forced_climb(run: Path, target_m: float, rate_m: float, episodes: int, seed_base: int) -> dict[str, float]:
+    """The run's deployed policy with the swarm's vertical vote raised, while its centre is below ``target_m``, so that
+    it climbs there at up to ``rate_m`` m a slot, and its own votes after (``target_m`` 0: as flown): per-episode reward, per-slot secrecy, the BS link,
+    the leak (``rate_bs - secrecy_rate``) in the climbing slots and in the rest, energy, out-of-area events and the
+    mean altitude after the forming slots.  Whether the network's null survives the heights a climb reaches."""
+    cfg = load_run_config(run)
+    _env, agent, _ = load_trained(run, cfg)
+    agent.seed_evaluation()
+    policy = evaluation_policy(agent, cfg)
+    swarm = cfg.evaluation_swarm_config()
+    vector = SwarmArrayVectorEnv(swarm, episodes)
+    obs, _ = vector.reset(seed=[seed_base + i for i in range(episodes)])
+    keys = ("team_reward", "secrecy_rate", "rate_bs", "energy_j", "out_of_area")
+    slots: dict[str, list] = {k: [] for k in keys}
+    climbing, altitude = [], []
+    while True:
+        action = np.array(policy(obs)).reshape(episodes, swarm.num_uavs, -1)
+        centre = vector.sim.positions[..., 2].mean(axis=-1)
+        up = np.clip(target_m - centre, 0.0, rate_m)
+        if target_m > 0.0:  # 0: as flown
+            vote = (up / (swarm.max_speed_vertical * swarm.slot_duration))[:, None]
+            action[..., 2] = np.where(up[:, None] > 0.0, np.maximum(action[..., 2], vote), action[..., 2])
+        obs, reward, terminated, truncated, info = vector.step(action)
+        for key in keys:
+            slots[key].append(np.asarray(info.get(key, reward)))
+        climbing.append(up > 1e-3)
+        altitude.append(centre)
+        if np.logical_or(terminated, truncated).all():
+            break
+    arr = {k: np.array(v) for k, v in slots.items()}
+    leak, climbing = arr["rate_bs"] - arr["secrecy_rate"], np.array(climbing)
+    held = ~climbing
+    held[:FORMING_SLOTS] = False
+    return {
+        "reward": round(float(arr["team_reward"].sum(0).mean()), 2),
+        "secrecy_rate": round(float(arr["secrecy_rate"].mean()), 4),
+        "rate_bs": round(float(arr["rate_bs"].mean()), 4),
+        "leak_climbing": round(float(leak[climbing].mean()), 4) if climbing.any() else float("nan"),
+        "leak_held": round(float(leak[held].mean()), 4),
+        "energy_j": round(float(arr["energy_j"].mean()), 1),
+        "out_of_area": round(float(arr["out_of_area"].sum(0).mean()), 2),
+        "altitude_m": round(float(np.mean(altitude[FORMING_SLOTS:])), 2),
+    }
+
+
 def critic_climb_value(run: Path, climb_mps: float = 0.5, rows: int = 2048) -> dict[str, float]:
     """What a ctde run's critic says a climb is worth: the mean change of Q1 when every UAV's vertical vote in its
     policy's action rises by ``climb_mps`` m/s, over ``rows`` states of its replay buffer, and its mean Q there.
@@ -147,7 +195,28 @@ def main() -> None:
     p.add_argument("--seed-base", type=int, default=VALIDATION_SEED_BASE)
     p.add_argument("--unrefined", action="store_true", help="also evaluate every run with candidates only")
     p.add_argument("--csv", default="altitude.csv", help="the table's name in --out")
+    p.add_argument(
+        "--forced-climb",
+        nargs="+",
+        metavar="RUN",
+        help="fly these runs with their centre made to climb to --target at --rate (and each as it flies) and stop",
+    )
+    p.add_argument("--target", type=float, default=110.0, help="m: --forced-climb's altitude")
+    p.add_argument("--rate", type=float, default=0.5, help="m a slot: --forced-climb's climb")
     args = p.parse_args()
+    if args.forced_climb:
+        torch.set_num_threads(1)
+        for folder in args.forced_climb:
+            for target in (0.0, args.target):
+                row = forced_climb(Path(folder), target, args.rate, args.eval_episodes, args.seed_base)
+                print({"run": folder, "target_m": target or "as flown", **row}, flush=True)
+        # the teacher itself at its own height and at the ceiling (its option altitude='ceiling')
+        swarm = load_run_config(Path(args.forced_climb[0])).evaluation_swarm_config()
+        for altitude in ("hold", "ceiling"):
+            teacher = EndfireDemonstrator(swarm, altitude=altitude)
+            s = summarise(evaluate_controller(swarm, teacher, args.eval_episodes, args.seed_base, "formation"))
+            print({"teacher": altitude, **{k: round(v["mean"], 3) for k, v in s.items()}}, flush=True)
+        return
     run, out = Path(args.run), Path(args.out)
     start = run / "clone_ctde_refined"
     if not (start / "config.json").exists():
