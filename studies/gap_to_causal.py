@@ -8,7 +8,8 @@ Flies the run's deployed policy (its planner and refinement, in lockstep as ever
 
 - **the BS link** (``rate_bs``, bps/Hz): where the array is (path loss and line of sight: altitude, corner) and its
   gain towards the BS;
-- **the leak** (``rate_bs - secrecy_rate``): what the eavesdropper decodes, the null's quality;
+- **the leak** (``rate_bs - secrecy_rate``): what the eavesdropper decodes, the null's quality, and the part of it
+  paid in the first :data:`swarm_env.evaluation.FORMING_SLOTS` slots, while the swarm forms (``leak_forming``);
 - **flight energy** (``-energy_weight E / E_scale``) and **penalties** (collisions, out of area);
 
 and reports the swarm centre's mean altitude after the forming slots.  A third row flies the causal controller
@@ -60,6 +61,12 @@ def _row(name: str, slots: dict[str, np.ndarray], altitude: np.ndarray, energy_s
         "secrecy_rate": round(mean["secrecy_rate"], 4),
         "rate_bs": round(mean["rate_bs"], 4),
         "leak": round(mean["rate_bs"] - mean["secrecy_rate"], 4),
+        # the forming slots' share of it, over every slot: the swarm forms its null in the first few
+        "leak_forming": round(
+            float(np.sum(slots["rate_bs"][:FORMING_SLOTS] - slots["secrecy_rate"][:FORMING_SLOTS]))
+            / slots["rate_bs"].size,
+            4,
+        ),
         "energy_term": round(-w2 * mean["energy_j"] / energy_scale, 4),
         "penalty": round(-mean["penalty"], 4),
         "altitude_m": round(float(np.mean(altitude[FORMING_SLOTS:])), 2),
