@@ -42,12 +42,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from studies.gap_to_causal import climb_cost, fly_run
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from swarm_env.evaluation import FORMING_SLOTS, VALIDATION_SEED_BASE, evaluate_controller, summarise
-from swarm_env.vector import SwarmArrayVectorEnv
 from train.finetune import FORMATION_CHANNEL_SCALE, mission_config, refined_base_config
 from train.logs import atomic_write_rows
-from train.loop import evaluation_policy, load_run_config, load_trained
+from train.loop import load_run_config, load_trained
 from train.main_job import MISSION_BASE_LOCKSTEP
 from train.runner import RunSpec, is_finished, run_one
 
@@ -80,75 +80,47 @@ def evaluate(run: Path, episodes: int, seed_base: int, refine: bool) -> dict[str
     cfg = load_run_config(run)
     if not refine:
         cfg = dataclasses.replace(cfg, agent={**cfg.agent, "plan_eval_refine_steps": 0})
-    _env, agent, _ = load_trained(run, cfg)
-    agent.seed_evaluation()
-    policy = evaluation_policy(agent, cfg)
-    vector = SwarmArrayVectorEnv(cfg.evaluation_swarm_config(), episodes)
-    obs, _ = vector.reset(seed=[seed_base + i for i in range(episodes)])
-    sums = {k: np.zeros(episodes) for k in ("team_reward", "secrecy_rate", "rate_bs", "energy_j", "collisions")}
-    altitude, slots = [], 0
-    while True:
-        obs, reward, terminated, truncated, info = vector.step(policy(obs))
-        for key in sums:
-            sums[key] += np.asarray(info.get(key, reward))
-        altitude.append(vector.sim.positions[..., 2].mean(axis=-1))
-        slots += 1
-        if np.logical_or(terminated, truncated).all():
-            break
-    row = {k: float(np.mean(v)) for k, v in sums.items()}
-    per_slot = {k: row[k] / slots for k in ("secrecy_rate", "rate_bs", "energy_j")}
+    slots, altitude, _swarm = fly_run(run, episodes, seed_base, cfg)
+    episode_reward = slots["team_reward"].sum(axis=0)
     return {
-        "reward": round(row["team_reward"], 2),
-        "reward_std": round(float(np.std(sums["team_reward"])), 2),
-        "secrecy_rate": round(per_slot["secrecy_rate"], 4),
-        "leak": round(per_slot["rate_bs"] - per_slot["secrecy_rate"], 4),
-        "energy_j": round(per_slot["energy_j"], 1),
-        "collisions": round(row["collisions"], 2),
+        "reward": round(float(episode_reward.mean()), 2),
+        "reward_std": round(float(episode_reward.std()), 2),
+        "secrecy_rate": round(float(slots["secrecy_rate"].mean()), 4),
+        "leak": round(float((slots["rate_bs"] - slots["secrecy_rate"]).mean()), 4),
+        "energy_j": round(float(slots["energy_j"].mean()), 1),
+        "collisions": round(float(slots["collisions"].sum(axis=0).mean()), 2),
         "altitude_m": round(float(np.mean(altitude[FORMING_SLOTS:])), 2),
     }
 
 
 def forced_climb(run: Path, target_m: float, rate_m: float, episodes: int, seed_base: int) -> dict[str, float]:
     """The run's deployed policy with the swarm's vertical vote raised, while its centre is below ``target_m``, so that
-    it climbs there at up to ``rate_m`` m a slot, and its own votes after (``target_m`` 0: as flown): per-episode reward, per-slot secrecy, the BS link,
-    the leak (``rate_bs - secrecy_rate``) in the climbing slots and in the rest, energy, out-of-area events and the
-    mean altitude after the forming slots.  Whether the network's null survives the heights a climb reaches."""
-    cfg = load_run_config(run)
-    _env, agent, _ = load_trained(run, cfg)
-    agent.seed_evaluation()
-    policy = evaluation_policy(agent, cfg)
-    swarm = cfg.evaluation_swarm_config()
-    vector = SwarmArrayVectorEnv(swarm, episodes)
-    obs, _ = vector.reset(seed=[seed_base + i for i in range(episodes)])
-    keys = ("team_reward", "secrecy_rate", "rate_bs", "energy_j", "out_of_area")
-    slots: dict[str, list] = {k: [] for k in keys}
-    climbing, altitude = [], []
-    while True:
-        action = np.array(policy(obs)).reshape(episodes, swarm.num_uavs, -1)
-        centre = vector.sim.positions[..., 2].mean(axis=-1)
-        up = np.clip(target_m - centre, 0.0, rate_m)
+    it climbs there at up to ``rate_m`` m a slot, and its own votes after (``target_m`` 0: as flown): per-episode
+    reward, per-slot secrecy, the BS link, the leak (``rate_bs - secrecy_rate``) in the climbing slots and in the
+    rest after the forming slots, energy, out-of-area events and the mean altitude after the forming slots.  Whether
+    the network's null survives the heights a climb reaches."""
+    climbing: list[np.ndarray] = []
+
+    def steer(action: np.ndarray, positions: np.ndarray, swarm) -> np.ndarray:
+        up = np.clip(target_m - positions[..., 2].mean(axis=-1), 0.0, rate_m)
+        climbing.append(up > 1e-3)
         if target_m > 0.0:  # 0: as flown
             vote = (up / (swarm.max_speed_vertical * swarm.slot_duration))[:, None]
             action[..., 2] = np.where(up[:, None] > 0.0, np.maximum(action[..., 2], vote), action[..., 2])
-        obs, reward, terminated, truncated, info = vector.step(action)
-        for key in keys:
-            slots[key].append(np.asarray(info.get(key, reward)))
-        climbing.append(up > 1e-3)
-        altitude.append(centre)
-        if np.logical_or(terminated, truncated).all():
-            break
-    arr = {k: np.array(v) for k, v in slots.items()}
-    leak, climbing = arr["rate_bs"] - arr["secrecy_rate"], np.array(climbing)
+        return action
+
+    slots, altitude, _swarm = fly_run(run, episodes, seed_base, steer=steer)
+    leak, climbing = slots["rate_bs"] - slots["secrecy_rate"], np.array(climbing)
     held = ~climbing
     held[:FORMING_SLOTS] = False
     return {
-        "reward": round(float(arr["team_reward"].sum(0).mean()), 2),
-        "secrecy_rate": round(float(arr["secrecy_rate"].mean()), 4),
-        "rate_bs": round(float(arr["rate_bs"].mean()), 4),
+        "reward": round(float(slots["team_reward"].sum(axis=0).mean()), 2),
+        "secrecy_rate": round(float(slots["secrecy_rate"].mean()), 4),
+        "rate_bs": round(float(slots["rate_bs"].mean()), 4),
         "leak_climbing": round(float(leak[climbing].mean()), 4) if climbing.any() else float("nan"),
         "leak_held": round(float(leak[held].mean()), 4),
-        "energy_j": round(float(arr["energy_j"].mean()), 1),
-        "out_of_area": round(float(arr["out_of_area"].sum(0).mean()), 2),
+        "energy_j": round(float(slots["energy_j"].mean()), 1),
+        "out_of_area": round(float(slots["out_of_area"].sum(axis=0).mean()), 2),
         "altitude_m": round(float(np.mean(altitude[FORMING_SLOTS:])), 2),
     }
 
@@ -158,8 +130,6 @@ def critic_climb_value(run: Path, climb_mps: float = 0.5, rows: int = 2048) -> d
     policy's action rises by ``climb_mps`` m/s, over ``rows`` states of its replay buffer, and its mean Q there.
     Measured against the value a climb has: ``climb_mps`` metres cost :func:`studies.gap_to_causal.climb_cost`
     each once and pay :data:`ALTITUDE_GAIN_PER_M` a slot from then on, ``/ (1 - gamma)``."""
-    from studies.gap_to_causal import climb_cost
-
     cfg = load_run_config(run)
     _env, agent, _ = load_trained(run, cfg)
     if not hasattr(agent, "critic") or len(agent.buffer) == 0:

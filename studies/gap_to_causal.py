@@ -35,7 +35,7 @@ from swarm_env.vector import SwarmArrayVectorEnv, SwarmVectorEnv
 from train.logs import atomic_write_rows
 from train.loop import evaluation_policy, load_run_config, load_trained
 
-KEYS = ("secrecy_rate", "rate_bs", "energy_j", "penalty", "team_reward")
+KEYS = ("secrecy_rate", "rate_bs", "energy_j", "penalty", "team_reward", "collisions", "out_of_area")
 
 
 def climb_cost(config) -> float:
@@ -73,9 +73,12 @@ def _row(name: str, slots: dict[str, np.ndarray], altitude: np.ndarray, energy_s
     }
 
 
-def fly_run(run: Path, episodes: int, seed_base: int):
-    """The run's deployed policy on ``episodes`` episodes at once: ``(slots dict, centre altitude (T, N), cfg)``."""
-    cfg = load_run_config(run)
+def fly_run(run: Path, episodes: int, seed_base: int, cfg=None, steer=None):
+    """The run's deployed policy on ``episodes`` episodes at once (``cfg``: the run's saved config, or one that
+    changes only its deployment): ``(slots, centre altitude (T, N) m after each slot, swarm)``, ``slots[key]`` the
+    per-slot infos ``(T, N)`` of :data:`KEYS`.  ``steer(action (N, K, A), positions (N, K, 3), swarm) -> action``
+    changes the policy's joint action before the env flies it (``studies/altitude.py``'s forced climb)."""
+    cfg = cfg if cfg is not None else load_run_config(run)
     _env, agent, _checkpoint = load_trained(run, cfg)
     getattr(agent, "seed_evaluation", lambda: None)()
     policy = evaluation_policy(agent, cfg)
@@ -85,7 +88,10 @@ def fly_run(run: Path, episodes: int, seed_base: int):
     slots: dict[str, list] = {k: [] for k in KEYS}
     altitude = []
     while True:
-        obs, reward, terminated, truncated, info = vector.step(policy(obs))
+        action = policy(obs)
+        if steer is not None:
+            action = steer(np.array(action).reshape(episodes, swarm.num_uavs, -1), vector.sim.positions, swarm)
+        obs, reward, terminated, truncated, info = vector.step(action)
         for key in KEYS:
             slots[key].append(np.asarray(info.get(key, reward), dtype=float))
         altitude.append(vector.sim.positions[..., 2].mean(axis=-1))
