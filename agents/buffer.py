@@ -95,13 +95,13 @@ class ReplayBuffer:
         return idx
 
     def sample(self, batch_size: int) -> dict[str, torch.Tensor]:
-        """Uniform sample with replacement: obs/next_obs ``(B, obs_dim)``,
-        action ``(B, act_dim)``, reward/done/return_floor ``(B,)``; float32 on ``device``."""
+        """Uniform sample with replacement: obs/next_obs/nstep_next_obs ``(B, obs_dim)``, action ``(B, act_dim)``,
+        reward/done/return_floor/nstep_return/nstep_discount/nstep_done ``(B,)``; float32 on ``device``."""
         if self.size == 0:
             raise RuntimeError("ReplayBuffer.sample called on an empty buffer")
         idx = self.rng.integers(0, self.size, size=batch_size)
         tail = self.nstep_tail[idx]
-        arrays = {k: getattr(self, k)[idx] for k in self._FIELDS + self._STORED[:3]}
+        arrays = {k: getattr(self, k)[idx] for k in self._FIELDS + ("return_floor", "nstep_return", "nstep_discount")}
         arrays.update(nstep_next_obs=self.next_obs[tail], nstep_done=self.done[tail])
         return {k: torch.from_numpy(arrays[k]).to(self.device) for k in self._SAMPLED}
 

@@ -128,16 +128,18 @@ class TD3Config:
     return_floor: bool = False
     """Floor every TD target at the discounted return-to-go its transition's own episode earned
     (:class:`agents.buffer.EpisodeReturns`; Cal-QL's calibration to the data's returns, Nakamoto et al. 2023):
-    ``y = max(r + gamma Q'(s', a'), G)``.  A fresh critic climbs to its fixed point at about ``gamma`` per
-    target sweep, so at gamma 0.97 it sits at 60 % of the returns after 4,000 updates and reads none of a
-    climb's pay-off; the floor hands it the returns the episodes measured.  The ctde setting, team reward."""
+    ``y = max(r + gamma Q'(s', a'), G)``.  A fresh one-step critic at gamma 0.97 had a mean Q of 156 after the
+    mission's 4,000 updates where its returns are about 200 (``studies/altitude.py``); the floor hands it the
+    returns the episodes measured.  The episode's time limit cuts ``G`` and the state holds no slot index, so near
+    an episode's end the floor is low and it is not a function of the state.  The ctde setting, team reward."""
     n_step: int = 0
     """> 1: the critic's target reads ``n_step`` slots of the episode's measured reward before it bootstraps,
     ``sum_{j<m} gamma^j r_{t+j} + gamma^m (1 - done) min Q'(s_{t+m}, pi'(s_{t+m}))``, ``m = min(n_step, slots
     left)`` (the n-step returns of Rainbow and D4PG, uncorrected for the exploration: the episode's own actions
-    after the first); rows of an episode still in flight and demonstrations take the one-step target.  A
-    one-step critic at gamma 0.97 sits at 60 % of the returns after 4,000 updates; m slots of reward propagate a
-    return m times faster.  0 or 1: the one-step target of eq. (24).  The ctde setting, team reward
+    after the first); rows of an episode still in flight and demonstrations take the one-step target.  m slots of
+    measured reward propagate a return m times as fast as the one-step target, which at gamma 0.97 left a mean Q of
+    156 against returns of about 200 after 4,000 updates (``studies/altitude.py``).  0 or 1: the one-step target of
+    eq. (24).  The ctde setting, team reward
     (:class:`agents.buffer.EpisodeReturns`)."""
     q_gated_base: bool = False
     """IBRL's Q-gated proposal (Hu et al. 2023; needs a frozen base, ``residual_base``): act with whichever of the
