@@ -43,13 +43,13 @@ import numpy as np
 import torch
 
 from studies.gap_to_causal import climb_cost, fly_run
+from studies.searched_chain import train_stage
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from swarm_env.evaluation import FORMING_SLOTS, VALIDATION_SEED_BASE, evaluate_controller, summarise
 from train.finetune import FORMATION_CHANNEL_SCALE, mission_config, refined_base_config
 from train.logs import atomic_write_rows
 from train.loop import load_run_config, load_trained
 from train.main_job import MISSION_BASE_LOCKSTEP
-from train.runner import RunSpec, is_finished, run_one
 
 #: One UAV's channels with vertical reach: the mission's residual (no horizontal translation: the planner's) plus
 #: a one-sided climb, ``shift = scale`` so the residual's vertical vote lies in [0, 2 scale] (1 m/s at 0.05).
@@ -63,16 +63,7 @@ CLIMB_SHIFT = [0.0, 0.0, 0.05] + [0.0] * (len(FORMATION_CHANNEL_SCALE) - 3)
 
 def train(name: str, cfg, out: Path) -> float:
     """Train ``cfg`` into ``out / name`` unless finished there; the run's wall time in seconds."""
-    cfg = dataclasses.replace(cfg, eval_episodes=0)
-    spec = RunSpec(name, cfg.to_dict(), str(out / name))
-    if not is_finished(spec):
-        result = run_one(*dataclasses.astuple(spec), 1)
-        if result.status != "done":
-            raise SystemExit(f"{name} failed: {result.error}")
-    progress = (out / name / "progress.csv").read_text().splitlines()
-    wall = float(progress[-1].split(",")[progress[0].split(",").index("wall_time_s")])
-    print(f"{name}: trained ({wall:.0f} s)", flush=True)
-    return wall
+    return train_stage(name, dataclasses.replace(cfg, eval_episodes=0), out / name)
 
 
 def evaluate(run: Path, episodes: int, seed_base: int, refine: bool) -> dict[str, float]:

@@ -17,18 +17,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import time
 from pathlib import Path
 
 import torch
 
-from studies.searched_chain import agent_override
+from studies.searched_chain import agent_override, train_stage
 from studies.unseen_seeds import UNSEEN_SEED_BASE
 from swarm_env.evaluation import EVAL_SEED_BASE
 from train.evaluate import summarise
 from train.finetune import mission_config
 from train.loop import evaluate_trained
-from train.runner import RunSpec, is_finished, run_one
 
 FIELDS = ("secrecy_rate", "energy_j", "reward", "collisions")
 
@@ -50,13 +48,7 @@ def main() -> None:
     cfg = dataclasses.replace(
         mission_config(str(base), args.episodes, args.seed, agent=dict(args.agent)), eval_episodes=0
     )
-    spec = RunSpec("variant", cfg.to_dict(), args.out)
-    if not is_finished(spec):
-        start = time.time()
-        result = run_one(*dataclasses.astuple(spec), 1)
-        if result.status != "done":
-            raise SystemExit(f"the variant failed: {result.error}")
-        print(f"trained in {time.time() - start:.0f} s", flush=True)
+    train_stage("variant", cfg, Path(args.out))
     for seed_base in args.seed_base:
         for name, run in (("base", base), ("mission", Path(args.run) / "mission"), ("variant", Path(args.out))):
             s = summarise(evaluate_trained(run, args.eval_episodes, seed_base))

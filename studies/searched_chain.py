@@ -72,6 +72,19 @@ def stage_config(stage: str, base_dir: Path | None, args, theta: list[float]):
     return dataclasses.replace(cfg, eval_episodes=0)  # this study evaluates every stage itself
 
 
+def train_stage(name: str, cfg, run_dir: Path) -> float:
+    """Train ``cfg`` into ``run_dir`` unless a finished run of that config is there (:func:`train.runner.is_finished`);
+    prints and returns the run's training wall time in seconds (its ``progress.csv``)."""
+    spec = RunSpec(name, cfg.to_dict(), str(run_dir))
+    if not is_finished(spec):
+        result = run_one(*dataclasses.astuple(spec), 1)
+        if result.status != "done":
+            raise SystemExit(f"{name} failed: {result.error}")
+    wall = float(read_progress(run_dir)["wall_time_s"][-1])
+    print(f"{name}: trained ({wall:.0f} s)", flush=True)
+    return wall
+
+
 def _row(name: str, s: dict, laa: float, wall: float | str = "") -> dict:
     """A table row from a :func:`train.evaluate.summarise` summary ``s``."""
     row = {"policy": name, **{k: round(s[k]["mean"], 4) for k in FIELDS}}
@@ -250,26 +263,14 @@ def main() -> None:
     for stage in STAGES:
         run_dir = out / (args.mission_dir if stage == "mission" else stage)
         cfg = stage_config(stage, base, args, theta)
-        spec = RunSpec(stage, cfg.to_dict(), str(run_dir))
-        if not is_finished(spec):
-            result = run_one(*dataclasses.astuple(spec), 1)
-            if result.status != "done":
-                raise SystemExit(f"{stage} failed: {result.error}")
-        walls[stage] = float(read_progress(run_dir)["wall_time_s"][-1])
-        print(f"{stage}: trained ({walls[stage]:.0f} s)", flush=True)
+        walls[stage] = train_stage(stage, cfg, run_dir)
         if stage == "refined":
             refined = run_dir
         base = run_dir
     stages = [(stage, args.mission_dir if stage == "mission" else stage) for stage in STAGES]
     if args.control_episodes > 0:
         cfg = dataclasses.replace(refined_base_config(str(refined), args.control_episodes, args.seed), eval_episodes=0)
-        spec = RunSpec("control", cfg.to_dict(), str(out / "control"))
-        if not is_finished(spec):
-            result = run_one(*dataclasses.astuple(spec), 1)
-            if result.status != "done":
-                raise SystemExit(f"control failed: {result.error}")
-        walls["control"] = float(read_progress(out / "control")["wall_time_s"][-1])
-        print(f"control: trained ({walls['control']:.0f} s)", flush=True)
+        walls["control"] = train_stage("control", cfg, out / "control")
         stages.append(("control", "control"))
 
     swarm = cfg.swarm_config()
