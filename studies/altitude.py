@@ -15,6 +15,7 @@ bps/Hz).  Stages, each its own run under ``--out`` (a finished one is reused):
 - ``covered``: the mission's base (``RUN/clone_ctde_refined``) continued on refined flights, the teacher labelling,
   its episodes started at every height (``SwarmConfig.start_altitude_band``: the swarm drawn within ``--band`` m
   above a floor uniform in the altitude range), so the network learns the null at the heights a climb reaches;
+- ``more``: the same continuation from the paper's start (no band), the band's control;
 - ``hold``: the mission's lever on ``covered`` (no vertical reach, the paper's gamma), the control for the two
   changes below;
 - ``climb``: the same with a one-sided vertical residual (0 to 1 m/s up, exploration on that channel) and
@@ -188,6 +189,9 @@ def main() -> None:
     covered = refined_base_config(str(start), args.base_episodes, args.seed, lockstep=MISSION_BASE_LOCKSTEP)
     covered = dataclasses.replace(covered, env={**covered.env, "start_altitude_band": args.band})
     walls = {"covered": train("covered", covered, out)}
+    # the band's own control: the same 40 refined episodes from the paper's start
+    more = refined_base_config(str(start), args.base_episodes, args.seed, lockstep=MISSION_BASE_LOCKSTEP)
+    walls["more"] = train("more", more, out)
     walls["hold"] = train("hold", mission_config(str(out / "covered"), args.episodes, args.seed), out)
     climb = {"residual_scale": CLIMB_SCALE, "residual_shift": CLIMB_SHIFT, "noise_scale": CLIMB_SCALE}
     climb["gamma"] = args.gamma
