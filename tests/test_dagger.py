@@ -55,6 +55,30 @@ def test_demonstrator_holds_a_line_with_a_null_at_the_observed_eavesdropper(patt
     assert np.all(moved.gain_eve < 1e-4 * moved.gain_bs)
 
 
+def test_level_altitude_keeps_the_swarms_height_where_hold_lowers_the_line():
+    """A formed line 110 m up, one UAV 1 m under its place: 'hold' lowers the whole line to it (a vertical vote of
+    -1 m over the slot, 0.1 of V_z = 10 m/s), 'level' keeps the centre at the swarm's mean altitude (a zero vote);
+    'ceiling' climbs towards z_max.  Far from the area's faces, so no face clips the centre."""
+    eve = np.array([-100.0, -100.0, 0.0])
+    hold = EndfireDemonstrator(CFG)
+    centre, offsets = hold.formation(eve, 110.0)
+    assert centre[2] == pytest.approx(110.0)
+    positions = centre + offsets
+    positions[3, 2] -= 1.0
+    mean_z = positions[:, 2].mean()
+    votes = {a: EndfireDemonstrator(CFG, altitude=a).act(positions, eve)[:, 2] for a in ("hold", "level", "ceiling")}
+    for vote in votes.values():  # the translation is one vote, every UAV's
+        assert np.ptp(vote) == 0.0
+    # hold: the centre drops to UAV 3's height less its offset, 1 m under where it stood (to 1e-4: the line's
+    # direction is taken from the swarm's mean, an eighth of a metre off the centre)
+    assert votes["hold"][0] == pytest.approx((110.0 - 1.0 - mean_z) / CFG.max_speed_vertical, abs=1e-4)
+    assert votes["hold"][0] < -0.08
+    assert abs(votes["level"][0]) < 1e-6  # the line centred at the mean: no vote
+    assert votes["ceiling"][0] > 0.5  # towards the ceiling, clipped at full speed
+    with pytest.raises(ValueError, match="altitude must be one of"):
+        EndfireDemonstrator(CFG, altitude="up")
+
+
 def test_thue_morse_pattern_is_the_product_of_two_element_arrays():
     """Equal weights and phases pi * popcount(k) on a uniform line: the array factor at a progressive phase
     theta is prod_i (1 - e^{j 2^i theta}) (a log2(K)-fold zero at theta = 0), times a phase."""

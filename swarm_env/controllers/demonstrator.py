@@ -24,7 +24,10 @@ her) re-derived so that its action is a smooth function of what a policy observe
   ``margin`` m from the area's faces, so a learner's centimetre of translation error never meets a wall; with
   ``altitude="hold"`` (default) at the swarm's current altitude (climbing costs ``W v_z``, 19.6 W per m/s:
   on 10 validation episodes at K = 8 holding gave 6.48 bps/Hz at 1330 J per slot, the ceiling
-  ``altitude="ceiling"`` 6.58 at 1340 J against LAA's 1331 J).
+  ``altitude="ceiling"`` 6.58 at 1340 J against LAA's 1331 J).  ``altitude="level"`` keeps the line's centre at
+  the swarm's mean altitude, so its UAVs below their places climb: 'hold' lowers the line whenever one is below,
+  so a swarm started high descends while it forms and every drift down is kept, and a clone of it never sees a
+  formed line high up (``studies/altitude.py``).
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ from swarm_env.slot import offset_channels
 SPACINGS = ("constant", "endfire")
 ORDERS = ("index", "projection")
 PATTERNS = ("binomial", "thue_morse")
-ALTITUDES = ("hold", "ceiling")
+ALTITUDES = ("hold", "ceiling", "level")
 #: m: a UAV this close to its place on every axis closes onto it (``stagger``): inside the fine window
 #: (:data:`swarm_env.slot.FINE_OFFSET_M`, 0.5 m) with room for a learner's arrival error.
 ARRIVED_M = 0.45
@@ -86,7 +89,8 @@ class EndfireDemonstrator(ObservedDemonstrator):
     its faces, down to ``D_min +`` :data:`FIT_FLOOR_M`: at K = 32 and 0.7 m a line pointed down at an eavesdropper
     below the swarm is 21.7 m tall in a 20 m high area, and clipped there its UAVs piled up, 25 and 69 collisions in
     2 of 10 evaluation episodes) or 'endfire' (module docstring).  margin: m kept from the
-    area's faces.  altitude: 'hold' (the swarm's current altitude) or 'ceiling' (``z_max``).  pattern: the
+    area's faces.  altitude: 'hold' (the swarm's current altitude, lowered until no UAV climbs to its place), 'level' (the
+    swarm's mean altitude, never lowered) or 'ceiling' (``z_max``).  pattern: the
     weights and phases along the line, 'binomial' (a (K-1)-fold zero) or 'thue_morse' (K a power of 2: equal
     weights, phases ``pi popcount(k)``, a log2(K)-fold zero); None: 'thue_morse' where K allows it.
     order: which UAV takes which place of the line: 'index' (UAV k place k) or 'projection' (the UAVs ranked by
@@ -202,7 +206,7 @@ class EndfireDemonstrator(ObservedDemonstrator):
         if eve.shape != (3,) or not np.all(np.isfinite(eve)):
             raise ValueError(f"EndfireDemonstrator.act: eve_position must be finite with shape (3,), got {eve!r}")
         now = positions.mean(axis=0)
-        centre, offsets = self.formation(eve, float(now[2]) if self.altitude == "hold" else None)
+        centre, offsets = self.formation(eve, None if self.altitude == "ceiling" else float(now[2]))
         place = np.arange(k)
         if self.order == "projection" and k > 1:
             # the places are in line order along offsets[-1] - offsets[0]: the UAV ranked r takes place r
