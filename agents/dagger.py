@@ -75,6 +75,10 @@ class DAggerConfig:
     plan_eval_refine_steps: the planner's refinement steps when the policy is evaluated (deployed); -1: as in
     training (``plan_refine_steps``).  plan_refine_lr: the refinement's Adam step size in action units
     (``SlotPlannerConfig.refine_lr``); plan_eval_refine_lr: the deployed policy's, None: ``plan_refine_lr``.
+    plan_refine_vertical: False: the refinement, in training and deployed, never moves the swarm's vertical vote
+    (``SlotPlannerConfig.refine_vertical``: the refined swarm otherwise ratchets down to the floor).
+    plan_clip_vertical: the plan's vertical vote keeps the commanded formation inside the altitude range
+    (``SlotPlannerConfig.clip_vertical``).
     plan_labels: the label of a state the network flew through the planner is the planner's plan, the action
     flown, instead of the expert's (expert iteration, Anthony et al. 2017: the planner, which reads the team
     reward of eq. (20) on the reward model, is the teacher, and the network learns to propose what it finds),
@@ -109,8 +113,13 @@ class DAggerConfig:
     plan_labels: bool = False
     plan_refine_lr: float = 1e-2
     plan_eval_refine_lr: float | None = None
+    plan_refine_vertical: bool = True
+    plan_clip_vertical: bool = False
 
     def __post_init__(self) -> None:
+        for name in ("plan_refine_vertical", "plan_clip_vertical"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"DAggerConfig.{name} must be a bool, got {getattr(self, name)!r}")
         for name in ("plan_candidates", "plan_refine_steps", "plan_eval_refine_steps"):
             value, floor = getattr(self, name), -1 if name == "plan_eval_refine_steps" else 0
             if isinstance(value, bool) or not isinstance(value, int) or value < floor:

@@ -28,7 +28,12 @@ import torch
 
 from swarm_env.config import SwarmConfig
 from swarm_env.reward_model import FormationRewardModel
-from swarm_env.slot import FORMATION_ACTION_DIM
+from swarm_env.slot import FORMATION_ACTION_DIM, formation_targets
+
+#: m: how far inside the altitude range ``clip_vertical`` aims the commanded formation (the env flags a commanded
+#: position 1e-9 m outside).  The phase snap can move a UAV by up to a turn along ``u_E - u_B`` as the centre moves,
+#: so the clipped plan ends 1 mm to a few cm inside (``tests/test_planner.py``).
+VERTICAL_CLIP_MARGIN_M = 1e-3
 
 __all__ = ["PlannedPolicy", "SlotPlanner", "SlotPlannerConfig", "is_step_size"]
 
@@ -41,7 +46,14 @@ class SlotPlannerConfig:
     main job's mission deploys at 3e-3, chosen on validation).  draws: the eavesdropper's steps the
     model averages over; seed: the planner's own random stream (candidates and the draws' rotation).
     eval_refine_steps / eval_refine_lr: the refinement of the evaluation copy (:meth:`SlotPlanner.evaluation_copy`),
-    the policy deployed; None: ``refine_steps`` / ``refine_lr``.  At K = 8 on the project's 2-core machine 100 steps took 0.45-0.75 s a
+    the policy deployed; None: ``refine_steps`` / ``refine_lr``.  refine_vertical: False: the refinement never moves
+    the swarm's vertical vote (every UAV's third channel keeps the best candidate's).  A one-slot refinement buys
+    null depth with vertical moves, and descending is free where climbing costs ``W v_z``, so the refined swarm
+    ratchets down to the lowest line the area holds (about 103 m of the 100-120 m range; ``studies/altitude.py``).
+    clip_vertical: True: the plan's vertical votes, every UAV's alike, are then moved by about the least that keeps the
+    commanded formation inside the altitude range, so the swarm never commands itself through the ceiling or the
+    floor (the env flags that as out of the area; a learner whose vertical vote the Q term alone moves climbed into
+    the ceiling, 108 out-of-area events an episode).  At K = 8 on the project's 2-core machine 100 steps took 0.45-0.75 s a
     call (one thread, 20 states; 1 to 20 states cost about alike), so a deployment whose episodes are planned
     together can afford steps a training run cannot."""
 
@@ -52,8 +64,13 @@ class SlotPlannerConfig:
     seed: int = 0
     eval_refine_steps: int | None = None
     eval_refine_lr: float | None = None
+    refine_vertical: bool = True
+    clip_vertical: bool = False
 
     def __post_init__(self) -> None:
+        for name in ("refine_vertical", "clip_vertical"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"SlotPlannerConfig.{name} must be a bool, got {getattr(self, name)!r}")
         for name in ("candidates", "refine_steps", "draws", "seed", "eval_refine_steps"):
             value = getattr(self, name)
             if name == "eval_refine_steps" and value is None:
@@ -149,9 +166,30 @@ class SlotPlanner:
                 best_outside = torch.where(better, outside, best_outside)
                 opt.zero_grad()
                 (-s.sum()).backward()
+                if not self.opts.refine_vertical:  # Adam moves nothing whose gradient is always zero
+                    x.grad[:, 2::FORMATION_ACTION_DIM] = 0.0
                 opt.step()
         self.last_gain = (best_score - start).numpy()
-        return best.numpy().astype(np.float32)
+        plan = best.numpy()
+        if self.opts.clip_vertical:
+            plan = self.clip_vertical(positions.numpy(), eve.numpy(), plan)
+        return plan.astype(np.float32)
+
+    def clip_vertical(self, positions: np.ndarray, eve: np.ndarray, plans: np.ndarray) -> np.ndarray:
+        """``plans (N, 11K)`` with every UAV's vertical vote moved alike by the least that keeps the commanded
+        formation (:func:`swarm_env.slot.formation_targets`) :data:`VERTICAL_CLIP_MARGIN_M` inside the altitude
+        range, from ``positions (N, K, 3)`` m and the observed eavesdropper ``eve (N, 3)`` m."""
+        cfg, k = self.cfg, self.cfg.num_uavs
+        low, high = (b[2] + s * VERTICAL_CLIP_MARGIN_M for b, s in zip(cfg.uav_bounds, (1.0, -1.0)))
+        actions = np.array(plans, dtype=np.float64).reshape(len(plans), k, FORMATION_ACTION_DIM)
+        for _ in range(3):  # the phase shifts depend a little on the centre: settle them
+            z = formation_targets(positions, actions, eve, cfg)[..., 2]
+            over = np.maximum(z.max(axis=-1) - high, 0.0) - np.maximum(low - z.min(axis=-1), 0.0)
+            if not np.any(np.abs(over) > 0.0):
+                break
+            vote = actions[..., 2] - (over / (cfg.max_speed_vertical * cfg.slot_duration))[:, None]
+            actions[..., 2] = np.clip(vote, -1.0, 1.0)
+        return actions.reshape(plans.shape)
 
     def evaluation_copy(self) -> SlotPlanner:
         """A planner of the same scenario and options whose streams start at the seed: the one a learner

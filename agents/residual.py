@@ -15,6 +15,7 @@ gradually (:meth:`set_ramp`).
 from __future__ import annotations
 
 import inspect
+import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -160,9 +161,17 @@ def bc_error(pi: torch.Tensor, target: torch.Tensor, reach: torch.Tensor | None)
 
 
 def bc_reach(cfg: "TD3Config", act_dim: int, device: torch.device) -> torch.Tensor | None:
-    """``(act_dim,)``: the channels' residual reach where ``cfg.bc_in_reach`` (1 where it is 0), else None."""
+    """``(act_dim,)``: the channels' residual reach where ``cfg.bc_in_reach`` (1 where it is 0), else None; inf on
+    the channels of ``cfg.bc_free_channels`` (their cloning error is then 0: the Q term alone moves them)."""
     reach = channel_scale(cfg.residual_scale, act_dim, device) if cfg.bc_in_reach else None
-    return None if reach is None else torch.where(reach > 0, reach, torch.ones_like(reach))
+    reach = None if reach is None else torch.where(reach > 0, reach, torch.ones_like(reach))
+    if cfg.bc_free_channels:
+        width = len(cfg.residual_scale)
+        free = torch.zeros(width, dtype=torch.bool, device=device)
+        free[list(cfg.bc_free_channels)] = True
+        reach = torch.ones(act_dim, device=device) if reach is None else reach
+        reach = torch.where(free.repeat(act_dim // width), torch.full_like(reach, math.inf), reach)
+    return reach
 
 
 def bc_weight_at(cfg: "TD3Config", updates: int) -> float:

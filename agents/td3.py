@@ -96,6 +96,11 @@ class TD3Config:
     """Measure the behaviour-cloning error of each channel in units of its residual reach (``residual_scale``;
     1 where that is 0 or empty): a channel the residual may move by a centimetre is then held as firmly as one it
     may move by 10 m/s (in action units the first one's error is 2,500 times smaller and the Q term overrides it)."""
+    bc_free_channels: tuple[int, ...] = ()
+    """Channels of one UAV's action (indices into ``residual_scale``, which they need) that the behaviour-cloning
+    term leaves alone, so the Q term alone moves them: a residual anchored at its base cannot move a channel whose
+    Q gain is a fraction of a percent of the mean ``|Q|`` (a climb: 2.5 of 180), as the anchor's pull, in reach units, is a
+    hundred times the normalised Q term's (``studies/altitude.py``)."""
     bc_target: str = "demonstrations"
     """What the behaviour-cloning term pulls a residual actor towards on the demonstrations' observations:
     'demonstrations' (their actions, default) or 'base' (the frozen base's own action there, so the term is a
@@ -158,6 +163,11 @@ class TD3Config:
     """The refinement's Adam step size in action units (``SlotPlannerConfig.refine_lr``)."""
     plan_eval_refine_lr: float | None = None
     """The deployed policy's refinement step size; None: ``plan_refine_lr``."""
+    plan_refine_vertical: bool = True
+    """False: the refinement never moves the swarm's vertical vote (``SlotPlannerConfig.refine_vertical``)."""
+    plan_clip_vertical: bool = False
+    """True: the plan's vertical vote keeps the commanded formation inside the altitude range
+    (``SlotPlannerConfig.clip_vertical``)."""
     model_weight: float = 0.0
     """> 0 (the ctde setting, formation mode): the actor step also ascends the slot's reward model
     (:class:`swarm_env.reward_model.FormationRewardModel`, eq. (20) averaged over the eavesdropper's next step) of
@@ -195,6 +205,9 @@ class TD3Config:
         v = self.plan_eval_refine_steps
         if not isinstance(v, int) or isinstance(v, bool) or v < -1:
             raise bad("plan_eval_refine_steps", "must be an integer >= -1 (-1: plan_refine_steps)")
+        for name in ("plan_refine_vertical", "plan_clip_vertical"):
+            if not isinstance(getattr(self, name), bool):
+                raise bad(name, "must be a bool")
         for name in ("plan_refine_lr", "plan_eval_refine_lr"):
             if not (getattr(self, name) is None and name == "plan_eval_refine_lr") and not is_step_size(
                 getattr(self, name)
@@ -211,6 +224,12 @@ class TD3Config:
             raise bad("actor_objective", "must be 'q1' or 'min'")
         if self.bc_target not in ("demonstrations", "base"):
             raise bad("bc_target", "must be 'demonstrations' or 'base'")
+        free = tuple(self.bc_free_channels)
+        if any(not isinstance(c, int) or isinstance(c, bool) or not 0 <= c < len(self.residual_scale) for c in free):
+            raise bad(
+                "bc_free_channels", f"must be channel indices in [0, {len(self.residual_scale)}) of residual_scale"
+            )
+        object.__setattr__(self, "bc_free_channels", free)
         for name in ("noise_scale", "residual_scale", "residual_shift", "wrap_channels"):
             v = tuple(getattr(self, name))
             floor = -1.0 if name == "residual_shift" else 0.0

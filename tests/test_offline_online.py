@@ -226,6 +226,36 @@ def test_the_centralised_learner_clones_its_base_as_the_flat_one_does():
     assert info["bc_loss"] == pytest.approx(expected, rel=1e-5)
 
 
+def test_a_channel_freed_from_the_anchor_adds_nothing_to_the_cloning_term():
+    """``bc_free_channels=(2,)``: the anchored cloning term is ``mean r^2`` with channel 2's residual zeroed as
+    well as channel 0's (no reach), worked from the residual's own output, in the flat and the ctde learner; a
+    channel index outside ``residual_scale`` is named."""
+    cfg = TD3Config(**_ANCHORED, bc_free_channels=(2,))
+    keep = torch.tensor([0.0, 1.0, 0.0, 1.0])
+    x = torch.randn(16, 5)
+    batch = {"obs": x, "action": torch.zeros(16, 4), "reward": torch.randn(16), "next_obs": x, "done": torch.zeros(16)}
+    learner = make_td3(5, 4, cfg, seed=0, base=_frozen(5, 4))
+    r = learner.actor.residual(x).detach()
+    loss = learner.update(batch, {"obs": x, "action": torch.zeros(16, 4)})["bc_loss"]
+    assert loss == pytest.approx(float(((r * keep) ** 2).mean()), rel=1e-5)
+    k = 3
+    ctde = make_multi_agent(
+        "ctde", "td3", k, 5, 7, 4, overrides={**_ANCHORED, "bc_free_channels": [2]}, base=_frozen(5 + k, 4)
+    )
+    flat = torch.randn(16, 7 + k * 5)
+    obs = flat[:, 7:].reshape(16, k, 5)
+    rows = torch.cat([obs, torch.eye(k).expand(16, k, k)], -1).reshape(16 * k, 5 + k)
+    r = ctde.actors.nets[0].residual(rows).detach()
+    batch = {"obs": flat, "action": torch.zeros(16, k * 4), "reward": torch.randn(16), "next_obs": flat}
+    info = ctde.update({**batch, "done": torch.zeros(16)}, {"obs": flat, "action": torch.zeros(16, k * 4)})
+    assert info["bc_loss"] == pytest.approx(float(((r * keep) ** 2).mean()), rel=1e-5)
+    for bad in ((4,), (-1,), (True,)):
+        with pytest.raises(ValueError, match="bc_free_channels"):
+            TD3Config(**_ANCHORED, bc_free_channels=bad)
+    with pytest.raises(ValueError, match="bc_free_channels"):
+        TD3Config(bc_free_channels=(0,))  # no residual_scale: no channel to free
+
+
 def test_a_ramped_residual_starts_as_its_base_exactly():
     base = _frozen(5, 4)
     cfg = TD3Config(residual_scale=(0.5,), residual_ramp_updates=10, learning_starts=0, batch_size=8)

@@ -43,6 +43,8 @@ def _state(cfg: SwarmConfig, centre=(0.0, 0.0, 0.0)) -> np.ndarray:
         ("refine_lr", np.nan),
         ("eval_refine_lr", -1e-3),
         ("eval_refine_lr", True),
+        ("refine_vertical", 1),
+        ("clip_vertical", None),
     ],
 )
 def test_config_names_the_bad_field(field, value):
@@ -80,6 +82,22 @@ def test_the_evaluation_copy_refines_at_its_own_step_size():
     np.testing.assert_array_equal(deployed, direct.plan(states, proposal))
     trained = SlotPlanner(CFG, opts).plan(states, proposal)
     assert not np.array_equal(trained, deployed)
+
+
+def test_a_refinement_told_to_keep_the_altitude_never_moves_the_vertical_vote():
+    """``refine_vertical=False``: every UAV's vertical translation channel is the proposal's to the bit (with no
+    candidates the proposal is the best), while the other channels still move; by default the vertical moves too.
+    The square's centre 5 m under the area's middle, so the vertical has room both ways."""
+    states = np.concatenate([_state(CFG, (dx, 0.0, -5.0)) for dx in (-5.0, 5.0)])
+    proposal = hold_action(states, CFG)
+    plans = {}
+    for vertical in (True, False):
+        opts = SlotPlannerConfig(candidates=0, refine_steps=20, refine_lr=1e-2, refine_vertical=vertical)
+        plans[vertical] = SlotPlanner(CFG, opts).plan(states, proposal).reshape(2, 4, 11)
+    start = proposal.reshape(2, 4, 11)
+    np.testing.assert_array_equal(plans[False][..., 2], start[..., 2])
+    assert np.abs(plans[False][..., 6:] - start[..., 6:]).max() > 1e-3  # the fine offsets, phase and weight move
+    assert np.abs(plans[True][..., 2] - start[..., 2]).max() > 1e-3
 
 
 def test_the_plan_is_never_worse_than_the_proposal_on_the_model():
@@ -333,6 +351,10 @@ def test_plan_eval_refine_steps_refines_the_deployed_policy_only(algo):
     deployed = TrainConfig(algo=algo, setting="ctde", env=CTDE_ENV, agent={**refined, "plan_eval_refine_lr": 3e-3})
     both = build_agent(deployed, make_env(deployed))
     assert (both.planner.opts.refine_lr, both.eval_planner.opts.refine_lr) == (1e-2, 3e-3)
+    level = TrainConfig(algo=algo, setting="ctde", env=CTDE_ENV, agent={**refined, "plan_refine_vertical": False})
+    kept = build_agent(level, make_env(level))
+    assert not kept.planner.opts.refine_vertical and not kept.eval_planner.opts.refine_vertical
+    assert both.eval_planner.opts.refine_vertical
     obs, _ = env.reset(seed=1)
     swarm = cfg.swarm_config()
     model = FormationRewardModel(swarm, draws=256, seed=11)
@@ -348,10 +370,40 @@ def test_plan_eval_refine_steps_refines_the_deployed_policy_only(algo):
         ({**plain, "plan_eval_refine_steps": -2}, "plan_eval_refine_steps"),
         ({**plain, "plan_refine_lr": 0.0}, "plan_refine_lr"),
         ({**plain, "plan_eval_refine_lr": float("inf")}, "plan_eval_refine_lr"),
+        ({**plain, "plan_refine_vertical": "no"}, "plan_refine_vertical"),
     ):
         cfg = TrainConfig(algo=algo, setting="ctde", env=CTDE_ENV, agent=bad)
         with pytest.raises((ConfigError, ValueError), match=field):
             build_agent(cfg, make_env(cfg))
+
+
+def test_a_clipped_plan_never_climbs_through_the_ceiling_or_sinks_through_the_floor():
+    """``clip_vertical``: a square 8 m above (below) the area's middle voting a full climb (descent), 10 m in the slot,
+    would command its UAVs 8 m past the ceiling (floor); the env's own move (:func:`swarm_env.slot.slot_move`, the
+    truth) flags them out of the area.  Clipped, it flags none, and its top (bottom) stands just inside the face:
+    the vote is lowered by about the least that fits (in action units, 0.8 of V_z = 10 m/s over a 1 s slot).
+    A plan inside the range passes unchanged."""
+    from swarm_env.slot import slot_move
+
+    planner = SlotPlanner(CFG, SlotPlannerConfig(candidates=0, clip_vertical=True))
+    plain = SlotPlanner(CFG, SlotPlannerConfig(candidates=0))
+    low, high = (b[2] for b in CFG.uav_bounds)
+    for dz, vote, face in ((8.0, 1.0, high), (-8.0, -1.0, low)):
+        state = _state(CFG, (0.0, 0.0, dz))
+        proposal = hold_action(state, CFG).reshape(1, 4, 11).copy()
+        proposal[..., 2] = vote
+        proposal = proposal.reshape(1, -1)
+        positions, eve = (t.numpy() for t in planner.model.decode(torch.as_tensor(state, dtype=torch.float64)))
+        for p, flagged in ((plain, 4), (planner, 0)):
+            plan = p.plan(state, proposal).reshape(1, 4, 11).astype(np.float64)
+            new, out, _ = slot_move(positions, plan, eve, CFG)
+            assert out.sum() == flagged
+        # inside by 1 mm to 3 cm: the phase snap moves a UAV along u_E - u_B by under a turn (6-12 cm) as the
+        # centre moves, so the least vote that fits is found to a few cm
+        assert 9e-4 < np.abs(new[..., 2] - face).min() < 0.03
+        assert plan[0, 0, 2] == pytest.approx(vote - np.sign(vote) * 0.8, abs=3e-3)
+    inside = hold_action(_state(CFG), CFG)
+    np.testing.assert_array_equal(planner.plan(_state(CFG), inside), plain.plan(_state(CFG), inside))
 
 
 def test_refinement_never_commands_a_uav_out_of_the_area_the_env_would_flag():

@@ -339,7 +339,8 @@ def _dagger(cfg: TrainConfig, env):
 
 def slot_planner(cfg: TrainConfig, agent_cfg):
     """The :class:`agents.planner.SlotPlanner` of the agent options ``plan_candidates`` / ``plan_refine_steps`` /
-    ``plan_eval_refine_steps`` / ``plan_refine_lr`` / ``plan_eval_refine_lr`` (seeded from the run), or None where ``plan_candidates`` is 0."""
+    ``plan_eval_refine_steps`` / ``plan_refine_lr`` / ``plan_eval_refine_lr`` / ``plan_refine_vertical`` (seeded from the
+    run), or None where ``plan_candidates`` is 0."""
     if getattr(agent_cfg, "plan_candidates", 0) <= 0:
         return None
     from agents.planner import SlotPlanner, SlotPlannerConfig
@@ -352,6 +353,8 @@ def slot_planner(cfg: TrainConfig, agent_cfg):
         seed=cfg.seed,
         eval_refine_steps=None if deployed < 0 else deployed,
         eval_refine_lr=agent_cfg.plan_eval_refine_lr,
+        refine_vertical=getattr(agent_cfg, "plan_refine_vertical", True),
+        clip_vertical=getattr(agent_cfg, "plan_clip_vertical", False),
     )
     try:
         return SlotPlanner(cfg.swarm_config(), options)
