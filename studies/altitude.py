@@ -1,6 +1,7 @@
 """The climb: can GDMTD3's critic find the altitude that the one-slot planner and the hovering teacher never fly?
 
-``python -m studies.altitude --run results/main [--band 2] [--gamma 0.97] [--out runs/altitude]`` (from the
+``python -m studies.altitude --run results/main [--band 2] [--gamma 0.97] [--teacher-altitude level] [--keep-altitude]
+[--base-episodes 80] [--stages ...] [--out runs/altitude]`` (from the
 repository's root, as ``studies/altitude.py`` imports ``studies/gap_to_causal.py``'s climb cost)
 
 ``studies/gap_to_causal.py`` measured where the main job's mission loses to the causal controller: a third of the gap
@@ -25,7 +26,18 @@ bps/Hz).  Stages, each its own run under ``--out`` (a finished one is reused):
   updates);
 - ``climb_nstep``: the climb with ``--n-step`` targets (``agent.n_step``: that many slots of measured reward before
   the critic bootstraps);
-- ``control``: ``covered`` continued as DAgger on refined flights for ``--control-episodes`` (the issue's control).
+- ``climb_free`` / ``climb_free_paper``: a vertical residual of +-1 m/s about the base's vote (:data:`FREE_CLIMB`),
+  its cloning term off (``agent.bc_free_channels``: the anchor otherwise holds it), 20-step targets, at ``--gamma``
+  and at the paper's 0.9; ``climb_free_clipped``: the first with the planner's plan kept inside the altitude range
+  (``agent.plan_clip_vertical``); ``climb_gentle``: that with a fifth of the reach and a tenth of the exploration;
+- ``control``: ``covered`` continued as DAgger on refined flights for ``--control-episodes`` (the issue's control);
+  ``control_clipped`` the same with the clip.
+
+``--teacher-altitude level`` trains ``covered`` on ``EndfireDemonstrator(altitude='level')`` (the line kept at the
+swarm's mean altitude, never lowered), ``--vertical-label-weight`` weights its vertical vote's error, and
+``--keep-altitude`` keeps the vertical vote out of the planner's refinement in every stage
+(``agent.plan_refine_vertical=false``: the refinement otherwise ratchets the swarm down to the floor).  ``--stages``
+trains only those named (``covered`` always).
 
 Each is evaluated beside the main job's base and mission on ``--eval-episodes`` validation episodes (2_500_000_000 +
 i), deployed as the mission is (refined 100 steps at 3e-3) and, with ``--unrefined``, with candidates only too; the
@@ -43,7 +55,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from studies.gap_to_causal import climb_cost, fly_run
+from studies.gap_to_causal import climb_cost, fly_controller, fly_run
 from studies.searched_chain import train_stage
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from swarm_env.evaluation import FORMING_SLOTS, VALIDATION_SEED_BASE, evaluate_controller, summarise
@@ -51,6 +63,7 @@ from train.finetune import FORMATION_CHANNEL_SCALE, mission_config, refined_base
 from train.logs import atomic_write_rows
 from train.loop import load_run_config, load_trained
 from train.main_job import MISSION_BASE_LOCKSTEP
+from train.plots import read_progress
 
 #: One UAV's channels with vertical reach: the mission's residual (no horizontal translation: the planner's) plus
 #: a one-sided climb, ``shift = scale`` so the residual's vertical vote lies in [0, 2 scale] (1 m/s at 0.05).
@@ -60,6 +73,34 @@ CLIMB_SCALE = [0.0, 0.0, 0.05, *FORMATION_CHANNEL_SCALE[3:]]
 #: episodes of the main job's mission, 2026-12-25).
 ALTITUDE_GAIN_PER_M = 0.0092
 CLIMB_SHIFT = [0.0, 0.0, 0.05] + [0.0] * (len(FORMATION_CHANNEL_SCALE) - 3)
+#: The free climb's channels: a vertical residual of +-1 m/s about the base's vote (no bound at the base, where a
+#: one-sided reach puts the anchored residual's tanh), its exploration 0.5 m/s, and its cloning term off
+#: (``agent.bc_free_channels``): the Q term alone moves the swarm's altitude.
+FREE_CLIMB = {
+    "residual_scale": [0.0, 0.0, 0.1, *FORMATION_CHANNEL_SCALE[3:]],
+    "noise_scale": [0.0, 0.0, 0.05, *FORMATION_CHANNEL_SCALE[3:]],
+    "bc_free_channels": [2],
+}
+GENTLE_CLIMB = {
+    **FREE_CLIMB,
+    "residual_scale": [0.0, 0.0, 0.02, *FORMATION_CHANNEL_SCALE[3:]],
+    "noise_scale": [0.0, 0.0, 0.005, *FORMATION_CHANNEL_SCALE[3:]],
+}
+#: The study's stages, in their training order (``covered`` is always trained: the others start from it).
+STAGES = (
+    "covered",
+    "more",
+    "hold",
+    "climb",
+    "climb_floored",
+    "climb_nstep",
+    "climb_free",
+    "climb_free_paper",
+    "climb_free_clipped",
+    "climb_gentle",
+    "control",
+    "control_clipped",
+)
 
 
 def train(name: str, cfg, out: Path) -> float:
@@ -81,6 +122,8 @@ def evaluate(run: Path, episodes: int, seed_base: int, refine: bool) -> dict[str
         "leak": round(float((slots["rate_bs"] - slots["secrecy_rate"]).mean()), 4),
         "energy_j": round(float(slots["energy_j"].mean()), 1),
         "collisions": round(float(slots["collisions"].sum(axis=0).mean()), 2),
+        "out_of_area": round(float(slots["out_of_area"].sum(axis=0).mean()), 2),
+        "penalty": round(float(slots["penalty"].sum(axis=0).mean()), 2),
         "altitude_m": round(float(np.mean(altitude[FORMING_SLOTS:])), 2),
     }
 
@@ -117,6 +160,42 @@ def forced_climb(run: Path, target_m: float, rate_m: float, episodes: int, seed_
     }
 
 
+def teacher_at_height(swarm, top_m: float, episodes: int, seed_base: int) -> dict[str, float]:
+    """The end-fire teacher with its line under a ceiling lowered to ``top_m`` m (``altitude='ceiling'`` with the
+    area's top there, so the line's centre sits as high as it fits under it): per-episode reward, and per slot after
+    the forming slots the centre's altitude, the BS link and the leak, with the forming slots' leak beside.  What
+    altitude is worth to the teacher itself, its null held at every height."""
+    swarm = swarm.replace(action_mode="formation")
+
+    def make_teacher() -> EndfireDemonstrator:
+        teacher = EndfireDemonstrator(swarm, altitude="ceiling")
+        teacher.high[2] = top_m
+        return teacher
+
+    slots, altitude = fly_controller(swarm, make_teacher, episodes, seed_base)
+    leak = slots["rate_bs"] - slots["secrecy_rate"]
+    return {
+        "top_m": top_m,
+        "reward": round(float(slots["team_reward"].sum(axis=0).mean()), 2),
+        "altitude_m": round(float(np.mean(altitude[FORMING_SLOTS:])), 2),
+        "rate_bs": round(float(np.mean(slots["rate_bs"][FORMING_SLOTS:])), 4),
+        "leak_after_forming": round(float(np.mean(leak[FORMING_SLOTS:])), 4),
+        "leak_forming": round(float(np.mean(leak[:FORMING_SLOTS])), 4),
+    }
+
+
+def altitude_trace(run: Path, episodes: int, seed_base: int, slots=(0, 1, 2, 4, 9, 19, 49, 99)) -> dict[str, list]:
+    """The swarm centre's mean altitude (m) over ``episodes`` episodes after each of ``slots``, the run deployed
+    refined as trained and with candidates only: does the refinement move the swarm's height?"""
+    cfg = load_run_config(run)
+    trace = {}
+    for refine in (True, False):
+        c = cfg if refine else dataclasses.replace(cfg, agent={**cfg.agent, "plan_eval_refine_steps": 0})
+        _slots, altitude, _swarm = fly_run(run, episodes, seed_base, c)
+        trace["refined" if refine else "candidates only"] = np.round(altitude[list(slots)].mean(axis=1), 2).tolist()
+    return trace
+
+
 def critic_climb_value(run: Path, climb_mps: float = 0.5, rows: int = 2048) -> dict[str, float]:
     """What a ctde run's critic says a climb is worth: the mean change of Q1 when every UAV's vertical vote in its
     policy's action rises by ``climb_mps`` m/s, over ``rows`` states of its replay buffer, and its mean Q there.
@@ -147,7 +226,25 @@ def main() -> None:
     p.add_argument("--out", default="runs/altitude")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--band", type=float, default=2.0, help="m: the covered base's start band")
+    p.add_argument(
+        "--teacher-altitude",
+        choices=("hold", "level"),
+        default="hold",
+        help="the covered base's teacher: EndfireDemonstrator(altitude=...); 'level' never lowers the line",
+    )
+    p.add_argument(
+        "--keep-altitude",
+        action="store_true",
+        help="the planner's refinement never moves the vertical vote (agent.plan_refine_vertical=false), every stage",
+    )
+    p.add_argument("--stages", nargs="+", choices=STAGES, default=list(STAGES), help="the stages to train")
     p.add_argument("--base-episodes", type=int, default=40)
+    p.add_argument(
+        "--vertical-label-weight",
+        type=float,
+        default=1.0,
+        help="the covered base's DAgger weight on the vertical vote's squared error (agent.label_weights; 1: none)",
+    )
     p.add_argument("--episodes", type=int, default=40, help="the GDMTD3 levers' episodes")
     p.add_argument("--control-episodes", type=int, default=20)
     p.add_argument("--gamma", type=float, default=0.97)
@@ -163,9 +260,19 @@ def main() -> None:
         metavar="RUN",
         help="fly these runs with their centre made to climb to --target at --rate (and each as it flies) and stop",
     )
+    p.add_argument("--teacher-heights", nargs="+", type=float, metavar="TOP", help="the teacher under these tops, m")
+    p.add_argument("--trace", nargs="+", metavar="RUN", help="these runs' altitude by slot, refined and not, and stop")
     p.add_argument("--target", type=float, default=110.0, help="m: --forced-climb's altitude")
     p.add_argument("--rate", type=float, default=0.5, help="m a slot: --forced-climb's climb")
     args = p.parse_args()
+    if args.teacher_heights or args.trace:
+        swarm = load_run_config(Path(args.run) / "clone_ctde_refined").evaluation_swarm_config()
+        for top in args.teacher_heights or ():
+            print({"teacher": "ceiling", **teacher_at_height(swarm, top, args.eval_episodes, args.seed_base)})
+        torch.set_num_threads(1)
+        for folder in args.trace or ():
+            print({"run": folder, **altitude_trace(Path(folder), args.eval_episodes, args.seed_base)}, flush=True)
+        return
     if args.forced_climb:
         torch.set_num_threads(1)
         for folder in args.forced_climb:
@@ -187,31 +294,55 @@ def main() -> None:
     torch.set_num_threads(1)
 
     covered = refined_base_config(str(start), args.base_episodes, args.seed, lockstep=MISSION_BASE_LOCKSTEP)
-    covered = dataclasses.replace(covered, env={**covered.env, "start_altitude_band": args.band})
+    teacher = dict(covered.demonstrator)  # 'hold' is the teacher's default: the config stays the one measured
+    if args.teacher_altitude != "hold":
+        teacher["altitude"] = args.teacher_altitude
+    covered = dataclasses.replace(covered, env={**covered.env, "start_altitude_band": args.band}, demonstrator=teacher)
+    kept = {"plan_refine_vertical": False} if args.keep_altitude else {}
+    covered = dataclasses.replace(covered, agent={**covered.agent, **kept})
+    if args.vertical_label_weight != 1.0:
+        weights = [1.0] * len(FORMATION_CHANNEL_SCALE)
+        weights[2] = args.vertical_label_weight
+        covered = dataclasses.replace(covered, agent={**covered.agent, "label_weights": weights})
     walls = {"covered": train("covered", covered, out)}
-    # the band's own control: the same 40 refined episodes from the paper's start
-    more = refined_base_config(str(start), args.base_episodes, args.seed, lockstep=MISSION_BASE_LOCKSTEP)
-    walls["more"] = train("more", more, out)
-    walls["hold"] = train("hold", mission_config(str(out / "covered"), args.episodes, args.seed), out)
     climb = {"residual_scale": CLIMB_SCALE, "residual_shift": CLIMB_SHIFT, "noise_scale": CLIMB_SCALE}
     climb["gamma"] = args.gamma
-    walls["climb"] = train("climb", mission_config(str(out / "covered"), args.episodes, args.seed, agent=climb), out)
-    floored = {**climb, "return_floor": True}
-    walls["climb_floored"] = train(
-        "climb_floored", mission_config(str(out / "covered"), args.episodes, args.seed, agent=floored), out
-    )
-    nstep = {**climb, "n_step": args.n_step}
-    walls["climb_nstep"] = train(
-        "climb_nstep", mission_config(str(out / "covered"), args.episodes, args.seed, agent=nstep), out
-    )
-    if args.control_episodes > 0:
-        control = refined_base_config(str(out / "covered"), args.control_episodes, args.seed)
-        walls["control"] = train("control", control, out)
+    climb.update(kept)
+    free = {"gamma": args.gamma, "n_step": args.n_step, **kept}
+    clipped = {**free, "plan_clip_vertical": True}  # the plan kept inside the altitude range
+    levers = {  # the GDMTD3 levers on covered: their agent options over the mission's lever
+        "hold": kept,
+        "climb": climb,
+        "climb_floored": {**climb, "return_floor": True},
+        "climb_nstep": {**climb, "n_step": args.n_step},
+        "climb_free": {**FREE_CLIMB, **free},
+        "climb_free_paper": {**FREE_CLIMB, "n_step": args.n_step, **kept},
+        "climb_free_clipped": {**FREE_CLIMB, **clipped},
+        "climb_gentle": {**GENTLE_CLIMB, **clipped},
+    }
 
-    for name in ("hold", "climb", "climb_floored", "climb_nstep"):
-        print({"critic": name, **critic_climb_value(out / name)}, flush=True)
+    def stage_config(name: str):
+        if name == "more":  # the band's own control: the same 40 refined episodes from the paper's start
+            return refined_base_config(str(start), args.base_episodes, args.seed, lockstep=MISSION_BASE_LOCKSTEP)
+        if name.startswith("control"):
+            control = refined_base_config(str(out / "covered"), args.control_episodes, args.seed)
+            clip = {"plan_clip_vertical": True} if name == "control_clipped" else {}
+            return dataclasses.replace(control, agent={**control.agent, **clip})
+        return mission_config(str(out / "covered"), args.episodes, args.seed, agent=levers[name])
+
+    for name in STAGES[1:]:
+        if name in args.stages and (not name.startswith("control") or args.control_episodes > 0):
+            walls[name] = train(name, stage_config(name), out)
+
+    for name in [n for n in STAGES if n.startswith(("hold", "climb"))]:
+        if name in walls:
+            print({"critic": name, **critic_climb_value(out / name)}, flush=True)
     runs = {"main job's base": start, "main job's mission": run / "mission"}
     runs.update({name: out / name for name in walls})
+    for name in STAGES:  # a stage finished by an earlier call is evaluated too, with its own wall time
+        if name not in walls and (out / name / "progress.csv").exists() and args.evaluate and name in args.evaluate:
+            runs[name] = out / name
+            walls[name] = float(read_progress(out / name)["wall_time_s"][-1])
     runs = {name: folder for name, folder in runs.items() if args.evaluate is None or name in args.evaluate}
     rows = []
     for refine in (True, False) if args.unrefined else (True,):

@@ -103,12 +103,19 @@ def fly_run(run: Path, episodes: int, seed_base: int, cfg=None, steer=None):
 def fly_causal(swarm, episodes: int, seed_base: int):
     """The causal controller (velocity mode) on the same episodes, one at a time: ``(slots dict, altitude (T, N))``."""
     swarm = swarm.replace(action_mode="velocity")
+    return fly_controller(swarm, lambda: CausalController(swarm), episodes, seed_base)
+
+
+def fly_controller(swarm, make_controller, episodes: int, seed_base: int):
+    """A controller ``act(positions (K, 3), eve (3,)) -> (K, A)`` in ``swarm``'s action mode, a fresh
+    ``make_controller()`` each episode, on episodes seeded ``seed_base + i``, one at a time: ``(slots dict of
+    per-slot infos (T, N), the centre's altitude after each slot (T, N) m)``."""
     env = FlatSwarmEnv(swarm)
     slots: dict[str, list] = {k: [] for k in KEYS}
     altitude = []
     for i in range(episodes):
         env.reset(seed=seed_base + i)
-        controller = CausalController(swarm)
+        controller = make_controller()
         per = {k: [] for k in KEYS}
         heights, done = [], False
         while not done:
