@@ -79,6 +79,52 @@ def test_level_altitude_keeps_the_swarms_height_where_hold_lowers_the_line():
         EndfireDemonstrator(CFG, altitude="up")
 
 
+def test_gathering_forms_the_line_within_reach_and_flies_it_formed_to_its_anchor():
+    """Eight UAVs bunched 40-50 m from the anchor corner, beyond a slot's 20 m of flight: the default teacher sends
+    each straight to its place, the env's move (:func:`swarm_env.slot.formation_move`, the truth) stops every one
+    short, and after a slot the swarm is no line.  ``gather=True`` forms the line round a centre every UAV
+    reaches, pointed from there at her, none stopped short, so the slot ends with the line (within the phase snap's turn, 13 cm) and its
+    null robust to her 8 m step; it then flies the line formed, every UAV reaching its commanded place each slot,
+    and arrives at the anchor as fast as 20 m a slot allows."""
+    from swarm_env.slot import formation_targets
+
+    rng = np.random.default_rng(3)
+    positions = np.array([6.0, 6.0, 110.0]) + rng.uniform(-3.0, 3.0, size=(8, 3))
+    eve = np.array([-100.0, 160.0, 0.0])
+    anchor, line = EndfireDemonstrator(CFG).formation(eve, float(positions[:, 2].mean()))
+    ring = np.stack([np.cos(np.linspace(0, 2 * np.pi, 16)), np.sin(np.linspace(0, 2 * np.pi, 16)), np.zeros(16)], -1)
+
+    along = line @ physics.unit_vector(line[-1] - line[0])  # each place's distance along the line, m
+
+    def shape_error(p):  # from the end-fire line of these places pointed from p's centre at her
+        centre = p.mean(axis=0)
+        return np.abs(p - centre - along[:, None] * physics.unit_vector(eve - centre)).max()
+
+    direct, _ = formation_move(positions, EndfireDemonstrator(CFG).act(positions, eve), eve, CFG)
+    assert shape_error(direct) > 1.0
+    gather = EndfireDemonstrator(CFG, gather=True)
+    now, slots = positions, 0
+    while np.linalg.norm(now.mean(axis=0)[:2] - anchor[:2]) > 0.5:
+        action = gather.act(now, eve)
+        commanded = formation_targets(now, action.astype(np.float64), eve, CFG)
+        new, outside = formation_move(now, action, eve, CFG)
+        assert not outside.any()
+        np.testing.assert_allclose(new, commanded, atol=1e-6)  # nobody stopped short: its phase lands where it flies
+        assert shape_error(new) < 0.13
+        weights = (action[:, -1].astype(np.float64) + 1.0) * 0.5
+        moved = physics.secrecy_metrics(
+            np.broadcast_to(new, (16, 8, 3)), np.broadcast_to(weights, (16, 8)), eve + 8.0 * ring, CFG
+        )
+        assert np.all(moved.gain_eve < 1e-4 * moved.gain_bs)
+        now, slots = new, slots + 1
+        assert slots < 10
+    distance = np.linalg.norm(anchor[:2] - positions.mean(axis=0)[:2])
+    assert slots == int(np.ceil(distance / (CFG.max_speed_horizontal - gather.gather_margin)))
+    for bad in ({"gather": 1}, {"gather": True, "gather_margin": -0.1}, {"gather": True, "gather_margin": 10.0}):
+        with pytest.raises(ValueError, match="gather"):
+            EndfireDemonstrator(CFG, **bad)
+
+
 def test_thue_morse_pattern_is_the_product_of_two_element_arrays():
     """Equal weights and phases pi * popcount(k) on a uniform line: the array factor at a progressive phase
     theta is prod_i (1 - e^{j 2^i theta}) (a log2(K)-fold zero at theta = 0), times a phase."""

@@ -28,6 +28,11 @@ her) re-derived so that its action is a smooth function of what a policy observe
   the swarm's mean altitude, so its UAVs below their places climb: 'hold' lowers the line whenever one is below,
   so a swarm started high descends while it forms and every drift down is kept, and a clone of it never sees a
   formed line high up (``studies/altitude.py``).
+- ``gather=True``: the line is formed where every UAV reaches its place in one slot and then flown, formed, to
+  its anchor, as the causal controller assembles.  By default each UAV flies straight to its place at the anchor,
+  and the swarm spends the 2-3 slots that takes spread over the area.  Its null at her observed position is exact
+  even then, once each UAV's phase lands where it flies, but she moves about 5 m in the slot, and the single zero of a
+  40 m wide geometry does not hold her.  The formed line's multiple zero does (``studies/forming_leak.py``).
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ import numpy as np
 
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
+from swarm_env.controllers.flight import _minimax_centre, _project_discs_box
 from swarm_env.controllers.strong import binomial_weights, endfire_spacing
 from swarm_env.controllers.targeting import planning_config, target_eavesdropper
 from swarm_env.eavesdropper import eve_position_3d
@@ -105,6 +111,10 @@ class EndfireDemonstrator(ObservedDemonstrator):
     (``studies/forming.py``, K = 16, 75 episodes): it does not keep a clone from colliding (1.20 collisions per
     episode against 1.40), whose first-slot offsets are a metre off; the collision shield does
     (:mod:`swarm_env.controllers.shield`).
+    gather: True: where some UAV cannot reach its place at the anchor this slot, the line's centre is the one
+    nearest the anchor from which every UAV reaches its place, ``gather_margin`` m inside the speed bounds (room
+    for the phase snap and a learner's error), and where no centre is, the minimax centre of the UAVs' places
+    (the swarm gathers there, and the next slot completes the line).
     """
 
     def __init__(
@@ -117,6 +127,8 @@ class EndfireDemonstrator(ObservedDemonstrator):
         pattern: str | None = None,
         order: str = "index",
         stagger: float = 0.0,
+        gather: bool = False,
+        gather_margin: float = 0.5,
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
@@ -126,6 +138,15 @@ class EndfireDemonstrator(ObservedDemonstrator):
             raise ValueError(f"EndfireDemonstrator.altitude must be one of {ALTITUDES}, got {altitude!r}")
         if order not in ORDERS:
             raise ValueError(f"EndfireDemonstrator.order must be one of {ORDERS}, got {order!r}")
+        if not isinstance(gather, bool):
+            raise ValueError(f"EndfireDemonstrator.gather must be a bool, got {gather!r}")
+        reach = min(config.max_speed_horizontal, config.max_speed_vertical) * config.slot_duration
+        if not isinstance(gather_margin, (int, float)) or not 0.0 <= gather_margin < reach:
+            raise ValueError(
+                f"EndfireDemonstrator.gather_margin must be a number in [0, {reach}) m (a slot's vertical reach), "
+                f"got {gather_margin!r}"
+            )
+        self.gather, self.gather_margin = gather, float(gather_margin)
         self.altitude, self.order = altitude, order
         if pattern is None:  # the stronger pattern where it exists
             pattern = "binomial" if config.num_uavs & (config.num_uavs - 1) else "thue_morse"
@@ -216,6 +237,8 @@ class EndfireDemonstrator(ObservedDemonstrator):
         if self.altitude == "hold":  # lower the line until no UAV climbs to its place (descending is free)
             floor = self.low[2] + self.margin - offsets[:, 2].min()
             centre[2] = max(min(centre[2], float(np.min(positions[:, 2] - offsets[:, 2]))), floor)
+        if self.gather:
+            centre, offsets = self._gathered(positions, eve, centre, offsets)
         translation = np.clip((centre - now) / self.cfg.slot_duration / self.scale, -1.0, 1.0)
         if self.stagger > 0.0:
             offsets = self._staggered(offsets, positions - now, place, direction)
@@ -231,6 +254,42 @@ class EndfireDemonstrator(ObservedDemonstrator):
             axis=-1,
         )
         return action.astype(np.float32)
+
+    def _gathered(
+        self, positions: np.ndarray, eve: np.ndarray, centre: np.ndarray, offsets: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(centre (3,) m, offsets (K, 3) m)``: the line ``centre + offsets`` where every UAV of ``positions
+        (K, 3)`` m reaches its place this slot, else the line round :meth:`_reachable_centre`, pointed from there at
+        ``eve (3,)`` m (end-fire: her step within the slot moves her along its multiple zero)."""
+        along = offsets @ physics.unit_vector(offsets[-1] - offsets[0]) if len(offsets) > 1 else np.zeros(1)
+        for _ in range(3):  # the line's direction depends on its centre, the centre on the line
+            reached = self._reachable_centre(positions, centre, offsets)
+            if np.array_equal(reached, centre):
+                break
+            centre = reached
+            offsets = along[:, None] * physics.unit_vector(eve - centre)[None, :]
+        return centre, offsets
+
+    def _reachable_centre(self, positions: np.ndarray, centre: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+        """``(3,)`` m: ``centre`` where every UAV of ``positions (K, 3)`` m reaches its place ``centre + offsets``
+        this slot; else the centre nearest it from which every one does (the intersection of the discs of the
+        horizontal reach round ``positions - offsets``, the vertical interval and the area: Dykstra's
+        projection); else the minimax centre of ``positions - offsets``."""
+        cfg = self.cfg
+        reach_h = cfg.max_speed_horizontal * cfg.slot_duration - self.gather_margin
+        reach_v = cfg.max_speed_vertical * cfg.slot_duration - self.gather_margin
+        q = positions - offsets  # the centres from which each UAV's place is where it stands
+        move = centre - q
+        if np.all(np.hypot(move[:, 0], move[:, 1]) <= reach_h) and np.all(np.abs(move[:, 2]) <= reach_v):
+            return centre
+        lo = self.low + self.margin - offsets.min(axis=0)
+        hi = self.high - self.margin - offsets.max(axis=0)
+        z_lo, z_hi = max(lo[2], float(q[:, 2].max()) - reach_v), min(hi[2], float(q[:, 2].min()) + reach_v)
+        xy, ok = _project_discs_box(centre[:2], q[:, :2], reach_h, lo[:2], hi[:2])
+        if ok and z_lo <= z_hi:
+            return np.array([xy[0], xy[1], float(np.clip(centre[2], z_lo, z_hi))])
+        gathering = np.append(_minimax_centre(q[:, :2]), 0.5 * (q[:, 2].min() + q[:, 2].max()))
+        return np.clip(gathering, lo, hi)
 
     def _staggered(
         self, offsets: np.ndarray, current: np.ndarray, place: np.ndarray, direction: np.ndarray
