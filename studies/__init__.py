@@ -37,6 +37,7 @@ slot_planner             planning on the reward model: DAgger through it, refine
 unseen_seeds             the main job's policies on seeds the project never evaluates on    docs/results.md
 gap_to_causal            a trained swarm's gap to the causal controller, term by term       docs/results.md
 altitude                 the climb: GDMTD3's critic against the myopic planner's height     docs/results.md
+gathering                a teacher that forms in one slot, and the mission's chain on it     docs/results.md
 reproducibility          what makes a seeded run differ bit for bit                         docs/reproducibility.md
 =======================  =================================================================  ======================
 """

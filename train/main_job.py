@@ -276,7 +276,7 @@ def _slots(cfg: TrainConfig, scenario) -> str:
     return "" if length == scenario.episode_length else f" (episodes of {length} slots)"
 
 
-def _follow_up_config(
+def follow_up_config(
     name: str,
     base_dir: str,
     episodes: int,
@@ -304,7 +304,7 @@ def _follow_up_config(
 def _train_chain(chain: list[tuple], progress: bool = False, niceness: int = 0) -> list:
     """Train the runs ``chain`` one after the other in this process, one torch thread each, skipping a finished
     one.  Each is ``(name, run_dir, config, follow_up)``: a ready ``config`` dict, or None and the arguments of
-    :func:`_follow_up_config` after ``name``, whose configuration is built once its base (the run before it) has
+    :func:`follow_up_config` after ``name``, whose configuration is built once its base (the run before it) has
     trained.  Stops at the first that fails (the next starts from it).  ``niceness`` > 0 lowers this process's
     scheduling priority first (a worker's; the runs' numbers do not depend on it).  Returns their results."""
     if niceness:
@@ -312,7 +312,7 @@ def _train_chain(chain: list[tuple], progress: bool = False, niceness: int = 0) 
     results = []
     for name, run_dir, config, follow_up in chain:
         try:
-            config = config if config is not None else _follow_up_config(name, *follow_up).to_dict()
+            config = config if config is not None else follow_up_config(name, *follow_up).to_dict()
         except ValueError as exc:  # a ConfigError: reported like a failed run
             results.append(RunResult(name, run_dir, "failed", 0.0, f"{type(exc).__name__}: {exc}"))
             break
@@ -480,7 +480,7 @@ def run_main_job(
             check_trained(result)
         for name in chain:
             if name in follow_ups:
-                runs[name] = (_follow_up_config(name, *items[name][3]), Path(items[name][1]))
+                runs[name] = (follow_up_config(name, *items[name][3]), Path(items[name][1]))
             evaluate_run(name)
     if pool is not None:
         pool.shutdown()
@@ -602,6 +602,7 @@ __all__ = [
     "RECIPE_EPISODES",
     "clone_config",
     "enull_recipe_config",
+    "follow_up_config",
     "FACTORED_TEACHER",
     "main_job_config",
     "recipe_config",

@@ -1,0 +1,165 @@
+"""The gathering teacher: the end-fire demonstrator that forms its line where every UAV reaches it in one slot, and
+the main job's mission chain on it (``studies/gathering.py``).
+
+``python -m studies.gathering --out runs/gathering --seed 0 [--eval-episodes 10] [--unseen-episodes 12]`` (from the
+repository's root, as it imports ``studies/gap_to_causal.py``)
+
+``studies/gap_to_causal.py`` found two thirds of the mission's leak (11.0 of its 38.8 reward an episode under the
+causal controller) in the first five slots, while the swarm forms.  The end-fire demonstrator sends every UAV
+straight to its place at the anchor, 20-57 m away after the paper's random start, and the swarm spends the two or
+three slots that takes spread over the area.  Its zero at her observed position is exact even then once each UAV's
+phase lands where it flies, but she moves about 5 m in the slot and a 40 m wide geometry's single zero does not hold
+her.  ``EndfireDemonstrator(gather=True)`` forms the line round the centre nearest the anchor from which every UAV
+reaches its place this slot, pointed from there at her, and flies it formed to the anchor; where no centre is in
+reach (the swarm spread over more than a slot's flight) it gathers round the minimax one.
+
+For each teacher, anchored (the main job's) and gathering, the main job's mission chain at ``--seed``
+(:func:`train.main_job.clone_config`: the ctde clone, then through the slot planner, on refined flights (the
+mission's base) and the mission's GDMTD3), the teacher given to every stage that imitates it.  The two chains train
+at once, one process and one torch thread each; at seed 0 the anchored one is the main job's own.  Then the
+teachers (their leak slot by slot) and every chain's clone (as flown), base and mission (deployed as the main job
+deploys them, refined 100 steps at 3e-3) on ``--eval-episodes`` validation episodes (2_500_000_000 + i) and
+``--unseen-episodes`` episodes from 4_000_000_000 (never used to choose anything).  Writes ``OUT/gathering.csv``
+(atomically) and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import io
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import torch
+
+from studies.gap_to_causal import fly_controller
+from studies.searched_chain import train_stage
+from studies.unseen_seeds import UNSEEN_SEED_BASE
+from swarm_env.controllers.demonstrator import EndfireDemonstrator
+from swarm_env.evaluation import FORMING_SLOTS, VALIDATION_SEED_BASE
+from train.evaluate import summarise
+from train.finetune import MISSION_REFINE_STEPS
+from train.logs import atomic_write_text
+from train.loop import evaluate_trained
+from train.main_job import (
+    CLONE,
+    MISSION,
+    MISSION_BASE,
+    MISSION_BASE_EPISODES,
+    MISSION_EPISODES,
+    PLANNED_CLONE,
+    PLANNED_CLONE_EPISODES,
+    RECIPE_EPISODES,
+    clone_config,
+    follow_up_config,
+)
+
+#: The teachers compared: the demonstrator options of each chain.
+TEACHERS = {"anchored": {}, "gathering": {"gather": True}}
+#: The chain's stages: (name, folder, episodes); each after the one before it.
+STAGES = (
+    (CLONE, "clone_ctde", RECIPE_EPISODES),
+    (PLANNED_CLONE, "clone_ctde_planned", PLANNED_CLONE_EPISODES),
+    (MISSION_BASE, "clone_ctde_refined", MISSION_BASE_EPISODES),
+    (MISSION, "mission", MISSION_EPISODES),
+)
+#: The stages evaluated (the planned clone is a step on the way, deployed with candidates only).
+EVALUATED = (CLONE, MISSION_BASE, MISSION)
+FIELDS = ("reward", "secrecy_rate", "energy_j", "collisions", "out_of_area")
+
+
+def train_chain(out: Path, teacher: str, seed: int) -> dict[str, float]:
+    """Train ``teacher``'s chain into ``out/teacher`` (each finished stage reused), one torch thread; returns each
+    stage's training wall time, s."""
+    torch.set_num_threads(1)
+    walls, base_dir = {}, None
+    for name, folder, episodes in STAGES:
+        run_dir = out / teacher / folder
+        if base_dir is None:
+            cfg = dataclasses.replace(clone_config(episodes, seed), demonstrator=dict(TEACHERS[teacher]))
+        else:
+            cfg = follow_up_config(name, str(base_dir.resolve()), episodes, seed, None, MISSION_REFINE_STEPS)
+        walls[name] = train_stage(f"{teacher}: {name}", cfg, run_dir)
+        base_dir = run_dir
+    return walls
+
+
+def evaluate_chain(out: Path, teacher: str, seeds: dict[str, tuple[int, int]]) -> list[dict]:
+    """Rows of ``teacher``'s evaluated stages, deployed as trained, on each ``seeds`` name's ``(episodes, seed
+    base)``."""
+    torch.set_num_threads(1)
+    rows = []
+    for name, folder, _ in STAGES:
+        if name not in EVALUATED:
+            continue
+        for split, (episodes, base) in seeds.items():
+            s = summarise(evaluate_trained(out / teacher / folder, episodes, base))
+            rows.append({"teacher": teacher, "policy": name, "episodes": split, **_means(s)})
+    return rows
+
+
+def _means(summary: dict) -> dict:
+    return {k: round(summary[k]["mean"], 4) for k in FIELDS} | {"reward_std": round(summary["reward"]["std"], 2)}
+
+
+def teacher_rows(seeds: dict[str, tuple[int, int]]) -> list[dict]:
+    """Each teacher flown (one episode at a time, per slot), with its leak ``rate_bs - secrecy`` in the forming
+    slots (:data:`swarm_env.evaluation.FORMING_SLOTS`) and after them, summed over the episode."""
+    rows = []
+    for teacher, options in TEACHERS.items():
+        swarm = clone_config().evaluation_swarm_config()
+        for split, (episodes, base) in seeds.items():
+            slots, _ = fly_controller(swarm, lambda: EndfireDemonstrator(swarm, **options), episodes, base)
+            leak = slots["rate_bs"] - slots["secrecy_rate"]
+            reward = slots["team_reward"].sum(axis=0)
+            rows.append(
+                {
+                    "teacher": teacher,
+                    "policy": "the teacher",
+                    "episodes": split,
+                    "reward": round(float(reward.mean()), 4),
+                    "secrecy_rate": round(float(slots["secrecy_rate"].mean()), 4),
+                    "energy_j": round(float(slots["energy_j"].mean()), 4),
+                    "collisions": round(float(slots["collisions"].sum(axis=0).mean()), 4),
+                    "out_of_area": round(float(slots["out_of_area"].sum(axis=0).mean()), 4),
+                    "reward_std": round(float(reward.std()), 2),
+                    "leak_forming": round(float(leak[:FORMING_SLOTS].sum(axis=0).mean()), 3),
+                    "leak_after": round(float(leak[FORMING_SLOTS:].sum(axis=0).mean()), 3),
+                }
+            )
+    return rows
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", type=Path, default=Path("runs/gathering"))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--eval-episodes", type=int, default=10, help="validation episodes (2_500_000_000 + i)")
+    p.add_argument("--unseen-episodes", type=int, default=12, help="episodes from 4_000_000_000 (0: none)")
+    args = p.parse_args()
+    seeds = {"validation": (args.eval_episodes, VALIDATION_SEED_BASE)}
+    if args.unseen_episodes > 0:
+        seeds["unseen"] = (args.unseen_episodes, UNSEEN_SEED_BASE)
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        walls = dict(zip(TEACHERS, pool.map(train_chain, [args.out] * 2, TEACHERS, [args.seed] * 2)))
+        chains = list(pool.map(evaluate_chain, [args.out] * 2, TEACHERS, [seeds] * 2))
+    rows = teacher_rows(seeds) + [
+        row | {"train_s": round(walls[row["teacher"]][row["policy"]])} for c in chains for row in c
+    ]
+    rows = [r | {"seed": args.seed} for r in rows]
+    columns = ["seed", "teacher", "policy", "episodes", *FIELDS, "reward_std", "leak_forming", "leak_after", "train_s"]
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=columns, restval="")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(args.out / "gathering.csv", text.getvalue())
+    print(text.getvalue())
+
+
+__all__ = ["STAGES", "TEACHERS", "evaluate_chain", "teacher_rows", "train_chain"]
+
+if __name__ == "__main__":
+    main()
