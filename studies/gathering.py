@@ -20,7 +20,9 @@ at once, one process and one torch thread each; at seed 0 the anchored one is th
 teachers (their leak slot by slot) and every chain's clone (as flown), base and mission (deployed as the main job
 deploys them, refined 100 steps at 3e-3) on ``--eval-episodes`` validation episodes (2_500_000_000 + i) and
 ``--unseen-episodes`` episodes from 4_000_000_000 (never used to choose anything).  Writes ``OUT/gathering.csv``
-(atomically) and prints the table.
+(atomically) and prints the table.  ``--label-errors`` then measures each chain's clone against its own teacher
+(:func:`label_errors`: the mean absolute error per action channel, in the forming slots and after them, on the
+states the clone flies).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from studies.gap_to_causal import fly_controller
@@ -40,10 +43,11 @@ from studies.searched_chain import train_stage
 from studies.unseen_seeds import UNSEEN_SEED_BASE
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from swarm_env.evaluation import FORMING_SLOTS, VALIDATION_SEED_BASE
+from swarm_env.vector import SwarmArrayVectorEnv
 from train.evaluate import summarise
 from train.finetune import MISSION_REFINE_STEPS
 from train.logs import atomic_write_text
-from train.loop import evaluate_trained
+from train.loop import evaluate_trained, evaluation_policy, load_run_config, load_trained
 from train.main_job import (
     CLONE,
     MISSION,
@@ -133,13 +137,68 @@ def teacher_rows(seeds: dict[str, tuple[int, int]]) -> list[dict]:
     return rows
 
 
+#: The formation mode's channels of one UAV's action, as :func:`label_errors` names them.
+CHANNELS = (
+    "vote x",
+    "vote y",
+    "vote z",
+    "coarse x",
+    "coarse y",
+    "coarse z",
+    "fine x",
+    "fine y",
+    "fine z",
+    "phase",
+    "weight",
+)
+
+
+def label_errors(run_dir: Path, episodes: int, seed_base: int, slots: int = 40) -> dict[str, np.ndarray]:
+    """The ctde DAgger run in ``run_dir`` flown (deployed) on ``episodes`` episodes seeded ``seed_base + i`` for
+    ``slots`` slots, against its own teacher's label of every state it visits (from each UAV's own observation, as
+    DAgger labels): ``{'forming': (A,), 'formed': (A,)}``, the mean absolute error per action channel in the first
+    :data:`swarm_env.evaluation.FORMING_SLOTS` slots and after them (action units)."""
+    torch.set_num_threads(1)
+    cfg = load_run_config(run_dir)
+    _env, agent, _ = load_trained(run_dir, cfg)
+    getattr(agent, "seed_evaluation", lambda: None)()
+    policy, teacher, swarm = evaluation_policy(agent, cfg), cfg.make_demonstrator(), cfg.evaluation_swarm_config()
+    vector = SwarmArrayVectorEnv(swarm, episodes)
+    obs, _ = vector.reset(seed=[seed_base + i for i in range(episodes)])
+    errors: dict[str, list] = {"forming": [], "formed": []}
+    for slot in range(slots):
+        action = np.asarray(policy(obs)).reshape(episodes, swarm.num_uavs, -1)
+        label = teacher.act_on_observations(np.asarray(obs.obs).reshape(episodes, swarm.num_uavs, -1))
+        errors["forming" if slot < FORMING_SLOTS else "formed"].append(
+            np.abs(action - label).reshape(-1, label.shape[-1])
+        )
+        obs, *_ = vector.step(action)
+    return {k: np.concatenate(v).mean(axis=0) for k, v in errors.items()}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=Path("runs/gathering"))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-episodes", type=int, default=10, help="validation episodes (2_500_000_000 + i)")
     p.add_argument("--unseen-episodes", type=int, default=12, help="episodes from 4_000_000_000 (0: none)")
+    p.add_argument("--label-errors", action="store_true", help="only measure the trained clones against their teachers")
     args = p.parse_args()
+    if args.label_errors:
+        rows = []
+        for teacher in TEACHERS:
+            for split, errors in label_errors(args.out / teacher / STAGES[0][1], 6, VALIDATION_SEED_BASE).items():
+                rows.append(
+                    {"seed": args.seed, "teacher": teacher, "slots": split}
+                    | {c: round(float(e), 5) for c, e in zip(CHANNELS, errors)}
+                )
+        text = io.StringIO()
+        writer = csv.DictWriter(text, fieldnames=["seed", "teacher", "slots", *CHANNELS])
+        writer.writeheader()
+        writer.writerows(rows)
+        atomic_write_text(args.out / "label_errors.csv", text.getvalue())
+        print(text.getvalue())
+        return
     seeds = {"validation": (args.eval_episodes, VALIDATION_SEED_BASE)}
     if args.unseen_episodes > 0:
         seeds["unseen"] = (args.unseen_episodes, UNSEEN_SEED_BASE)
@@ -159,7 +218,7 @@ def main() -> None:
     print(text.getvalue())
 
 
-__all__ = ["STAGES", "TEACHERS", "evaluate_chain", "teacher_rows", "train_chain"]
+__all__ = ["CHANNELS", "STAGES", "TEACHERS", "evaluate_chain", "label_errors", "teacher_rows", "train_chain"]
 
 if __name__ == "__main__":
     main()
