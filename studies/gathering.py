@@ -19,8 +19,9 @@ mission's base) and the mission's GDMTD3), the teacher given to every stage that
 at once, one process and one torch thread each; at seed 0 the anchored one is the main job's own.  Then the
 teachers (their leak slot by slot) and every chain's clone (as flown), base and mission (deployed as the main job
 deploys them, refined 100 steps at 3e-3) on ``--eval-episodes`` validation episodes (2_500_000_000 + i) and
-``--unseen-episodes`` episodes from 4_000_000_000 (never used to choose anything).  Writes ``OUT/gathering.csv``
-(atomically) and prints the table.  ``--label-errors`` then measures each chain's clone against its own teacher
+``--unseen-episodes`` episodes from 4_000_000_000 (never used to choose anything).  Writes ``--csv`` (default
+``OUT/gathering.csv``, atomically) and prints the table.  ``--chains`` picks the chains (:data:`CHAINS`; ``gathering_reweighted``: the
+gathering chain with the vertical vote's label weight cut to :data:`VERTICAL_REWEIGHTED`'s).  ``--label-errors`` then measures each chain's clone against its own teacher
 (:func:`label_errors`: the mean absolute error per action channel, in the forming slots and after them, on the
 states the clone flies).
 """
@@ -61,8 +62,19 @@ from train.main_job import (
     follow_up_config,
 )
 
-#: The teachers compared: the demonstrator options of each chain.
+#: The teachers compared: their demonstrator options.
 TEACHERS = {"anchored": {}, "gathering": {"gather": True}}
+#: DAgger's label weights that put the vertical vote's standardised error back on the anchored clone's scale: the
+#: gathering teacher's first episode, from which DAgger fixes its label spreads, spreads its vertical votes by under
+#: 0.01, so that channel's spread is DAgger's floor of 0.01 (0.065 and 0.061 for the anchored teacher at seeds 0 and 1), and every
+#: later vertical vote weighs (0.065 / 0.01)^2 = 42 times what it weighs for the anchored clone.
+VERTICAL_REWEIGHTED = (1.0, 1.0, (0.01 / 0.065) ** 2, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+#: The chains: (teacher, DAgger agent options of the clone, which its DAgger stages keep).
+CHAINS = {
+    "anchored": ("anchored", {}),
+    "gathering": ("gathering", {}),
+    "gathering_reweighted": ("gathering", {"label_weights": list(VERTICAL_REWEIGHTED)}),
+}
 #: The chain's stages: (name, folder, episodes); each after the one before it.
 STAGES = (
     (CLONE, "clone_ctde", RECIPE_EPISODES),
@@ -75,24 +87,26 @@ EVALUATED = (CLONE, MISSION_BASE, MISSION)
 FIELDS = ("reward", "secrecy_rate", "energy_j", "collisions", "out_of_area")
 
 
-def train_chain(out: Path, teacher: str, seed: int) -> dict[str, float]:
-    """Train ``teacher``'s chain into ``out/teacher`` (each finished stage reused), one torch thread; returns each
-    stage's training wall time, s."""
+def train_chain(out: Path, chain: str, seed: int) -> dict[str, float]:
+    """Train the chain named ``chain`` (:data:`CHAINS`) into ``out/chain`` (each finished stage reused), one torch
+    thread; returns each stage's training wall time, s."""
     torch.set_num_threads(1)
     walls, base_dir = {}, None
+    teacher, agent = CHAINS[chain]
     for name, folder, episodes in STAGES:
-        run_dir = out / teacher / folder
+        run_dir = out / chain / folder
         if base_dir is None:
-            cfg = dataclasses.replace(clone_config(episodes, seed), demonstrator=dict(TEACHERS[teacher]))
+            cfg = clone_config(episodes, seed)
+            cfg = dataclasses.replace(cfg, demonstrator=dict(TEACHERS[teacher]), agent={**cfg.agent, **agent})
         else:
             cfg = follow_up_config(name, str(base_dir.resolve()), episodes, seed, None, MISSION_REFINE_STEPS)
-        walls[name] = train_stage(f"{teacher}: {name}", cfg, run_dir)
+        walls[name] = train_stage(f"{chain}: {name}", cfg, run_dir)
         base_dir = run_dir
     return walls
 
 
-def evaluate_chain(out: Path, teacher: str, seeds: dict[str, tuple[int, int]]) -> list[dict]:
-    """Rows of ``teacher``'s evaluated stages, deployed as trained, on each ``seeds`` name's ``(episodes, seed
+def evaluate_chain(out: Path, chain: str, seeds: dict[str, tuple[int, int]]) -> list[dict]:
+    """Rows of ``chain``'s evaluated stages, deployed as trained, on each ``seeds`` name's ``(episodes, seed
     base)``."""
     torch.set_num_threads(1)
     rows = []
@@ -100,8 +114,8 @@ def evaluate_chain(out: Path, teacher: str, seeds: dict[str, tuple[int, int]]) -
         if name not in EVALUATED:
             continue
         for split, (episodes, base) in seeds.items():
-            s = summarise(evaluate_trained(out / teacher / folder, episodes, base))
-            rows.append({"teacher": teacher, "policy": name, "episodes": split, **_means(s)})
+            s = summarise(evaluate_trained(out / chain / folder, episodes, base))
+            rows.append({"chain": chain, "policy": name, "episodes": split, **_means(s)})
     return rows
 
 
@@ -121,7 +135,7 @@ def teacher_rows(seeds: dict[str, tuple[int, int]]) -> list[dict]:
             reward = slots["team_reward"].sum(axis=0)
             rows.append(
                 {
-                    "teacher": teacher,
+                    "chain": teacher,
                     "policy": "the teacher",
                     "episodes": split,
                     "reward": round(float(reward.mean()), 4),
@@ -182,18 +196,20 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-episodes", type=int, default=10, help="validation episodes (2_500_000_000 + i)")
     p.add_argument("--unseen-episodes", type=int, default=12, help="episodes from 4_000_000_000 (0: none)")
+    p.add_argument("--chains", nargs="+", default=["anchored", "gathering"], choices=list(CHAINS))
+    p.add_argument("--csv", type=Path, help="the table's file (default OUT/gathering.csv)")
     p.add_argument("--label-errors", action="store_true", help="only measure the trained clones against their teachers")
     args = p.parse_args()
     if args.label_errors:
         rows = []
-        for teacher in TEACHERS:
-            for split, errors in label_errors(args.out / teacher / STAGES[0][1], 6, VALIDATION_SEED_BASE).items():
+        for chain in args.chains:
+            for split, errors in label_errors(args.out / chain / STAGES[0][1], 6, VALIDATION_SEED_BASE).items():
                 rows.append(
-                    {"seed": args.seed, "teacher": teacher, "slots": split}
+                    {"seed": args.seed, "chain": chain, "slots": split}
                     | {c: round(float(e), 5) for c, e in zip(CHANNELS, errors)}
                 )
         text = io.StringIO()
-        writer = csv.DictWriter(text, fieldnames=["seed", "teacher", "slots", *CHANNELS])
+        writer = csv.DictWriter(text, fieldnames=["seed", "chain", "slots", *CHANNELS])
         writer.writeheader()
         writer.writerows(rows)
         atomic_write_text(args.out / "label_errors.csv", text.getvalue())
@@ -203,22 +219,23 @@ def main() -> None:
     if args.unseen_episodes > 0:
         seeds["unseen"] = (args.unseen_episodes, UNSEEN_SEED_BASE)
     with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
-        walls = dict(zip(TEACHERS, pool.map(train_chain, [args.out] * 2, TEACHERS, [args.seed] * 2)))
-        chains = list(pool.map(evaluate_chain, [args.out] * 2, TEACHERS, [seeds] * 2))
+        n = len(args.chains)
+        walls = dict(zip(args.chains, pool.map(train_chain, [args.out] * n, args.chains, [args.seed] * n)))
+        chains = list(pool.map(evaluate_chain, [args.out] * n, args.chains, [seeds] * n))
     rows = teacher_rows(seeds) + [
-        row | {"train_s": round(walls[row["teacher"]][row["policy"]])} for c in chains for row in c
+        row | {"train_s": round(walls[row["chain"]][row["policy"]])} for c in chains for row in c
     ]
     rows = [r | {"seed": args.seed} for r in rows]
-    columns = ["seed", "teacher", "policy", "episodes", *FIELDS, "reward_std", "leak_forming", "leak_after", "train_s"]
+    columns = ["seed", "chain", "policy", "episodes", *FIELDS, "reward_std", "leak_forming", "leak_after", "train_s"]
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=columns, restval="")
     writer.writeheader()
     writer.writerows(rows)
-    atomic_write_text(args.out / "gathering.csv", text.getvalue())
+    atomic_write_text(args.csv or args.out / "gathering.csv", text.getvalue())
     print(text.getvalue())
 
 
-__all__ = ["CHANNELS", "STAGES", "TEACHERS", "evaluate_chain", "label_errors", "teacher_rows", "train_chain"]
+__all__ = ["CHAINS", "CHANNELS", "STAGES", "TEACHERS", "evaluate_chain", "label_errors", "teacher_rows", "train_chain"]
 
 if __name__ == "__main__":
     main()

@@ -119,10 +119,41 @@ def test_gathering_forms_the_line_within_reach_and_flies_it_formed_to_its_anchor
         now, slots = new, slots + 1
         assert slots < 10
     distance = np.linalg.norm(anchor[:2] - positions.mean(axis=0)[:2])
-    assert slots == int(np.ceil(distance / (CFG.max_speed_horizontal - gather.gather_margin)))
-    for bad in ({"gather": 1}, {"gather": True, "gather_margin": -0.1}, {"gather": True, "gather_margin": 10.0}):
-        with pytest.raises(ValueError, match="gather"):
+    assert slots == int(np.ceil(distance / (CFG.max_speed_horizontal - gather.reach_margin)))
+    for bad in ({"gather": 1}, {"gather": True, "reach_margin": -0.1}, {"gather": True, "reach_margin": 10.0}):
+        with pytest.raises(ValueError, match=next(iter(bad)) if len(bad) == 1 else "reach_margin"):
             EndfireDemonstrator(CFG, **bad)
+
+
+def test_a_reachable_transit_lands_every_phase_and_still_cannot_hold_her_step():
+    """The same bunched start with ``transit='reachable'``: no UAV is stopped short (the env's move equals the
+    commanded, snapped position), so the pattern's phases at her observed position cancel (the array factor there
+    is the pattern's sum, 0) where the direct teacher's do not; but the swarm is spread over 40 m, not a line, and
+    a step of hers of 8 m (within a slot's Gauss-Markov move) lifts her gain to within 20 dB of the beam."""
+    from swarm_env.slot import formation_targets
+
+    rng = np.random.default_rng(3)
+    positions = np.array([6.0, 6.0, 110.0]) + rng.uniform(-3.0, 3.0, size=(8, 3))
+    positions[:4, :2] -= 12.0  # two bunches: the swarm does not form in one slot either way
+    eve = np.array([-100.0, 160.0, 0.0])
+    ring = np.stack([np.cos(np.linspace(0, 2 * np.pi, 16)), np.sin(np.linspace(0, 2 * np.pi, 16)), np.zeros(16)], -1)
+    gains = {}
+    for transit in ("direct", "reachable"):
+        action = EndfireDemonstrator(CFG, transit=transit).act(positions, eve)
+        new, _ = formation_move(positions, action, eve, CFG)
+        commanded = formation_targets(positions, action.astype(np.float64), eve, CFG)
+        assert (np.abs(new - commanded).max() < 1e-6) == (transit == "reachable")
+        weights = (action[:, -1].astype(np.float64) + 1.0) * 0.5
+        gains[transit] = physics.secrecy_metrics(new, weights, eve, CFG)
+        if transit == "reachable":
+            moved = physics.secrecy_metrics(
+                np.broadcast_to(new, (16, 8, 3)), np.broadcast_to(weights, (16, 8)), eve + 8.0 * ring, CFG
+            )
+            assert np.max(moved.gain_eve / moved.gain_bs) > 1e-2
+    assert gains["reachable"].gain_eve < 1e-6 * gains["reachable"].gain_bs
+    assert gains["direct"].gain_eve > 1e-3 * gains["direct"].gain_bs
+    with pytest.raises(ValueError, match="transit"):
+        EndfireDemonstrator(CFG, transit="jump")
 
 
 def test_thue_morse_pattern_is_the_product_of_two_element_arrays():

@@ -32,7 +32,11 @@ her) re-derived so that its action is a smooth function of what a policy observe
   its anchor, as the causal controller assembles.  By default each UAV flies straight to its place at the anchor,
   and the swarm spends the 2-3 slots that takes spread over the area.  Its null at her observed position is exact
   even then, once each UAV's phase lands where it flies, but she moves about 5 m in the slot, and the single zero of a
-  40 m wide geometry does not hold her.  The formed line's multiple zero does (``studies/forming_leak.py``).
+  40 m wide geometry does not hold her.  The formed line's multiple zero does (``studies/gathering.py``).
+- ``transit="reachable"``: a UAV further from its place than a slot's flight is commanded to the point of its
+  straight path it reaches, ``reach_margin`` m short of the speed bounds, so the formation mode's phase snap lands
+  where it flies (by default the snap sets its phase at the place and the speed limit stops it short).  The flight
+  is the same; the zero at her observed position is then exact in transit, and no use: she moves (above).
 """
 
 from __future__ import annotations
@@ -47,12 +51,13 @@ from swarm_env.controllers.flight import _minimax_centre, _project_discs_box
 from swarm_env.controllers.strong import binomial_weights, endfire_spacing
 from swarm_env.controllers.targeting import planning_config, target_eavesdropper
 from swarm_env.eavesdropper import eve_position_3d
-from swarm_env.slot import offset_channels
+from swarm_env.slot import commanded_velocity, limit_speed, offset_channels
 
 SPACINGS = ("constant", "endfire")
 ORDERS = ("index", "projection")
 PATTERNS = ("binomial", "thue_morse")
 ALTITUDES = ("hold", "ceiling", "level")
+TRANSITS = ("direct", "reachable")
 #: m: a UAV this close to its place on every axis closes onto it (``stagger``): inside the fine window
 #: (:data:`swarm_env.slot.FINE_OFFSET_M`, 0.5 m) with room for a learner's arrival error.
 ARRIVED_M = 0.45
@@ -112,9 +117,10 @@ class EndfireDemonstrator(ObservedDemonstrator):
     episode against 1.40), whose first-slot offsets are a metre off; the collision shield does
     (:mod:`swarm_env.controllers.shield`).
     gather: True: where some UAV cannot reach its place at the anchor this slot, the line's centre is the one
-    nearest the anchor from which every UAV reaches its place, ``gather_margin`` m inside the speed bounds (room
+    nearest the anchor from which every UAV reaches its place, ``reach_margin`` m inside the speed bounds (room
     for the phase snap and a learner's error), and where no centre is, the minimax centre of the UAVs' places
-    (the swarm gathers there, and the next slot completes the line).
+    (the swarm gathers there, and the next slot completes the line).  transit: 'direct' (default) or 'reachable'
+    (module docstring).
     """
 
     def __init__(
@@ -128,7 +134,8 @@ class EndfireDemonstrator(ObservedDemonstrator):
         order: str = "index",
         stagger: float = 0.0,
         gather: bool = False,
-        gather_margin: float = 0.5,
+        reach_margin: float = 0.5,
+        transit: str = "direct",
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise ValueError(f"config must be a SwarmConfig, got {type(config).__name__}")
@@ -141,12 +148,14 @@ class EndfireDemonstrator(ObservedDemonstrator):
         if not isinstance(gather, bool):
             raise ValueError(f"EndfireDemonstrator.gather must be a bool, got {gather!r}")
         reach = min(config.max_speed_horizontal, config.max_speed_vertical) * config.slot_duration
-        if not isinstance(gather_margin, (int, float)) or not 0.0 <= gather_margin < reach:
+        if not isinstance(reach_margin, (int, float)) or not 0.0 <= reach_margin < reach:
             raise ValueError(
-                f"EndfireDemonstrator.gather_margin must be a number in [0, {reach}) m (a slot's vertical reach), "
-                f"got {gather_margin!r}"
+                f"EndfireDemonstrator.reach_margin must be a number in [0, {reach}) m (a slot's vertical reach), "
+                f"got {reach_margin!r}"
             )
-        self.gather, self.gather_margin = gather, float(gather_margin)
+        if transit not in TRANSITS:
+            raise ValueError(f"EndfireDemonstrator.transit must be one of {TRANSITS}, got {transit!r}")
+        self.gather, self.reach_margin, self.transit = gather, float(reach_margin), transit
         self.altitude, self.order = altitude, order
         if pattern is None:  # the stronger pattern where it exists
             pattern = "binomial" if config.num_uavs & (config.num_uavs - 1) else "thue_morse"
@@ -242,6 +251,8 @@ class EndfireDemonstrator(ObservedDemonstrator):
         translation = np.clip((centre - now) / self.cfg.slot_duration / self.scale, -1.0, 1.0)
         if self.stagger > 0.0:
             offsets = self._staggered(offsets, positions - now, place, direction)
+        if self.transit == "reachable":
+            translation, offsets = self._reached(positions, translation, offsets)
         coarse, fine = offset_channels(offsets, positions - now, self.cfg)
         action = np.concatenate(
             [
@@ -276,8 +287,8 @@ class EndfireDemonstrator(ObservedDemonstrator):
         horizontal reach round ``positions - offsets``, the vertical interval and the area: Dykstra's
         projection); else the minimax centre of ``positions - offsets``."""
         cfg = self.cfg
-        reach_h = cfg.max_speed_horizontal * cfg.slot_duration - self.gather_margin
-        reach_v = cfg.max_speed_vertical * cfg.slot_duration - self.gather_margin
+        reach_h = cfg.max_speed_horizontal * cfg.slot_duration - self.reach_margin
+        reach_v = cfg.max_speed_vertical * cfg.slot_duration - self.reach_margin
         q = positions - offsets  # the centres from which each UAV's place is where it stands
         move = centre - q
         if np.all(np.hypot(move[:, 0], move[:, 1]) <= reach_h) and np.all(np.abs(move[:, 2]) <= reach_v):
@@ -290,6 +301,24 @@ class EndfireDemonstrator(ObservedDemonstrator):
             return np.array([xy[0], xy[1], float(np.clip(centre[2], z_lo, z_hi))])
         gathering = np.append(_minimax_centre(q[:, :2]), 0.5 * (q[:, 2].min() + q[:, 2].max()))
         return np.clip(gathering, lo, hi)
+
+    def _reached(
+        self, positions: np.ndarray, translation: np.ndarray, offsets: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(translation (3,), offsets (K, 3) m)``: where some UAV's place (the env's centre after ``translation``
+        plus its offset) lies beyond a slot's flight from ``positions (K, 3)`` m, the formation of the points each
+        UAV reaches along its straight path, ``reach_margin`` m short of the speed bounds; else unchanged."""
+        cfg, now = self.cfg, positions.mean(axis=0)
+        places = now + commanded_velocity(translation, cfg) * cfg.slot_duration + offsets
+        slow = cfg.replace(
+            max_speed_horizontal=cfg.max_speed_horizontal - self.reach_margin / cfg.slot_duration,
+            max_speed_vertical=cfg.max_speed_vertical - self.reach_margin / cfg.slot_duration,
+        )
+        reached = limit_speed(positions, places, slow)
+        if np.allclose(reached, places, rtol=0.0, atol=1e-9):
+            return translation, offsets
+        centre = reached.mean(axis=0)
+        return (centre - now) / cfg.slot_duration / self.scale, reached - centre
 
     def _staggered(
         self, offsets: np.ndarray, current: np.ndarray, place: np.ndarray, direction: np.ndarray
@@ -347,6 +376,7 @@ __all__ = [
     "ALTITUDES",
     "EndfireDemonstrator",
     "ORDERS",
+    "TRANSITS",
     "ObservedDemonstrator",
     "PATTERNS",
     "SPACINGS",
