@@ -20,7 +20,8 @@ at once, one process and one torch thread each; at seed 0 the anchored one is th
 teachers (their leak slot by slot) and every chain's clone (as flown), base and mission (deployed as the main job
 deploys them, refined 100 steps at 3e-3) on ``--eval-episodes`` validation episodes (2_500_000_000 + i) and
 ``--unseen-episodes`` episodes from 4_000_000_000 (never used to choose anything).  Writes ``--csv`` (default
-``OUT/gathering.csv``, atomically) and prints the table.  ``--chains`` picks the chains (:data:`CHAINS`; ``gathering_reweighted``: the
+``OUT/gathering.csv``, atomically) and prints the table; ``--plot PNG`` draws the chains' training curves
+(:func:`studies.searched_chain.plot`: the env's reward and the mission critic's, stage after stage).  ``--chains`` picks the chains (:data:`CHAINS`; ``gathering_reweighted``: the
 gathering chain with the vertical vote's label weight cut to :data:`VERTICAL_REWEIGHTED`'s).  ``--label-errors`` then measures each chain's clone against its own teacher
 (:func:`label_errors`: the mean absolute error per action channel, in the forming slots and after them, on the
 states the clone flies).
@@ -40,7 +41,7 @@ import numpy as np
 import torch
 
 from studies.gap_to_causal import fly_controller
-from studies.searched_chain import train_stage
+from studies.searched_chain import plot, train_stage
 from studies.unseen_seeds import UNSEEN_SEED_BASE
 from swarm_env.controllers.demonstrator import EndfireDemonstrator
 from swarm_env.evaluation import FORMING_SLOTS, VALIDATION_SEED_BASE
@@ -198,8 +199,12 @@ def main() -> None:
     p.add_argument("--unseen-episodes", type=int, default=12, help="episodes from 4_000_000_000 (0: none)")
     p.add_argument("--chains", nargs="+", default=["anchored", "gathering"], choices=list(CHAINS))
     p.add_argument("--csv", type=Path, help="the table's file (default OUT/gathering.csv)")
+    p.add_argument("--plot", metavar="PNG", help="only draw the trained chains' training curves into PNG")
     p.add_argument("--label-errors", action="store_true", help="only measure the trained clones against their teachers")
     args = p.parse_args()
+    if args.plot:
+        plot([str(args.out / chain) for chain in args.chains], args.plot, tuple(folder for _, folder, _ in STAGES))
+        return
     if args.label_errors:
         rows = []
         for chain in args.chains:

@@ -92,17 +92,17 @@ def _row(name: str, s: dict, laa: float, wall: float | str = "") -> dict:
     return {**row, "x_laa": round(row["secrecy_rate"] / laa, 3), "train_s": wall}
 
 
-def plot(outs: list[str], png: str) -> None:
-    """Each chain's training curves, its stages end to end: the env's team reward per slot of every training
-    episode (smoothed over 10) and, in the mission, the critic's per-slot return of its own action (``q_policy``
-    times 1 - gamma), so a gain the model sees and the env does not shows up."""
+def plot(outs: list[str], png: str, stages: tuple[str, ...] = STAGES) -> None:
+    """Each chain's training curves, its ``stages`` (folders under each of ``outs``) end to end: the env's team reward
+    per slot of every training episode (smoothed over 10) and, in the mission, the critic's per-slot return of its own
+    action (``q_policy`` times 1 - gamma), so a gain the model sees and the env does not shows up."""
     from train.loop import load_run_config
 
     fig = figure(8.0, 4.0)
     ax = fig.add_subplot(1, 1, 1)
     for i, out in enumerate(outs):
         start = 0
-        for stage in STAGES:
+        for stage in stages:
             progress, cfg = read_progress(Path(out) / stage), load_run_config(Path(out) / stage)
             episodes = start + np.asarray(progress["episode"], dtype=float)
             env_reward = np.asarray(progress["reward"], dtype=float) / cfg.swarm_config().episode_length
@@ -111,7 +111,7 @@ def plot(outs: list[str], png: str) -> None:
                 smooth(env_reward, 10),
                 color=f"C{i}",
                 lw=1.0,
-                label=f"{out} (env)" if stage == "clone" else None,
+                label=f"{out} (env)" if stage == stages[0] else None,
             )
             q = np.asarray(progress.get("q_policy", []), dtype=float)
             if q.size and np.isfinite(q).any():
