@@ -285,9 +285,9 @@ def follow_up_config(
     refine_steps: int,
     refine_lr: float = MISSION_REFINE_LR,
 ) -> TrainConfig:
-    """The follow-up ``name`` of the trained run in ``base_dir``: :data:`MISSION` is
-    :func:`train.finetune.mission_config` (deployed with ``refine_steps`` of refinement at step ``refine_lr``),
-    :data:`MISSION_BASE` :func:`train.finetune.refined_base_config` (its flights and its deployment refined
+    """The follow-up ``name`` of the trained run in ``base_dir``: the mission (``MISSION``, the row's name) is
+    :func:`train.finetune.mission_config` (deployed with ``refine_steps`` of refinement at step ``refine_lr``), its
+    base (``MISSION_BASE``) :func:`train.finetune.refined_base_config` (its flights and its deployment refined
     alike), the others the base continued through the slot planner."""
     if name == MISSION:
         cfg = mission_config(base_dir, episodes, seed, refine_steps, refine_lr)
