@@ -46,7 +46,7 @@ import numpy as np
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
 from swarm_env.controllers.fallback import SampleAverageFallback
-from swarm_env.controllers.flight import _minimax_centre, _project_discs_box, min_power_speed, path_min_distances
+from swarm_env.controllers.flight import _minimax_centre, min_power_speed, path_min_distances, reachable_centre
 from swarm_env.controllers.formations import LineDesign, best_line, endfire_offsets, fits, line_design, line_factors
 from swarm_env.controllers.targeting import planning_config, target_eavesdropper
 from swarm_env.slot import COLLISION_SLACK_M, velocity_move
@@ -256,14 +256,7 @@ class CausalController(SampleAverageFallback):
         cfg = self.cfg
         rh = cfg.max_speed_horizontal * cfg.slot_duration * self.reach * (1.0 - 1e-3)
         rv = cfg.max_speed_vertical * cfg.slot_duration * self.reach * (1.0 - 1e-3)
-        q = positions - assigned
-        z_lo, z_hi = max(lo[2], float(np.max(q[:, 2])) - rv), min(hi[2], float(np.min(q[:, 2])) + rv)
-        if z_lo > z_hi:
-            return None
-        xy, ok = _project_discs_box(nominal[:2], q[:, :2], rh, lo[:2], hi[:2])
-        if not ok:
-            return None
-        return np.array([xy[0], xy[1], float(np.clip(nominal[2], z_lo, z_hi))])
+        return reachable_centre(nominal, positions - assigned, rh, rv, lo, hi)
 
     def _gather(self, positions: np.ndarray, eve: np.ndarray):
         """``(targets, mode, design)`` of a slot that cannot reach the formation near the track: every UAV

@@ -47,7 +47,7 @@ import numpy as np
 
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
-from swarm_env.controllers.flight import _minimax_centre, _project_discs_box
+from swarm_env.controllers.flight import _minimax_centre, reachable_centre
 from swarm_env.controllers.strong import binomial_weights, endfire_spacing
 from swarm_env.controllers.targeting import planning_config, target_eavesdropper
 from swarm_env.eavesdropper import eve_position_3d
@@ -283,9 +283,8 @@ class EndfireDemonstrator(ObservedDemonstrator):
 
     def _reachable_centre(self, positions: np.ndarray, centre: np.ndarray, offsets: np.ndarray) -> np.ndarray:
         """``(3,)`` m: ``centre`` where every UAV of ``positions (K, 3)`` m reaches its place ``centre + offsets``
-        this slot; else the centre nearest it from which every one does (the intersection of the discs of the
-        horizontal reach round ``positions - offsets``, the vertical interval and the area: Dykstra's
-        projection); else the minimax centre of ``positions - offsets``."""
+        this slot; else the centre nearest it from which every one does
+        (:func:`swarm_env.controllers.flight.reachable_centre`); else the minimax centre of ``positions - offsets``."""
         cfg = self.cfg
         reach_h = cfg.max_speed_horizontal * cfg.slot_duration - self.reach_margin
         reach_v = cfg.max_speed_vertical * cfg.slot_duration - self.reach_margin
@@ -295,10 +294,9 @@ class EndfireDemonstrator(ObservedDemonstrator):
             return centre
         lo = self.low + self.margin - offsets.min(axis=0)
         hi = self.high - self.margin - offsets.max(axis=0)
-        z_lo, z_hi = max(lo[2], float(q[:, 2].max()) - reach_v), min(hi[2], float(q[:, 2].min()) + reach_v)
-        xy, ok = _project_discs_box(centre[:2], q[:, :2], reach_h, lo[:2], hi[:2])
-        if ok and z_lo <= z_hi:
-            return np.array([xy[0], xy[1], float(np.clip(centre[2], z_lo, z_hi))])
+        reached = reachable_centre(centre, q, reach_h, reach_v, lo, hi)
+        if reached is not None:
+            return reached
         gathering = np.append(_minimax_centre(q[:, :2]), 0.5 * (q[:, 2].min() + q[:, 2].max()))
         return np.clip(gathering, lo, hi)
 

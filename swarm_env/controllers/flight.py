@@ -44,6 +44,22 @@ def path_min_distances(start: np.ndarray, end: np.ndarray) -> np.ndarray:
     return d
 
 
+def reachable_centre(
+    nominal: np.ndarray, q: np.ndarray, reach_h: float, reach_v: float, lo: np.ndarray, hi: np.ndarray
+) -> np.ndarray | None:
+    """``(3,)`` m: the formation centre nearest ``nominal (3,)`` m from which every UAV reaches its place in one slot,
+    ``q (K, 3)`` m being the centres from which each UAV's place is where it stands (its position less its offset):
+    within ``reach_h`` m of every row of ``q`` horizontally (Dykstra's projection) and
+    ``reach_v`` m vertically (clipped), inside the box ``[lo, hi] (3,)`` m; None where no centre is."""
+    z_lo, z_hi = max(lo[2], float(np.max(q[:, 2])) - reach_v), min(hi[2], float(np.min(q[:, 2])) + reach_v)
+    if z_lo > z_hi:
+        return None
+    xy, ok = _project_discs_box(nominal[:2], q[:, :2], reach_h, lo[:2], hi[:2])
+    if not ok:
+        return None
+    return np.array([xy[0], xy[1], float(np.clip(nominal[2], z_lo, z_hi))])
+
+
 def _project_discs_box(point, centres, radius, lo, hi, iterations: int = 300):
     """Dykstra's projection of ``point (2,)`` onto the intersection of the discs ``centres (K, 2)``
     of ``radius`` and the box ``[lo, hi] (2,)``; returns (point, whether it lies in every set)."""
@@ -81,4 +97,4 @@ def _minimax_centre(points: np.ndarray, iterations: int = 400) -> np.ndarray:
     return c
 
 
-__all__ = ["min_power_speed", "path_min_distances"]
+__all__ = ["min_power_speed", "path_min_distances", "reachable_centre"]

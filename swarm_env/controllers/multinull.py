@@ -39,7 +39,7 @@ import numpy as np
 
 from swarm_env import physics
 from swarm_env.config import SwarmConfig
-from swarm_env.controllers.flight import _minimax_centre, _project_discs_box, min_power_speed
+from swarm_env.controllers.flight import _minimax_centre, min_power_speed, reachable_centre
 from swarm_env.controllers.formations import line_factors
 from swarm_env.controllers.strong import endfire_spacing
 from swarm_env.links import expected_directivity, phase_error_variance
@@ -419,14 +419,11 @@ class MultiNullController:
                 break
             lo = self.low + self.margin - offsets.min(axis=0)
             hi = self.high - self.margin - offsets.max(axis=0)
-            z_lo, z_hi = max(lo[2], float(q[:, 2].max()) - reach_v), min(hi[2], float(q[:, 2].min()) + reach_v)
-            xy, ok = _project_discs_box(centre[:2], q[:, :2], reach_h, lo[:2], hi[:2])
-            if not ok or z_lo > z_hi:  # out of reach: gather round the minimax centre, in reach next slot
+            reached = reachable_centre(centre, q, reach_h, reach_v, lo, hi)
+            if reached is None:  # out of reach: gather round the minimax centre, in reach next slot
                 gather = np.append(_minimax_centre(q[:, :2]), 0.5 * (q[:, 2].min() + q[:, 2].max()))
                 return self.place(np.clip(gather, lo, hi), eves, current)
-            centre, offsets, unzeroed = self.place(
-                np.array([xy[0], xy[1], float(np.clip(centre[2], z_lo, z_hi))]), eves, current
-            )
+            centre, offsets, unzeroed = self.place(reached, eves, current)
         return centre, offsets, unzeroed
 
     @staticmethod
