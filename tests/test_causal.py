@@ -305,3 +305,22 @@ def test_bad_input_raises():
         ctl.act(pos, np.array([0.0, np.inf, 0.0]))
     with pytest.raises(ValueError, match="episodes"):
         evaluate_causal(CFG8, -1)
+
+
+def test_the_reachable_centre_worked_by_hand():
+    """Two UAVs whose places are reached from centres within 20 m of (0, 0) and of (30, 0): the discs meet in a lens
+    whose top is (15, sqrt(20^2 - 15^2)); a nominal centre straight above it projects there, and its height is
+    clipped into both vertical reaches (5 m round 110 and 112: 107-115).  Inside the lens a centre stays; discs 50 m
+    apart, or vertical reaches that do not meet, leave none; the box bounds it too."""
+    from swarm_env.controllers.flight import reachable_centre
+
+    q = np.array([[0.0, 0.0, 110.0], [30.0, 0.0, 112.0]])
+    lo, hi = np.array([-100.0, -100.0, 100.0]), np.array([100.0, 100.0, 120.0])
+    top = reachable_centre(np.array([15.0, 40.0, 119.0]), q, 20.0, 5.0, lo, hi)
+    np.testing.assert_allclose(top, [15.0, math.sqrt(20.0**2 - 15.0**2), 115.0], atol=1e-6)
+    inside = np.array([14.0, 3.0, 111.0])
+    np.testing.assert_allclose(reachable_centre(inside, q, 20.0, 5.0, lo, hi), inside, atol=1e-9)
+    boxed = reachable_centre(np.array([15.0, 40.0, 111.0]), q, 20.0, 5.0, lo, np.array([100.0, 5.0, 120.0]))
+    np.testing.assert_allclose(boxed, [15.0, 5.0, 111.0], atol=1e-6)
+    assert reachable_centre(inside, q * [50.0 / 30.0, 1.0, 1.0], 20.0, 5.0, lo, hi) is None
+    assert reachable_centre(inside, q, 20.0, 0.5, lo, hi) is None  # 110 + 0.5 < 112 - 0.5
