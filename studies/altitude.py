@@ -63,7 +63,7 @@ from train.finetune import FORMATION_CHANNEL_SCALE, mission_config, refined_base
 from train.logs import atomic_write_rows
 from train.loop import load_run_config, load_trained
 from train.main_job import MISSION_BASE_LOCKSTEP
-from train.plots import read_progress
+from train.plots import train_wall_time
 
 #: One UAV's channels with vertical reach: the mission's residual (no horizontal translation: the planner's) plus
 #: a one-sided climb, ``shift = scale`` so the residual's vertical vote lies in [0, 2 scale] (1 m/s at 0.05).
@@ -342,7 +342,7 @@ def main() -> None:
     for name in STAGES:  # a stage finished by an earlier call is evaluated too, with its own wall time
         if name not in walls and (out / name / "progress.csv").exists() and args.evaluate and name in args.evaluate:
             runs[name] = out / name
-            walls[name] = float(read_progress(out / name)["wall_time_s"][-1])
+            walls[name] = train_wall_time(out / name)
     runs = {name: folder for name, folder in runs.items() if args.evaluate is None or name in args.evaluate}
     rows = []
     for refine in (True, False) if args.unrefined else (True,):

@@ -26,7 +26,7 @@ from train.config import TrainConfig
 from train.evaluate import evaluate, evaluate_deployment, summarise
 from train.logs import atomic_write_rows
 from train.loop import evaluation_policy, load_run_config, load_trained
-from train.plots import read_progress
+from train.plots import train_wall_time
 from train.runner import RunSpec, run_all
 
 #: One UAV's formation-mode channels: translation x, y, z; coarse offsets (x 40 m); fine offsets (x 0.5 m); phase
@@ -359,7 +359,7 @@ def main() -> None:
         agent.seed_evaluation()
         policy = evaluation_policy(agent, run)  # with the run's shield where it has one
         r = summarise(evaluate(env, policy, args.eval_episodes, args.eval_seed_base))
-        wall = float(read_progress(folder)["wall_time_s"][-1])
+        wall = train_wall_time(folder)
         secrecy = r["secrecy_rate"]["mean"]
         rows.append(
             (v, s, secrecy, secrecy / laa_secrecy, r["energy_j"]["mean"], r["reward"]["mean"])

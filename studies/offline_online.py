@@ -36,7 +36,7 @@ from train.evaluate import evaluate, evaluate_controller, summarise
 from train.finetune import LEVERS, lever_config
 from train.loop import load_trained
 from train.main_job import recipe_config
-from train.plots import figure, read_progress, smooth
+from train.plots import figure, read_progress, smooth, train_wall_time
 from train.runner import RunSpec, is_finished, run_all
 
 FIELDS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area")
@@ -188,7 +188,7 @@ def main() -> None:
             if result is not None and result.status == "failed":
                 print(f"{lever} s{s} failed: {result.error}")
                 continue
-            wall = float(read_progress(folder)["wall_time_s"][-1])
+            wall = train_wall_time(folder)
             rows.append(
                 {
                     "lever": lever,

@@ -50,7 +50,7 @@ from train.finetune import lever_config, mission_config, refined_base_config
 from train.logs import atomic_write_rows
 from train.loop import evaluate_trained, load_trained
 from train.main_job import clone_config
-from train.plots import figure, read_progress, smooth
+from train.plots import figure, read_progress, smooth, train_wall_time
 from train.runner import RunSpec, is_finished, run_one
 
 FIELDS = ("secrecy_rate", "energy_j", "reward", "collisions", "out_of_area")
@@ -80,7 +80,7 @@ def train_stage(name: str, cfg, run_dir: Path) -> float:
         result = run_one(*dataclasses.astuple(spec), 1)
         if result.status != "done":
             raise SystemExit(f"{name} failed: {result.error}")
-    wall = float(read_progress(run_dir)["wall_time_s"][-1])
+    wall = train_wall_time(run_dir)
     print(f"{name}: trained ({wall:.0f} s)", flush=True)
     return wall
 

@@ -60,7 +60,7 @@ from train.finetune import (
 )
 from train.logs import atomic_write_text, provenance, read_json, write_json
 from train.loop import evaluate_trained
-from train.plots import figure, plot_comparison, read_progress, smooth
+from train.plots import figure, plot_comparison, read_progress, smooth, train_wall_time
 from train.runner import RunResult, RunSpec, check_trained, is_finished, run_one
 
 MAIN_JOB_EPISODES = 100
@@ -325,11 +325,6 @@ def _train_chain(chain: list[tuple], progress: bool = False, niceness: int = 0) 
     return results
 
 
-def _train_time(run_dir: Path) -> float:
-    """s: the run's own training wall time (its last progress row), right on a resumed or finished run too."""
-    return float(read_progress(run_dir)["wall_time_s"][-1])
-
-
 def run_main_job(
     out: Path,
     episodes: int | None = None,
@@ -489,7 +484,7 @@ def run_main_job(
     summaries = {name: summaries[name] for name in learned} | {
         name: v for name, v in summaries.items() if name not in runs
     }
-    train_times = {name: _train_time(run_dir) for name, (_, run_dir) in runs.items()}
+    train_times = {name: train_wall_time(run_dir) for name, (_, run_dir) in runs.items()}
     ceiling = summaries[CAUSAL]["secrecy_rate"]["mean"]
     ceilings = {name: ceiling for name in summaries}
     fractions = ""

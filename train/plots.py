@@ -44,6 +44,11 @@ def read_progress(run_dir: str | Path) -> dict[str, np.ndarray]:
     return {k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows]) for k in rows[0]}
 
 
+def train_wall_time(run_dir: str | Path) -> float:
+    """s: a run's own training wall time, its last progress row (right on a resumed or finished run too)."""
+    return float(read_progress(run_dir)["wall_time_s"][-1])
+
+
 def smooth(values: np.ndarray, window: int) -> np.ndarray:
     """Trailing moving average over ``window`` episodes (shorter at the start).
 
@@ -208,4 +213,5 @@ __all__ = [
     "plot_seed_bands",
     "read_progress",
     "smooth",
+    "train_wall_time",
 ]
