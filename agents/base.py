@@ -251,6 +251,23 @@ class OffPolicyAgent:
             )
         self.demos.add(obs, action, reward, next_obs, terminated)
 
+    def replace_demonstrations(self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any) -> None:
+        """Make ``(N, ...)`` transitions the cloning term's whole set of demonstrations, in place of any before,
+        and leave the replay buffer as it is: rows the agent flew itself and holds there already (self-imitation,
+        Oh et al. 2018: the best of its own past rows as the demonstrations of TD3+BC's cloning term)."""
+        obs = np.asarray(obs, dtype=np.float32).reshape(-1, self.buffer.obs_dim)
+        if obs.shape[0] == 0:
+            raise ValueError("OffPolicyAgent.replace_demonstrations: no transitions given")
+        self.demos = ReplayBuffer(
+            self.buffer.obs_dim,
+            self.buffer.act_dim,
+            obs.shape[0],
+            seed=self._demo_seed + 7919,
+            device=self.buffer.device,
+            reward_dim=self.buffer.reward_dim,
+        )
+        self.demos.add(obs, action, reward, next_obs, terminated)
+
     def _update(self) -> dict[str, float]:
         batch = self.buffer.sample_mixed(self.batch_size, self.demos, getattr(self.learner.cfg, "demo_fraction", 0.0))
         if self.demos is not None and getattr(self.learner.cfg, "bc_weight", 0.0) > 0:

@@ -25,6 +25,12 @@ the parameter set (``THETA_SCALE`` times a GDMTD3 action in [-1, 1], the state a
 episode's team reward per slot, with the same number of episodes per iteration and iterations as the CEM
 (``--population`` actions of ``--episodes-per-sample`` episodes each, every action an exploring one; uniform random
 actions for the first ``--warm-up`` rows; one update per row); the deterministic action is evaluated.
+``--self-imitation N`` adds TD3+BC's cloning term (weight ``--bc-weight``) whose demonstrations are the N best rows
+the learner has flown so far (self-imitation, Oh et al. 2018), replaced every iteration
+(:meth:`agents.base.OffPolicyAgent.replace_demonstrations`); ``--no-q`` keeps the cloning term alone (the Q term's
+worth, by its absence).  ``--warm-up-std S`` draws the warm-up's rows from the CEM's first population (``N(0, S^2)``
+in parameter units) instead of uniformly over the box; ``--diffusion-output`` is the chain's bound
+(:data:`agents.diffusion.OUTPUTS`).
 
 The method (Rubinstein; Szita and Lorincz 2006): a Gaussian over the parameters, ``--population`` samples per
 iteration, each flown on the same ``--episodes-per-sample`` training episodes (common random numbers, fresh seeds
@@ -34,7 +40,7 @@ validation episodes every ``--eval-every`` iterations, atomically rewritten to `
 ``OUT/theta.json`` holds the last mean.
 
 Run: ``python studies/template_search.py --policy her_line [--shuttle] --iterations 200 --seed 0 --out
-runs/template_search``
+runs/template_search``; the paper's learner with self-imitation: ``--learner gdmtd3 --self-imitation 64``
 (with ``--iterations 0`` it evaluates the finished run's mean: ``--eval-seed-base 4000000000`` for unseen episodes;
 ``--plan C [--refine N --refine-lr LR]`` also flies it through :class:`agents.planner.SlotPlanner`, C translations
 on the slot's reward model and N Adam steps of refinement, the episodes in lockstep: a swarm from the reward alone
@@ -106,29 +112,49 @@ def evaluate_planned(
 
 
 def plot(runs: list[str], out_png: str) -> None:
-    """Each run's validation secrecy rate (the mean parameters, every ``--eval-every`` iterations) against the
-    iteration, beside LAA's on the same validation episodes."""
+    """Each run's validation secrecy rate (its parameters, every ``--eval-every`` iterations) against the
+    iteration, beside LAA's on the same validation episodes; where the runs are GDMTD3's, a second panel puts the
+    critic's Q of the policy's action (the model's return, per slot) beside the training rows' team reward per slot
+    (the env's), so a gain the env does not see shows."""
     import csv
 
     from train.plots import figure
 
-    fig = figure(6.5, 3.6)
-    ax = fig.add_subplot(1, 1, 1)
+    tables = {}
     for run in runs:
         with open(Path(run) / "template_search.csv") as f:
-            rows = [r for r in csv.DictReader(f) if r["secrecy_rate"] != ""]
-        ax.plot(
-            [int(r["iteration"]) for r in rows],
-            [float(r["secrecy_rate"]) for r in rows],
-            marker=".",
-            label=Path(run).name,
-        )
+            tables[Path(run).name] = list(csv.DictReader(f))
+    critics = [name for name, rows in tables.items() if "q_policy" in rows[0]]
+    fig = figure(6.5 if not critics else 11.0, 3.6)
+    ax = fig.add_subplot(1, 2 if critics else 1, 1)
+    for name, rows in tables.items():
+        rows = [r for r in rows if r["secrecy_rate"] != ""]
+        ax.plot([int(r["iteration"]) for r in rows], [float(r["secrecy_rate"]) for r in rows], marker=".", label=name)
     laa = evaluate_deployment("laa", recipe_config(1).swarm_config(), 10, seed_base=VALIDATION_SEED_BASE)
     laa = laa["secrecy_rate"]["mean"]
     ax.axhline(laa, color="k", ls="--", lw=0.8, label=f"LAA ({laa:.3f})")
-    ax.set_xlabel("CEM iteration (64 training episodes each)")
+    ax.set_xlabel("iteration (64 training episodes each)")
     ax.set_ylabel("secrecy rate, bps/Hz (validation)")
     ax.legend(fontsize=7)
+    if critics:
+        ax = fig.add_subplot(1, 2, 2)
+        episode_length = recipe_config(1).swarm_config().episode_length
+        for i, name in enumerate(critics):
+            rows = [r for r in tables[name] if r["q_policy"] not in ("", "nan")]
+            ax.plot([int(r["iteration"]) for r in rows], [float(r["q_policy"]) for r in rows], color=f"C{i}", lw=0.8)
+            rows = [r for r in rows if r["reward"] != ""]  # the same action flown on the validation episodes
+            ax.plot(
+                [int(r["iteration"]) for r in rows],
+                [float(r["reward"]) / episode_length for r in rows],
+                color=f"C{i}",
+                ls="",
+                marker="o",
+                ms=3,
+                label=name,
+            )
+        ax.set_xlabel("iteration (line: the critic's Q of the action; dots: the env's, on the validation episodes)")
+        ax.set_ylabel("team reward per slot")
+        ax.legend(fontsize=6)
     fig.savefig(out_png, dpi=110, bbox_inches="tight")
 
 
@@ -162,11 +188,22 @@ def search_gdmtd3(args, cfg: SwarmConfig, dim: int, out: Path) -> None:
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)
     overrides = {"learning_starts": args.warm_up, "batch_size": 128, "gamma": 0.0}
+    overrides["diffusion_output"] = args.diffusion_output
+    if args.self_imitation:
+        overrides["bc_weight"] = args.bc_weight
+        if args.no_q:  # the cloning term alone moves the actor: the Q term's own worth, by its absence
+            overrides["critic_warmup"] = 10**9
     agent = make_agent("gdmtd3", 1, dim, seed=args.seed, overrides=overrides)
     state = np.zeros((args.population, 1), dtype=np.float32)
     rows, start, m = [], time.time(), args.episodes_per_sample
+    prior = np.random.default_rng(args.seed + 104_729)
+    flown_a: list[np.ndarray] = []
+    flown_r: list[np.ndarray] = []
     for it in range(1, args.iterations + 1):
-        a = np.asarray(agent.act(state, explore=True), dtype=np.float64)
+        if args.warm_up_std > 0 and agent.warming_up:  # the CEM's first population, in action units
+            a = np.clip(args.warm_up_std / THETA_SCALE * prior.standard_normal((args.population, dim)), -1.0, 1.0)
+        else:
+            a = np.asarray(agent.act(state, explore=True), dtype=np.float64)
         returns = fly(
             args.policy,
             np.repeat(THETA_SCALE * a, m, axis=0),
@@ -178,6 +215,15 @@ def search_gdmtd3(args, cfg: SwarmConfig, dim: int, out: Path) -> None:
         metrics = agent.observe(
             state, a, per_slot, state, np.ones(args.population, bool), np.zeros(args.population, bool)
         )
+        if args.self_imitation:
+            # the best rows flown so far are the cloning term's demonstrations: an elite of the latest iteration
+            # alone would be the untrained actor's own plateau once the warm-up ends, and would keep it there
+            flown_a.append(a)
+            flown_r.append(per_slot)
+            all_a, all_r = np.concatenate(flown_a), np.concatenate(flown_r)
+            best = np.argsort(-all_r)[: args.self_imitation]
+            same = np.zeros((len(best), 1), dtype=np.float32)  # the one state
+            agent.replace_demonstrations(same, all_a[best], all_r[best], same, np.ones(len(best), bool))
         theta = THETA_SCALE * np.asarray(agent.act(state[:1], explore=False), dtype=np.float64)[0]
         row = {
             "iteration": it,
@@ -195,6 +241,28 @@ def main() -> None:
     p.add_argument("--shuttle", action="store_true", help="a her-frame policy also learns a stride to shuttle along")
     p.add_argument("--learner", choices=("cem", "gdmtd3"), default="cem")
     p.add_argument("--warm-up", type=int, default=1000, help="gdmtd3: rows of uniform random actions first")
+    p.add_argument(
+        "--diffusion-output",
+        choices=("clamp", "tanh"),
+        default="clamp",
+        help="gdmtd3: how the actor's chain meets the bounds (agents.diffusion.OUTPUTS; clamp, the paper's)",
+    )
+    p.add_argument(
+        "--warm-up-std",
+        type=float,
+        default=0.0,
+        help="gdmtd3: the warm-up's rows drawn N(0, std^2) in parameter units (the CEM's --init-std) "
+        "instead of uniform over the action box (0)",
+    )
+    p.add_argument(
+        "--self-imitation",
+        type=int,
+        default=0,
+        metavar="N",
+        help="gdmtd3: the N best rows flown so far are the demonstrations of TD3+BC's cloning term (0: none)",
+    )
+    p.add_argument("--bc-weight", type=float, default=100.0, help="--self-imitation: the cloning term's weight")
+    p.add_argument("--no-q", action="store_true", help="--self-imitation: the cloning term alone (no Q term)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--iterations", type=int, default=60)
     p.add_argument("--population", type=int, default=32)
@@ -213,6 +281,12 @@ def main() -> None:
     if args.plot:
         plot(args.plot, args.out)
         return
+    if args.learner != "gdmtd3" and (args.self_imitation or args.warm_up_std or args.no_q):
+        p.error("--self-imitation, --warm-up-std and --no-q are options of --learner gdmtd3")
+    if args.no_q and not args.self_imitation:
+        p.error("--no-q leaves the cloning term alone: it needs --self-imitation N")
+    if args.self_imitation < 0 or args.warm_up_std < 0:
+        p.error(f"--self-imitation and --warm-up-std must be >= 0, got {args.self_imitation}, {args.warm_up_std}")
     if args.population < 4 or not 0.0 < args.elite < 1.0:
         p.error(f"--population must be >= 4 and --elite in (0, 1), got {args.population}, {args.elite}")
     cfg = recipe_config(1).swarm_config()

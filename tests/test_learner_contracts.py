@@ -412,3 +412,32 @@ def test_every_tensor_of_a_learner_lives_on_its_device():
         assert all(p.device.type == "cuda" for p in agent.critic.parameters())
     buffer = ReplayBuffer.from_state_dict(ReplayBuffer(3, 2, 4).state_dict(), "cuda")
     assert buffer.device.type == "cuda"
+
+
+def test_replace_demonstrations_swaps_the_cloning_set_and_leaves_the_replay_buffer():
+    """Self-imitation's step: the agent's own best rows become the whole cloning set; the replay buffer, which
+    holds them already, gains nothing."""
+    from agents.registry import make_agent
+
+    agent = make_agent("td3", 3, 2, seed=0, overrides=SMALL)
+    rng = np.random.default_rng(6)
+
+    def rows(n):
+        return (
+            rng.normal(size=(n, 3)),
+            rng.uniform(-1, 1, (n, 2)),
+            rng.normal(size=n),
+            rng.normal(size=(n, 3)),
+            np.ones(n),
+        )
+
+    first, second = rows(5), rows(3)
+    agent.add_demonstrations(*first)
+    agent.replace_demonstrations(*second)
+    assert len(agent.buffer) == 5
+    np.testing.assert_allclose(agent.buffer.rows()[1], first[1].astype(np.float32))
+    assert len(agent.demos) == 3
+    for got, want in zip(agent.demos.rows()[:3], second[:3]):
+        np.testing.assert_allclose(got, np.asarray(want, dtype=np.float32))
+    with pytest.raises(ValueError, match=r"^OffPolicyAgent.replace_demonstrations: no transitions given$"):
+        agent.replace_demonstrations(np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0), np.zeros((0, 3)), np.zeros(0))

@@ -106,6 +106,27 @@ def test_a_template_flown_from_flat_states_through_an_empty_planner_pays_what_th
         assert abs(planned[key] - value) <= 1e-3 * max(1.0, abs(value)), key
 
 
+@pytest.mark.parametrize(
+    "argv, why",
+    [
+        (["--self-imitation", "8"], "options of --learner gdmtd3"),
+        (["--learner", "gdmtd3", "--no-q"], "needs --self-imitation N"),
+        (["--learner", "gdmtd3", "--self-imitation", "-1"], "must be >= 0, got -1"),
+    ],
+)
+def test_template_search_refuses_self_imitation_options_it_cannot_honour(argv, why, monkeypatch, capsys):
+    """A self-imitation option the CEM has no use for, the cloning term alone with no demonstrations, and a
+    negative count are refused by name before anything is flown."""
+    import sys
+
+    from studies import template_search
+
+    monkeypatch.setattr(sys, "argv", ["template_search", *argv, "--out", "/nonexistent/never_written"])
+    with pytest.raises(SystemExit):
+        template_search.main()
+    assert why in capsys.readouterr().err
+
+
 def test_the_climb_threshold_by_hand():
     """Table II: W = 19.6 N, P_hover = 165.84 W, so a metre of climb costs 19.6 / 165.84 = 0.11819 reward once; a
     metre paying 0.0092 a slot is worth 0.0092 / (1 - gamma), which passes 0.11819 above gamma = 1 - 0.0092 /
