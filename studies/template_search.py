@@ -124,7 +124,7 @@ def plot(runs: list[str], out_png: str) -> None:
     for run in runs:
         with open(Path(run) / "template_search.csv") as f:
             tables[Path(run).name] = list(csv.DictReader(f))
-    critics = [name for name, rows in tables.items() if "q_policy" in rows[0]]
+    critics = [n for n, rows in tables.items() if any(r.get("q_policy") not in (None, "", "nan") for r in rows)]
     fig = figure(6.5 if not critics else 11.0, 3.6)
     ax = fig.add_subplot(1, 2 if critics else 1, 1)
     for name, rows in tables.items():
@@ -152,7 +152,7 @@ def plot(runs: list[str], out_png: str) -> None:
                 ms=3,
                 label=name,
             )
-        ax.set_xlabel("iteration (line: the critic's Q of the action; dots: the env's, on the validation episodes)")
+        ax.set_xlabel("iteration (lines: the critic's Q of the action; dots: the env's, validation)")
         ax.set_ylabel("team reward per slot")
         ax.legend(fontsize=6)
     fig.savefig(out_png, dpi=110, bbox_inches="tight")
