@@ -254,7 +254,9 @@ class OffPolicyAgent:
     def replace_demonstrations(self, obs: Any, action: Any, reward: Any, next_obs: Any, terminated: Any) -> None:
         """Make ``(N, ...)`` transitions the cloning term's whole set of demonstrations, in place of any before,
         and leave the replay buffer as it is: rows the agent flew itself and holds there already (self-imitation,
-        Oh et al. 2018: the best of its own past rows as the demonstrations of TD3+BC's cloning term)."""
+        Oh et al. 2018: the best of its own past rows as the demonstrations of TD3+BC's cloning term).  The new set's
+        draws start again from the agent's demonstration seed, so the same row positions are drawn after every
+        replacement (the positions, not the rows: those are the new ones)."""
         obs = np.asarray(obs, dtype=np.float32).reshape(-1, self.buffer.obs_dim)
         if obs.shape[0] == 0:
             raise ValueError("OffPolicyAgent.replace_demonstrations: no transitions given")
