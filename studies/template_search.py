@@ -56,6 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.diffusion import OUTPUTS
 from agents.planner import PlannedPolicy, SlotPlanner, SlotPlannerConfig
 from swarm_env.config import SwarmConfig
 from swarm_env.controllers.template import POLICIES, TemplateController, parameter_count, template_actions
@@ -114,8 +115,8 @@ def evaluate_planned(
 def plot(runs: list[str], out_png: str) -> None:
     """Each run's validation secrecy rate (its parameters, every ``--eval-every`` iterations) against the
     iteration, beside LAA's on the same validation episodes; where the runs are GDMTD3's, a second panel puts the
-    critic's Q of the policy's action (the model's return, per slot) beside the training rows' team reward per slot
-    (the env's), so a gain the env does not see shows."""
+    critic's Q of the policy's action (the model's return, per slot) beside the team reward per slot that the same
+    action earned on the validation episodes (the env's), so a gain the env does not see shows."""
     import csv
 
     from train.plots import figure
@@ -243,8 +244,8 @@ def main() -> None:
     p.add_argument("--warm-up", type=int, default=1000, help="gdmtd3: rows of uniform random actions first")
     p.add_argument(
         "--diffusion-output",
-        choices=("clamp", "tanh"),
-        default="clamp",
+        choices=OUTPUTS,
+        default=OUTPUTS[0],
         help="gdmtd3: how the actor's chain meets the bounds (agents.diffusion.OUTPUTS; clamp, the paper's)",
     )
     p.add_argument(
@@ -281,8 +282,9 @@ def main() -> None:
     if args.plot:
         plot(args.plot, args.out)
         return
-    if args.learner != "gdmtd3" and (args.self_imitation or args.warm_up_std or args.no_q):
-        p.error("--self-imitation, --warm-up-std and --no-q are options of --learner gdmtd3")
+    gdmtd3_only = args.self_imitation or args.warm_up_std or args.no_q or args.diffusion_output != OUTPUTS[0]
+    if args.learner != "gdmtd3" and gdmtd3_only:
+        p.error("--self-imitation, --warm-up-std, --no-q and --diffusion-output are options of --learner gdmtd3")
     if args.no_q and not args.self_imitation:
         p.error("--no-q leaves the cloning term alone: it needs --self-imitation N")
     if args.self_imitation < 0 or args.warm_up_std < 0:
