@@ -48,7 +48,7 @@ from swarm_env.evaluation import FORMING_SLOTS, VALIDATION_SEED_BASE
 from swarm_env.vector import SwarmArrayVectorEnv
 from train.evaluate import summarise
 from train.finetune import MISSION_REFINE_STEPS
-from train.logs import atomic_write_text
+from train.logs import atomic_write_rows, atomic_write_text
 from train.loop import evaluate_trained, evaluation_policy, load_run_config, load_trained
 from train.main_job import (
     CLONE,
@@ -213,12 +213,8 @@ def main() -> None:
                     {"seed": args.seed, "chain": chain, "slots": split}
                     | {c: round(float(e), 5) for c, e in zip(CHANNELS, errors)}
                 )
-        text = io.StringIO()
-        writer = csv.DictWriter(text, fieldnames=["seed", "chain", "slots", *CHANNELS])
-        writer.writeheader()
-        writer.writerows(rows)
-        atomic_write_text(args.out / "label_errors.csv", text.getvalue())
-        print(text.getvalue())
+        atomic_write_rows(args.out / "label_errors.csv", rows)
+        print((args.out / "label_errors.csv").read_text())
         return
     seeds = {"validation": (args.eval_episodes, VALIDATION_SEED_BASE)}
     if args.unseen_episodes > 0:

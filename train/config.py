@@ -82,7 +82,8 @@ class TrainConfig:
       every eavesdropper) or ``template`` (a parameter set found from the team reward alone by
       ``studies/template_search.py``, :class:`swarm_env.controllers.template.TemplateController`: no design).
     - demonstrator: keyword arguments of the teacher (``endfire``: ``pattern``, ``spacing``,
-      ``spacing_margin``, ``margin``, ``altitude``, ``order``, ``stagger``, ``gather``, ``reach_margin``; ``multinull``: ``assignment``, ``margin``,
+      ``spacing_margin``, ``margin``, ``altitude``, ``order``, ``stagger``, ``gather``, ``reach_margin``, ``transit``;
+      ``multinull``: ``assignment``, ``margin``,
       ``spacing_margin``, ``multiples``; ``template``: ``theta``, required, ``policy``, ``shuttle``).
     - sizes: swarm sizes to train on in turn (training episode i flies ``sizes[i % len(sizes)]`` UAVs; empty,
       the default: ``env.num_uavs`` only), for a policy that takes any K (``--algo dagger`` in a multi-agent
